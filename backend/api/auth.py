@@ -1,0 +1,89 @@
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request, Response, status
+from fastapi.security import HTTPAuthorizationCredentials
+
+from backend.api.deps import (
+    bearer_scheme,
+    SESSION_COOKIE,
+    ClockDep,
+    CurrentUser,
+    SessionDep,
+    SettingsDep,
+    request_token,
+)
+from backend.errors import Unauthorized
+from backend.schemas.common import ErrorBody
+from backend.schemas.users import LoginRequest, LoginResponse, Me
+from backend.services import users as user_service
+
+router = APIRouter(tags=["auth"])
+
+
+def client_address(request: Request) -> str:
+    return request.client.host if request.client else "unknown"
+
+
+@router.post(
+    "/auth/login",
+    response_model=LoginResponse,
+    responses={401: {"model": ErrorBody}, 429: {"model": ErrorBody}},
+)
+def login(
+    body: LoginRequest,
+    request: Request,
+    response: Response,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+) -> LoginResponse:
+    try:
+        result = user_service.login(
+            session,
+            settings,
+            email=body.email,
+            password=body.password,
+            address=client_address(request),
+            now=clock(),
+        )
+    except Unauthorized:
+        # Keep the failure record although the request fails: it feeds the rate limit.
+        session.commit()
+        raise
+    response.set_cookie(
+        SESSION_COOKIE,
+        result.token,
+        max_age=result.expires_in_s,
+        httponly=True,
+        samesite="strict",
+        secure=settings.cookie_secure,
+        path="/",
+    )
+    return LoginResponse(
+        access_token=result.token,
+        expires_in_s=result.expires_in_s,
+        user=Me.model_validate(result.user),
+    )
+
+
+@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
+def logout(
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> Response:
+    token = request_token(request, credentials)
+    if token:
+        user_service.logout(session, settings, token, clock())
+    response = Response(status_code=status.HTTP_204_NO_CONTENT)
+    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+    return response
+
+
+@router.get("/me", response_model=Me, responses={401: {"model": ErrorBody}})
+def me(user: CurrentUser) -> Me:
+    return Me.model_validate(user)

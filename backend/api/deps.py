@@ -1,0 +1,94 @@
+"""Request dependencies: database session, clock, current user, role checks."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from datetime import datetime
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from backend.auth.tokens import token_digest
+from backend.db.models import User
+from backend.db.repositories.users import AuthSessionRepository
+from backend.db.session import session_scope
+from backend.errors import Forbidden, Unauthorized
+from backend.schemas.users import Role
+from backend.settings import Settings
+
+__all__ = [
+    "SESSION_COOKIE",
+    "AdminUser",
+    "ClockDep",
+    "CurrentUser",
+    "SessionDep",
+    "SettingsDep",
+    "StaffUser",
+    "require_roles",
+]
+
+SESSION_COOKIE = "duet_session"
+
+bearer_scheme = HTTPBearer(auto_error=False, description="Token from POST /api/v1/auth/login")
+
+
+def get_settings_dep(request: Request) -> Settings:
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    yield from session_scope(request.app.state.session_factory)
+
+
+def get_clock(request: Request) -> Callable[[], datetime]:
+    clock: Callable[[], datetime] = request.app.state.clock
+    return clock
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+SessionDep = Annotated[Session, Depends(get_session)]
+ClockDep = Annotated[Callable[[], datetime], Depends(get_clock)]
+
+
+def request_token(request: Request, credentials: HTTPAuthorizationCredentials | None) -> str | None:
+    if credentials is not None and credentials.scheme.lower() == "bearer":
+        return credentials.credentials
+    return request.cookies.get(SESSION_COOKIE)
+
+
+def get_current_user(
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> User:
+    token = request_token(request, credentials)
+    if not token:
+        raise Unauthorized("Not signed in", headers={"WWW-Authenticate": "Bearer"})
+    user = AuthSessionRepository(session).active_user(
+        token_digest(settings.secret_key, token), clock()
+    )
+    if user is None:
+        raise Unauthorized("Session expired or invalid", headers={"WWW-Authenticate": "Bearer"})
+    return user
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def require_roles(*roles: Role) -> Callable[[User], User]:
+    def _check(user: CurrentUser) -> User:
+        if user.role not in roles:
+            raise Forbidden(f"This action needs the role {' or '.join(roles)}")
+        return user
+
+    return _check
+
+
+AdminUser = Annotated[User, Depends(require_roles("admin"))]
+#: Therapists and admins manage subject records; subjects do not.
+StaffUser = Annotated[User, Depends(require_roles("admin", "therapist"))]

@@ -1,0 +1,78 @@
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, status
+
+from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.db.repositories.subjects import SubjectRepository
+from backend.schemas.common import ErrorBody
+from backend.schemas.subjects import SubjectCreate, SubjectOut, SubjectPage, SubjectUpdate
+from backend.services import subjects as subject_service
+
+router = APIRouter(tags=["subjects"])
+
+_ERRORS = {404: {"model": ErrorBody}, 409: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+
+
+@router.get("/subjects", response_model=SubjectPage)
+def list_subjects(
+    session: SessionDep,
+    _user: StaffUser,
+    q: Annotated[str | None, Query(max_length=64, description="Search code or group")] = None,
+    group: Annotated[str | None, Query(max_length=64)] = None,
+    include_archived: bool = False,
+    page: Annotated[int, Query(ge=1)] = 1,
+    page_size: Annotated[int, Query(ge=1, le=200)] = 25,
+) -> SubjectPage:
+    rows, total = SubjectRepository(session).search(
+        query=q,
+        group=group,
+        include_archived=include_archived,
+        offset=(page - 1) * page_size,
+        limit=page_size,
+    )
+    return SubjectPage(
+        items=[SubjectOut.model_validate(r) for r in rows],
+        total=total,
+        page=page,
+        page_size=page_size,
+    )
+
+
+@router.post(
+    "/subjects",
+    response_model=SubjectOut,
+    status_code=status.HTTP_201_CREATED,
+    responses=_ERRORS,
+)
+def create_subject(body: SubjectCreate, session: SessionDep, user: StaffUser) -> SubjectOut:
+    return SubjectOut.model_validate(subject_service.create_subject(session, body, user.id))
+
+
+@router.get("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
+def get_subject(subject_id: int, session: SessionDep, _user: StaffUser) -> SubjectOut:
+    return SubjectOut.model_validate(subject_service.get_subject(session, subject_id))
+
+
+@router.patch("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
+def update_subject(
+    subject_id: int, body: SubjectUpdate, session: SessionDep, user: StaffUser
+) -> SubjectOut:
+    return SubjectOut.model_validate(
+        subject_service.update_subject(session, subject_id, body, user.id)
+    )
+
+
+@router.post("/subjects/{subject_id}/archive", response_model=SubjectOut, responses=_ERRORS)
+def archive_subject(
+    subject_id: int, session: SessionDep, user: StaffUser, clock: ClockDep
+) -> SubjectOut:
+    return SubjectOut.model_validate(
+        subject_service.archive_subject(session, subject_id, user.id, clock())
+    )
+
+
+@router.post("/subjects/{subject_id}/restore", response_model=SubjectOut, responses=_ERRORS)
+def restore_subject(subject_id: int, session: SessionDep, user: StaffUser) -> SubjectOut:
+    return SubjectOut.model_validate(subject_service.restore_subject(session, subject_id, user.id))

@@ -1,0 +1,151 @@
+"""FastAPI application factory."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from fastapi import APIRouter, FastAPI, Request, Response
+from fastapi.openapi.utils import get_openapi
+from fastapi.responses import FileResponse, PlainTextResponse
+from sqlalchemy import Engine
+from sqlalchemy.orm import Session, sessionmaker
+
+from backend import __version__
+from backend.api import auth, health, subjects, users
+from backend.db.base import utcnow
+from backend.db.session import create_db_engine, make_session_factory
+from backend.errors import NotFound, install_error_handlers
+from backend.schemas.common import ErrorBody
+from backend.services.users import ensure_admin
+from backend.settings import Settings, get_settings
+
+__all__ = ["API_PREFIX", "create_app"]
+
+API_PREFIX = "/api/v1"
+log = logging.getLogger("duet.backend")
+
+_SECURITY_HEADERS = {
+    "X-Content-Type-Options": "nosniff",
+    "X-Frame-Options": "DENY",
+    "Referrer-Policy": "same-origin",
+    "Content-Security-Policy": (
+        "default-src 'self'; connect-src 'self' ws://127.0.0.1:* ws://localhost:* wss:; "
+        "img-src 'self' data:; style-src 'self' 'unsafe-inline'; frame-ancestors 'none'"
+    ),
+}
+
+
+def create_app(
+    settings: Settings | None = None,
+    *,
+    engine: Engine | None = None,
+    session_factory: sessionmaker[Session] | None = None,
+    clock: Callable[[], datetime] = utcnow,
+    bootstrap_admin: bool = True,
+) -> FastAPI:
+    settings = settings or get_settings()
+    engine = engine or create_db_engine(settings.database_url)
+    session_factory = session_factory or make_session_factory(engine)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        if bootstrap_admin:
+            with session_factory() as session, session.begin():
+                generated = ensure_admin(session, settings)
+            if generated is not None:
+                email = settings.admin_email or "admin@duet.local"
+                # Printed once, on purpose: it is stored only as an argon2 hash.
+                print(
+                    f"\n  Created admin {email} with password: {generated}\n"
+                    "  (shown once; set DUET_ADMIN_EMAIL/DUET_ADMIN_PASSWORD to choose them)\n",
+                    flush=True,
+                )
+        yield
+        engine.dispose()
+
+    app = FastAPI(
+        title="Duet API",
+        version=__version__,
+        summary="Records, dashboards and exports for bimanual rehabilitation training",
+        openapi_url="/api/openapi.json",
+        docs_url="/api/docs",
+        redoc_url=None,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.engine = engine
+    app.state.session_factory = session_factory
+    app.state.clock = clock
+    install_error_handlers(app)
+
+    @app.middleware("http")
+    async def _security_headers(request: Request, call_next: Callable) -> Response:  # type: ignore[type-arg]
+        response: Response = await call_next(request)
+        for name, value in _SECURITY_HEADERS.items():
+            response.headers.setdefault(name, value)
+        if request.url.path.startswith("/api/"):
+            response.headers.setdefault("Cache-Control", "no-store")
+        return response
+
+    app.openapi = lambda: _openapi_with_error_bodies(app)  # type: ignore[method-assign]
+
+    api = APIRouter(prefix=API_PREFIX)
+    for module in (health, auth, users, subjects):
+        api.include_router(module.router)
+    app.include_router(api)
+    _mount_frontend(app, settings.frontend_dist)
+    return app
+
+
+def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:
+    """Document our real 422 body (ErrorBody) instead of FastAPI's default shape."""
+    if app.openapi_schema is not None:
+        return app.openapi_schema
+    schema = get_openapi(
+        title=app.title, version=app.version, summary=app.summary, routes=app.routes
+    )
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for name, definition in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").get("$defs", {}).items():
+        components.setdefault(name, definition)
+    components["ErrorBody"] = {
+        k: v for k, v in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").items() if k != "$defs"
+    }
+    error_ref = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}}
+    for path_item in schema.get("paths", {}).values():
+        for operation in path_item.values():
+            responses = operation.get("responses", {})
+            if "422" in responses:
+                responses["422"] = {"description": "Validation error", **error_ref}
+            if operation.get("security") or "401" not in responses:
+                responses.setdefault("401", {"description": "Not signed in", **error_ref})
+    components.pop("HTTPValidationError", None)
+    components.pop("ValidationError", None)
+    app.openapi_schema = schema
+    return schema
+
+
+def _mount_frontend(app: FastAPI, dist: Path) -> None:
+    """Serve the built SPA: real files as they are, any other page path → index.html."""
+
+    @app.get("/{path:path}", include_in_schema=False)
+    def spa(path: str) -> Response:
+        if path.startswith("api/") or path == "api":
+            raise NotFound(f"No API route /{path}")
+        index = dist / "index.html"
+        if not index.is_file():
+            return PlainTextResponse(
+                "The front end is not built yet: run `make setup` (or `make run`).",
+                status_code=503,
+            )
+        candidate = (dist / path).resolve()
+        if path and candidate.is_file() and candidate.is_relative_to(dist.resolve()):
+            headers = {"Cache-Control": "public, max-age=31536000, immutable"} if path.startswith(
+                "assets/"
+            ) else {}
+            return FileResponse(candidate, headers=headers)
+        return FileResponse(index, headers={"Cache-Control": "no-cache"})

@@ -1,0 +1,135 @@
+"""`python -m backend`: migrate, serve, user add, openapi."""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import json
+import logging
+import os
+import sys
+
+from pydantic import ValidationError
+
+__all__ = ["main"]
+
+EXIT_USAGE = 2
+
+
+def _settings():  # type: ignore[no-untyped-def]
+    from backend.settings import Settings
+
+    try:
+        return Settings()
+    except ValidationError as exc:
+        for err in exc.errors():
+            field = ".".join(str(p) for p in err["loc"]) or "settings"
+            print(f"configuration error: DUET_{field.upper()}: {err['msg']}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE) from None
+
+
+def cmd_migrate(_args: argparse.Namespace) -> int:
+    from backend.db.migrate import upgrade
+
+    settings = _settings()
+    upgrade(settings.database_url)
+    print(f"database at head: {_redact(settings.database_url)}")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from backend.app import create_app
+    from backend.db.migrate import upgrade
+
+    settings = _settings()
+    upgrade(settings.database_url)
+    host = args.host or settings.host
+    port = args.port or settings.port
+    app = create_app(settings)
+    print(f"Duet backend: http://{host}:{port}/  (database {_redact(settings.database_url)})",
+          flush=True)
+    uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False)
+    return 0
+
+
+def cmd_user_add(args: argparse.Namespace) -> int:
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.errors import Conflict
+    from backend.schemas.users import UserCreate
+    from backend.services.users import create_user
+
+    settings = _settings()
+    password = os.environ.get("DUET_NEW_USER_PASSWORD") or (
+        getpass.getpass(f"Password for {args.email}: ") if sys.stdin.isatty() else sys.stdin.readline().strip()
+    )
+    try:
+        body = UserCreate(email=args.email, password=password, role=args.role, full_name=args.name)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        print(f"error: {'.'.join(map(str, err['loc']))}: {err['msg']}", file=sys.stderr)
+        return EXIT_USAGE
+    engine = create_db_engine(settings.database_url)
+    factory = make_session_factory(engine)
+    try:
+        with factory() as session, session.begin():
+            user = create_user(session, email=str(body.email), password=body.password,
+                               role=body.role, full_name=body.full_name)
+            print(f"created {user.role} {user.email} (id {user.id})")
+    except Conflict as exc:
+        print(f"error: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        engine.dispose()
+    return 0
+
+
+def cmd_openapi(_args: argparse.Namespace) -> int:
+    from backend.app import create_app
+    from backend.settings import Settings
+
+    app = create_app(Settings(database_url="sqlite://"), bootstrap_admin=False)
+    print(json.dumps(app.openapi(), indent=2, sort_keys=True))
+    return 0
+
+
+def _redact(url: str) -> str:
+    from sqlalchemy.engine import make_url
+
+    return make_url(url).render_as_string(hide_password=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m backend", description="Duet backend")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("migrate", help="upgrade the database to the latest schema").set_defaults(
+        func=cmd_migrate
+    )
+
+    serve = sub.add_parser("serve", help="migrate, then serve the API and front end")
+    serve.add_argument("--host", help="bind address (default DUET_HOST, 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port (default DUET_PORT, 8000)")
+    serve.add_argument("--log-level", default="info",
+                       choices=["critical", "error", "warning", "info", "debug"])
+    serve.set_defaults(func=cmd_serve)
+
+    user = sub.add_parser("user", help="manage users").add_subparsers(dest="user_cmd", required=True)
+    add = user.add_parser("add", help="add a user (password from DUET_NEW_USER_PASSWORD or prompt)")
+    add.add_argument("email")
+    add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])
+    add.add_argument("--name", help="full name")
+    add.set_defaults(func=cmd_user_add)
+
+    sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
+        func=cmd_openapi
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    logging.getLogger("alembic.runtime.plugins").setLevel(logging.WARNING)
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))

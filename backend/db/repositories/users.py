@@ -1,0 +1,88 @@
+"""Queries about users, logins and failed login attempts."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
+
+from backend.db.models import AuthSession, LoginFailure, User
+
+__all__ = ["AuthSessionRepository", "LoginFailureRepository", "UserRepository"]
+
+
+class UserRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def get(self, user_id: int) -> User | None:
+        return self.session.get(User, user_id)
+
+    def by_email(self, email: str) -> User | None:
+        return self.session.scalar(select(User).where(func.lower(User.email) == email.lower()))
+
+    def list(self) -> list[User]:
+        return list(self.session.scalars(select(User).order_by(User.id)))
+
+    def any_admin(self) -> bool:
+        return self.session.scalar(select(User.id).where(User.role == "admin").limit(1)) is not None
+
+    def add(self, user: User) -> User:
+        self.session.add(user)
+        self.session.flush()
+        return user
+
+
+class AuthSessionRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def add(self, auth: AuthSession) -> AuthSession:
+        self.session.add(auth)
+        self.session.flush()
+        return auth
+
+    def active_user(self, token_hash: str, now: datetime) -> User | None:
+        return self.session.scalar(
+            select(User)
+            .join(AuthSession, AuthSession.user_id == User.id)
+            .where(
+                AuthSession.token_hash == token_hash,
+                AuthSession.revoked_at.is_(None),
+                AuthSession.expires_at > now,
+                User.is_active.is_(True),
+            )
+        )
+
+    def revoke(self, token_hash: str, now: datetime) -> None:
+        auth = self.session.scalar(select(AuthSession).where(AuthSession.token_hash == token_hash))
+        if auth is not None and auth.revoked_at is None:
+            auth.revoked_at = now
+
+
+class LoginFailureRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def record(self, email: str, address: str, now: datetime) -> None:
+        self.session.add(LoginFailure(email=email.lower(), address=address, at=now))
+        self.session.flush()
+
+    def recent(self, email: str, address: str, since: datetime) -> tuple[int, int]:
+        """Failures since ``since`` for this account and for this address."""
+        by_email = self.session.scalar(
+            select(func.count()).where(LoginFailure.email == email.lower(), LoginFailure.at > since)
+        )
+        by_address = self.session.scalar(
+            select(func.count()).where(LoginFailure.address == address, LoginFailure.at > since)
+        )
+        return int(by_email or 0), int(by_address or 0)
+
+    def clear(self, email: str) -> None:
+        self.session.execute(delete(LoginFailure).where(LoginFailure.email == email.lower()))
+
+    def prune(self, before: datetime) -> None:
+        self.session.execute(delete(LoginFailure).where(LoginFailure.at < before))
+
+

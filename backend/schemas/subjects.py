@@ -1,0 +1,95 @@
+"""Subject record schemas. Only the pseudonymous code is required."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from backend.schemas.common import Page, StrictModel
+
+__all__ = ["SubjectCreate", "SubjectOut", "SubjectPage", "SubjectUpdate", "check_rom_order"]
+
+Sex = Literal["female", "male", "other", "undisclosed"]
+Hand = Literal["left", "right", "ambidextrous"]
+ImpairedSide = Literal["left", "right", "none"]
+Code = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_-]+$")]
+AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+
+
+class _SubjectFields(StrictModel):
+    year_of_birth: int | None = Field(default=None, ge=1900)
+    sex: Sex | None = None
+    height_cm: float | None = Field(default=None, ge=50, le=250, allow_inf_nan=False)
+    weight_kg: float | None = Field(default=None, ge=20, le=300, allow_inf_nan=False)
+    dominant_hand: Hand | None = None
+    impaired_side: ImpairedSide | None = None
+    diagnosis: str | None = Field(default=None, max_length=2000)
+    group_label: str | None = Field(default=None, max_length=64)
+    notes: str | None = Field(default=None, max_length=10000)
+    rom_left_min_deg: AngleDeg | None = None
+    rom_left_max_deg: AngleDeg | None = None
+    rom_right_min_deg: AngleDeg | None = None
+    rom_right_max_deg: AngleDeg | None = None
+
+    @field_validator("year_of_birth")
+    @classmethod
+    def _not_in_future(cls, value: int | None) -> int | None:
+        if value is not None and value > datetime.now(UTC).year:
+            raise ValueError("year of birth cannot be in the future")
+        return value
+
+    @field_validator("diagnosis", "group_label", "notes")
+    @classmethod
+    def _blank_is_none(cls, value: str | None) -> str | None:
+        return value or None
+
+
+def check_rom_order(values: dict[str, float | None]) -> dict[str, str]:
+    """Field → message for every side whose minimum is not below its maximum."""
+    errors: dict[str, str] = {}
+    for side in ("left", "right"):
+        low, high = values.get(f"rom_{side}_min_deg"), values.get(f"rom_{side}_max_deg")
+        if low is not None and high is not None and low >= high:
+            errors[f"rom_{side}_max_deg"] = (
+                f"must be greater than rom_{side}_min_deg ({low:g}°)"
+            )
+    return errors
+
+
+class SubjectCreate(_SubjectFields):
+    code: Code
+
+
+class SubjectUpdate(_SubjectFields):
+    """Partial update: only the fields sent are changed; null clears a field."""
+
+    code: Code | None = None
+
+
+class SubjectOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    code: str
+    year_of_birth: int | None
+    sex: Sex | None
+    height_cm: float | None
+    weight_kg: float | None
+    dominant_hand: Hand | None
+    impaired_side: ImpairedSide | None
+    diagnosis: str | None
+    group_label: str | None
+    notes: str | None
+    rom_left_min_deg: float | None
+    rom_left_max_deg: float | None
+    rom_right_min_deg: float | None
+    rom_right_max_deg: float | None
+    created_at: datetime
+    updated_at: datetime
+    archived_at: datetime | None
+
+
+class SubjectPage(Page[SubjectOut]):
+    """One page of subjects, with the total count for pagination."""

@@ -1,0 +1,91 @@
+"""Subject records: create, update, archive. Never commits; never hard-deletes."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy.orm import Session
+
+from backend.db.models import Subject
+from backend.db.repositories.audit import record_audit
+from backend.db.repositories.subjects import SubjectRepository
+from backend.errors import Conflict, FieldValidationError, NotFound
+from backend.schemas.subjects import SubjectCreate, SubjectUpdate, check_rom_order
+
+__all__ = ["archive_subject", "create_subject", "get_subject", "restore_subject", "update_subject"]
+
+_ROM_FIELDS = ("rom_left_min_deg", "rom_left_max_deg", "rom_right_min_deg", "rom_right_max_deg")
+
+
+def _check_rom(values: dict[str, Any]) -> None:
+    errors = check_rom_order(values)
+    if errors:
+        raise FieldValidationError(
+            "Range of motion: the minimum must be below the maximum", fields=errors
+        )
+
+
+def _check_code_free(repo: SubjectRepository, code: str, own_id: int | None = None) -> None:
+    existing = repo.by_code(code)
+    if existing is not None and existing.id != own_id:
+        raise Conflict(
+            f"Subject code {code} is already in use",
+            fields={"code": f"the code {code} is already in use"},
+        )
+
+
+def get_subject(session: Session, subject_id: int) -> Subject:
+    subject = SubjectRepository(session).get(subject_id)
+    if subject is None:
+        raise NotFound(f"Subject {subject_id} not found")
+    return subject
+
+
+def create_subject(session: Session, body: SubjectCreate, actor_id: int) -> Subject:
+    repo = SubjectRepository(session)
+    values = body.model_dump()
+    _check_rom(values)
+    _check_code_free(repo, body.code)
+    subject = repo.add(Subject(**values, created_by_id=actor_id))
+    record_audit(session, user_id=actor_id, action="subject.create", entity="subject",
+                 entity_id=subject.id)
+    return subject
+
+
+def update_subject(session: Session, subject_id: int, body: SubjectUpdate, actor_id: int) -> Subject:
+    repo = SubjectRepository(session)
+    subject = get_subject(session, subject_id)
+    changes = body.model_dump(exclude_unset=True)
+    if "code" in changes:
+        if changes["code"] is None:
+            raise FieldValidationError("The code cannot be removed", fields={"code": "required"})
+        _check_code_free(repo, changes["code"], own_id=subject.id)
+    merged = {f: changes.get(f, getattr(subject, f)) for f in _ROM_FIELDS}
+    _check_rom(merged)
+    for field, value in changes.items():
+        setattr(subject, field, value)
+    session.flush()
+    record_audit(session, user_id=actor_id, action="subject.update", entity="subject",
+                 entity_id=subject.id, detail={"fields": sorted(changes)})
+    return subject
+
+
+def archive_subject(session: Session, subject_id: int, actor_id: int, now: datetime) -> Subject:
+    subject = get_subject(session, subject_id)
+    if subject.archived_at is None:
+        subject.archived_at = now
+        record_audit(session, user_id=actor_id, action="subject.archive", entity="subject",
+                     entity_id=subject.id)
+    session.flush()
+    return subject
+
+
+def restore_subject(session: Session, subject_id: int, actor_id: int) -> Subject:
+    subject = get_subject(session, subject_id)
+    if subject.archived_at is not None:
+        subject.archived_at = None
+        record_audit(session, user_id=actor_id, action="subject.restore", entity="subject",
+                     entity_id=subject.id)
+    session.flush()
+    return subject

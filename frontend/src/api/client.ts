@@ -1,0 +1,61 @@
+/**
+ * The app's single entry to the backend API.
+ *
+ * Everything here comes from the client generated from the backend's OpenAPI
+ * schema (src/api/generated, `npm run generate`); this module only adds the
+ * "session expired" hook and the error normaliser. Base URL and
+ * `credentials: 'include'` are set in ./client-config.ts, which the generated
+ * client calls when it is created.
+ */
+import { client } from './generated/client.gen';
+import { toApiError, type ApiError } from './errors';
+
+export { client };
+export * from './generated/sdk.gen';
+export type * from './generated/types.gen';
+export { toApiError, fieldErrorsFor, type ApiError, type FieldErrors } from './errors';
+
+type UnauthorizedHandler = () => void;
+let unauthorizedHandler: UnauthorizedHandler | null = null;
+
+/**
+ * Register what to do when any call (other than the login itself) answers 401:
+ * the session cookie is missing or expired. Returns a function that unregisters.
+ */
+export function onUnauthorized(handler: UnauthorizedHandler): () => void {
+  unauthorizedHandler = handler;
+  return () => {
+    if (unauthorizedHandler === handler) unauthorizedHandler = null;
+  };
+}
+
+client.interceptors.response.use((response, request) => {
+  if (response.status === 401 && !new URL(request.url).pathname.endsWith('/auth/login')) {
+    unauthorizedHandler?.();
+  }
+  return response;
+});
+
+/** The result shape of every generated SDK call (with throwOnError false). */
+interface SdkResult<T> {
+  data?: T;
+  error?: unknown;
+  response?: Response;
+}
+
+export type Result<T> = { ok: true; data: T; response: Response } | { ok: false; error: ApiError; response?: Response };
+
+/** Await a generated SDK call and fold its outcome into a tagged result. */
+export async function call<T>(pending: Promise<SdkResult<T>>): Promise<Result<T>> {
+  let result: SdkResult<T>;
+  try {
+    result = await pending;
+  } catch (thrown) {
+    return { ok: false, error: toApiError(thrown, 0) };
+  }
+  const { response } = result;
+  if (response && response.ok) {
+    return { ok: true, data: result.data as T, response };
+  }
+  return { ok: false, error: toApiError(result.error, response?.status), response };
+}

@@ -1,0 +1,98 @@
+import { useState, type FormEvent } from 'react';
+import { Navigate, useLocation, useNavigate } from 'react-router';
+
+import { call, login } from '../api/client';
+import { useAuth } from '../auth';
+
+/** Shown for every failed sign-in, whatever the reason: it must not tell which part was wrong. */
+export const GENERIC_LOGIN_ERROR = 'The email or password is incorrect.';
+
+function retryAfterText(response: Response | undefined): string {
+  const seconds = Number(response?.headers.get('Retry-After'));
+  if (Number.isFinite(seconds) && seconds > 0) {
+    return seconds < 90 ? ` Try again in ${Math.ceil(seconds)} seconds.` : ` Try again in ${Math.ceil(seconds / 60)} minutes.`;
+  }
+  return ' Please wait a minute and try again.';
+}
+
+export function LoginPage() {
+  const { state, signedIn } = useAuth();
+  const navigate = useNavigate();
+  const location = useLocation();
+  const from = (location.state as { from?: string } | null)?.from ?? '/subjects';
+
+  const [email, setEmail] = useState('');
+  const [password, setPassword] = useState('');
+  const [error, setError] = useState<string | null>(null);
+  const [busy, setBusy] = useState(false);
+
+  if (state.status === 'signed-in') return <Navigate to={from} replace />;
+
+  async function onSubmit(event: FormEvent<HTMLFormElement>) {
+    event.preventDefault();
+    setBusy(true);
+    setError(null);
+    const result = await call(login({ body: { email: email.trim(), password } }));
+    setBusy(false);
+    if (result.ok) {
+      signedIn(result.data.user);
+      navigate(from, { replace: true });
+      return;
+    }
+    const { status } = result.error;
+    if (status === 429) {
+      setError(`Too many sign-in attempts.${retryAfterText(result.response)}`);
+    } else if (status === 401 || status === 422) {
+      setError(GENERIC_LOGIN_ERROR);
+    } else {
+      setError(result.error.message);
+    }
+  }
+
+  return (
+    <main className="login-page">
+      <div className="login-card">
+        <h1 className="brand brand--large">Duet</h1>
+        <p className="muted">Bimanual upper-limb rehabilitation</p>
+        <form onSubmit={onSubmit} noValidate aria-labelledby="login-heading">
+          <h2 id="login-heading">Sign in</h2>
+          {error && (
+            <p className="alert alert--error" role="alert" data-testid="login-error">
+              {error}
+            </p>
+          )}
+          <div className="field">
+            <label htmlFor="login-email">Email</label>
+            <input
+              id="login-email"
+              data-testid="login-email"
+              type="email"
+              name="email"
+              autoComplete="username"
+              autoFocus
+              required
+              value={email}
+              onChange={(e) => setEmail(e.target.value)}
+            />
+          </div>
+          <div className="field">
+            <label htmlFor="login-password">Password</label>
+            <input
+              id="login-password"
+              data-testid="login-password"
+              type="password"
+              name="password"
+              autoComplete="current-password"
+              required
+              value={password}
+              onChange={(e) => setPassword(e.target.value)}
+            />
+          </div>
+          <button type="submit" className="button button--primary button--wide" data-testid="login-submit" disabled={busy}>
+            {busy ? 'Signing in…' : 'Sign in'}
+          </button>
+        </form>
+      </div>
+    </main>
+  );
+}
