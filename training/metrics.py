@@ -69,10 +69,8 @@ def _as_1d(name: str, x: ArrayLike) -> FloatArray:
 def _same_length(**arrays: FloatArray) -> int:
     lengths = {k: v.shape[0] for k, v in arrays.items()}
     if len(set(lengths.values())) != 1:
-        raise ValueError(
-            "mismatched lengths: " + ", ".join(f"{k}={n}" for k, n in lengths.items())
-        )
-    return next(iter(lengths.values()))
+        raise ValueError("mismatched lengths: " + ", ".join(f"{k}={n}" for k, n in lengths.items()))
+    return int(next(iter(lengths.values())))
 
 
 def _check_width(band_width_rad: float) -> float:
@@ -229,8 +227,10 @@ def efficiency_index(
     w = _as_1d("omega_slave", omega_slave_rad_s)
     _same_length(theta_master=m, theta_slave=s, theta_ref=ref, omega_slave=w)
     if not (math.isfinite(threshold) and math.isfinite(width)) or width <= 0:
-        raise ValueError(f"efficiency-index window needs finite threshold and width > 0, "
-                         f"got {threshold!r}, {width!r}")
+        raise ValueError(
+            f"efficiency-index window needs finite threshold and width > 0, "
+            f"got {threshold!r}, {width!r}"
+        )
     return _efficiency_index(m, s, ref, w, threshold, width)
 
 

@@ -157,14 +157,10 @@ def _blend_corners(
     theta = theta.copy()
     omega = omega.copy()
     # Samples inside some window: nearest corner c with |t - c| < tau/2.
-    idx = np.clip(np.searchsorted(corners, t), 1, corners.shape[0]) if corners.shape[0] > 1 else None
-    if idx is None:
-        near = np.zeros(t.shape[0], dtype=np.intp)
-    else:
-        left = corners[idx - 1]
-        right = corners[np.minimum(idx, corners.shape[0] - 1)]
-        near = np.where(np.abs(t - left) <= np.abs(t - right), idx - 1,
-                        np.minimum(idx, corners.shape[0] - 1))
+    last = corners.shape[0] - 1
+    right_i = np.minimum(np.searchsorted(corners, t), last)
+    left_i = np.maximum(right_i - 1, 0)
+    near = np.where(np.abs(t - corners[left_i]) <= np.abs(t - corners[right_i]), left_i, right_i)
     c = corners[near]
     s = t - c + 0.5 * tau
     inside = np.flatnonzero((s > 0.0) & (s < tau))

@@ -148,7 +148,9 @@ class TaskParameters(BaseModel):
         """Names of angles outside the range of motion [rom_min, rom_max] (SPEC §8)."""
         bad: list[str] = []
         if not rom_min_deg < rom_max_deg:
-            raise ValueError(f"rom_min_deg={rom_min_deg:g} must be below rom_max_deg={rom_max_deg:g}")
+            raise ValueError(
+                f"rom_min_deg={rom_min_deg:g} must be below rom_max_deg={rom_max_deg:g}"
+            )
         if not rom_min_deg <= self.base_angle_deg <= rom_max_deg:
             bad.append(f"base_angle_deg={self.base_angle_deg:g}")
         for j, peak in enumerate(self.peaks_deg):

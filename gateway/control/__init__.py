@@ -10,12 +10,26 @@ from gateway.control.controller import (
     MasterSlaveController,
 )
 from gateway.control.estimator import CountsEstimator, lowpass_coefficient
+from gateway.control.safety import (
+    CLEAR_FAULT_COMMAND,
+    Estimates,
+    Fault,
+    FaultCode,
+    SafetyLimits,
+    SafetySupervisor,
+)
 
 __all__ = [
+    "CLEAR_FAULT_COMMAND",
     "ControllerGains",
     "ControllerOptions",
     "CountsEstimator",
+    "Estimates",
+    "Fault",
+    "FaultCode",
     "MasterSide",
     "MasterSlaveController",
+    "SafetyLimits",
+    "SafetySupervisor",
     "lowpass_coefficient",
 ]

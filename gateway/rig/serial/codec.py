@@ -98,6 +98,12 @@ class CommandFlags(enum.IntFlag):
     CLEAR_FAULT = 1 << 2
 
 
+_BRIDGE = int(CommandFlags.BRIDGE_ENABLE)
+_RELAY = int(CommandFlags.RELAY_CLOSE)
+_CLEAR = int(CommandFlags.CLEAR_FAULT)
+_INFS = (math.inf, -math.inf)
+
+
 class StatusFlags(enum.IntFlag):
     """``flags`` byte of a status frame (firmware session state)."""
 
@@ -142,13 +148,19 @@ def cobs_encode(data: bytes) -> bytes:
         parts = data.split(b"\x00")
         return b"".join([_CODE_BYTE[len(p) + 1] + p for p in parts])
     out = bytearray()
-    for part in data.split(b"\x00"):
+    parts = data.split(b"\x00")
+    last = len(parts) - 1
+    for k, part in enumerate(parts):
+        full_blocks_only = k == last and len(part) > 0 and len(part) % 254 == 0
         while len(part) >= 254:
             out.append(0xFF)
             out += part[:254]
             part = part[254:]
-        out.append(len(part) + 1)
-        out += part
+        if not full_blocks_only:
+            # A 0xFF block implies no zero, so the data's final run of 254·k
+            # bytes needs no closing empty block (canonical COBS).
+            out.append(len(part) + 1)
+            out += part
     return bytes(out)
 
 
@@ -304,22 +316,19 @@ class CommandFrame(NamedTuple):
         """Quantise a :class:`Command`. Duty is clamped to [−1, 1]; a non-finite
         duty becomes 0 with the bridge disabled (never send garbage power)."""
         d = cmd.duty
-        flags = 0
-        if cmd.relay_closed:
-            flags |= CommandFlags.RELAY_CLOSE
-        if cmd.clear_fault:
-            flags |= CommandFlags.CLEAR_FAULT
-        if d != d or d in (math.inf, -math.inf):
-            raw = 0
+        flags = (_RELAY if cmd.relay_closed else 0) | (_CLEAR if cmd.clear_fault else 0)
+        if d != d or d in _INFS:
+            raw = 0  # bridge stays off
         else:
-            if cmd.bridge_enabled:
-                flags |= CommandFlags.BRIDGE_ENABLE
-            raw = round(d * DUTY_SCALE)
-            if raw > DUTY_SCALE:
+            if d >= 1.0:
                 raw = DUTY_SCALE
-            elif raw < -DUTY_SCALE:
+            elif d <= -1.0:
                 raw = -DUTY_SCALE
-        return cls(seq, raw, int(flags), sensor_seq)
+            else:
+                raw = round(d * DUTY_SCALE)
+            if cmd.bridge_enabled:
+                flags |= _BRIDGE
+        return cls(seq, raw, flags, sensor_seq)
 
     def to_command(self) -> Command:
         """The command as the firmware applies it (duty clamped to ±1)."""

@@ -2,7 +2,7 @@
 
 import type { Client, Options as Options2, TDataShape } from './client';
 import { client } from './client.gen';
-import type { ArchiveSubjectData, ArchiveSubjectErrors, ArchiveSubjectResponses, CreateSubjectData, CreateSubjectErrors, CreateSubjectResponses, CreateUserData, CreateUserErrors, CreateUserResponses, GetSubjectData, GetSubjectErrors, GetSubjectResponses, HealthData, HealthResponses, ListSubjectsData, ListSubjectsErrors, ListSubjectsResponses, ListUsersData, ListUsersErrors, ListUsersResponses, LoginData, LoginErrors, LoginResponses, LogoutData, LogoutResponses, ReadMeData, ReadMeErrors, ReadMeResponses, RestoreSubjectData, RestoreSubjectErrors, RestoreSubjectResponses, UpdateSubjectData, UpdateSubjectErrors, UpdateSubjectResponses } from './types.gen';
+import type { ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses } from './types.gen';
 
 export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends boolean = boolean, TResponse = unknown> = Options2<TData, ThrowOnError, TResponse> & {
     /**
@@ -19,14 +19,9 @@ export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends 
 };
 
 /**
- * Health
- */
-export const health = <ThrowOnError extends boolean = false>(options?: Options<HealthData, ThrowOnError>) => (options?.client ?? client).get<HealthResponses, unknown, ThrowOnError>({ url: '/api/v1/health', ...options });
-
-/**
  * Login
  */
-export const login = <ThrowOnError extends boolean = false>(options: Options<LoginData, ThrowOnError>) => (options.client ?? client).post<LoginResponses, LoginErrors, ThrowOnError>({
+export const loginApiV1AuthLoginPost = <ThrowOnError extends boolean = false>(options: Options<LoginApiV1AuthLoginPostData, ThrowOnError>) => (options.client ?? client).post<LoginApiV1AuthLoginPostResponses, LoginApiV1AuthLoginPostErrors, ThrowOnError>({
     url: '/api/v1/auth/login',
     ...options,
     headers: {
@@ -38,22 +33,40 @@ export const login = <ThrowOnError extends boolean = false>(options: Options<Log
 /**
  * Logout
  */
-export const logout = <ThrowOnError extends boolean = false>(options?: Options<LogoutData, ThrowOnError>) => (options?.client ?? client).post<LogoutResponses, unknown, ThrowOnError>({ url: '/api/v1/auth/logout', ...options });
+export const logoutApiV1AuthLogoutPost = <ThrowOnError extends boolean = false>(options?: Options<LogoutApiV1AuthLogoutPostData, ThrowOnError>) => (options?.client ?? client).post<LogoutApiV1AuthLogoutPostResponses, LogoutApiV1AuthLogoutPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/auth/logout',
+    ...options
+});
 
 /**
- * Read Me
+ * Health
  */
-export const readMe = <ThrowOnError extends boolean = false>(options?: Options<ReadMeData, ThrowOnError>) => (options?.client ?? client).get<ReadMeResponses, ReadMeErrors, ThrowOnError>({ url: '/api/v1/me', ...options });
+export const healthApiV1HealthGet = <ThrowOnError extends boolean = false>(options?: Options<HealthApiV1HealthGetData, ThrowOnError>) => (options?.client ?? client).get<HealthApiV1HealthGetResponses, HealthApiV1HealthGetErrors, ThrowOnError>({ url: '/api/v1/health', ...options });
+
+/**
+ * Me
+ */
+export const meApiV1MeGet = <ThrowOnError extends boolean = false>(options?: Options<MeApiV1MeGetData, ThrowOnError>) => (options?.client ?? client).get<MeApiV1MeGetResponses, MeApiV1MeGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/me',
+    ...options
+});
 
 /**
  * List Subjects
  */
-export const listSubjects = <ThrowOnError extends boolean = false>(options?: Options<ListSubjectsData, ThrowOnError>) => (options?.client ?? client).get<ListSubjectsResponses, ListSubjectsErrors, ThrowOnError>({ url: '/api/v1/subjects', ...options });
+export const listSubjectsApiV1SubjectsGet = <ThrowOnError extends boolean = false>(options?: Options<ListSubjectsApiV1SubjectsGetData, ThrowOnError>) => (options?.client ?? client).get<ListSubjectsApiV1SubjectsGetResponses, ListSubjectsApiV1SubjectsGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects',
+    ...options
+});
 
 /**
  * Create Subject
  */
-export const createSubject = <ThrowOnError extends boolean = false>(options: Options<CreateSubjectData, ThrowOnError>) => (options.client ?? client).post<CreateSubjectResponses, CreateSubjectErrors, ThrowOnError>({
+export const createSubjectApiV1SubjectsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSubjectApiV1SubjectsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSubjectApiV1SubjectsPostResponses, CreateSubjectApiV1SubjectsPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects',
     ...options,
     headers: {
@@ -65,12 +78,17 @@ export const createSubject = <ThrowOnError extends boolean = false>(options: Opt
 /**
  * Get Subject
  */
-export const getSubject = <ThrowOnError extends boolean = false>(options: Options<GetSubjectData, ThrowOnError>) => (options.client ?? client).get<GetSubjectResponses, GetSubjectErrors, ThrowOnError>({ url: '/api/v1/subjects/{subject_id}', ...options });
+export const getSubjectApiV1SubjectsSubjectIdGet = <ThrowOnError extends boolean = false>(options: Options<GetSubjectApiV1SubjectsSubjectIdGetData, ThrowOnError>) => (options.client ?? client).get<GetSubjectApiV1SubjectsSubjectIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}',
+    ...options
+});
 
 /**
  * Update Subject
  */
-export const updateSubject = <ThrowOnError extends boolean = false>(options: Options<UpdateSubjectData, ThrowOnError>) => (options.client ?? client).patch<UpdateSubjectResponses, UpdateSubjectErrors, ThrowOnError>({
+export const updateSubjectApiV1SubjectsSubjectIdPatch = <ThrowOnError extends boolean = false>(options: Options<UpdateSubjectApiV1SubjectsSubjectIdPatchData, ThrowOnError>) => (options.client ?? client).patch<UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}',
     ...options,
     headers: {
@@ -82,22 +100,35 @@ export const updateSubject = <ThrowOnError extends boolean = false>(options: Opt
 /**
  * Archive Subject
  */
-export const archiveSubject = <ThrowOnError extends boolean = false>(options: Options<ArchiveSubjectData, ThrowOnError>) => (options.client ?? client).post<ArchiveSubjectResponses, ArchiveSubjectErrors, ThrowOnError>({ url: '/api/v1/subjects/{subject_id}/archive', ...options });
+export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError extends boolean = false>(options: Options<ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ThrowOnError>) => (options.client ?? client).post<ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/archive',
+    ...options
+});
 
 /**
  * Restore Subject
  */
-export const restoreSubject = <ThrowOnError extends boolean = false>(options: Options<RestoreSubjectData, ThrowOnError>) => (options.client ?? client).post<RestoreSubjectResponses, RestoreSubjectErrors, ThrowOnError>({ url: '/api/v1/subjects/{subject_id}/restore', ...options });
+export const restoreSubjectApiV1SubjectsSubjectIdRestorePost = <ThrowOnError extends boolean = false>(options: Options<RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, ThrowOnError>) => (options.client ?? client).post<RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/restore',
+    ...options
+});
 
 /**
  * List Users
  */
-export const listUsers = <ThrowOnError extends boolean = false>(options?: Options<ListUsersData, ThrowOnError>) => (options?.client ?? client).get<ListUsersResponses, ListUsersErrors, ThrowOnError>({ url: '/api/v1/users', ...options });
+export const listUsersApiV1UsersGet = <ThrowOnError extends boolean = false>(options?: Options<ListUsersApiV1UsersGetData, ThrowOnError>) => (options?.client ?? client).get<ListUsersApiV1UsersGetResponses, ListUsersApiV1UsersGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/users',
+    ...options
+});
 
 /**
  * Create User
  */
-export const createUser = <ThrowOnError extends boolean = false>(options: Options<CreateUserData, ThrowOnError>) => (options.client ?? client).post<CreateUserResponses, CreateUserErrors, ThrowOnError>({
+export const createUserApiV1UsersPost = <ThrowOnError extends boolean = false>(options: Options<CreateUserApiV1UsersPostData, ThrowOnError>) => (options.client ?? client).post<CreateUserApiV1UsersPostResponses, CreateUserApiV1UsersPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users',
     ...options,
     headers: {

@@ -5,24 +5,55 @@ export type ClientOptions = {
 };
 
 /**
- * Role
+ * ErrorBody
+ *
+ * Every 4xx and 5xx response has this shape.
  */
-export type Role = 'admin' | 'therapist' | 'subject';
+export type ErrorBody = {
+    error: ErrorDetail;
+};
 
 /**
- * Sex
+ * ErrorDetail
  */
-export type Sex = 'female' | 'male' | 'other' | 'undisclosed';
+export type ErrorDetail = {
+    /**
+     * Code
+     */
+    code: string;
+    /**
+     * Fields
+     */
+    fields?: {
+        [key: string]: string;
+    };
+    /**
+     * Message
+     */
+    message: string;
+    /**
+     * Status
+     */
+    status: number;
+};
 
 /**
- * DominantHand
+ * Health
  */
-export type DominantHand = 'left' | 'right' | 'ambidextrous';
-
-/**
- * ImpairedSide
- */
-export type ImpairedSide = 'left' | 'right' | 'none';
+export type Health = {
+    /**
+     * Database
+     */
+    database: string;
+    /**
+     * Status
+     */
+    status: string;
+    /**
+     * Version
+     */
+    version: string;
+};
 
 /**
  * LoginRequest
@@ -39,25 +70,6 @@ export type LoginRequest = {
 };
 
 /**
- * Me
- */
-export type Me = {
-    /**
-     * Id
-     */
-    id: number;
-    /**
-     * Email
-     */
-    email: string;
-    /**
-     * Full Name
-     */
-    full_name: string | null;
-    role: Role;
-};
-
-/**
  * LoginResponse
  */
 export type LoginResponse = {
@@ -66,59 +78,36 @@ export type LoginResponse = {
      */
     access_token: string;
     /**
+     * Expires In S
+     */
+    expires_in_s: number;
+    /**
      * Token Type
      */
-    token_type: 'bearer';
+    token_type?: 'bearer';
     user: Me;
 };
 
 /**
- * Health
+ * Me
  */
-export type Health = {
+export type Me = {
     /**
-     * Status
+     * Email
      */
-    status: string;
+    email: string;
     /**
-     * Database
+     * Full Name
      */
-    database: string;
+    full_name: string | null;
     /**
-     * Version
+     * Id
      */
-    version: string;
-};
-
-/**
- * ErrorDetail
- */
-export type ErrorDetail = {
+    id: number;
     /**
-     * Status
+     * Role
      */
-    status: number;
-    /**
-     * Code
-     */
-    code: string;
-    /**
-     * Message
-     */
-    message: string;
-    /**
-     * Fields
-     */
-    fields?: {
-        [key: string]: string;
-    } | null;
-};
-
-/**
- * ErrorResponse
- */
-export type ErrorResponse = {
-    error: ErrorDetail;
+    role: 'admin' | 'therapist' | 'subject';
 };
 
 /**
@@ -130,178 +119,147 @@ export type SubjectCreate = {
      */
     code: string;
     /**
-     * Year Of Birth
-     */
-    year_of_birth?: number | null;
-    sex?: Sex | null;
-    /**
-     * Height Cm
-     */
-    height_cm?: number | null;
-    /**
-     * Weight Kg
-     */
-    weight_kg?: number | null;
-    dominant_hand?: DominantHand | null;
-    impaired_side?: ImpairedSide | null;
-    /**
      * Diagnosis
      */
     diagnosis?: string | null;
+    /**
+     * Dominant Hand
+     */
+    dominant_hand?: 'left' | 'right' | 'ambidextrous' | null;
     /**
      * Group Label
      */
     group_label?: string | null;
     /**
-     * Notes
-     */
-    notes?: string | null;
-    /**
-     * Rom Left Min Deg
-     */
-    rom_left_min_deg?: number | null;
-    /**
-     * Rom Left Max Deg
-     */
-    rom_left_max_deg?: number | null;
-    /**
-     * Rom Right Min Deg
-     */
-    rom_right_min_deg?: number | null;
-    /**
-     * Rom Right Max Deg
-     */
-    rom_right_max_deg?: number | null;
-};
-
-/**
- * SubjectUpdate
- */
-export type SubjectUpdate = {
-    code?: string | null;
-    /**
-     * Year Of Birth
-     */
-    year_of_birth?: number | null;
-    sex?: Sex | null;
-    /**
      * Height Cm
      */
     height_cm?: number | null;
     /**
-     * Weight Kg
+     * Impaired Side
      */
-    weight_kg?: number | null;
-    dominant_hand?: DominantHand | null;
-    impaired_side?: ImpairedSide | null;
-    /**
-     * Diagnosis
-     */
-    diagnosis?: string | null;
-    /**
-     * Group Label
-     */
-    group_label?: string | null;
+    impaired_side?: 'left' | 'right' | 'none' | null;
     /**
      * Notes
      */
     notes?: string | null;
     /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg?: number | null;
+    /**
      * Rom Left Min Deg
      */
     rom_left_min_deg?: number | null;
     /**
-     * Rom Left Max Deg
+     * Rom Right Max Deg
      */
-    rom_left_max_deg?: number | null;
+    rom_right_max_deg?: number | null;
     /**
      * Rom Right Min Deg
      */
     rom_right_min_deg?: number | null;
     /**
-     * Rom Right Max Deg
+     * Sex
      */
-    rom_right_max_deg?: number | null;
+    sex?: 'female' | 'male' | 'other' | 'undisclosed' | null;
+    /**
+     * Weight Kg
+     */
+    weight_kg?: number | null;
+    /**
+     * Year Of Birth
+     */
+    year_of_birth?: number | null;
 };
 
 /**
- * Subject
+ * SubjectOut
  */
-export type Subject = {
+export type SubjectOut = {
     /**
-     * Id
+     * Archived At
      */
-    id: number;
+    archived_at: string | null;
     /**
      * Code
      */
     code: string;
     /**
-     * Year Of Birth
+     * Created At
      */
-    year_of_birth: number | null;
-    sex: Sex | null;
-    /**
-     * Height Cm
-     */
-    height_cm: number | null;
-    /**
-     * Weight Kg
-     */
-    weight_kg: number | null;
-    dominant_hand: DominantHand | null;
-    impaired_side: ImpairedSide | null;
+    created_at: string;
     /**
      * Diagnosis
      */
     diagnosis: string | null;
     /**
+     * Dominant Hand
+     */
+    dominant_hand: 'left' | 'right' | 'ambidextrous' | null;
+    /**
      * Group Label
      */
     group_label: string | null;
+    /**
+     * Height Cm
+     */
+    height_cm: number | null;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Impaired Side
+     */
+    impaired_side: 'left' | 'right' | 'none' | null;
     /**
      * Notes
      */
     notes: string | null;
     /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg: number | null;
+    /**
      * Rom Left Min Deg
      */
     rom_left_min_deg: number | null;
     /**
-     * Rom Left Max Deg
+     * Rom Right Max Deg
      */
-    rom_left_max_deg: number | null;
+    rom_right_max_deg: number | null;
     /**
      * Rom Right Min Deg
      */
     rom_right_min_deg: number | null;
     /**
-     * Rom Right Max Deg
+     * Sex
      */
-    rom_right_max_deg: number | null;
-    archived_at: string | null;
-    /**
-     * Created At
-     */
-    created_at: string;
+    sex: 'female' | 'male' | 'other' | 'undisclosed' | null;
     /**
      * Updated At
      */
     updated_at: string;
+    /**
+     * Weight Kg
+     */
+    weight_kg: number | null;
+    /**
+     * Year Of Birth
+     */
+    year_of_birth: number | null;
 };
 
 /**
  * SubjectPage
+ *
+ * One page of subjects, with the total count for pagination.
  */
 export type SubjectPage = {
     /**
      * Items
      */
-    items: Array<Subject>;
-    /**
-     * Total
-     */
-    total: number;
+    items: Array<SubjectOut>;
     /**
      * Page
      */
@@ -310,25 +268,74 @@ export type SubjectPage = {
      * Page Size
      */
     page_size: number;
+    /**
+     * Total
+     */
+    total: number;
 };
 
 /**
- * User
+ * SubjectUpdate
+ *
+ * Partial update: only the fields sent are changed; null clears a field.
  */
-export type User = {
+export type SubjectUpdate = {
     /**
-     * Id
+     * Code
      */
-    id: number;
+    code?: string | null;
     /**
-     * Email
+     * Diagnosis
      */
-    email: string;
+    diagnosis?: string | null;
     /**
-     * Full Name
+     * Dominant Hand
      */
-    full_name: string | null;
-    role: Role;
+    dominant_hand?: 'left' | 'right' | 'ambidextrous' | null;
+    /**
+     * Group Label
+     */
+    group_label?: string | null;
+    /**
+     * Height Cm
+     */
+    height_cm?: number | null;
+    /**
+     * Impaired Side
+     */
+    impaired_side?: 'left' | 'right' | 'none' | null;
+    /**
+     * Notes
+     */
+    notes?: string | null;
+    /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg?: number | null;
+    /**
+     * Rom Left Min Deg
+     */
+    rom_left_min_deg?: number | null;
+    /**
+     * Rom Right Max Deg
+     */
+    rom_right_max_deg?: number | null;
+    /**
+     * Rom Right Min Deg
+     */
+    rom_right_min_deg?: number | null;
+    /**
+     * Sex
+     */
+    sex?: 'female' | 'male' | 'other' | 'undisclosed' | null;
+    /**
+     * Weight Kg
+     */
+    weight_kg?: number | null;
+    /**
+     * Year Of Birth
+     */
+    year_of_birth?: number | null;
 };
 
 /**
@@ -340,112 +347,165 @@ export type UserCreate = {
      */
     email: string;
     /**
-     * Password
-     */
-    password: string;
-    role: Role;
-    /**
      * Full Name
      */
     full_name?: string | null;
-};
-
-export type HealthData = {
-    body?: never;
-    path?: never;
-    query?: never;
-    url: '/api/v1/health';
-};
-
-export type HealthResponses = {
     /**
-     * Successful Response
+     * Password
      */
-    200: Health;
+    password: string;
+    /**
+     * Role
+     */
+    role?: 'admin' | 'therapist' | 'subject';
 };
 
-export type HealthResponse = HealthResponses[keyof HealthResponses];
+/**
+ * UserOut
+ */
+export type UserOut = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Email
+     */
+    email: string;
+    /**
+     * Full Name
+     */
+    full_name: string | null;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Is Active
+     */
+    is_active: boolean;
+    /**
+     * Role
+     */
+    role: 'admin' | 'therapist' | 'subject';
+};
 
-export type LoginData = {
+export type LoginApiV1AuthLoginPostData = {
     body: LoginRequest;
     path?: never;
     query?: never;
     url: '/api/v1/auth/login';
 };
 
-export type LoginErrors = {
+export type LoginApiV1AuthLoginPostErrors = {
     /**
      * Unauthorized
      */
-    401: ErrorResponse;
+    401: ErrorBody;
     /**
-     * Validation Error
+     * Validation error
      */
-    422: ErrorResponse;
+    422: ErrorBody;
     /**
      * Too Many Requests
      */
-    429: ErrorResponse;
+    429: ErrorBody;
 };
 
-export type LoginError = LoginErrors[keyof LoginErrors];
+export type LoginApiV1AuthLoginPostError = LoginApiV1AuthLoginPostErrors[keyof LoginApiV1AuthLoginPostErrors];
 
-export type LoginResponses = {
+export type LoginApiV1AuthLoginPostResponses = {
     /**
      * Successful Response
      */
     200: LoginResponse;
 };
 
-export type LoginResponse2 = LoginResponses[keyof LoginResponses];
+export type LoginApiV1AuthLoginPostResponse = LoginApiV1AuthLoginPostResponses[keyof LoginApiV1AuthLoginPostResponses];
 
-export type LogoutData = {
+export type LogoutApiV1AuthLogoutPostData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/auth/logout';
 };
 
-export type LogoutResponses = {
+export type LogoutApiV1AuthLogoutPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type LogoutApiV1AuthLogoutPostError = LogoutApiV1AuthLogoutPostErrors[keyof LogoutApiV1AuthLogoutPostErrors];
+
+export type LogoutApiV1AuthLogoutPostResponses = {
     /**
      * Successful Response
      */
     204: void;
 };
 
-export type LogoutResponse = LogoutResponses[keyof LogoutResponses];
+export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
 
-export type ReadMeData = {
+export type HealthApiV1HealthGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/health';
+};
+
+export type HealthApiV1HealthGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type HealthApiV1HealthGetError = HealthApiV1HealthGetErrors[keyof HealthApiV1HealthGetErrors];
+
+export type HealthApiV1HealthGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: Health;
+};
+
+export type HealthApiV1HealthGetResponse = HealthApiV1HealthGetResponses[keyof HealthApiV1HealthGetResponses];
+
+export type MeApiV1MeGetData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/me';
 };
 
-export type ReadMeErrors = {
+export type MeApiV1MeGetErrors = {
     /**
      * Unauthorized
      */
-    401: ErrorResponse;
+    401: ErrorBody;
 };
 
-export type ReadMeError = ReadMeErrors[keyof ReadMeErrors];
+export type MeApiV1MeGetError = MeApiV1MeGetErrors[keyof MeApiV1MeGetErrors];
 
-export type ReadMeResponses = {
+export type MeApiV1MeGetResponses = {
     /**
      * Successful Response
      */
     200: Me;
 };
 
-export type ReadMeResponse = ReadMeResponses[keyof ReadMeResponses];
+export type MeApiV1MeGetResponse = MeApiV1MeGetResponses[keyof MeApiV1MeGetResponses];
 
-export type ListSubjectsData = {
+export type ListSubjectsApiV1SubjectsGetData = {
     body?: never;
     path?: never;
     query?: {
         /**
          * Q
+         *
+         * Search code or group
          */
         q?: string | null;
         /**
@@ -468,70 +528,66 @@ export type ListSubjectsData = {
     url: '/api/v1/subjects';
 };
 
-export type ListSubjectsErrors = {
+export type ListSubjectsApiV1SubjectsGetErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
+    401: ErrorBody;
     /**
-     * Forbidden
+     * Validation error
      */
-    403: ErrorResponse;
-    /**
-     * Validation Error
-     */
-    422: ErrorResponse;
+    422: ErrorBody;
 };
 
-export type ListSubjectsError = ListSubjectsErrors[keyof ListSubjectsErrors];
+export type ListSubjectsApiV1SubjectsGetError = ListSubjectsApiV1SubjectsGetErrors[keyof ListSubjectsApiV1SubjectsGetErrors];
 
-export type ListSubjectsResponses = {
+export type ListSubjectsApiV1SubjectsGetResponses = {
     /**
      * Successful Response
      */
     200: SubjectPage;
 };
 
-export type ListSubjectsResponse = ListSubjectsResponses[keyof ListSubjectsResponses];
+export type ListSubjectsApiV1SubjectsGetResponse = ListSubjectsApiV1SubjectsGetResponses[keyof ListSubjectsApiV1SubjectsGetResponses];
 
-export type CreateSubjectData = {
+export type CreateSubjectApiV1SubjectsPostData = {
     body: SubjectCreate;
     path?: never;
     query?: never;
     url: '/api/v1/subjects';
 };
 
-export type CreateSubjectErrors = {
+export type CreateSubjectApiV1SubjectsPostErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
+    401: ErrorBody;
     /**
-     * Forbidden
+     * Not Found
      */
-    403: ErrorResponse;
+    404: ErrorBody;
     /**
      * Conflict
      */
-    409: ErrorResponse;
+    409: ErrorBody;
     /**
-     * Validation Error
+     * Validation error
      */
-    422: ErrorResponse;
+    422: ErrorBody;
 };
 
-export type CreateSubjectError = CreateSubjectErrors[keyof CreateSubjectErrors];
+export type CreateSubjectApiV1SubjectsPostError = CreateSubjectApiV1SubjectsPostErrors[keyof CreateSubjectApiV1SubjectsPostErrors];
 
-export type CreateSubjectResponses = {
+export type CreateSubjectApiV1SubjectsPostResponses = {
     /**
      * Successful Response
      */
-    201: Subject;
+    201: SubjectOut;
 };
 
-export type CreateSubjectResponse = CreateSubjectResponses[keyof CreateSubjectResponses];
+export type CreateSubjectApiV1SubjectsPostResponse = CreateSubjectApiV1SubjectsPostResponses[keyof CreateSubjectApiV1SubjectsPostResponses];
 
-export type GetSubjectData = {
+export type GetSubjectApiV1SubjectsSubjectIdGetData = {
     body?: never;
     path: {
         /**
@@ -543,37 +599,37 @@ export type GetSubjectData = {
     url: '/api/v1/subjects/{subject_id}';
 };
 
-export type GetSubjectErrors = {
+export type GetSubjectApiV1SubjectsSubjectIdGetErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
-    /**
-     * Forbidden
-     */
-    403: ErrorResponse;
+    401: ErrorBody;
     /**
      * Not Found
      */
-    404: ErrorResponse;
+    404: ErrorBody;
     /**
-     * Validation Error
+     * Conflict
      */
-    422: ErrorResponse;
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
 };
 
-export type GetSubjectError = GetSubjectErrors[keyof GetSubjectErrors];
+export type GetSubjectApiV1SubjectsSubjectIdGetError = GetSubjectApiV1SubjectsSubjectIdGetErrors[keyof GetSubjectApiV1SubjectsSubjectIdGetErrors];
 
-export type GetSubjectResponses = {
+export type GetSubjectApiV1SubjectsSubjectIdGetResponses = {
     /**
      * Successful Response
      */
-    200: Subject;
+    200: SubjectOut;
 };
 
-export type GetSubjectResponse = GetSubjectResponses[keyof GetSubjectResponses];
+export type GetSubjectApiV1SubjectsSubjectIdGetResponse = GetSubjectApiV1SubjectsSubjectIdGetResponses[keyof GetSubjectApiV1SubjectsSubjectIdGetResponses];
 
-export type UpdateSubjectData = {
+export type UpdateSubjectApiV1SubjectsSubjectIdPatchData = {
     body: SubjectUpdate;
     path: {
         /**
@@ -585,41 +641,37 @@ export type UpdateSubjectData = {
     url: '/api/v1/subjects/{subject_id}';
 };
 
-export type UpdateSubjectErrors = {
+export type UpdateSubjectApiV1SubjectsSubjectIdPatchErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
-    /**
-     * Forbidden
-     */
-    403: ErrorResponse;
+    401: ErrorBody;
     /**
      * Not Found
      */
-    404: ErrorResponse;
+    404: ErrorBody;
     /**
      * Conflict
      */
-    409: ErrorResponse;
+    409: ErrorBody;
     /**
-     * Validation Error
+     * Validation error
      */
-    422: ErrorResponse;
+    422: ErrorBody;
 };
 
-export type UpdateSubjectError = UpdateSubjectErrors[keyof UpdateSubjectErrors];
+export type UpdateSubjectApiV1SubjectsSubjectIdPatchError = UpdateSubjectApiV1SubjectsSubjectIdPatchErrors[keyof UpdateSubjectApiV1SubjectsSubjectIdPatchErrors];
 
-export type UpdateSubjectResponses = {
+export type UpdateSubjectApiV1SubjectsSubjectIdPatchResponses = {
     /**
      * Successful Response
      */
-    200: Subject;
+    200: SubjectOut;
 };
 
-export type UpdateSubjectResponse = UpdateSubjectResponses[keyof UpdateSubjectResponses];
+export type UpdateSubjectApiV1SubjectsSubjectIdPatchResponse = UpdateSubjectApiV1SubjectsSubjectIdPatchResponses[keyof UpdateSubjectApiV1SubjectsSubjectIdPatchResponses];
 
-export type ArchiveSubjectData = {
+export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData = {
     body?: never;
     path: {
         /**
@@ -631,33 +683,37 @@ export type ArchiveSubjectData = {
     url: '/api/v1/subjects/{subject_id}/archive';
 };
 
-export type ArchiveSubjectErrors = {
+export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
-    /**
-     * Forbidden
-     */
-    403: ErrorResponse;
+    401: ErrorBody;
     /**
      * Not Found
      */
-    404: ErrorResponse;
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
 };
 
-export type ArchiveSubjectError = ArchiveSubjectErrors[keyof ArchiveSubjectErrors];
+export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostError = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors];
 
-export type ArchiveSubjectResponses = {
+export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses = {
     /**
      * Successful Response
      */
-    200: Subject;
+    200: SubjectOut;
 };
 
-export type ArchiveSubjectResponse = ArchiveSubjectResponses[keyof ArchiveSubjectResponses];
+export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponse = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses];
 
-export type RestoreSubjectData = {
+export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
     body?: never;
     path: {
         /**
@@ -669,96 +725,96 @@ export type RestoreSubjectData = {
     url: '/api/v1/subjects/{subject_id}/restore';
 };
 
-export type RestoreSubjectErrors = {
+export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
-    /**
-     * Forbidden
-     */
-    403: ErrorResponse;
+    401: ErrorBody;
     /**
      * Not Found
      */
-    404: ErrorResponse;
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
 };
 
-export type RestoreSubjectError = RestoreSubjectErrors[keyof RestoreSubjectErrors];
+export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostError = RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors[keyof RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors];
 
-export type RestoreSubjectResponses = {
+export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses = {
     /**
      * Successful Response
      */
-    200: Subject;
+    200: SubjectOut;
 };
 
-export type RestoreSubjectResponse = RestoreSubjectResponses[keyof RestoreSubjectResponses];
+export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponse = RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses[keyof RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses];
 
-export type ListUsersData = {
+export type ListUsersApiV1UsersGetData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/users';
 };
 
-export type ListUsersErrors = {
+export type ListUsersApiV1UsersGetErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
-    /**
-     * Forbidden
-     */
-    403: ErrorResponse;
+    401: ErrorBody;
 };
 
-export type ListUsersError = ListUsersErrors[keyof ListUsersErrors];
+export type ListUsersApiV1UsersGetError = ListUsersApiV1UsersGetErrors[keyof ListUsersApiV1UsersGetErrors];
 
-export type ListUsersResponses = {
+export type ListUsersApiV1UsersGetResponses = {
     /**
-     * Response List Users
+     * Response List Users Api V1 Users Get
      *
      * Successful Response
      */
-    200: Array<User>;
+    200: Array<UserOut>;
 };
 
-export type ListUsersResponse = ListUsersResponses[keyof ListUsersResponses];
+export type ListUsersApiV1UsersGetResponse = ListUsersApiV1UsersGetResponses[keyof ListUsersApiV1UsersGetResponses];
 
-export type CreateUserData = {
+export type CreateUserApiV1UsersPostData = {
     body: UserCreate;
     path?: never;
     query?: never;
     url: '/api/v1/users';
 };
 
-export type CreateUserErrors = {
+export type CreateUserApiV1UsersPostErrors = {
     /**
-     * Unauthorized
+     * Not signed in
      */
-    401: ErrorResponse;
+    401: ErrorBody;
     /**
      * Forbidden
      */
-    403: ErrorResponse;
+    403: ErrorBody;
     /**
      * Conflict
      */
-    409: ErrorResponse;
+    409: ErrorBody;
     /**
-     * Validation Error
+     * Validation error
      */
-    422: ErrorResponse;
+    422: ErrorBody;
 };
 
-export type CreateUserError = CreateUserErrors[keyof CreateUserErrors];
+export type CreateUserApiV1UsersPostError = CreateUserApiV1UsersPostErrors[keyof CreateUserApiV1UsersPostErrors];
 
-export type CreateUserResponses = {
+export type CreateUserApiV1UsersPostResponses = {
     /**
      * Successful Response
      */
-    201: User;
+    201: UserOut;
 };
 
-export type CreateUserResponse = CreateUserResponses[keyof CreateUserResponses];
+export type CreateUserApiV1UsersPostResponse = CreateUserApiV1UsersPostResponses[keyof CreateUserApiV1UsersPostResponses];

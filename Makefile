@@ -1,0 +1,60 @@
+# Duet — the only two commands a newcomer needs are `make run` and `make test`.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+PIP := $(VENV)/bin/pip
+FRONTEND := frontend
+
+.PHONY: setup run test test-python test-frontend lint bench openapi clean help
+
+help:
+	@echo "make run    set up, migrate var/duet.db, start backend + simulated rig gateway"
+	@echo "make test   set up, then lint, Python tests (SQLite, PostgreSQL, Chromium), frontend tests"
+	@echo "make bench  run the benchmarks in bench/ (JSON on stdout)"
+
+## setup: idempotent; each step reruns only when its inputs changed.
+setup: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp $(FRONTEND)/dist/index.html
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(VENV)/.stamp-deps: $(VENV)/bin/python pyproject.toml constraints.txt
+	$(PIP) install --quiet --upgrade "pip>=24"
+	$(PIP) install --quiet -c constraints.txt -e ".[dev]"
+	touch $@
+
+$(FRONTEND)/node_modules/.stamp: $(FRONTEND)/package.json $(FRONTEND)/package-lock.json
+	cd $(FRONTEND) && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+FRONTEND_SOURCES := $(shell find $(FRONTEND)/src $(FRONTEND)/index.html $(FRONTEND)/vite.config.ts $(FRONTEND)/tsconfig*.json -type f 2>/dev/null)
+$(FRONTEND)/dist/index.html: $(FRONTEND)/node_modules/.stamp $(FRONTEND_SOURCES)
+	cd $(FRONTEND) && npm run build --silent
+	touch $@
+
+run: setup
+	@scripts/run.sh
+
+lint: $(VENV)/.stamp-deps
+	$(VENV)/bin/ruff check backend gateway training tests bench migrations
+	$(VENV)/bin/mypy training gateway/control
+
+test-python: setup
+	$(PY) -m pytest
+
+test-frontend: $(FRONTEND)/node_modules/.stamp
+	cd $(FRONTEND) && npm test --silent
+
+test: setup lint test-python test-frontend
+
+bench: setup
+	@for script in bench/bench_*.py; do echo "# $$script" >&2; $(PY) $$script || exit 1; done
+
+## Regenerate the committed OpenAPI schema and the frontend client from the backend.
+openapi: $(VENV)/.stamp-deps
+	$(PY) -m backend openapi > $(FRONTEND)/openapi.json
+	cd $(FRONTEND) && npm run generate
+
+clean:
+	rm -rf $(VENV) $(FRONTEND)/node_modules $(FRONTEND)/dist .pytest_cache .mypy_cache .ruff_cache

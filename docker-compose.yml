@@ -1,0 +1,66 @@
+# Production-shaped deployment: PostgreSQL, the backend, one gateway on the simulator.
+# Not runnable on the development VMs (no Docker engine); kept consistent with
+# backend/settings.py (every DUET_* variable is documented in README.md).
+services:
+  postgres:
+    image: postgres:15
+    environment:
+      POSTGRES_USER: duet
+      POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}
+      POSTGRES_DB: duet
+    volumes:
+      - pgdata:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD-SHELL", "pg_isready -U duet -d duet"]
+      interval: 5s
+      timeout: 3s
+      retries: 20
+
+  backend:
+    build: .
+    environment:
+      DUET_ENV: production
+      DUET_DATABASE_URL: postgresql+psycopg://duet:${POSTGRES_PASSWORD}@postgres:5432/duet
+      DUET_SECRET_KEY: ${DUET_SECRET_KEY:?set DUET_SECRET_KEY to a long random value}
+      DUET_ADMIN_EMAIL: ${DUET_ADMIN_EMAIL:-admin@duet.local}
+      DUET_ADMIN_PASSWORD: ${DUET_ADMIN_PASSWORD:-}
+      DUET_COOKIE_SECURE: "true"
+    command: ["python", "-m", "backend", "serve", "--host", "0.0.0.0", "--port", "8000"]
+    ports:
+      - "127.0.0.1:8000:8000"
+    depends_on:
+      postgres:
+        condition: service_healthy
+    volumes:
+      - backend-var:/app/var
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/api/v1/health', timeout=3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 10
+
+  gateway:
+    build: .
+    environment:
+      DUET_ENV: production
+      DUET_BACKEND_URL: http://backend:8000
+      DUET_RIG_TOKEN: ${DUET_RIG_TOKEN:-}
+      DUET_GATEWAY_OUTBOX: /app/var/outbox
+    command: ["python", "-m", "gateway", "--rig", "sim", "--ws-host", "0.0.0.0", "--ws-port", "8765"]
+    ports:
+      - "127.0.0.1:8765:8765"
+    depends_on:
+      backend:
+        condition: service_healthy
+    volumes:
+      - gateway-outbox:/app/var
+    healthcheck:
+      test: ["CMD", "python", "-c", "import socket; socket.create_connection(('127.0.0.1', 8765), 3)"]
+      interval: 10s
+      timeout: 5s
+      retries: 10
+
+volumes:
+  pgdata:
+  backend-var:
+  gateway-outbox:

@@ -1,0 +1,431 @@
+"""Safety supervisor ([LI] §3.3.1, [LI13] §II–III, SPEC §3).
+
+Checked every tick *before* the command leaves the host: any trip replaces
+the requested command by ``SAFE_COMMAND`` (relay open — the two motors are
+disconnected from each other — and bridge disabled: both handles go free) in
+the same tick, and latches a :class:`Fault` with a human-readable reason.
+
+Limits (all configurable, :class:`SafetyLimits`):
+
+==================  ====================================  =====================
+fault code          condition                             default
+==================  ====================================  =====================
+position            θ1 or θ2 outside the subject's ROM    per subject (see below)
+current             |loop current| > limit                3 A ([LI] Table III)
+acceleration        |dω/dt| of either terminal > limit    500 °/s² ([LI13] §III)
+gap                 |θ1 − θ2| > limit while coupled       10° (our choice)
+comms               no fresh rig frame for > timeout      3 ms (our choice)
+estop               UI, keyboard or hardware button       always
+firmware            firmware fault / watchdog status bit  always
+==================  ====================================  =====================
+
+Our choices where the spec is silent:
+
+* The gap limit applies only while the loop is requested closed (relay
+  closed): with the relay open the handles are free and may legitimately be
+  apart. Every other limit applies whatever the requested command.
+* Comms loss is checked only for device-clocked rigs (``check_comms=True``).
+  A self-clocked simulator has no link to lose; a VM stall there is an
+  overrun for the loop to count, not a fault (SPEC §3).
+* Reset (``request_reset``) is accepted only while both |ω| are below
+  ``rest_speed_rad_s``, both terminals are inside their position limits, the
+  gap is within limit, the current is below limit, no e-stop button is
+  pressed and the comms are fresh. A firmware-side latch is cleared by
+  sending ``clear_fault`` in the safe state until the status bits clear
+  (at most ``firmware_clear_timeout_s``, else the fault latches again).
+* A non-finite duty request (a controller bug) trips as ``invalid_command``;
+  a finite duty outside [−1, 1] is clamped.
+
+Hot path: ``check_tick`` takes plain floats and returns either the request
+itself, ``SAFE_COMMAND`` or (rarely) a clamped copy, so it allocates nothing
+on the normal path.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from gateway.rig.base import SAFE_COMMAND, Command, SensorSample, StatusBits
+
+__all__ = [
+    "CLEAR_FAULT_COMMAND",
+    "Estimates",
+    "Fault",
+    "FaultCode",
+    "SafetyLimits",
+    "SafetySupervisor",
+]
+
+#: Safe state plus the request to clear a firmware latch.
+CLEAR_FAULT_COMMAND = Command(duty=0.0, bridge_enabled=False, relay_closed=False, clear_fault=True)
+
+_FIRMWARE_BITS = int(StatusBits.FIRMWARE_FAULT | StatusBits.WATCHDOG_EXPIRED)
+_ESTOP_BIT = int(StatusBits.ESTOP_BUTTON)
+
+
+class FaultCode(enum.IntEnum):
+    """Why the supervisor tripped; the integer goes into the 1 kHz record."""
+
+    NONE = 0
+    POSITION = 1
+    CURRENT = 2
+    ACCELERATION = 3
+    GAP = 4
+    COMMS = 5
+    ESTOP = 6
+    FIRMWARE = 7
+    INVALID_COMMAND = 8
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+@dataclass(frozen=True, slots=True)
+class Fault:
+    """A latched trip: what, when (engine time), and the measured values."""
+
+    reason: str
+    code: FaultCode
+    t_s: float
+    detail: str = ""
+
+
+class Estimates:
+    """Per-tick estimated state of both terminals (SI), mutated in place.
+
+    The engine owns one instance and overwrites it every tick, so passing it
+    around allocates nothing.
+    """
+
+    __slots__ = ("accel_1", "accel_2", "omega_1", "omega_2", "theta_1", "theta_2")
+
+    def __init__(
+        self,
+        theta_1: float = 0.0,
+        omega_1: float = 0.0,
+        accel_1: float = 0.0,
+        theta_2: float = 0.0,
+        omega_2: float = 0.0,
+        accel_2: float = 0.0,
+    ) -> None:
+        self.theta_1 = theta_1
+        self.omega_1 = omega_1
+        self.accel_1 = accel_1
+        self.theta_2 = theta_2
+        self.omega_2 = omega_2
+        self.accel_2 = accel_2
+
+
+class SafetyLimits(BaseModel):
+    """Every SPEC §3 limit, SI units. Invalid limits raise naming the field."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    # Default ROM (our choice, until a subject's assessment sets it, SPEC §8):
+    # a generous elbow range; sessions must pass the subject's own limits.
+    theta_1_min_rad: float = Field(math.radians(-30.0), description="terminal 1 lower limit")
+    theta_1_max_rad: float = Field(math.radians(150.0), description="terminal 1 upper limit")
+    theta_2_min_rad: float = Field(math.radians(-30.0), description="terminal 2 lower limit")
+    theta_2_max_rad: float = Field(math.radians(150.0), description="terminal 2 upper limit")
+    current_max_a: float = Field(3.0, gt=0.0, description="loop current, [LI] Table III bridge")
+    accel_max_rad_s2: float = Field(
+        math.radians(500.0), gt=0.0, description="terminal acceleration, [LI13] §III"
+    )
+    gap_max_rad: float = Field(math.radians(10.0), gt=0.0, description="|θ1 − θ2|, our choice")
+    comms_timeout_s: float = Field(3e-3, gt=0.0, description="no fresh frame, our choice")
+    rest_speed_rad_s: float = Field(
+        math.radians(3.0), gt=0.0, description="|ω| below which a handle is at rest (reset)"
+    )
+    firmware_clear_timeout_s: float = Field(
+        0.05, gt=0.0, description="how long a firmware latch may take to clear after reset"
+    )
+
+    @model_validator(mode="after")
+    def _ranges_ordered(self) -> SafetyLimits:
+        for side in (1, 2):
+            lo = getattr(self, f"theta_{side}_min_rad")
+            hi = getattr(self, f"theta_{side}_max_rad")
+            if not (math.isfinite(lo) and math.isfinite(hi)):
+                raise ValueError(f"theta_{side}_min_rad/theta_{side}_max_rad must be finite")
+            if lo >= hi:
+                raise ValueError(
+                    f"theta_{side}_min_rad ({lo}) must be < theta_{side}_max_rad ({hi})"
+                )
+        return self
+
+    @classmethod
+    def from_rom_deg(cls, min_deg: float, max_deg: float, **overrides: float) -> SafetyLimits:
+        """Both terminals limited to one subject ROM given in degrees."""
+        lo, hi = math.radians(min_deg), math.radians(max_deg)
+        return cls(
+            theta_1_min_rad=lo,
+            theta_1_max_rad=hi,
+            theta_2_min_rad=lo,
+            theta_2_max_rad=hi,
+            **overrides,
+        )
+
+
+def _range_detail(name: str, value: float, lo: float, hi: float) -> str:
+    return (
+        f"{name}={math.degrees(value):.2f}° not in "
+        f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}]°"
+    )
+
+
+class SafetySupervisor:
+    """Per-tick gate between the controller and the rig (SPEC §3).
+
+    ``check``/``check_tick`` return the command allowed to leave: the request
+    while healthy, ``SAFE_COMMAND`` from the tick a limit is crossed onwards
+    (latched), ``CLEAR_FAULT_COMMAND`` while a firmware latch is being cleared.
+    """
+
+    __slots__ = (
+        "_accel_max",
+        "_clear_deadline",
+        "_clearing",
+        "_comms",
+        "_comms_limit",
+        "_current_max",
+        "_estop_source",
+        "_gap_max",
+        "_last_fresh_s",
+        "_last_seq",
+        "_t1_hi",
+        "_t1_lo",
+        "_t2_hi",
+        "_t2_lo",
+        "fault",
+        "last_refusal",
+        "limits",
+        "trips",
+    )
+
+    def __init__(self, limits: SafetyLimits | None = None, *, check_comms: bool = False) -> None:
+        self.set_limits(limits if limits is not None else SafetyLimits())
+        self._comms = check_comms
+        self.fault: Fault | None = None
+        self.last_refusal = ""
+        self.trips = 0
+        self._estop_source: str | None = None
+        self._last_seq: int | None = None
+        self._last_fresh_s = 0.0
+        self._clearing = False
+        self._clear_deadline = 0.0
+
+    # ------------------------------------------------------------ configure
+    @property
+    def check_comms(self) -> bool:
+        return self._comms
+
+    def set_limits(self, limits: SafetyLimits) -> None:
+        """New limits (e.g. the subject's ROM at session start); effective next tick."""
+        self.limits = limits
+        # Plain float copies: the per-tick path reads slots, not model fields.
+        self._t1_lo, self._t1_hi = limits.theta_1_min_rad, limits.theta_1_max_rad
+        self._t2_lo, self._t2_hi = limits.theta_2_min_rad, limits.theta_2_max_rad
+        self._current_max = limits.current_max_a
+        self._accel_max = limits.accel_max_rad_s2
+        self._gap_max = limits.gap_max_rad
+        # 1 ns of slack so that "exactly 3 ms" computed in floats is not "> 3 ms".
+        self._comms_limit = limits.comms_timeout_s + 1e-9
+
+    @property
+    def tripped(self) -> bool:
+        return self.fault is not None
+
+    # ------------------------------------------------------------ requests
+    def estop(self, source: str = "ui") -> None:
+        """Request an emergency stop; it trips at the next check (same tick)."""
+        self._estop_source = source
+
+    def trip(self, now_s: float, code: FaultCode, reason: str, detail: str = "") -> None:
+        """Latch a fault (first one wins: it is the cause, later ones are effects)."""
+        self.trips += 1
+        if self.fault is None:
+            self.fault = Fault(reason=reason, code=code, t_s=now_s, detail=detail)
+        self._clearing = False
+
+    def request_reset(self, now_s: float, est: Estimates, sample: SensorSample) -> bool:
+        """Therapist reset: accepted only at rest inside the limits (SPEC §3).
+
+        On refusal ``last_refusal`` says why. Returns True if no fault remains.
+        """
+        if self.fault is None and self._estop_source is None:
+            self.last_refusal = ""
+            return True
+        why = self._reset_blocker(now_s, est, sample)
+        if why:
+            self.last_refusal = why
+            return False
+        self.last_refusal = ""
+        self.fault = None
+        self._estop_source = None
+        if int(sample.status) & _FIRMWARE_BITS:
+            self._clearing = True
+            self._clear_deadline = now_s + self.limits.firmware_clear_timeout_s
+        return True
+
+    def _reset_blocker(self, now_s: float, est: Estimates, sample: SensorSample) -> str:
+        lim = self.limits
+        rest = lim.rest_speed_rad_s
+        if abs(est.omega_1) >= rest or abs(est.omega_2) >= rest:
+            return (
+                f"handles moving (|ω1|={math.degrees(abs(est.omega_1)):.1f}°/s, "
+                f"|ω2|={math.degrees(abs(est.omega_2)):.1f}°/s; rest < "
+                f"{math.degrees(rest):.1f}°/s)"
+            )
+        if not lim.theta_1_min_rad <= est.theta_1 <= lim.theta_1_max_rad:
+            return f"terminal 1 outside its limits ({math.degrees(est.theta_1):.1f}°)"
+        if not lim.theta_2_min_rad <= est.theta_2 <= lim.theta_2_max_rad:
+            return f"terminal 2 outside its limits ({math.degrees(est.theta_2):.1f}°)"
+        if abs(est.theta_1 - est.theta_2) > lim.gap_max_rad:
+            return (
+                f"handles {math.degrees(abs(est.theta_1 - est.theta_2)):.1f}° apart "
+                f"(limit {math.degrees(lim.gap_max_rad):.1f}°)"
+            )
+        if abs(sample.loop_current_a) > lim.current_max_a:
+            return f"loop current {sample.loop_current_a:.2f} A above limit"
+        if int(sample.status) & _ESTOP_BIT:
+            return "hardware e-stop button still pressed"
+        if self._comms and now_s - self._last_fresh_s > self._comms_limit:
+            return "no fresh rig frame"
+        return ""
+
+    # ------------------------------------------------------------ per tick
+    def check(
+        self, now_s: float, est: Estimates, sample: SensorSample, requested: Command
+    ) -> Command:
+        """Gate ``requested`` against every limit; see ``check_tick``."""
+        return self.check_tick(
+            now_s,
+            est.theta_1,
+            est.omega_1,
+            est.accel_1,
+            est.theta_2,
+            est.omega_2,
+            est.accel_2,
+            sample,
+            requested,
+        )
+
+    def check_tick(
+        self,
+        now_s: float,
+        theta_1: float,
+        omega_1: float,
+        accel_1: float,
+        theta_2: float,
+        omega_2: float,
+        accel_2: float,
+        sample: SensorSample,
+        requested: Command,
+    ) -> Command:
+        """Return the command allowed to leave this tick.
+
+        The velocities are not limited per tick (only the reset needs them);
+        they are taken so the signature mirrors ``Estimates``.
+        """
+        # Freshness is tracked even while tripped so a reset sees current comms.
+        seq = sample.seq
+        if seq != self._last_seq:
+            self._last_seq = seq
+            self._last_fresh_s = now_s
+        if self.fault is not None:
+            return SAFE_COMMAND
+        lim = self.limits
+        status = int(sample.status)
+        if self._estop_source is not None:
+            self.trip(now_s, FaultCode.ESTOP, f"e-stop ({self._estop_source})")
+            self._estop_source = None
+            return SAFE_COMMAND
+        if status & _ESTOP_BIT:
+            self.trip(now_s, FaultCode.ESTOP, "e-stop (hardware button)")
+            return SAFE_COMMAND
+        if status & _FIRMWARE_BITS:
+            if self._clearing and now_s <= self._clear_deadline:
+                return CLEAR_FAULT_COMMAND
+            self.trip(
+                now_s,
+                FaultCode.FIRMWARE,
+                "firmware fault"
+                if status & int(StatusBits.FIRMWARE_FAULT)
+                else "firmware watchdog",
+                f"status=0x{status:02x}",
+            )
+            return SAFE_COMMAND
+        self._clearing = False
+        if self._comms and now_s - self._last_fresh_s > self._comms_limit:
+            self.trip(
+                now_s,
+                FaultCode.COMMS,
+                "comms loss: no fresh rig frame",
+                f"{(now_s - self._last_fresh_s) * 1e3:.2f} ms > {lim.comms_timeout_s * 1e3:.2f} ms",
+            )
+            return SAFE_COMMAND
+        if theta_1 < self._t1_lo or theta_1 > self._t1_hi:
+            self.trip(
+                now_s,
+                FaultCode.POSITION,
+                "terminal 1 outside position limits",
+                _range_detail("θ1", theta_1, lim.theta_1_min_rad, lim.theta_1_max_rad),
+            )
+            return SAFE_COMMAND
+        if theta_2 < self._t2_lo or theta_2 > self._t2_hi:
+            self.trip(
+                now_s,
+                FaultCode.POSITION,
+                "terminal 2 outside position limits",
+                _range_detail("θ2", theta_2, lim.theta_2_min_rad, lim.theta_2_max_rad),
+            )
+            return SAFE_COMMAND
+        current = sample.loop_current_a
+        if current > self._current_max or current < -self._current_max:
+            self.trip(
+                now_s,
+                FaultCode.CURRENT,
+                "loop current above limit",
+                f"|i|={abs(current):.3f} A > {lim.current_max_a:.3f} A",
+            )
+            return SAFE_COMMAND
+        amax = self._accel_max
+        if accel_1 > amax or accel_1 < -amax or accel_2 > amax or accel_2 < -amax:
+            side, acc = (1, accel_1) if abs(accel_1) > amax else (2, accel_2)
+            self.trip(
+                now_s,
+                FaultCode.ACCELERATION,
+                f"terminal {side} acceleration above limit",
+                f"{math.degrees(abs(acc)):.0f}°/s² > {math.degrees(amax):.0f}°/s²",
+            )
+            return SAFE_COMMAND
+        if requested.relay_closed:
+            gap = theta_1 - theta_2
+            if gap > self._gap_max or gap < -self._gap_max:
+                self.trip(
+                    now_s,
+                    FaultCode.GAP,
+                    "master–slave position gap above limit",
+                    f"|θ1−θ2|={math.degrees(abs(gap)):.2f}° > {math.degrees(lim.gap_max_rad):.1f}°",
+                )
+                return SAFE_COMMAND
+        duty = requested.duty
+        if duty > 1.0 or duty < -1.0:
+            if duty != duty or duty in (math.inf, -math.inf):
+                self.trip(now_s, FaultCode.INVALID_COMMAND, "non-finite duty requested")
+                return SAFE_COMMAND
+            return Command(
+                duty=1.0 if duty > 0.0 else -1.0,
+                bridge_enabled=requested.bridge_enabled,
+                relay_closed=requested.relay_closed,
+                clear_fault=requested.clear_fault,
+            )
+        if duty != duty:  # NaN compares false with everything
+            self.trip(now_s, FaultCode.INVALID_COMMAND, "non-finite duty requested")
+            return SAFE_COMMAND
+        return requested

@@ -1,0 +1,647 @@
+"""Virtual subject for the simulator (SPEC §9): two limbs that track the task.
+
+The subject is a :class:`LimbTorqueSource`: once per 1 ms tick the simulator
+asks it for the handle-side torques of the two limbs. Handle/terminal 1 is the
+**left** handle, terminal 2 the **right** handle (our choice, used everywhere in
+this module and in :mod:`gateway.rig.sim.interactive`).
+
+Model (every number configurable in :class:`SubjectConfig`; "our choice"
+unless cited):
+
+* **Plan.** The display shows the reference band up to 1 s ahead (SPEC §5), so
+  the subject plans from the visible reference: the centre line is shifted
+  forward by an *anticipation lead* and smoothed by a critically damped
+  second-order filter (humans round the trapezoid's corners). The centre line
+  is not drawn, so the subject's aim wanders around it: an Ornstein–Uhlenbeck
+  *aim drift* (attention, estimating the centre between two lines).
+* **Inner loop.** The central drive of the two limbs together is an
+  equilibrium-point impedance about the commanded trajectory θ_c, acting on the
+  mean handle angle with zero delay (muscle intrinsic stiffness and damping plus
+  short-latency reflexes lumped), plus an internal-model feedforward
+  (inertia × planned acceleration and a learned fraction of the rig's friction).
+* **Visual loop.** θ_c is corrected by the *delayed* visual error between the
+  reference and the handle the subject sees (mean of the two handles; both are
+  drawn live): proportional + integral, delay 180 ms → 120 ms with practice
+  (our choice within the 100–200 ms SPEC §9 range).
+* **Motor noise.** Each limb's active torque gets band-limited Gaussian noise
+  with standard deviation ``cv·|command| + floor`` (signal-dependent noise,
+  Harris & Wolpert 1998). Seeded per task: same seed, same torques.
+* **Gravity.** The rig physics owns the forearm's gravity load (SPEC §1.1,
+  τ_grav,k); an active limb compensates it with an imperfect gain; a limp limb
+  rests on an arm support (configurable fraction of its weight carried).
+* **Force sharing** (SPEC §4): the *active* limb is the one named by the
+  control direction (left-to-right → left limb, terminal 1).
+
+  - passive-driven: the active (healthy) limb produces the whole drive; the
+    other limb is limp (passive tone about its rest posture only);
+  - active-assisted: the helper limb adds ``assist_share`` of the drive in the
+    same direction as the active limb;
+  - active-resisted: the helper pushes against the planned motion with
+    ``resist_torque_nm`` (smooth sign of the planned velocity); the active limb
+    supplies the drive plus that resistance.
+  - unilateral: only the active limb holds a handle; the other handle is free
+    (zero limb torque), unless ``helper_on_free_handle`` models a second
+    person loading it as in [LI] §4.3 (training No. 3).
+* **Impairment** (``impaired_side``): weakness scales that limb's torque cap;
+  spasticity adds velocity-dependent resistance above a velocity threshold.
+* **Learning**: after each task (``end_task``) the delay, visual gains, aim
+  drift, motor noise, friction feedforward and anticipation move along a
+  saturating exponential of the number of tasks done.
+
+``torques`` runs in the real-time thread: it uses pure Python floats, lists
+precomputed by :meth:`VirtualSubject.set_task` and a ring buffer; no numpy and
+no allocation beyond the returned tuple.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+__all__ = [
+    "ACTIVE_TERMINAL",
+    "HandleState",
+    "LearnedParams",
+    "LimbPair",
+    "ReferenceLike",
+    "SubjectConfig",
+    "TorqueBreakdown",
+    "VirtualSubject",
+    "active_terminal",
+    "gravity_from_params",
+    "mode_value",
+    "share_drive",
+]
+
+ModeName = Literal["passive-driven", "active-assisted", "active-resisted"]
+DirectionName = Literal["left-to-right", "right-to-left"]
+PatternName = Literal["bimanual", "unilateral"]
+
+#: Which terminal carries the limb that provides the active force, per control
+#: direction. Terminal 1 is the left handle, terminal 2 the right handle.
+ACTIVE_TERMINAL: dict[str, int] = {"left-to-right": 1, "right-to-left": 2}
+
+_MODES = ("passive-driven", "active-assisted", "active-resisted")
+_PATTERNS = ("bimanual", "unilateral")
+
+
+class HandleState(Protocol):
+    """What the subject reads of the rig state (a subset of ``PhysicsState``)."""
+
+    @property
+    def theta_1_rad(self) -> float: ...
+    @property
+    def omega_1_rad_s(self) -> float: ...
+    @property
+    def theta_2_rad(self) -> float: ...
+    @property
+    def omega_2_rad_s(self) -> float: ...
+
+
+class ReferenceLike(Protocol):
+    """What the subject reads of ``training.reference.Reference``."""
+
+    @property
+    def t_s(self) -> Any: ...
+    @property
+    def theta_ref_rad(self) -> Any: ...
+
+
+def mode_value(value: object) -> str:
+    """Plain string of a mode/direction/pattern given as a str or a StrEnum."""
+    raw = getattr(value, "value", value)
+    return str(raw)
+
+
+def active_terminal(direction: object) -> int:
+    """Terminal (1 = left, 2 = right) of the limb that provides the active force."""
+    key = mode_value(direction)
+    try:
+        return ACTIVE_TERMINAL[key]
+    except KeyError:
+        raise ValueError(f"unknown control direction {key!r}") from None
+
+
+def gravity_from_params(params: Any) -> Callable[[int, float], float]:
+    """The rig's forearm gravity load τ_grav,k(θ) as the subject's internal model sees it.
+
+    ``params`` is a ``RigParams`` (SPEC §1.1): τ = m·g·r·cos(θ − θ_h), pulling
+    towards negative θ. Read once here so the real-time path only does a cos.
+    """
+    amp = (
+        float(params.gravity_torque_amplitude_nm(1)),
+        float(params.gravity_torque_amplitude_nm(2)),
+    )
+    theta_h = float(params.horizontal_angle_rad)
+    cos = math.cos
+
+    def gravity(side: int, theta_rad: float) -> float:
+        return amp[side - 1] * cos(theta_rad - theta_h)
+
+    return gravity
+
+
+def share_drive(
+    mode: str, drive_nm: float, planned_omega_rad_s: float, assist_share: float,
+    resist_torque_nm: float, resist_omega_scale_rad_s: float,
+) -> tuple[float, float]:
+    """Split the central drive into (active limb, helper limb) voluntary torques.
+
+    Shared by the virtual and the interactive subject so both follow SPEC §4 the
+    same way. In assisted mode the helper's torque has the sign of the active
+    limb's; in resisted mode the helper opposes the planned motion and the active
+    limb makes up for it, so the pair still delivers ``drive_nm``.
+    """
+    if mode == "active-assisted":
+        helper = drive_nm * assist_share
+        return drive_nm - helper, helper
+    if mode == "active-resisted":
+        helper = -resist_torque_nm * math.tanh(planned_omega_rad_s / resist_omega_scale_rad_s)
+        return drive_nm - helper, helper
+    # passive-driven: the healthy limb does everything, the other limb is limp.
+    return drive_nm, 0.0
+
+
+def _learned(initial: float, final: float, tasks_done: float, tau_tasks: float) -> float:
+    """Saturating exponential from ``initial`` (no practice) to ``final``."""
+    return final + (initial - final) * math.exp(-tasks_done / tau_tasks)
+
+
+class SubjectConfig(BaseModel):
+    """Parameters of the virtual subject. Torques are handle-side N·m, angles rad.
+
+    Pairs named ``*_initial`` / ``*_final`` are the value before any practice and
+    the asymptote after many tasks (see ``learning_tau_tasks``).
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    seed: int = Field(0, description="Seed of all of the subject's noise processes.")
+
+    # --- inner loop (intrinsic impedance + short-latency reflexes, both limbs) ---
+    drive_stiffness_nm_rad: float = Field(
+        30.0, gt=0, description="Stiffness of the pair about the commanded trajectory "
+        "(elbow intrinsic+reflex stiffness at low co-contraction is ~10–20 N·m/rad per arm).")
+    drive_damping_nm_s_rad: float = Field(
+        2.0, ge=0, description="Damping of the pair about the commanded velocity.")
+    ff_inertia_kg_m2: float = Field(
+        0.24, ge=0, description="Internal model of the moved inertia (both terminals with "
+        "rotor, handle and forearm: ≈ 2 × (1.2e-5·66² + 0.065)).")
+    ff_friction_nm: float = Field(
+        1.0, ge=0, description="Internal model of the rig's friction felt at the active "
+        "handle (two gearheads, 66·6.5 mN·m each, more when back-driven).")
+    friction_omega_scale_rad_s: float = Field(
+        0.03, gt=0, description="Velocity scale of the smooth sign used for friction "
+        "feedforward and resistance.")
+
+    # --- plan ---
+    plan_smoothing_s: float = Field(
+        0.15, gt=0, description="Time constant of the critically damped smoothing of "
+        "the planned trajectory (corner rounding).")
+    anticipation_initial_s: float = Field(0.15, ge=0, le=1.0)
+    anticipation_final_s: float = Field(
+        0.30, ge=0, le=1.0, description="Lead on the visible reference; ≤ the 1 s "
+        "look-ahead of the display. Roughly the smoothing lag (2τ) when well learned.")
+    aim_drift_initial_deg: float = Field(2.0, ge=0)
+    aim_drift_final_deg: float = Field(
+        1.3, ge=0, description="Std of the subject's aim around the (undrawn) centre line.")
+    aim_drift_tau_s: float = Field(2.0, gt=0, description="Correlation time of the aim drift.")
+    aim_drift_smoothing_s: float = Field(
+        0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes).")
+
+    # --- visual loop ---
+    visual_delay_initial_s: float = Field(0.18, ge=0.0, le=0.5)
+    visual_delay_final_s: float = Field(
+        0.12, ge=0.0, le=0.5, description="Visual feedback delay (SPEC §9: 100–200 ms).")
+    visual_gain_initial: float = Field(0.35, ge=0)
+    visual_gain_final: float = Field(
+        0.55, ge=0, description="Proportional gain from the delayed seen error to θ_c.")
+    visual_integral_initial_1_s: float = Field(1.0, ge=0)
+    visual_integral_final_1_s: float = Field(
+        1.6, ge=0, description="Integral gain (1/s) of the delayed seen error.")
+    visual_integral_limit_deg: float = Field(
+        8.0, gt=0, description="Anti-windup bound of the visual correction.")
+
+    # --- motor noise ---
+    motor_noise_cv_initial: float = Field(0.12, ge=0)
+    motor_noise_cv_final: float = Field(
+        0.08, ge=0, description="Noise std per unit of |active command| (signal-dependent).")
+    motor_noise_floor_nm: float = Field(0.02, ge=0)
+    motor_noise_bandwidth_hz: float = Field(
+        4.0, gt=0, description="First-order bandwidth of the motor noise (force tremor).")
+
+    # --- friction feedforward (learning the rig) ---
+    friction_ff_initial: float = Field(0.3, ge=0)
+    friction_ff_final: float = Field(0.8, ge=0)
+
+    learning_tau_tasks: float = Field(
+        3.0, gt=0, description="Tasks for 63 % of the practice improvement.")
+    tasks_done_initial: int = Field(0, ge=0, description="Practice before this session.")
+
+    # --- gravity ---
+    gravity_comp_gain: float = Field(
+        0.9, ge=0, description="Fraction of the forearm's gravity torque an active limb "
+        "compensates (imperfect internal model).")
+    limp_gravity_support: float = Field(
+        1.0, ge=0, le=1, description="Fraction of a limp limb's weight carried by an arm "
+        "support (1 = fully supported, as when a therapist rests it on the table).")
+
+    # --- force sharing ---
+    assist_share: float = Field(
+        0.5, ge=0, lt=1, description="Fraction of the drive the helper limb gives in "
+        "active-assisted mode.")
+    resist_torque_nm: float = Field(
+        0.6, ge=0, description="Helper's resistance in active-resisted mode ([LI] §4.2.2: "
+        "'a relatively small resistant force').")
+    helper_on_free_handle: bool = Field(
+        False, description="Unilateral pattern: a second person loads the free handle per "
+        "mode ([LI] §4.3); otherwise the free handle gets zero limb torque.")
+    limp_stiffness_nm_rad: float = Field(
+        1.5, ge=0, description="Passive tone of a limp limb about its rest posture.")
+    limp_damping_nm_s_rad: float = Field(0.15, ge=0)
+    rest_posture_rad: float | None = Field(
+        None, description="Rest posture of a limp limb; None = the task's base angle.")
+
+    # --- caps and impairment ---
+    torque_cap_nm: float = Field(
+        6.0, gt=0, description="Maximum active handle torque of a healthy limb.")
+    impaired_side: Literal["left", "right"] | None = None
+    weakness_cap_scale: float = Field(
+        1.0, gt=0, le=1, description="Impaired limb's torque cap = scale × torque_cap_nm.")
+    spasticity_gain_nm_s_rad: float = Field(
+        0.0, ge=0, description="Velocity-dependent resistance of the impaired limb above "
+        "the threshold (0 = no spasticity).")
+    spasticity_threshold_rad_s: float = Field(
+        0.35, ge=0, description="Stretch-velocity threshold of spasticity (≈ 20 °/s).")
+    spasticity_cap_nm: float = Field(2.0, ge=0, description="Bound of the spastic torque.")
+
+    @model_validator(mode="after")
+    def _check(self) -> SubjectConfig:
+        if self.impaired_side is None and (
+            self.weakness_cap_scale != 1.0 or self.spasticity_gain_nm_s_rad != 0.0
+        ):
+            raise ValueError("weakness/spasticity need impaired_side")
+        return self
+
+
+@dataclass(frozen=True, slots=True)
+class LearnedParams:
+    """Practice-dependent parameters in force for one task."""
+
+    tasks_done: int
+    visual_delay_s: float
+    visual_gain: float
+    visual_integral_1_s: float
+    aim_drift_rad: float
+    motor_noise_cv: float
+    friction_ff: float
+    anticipation_s: float
+
+
+@dataclass(slots=True)
+class TorqueBreakdown:
+    """Components of the last tick's torques, for tests and diagnostics (N·m)."""
+
+    drive_nm: float = 0.0
+    voluntary_1_nm: float = 0.0  # share of the drive given by the limb on terminal 1
+    voluntary_2_nm: float = 0.0
+    passive_1_nm: float = 0.0  # limp tone + spasticity (not capped by the torque cap)
+    passive_2_nm: float = 0.0
+    theta_c_rad: float = 0.0
+
+
+class LimbPair:
+    """The two limbs' bodies: force sharing, gravity, noise, caps, impairment.
+
+    Shared by :class:`VirtualSubject` and the interactive source so both obey
+    SPEC §4 identically; subclasses compute the central drive.
+    """
+
+    def __init__(
+        self,
+        config: SubjectConfig | None = None,
+        *,
+        dt_s: float = 1e-3,
+        gravity_torque: Callable[[int, float], float] | None = None,
+    ) -> None:
+        """``gravity_torque(side, theta_rad) -> N·m`` is the rig's forearm gravity load
+        (the term the physics subtracts; see :func:`gravity_from_params`), or None
+        when the physics has none."""
+        self.config = config or SubjectConfig()
+        self.dt_s = dt_s
+        self._gravity = gravity_torque
+        self.breakdown = TorqueBreakdown()
+        self._mode = "passive-driven"
+        self._active = 1
+        self._pattern = "bimanual"
+        self._rest = 0.0
+        self._noise_cv = 0.0
+
+    def _set_roles(self, mode: object, direction: object, pattern: object) -> None:
+        mode_s, pattern_s = mode_value(mode), mode_value(pattern)
+        if mode_s not in _MODES:
+            raise ValueError(f"unknown mode {mode_s!r}")
+        if pattern_s not in _PATTERNS:
+            raise ValueError(f"unknown pattern {pattern_s!r}")
+        active = active_terminal(direction)
+        self._mode, self._pattern, self._active = mode_s, pattern_s, active
+
+    def _distribute(
+        self, drive: float, omega_c: float, th1: float, w1: float, th2: float, w2: float,
+        n1: float, n2: float,
+    ) -> tuple[float, float]:
+        """Force sharing, gravity, noise, caps and impairment for both limbs."""
+        c = self.config
+        mode = self._mode
+        unilateral = self._pattern == "unilateral"
+        v_act, v_help = share_drive(
+            mode, drive, omega_c, c.assist_share, c.resist_torque_nm,
+            c.friction_omega_scale_rad_s)
+        active = self._active
+        # Which limbs are on a handle, and whether the helper is limp.
+        helper_present = not unilateral or c.helper_on_free_handle
+        helper_limp = mode == "passive-driven" and not unilateral
+        if unilateral and c.helper_on_free_handle and mode == "passive-driven":
+            helper_present = False  # nobody "drives limply"; the free handle stays free
+        if active == 1:
+            v1, v2 = v_act, (v_help if helper_present else 0.0)
+            on1, on2 = True, helper_present
+            limp1, limp2 = False, helper_limp
+        else:
+            v1, v2 = (v_help if helper_present else 0.0), v_act
+            on1, on2 = helper_present, True
+            limp1, limp2 = helper_limp, False
+        # A second person on the free handle is not the subject's own limb: no
+        # gravity load of the subject's forearm there.
+        own1 = not (unilateral and active == 2)
+        own2 = not (unilateral and active == 1)
+        noise_cv = self._noise_cv
+        tau1, p1 = self._limb(1, on1, own1, limp1, v1, th1, w1, n1, noise_cv)
+        tau2, p2 = self._limb(2, on2, own2, limp2, v2, th2, w2, n2, noise_cv)
+        b = self.breakdown
+        b.drive_nm = drive
+        b.voluntary_1_nm = v1
+        b.voluntary_2_nm = v2
+        b.passive_1_nm = p1
+        b.passive_2_nm = p2
+        return tau1, tau2
+
+    def _limb(
+        self, side: int, on_handle: bool, own_limb: bool, limp: bool, voluntary: float,
+        theta: float, omega: float, noise: float, noise_cv: float,
+    ) -> tuple[float, float]:
+        """One limb's handle torque and its passive part."""
+        if not on_handle:
+            return 0.0, 0.0
+        c = self.config
+        impaired = (c.impaired_side == "left" and side == 1) or (
+            c.impaired_side == "right" and side == 2)
+        grav = 0.0
+        if self._gravity is not None and own_limb:
+            g = self._gravity(side, theta)
+            grav = (c.limp_gravity_support if limp else c.gravity_comp_gain) * g
+        passive = 0.0
+        if limp:
+            # Limp limb: passive tone about the rest posture; the arm support's
+            # share of gravity is not muscle torque, so it is not noisy or capped.
+            passive = -c.limp_stiffness_nm_rad * (theta - self._rest) - (
+                c.limp_damping_nm_s_rad * omega)
+            active = 0.0
+            support = grav
+        else:
+            command = voluntary + grav
+            sigma = noise_cv * (command if command >= 0.0 else -command) + c.motor_noise_floor_nm
+            active = command + sigma * noise
+            support = 0.0
+        cap = c.torque_cap_nm * (c.weakness_cap_scale if impaired else 1.0)
+        if active > cap:
+            active = cap
+        elif active < -cap:
+            active = -cap
+        if impaired and c.spasticity_gain_nm_s_rad > 0.0:
+            excess = (omega if omega >= 0.0 else -omega) - c.spasticity_threshold_rad_s
+            if excess > 0.0:
+                spas = c.spasticity_gain_nm_s_rad * excess
+                if spas > c.spasticity_cap_nm:
+                    spas = c.spasticity_cap_nm
+                passive -= spas if omega > 0.0 else -spas
+        return active + support + passive, passive
+
+
+class VirtualSubject(LimbPair):
+    """Simulated human on both handles; implements ``LimbTorqueSource``.
+
+    Typical use: ``set_task(reference, mode, direction, pattern)`` before a task,
+    let the rig call :meth:`torques` every tick, ``end_task()`` afterwards (which
+    counts the practice). Between tasks the subject holds its posture.
+    """
+
+    def __init__(
+        self,
+        config: SubjectConfig | None = None,
+        *,
+        dt_s: float = 1e-3,
+        gravity_torque: Callable[[int, float], float] | None = None,
+    ) -> None:
+        super().__init__(config, dt_s=dt_s, gravity_torque=gravity_torque)
+        self.tasks_done = self.config.tasks_done_initial
+        self._task_index = 0  # tasks started, for per-task seeds
+        self._has_task = False
+        self._t0: float | None = None
+        self._hold: float | None = None
+        self._n = 0
+        self._ref: list[float] = []
+        self._plan_th: list[float] = []
+        self._plan_w: list[float] = []
+        self._ff: list[float] = []
+        self._drift: list[float] = []
+        self._noise_1: list[float] = []
+        self._noise_2: list[float] = []
+        self._delay_ticks = 0
+        self._ring: list[float] = [0.0]
+        self._ring_ref: list[float] = [0.0]
+        self._x = 0.0
+        self._e_v = 0.0
+        self._last_tick = -1
+        self.learned = self.learned_params()
+        self._noise_cv = self.learned.motor_noise_cv
+
+    # --- learning ------------------------------------------------------------
+    def learned_params(self, tasks_done: int | None = None) -> LearnedParams:
+        """Parameters after ``tasks_done`` tasks (default: the current count)."""
+        c = self.config
+        n = self.tasks_done if tasks_done is None else tasks_done
+        tau = c.learning_tau_tasks
+        return LearnedParams(
+            tasks_done=n,
+            visual_delay_s=_learned(c.visual_delay_initial_s, c.visual_delay_final_s, n, tau),
+            visual_gain=_learned(c.visual_gain_initial, c.visual_gain_final, n, tau),
+            visual_integral_1_s=_learned(
+                c.visual_integral_initial_1_s, c.visual_integral_final_1_s, n, tau),
+            aim_drift_rad=math.radians(
+                _learned(c.aim_drift_initial_deg, c.aim_drift_final_deg, n, tau)),
+            motor_noise_cv=_learned(c.motor_noise_cv_initial, c.motor_noise_cv_final, n, tau),
+            friction_ff=_learned(c.friction_ff_initial, c.friction_ff_final, n, tau),
+            anticipation_s=_learned(c.anticipation_initial_s, c.anticipation_final_s, n, tau),
+        )
+
+    # --- task lifecycle --------------------------------------------------------
+    def set_task(
+        self,
+        reference: ReferenceLike,
+        mode: object = "active-assisted",
+        direction: object = "left-to-right",
+        pattern: object = "bimanual",
+        *,
+        t_start_s: float | None = None,
+    ) -> None:
+        """Prepare a task: precompute plan, drift and noise (not real-time code).
+
+        ``t_start_s`` is the simulated time of the reference's t = 0; None means
+        the first :meth:`torques` call after this one.
+        """
+        self._set_roles(mode, direction, pattern)
+        c, dt = self.config, self.dt_s
+        self.learned = lp = self.learned_params()
+        self._noise_cv = lp.motor_noise_cv
+
+        ref = np.asarray(reference.theta_ref_rad, dtype=float)
+        n = int(ref.size)
+        if n < 2:
+            raise ValueError("reference needs at least two samples")
+        rng = np.random.default_rng([c.seed, self._task_index])
+        self._task_index += 1
+
+        # Plan: visible reference shifted forward by the anticipation lead, then a
+        # critically damped 2nd-order smoothing (two cascaded first-order lags).
+        lead = round(lp.anticipation_s / dt)
+        shifted = np.concatenate([ref[lead:], np.full(min(lead, n), ref[-1])])[:n]
+        a = dt / (c.plan_smoothing_s + dt)
+        plan = _lowpass(_lowpass(shifted, a, ref[0]), a, ref[0])
+        plan_w = np.gradient(plan, dt)
+        plan_acc = np.gradient(plan_w, dt)
+        ff = c.ff_inertia_kg_m2 * plan_acc + lp.friction_ff * c.ff_friction_nm * np.tanh(
+            plan_w / c.friction_omega_scale_rad_s)
+
+        # Aim drift: Ornstein–Uhlenbeck with the learned std, starting at rest.
+        phi = math.exp(-dt / c.aim_drift_tau_s)
+        # Smoothed once more so the aim wanders without velocity spikes; rescaled so
+        # its std stays the configured one.
+        drift = _ar1(rng.standard_normal(n), phi, lp.aim_drift_rad)
+        b = dt / (c.aim_drift_smoothing_s + dt)
+        gain = math.sqrt((1.0 + phi * (1.0 - b)) / (1.0 - phi * (1.0 - b)) * b / (2.0 - b))
+        drift = _lowpass(drift, b, 0.0) / gain
+        # Unit-variance band-limited motor noise per limb.
+        phi_n = math.exp(-2.0 * math.pi * c.motor_noise_bandwidth_hz * dt)
+        noise_1 = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
+        noise_2 = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
+
+        self._n = n
+        self._ref = ref.tolist()
+        self._plan_th = plan.tolist()
+        self._plan_w = plan_w.tolist()
+        self._ff = ff.tolist()
+        self._drift = drift.tolist()
+        self._noise_1 = noise_1.tolist()
+        self._noise_2 = noise_2.tolist()
+        self._delay_ticks = max(0, round(lp.visual_delay_s / dt))
+        size = self._delay_ticks + 1
+        self._ring = [float("nan")] * size
+        self._ring_ref = [float("nan")] * size
+        self._x = 0.0
+        self._e_v = 0.0
+        self._last_tick = -1
+        self._rest = float(ref[0]) if c.rest_posture_rad is None else c.rest_posture_rad
+        self._t0 = t_start_s
+        self._has_task = True
+
+    def end_task(self) -> None:
+        """Finish the task: count it as practice and hold the current posture."""
+        if self._has_task:
+            self.tasks_done += 1
+        self._has_task = False
+        self._hold = None
+        self.learned = self.learned_params()
+        self._noise_cv = self.learned.motor_noise_cv
+
+    # --- real-time path ----------------------------------------------------------
+    def torques(self, t_s: float, state: HandleState) -> tuple[float, float]:
+        """Handle-side limb torques (τ_limb,1, τ_limb,2) in N·m for this tick."""
+        c = self.config
+        th1 = state.theta_1_rad
+        w1 = state.omega_1_rad_s
+        th2 = state.theta_2_rad
+        w2 = state.omega_2_rad_s
+        seen = 0.5 * (th1 + th2)
+        seen_w = 0.5 * (w1 + w2)
+
+        if self._has_task:
+            if self._t0 is None:
+                self._t0 = t_s
+            i = round((t_s - self._t0) / self.dt_s)
+            if i < 0:
+                i = 0
+            last = self._n - 1
+            k = i if i < last else last
+            # Delayed visual error: the ring holds what was on screen D ticks ago.
+            # Only advance once per tick so repeated calls (diagnostics) are harmless.
+            ring = self._ring
+            size = len(ring)
+            slot = i % size
+            if i != self._last_tick:
+                old_seen = ring[slot]
+                old_ref = self._ring_ref[slot]
+                ring[slot] = seen
+                # The subject compares the handle with where it *thinks* the
+                # centre is, so the aim drift is not corrected by vision.
+                self._ring_ref[slot] = self._ref[k] + self._drift[k]
+                e_v = 0.0 if old_seen != old_seen else old_ref - old_seen  # NaN: not yet seen
+                lim = math.radians(c.visual_integral_limit_deg)
+                x = self._x + self.learned.visual_integral_1_s * e_v * self.dt_s
+                self._x = lim if x > lim else (-lim if x < -lim else x)
+                self._e_v = e_v
+                self._last_tick = i
+            e_v = self._e_v
+            theta_c = self._plan_th[k] + self._drift[k] + self._x + self.learned.visual_gain * e_v
+            omega_c = self._plan_w[k]
+            ff = self._ff[k]
+            n1 = self._noise_1[k]
+            n2 = self._noise_2[k]
+        else:
+            if self._hold is None:
+                self._hold = seen
+            theta_c = self._hold
+            omega_c = 0.0
+            ff = 0.0
+            n1 = n2 = 0.0
+
+        drive = (
+            c.drive_stiffness_nm_rad * (theta_c - seen)
+            + c.drive_damping_nm_s_rad * (omega_c - seen_w)
+            + ff
+        )
+        return self._distribute(drive, omega_c, th1, w1, th2, w2, n1, n2)
+
+def _lowpass(x: np.ndarray, a: float, x0: float) -> np.ndarray:
+    """First-order low-pass y[i] = y[i-1] + a·(x[i] − y[i-1]), y[-1] = x0."""
+    from scipy.signal import lfilter
+
+    y, _ = lfilter([a], [1.0, a - 1.0], x, zi=[(1.0 - a) * x0])
+    return np.asarray(y, dtype=float)
+
+
+def _ar1(
+    white: np.ndarray, phi: float, std: float, *, stationary_start: bool = False
+) -> np.ndarray:
+    """AR(1) process with stationary std ``std`` (starting at 0 unless stationary)."""
+    from scipy.signal import lfilter
+
+    gain = std * math.sqrt(1.0 - phi * phi)
+    zi = [phi * std * float(white[0])] if stationary_start else [0.0]
+    y, _ = lfilter([gain], [1.0, -phi], white, zi=zi)
+    return np.asarray(y, dtype=float)

@@ -1,0 +1,79 @@
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+
+from backend.settings import DEFAULT_SECRET_KEY, Settings
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_default_secret_refused_outside_development() -> None:
+    with pytest.raises(ValidationError, match="DUET_SECRET_KEY"):
+        Settings(env="production", secret_key=DEFAULT_SECRET_KEY)
+    assert Settings(env="development").secret_key == DEFAULT_SECRET_KEY
+    assert Settings(env="production", secret_key="x" * 32).env == "production"
+
+
+def test_database_url_must_name_a_supported_driver() -> None:
+    with pytest.raises(ValidationError, match="database_url"):
+        Settings(database_url="mysql://localhost/duet")
+    assert Settings(database_url="postgresql://u@h/db").database_url.startswith("postgresql+psycopg://")
+
+
+def _cli(*args: str, env: dict[str, str], stdin: str = "") -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "backend", *args], cwd=ROOT, env={**os.environ, **env},
+        input=stdin, capture_output=True, text=True, timeout=60,
+    )
+
+
+def test_cli_migrate_and_user_add(tmp_path: Path) -> None:
+    env = {"DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'cli.db'}", "DUET_NEW_USER_PASSWORD": "a-long-password"}
+    migrated = _cli("migrate", env=env)
+    assert migrated.returncode == 0, migrated.stderr
+    added = _cli("user", "add", "ther@clinic.test", "--role", "therapist", env=env)
+    assert added.returncode == 0, added.stderr
+    assert "created therapist ther@clinic.test" in added.stdout
+    again = _cli("user", "add", "ther@clinic.test", "--role", "therapist", env=env)
+    assert again.returncode == 2 and "already exists" in again.stderr
+    bad_role = _cli("user", "add", "x@clinic.test", "--role", "wizard", env=env)
+    assert bad_role.returncode == 2 and "--role" in bad_role.stderr
+
+
+def test_cli_reports_bad_configuration_naming_the_variable(tmp_path: Path) -> None:
+    result = _cli("migrate", env={"DUET_DATABASE_URL": "oracle://nope"})
+    assert result.returncode == 2
+    assert "DUET_DATABASE_URL" in result.stderr
+
+
+def test_first_start_creates_admin_and_prints_generated_password_once(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from backend.app import create_app
+    from backend.db.migrate import upgrade
+
+    url = f"sqlite:///{tmp_path / 'boot.db'}"
+    upgrade(url)
+    settings = Settings(database_url=url, admin_email="boss@clinic.test")
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out), TestClient(create_app(settings)) as client:
+        pass
+    printed = out.getvalue()
+    assert "boss@clinic.test" in printed
+    password = printed.split("password: ")[1].split()[0]
+    with TestClient(create_app(settings)) as client:
+        ok = client.post("/api/v1/auth/login", json={"email": "boss@clinic.test", "password": password})
+        assert ok.status_code == 200 and ok.json()["user"]["role"] == "admin"
+    second = io.StringIO()
+    with contextlib.redirect_stdout(second), TestClient(create_app(settings)):
+        pass
+    assert "password" not in second.getvalue()  # shown once, never again
