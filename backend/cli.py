@@ -85,6 +85,34 @@ def cmd_user_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_rig_add(args: argparse.Namespace) -> int:
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.errors import Conflict
+    from backend.schemas.sessions import RigCreate
+    from backend.services.rigs import register_rig
+
+    settings = _settings()
+    try:
+        body = RigCreate(name=args.name)
+    except ValidationError as exc:
+        print(f"error: name: {exc.errors()[0]['msg']}", file=sys.stderr)
+        return EXIT_USAGE
+    engine = create_db_engine(settings.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            rig, token = register_rig(session, settings.secret_key, body.name, actor_id=None)
+            rig_id = rig.id
+    except Conflict as exc:
+        print(f"error: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        engine.dispose()
+    print(f"registered rig {body.name} (id {rig_id})")
+    print(f"DUET_RIG_TOKEN={token}")
+    print("(the token is shown once; it is stored only as a digest)", file=sys.stderr)
+    return 0
+
+
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
     from backend.settings import Settings
@@ -121,6 +149,11 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])
     add.add_argument("--name", help="full name")
     add.set_defaults(func=cmd_user_add)
+
+    rig = sub.add_parser("rig", help="manage rigs").add_subparsers(dest="rig_cmd", required=True)
+    rig_add = rig.add_parser("add", help="register a rig and print its gateway token once")
+    rig_add.add_argument("name")
+    rig_add.set_defaults(func=cmd_rig_add)
 
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi

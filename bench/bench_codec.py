@@ -22,6 +22,7 @@ from gateway.rig.serial.codec import (
     SensorFrame,
     encode,
 )
+from gateway.stream.messages import encode_samples
 
 GOAL_FRAMES_PER_S = 100_000
 
@@ -98,11 +99,20 @@ def main() -> None:
         d = Decoder()
         assert len(d.feed(blob)) == n
 
+    # Websocket samples batch (50 Hz → 20 samples × 9 channels), for scale.
+    batch = [[0.001 * i + 0.1 * k for i in range(20)] for k in range(9)]
+
+    def ws_batches() -> None:
+        for i in range(1000):
+            b = batch
+            encode_samples(i, b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8])
+
     t_enc = _best(enc, args.repeats)
     t_dec = _best(dec, args.repeats)
     t_rt = _best(rt, args.repeats)
     t_rt_cmd = _best(rt_cmd, args.repeats)
     t_bulk = _best(dec_bulk, args.repeats)
+    t_ws = _best(ws_batches, args.repeats)
     print(
         json.dumps(
             {
@@ -113,6 +123,7 @@ def main() -> None:
                 "frame": "sensor (33 bytes on the wire)",
                 "command_roundtrip_frames_per_s": round(n / t_rt_cmd),
                 "decode_bulk_frames_per_s": round(n / t_bulk),
+                "ws_samples_batch20_us": round(t_ws / 1000 * 1e6, 1),
                 "frames": n,
                 "repeats": args.repeats,
                 "python": platform.python_version(),

@@ -6,7 +6,9 @@ public edge (schemas, ``TaskMetrics.to_dict``, the CLI).
 
 Modules: :mod:`.schemas` (wire models), :mod:`.reference` (SPEC §5),
 :mod:`.protocol` (SPEC §6), :mod:`.metrics` (SPEC §7 per task),
-:mod:`.stats` (SPEC §7 across tasks and sessions).
+:mod:`.stats` (SPEC §7 across tasks and sessions; import it explicitly,
+``from training.stats import rank_sum_test``, so light users do not pay for
+importing scipy.stats).
 """
 
 from __future__ import annotations
@@ -15,7 +17,6 @@ from .metrics import TaskMetrics, TorqueChannels, compute_task_metrics
 from .protocol import TEMPLATES, Step, expand_protocol, get_template, needs_retry
 from .reference import Reference, generate_reference, generate_task_set
 from .schemas import ControlDirection, Mode, Pattern, PhaseSpec, ProtocolSpec, TaskParameters
-from .stats import RankSumResult, rank_sum_test
 
 __all__ = [
     "TEMPLATES",
@@ -24,7 +25,6 @@ __all__ = [
     "Pattern",
     "PhaseSpec",
     "ProtocolSpec",
-    "RankSumResult",
     "Reference",
     "Step",
     "TaskMetrics",
@@ -36,5 +36,4 @@ __all__ = [
     "generate_task_set",
     "get_template",
     "needs_retry",
-    "rank_sum_test",
 ]

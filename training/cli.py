@@ -42,7 +42,19 @@ REQUIRED_COLUMNS: tuple[str, ...] = (
     "omega_2_dps",
 )
 BAND_COLUMNS: tuple[str, str] = ("theta_upper_deg", "theta_lower_deg")
-TORQUE_COLUMNS: tuple[str, ...] = ("torque_in_nm", "torque_out_nm", "current_a", "duty")
+#: Optional channels: master/slave torques by role or by terminal (the
+#: recording's torque_1_nm/torque_2_nm, NaN when no transducer is fitted),
+#: loop current, and the supplementary voltage (e_sup_v, else duty × 12 V).
+TORQUE_COLUMNS: tuple[str, ...] = (
+    "torque_in_nm",
+    "torque_out_nm",
+    "torque_1_nm",
+    "torque_2_nm",
+    "loop_current_a",
+    "current_a",
+    "duty",
+    "e_sup_v",
+)
 
 
 class CliError(Exception):
@@ -116,20 +128,37 @@ def _band_width_deg(cols: dict[str, npt.NDArray[np.float64]], given: float | Non
     )
 
 
+def _present(cols: dict[str, npt.NDArray[np.float64]], name: str) -> bool:
+    """A column counts when it exists and is not entirely NaN (no transducer)."""
+    return name in cols and not bool(np.isnan(cols[name]).all())
+
+
+def _torques(cols: dict[str, npt.NDArray[np.float64]], measured_side: int) -> TorqueChannels | None:
+    if _present(cols, "torque_in_nm") and _present(cols, "torque_out_nm"):
+        t_in, t_out = cols["torque_in_nm"], cols["torque_out_nm"]
+    elif _present(cols, "torque_1_nm") and _present(cols, "torque_2_nm"):
+        master = "torque_1_nm" if measured_side == 2 else "torque_2_nm"
+        slave = "torque_2_nm" if measured_side == 2 else "torque_1_nm"
+        t_in, t_out = cols[master], cols[slave]
+    else:
+        return None
+    current = next((cols[c] for c in ("loop_current_a", "current_a") if _present(cols, c)), None)
+    return TorqueChannels(
+        torque_in_nm=t_in,
+        torque_out_nm=t_out,
+        current_a=current,
+        duty=cols["duty"] if _present(cols, "duty") else None,
+        e_sup_v=cols["e_sup_v"] if _present(cols, "e_sup_v") else None,
+    )
+
+
 def _cmd_metrics(args: argparse.Namespace, out: TextIO) -> None:
     cols = _read_csv(args.file)
     d_deg = _band_width_deg(cols, args.band_width)
     if not (math.isfinite(d_deg) and d_deg > 0):
         raise CliError(f"band width must be positive, got {d_deg:g}")
     rad = np.deg2rad
-    torques: TorqueChannels | None = None
-    if "torque_in_nm" in cols and "torque_out_nm" in cols:
-        torques = TorqueChannels(
-            torque_in_nm=cols["torque_in_nm"],
-            torque_out_nm=cols["torque_out_nm"],
-            current_a=cols.get("current_a"),
-            duty=cols.get("duty"),
-        )
+    torques = _torques(cols, args.measured_side)
     m = compute_task_metrics(
         cols["t_s"],
         rad(cols["theta_ref_deg"]),
@@ -249,7 +278,10 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
     """Run the CLI; returns the exit status (0 ok, 2 bad input)."""
     stream = sys.stdout if out is None else out
-    args = _parser().parse_args(argv)
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:  # usage errors (already printed, one line) and --help
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         if args.command == "metrics":
             _cmd_metrics(args, stream)

@@ -87,7 +87,8 @@ def rms(x: ArrayLike) -> float:
 
 
 def _rms(a: FloatArray) -> float:
-    ss = float(np.dot(a, a))
+    with np.errstate(over="ignore"):
+        ss = float(np.dot(a, a))
     if math.isfinite(ss) and (ss == 0.0 or ss > 1e-200):
         return math.sqrt(ss / a.shape[0])
     scale = float(np.max(np.abs(a)))
@@ -241,7 +242,7 @@ def _efficiency_index(
     # cannot overflow (W is then 0 to double precision anyway).
     iei = np.square(w)
     np.subtract(threshold, iei, out=iei)
-    iei *= 1.0 / width
+    iei /= width
     np.clip(iei, -700.0, 700.0, out=iei)
     np.exp(iei, out=iei)
     iei += 1.0
@@ -254,7 +255,7 @@ def _efficiency_index(
     span = float(np.max(s) - np.min(s))
     if span > 0.0:
         z = np.subtract(s, ref, out=gap)
-        z *= 1.0 / span
+        z /= span
         np.square(z, out=z)
         z += 1.0
         iei /= z
@@ -266,11 +267,12 @@ class TorqueChannels:
     """Optional torque/electrical channels of a task ([LI] Eq. 13, 16, 20–21).
 
     ``torque_in_nm`` is the master (input) terminal torque and ``torque_out_nm``
-    the slave (output) one, both positive in the sense of the power they carry
-    (input torque driving, output torque resisting). ``current_a`` and
-    ``duty`` (α ∈ [−1, 1]) enable η_E and the supplementary power
-    P_sup = α·U_s·i ([LI] Eq. 21, SPEC §1.1 e_sup = α·U_s). ``emf_constant_v_s``
-    is the slave's back-EMF constant referred to the terminal (kE·N), used for
+    the slave (output) one, each in its terminal's own frame (sign conventions
+    do not matter: λ_T is a magnitude and the mechanical powers are taken as
+    magnitudes). ``current_a`` with ``e_sup_v`` (the bridge voltage) or
+    ``duty`` (α ∈ [−1, 1], e_sup = α·U_s, SPEC §1.1) enables η_E and the
+    supplementary power P_sup = e_sup·i ([LI] Eq. 21). ``emf_constant_v_s`` is
+    the slave's back-EMF constant referred to the terminal (kE·N), used for
     P_M-s = e_s·i ([LI] Eq. 12).
     """
 
@@ -278,6 +280,7 @@ class TorqueChannels:
     torque_out_nm: FloatArray
     current_a: FloatArray | None = None
     duty: FloatArray | None = None
+    e_sup_v: FloatArray | None = None
     supply_v: float = 12.0
     emf_constant_v_s: float = 0.0199 * 66.0
 
@@ -293,34 +296,45 @@ def force_sensing_coefficient(torque_in_nm: ArrayLike, torque_out_nm: ArrayLike)
     tin = _as_1d("torque_in", torque_in_nm)
     tout = _as_1d("torque_out", torque_out_nm)
     _same_length(torque_in=tin, torque_out=tout)
+    return _force_sensing(tin, tout)
+
+
+def _force_sensing(tin: FloatArray, tout: FloatArray) -> float | None:
+    n = int(tin.shape[0])
     x = tout - np.mean(tout)
     sxx = float(np.dot(x, x))
-    scale = float(np.max(np.abs(tout))) if tout.size else 0.0
-    if tin.shape[0] < 2 or sxx <= (1e-12 * max(scale, 1e-300)) ** 2 * tin.shape[0]:
+    scale = float(max(np.max(tout), -np.min(tout)))
+    if n < 2 or sxx <= (1e-12 * max(scale, 1e-300)) ** 2 * n:
         return None
-    slope = float(np.dot(x, tin - np.mean(tin))) / sxx
+    # Σx·(y − ȳ) = Σx·y because Σx = 0
+    slope = float(np.dot(x, tin)) / sxx
     return abs(slope)
 
 
 def energy_recycling_efficiency(
     omega_slave_rad_s: ArrayLike,
     current_a: ArrayLike,
-    duty: ArrayLike,
-    supply_v: float = 12.0,
+    e_sup_v: ArrayLike,
     emf_constant_v_s: float = 0.0199 * 66.0,
 ) -> float | None:
     """η_E = (P_M-s − P_sup)/P_M-s × 100 % ([LI] Eq. 13), task-averaged powers.
 
-    P_M-s = e_s·i = kE·N·ω_s·i ([LI] Eq. 12), P_sup = α·U_s·i ([LI] Eq. 21).
-    None when the slave motor's mean electromagnetic power is not positive.
+    P_M-s = e_s·i = kE·N·ω_s·i ([LI] Eq. 12), P_sup = e_sup·i = α·U_s·i
+    ([LI] Eq. 21, SPEC §1.1). The ratio does not depend on the current's sign
+    convention. None when the slave motor's mean electromagnetic power is 0.
     """
     w = _as_1d("omega_slave", omega_slave_rad_s)
     i = _as_1d("current", current_a)
-    a = _as_1d("duty", duty)
-    _same_length(omega_slave=w, current=i, duty=a)
-    p_m = float(np.mean(emf_constant_v_s * w * i))
-    p_sup = float(np.mean(a * supply_v * i))
-    if not p_m > 0.0:
+    e = _as_1d("e_sup", e_sup_v)
+    _same_length(omega_slave=w, current=i, e_sup=e)
+    return _energy_recycling(w, i, e, emf_constant_v_s)
+
+
+def _energy_recycling(w: FloatArray, i: FloatArray, e: FloatArray, k: float) -> float | None:
+    n = int(w.shape[0])
+    p_m = k * float(np.dot(w, i)) / n
+    p_sup = float(np.dot(e, i)) / n
+    if p_m == 0.0:
         return None
     return (p_m - p_sup) / p_m * 100.0
 
@@ -334,21 +348,29 @@ def system_efficiency(
 ) -> float | None:
     """η_sys = P_out/(P_in + P_sup) × 100 % ([LI] Eq. 20–21), task-averaged powers.
 
-    P_in = T_in·ω_in, P_out = T_out·ω_out, P_sup = α·U_s·i (0 if not given).
-    None when the denominator is not positive.
+    P_in = |mean(T_in·ω_in)|, P_out = |mean(T_out·ω_out)| (magnitudes, so the
+    terminals' torque sign conventions do not matter), P_sup = mean(e_sup·i)
+    (0 if not given). None when the denominator is not positive.
     """
     tin = _as_1d("torque_in", torque_in_nm)
     win = _as_1d("omega_in", omega_in_rad_s)
     tout = _as_1d("torque_out", torque_out_nm)
     wout = _as_1d("omega_out", omega_out_rad_s)
     _same_length(torque_in=tin, omega_in=win, torque_out=tout, omega_out=wout)
-    p_in = float(np.mean(tin * win))
-    p_out = float(np.mean(tout * wout))
     p_sup = 0.0
     if p_sup_w is not None:
         ps = _as_1d("p_sup", p_sup_w)
         _same_length(torque_in=tin, p_sup=ps)
         p_sup = float(np.mean(ps))
+    return _system_efficiency(tin, win, tout, wout, p_sup)
+
+
+def _system_efficiency(
+    tin: FloatArray, win: FloatArray, tout: FloatArray, wout: FloatArray, p_sup: float
+) -> float | None:
+    n = int(tin.shape[0])
+    p_in = abs(float(np.dot(tin, win))) / n
+    p_out = abs(float(np.dot(tout, wout))) / n
     denom = p_in + p_sup
     if not denom > 0.0:
         return None
@@ -462,54 +484,71 @@ def compute_task_metrics(
     else:
         raise ValueError(f"measured_side must be 1 or 2, got {measured_side!r}")
 
-    err = ref - ths
-    e_rms = _rms(err)
-    # δθ = max(θ_s − θ_U, 0) + max(θ_L − θ_s, 0) with θ_U/L = θ_ref ± d/2 (Eq. 26)
-    abs_err = np.abs(err)
-    dtheta = abs_err - 0.5 * d
-    np.maximum(dtheta, 0.0, out=dtheta)
-    werr = np.subtract(wref, ws)
-    # θ_MD: |err|·cos α with cos(arctan ω) = 1/sqrt(1 + ω²) (Eq. 27)
-    sec_alpha = np.square(wref)
-    sec_alpha += 1.0
-    np.sqrt(sec_alpha, out=sec_alpha)
-    abs_err /= sec_alpha
-    theta_md = float(np.mean(abs_err))
-    omega_sd = _rms(werr)
-    np.abs(werr, out=werr)
-    omega_md = float(np.mean(werr))
-    metrics = TaskMetrics(
-        score=_score_from_rms(e_rms, d),
-        theta_rms_rad=e_rms,
-        theta_bar_rad=float(np.mean(dtheta)),
-        theta_sd_rad=_rms(dtheta),
-        omega_sd_rad_s=omega_sd,
-        theta_md_rad=theta_md,
-        omega_md_rad_s=omega_md,
-        max_gap_rad=_max_abs_diff(th1, th2),
-        max_gap_rad_s=_max_abs_diff(w1, w2),
-        rom_rad=float(np.max(ths) - np.min(ths)),
-        travel_rad=float(np.sum(np.abs(np.diff(ths)))),
-        efficiency_index=_efficiency_index(thm, ths, ref, ws, ei_threshold, ei_width),
-        n_samples=n,
-        duration_s=float(t[-1] - t[0]),
-        measured_side=measured_side,
-        band_width_rad=d,
-    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        err = ref - ths
+        e_rms = _rms(err)
+        # δθ = max(θ_s − θ_U, 0) + max(θ_L − θ_s, 0) with θ_U/L = θ_ref ± d/2 (Eq. 26)
+        abs_err = np.abs(err)
+        dtheta = abs_err - 0.5 * d
+        np.maximum(dtheta, 0.0, out=dtheta)
+        werr = np.subtract(wref, ws)
+        # θ_MD: |err|·cos α with cos(arctan ω) = 1/sqrt(1 + ω²) (Eq. 27)
+        sec_alpha = np.square(wref)
+        sec_alpha += 1.0
+        np.sqrt(sec_alpha, out=sec_alpha)
+        abs_err /= sec_alpha
+        theta_md = float(np.mean(abs_err))
+        omega_sd = _rms(werr)
+        np.abs(werr, out=werr)
+        omega_md = float(np.mean(werr))
+        metrics = TaskMetrics(
+            score=_score_from_rms(e_rms, d),
+            theta_rms_rad=e_rms,
+            theta_bar_rad=float(np.mean(dtheta)),
+            theta_sd_rad=_rms(dtheta),
+            omega_sd_rad_s=omega_sd,
+            theta_md_rad=theta_md,
+            omega_md_rad_s=omega_md,
+            max_gap_rad=_max_abs_diff(th1, th2),
+            max_gap_rad_s=_max_abs_diff(w1, w2),
+            rom_rad=float(np.max(ths) - np.min(ths)),
+            travel_rad=float(np.sum(np.abs(np.diff(ths)))),
+            efficiency_index=_efficiency_index(thm, ths, ref, ws, ei_threshold, ei_width),
+            n_samples=n,
+            duration_s=float(t[-1] - t[0]),
+            measured_side=measured_side,
+            band_width_rad=d,
+        )
+    _check_finite_result(metrics)
+
     if torques is None:
         return metrics
     tc = torques if isinstance(torques, TorqueChannels) else _torques_from_mapping(torques)
-    lam = force_sensing_coefficient(tc.torque_in_nm, tc.torque_out_nm)
-    _same_length(t_s=t, torque_in=np.asarray(tc.torque_in_nm))
-    p_sup: FloatArray | None = None
-    eta_e: float | None = None
-    if tc.current_a is not None and tc.duty is not None:
-        cur = _as_1d("current", tc.current_a)
-        duty = _as_1d("duty", tc.duty)
-        _same_length(t_s=t, current=cur, duty=duty)
-        eta_e = energy_recycling_efficiency(ws, cur, duty, tc.supply_v, tc.emf_constant_v_s)
-        p_sup = duty * tc.supply_v * cur
-    eta_sys = system_efficiency(tc.torque_in_nm, wm, tc.torque_out_nm, ws, p_sup)
+    tin = _as_1d("torque_in", tc.torque_in_nm)
+    tout = _as_1d("torque_out", tc.torque_out_nm)
+    _same_length(t_s=t, torque_in=tin, torque_out=tout)
+    with np.errstate(over="ignore", invalid="ignore"):
+        lam = _force_sensing(tin, tout)
+        p_sup = 0.0
+        eta_e: float | None = None
+        if tc.current_a is not None and (tc.e_sup_v is not None or tc.duty is not None):
+            cur = _as_1d("current", tc.current_a)
+            if tc.e_sup_v is not None:
+                e_sup = _as_1d("e_sup", tc.e_sup_v)
+            else:
+                assert tc.duty is not None
+                e_sup = _as_1d("duty", tc.duty) * tc.supply_v
+            _same_length(t_s=t, current=cur, e_sup=e_sup)
+            eta_e = _energy_recycling(ws, cur, e_sup, tc.emf_constant_v_s)
+            p_sup = float(np.dot(e_sup, cur)) / n
+        eta_sys = _system_efficiency(tin, wm, tout, ws, p_sup)
+    for name, value in (
+        ("force_sensing_coefficient", lam),
+        ("eta_e_pct", eta_e),
+        ("eta_sys_pct", eta_sys),
+    ):
+        if value is not None and not math.isfinite(value):
+            raise ValueError(f"{name} is not finite: input values too large (overflow)")
     return TaskMetrics(
         **{
             **asdict(metrics),
@@ -521,8 +560,22 @@ def compute_task_metrics(
     )
 
 
+def _check_finite_result(m: TaskMetrics) -> None:
+    for name, value in asdict(m).items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{name} is not finite: input values too large (overflow)")
+
+
 def _torques_from_mapping(m: Mapping[str, ArrayLike]) -> TorqueChannels:
-    allowed = {"torque_in_nm", "torque_out_nm", "current_a", "duty", "supply_v", "emf_constant_v_s"}
+    allowed = {
+        "torque_in_nm",
+        "torque_out_nm",
+        "current_a",
+        "duty",
+        "e_sup_v",
+        "supply_v",
+        "emf_constant_v_s",
+    }
     unknown = set(m) - allowed
     if unknown:
         raise ValueError(f"unknown torque channel(s): {', '.join(sorted(unknown))}")
@@ -540,6 +593,7 @@ def _torques_from_mapping(m: Mapping[str, ArrayLike]) -> TorqueChannels:
         torque_out_nm=tout,
         current_a=arr("current_a"),
         duty=arr("duty"),
+        e_sup_v=arr("e_sup_v"),
         supply_v=float(np.asarray(m.get("supply_v", 12.0))),
         emf_constant_v_s=float(np.asarray(m.get("emf_constant_v_s", 0.0199 * 66.0))),
     )

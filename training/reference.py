@@ -115,11 +115,9 @@ def generate_reference(params: TaskParameters, rate_hz: float = 1000.0) -> Refer
     theta *= omega
     theta += np.repeat(theta_start, counts)
     tau = params.corner_blend_s
+    alpha = np.repeat(np.arctan(vel), counts)
     if tau > 0:
-        theta, omega = _blend_corners(t, theta, omega, t_start[1:], np.diff(vel), tau)
-        alpha = np.arctan(omega)
-    else:
-        alpha = np.repeat(np.arctan(vel), counts)
+        _blend_corners(t, theta, omega, alpha, t_start[1:], np.diff(vel), tau)
     half = 0.5 * float(np.deg2rad(params.band_width_deg))
     return Reference(
         t_s=_readonly(t),
@@ -139,35 +137,31 @@ def _blend_corners(
     t: FloatArray,
     theta: FloatArray,
     omega: FloatArray,
+    alpha: FloatArray,
     corners: FloatArray,
     dv: FloatArray,
     tau: float,
-) -> tuple[FloatArray, FloatArray]:
-    """Add the parabolic blend correction around every corner.
+) -> None:
+    """Add the parabolic blend correction around every corner, in place.
 
-    Inside [c − τ/2, c + τ/2] the blended curve is θ_c + v_in·(t − c) +
+    Inside (c − τ/2, c + τ/2) the blended curve is θ_c + v_in·(t − c) +
     Δv·s²/(2τ), s = t − c + τ/2; the linear curve is θ_c + v_in·(t − c) +
     Δv·max(0, t − c). Windows do not overlap (validated in TaskParameters), so
-    only the nearest corner on either side can contribute.
+    each corner touches only its own slice of samples.
     """
-    keep = dv != 0.0
-    corners, dv = corners[keep], dv[keep]
-    if corners.shape[0] == 0:
-        return theta, omega
-    theta = theta.copy()
-    omega = omega.copy()
-    # Samples inside some window: nearest corner c with |t - c| < tau/2.
-    last = corners.shape[0] - 1
-    right_i = np.minimum(np.searchsorted(corners, t), last)
-    left_i = np.maximum(right_i - 1, 0)
-    near = np.where(np.abs(t - corners[left_i]) <= np.abs(t - corners[right_i]), left_i, right_i)
-    c = corners[near]
-    s = t - c + 0.5 * tau
-    inside = np.flatnonzero((s > 0.0) & (s < tau))
-    si, ci, di = s[inside], c[inside], dv[near[inside]]
-    theta[inside] += di * (si * si / (2.0 * tau) - np.maximum(t[inside] - ci, 0.0))
-    omega[inside] += di * (si / tau - (t[inside] >= ci))
-    return theta, omega
+    half = 0.5 * tau
+    for c, d in zip(corners.tolist(), dv.tolist(), strict=True):
+        if d == 0.0:
+            continue
+        i0 = int(np.searchsorted(t, c - half, side="right"))
+        i1 = int(np.searchsorted(t, c + half, side="left"))
+        if i1 <= i0:
+            continue
+        tt = t[i0:i1]
+        sl = tt - (c - half)
+        theta[i0:i1] += d * (sl * sl / (2.0 * tau) - np.maximum(tt - c, 0.0))
+        omega[i0:i1] += d * (sl / tau - (tt >= c))
+        alpha[i0:i1] = np.arctan(omega[i0:i1])
 
 
 def generate_task_set(

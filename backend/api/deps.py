@@ -11,7 +11,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.auth.tokens import token_digest
-from backend.db.models import User
+from backend.db.models import Rig, User
 from backend.db.repositories.users import AuthSessionRepository
 from backend.db.session import session_scope
 from backend.errors import Forbidden, Unauthorized
@@ -22,6 +22,7 @@ __all__ = [
     "SESSION_COOKIE",
     "AdminUser",
     "ClockDep",
+    "CurrentRig",
     "CurrentUser",
     "SessionDep",
     "SettingsDep",
@@ -92,3 +93,22 @@ def require_roles(*roles: Role) -> Callable[[User], User]:
 AdminUser = Annotated[User, Depends(require_roles("admin"))]
 #: Therapists and admins manage subject records; subjects do not.
 StaffUser = Annotated[User, Depends(require_roles("admin", "therapist"))]
+
+
+def get_current_rig(
+    session: SessionDep,
+    settings: SettingsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> Rig:
+    """Gateways authenticate with their rig token (``Authorization: Bearer rig_…``)."""
+    from backend.db.repositories.sessions import RigRepository
+
+    if credentials is None or not credentials.credentials.startswith("rig_"):
+        raise Unauthorized("A rig token is required", headers={"WWW-Authenticate": "Bearer"})
+    rig = RigRepository(session).by_token_hash(token_digest(settings.secret_key, credentials.credentials))
+    if rig is None:
+        raise Unauthorized("Unknown or retired rig token", headers={"WWW-Authenticate": "Bearer"})
+    return rig
+
+
+CurrentRig = Annotated[Rig, Depends(get_current_rig)]

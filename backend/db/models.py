@@ -11,14 +11,27 @@ from sqlalchemy import (
     ForeignKey,
     Index,
     Integer,
+    LargeBinary,
     String,
     Text,
+    UniqueConstraint,
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
 from backend.db.base import Base, UTCDateTime, utcnow
 
-__all__ = ["AuditEvent", "AuthSession", "LoginFailure", "Subject", "User"]
+__all__ = [
+    "AuditEvent",
+    "AuthSession",
+    "LoginFailure",
+    "Recording",
+    "Rig",
+    "SessionPhase",
+    "Subject",
+    "TaskAttempt",
+    "TrainingSession",
+    "User",
+]
 
 
 class User(Base):
@@ -120,3 +133,129 @@ class AuditEvent(Base):
     entity: Mapped[str] = mapped_column(String(32))
     entity_id: Mapped[str | None] = mapped_column(String(64))
     detail: Mapped[dict[str, object] | None] = mapped_column(JSON)
+
+
+class Rig(Base):
+    """A registered rig (one gateway). Its token is shown once and stored as an HMAC digest."""
+
+    __tablename__ = "rigs"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    last_seen_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    last_status: Mapped[dict[str, object] | None] = mapped_column(JSON)
+    retired_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+
+
+class TrainingSession(Base):
+    """One visit: a subject on a rig running a protocol (SPEC §6)."""
+
+    __tablename__ = "training_sessions"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)  # UUID, also the gateway's key
+    subject_id: Mapped[int] = mapped_column(ForeignKey("subjects.id", ondelete="RESTRICT"))
+    rig_id: Mapped[int] = mapped_column(ForeignKey("rigs.id", ondelete="RESTRICT"), index=True)
+    protocol_name: Mapped[str] = mapped_column(String(100))
+    protocol_spec: Mapped[dict[str, object]] = mapped_column(JSON)
+    position_limits: Mapped[dict[str, object]] = mapped_column(JSON)
+    status: Mapped[str] = mapped_column(String(16), default="scheduled")
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    notes: Mapped[str | None] = mapped_column(Text)
+
+    __table_args__ = (
+        Index("ix_training_sessions_subject_created", "subject_id", "created_at"),
+        CheckConstraint(
+            "status IN ('scheduled', 'running', 'paused', 'completed', 'aborted')",
+            name="status_known",
+        ),
+    )
+
+
+class SessionPhase(Base):
+    __tablename__ = "session_phases"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    session_id: Mapped[str] = mapped_column(
+        ForeignKey("training_sessions.id", ondelete="CASCADE"), index=True
+    )
+    phase_index: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(100))
+    mode: Mapped[str] = mapped_column(String(32))
+    direction: Mapped[str] = mapped_column(String(32))
+    pattern: Mapped[str] = mapped_column(String(32))
+    task_count: Mapped[int] = mapped_column(Integer)
+
+    __table_args__ = (UniqueConstraint("session_id", "phase_index", name="uq_session_phases_index"),)
+
+
+class TaskAttempt(Base):
+    """One run of one task (every attempt kept, practice runs included), with its metrics.
+
+    The id is the gateway's task UUID: the upload's Idempotency-Key.
+    """
+
+    __tablename__ = "task_attempts"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    session_id: Mapped[str] = mapped_column(
+        ForeignKey("training_sessions.id", ondelete="CASCADE")
+    )
+    phase_index: Mapped[int] = mapped_column(Integer)
+    task_index: Mapped[int] = mapped_column(Integer)
+    attempt: Mapped[int] = mapped_column(Integer)
+    kind: Mapped[str] = mapped_column(String(16))  # practice | task
+    status: Mapped[str] = mapped_column(String(16))  # completed | aborted
+    fault_reason: Mapped[str | None] = mapped_column(Text)
+    mode: Mapped[str] = mapped_column(String(32))
+    direction: Mapped[str] = mapped_column(String(32))
+    pattern: Mapped[str] = mapped_column(String(32))
+    measured_side: Mapped[int] = mapped_column(Integer)
+    parameters: Mapped[dict[str, object]] = mapped_column(JSON)
+    started_at: Mapped[datetime] = mapped_column(UTCDateTime())
+    duration_s: Mapped[float] = mapped_column(Float)
+    sample_count: Mapped[int] = mapped_column(Integer)
+    passed: Mapped[bool | None] = mapped_column()
+    score: Mapped[float | None] = mapped_column(Float)
+    theta_bar_deg: Mapped[float | None] = mapped_column(Float)
+    theta_sd_deg: Mapped[float | None] = mapped_column(Float)
+    omega_sd_dps: Mapped[float | None] = mapped_column(Float)
+    theta_md_deg: Mapped[float | None] = mapped_column(Float)
+    omega_md_dps: Mapped[float | None] = mapped_column(Float)
+    theta_rms_deg: Mapped[float | None] = mapped_column(Float)
+    max_gap_deg: Mapped[float | None] = mapped_column(Float)
+    max_gap_dps: Mapped[float | None] = mapped_column(Float)
+    rom_deg: Mapped[float | None] = mapped_column(Float)
+    travel_deg: Mapped[float | None] = mapped_column(Float)
+    efficiency_index: Mapped[float | None] = mapped_column(Float)
+    force_sensing_coefficient: Mapped[float | None] = mapped_column(Float)
+    eta_e_pct: Mapped[float | None] = mapped_column(Float)
+    eta_sys_pct: Mapped[float | None] = mapped_column(Float)
+    metrics_error: Mapped[str | None] = mapped_column(Text)
+    events: Mapped[list[dict[str, object]]] = mapped_column(JSON)
+    body_sha256: Mapped[str] = mapped_column(String(64))
+    received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    __table_args__ = (
+        Index("ix_task_attempts_session_order", "session_id", "phase_index", "task_index", "attempt"),
+        CheckConstraint("kind IN ('practice', 'task')", name="kind_known"),
+        CheckConstraint("status IN ('completed', 'aborted')", name="status_known"),
+    )
+
+
+class Recording(Base):
+    """The task's samples at rest: a Parquet file (all channels, 1 kHz, units in the schema)."""
+
+    __tablename__ = "recordings"
+
+    task_id: Mapped[str] = mapped_column(
+        ForeignKey("task_attempts.id", ondelete="CASCADE"), primary_key=True
+    )
+    media_type: Mapped[str] = mapped_column(String(64))
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    sha256: Mapped[str] = mapped_column(String(64))
+    content: Mapped[bytes] = mapped_column(LargeBinary)

@@ -86,7 +86,7 @@ class ControllerOptions(BaseModel):
     rest_speed_rad_s: float = Field(
         0.08, gt=0.0, description="both |ω| below this for rest_dwell_s means rest (≈ 4.6 °/s)"
     )
-    rest_dwell_s: float = Field(0.05, ge=0.0, description="time both must stay slow to be at rest")
+    rest_dwell_s: float = Field(0.1, ge=0.0, description="time both must stay slow to be at rest")
     bumpless_tau_s: float = Field(
         0.02, ge=0.0, description="decay time of the switch offset; 0 = switch abruptly"
     )

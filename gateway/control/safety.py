@@ -10,7 +10,8 @@ Limits (all configurable, :class:`SafetyLimits`):
 ==================  ====================================  =====================
 fault code          condition                             default
 ==================  ====================================  =====================
-position            θ1 or θ2 outside the subject's ROM    per subject (see below)
+position            θ1 or θ2 outside the subject's ROM,   per subject (see below)
+                    or its coasting stop beyond ROM+1°
 current             |loop current| > limit                3 A ([LI] Table III)
 acceleration        |dω/dt| of either terminal > limit    500 °/s² ([LI13] §III)
 gap                 |θ1 − θ2| > limit while coupled       10° (our choice)
@@ -141,6 +142,19 @@ class SafetyLimits(BaseModel):
     rest_speed_rad_s: float = Field(
         math.radians(3.0), gt=0.0, description="|ω| below which a handle is at rest (reset)"
     )
+    stop_decel_rad_s2: float = Field(
+        3.5,
+        ge=0.0,
+        description=(
+            "deceleration a free terminal is assumed to coast down with after a trip "
+            "(friction only; ≈3.7 rad/s² for 66:1 with a forearm in the simulator). "
+            "The position limit trips when the predicted stop θ + ω|ω|/(2a) would lie "
+            "more than stop_margin_rad past the limit. 0 disables (plain θ limit). Our choice."
+        ),
+    )
+    stop_margin_rad: float = Field(
+        math.radians(1.0), ge=0.0, description="allowed predicted overtravel, our choice"
+    )
     firmware_clear_timeout_s: float = Field(
         0.05, gt=0.0, description="how long a firmware latch may take to clear after reset"
     )
@@ -195,8 +209,10 @@ class SafetySupervisor:
         "_current_max",
         "_estop_source",
         "_gap_max",
+        "_half_inv_decel",
         "_last_fresh_s",
         "_last_seq",
+        "_stop_margin",
         "_t1_hi",
         "_t1_lo",
         "_t2_hi",
@@ -233,6 +249,9 @@ class SafetySupervisor:
         self._current_max = limits.current_max_a
         self._accel_max = limits.accel_max_rad_s2
         self._gap_max = limits.gap_max_rad
+        a = limits.stop_decel_rad_s2
+        self._half_inv_decel = 0.5 / a if a > 0.0 else 0.0
+        self._stop_margin = limits.stop_margin_rad
         # 1 ns of slack so that "exactly 3 ms" computed in floats is not "> 3 ms".
         self._comms_limit = limits.comms_timeout_s + 1e-9
 
@@ -329,8 +348,8 @@ class SafetySupervisor:
     ) -> Command:
         """Return the command allowed to leave this tick.
 
-        The velocities are not limited per tick (only the reset needs them);
-        they are taken so the signature mirrors ``Estimates``.
+        The velocities enter the position limit through the predicted coasting
+        stop (``stop_decel_rad_s2``) and the reset's rest condition.
         """
         # Freshness is tracked even while tripped so a reset sees current comms.
         seq = sample.seq
@@ -374,7 +393,7 @@ class SafetySupervisor:
                 now_s,
                 FaultCode.POSITION,
                 "terminal 1 outside position limits",
-                _range_detail("θ1", theta_1, lim.theta_1_min_rad, lim.theta_1_max_rad),
+                _range_detail("θ1", theta_1, self._t1_lo, self._t1_hi),
             )
             return SAFE_COMMAND
         if theta_2 < self._t2_lo or theta_2 > self._t2_hi:
@@ -382,9 +401,33 @@ class SafetySupervisor:
                 now_s,
                 FaultCode.POSITION,
                 "terminal 2 outside position limits",
-                _range_detail("θ2", theta_2, lim.theta_2_min_rad, lim.theta_2_max_rad),
+                _range_detail("θ2", theta_2, self._t2_lo, self._t2_hi),
             )
             return SAFE_COMMAND
+        k = self._half_inv_decel
+        if k > 0.0:
+            # Once tripped a terminal coasts on friction alone: trip while its
+            # coasting stop still lies within the margin, so no trip (for any
+            # reason) can leave the rig's momentum carrying it far past the ROM.
+            m = self._stop_margin
+            stop_1 = theta_1 + omega_1 * (omega_1 if omega_1 > 0.0 else -omega_1) * k
+            stop_2 = theta_2 + omega_2 * (omega_2 if omega_2 > 0.0 else -omega_2) * k
+            if stop_1 > self._t1_hi + m or stop_1 < self._t1_lo - m:
+                self.trip(
+                    now_s,
+                    FaultCode.POSITION,
+                    "terminal 1 would coast past its position limit",
+                    _range_detail("predicted stop θ1", stop_1, self._t1_lo, self._t1_hi),
+                )
+                return SAFE_COMMAND
+            if stop_2 > self._t2_hi + m or stop_2 < self._t2_lo - m:
+                self.trip(
+                    now_s,
+                    FaultCode.POSITION,
+                    "terminal 2 would coast past its position limit",
+                    _range_detail("predicted stop θ2", stop_2, self._t2_lo, self._t2_hi),
+                )
+                return SAFE_COMMAND
         current = sample.loop_current_a
         if current > self._current_max or current < -self._current_max:
             self.trip(

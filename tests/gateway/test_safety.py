@@ -265,3 +265,21 @@ def test_property_command_passes_iff_inside_every_limit(
     )
     assert (out is ENGAGED) == inside
     assert (out == SAFE_COMMAND) == (not inside)
+
+
+def test_position_limit_anticipates_the_coasting_stop() -> None:
+    lim = SafetyLimits.from_rom_deg(0.0, 60.0)  # stop_decel 3.5 rad/s², margin 1°
+    sup = SafetySupervisor(lim)
+    # 55° moving at 60°/s towards the limit: coasts ≈ 8.4° → stop ≈ 63.4° > 61°.
+    est = Estimates(math.radians(55), math.radians(60), 0, math.radians(55), math.radians(60), 0)
+    assert sup.check(0.0, est, sample(0), ENGAGED) == SAFE_COMMAND
+    assert sup.fault is not None and sup.fault.code is FaultCode.POSITION
+    assert "coast" in sup.fault.reason
+    # Moving away from the limit at the same speed is fine, and so is slow motion.
+    for w in (-60.0, 8.0):
+        ok = SafetySupervisor(lim)
+        e = Estimates(math.radians(55), math.radians(w), 0, math.radians(55), math.radians(w), 0)
+        assert ok.check(0.0, e, sample(0), ENGAGED) is ENGAGED
+    # Disabled: only the measured angle counts.
+    plain = SafetySupervisor(SafetyLimits.from_rom_deg(0.0, 60.0, stop_decel_rad_s2=0.0))
+    assert plain.check(0.0, est, sample(0), ENGAGED) is ENGAGED

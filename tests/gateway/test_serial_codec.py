@@ -118,6 +118,23 @@ def test_every_v1_frame_fits_the_fast_path() -> None:
 # ---------------------------------------------------------------- round trips
 
 
+@pytest.mark.parametrize(
+    ("frame", "wire_hex"),
+    [
+        (HelloFrame(0, 1, 0x12345678), "02 01 01 02 01 07 78 56 34 12 0b 66 00"),
+        (CommandFrame(2, 16384, 3, 2), "03 03 02 01 04 40 03 02 03 06 c8 00"),
+        (
+            SensorFrame(2, 1_000_000, 1000, -1000, 250, 0, 0, 3, 1),
+            "03 83 02 04 40 42 0f 01 01 01 01 03 e8 03 01 06 18 fc ff ff fa"
+            " 01 01 01 01 02 03 02 01 03 6a 36 00",
+        ),
+    ],
+)
+def test_documented_examples(frame: Frame, wire_hex: str) -> None:
+    """The example bytes in docs/serial-protocol.md §9."""
+    assert encode(frame).hex(" ") == wire_hex
+
+
 @given(frames)
 def test_round_trip_every_frame_type(frame: Frame) -> None:
     wire = encode(frame)
@@ -173,6 +190,19 @@ def test_garbage_never_raises(chunks: list[bytes]) -> None:
         for f in dec.feed(c):
             assert isinstance(f, ALL_FRAME_TYPES)
     assert dec.pending <= MAX_ENCODED_FRAME
+    # Every complete non-empty block is counted exactly once, as a frame or an error.
+    blocks = [b for b in b"".join(chunks).split(b"\x00")[:-1] if b]
+    assert dec.frames + dec.errors == len(blocks)
+
+
+@given(st.lists(st.tuples(st.binary(max_size=300), frames), max_size=10))
+def test_frames_survive_interleaved_garbage(items: list[tuple[bytes, Frame]]) -> None:
+    """garbage 00 frame garbage 00 frame ...: every frame decodes, in order."""
+    wire = b"".join(g + b"\x00" + encode(f) for g, f in items)
+    out = Decoder().feed(wire)
+    it = iter(out)
+    for _, f in items:  # the frames are a subsequence of the output
+        assert any(_same(o, f) for o in it)
 
 
 @given(st.binary(max_size=2000), frames, st.integers(1, 64))

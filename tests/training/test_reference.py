@@ -38,8 +38,14 @@ def test_extra_fields_forbidden() -> None:
 def test_shape_and_units() -> None:
     ref = generate_reference(DEFAULT)
     assert len(ref) == 70_000
-    for a in (ref.t_s, ref.theta_ref_rad, ref.omega_ref_rad_s, ref.theta_upper_rad,
-              ref.theta_lower_rad, ref.alpha_rad):
+    for a in (
+        ref.t_s,
+        ref.theta_ref_rad,
+        ref.omega_ref_rad_s,
+        ref.theta_upper_rad,
+        ref.theta_lower_rad,
+        ref.alpha_rad,
+    ):
         assert a.dtype == np.float64 and a.shape == (70_000,)
         assert not a.flags.writeable
     assert ref.t_s[1] - ref.t_s[0] == pytest.approx(1e-3)
@@ -73,7 +79,9 @@ def test_band_and_alpha() -> None:
     np.testing.assert_allclose(ref.theta_ref_rad - ref.theta_lower_rad, d / 2, rtol=1e-12)
     np.testing.assert_allclose(ref.alpha_rad, np.arctan(ref.omega_ref_rad_s))
     # α = arctan(8 °/s in rad/s) ≈ 7.95° on the ramps
-    assert np.rad2deg(ref.alpha_rad).max() == pytest.approx(math.degrees(math.atan(math.radians(8))))
+    assert np.rad2deg(ref.alpha_rad).max() == pytest.approx(
+        math.degrees(math.atan(math.radians(8)))
+    )
 
 
 def test_velocity_is_derivative_of_position() -> None:

@@ -9,10 +9,45 @@
  */
 import { client } from './generated/client.gen';
 import { toApiError, type ApiError } from './errors';
+import type { Me, SubjectOut } from './generated/types.gen';
 
 export { client };
-export * from './generated/sdk.gen';
-export type * from './generated/types.gen';
+
+// Short names for the generated operations. The generated names follow the
+// backend's operationIds (FastAPI's defaults: <function>_<path>_<method>); if
+// those change, `npm run generate` and fix only these lines.
+export {
+  loginApiV1AuthLoginPost as login,
+  logoutApiV1AuthLogoutPost as logout,
+  meApiV1MeGet as readMe,
+  healthApiV1HealthGet as health,
+  listSubjectsApiV1SubjectsGet as listSubjects,
+  createSubjectApiV1SubjectsPost as createSubject,
+  getSubjectApiV1SubjectsSubjectIdGet as getSubject,
+  updateSubjectApiV1SubjectsSubjectIdPatch as updateSubject,
+  archiveSubjectApiV1SubjectsSubjectIdArchivePost as archiveSubject,
+  restoreSubjectApiV1SubjectsSubjectIdRestorePost as restoreSubject,
+  listUsersApiV1UsersGet as listUsers,
+  createUserApiV1UsersPost as createUser,
+} from './generated/sdk.gen';
+
+export type {
+  ErrorBody,
+  Health,
+  LoginRequest,
+  LoginResponse,
+  Me,
+  SubjectCreate,
+  SubjectOut as Subject,
+  SubjectPage,
+  SubjectUpdate,
+  UserCreate,
+  UserOut as User,
+} from './generated/types.gen';
+export type Role = Me['role'];
+export type Sex = NonNullable<SubjectOut['sex']>;
+export type DominantHand = NonNullable<SubjectOut['dominant_hand']>;
+export type ImpairedSide = NonNullable<SubjectOut['impaired_side']>;
 export { toApiError, fieldErrorsFor, type ApiError, type FieldErrors } from './errors';
 
 type UnauthorizedHandler = () => void;

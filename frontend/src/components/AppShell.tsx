@@ -23,7 +23,9 @@ export function AppShell() {
         </nav>
         <div className="shell__user">
           <span data-testid="current-user">
-            <span className="shell__user-name">{user.full_name || user.email}</span>{' '}
+            <span className="shell__user-name" title={user.email}>
+              {user.full_name || user.email}
+            </span>{' '}
             <span className="badge">{ROLE_LABELS[user.role] ?? user.role}</span>
           </span>
           <button type="button" className="button" data-testid="logout" onClick={() => void signOut()}>

@@ -25,18 +25,17 @@ export function Field({ name, label, hint, error, children }: FieldProps) {
 
   return (
     <div className={error ? 'field field--invalid' : 'field'}>
-      <label htmlFor={id}>{label}</label>
-      {hint && (
-        <span id={hintId} className="field__hint">
-          {hint}
-        </span>
-      )}
+      <div className="field__label-row">
+        <label htmlFor={id}>{label}</label>
+        {hint && (
+          <span id={hintId} className="field__hint">
+            {hint}
+          </span>
+        )}
+      </div>
       {children({ id, name, 'data-testid': id, 'aria-invalid': Boolean(error), 'aria-describedby': describedBy })}
       {error && (
         <p id={errorId} className="field__error" data-testid={errorId}>
-          <span aria-hidden="true" className="field__error-icon">
-            !
-          </span>
           {error}
         </p>
       )}

@@ -65,7 +65,7 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
   );
 
   const romInput = (name: NumberField, label: string) =>
-    numberInput(name, label, 'degrees, −180 to 180', { min: -180, max: 180, step: 'any' });
+    numberInput(name, label, '−180 to 180', { min: -180, max: 180, step: 'any' });
 
   return (
     // noValidate: the backend is the judge; its 422 messages appear beside the fields.
@@ -79,7 +79,7 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
       <fieldset>
         <legend>Identification</legend>
         <div className="grid grid--4">
-          <Field name="code" label="Code (required)" hint="letters, digits, - and _; up to 32" error={errors.code}>
+          <Field name="code" label="Code" hint="required · A–Z, 0–9, - or _" error={errors.code}>
             {(control) => (
               <input
                 {...control}
@@ -92,12 +92,12 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
               />
             )}
           </Field>
-          <Field name="group_label" label="Group" hint="for example: control, stroke-A" error={errors.group_label}>
+          <Field name="group_label" label="Group" hint="e.g. control" error={errors.group_label}>
             {(control) => (
               <input {...control} type="text" autoComplete="off" value={values.group_label} onChange={(e) => onChange('group_label', e.target.value)} />
             )}
           </Field>
-          {numberInput('year_of_birth', 'Year of birth', `1900 to ${CURRENT_YEAR}`, { min: 1900, max: CURRENT_YEAR, step: '1' })}
+          {numberInput('year_of_birth', 'Year of birth', `1900–${CURRENT_YEAR}`, { min: 1900, max: CURRENT_YEAR, step: '1' })}
           {choice('sex', 'Sex', SEX_OPTIONS)}
         </div>
       </fieldset>
@@ -105,8 +105,8 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
       <fieldset>
         <legend>Body and laterality</legend>
         <div className="grid grid--4">
-          {numberInput('height_cm', 'Height (cm)', '50 to 250', { min: 50, max: 250, step: 'any' })}
-          {numberInput('weight_kg', 'Weight (kg)', '20 to 300', { min: 20, max: 300, step: 'any' })}
+          {numberInput('height_cm', 'Height (cm)', '50–250', { min: 50, max: 250, step: 'any' })}
+          {numberInput('weight_kg', 'Weight (kg)', '20–300', { min: 20, max: 300, step: 'any' })}
           {choice('dominant_hand', 'Dominant hand', HAND_OPTIONS)}
           {choice('impaired_side', 'Impaired side', SIDE_OPTIONS)}
         </div>
@@ -114,12 +114,12 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
 
       <fieldset>
         <legend>Range of motion</legend>
-        <p className="fieldset__hint">Minimum must be less than maximum on each side.</p>
+        <p className="fieldset__hint">Degrees. On each side the minimum must be less than the maximum.</p>
         <div className="grid grid--4">
-          {romInput('rom_left_min_deg', 'Left minimum (°)')}
-          {romInput('rom_left_max_deg', 'Left maximum (°)')}
-          {romInput('rom_right_min_deg', 'Right minimum (°)')}
-          {romInput('rom_right_max_deg', 'Right maximum (°)')}
+          {romInput('rom_left_min_deg', 'Left min (°)')}
+          {romInput('rom_left_max_deg', 'Left max (°)')}
+          {romInput('rom_right_min_deg', 'Right min (°)')}
+          {romInput('rom_right_max_deg', 'Right max (°)')}
         </div>
       </fieldset>
 
@@ -127,10 +127,10 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
         <legend>Clinical</legend>
         <div className="grid grid--2">
           <Field name="diagnosis" label="Diagnosis" error={errors.diagnosis}>
-            {(control) => <textarea {...control} rows={3} value={values.diagnosis} onChange={(e) => onChange('diagnosis', e.target.value)} />}
+            {(control) => <textarea {...control} rows={2} value={values.diagnosis} onChange={(e) => onChange('diagnosis', e.target.value)} />}
           </Field>
           <Field name="notes" label="Notes" error={errors.notes}>
-            {(control) => <textarea {...control} rows={3} value={values.notes} onChange={(e) => onChange('notes', e.target.value)} />}
+            {(control) => <textarea {...control} rows={2} value={values.notes} onChange={(e) => onChange('notes', e.target.value)} />}
           </Field>
         </div>
       </fieldset>

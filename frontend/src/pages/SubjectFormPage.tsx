@@ -47,7 +47,9 @@ export function SubjectFormPage() {
   const [values, setValues] = useState<FormValues>(emptyFormValues);
   const [errors, setErrors] = useState<Errors>({});
   const [formError, setFormError] = useState<string | null>(null);
-  const [status, setStatus] = useState<string | null>((location.state as { status?: string } | null)?.status ?? null);
+  // After a create, the new record arrives in the navigation state (no refetch needed).
+  const navState = location.state as { status?: string; subject?: Subject } | null;
+  const [status, setStatus] = useState<string | null>(navState?.status ?? null);
   const [loadError, setLoadError] = useState<string | null>(null);
   const [busy, setBusy] = useState(false);
 
@@ -59,6 +61,12 @@ export function SubjectFormPage() {
     }
     if (!Number.isInteger(subjectId) || subjectId < 1) {
       setLoadError('Subject not found.');
+      return;
+    }
+    const given = navState?.subject;
+    if (given && given.id === subjectId) {
+      setSubject(given);
+      setValues(subjectToFormValues(given));
       return;
     }
     let cancelled = false;
@@ -75,6 +83,7 @@ export function SubjectFormPage() {
     return () => {
       cancelled = true;
     };
+    // navState is read only when the subject changes, on purpose.
   }, [subjectId]);
 
   function onChange(name: FieldName, value: string) {
@@ -108,7 +117,7 @@ export function SubjectFormPage() {
     if (result.ok) {
       setErrors({});
       if (subjectId === null) {
-        navigate(`/subjects/${result.data.id}`, { replace: true, state: { status: `Subject ${result.data.code} created.` } });
+        navigate(`/subjects/${result.data.id}`, { replace: true, state: { status: `Subject ${result.data.code} created.`, subject: result.data } });
       } else {
         setSubject(result.data);
         setValues(subjectToFormValues(result.data));

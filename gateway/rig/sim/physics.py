@@ -104,7 +104,7 @@ class EnergyLedger:
         return self.resistive_j + self.viscous_j + self.coulomb_j + self.gear_j + self.relay_j
 
     def reset(self) -> None:
-        for name in self.__slots__:  # type: ignore[attr-defined]
+        for name in self.__slots__:
             setattr(self, name, 0.0)
 
 
@@ -470,7 +470,9 @@ class RigPhysics:
     ) -> None:
         a1, g1, _, _ = half.open_1
         a2, g2, _, _ = half.open_2
-        self._book_losses(0.0, w1, w2, 0.0, a1 * w1 + g1 * u1, a2 * w2 + g2 * u2, 0.0, w1_n, w2_n, h)
+        w1m = a1 * w1 + g1 * u1
+        w2m = a2 * w2 + g2 * u2
+        self._book_losses(0.0, w1, w2, 0.0, w1m, w2m, 0.0, w1_n, w2_n, h)
 
     def _book_losses(
         self,

@@ -21,7 +21,7 @@ unless cited):
   (inertia × planned acceleration and a learned fraction of the rig's friction).
 * **Visual loop.** θ_c is corrected by the *delayed* visual error between the
   reference and the handle the subject sees (mean of the two handles; both are
-  drawn live): proportional + integral, delay 180 ms → 120 ms with practice
+  drawn live): proportional + integral, delay 180 ms → 150 ms with practice
   (our choice within the 100–200 ms SPEC §9 range).
 * **Motor noise.** Each limb's active torque gets band-limited Gaussian noise
   with standard deviation ``cv·|command| + floor`` (signal-dependent noise,
@@ -188,7 +188,7 @@ class SubjectConfig(BaseModel):
         30.0, gt=0, description="Stiffness of the pair about the commanded trajectory "
         "(elbow intrinsic+reflex stiffness at low co-contraction is ~10–20 N·m/rad per arm).")
     drive_damping_nm_s_rad: float = Field(
-        2.0, ge=0, description="Damping of the pair about the commanded velocity.")
+        4.0, ge=0, description="Damping of the pair about the commanded velocity.")
     ff_inertia_kg_m2: float = Field(
         0.24, ge=0, description="Internal model of the moved inertia (both terminals with "
         "rotor, handle and forearm: ≈ 2 × (1.2e-5·66² + 0.065)).")
@@ -207,17 +207,17 @@ class SubjectConfig(BaseModel):
     anticipation_final_s: float = Field(
         0.30, ge=0, le=1.0, description="Lead on the visible reference; ≤ the 1 s "
         "look-ahead of the display. Roughly the smoothing lag (2τ) when well learned.")
-    aim_drift_initial_deg: float = Field(2.0, ge=0)
+    aim_drift_initial_deg: float = Field(2.1, ge=0)
     aim_drift_final_deg: float = Field(
-        1.3, ge=0, description="Std of the subject's aim around the (undrawn) centre line.")
-    aim_drift_tau_s: float = Field(2.0, gt=0, description="Correlation time of the aim drift.")
+        1.5, ge=0, description="Std of the subject's aim around the (undrawn) centre line.")
+    aim_drift_tau_s: float = Field(1.5, gt=0, description="Correlation time of the aim drift.")
     aim_drift_smoothing_s: float = Field(
         0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes).")
 
     # --- visual loop ---
     visual_delay_initial_s: float = Field(0.18, ge=0.0, le=0.5)
     visual_delay_final_s: float = Field(
-        0.12, ge=0.0, le=0.5, description="Visual feedback delay (SPEC §9: 100–200 ms).")
+        0.15, ge=0.0, le=0.5, description="Visual feedback delay (SPEC §9: 100–200 ms).")
     visual_gain_initial: float = Field(0.35, ge=0)
     visual_gain_final: float = Field(
         0.55, ge=0, description="Proportional gain from the delayed seen error to θ_c.")
@@ -228,9 +228,9 @@ class SubjectConfig(BaseModel):
         8.0, gt=0, description="Anti-windup bound of the visual correction.")
 
     # --- motor noise ---
-    motor_noise_cv_initial: float = Field(0.12, ge=0)
+    motor_noise_cv_initial: float = Field(0.06, ge=0)
     motor_noise_cv_final: float = Field(
-        0.08, ge=0, description="Noise std per unit of |active command| (signal-dependent).")
+        0.05, ge=0, description="Noise std per unit of |active command| (signal-dependent).")
     motor_noise_floor_nm: float = Field(0.02, ge=0)
     motor_noise_bandwidth_hz: float = Field(
         4.0, gt=0, description="First-order bandwidth of the motor noise (force tremor).")
@@ -240,7 +240,7 @@ class SubjectConfig(BaseModel):
     friction_ff_final: float = Field(0.8, ge=0)
 
     learning_tau_tasks: float = Field(
-        3.0, gt=0, description="Tasks for 63 % of the practice improvement.")
+        4.0, gt=0, description="Tasks for 63 % of the practice improvement.")
     tasks_done_initial: int = Field(0, ge=0, description="Practice before this session.")
 
     # --- gravity ---
@@ -262,10 +262,12 @@ class SubjectConfig(BaseModel):
         False, description="Unilateral pattern: a second person loads the free handle per "
         "mode ([LI] §4.3); otherwise the free handle gets zero limb torque.")
     limp_stiffness_nm_rad: float = Field(
-        1.5, ge=0, description="Passive tone of a limp limb about its rest posture.")
+        0.5, ge=0, description="Passive tone of a limp limb about its rest posture "
+        "(relaxed elbow: ~0.5–2 N·m/rad; the slave motor must carry it, ≤ 2.8 N·m).")
     limp_damping_nm_s_rad: float = Field(0.15, ge=0)
     rest_posture_rad: float | None = Field(
-        None, description="Rest posture of a limp limb; None = the task's base angle.")
+        None, description="Rest posture of a limp limb; None = the middle of the task's "
+        "reference range (a limp forearm settles mid-range on its support).")
 
     # --- caps and impairment ---
     torque_cap_nm: float = Field(
@@ -336,7 +338,9 @@ class LimbPair:
         self.dt_s = dt_s
         self._gravity = gravity_torque
         self.breakdown = TorqueBreakdown()
-        self._mode = "passive-driven"
+        # Before any task both limbs hold together; afterwards the last task's roles
+        # stay (a limp limb stays limp between passive-driven tasks).
+        self._mode = "active-assisted"
         self._active = 1
         self._pattern = "bimanual"
         self._rest = 0.0
@@ -353,9 +357,13 @@ class LimbPair:
 
     def _distribute(
         self, drive: float, omega_c: float, th1: float, w1: float, th2: float, w2: float,
-        n1: float, n2: float,
+        noise_active: float, noise_helper: float,
     ) -> tuple[float, float]:
-        """Force sharing, gravity, noise, caps and impairment for both limbs."""
+        """Force sharing, gravity, noise, caps and impairment for both limbs.
+
+        Noise samples are given per *role* (active limb, helper limb) so that
+        swapping the control direction mirrors the torques exactly.
+        """
         c = self.config
         mode = self._mode
         unilateral = self._pattern == "unilateral"
@@ -372,10 +380,12 @@ class LimbPair:
             v1, v2 = v_act, (v_help if helper_present else 0.0)
             on1, on2 = True, helper_present
             limp1, limp2 = False, helper_limp
+            n1, n2 = noise_active, noise_helper
         else:
             v1, v2 = (v_help if helper_present else 0.0), v_act
             on1, on2 = helper_present, True
             limp1, limp2 = helper_limp, False
+            n1, n2 = noise_helper, noise_active
         # A second person on the free handle is not the subject's own limb: no
         # gravity load of the subject's forearm there.
         own1 = not (unilateral and active == 2)
@@ -460,13 +470,14 @@ class VirtualSubject(LimbPair):
         self._plan_w: list[float] = []
         self._ff: list[float] = []
         self._drift: list[float] = []
-        self._noise_1: list[float] = []
-        self._noise_2: list[float] = []
+        self._noise_act: list[float] = []
+        self._noise_help: list[float] = []
         self._delay_ticks = 0
         self._ring: list[float] = [0.0]
         self._ring_ref: list[float] = [0.0]
         self._x = 0.0
         self._e_v = 0.0
+        self._theta_c = 0.0
         self._last_tick = -1
         self.learned = self.learned_params()
         self._noise_cv = self.learned.motor_noise_cv
@@ -536,10 +547,10 @@ class VirtualSubject(LimbPair):
         b = dt / (c.aim_drift_smoothing_s + dt)
         gain = math.sqrt((1.0 + phi * (1.0 - b)) / (1.0 - phi * (1.0 - b)) * b / (2.0 - b))
         drift = _lowpass(drift, b, 0.0) / gain
-        # Unit-variance band-limited motor noise per limb.
+        # Unit-variance band-limited motor noise per limb (by role).
         phi_n = math.exp(-2.0 * math.pi * c.motor_noise_bandwidth_hz * dt)
-        noise_1 = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
-        noise_2 = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
+        noise_act = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
+        noise_help = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
 
         self._n = n
         self._ref = ref.tolist()
@@ -547,8 +558,8 @@ class VirtualSubject(LimbPair):
         self._plan_w = plan_w.tolist()
         self._ff = ff.tolist()
         self._drift = drift.tolist()
-        self._noise_1 = noise_1.tolist()
-        self._noise_2 = noise_2.tolist()
+        self._noise_act = noise_act.tolist()
+        self._noise_help = noise_help.tolist()
         self._delay_ticks = max(0, round(lp.visual_delay_s / dt))
         size = self._delay_ticks + 1
         self._ring = [float("nan")] * size
@@ -556,7 +567,8 @@ class VirtualSubject(LimbPair):
         self._x = 0.0
         self._e_v = 0.0
         self._last_tick = -1
-        self._rest = float(ref[0]) if c.rest_posture_rad is None else c.rest_posture_rad
+        mid = 0.5 * (float(ref.min()) + float(ref.max()))
+        self._rest = mid if c.rest_posture_rad is None else c.rest_posture_rad
         self._t0 = t_start_s
         self._has_task = True
 
@@ -564,8 +576,9 @@ class VirtualSubject(LimbPair):
         """Finish the task: count it as practice and hold the current posture."""
         if self._has_task:
             self.tasks_done += 1
+        # Hold the last commanded posture, so ending a task is bumpless too.
+        self._hold = self._theta_c if self._has_task and self._last_tick >= 0 else None
         self._has_task = False
-        self._hold = None
         self.learned = self.learned_params()
         self._noise_cv = self.learned.motor_noise_cv
 
@@ -583,6 +596,11 @@ class VirtualSubject(LimbPair):
         if self._has_task:
             if self._t0 is None:
                 self._t0 = t_s
+            if self._last_tick < 0:
+                # Bumpless start: the commanded posture begins where the subject
+                # was holding (or is), and vision then pulls it onto the plan.
+                start = self._hold if self._hold is not None else seen
+                self._x = start - self._plan_th[0] - self._drift[0]
             i = round((t_s - self._t0) / self.dt_s)
             if i < 0:
                 i = 0
@@ -608,10 +626,11 @@ class VirtualSubject(LimbPair):
                 self._last_tick = i
             e_v = self._e_v
             theta_c = self._plan_th[k] + self._drift[k] + self._x + self.learned.visual_gain * e_v
+            self._theta_c = theta_c
             omega_c = self._plan_w[k]
             ff = self._ff[k]
-            n1 = self._noise_1[k]
-            n2 = self._noise_2[k]
+            n1 = self._noise_act[k]
+            n2 = self._noise_help[k]
         else:
             if self._hold is None:
                 self._hold = seen
@@ -625,6 +644,7 @@ class VirtualSubject(LimbPair):
             + c.drive_damping_nm_s_rad * (omega_c - seen_w)
             + ff
         )
+        self.breakdown.theta_c_rad = theta_c
         return self._distribute(drive, omega_c, th1, w1, th2, w2, n1, n2)
 
 def _lowpass(x: np.ndarray, a: float, x0: float) -> np.ndarray:

@@ -1,0 +1,88 @@
+"""Training sessions and their tasks."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, status
+from starlette.concurrency import run_in_threadpool
+
+from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.db.repositories.sessions import SessionRepository, TaskRepository
+from backend.errors import Conflict, NotFound
+from backend.recordings.parquet import parse_recording
+from backend.recordings.store import DatabaseRecordingStore
+from backend.schemas.common import ErrorBody
+from backend.schemas.sessions import SessionCreate, SessionDetail, SessionOut, TaskOut
+from backend.services import sessions as session_service
+from backend.services.subjects import get_subject
+from backend.services.views import session_detail, task_out
+from training.channels import CHANNELS
+
+router = APIRouter(tags=["sessions"])
+_ERRORS = {404: {"model": ErrorBody}, 409: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+
+
+@router.post("/sessions", response_model=SessionOut, status_code=status.HTTP_201_CREATED,
+             responses=_ERRORS)
+def create_session(body: SessionCreate, session: SessionDep, user: StaffUser) -> SessionOut:
+    """Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat."""
+    return SessionOut.model_validate(session_service.create_session(session, body, user.id))
+
+
+@router.get("/subjects/{subject_id}/sessions", response_model=list[SessionOut], responses=_ERRORS)
+def list_subject_sessions(subject_id: int, session: SessionDep, _user: StaffUser) -> list[SessionOut]:
+    get_subject(session, subject_id)
+    out = []
+    for training_session, n_tasks, mean_score in SessionRepository(session).for_subject(subject_id):
+        item = SessionOut.model_validate(training_session)
+        item.task_count, item.mean_score = n_tasks, mean_score
+        out.append(item)
+    return out
+
+
+@router.get("/sessions/{session_id}", response_model=SessionDetail, responses=_ERRORS)
+def get_session(session_id: str, session: SessionDep, _user: StaffUser) -> SessionDetail:
+    return session_detail(session, session_service.get_session(session, session_id))
+
+
+@router.post("/sessions/{session_id}/abort", response_model=SessionOut, responses=_ERRORS)
+def abort_session(session_id: str, session: SessionDep, user: StaffUser, clock: ClockDep) -> SessionOut:
+    training_session = session_service.get_session(session, session_id)
+    if training_session.status in ("completed", "aborted"):
+        raise Conflict(f"Session is already {training_session.status}")
+    session_service.set_status(session, training_session, "aborted", clock(), actor_id=user.id,
+                               reason="aborted by therapist")
+    return SessionOut.model_validate(training_session)
+
+
+@router.get("/tasks/{task_id}", response_model=TaskOut, responses=_ERRORS)
+def get_task(task_id: str, session: SessionDep, _user: StaffUser) -> TaskOut:
+    task = TaskRepository(session).get(task_id)
+    if task is None:
+        raise NotFound(f"Task {task_id} not found")
+    return task_out(task)
+
+
+@router.get("/tasks/{task_id}/samples", responses=_ERRORS)
+async def get_task_samples(
+    task_id: str,
+    session: SessionDep,
+    _user: StaffUser,
+    max_points: Annotated[int | None, Query(ge=10, le=200_000,
+                                            description="Downsample for charts")] = None,
+    start_s: Annotated[float | None, Query(ge=0)] = None,
+    end_s: Annotated[float | None, Query(ge=0)] = None,
+) -> dict[str, object]:
+    """Columns in degrees (export names). With max_points, each bucket keeps its min and max
+    of the measured terminals so peaks survive downsampling; zoom with start_s/end_s."""
+    from backend.services.exports import downsample_columns
+
+    content = DatabaseRecordingStore(session).get(task_id)
+    if content is None:
+        raise NotFound(f"Task {task_id} has no recording")
+    recording = await run_in_threadpool(parse_recording, content)
+    columns = await run_in_threadpool(downsample_columns, recording, max_points, start_s, end_s)
+    units = {c.export_name or c.name: c.unit.replace("rad", "deg") for c in CHANNELS}
+    return {"task_id": task_id, "n": len(columns["t_s"]), "units": units,
+            "columns": {k: v.tolist() for k, v in columns.items()}}

@@ -1,0 +1,127 @@
+"""Queries about rigs, training sessions and task attempts."""
+
+from __future__ import annotations
+
+from sqlalchemy import case, func, select
+from sqlalchemy.orm import Session
+
+from backend.db.models import Rig, SessionPhase, TaskAttempt, TrainingSession
+
+__all__ = ["RigRepository", "SessionRepository", "TaskRepository"]
+
+
+class RigRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def get(self, rig_id: int) -> Rig | None:
+        return self.session.get(Rig, rig_id)
+
+    def by_name(self, name: str) -> Rig | None:
+        return self.session.scalar(select(Rig).where(Rig.name == name))
+
+    def by_token_hash(self, token_hash: str) -> Rig | None:
+        return self.session.scalar(
+            select(Rig).where(Rig.token_hash == token_hash, Rig.retired_at.is_(None))
+        )
+
+    def list(self) -> list[Rig]:
+        return list(self.session.scalars(select(Rig).where(Rig.retired_at.is_(None)).order_by(Rig.name)))
+
+    def add(self, rig: Rig) -> Rig:
+        self.session.add(rig)
+        self.session.flush()
+        return rig
+
+
+class SessionRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def get(self, session_id: str) -> TrainingSession | None:
+        return self.session.get(TrainingSession, session_id)
+
+    def add(self, training_session: TrainingSession, phases: list[SessionPhase]) -> None:
+        # No ORM relationships (lazy="raise" habit): flush the parent first for the FK.
+        self.session.add(training_session)
+        self.session.flush()
+        self.session.add_all(phases)
+        self.session.flush()
+
+    def phases(self, session_id: str) -> list[SessionPhase]:
+        return list(
+            self.session.scalars(
+                select(SessionPhase)
+                .where(SessionPhase.session_id == session_id)
+                .order_by(SessionPhase.phase_index)
+            )
+        )
+
+    def for_subject(self, subject_id: int) -> list[tuple[TrainingSession, int, float | None]]:
+        """Sessions with their task count and mean task score (practice excluded)."""
+        stats = (
+            select(
+                TaskAttempt.session_id,
+                func.count(TaskAttempt.id).label("n"),
+                func.avg(TaskAttempt.score).label("mean_score"),
+            )
+            .where(TaskAttempt.kind == "task")
+            .group_by(TaskAttempt.session_id)
+            .subquery()
+        )
+        rows = self.session.execute(
+            select(TrainingSession, stats.c.n, stats.c.mean_score)
+            .outerjoin(stats, stats.c.session_id == TrainingSession.id)
+            .where(TrainingSession.subject_id == subject_id)
+            .order_by(TrainingSession.created_at, TrainingSession.id)
+        )
+        return [(s, int(n or 0), None if m is None else float(m)) for s, n, m in rows]
+
+    def next_for_rig(self, rig_id: int) -> TrainingSession | None:
+        """The session the rig should run: one already started, else the oldest scheduled."""
+        return self.session.scalar(
+            select(TrainingSession)
+            .where(
+                TrainingSession.rig_id == rig_id,
+                TrainingSession.status.in_(("scheduled", "running", "paused")),
+            )
+            .order_by(
+                case((TrainingSession.status == "scheduled", 1), else_=0),
+                TrainingSession.created_at,
+            )
+            .limit(1)
+        )
+
+
+class TaskRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def get(self, task_id: str) -> TaskAttempt | None:
+        return self.session.get(TaskAttempt, task_id)
+
+    def for_session(self, session_id: str) -> list[TaskAttempt]:
+        return list(
+            self.session.scalars(
+                select(TaskAttempt)
+                .where(TaskAttempt.session_id == session_id)
+                .order_by(
+                    TaskAttempt.phase_index, TaskAttempt.started_at, TaskAttempt.task_index,
+                    TaskAttempt.attempt,
+                )
+            )
+        )
+
+    def for_subject(self, subject_id: int) -> list[TaskAttempt]:
+        return list(
+            self.session.scalars(
+                select(TaskAttempt)
+                .join(TrainingSession, TrainingSession.id == TaskAttempt.session_id)
+                .where(TrainingSession.subject_id == subject_id)
+                .order_by(TrainingSession.created_at, TaskAttempt.phase_index, TaskAttempt.started_at)
+            )
+        )
+
+    def add(self, task: TaskAttempt) -> None:
+        self.session.add(task)
+        self.session.flush()

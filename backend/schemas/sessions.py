@@ -1,0 +1,197 @@
+"""Rigs, training sessions, task attempts and uploads."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from backend.schemas.common import StrictModel
+from training.schemas import ProtocolSpec
+
+__all__ = [
+    "HeartbeatIn",
+    "HeartbeatOut",
+    "PhaseOut",
+    "PositionLimits",
+    "RigCreate",
+    "RigCreated",
+    "RigOut",
+    "SessionAssignment",
+    "SessionCreate",
+    "SessionDetail",
+    "SessionOut",
+    "SessionStatusIn",
+    "TaskMetricsOut",
+    "TaskOut",
+    "TaskUploadResult",
+]
+
+SessionStatus = Literal["scheduled", "running", "paused", "completed", "aborted"]
+
+
+class RigCreate(StrictModel):
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+
+
+class RigOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    name: str
+    created_at: datetime
+    last_seen_at: datetime | None
+    last_status: dict[str, Any] | None
+    online: bool = False
+
+
+class RigCreated(RigOut):
+    token: str = Field(description="Shown once; configure the gateway with DUET_RIG_TOKEN")
+
+
+class PositionLimits(StrictModel):
+    """Per-terminal position limits in degrees (terminal 1 = left handle, 2 = right)."""
+
+    theta_1_min_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+    theta_1_max_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+    theta_2_min_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+    theta_2_max_deg: float = Field(ge=-180, le=180, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _ordered(self) -> PositionLimits:
+        for side in (1, 2):
+            if getattr(self, f"theta_{side}_min_deg") >= getattr(self, f"theta_{side}_max_deg"):
+                raise ValueError(f"theta_{side}_min_deg must be below theta_{side}_max_deg")
+        return self
+
+
+class SessionCreate(StrictModel):
+    subject_id: int
+    rig_id: int
+    protocol_name: str | None = Field(
+        default=None, description="A built-in template (training.protocol.TEMPLATES)"
+    )
+    protocol: ProtocolSpec | None = Field(default=None, description="A custom protocol")
+    position_limits: PositionLimits | None = Field(
+        default=None, description="Defaults to the subject's range of motion"
+    )
+    notes: str | None = Field(default=None, max_length=4000)
+
+    @model_validator(mode="after")
+    def _one_protocol(self) -> SessionCreate:
+        if (self.protocol_name is None) == (self.protocol is None):
+            raise ValueError("give exactly one of protocol_name or protocol")
+        return self
+
+
+class SessionOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: str
+    subject_id: int
+    rig_id: int
+    protocol_name: str
+    status: SessionStatus
+    position_limits: dict[str, float]
+    created_at: datetime
+    started_at: datetime | None
+    ended_at: datetime | None
+    notes: str | None
+    task_count: int = 0
+    mean_score: float | None = None
+
+
+class TaskMetricsOut(BaseModel):
+    score: float | None
+    theta_bar_deg: float | None
+    theta_sd_deg: float | None
+    omega_sd_dps: float | None
+    theta_md_deg: float | None
+    omega_md_dps: float | None
+    theta_rms_deg: float | None
+    max_gap_deg: float | None
+    max_gap_dps: float | None
+    rom_deg: float | None
+    travel_deg: float | None
+    efficiency_index: float | None
+    force_sensing_coefficient: float | None
+    eta_e_pct: float | None
+    eta_sys_pct: float | None
+
+
+class TaskOut(BaseModel):
+    id: str
+    session_id: str
+    phase_index: int
+    task_index: int
+    attempt: int
+    kind: Literal["practice", "task"]
+    status: Literal["completed", "aborted"]
+    fault_reason: str | None
+    mode: str
+    direction: str
+    pattern: str
+    measured_side: int
+    parameters: dict[str, Any]
+    started_at: datetime
+    duration_s: float
+    sample_count: int
+    passed: bool | None
+    metrics: TaskMetricsOut
+    metrics_error: str | None
+    events: list[dict[str, Any]]
+    sha256: str
+
+
+class PhaseOut(BaseModel):
+    phase_index: int
+    name: str
+    mode: str
+    direction: str
+    pattern: str
+    task_count: int
+    tasks: list[TaskOut]
+
+
+class SessionDetail(SessionOut):
+    protocol: dict[str, Any]
+    phases: list[PhaseOut]
+
+
+class SessionAssignment(BaseModel):
+    """What the gateway needs to run a session."""
+
+    session_id: str
+    subject_code: str
+    protocol: dict[str, Any]
+    position_limits: dict[str, float]
+    impaired_side: str | None
+
+
+class HeartbeatIn(StrictModel):
+    gateway_version: str = Field(max_length=32)
+    rig_state: str = Field(max_length=32)
+    outbox_count: int = Field(ge=0)
+    outbox_oldest_s: float | None = Field(default=None, ge=0)
+    active_session_id: str | None = Field(default=None, max_length=36)
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class HeartbeatOut(BaseModel):
+    server_time: datetime
+    assignment: SessionAssignment | None
+
+
+class SessionStatusIn(StrictModel):
+    status: Literal["running", "paused", "completed", "aborted"]
+    reason: str | None = Field(default=None, max_length=500)
+
+
+class TaskUploadResult(BaseModel):
+    task_id: str
+    sha256: str
+    score: float | None
+    passed: bool | None
+    metrics_error: str | None
+    replayed: bool = Field(description="True when this key was already stored with this body")

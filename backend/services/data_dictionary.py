@@ -1,0 +1,93 @@
+"""The data dictionary, generated from the code so it cannot drift (docs/data-dictionary.md)."""
+
+from __future__ import annotations
+
+from training.channels import CHANNELS
+
+__all__ = ["METRIC_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
+
+#: Per-task metric columns: (name, unit, definition, source).
+METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
+    ("score", "0–100", "100 − 40·θ_rms/(2d/3), θ_rms = RMS(θ_ref − θ_s), clamped; 60 = pass",
+     "[LI] Eq. 22, [LI13] Eq. 1"),
+    ("theta_bar_deg", "deg", "mean band error θ̄ = mean(δθ), δθ = distance outside the band",
+     "[LI] Eq. 23, 26"),
+    ("theta_sd_deg", "deg", "band RMS error θ_SD = sqrt(mean(δθ²))", "[LI] Eq. 24"),
+    ("omega_sd_dps", "deg/s", "velocity RMS error ω_SD = RMS(ω_ref − ω_s)", "[LI] Eq. 25"),
+    ("theta_md_deg", "deg", "θ_MD = mean |(θ_ref − θ_s)·cos α|, α = arctan ω_ref", "[LI] Eq. 27"),
+    ("omega_md_dps", "deg/s", "ω_MD = mean |ω_ref − ω_s|", "[LI] Eq. 28"),
+    ("theta_rms_deg", "deg", "θ_rms = RMS(θ_ref − θ_s), the score's input", "[LI] Eq. 22"),
+    ("max_gap_deg", "deg", "master–slave tracking error max |θ1 − θ2|", "[LI] §3.3.4"),
+    ("max_gap_dps", "deg/s", "master–slave tracking error max |ω1 − ω2|", "[LI] §3.3.4"),
+    ("rom_deg", "deg", "range of motion max θ_s − min θ_s", "[KIM] Eq. 5"),
+    ("travel_deg", "deg", "travel distance Σ|Δθ_s|", "[KIM] Eq. 6"),
+    ("efficiency_index", "1", "1-DOF efficiency index, mean over the task (docs/metrics.md)",
+     "[KIM] Eq. 10–12"),
+    ("force_sensing_coefficient", "1", "λ_T: slope of T_in on T_out (torque channels only)",
+     "[LI] Eq. 16"),
+    ("eta_e_pct", "%", "energy recycling efficiency η_E (torque channels only)", "[LI] Eq. 13"),
+    ("eta_sys_pct", "%", "system efficiency η_sys (torque channels only)", "[LI] Eq. 20"),
+)
+
+#: Per-task descriptive columns in the metrics table.
+TASK_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("session_id", "—", "training session UUID"),
+    ("task_id", "—", "task attempt UUID (the upload's Idempotency-Key)"),
+    ("phase_index", "—", "phase number in the protocol, from 0"),
+    ("task_index", "—", "task number in the phase, from 0 (practice runs repeat task 0)"),
+    ("attempt", "—", "attempt number of this task, from 1 (a score below 60 is repeated)"),
+    ("kind", "—", "practice or task"),
+    ("status", "—", "completed, or aborted (fault or stop; kept and marked)"),
+    ("fault_reason", "—", "latched safety fault that aborted the task, if any"),
+    ("mode", "—", "passive-driven, active-assisted or active-resisted (SPEC §4)"),
+    ("direction", "—", "left-to-right or right-to-left: which limb provides the active force"),
+    ("pattern", "—", "bimanual or unilateral"),
+    ("measured_side", "—", "terminal scored as θ_s: 1 (left) or 2 (right)"),
+    ("started_at", "UTC", "task start, ISO 8601"),
+    ("duration_s", "s", "recorded duration"),
+    ("sample_count", "—", "samples at 1 kHz"),
+    ("speed_dps", "deg/s", "reference ramp speed v (SPEC §5)"),
+    ("band_width_deg", "deg", "band width d (SPEC §5)"),
+    ("peaks_deg", "deg", "peak angle per period, ';'-separated"),
+    ("passed", "—", "score ≥ the phase's retry threshold (60 by default)"),
+)
+
+
+def data_dictionary_markdown() -> str:
+    lines = [
+        "# Duet data dictionary",
+        "",
+        "Generated from `training/channels.py` and `backend/services/data_dictionary.py`",
+        "(a test keeps this file equal to the generator's output). Every export ZIP",
+        "contains this file.",
+        "",
+        "## Sample files (one per task: `samples.csv`, `.parquet`, `.mat`)",
+        "",
+        "1 kHz, one row per control tick. Exports use degrees; recordings at rest are",
+        "SI (the `recording name` column) with the unit in each Parquet field's metadata.",
+        "The first seven columns are the layout `python -m training metrics` reads.",
+        "",
+        "| export column | unit | recording name | meaning | source |",
+        "|---|---|---|---|---|",
+    ]
+    for c in CHANNELS:
+        unit = c.unit.replace("rad", "deg") if c.export_scale != 1.0 else c.unit
+        lines.append(f"| {c.export_name or c.name} | {unit} | {c.name} | {c.description} | {c.source} |")
+    lines += [
+        "",
+        "## Metrics table (`metrics.csv`, `metrics.json`; one row per task attempt)",
+        "",
+        "| column | unit | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {name} | {unit} | {meaning} |" for name, unit, meaning in TASK_COLUMNS]
+    lines += ["", "| metric | unit | definition | source |", "|---|---|---|---|"]
+    lines += [f"| {n} | {u} | {d} | {s} |" for n, u, d, s in METRIC_COLUMNS]
+    lines += [
+        "",
+        "A metric is empty (CSV) or null (JSON) when it is undefined for the task — for",
+        "example torque metrics without torque channels, or a task aborted before it had",
+        "two samples (`metrics_error` then says why). No metric is ever NaN.",
+        "",
+    ]
+    return "\n".join(lines)

@@ -1,0 +1,169 @@
+"""Force sensing, gear combinations and tracking precision ([LI] §3.3.4B–C, SPEC §1.2 1, 2, 5).
+
+One bench run per gear pair: the driving motor holds the master terminal at
+100 °/s, the slave terminal gets a rising resistant torque (with a small
+fluctuation, like the operator's hand in [LI] Fig. 3-22), the tracking
+controller supplies e_sup. The force sensing coefficient is [LI] Eq. 16::
+
+    λ_T^k = (T_in^k − T_in^0) / (T_out^k − T_out^0)
+
+with T^0 the no-load torques measured at speed before the load is applied,
+T^k the transducer readings (50 ms moving average against their noise).
+Theory ([LI] Eq. 3): λ_T = (N_m/N_s)/(η_m·η_s) at constant velocity, because the
+no-load and inertial torques cancel in the differences.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from gateway.experiments.bench import (
+    Bench,
+    BenchRecord,
+    bench_params,
+    moving_average,
+    ramp,
+    run_bench,
+)
+from gateway.rig.sim.params import RigParams
+
+__all__ = [
+    "PAPER_GEAR_LAMBDA",
+    "force_sensing",
+    "force_sensing_run",
+    "gear_combinations",
+    "lambda_from_record",
+    "tracking_precision",
+]
+
+#: [LI] Table V: λ_T per (N_m, N_s).
+PAPER_GEAR_LAMBDA: dict[tuple[int, int], float] = {
+    (66, 66): 1.534,
+    (66, 43): 2.442,
+    (43, 66): 0.862,
+    (43, 43): 1.498,
+}
+
+VELOCITY_RAD_S = math.radians(100.0)  # [LI] §3.3.4B: 100 °/s
+
+
+def force_sensing_run(
+    params: RigParams, duration_s: float = 5.0, load_max_nm: float = 1.0
+) -> tuple[BenchRecord, dict[str, float]]:
+    """Run the force-sensing bench; return the record and the phase times (s).
+
+    Timeline (scaled to ``duration_s``): spin up to 100 °/s in 10 %, settle
+    until 30 % (T^0 window 20–30 %), resistant torque rises to ``load_max_nm``
+    by 80 % with a ±5 % fluctuation at 1.7 Hz, held to the end.
+    """
+    d = duration_s
+    times = {"t_speed": 0.1 * d, "t0_from": 0.2 * d, "t_load": 0.3 * d, "t_full": 0.8 * d}
+    rise = ramp(times["t_load"], times["t_full"], 0.0, load_max_nm)
+
+    def load(t: float) -> float:
+        base = rise(t)
+        if times["t_load"] < t < times["t_full"]:
+            base += 0.05 * load_max_nm * math.sin(2 * math.pi * 1.7 * (t - times["t_load"]))
+        return max(base, 0.0)
+
+    bench = Bench(omega_ref=ramp(0.0, times["t_speed"], 0.0, VELOCITY_RAD_S), load=load)
+    return run_bench(params, bench, duration_s), times
+
+
+def lambda_from_record(rec: BenchRecord, times: dict[str, float]) -> dict[str, float]:
+    """[LI] Eq. 16 on the transducer channels: mean λ_T, its relative range, the LSQ slope."""
+    t_in = moving_average(rec.torque_1, 50)
+    t_out = moving_average(-rec.torque_2, 50)  # resistant torque, positive
+    base = (rec.t_s >= times["t0_from"]) & (rec.t_s < times["t_load"])
+    t_in0, t_out0 = float(t_in[base].mean()), float(t_out[base].mean())
+    d_out = t_out - t_out0
+    # ratio only where ΔT_out is well clear of the transducer noise (≥ 20 % of its peak)
+    sel = (rec.t_s >= times["t_load"]) & (d_out > 0.2 * float(d_out.max()))
+    lam = (t_in[sel] - t_in0) / d_out[sel]
+    loaded = rec.t_s >= times["t0_from"]
+    slope = float(np.polyfit(t_out[loaded], t_in[loaded], 1)[0])
+    mean = float(lam.mean())
+    return {
+        "lambda_t": mean,
+        "lambda_t_max_change": float((lam.max() - lam.min()) / mean),
+        "lambda_t_fit": slope,
+        "t_in0_nm": t_in0,
+        "t_out0_nm": t_out0,
+    }
+
+
+def _theory(params: RigParams) -> float:
+    """[LI] Eq. 3 with master = side 1."""
+    return (params.gear_ratio_1 / params.gear_ratio_2) / (
+        params.gear_efficiency_1 * params.gear_efficiency_2
+    )
+
+
+def force_sensing(duration_s: float = 5.0) -> dict[str, Any]:
+    """SPEC §1.2 item 1: λ_T at 100 °/s with a rising resistant torque, 66:66."""
+    params = bench_params(66, 66)
+    rec, times = force_sensing_run(params, duration_s)
+    lam = lambda_from_record(rec, times)
+    eta_fit = math.sqrt(1.0 / 1.626)  # equal η that would give the paper's figure (Eq. 3)
+    return {
+        "lambda_t": lam["lambda_t"],
+        "lambda_t_max_change": lam["lambda_t_max_change"],
+        "paper_lambda_t": 1.626,
+        "theory_lambda_t": _theory(params),
+        "lambda_t_fit": lam["lambda_t_fit"],
+        "paper_implied_gear_efficiency": eta_fit,
+        "t_in0_nm": lam["t_in0_nm"],  # no-load torques at 100 °/s before the load
+        "paper_t_in0_nm": 0.665,
+        "t_out0_nm": lam["t_out0_nm"],
+        "paper_t_out0_nm": 0.014,
+    }
+
+
+def gear_combinations(duration_s: float = 4.0) -> dict[str, Any]:
+    """SPEC §1.2 item 2 ([LI] Table IV/V): λ_T for the four gear pairs."""
+    lam: dict[tuple[int, int], float] = {}
+    for pair in PAPER_GEAR_LAMBDA:
+        rec, times = force_sensing_run(bench_params(*pair), duration_s, load_max_nm=0.8)
+        lam[pair] = lambda_from_record(rec, times)["lambda_t"]
+    pairs = []
+    for (nm, ns), paper in PAPER_GEAR_LAMBDA.items():
+        # ratio to the equal-gear rig with the master's gear: ≈ N_m/N_s (Eq. 3)
+        ratio = lam[(nm, ns)] / lam[(nm, nm)] if nm != ns else 1.0
+        pairs.append(
+            {
+                "n_master": nm,
+                "n_slave": ns,
+                "lambda_t": lam[(nm, ns)],
+                "paper_lambda_t": paper,
+                "theory_lambda_t": (nm / ns) / 0.49,
+                "ratio_to_equal_gears": ratio,
+                "gear_ratio_quotient": nm / ns,
+            }
+        )
+    return {"pairs": pairs}
+
+
+def tracking_precision(duration_s: float = 5.0) -> dict[str, Any]:
+    """SPEC §1.2 item 5 ([LI] §3.3.4B): max master–slave error at 100 °/s, varying load.
+
+    Errors over the loaded part of the force-sensing run (after the speed has
+    settled). The headline figures are what the rig measures (encoder counts
+    through the estimator, as dSPACE recorded them); the simulator's true
+    errors are given beside them — the velocity figure is dominated by the
+    count quantisation (one count per ms = 2.7 °/s at 66:1).
+    """
+    params = bench_params(66, 66)
+    rec, times = force_sensing_run(params, duration_s)
+    sel = rec.t_s >= times["t0_from"]
+    deg = math.degrees
+    return {
+        "max_position_error_deg": deg(float(np.abs(rec.est_theta_1 - rec.est_theta_2)[sel].max())),
+        "max_velocity_error_dps": deg(float(np.abs(rec.est_omega_1 - rec.est_omega_2)[sel].max())),
+        "paper_max_position_error_deg": 0.0719,
+        "paper_max_velocity_error_dps": 0.5987,
+        "true_max_position_error_deg": deg(float(np.abs(rec.theta_1 - rec.theta_2)[sel].max())),
+        "true_max_velocity_error_dps": deg(float(np.abs(rec.omega_1 - rec.omega_2)[sel].max())),
+    }
