@@ -15,6 +15,8 @@ __all__ = [
     "CHANNEL_NAMES",
     "Channel",
     "EXPORT_COLUMNS",
+    "RECORDING_MEDIA_TYPE",
+    "RECORDING_METADATA_KEY",
     "RECORDING_SCHEMA_VERSION",
     "REQUIRED_CHANNELS",
 ]
@@ -166,3 +168,7 @@ CHANNELS: tuple[Channel, ...] = (
 CHANNEL_NAMES: tuple[str, ...] = tuple(c.name for c in CHANNELS)
 REQUIRED_CHANNELS: tuple[str, ...] = tuple(c.name for c in CHANNELS if c.required)
 EXPORT_COLUMNS: tuple[str, ...] = tuple(c.export_name or c.name for c in CHANNELS)
+
+#: Parquet schema-metadata key holding the task's JSON metadata (docs/upload-protocol.md).
+RECORDING_METADATA_KEY = "duet.task"
+RECORDING_MEDIA_TYPE = "application/vnd.apache.parquet"

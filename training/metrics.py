@@ -66,6 +66,13 @@ def _as_1d(name: str, x: ArrayLike) -> FloatArray:
     return a
 
 
+def _dot(a: FloatArray, b: FloatArray) -> float:
+    """Σ a·b without BLAS: OpenBLAS's threaded ddot spin-waits and, on a loaded
+    2-core machine, made a 3 ms metrics call take 15–60 ms. einsum's own loop
+    is single-threaded and predictable."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def _same_length(**arrays: FloatArray) -> int:
     lengths = {k: v.shape[0] for k, v in arrays.items()}
     if len(set(lengths.values())) != 1:
@@ -88,14 +95,14 @@ def rms(x: ArrayLike) -> float:
 
 def _rms(a: FloatArray) -> float:
     with np.errstate(over="ignore"):
-        ss = float(np.dot(a, a))
+        ss = _dot(a, a)
     if math.isfinite(ss) and (ss == 0.0 or ss > 1e-200):
         return math.sqrt(ss / a.shape[0])
     scale = float(np.max(np.abs(a)))
     if scale == 0.0:
         return 0.0
     y = a / scale
-    return scale * math.sqrt(float(np.dot(y, y)) / a.shape[0])
+    return scale * math.sqrt(_dot(y, y) / a.shape[0])
 
 
 def theta_rms(theta_ref_rad: ArrayLike, theta_s_rad: ArrayLike) -> float:
@@ -108,13 +115,17 @@ def theta_rms(theta_ref_rad: ArrayLike, theta_s_rad: ArrayLike) -> float:
 
 def _score_from_rms(e_rms: float, d: float) -> float:
     raw = 100.0 - 40.0 * e_rms / (2.0 * d / 3.0)
-    return min(100.0, max(0.0, raw))
+    # Rounded to 1e-10 points (monotone, far below any display precision) so
+    # that exact cases stay exact despite float summation: a constant 2d/3
+    # offset scores 60.0, not 59.99999999999904.
+    return round(min(100.0, max(0.0, raw)), 10)
 
 
 def score(theta_ref_rad: ArrayLike, theta_s_rad: ArrayLike, band_width_rad: float) -> float:
     """Task score = 100 − 40·θ_rms/(2d/3), clamped to [0, 100] ([LI] Eq. 22, [LI13] Eq. 1).
 
     θ_rms = 2d/3 scores 60 (the pass mark), 0 scores 100, linear in between.
+    The result is rounded to 1e-10 points so exact cases are exact.
     """
     d = _check_width(band_width_rad)
     return _score_from_rms(theta_rms(theta_ref_rad, theta_s_rad), d)
@@ -238,13 +249,13 @@ def efficiency_index(
 def _efficiency_index(
     m: FloatArray, s: FloatArray, ref: FloatArray, w: FloatArray, threshold: float, width: float
 ) -> float:
-    # W = 1/(1 + exp((threshold − ω²)/width)); the exponent is clipped so exp
-    # cannot overflow (W is then 0 to double precision anyway).
-    iei = np.square(w)
-    np.subtract(threshold, iei, out=iei)
-    iei /= width
-    np.clip(iei, -700.0, 700.0, out=iei)
-    np.exp(iei, out=iei)
+    # W = 1/(1 + exp((threshold − ω²)/width)); exp may overflow to inf for a
+    # terminal at rest with a narrow window, which correctly gives W = 0.
+    with np.errstate(over="ignore"):
+        iei = np.square(w)
+        np.subtract(threshold, iei, out=iei)
+        iei /= width
+        np.exp(iei, out=iei)
     iei += 1.0
     np.reciprocal(iei, out=iei)
     gap = np.subtract(m, s)
@@ -302,12 +313,12 @@ def force_sensing_coefficient(torque_in_nm: ArrayLike, torque_out_nm: ArrayLike)
 def _force_sensing(tin: FloatArray, tout: FloatArray) -> float | None:
     n = int(tin.shape[0])
     x = tout - np.mean(tout)
-    sxx = float(np.dot(x, x))
+    sxx = _dot(x, x)
     scale = float(max(np.max(tout), -np.min(tout)))
     if n < 2 or sxx <= (1e-12 * max(scale, 1e-300)) ** 2 * n:
         return None
     # Σx·(y − ȳ) = Σx·y because Σx = 0
-    slope = float(np.dot(x, tin)) / sxx
+    slope = _dot(x, tin) / sxx
     return abs(slope)
 
 
@@ -332,8 +343,8 @@ def energy_recycling_efficiency(
 
 def _energy_recycling(w: FloatArray, i: FloatArray, e: FloatArray, k: float) -> float | None:
     n = int(w.shape[0])
-    p_m = k * float(np.dot(w, i)) / n
-    p_sup = float(np.dot(e, i)) / n
+    p_m = k * _dot(w, i) / n
+    p_sup = _dot(e, i) / n
     if p_m == 0.0:
         return None
     return (p_m - p_sup) / p_m * 100.0
@@ -369,8 +380,8 @@ def _system_efficiency(
     tin: FloatArray, win: FloatArray, tout: FloatArray, wout: FloatArray, p_sup: float
 ) -> float | None:
     n = int(tin.shape[0])
-    p_in = abs(float(np.dot(tin, win))) / n
-    p_out = abs(float(np.dot(tout, wout))) / n
+    p_in = abs(_dot(tin, win)) / n
+    p_out = abs(_dot(tout, wout)) / n
     denom = p_in + p_sup
     if not denom > 0.0:
         return None
@@ -540,7 +551,7 @@ def compute_task_metrics(
                 e_sup = _as_1d("duty", tc.duty) * tc.supply_v
             _same_length(t_s=t, current=cur, e_sup=e_sup)
             eta_e = _energy_recycling(ws, cur, e_sup, tc.emf_constant_v_s)
-            p_sup = float(np.dot(e_sup, cur)) / n
+            p_sup = _dot(e_sup, cur) / n
         eta_sys = _system_efficiency(tin, wm, tout, ws, p_sup)
     for name, value in (
         ("force_sensing_coefficient", lam),

@@ -179,8 +179,10 @@ def generate_task_set(
     from ``seed`` (numpy PCG64): each peak amplitude is uniform in
     [0.8·min, 1.2·max] of the base task's amplitudes, clipped into the range
     of motion, rounded to 0.5°, and scaled down if needed so the periods
-    still fit the duration with the minimum dwell. Every peak lies inside
-    [rom_min_deg, rom_max_deg]; a base task outside it raises ValueError.
+    still fit the duration with the minimum dwell. The peaks go to the side of
+    the base angle where the base task's peaks lie (on average). Every peak
+    lies inside [rom_min_deg, rom_max_deg]; a base task outside it raises
+    ValueError.
     """
     if n_tasks < 1:
         raise ValueError(f"n_tasks must be at least 1, got {n_tasks}")

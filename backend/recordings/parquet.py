@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from dataclasses import dataclass
@@ -12,20 +11,25 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from training.channels import CHANNELS, RECORDING_SCHEMA_VERSION, REQUIRED_CHANNELS
+from training.channels import (
+    CHANNELS,
+    RECORDING_MEDIA_TYPE,
+    RECORDING_METADATA_KEY,
+    RECORDING_SCHEMA_VERSION,
+    REQUIRED_CHANNELS,
+)
 
 __all__ = [
     "METADATA_KEY",
     "PARQUET_MEDIA_TYPE",
     "RecordingError",
     "TaskRecording",
-    "build_recording",
     "export_table",
     "parse_recording",
 ]
 
-PARQUET_MEDIA_TYPE = "application/vnd.apache.parquet"
-METADATA_KEY = b"duet.task"
+PARQUET_MEDIA_TYPE = RECORDING_MEDIA_TYPE
+METADATA_KEY = RECORDING_METADATA_KEY.encode()
 _UNITS = {c.name: c.unit for c in CHANNELS}
 _OPTIONAL_NAN_OK = {c.name for c in CHANNELS if not c.required}
 
@@ -46,26 +50,7 @@ class TaskRecording:
 
     @property
     def n_samples(self) -> int:
-        return int(len(self.columns["t_s"]))
-
-
-def build_recording(metadata: dict[str, Any], columns: dict[str, Any]) -> bytes:
-    """Serialise one task (the gateway's recorder and the tests use this)."""
-    fields = []
-    arrays = []
-    for channel in CHANNELS:
-        if channel.name not in columns:
-            continue
-        fields.append(pa.field(channel.name, pa.float64(), metadata={b"unit": channel.unit.encode()}))
-        arrays.append(pa.array(np.asarray(columns[channel.name], dtype=np.float64)))
-    schema = pa.schema(
-        fields,
-        metadata={METADATA_KEY: json.dumps({"schema_version": RECORDING_SCHEMA_VERSION, **metadata},
-                                           sort_keys=True).encode()},
-    )
-    sink = io.BytesIO()
-    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink, compression="zstd")
-    return sink.getvalue()
+        return len(self.columns["t_s"])
 
 
 def parse_recording(content: bytes) -> TaskRecording:

@@ -124,7 +124,7 @@ def run_bench(
     est_1 = CountsEstimator(params.gear_ratio_1, dt_s)
     est_2 = CountsEstimator(params.gear_ratio_2, dt_s)
     ctrl = MasterSlaveController(gains, dt_s, options)
-    n = int(round(duration_s / dt_s))
+    n = round(duration_s / dt_s)
     cols = np.zeros((16, n))
     ph = rig.physics
     info = ph.info

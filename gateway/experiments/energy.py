@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from gateway.experiments.bench import Assist, Bench, bench_params, ramp, run_bench
+from gateway.experiments.bench import Assist, Bench, bench_params, run_bench
 from gateway.rig.sim.params import RigParams
 
 __all__ = ["energy_recycling", "steady_state", "steady_state_value"]

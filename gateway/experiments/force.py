@@ -108,6 +108,13 @@ def force_sensing(duration_s: float = 5.0) -> dict[str, Any]:
     rec, times = force_sensing_run(params, duration_s)
     lam = lambda_from_record(rec, times)
     eta_fit = math.sqrt(1.0 / 1.626)  # equal η that would give the paper's figure (Eq. 3)
+    # The paper's bench also had about half our no-load torque (T_in^0 = 0.665 N·m):
+    # with η = 0.784 and T0 = 3.3 mN·m both figures are reproduced.
+    fit = bench_params(
+        66, 66, gear_efficiency_1=eta_fit, gear_efficiency_2=eta_fit, no_load_torque_nm=3.3e-3
+    )
+    rec_fit, times_fit = force_sensing_run(fit, duration_s)
+    lam_fit = lambda_from_record(rec_fit, times_fit)
     return {
         "lambda_t": lam["lambda_t"],
         "lambda_t_max_change": lam["lambda_t_max_change"],
@@ -119,6 +126,12 @@ def force_sensing(duration_s: float = 5.0) -> dict[str, Any]:
         "paper_t_in0_nm": 0.665,
         "t_out0_nm": lam["t_out0_nm"],
         "paper_t_out0_nm": 0.014,
+        "paper_fit": {
+            "gear_efficiency": eta_fit,
+            "no_load_torque_nm": 3.3e-3,
+            "lambda_t": lam_fit["lambda_t"],
+            "t_in0_nm": lam_fit["t_in0_nm"],
+        },
     }
 
 

@@ -75,8 +75,8 @@ def _plant(params: RigParams, eta: float, freqs_hz: np.ndarray) -> tuple[np.ndar
     return p_w, p_t
 
 
-def _plant_polys(params: RigParams, eta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(num_ω, num_θ, den) polynomials in z of the ZOH plant (for the closed-loop poles)."""
+def _plant_matrices(params: RigParams, eta: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Φ, Γ) of the ZOH slave plant, state (i, ω2, θ2), input e_sup."""
     k, n = params.torque_constant_nm_per_a, params.gear_ratio_2
     r, l_ = params.loop_resistance_ohm, params.loop_inductance_h
     j, b = params.terminal_inertia_kg_m2(2), params.terminal_viscous_nm_s_rad(2)
@@ -85,12 +85,7 @@ def _plant_polys(params: RigParams, eta: float) -> tuple[np.ndarray, np.ndarray,
     aug[:3, :3] = a
     aug[0, 3] = 1.0 / l_
     e = expm(aug * DT)
-    ad, bd = e[:3, :3], e[:3, 3]
-    den = np.poly(ad)
-    # C·adj(zI − A)·B = det(zI − A + B·C) − det(zI − A)
-    num_w = np.poly(ad - np.outer(bd, [0.0, 1.0, 0.0])) - den
-    num_t = np.poly(ad - np.outer(bd, [0.0, 0.0, 1.0])) - den
-    return num_w, num_t, den
+    return e[:3, :3], e[:3, 3]
 
 
 def _closed_loop_radius(
@@ -102,38 +97,66 @@ def _closed_loop_radius(
     estimator_cutoff_hz: float,
     derivative_cutoff_hz: float,
     delay_ticks: int,
-) -> float:
-    """Largest closed-loop pole modulus (< 1 ⇔ stable), from 1 + L(z) = 0 as polynomials."""
-    pm, pa = np.polymul, np.polyadd
-    num_w, num_t, den = _plant_polys(params, eta)
+) -> tuple[float, float]:
+    """Largest closed-loop pole modulus (< 1 ⇔ stable) and that pole's frequency (Hz).
+
+    The tick of plant + controller (+ estimator, + delay line) is linear, so its
+    transition matrix is built column by column by applying one tick to each
+    unit state; its spectral radius decides stability.
+    """
+    ad, bd = _plant_matrices(params, eta)
     g = gains
-    # I(z) = T·z/(z − 1); D(z) = a·(z − 1)/T / (z − (1 − a)); F(z) = a·z/(z − (1 − a))
     a_d = lowpass_coefficient(derivative_cutoff_hz, DT)
-    i_n, i_d = np.array([DT, 0.0]), np.array([1.0, -1.0])
-    d_n, d_d = np.array([a_d / DT, -a_d / DT]), np.array([1.0, -(1.0 - a_d)])
+    a_v = lowpass_coefficient(estimator_cutoff_hz, DT) if estimator_cutoff_hz > 0 else 0.0
+    k_v = params.supply_voltage_v * error_scale
+    n_state = 3 + 8 + delay_ticks
 
-    def pid(kp: float, ki: float, kd: float) -> tuple[np.ndarray, np.ndarray]:
-        # kp·(1 + ki·I + kd·D) over the common denominator i_d·d_d
-        dd = pm(i_d, d_d)
-        nn = pa(pa(dd, ki * pm(i_n, d_d)), kd * pm(d_n, i_d))
-        return kp * nn, dd
+    def tick(x: np.ndarray) -> np.ndarray:
+        plant = x[:3]
+        iw, it, dw, pw, dt_, pt, west, pth = x[3:11]
+        queue = x[11:]
+        theta = plant[2]
+        if estimator_cutoff_hz > 0:
+            west = west + a_v * ((theta - pth) / DT - west)
+            omega_m = west
+        else:
+            omega_m = plant[1]
+            west = 0.0  # unused without the estimator (eigenvalue 0, not a spurious 1)
+        pth = theta if estimator_cutoff_hz > 0 else 0.0
+        e_w, e_t = -omega_m, -theta
+        iw += e_w * DT
+        it += e_t * DT
+        dw += a_d * ((omega_m - pw) / DT - dw)
+        dt_ += a_d * ((theta - pt) / DT - dt_)
+        pw, pt = omega_m, theta
+        alpha = g.kp_omega * (e_w + g.ki_omega * iw - g.kd_omega * dw) + g.kp_theta * (
+            e_t + g.ki_theta * it - g.kd_theta * dt_
+        )
+        v = k_v * alpha
+        if delay_ticks:
+            applied = queue[-1]
+            queue = np.r_[v, queue[:-1]]
+        else:
+            applied = v
+        out = np.empty(n_state)
+        out[:3] = ad @ plant + bd * applied
+        out[3:11] = (iw, it, dw, pw, dt_, pt, west, pth)
+        out[11:] = queue
+        return out
 
-    cw_n, cw_d = pid(g.kp_omega, g.ki_omega, g.kd_omega)
-    ct_n, ct_d = pid(g.kp_theta, g.ki_theta, g.kd_theta)
-    if estimator_cutoff_hz > 0.0:
-        a_v = lowpass_coefficient(estimator_cutoff_hz, DT)
-        # ω̂ = (z − 1)/(T·z) · a·z/(z − (1 − a)) · θ
-        mw_n = pm(num_t, np.array([a_v / DT, -a_v / DT]))
-        mw_d = pm(den, np.array([1.0, -(1.0 - a_v)]))
-    else:
-        mw_n, mw_d = num_w, den
-    # L = k·[cw·mw + ct·pt], pt = num_t/den; common denominator
-    d_all = pm(pm(cw_d, mw_d), pm(ct_d, den))
-    n_all = pa(pm(pm(cw_n, mw_n), pm(ct_d, den)), pm(pm(ct_n, num_t), pm(cw_d, mw_d)))
-    n_all = params.supply_voltage_v * error_scale * n_all
-    d_all = pm(d_all, np.r_[1.0, np.zeros(delay_ticks)])  # z^delay in the denominator
-    char = pa(d_all, n_all)
-    return float(np.max(np.abs(np.roots(char))))
+    m = np.column_stack([tick(col) for col in np.eye(n_state)])
+    return _radius_and_frequency(np.linalg.eigvals(m))
+
+
+def _radius_and_frequency(eig: np.ndarray) -> tuple[float, float]:
+    """Spectral radius (structural eigenvalue at 1 removed) and its pole's frequency (Hz)."""
+    # The two integrators admit a line of equilibria (Kp_ω·Ki_ω·∫e_ω + Kp_θ·Ki_θ·∫e_θ = 0
+    # at rest): one eigenvalue is exactly 1 by structure and is not an instability.
+    at_one = int(np.argmin(np.abs(eig - 1.0)))
+    if abs(eig[at_one] - 1.0) < 1e-6:
+        eig = np.delete(eig, at_one)
+    top = int(np.argmax(np.abs(eig)))
+    return float(abs(eig[top])), float(abs(np.angle(eig[top])) / (2 * np.pi * DT))
 
 
 def _margins(loop: np.ndarray, freqs_hz: np.ndarray) -> dict[str, float]:
@@ -202,16 +225,37 @@ def loop_margins(
     loop = params.supply_voltage_v * error_scale * (c_w * measured_w + c_t * p_t)
     loop = loop * z ** (-delay_ticks)
     out = _margins(loop, freqs)
-    out["closed_loop_pole_radius"] = _closed_loop_radius(
-        params,
-        g,
-        eta=eta,
-        error_scale=error_scale,
-        estimator_cutoff_hz=estimator_cutoff_hz,
-        derivative_cutoff_hz=derivative_cutoff_hz,
-        delay_ticks=delay_ticks,
-    )
-    out["closed_loop_stable"] = out["closed_loop_pole_radius"] < 1.0
+
+    def radius(scale: float) -> tuple[float, float]:
+        return _closed_loop_radius(
+            params,
+            g,
+            eta=eta,
+            error_scale=error_scale * scale,
+            estimator_cutoff_hz=estimator_cutoff_hz,
+            derivative_cutoff_hz=derivative_cutoff_hz,
+            delay_ticks=delay_ticks,
+        )
+
+    r0, _ = radius(1.0)
+    out["closed_loop_pole_radius"] = r0
+    out["closed_loop_stable"] = r0 < 1.0
+    if r0 < 1.0:
+        # Gain margin = the loop-gain factor at which a closed-loop pole reaches the unit
+        # circle (bisection on the exact closed-loop tick). This also catches the crossing
+        # at the Nyquist frequency, where L(z) is real and a phase-crossover search on a
+        # grid below 500 Hz sees nothing.
+        lo, hi = 1.0, 2.0
+        while radius(hi)[0] < 1.0 and hi < 1e4:
+            lo, hi = hi, hi * 2.0
+        for _ in range(50):
+            mid = math.sqrt(lo * hi)
+            if radius(mid)[0] < 1.0:
+                lo = mid
+            else:
+                hi = mid
+        out["gain_margin_db"] = 20.0 * math.log10(lo) if hi < 1e4 else math.inf
+        out["phase_crossover_hz"] = radius(hi)[1] if hi < 1e4 else math.nan
     return out
 
 
@@ -227,7 +271,10 @@ def stability_margins() -> dict[str, Any]:
     )
     per_degree = loop_margins(params, error_scale=180.0 / math.pi)
     motor_side = loop_margins(params, error_scale=params.gear_ratio_2)
-    return {
+    forearm = loop_margins(params.with_changes(limb_inertia_kg_m2_2=0.065))
+    # +0.05 kg·m² on the slave reproduces the paper's phase margin and crossover
+    inertia_fit = loop_margins(params.with_changes(limb_inertia_kg_m2_2=0.05))
+    return _jsonable({
         "gain_margin_db": paper["gain_margin_db"],
         "phase_margin_deg": paper["phase_margin_deg"],
         "paper_gain_margin_db": 13.0,
@@ -242,9 +289,11 @@ def stability_margins() -> dict[str, Any]:
         "phase_crossover_hz": paper["phase_crossover_hz"],
         "paper_phase_crossover_hz": 214.0,
         "as_built": built,  # η = 0.7, ω from the count estimator (100 Hz), Kd low-pass 100 Hz
+        "with_forearm_on_slave": forearm,  # + 0.065 kg·m² forearm on the slave handle
+        "slave_inertia_plus_0_05": inertia_fit,
         "gains_per_degree": per_degree,
         "gains_motor_side": motor_side,
-    }
+    })
 
 
 def mirror_response(
@@ -302,11 +351,27 @@ def frequency_limit(
                 x = (threshold - e0) / (err - e0)
                 limit = math.exp(math.log(f0) + x * (math.log(f) - math.log(f0)))
         prev = (f, err)
-    return {
+    return _jsonable({
         "limit_hz": limit,
         "paper_limit_hz": 30,
         "criterion": "lowest frequency with |1 - omega2/omega1| >= 1/sqrt(2), slave unloaded",
         "amplitude_dps": amplitude_dps,
         "accel_at_limit_dps2": amplitude_dps * 2 * math.pi * limit,
         "sweep": rows,
-    }
+    })
+
+
+def _jsonable(value: dict[str, Any]) -> dict[str, Any]:
+    """Strict JSON: non-finite floats (undefined margins of an unstable loop) become None."""
+    out: dict[str, Any] = _clean(value)
+    return out
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

@@ -5,10 +5,10 @@ steps), computes the SPEC §7 per-task metrics with the same
 ``training.metrics.compute_task_metrics`` the backend uses, and reports the
 phase's first-to-last training effect ([LI] Table VI: last − first).
 
-Each tick is the gateway's read → estimate → control → safety → write chain
-(DESIGN §1), written out here in a dozen lines so this experiment depends only
-on the per-tick modules; the recorded angles and rates are the *estimates*
-(what a real rig's recording holds), not the simulator's hidden truth.
+Each tick is the gateway's own :class:`gateway.engine.TickEngine` (read →
+estimate → control → safety → write → publish) in fast, un-paced mode; the
+metrics use the ring's recorded angles and rates, i.e. the *estimates* (what a
+real rig's recording holds), not the simulator's hidden truth.
 
 Defaults are the quick protocol: 7 tasks of 70 s, active-assisted,
 left-to-right, bimanual; task 1 and task 7 share one reference, the tasks
@@ -32,10 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from gateway.control.controller import ControllerGains, MasterSlaveController
-from gateway.control.estimator import CountsEstimator
-from gateway.control.safety import Estimates, SafetyLimits, SafetySupervisor
-from gateway.rig.base import Command
+from gateway.control.controller import ControllerGains
+from gateway.control.safety import SafetyLimits
+from gateway.engine import DriveMode, LoadReference, PreparedReference, StartTask, TickEngine
+from gateway.loop.scheduler import LoopMode
 from gateway.rig.sim.params import RigParams
 from gateway.rig.sim.rig import SimRig
 from gateway.rig.sim.subject import (
@@ -134,77 +134,75 @@ def run_virtual_phase(
     cfg = subject if subject is not None else SubjectConfig(seed=seed)
     vs = VirtualSubject(cfg, gravity_torque=gravity_from_params(params))
     rig = SimRig(params, vs)
-    rig.configure()
-    rig.activate()
     dt = rig.dt_s
-    ctl = MasterSlaveController(gains, dt)
-    est_1 = CountsEstimator(params.gear_ratio_1, dt)
-    est_2 = CountsEstimator(params.gear_ratio_2, dt)
     margin = 20.0  # the supervisor's ROM is wider than the task's (our choice)
-    safety = SafetySupervisor(SafetyLimits.from_rom_deg(rom_deg[0] - margin, rom_deg[1] + margin))
-    est = Estimates()
+    longest = max(round(tp.duration_s / dt) for tp in tasks)
+    engine = TickEngine(
+        rig,
+        dt_s=dt,
+        mode=LoopMode.FAST,
+        limits=SafetyLimits.from_rom_deg(rom_deg[0] - margin, rom_deg[1] + margin),
+        gains=gains,
+        drive_mode=DriveMode.ASSISTED,
+        ring_capacity=max(1 << 16, longest + 1024),  # a whole task stays in the ring
+    )
+    engine.open()
     side = measured_side if measured_side is not None else 3 - active_terminal(direction)
-
-    def tick(record: list[np.ndarray] | None, i: int) -> None:
-        sample = rig.read()
-        est.theta_1, est.omega_1, est.accel_1 = est_1.update(sample.counts_1)
-        est.theta_2, est.omega_2, est.accel_2 = est_2.update(sample.counts_2)
-        duty = ctl.update(est.theta_1, est.omega_1, est.theta_2, est.omega_2)
-        requested = Command(duty=duty, bridge_enabled=True, relay_closed=True)
-        allowed = safety.check(sample.t_s, est, sample, requested)
-        if allowed is not requested and safety.tripped:
-            ctl.reset()  # no stale integral when (if ever) assistance resumes
-        rig.write(allowed)
-        if record is not None:
-            record[0][i] = est.theta_1
-            record[1][i] = est.theta_2
-            record[2][i] = est.omega_1
-            record[3][i] = est.omega_2
-
-    def settle(seconds: float) -> None:
-        for _ in range(round(seconds / dt)):
-            tick(None, 0)
-
-    settle(settle_s)
+    settle_ticks = round(settle_s / dt)
+    if settle_ticks:
+        engine.run(max_ticks=settle_ticks)
     results: list[dict[str, Any]] = []
     schedule = [(None, tasks[0])] * practice_runs + list(enumerate(tasks, start=1))
     for number, tp in schedule:
         ref = generate_reference(tp, rate_hz=1.0 / dt)
         n = len(ref)
-        rec = [np.empty(n) for _ in range(4)]
+        engine.submit(LoadReference(PreparedReference.from_reference(ref, f"task {number}")))
+        engine.submit(StartTask())
+        # The engine starts indexing the reference at the next tick, whose limb
+        # torques the rig asks for at the current simulated time.
         vs.set_task(ref, mode, direction, pattern, t_start_s=rig.t_s)
         learned = vs.learned
-        done = n
-        for i in range(n):
-            tick(rec, i)
-            if safety.tripped:
-                done = i + 1
-                break
+        cursor = engine.ring.count
+        engine.run(max_ticks=n)
+        cols = engine.ring.read_since(cursor).columns
         vs.end_task()
+        fault = engine.fault
         if number is None:
-            if safety.tripped:
+            if fault is not None:
                 break
-            settle(settle_s)
+            if settle_ticks:
+                engine.run(max_ticks=settle_ticks)
             continue
+        # Samples up to the trip (the rest had the handles free): a task cut
+        # short is kept and marked (DESIGN §1), not dropped.
+        done = n
+        if fault is not None:
+            codes = cols["fault_code"]
+            tripped = np.flatnonzero(codes != 0)
+            done = int(tripped[0]) if tripped.size else n
         row: dict[str, Any] = {"task": number}
         if done >= 2:
             m = compute_task_metrics(
                 ref.t_s[:done], ref.theta_ref_rad[:done], ref.omega_ref_rad_s[:done],
-                rec[0][:done], rec[1][:done], rec[2][:done], rec[3][:done],
+                cols["theta_1_rad"][:done], cols["theta_2_rad"][:done],
+                cols["omega_1_rad_s"][:done], cols["omega_2_rad_s"][:done],
                 ref.band_width_rad, measured_side=side,
             )
             row.update(m.to_dict())
+            row["max_current_a"] = float(np.max(np.abs(cols["current_a"][:done])))
+            row["max_accel_dps2"] = math.degrees(float(np.max(np.abs(np.concatenate(
+                (cols["accel_1_rad_s2"][:done], cols["accel_2_rad_s2"][:done]))))))
         row["peaks_deg"] = list(tp.peaks_deg)
         row["learned"] = asdict(learned)
-        row["fault"] = None if safety.fault is None else (
-            f"{safety.fault.reason} ({safety.fault.detail}) at t={safety.fault.t_s:.3f} s")
+        row["fault"] = None if fault is None else (
+            f"{fault.reason} ({fault.detail}) at t={fault.t_s:.3f} s")
         row["completed"] = done == n
         results.append(row)
-        if safety.tripped:
+        if fault is not None:
             break  # a latched fault needs a therapist; the phase stops here
-        settle(settle_s)
-    rig.deactivate()
-    rig.finalize()
+        if settle_ticks:
+            engine.run(max_ticks=settle_ticks)
+    engine.close()
     return {
         "config": {
             "n_tasks": n_tasks,

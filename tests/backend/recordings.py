@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from backend.recordings.parquet import build_recording
+from gateway.session.recording import build_recording
 from training.reference import generate_reference
 from training.schemas import TaskParameters
 

@@ -95,7 +95,10 @@ def test_master_reselected_at_each_onset_with_hysteresis() -> None:
         ctl.update(0.0, 0.1, 0.0, 0.1)
     assert ctl.moving
     # Both at rest for the dwell time, then terminal 2 starts first.
-    for _ in range(60):
+    for _ in range(90):  # shorter than the 100 ms dwell: still "moving"
+        ctl.update(0.0, 0.0, 0.0, 0.0)
+    assert ctl.moving
+    for _ in range(20):
         ctl.update(0.0, 0.0, 0.0, 0.0)
     assert not ctl.moving
     ctl.update(0.0, 0.1, 0.0, 0.4)

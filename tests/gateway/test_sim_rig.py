@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Literal
 
 import numpy as np
 import pytest
@@ -132,3 +133,53 @@ def test_torque_transducer_reads_the_applied_torque_at_steady_state() -> None:
     assert s.status & StatusBits.TORQUE_CHANNELS
     assert s.torque_1_nm == pytest.approx(1.0, abs=0.01)
     assert s.torque_2_nm == pytest.approx(-0.2, abs=0.01)
+
+
+class SwappedLimbs:
+    def __init__(self, inner: LimbTorqueSource) -> None:
+        self.inner = inner
+
+    def torques(self, t_s: float, state: PhysicsState) -> tuple[float, float]:
+        mirrored = PhysicsState(
+            -state.i_a, state.theta_2_rad, state.omega_2_rad_s, state.theta_1_rad,
+            state.omega_1_rad_s,
+        )  # fmt: skip
+        tau_1, tau_2 = self.inner.torques(t_s, mirrored)
+        return tau_2, tau_1
+
+
+class PushPull:
+    def torques(self, t_s: float, state: PhysicsState) -> tuple[float, float]:
+        return 1.2 + 0.8 * math.sin(2 * math.pi * 0.9 * t_s) - 0.5 * state.omega_1_rad_s, -0.4
+
+
+def test_closed_loop_mirror_symmetry() -> None:
+    """Swapping the sides (rig, limbs, master) with the tracking controller mirrors the run."""
+    from gateway.control.controller import ControllerOptions, MasterSlaveController
+    from gateway.control.estimator import CountsEstimator
+
+    params = RigParams(gear_ratio_1=66, gear_ratio_2=43, limb_mass_kg_2=1.0)
+    runs = []
+    # the master is pinned: the controller's at-rest default (side 1) is not mirror-symmetric
+    cases: tuple[tuple[RigParams, LimbTorqueSource, Literal[1, 2]], ...] = (
+        (params, PushPull(), 1),
+        (params.mirrored(), SwappedLimbs(PushPull()), 2),
+    )
+    for p, limbs, master in cases:
+        rig = _active(p, limbs)
+        est = (CountsEstimator(p.gear_ratio_1), CountsEstimator(p.gear_ratio_2))
+        ctrl = MasterSlaveController(options=ControllerOptions(fixed_master=master))
+        rows = []
+        for _ in range(1500):
+            s = rig.read()
+            th1, w1, _ = est[0].update(s.counts_1)
+            th2, w2, _ = est[1].update(s.counts_2)
+            alpha = ctrl.update(th1, w1, th2, w2)
+            rig.write(Command(duty=alpha, bridge_enabled=True, relay_closed=True))
+            rows.append((s.counts_1, s.counts_2, alpha, rig.physics.i))
+        runs.append(np.array(rows))
+    a, b = runs
+    assert np.abs(a[:, 0]).max() > 1000  # it moved
+    assert np.array_equal(a[:, 0], b[:, 1]) and np.array_equal(a[:, 1], b[:, 0])
+    assert np.allclose(a[:, 2], -b[:, 2], rtol=0, atol=1e-9)
+    assert np.allclose(a[:, 3], -b[:, 3], rtol=0, atol=1e-9)

@@ -186,3 +186,21 @@ def test_interactive_input_validation_and_threads() -> None:
     finally:
         stop.set()
         t.join()
+
+
+def test_interactive_limb_through_the_tick_engine() -> None:
+    from gateway.engine import DriveMode, LimbInput, TickEngine
+    from gateway.loop.scheduler import LoopMode
+
+    params = RigParams()
+    limb = InteractiveLimb(gravity_torque=gravity_from_params(params))
+    engine = TickEngine(SimRig(params, limb), mode=LoopMode.FAST,
+                        drive_mode=DriveMode.ASSISTED, limb_input_sink=limb.set_input)
+    engine.open()
+    engine.submit(LimbInput(position_rad=math.radians(15.0)))
+    engine.run(max_ticks=2500)
+    assert engine.fault is None
+    row = engine.ring.latest()
+    assert row is not None
+    assert math.degrees(row.theta_2_rad) == pytest.approx(15.0, abs=3.0)
+    engine.close()

@@ -162,7 +162,10 @@ def test_metrics_recording_torque_columns(
     t2 = np.linspace(0.0, 1.0, n)
     t1 = 0.2 + 1.5 * t2
     rows = [lines[0] + ",torque_1_nm,torque_2_nm,loop_current_a,e_sup_v"]
-    rows += [f"{line},{float(a)!r},{float(b)!r},1.0,0.5" for line, a, b in zip(lines[1:], t1, t2, strict=True)]
+    rows += [
+        f"{line},{float(a)!r},{float(b)!r},1.0,0.5"
+        for line, a, b in zip(lines[1:], t1, t2, strict=True)
+    ]
     f.write_text("\n".join(rows) + "\n")
     code, out, err = run_in_process(capsys, "metrics", str(f), "--band-width", "4")
     assert code == 0, err

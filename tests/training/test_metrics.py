@@ -37,7 +37,8 @@ def test_exact_trace_scores_100() -> None:
 def test_offset_two_thirds_d_scores_60(sign: float) -> None:
     off = 2.0 * D / 3.0
     m = run(REF.theta_ref_rad + sign * off)
-    assert m.score == pytest.approx(60.0, abs=1e-9)
+    assert m.score == 60.0  # exactly (SPEC §7: 60 = pass)
+    assert M.score(np.zeros(1000), np.full(1000, sign * off), D) == 60.0
     assert m.theta_bar_rad == pytest.approx(2 * D / 3 - D / 2, rel=1e-9)
     assert m.theta_sd_rad == pytest.approx(2 * D / 3 - D / 2, rel=1e-9)
     delta = M.band_error(REF.theta_ref_rad + sign * off, REF.theta_upper_rad, REF.theta_lower_rad)

@@ -88,13 +88,8 @@ export function SubjectFormPage() {
 
   function onChange(name: FieldName, value: string) {
     setValues((prev) => ({ ...prev, [name]: value }));
-    // A corrected field drops its stale message; the server re-judges on save.
-    setErrors((prev) => {
-      if (!prev[name]) return prev;
-      const next = { ...prev };
-      delete next[name];
-      return next;
-    });
+    // Messages stay until the next save answers: the server is the judge, and a
+    // message that vanishes while typing would claim a fix nobody has checked.
     setStatus(null);
   }
 

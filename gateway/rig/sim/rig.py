@@ -40,6 +40,29 @@ class LimbTorqueSource(Protocol):
         ...
 
 
+def _status_word(relay: bool, bridge: bool, limited: bool, torques: bool) -> StatusBits:
+    status = StatusBits.NONE
+    if relay:
+        status |= StatusBits.RELAY_CLOSED
+    if bridge:
+        status |= StatusBits.BRIDGE_ENABLED
+    if limited:
+        status |= StatusBits.CURRENT_LIMITED
+    if torques:
+        status |= StatusBits.TORQUE_CHANNELS
+    return status
+
+
+#: every status word the simulator can report, precomputed (IntFlag arithmetic is slow)
+_STATUS: dict[tuple[bool, bool, bool, bool], StatusBits] = {
+    (r, b, c, t): _status_word(r, b, c, t)
+    for r in (False, True)
+    for b in (False, True)
+    for c in (False, True)
+    for t in (False, True)
+}
+
+
 class SimRig(Rig):
     """Simulated master–slave rig (SPEC §1.1).
 
@@ -134,23 +157,23 @@ class SimRig(Rig):
         )
 
     def _write(self, command: Command) -> Command:
-        duty = command.duty
-        duty = 1.0 if duty > 1.0 else (-1.0 if duty < -1.0 else float(duty))
+        raw = command.duty
         relay = bool(command.relay_closed)
         bridge = bool(command.bridge_enabled)
-        if not bridge:
-            duty = 0.0  # a disabled bridge applies no duty whatever was asked
-        applied = Command(
-            duty=duty, bridge_enabled=bridge, relay_closed=relay, clear_fault=command.clear_fault
-        )
+        # a disabled bridge applies no duty whatever was asked; PWM duty is within ±1
+        duty = (1.0 if raw > 1.0 else (-1.0 if raw < -1.0 else float(raw))) if bridge else 0.0
+        if duty == raw:
+            applied = command  # already what gets applied: no allocation on the hot path
+        else:
+            applied = Command(
+                duty=duty,
+                bridge_enabled=bridge,
+                relay_closed=relay,
+                clear_fault=command.clear_fault,
+            )
         self._applied = applied
-        status = StatusBits.NONE
-        if relay:
-            status |= StatusBits.RELAY_CLOSED
-        if bridge:
-            status |= StatusBits.BRIDGE_ENABLED
         if not self._stepping:
-            self._status = status | (StatusBits.TORQUE_CHANNELS if self._torques else 0)
+            self._status = _STATUS[relay, bridge, False, self._torques]
             return applied
         ph = self.physics
         if self._limb is not None:
@@ -162,10 +185,8 @@ class SimRig(Rig):
         tau2 = tl2 + self.external_torque_2_nm
         ph.step(self.dt_s, duty * self.params.supply_voltage_v, relay, bridge, tau1, tau2)
         info = ph.info
-        if info.current_limited:
-            status |= StatusBits.CURRENT_LIMITED
+        self._status = _STATUS[relay, bridge, info.current_limited, self._torques]
         if self._torques:
-            status |= StatusBits.TORQUE_CHANNELS
             # transducer at the handle base: torque handed to the shaft by the hand side,
             # i.e. applied torque minus gravity minus the handle/forearm inertial torque
             t1 = tau1 - ph.gravity_torque_nm(1, ph.theta_1) - self._jh_1 * info.accel_1_rad_s2
@@ -174,5 +195,4 @@ class SimRig(Rig):
                 t1 += self._rng.gauss(0.0, self._torque_noise)
                 t2 += self._rng.gauss(0.0, self._torque_noise)
             self._tq_1, self._tq_2 = t1, t2
-        self._status = status
         return applied

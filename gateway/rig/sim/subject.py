@@ -78,10 +78,6 @@ __all__ = [
     "share_drive",
 ]
 
-ModeName = Literal["passive-driven", "active-assisted", "active-resisted"]
-DirectionName = Literal["left-to-right", "right-to-left"]
-PatternName = Literal["bimanual", "unilateral"]
-
 #: Which terminal carries the limb that provides the active force, per control
 #: direction. Terminal 1 is the left handle, terminal 2 the right handle.
 ACTIVE_TERMINAL: dict[str, int] = {"left-to-right": 1, "right-to-left": 2}
@@ -195,6 +191,9 @@ class SubjectConfig(BaseModel):
     ff_friction_nm: float = Field(
         1.0, ge=0, description="Internal model of the rig's friction felt at the active "
         "handle (two gearheads, 66·6.5 mN·m each, more when back-driven).")
+    ff_friction_unilateral_nm: float = Field(
+        1.4, ge=0, description="Same, unilateral: the one limb also drives the free "
+        "handle's gearhead through the loop, felt ×λ_T ≈ 1.6 ([LI] Eq. 3).")
     friction_omega_scale_rad_s: float = Field(
         0.03, gt=0, description="Velocity scale of the smooth sign used for friction "
         "feedforward and resistance.")
@@ -272,7 +271,10 @@ class SubjectConfig(BaseModel):
     # --- caps and impairment ---
     torque_cap_nm: float = Field(
         6.0, gt=0, description="Maximum active handle torque of a healthy limb.")
-    impaired_side: Literal["left", "right"] | None = None
+    impaired_side: Literal["left", "right"] | None = Field(
+        None, description="Side of the impaired limb (left = terminal 1). Per SPEC §4 it "
+        "should be the active limb in active-assisted/-resisted and the limp one in "
+        "passive-driven; the model does not enforce it, so any pairing can be simulated.")
     weakness_cap_scale: float = Field(
         1.0, gt=0, le=1, description="Impaired limb's torque cap = scale × torque_cap_nm.")
     spasticity_gain_nm_s_rad: float = Field(
@@ -536,7 +538,9 @@ class VirtualSubject(LimbPair):
         plan = _lowpass(_lowpass(shifted, a, ref[0]), a, ref[0])
         plan_w = np.gradient(plan, dt)
         plan_acc = np.gradient(plan_w, dt)
-        ff = c.ff_inertia_kg_m2 * plan_acc + lp.friction_ff * c.ff_friction_nm * np.tanh(
+        friction = c.ff_friction_unilateral_nm if self._pattern == "unilateral" else (
+            c.ff_friction_nm)
+        ff = c.ff_inertia_kg_m2 * plan_acc + lp.friction_ff * friction * np.tanh(
             plan_w / c.friction_omega_scale_rad_s)
 
         # Aim drift: Ornstein–Uhlenbeck with the learned std, starting at rest.

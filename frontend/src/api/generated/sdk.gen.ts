@@ -2,7 +2,7 @@
 
 import type { Client, Options as Options2, TDataShape } from './client';
 import { client } from './client.gen';
-import type { ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses } from './types.gen';
+import type { AbortSessionApiV1SessionsSessionIdAbortPostData, AbortSessionApiV1SessionsSessionIdAbortPostErrors, AbortSessionApiV1SessionsSessionIdAbortPostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, CreateRigApiV1RigsPostData, CreateRigApiV1RigsPostErrors, CreateRigApiV1RigsPostResponses, CreateSessionApiV1SessionsPostData, CreateSessionApiV1SessionsPostErrors, CreateSessionApiV1SessionsPostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, GetSessionApiV1SessionsSessionIdGetData, GetSessionApiV1SessionsSessionIdGetErrors, GetSessionApiV1SessionsSessionIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, GetTaskApiV1TasksTaskIdGetData, GetTaskApiV1TasksTaskIdGetErrors, GetTaskApiV1TasksTaskIdGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetData, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, HeartbeatApiV1RigHeartbeatPostData, HeartbeatApiV1RigHeartbeatPostErrors, HeartbeatApiV1RigHeartbeatPostResponses, ListRigsApiV1RigsGetData, ListRigsApiV1RigsGetErrors, ListRigsApiV1RigsGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetData, SessionZipApiV1SessionsSessionIdExportZipGetErrors, SessionZipApiV1SessionsSessionIdExportZipGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetData, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UploadTaskApiV1RigTasksPostData, UploadTaskApiV1RigTasksPostErrors, UploadTaskApiV1RigTasksPostResponses } from './types.gen';
 
 export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends boolean = boolean, TResponse = unknown> = Options2<TData, ThrowOnError, TResponse> & {
     /**
@@ -50,6 +50,132 @@ export const healthApiV1HealthGet = <ThrowOnError extends boolean = false>(optio
 export const meApiV1MeGet = <ThrowOnError extends boolean = false>(options?: Options<MeApiV1MeGetData, ThrowOnError>) => (options?.client ?? client).get<MeApiV1MeGetResponses, MeApiV1MeGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/me',
+    ...options
+});
+
+/**
+ * Heartbeat
+ *
+ * Gateways call this every few seconds; the answer carries the session to run, if any.
+ */
+export const heartbeatApiV1RigHeartbeatPost = <ThrowOnError extends boolean = false>(options: Options<HeartbeatApiV1RigHeartbeatPostData, ThrowOnError>) => (options.client ?? client).post<HeartbeatApiV1RigHeartbeatPostResponses, HeartbeatApiV1RigHeartbeatPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rig/heartbeat',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Report Session Status
+ */
+export const reportSessionStatusApiV1RigSessionsSessionIdStatusPost = <ThrowOnError extends boolean = false>(options: Options<ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ThrowOnError>) => (options.client ?? client).post<ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rig/sessions/{session_id}/status',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Upload Task
+ *
+ * One finished task: a Parquet recording with its metadata (docs/upload-protocol.md).
+ */
+export const uploadTaskApiV1RigTasksPost = <ThrowOnError extends boolean = false>(options: Options<UploadTaskApiV1RigTasksPostData, ThrowOnError>) => (options.client ?? client).post<UploadTaskApiV1RigTasksPostResponses, UploadTaskApiV1RigTasksPostErrors, ThrowOnError>({
+    bodySerializer: null,
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rig/tasks',
+    ...options,
+    headers: {
+        'Content-Type': 'application/vnd.apache.parquet',
+        ...options.headers
+    }
+});
+
+/**
+ * List Rigs
+ */
+export const listRigsApiV1RigsGet = <ThrowOnError extends boolean = false>(options?: Options<ListRigsApiV1RigsGetData, ThrowOnError>) => (options?.client ?? client).get<ListRigsApiV1RigsGetResponses, ListRigsApiV1RigsGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rigs',
+    ...options
+});
+
+/**
+ * Create Rig
+ */
+export const createRigApiV1RigsPost = <ThrowOnError extends boolean = false>(options: Options<CreateRigApiV1RigsPostData, ThrowOnError>) => (options.client ?? client).post<CreateRigApiV1RigsPostResponses, CreateRigApiV1RigsPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rigs',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Create Session
+ *
+ * Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat.
+ */
+export const createSessionApiV1SessionsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSessionApiV1SessionsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSessionApiV1SessionsPostResponses, CreateSessionApiV1SessionsPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Get Session
+ */
+export const getSessionApiV1SessionsSessionIdGet = <ThrowOnError extends boolean = false>(options: Options<GetSessionApiV1SessionsSessionIdGetData, ThrowOnError>) => (options.client ?? client).get<GetSessionApiV1SessionsSessionIdGetResponses, GetSessionApiV1SessionsSessionIdGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}',
+    ...options
+});
+
+/**
+ * Abort Session
+ */
+export const abortSessionApiV1SessionsSessionIdAbortPost = <ThrowOnError extends boolean = false>(options: Options<AbortSessionApiV1SessionsSessionIdAbortPostData, ThrowOnError>) => (options.client ?? client).post<AbortSessionApiV1SessionsSessionIdAbortPostResponses, AbortSessionApiV1SessionsSessionIdAbortPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/abort',
+    ...options
+});
+
+/**
+ * Session Zip
+ */
+export const sessionZipApiV1SessionsSessionIdExportZipGet = <ThrowOnError extends boolean = false>(options: Options<SessionZipApiV1SessionsSessionIdExportZipGetData, ThrowOnError>) => (options.client ?? client).get<SessionZipApiV1SessionsSessionIdExportZipGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/export.zip',
+    ...options
+});
+
+/**
+ * Session Metrics Csv
+ */
+export const sessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/metrics.csv',
+    ...options
+});
+
+/**
+ * Session Metrics Json
+ */
+export const sessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/metrics.json',
     ...options
 });
 
@@ -107,11 +233,77 @@ export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError ext
 });
 
 /**
+ * Subject Zip
+ */
+export const subjectZipApiV1SubjectsSubjectIdExportZipGet = <ThrowOnError extends boolean = false>(options: Options<SubjectZipApiV1SubjectsSubjectIdExportZipGetData, ThrowOnError>) => (options.client ?? client).get<SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/export.zip',
+    ...options
+});
+
+/**
  * Restore Subject
  */
 export const restoreSubjectApiV1SubjectsSubjectIdRestorePost = <ThrowOnError extends boolean = false>(options: Options<RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, ThrowOnError>) => (options.client ?? client).post<RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/restore',
+    ...options
+});
+
+/**
+ * List Subject Sessions
+ */
+export const listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet = <ThrowOnError extends boolean = false>(options: Options<ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ThrowOnError>) => (options.client ?? client).get<ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/sessions',
+    ...options
+});
+
+/**
+ * Get Task
+ */
+export const getTaskApiV1TasksTaskIdGet = <ThrowOnError extends boolean = false>(options: Options<GetTaskApiV1TasksTaskIdGetData, ThrowOnError>) => (options.client ?? client).get<GetTaskApiV1TasksTaskIdGetResponses, GetTaskApiV1TasksTaskIdGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}',
+    ...options
+});
+
+/**
+ * Get Task Samples
+ *
+ * Columns in degrees (export names). With max_points, each bucket keeps its min and max
+ * of the measured terminals so peaks survive downsampling; zoom with start_s/end_s.
+ */
+export const getTaskSamplesApiV1TasksTaskIdSamplesGet = <ThrowOnError extends boolean = false>(options: Options<GetTaskSamplesApiV1TasksTaskIdSamplesGetData, ThrowOnError>) => (options.client ?? client).get<GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}/samples',
+    ...options
+});
+
+/**
+ * Task Samples Csv
+ */
+export const taskSamplesCsvApiV1TasksTaskIdSamplesCsvGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}/samples.csv',
+    ...options
+});
+
+/**
+ * Task Samples Mat
+ */
+export const taskSamplesMatApiV1TasksTaskIdSamplesMatGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}/samples.mat',
+    ...options
+});
+
+/**
+ * Task Samples Parquet
+ */
+export const taskSamplesParquetApiV1TasksTaskIdSamplesParquetGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}/samples.parquet',
     ...options
 });
 

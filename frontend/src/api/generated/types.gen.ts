@@ -5,6 +5,13 @@ export type ClientOptions = {
 };
 
 /**
+ * ControlDirection
+ *
+ * Which limb provides the active force (SPEC §4).
+ */
+export type ControlDirection = 'left-to-right' | 'right-to-left';
+
+/**
  * ErrorBody
  *
  * Every 4xx and 5xx response has this shape.
@@ -53,6 +60,49 @@ export type Health = {
      * Version
      */
     version: string;
+};
+
+/**
+ * HeartbeatIn
+ */
+export type HeartbeatIn = {
+    /**
+     * Active Session Id
+     */
+    active_session_id?: string | null;
+    /**
+     * Detail
+     */
+    detail?: {
+        [key: string]: unknown;
+    };
+    /**
+     * Gateway Version
+     */
+    gateway_version: string;
+    /**
+     * Outbox Count
+     */
+    outbox_count: number;
+    /**
+     * Outbox Oldest S
+     */
+    outbox_oldest_s?: number | null;
+    /**
+     * Rig State
+     */
+    rig_state: string;
+};
+
+/**
+ * HeartbeatOut
+ */
+export type HeartbeatOut = {
+    assignment: SessionAssignment | null;
+    /**
+     * Server Time
+     */
+    server_time: string;
 };
 
 /**
@@ -108,6 +158,444 @@ export type Me = {
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
+};
+
+/**
+ * Mode
+ *
+ * Training mode (SPEC §4, [LI] §2.3).
+ */
+export type Mode = 'passive-driven' | 'active-assisted' | 'active-resisted';
+
+/**
+ * Pattern
+ *
+ * Bimanual, or one limb on a handle (SPEC §4, [LI] §4.3).
+ */
+export type Pattern = 'bimanual' | 'unilateral';
+
+/**
+ * PhaseOut
+ */
+export type PhaseOut = {
+    /**
+     * Direction
+     */
+    direction: string;
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Pattern
+     */
+    pattern: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Task Count
+     */
+    task_count: number;
+    /**
+     * Tasks
+     */
+    tasks: Array<TaskOut>;
+};
+
+/**
+ * PhaseSpec
+ *
+ * One phase: mode + control direction + pattern + task list (SPEC §6).
+ *
+ * ``task_patterns`` optionally overrides the pattern per task (Training
+ * No. 3 alternates bimanual and unilateral tasks inside a phase, [LI] §4.3.2).
+ * ``rest_after_practice_s`` defaults to ``rest_s``; ``rest_before_s``
+ * overrides the protocol's rest between phases before this phase.
+ * ``max_attempts_per_task`` bounds the retry-below-60 rule (our choice, so a
+ * session cannot loop forever); every attempt is kept.
+ */
+export type PhaseSpec = {
+    direction: ControlDirection;
+    /**
+     * Max Attempts Per Task
+     */
+    max_attempts_per_task?: number;
+    mode: Mode;
+    /**
+     * Name
+     */
+    name: string;
+    pattern?: Pattern;
+    /**
+     * Practice Runs
+     */
+    practice_runs?: number;
+    /**
+     * Rest After Practice S
+     */
+    rest_after_practice_s?: number | null;
+    /**
+     * Rest Before S
+     */
+    rest_before_s?: number | null;
+    /**
+     * Rest S
+     */
+    rest_s?: number;
+    /**
+     * Retry Below Score
+     */
+    retry_below_score?: number;
+    /**
+     * Task Patterns
+     */
+    task_patterns?: Array<Pattern> | null;
+    /**
+     * Tasks
+     */
+    tasks: Array<TaskParameters>;
+};
+
+/**
+ * PositionLimits
+ *
+ * Per-terminal position limits in degrees (terminal 1 = left handle, 2 = right).
+ */
+export type PositionLimits = {
+    /**
+     * Theta 1 Max Deg
+     */
+    theta_1_max_deg: number;
+    /**
+     * Theta 1 Min Deg
+     */
+    theta_1_min_deg: number;
+    /**
+     * Theta 2 Max Deg
+     */
+    theta_2_max_deg: number;
+    /**
+     * Theta 2 Min Deg
+     */
+    theta_2_min_deg: number;
+};
+
+/**
+ * ProtocolSpec
+ *
+ * A session protocol: a list of phases (SPEC §6).
+ */
+export type ProtocolSpec = {
+    /**
+     * Beep At Task End
+     */
+    beep_at_task_end?: boolean;
+    /**
+     * Beep At Task Start
+     */
+    beep_at_task_start?: boolean;
+    /**
+     * Description
+     */
+    description?: string;
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Phases
+     */
+    phases: Array<PhaseSpec>;
+    /**
+     * Rest Between Phases S
+     */
+    rest_between_phases_s?: number;
+};
+
+/**
+ * RigCreate
+ */
+export type RigCreate = {
+    /**
+     * Name
+     */
+    name: string;
+};
+
+/**
+ * RigCreated
+ */
+export type RigCreated = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Last Seen At
+     */
+    last_seen_at: string | null;
+    /**
+     * Last Status
+     */
+    last_status: {
+        [key: string]: unknown;
+    } | null;
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Online
+     */
+    online?: boolean;
+    /**
+     * Token
+     *
+     * Shown once; configure the gateway with DUET_RIG_TOKEN
+     */
+    token: string;
+};
+
+/**
+ * RigOut
+ */
+export type RigOut = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Last Seen At
+     */
+    last_seen_at: string | null;
+    /**
+     * Last Status
+     */
+    last_status: {
+        [key: string]: unknown;
+    } | null;
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Online
+     */
+    online?: boolean;
+};
+
+/**
+ * SessionAssignment
+ *
+ * What the gateway needs to run a session.
+ */
+export type SessionAssignment = {
+    /**
+     * Impaired Side
+     */
+    impaired_side: string | null;
+    /**
+     * Position Limits
+     */
+    position_limits: {
+        [key: string]: number;
+    };
+    /**
+     * Protocol
+     */
+    protocol: {
+        [key: string]: unknown;
+    };
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Subject Code
+     */
+    subject_code: string;
+};
+
+/**
+ * SessionCreate
+ */
+export type SessionCreate = {
+    /**
+     * Notes
+     */
+    notes?: string | null;
+    /**
+     * Defaults to the subject's range of motion
+     */
+    position_limits?: PositionLimits | null;
+    /**
+     * A custom protocol
+     */
+    protocol?: ProtocolSpec | null;
+    /**
+     * Protocol Name
+     *
+     * A built-in template (training.protocol.TEMPLATES)
+     */
+    protocol_name?: string | null;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+};
+
+/**
+ * SessionDetail
+ */
+export type SessionDetail = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Ended At
+     */
+    ended_at: string | null;
+    /**
+     * Id
+     */
+    id: string;
+    /**
+     * Mean Score
+     */
+    mean_score?: number | null;
+    /**
+     * Notes
+     */
+    notes: string | null;
+    /**
+     * Phases
+     */
+    phases: Array<PhaseOut>;
+    /**
+     * Position Limits
+     */
+    position_limits: {
+        [key: string]: number;
+    };
+    /**
+     * Protocol
+     */
+    protocol: {
+        [key: string]: unknown;
+    };
+    /**
+     * Protocol Name
+     */
+    protocol_name: string;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Started At
+     */
+    started_at: string | null;
+    /**
+     * Status
+     */
+    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted';
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Task Count
+     */
+    task_count?: number;
+};
+
+/**
+ * SessionOut
+ */
+export type SessionOut = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Ended At
+     */
+    ended_at: string | null;
+    /**
+     * Id
+     */
+    id: string;
+    /**
+     * Mean Score
+     */
+    mean_score?: number | null;
+    /**
+     * Notes
+     */
+    notes: string | null;
+    /**
+     * Position Limits
+     */
+    position_limits: {
+        [key: string]: number;
+    };
+    /**
+     * Protocol Name
+     */
+    protocol_name: string;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Started At
+     */
+    started_at: string | null;
+    /**
+     * Status
+     */
+    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted';
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Task Count
+     */
+    task_count?: number;
+};
+
+/**
+ * SessionStatusIn
+ */
+export type SessionStatusIn = {
+    /**
+     * Reason
+     */
+    reason?: string | null;
+    /**
+     * Status
+     */
+    status: 'running' | 'paused' | 'completed' | 'aborted';
 };
 
 /**
@@ -339,6 +827,258 @@ export type SubjectUpdate = {
 };
 
 /**
+ * TaskMetricsOut
+ */
+export type TaskMetricsOut = {
+    /**
+     * Efficiency Index
+     */
+    efficiency_index: number | null;
+    /**
+     * Eta E Pct
+     */
+    eta_e_pct: number | null;
+    /**
+     * Eta Sys Pct
+     */
+    eta_sys_pct: number | null;
+    /**
+     * Force Sensing Coefficient
+     */
+    force_sensing_coefficient: number | null;
+    /**
+     * Max Gap Deg
+     */
+    max_gap_deg: number | null;
+    /**
+     * Max Gap Dps
+     */
+    max_gap_dps: number | null;
+    /**
+     * Omega Md Dps
+     */
+    omega_md_dps: number | null;
+    /**
+     * Omega Sd Dps
+     */
+    omega_sd_dps: number | null;
+    /**
+     * Rom Deg
+     */
+    rom_deg: number | null;
+    /**
+     * Score
+     */
+    score: number | null;
+    /**
+     * Theta Bar Deg
+     */
+    theta_bar_deg: number | null;
+    /**
+     * Theta Md Deg
+     */
+    theta_md_deg: number | null;
+    /**
+     * Theta Rms Deg
+     */
+    theta_rms_deg: number | null;
+    /**
+     * Theta Sd Deg
+     */
+    theta_sd_deg: number | null;
+    /**
+     * Travel Deg
+     */
+    travel_deg: number | null;
+};
+
+/**
+ * TaskOut
+ */
+export type TaskOut = {
+    /**
+     * Attempt
+     */
+    attempt: number;
+    /**
+     * Direction
+     */
+    direction: string;
+    /**
+     * Duration S
+     */
+    duration_s: number;
+    /**
+     * Events
+     */
+    events: Array<{
+        [key: string]: unknown;
+    }>;
+    /**
+     * Fault Reason
+     */
+    fault_reason: string | null;
+    /**
+     * Id
+     */
+    id: string;
+    /**
+     * Kind
+     */
+    kind: 'practice' | 'task';
+    /**
+     * Measured Side
+     */
+    measured_side: number;
+    metrics: TaskMetricsOut;
+    /**
+     * Metrics Error
+     */
+    metrics_error: string | null;
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * Parameters
+     */
+    parameters: {
+        [key: string]: unknown;
+    };
+    /**
+     * Passed
+     */
+    passed: boolean | null;
+    /**
+     * Pattern
+     */
+    pattern: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Sample Count
+     */
+    sample_count: number;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Sha256
+     */
+    sha256: string;
+    /**
+     * Started At
+     */
+    started_at: string;
+    /**
+     * Status
+     */
+    status: 'completed' | 'aborted';
+    /**
+     * Task Index
+     */
+    task_index: number;
+};
+
+/**
+ * TaskParameters
+ *
+ * Parameters of one dynamic-trapezoid task (SPEC §5, [LI] §4.1.4).
+ *
+ * ``peaks_deg`` are absolute angles (one per period), reached from and
+ * returned to ``base_angle_deg``. ``duration_s`` includes the lead-in.
+ * The dwell at every reversal is chosen so the periods fill the duration
+ * exactly and is never shorter than ``min_dwell_s`` (our choice, SPEC §5).
+ * ``corner_blend_s`` > 0 replaces each corner by a constant-acceleration
+ * blend of that length (the paper's "transit time", our construction).
+ */
+export type TaskParameters = {
+    /**
+     * Band Width Deg
+     *
+     * band width d, deg
+     */
+    band_width_deg?: number;
+    /**
+     * Base Angle Deg
+     *
+     * base angle, deg
+     */
+    base_angle_deg?: number;
+    /**
+     * Corner Blend S
+     *
+     * corner blend length, s
+     */
+    corner_blend_s?: number;
+    /**
+     * Duration S
+     *
+     * task duration incl. lead-in, s
+     */
+    duration_s?: number;
+    /**
+     * Lead In S
+     *
+     * time at base before the first ramp
+     */
+    lead_in_s?: number;
+    /**
+     * Min Dwell S
+     *
+     * shortest dwell at a reversal, s
+     */
+    min_dwell_s?: number;
+    /**
+     * Peaks Deg
+     *
+     * peak angle A_j of each period, deg
+     */
+    peaks_deg?: Array<number>;
+    /**
+     * Speed Dps
+     *
+     * ramp speed v, deg/s
+     */
+    speed_dps?: number;
+};
+
+/**
+ * TaskUploadResult
+ */
+export type TaskUploadResult = {
+    /**
+     * Metrics Error
+     */
+    metrics_error: string | null;
+    /**
+     * Passed
+     */
+    passed: boolean | null;
+    /**
+     * Replayed
+     *
+     * True when this key was already stored with this body
+     */
+    replayed: boolean;
+    /**
+     * Score
+     */
+    score: number | null;
+    /**
+     * Sha256
+     */
+    sha256: string;
+    /**
+     * Task Id
+     */
+    task_id: string;
+};
+
+/**
  * UserCreate
  */
 export type UserCreate = {
@@ -497,6 +1237,429 @@ export type MeApiV1MeGetResponses = {
 };
 
 export type MeApiV1MeGetResponse = MeApiV1MeGetResponses[keyof MeApiV1MeGetResponses];
+
+export type HeartbeatApiV1RigHeartbeatPostData = {
+    body: HeartbeatIn;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rig/heartbeat';
+};
+
+export type HeartbeatApiV1RigHeartbeatPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type HeartbeatApiV1RigHeartbeatPostError = HeartbeatApiV1RigHeartbeatPostErrors[keyof HeartbeatApiV1RigHeartbeatPostErrors];
+
+export type HeartbeatApiV1RigHeartbeatPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: HeartbeatOut;
+};
+
+export type HeartbeatApiV1RigHeartbeatPostResponse = HeartbeatApiV1RigHeartbeatPostResponses[keyof HeartbeatApiV1RigHeartbeatPostResponses];
+
+export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData = {
+    body: SessionStatusIn;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/rig/sessions/{session_id}/status';
+};
+
+export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostError = ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors[keyof ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors];
+
+export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: SessionOut;
+};
+
+export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponse = ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses[keyof ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses];
+
+export type UploadTaskApiV1RigTasksPostData = {
+    body: Blob | File;
+    headers: {
+        /**
+         * Idempotency-Key
+         */
+        'Idempotency-Key': string;
+        /**
+         * X-Content-Sha256
+         */
+        'X-Content-SHA256'?: string | null;
+    };
+    path?: never;
+    query?: never;
+    url: '/api/v1/rig/tasks';
+};
+
+export type UploadTaskApiV1RigTasksPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type UploadTaskApiV1RigTasksPostError = UploadTaskApiV1RigTasksPostErrors[keyof UploadTaskApiV1RigTasksPostErrors];
+
+export type UploadTaskApiV1RigTasksPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: TaskUploadResult;
+};
+
+export type UploadTaskApiV1RigTasksPostResponse = UploadTaskApiV1RigTasksPostResponses[keyof UploadTaskApiV1RigTasksPostResponses];
+
+export type ListRigsApiV1RigsGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rigs';
+};
+
+export type ListRigsApiV1RigsGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type ListRigsApiV1RigsGetError = ListRigsApiV1RigsGetErrors[keyof ListRigsApiV1RigsGetErrors];
+
+export type ListRigsApiV1RigsGetResponses = {
+    /**
+     * Response List Rigs Api V1 Rigs Get
+     *
+     * Successful Response
+     */
+    200: Array<RigOut>;
+};
+
+export type ListRigsApiV1RigsGetResponse = ListRigsApiV1RigsGetResponses[keyof ListRigsApiV1RigsGetResponses];
+
+export type CreateRigApiV1RigsPostData = {
+    body: RigCreate;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rigs';
+};
+
+export type CreateRigApiV1RigsPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CreateRigApiV1RigsPostError = CreateRigApiV1RigsPostErrors[keyof CreateRigApiV1RigsPostErrors];
+
+export type CreateRigApiV1RigsPostResponses = {
+    /**
+     * Successful Response
+     */
+    201: RigCreated;
+};
+
+export type CreateRigApiV1RigsPostResponse = CreateRigApiV1RigsPostResponses[keyof CreateRigApiV1RigsPostResponses];
+
+export type CreateSessionApiV1SessionsPostData = {
+    body: SessionCreate;
+    path?: never;
+    query?: never;
+    url: '/api/v1/sessions';
+};
+
+export type CreateSessionApiV1SessionsPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CreateSessionApiV1SessionsPostError = CreateSessionApiV1SessionsPostErrors[keyof CreateSessionApiV1SessionsPostErrors];
+
+export type CreateSessionApiV1SessionsPostResponses = {
+    /**
+     * Successful Response
+     */
+    201: SessionOut;
+};
+
+export type CreateSessionApiV1SessionsPostResponse = CreateSessionApiV1SessionsPostResponses[keyof CreateSessionApiV1SessionsPostResponses];
+
+export type GetSessionApiV1SessionsSessionIdGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}';
+};
+
+export type GetSessionApiV1SessionsSessionIdGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type GetSessionApiV1SessionsSessionIdGetError = GetSessionApiV1SessionsSessionIdGetErrors[keyof GetSessionApiV1SessionsSessionIdGetErrors];
+
+export type GetSessionApiV1SessionsSessionIdGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: SessionDetail;
+};
+
+export type GetSessionApiV1SessionsSessionIdGetResponse = GetSessionApiV1SessionsSessionIdGetResponses[keyof GetSessionApiV1SessionsSessionIdGetResponses];
+
+export type AbortSessionApiV1SessionsSessionIdAbortPostData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/abort';
+};
+
+export type AbortSessionApiV1SessionsSessionIdAbortPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type AbortSessionApiV1SessionsSessionIdAbortPostError = AbortSessionApiV1SessionsSessionIdAbortPostErrors[keyof AbortSessionApiV1SessionsSessionIdAbortPostErrors];
+
+export type AbortSessionApiV1SessionsSessionIdAbortPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: SessionOut;
+};
+
+export type AbortSessionApiV1SessionsSessionIdAbortPostResponse = AbortSessionApiV1SessionsSessionIdAbortPostResponses[keyof AbortSessionApiV1SessionsSessionIdAbortPostResponses];
+
+export type SessionZipApiV1SessionsSessionIdExportZipGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/export.zip';
+};
+
+export type SessionZipApiV1SessionsSessionIdExportZipGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionZipApiV1SessionsSessionIdExportZipGetError = SessionZipApiV1SessionsSessionIdExportZipGetErrors[keyof SessionZipApiV1SessionsSessionIdExportZipGetErrors];
+
+export type SessionZipApiV1SessionsSessionIdExportZipGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/metrics.csv';
+};
+
+export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetError = SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors[keyof SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors];
+
+export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/metrics.json';
+};
+
+export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetError = SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors[keyof SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors];
+
+export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
 
 export type ListSubjectsApiV1SubjectsGetData = {
     body?: never;
@@ -713,6 +1876,42 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses = {
 
 export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponse = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses];
 
+export type SubjectZipApiV1SubjectsSubjectIdExportZipGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/export.zip';
+};
+
+export type SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SubjectZipApiV1SubjectsSubjectIdExportZipGetError = SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors[keyof SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors];
+
+export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
 export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
     body?: never;
     path: {
@@ -754,6 +1953,261 @@ export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses = {
 };
 
 export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponse = RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses[keyof RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses];
+
+export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/sessions';
+};
+
+export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetError = ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors[keyof ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors];
+
+export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses = {
+    /**
+     * Response List Subject Sessions Api V1 Subjects  Subject Id  Sessions Get
+     *
+     * Successful Response
+     */
+    200: Array<SessionOut>;
+};
+
+export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponse = ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses[keyof ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses];
+
+export type GetTaskApiV1TasksTaskIdGetData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: never;
+    url: '/api/v1/tasks/{task_id}';
+};
+
+export type GetTaskApiV1TasksTaskIdGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type GetTaskApiV1TasksTaskIdGetError = GetTaskApiV1TasksTaskIdGetErrors[keyof GetTaskApiV1TasksTaskIdGetErrors];
+
+export type GetTaskApiV1TasksTaskIdGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: TaskOut;
+};
+
+export type GetTaskApiV1TasksTaskIdGetResponse = GetTaskApiV1TasksTaskIdGetResponses[keyof GetTaskApiV1TasksTaskIdGetResponses];
+
+export type GetTaskSamplesApiV1TasksTaskIdSamplesGetData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: {
+        /**
+         * Max Points
+         *
+         * Downsample for charts
+         */
+        max_points?: number | null;
+        /**
+         * Start S
+         */
+        start_s?: number | null;
+        /**
+         * End S
+         */
+        end_s?: number | null;
+    };
+    url: '/api/v1/tasks/{task_id}/samples';
+};
+
+export type GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type GetTaskSamplesApiV1TasksTaskIdSamplesGetError = GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors[keyof GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors];
+
+export type GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses = {
+    /**
+     * Response Get Task Samples Api V1 Tasks  Task Id  Samples Get
+     *
+     * Successful Response
+     */
+    200: {
+        [key: string]: unknown;
+    };
+};
+
+export type GetTaskSamplesApiV1TasksTaskIdSamplesGetResponse = GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses[keyof GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses];
+
+export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: never;
+    url: '/api/v1/tasks/{task_id}/samples.csv';
+};
+
+export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetError = TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors[keyof TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors];
+
+export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: never;
+    url: '/api/v1/tasks/{task_id}/samples.mat';
+};
+
+export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetError = TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors[keyof TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors];
+
+export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: never;
+    url: '/api/v1/tasks/{task_id}/samples.parquet';
+};
+
+export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetError = TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors[keyof TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors];
+
+export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
 
 export type ListUsersApiV1UsersGetData = {
     body?: never;

@@ -1,0 +1,240 @@
+"""``python -m gateway``: run the gateway, an experiment, or the tick benchmark.
+
+::
+
+    python -m gateway [--rig sim] [--duration S] [--drive assisted]   # run (default)
+    python -m gateway experiment NAME [--json]                       # one JSON object
+    python -m gateway bench [--json]                                 # DESIGN §4 figures
+
+Bad arguments exit with status 2 and a one-line reason (argparse convention).
+The run command is the entry the websocket server (issue 5) extends; for now
+it runs the engine with the simulator self-clocked, restarts a demo task when
+it ends, and logs one line per second. If stdin is a terminal, typing ``e``
++ Enter is the keyboard e-stop and ``r`` + Enter requests a reset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["RigSpec", "build_parser", "experiments", "main"]
+
+log = logging.getLogger("gateway")
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    kind: str  # "sim" | "serial"
+    port: str | None = None
+
+    def __str__(self) -> str:
+        return self.kind if self.port is None else f"{self.kind}:{self.port}"
+
+
+def parse_rig(text: str) -> RigSpec:
+    """``sim`` or ``serial:PORT`` (argparse type: errors become exit code 2)."""
+    if text == "sim":
+        return RigSpec("sim")
+    if text.startswith("serial:") and len(text) > len("serial:"):
+        return RigSpec("serial", text[len("serial:") :])
+    raise argparse.ArgumentTypeError(f"expected 'sim' or 'serial:PORT', got {text!r}")
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return value
+
+
+def experiments() -> dict[str, Callable[[], dict[str, Any]]]:
+    """The sim engineer's registry plus ``safety`` (ours)."""
+    from gateway.experiments.safety import safety_experiment
+
+    found: dict[str, Callable[[], dict[str, Any]]] = {}
+    try:
+        from gateway.experiments import EXPERIMENTS
+
+        found.update(EXPERIMENTS)
+    except ImportError:  # registry not written yet
+        pass
+    found.setdefault("safety", safety_experiment)
+    return found
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m gateway",
+        description="Duet gateway: drives the master–slave rig at 1 kHz.",
+    )
+    p.add_argument(
+        "--rig",
+        type=parse_rig,
+        default=RigSpec("sim"),
+        help="'sim' (built-in simulator, default) or 'serial:PORT'",
+    )
+    p.add_argument(
+        "--duration", type=_positive_float, default=None, help="stop after S seconds (run)"
+    )
+    p.add_argument(
+        "--drive",
+        choices=["free", "coupled", "assisted"],
+        default="assisted",
+        help="motor drive mode for the run (default assisted)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="simulator and subject seed")
+    p.add_argument(
+        "--no-realtime", action="store_true", help="do not try SCHED_FIFO for the tick thread"
+    )
+    p.add_argument("--cpu", type=int, default=None, help="pin the tick thread to this CPU")
+    p.add_argument(
+        "--log-level",
+        choices=["debug", "info", "warning", "error"],
+        default="info",
+        help="logging level (default info)",
+    )
+    sub = p.add_subparsers(dest="command", metavar="{experiment,bench}")
+    ex = sub.add_parser("experiment", help="run one scripted experiment, print one JSON object")
+    ex.add_argument("name", help="experiment name (see 'python -m gateway experiment list')")
+    ex.add_argument("--json", action="store_true", help="compact single-line JSON")
+    b = sub.add_parser("bench", help="tick benchmark (DESIGN §4), print one JSON object")
+    b.add_argument("--json", action="store_true", help="compact single-line JSON")
+    b.add_argument("--ticks", type=_positive_int, default=20_000, help="un-paced ticks")
+    b.add_argument(
+        "--lateness-ticks", type=_positive_int, default=3_000, help="paced ticks per side"
+    )
+    return p
+
+
+def _dump(obj: dict[str, Any], compact: bool) -> str:
+    if compact:
+        return json.dumps(obj, ensure_ascii=False, separators=(",", ":"), default=str)
+    return json.dumps(obj, ensure_ascii=False, indent=2, default=str)
+
+
+def _cmd_experiment(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    registry = experiments()
+    if args.name == "list":
+        print(_dump({"experiments": sorted(registry)}, args.json))
+        return 0
+    fn = registry.get(args.name)
+    if fn is None:
+        p.error(f"unknown experiment {args.name!r}; available: {', '.join(sorted(registry))}")
+    print(_dump(fn(), args.json))
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from gateway.loop.bench import run_bench
+
+    result = run_bench(
+        ticks=args.ticks, lateness_ticks=args.lateness_ticks, realtime=not args.no_realtime
+    )
+    print(_dump(result, args.json))
+    return 0
+
+
+def _keyboard(engine: Any, stop: threading.Event) -> None:
+    from gateway.engine import Reset
+
+    for line in sys.stdin:
+        if stop.is_set():
+            return
+        cmd = line.strip().lower()
+        if cmd in ("e", "estop", "stop"):
+            engine.estop("keyboard")
+        elif cmd in ("r", "reset"):
+            engine.submit(Reset())
+
+
+def _cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    from gateway.engine import DriveMode
+    from gateway.loop.bench import SimSetup
+    from gateway.loop.scheduler import LoopMode
+
+    if args.rig.kind != "sim":
+        p.error(f"--rig {args.rig}: the serial rig is not available yet (use --rig sim)")
+    setup = SimSetup(seed=args.seed, mode=LoopMode.SELF_CLOCKED, drive=DriveMode(args.drive))
+    eng = setup.engine
+    stop = threading.Event()
+    if sys.stdin is not None and sys.stdin.isatty():
+        threading.Thread(target=_keyboard, args=(eng, stop), daemon=True).start()
+    eng.start(realtime=not args.no_realtime, cpu=args.cpu)
+    log.info("gateway running: rig=%s drive=%s (Ctrl-C to stop)", args.rig, args.drive)
+    t_end = math.inf if args.duration is None else time.monotonic() + args.duration
+    next_log = time.monotonic() + 1.0
+    try:
+        while eng.running and time.monotonic() < t_end:
+            time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
+            while eng.events:
+                ev = eng.events.popleft()
+                log.info("event %s at %.3f s %s", ev.kind, ev.t_s, ev.data or "")
+                if ev.kind == "task_finished":
+                    setup.start_task()
+            if time.monotonic() >= next_log:
+                next_log += 1.0
+                rec = eng.ring.latest()
+                st = eng.stats
+                if rec is not None:
+                    log.info(
+                        "t=%.1fs θ1=%.1f° θ2=%.1f° master=%s duty=%+.3f i=%+.2fA "
+                        "fault=%s ticks=%d overruns=%d skipped=%d lateness_max=%.0fus",
+                        rec.t_s,
+                        math.degrees(rec.theta_1_rad),
+                        math.degrees(rec.theta_2_rad),
+                        rec.master or "-",
+                        rec.duty,
+                        rec.current_a,
+                        eng.fault.reason if eng.fault else "none",
+                        st.ticks,
+                        st.overruns,
+                        st.skipped,
+                        st.max_lateness_s * 1e6,
+                    )
+    except KeyboardInterrupt:
+        log.info("interrupted")
+    finally:
+        stop.set()
+        eng.close()
+    if eng.crash is not None:
+        log.error("tick thread crashed: %r", eng.crash)
+        return 1
+    log.info("stopped: %s", _dump(eng.stats.to_dict(), True))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level.upper()),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    if args.command == "experiment":
+        return _cmd_experiment(parser, args)
+    if args.command == "bench":
+        return _cmd_bench(args)
+    return _cmd_run(parser, args)

@@ -1,0 +1,42 @@
+"""Serialise one finished task into the upload body: Parquet, one column per channel.
+
+Columns are SI with the unit in each field's metadata (training.channels); the
+task's metadata is JSON under the schema-metadata key 'duet.task'
+(docs/upload-protocol.md). The backend parses the same format.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from training.channels import CHANNELS, RECORDING_METADATA_KEY, RECORDING_SCHEMA_VERSION
+
+__all__ = ["build_recording"]
+
+
+def build_recording(metadata: dict[str, Any], columns: dict[str, Any]) -> bytes:
+    fields = []
+    arrays = []
+    for channel in CHANNELS:
+        if channel.name not in columns:
+            continue
+        fields.append(pa.field(channel.name, pa.float64(), metadata={b"unit": channel.unit.encode()}))
+        arrays.append(pa.array(np.asarray(columns[channel.name], dtype=np.float64)))
+    meta = json.dumps({"schema_version": RECORDING_SCHEMA_VERSION, **metadata}, sort_keys=True,
+                      default=_json_default)
+    schema = pa.schema(fields, metadata={RECORDING_METADATA_KEY.encode(): meta.encode()})
+    sink = io.BytesIO()
+    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink, compression="zstd")
+    return sink.getvalue()
+
+
+def _json_default(value: object) -> object:
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")

@@ -1,0 +1,376 @@
+"""Protocol runner: practice runs, tasks, rests, retries below 60, pause/resume/stop (SPEC §6).
+
+Runs on the asyncio side and drives the TickEngine only through its command
+queue. Every wait is measured in engine time (ticks × dt), so a simulated
+session in fast mode runs faster than real time and a paced one in real time,
+with the same code. A fault aborts the running task — it is kept, marked
+aborted with the fault's reason — and pauses the protocol; after a reset the
+therapist resumes, and the aborted task is run again as its next attempt.
+Pausing during a task does the same with the reason "paused".
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import uuid
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any, Protocol
+
+import numpy as np
+
+from gateway.engine import (
+    DriveMode,
+    LoadReference,
+    PreparedReference,
+    SetDriveMode,
+    StartTask,
+    StopTask,
+    TickEngine,
+)
+from gateway.session.recorder import RecordedTask, TaskRecorder, ring_to_channels
+from gateway.stream.messages import EventMessage, ProtocolStatus
+from training.metrics import compute_task_metrics
+from training.protocol import Event, Step, StepKind, expand_protocol, needs_retry, retry_steps
+from training.reference import Reference, generate_reference
+from training.schemas import PhaseSpec, ProtocolSpec
+
+__all__ = ["FinishedTask", "ProtocolRunner", "RunnerState", "TaskHooks"]
+
+log = logging.getLogger("gateway.runner")
+
+
+class TaskHooks(Protocol):
+    """Who else must know a task starts or ends (the simulator's virtual subject)."""
+
+    def on_task_start(self, step: Step, reference: Reference) -> None: ...
+
+    def on_task_end(self, step: Step) -> None: ...
+
+
+@dataclass
+class FinishedTask:
+    """One attempt, ready for the outbox (metadata per docs/upload-protocol.md)."""
+
+    metadata: dict[str, Any]
+    channels: dict[str, np.ndarray]
+    score: float | None
+
+
+@dataclass
+class RunnerState:
+    """Mutable progress; :meth:`ProtocolRunner.protocol_status` snapshots it for clients."""
+
+    status: str = "idle"
+    protocol: str | None = None
+    phase_index: int | None = None
+    phase_count: int = 0
+    task_index: int | None = None
+    task_count: int = 0
+    attempt: int = 0
+    step: str = "idle"
+    last_score: float | None = None
+
+
+@dataclass
+class _Control:
+    pause: bool = False
+    stop: bool = False
+    resume: asyncio.Event = field(default_factory=asyncio.Event)
+
+
+class ProtocolRunner:
+    def __init__(
+        self,
+        engine: TickEngine,
+        *,
+        on_event: Callable[[EventMessage], None],
+        on_task: Callable[[FinishedTask], Awaitable[None]],
+        hooks: TaskHooks | None = None,
+        countdown_s: float = 3.0,
+        poll_s: float = 0.005,
+        measured_side: int = 2,
+    ) -> None:
+        self.engine = engine
+        self.recorder = TaskRecorder(engine.ring, engine.dt_s)
+        self._on_event = on_event
+        self._on_task = on_task
+        self.hooks = hooks
+        self.countdown_s = countdown_s
+        self.poll_s = poll_s
+        self.measured_side = measured_side
+        self.status = RunnerState()
+        self.session_id: str | None = None
+        self._ctl = _Control()
+        self._spec: ProtocolSpec | None = None
+        self._step_end_tick: int | None = None
+
+    # ----------------------------------------------------------- controls
+    @property
+    def running(self) -> bool:
+        return self.status.status in ("running", "paused", "faulted")
+
+    def pause(self) -> None:
+        if self.status.status == "running":
+            self._ctl.pause = True
+            self._ctl.resume.clear()
+
+    def resume(self) -> None:
+        self._ctl.pause = False
+        self._ctl.resume.set()
+
+    def stop(self) -> None:
+        self._ctl.stop = True
+        self._ctl.resume.set()
+
+    def protocol_status(self) -> ProtocolStatus:
+        countdown = None
+        if self._step_end_tick is not None:
+            countdown = max(0.0, (self._step_end_tick - self.engine.ticks) * self.engine.dt_s)
+        fields = vars(self.status).copy()
+        if fields["last_score"] is not None:
+            fields["last_score"] = min(100.0, max(0.0, fields["last_score"]))
+        return ProtocolStatus(**fields, countdown_s=countdown)
+
+    # ---------------------------------------------------------------- run
+    async def run(self, spec: ProtocolSpec, session_id: str | None = None) -> str:
+        """Run the whole protocol; returns "finished" or "stopped"."""
+        self._spec = spec
+        self.session_id = session_id or str(uuid.uuid4())
+        self._ctl = _Control()
+        plan = expand_protocol(spec)
+        task_counts = [len(p.tasks) for p in spec.phases]
+        self.status = RunnerState(status="running", protocol=spec.name,
+                                  phase_count=len(spec.phases))
+        self._emit("protocol_start", message=spec.name)
+        outcome = "finished"
+        try:
+            queue = list(plan)
+            last_phase = -1
+            while queue:
+                step = queue.pop(0)
+                if step.phase_index != last_phase:
+                    if last_phase >= 0:
+                        self._emit("phase_end", phase_index=last_phase)
+                    last_phase = step.phase_index
+                    self._emit("phase_start", phase_index=step.phase_index)
+                self.status.phase_index = step.phase_index
+                self.status.task_count = task_counts[step.phase_index]
+                if step.kind is StepKind.REST:
+                    await self._rest(step)
+                    continue
+                result = await self._task(step)
+                phase = spec.phases[step.phase_index]
+                if result == "aborted":
+                    # Fault or pause: kept and marked; run it again after resume.
+                    await self._hold_until_resumed()
+                    queue.insert(0, step.model_copy(update={"attempt": step.attempt + 1}))
+                    continue
+                if step.kind is StepKind.TASK and result is not None and needs_retry(
+                    result, phase, step.attempt
+                ):
+                    self._emit("retry", phase_index=step.phase_index, task_index=step.task_index,
+                               attempt=step.attempt, score=result,
+                               message="Let's repeat this one")
+                    queue[:0] = retry_steps(step, phase.rest_s)
+            if last_phase >= 0:
+                self._emit("phase_end", phase_index=last_phase)
+        except _Stopped:
+            outcome = "stopped"
+        finally:
+            self.engine.submit(SetDriveMode(DriveMode.FREE))
+            self._step_end_tick = None
+        self.status = RunnerState(status="finished" if outcome == "finished" else "stopped",
+                                  protocol=spec.name, phase_count=len(spec.phases),
+                                  step="done", last_score=self.status.last_score)
+        self._emit("protocol_end" if outcome == "finished" else "stopped", message=outcome)
+        return outcome
+
+    # ------------------------------------------------------------- steps
+    async def _rest(self, step: Step) -> None:
+        self.status.step = "phase_rest" if step.rest_reason == "between-phases" else "rest"
+        self._emit("rest_start", phase_index=step.phase_index, duration_s=step.duration_s)
+        await self._wait_engine_s(step.duration_s, allow_pause=True)
+        self._emit("rest_end", phase_index=step.phase_index)
+
+    async def _task(self, step: Step) -> float | str | None:
+        assert step.task is not None
+        reference = await asyncio.to_thread(generate_reference, step.task)
+        prepared = await asyncio.to_thread(PreparedReference.from_reference, reference,
+                                           f"p{step.phase_index}-t{step.task_index}")
+        self.status.task_index = step.task_index
+        self.status.attempt = step.attempt
+        self.status.step = "countdown"
+        await self._wait_engine_s(self.countdown_s, allow_pause=True)
+        await self._wait_no_fault()
+
+        self.engine.submit(LoadReference(prepared))
+        self.engine.submit(SetDriveMode(DriveMode.ASSISTED))
+        if self.hooks is not None:
+            self.hooks.on_task_start(step, reference)
+        start_tick = self.engine.ticks
+        self.recorder.begin(start_tick)
+        self.engine.submit(StartTask())
+        started_at = datetime.now(UTC)
+        self.status.step = "practice" if step.kind is StepKind.PRACTICE else "task"
+        if Event.BEEP in step.start_events:
+            self._emit("beep", message="start")
+        self._emit("task_start", phase_index=step.phase_index, task_index=step.task_index,
+                   attempt=step.attempt, duration_s=step.duration_s)
+        abort_reason = await self._wait_task(len(prepared))
+        recorded = self.recorder.finish()
+        self.engine.submit(SetDriveMode(DriveMode.FREE))
+        if self.hooks is not None:
+            self.hooks.on_task_end(step)
+        if Event.BEEP in step.end_events:
+            self._emit("beep", message="end")
+
+        finished = await asyncio.to_thread(
+            self._finish, step, recorded, started_at, abort_reason
+        )
+        await self._on_task(finished)
+        self._emit("task_end", phase_index=step.phase_index, task_index=step.task_index,
+                   attempt=step.attempt, message=abort_reason)
+        if abort_reason is not None:
+            return "aborted"
+        if finished.score is not None:
+            self.status.last_score = finished.score
+            phase = self._phase(step)
+            self._emit("score", phase_index=step.phase_index, task_index=step.task_index,
+                       attempt=step.attempt, score=finished.score,
+                       passed=finished.score >= phase.retry_below_score)
+        return finished.score
+
+    def _finish(self, step: Step, recorded: RecordedTask, started_at: datetime,
+                abort_reason: str | None) -> FinishedTask:
+        assert step.task is not None
+        channels = ring_to_channels(recorded, self.engine.dt_s)
+        score: float | None = None
+        if recorded.n_samples >= 2 and abort_reason is None:
+            try:
+                score = compute_task_metrics(
+                    channels["t_s"], channels["theta_ref_rad"], channels["omega_ref_rad_s"],
+                    channels["theta_1_rad"], channels["theta_2_rad"], channels["omega_1_rad_s"],
+                    channels["omega_2_rad_s"], math.radians(step.task.band_width_deg),
+                    measured_side=self.measured_side,
+                ).score
+            except ValueError as exc:
+                log.warning("task could not be scored: %s", exc)
+        phase = self._phase(step)
+        metadata = {
+            "task_id": str(uuid.uuid4()),
+            "session_id": self.session_id,
+            "phase_index": step.phase_index,
+            "task_index": step.task_index or 0,
+            "attempt": step.attempt,
+            "kind": "practice" if step.kind is StepKind.PRACTICE else "task",
+            "status": "completed" if abort_reason is None else "aborted",
+            "fault_reason": abort_reason,
+            "started_at": started_at.isoformat(),
+            "mode": str(step.mode),
+            "direction": str(step.direction),
+            "pattern": str(step.pattern),
+            "measured_side": self.measured_side,
+            "parameters": step.task.model_dump(mode="json"),
+            "retry_below_score": phase.retry_below_score,
+            "supply_v": self.engine.supply_voltage_v,
+            "live_score": score,
+            "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}]
+            + ([{"t_s": channels["t_s"][-1] if recorded.n_samples else 0.0,
+                 "kind": "task_abort", "detail": {"reason": abort_reason,
+                                                  "dropped_rows": recorded.dropped_rows}}]
+               if abort_reason else []),
+        }
+        return FinishedTask(metadata=metadata, channels=channels, score=score)
+
+    def _phase(self, step: Step) -> PhaseSpec:
+        assert self._spec is not None
+        return self._spec.phases[step.phase_index]
+
+    # -------------------------------------------------------------- waits
+    async def _wait_task(self, n_samples: int) -> str | None:
+        """Until the reference has run out; returns why it was cut short, if it was."""
+        engine = self.engine
+        self._step_end_tick = engine.ticks + n_samples
+        begun = False
+        while True:
+            self.recorder.poll()
+            if self._ctl.stop:
+                engine.submit(StopTask())
+                await self._settle()
+                raise _Stopped
+            fault = engine.fault
+            if fault is not None:
+                engine.submit(StopTask())
+                await self._settle()
+                self.status.status = "faulted"
+                return f"fault: {fault.reason}"
+            if self._ctl.pause:
+                engine.submit(StopTask())
+                await self._settle()
+                self.status.status = "paused"
+                self._emit("paused", message="paused during a task")
+                return "paused by therapist"
+            if engine.task_running:
+                begun = True
+            elif begun:
+                self._step_end_tick = None
+                return None
+            await asyncio.sleep(self.poll_s)
+
+    async def _settle(self) -> None:
+        # Give the RT thread a couple of ticks to act on StopTask.
+        target = self.engine.ticks + 2
+        for _ in range(200):
+            if self.engine.ticks >= target or not self.engine.running:
+                break
+            await asyncio.sleep(self.poll_s)
+
+    async def _wait_engine_s(self, seconds: float, *, allow_pause: bool) -> None:
+        engine = self.engine
+        remaining_ticks = round(seconds / engine.dt_s)
+        last = engine.ticks
+        while remaining_ticks > 0:
+            self._step_end_tick = engine.ticks + remaining_ticks
+            if self._ctl.stop:
+                raise _Stopped
+            if allow_pause and self._ctl.pause:
+                self.status.status = "paused"
+                self._emit("paused")
+                await self._hold_until_resumed()
+                last = engine.ticks
+                continue
+            await asyncio.sleep(self.poll_s)
+            now = engine.ticks
+            remaining_ticks -= now - last
+            last = now
+        self._step_end_tick = None
+
+    async def _wait_no_fault(self) -> None:
+        if self.engine.fault is not None:
+            self.status.status = "faulted"
+            await self._hold_until_resumed()
+
+    async def _hold_until_resumed(self) -> None:
+        """Paused or faulted: wait for resume (a fault must also be reset first)."""
+        while True:
+            if self._ctl.stop:
+                raise _Stopped
+            if not self._ctl.pause and self._ctl.resume.is_set() and self.engine.fault is None:
+                break
+            self._ctl.resume.clear() if self.engine.fault is not None else None
+            await asyncio.sleep(self.poll_s * 4)
+        self._ctl.resume.clear()
+        self.status.status = "running"
+        self._emit("resumed")
+
+    def _emit(self, kind: str, **fields: Any) -> None:
+        message = EventMessage(event=kind, t=self.engine.ticks * self.engine.dt_s, **fields)  # type: ignore[arg-type]
+        self._on_event(message)
+
+
+class _Stopped(Exception):
+    pass

@@ -1,0 +1,91 @@
+"""Uploads the outbox, oldest first, with exponential backoff; survives downtime and restarts."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import random
+from collections.abc import Awaitable, Callable
+
+from gateway.session.backend_client import (
+    BackendClient,
+    PermanentUploadError,
+    TransientUploadError,
+)
+from gateway.session.outbox import Outbox
+
+__all__ = ["Uploader"]
+
+log = logging.getLogger("gateway.uploader")
+
+
+class Uploader:
+    def __init__(
+        self,
+        outbox: Outbox,
+        client: BackendClient,
+        *,
+        initial_backoff_s: float = 1.0,
+        max_backoff_s: float = 60.0,
+        idle_poll_s: float = 1.0,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+        rng: random.Random | None = None,
+    ) -> None:
+        self.outbox = outbox
+        self.client = client
+        self.initial_backoff_s = initial_backoff_s
+        self.max_backoff_s = max_backoff_s
+        self.idle_poll_s = idle_poll_s
+        self._sleep = sleep
+        self._rng = rng or random.Random()
+        self._wake = asyncio.Event()
+        self.backoff_s = 0.0
+        self.uploaded = 0
+        self.last_error: str | None = None
+
+    def notify(self) -> None:
+        """A new task is in the outbox: try now instead of at the next poll."""
+        self._wake.set()
+
+    async def run_once(self) -> bool:
+        """Try every pending task once; False when a transient error says 'back off'."""
+        for entry in self.outbox.pending():
+            try:
+                ack = await self.client.upload_task(entry.task_id, entry.body(), entry.sha256)
+            except TransientUploadError as exc:
+                self.outbox.record_attempt(entry, str(exc))
+                self.last_error = str(exc)
+                log.warning("upload of task %s failed, will retry: %s", entry.task_id, exc)
+                return False
+            except PermanentUploadError as exc:
+                self.outbox.reject(entry, str(exc))
+                self.last_error = str(exc)
+                log.error("backend refused task %s; kept in outbox/rejected: %s",
+                          entry.task_id, exc)
+                continue
+            if self.outbox.confirm(entry, ack.sha256):
+                self.uploaded += 1
+                log.info("task %s uploaded (score %s)", entry.task_id, ack.score)
+            else:
+                # Never delete a local copy the backend does not provably hold.
+                self.outbox.record_attempt(entry, "checksum echo mismatch")
+                self.last_error = "checksum echo mismatch"
+                return False
+        self.last_error = None
+        return True
+
+    async def run(self) -> None:
+        while True:
+            ok = await self.run_once()
+            if ok:
+                self.backoff_s = 0.0
+                self._wake.clear()
+                try:
+                    await asyncio.wait_for(self._wake.wait(), timeout=self.idle_poll_s)
+                except TimeoutError:
+                    pass
+                continue
+            self.backoff_s = min(self.max_backoff_s,
+                                 max(self.initial_backoff_s, self.backoff_s * 2))
+            # Full jitter so many rigs coming back after an outage do not stampede.
+            await self._sleep(self._rng.uniform(0.5, 1.0) * self.backoff_s)
