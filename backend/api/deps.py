@@ -50,7 +50,9 @@ def get_clock(request: Request) -> Callable[[], datetime]:
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
-SessionDep = Annotated[Session, Depends(get_session)]
+# scope="function": commit before the response is sent, so a client acting on a 2xx
+# always finds the write (the default "request" scope commits after sending).
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 ClockDep = Annotated[Callable[[], datetime], Depends(get_clock)]
 
 

@@ -30,9 +30,9 @@ __all__ = ["energy_recycling", "steady_state", "steady_state_value"]
 LOAD_500G_NM = 0.0492  # [LI] §3.3.4A: 500 g → 0.0492 N·m
 
 
-def energy_recycling(duration_s: float = 10.0) -> dict[str, Any]:
+def energy_recycling(duration_s: float = 10.0, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 3: with e_sup P_sup < P_M and a much smaller velocity gap."""
-    params = bench_params(66, 66)
+    params = bench_params(66, 66, substeps=substeps)
     v_start = math.radians(100.0) - math.radians(1.0) * duration_s * 0.5
     spin_up = 0.5
 
@@ -87,7 +87,7 @@ def steady_state_value(
     }
 
 
-def steady_state(duration_s: float = 1.5) -> dict[str, Any]:
+def steady_state(duration_s: float = 1.5, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 4: [LI] Eq. 39 in the appendix configuration and the full model.
 
     The full model is run with the same step torques. With η = 0.7 and the
@@ -99,9 +99,14 @@ def steady_state(duration_s: float = 1.5) -> dict[str, Any]:
     """
     t_in, t_out = 2.0, 1.0
     appendix = bench_params(
-        66, 66, gear_efficiency_1=1.0, gear_efficiency_2=1.0, no_load_torque_nm=0.0
+        66,
+        66,
+        gear_efficiency_1=1.0,
+        gear_efficiency_2=1.0,
+        no_load_torque_nm=0.0,
+        substeps=substeps,
     )
-    full = bench_params(66, 66)
+    full = bench_params(66, 66, substeps=substeps)
     a = steady_state_value(appendix, duration_s, t_in, t_out)
     f = steady_state_value(full, duration_s, t_in, t_out)
     t_in_moving = 4.0

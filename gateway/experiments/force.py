@@ -102,16 +102,21 @@ def _theory(params: RigParams) -> float:
     )
 
 
-def force_sensing(duration_s: float = 5.0) -> dict[str, Any]:
+def force_sensing(duration_s: float = 5.0, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 1: λ_T at 100 °/s with a rising resistant torque, 66:66."""
-    params = bench_params(66, 66)
+    params = bench_params(66, 66, substeps=substeps)
     rec, times = force_sensing_run(params, duration_s)
     lam = lambda_from_record(rec, times)
     eta_fit = math.sqrt(1.0 / 1.626)  # equal η that would give the paper's figure (Eq. 3)
     # The paper's bench also had about half our no-load torque (T_in^0 = 0.665 N·m):
     # with η = 0.784 and T0 = 3.3 mN·m both figures are reproduced.
     fit = bench_params(
-        66, 66, gear_efficiency_1=eta_fit, gear_efficiency_2=eta_fit, no_load_torque_nm=3.3e-3
+        66,
+        66,
+        gear_efficiency_1=eta_fit,
+        gear_efficiency_2=eta_fit,
+        no_load_torque_nm=3.3e-3,
+        substeps=substeps,
     )
     rec_fit, times_fit = force_sensing_run(fit, duration_s)
     lam_fit = lambda_from_record(rec_fit, times_fit)
@@ -135,11 +140,13 @@ def force_sensing(duration_s: float = 5.0) -> dict[str, Any]:
     }
 
 
-def gear_combinations(duration_s: float = 4.0) -> dict[str, Any]:
+def gear_combinations(duration_s: float = 4.0, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 2 ([LI] Table IV/V): λ_T for the four gear pairs."""
     lam: dict[tuple[int, int], float] = {}
     for pair in PAPER_GEAR_LAMBDA:
-        rec, times = force_sensing_run(bench_params(*pair), duration_s, load_max_nm=0.8)
+        rec, times = force_sensing_run(
+            bench_params(*pair, substeps=substeps), duration_s, load_max_nm=0.8
+        )
         lam[pair] = lambda_from_record(rec, times)["lambda_t"]
     pairs = []
     for (nm, ns), paper in PAPER_GEAR_LAMBDA.items():
@@ -159,7 +166,7 @@ def gear_combinations(duration_s: float = 4.0) -> dict[str, Any]:
     return {"pairs": pairs}
 
 
-def tracking_precision(duration_s: float = 5.0) -> dict[str, Any]:
+def tracking_precision(duration_s: float = 5.0, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 5 ([LI] §3.3.4B): max master–slave error at 100 °/s, varying load.
 
     Errors over the loaded part of the force-sensing run (after the speed has
@@ -168,7 +175,7 @@ def tracking_precision(duration_s: float = 5.0) -> dict[str, Any]:
     errors are given beside them — the velocity figure is dominated by the
     count quantisation (one count per ms = 2.7 °/s at 66:1).
     """
-    params = bench_params(66, 66)
+    params = bench_params(66, 66, substeps=substeps)
     rec, times = force_sensing_run(params, duration_s)
     sel = rec.t_s >= times["t0_from"]
     deg = math.degrees

@@ -66,12 +66,11 @@ def _plant(params: RigParams, eta: float, freqs_hz: np.ndarray) -> tuple[np.ndar
     if freqs_hz.size == 0:
         return np.empty(0, dtype=complex), np.empty(0, dtype=complex)
     z = np.exp(1j * 2 * np.pi * freqs_hz * DT)
-    p_w = np.empty(len(z), dtype=complex)
-    p_t = np.empty(len(z), dtype=complex)
-    eye = np.eye(3)
-    for m, zm in enumerate(z):
-        x = np.linalg.solve(zm * eye - ad, bd)
-        p_w[m], p_t[m] = x[1], x[2]
+    # (zI − Φ)⁻¹Γ for every frequency at once (batched solve)
+    mats = z[:, None, None] * np.eye(3)[None, :, :] - ad[None, :, :]
+    rhs = np.broadcast_to(bd.astype(complex), (len(z), 3))[..., None]
+    x = np.linalg.solve(mats, rhs)[..., 0]
+    p_w, p_t = x[:, 1], x[:, 2]
     return p_w, p_t
 
 
@@ -248,7 +247,7 @@ def loop_margins(
         lo, hi = 1.0, 2.0
         while radius(hi)[0] < 1.0 and hi < 1e4:
             lo, hi = hi, hi * 2.0
-        for _ in range(50):
+        for _ in range(30):  # 2^-30 of the bracket's log-width: far below 0.01 dB
             mid = math.sqrt(lo * hi)
             if radius(mid)[0] < 1.0:
                 lo = mid
@@ -323,9 +322,10 @@ def mirror_response(
 def frequency_limit(
     amplitude_dps: float = 30.0,
     freqs_hz: tuple[float, ...] = (2, 5, 10, 15, 20, 25, 30, 40, 50, 70, 100),
+    substeps: int = 2,
 ) -> dict[str, Any]:
     """SPEC §1.2 item 7: the frequency above which the slave no longer mirrors the master."""
-    params = bench_params(66, 66)
+    params = bench_params(66, 66, substeps=substeps)
     threshold = 1.0 / math.sqrt(2.0)
     amp = math.radians(amplitude_dps)
     rows = []

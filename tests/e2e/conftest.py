@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import TEST_SECRET, require
+from tests.conftest import TEST_SECRET, require  # noqa: F401
 
 ROOT = Path(__file__).resolve().parents[2]
 THERAPIST_EMAIL = "therapist@clinic.test"

@@ -22,7 +22,6 @@ from gateway.experiments import (
     tracking_precision,
 )
 from gateway.experiments.bench import bench_params
-from gateway.experiments.energy import steady_state_value
 from gateway.experiments.force import force_sensing_run, lambda_from_record
 
 SHORT = 2.5  # s of simulated time per bench run
@@ -132,20 +131,29 @@ def test_frequency_limit() -> None:
 
 
 def test_experiment_figures_converge_when_the_step_is_halved() -> None:
-    """Halving the physics sub-step changes the experiment figures by < 1 %."""
+    """Halving the physics sub-step changes every headline figure by < 1 %.
+
+    Not the extremes of the quantisation-driven jitter (true max velocity error,
+    λ_T range): which count edge lands in which step moves them by up to ~10 %.
+    """
 
     def figures(substeps: int) -> list[float]:
-        params = bench_params(66, 66, substeps=substeps)
-        rec, times = force_sensing_run(params, SHORT)
-        lam = lambda_from_record(rec, times)["lambda_t"]
-        sel = rec.t_s >= times["t0_from"]
-        pos_err = float(abs(rec.theta_1 - rec.theta_2)[sel].max())
-        appendix = bench_params(
-            66, 66, substeps=substeps, gear_efficiency_1=1.0, gear_efficiency_2=1.0,
-            no_load_torque_nm=0.0,
-        )  # fmt: skip
-        nt_m = steady_state_value(appendix, 1.0, 2.0, 1.0)["nt_m_nm"]
-        return [lam, pos_err, nt_m]
+        fs = force_sensing(SHORT, substeps=substeps)
+        tp = tracking_precision(SHORT, substeps=substeps)
+        ss = steady_state(1.0, substeps=substeps)
+        er = energy_recycling(4.0, substeps=substeps)
+        fl = frequency_limit(freqs_hz=(2, 5, 10, 20), substeps=substeps)
+        return [
+            fs["lambda_t"],
+            tp["max_position_error_deg"],
+            tp["max_velocity_error_dps"],
+            ss["nt_m_nm"],
+            ss["full_model_moving_nt_m_nm"],
+            er["p_sup_w"],
+            er["p_m_w"],
+            er["velocity_gap_without_sup_dps"],
+            fl["limit_hz"],
+        ]
 
     for coarse, fine in zip(figures(2), figures(4), strict=True):
         assert math.isfinite(coarse)

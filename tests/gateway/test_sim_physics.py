@@ -16,7 +16,7 @@ HELD = 1e6
 
 def _run_mixed(physics: RigPhysics, ticks: int = 3000) -> list[tuple[float, ...]]:
     """A scenario exercising every regime: bridge, current limit, relay open, diode mode."""
-    out = []
+    out: list[tuple[float, ...]] = []
     for k in range(ticks):
         t = k * DT
         relay = not (1200 <= k < 1500)

@@ -56,7 +56,8 @@ def test_lifecycle_and_time() -> None:
     assert rig.t_s == t
     assert rig.applied == SAFE_COMMAND
     rig.finalize()
-    assert rig.state is RigState.FINALIZED
+    final: RigState = rig.state  # (a fresh read: mypy narrowed rig.state above)
+    assert final is RigState.FINALIZED
 
 
 def test_gear_ratios_follow_params() -> None:

@@ -13,7 +13,8 @@ unless cited):
   forward by an *anticipation lead* and smoothed by a critically damped
   second-order filter (humans round the trapezoid's corners). The centre line
   is not drawn, so the subject's aim wanders around it: an Ornstein–Uhlenbeck
-  *aim drift* (attention, estimating the centre between two lines).
+  *aim drift* (attention, estimating the centre between two lines), softly
+  bounded by the band edges the subject does see.
 * **Inner loop.** The central drive of the two limbs together is an
   equilibrium-point impedance about the commanded trajectory θ_c, acting on the
   mean handle angle with zero delay (muscle intrinsic stiffness and damping plus
@@ -210,6 +211,9 @@ class SubjectConfig(BaseModel):
     aim_drift_final_deg: float = Field(
         1.5, ge=0, description="Std of the subject's aim around the (undrawn) centre line.")
     aim_drift_tau_s: float = Field(1.5, gt=0, description="Correlation time of the aim drift.")
+    aim_limit_band_fraction: float = Field(
+        1.0, ge=0, description="Soft bound of the aim drift as a fraction of the band's "
+        "half-width d/2 (the subject sees the band edges; 0 = unbounded).")
     aim_drift_smoothing_s: float = Field(
         0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes).")
 
@@ -551,6 +555,12 @@ class VirtualSubject(LimbPair):
         b = dt / (c.aim_drift_smoothing_s + dt)
         gain = math.sqrt((1.0 + phi * (1.0 - b)) / (1.0 - phi * (1.0 - b)) * b / (2.0 - b))
         drift = _lowpass(drift, b, 0.0) / gain
+        # The subject sees the band's edges: the aim wanders inside it, softly
+        # bounded (tanh) at a fraction of the half-width, never far outside it.
+        band = getattr(reference, "band_width_rad", None)
+        if band is not None and c.aim_limit_band_fraction > 0.0:
+            h = 0.5 * float(band) * c.aim_limit_band_fraction
+            drift = h * np.tanh(drift / h)
         # Unit-variance band-limited motor noise per limb (by role).
         phi_n = math.exp(-2.0 * math.pi * c.motor_noise_bandwidth_hz * dt)
         noise_act = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
