@@ -110,12 +110,20 @@ def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:
         title=app.title, version=app.version, summary=app.summary, routes=app.routes
     )
     components = schema.setdefault("components", {}).setdefault("schemas", {})
-    for name, definition in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").get("$defs", {}).items():
+    for name, definition in (
+        ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}")
+        .get("$defs", {})
+        .items()
+    ):
         components.setdefault(name, definition)
     components["ErrorBody"] = {
-        k: v for k, v in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").items() if k != "$defs"
+        k: v
+        for k, v in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").items()
+        if k != "$defs"
     }
-    error_ref = {"content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}}
+    error_ref = {
+        "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
+    }
     for path_item in schema.get("paths", {}).values():
         for operation in path_item.values():
             responses = operation.get("responses", {})
@@ -144,8 +152,10 @@ def _mount_frontend(app: FastAPI, dist: Path) -> None:
             )
         candidate = (dist / path).resolve()
         if path and candidate.is_file() and candidate.is_relative_to(dist.resolve()):
-            headers = {"Cache-Control": "public, max-age=31536000, immutable"} if path.startswith(
-                "assets/"
-            ) else {}
+            headers = (
+                {"Cache-Control": "public, max-age=31536000, immutable"}
+                if path.startswith("assets/")
+                else {}
+            )
             return FileResponse(candidate, headers=headers)
         return FileResponse(index, headers={"Cache-Control": "no-cache"})

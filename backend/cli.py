@@ -48,8 +48,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
     host = args.host or settings.host
     port = args.port or settings.port
     app = create_app(settings)
-    print(f"Duet backend: http://{host}:{port}/  (database {_redact(settings.database_url)})",
-          flush=True)
+    print(
+        f"Duet backend: http://{host}:{port}/  (database {_redact(settings.database_url)})",
+        flush=True,
+    )
     uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False)
     return 0
 
@@ -62,7 +64,9 @@ def cmd_user_add(args: argparse.Namespace) -> int:
 
     settings = _settings()
     password = os.environ.get("DUET_NEW_USER_PASSWORD") or (
-        getpass.getpass(f"Password for {args.email}: ") if sys.stdin.isatty() else sys.stdin.readline().strip()
+        getpass.getpass(f"Password for {args.email}: ")
+        if sys.stdin.isatty()
+        else sys.stdin.readline().strip()
     )
     try:
         body = UserCreate(email=args.email, password=password, role=args.role, full_name=args.name)
@@ -74,8 +78,13 @@ def cmd_user_add(args: argparse.Namespace) -> int:
     factory = make_session_factory(engine)
     try:
         with factory() as session, session.begin():
-            user = create_user(session, email=str(body.email), password=body.password,
-                               role=body.role, full_name=body.full_name)
+            user = create_user(
+                session,
+                email=str(body.email),
+                password=body.password,
+                role=body.role,
+                full_name=body.full_name,
+            )
             print(f"created {user.role} {user.email} (id {user.id})")
     except Conflict as exc:
         print(f"error: {exc.message}", file=sys.stderr)
@@ -139,11 +148,14 @@ def build_parser() -> argparse.ArgumentParser:
     serve = sub.add_parser("serve", help="migrate, then serve the API and front end")
     serve.add_argument("--host", help="bind address (default DUET_HOST, 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default DUET_PORT, 8000)")
-    serve.add_argument("--log-level", default="info",
-                       choices=["critical", "error", "warning", "info", "debug"])
+    serve.add_argument(
+        "--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"]
+    )
     serve.set_defaults(func=cmd_serve)
 
-    user = sub.add_parser("user", help="manage users").add_subparsers(dest="user_cmd", required=True)
+    user = sub.add_parser("user", help="manage users").add_subparsers(
+        dest="user_cmd", required=True
+    )
     add = user.add_parser("add", help="add a user (password from DUET_NEW_USER_PASSWORD or prompt)")
     add.add_argument("email")
     add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])

@@ -86,7 +86,9 @@ def error_response(
     fields: Mapping[str, str] | None = None,
     headers: Mapping[str, str] | None = None,
 ) -> JSONResponse:
-    body = {"error": {"status": status, "code": code, "message": message, "fields": dict(fields or {})}}
+    body = {
+        "error": {"status": status, "code": code, "message": message, "fields": dict(fields or {})}
+    }
     return JSONResponse(body, status_code=status, headers=dict(headers or {}))
 
 

@@ -30,8 +30,9 @@ class LiveBackend:
         self.thread.join(timeout=10)
 
 
-def start_backend(database_url: str, port: int | None = None, frontend_dist: Path | None = None
-                  ) -> LiveBackend:
+def start_backend(
+    database_url: str, port: int | None = None, frontend_dist: Path | None = None
+) -> LiveBackend:
     import uvicorn
 
     from backend.app import create_app
@@ -42,8 +43,14 @@ def start_backend(database_url: str, port: int | None = None, frontend_dist: Pat
         kwargs["frontend_dist"] = frontend_dist
     settings = Settings(env="test", database_url=database_url, secret_key=TEST_SECRET, **kwargs)
     port = port or free_port()
-    server = uvicorn.Server(uvicorn.Config(create_app(settings, bootstrap_admin=False),
-                                           host="127.0.0.1", port=port, log_level="warning"))
+    server = uvicorn.Server(
+        uvicorn.Config(
+            create_app(settings, bootstrap_admin=False),
+            host="127.0.0.1",
+            port=port,
+            log_level="warning",
+        )
+    )
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
     deadline = time.monotonic() + 20
@@ -66,15 +73,24 @@ def seed_rig_and_session(database_url: str) -> tuple[str, str]:
     engine = create_db_engine(database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            user = create_user(session, email="t@clinic.test", password="a-long-password",
-                               role="therapist")
-            subject = Subject(code="LIVE-1", rom_left_min_deg=-10, rom_left_max_deg=100,
-                              rom_right_min_deg=-10, rom_right_max_deg=100)
+            user = create_user(
+                session, email="t@clinic.test", password="a-long-password", role="therapist"
+            )
+            subject = Subject(
+                code="LIVE-1",
+                rom_left_min_deg=-10,
+                rom_left_max_deg=100,
+                rom_right_min_deg=-10,
+                rom_right_max_deg=100,
+            )
             session.add(subject)
             session.flush()
             rig, token = register_rig(session, TEST_SECRET, "rig-live", user.id)
-            created = create_session(session, SessionCreate(
-                subject_id=subject.id, rig_id=rig.id, protocol_name="quick-demo"), user.id)
+            created = create_session(
+                session,
+                SessionCreate(subject_id=subject.id, rig_id=rig.id, protocol_name="quick-demo"),
+                user.id,
+            )
             return token, created.id
     finally:
         engine.dispose()

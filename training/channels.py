@@ -13,12 +13,12 @@ from dataclasses import dataclass
 __all__ = [
     "CHANNELS",
     "CHANNEL_NAMES",
-    "Channel",
     "EXPORT_COLUMNS",
     "RECORDING_MEDIA_TYPE",
     "RECORDING_METADATA_KEY",
     "RECORDING_SCHEMA_VERSION",
     "REQUIRED_CHANNELS",
+    "Channel",
 ]
 
 RECORDING_SCHEMA_VERSION = 1

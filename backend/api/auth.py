@@ -6,12 +6,12 @@ from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import HTTPAuthorizationCredentials
 
 from backend.api.deps import (
-    bearer_scheme,
     SESSION_COOKIE,
     ClockDep,
     CurrentUser,
     SessionDep,
     SettingsDep,
+    bearer_scheme,
     request_token,
 )
 from backend.errors import Unauthorized

@@ -107,7 +107,9 @@ def get_current_rig(
 
     if credentials is None or not credentials.credentials.startswith("rig_"):
         raise Unauthorized("A rig token is required", headers={"WWW-Authenticate": "Bearer"})
-    rig = RigRepository(session).by_token_hash(token_digest(settings.secret_key, credentials.credentials))
+    rig = RigRepository(session).by_token_hash(
+        token_digest(settings.secret_key, credentials.credentials)
+    )
     if rig is None:
         raise Unauthorized("Unknown or retired rig token", headers={"WWW-Authenticate": "Bearer"})
     return rig

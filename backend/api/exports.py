@@ -38,47 +38,59 @@ def _recording(session: Session, task_id: str) -> TaskRecording:
     return parse_recording(content)
 
 
-@router.get("/tasks/{task_id}/samples.csv", responses=_ERRORS,
-            response_class=StreamingResponse)
-async def task_samples_csv(task_id: str, session: SessionDep, _user: StaffUser) -> StreamingResponse:
+@router.get("/tasks/{task_id}/samples.csv", responses=_ERRORS, response_class=StreamingResponse)
+async def task_samples_csv(
+    task_id: str, session: SessionDep, _user: StaffUser
+) -> StreamingResponse:
     recording = await run_in_threadpool(_recording, session, task_id)
-    return StreamingResponse(exports.samples_csv_chunks(recording), media_type="text/csv",
-                             headers=_attachment(f"task-{task_id}.csv"))
+    return StreamingResponse(
+        exports.samples_csv_chunks(recording),
+        media_type="text/csv",
+        headers=_attachment(f"task-{task_id}.csv"),
+    )
 
 
 @router.get("/tasks/{task_id}/samples.parquet", responses=_ERRORS)
 async def task_samples_parquet(task_id: str, session: SessionDep, _user: StaffUser) -> Response:
     recording = await run_in_threadpool(_recording, session, task_id)
     body = await run_in_threadpool(exports.samples_parquet, recording)
-    return Response(body, media_type="application/vnd.apache.parquet",
-                    headers=_attachment(f"task-{task_id}.parquet"))
+    return Response(
+        body,
+        media_type="application/vnd.apache.parquet",
+        headers=_attachment(f"task-{task_id}.parquet"),
+    )
 
 
 @router.get("/tasks/{task_id}/samples.mat", responses=_ERRORS)
 async def task_samples_mat(task_id: str, session: SessionDep, _user: StaffUser) -> Response:
     recording = await run_in_threadpool(_recording, session, task_id)
     body = await run_in_threadpool(exports.samples_mat, recording)
-    return Response(body, media_type="application/x-matlab-data",
-                    headers=_attachment(f"task-{task_id}.mat"))
+    return Response(
+        body, media_type="application/x-matlab-data", headers=_attachment(f"task-{task_id}.mat")
+    )
 
 
 @router.get("/sessions/{session_id}/metrics.csv", responses=_ERRORS)
 def session_metrics_csv(session_id: str, session: SessionDep, _user: StaffUser) -> Response:
     get_session(session, session_id)
     body = exports.metrics_csv(TaskRepository(session).for_session(session_id))
-    return Response(body, media_type="text/csv", headers=_attachment(f"session-{session_id}-metrics.csv"))
+    return Response(
+        body, media_type="text/csv", headers=_attachment(f"session-{session_id}-metrics.csv")
+    )
 
 
 @router.get("/sessions/{session_id}/metrics.json", responses=_ERRORS)
 def session_metrics_json(session_id: str, session: SessionDep, _user: StaffUser) -> Response:
     get_session(session, session_id)
     rows = exports.metrics_rows(TaskRepository(session).for_session(session_id))
-    return Response(json.dumps({"session_id": session_id, "tasks": rows}),
-                    media_type="application/json")
+    return Response(
+        json.dumps({"session_id": session_id, "tasks": rows}), media_type="application/json"
+    )
 
 
-def _task_entries(factory: sessionmaker[Session], prefix: str,
-                  tasks: list[TaskAttempt]) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
+def _task_entries(
+    factory: sessionmaker[Session], prefix: str, tasks: list[TaskAttempt]
+) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
     for task in tasks:
         # A fresh short transaction per task: one recording in memory at a time.
         with factory() as reader:
@@ -86,12 +98,16 @@ def _task_entries(factory: sessionmaker[Session], prefix: str,
         if content is None:
             continue
         recording = parse_recording(content)
-        name = f"{prefix}phase{task.phase_index}-{task.kind}{task.task_index}-attempt{task.attempt}-{task.id[:8]}"
+        name = (
+            f"{prefix}phase{task.phase_index}-{task.kind}{task.task_index}"
+            f"-attempt{task.attempt}-{task.id[:8]}"
+        )
         yield f"{name}.csv", exports.samples_csv_chunks(recording)
 
 
-def _session_entries(session: Session, factory: sessionmaker[Session], session_id: str,
-                     prefix: str) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
+def _session_entries(
+    session: Session, factory: sessionmaker[Session], session_id: str, prefix: str
+) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
     training_session = get_session(session, session_id)
     subject = get_subject(session, training_session.subject_id)
     tasks = TaskRepository(session).for_session(session_id)
@@ -100,8 +116,9 @@ def _session_entries(session: Session, factory: sessionmaker[Session], session_i
     yield from _task_entries(factory, f"{prefix}tasks/", tasks)
 
 
-@router.get("/sessions/{session_id}/export.zip", responses=_ERRORS,
-            response_class=StreamingResponse)
+@router.get(
+    "/sessions/{session_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
+)
 def session_zip(session_id: str, session: SessionDep, _user: StaffUser) -> StreamingResponse:
     get_session(session, session_id)
     factory = sessionmaker(bind=session.get_bind(), expire_on_commit=False)
@@ -111,12 +128,16 @@ def session_zip(session_id: str, session: SessionDep, _user: StaffUser) -> Strea
         with factory() as reader:
             yield from _session_entries(reader, factory, session_id, "")
 
-    return StreamingResponse(exports.stream_zip(entries()), media_type="application/zip",
-                             headers=_attachment(f"session-{session_id}.zip"))
+    return StreamingResponse(
+        exports.stream_zip(entries()),
+        media_type="application/zip",
+        headers=_attachment(f"session-{session_id}.zip"),
+    )
 
 
-@router.get("/subjects/{subject_id}/export.zip", responses=_ERRORS,
-            response_class=StreamingResponse)
+@router.get(
+    "/subjects/{subject_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
+)
 def subject_zip(subject_id: int, session: SessionDep, _user: StaffUser) -> StreamingResponse:
     subject = get_subject(session, subject_id)
     code = subject.code
@@ -127,16 +148,39 @@ def subject_zip(subject_id: int, session: SessionDep, _user: StaffUser) -> Strea
         yield exports.dictionary_entry()
         with factory() as reader:
             subject_row = get_subject(reader, subject_id)
-            yield "subject.json", json.dumps(
-                {k: getattr(subject_row, k) for k in (
-                    "code", "year_of_birth", "sex", "height_cm", "weight_kg", "dominant_hand",
-                    "impaired_side", "diagnosis", "group_label", "rom_left_min_deg",
-                    "rom_left_max_deg", "rom_right_min_deg", "rom_right_max_deg")},
-                indent=2).encode()
+            yield (
+                "subject.json",
+                json.dumps(
+                    {
+                        k: getattr(subject_row, k)
+                        for k in (
+                            "code",
+                            "year_of_birth",
+                            "sex",
+                            "height_cm",
+                            "weight_kg",
+                            "dominant_hand",
+                            "impaired_side",
+                            "diagnosis",
+                            "group_label",
+                            "rom_left_min_deg",
+                            "rom_left_max_deg",
+                            "rom_right_min_deg",
+                            "rom_right_max_deg",
+                        )
+                    },
+                    indent=2,
+                ).encode(),
+            )
             all_tasks = [t for sid in session_ids for t in TaskRepository(reader).for_session(sid)]
             yield "metrics.csv", exports.metrics_csv(all_tasks).encode()
             for index, sid in enumerate(session_ids, start=1):
-                yield from _session_entries(reader, factory, sid, f"sessions/{index:03d}-{sid[:8]}/")
+                yield from _session_entries(
+                    reader, factory, sid, f"sessions/{index:03d}-{sid[:8]}/"
+                )
 
-    return StreamingResponse(exports.stream_zip(entries()), media_type="application/zip",
-                             headers=_attachment(f"subject-{code}.zip"))
+    return StreamingResponse(
+        exports.stream_zip(entries()),
+        media_type="application/zip",
+        headers=_attachment(f"subject-{code}.zip"),
+    )

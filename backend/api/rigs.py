@@ -26,8 +26,12 @@ from backend.services import ingest, rigs, sessions
 router = APIRouter()
 
 MAX_UPLOAD_BYTES = 64 * 1024 * 1024
-_ERRORS = {404: {"model": ErrorBody}, 409: {"model": ErrorBody}, 413: {"model": ErrorBody},
-           422: {"model": ErrorBody}}
+_ERRORS = {
+    404: {"model": ErrorBody},
+    409: {"model": ErrorBody},
+    413: {"model": ErrorBody},
+    422: {"model": ErrorBody},
+}
 
 
 @router.get("/rigs", response_model=list[RigOut], tags=["rigs"])
@@ -36,32 +40,47 @@ def list_rigs(session: SessionDep, _user: StaffUser, clock: ClockDep) -> list[Ri
     return [rigs.rig_out(r, now) for r in RigRepository(session).list()]
 
 
-@router.post("/rigs", response_model=RigCreated, status_code=status.HTTP_201_CREATED,
-             tags=["rigs"], responses=_ERRORS)
-def create_rig(body: RigCreate, session: SessionDep, settings: SettingsDep, admin: AdminUser,
-               clock: ClockDep) -> RigCreated:
+@router.post(
+    "/rigs",
+    response_model=RigCreated,
+    status_code=status.HTTP_201_CREATED,
+    tags=["rigs"],
+    responses=_ERRORS,
+)
+def create_rig(
+    body: RigCreate, session: SessionDep, settings: SettingsDep, admin: AdminUser, clock: ClockDep
+) -> RigCreated:
     rig, token = rigs.register_rig(session, settings.secret_key, body.name, admin.id)
     return RigCreated(**rigs.rig_out(rig, clock()).model_dump(), token=token)
 
 
 @router.post("/rig/heartbeat", response_model=HeartbeatOut, tags=["gateway"])
-def heartbeat(body: HeartbeatIn, rig: CurrentRig, session: SessionDep, clock: ClockDep) -> HeartbeatOut:
+def heartbeat(
+    body: HeartbeatIn, rig: CurrentRig, session: SessionDep, clock: ClockDep
+) -> HeartbeatOut:
     """Gateways call this every few seconds; the answer carries the session to run, if any."""
     now = clock()
     rigs.heartbeat(rig, body, now)
     return HeartbeatOut(server_time=now, assignment=sessions.assignment_for(session, rig))
 
 
-@router.post("/rig/sessions/{session_id}/status", response_model=SessionOut, tags=["gateway"],
-             responses=_ERRORS)
-def report_session_status(session_id: str, body: SessionStatusIn, rig: CurrentRig,
-                          session: SessionDep, clock: ClockDep) -> SessionOut:
+@router.post(
+    "/rig/sessions/{session_id}/status",
+    response_model=SessionOut,
+    tags=["gateway"],
+    responses=_ERRORS,
+)
+def report_session_status(
+    session_id: str, body: SessionStatusIn, rig: CurrentRig, session: SessionDep, clock: ClockDep
+) -> SessionOut:
     training_session = sessions.get_session(session, session_id)
     if training_session.rig_id != rig.id:
-        raise FieldValidationError("This session belongs to another rig",
-                                   fields={"session_id": "assigned to another rig"})
-    sessions.set_status(session, training_session, body.status, clock(), actor_id=None,
-                        reason=body.reason)
+        raise FieldValidationError(
+            "This session belongs to another rig", fields={"session_id": "assigned to another rig"}
+        )
+    sessions.set_status(
+        session, training_session, body.status, clock(), actor_id=None, reason=body.reason
+    )
     return SessionOut.model_validate(training_session)
 
 
@@ -70,8 +89,14 @@ def report_session_status(session_id: str, body: SessionStatusIn, rig: CurrentRi
     response_model=TaskUploadResult,
     tags=["gateway"],
     responses=_ERRORS,
-    openapi_extra={"requestBody": {"required": True, "content": {
-        "application/vnd.apache.parquet": {"schema": {"type": "string", "format": "binary"}}}}},
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/vnd.apache.parquet": {"schema": {"type": "string", "format": "binary"}}
+            },
+        }
+    },
 )
 async def upload_task(
     request: Request,
@@ -94,8 +119,13 @@ async def upload_task(
         chunks.append(chunk)
     content = b"".join(chunks)
     result = await run_in_threadpool(
-        ingest.ingest_task, session, rig, idempotency_key=idempotency_key.lower(),
-        declared_sha256=content_sha256, content=content, now=clock(),
+        ingest.ingest_task,
+        session,
+        rig,
+        idempotency_key=idempotency_key.lower(),
+        declared_sha256=content_sha256,
+        content=content,
+        now=clock(),
     )
     return result
 

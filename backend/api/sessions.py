@@ -23,15 +23,18 @@ router = APIRouter(tags=["sessions"])
 _ERRORS = {404: {"model": ErrorBody}, 409: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
 
-@router.post("/sessions", response_model=SessionOut, status_code=status.HTTP_201_CREATED,
-             responses=_ERRORS)
+@router.post(
+    "/sessions", response_model=SessionOut, status_code=status.HTTP_201_CREATED, responses=_ERRORS
+)
 def create_session(body: SessionCreate, session: SessionDep, user: StaffUser) -> SessionOut:
     """Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat."""
     return SessionOut.model_validate(session_service.create_session(session, body, user.id))
 
 
 @router.get("/subjects/{subject_id}/sessions", response_model=list[SessionOut], responses=_ERRORS)
-def list_subject_sessions(subject_id: int, session: SessionDep, _user: StaffUser) -> list[SessionOut]:
+def list_subject_sessions(
+    subject_id: int, session: SessionDep, _user: StaffUser
+) -> list[SessionOut]:
     get_subject(session, subject_id)
     out = []
     for training_session, n_tasks, mean_score in SessionRepository(session).for_subject(subject_id):
@@ -47,12 +50,20 @@ def get_session(session_id: str, session: SessionDep, _user: StaffUser) -> Sessi
 
 
 @router.post("/sessions/{session_id}/abort", response_model=SessionOut, responses=_ERRORS)
-def abort_session(session_id: str, session: SessionDep, user: StaffUser, clock: ClockDep) -> SessionOut:
+def abort_session(
+    session_id: str, session: SessionDep, user: StaffUser, clock: ClockDep
+) -> SessionOut:
     training_session = session_service.get_session(session, session_id)
     if training_session.status in ("completed", "aborted"):
         raise Conflict(f"Session is already {training_session.status}")
-    session_service.set_status(session, training_session, "aborted", clock(), actor_id=user.id,
-                               reason="aborted by therapist")
+    session_service.set_status(
+        session,
+        training_session,
+        "aborted",
+        clock(),
+        actor_id=user.id,
+        reason="aborted by therapist",
+    )
     return SessionOut.model_validate(training_session)
 
 
@@ -69,8 +80,9 @@ async def get_task_samples(
     task_id: str,
     session: SessionDep,
     _user: StaffUser,
-    max_points: Annotated[int | None, Query(ge=10, le=200_000,
-                                            description="Downsample for charts")] = None,
+    max_points: Annotated[
+        int | None, Query(ge=10, le=200_000, description="Downsample for charts")
+    ] = None,
     start_s: Annotated[float | None, Query(ge=0)] = None,
     end_s: Annotated[float | None, Query(ge=0)] = None,
 ) -> dict[str, object]:
@@ -84,5 +96,9 @@ async def get_task_samples(
     recording = await run_in_threadpool(parse_recording, content)
     columns = await run_in_threadpool(downsample_columns, recording, max_points, start_s, end_s)
     units = {c.export_name or c.name: c.unit.replace("rad", "deg") for c in CHANNELS}
-    return {"task_id": task_id, "n": len(columns["t_s"]), "units": units,
-            "columns": {k: v.tolist() for k, v in columns.items()}}
+    return {
+        "task_id": task_id,
+        "n": len(columns["t_s"]),
+        "units": units,
+        "columns": {k: v.tolist() for k, v in columns.items()},
+    }

@@ -190,7 +190,9 @@ class SessionPhase(Base):
     pattern: Mapped[str] = mapped_column(String(32))
     task_count: Mapped[int] = mapped_column(Integer)
 
-    __table_args__ = (UniqueConstraint("session_id", "phase_index", name="uq_session_phases_index"),)
+    __table_args__ = (
+        UniqueConstraint("session_id", "phase_index", name="uq_session_phases_index"),
+    )
 
 
 class TaskAttempt(Base):
@@ -202,9 +204,7 @@ class TaskAttempt(Base):
     __tablename__ = "task_attempts"
 
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
-    session_id: Mapped[str] = mapped_column(
-        ForeignKey("training_sessions.id", ondelete="CASCADE")
-    )
+    session_id: Mapped[str] = mapped_column(ForeignKey("training_sessions.id", ondelete="CASCADE"))
     phase_index: Mapped[int] = mapped_column(Integer)
     task_index: Mapped[int] = mapped_column(Integer)
     attempt: Mapped[int] = mapped_column(Integer)
@@ -241,7 +241,9 @@ class TaskAttempt(Base):
     received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (
-        Index("ix_task_attempts_session_order", "session_id", "phase_index", "task_index", "attempt"),
+        Index(
+            "ix_task_attempts_session_order", "session_id", "phase_index", "task_index", "attempt"
+        ),
         CheckConstraint("kind IN ('practice', 'task')", name="kind_known"),
         CheckConstraint("status IN ('completed', 'aborted')", name="status_known"),
     )

@@ -69,11 +69,14 @@ def parse_recording(content: bytes) -> TaskRecording:
         raise RecordingError("metadata", "'duet.task' must be a JSON object")
     version = metadata.get("schema_version")
     if version != RECORDING_SCHEMA_VERSION:
-        raise RecordingError("metadata.schema_version",
-                             f"expected {RECORDING_SCHEMA_VERSION}, got {version!r}")
+        raise RecordingError(
+            "metadata.schema_version", f"expected {RECORDING_SCHEMA_VERSION}, got {version!r}"
+        )
     missing = [name for name in REQUIRED_CHANNELS if name not in table.column_names]
     if missing:
-        raise RecordingError(f"columns.{missing[0]}", f"required channel(s) missing: {', '.join(missing)}")
+        raise RecordingError(
+            f"columns.{missing[0]}", f"required channel(s) missing: {', '.join(missing)}"
+        )
     unknown = [name for name in table.column_names if name not in _UNITS]
     if unknown:
         raise RecordingError(f"columns.{unknown[0]}", "unknown channel")
@@ -87,8 +90,9 @@ def parse_recording(content: bytes) -> TaskRecording:
             raise RecordingError(f"columns.{name}", "must be numeric") from None
         finite = np.isfinite(values)
         if not finite.all() and not (name in _OPTIONAL_NAN_OK and np.isnan(values).all()):
-            raise RecordingError(f"columns.{name}",
-                                 f"{int((~finite).sum())} NaN or infinite sample(s)")
+            raise RecordingError(
+                f"columns.{name}", f"{int((~finite).sum())} NaN or infinite sample(s)"
+            )
         columns[name] = values
     t = columns["t_s"]
     if len(t) > 1 and not bool(np.all(np.diff(t) > 0)):

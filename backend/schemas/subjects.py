@@ -52,9 +52,7 @@ def check_rom_order(values: dict[str, float | None]) -> dict[str, str]:
     for side in ("left", "right"):
         low, high = values.get(f"rom_{side}_min_deg"), values.get(f"rom_{side}_max_deg")
         if low is not None and high is not None and low >= high:
-            errors[f"rom_{side}_max_deg"] = (
-                f"must be greater than rom_{side}_min_deg ({low:g}°)"
-            )
+            errors[f"rom_{side}_max_deg"] = f"must be greater than rom_{side}_min_deg ({low:g}°)"
     return errors
 
 

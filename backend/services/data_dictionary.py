@@ -8,10 +8,18 @@ __all__ = ["METRIC_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
 
 #: Per-task metric columns: (name, unit, definition, source).
 METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
-    ("score", "0–100", "100 − 40·θ_rms/(2d/3), θ_rms = RMS(θ_ref − θ_s), clamped; 60 = pass",
-     "[LI] Eq. 22, [LI13] Eq. 1"),
-    ("theta_bar_deg", "deg", "mean band error θ̄ = mean(δθ), δθ = distance outside the band",
-     "[LI] Eq. 23, 26"),
+    (
+        "score",
+        "0–100",
+        "100 − 40·θ_rms/(2d/3), θ_rms = RMS(θ_ref − θ_s), clamped; 60 = pass",
+        "[LI] Eq. 22, [LI13] Eq. 1",
+    ),
+    (
+        "theta_bar_deg",
+        "deg",
+        "mean band error θ̄ = mean(δθ), δθ = distance outside the band",
+        "[LI] Eq. 23, 26",
+    ),
     ("theta_sd_deg", "deg", "band RMS error θ_SD = sqrt(mean(δθ²))", "[LI] Eq. 24"),
     ("omega_sd_dps", "deg/s", "velocity RMS error ω_SD = RMS(ω_ref − ω_s)", "[LI] Eq. 25"),
     ("theta_md_deg", "deg", "θ_MD = mean |(θ_ref − θ_s)·cos α|, α = arctan ω_ref", "[LI] Eq. 27"),
@@ -21,10 +29,18 @@ METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
     ("max_gap_dps", "deg/s", "master–slave tracking error max |ω1 − ω2|", "[LI] §3.3.4"),
     ("rom_deg", "deg", "range of motion max θ_s − min θ_s", "[KIM] Eq. 5"),
     ("travel_deg", "deg", "travel distance Σ|Δθ_s|", "[KIM] Eq. 6"),
-    ("efficiency_index", "1", "1-DOF efficiency index, mean over the task (docs/metrics.md)",
-     "[KIM] Eq. 10–12"),
-    ("force_sensing_coefficient", "1", "λ_T: slope of T_in on T_out (torque channels only)",
-     "[LI] Eq. 16"),
+    (
+        "efficiency_index",
+        "1",
+        "1-DOF efficiency index, mean over the task (docs/metrics.md)",
+        "[KIM] Eq. 10–12",
+    ),
+    (
+        "force_sensing_coefficient",
+        "1",
+        "λ_T: slope of T_in on T_out (torque channels only)",
+        "[LI] Eq. 16",
+    ),
     ("eta_e_pct", "%", "energy recycling efficiency η_E (torque channels only)", "[LI] Eq. 13"),
     ("eta_sys_pct", "%", "system efficiency η_sys (torque channels only)", "[LI] Eq. 20"),
 )
@@ -72,7 +88,9 @@ def data_dictionary_markdown() -> str:
     ]
     for c in CHANNELS:
         unit = c.unit.replace("rad", "deg") if c.export_scale != 1.0 else c.unit
-        lines.append(f"| {c.export_name or c.name} | {unit} | {c.name} | {c.description} | {c.source} |")
+        lines.append(
+            f"| {c.export_name or c.name} | {unit} | {c.name} | {c.description} | {c.source} |"
+        )
     lines += [
         "",
         "## Metrics table (`metrics.csv`, `metrics.json`; one row per task attempt)",

@@ -34,8 +34,10 @@ __all__ = [
 ]
 
 _CSV_CHUNK_ROWS = 10_000
-_UNITS = {c.export_name or c.name: (c.unit.replace("rad", "deg") if c.export_scale != 1.0 else c.unit)
-          for c in CHANNELS}
+_UNITS = {
+    c.export_name or c.name: (c.unit.replace("rad", "deg") if c.export_scale != 1.0 else c.unit)
+    for c in CHANNELS
+}
 
 
 def downsample_columns(
@@ -69,16 +71,22 @@ def samples_csv_chunks(recording: TaskRecording) -> Iterator[bytes]:
     matrix = np.column_stack([columns[name] for name in names])
     for start in range(0, len(matrix), _CSV_CHUNK_ROWS):
         buffer = io.StringIO()
-        np.savetxt(buffer, matrix[start:start + _CSV_CHUNK_ROWS], delimiter=",", fmt="%.9g")
+        np.savetxt(buffer, matrix[start : start + _CSV_CHUNK_ROWS], delimiter=",", fmt="%.9g")
         yield buffer.getvalue().replace("nan", "").encode()
 
 
 def samples_parquet(recording: TaskRecording) -> bytes:
     columns = export_table(recording)
-    fields = [pa.field(name, pa.float64(), metadata={b"unit": _UNITS.get(name, "").encode()})
-              for name in columns]
-    table = pa.Table.from_arrays([pa.array(v) for v in columns.values()], schema=pa.schema(
-        fields, metadata={b"duet.task": json.dumps(recording.metadata, sort_keys=True).encode()}))
+    fields = [
+        pa.field(name, pa.float64(), metadata={b"unit": _UNITS.get(name, "").encode()})
+        for name in columns
+    ]
+    table = pa.Table.from_arrays(
+        [pa.array(v) for v in columns.values()],
+        schema=pa.schema(
+            fields, metadata={b"duet.task": json.dumps(recording.metadata, sort_keys=True).encode()}
+        ),
+    )
     sink = io.BytesIO()
     pq.write_table(table, sink, compression="zstd")
     return sink.getvalue()
@@ -89,9 +97,13 @@ def samples_mat(recording: TaskRecording) -> bytes:
     sink = io.BytesIO()
     scipy.io.savemat(
         sink,
-        {**columns, "units": np.array([f"{k}: {_UNITS.get(k, '')}" for k in columns], dtype=object),
-         "task_metadata_json": json.dumps(recording.metadata, sort_keys=True)},
-        do_compression=True, oned_as="column",
+        {
+            **columns,
+            "units": np.array([f"{k}: {_UNITS.get(k, '')}" for k in columns], dtype=object),
+            "task_metadata_json": json.dumps(recording.metadata, sort_keys=True),
+        },
+        do_compression=True,
+        oned_as="column",
     )
     return sink.getvalue()
 
@@ -101,13 +113,23 @@ def metrics_rows(tasks: Iterable[TaskAttempt]) -> list[dict[str, Any]]:
     for task in tasks:
         params = task.parameters
         row: dict[str, Any] = {
-            "session_id": task.session_id, "task_id": task.id, "phase_index": task.phase_index,
-            "task_index": task.task_index, "attempt": task.attempt, "kind": task.kind,
-            "status": task.status, "fault_reason": task.fault_reason, "mode": task.mode,
-            "direction": task.direction, "pattern": task.pattern,
-            "measured_side": task.measured_side, "started_at": task.started_at.isoformat(),
-            "duration_s": task.duration_s, "sample_count": task.sample_count,
-            "speed_dps": params.get("speed_dps"), "band_width_deg": params.get("band_width_deg"),
+            "session_id": task.session_id,
+            "task_id": task.id,
+            "phase_index": task.phase_index,
+            "task_index": task.task_index,
+            "attempt": task.attempt,
+            "kind": task.kind,
+            "status": task.status,
+            "fault_reason": task.fault_reason,
+            "mode": task.mode,
+            "direction": task.direction,
+            "pattern": task.pattern,
+            "measured_side": task.measured_side,
+            "started_at": task.started_at.isoformat(),
+            "duration_s": task.duration_s,
+            "sample_count": task.sample_count,
+            "speed_dps": params.get("speed_dps"),
+            "band_width_deg": params.get("band_width_deg"),
             "peaks_deg": ";".join(f"{p:g}" for p in params.get("peaks_deg", [])),
             "passed": task.passed,
         }
@@ -172,10 +194,15 @@ def session_manifest(subject: Subject, training_session: TrainingSession) -> byt
             "position_limits_deg": training_session.position_limits,
             "status": training_session.status,
             "created_at": training_session.created_at.isoformat(),
-            "started_at": training_session.started_at.isoformat() if training_session.started_at else None,
-            "ended_at": training_session.ended_at.isoformat() if training_session.ended_at else None,
+            "started_at": training_session.started_at.isoformat()
+            if training_session.started_at
+            else None,
+            "ended_at": training_session.ended_at.isoformat()
+            if training_session.ended_at
+            else None,
         },
-        indent=2, sort_keys=True,
+        indent=2,
+        sort_keys=True,
     ).encode()
 
 

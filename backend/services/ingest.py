@@ -34,9 +34,21 @@ from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 __all__ = ["TaskMetadata", "ingest_task", "sha256_hex"]
 
 _METRIC_COLUMNS = (
-    "score", "theta_bar_deg", "theta_sd_deg", "omega_sd_dps", "theta_md_deg", "omega_md_dps",
-    "theta_rms_deg", "max_gap_deg", "max_gap_dps", "rom_deg", "travel_deg", "efficiency_index",
-    "force_sensing_coefficient", "eta_e_pct", "eta_sys_pct",
+    "score",
+    "theta_bar_deg",
+    "theta_sd_deg",
+    "omega_sd_dps",
+    "theta_md_deg",
+    "omega_md_dps",
+    "theta_rms_deg",
+    "max_gap_deg",
+    "max_gap_dps",
+    "rom_deg",
+    "travel_deg",
+    "efficiency_index",
+    "force_sensing_coefficient",
+    "eta_e_pct",
+    "eta_sys_pct",
 )
 
 
@@ -78,13 +90,24 @@ def sha256_hex(content: bytes) -> str:
 
 
 def _result(task: TaskAttempt, replayed: bool) -> TaskUploadResult:
-    return TaskUploadResult(task_id=task.id, sha256=task.body_sha256, score=task.score,
-                            passed=task.passed, metrics_error=task.metrics_error, replayed=replayed)
+    return TaskUploadResult(
+        task_id=task.id,
+        sha256=task.body_sha256,
+        score=task.score,
+        passed=task.passed,
+        metrics_error=task.metrics_error,
+        replayed=replayed,
+    )
 
 
 def ingest_task(
-    session: Session, rig: Rig, *, idempotency_key: str, declared_sha256: str | None,
-    content: bytes, now: datetime,
+    session: Session,
+    rig: Rig,
+    *,
+    idempotency_key: str,
+    declared_sha256: str | None,
+    content: bytes,
+    now: datetime,
 ) -> TaskUploadResult:
     digest = sha256_hex(content)
     if declared_sha256 is not None and declared_sha256.lower() != digest:
@@ -105,12 +128,15 @@ def ingest_task(
         recording = parse_recording(content)
         meta = TaskMetadata.model_validate(recording.metadata)
     except RecordingError as exc:
-        raise FieldValidationError(f"Invalid recording — {exc}", fields={exc.field: exc.message}) from None
+        raise FieldValidationError(
+            f"Invalid recording — {exc}", fields={exc.field: exc.message}
+        ) from None
     except ValidationError as exc:
         err = exc.errors()[0]
         field = "metadata." + ".".join(str(p) for p in err["loc"])
-        raise FieldValidationError(f"Invalid task metadata — {field}: {err['msg']}",
-                                   fields={field: err["msg"]}) from None
+        raise FieldValidationError(
+            f"Invalid task metadata — {field}: {err['msg']}", fields={field: err["msg"]}
+        ) from None
     if meta.task_id != idempotency_key:
         raise FieldValidationError(
             "Idempotency-Key must be the task's UUID",
@@ -118,11 +144,15 @@ def ingest_task(
         )
     training_session = SessionRepository(session).get(meta.session_id)
     if training_session is None:
-        raise NotFound(f"Session {meta.session_id} not found",
-                       fields={"metadata.session_id": "unknown session"})
+        raise NotFound(
+            f"Session {meta.session_id} not found",
+            fields={"metadata.session_id": "unknown session"},
+        )
     if training_session.rig_id != rig.id:
-        raise FieldValidationError("This session belongs to another rig",
-                                   fields={"metadata.session_id": "assigned to another rig"})
+        raise FieldValidationError(
+            "This session belongs to another rig",
+            fields={"metadata.session_id": "assigned to another rig"},
+        )
 
     metrics, metrics_error = _metrics(recording, meta)
     task = TaskAttempt(
@@ -141,7 +171,8 @@ def ingest_task(
         parameters=meta.parameters.model_dump(mode="json"),
         started_at=meta.started_at,
         duration_s=float(recording.columns["t_s"][-1] - recording.columns["t_s"][0])
-        if recording.n_samples > 1 else 0.0,
+        if recording.n_samples > 1
+        else 0.0,
         sample_count=recording.n_samples,
         events=[e.model_dump() for e in meta.events],
         body_sha256=digest,
@@ -150,38 +181,71 @@ def ingest_task(
         **{name: metrics.get(name) for name in _METRIC_COLUMNS},
     )
     task.passed = (
-        None if task.score is None or meta.status != "completed"
+        None
+        if task.score is None or meta.status != "completed"
         else task.score >= meta.retry_below_score
     )
     tasks.add(task)  # flushed, so the recording's FK finds it
-    DatabaseRecordingStore(session).put(task.id, content, media_type=PARQUET_MEDIA_TYPE, sha256=digest)
-    record_audit(session, user_id=None, action="task.ingest", entity="task", entity_id=task.id,
-                 detail={"rig_id": rig.id, "session_id": meta.session_id, "sha256": digest,
-                         "samples": recording.n_samples})
+    DatabaseRecordingStore(session).put(
+        task.id, content, media_type=PARQUET_MEDIA_TYPE, sha256=digest
+    )
+    record_audit(
+        session,
+        user_id=None,
+        action="task.ingest",
+        entity="task",
+        entity_id=task.id,
+        detail={
+            "rig_id": rig.id,
+            "session_id": meta.session_id,
+            "sha256": digest,
+            "samples": recording.n_samples,
+        },
+    )
     return _result(task, replayed=False)
 
 
-def _metrics(recording: TaskRecording, meta: TaskMetadata) -> tuple[dict[str, float | None], str | None]:
+def _metrics(
+    recording: TaskRecording, meta: TaskMetadata
+) -> tuple[dict[str, float | None], str | None]:
     """Metrics in degree units; a task too short to score keeps an explanation instead."""
     c = recording.columns
     torques = None
     side = meta.measured_side
     other = 1 if side == 2 else 2
     t_in, t_out = c.get(f"torque_{other}_nm"), c.get(f"torque_{side}_nm")
-    if t_in is not None and t_out is not None and np.isfinite(t_in).all() and np.isfinite(t_out).all():
+    if (
+        t_in is not None
+        and t_out is not None
+        and np.isfinite(t_in).all()
+        and np.isfinite(t_out).all()
+    ):
         torques = TorqueChannels(
-            torque_in_nm=t_in, torque_out_nm=t_out, current_a=c["loop_current_a"], duty=c["duty"],
-            supply_v=meta.supply_v, emf_constant_v_s=meta.emf_constant_v_s,
+            torque_in_nm=t_in,
+            torque_out_nm=t_out,
+            current_a=c["loop_current_a"],
+            duty=c["duty"],
+            supply_v=meta.supply_v,
+            emf_constant_v_s=meta.emf_constant_v_s,
         )
     try:
         result = compute_task_metrics(
-            c["t_s"], c["theta_ref_rad"], c["omega_ref_rad_s"], c["theta_1_rad"], c["theta_2_rad"],
-            c["omega_1_rad_s"], c["omega_2_rad_s"],
+            c["t_s"],
+            c["theta_ref_rad"],
+            c["omega_ref_rad_s"],
+            c["theta_1_rad"],
+            c["theta_2_rad"],
+            c["omega_1_rad_s"],
+            c["omega_2_rad_s"],
             band_width_rad=math.radians(meta.parameters.band_width_deg),
-            measured_side=side, torques=torques,
+            measured_side=side,
+            torques=torques,
         )
     except ValueError as exc:
         return {}, str(exc)
     values = result.to_dict()
-    return {k: (float(v) if isinstance(v, (int, float)) and v is not None else None)
-            for k, v in values.items() if k in _METRIC_COLUMNS}, None
+    return {
+        k: (float(v) if isinstance(v, (int, float)) and v is not None else None)
+        for k, v in values.items()
+        if k in _METRIC_COLUMNS
+    }, None

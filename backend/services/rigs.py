@@ -21,7 +21,9 @@ RIG_TOKEN_PREFIX = "rig_"
 ONLINE_WINDOW_S = 20.0
 
 
-def register_rig(session: Session, secret_key: str, name: str, actor_id: int | None) -> tuple[Rig, str]:
+def register_rig(
+    session: Session, secret_key: str, name: str, actor_id: int | None
+) -> tuple[Rig, str]:
     repo = RigRepository(session)
     if repo.by_name(name) is not None:
         raise Conflict(f"A rig named {name} already exists", fields={"name": "already registered"})

@@ -16,7 +16,7 @@ from backend.services.subjects import get_subject
 from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
 
-__all__ = ["assignment_for", "create_session", "get_session", "set_status", "position_limits_for"]
+__all__ = ["assignment_for", "create_session", "get_session", "position_limits_for", "set_status"]
 
 _TERMINAL = {1: "left", 2: "right"}  # terminal 1 is the left handle (SPEC §1 frame)
 _FINAL = ("completed", "aborted")
@@ -106,8 +106,14 @@ def create_session(session: Session, body: SessionCreate, actor_id: int) -> Trai
         for i, phase in enumerate(protocol.phases)
     ]
     SessionRepository(session).add(training_session, phases)
-    record_audit(session, user_id=actor_id, action="session.create", entity="session",
-                 entity_id=training_session.id, detail={"rig_id": rig.id, "protocol": protocol.name})
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="session.create",
+        entity="session",
+        entity_id=training_session.id,
+        detail={"rig_id": rig.id, "protocol": protocol.name},
+    )
     return training_session
 
 
@@ -119,21 +125,34 @@ def get_session(session: Session, session_id: str) -> TrainingSession:
 
 
 def set_status(
-    session: Session, training_session: TrainingSession, status: str, now: datetime,
-    *, actor_id: int | None, reason: str | None = None,
+    session: Session,
+    training_session: TrainingSession,
+    status: str,
+    now: datetime,
+    *,
+    actor_id: int | None,
+    reason: str | None = None,
 ) -> TrainingSession:
     if training_session.status in _FINAL:
         if training_session.status == status:
             return training_session  # repeated report: idempotent
-        raise Conflict(f"Session is already {training_session.status}",
-                       fields={"status": f"session is {training_session.status}"})
+        raise Conflict(
+            f"Session is already {training_session.status}",
+            fields={"status": f"session is {training_session.status}"},
+        )
     if status in ("running", "paused") and training_session.started_at is None:
         training_session.started_at = now
     if status in _FINAL:
         training_session.ended_at = now
     training_session.status = status
-    record_audit(session, user_id=actor_id, action=f"session.{status}", entity="session",
-                 entity_id=training_session.id, detail={"reason": reason} if reason else None)
+    record_audit(
+        session,
+        user_id=actor_id,
+        action=f"session.{status}",
+        entity="session",
+        entity_id=training_session.id,
+        detail={"reason": reason} if reason else None,
+    )
     return training_session
 
 

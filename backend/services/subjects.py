@@ -48,12 +48,15 @@ def create_subject(session: Session, body: SubjectCreate, actor_id: int) -> Subj
     _check_rom(values)
     _check_code_free(repo, body.code)
     subject = repo.add(Subject(**values, created_by_id=actor_id))
-    record_audit(session, user_id=actor_id, action="subject.create", entity="subject",
-                 entity_id=subject.id)
+    record_audit(
+        session, user_id=actor_id, action="subject.create", entity="subject", entity_id=subject.id
+    )
     return subject
 
 
-def update_subject(session: Session, subject_id: int, body: SubjectUpdate, actor_id: int) -> Subject:
+def update_subject(
+    session: Session, subject_id: int, body: SubjectUpdate, actor_id: int
+) -> Subject:
     repo = SubjectRepository(session)
     subject = get_subject(session, subject_id)
     changes = body.model_dump(exclude_unset=True)
@@ -66,8 +69,14 @@ def update_subject(session: Session, subject_id: int, body: SubjectUpdate, actor
     for field, value in changes.items():
         setattr(subject, field, value)
     session.flush()
-    record_audit(session, user_id=actor_id, action="subject.update", entity="subject",
-                 entity_id=subject.id, detail={"fields": sorted(changes)})
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="subject.update",
+        entity="subject",
+        entity_id=subject.id,
+        detail={"fields": sorted(changes)},
+    )
     return subject
 
 
@@ -75,8 +84,13 @@ def archive_subject(session: Session, subject_id: int, actor_id: int, now: datet
     subject = get_subject(session, subject_id)
     if subject.archived_at is None:
         subject.archived_at = now
-        record_audit(session, user_id=actor_id, action="subject.archive", entity="subject",
-                     entity_id=subject.id)
+        record_audit(
+            session,
+            user_id=actor_id,
+            action="subject.archive",
+            entity="subject",
+            entity_id=subject.id,
+        )
     session.flush()
     return subject
 
@@ -85,7 +99,12 @@ def restore_subject(session: Session, subject_id: int, actor_id: int) -> Subject
     subject = get_subject(session, subject_id)
     if subject.archived_at is not None:
         subject.archived_at = None
-        record_audit(session, user_id=actor_id, action="subject.restore", entity="subject",
-                     entity_id=subject.id)
+        record_audit(
+            session,
+            user_id=actor_id,
+            action="subject.restore",
+            entity="subject",
+            entity_id=subject.id,
+        )
     session.flush()
     return subject

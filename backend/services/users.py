@@ -37,12 +37,25 @@ def create_user(
 ) -> User:
     users = UserRepository(session)
     if users.by_email(email) is not None:
-        raise Conflict(f"A user with email {email} already exists", fields={"email": "already registered"})
+        raise Conflict(
+            f"A user with email {email} already exists", fields={"email": "already registered"}
+        )
     user = users.add(
-        User(email=email.lower(), full_name=full_name, role=role, password_hash=hash_password(password))
+        User(
+            email=email.lower(),
+            full_name=full_name,
+            role=role,
+            password_hash=hash_password(password),
+        )
     )
-    record_audit(session, user_id=actor_id, action="user.create", entity="user", entity_id=user.id,
-                 detail={"role": role})
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="user.create",
+        entity="user",
+        entity_id=user.id,
+        detail={"role": role},
+    )
     return user
 
 

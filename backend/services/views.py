@@ -13,14 +13,27 @@ __all__ = ["session_detail", "task_out"]
 
 def task_out(task: TaskAttempt) -> TaskOut:
     return TaskOut(
-        id=task.id, session_id=task.session_id, phase_index=task.phase_index,
-        task_index=task.task_index, attempt=task.attempt, kind=task.kind,  # type: ignore[arg-type]
-        status=task.status, fault_reason=task.fault_reason,  # type: ignore[arg-type]
-        mode=task.mode, direction=task.direction, pattern=task.pattern,
-        measured_side=task.measured_side, parameters=task.parameters, started_at=task.started_at,
-        duration_s=task.duration_s, sample_count=task.sample_count, passed=task.passed,
+        id=task.id,
+        session_id=task.session_id,
+        phase_index=task.phase_index,
+        task_index=task.task_index,
+        attempt=task.attempt,
+        kind=task.kind,  # type: ignore[arg-type]
+        status=task.status,
+        fault_reason=task.fault_reason,  # type: ignore[arg-type]
+        mode=task.mode,
+        direction=task.direction,
+        pattern=task.pattern,
+        measured_side=task.measured_side,
+        parameters=task.parameters,
+        started_at=task.started_at,
+        duration_s=task.duration_s,
+        sample_count=task.sample_count,
+        passed=task.passed,
         metrics=TaskMetricsOut.model_validate(task, from_attributes=True),
-        metrics_error=task.metrics_error, events=task.events, sha256=task.body_sha256,
+        metrics_error=task.metrics_error,
+        events=task.events,
+        sha256=task.body_sha256,
     )
 
 
@@ -30,12 +43,21 @@ def session_detail(session: Session, training_session: TrainingSession) -> Sessi
     for task in tasks:
         by_phase.setdefault(task.phase_index, []).append(task_out(task))
     phases = [
-        PhaseOut(phase_index=p.phase_index, name=p.name, mode=p.mode, direction=p.direction,
-                 pattern=p.pattern, task_count=p.task_count, tasks=by_phase.get(p.phase_index, []))
+        PhaseOut(
+            phase_index=p.phase_index,
+            name=p.name,
+            mode=p.mode,
+            direction=p.direction,
+            pattern=p.pattern,
+            task_count=p.task_count,
+            tasks=by_phase.get(p.phase_index, []),
+        )
         for p in SessionRepository(session).phases(training_session.id)
     ]
     scored = [t.score for t in tasks if t.kind == "task" and t.score is not None]
     base = SessionOut.model_validate(training_session).model_dump()
-    base.update(task_count=sum(1 for t in tasks if t.kind == "task"),
-                mean_score=sum(scored) / len(scored) if scored else None)
+    base.update(
+        task_count=sum(1 for t in tasks if t.kind == "task"),
+        mean_score=sum(scored) / len(scored) if scored else None,
+    )
     return SessionDetail(**base, protocol=training_session.protocol_spec, phases=phases)

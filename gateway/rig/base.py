@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 __all__ = [
     "COUNTS_PER_MOTOR_REV",
+    "SAFE_COMMAND",
     "Command",
     "LifecycleError",
     "Rig",
     "RigState",
-    "SAFE_COMMAND",
     "SensorSample",
     "StatusBits",
 ]
@@ -141,9 +141,7 @@ class Rig:
         if self._state is RigState.ACTIVE:
             return self._write(command)
         if self._state is RigState.INACTIVE:
-            return self._write(
-                Command(clear_fault=command.clear_fault)
-            )
+            return self._write(Command(clear_fault=command.clear_fault))
         raise LifecycleError(f"write() in state {self._state}")
 
     # --- hooks -------------------------------------------------------------

@@ -26,8 +26,14 @@ class UploadAck:
 
 
 class BackendClient:
-    def __init__(self, base_url: str, rig_token: str, *, timeout_s: float = 30.0,
-                 transport: httpx.AsyncBaseTransport | None = None) -> None:
+    def __init__(
+        self,
+        base_url: str,
+        rig_token: str,
+        *,
+        timeout_s: float = 30.0,
+        transport: httpx.AsyncBaseTransport | None = None,
+    ) -> None:
         self._client = httpx.AsyncClient(
             base_url=base_url.rstrip("/") + "/api/v1",
             headers={"Authorization": f"Bearer {rig_token}"},
@@ -41,16 +47,23 @@ class BackendClient:
     async def upload_task(self, task_id: str, body: bytes, sha256: str) -> UploadAck:
         try:
             response = await self._client.post(
-                "/rig/tasks", content=body,
-                headers={"Idempotency-Key": task_id, "X-Content-SHA256": sha256,
-                         "Content-Type": "application/vnd.apache.parquet"},
+                "/rig/tasks",
+                content=body,
+                headers={
+                    "Idempotency-Key": task_id,
+                    "X-Content-SHA256": sha256,
+                    "Content-Type": "application/vnd.apache.parquet",
+                },
             )
         except httpx.HTTPError as exc:
             raise TransientUploadError(f"{type(exc).__name__}: {exc}") from None
         if response.status_code == 200:
             data = response.json()
-            return UploadAck(sha256=str(data.get("sha256", "")), score=data.get("score"),
-                             replayed=bool(data.get("replayed")))
+            return UploadAck(
+                sha256=str(data.get("sha256", "")),
+                score=data.get("score"),
+                replayed=bool(data.get("replayed")),
+            )
         message = _error_message(response)
         if response.status_code in (404, 409, 413, 422):
             raise PermanentUploadError(f"{response.status_code}: {message}")
@@ -63,8 +76,9 @@ class BackendClient:
         return result
 
     async def report_status(self, session_id: str, status: str, reason: str | None = None) -> None:
-        response = await self._client.post(f"/rig/sessions/{session_id}/status",
-                                           json={"status": status, "reason": reason})
+        response = await self._client.post(
+            f"/rig/sessions/{session_id}/status", json={"status": status, "reason": reason}
+        )
         if response.status_code not in (200, 409):
             response.raise_for_status()
 

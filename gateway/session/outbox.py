@@ -52,8 +52,13 @@ class Outbox:
     def put(self, task_id: str, body: bytes) -> OutboxEntry:
         sha = hashlib.sha256(body).hexdigest()
         data_path = self.directory / f"{task_id}.parquet"
-        meta = {"task_id": task_id, "sha256": sha, "queued_at": self._clock(), "attempts": 0,
-                "last_error": None}
+        meta = {
+            "task_id": task_id,
+            "sha256": sha,
+            "queued_at": self._clock(),
+            "attempts": 0,
+            "last_error": None,
+        }
         _atomic_write(data_path, body)
         _atomic_write(self._meta_path(task_id), json.dumps(meta).encode())
         return OutboxEntry(task_id, data_path, sha, meta["queued_at"], 0)
@@ -104,8 +109,13 @@ class Outbox:
         data_path = self.directory / f"{meta.get('task_id')}.parquet"
         if not data_path.is_file():
             return None
-        return OutboxEntry(meta["task_id"], data_path, meta["sha256"], float(meta["queued_at"]),
-                           int(meta.get("attempts", 0)))
+        return OutboxEntry(
+            meta["task_id"],
+            data_path,
+            meta["sha256"],
+            float(meta["queued_at"]),
+            int(meta.get("attempts", 0)),
+        )
 
     def _clean_partials(self) -> None:
         # A crash mid-write leaves only *.tmp files: the rename never happened.
@@ -116,8 +126,13 @@ class Outbox:
         for data_path in self.directory.glob("*.parquet"):
             if not self._meta_path(data_path.stem).exists():
                 body = data_path.read_bytes()
-                meta = {"task_id": data_path.stem, "sha256": hashlib.sha256(body).hexdigest(),
-                        "queued_at": data_path.stat().st_mtime, "attempts": 0, "last_error": None}
+                meta = {
+                    "task_id": data_path.stem,
+                    "sha256": hashlib.sha256(body).hexdigest(),
+                    "queued_at": data_path.stat().st_mtime,
+                    "attempts": 0,
+                    "last_error": None,
+                }
                 _atomic_write(self._meta_path(data_path.stem), json.dumps(meta).encode())
 
 

@@ -26,10 +26,15 @@ def build_recording(metadata: dict[str, Any], columns: dict[str, Any]) -> bytes:
     for channel in CHANNELS:
         if channel.name not in columns:
             continue
-        fields.append(pa.field(channel.name, pa.float64(), metadata={b"unit": channel.unit.encode()}))
+        fields.append(
+            pa.field(channel.name, pa.float64(), metadata={b"unit": channel.unit.encode()})
+        )
         arrays.append(pa.array(np.asarray(columns[channel.name], dtype=np.float64)))
-    meta = json.dumps({"schema_version": RECORDING_SCHEMA_VERSION, **metadata}, sort_keys=True,
-                      default=_json_default)
+    meta = json.dumps(
+        {"schema_version": RECORDING_SCHEMA_VERSION, **metadata},
+        sort_keys=True,
+        default=_json_default,
+    )
     schema = pa.schema(fields, metadata={RECORDING_METADATA_KEY.encode(): meta.encode()})
     sink = io.BytesIO()
     pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink, compression="zstd")

@@ -143,8 +143,9 @@ class ProtocolRunner:
         self._ctl = _Control()
         plan = expand_protocol(spec)
         task_counts = [len(p.tasks) for p in spec.phases]
-        self.status = RunnerState(status="running", protocol=spec.name,
-                                  phase_count=len(spec.phases))
+        self.status = RunnerState(
+            status="running", protocol=spec.name, phase_count=len(spec.phases)
+        )
         self._emit("protocol_start", message=spec.name)
         outcome = "finished"
         try:
@@ -169,12 +170,19 @@ class ProtocolRunner:
                     await self._hold_until_resumed()
                     queue.insert(0, step.model_copy(update={"attempt": step.attempt + 1}))
                     continue
-                if step.kind is StepKind.TASK and result is not None and needs_retry(
-                    result, phase, step.attempt
+                if (
+                    step.kind is StepKind.TASK
+                    and result is not None
+                    and needs_retry(result, phase, step.attempt)
                 ):
-                    self._emit("retry", phase_index=step.phase_index, task_index=step.task_index,
-                               attempt=step.attempt, score=result,
-                               message="Let's repeat this one")
+                    self._emit(
+                        "retry",
+                        phase_index=step.phase_index,
+                        task_index=step.task_index,
+                        attempt=step.attempt,
+                        score=result,
+                        message="Let's repeat this one",
+                    )
                     queue[:0] = retry_steps(step, phase.rest_s)
             if last_phase >= 0:
                 self._emit("phase_end", phase_index=last_phase)
@@ -183,9 +191,13 @@ class ProtocolRunner:
         finally:
             self.engine.submit(SetDriveMode(DriveMode.FREE))
             self._step_end_tick = None
-        self.status = RunnerState(status="finished" if outcome == "finished" else "stopped",
-                                  protocol=spec.name, phase_count=len(spec.phases),
-                                  step="done", last_score=self.status.last_score)
+        self.status = RunnerState(
+            status="finished" if outcome == "finished" else "stopped",
+            protocol=spec.name,
+            phase_count=len(spec.phases),
+            step="done",
+            last_score=self.status.last_score,
+        )
         self._emit("protocol_end" if outcome == "finished" else "stopped", message=outcome)
         return outcome
 
@@ -199,8 +211,9 @@ class ProtocolRunner:
     async def _task(self, step: Step) -> float | str | None:
         assert step.task is not None
         reference = await asyncio.to_thread(generate_reference, step.task)
-        prepared = await asyncio.to_thread(PreparedReference.from_reference, reference,
-                                           f"p{step.phase_index}-t{step.task_index}")
+        prepared = await asyncio.to_thread(
+            PreparedReference.from_reference, reference, f"p{step.phase_index}-t{step.task_index}"
+        )
         self.status.task_index = step.task_index
         self.status.attempt = step.attempt
         self.status.step = "countdown"
@@ -218,8 +231,13 @@ class ProtocolRunner:
         self.status.step = "practice" if step.kind is StepKind.PRACTICE else "task"
         if Event.BEEP in step.start_events:
             self._emit("beep", message="start")
-        self._emit("task_start", phase_index=step.phase_index, task_index=step.task_index,
-                   attempt=step.attempt, duration_s=step.duration_s)
+        self._emit(
+            "task_start",
+            phase_index=step.phase_index,
+            task_index=step.task_index,
+            attempt=step.attempt,
+            duration_s=step.duration_s,
+        )
         abort_reason = await self._wait_task(len(prepared))
         recorded = self.recorder.finish()
         self.engine.submit(SetDriveMode(DriveMode.FREE))
@@ -228,33 +246,47 @@ class ProtocolRunner:
         if Event.BEEP in step.end_events:
             self._emit("beep", message="end")
 
-        finished = await asyncio.to_thread(
-            self._finish, step, recorded, started_at, abort_reason
-        )
+        finished = await asyncio.to_thread(self._finish, step, recorded, started_at, abort_reason)
         await self._on_task(finished)
-        self._emit("task_end", phase_index=step.phase_index, task_index=step.task_index,
-                   attempt=step.attempt, message=abort_reason)
+        self._emit(
+            "task_end",
+            phase_index=step.phase_index,
+            task_index=step.task_index,
+            attempt=step.attempt,
+            message=abort_reason,
+        )
         if abort_reason is not None:
             return "aborted"
         if finished.score is not None:
             self.status.last_score = finished.score
             phase = self._phase(step)
-            self._emit("score", phase_index=step.phase_index, task_index=step.task_index,
-                       attempt=step.attempt, score=finished.score,
-                       passed=finished.score >= phase.retry_below_score)
+            self._emit(
+                "score",
+                phase_index=step.phase_index,
+                task_index=step.task_index,
+                attempt=step.attempt,
+                score=finished.score,
+                passed=finished.score >= phase.retry_below_score,
+            )
         return finished.score
 
-    def _finish(self, step: Step, recorded: RecordedTask, started_at: datetime,
-                abort_reason: str | None) -> FinishedTask:
+    def _finish(
+        self, step: Step, recorded: RecordedTask, started_at: datetime, abort_reason: str | None
+    ) -> FinishedTask:
         assert step.task is not None
         channels = ring_to_channels(recorded, self.engine.dt_s)
         score: float | None = None
         if recorded.n_samples >= 2 and abort_reason is None:
             try:
                 score = compute_task_metrics(
-                    channels["t_s"], channels["theta_ref_rad"], channels["omega_ref_rad_s"],
-                    channels["theta_1_rad"], channels["theta_2_rad"], channels["omega_1_rad_s"],
-                    channels["omega_2_rad_s"], math.radians(step.task.band_width_deg),
+                    channels["t_s"],
+                    channels["theta_ref_rad"],
+                    channels["omega_ref_rad_s"],
+                    channels["theta_1_rad"],
+                    channels["theta_2_rad"],
+                    channels["omega_1_rad_s"],
+                    channels["omega_2_rad_s"],
+                    math.radians(step.task.band_width_deg),
                     measured_side=self.measured_side,
                 ).score
             except ValueError as exc:
@@ -279,10 +311,17 @@ class ProtocolRunner:
             "supply_v": self.engine.supply_voltage_v,
             "live_score": score,
             "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}]
-            + ([{"t_s": channels["t_s"][-1] if recorded.n_samples else 0.0,
-                 "kind": "task_abort", "detail": {"reason": abort_reason,
-                                                  "dropped_rows": recorded.dropped_rows}}]
-               if abort_reason else []),
+            + (
+                [
+                    {
+                        "t_s": channels["t_s"][-1] if recorded.n_samples else 0.0,
+                        "kind": "task_abort",
+                        "detail": {"reason": abort_reason, "dropped_rows": recorded.dropped_rows},
+                    }
+                ]
+                if abort_reason
+                else []
+            ),
         }
         return FinishedTask(metadata=metadata, channels=channels, score=score)
 

@@ -34,8 +34,9 @@ class Assignment:
 
 
 class BackendSync:
-    def __init__(self, client: BackendClient, state: Callable[[], dict[str, Any]],
-                 *, interval_s: float = 5.0) -> None:
+    def __init__(
+        self, client: BackendClient, state: Callable[[], dict[str, Any]], *, interval_s: float = 5.0
+    ) -> None:
         self.client = client
         self.state = state
         self.interval_s = interval_s
@@ -55,10 +56,16 @@ class BackendSync:
         self.connected = True
         self.last_error = None
         raw = answer.get("assignment")
-        self.assignment = None if raw is None else Assignment(
-            session_id=raw["session_id"], subject_code=raw["subject_code"],
-            protocol=raw["protocol"], position_limits_deg=raw["position_limits"],
-            impaired_side=raw.get("impaired_side"),
+        self.assignment = (
+            None
+            if raw is None
+            else Assignment(
+                session_id=raw["session_id"],
+                subject_code=raw["subject_code"],
+                protocol=raw["protocol"],
+                position_limits_deg=raw["position_limits"],
+                impaired_side=raw.get("impaired_side"),
+            )
         )
         return self.assignment
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import random
 from collections.abc import Awaitable, Callable
@@ -60,8 +61,9 @@ class Uploader:
             except PermanentUploadError as exc:
                 self.outbox.reject(entry, str(exc))
                 self.last_error = str(exc)
-                log.error("backend refused task %s; kept in outbox/rejected: %s",
-                          entry.task_id, exc)
+                log.error(
+                    "backend refused task %s; kept in outbox/rejected: %s", entry.task_id, exc
+                )
                 continue
             if self.outbox.confirm(entry, ack.sha256):
                 self.uploaded += 1
@@ -80,12 +82,11 @@ class Uploader:
             if ok:
                 self.backoff_s = 0.0
                 self._wake.clear()
-                try:
+                with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._wake.wait(), timeout=self.idle_poll_s)
-                except TimeoutError:
-                    pass
                 continue
-            self.backoff_s = min(self.max_backoff_s,
-                                 max(self.initial_backoff_s, self.backoff_s * 2))
+            self.backoff_s = min(
+                self.max_backoff_s, max(self.initial_backoff_s, self.backoff_s * 2)
+            )
             # Full jitter so many rigs coming back after an outage do not stampede.
             await self._sleep(self._rng.uniform(0.5, 1.0) * self.backoff_s)

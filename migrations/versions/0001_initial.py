@@ -12,7 +12,6 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-
 revision: str = "0001"
 down_revision: str | None = None
 branch_labels: str | Sequence[str] | None = None
@@ -110,11 +109,13 @@ def upgrade() -> None:
         sa.Column("updated_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("archived_at", sa.DateTime(timezone=True), nullable=True),
         sa.CheckConstraint(
-            "rom_left_min_deg IS NULL OR rom_left_max_deg IS NULL OR rom_left_min_deg < rom_left_max_deg",
+            "rom_left_min_deg IS NULL OR rom_left_max_deg IS NULL "
+            "OR rom_left_min_deg < rom_left_max_deg",
             name=op.f("ck_subjects_rom_left_ordered"),
         ),
         sa.CheckConstraint(
-            "rom_right_min_deg IS NULL OR rom_right_max_deg IS NULL OR rom_right_min_deg < rom_right_max_deg",
+            "rom_right_min_deg IS NULL OR rom_right_max_deg IS NULL "
+            "OR rom_right_min_deg < rom_right_max_deg",
             name=op.f("ck_subjects_rom_right_ordered"),
         ),
         sa.ForeignKeyConstraint(

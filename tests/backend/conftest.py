@@ -21,10 +21,14 @@ def settings(database_url: str) -> Settings:
 
 
 @pytest.fixture
-def app(settings: Settings, db_engine: Any, session_factory: sessionmaker[Session],
-        clock: FakeClock) -> Any:
+def app(
+    settings: Settings, db_engine: Any, session_factory: sessionmaker[Session], clock: FakeClock
+) -> Any:
     return create_app(
-        settings, engine=db_engine, session_factory=session_factory, clock=clock,
+        settings,
+        engine=db_engine,
+        session_factory=session_factory,
+        clock=clock,
         bootstrap_admin=False,
     )
 

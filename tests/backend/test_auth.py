@@ -23,7 +23,9 @@ def test_login_returns_bearer_token_and_sets_strict_httponly_cookie(
     client: TestClient, session_factory: sessionmaker[Session]
 ) -> None:
     make_user(session_factory, "t@clinic.test", "therapist")
-    response = client.post("/api/v1/auth/login", json={"email": "t@clinic.test", "password": PASSWORD})
+    response = client.post(
+        "/api/v1/auth/login", json={"email": "t@clinic.test", "password": PASSWORD}
+    )
     assert response.status_code == 200
     body = response.json()
     assert body["token_type"] == "bearer" and len(body["access_token"]) > 30
@@ -48,7 +50,9 @@ def test_wrong_password_and_unknown_user_get_the_same_401(
     assert "email or password" in wrong.json()["error"]["message"]
 
 
-def test_logout_revokes_the_token(client: TestClient, session_factory: sessionmaker[Session]) -> None:
+def test_logout_revokes_the_token(
+    client: TestClient, session_factory: sessionmaker[Session]
+) -> None:
     make_user(session_factory, "t@clinic.test", "therapist")
     headers = login(client, "t@clinic.test")
     assert client.post("/api/v1/auth/logout", headers=headers).status_code == 204
@@ -79,9 +83,12 @@ def test_more_than_five_failures_per_minute_per_account_is_429(
     assert r.json()["error"]["code"] == "rate_limited"
     assert r.headers["retry-after"] == "60"
     clock.advance(61)
-    assert client.post(
-        "/api/v1/auth/login", json={"email": "t@clinic.test", "password": PASSWORD}
-    ).status_code == 200
+    assert (
+        client.post(
+            "/api/v1/auth/login", json={"email": "t@clinic.test", "password": PASSWORD}
+        ).status_code
+        == 200
+    )
 
 
 def test_failures_across_accounts_from_one_address_are_limited(
@@ -95,8 +102,11 @@ def test_failures_across_accounts_from_one_address_are_limited(
 
 def test_every_route_but_health_and_login_requires_auth(client: TestClient) -> None:
     schema = client.get("/api/openapi.json").json()
-    open_routes = {("/api/v1/health", "get"), ("/api/v1/auth/login", "post"),
-                   ("/api/v1/auth/logout", "post")}
+    open_routes = {
+        ("/api/v1/health", "get"),
+        ("/api/v1/auth/login", "post"),
+        ("/api/v1/auth/logout", "post"),
+    }
     for path, item in schema["paths"].items():
         for method in item:
             if (path, method) in open_routes:

@@ -18,12 +18,18 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import AuditEvent, Recording, TaskAttempt
-from tests.backend.recordings import QUICK_TASK, make_task_body
+from tests.backend.recordings import make_task_body
 
 ROOT = Path(__file__).resolve().parents[2]
-SUBJECT = {"code": "S-100", "impaired_side": "left", "group_label": "robot",
-           "rom_left_min_deg": -10, "rom_left_max_deg": 90,
-           "rom_right_min_deg": -5, "rom_right_max_deg": 100}
+SUBJECT = {
+    "code": "S-100",
+    "impaired_side": "left",
+    "group_label": "robot",
+    "rom_left_min_deg": -10,
+    "rom_left_max_deg": 90,
+    "rom_right_min_deg": -5,
+    "rom_right_max_deg": 100,
+}
 
 
 @pytest.fixture
@@ -39,27 +45,46 @@ def rig_headers(rig: dict[str, Any]) -> dict[str, str]:
 
 
 @pytest.fixture
-def scheduled(client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]) -> dict[str, Any]:
+def scheduled(
+    client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
+) -> dict[str, Any]:
     subject = client.post("/api/v1/subjects", json=SUBJECT, headers=therapist_headers).json()
-    created = client.post("/api/v1/sessions", json={
-        "subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
-        headers=therapist_headers)
+    created = client.post(
+        "/api/v1/sessions",
+        json={"subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
+        headers=therapist_headers,
+    )
     assert created.status_code == 201, created.text
     return created.json()
 
 
-def upload(client: TestClient, rig_headers: dict[str, str], task_id: str, body: bytes,
-           checksum: str | None = None) -> Any:
-    return client.post("/api/v1/rig/tasks", content=body, headers={
-        **rig_headers, "Idempotency-Key": task_id,
-        "X-Content-SHA256": checksum or hashlib.sha256(body).hexdigest(),
-        "Content-Type": "application/vnd.apache.parquet"})
+def upload(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    task_id: str,
+    body: bytes,
+    checksum: str | None = None,
+) -> Any:
+    return client.post(
+        "/api/v1/rig/tasks",
+        content=body,
+        headers={
+            **rig_headers,
+            "Idempotency-Key": task_id,
+            "X-Content-SHA256": checksum or hashlib.sha256(body).hexdigest(),
+            "Content-Type": "application/vnd.apache.parquet",
+        },
+    )
 
 
 def test_session_takes_limits_from_subject_rom(scheduled: dict[str, Any]) -> None:
     assert scheduled["status"] == "scheduled"
     assert scheduled["position_limits"] == {
-        "theta_1_min_deg": -10, "theta_1_max_deg": 90, "theta_2_min_deg": -5, "theta_2_max_deg": 100}
+        "theta_1_min_deg": -10,
+        "theta_1_max_deg": 90,
+        "theta_2_min_deg": -5,
+        "theta_2_max_deg": 100,
+    }
 
 
 def test_session_refused_when_peaks_exceed_rom(
@@ -67,9 +92,11 @@ def test_session_refused_when_peaks_exceed_rom(
 ) -> None:
     narrow = {**SUBJECT, "code": "S-NARROW", "rom_left_max_deg": 25}
     subject = client.post("/api/v1/subjects", json=narrow, headers=therapist_headers).json()
-    response = client.post("/api/v1/sessions", json={
-        "subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
-        headers=therapist_headers)
+    response = client.post(
+        "/api/v1/sessions",
+        json={"subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
+        headers=therapist_headers,
+    )
     assert response.status_code == 422
     assert any("phases.0.tasks" in f for f in response.json()["error"]["fields"])
 
@@ -77,26 +104,44 @@ def test_session_refused_when_peaks_exceed_rom(
 def test_session_needs_rom_or_explicit_limits(
     client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
 ) -> None:
-    subject = client.post("/api/v1/subjects", json={"code": "NO-ROM"}, headers=therapist_headers).json()
+    subject = client.post(
+        "/api/v1/subjects", json={"code": "NO-ROM"}, headers=therapist_headers
+    ).json()
     body = {"subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"}
     missing = client.post("/api/v1/sessions", json=body, headers=therapist_headers)
     assert missing.status_code == 422 and "position_limits" in missing.json()["error"]["fields"]
-    limits = {"theta_1_min_deg": 0, "theta_1_max_deg": 80, "theta_2_min_deg": 0, "theta_2_max_deg": 80}
-    ok = client.post("/api/v1/sessions", json={**body, "position_limits": limits},
-                     headers=therapist_headers)
+    limits = {
+        "theta_1_min_deg": 0,
+        "theta_1_max_deg": 80,
+        "theta_2_min_deg": 0,
+        "theta_2_max_deg": 80,
+    }
+    ok = client.post(
+        "/api/v1/sessions", json={**body, "position_limits": limits}, headers=therapist_headers
+    )
     assert ok.status_code == 201
-    unknown = client.post("/api/v1/sessions", json={**body, "protocol_name": "nope"},
-                          headers=therapist_headers)
+    unknown = client.post(
+        "/api/v1/sessions", json={**body, "protocol_name": "nope"}, headers=therapist_headers
+    )
     assert unknown.status_code == 422 and "protocol_name" in unknown.json()["error"]["fields"]
 
 
 def test_heartbeat_marks_rig_seen_and_hands_out_the_session(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
-    beat = client.post("/api/v1/rig/heartbeat", json={
-        "gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 2,
-        "outbox_oldest_s": 12.5}, headers=rig_headers)
+    beat = client.post(
+        "/api/v1/rig/heartbeat",
+        json={
+            "gateway_version": "0.1.0",
+            "rig_state": "inactive",
+            "outbox_count": 2,
+            "outbox_oldest_s": 12.5,
+        },
+        headers=rig_headers,
+    )
     assert beat.status_code == 200, beat.text
     assignment = beat.json()["assignment"]
     assert assignment["session_id"] == scheduled["id"]
@@ -111,14 +156,20 @@ def test_gateway_endpoints_refuse_user_tokens_and_bad_rig_tokens(
     client: TestClient, therapist_headers: dict[str, str]
 ) -> None:
     body = {"gateway_version": "0.1", "rig_state": "inactive", "outbox_count": 0}
-    assert client.post("/api/v1/rig/heartbeat", json=body, headers=therapist_headers).status_code == 401
+    assert (
+        client.post("/api/v1/rig/heartbeat", json=body, headers=therapist_headers).status_code
+        == 401
+    )
     bad = {"Authorization": "Bearer rig_not-a-real-token"}
     assert client.post("/api/v1/rig/heartbeat", json=body, headers=bad).status_code == 401
 
 
 def test_upload_stores_task_metrics_recording_and_audit_in_one_go(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
-    therapist_headers: dict[str, str], db_session: Session,
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    therapist_headers: dict[str, str],
+    db_session: Session,
 ) -> None:
     # A constant 2.5° error on a 4° band: score 100 − 40·2.5/(8/3) = 62.5, δθ = 0.5°.
     task_id, body = make_task_body(scheduled["id"], offset_deg=2.5)
@@ -139,7 +190,10 @@ def test_upload_stores_task_metrics_recording_and_audit_in_one_go(
 
 
 def test_same_key_same_body_replays_and_different_body_conflicts(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any], db_session: Session,
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    db_session: Session,
 ) -> None:
     task_id, body = make_task_body(scheduled["id"])
     first = upload(client, rig_headers, task_id, body).json()
@@ -153,7 +207,10 @@ def test_same_key_same_body_replays_and_different_body_conflicts(
 
 
 def test_checksum_mismatch_is_422_and_stores_nothing(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any], db_session: Session,
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    db_session: Session,
 ) -> None:
     task_id, body = make_task_body(scheduled["id"])
     response = upload(client, rig_headers, task_id, body, checksum="0" * 64)
@@ -164,7 +221,10 @@ def test_checksum_mismatch_is_422_and_stores_nothing(
 
 @pytest.mark.parametrize("mutate", ["garbage", "wrong_key", "bad_meta", "unknown_session"])
 def test_bad_uploads_are_named_and_nothing_is_stored(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any], db_session: Session,
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    db_session: Session,
     mutate: str,
 ) -> None:
     task_id, body = make_task_body(scheduled["id"])
@@ -187,11 +247,14 @@ def test_bad_uploads_are_named_and_nothing_is_stored(
 
 
 def test_aborted_short_task_is_kept_with_an_explanation_not_a_nan(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
-    task_id, body = make_task_body(scheduled["id"], n_samples=1, status="aborted",
-                                   fault_reason="e-stop: ui")
+    task_id, body = make_task_body(
+        scheduled["id"], n_samples=1, status="aborted", fault_reason="e-stop: ui"
+    )
     response = upload(client, rig_headers, task_id, body)
     assert response.status_code == 200, response.text
     task = client.get(f"/api/v1/tasks/{task_id}", headers=therapist_headers).json()
@@ -201,7 +264,9 @@ def test_aborted_short_task_is_kept_with_an_explanation_not_a_nan(
 
 
 def test_torque_channels_give_force_sensing_coefficient(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     task_id, body = make_task_body(scheduled["id"], torques=True)
@@ -211,8 +276,11 @@ def test_torque_channels_give_force_sensing_coefficient(
 
 
 def test_exported_csv_rescored_offline_matches_stored_metrics(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
-    therapist_headers: dict[str, str], tmp_path: Path,
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    therapist_headers: dict[str, str],
+    tmp_path: Path,
 ) -> None:
     task_id, body = make_task_body(scheduled["id"], offset_deg=1.7)
     upload(client, rig_headers, task_id, body)
@@ -221,10 +289,22 @@ def test_exported_csv_rescored_offline_matches_stored_metrics(
     path = tmp_path / "task.csv"
     path.write_bytes(csv_response.content)
     header = csv_response.text.splitlines()[0].split(",")
-    assert header[:7] == ["t_s", "theta_ref_deg", "omega_ref_dps", "theta_upper_deg",
-                          "theta_lower_deg", "theta_1_deg", "theta_2_deg"]
-    offline = subprocess.run([sys.executable, "-m", "training", "metrics", str(path)], cwd=ROOT,
-                             capture_output=True, text=True, timeout=60)
+    assert header[:7] == [
+        "t_s",
+        "theta_ref_deg",
+        "omega_ref_dps",
+        "theta_upper_deg",
+        "theta_lower_deg",
+        "theta_1_deg",
+        "theta_2_deg",
+    ]
+    offline = subprocess.run(
+        [sys.executable, "-m", "training", "metrics", str(path)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert offline.returncode == 0, offline.stderr
     rescored = json.loads(offline.stdout)
     stored = client.get(f"/api/v1/tasks/{task_id}", headers=therapist_headers).json()["metrics"]
@@ -233,29 +313,40 @@ def test_exported_csv_rescored_offline_matches_stored_metrics(
 
 
 def test_samples_downsampled_and_other_formats(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     task_id, body = make_task_body(scheduled["id"])
     upload(client, rig_headers, task_id, body)
-    small = client.get(f"/api/v1/tasks/{task_id}/samples", params={"max_points": 500},
-                       headers=therapist_headers).json()
+    small = client.get(
+        f"/api/v1/tasks/{task_id}/samples", params={"max_points": 500}, headers=therapist_headers
+    ).json()
     assert 10 < small["n"] <= 502
     assert max(small["columns"]["theta_2_deg"]) == pytest.approx(30.0, abs=1e-6)  # peak kept
-    zoom = client.get(f"/api/v1/tasks/{task_id}/samples", params={"start_s": 5, "end_s": 6},
-                      headers=therapist_headers).json()
+    zoom = client.get(
+        f"/api/v1/tasks/{task_id}/samples",
+        params={"start_s": 5, "end_s": 6},
+        headers=therapist_headers,
+    ).json()
     assert zoom["n"] == 1001
     parquet = client.get(f"/api/v1/tasks/{task_id}/samples.parquet", headers=therapist_headers)
     table = pq.read_table(io.BytesIO(parquet.content))
     assert table.num_rows == 20_000 and "theta_2_deg" in table.column_names
     assert table.schema.field("theta_2_deg").metadata[b"unit"] == b"deg"
-    mat = scipy.io.loadmat(io.BytesIO(client.get(f"/api/v1/tasks/{task_id}/samples.mat",
-                                                 headers=therapist_headers).content))
+    mat = scipy.io.loadmat(
+        io.BytesIO(
+            client.get(f"/api/v1/tasks/{task_id}/samples.mat", headers=therapist_headers).content
+        )
+    )
     assert mat["theta_ref_deg"].shape == (20_000, 1)
 
 
 def test_session_and_subject_zips_contain_dictionary_metrics_and_samples(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     ids = []
@@ -263,28 +354,46 @@ def test_session_and_subject_zips_contain_dictionary_metrics_and_samples(
         task_id, body = make_task_body(scheduled["id"], offset_deg=offset, task_index=i)
         upload(client, rig_headers, task_id, body)
         ids.append(task_id)
-    metrics = client.get(f"/api/v1/sessions/{scheduled['id']}/metrics.csv", headers=therapist_headers)
+    metrics = client.get(
+        f"/api/v1/sessions/{scheduled['id']}/metrics.csv", headers=therapist_headers
+    )
     rows = list(csv.DictReader(io.StringIO(metrics.text)))
     assert [r["task_id"] for r in rows] == ids
     assert rows[1]["passed"] == "False"  # 3.5° off a 4° band scores below 60
-    as_json = client.get(f"/api/v1/sessions/{scheduled['id']}/metrics.json", headers=therapist_headers).json()
+    as_json = client.get(
+        f"/api/v1/sessions/{scheduled['id']}/metrics.json", headers=therapist_headers
+    ).json()
     assert len(as_json["tasks"]) == 2
-    archive = zipfile.ZipFile(io.BytesIO(client.get(
-        f"/api/v1/sessions/{scheduled['id']}/export.zip", headers=therapist_headers).content))
+    archive = zipfile.ZipFile(
+        io.BytesIO(
+            client.get(
+                f"/api/v1/sessions/{scheduled['id']}/export.zip", headers=therapist_headers
+            ).content
+        )
+    )
     names = archive.namelist()
     assert "data-dictionary.md" in names and "metrics.csv" in names and "session.json" in names
     assert sum(n.startswith("tasks/") for n in names) == 2
     subject_id = scheduled["subject_id"]
-    subject_zip = zipfile.ZipFile(io.BytesIO(client.get(
-        f"/api/v1/subjects/{subject_id}/export.zip", headers=therapist_headers).content))
+    subject_zip = zipfile.ZipFile(
+        io.BytesIO(
+            client.get(
+                f"/api/v1/subjects/{subject_id}/export.zip", headers=therapist_headers
+            ).content
+        )
+    )
     assert "subject.json" in subject_zip.namelist()
     assert sum(n.endswith(".csv") and "/tasks/" in n for n in subject_zip.namelist()) == 2
-    sessions = client.get(f"/api/v1/subjects/{subject_id}/sessions", headers=therapist_headers).json()
+    sessions = client.get(
+        f"/api/v1/subjects/{subject_id}/sessions", headers=therapist_headers
+    ).json()
     assert sessions[0]["task_count"] == 2 and sessions[0]["mean_score"] is not None
 
 
 def test_status_reports_follow_the_lifecycle(
-    client: TestClient, rig_headers: dict[str, str], scheduled: dict[str, Any],
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
 ) -> None:
     url = f"/api/v1/rig/sessions/{scheduled['id']}/status"
     running = client.post(url, json={"status": "running"}, headers=rig_headers).json()

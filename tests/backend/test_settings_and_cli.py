@@ -23,18 +23,28 @@ def test_default_secret_refused_outside_development() -> None:
 def test_database_url_must_name_a_supported_driver() -> None:
     with pytest.raises(ValidationError, match="database_url"):
         Settings(database_url="mysql://localhost/duet")
-    assert Settings(database_url="postgresql://u@h/db").database_url.startswith("postgresql+psycopg://")
+    assert Settings(database_url="postgresql://u@h/db").database_url.startswith(
+        "postgresql+psycopg://"
+    )
 
 
 def _cli(*args: str, env: dict[str, str], stdin: str = "") -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "backend", *args], cwd=ROOT, env={**os.environ, **env},
-        input=stdin, capture_output=True, text=True, timeout=60,
+        [sys.executable, "-m", "backend", *args],
+        cwd=ROOT,
+        env={**os.environ, **env},
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
 
 
 def test_cli_migrate_and_user_add(tmp_path: Path) -> None:
-    env = {"DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'cli.db'}", "DUET_NEW_USER_PASSWORD": "a-long-password"}
+    env = {
+        "DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'cli.db'}",
+        "DUET_NEW_USER_PASSWORD": "a-long-password",
+    }
     migrated = _cli("migrate", env=env)
     assert migrated.returncode == 0, migrated.stderr
     added = _cli("user", "add", "ther@clinic.test", "--role", "therapist", env=env)
@@ -71,7 +81,9 @@ def test_first_start_creates_admin_and_prints_generated_password_once(tmp_path: 
     assert "boss@clinic.test" in printed
     password = printed.split("password: ")[1].split()[0]
     with TestClient(create_app(settings)) as client:
-        ok = client.post("/api/v1/auth/login", json={"email": "boss@clinic.test", "password": password})
+        ok = client.post(
+            "/api/v1/auth/login", json={"email": "boss@clinic.test", "password": password}
+        )
         assert ok.status_code == 200 and ok.json()["user"]["role"] == "admin"
     second = io.StringIO()
     with contextlib.redirect_stdout(second), TestClient(create_app(settings)):

@@ -34,7 +34,8 @@ def test_create_get_update_roundtrip(client: TestClient, therapist_headers: dict
     got = client.get(f"/api/v1/subjects/{subject['id']}", headers=therapist_headers).json()
     assert got == subject
     patched = client.patch(
-        f"/api/v1/subjects/{subject['id']}", json={"notes": None, "weight_kg": 63},
+        f"/api/v1/subjects/{subject['id']}",
+        json={"notes": None, "weight_kg": 63},
         headers=therapist_headers,
     )
     assert patched.status_code == 200
@@ -43,7 +44,10 @@ def test_create_get_update_roundtrip(client: TestClient, therapist_headers: dict
 
 
 def test_only_code_is_required(client: TestClient, therapist_headers: dict[str, str]) -> None:
-    assert client.post("/api/v1/subjects", json={"code": "A1"}, headers=therapist_headers).status_code == 201
+    assert (
+        client.post("/api/v1/subjects", json={"code": "A1"}, headers=therapist_headers).status_code
+        == 201
+    )
     missing = client.post("/api/v1/subjects", json={}, headers=therapist_headers)
     assert missing.status_code == 422
     assert "code" in missing.json()["error"]["fields"]
@@ -64,8 +68,11 @@ def test_only_code_is_required(client: TestClient, therapist_headers: dict[str, 
     ],
 )
 def test_bad_fields_are_named_and_nothing_is_stored(
-    client: TestClient, therapist_headers: dict[str, str], db_session: Session,
-    body: dict[str, object], field: str,
+    client: TestClient,
+    therapist_headers: dict[str, str],
+    db_session: Session,
+    body: dict[str, object],
+    field: str,
 ) -> None:
     response = client.post("/api/v1/subjects", json=body, headers=therapist_headers)
     assert response.status_code == 422
@@ -75,43 +82,65 @@ def test_bad_fields_are_named_and_nothing_is_stored(
     assert db_session.scalar(select(func.count()).select_from(Subject)) == 0
 
 
-def test_malformed_json_is_422_naming_the_body(client: TestClient, therapist_headers: dict[str, str]) -> None:
+def test_malformed_json_is_422_naming_the_body(
+    client: TestClient, therapist_headers: dict[str, str]
+) -> None:
     response = client.post(
-        "/api/v1/subjects", content=b'{"code": "A1",', headers={**therapist_headers,
-                                                                "content-type": "application/json"}
+        "/api/v1/subjects",
+        content=b'{"code": "A1",',
+        headers={**therapist_headers, "content-type": "application/json"},
     )
     assert response.status_code == 422
     assert "body" in response.json()["error"]["fields"]
 
 
-def test_duplicate_code_is_409_case_insensitively(client: TestClient, therapist_headers: dict[str, str]) -> None:
-    assert client.post("/api/v1/subjects", json={"code": "S001"}, headers=therapist_headers).status_code == 201
+def test_duplicate_code_is_409_case_insensitively(
+    client: TestClient, therapist_headers: dict[str, str]
+) -> None:
+    assert (
+        client.post(
+            "/api/v1/subjects", json={"code": "S001"}, headers=therapist_headers
+        ).status_code
+        == 201
+    )
     dup = client.post("/api/v1/subjects", json={"code": "s001"}, headers=therapist_headers)
     assert dup.status_code == 409
     assert "code" in dup.json()["error"]["fields"]
 
 
-def test_patch_that_breaks_rom_order_is_refused(client: TestClient, therapist_headers: dict[str, str]) -> None:
+def test_patch_that_breaks_rom_order_is_refused(
+    client: TestClient, therapist_headers: dict[str, str]
+) -> None:
     sid = client.post("/api/v1/subjects", json=FULL, headers=therapist_headers).json()["id"]
-    response = client.patch(f"/api/v1/subjects/{sid}", json={"rom_left_max_deg": 1},
-                            headers=therapist_headers)
+    response = client.patch(
+        f"/api/v1/subjects/{sid}", json={"rom_left_max_deg": 1}, headers=therapist_headers
+    )
     assert response.status_code == 422
     assert "rom_left_max_deg" in response.json()["error"]["fields"]
-    assert client.get(f"/api/v1/subjects/{sid}", headers=therapist_headers).json()["rom_left_max_deg"] == 80
+    assert (
+        client.get(f"/api/v1/subjects/{sid}", headers=therapist_headers).json()["rom_left_max_deg"]
+        == 80
+    )
 
 
-def test_search_by_code_or_group_with_pagination(client: TestClient, therapist_headers: dict[str, str]) -> None:
+def test_search_by_code_or_group_with_pagination(
+    client: TestClient, therapist_headers: dict[str, str]
+) -> None:
     for i in range(7):
         group = "robot" if i % 2 else "control"
-        client.post("/api/v1/subjects", json={"code": f"S{i:03d}", "group_label": group},
-                    headers=therapist_headers)
+        client.post(
+            "/api/v1/subjects",
+            json={"code": f"S{i:03d}", "group_label": group},
+            headers=therapist_headers,
+        )
     robot = client.get("/api/v1/subjects", params={"q": "robot"}, headers=therapist_headers).json()
     assert robot["total"] == 3
     assert {s["code"] for s in robot["items"]} == {"S001", "S003", "S005"}
     by_code = client.get("/api/v1/subjects", params={"q": "s00"}, headers=therapist_headers).json()
     assert by_code["total"] == 7
-    page2 = client.get("/api/v1/subjects", params={"page": 2, "page_size": 3},
-                       headers=therapist_headers).json()
+    page2 = client.get(
+        "/api/v1/subjects", params={"page": 2, "page_size": 3}, headers=therapist_headers
+    ).json()
     assert [s["code"] for s in page2["items"]] == ["S003", "S004", "S005"]
     assert page2["total"] == 7
     percent = client.get("/api/v1/subjects", params={"q": "%"}, headers=therapist_headers).json()
@@ -121,18 +150,23 @@ def test_search_by_code_or_group_with_pagination(client: TestClient, therapist_h
 def test_archive_hides_but_never_deletes(
     client: TestClient, therapist_headers: dict[str, str], db_session: Session
 ) -> None:
-    sid = client.post("/api/v1/subjects", json={"code": "OLD"}, headers=therapist_headers).json()["id"]
+    sid = client.post("/api/v1/subjects", json={"code": "OLD"}, headers=therapist_headers).json()[
+        "id"
+    ]
     archived = client.post(f"/api/v1/subjects/{sid}/archive", headers=therapist_headers)
     assert archived.status_code == 200 and archived.json()["archived_at"] is not None
     listing = client.get("/api/v1/subjects", headers=therapist_headers).json()
     assert listing["total"] == 0
-    with_archived = client.get("/api/v1/subjects", params={"include_archived": True},
-                               headers=therapist_headers).json()
+    with_archived = client.get(
+        "/api/v1/subjects", params={"include_archived": True}, headers=therapist_headers
+    ).json()
     assert with_archived["total"] == 1
     assert client.delete(f"/api/v1/subjects/{sid}", headers=therapist_headers).status_code == 405
     restored = client.post(f"/api/v1/subjects/{sid}/restore", headers=therapist_headers)
     assert restored.json()["archived_at"] is None
-    actions = db_session.scalars(select(AuditEvent.action).where(AuditEvent.entity == "subject")).all()
+    actions = db_session.scalars(
+        select(AuditEvent.action).where(AuditEvent.entity == "subject")
+    ).all()
     assert actions == ["subject.create", "subject.archive", "subject.restore"]
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import pytest
 
-from tests.conftest import TEST_SECRET, require  # noqa: F401
+from tests.conftest import TEST_SECRET, require
 
 ROOT = Path(__file__).resolve().parents[2]
 THERAPIST_EMAIL = "therapist@clinic.test"
@@ -57,15 +57,25 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     upgrade(database_url)
     engine = create_db_engine(database_url)
     with make_session_factory(engine)() as session, session.begin():
-        create_user(session, email=THERAPIST_EMAIL, password=THERAPIST_PASSWORD, role="therapist",
-                    full_name="Test Therapist")
+        create_user(
+            session,
+            email=THERAPIST_EMAIL,
+            password=THERAPIST_PASSWORD,
+            role="therapist",
+            full_name="Test Therapist",
+        )
     engine.dispose()
-    settings = Settings(env="test", database_url=database_url, secret_key=TEST_SECRET,
-                        frontend_dist=dist)
+    settings = Settings(
+        env="test", database_url=database_url, secret_key=TEST_SECRET, frontend_dist=dist
+    )
     port = free_port()
     server = uvicorn.Server(
-        uvicorn.Config(create_app(settings, bootstrap_admin=False), host="127.0.0.1", port=port,
-                       log_level="warning")
+        uvicorn.Config(
+            create_app(settings, bootstrap_admin=False),
+            host="127.0.0.1",
+            port=port,
+            log_level="warning",
+        )
     )
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -84,8 +94,9 @@ def browser(chromium_path_session: str) -> Iterator[Any]:
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
-        browser = playwright.chromium.launch(executable_path=chromium_path_session,
-                                             args=CHROMIUM_ARGS)
+        browser = playwright.chromium.launch(
+            executable_path=chromium_path_session, args=CHROMIUM_ARGS
+        )
         yield browser
         browser.close()
 

@@ -40,7 +40,9 @@ def test_orphan_body_without_sidecar_is_recovered(tmp_path: Path) -> None:
     directory = tmp_path / "outbox"
     directory.mkdir()
     (directory / "bbbbbbbb-0000-0000-0000-000000000002.parquet").write_bytes(b"body")
-    assert [e.task_id for e in Outbox(directory).pending()] == ["bbbbbbbb-0000-0000-0000-000000000002"]
+    assert [e.task_id for e in Outbox(directory).pending()] == [
+        "bbbbbbbb-0000-0000-0000-000000000002"
+    ]
 
 
 def test_confirm_refuses_a_wrong_checksum_echo(tmp_path: Path) -> None:
@@ -82,15 +84,18 @@ async def test_uploads_survive_backend_downtime_and_gateway_restart(
         assert restarted.uploaded == 3
         assert Outbox(outbox_dir).status().count == 0
         # Re-sending an already stored task is harmless (same key, same body).
-        replay = await client.upload_task(bodies[0][0], bodies[0][1],
-                                          __import__("hashlib").sha256(bodies[0][1]).hexdigest())
+        replay = await client.upload_task(
+            bodies[0][0], bodies[0][1], __import__("hashlib").sha256(bodies[0][1]).hexdigest()
+        )
         assert replay.replayed is True
         await client.close()
     finally:
         backend.stop()
 
 
-async def test_refused_task_is_kept_aside_not_deleted(tmp_path: Path, database_url_live: str) -> None:
+async def test_refused_task_is_kept_aside_not_deleted(
+    tmp_path: Path, database_url_live: str
+) -> None:
     token, _ = seed_rig_and_session(database_url_live)
     backend = start_backend(database_url_live)
     try:
@@ -120,8 +125,12 @@ async def test_heartbeat_reports_outbox_and_receives_the_assignment(
 
         def state() -> dict[str, object]:
             status = box.status()
-            return {"gateway_version": "test", "rig_state": "inactive",
-                    "outbox_count": status.count, "outbox_oldest_s": status.oldest_age_s}
+            return {
+                "gateway_version": "test",
+                "rig_state": "inactive",
+                "outbox_count": status.count,
+                "outbox_oldest_s": status.oldest_age_s,
+            }
 
         sync = BackendSync(client, state, interval_s=0.05)
         assignment = await sync.beat_once()
@@ -135,8 +144,11 @@ async def test_heartbeat_reports_outbox_and_receives_the_assignment(
 
 async def test_heartbeat_survives_backend_down(tmp_path: Path) -> None:
     client = BackendClient(f"http://127.0.0.1:{free_port()}", "rig_x", timeout_s=1)
-    sync = BackendSync(client, lambda: {"gateway_version": "t", "rig_state": "inactive",
-                                        "outbox_count": 0}, interval_s=0.01)
+    sync = BackendSync(
+        client,
+        lambda: {"gateway_version": "t", "rig_state": "inactive", "outbox_count": 0},
+        interval_s=0.01,
+    )
     assert await sync.beat_once() is None
     assert sync.connected is False and sync.last_error
     await client.close()

@@ -1,4 +1,4 @@
-"""The protocol runner on a real TickEngine (fast, un-paced) with the simulator and virtual subject."""
+"""The protocol runner on a real TickEngine (fast, un-paced), simulator and virtual subject."""
 
 from __future__ import annotations
 
@@ -41,15 +41,22 @@ def short_demo() -> ProtocolSpec:
     return spec.model_copy(update={"phases": [spec.phases[0].model_copy(update={"rest_s": 1.0})]})
 
 
-def make_runner(engine: TickEngine) -> tuple[ProtocolRunner, list[EventMessage], list[FinishedTask]]:
+def make_runner(
+    engine: TickEngine,
+) -> tuple[ProtocolRunner, list[EventMessage], list[FinishedTask]]:
     events: list[EventMessage] = []
     tasks: list[FinishedTask] = []
 
     async def keep(task: FinishedTask) -> None:
         tasks.append(task)
 
-    runner = ProtocolRunner(engine, on_event=events.append, on_task=keep,
-                            hooks=VirtualSubjectHooks(engine.subject), countdown_s=0.5)  # type: ignore[attr-defined]
+    runner = ProtocolRunner(
+        engine,
+        on_event=events.append,
+        on_task=keep,
+        hooks=VirtualSubjectHooks(engine.subject),
+        countdown_s=0.5,
+    )  # type: ignore[attr-defined]
     return runner, events, tasks
 
 
@@ -74,7 +81,9 @@ async def test_quick_demo_records_every_attempt_with_scores(engine: TickEngine) 
     assert runner.status.status == "finished"
 
 
-async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(engine: TickEngine) -> None:
+async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(
+    engine: TickEngine,
+) -> None:
     runner, events, tasks = make_runner(engine)
     run = asyncio.create_task(runner.run(short_demo(), "s-2"))
     while not (tasks or engine.task_running):
@@ -84,7 +93,10 @@ async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(engi
     while not (tasks and tasks[-1].metadata["status"] == "aborted"):
         await asyncio.sleep(0.01)
     assert runner.status.status == "faulted"
-    assert "e-stop" in tasks[-1].metadata["fault_reason"].lower() or "estop" in tasks[-1].metadata["fault_reason"].lower()
+    assert (
+        "e-stop" in tasks[-1].metadata["fault_reason"].lower()
+        or "estop" in tasks[-1].metadata["fault_reason"].lower()
+    )
     aborted_index = tasks[-1].metadata["task_index"]
     aborted_attempt = tasks[-1].metadata["attempt"]
     # Resume without a reset does nothing: the fault is still latched.
@@ -97,14 +109,18 @@ async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(engi
     runner.resume()
     outcome = await asyncio.wait_for(run, timeout=120)
     assert outcome == "finished"
-    rerun = [t for t in tasks if t.metadata["task_index"] == aborted_index
-             and t.metadata["attempt"] == aborted_attempt + 1]
+    rerun = [
+        t
+        for t in tasks
+        if t.metadata["task_index"] == aborted_index
+        and t.metadata["attempt"] == aborted_attempt + 1
+    ]
     assert rerun and rerun[0].metadata["status"] == "completed"
     assert any(e.event == "resumed" for e in events)
 
 
 async def test_stop_ends_the_protocol_and_frees_the_handles(engine: TickEngine) -> None:
-    runner, events, tasks = make_runner(engine)
+    runner, events, _tasks = make_runner(engine)
     run = asyncio.create_task(runner.run(short_demo()))
     while not engine.task_running:
         await asyncio.sleep(0.01)

@@ -26,7 +26,9 @@ class RigRepository:
         )
 
     def list(self) -> list[Rig]:
-        return list(self.session.scalars(select(Rig).where(Rig.retired_at.is_(None)).order_by(Rig.name)))
+        return list(
+            self.session.scalars(select(Rig).where(Rig.retired_at.is_(None)).order_by(Rig.name))
+        )
 
     def add(self, rig: Rig) -> Rig:
         self.session.add(rig)
@@ -106,7 +108,9 @@ class TaskRepository:
                 select(TaskAttempt)
                 .where(TaskAttempt.session_id == session_id)
                 .order_by(
-                    TaskAttempt.phase_index, TaskAttempt.started_at, TaskAttempt.task_index,
+                    TaskAttempt.phase_index,
+                    TaskAttempt.started_at,
+                    TaskAttempt.task_index,
                     TaskAttempt.attempt,
                 )
             )
@@ -118,7 +122,9 @@ class TaskRepository:
                 select(TaskAttempt)
                 .join(TrainingSession, TrainingSession.id == TaskAttempt.session_id)
                 .where(TrainingSession.subject_id == subject_id)
-                .order_by(TrainingSession.created_at, TaskAttempt.phase_index, TaskAttempt.started_at)
+                .order_by(
+                    TrainingSession.created_at, TaskAttempt.phase_index, TaskAttempt.started_at
+                )
             )
         )
 

@@ -84,5 +84,3 @@ class LoginFailureRepository:
 
     def prune(self, before: datetime) -> None:
         self.session.execute(delete(LoginFailure).where(LoginFailure.at < before))
-
-
