@@ -5,6 +5,8 @@
     python -m gateway [--rig sim] [--duration S] [--drive assisted]   # run (default)
     python -m gateway experiment NAME [--json]                       # one JSON object
     python -m gateway bench [--json]                                 # DESIGN §4 figures
+    python -m gateway [--rig sim|serial:PORT] --ws-port P [--ws-host H] [--interactive]
+                                                  # the gateway: engine + runner + websocket
 
 Bad arguments exit with status 2 and a one-line reason (argparse convention).
 The run command is the entry the websocket server (issue 5) extends; for now
@@ -115,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="info",
         help="logging level (default info)",
     )
+    _add_serve_arguments(p)
     sub = p.add_subparsers(dest="command", metavar="{experiment,bench}")
     ex = sub.add_parser("experiment", help="run one scripted experiment, print one JSON object")
     ex.add_argument("name", help="experiment name (see 'python -m gateway experiment list')")
@@ -126,6 +129,29 @@ def build_parser() -> argparse.ArgumentParser:
         "--lateness-ticks", type=_positive_int, default=3_000, help="paced ticks per side"
     )
     return p
+
+
+# --- serve (websocket gateway; owned by the stream engineer, see gateway/app.py) ---
+def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("serve (websocket gateway, gateway/app.py)")
+    g.add_argument(
+        "--ws-port", type=int, default=None,
+        help="serve the rig at ws://HOST:PORT/ws (runs the full gateway; 0: any free port)",
+    )
+    g.add_argument(
+        "--ws-host", default="127.0.0.1",
+        help="websocket bind address (default 127.0.0.1; development mode: loopback only)",
+    )
+    g.add_argument(
+        "--interactive", action="store_true",
+        help="simulator limbs driven by the browser's limb_input instead of a virtual subject",
+    )
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    from gateway.app import serve_main
+
+    return serve_main(args)
 
 
 def _dump(obj: dict[str, Any], compact: bool) -> str:
@@ -237,4 +263,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_experiment(parser, args)
     if args.command == "bench":
         return _cmd_bench(args)
+    if args.ws_port is not None:
+        return _cmd_serve(args)
     return _cmd_run(parser, args)

@@ -23,6 +23,10 @@ What a real controller needs and the paper omits (SPEC §2, our choices):
 * **Bumpless switching**: when the master (hence the follower) changes, the
   output jump between the old and the new law is held as an offset that
   decays exponentially, so the duty is continuous across the switch.
+* **Bumpless engagement**: when the loop closes (first update after
+  ``reset``) the gap found between the free handles is taken as a position
+  offset that ramps to zero at ``engage_gap_rate_rad_s``; closing a 2° gap at
+  once would demand about the 500 °/s² acceleration limit from the rig.
 * **Master selection**: at motion onset after both terminals were at rest the
   terminal with the larger |ω| becomes master ([LI] §3.2.2: "initial
   velocities were used to determine the master-slave motion tracking
@@ -90,6 +94,15 @@ class ControllerOptions(BaseModel):
     bumpless_tau_s: float = Field(
         0.02, ge=0.0, description="decay time of the switch offset; 0 = switch abruptly"
     )
+    engage_gap_rate_rad_s: float = Field(
+        0.1,
+        ge=0.0,
+        description=(
+            "bumpless engagement: the gap θ1 − θ2 found when the loop closes is taken "
+            "as a position offset that ramps to 0 at this rate (≈ 5.7 °/s); 0 = close "
+            "the gap at once (a 2° gap then demands ≈ 500 °/s² from the rig)"
+        ),
+    )
     fixed_master: MasterSide | None = Field(
         None, description="pin the master side (therapist-fixed direction); None = auto"
     )
@@ -122,6 +135,7 @@ class MasterSlaveController:
         "_d_theta_2",
         "_dt",
         "_dwell_ticks",
+        "_engage_step",
         "_fixed",
         "_inv_dt",
         "_kd_omega",
@@ -131,6 +145,7 @@ class MasterSlaveController:
         "_kp_omega",
         "_kp_theta",
         "_limit",
+        "_offset",
         "_onset",
         "_prev_omega_1",
         "_prev_omega_2",
@@ -174,6 +189,7 @@ class MasterSlaveController:
         self._rest = o.rest_speed_rad_s
         self._dwell_ticks = max(1, round(o.rest_dwell_s * self._inv_dt))
         self._bump_decay = math.exp(-self._dt / o.bumpless_tau_s) if o.bumpless_tau_s > 0 else 0.0
+        self._engage_step = o.engage_gap_rate_rad_s * self._dt
         self._fixed: MasterSide | None = o.fixed_master
         self.reset()
 
@@ -191,6 +207,7 @@ class MasterSlaveController:
         self._prev_omega_1 = self._prev_omega_2 = 0.0
         self._prev_theta_1 = self._prev_theta_2 = 0.0
         self._primed = False
+        self._offset = 0.0
         self._bump = 0.0
         self._rest_ticks = 0
         self.moving = False
@@ -225,6 +242,8 @@ class MasterSlaveController:
             self._prev_theta_1, self._prev_theta_2 = theta_1, theta_2
             self._prev_omega_1, self._prev_omega_2 = omega_1, omega_2
             self._primed = True
+            if self._engage_step > 0.0:
+                self._offset = theta_1 - theta_2
 
         # Derivative inputs: differenced and low-passed on *both* sides every
         # tick, so that switching the follower never differentiates a jump
@@ -264,7 +283,13 @@ class MasterSlaveController:
             target = self._fixed
 
         e_w = omega_1 - omega_2
-        e_t = theta_1 - theta_2
+        off = self._offset
+        if off != 0.0:
+            # Engagement offset ramps to zero (bumpless engagement).
+            step = self._engage_step
+            off = off - step if off > step else (off + step if off < -step else 0.0)
+            self._offset = off
+        e_t = theta_1 - theta_2 - off
         kp_w, ki_w, kd_w = self._kp_omega, self._ki_omega, self._kd_omega
         kp_t, ki_t, kd_t = self._kp_theta, self._ki_theta, self._kd_theta
 

@@ -23,11 +23,11 @@ from typing import Any
 import numpy as np
 
 from gateway.experiments.bench import Assist, Bench, bench_params, run_bench
+from gateway.experiments.force import LOAD_500G_NM
 from gateway.rig.sim.params import RigParams
 
 __all__ = ["energy_recycling", "steady_state", "steady_state_value"]
 
-LOAD_500G_NM = 0.0492  # [LI] §3.3.4A: 500 g → 0.0492 N·m
 
 
 def energy_recycling(duration_s: float = 10.0, substeps: int = 2) -> dict[str, Any]:
@@ -68,7 +68,8 @@ def energy_recycling(duration_s: float = 10.0, substeps: int = 2) -> dict[str, A
         "armature_voltage_gap_without_sup_v": direct["emf_gap_v"],
         "e_sup_with_v": ctrl["e_sup_v"],
         "p_m_without_sup_w": direct["p_m_w"],
-        "recycling_ratio": ctrl["p_sup_w"] / ctrl["p_m_w"] if ctrl["p_m_w"] else math.nan,
+        # [LI] Eq. 13: η_E = (P_M,s − P_sup)/P_M,s
+        "recycling_efficiency_pct": 100.0 * (ctrl["p_m_w"] - ctrl["p_sup_w"]) / ctrl["p_m_w"],
     }
 
 

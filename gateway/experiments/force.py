@@ -32,12 +32,24 @@ from gateway.rig.sim.params import RigParams
 
 __all__ = [
     "PAPER_GEAR_LAMBDA",
+    "PAPER_GEAR_POWER",
     "force_sensing",
     "force_sensing_run",
     "gear_combinations",
+    "gear_powers",
     "lambda_from_record",
     "tracking_precision",
 ]
+
+#: [LI] Table V, experiment 2 (500 g at 100 °/s): P_in (W), P_sup (W), η_sys (%).
+PAPER_GEAR_POWER: dict[tuple[int, int], tuple[float, float, float]] = {
+    (66, 66): (1.265, 0.330, 5.481),
+    (66, 43): (1.302, 0.196, 5.468),
+    (43, 66): (0.771, 0.443, 7.338),
+    (43, 43): (0.788, 0.344, 7.412),
+}
+
+LOAD_500G_NM = 0.0492  # [LI] §3.3.4A: 500 g → 0.0492 N·m
 
 #: [LI] Table V: λ_T per (N_m, N_s).
 PAPER_GEAR_LAMBDA: dict[tuple[int, int], float] = {
@@ -140,16 +152,37 @@ def force_sensing(duration_s: float = 5.0, substeps: int = 2) -> dict[str, Any]:
     }
 
 
+def gear_powers(params: RigParams, duration_s: float) -> dict[str, float]:
+    """[LI] Table IV experiment 2: 500 g at 100 °/s; P_in, P_out, P_sup and η_sys (Eq. 20–21)."""
+    bench = Bench(
+        omega_ref=ramp(0.0, 0.1 * duration_s, 0.0, VELOCITY_RAD_S), load=lambda t: LOAD_500G_NM
+    )
+    rec = run_bench(params, bench, duration_s)
+    sel = rec.t_s >= 0.3 * duration_s
+    p_in = float(np.mean(rec.torque_1[sel] * rec.omega_1[sel]))
+    p_out = float(np.mean(-rec.torque_2[sel] * rec.omega_2[sel]))
+    p_sup = float(np.mean(rec.p_sup_w[sel]))
+    return {"p_in_w": p_in, "p_out_w": p_out, "p_sup_w": p_sup,
+            "eta_sys_pct": 100.0 * p_out / (p_in + p_sup)}  # fmt: skip
+
+
 def gear_combinations(duration_s: float = 4.0, substeps: int = 2) -> dict[str, Any]:
-    """SPEC §1.2 item 2 ([LI] Table IV/V): λ_T for the four gear pairs."""
+    """SPEC §1.2 item 2 ([LI] Table IV/V): λ_T for the four gear pairs.
+
+    Each pair also runs Table IV's experiment 2 (constant 500 g load at 100 °/s)
+    for P_in, P_sup and the system efficiency η_sys ([LI] Eq. 20–21).
+    """
     lam: dict[tuple[int, int], float] = {}
+    powers: dict[tuple[int, int], dict[str, float]] = {}
     for pair in PAPER_GEAR_LAMBDA:
-        rec, times = force_sensing_run(
-            bench_params(*pair, substeps=substeps), duration_s, load_max_nm=0.8
-        )
+        params = bench_params(*pair, substeps=substeps)
+        rec, times = force_sensing_run(params, duration_s, load_max_nm=0.8)
         lam[pair] = lambda_from_record(rec, times)["lambda_t"]
+        powers[pair] = gear_powers(params, 0.5 * duration_s)
     pairs = []
     for (nm, ns), paper in PAPER_GEAR_LAMBDA.items():
+        pw = powers[(nm, ns)]
+        paper_p_in, paper_p_sup, paper_eta = PAPER_GEAR_POWER[(nm, ns)]
         # ratio to the equal-gear rig with the master's gear: ≈ N_m/N_s (Eq. 3)
         ratio = lam[(nm, ns)] / lam[(nm, nm)] if nm != ns else 1.0
         pairs.append(
@@ -161,6 +194,12 @@ def gear_combinations(duration_s: float = 4.0, substeps: int = 2) -> dict[str, A
                 "theory_lambda_t": (nm / ns) / 0.49,
                 "ratio_to_equal_gears": ratio,
                 "gear_ratio_quotient": nm / ns,
+                "p_in_w": pw["p_in_w"],
+                "paper_p_in_w": paper_p_in,
+                "p_sup_w": pw["p_sup_w"],
+                "paper_p_sup_w": paper_p_sup,
+                "eta_sys_pct": pw["eta_sys_pct"],
+                "paper_eta_sys_pct": paper_eta,
             }
         )
     return {"pairs": pairs}

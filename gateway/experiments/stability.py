@@ -22,9 +22,10 @@ reported for contrast.
 Frequency limit. A stepped sine on the bench: the driving motor's speed loop
 imposes a sinusoidal master velocity of fixed amplitude, the slave is free
 (no load, as in [LI] §3.3.4D), and at each frequency the complex ratio of
-slave to master velocity is fitted. The limit is the lowest frequency at which
-the slave no longer mirrors the master, which we define (our choice) as the
-mirror error |1 − ω2/ω1| reaching 1/√2 (−3 dB of the master's motion).
+slave to master velocity (the simulator's true rates) is fitted. The limit is
+the lowest frequency at which the slave no longer mirrors the master, which we
+define (our choice) as the mirror error |1 − ω2/ω1| reaching 1/√2 (−3 dB of
+the master's motion).
 """
 
 from __future__ import annotations

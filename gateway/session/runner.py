@@ -46,6 +46,9 @@ log = logging.getLogger("gateway.runner")
 class TaskHooks(Protocol):
     """Who else must know a task starts or ends (the simulator's virtual subject)."""
 
+    def on_prepare(self, step: Step, start_rad: float) -> None:
+        """Bring both handles to the task's start angle (the real rig: the therapist does)."""
+
     def on_task_start(self, step: Step, reference: Reference) -> None: ...
 
     def on_task_end(self, step: Step) -> None: ...
@@ -93,6 +96,8 @@ class ProtocolRunner:
         countdown_s: float = 3.0,
         poll_s: float = 0.005,
         measured_side: int = 2,
+        align_tolerance_deg: float = 2.0,
+        align_rest_dps: float = 5.0,
     ) -> None:
         self.engine = engine
         self.recorder = TaskRecorder(engine.ring, engine.dt_s)
@@ -102,6 +107,8 @@ class ProtocolRunner:
         self.countdown_s = countdown_s
         self.poll_s = poll_s
         self.measured_side = measured_side
+        self.align_tolerance_rad = math.radians(align_tolerance_deg)
+        self.align_rest_rad_s = math.radians(align_rest_dps)
         self.status = RunnerState()
         self.session_id: str | None = None
         self._ctl = _Control()
@@ -216,6 +223,8 @@ class ProtocolRunner:
         )
         self.status.task_index = step.task_index
         self.status.attempt = step.attempt
+        await self._wait_no_fault()
+        await self._align(step, float(reference.theta_ref_rad[0]))
         self.status.step = "countdown"
         await self._wait_engine_s(self.countdown_s, allow_pause=True)
         await self._wait_no_fault()
@@ -330,6 +339,42 @@ class ProtocolRunner:
         return self._spec.phases[step.phase_index]
 
     # -------------------------------------------------------------- waits
+    async def _align(self, step: Step, start_rad: float) -> None:
+        """Engage only with both handles together at the start angle and at rest.
+
+        Closing the loop on a gap would snap the handles together (the position
+        term of Eq. 15 acting on the whole gap at once) and trip the
+        acceleration limit; so the runner waits, asking for alignment, until
+        |θ1 − θ2| and each handle's distance to θ_ref(0) are within tolerance.
+        """
+        if self.hooks is not None:
+            self.hooks.on_prepare(step, start_rad)
+        asked = False
+        self.status.step = "countdown"
+        while True:
+            latest = self.engine.ring.latest()
+            if latest is not None:
+                th1, th2 = latest.theta_1_rad, latest.theta_2_rad
+                aligned = (
+                    abs(th1 - th2) <= self.align_tolerance_rad
+                    and abs(th1 - start_rad) <= 2 * self.align_tolerance_rad
+                    and abs(th2 - start_rad) <= 2 * self.align_tolerance_rad
+                    and abs(latest.omega_1_rad_s) <= self.align_rest_rad_s
+                    and abs(latest.omega_2_rad_s) <= self.align_rest_rad_s
+                )
+                if aligned:
+                    return
+            if not asked:
+                asked = True
+                self._emit("align", phase_index=step.phase_index, task_index=step.task_index,
+                           message=f"bring both handles to {math.degrees(start_rad):.0f}°")
+            if self._ctl.stop:
+                raise _Stopped
+            if self._ctl.pause or self.engine.fault is not None:
+                self.status.status = "paused" if self._ctl.pause else "faulted"
+                await self._hold_until_resumed()
+            await asyncio.sleep(self.poll_s * 4)
+
     async def _wait_task(self, n_samples: int) -> str | None:
         """Until the reference has run out; returns why it was cut short, if it was."""
         engine = self.engine

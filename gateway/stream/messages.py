@@ -133,6 +133,7 @@ EventKind: TypeAlias = Literal[
     "estop",
     "reset",
     "mode_changed",
+    "align",
 ]
 
 _Id = Annotated[str, Field(min_length=1, max_length=64)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -152,3 +153,14 @@ def test_bad_options_rejected_naming_the_field() -> None:
         ControllerOptions(duty_limit=1.5)
     with pytest.raises(ValidationError, match="kp_theta"):
         ControllerGains(kp_theta=-1.0)
+
+
+def test_bumpless_engagement_ramps_an_initial_gap_closed() -> None:
+    gap = math.radians(3.0)
+    ctl = MasterSlaveController()
+    first = ctl.update(gap, 0.0, 0.0, 0.0)
+    assert abs(first) < 1e-3  # no 2·gap (≈0.1 duty) kick when the loop closes
+    alphas = [ctl.update(gap, 0.0, 0.0, 0.0) for _ in range(100)]
+    assert all(b >= a for a, b in itertools.pairwise(alphas))  # duty grows gently
+    abrupt = MasterSlaveController(options=ControllerOptions(engage_gap_rate_rad_s=0.0))
+    assert abrupt.update(gap, 0.0, 0.0, 0.0) > 0.1

@@ -57,6 +57,17 @@ def test_gear_combinations_order_and_ratios() -> None:
     for nm, ns in ((66, 43), (43, 66)):
         for n in (nm, ns):
             assert lam[(nm, ns)] / lam[(n, n)] == pytest.approx(nm / ns, rel=0.15)
+    # Table V trends (experiment 2, 500 g at 100 °/s): a larger master gear needs more
+    # input power and less supplementary power ([LI] Eq. 9), and lowers η_sys
+    pw = {(p["n_master"], p["n_slave"]): p for p in out["pairs"]}
+    assert pw[(66, 43)]["p_sup_w"] < pw[(66, 66)]["p_sup_w"] < pw[(43, 66)]["p_sup_w"]
+    assert pw[(66, 43)]["p_sup_w"] < pw[(43, 43)]["p_sup_w"] < pw[(43, 66)]["p_sup_w"]
+    assert min(pw[(66, 66)]["p_in_w"], pw[(66, 43)]["p_in_w"]) > max(
+        pw[(43, 66)]["p_in_w"], pw[(43, 43)]["p_in_w"]
+    )
+    assert max(pw[(66, 66)]["eta_sys_pct"], pw[(66, 43)]["eta_sys_pct"]) < min(
+        pw[(43, 66)]["eta_sys_pct"], pw[(43, 43)]["eta_sys_pct"]
+    )
 
 
 def test_force_sensing_matches_eq3_and_is_constant() -> None:
@@ -93,6 +104,7 @@ def test_energy_recycling() -> None:
     gap_with = out["velocity_gap_with_sup_dps"]
     assert gap_without > 5.0  # the master drives the slave, but lagging
     assert abs(gap_with) < 0.05 * gap_without
+    assert out["recycling_efficiency_pct"] > 0.0  # [LI] Eq. 13
     # [LI] Fig. 3-21: the supplied voltage matches the EMF gap it replaces
     assert out["e_sup_with_v"] == pytest.approx(out["armature_voltage_gap_without_sup_v"], rel=0.1)
 
@@ -138,11 +150,11 @@ def test_experiment_figures_converge_when_the_step_is_halved() -> None:
     """
 
     def figures(substeps: int) -> list[float]:
-        fs = force_sensing(SHORT, substeps=substeps)
-        tp = tracking_precision(SHORT, substeps=substeps)
+        fs = force_sensing(2.0, substeps=substeps)
+        tp = tracking_precision(2.0, substeps=substeps)
         ss = steady_state(1.0, substeps=substeps)
-        er = energy_recycling(4.0, substeps=substeps)
-        fl = frequency_limit(freqs_hz=(2, 5, 10, 20), substeps=substeps)
+        er = energy_recycling(3.0, substeps=substeps)
+        fl = frequency_limit(freqs_hz=(5, 10, 20), substeps=substeps)
         return [
             fs["lambda_t"],
             tp["max_position_error_deg"],

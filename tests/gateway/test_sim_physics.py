@@ -64,7 +64,7 @@ def test_sanity_max_slave_torque_at_current_limit() -> None:
     for _ in range(20):
         ph.step(DT, 12.0, True, True, 0.0, 0.0)
     assert ph.info.current_limited
-    assert ph.i == pytest.approx(3.0, abs=1e-9)
+    assert ph.i == 3.0
     assert ph.info.motor_torque_2_nm == pytest.approx(2.8, rel=0.03)
 
 
@@ -72,7 +72,7 @@ def test_current_never_exceeds_bridge_limit_when_the_bridge_can_hold_it() -> Non
     ph = RigPhysics(RigParams())
     for k in range(500):
         ph.step(DT, 12.0 if k % 200 < 100 else -12.0, True, True, 0.0, 0.0)
-        assert abs(ph.i) <= 3.0 + 1e-9
+        assert abs(ph.i) <= 3.0  # exactly: the supervisor trips on anything above
 
 
 def test_gear_efficiency_acts_in_the_direction_of_power_flow() -> None:

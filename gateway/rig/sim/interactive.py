@@ -87,8 +87,9 @@ class InteractiveLimb(LimbPair):
         self._lock = threading.Lock()  # serialises writers only
         self._seq = 0
         self._input: _Input = (0, 0, 0.0)
+        self._positioning = False  # the person drives in the mode's roles at all times
         self._set_roles(mode, direction, pattern)
-        self._roles: tuple[object, object, object] | None = None  # pending set_mode
+        self._pending_roles: tuple[object, object, object] | None = None  # from set_mode
         # Real-time state (touched by the tick thread only).
         self._target: float | None = None
         self._target_w = 0.0
@@ -124,22 +125,21 @@ class InteractiveLimb(LimbPair):
         probe = LimbPair(self.config)
         probe._set_roles(mode, direction, pattern)  # raises on bad values
         with self._lock:
-            self._roles = (mode, direction, pattern)
+            self._pending_roles = (mode, direction, pattern)
 
     # --- real-time side ----------------------------------------------------------
     def torques(self, t_s: float, state: HandleState) -> tuple[float, float]:
         """Handle-side limb torques (τ_limb,1, τ_limb,2) in N·m for this tick."""
-        roles = self._roles
+        roles = self._pending_roles
         if roles is not None:
-            self._roles = None
+            self._pending_roles = None
             self._set_roles(*roles)
         cfg = self.input_config
         th1 = state.theta_1_rad
         w1 = state.omega_1_rad_s
         th2 = state.theta_2_rad
         w2 = state.omega_2_rad_s
-        seen = 0.5 * (th1 + th2)
-        seen_w = 0.5 * (w1 + w2)
+        seen, seen_w = self._seen(th1, w1, th2, w2)
         dt = self.dt_s if self._last_t is None else max(t_s - self._last_t, 0.0)
         self._last_t = t_s
         if self._target is None:

@@ -16,6 +16,8 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gateway.rig.base import COUNTS_PER_MOTOR_REV
+
 __all__ = ["RigParams"]
 
 
@@ -194,8 +196,7 @@ class RigParams(BaseModel):
         return k * self.gear_ratio_1 * k * self.gear_ratio_2 / self.loop_resistance_ohm
 
     def counts_per_handle_rev(self, side: int) -> float:
-        from gateway.rig.base import COUNTS_PER_MOTOR_REV
-
+        """Encoder counts per handle revolution: 2048·N (135,168 at 66:1, SPEC §1.1)."""
         return COUNTS_PER_MOTOR_REV * self.gear_ratio(side)
 
     def counts_to_rad(self, side: int) -> float:

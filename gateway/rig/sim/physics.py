@@ -27,10 +27,14 @@ resistance, back-EMF/torque coupling, inertia, viscous friction, θ = ∫ω and 
 charge ∫i) is advanced by its exact zero-order-hold transition matrices
 (matrix exponential, computed once per sub-step length and cached). The
 nonlinear terms — Coulomb friction, gravity, the gear-efficiency correction,
-the limb torque — are held over each sub-step. The gear correction is evaluated
-with the mid-sub-step current predicted by the ideal-gear core, gravity at the
-predicted mid-sub-step angle. Each step costs a few dozen float operations on
-plain Python floats (no numpy per call, no allocation).
+the limb torque — are held over each sub-step, evaluated where they matter
+most for accuracy: the gear correction with the mid-sub-step current predicted
+by the ideal-gear core (clipped to the bridge limit), Coulomb friction and the
+efficiency blend at the mid-sub-step velocity extrapolated from the previous
+increment, gravity at the predicted mid-sub-step angle. ``RigParams.substeps``
+(default 2 per 1 ms tick) only refreshes these held terms; the stiff electrical
+pole is exact at any step. Each step costs a few dozen float operations on
+plain Python floats (no numpy per call, no allocation): ≈ 4 µs at 2 sub-steps.
 
 Relay and bridge (our modelling of the hardware states):
 
@@ -55,6 +59,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.linalg import expm
@@ -64,9 +69,12 @@ from gateway.rig.sim.params import RigParams
 __all__ = ["EnergyLedger", "PhysicsState", "RigPhysics", "StepInfo"]
 
 
-@dataclass(frozen=True, slots=True)
-class PhysicsState:
-    """Loop current (A) and terminal angles (rad) / rates (rad/s), own frames."""
+class PhysicsState(NamedTuple):
+    """Loop current (A) and terminal angles (rad) / rates (rad/s), own frames.
+
+    A NamedTuple, not a frozen dataclass: one is built per tick for the limb
+    source, and a frozen dataclass costs ≈ 3× as much to construct.
+    """
 
     i_a: float = 0.0
     theta_1_rad: float = 0.0
@@ -225,6 +233,8 @@ class RigPhysics:
         """(full sub-step, half sub-step) coefficients, computed once per h."""
         got = self._cache.get(h)
         if got is None:
+            if len(self._cache) >= 16:
+                self._cache.clear()  # a caller varying dt must not grow this without bound
             got = (self._build(h), self._build(0.5 * h))
             self._cache[h] = got
         return got
@@ -358,8 +368,11 @@ class RigPhysics:
                     # H-bridge current limit: lower the bridge voltage (within ±U_s)
                     target = imax if i_n > 0.0 else -imax
                     e_new = e + (target - i_n) / g00
-                    e_new = us if e_new > us else (-us if e_new < -us else e_new)
-                    i_n += g00 * (e_new - e)
+                    if -us <= e_new <= us:
+                        i_n = target  # exactly: a rounding hair above 3 A must not trip safety
+                    else:
+                        e_new = us if e_new > us else -us  # the bridge cannot hold the limit
+                        i_n += g00 * (e_new - e)
                     e = e_new
                     limited = True
                 w1_n = p10 * i + p11 * w1 + p12 * w2 + g10 * e + g11 * v1 + g12 * v2

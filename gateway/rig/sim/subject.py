@@ -207,12 +207,13 @@ class SubjectConfig(BaseModel):
     anticipation_final_s: float = Field(
         0.30, ge=0, le=1.0, description="Lead on the visible reference; ≤ the 1 s "
         "look-ahead of the display. Roughly the smoothing lag (2τ) when well learned.")
-    aim_drift_initial_deg: float = Field(2.1, ge=0)
+    aim_drift_initial_deg: float = Field(3.2, ge=0)
     aim_drift_final_deg: float = Field(
-        1.5, ge=0, description="Std of the subject's aim around the (undrawn) centre line.")
+        2.0, ge=0, description="Std of the subject's aim around the (undrawn) centre line "
+        "before the soft band bound (which reduces the effective std to ≈ 2.1° → 1.6°).")
     aim_drift_tau_s: float = Field(1.5, gt=0, description="Correlation time of the aim drift.")
     aim_limit_band_fraction: float = Field(
-        1.0, ge=0, description="Soft bound of the aim drift as a fraction of the band's "
+        1.75, ge=0, description="Soft bound of the aim drift as a fraction of the band's "
         "half-width d/2 (the subject sees the band edges; 0 = unbounded).")
     aim_drift_smoothing_s: float = Field(
         0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes).")
@@ -323,6 +324,50 @@ class TorqueBreakdown:
     theta_c_rad: float = 0.0
 
 
+@dataclass(frozen=True, slots=True)
+class _Roles:
+    """Who does what on which handle (computed when mode/pattern change)."""
+
+    mode: str
+    active: int  # terminal of the limb providing the active force
+    assist_share: float  # helper's share of the drive when mode is active-assisted
+    on_1: bool  # a limb (or a helper person) holds handle 1
+    on_2: bool
+    limp_1: bool
+    limp_2: bool
+    own_1: bool  # the subject's own forearm (its weight is in the rig physics)
+    own_2: bool
+    centre: bool  # both handles held actively: differential centring applies
+    weight_1: float  # weight of handle 1 in the angle the drive acts on
+
+    @classmethod
+    def positioning(cls, active: int) -> _Roles:
+        """Between tasks and while aligning at the start angle: both handles are held
+        actively and brought together (in passive-driven or unilateral work the
+        therapist places the limp or free handle, as on the real rig)."""
+        return cls("active-assisted", active, 0.5, True, True, False, False, True, True,
+                   True, 0.5)
+
+    @classmethod
+    def for_task(
+        cls, mode: str, pattern: str, active: int, helper_on_free: bool, assist_share: float
+    ) -> _Roles:
+        unilateral = pattern == "unilateral"
+        helper_on = not unilateral or (helper_on_free and mode != "passive-driven")
+        helper_limp = mode == "passive-driven" and not unilateral
+        # A second person on the free handle is not the subject's own limb.
+        helper_own = not unilateral
+        centre = helper_on and not helper_limp
+        # The drive acts on the handles the subject moves actively.
+        w_active = 0.5 if centre else 1.0
+        w1 = w_active if active == 1 else 1.0 - w_active
+        if active == 1:
+            return cls(mode, 1, assist_share, True, helper_on, False, helper_limp, True, helper_own,
+                       centre, w1)
+        return cls(mode, 2, assist_share, helper_on, True, helper_limp, False, helper_own, True,
+                   centre, w1)
+
+
 class LimbPair:
     """The two limbs' bodies: force sharing, gravity, noise, caps, impairment.
 
@@ -351,6 +396,8 @@ class LimbPair:
         self._pattern = "bimanual"
         self._rest = 0.0
         self._noise_cv = 0.0
+        self._positioning = True
+        self._roles = _Roles.positioning(self._active)
 
     def _set_roles(self, mode: object, direction: object, pattern: object) -> None:
         mode_s, pattern_s = mode_value(mode), mode_value(pattern)
@@ -360,6 +407,26 @@ class LimbPair:
             raise ValueError(f"unknown pattern {pattern_s!r}")
         active = active_terminal(direction)
         self._mode, self._pattern, self._active = mode_s, pattern_s, active
+        self._update_roles()
+
+    def _set_positioning(self, positioning: bool) -> None:
+        self._positioning = positioning
+        self._update_roles()
+
+    def _update_roles(self) -> None:
+        """Precompute who holds which handle, so the tick path only reads a table."""
+        if self._positioning:
+            self._roles = _Roles.positioning(self._active)
+        else:
+            self._roles = _Roles.for_task(
+                self._mode, self._pattern, self._active, self.config.helper_on_free_handle,
+                self.config.assist_share)
+
+    def _seen(self, th1: float, w1: float, th2: float, w2: float) -> tuple[float, float]:
+        """Angle and rate the drive acts on: the mean of the handles the subject moves."""
+        a = self._roles.weight_1
+        b = 1.0 - a
+        return a * th1 + b * th2, a * w1 + b * w2
 
     def _distribute(
         self, drive: float, omega_c: float, th1: float, w1: float, th2: float, w2: float,
@@ -371,40 +438,39 @@ class LimbPair:
         swapping the control direction mirrors the torques exactly.
         """
         c = self.config
-        mode = self._mode
-        unilateral = self._pattern == "unilateral"
-        v_act, v_help = share_drive(
-            mode, drive, omega_c, c.assist_share, c.resist_torque_nm,
-            c.friction_omega_scale_rad_s)
-        active = self._active
-        # Which limbs are on a handle, and whether the helper is limp.
-        helper_present = not unilateral or c.helper_on_free_handle
-        helper_limp = mode == "passive-driven" and not unilateral
-        if unilateral and c.helper_on_free_handle and mode == "passive-driven":
-            helper_present = False  # nobody "drives limply"; the free handle stays free
-        if active == 1:
-            v1, v2 = v_act, (v_help if helper_present else 0.0)
-            on1, on2 = True, helper_present
-            limp1, limp2 = False, helper_limp
+        r = self._roles
+        if r.mode == "active-assisted":
+            v_help = drive * r.assist_share
+            v_act = drive - v_help
+        else:
+            v_act, v_help = share_drive(
+                r.mode, drive, omega_c, c.assist_share, c.resist_torque_nm,
+                c.friction_omega_scale_rad_s)
+        if r.active == 1:
+            v1, v2 = v_act, v_help
             n1, n2 = noise_active, noise_helper
         else:
-            v1, v2 = (v_help if helper_present else 0.0), v_act
-            on1, on2 = helper_present, True
-            limp1, limp2 = helper_limp, False
+            v1, v2 = v_help, v_act
             n1, n2 = noise_helper, noise_active
-        # A second person on the free handle is not the subject's own limb: no
-        # gravity load of the subject's forearm there.
-        own1 = not (unilateral and active == 2)
-        own2 = not (unilateral and active == 1)
+        if r.centre:
+            # Each arm also holds its own handle: a differential stiffness about the
+            # pair's mean. It sums to zero (the drive is untouched) and vanishes
+            # while the loop mirrors the handles; with the loop open (between tasks,
+            # after a fault) it brings the two handles together, as a subject does.
+            k = 0.5 * c.drive_stiffness_nm_rad
+            b = 0.5 * c.drive_damping_nm_s_rad
+            d = 0.5 * (k * (th2 - th1) + b * (w2 - w1))
+            v1 += d
+            v2 -= d
         noise_cv = self._noise_cv
-        tau1, p1 = self._limb(1, on1, own1, limp1, v1, th1, w1, n1, noise_cv)
-        tau2, p2 = self._limb(2, on2, own2, limp2, v2, th2, w2, n2, noise_cv)
-        b = self.breakdown
-        b.drive_nm = drive
-        b.voluntary_1_nm = v1
-        b.voluntary_2_nm = v2
-        b.passive_1_nm = p1
-        b.passive_2_nm = p2
+        tau1, p1 = self._limb(1, r.on_1, r.own_1, r.limp_1, v1, th1, w1, n1, noise_cv)
+        tau2, p2 = self._limb(2, r.on_2, r.own_2, r.limp_2, v2, th2, w2, n2, noise_cv)
+        bd = self.breakdown
+        bd.drive_nm = drive
+        bd.voluntary_1_nm = v1 if r.on_1 and not r.limp_1 else 0.0
+        bd.voluntary_2_nm = v2 if r.on_2 and not r.limp_2 else 0.0
+        bd.passive_1_nm = p1
+        bd.passive_2_nm = p2
         return tau1, tau2
 
     def _limb(
@@ -531,6 +597,9 @@ class VirtualSubject(LimbPair):
         n = int(ref.size)
         if n < 2:
             raise ValueError("reference needs at least two samples")
+        # A reference that does not move is a "bring the handles to the start"
+        # hold: both handles are positioned actively whatever the mode.
+        self._set_positioning(bool(np.ptp(ref) == 0.0))
         rng = np.random.default_rng([c.seed, self._task_index])
         self._task_index += 1
 
@@ -586,6 +655,16 @@ class VirtualSubject(LimbPair):
         self._t0 = t_start_s
         self._has_task = True
 
+    def hold_posture(self, angle_rad: float) -> None:
+        """Between tasks: hold both limbs at ``angle_rad`` (e.g. a task's start angle).
+
+        The next task starts bumplessly from there (added for the protocol
+        runner's alignment step).
+        """
+        if self._has_task:
+            self.end_task()
+        self._hold = float(angle_rad)
+
     def end_task(self) -> None:
         """Finish the task: count it as practice and hold the current posture."""
         if self._has_task:
@@ -593,6 +672,7 @@ class VirtualSubject(LimbPair):
         # Hold the last commanded posture, so ending a task is bumpless too.
         self._hold = self._theta_c if self._has_task and self._last_tick >= 0 else None
         self._has_task = False
+        self._set_positioning(True)
         self.learned = self.learned_params()
         self._noise_cv = self.learned.motor_noise_cv
 
@@ -604,8 +684,7 @@ class VirtualSubject(LimbPair):
         w1 = state.omega_1_rad_s
         th2 = state.theta_2_rad
         w2 = state.omega_2_rad_s
-        seen = 0.5 * (th1 + th2)
-        seen_w = 0.5 * (w1 + w2)
+        seen, seen_w = self._seen(th1, w1, th2, w2)
 
         if self._has_task:
             if self._t0 is None:

@@ -1,0 +1,280 @@
+"""Websocket fan-out benchmark (DESIGN §4). Prints ONE JSON object; not a test.
+
+Runs a real GatewayApp (simulator, self-clocked at 1 kHz, realtime requested)
+in this process and the browsers in a *separate* process (as browsers are),
+then measures, side by side in one run:
+
+* tick → client receive latency, p50/p95: the tick thread stamps
+  ``time.perf_counter()`` (CLOCK_MONOTONIC, shared across processes on Linux)
+  right after each tick publishes its ring row; a client takes the newest
+  sample of each batch it receives and subtracts that tick's stamp from its
+  own receive time. Goal p95 ≤ 20 ms.
+* message rate per client (batches/s, all messages/s). Goal ≥ 50 batches/s.
+* loop lateness p99 with 20 clients, one of them stalled (handshake, then
+  never reads), against 0 clients in the same run. Goal ratio ≤ 1.1.
+* gateway RSS when the 20 clients are connected and after ``--duration`` s
+  with the stalled client. Goal: flat (bounded queues, no growth).
+
+    .venv/bin/python bench/bench_ws.py [--duration 60] [--baseline 10] [--clients 20]
+
+The stamp wrapper costs the same in both phases, so the ratio compares like
+with like. The client process competes for the same 2 shared cores: that is
+part of what is measured, and a reason to read ratios, not absolute figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import base64
+import json
+import os
+import platform
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from array import array
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+GOAL_LATENCY_P95_MS = 20.0
+GOAL_LATENESS_RATIO = 1.1
+GOAL_BATCH_HZ = 50.0
+_STAMPS = 1 << 17  # > 2 min of ticks: a stamp is never overwritten before it is read
+
+
+def _rss_kib() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    return -1
+
+
+# ============================================================ client process
+def _stalled(port: int) -> socket.socket:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall(
+        (
+            "GET /ws HTTP/1.1\r\nHost: 127.0.0.1\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+            f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n\r\n"
+        ).encode()
+    )
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += sock.recv(1)
+    return sock
+
+
+async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, Any]:
+    from websockets.asyncio.client import connect
+
+    dt = 1e-3
+    per: list[dict[str, Any]] = []
+
+    async def reader(i: int) -> None:
+        rec: dict[str, Any] = {"batches": 0, "messages": 0, "lat": [], "dropped": 0}
+        per.append(rec)
+        async with connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
+            t_end = time.perf_counter() + duration_s
+            first: float | None = None
+            while True:
+                left = t_end - time.perf_counter()
+                if left <= 0:
+                    break
+                try:
+                    raw = await asyncio.wait_for(ws.recv(), timeout=left)
+                except TimeoutError:
+                    break
+                now = time.perf_counter()
+                rec["messages"] += 1
+                if raw[:20].find('"samples"') < 0:
+                    continue
+                msg = json.loads(raw)
+                if first is None:
+                    first = now
+                rec["batches"] += 1
+                rec["dropped"] += msg["dropped"]
+                rec["lat"].append((round(msg["t"][-1] / dt), now))
+            rec["span_s"] = (time.perf_counter() - first) if first else 0.0
+
+    stalled = await asyncio.to_thread(_stalled, port)
+    try:
+        await asyncio.gather(*(reader(i) for i in range(n_readers)))
+    finally:
+        stalled.close()
+    return {"clients": per}
+
+
+def client_main(port: int, n_readers: int, duration_s: float) -> None:
+    print(json.dumps(asyncio.run(_clients(port, n_readers, duration_s))))
+
+
+# =========================================================== gateway process
+async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
+    from gateway.app import AppOptions, GatewayApp
+    from gateway.loop.scheduler import LoopMode
+    from gateway.settings import GatewaySettings
+
+    outbox = tempfile.mkdtemp(prefix="bench-ws-")
+    settings = GatewaySettings(_env_file=None, env="development", backend_url=None,  # type: ignore[call-arg]
+                               rig_token=None, gateway_outbox=Path(outbox))
+    app = GatewayApp(settings, AppOptions(port=0, loop_mode=LoopMode.SELF_CLOCKED,
+                                          realtime=True))
+    eng = app.engine
+    stamps = array("d", bytes(8 * _STAMPS))
+    inner = eng.tick
+
+    def stamped_tick(lateness_s: float = 0.0) -> None:
+        inner(lateness_s)
+        stamps[(eng.ticks - 1) % _STAMPS] = time.perf_counter()  # row just published
+
+    eng.tick = stamped_tick  # type: ignore[method-assign]
+    await app.start()
+    if os.environ.get('SWI'):
+        sys.setswitchinterval(float(os.environ['SWI']))
+    stats = eng.stats
+    try:
+        await asyncio.sleep(args.warmup)
+        # ---- phase A: no clients
+        a0 = stats.ticks
+        over_a0 = stats.overruns
+        await asyncio.sleep(args.baseline)
+        lat_a = stats.recent()[-(stats.ticks - a0):]
+        over_a = stats.overruns - over_a0
+
+        # ---- phase B: N readers + 1 stalled, in another process
+        proc = await asyncio.create_subprocess_exec(
+            sys.executable, __file__, "--client-mode", "--port", str(app.port),
+            "--clients", str(args.clients - 1), "--duration", str(args.duration),
+            stdout=subprocess.PIPE, cwd=str(ROOT),
+        )
+        async with asyncio.timeout(30):
+            while len(app.server.clients) < args.clients:
+                await asyncio.sleep(0.05)
+        rss_start = _rss_kib()
+        b0 = stats.ticks
+        over_b0 = stats.overruns
+        max_q = 0
+        stalled_session = None
+        t_b = time.perf_counter()
+        while proc.returncode is None:
+            for c in list(app.server.clients):
+                max_q = max(max_q, len(c.queue))
+                if c.dropped_batches and (stalled_session is None
+                                          or c.dropped_batches > stalled_session.dropped_batches):
+                    stalled_session = c
+            try:
+                await asyncio.wait_for(proc.wait(), timeout=0.5)
+            except TimeoutError:
+                pass
+        span_b = time.perf_counter() - t_b
+        lat_b = stats.recent()[-(stats.ticks - b0):]
+        over_b = stats.overruns - over_b0
+        rss_end = _rss_kib()
+        assert proc.stdout is not None
+        result = json.loads(await proc.stdout.read())
+    finally:
+        await app.stop()
+
+    lat_ms: list[float] = []
+    rates: list[float] = []
+    msg_rates: list[float] = []
+    dropped = 0
+    for rec in result["clients"]:
+        for tick, recv in rec["lat"]:
+            lat_ms.append((recv - stamps[tick % _STAMPS]) * 1e3)
+        if rec["span_s"] > 0:
+            rates.append(rec["batches"] / rec["span_s"])
+            msg_rates.append(rec["messages"] / rec["span_s"])
+        dropped += rec["dropped"]
+    lat = np.asarray(lat_ms)
+    p99_a = float(np.percentile(lat_a, 99)) * 1e6
+    p99_b = float(np.percentile(lat_b, 99)) * 1e6
+    srv = app.server
+    return {
+        "bench": "ws",
+        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
+                    "realtime": None if eng.realtime is None else str(eng.realtime)},
+        "config": {"clients": args.clients, "stalled_clients": 1, "duration_s": args.duration,
+                   "baseline_s": args.baseline, "batch_period_ms": 20.0},
+        "latency_tick_to_client_ms": {
+            "p50": round(float(np.percentile(lat, 50)), 3),
+            "p95": round(float(np.percentile(lat, 95)), 3),
+            "p99": round(float(np.percentile(lat, 99)), 3),
+            "max": round(float(lat.max()), 3),
+            "n": int(lat.size),
+            "goal_p95": GOAL_LATENCY_P95_MS,
+            "ok": bool(np.percentile(lat, 95) <= GOAL_LATENCY_P95_MS),
+        },
+        "rate_per_reading_client": {
+            "batches_per_s_min": round(min(rates), 2),
+            "batches_per_s_mean": round(float(np.mean(rates)), 2),
+            "messages_per_s_mean": round(float(np.mean(msg_rates)), 2),
+            "samples_dropped_total": dropped,
+            "goal_batches_per_s": GOAL_BATCH_HZ,
+            "ok": bool(min(rates) >= GOAL_BATCH_HZ * 0.95),
+        },
+        "loop_lateness": {
+            "p99_us_0_clients": round(p99_a, 1),
+            "p99_us_20_clients": round(p99_b, 1),
+            "ratio": round(p99_b / p99_a, 3) if p99_a > 0 else None,
+            "p50_us_0_clients": round(float(np.percentile(lat_a, 50)) * 1e6, 1),
+            "p50_us_20_clients": round(float(np.percentile(lat_b, 50)) * 1e6, 1),
+            "overruns_0_clients": over_a,
+            "overruns_20_clients": over_b,
+            "ticks_0_clients": int(len(lat_a)),
+            "ticks_20_clients": int(len(lat_b)),
+            "goal_ratio": GOAL_LATENESS_RATIO,
+            "ok": bool(p99_a > 0 and p99_b / p99_a <= GOAL_LATENESS_RATIO),
+        },
+        "memory": {
+            "rss_kib_clients_connected": rss_start,
+            "rss_kib_after": rss_end,
+            "growth_kib": rss_end - rss_start,
+            "over_s": round(span_b, 1),
+            "max_client_queue": max_q,
+            "queue_bound": srv.config.queue_max,
+            "stalled_dropped_batches": None if stalled_session is None
+            else stalled_session.dropped_batches,
+            "disconnected_slow": srv.disconnected_slow,
+            "goal": "flat (growth well under 1 MiB)",
+            "ok": bool(rss_end - rss_start < 1024),
+        },
+        "server": {"batches": srv.batches, "samples_sent": srv.samples_sent,
+                   "connections": srv.connections},
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--duration", type=float, default=60.0,
+                   help="seconds with 20 clients (one stalled); default 60")
+    p.add_argument("--baseline", type=float, default=10.0, help="seconds with 0 clients")
+    p.add_argument("--warmup", type=float, default=2.0)
+    p.add_argument("--clients", type=int, default=20, help="clients in total, one stalled")
+    p.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
+    args = p.parse_args()
+    if args.client_mode:
+        client_main(args.port, args.clients, args.duration)
+        return
+    import logging
+
+    logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
+    print(json.dumps(asyncio.run(_gateway(args))))
+
+
+if __name__ == "__main__":
+    main()

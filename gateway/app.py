@@ -1,0 +1,695 @@
+"""GatewayApp: one rig's gateway process, composed (DESIGN §1).
+
+::
+
+    rig (SimRig + VirtualSubject | InteractiveLimb, or SerialRig)
+      └─ TickEngine (RT thread)  ──ring──►  StreamServer (asyncio, ws://HOST:PORT/ws)
+                 ▲ submit()/estop()             │ commands
+                 └──────── ProtocolRunner ◄─────┘
+                               │ on_task: Parquet → Outbox → Uploader ──► backend
+                               BackendSync (heartbeats, session assignment)
+
+Everything here runs on the asyncio thread except the tick loop, which only
+ever sees :meth:`TickEngine.submit` / :meth:`TickEngine.estop` (lock-free).
+Slow work (Parquet encoding, fsyncs in the outbox, directory scans for the
+outbox status) goes to worker threads with :func:`asyncio.to_thread`, so the
+event loop keeps its 20 ms batch cadence.
+
+Interactive simulator: with ``interactive=True`` the simulated limbs are an
+:class:`~gateway.rig.sim.interactive.InteractiveLimb` that the browser drives
+with ``limb_input``; otherwise a :class:`VirtualSubject` does the task by
+itself and ``limb_input`` is answered with an ``error`` (our choice: swapping
+the limb source under a running protocol would confuse the subject model).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+import signal
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ValidationError
+
+from gateway.control.safety import SafetyLimits
+from gateway.engine import EngineEvent, Reset, SetLimits, TickEngine
+from gateway.loop.scheduler import LoopMode
+from gateway.rig.base import Rig
+from gateway.session.backend_client import BackendClient
+from gateway.session.outbox import Outbox
+from gateway.session.recording import build_recording
+from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
+from gateway.session.sync import Assignment, BackendSync
+from gateway.session.uploader import Uploader
+from gateway.settings import GatewaySettings
+from gateway.stream.messages import (
+    AuthMode,
+    ClientMessage,
+    CommsCounters,
+    Direction,
+    EstopCommand,
+    EventMessage,
+    FaultInfo,
+    FaultMessage,
+    HelloMessage,
+    LimbInputCommand,
+    LoopHealth,
+    Mode,
+    OutboxStatus,
+    Pattern,
+    PauseCommand,
+    PingCommand,
+    PongMessage,
+    ProtocolError,
+    ResetCommand,
+    ResumeCommand,
+    SetModeCommand,
+    StartProtocolCommand,
+    StateMessage,
+    StopCommand,
+)
+from gateway.stream.server import (
+    AuthPolicy,
+    BindRefused,
+    ClientSession,
+    ServerConfig,
+    StreamServer,
+    check_bind_host,
+)
+from training.protocol import Step, get_template, validate_protocol
+from training.reference import Reference
+from training.schemas import ProtocolSpec
+
+__all__ = ["AppOptions", "ConfigError", "GatewayApp", "gateway_version", "serve_main"]
+
+log = logging.getLogger("gateway.app")
+
+
+class ConfigError(Exception):
+    """Bad configuration or an unusable rig: the CLI exits with status 2."""
+
+
+def gateway_version() -> str:
+    try:
+        return metadata.version("duet")
+    except metadata.PackageNotFoundError:  # pragma: no cover - not installed
+        return "0.1.0"
+
+
+@dataclass(frozen=True)
+class AppOptions:
+    """How to build one gateway (the CLI fills this from its arguments)."""
+
+    rig: str = "sim"  # "sim" | "serial:PATH"
+    host: str = "127.0.0.1"
+    port: int = 8765  # 0: any free port (tests)
+    interactive: bool = False
+    seed: int = 0
+    #: None: self-clocked for the simulator, device-clocked for a serial rig.
+    loop_mode: LoopMode | None = None
+    realtime: bool = True
+    cpu: int | None = None
+    #: Runner countdown before each task (s); tests shorten it.
+    countdown_s: float = 3.0
+    #: Default position limits when no session says otherwise.
+    limits: SafetyLimits | None = None
+    server: ServerConfig = field(default_factory=ServerConfig)
+    #: How often engine events (faults, resets) are turned into messages.
+    pump_period_s: float = 0.005
+    housekeeping_period_s: float = 1.0
+    heartbeat_interval_s: float = 5.0
+
+
+class _ModeHooks:
+    """Runner hooks: remember the step's mode for ``state`` and pass it on."""
+
+    def __init__(self, app: GatewayApp, inner: TaskHooks | None) -> None:
+        self.app = app
+        self.inner = inner
+
+    def on_task_start(self, step: Step, reference: Reference) -> None:
+        self.app.mode = str(step.mode)  # type: ignore[assignment]
+        self.app.direction = str(step.direction)  # type: ignore[assignment]
+        self.app.pattern = str(step.pattern)  # type: ignore[assignment]
+        if self.inner is not None:
+            self.inner.on_task_start(step, reference)
+        self.app.server_push_state()
+
+    def on_task_end(self, step: Step) -> None:
+        if self.inner is not None:
+            self.inner.on_task_end(step)
+
+
+class _InteractiveHooks:
+    """The interactive limb plays the step's roles (mode, direction, pattern)."""
+
+    def __init__(self, limb: Any) -> None:
+        self.limb = limb
+
+    def on_task_start(self, step: Step, reference: Reference) -> None:
+        self.limb.set_mode(step.mode, step.direction, step.pattern)
+
+    def on_task_end(self, step: Step) -> None:
+        pass
+
+
+def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
+    from gateway.rig.sim.interactive import InteractiveLimb
+    from gateway.rig.sim.params import RigParams
+    from gateway.rig.sim.rig import SimRig
+    from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
+    from gateway.session.sim_hooks import VirtualSubjectHooks
+
+    params = RigParams(seed=options.seed)
+    gravity = gravity_from_params(params)
+    limbs = SubjectConfig(seed=options.seed)
+    if options.interactive:
+        limb = InteractiveLimb(limbs=limbs, gravity_torque=gravity)
+        return SimRig(params, limb), limb, _InteractiveHooks(limb)
+    subject = VirtualSubject(limbs, gravity_torque=gravity)
+    return SimRig(params, subject), subject, VirtualSubjectHooks(subject)
+
+
+def _build_serial(port: str, limits: SafetyLimits) -> Rig:
+    """Open and handshake the serial rig (before the engine: it needs the gear ratios)."""
+    # Lazy: the serial driver (and pyserial) are only needed for a real rig.
+    try:
+        from gateway.rig.serial import driver
+    except ImportError as exc:
+        raise ConfigError(
+            f"--rig serial:{port}: the serial rig driver is not available ({exc})"
+        ) from None
+    rig: Rig = driver.SerialRig(port, limits)
+    try:
+        rig.configure()
+    except driver.SerialRigError as exc:  # SerialPortError, HandshakeError, ...
+        raise ConfigError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
+    return rig
+
+
+#: Our CommsCounters field ← the serial driver's counter name, where they differ.
+_COMMS_ALIASES = {"frames_lost": "lost_frames"}
+
+
+def _comms(rig: Rig) -> CommsCounters:
+    """The serial rig's link counters, duck-typed (all zero for the simulator)."""
+    source: Any = getattr(rig, "comms_counters", None) or getattr(rig, "counters", None)
+    if callable(source):
+        source = source()
+    if source is None:
+        return CommsCounters()
+    values: dict[str, int] = {}
+    for name in CommsCounters.model_fields:
+        key = name if (name in source if isinstance(source, dict) else hasattr(source, name)) \
+            else _COMMS_ALIASES.get(name, name)
+        raw = source.get(key) if isinstance(source, dict) else getattr(source, key, None)
+        if isinstance(raw, int) and not isinstance(raw, bool) and raw >= 0:
+            values[name] = raw
+    return CommsCounters(**values)
+
+
+def _validation_text(exc: ValidationError) -> str:
+    err = exc.errors(include_url=False)[0]
+    loc = ".".join(str(p) for p in err["loc"])
+    return f"{loc}: {err['msg']}" if loc else str(err["msg"])
+
+
+class GatewayApp:
+    """Builds and runs one gateway; ``await start()`` … ``await stop()``.
+
+    ``rig`` may be passed in (tests, a rig built elsewhere); otherwise it is
+    built from ``options.rig``. ``backend`` overrides the BackendClient built
+    from the settings (tests use an httpx mock transport through it).
+    """
+
+    def __init__(
+        self,
+        settings: GatewaySettings,
+        options: AppOptions | None = None,
+        *,
+        rig: Rig | None = None,
+        backend: BackendClient | None = None,
+    ) -> None:
+        self.settings = settings
+        self.options = opts = options or AppOptions()
+        check_bind_host(opts.host, settings.development)
+        if not settings.development and settings.ticket_secret is None:
+            raise ConfigError(
+                f"DUET_ENV={settings.env}: set DUET_SECRET_KEY (shared with the backend) "
+                "to verify websocket tickets"
+            )
+        self.limb: Any = None
+        hooks: TaskHooks | None = None
+        if rig is not None:
+            self.rig_kind = "sim" if type(rig).__name__ == "SimRig" else "serial"
+        elif opts.rig == "sim":
+            rig, self.limb, hooks = _build_sim(opts)
+            self.rig_kind = "sim"
+        elif opts.rig.startswith("serial:") and len(opts.rig) > len("serial:"):
+            rig = _build_serial(opts.rig.removeprefix("serial:"), opts.limits or SafetyLimits())
+            self.rig_kind = "serial"
+        else:
+            raise ConfigError(f"--rig: expected 'sim' or 'serial:PORT', got {opts.rig!r}")
+        self.rig = rig
+        mode = opts.loop_mode or (
+            LoopMode.SELF_CLOCKED if self.rig_kind == "sim" else LoopMode.DEVICE_CLOCKED
+        )
+        self.default_limits = opts.limits or SafetyLimits()
+        self.engine = TickEngine(rig, mode=mode, limits=self.default_limits)
+        self.interactive = opts.interactive and self.rig_kind == "sim"
+        self.mode: Mode | None = None
+        self.direction: Direction | None = None
+        self.pattern: Pattern | None = None
+        self.runner = ProtocolRunner(
+            self.engine,
+            on_event=self._on_runner_event,
+            on_task=self._on_task,
+            hooks=_ModeHooks(self, hooks),
+            countdown_s=opts.countdown_s,
+        )
+        self.outbox = Outbox(Path(settings.gateway_outbox))
+        self.backend: BackendClient | None = backend
+        if self.backend is None and settings.uploads_enabled:
+            assert settings.backend_url is not None and settings.rig_token is not None
+            self.backend = BackendClient(settings.backend_url, settings.rig_token)
+        self.uploader = Uploader(self.outbox, self.backend) if self.backend else None
+        self.sync = (
+            BackendSync(self.backend, self._heartbeat_state,
+                        interval_s=opts.heartbeat_interval_s)
+            if self.backend else None
+        )
+        server_cfg = opts.server
+        if not server_cfg.origins:
+            server_cfg = replace(server_cfg, origins=tuple(settings.gateway_allowed_origins))
+        self.server = StreamServer(
+            self.engine.ring,
+            self.engine.dt_s,
+            hello=self._hello,
+            state=self._state,
+            on_command=self._on_command,
+            auth=AuthPolicy(settings.development, settings.ticket_secret),
+            config=server_cfg,
+        )
+        self._outbox_status = OutboxStatus()
+        self._loop_health = LoopHealth()
+        self._tasks: list[asyncio.Task[None]] = []
+        self._run_task: asyncio.Task[None] | None = None
+        self._session: Assignment | None = None
+        self.tasks_stored = 0
+        self.stopped = asyncio.Event()
+        self.exit_code = 0
+
+    # ------------------------------------------------------------- lifecycle
+    async def start(self) -> None:
+        """Open the rig, start the RT thread, then listen."""
+        opts = self.options
+        try:
+            await asyncio.to_thread(self.engine.open)
+        except Exception as exc:
+            with contextlib.suppress(Exception):
+                self.engine.rig.finalize()
+            if self.rig_kind == "serial":
+                raise ConfigError(f"rig {self.options.rig}: {exc}") from None
+            raise
+        self.engine.start(realtime=opts.realtime, cpu=opts.cpu)
+        await self._refresh_outbox()
+        self._refresh_loop_health()
+        await self.server.start(opts.host, opts.port)
+        self._tasks = [
+            asyncio.create_task(self._pump(), name="engine-events"),
+            asyncio.create_task(self._housekeeping(), name="housekeeping"),
+        ]
+        if self.uploader is not None:
+            self._tasks.append(asyncio.create_task(self.uploader.run(), name="uploader"))
+        if self.sync is not None:
+            self._tasks.append(asyncio.create_task(self.sync.run(), name="backend-sync"))
+        if self.settings.development:
+            log.warning(
+                "DUET_ENV=development: websocket clients on loopback connect WITHOUT a ticket"
+            )
+        if self.uploader is None:
+            log.warning("uploads off (DUET_BACKEND_URL / DUET_RIG_TOKEN not set): finished "
+                        "tasks stay in %s", self.outbox.directory)
+        log.info("gateway up: rig=%s%s loop=%s ws://%s:%d%s", self.rig_kind,
+                 " (interactive)" if self.interactive else "", self.engine.mode,
+                 opts.host, self.server.port, self.server.config.path)
+
+    @property
+    def port(self) -> int:
+        return self.server.port
+
+    async def stop(self) -> None:
+        """Stop the protocol, the server and the RT loop; leave the rig safe and finalized."""
+        self.runner.stop()
+        if self._run_task is not None:
+            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
+                await asyncio.wait_for(asyncio.shield(self._run_task), timeout=5.0)
+            if not self._run_task.done():
+                self._run_task.cancel()
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._tasks = []
+        await self.server.close()
+        # engine.close(): joins the RT thread, writes the safe command
+        # (relay open, bridge off) and finalizes the rig.
+        await asyncio.to_thread(self.engine.close)
+        if self.backend is not None:
+            await self.backend.close()
+        self.stopped.set()
+        log.info("gateway stopped: %s", self.engine.stats.to_dict() | {"lateness_hist": "…"})
+
+    async def run_until_signal(self) -> int:
+        """start(), then run until SIGINT/SIGTERM or the RT loop dies; stop()."""
+        loop = asyncio.get_running_loop()
+        done = asyncio.Event()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            with contextlib.suppress(NotImplementedError, RuntimeError):
+                loop.add_signal_handler(sig, done.set)
+        self._done = done
+        await self.start()
+        try:
+            await done.wait()
+        finally:
+            await self.stop()
+        return self.exit_code
+
+    # ---------------------------------------------------------------- state
+    def server_push_state(self) -> None:
+        self.server.push_state()
+
+    def _hello(self, auth: AuthMode) -> HelloMessage:
+        return HelloMessage(
+            rig=self.rig_kind,  # type: ignore[arg-type]
+            gateway_version=gateway_version(),
+            auth=auth,
+            batch_hz=1.0 / self.server.config.batch_period_s,
+        )
+
+    def _state(self) -> StateMessage:
+        eng = self.engine
+        fault = eng.fault
+        master = eng.controller.master
+        return StateMessage(
+            t=eng.ticks * eng.dt_s,
+            rig_state=eng.rig.state.value,
+            fault=None if fault is None else FaultInfo(
+                reason=fault.reason, code=fault.code.label, t=fault.t_s,
+                detail=fault.detail or None,
+            ),
+            master=master if master in (1, 2) else None,
+            mode=self.mode,
+            direction=self.direction,
+            pattern=self.pattern,
+            protocol=self.runner.protocol_status(),
+            outbox=self._outbox_status,
+            loop=self._loop_health,
+        )
+
+    def _heartbeat_state(self) -> dict[str, Any]:
+        return {
+            "gateway_version": gateway_version(),
+            "rig_state": self.engine.rig.state.value,
+            "outbox_count": self._outbox_status.count,
+            "outbox_oldest_s": self._outbox_status.oldest_age_s,
+            "active_session_id": self._session.session_id if self._session else None,
+            "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status},
+        }
+
+    async def _refresh_outbox(self) -> None:
+        # Outbox.status() globs and parses sidecars: disk I/O, off the loop.
+        st = await asyncio.to_thread(self.outbox.status)
+        self._outbox_status = OutboxStatus(count=st.count, oldest_age_s=st.oldest_age_s)
+
+    def _refresh_loop_health(self) -> None:
+        stats = self.engine.stats
+        p99 = stats.percentile_s(99) * 1e3 if stats.ticks else None
+        self._loop_health = LoopHealth(
+            ticks=stats.ticks, overruns=stats.overruns, lateness_p99_ms=p99,
+            comms=_comms(self.engine.rig),
+        )
+
+    async def _housekeeping(self) -> None:
+        while True:
+            await asyncio.sleep(self.options.housekeeping_period_s)
+            try:
+                await self._refresh_outbox()
+                self._refresh_loop_health()
+            except Exception:  # pragma: no cover
+                log.exception("housekeeping failed")
+            if not self.engine.running and self.engine.crash is not None:
+                log.error("tick thread died (%r): stopping the gateway", self.engine.crash)
+                self.exit_code = 1
+                done = getattr(self, "_done", None)
+                if done is not None:
+                    done.set()
+                return
+
+    # ---------------------------------------------------------------- events
+    async def _pump(self) -> None:
+        """Engine events → messages, within a few ms of the tick that raised them."""
+        events = self.engine.events
+        while True:
+            while events:
+                self._on_engine_event(events.popleft())
+            await asyncio.sleep(self.options.pump_period_s)
+
+    def _on_engine_event(self, ev: EngineEvent) -> None:
+        t = ev.tick * self.engine.dt_s
+        if ev.kind == "fault":
+            d = ev.data
+            self.server.broadcast(FaultMessage(
+                reason=str(d.get("reason", "fault")), code=str(d.get("code", "unknown")), t=t,
+                detail=str(d["detail"]) if d.get("detail") else None,
+            ))
+            log.warning("FAULT %s: %s %s", d.get("code"), d.get("reason"), d.get("detail", ""))
+            self.server.push_state()
+        elif ev.kind == "reset_accepted":
+            self.server.broadcast(EventMessage(event="reset", t=t, message="accepted"))
+            self.server.push_state()
+        elif ev.kind == "reset_refused":
+            reason = str(ev.data.get("reason") or "refused")
+            self.server.broadcast(EventMessage(event="reset", t=t,
+                                               message=f"refused: {reason}"[:500]))
+        elif ev.kind == "error":
+            log.warning("engine: %s", ev.data)
+
+    def _on_runner_event(self, message: EventMessage) -> None:
+        self.server.broadcast(message)
+        self.server.push_state()
+
+    async def _on_task(self, task: FinishedTask) -> None:
+        # Parquet encoding and the fsync'd outbox write take tens of ms: a worker
+        # thread keeps the event loop's 20 ms cadence.
+        body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
+        task_id = str(task.metadata["task_id"])
+        await asyncio.to_thread(self.outbox.put, task_id, body)
+        self.tasks_stored += 1
+        log.info("task %s (%s, %s) in the outbox: %d bytes, score %s", task_id,
+                 task.metadata.get("kind"), task.metadata.get("status"), len(body), task.score)
+        if self.uploader is not None:
+            self.uploader.notify()
+        await self._refresh_outbox()
+        self.server.push_state()
+
+    # -------------------------------------------------------------- commands
+    async def _on_command(self, client: ClientSession, msg: ClientMessage) -> BaseModel | None:
+        eng = self.engine
+        if isinstance(msg, EstopCommand):
+            # Straight to the supervisor (not the queue): it trips this tick.
+            eng.estop("ui")
+            log.warning("e-stop from %s (%s)", client.peer, msg.source)
+            self.server.broadcast(EventMessage(event="estop", t=eng.ticks * eng.dt_s,
+                                               message=f"{msg.source} from {client.peer}"))
+            return None
+        if isinstance(msg, ResetCommand):
+            eng.submit(Reset())
+            return None
+        if isinstance(msg, StartProtocolCommand):
+            await self._start_protocol(msg)
+            return None
+        if isinstance(msg, PauseCommand):
+            self._require_running("pause")
+            self.runner.pause()
+            return None
+        if isinstance(msg, ResumeCommand):
+            self._require_running("resume")
+            if eng.fault is not None:
+                raise ProtocolError("a fault is latched: reset it first", None, "resume")
+            self.runner.resume()
+            return None
+        if isinstance(msg, StopCommand):
+            self._require_running("stop")
+            self.runner.stop()
+            return None
+        if isinstance(msg, SetModeCommand):
+            if self.limb is not None and hasattr(self.limb, "set_mode") and self.interactive:
+                self.limb.set_mode(msg.mode, msg.direction, msg.pattern)
+            self.mode, self.direction, self.pattern = msg.mode, msg.direction, msg.pattern
+            self.server.broadcast(EventMessage(
+                event="mode_changed", t=eng.ticks * eng.dt_s,
+                message=f"{msg.mode} {msg.direction} {msg.pattern}"))
+            self.server.push_state()
+            return None
+        if isinstance(msg, LimbInputCommand):
+            self._limb_input(msg)
+            return None
+        if isinstance(msg, PingCommand):
+            return PongMessage(id=msg.id, t=msg.t, server_t=eng.ticks * eng.dt_s)
+        raise ProtocolError("unsupported message", "type")  # pragma: no cover
+
+    def _require_running(self, command: str) -> None:
+        if not self.runner.running:
+            raise ProtocolError("no protocol is running", None, command)
+
+    def _limb_input(self, msg: LimbInputCommand) -> None:
+        if not self.interactive or self.limb is None:
+            raise ProtocolError(
+                "limb input needs the interactive simulator (python -m gateway --interactive)",
+                None, "limb_input")
+        from gateway.rig.sim.subject import active_terminal
+
+        active = active_terminal(self.direction or "left-to-right")
+        if msg.side is not None and msg.side != active:
+            raise ProtocolError(
+                f"only the active limb (side {active}, per the direction) can be driven",
+                "side", "limb_input")
+        if msg.position_deg is not None:
+            self.limb.set_input(position_rad=math.radians(msg.position_deg))
+        else:
+            assert msg.velocity_dps is not None
+            self.limb.set_input(velocity_rad_s=math.radians(msg.velocity_dps))
+
+    async def _start_protocol(self, msg: StartProtocolCommand) -> None:
+        cmd = "start_protocol"
+        if self.runner.running or (self._run_task is not None and not self._run_task.done()):
+            raise ProtocolError("a protocol is already running: stop it first", None, cmd)
+        if self.engine.fault is not None:
+            raise ProtocolError("a fault is latched: reset it first", None, cmd)
+        assignment: Assignment | None = None
+        limits: SafetyLimits | None = None
+        if msg.session_id is not None:
+            assigned = self.sync.assignment if self.sync is not None else None
+            if assigned is None or assigned.session_id != msg.session_id:
+                raise ProtocolError("no session with this id is assigned to this rig",
+                                    "session_id", cmd)
+            assignment = assigned
+            # The backend's session is the source of truth for what to run.
+            try:
+                spec = validate_protocol(assigned.protocol)
+                limits = self._session_limits(assigned.position_limits_deg)
+            except (ValidationError, ValueError, TypeError) as exc:
+                text = _validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
+                raise ProtocolError(f"assigned session is invalid: {text}", "session_id",
+                                    cmd) from None
+        elif msg.protocol is not None:
+            try:
+                spec = get_template(msg.protocol)
+            except ValueError as exc:
+                raise ProtocolError(str(exc), "protocol", cmd) from None
+        else:
+            try:
+                spec = validate_protocol(msg.spec)
+            except ValidationError as exc:
+                raise ProtocolError(_validation_text(exc), "spec", cmd) from None
+        self._run_task = asyncio.create_task(self._run_protocol(spec, assignment, limits))
+
+    def _session_limits(self, limits_deg: dict[str, float]) -> SafetyLimits:
+        """The assignment's position limits (°) over the gateway's other limits."""
+        values = self.default_limits.model_dump()
+        for side in (1, 2):
+            for end in ("min", "max"):
+                key = f"theta_{side}_{end}_deg"
+                if key in limits_deg:
+                    values[f"theta_{side}_{end}_rad"] = math.radians(float(limits_deg[key]))
+        return SafetyLimits(**values)
+
+    def _apply_limits(self, limits: SafetyLimits) -> None:
+        # The host supervisor first; a serial rig's firmware backstop too (the
+        # driver widens them by its margins so the host trips first).
+        self.engine.submit(SetLimits(limits))
+        send = getattr(self.engine.rig, "send_limits", None)
+        if callable(send):
+            try:
+                send(limits)
+            except ValueError as exc:
+                log.error("firmware refused the session limits: %s", exc)
+
+    async def _report(self, session_id: str, status: str, reason: str | None = None) -> None:
+        if self.backend is None:
+            return
+        try:
+            await self.backend.report_status(session_id, status, reason)
+        except Exception as exc:  # the session goes on; the backend learns later
+            log.warning("could not report session %s %s: %s", session_id, status, exc)
+
+    async def _run_protocol(self, spec: ProtocolSpec, assignment: Assignment | None,
+                            limits: SafetyLimits | None) -> None:
+        session_id = assignment.session_id if assignment else None
+        self._session = assignment
+        if limits is not None:
+            self._apply_limits(limits)
+        if session_id is not None:
+            await self._report(session_id, "running")
+        outcome = "error"
+        try:
+            outcome = await self.runner.run(spec, session_id)
+        except asyncio.CancelledError:
+            outcome = "stopped"
+            raise
+        except Exception as exc:
+            log.exception("protocol %s failed", spec.name)
+            self.server.broadcast(EventMessage(
+                event="stopped", t=self.engine.ticks * self.engine.dt_s,
+                message=f"error: {exc}"[:500]))
+        finally:
+            if limits is not None:
+                self._apply_limits(self.default_limits)
+            if session_id is not None:
+                status = "completed" if outcome == "finished" else "aborted"
+                reason = None if outcome == "finished" else outcome
+                await self._report(session_id, status, reason)
+            self._session = None
+            self.server.push_state()
+
+
+# ------------------------------------------------------------------ CLI entry
+def serve_main(args: Any, *, settings_factory: Callable[[], GatewaySettings] = GatewaySettings,
+               ) -> int:
+    """``python -m gateway --ws-port PORT ...``: run until Ctrl-C / SIGTERM.
+
+    Returns the exit status: 0 clean, 1 the tick thread crashed, 2 bad
+    configuration (one line on stderr).
+    """
+    def fail(text: str) -> int:
+        print(f"python -m gateway: error: {text}", file=sys.stderr)
+        return 2
+
+    try:
+        settings = settings_factory()
+    except ValidationError as exc:
+        return fail(f"bad DUET_* setting: {_validation_text(exc)}")
+    port = args.ws_port if args.ws_port is not None else settings.gateway_ws_port
+    options = AppOptions(
+        rig=str(args.rig), host=args.ws_host, port=port, interactive=args.interactive,
+        seed=args.seed, realtime=not args.no_realtime, cpu=args.cpu,
+    )
+    try:
+        app = GatewayApp(settings, options)
+    except (ConfigError, BindRefused) as exc:
+        return fail(str(exc))
+    try:
+        return asyncio.run(app.run_until_signal())
+    except ConfigError as exc:
+        return fail(str(exc))
+    except OSError as exc:  # e.g. the port is taken
+        return fail(f"cannot listen on {options.host}:{port}: {exc.strerror or exc}")

@@ -1,0 +1,133 @@
+"""``python -m gateway.emulator --pty [options]``: a rig firmware on a pseudo-terminal.
+
+The FIRST stdout line is the port path for the gateway
+(``python -m gateway --rig serial:PATH``); every later line is a JSON event.
+See docs/serial-protocol.md ("Driver and emulator") for the flags.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from types import FrameType
+
+from gateway.emulator.faults import FaultInjector
+from gateway.emulator.firmware import Firmware
+from gateway.emulator.shell import Emulator, PeriodicFault, PtyPort
+from gateway.rig.serial.codec import PROTOCOL_VERSION
+from gateway.rig.sim.params import RigParams
+from gateway.rig.sim.rig import LimbTorqueSource, SimRig
+
+__all__ = ["build_parser", "main"]
+
+
+def _gear_ratios(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected N1,N2 (e.g. 66,66), got {text!r}") from None
+    if a <= 0 or b <= 0:
+        raise argparse.ArgumentTypeError("gear ratios must be > 0")
+    return a, b
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m gateway.emulator",
+        description="Duet rig firmware emulator on a pseudo-terminal (1 kHz, simulator physics).",
+    )
+    p.add_argument("--pty", action="store_true", required=True, help="serve on a new pty pair")
+    p.add_argument("--link", metavar="PATH", help="keep a symlink PATH → the pty slave")
+    p.add_argument("--seed", type=int, default=0, help="seed of physics noise and injected faults")
+    p.add_argument("--gear-ratios", type=_gear_ratios, default=(66.0, 66.0), metavar="N1,N2")
+    p.add_argument("--torque-channels", action="store_true", help="fit torque transducers")
+    p.add_argument(
+        "--subject",
+        action="store_true",
+        help="forearms on the handles, held by a virtual subject (default: no forearms)",
+    )
+    p.add_argument("--firmware-id", default="duet-emu 1.0.0")
+    p.add_argument(
+        "--protocol-version", type=int, default=PROTOCOL_VERSION, help="to test a mismatch"
+    )
+    p.add_argument(
+        "--control",
+        choices=("none", "stdin"),
+        default="none",
+        help="stdin: read control commands from stdin (and exit at EOF)",
+    )
+    p.add_argument("--max-seconds", type=float, default=None, help="exit after this long")
+    p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO for the loop")
+    g = p.add_argument_group("fault injection (periods in firmware ms)")
+    g.add_argument("--garbage-every-ms", type=int, metavar="MS")
+    g.add_argument("--garbage-bytes", type=int, default=32, metavar="N")
+    g.add_argument("--flip-every-ms", type=int, metavar="MS")
+    g.add_argument("--drop-every-ms", type=int, metavar="MS")
+    g.add_argument("--unplug-after-ms", type=int, metavar="MS")
+    g.add_argument("--replug-after-ms", type=int, metavar="MS", help="after each unplug")
+    return p
+
+
+def _make_firmware(args: argparse.Namespace) -> Firmware:
+    n1, n2 = args.gear_ratios
+    params = RigParams(
+        gear_ratio_1=n1, gear_ratio_2=n2, torque_channels=args.torque_channels, seed=args.seed
+    )
+    limb: LimbTorqueSource | None = None
+    if args.subject:
+        from gateway.rig.sim.subject import VirtualSubject, gravity_from_params
+
+        limb = VirtualSubject(gravity_torque=gravity_from_params(params))
+    else:
+        # Nobody on the rig: no forearm mass on the handles, so they rest
+        # where they are (handle gravity is not modelled, SPEC §1.1).
+        params = params.without_limbs()
+    rig = SimRig(params, limb)
+    return Firmware(rig, firmware_id=args.firmware_id, protocol_version=args.protocol_version)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    fw = _make_firmware(args)
+    inj = FaultInjector(args.seed)
+    port = PtyPort(args.link)
+    emu = Emulator(fw, port, inj)
+    if args.garbage_every_ms:
+        emu.periodic.append(
+            PeriodicFault(args.garbage_every_ms, lambda: inj.garbage(args.garbage_bytes))
+        )
+    if args.flip_every_ms:
+        emu.periodic.append(PeriodicFault(args.flip_every_ms, lambda: inj.flip(1)))
+    if args.drop_every_ms:
+        emu.periodic.append(PeriodicFault(args.drop_every_ms, lambda: inj.drop(1)))
+    emu.unplug_at = args.unplug_after_ms
+    emu.replug_after = args.replug_after_ms
+
+    def _stop(signum: int, frame: FrameType | None) -> None:
+        emu.stop.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    path = port.open()
+    print(path, flush=True)  # FIRST line: the path the gateway opens
+    if args.control == "stdin":
+        emu.start_control_thread(sys.stdin)
+    if args.realtime:
+        from gateway.loop.rt import try_realtime
+
+        emu.emit({"event": "realtime", "message": try_realtime().message})
+    max_ticks = None if args.max_seconds is None else round(args.max_seconds * 1000)
+    t0 = time.monotonic()
+    try:
+        emu.run(max_ticks=max_ticks)
+    finally:
+        emu.emit({**emu.status(), "event": "exit", "ran_s": round(time.monotonic() - t0, 3)})
+        port.close()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,856 @@
+"""Serial rig driver: :class:`SerialRig`, a thin pyserial shell around the codec.
+
+Device-clocked (DESIGN.md §1, like libfranka): the rig streams one SENSOR frame
+per millisecond and :meth:`SerialRig.read` blocks until the next one arrives;
+:meth:`SerialRig.write` answers it with exactly one COMMAND frame. An overrun on
+the host is never caught up: ``read`` drains everything the port holds and
+returns the *newest* frame (the older ones are counted as ``skipped_frames``,
+and the engine sees the jump in ``SensorSample.seq``).
+
+Comms loss is detected by the supervisor, not here (SPEC §3,
+``SafetySupervisor.check_tick``): it latches ``comms`` when ``sample.seq`` has
+not changed for ``SafetyLimits.comms_timeout_s``. So when no frame arrives,
+``read`` gives up after ``frame_timeout_s`` (by default the supervisor's comms
+timeout) and returns the *previous* sample unchanged — same ``seq`` — which is
+exactly what the supervisor reads as "no fresh frame". Returning no later than
+the timeout is what lets the check fire on time even though the loop is paced
+by the very frames that stopped.
+
+Lifecycle (ros2_control, DESIGN.md §5):
+
+* ``configure()`` opens the port (:class:`SerialPortError` if it does not exist,
+  is busy or is not a serial device) and performs the HELLO / HELLO_ACK version
+  handshake (:class:`HandshakeError`); the rig's gear ratios come from the ack.
+  Build the :class:`~gateway.engine.TickEngine` *after* ``configure()``: it
+  reads ``rig.gear_ratios`` in its constructor.
+* ``activate()`` sends the firmware's own LIMITS (a little wider than the host
+  supervisor's, so the host trips first and the firmware is the backstop) and
+  waits for the acknowledgement (:class:`LimitsRejectedError`).
+  :meth:`SerialRig.send_limits` sends new ones at session start.
+* ``deactivate()`` re-sends HELLO: the firmware drops its limits and disarms its
+  watchdog, so an idle rig does not latch a watchdog fault; frames keep
+  streaming (inactive = monitoring).
+* ``finalize()`` leaves the outputs off and closes the port.
+
+When the port disappears (USB unplugged, emulator closed) the driver closes it,
+keeps returning the stale sample (so the supervisor latches ``comms``; the
+driver never clears a fault itself) and reopens it from a background thread
+with exponential backoff, redoing the handshake and reloading the limits. The
+RT thread never blocks on that work: the new port is handed over only when it
+is ready.
+
+Threading: ``read``/``write`` belong to the tick thread. ``send_limits`` and
+``counters`` may be called from any thread. Lifecycle calls must not run
+concurrently with the tick loop (stop the engine first).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import logging
+import math
+import os
+import random
+import select
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+
+import serial
+from pydantic import BaseModel, ConfigDict, Field
+
+from gateway.control.safety import SafetyLimits
+from gateway.rig.base import (
+    COUNTS_PER_MOTOR_REV,
+    SAFE_COMMAND,
+    Command,
+    Rig,
+    RigState,
+    SensorSample,
+    StatusBits,
+)
+from gateway.rig.serial.codec import (
+    PROTOCOL_VERSION,
+    SEQ_MODULUS,
+    CommandFrame,
+    Decoder,
+    FirmwareFault,
+    Frame,
+    HelloAckFrame,
+    HelloFrame,
+    LimitsFrame,
+    SensorFrame,
+    SequenceTracker,
+    StatusFlags,
+    StatusFrame,
+    encode,
+)
+
+__all__ = [
+    "FirmwareInfo",
+    "HandshakeError",
+    "LimitsRejectedError",
+    "SerialPortError",
+    "SerialRig",
+    "SerialRigConfig",
+    "SerialRigError",
+    "firmware_limits",
+]
+
+log = logging.getLogger("gateway.rig.serial")
+
+_SEQ_MASK = SEQ_MODULUS - 1
+_HALF = SEQ_MODULUS // 2
+#: Bytes per os.read; a full read means more may be waiting.
+_CHUNK = 4096
+_LIMITS_LOADED = int(StatusFlags.LIMITS_LOADED)
+
+
+# ----------------------------------------------------------------- errors
+class SerialRigError(RuntimeError):
+    """Base of every startup error of the serial rig (the CLI maps it to exit 2).
+
+    ``str(exc)`` is a single line meant for the operator.
+    """
+
+
+class SerialPortError(SerialRigError):
+    """The port does not exist, is busy (open elsewhere) or is not a serial device."""
+
+
+class HandshakeError(SerialRigError):
+    """No HELLO_ACK, an incompatible protocol version or an unexpected rig."""
+
+
+class LimitsRejectedError(SerialRigError):
+    """The firmware did not acknowledge or rejected the LIMITS frame."""
+
+
+# ----------------------------------------------------------------- config
+class SerialRigConfig(BaseModel):
+    """Link timing and firmware-limit margins. Every timing limit is configurable
+    (SPEC §3); the defaults are the protocol's (docs/serial-protocol.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    baudrate: int = Field(921_600, gt=0, description="UART speed (ignored by CDC-ACM and ptys)")
+    frame_timeout_s: float | None = Field(
+        None,
+        gt=0.0,
+        description=(
+            "longest read() waits for a sensor frame before returning the stale sample; "
+            "None: the supervisor's comms_timeout_s, so its comms check fires on time"
+        ),
+    )
+    handshake_timeout_s: float = Field(2.0, gt=0.0, description="give up HELLO after this")
+    hello_retry_s: float = Field(0.1, gt=0.0, description="HELLO is re-sent this often")
+    limits_ack_timeout_s: float = Field(0.5, gt=0.0, description="wait for the LIMITS STATUS")
+    watchdog_s: float = Field(
+        5e-3, ge=1e-3, le=0.1, description="firmware command watchdog sent in LIMITS"
+    )
+    position_margin_rad: float = Field(
+        math.radians(2.0),
+        ge=0.0,
+        description="firmware position limits are the supervisor's widened by this",
+    )
+    current_margin_a: float = Field(
+        0.3, ge=0.0, description="firmware current limit = supervisor's + this"
+    )
+    accel_factor: float = Field(
+        1.5, ge=1.0, description="firmware acceleration limit = supervisor's × this"
+    )
+    reconnect: bool = Field(True, description="reopen the port in the background when lost")
+    backoff_initial_s: float = Field(0.05, gt=0.0, description="first reconnect delay")
+    backoff_max_s: float = Field(2.0, gt=0.0, description="reconnect delay cap (doubling)")
+    expect_gear_ratios: tuple[float, float] | None = Field(
+        None, description="if set, the rig's HELLO_ACK must report these ratios"
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class FirmwareInfo:
+    """What the rig said about itself in HELLO_ACK."""
+
+    firmware_id: str
+    protocol_version: int
+    gear_ratios: tuple[float, float]
+    counts_per_rev: int
+    sample_rate_hz: int
+    torque_channels: int
+
+    @classmethod
+    def from_ack(cls, ack: HelloAckFrame) -> FirmwareInfo:
+        return cls(
+            ack.firmware_id,
+            ack.protocol_version,
+            (float(ack.gear_ratio_1), float(ack.gear_ratio_2)),
+            ack.counts_per_rev,
+            ack.sample_rate_hz,
+            ack.torque_channels,
+        )
+
+
+def firmware_limits(
+    limits: SafetyLimits,
+    gear_ratios: tuple[float, float],
+    config: SerialRigConfig | None = None,
+    seq: int = 0,
+    counts_per_rev: int = COUNTS_PER_MOTOR_REV,
+) -> LimitsFrame:
+    """The LIMITS frame for the host ``limits``: wider by the config's margins,
+    so the host supervisor trips first and the firmware is the backstop."""
+    cfg = config if config is not None else SerialRigConfig()
+    m = cfg.position_margin_rad
+    return LimitsFrame.from_si(
+        seq,
+        position_limits_rad=(
+            (limits.theta_1_min_rad - m, limits.theta_1_max_rad + m),
+            (limits.theta_2_min_rad - m, limits.theta_2_max_rad + m),
+        ),
+        gear_ratios=gear_ratios,
+        current_limit_a=limits.current_max_a + cfg.current_margin_a,
+        accel_limit_rad_s2=limits.accel_max_rad_s2 * cfg.accel_factor,
+        watchdog_s=cfg.watchdog_s,
+        counts_per_rev=counts_per_rev,
+    )
+
+
+# ----------------------------------------------------------------- port I/O
+_HANGUP = select.POLLHUP | select.POLLERR | select.POLLNVAL
+
+
+class _Hangup(OSError):
+    """The port went away under us."""
+
+
+class _Link:
+    """One open port: the pyserial object (open, termios, exclusive lock) and
+    its raw non-blocking fd, which the hot path uses directly."""
+
+    __slots__ = ("_poll", "fd", "ser")
+
+    def __init__(self, path: str, baudrate: int) -> None:
+        try:
+            # exclusive=True takes an flock: a second gateway on the same rig
+            # gets "busy" instead of interleaving commands with ours.
+            self.ser = serial.Serial(path, baudrate=baudrate, timeout=0, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as exc:
+            raise SerialPortError(_port_message(path, exc)) from None
+        self.fd = self.ser.fileno()
+        self._poll = select.poll()
+        self._poll.register(self.fd, select.POLLIN | _HANGUP)
+        fl = fcntl.fcntl(self.fd, fcntl.F_GETFL)
+        fcntl.fcntl(self.fd, fcntl.F_SETFL, fl | os.O_NONBLOCK)
+        with contextlib.suppress(serial.SerialException, OSError):
+            self.ser.reset_input_buffer()  # bytes queued while nobody listened
+
+    def close(self) -> None:
+        with contextlib.suppress(serial.SerialException, OSError):
+            self.ser.close()
+
+    def read_available(self) -> bytes:
+        """Whatever is waiting, b"" if nothing (never blocks).
+
+        A tty in raw mode with VMIN = VTIME = 0 reports "no data" as a 0-byte
+        read, so b"" alone is not EOF; :meth:`wait` tells a hang-up apart.
+        """
+        try:
+            return os.read(self.fd, _CHUNK)
+        except BlockingIOError:
+            return b""
+
+    def wait(self, timeout_s: float) -> int:
+        """poll() for input; the revents (0 on timeout). POLLHUP: the other end
+        closed (pty master gone, USB device removed)."""
+        events = self._poll.poll(max(0.0, timeout_s) * 1e3)
+        return events[0][1] if events else 0
+
+    def read_after_wait(self, revents: int) -> bytes:
+        """Read once :meth:`wait` said something happened; raise _Hangup if the
+        port is gone (hang-up, or readable with nothing to read, as pyserial
+        reads it)."""
+        data = self.read_available()
+        if revents & _HANGUP and not data:
+            raise _Hangup("port hung up (device removed or closed by the rig)")
+        if not data:
+            raise _Hangup("port readable but returned no data (device removed?)")
+        return data
+
+    def write(self, data: bytes) -> int:
+        try:
+            return os.write(self.fd, data)
+        except BlockingIOError:
+            return 0
+
+
+def _port_message(path: str, exc: BaseException) -> str:
+    text = str(exc)
+    errno_ = getattr(exc, "errno", None)
+    low = text.lower()
+    if errno_ == 2 or "no such file" in low:
+        why = "does not exist"
+    elif errno_ in (11, 16) or "lock" in low or "busy" in low:
+        why = "is busy (opened by another process)"
+    elif errno_ == 13 or "permission" in low:
+        why = "permission denied (is the user in the dialout group?)"
+    elif "inappropriate ioctl" in low or errno_ == 25:
+        why = "is not a serial device"
+    else:
+        why = text.splitlines()[0] if text else type(exc).__name__
+    return f"serial port {path}: {why}"
+
+
+# ----------------------------------------------------------------- driver
+class SerialRig(Rig):
+    """The real rig over a serial link (docs/serial-protocol.md §7)."""
+
+    def __init__(
+        self,
+        port: str,
+        limits: SafetyLimits | None = None,
+        config: SerialRigConfig | None = None,
+    ) -> None:
+        super().__init__()
+        self.port = port
+        self.config = config if config is not None else SerialRigConfig()
+        self.limits = limits if limits is not None else SafetyLimits()
+        cfg = self.config
+        self.frame_timeout_s = (
+            cfg.frame_timeout_s if cfg.frame_timeout_s is not None else self.limits.comms_timeout_s
+        )
+        self.firmware: FirmwareInfo | None = None
+        #: Last STATUS frame from the firmware (fault code, flags, rx counters).
+        self.firmware_status: StatusFrame | None = None
+        self._link: _Link | None = None
+        self._decoder = Decoder()
+        self._rx = SequenceTracker()
+        self._tx_seq = random.getrandbits(16)
+        self._seq_ext = 0  # monotonic sample seq across reconnects
+        self._seq_base = 1
+        self._t0_us: int | None = None  # firmware clock of the session's first frame
+        self._s1 = -1  # wire seqs of the last two sensor frames (echo check)
+        self._s2 = -1
+        self._sensor_wire_seq = 0  # wire seq of the newest sensor frame (answered next)
+        self._fresh = False  # a sensor frame was read since the last command
+        self._rx_time = 0.0
+        self._last_sample = SensorSample(0, 0.0, 0, 0, 0.0, StatusBits.NONE)
+        self._last_sent: Command = SAFE_COMMAND
+        self._partial = False  # the previous write was cut short
+        self._recent_cmds: deque[tuple[int, int]] = deque(maxlen=4)  # (answers, seq)
+        self._pending: deque[Frame] = deque()  # frames from other threads (limits)
+        self._limits_seq: int | None = None
+        self._limits_loaded = False
+        self._lock = threading.Lock()  # link transitions only, never the hot path
+        self._stop = threading.Event()
+        self._reconnector: threading.Thread | None = None
+        self._connected = threading.Event()
+        self.disconnect_reason = ""
+        # counters (plain ints: read from other threads without locking)
+        self.frames = 0
+        self.seq_gaps = 0
+        self.lost_frames = 0
+        self.skipped_frames = 0
+        self.stale_reads = 0
+        self.late_commands = 0
+        self.commands_sent = 0
+        self.withheld_commands = 0
+        self.tx_errors = 0
+        self.disconnects = 0
+        self.reconnects = 0
+        self.status_frames = 0
+        self.unexpected_frames = 0
+
+    # ------------------------------------------------------------ public API
+    @property
+    def connected(self) -> bool:
+        return self._link is not None
+
+    @property
+    def limits_loaded(self) -> bool:
+        """The firmware acknowledged the newest LIMITS frame (STATUS LIMITS_LOADED)."""
+        return self._limits_loaded
+
+    @property
+    def firmware_fault(self) -> FirmwareFault:
+        st = self.firmware_status
+        if st is None:
+            return FirmwareFault.NONE
+        try:
+            return FirmwareFault(st.fault)
+        except ValueError:
+            return FirmwareFault.INTERNAL
+
+    def wait_connected(self, timeout_s: float) -> bool:
+        """Block until a (re)connected link is in use (tests, tools)."""
+        return self._connected.wait(timeout_s)
+
+    def counters(self) -> dict[str, int]:
+        """Link counters for the websocket ``state`` message (``loop.comms``)."""
+        d = self._decoder
+        st = self.firmware_status
+        return {
+            "connected": int(self._link is not None),
+            "frames": self.frames,
+            "bytes_in": d.bytes_in,
+            "crc_errors": d.crc_errors,
+            "framing_errors": d.framing_errors,
+            "oversize": d.oversize,
+            "unknown_type": d.unknown_type,
+            "seq_gaps": self.seq_gaps,
+            "lost_frames": self.lost_frames,
+            "duplicates": self._rx.duplicates,
+            "stale": self._rx.stale,
+            "skipped_frames": self.skipped_frames,
+            "stale_reads": self.stale_reads,
+            "late_commands": self.late_commands,
+            "commands_sent": self.commands_sent,
+            "withheld_commands": self.withheld_commands,
+            "tx_errors": self.tx_errors,
+            "status_frames": self.status_frames,
+            "unexpected_frames": self.unexpected_frames,
+            "disconnects": self.disconnects,
+            "reconnects": self.reconnects,
+            "firmware_fault": 0 if st is None else st.fault,
+            "firmware_rx_crc_errors": 0 if st is None else st.rx_crc_errors,
+            "firmware_rx_framing_errors": 0 if st is None else st.rx_framing_errors,
+            "firmware_rx_seq_gaps": 0 if st is None else st.rx_seq_gaps,
+        }
+
+    def send_limits(self, limits: SafetyLimits) -> None:
+        """New firmware limits (e.g. the subject's ROM at session start).
+
+        Thread-safe: while active the LIMITS frame goes out with the next
+        command from the tick thread (one writer, one sequence counter);
+        otherwise it is sent at ``activate()``. ``limits_loaded`` turns True
+        when the firmware acknowledges it. Raises ValueError for limits the
+        wire cannot carry. Update the engine's supervisor too
+        (``engine.submit(SetLimits(limits))``): this only moves the backstop.
+        """
+        if self.firmware is not None:
+            # Validate now, in the caller's thread (encode raises ValueError).
+            encode(firmware_limits(limits, self.firmware.gear_ratios, self.config))
+        self.limits = limits
+        if self._state is RigState.ACTIVE:
+            self._limits_loaded = False
+            self._pending.append(
+                firmware_limits(limits, self.gear_ratios, self.config, 0, self._cpr())
+            )
+
+    # ------------------------------------------------------------ lifecycle
+    def _on_configure(self) -> None:
+        self._stop.clear()
+        link = _Link(self.port, self.config.baudrate)
+        try:
+            info = self._handshake(link, self._decoder)
+            self._check_rig(info)
+        except BaseException:
+            link.close()
+            raise
+        self.firmware = info
+        self.gear_ratios = info.gear_ratios
+        self._adopt(link)
+        log.info(
+            "serial rig %s: %s, protocol v%d, gear ratios %g:%g",
+            self.port,
+            info.firmware_id,
+            info.protocol_version,
+            *info.gear_ratios,
+        )
+
+    def _on_activate(self) -> None:
+        link = self._link
+        if link is None:
+            raise SerialPortError(
+                f"serial port {self.port}: not connected ({self.disconnect_reason})"
+            )
+        self._load_limits(link, self._decoder)
+        # Frames consumed while waiting for the ack were never the engine's:
+        # restart gap accounting instead of reporting them as lost.
+        self._rx.reset()
+        self._fresh = False
+
+    def _on_deactivate(self) -> None:
+        # A new HELLO disarms the firmware watchdog and forgets the limits,
+        # so an inactive (monitoring) rig does not latch a watchdog fault.
+        link = self._link
+        self._limits_loaded = False
+        self._pending.clear()
+        if link is not None:
+            try:
+                self._handshake(link, self._decoder)
+            except (HandshakeError, OSError) as exc:
+                log.warning("serial rig %s: re-handshake on deactivate failed: %s", self.port, exc)
+            self._after_handshake()
+
+    def _on_finalize(self) -> None:
+        self._stop.set()
+        t = self._reconnector
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=self.config.handshake_timeout_s + self.config.backoff_max_s + 1.0)
+        with self._lock:
+            link, self._link = self._link, None
+        self._connected.clear()
+        if link is not None:
+            link.close()
+
+    # ------------------------------------------------------------ per tick
+    def _read(self) -> SensorSample:
+        link = self._link
+        if link is None:
+            return self._stale_wait()
+        newest: SensorFrame | None = None
+        deadline = 0.0
+        try:
+            data = link.read_available()
+            while True:
+                if data:
+                    frames = self._decoder.feed(data)
+                    if frames:
+                        f = self._handle_frames(frames)
+                        if f is not None:
+                            if newest is not None:
+                                self.skipped_frames += 1
+                            newest = f
+                    if len(data) == _CHUNK:
+                        data = link.read_available()  # more may wait: keep only the newest
+                        continue
+                if newest is not None:
+                    break
+                now = time.perf_counter()
+                if deadline == 0.0:
+                    deadline = now + self.frame_timeout_s
+                remaining = deadline - now
+                if remaining <= 0.0:
+                    return self._stale()
+                revents = link.wait(remaining)
+                if not revents:
+                    return self._stale()
+                data = link.read_after_wait(revents)
+        except OSError as exc:  # _Hangup included
+            self._link_lost(link, str(exc) or type(exc).__name__)
+            return self._stale()
+        self._rx_time = time.perf_counter()
+        self._sensor_wire_seq = newest.seq
+        self._fresh = True
+        sample = newest.to_sample(seq=self._sample_seq(newest))
+        self._last_sample = sample
+        return sample
+
+    def _write(self, command: Command) -> Command:
+        link = self._link
+        if link is None:
+            # Nothing reaches the rig; its watchdog has opened the relay.
+            return SAFE_COMMAND
+        if not self._fresh:
+            # One command per sensor frame: after a stale read only a change
+            # towards the safe state is worth sending at once.
+            last = self._last_sent
+            safer = (last.relay_closed and not command.relay_closed) or (
+                last.bridge_enabled and not command.bridge_enabled
+            )
+            if not safer:
+                self.withheld_commands += 1
+                return last
+        seq = self._next_seq()
+        frame = CommandFrame.from_command(command, seq, self._sensor_wire_seq)
+        out = encode(frame)
+        pending = self._pending
+        if pending:
+            out = self._pending_bytes() + out
+        if self._partial:
+            out = b"\x00" + out  # terminate the fragment the last write left behind
+        try:
+            n = link.write(out)
+        except OSError as exc:
+            self._link_lost(link, f"write failed: {exc}")
+            return SAFE_COMMAND
+        self._partial = n != len(out)
+        if self._partial:
+            self.tx_errors += 1
+        self._fresh = False
+        self.commands_sent += 1
+        self._recent_cmds.append((self._sensor_wire_seq, seq))
+        applied = frame.to_command()
+        self._last_sent = applied
+        return applied
+
+    # ------------------------------------------------------------ internals
+    def _cpr(self) -> int:
+        return self.firmware.counts_per_rev if self.firmware is not None else COUNTS_PER_MOTOR_REV
+
+    def _next_seq(self) -> int:
+        seq = self._tx_seq
+        self._tx_seq = (seq + 1) & _SEQ_MASK
+        return seq
+
+    def _pending_bytes(self) -> bytes:
+        out = b""
+        pending = self._pending
+        while pending:
+            f = pending.popleft()
+            if isinstance(f, LimitsFrame):
+                f = f._replace(seq=self._next_seq())
+                self._limits_seq = f.seq
+            out += encode(f)
+        return out
+
+    def _stale(self) -> SensorSample:
+        self.stale_reads += 1
+        return self._last_sample
+
+    def _stale_wait(self) -> SensorSample:
+        # Link down: pace the loop at the frame timeout (no busy spin) and keep
+        # reporting the last sample so the supervisor's comms check latches.
+        self._connected.wait(self.frame_timeout_s)
+        self._fresh = False
+        return self._stale()
+
+    def _handle_frames(self, frames: list[Frame]) -> SensorFrame | None:
+        """Account for every frame; return the newest in-order sensor frame."""
+        newest: SensorFrame | None = None
+        rx = self._rx
+        for f in frames:
+            t = type(f)
+            # The rig has one sequence counter for all its frames (§4).
+            lost = rx.update(f.seq)
+            if lost < 0:
+                continue  # duplicate or stale: never acted on
+            if lost:
+                self.seq_gaps += 1
+                self.lost_frames += lost
+                self._s1 = self._s2 = -1  # echo history broken
+            if t is SensorFrame:
+                assert isinstance(f, SensorFrame)
+                self.frames += 1
+                if self._s2 >= 0:
+                    self._check_echo(f, self._s2)
+                self._s2, self._s1 = self._s1, f.seq
+                if newest is not None:
+                    self.skipped_frames += 1
+                newest = f
+            elif t is StatusFrame:
+                assert isinstance(f, StatusFrame)
+                self._on_status(f)
+            elif t is not HelloAckFrame:  # an ack is a late answer to a HELLO retry
+                self.unexpected_frames += 1
+        return newest
+
+    def _check_echo(self, f: SensorFrame, want: int) -> None:
+        # The firmware sends SENSOR k, then applies the newest command received
+        # since its previous sample: SENSOR k echoes (cmd_seq) the command that
+        # answered SENSOR k−2. An echo older than our answer means that answer
+        # missed its period: a late command (as the firmware saw it).
+        for answered, seq in self._recent_cmds:
+            if answered == want:
+                if 0 < ((seq - f.cmd_seq) & _SEQ_MASK) < _HALF:
+                    self.late_commands += 1
+                return
+
+    def _sample_seq(self, f: SensorFrame) -> int:
+        # Sample seq = firmware period index (t_us / 1 ms), offset so it stays
+        # monotonic across re-handshakes and reboots: the engine counts a jump
+        # as skipped periods, the supervisor an unchanged seq as a stale frame.
+        t0 = self._t0_us
+        if t0 is None:
+            t0 = self._t0_us = f.t_us
+            self._seq_base = self._seq_ext + 1
+        ext = self._seq_base + round((f.t_us - t0) * 1e-3)
+        if ext <= self._seq_ext:
+            ext = self._seq_ext + 1
+        self._seq_ext = ext
+        return ext
+
+    def _on_status(self, st: StatusFrame) -> None:
+        self.status_frames += 1
+        prev = self.firmware_status
+        self.firmware_status = st
+        if self._limits_seq is not None and st.ack_seq == self._limits_seq:
+            self._limits_loaded = bool(st.flags & _LIMITS_LOADED)
+            self._limits_seq = None
+        elif not st.flags & _LIMITS_LOADED:
+            self._limits_loaded = False
+        if st.fault and (prev is None or prev.fault != st.fault):
+            log.warning(
+                "serial rig %s: firmware fault %s (detail %d)",
+                self.port,
+                _fault_name(st.fault),
+                st.detail,
+            )
+
+    def _handshake(self, link: _Link, decoder: Decoder) -> FirmwareInfo:
+        """HELLO every ``hello_retry_s`` until an ack with our nonce (§7.1)."""
+        try:
+            return self._handshake_io(link, decoder)
+        except OSError as exc:
+            raise HandshakeError(
+                f"serial port {self.port}: I/O error in the handshake: {exc}"
+            ) from None
+
+    def _handshake_io(self, link: _Link, decoder: Decoder) -> FirmwareInfo:
+        cfg = self.config
+        decoder.reset()
+        end = time.monotonic() + cfg.handshake_timeout_s
+        while True:
+            nonce = random.getrandbits(32)
+            link.write(encode(HelloFrame(self._next_seq(), PROTOCOL_VERSION, nonce)))
+            retry = min(end, time.monotonic() + cfg.hello_retry_s)
+            while True:
+                remaining = retry - time.monotonic()
+                if remaining <= 0.0:
+                    break
+                revents = link.wait(remaining)
+                if not revents:
+                    continue
+                for f in decoder.feed(link.read_after_wait(revents)):
+                    if type(f) is HelloAckFrame and f.nonce == nonce:
+                        if not f.accepted or f.protocol_version != PROTOCOL_VERSION:
+                            raise HandshakeError(
+                                f"serial rig {self.port}: firmware {f.firmware_id!r} speaks "
+                                f"protocol v{f.protocol_version}, gateway speaks "
+                                f"v{PROTOCOL_VERSION}"
+                            )
+                        return FirmwareInfo.from_ack(f)
+                    if type(f) is StatusFrame:
+                        self.firmware_status = f
+            if time.monotonic() >= end:
+                raise HandshakeError(
+                    f"serial rig {self.port}: no HELLO_ACK within {cfg.handshake_timeout_s:g} s "
+                    "(is the rig powered and running protocol "
+                    f"v{PROTOCOL_VERSION} firmware?)"
+                )
+
+    def _check_rig(self, info: FirmwareInfo) -> None:
+        want = self.config.expect_gear_ratios
+        if self.firmware is not None:
+            want = self.firmware.gear_ratios  # a reconnect must find the same rig
+        if want is not None and any(
+            abs(a - b) > 1e-3 for a, b in zip(info.gear_ratios, want, strict=True)
+        ):
+            raise HandshakeError(
+                f"serial rig {self.port}: gear ratios {info.gear_ratios} reported, "
+                f"{tuple(want)} expected"
+            )
+        if info.counts_per_rev != COUNTS_PER_MOTOR_REV or info.sample_rate_hz != 1000:
+            raise HandshakeError(
+                f"serial rig {self.port}: {info.counts_per_rev} counts/rev at "
+                f"{info.sample_rate_hz} Hz unsupported (need {COUNTS_PER_MOTOR_REV} at 1000 Hz)"
+            )
+
+    def _load_limits(self, link: _Link, decoder: Decoder) -> None:
+        """Send LIMITS and wait for the STATUS that acknowledges it."""
+        try:
+            self._load_limits_io(link, decoder)
+        except OSError as exc:
+            raise LimitsRejectedError(
+                f"serial port {self.port}: I/O error loading limits: {exc}"
+            ) from None
+
+    def _load_limits_io(self, link: _Link, decoder: Decoder) -> None:
+        frame = firmware_limits(
+            self.limits, self.gear_ratios, self.config, self._next_seq(), self._cpr()
+        )
+        try:
+            link.write(encode(frame))
+        except ValueError as exc:
+            raise LimitsRejectedError(
+                f"serial rig {self.port}: limits not encodable: {exc}"
+            ) from None
+        end = time.monotonic() + self.config.limits_ack_timeout_s
+        while True:
+            remaining = end - time.monotonic()
+            if remaining <= 0.0:
+                raise LimitsRejectedError(
+                    f"serial rig {self.port}: no acknowledgement of the LIMITS frame within "
+                    f"{self.config.limits_ack_timeout_s:g} s"
+                )
+            revents = link.wait(remaining)
+            if not revents:
+                continue
+            for f in decoder.feed(link.read_after_wait(revents)):
+                if type(f) is StatusFrame:
+                    self._on_status(f)
+                    if f.ack_seq == frame.seq:
+                        if f.flags & _LIMITS_LOADED and f.fault != FirmwareFault.BAD_LIMITS:
+                            self._limits_loaded = True
+                            return
+                        raise LimitsRejectedError(
+                            f"serial rig {self.port}: firmware rejected the limits "
+                            f"({_fault_name(f.fault)})"
+                        )
+
+    def _after_handshake(self) -> None:
+        # New firmware session: its sequence numbers restart. Keep our sample
+        # seq monotonic (the supervisor and the engine compare successive seqs).
+        self._rx.reset()
+        self._recent_cmds.clear()
+        self._s1 = self._s2 = -1
+        self._t0_us = None
+        self._fresh = False
+        self._partial = False
+
+    def _adopt(self, link: _Link) -> None:
+        self._after_handshake()
+        with self._lock:
+            self._link = link
+        self._connected.set()
+
+    def _link_lost(self, link: _Link, reason: str) -> None:
+        with self._lock:
+            if self._link is not link:
+                return
+            self._link = None
+        self._connected.clear()
+        link.close()
+        self.disconnects += 1
+        self.disconnect_reason = reason
+        self._fresh = False
+        log.error("serial rig %s: link lost (%s)", self.port, reason)
+        if self.config.reconnect and not self._stop.is_set():
+            t = self._reconnector
+            if t is None or not t.is_alive():
+                self._reconnector = threading.Thread(
+                    target=self._reconnect_loop, name="serial-reconnect", daemon=True
+                )
+                self._reconnector.start()
+
+    def _reconnect_loop(self) -> None:
+        cfg = self.config
+        delay = cfg.backoff_initial_s
+        while not self._stop.wait(delay):
+            try:
+                link = _Link(self.port, cfg.baudrate)
+            except SerialPortError as exc:
+                log.debug("reconnect: %s", exc)
+                delay = min(delay * 2.0, cfg.backoff_max_s)
+                continue
+            decoder = Decoder()
+            try:
+                info = self._handshake(link, decoder)
+                self._check_rig(info)
+                if self._state is RigState.ACTIVE:
+                    self._pending.clear()  # superseded by the limits loaded here
+                    self._load_limits(link, decoder)
+            except (SerialRigError, OSError) as exc:
+                link.close()
+                log.warning("serial rig %s: reconnect failed: %s", self.port, exc)
+                delay = min(delay * 2.0, cfg.backoff_max_s)
+                continue
+            if self._stop.is_set():
+                link.close()
+                return
+            # Carry the handshake decoder's counters over by keeping ours and
+            # dropping its buffer: frames that arrived meanwhile are old news.
+            self._decoder.reset()
+            self.reconnects += 1
+            self._adopt(link)
+            log.warning("serial rig %s: reconnected (%s)", self.port, info.firmware_id)
+            return
+
+
+def _fault_name(code: int) -> str:
+    try:
+        return FirmwareFault(code).name
+    except ValueError:
+        return f"code {code}"

@@ -1,0 +1,279 @@
+"""Fault injection over a real pty: the emulator runs as a subprocess, the
+gateway side is SerialRig + TickEngine(DEVICE_CLOCKED) in this process, or a
+subprocess (``python -m gateway.rig.serial.probe``) when it must be SIGSTOPped.
+
+The machines are noisy shared VMs: limits that are not under test are set
+generously (host comms 200 ms, firmware watchdog 100 ms) so descheduling cannot
+trip them, injected stalls are many times longer than the limit under test, and
+assertions are on states, latched reasons and counters, never on tight timing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gateway.control.safety import FaultCode, SafetyLimits
+from gateway.emulator.process import EmulatorProcess
+from gateway.engine import DriveMode, Reset, TickEngine
+from gateway.loop.scheduler import LoopMode
+from gateway.rig.serial.driver import SerialRig, SerialRigConfig
+from gateway.rig.serial.probe import outputs_after_fault
+
+GENEROUS = SafetyLimits(comms_timeout_s=0.2)
+CFG = SerialRigConfig(watchdog_s=0.1, backoff_initial_s=0.02, backoff_max_s=0.2)
+
+
+def wait_until(pred: Callable[[], bool], timeout_s: float = 5.0, what: str = "") -> None:
+    deadline = time.monotonic() + timeout_s
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what or pred}")
+        time.sleep(0.005)
+
+
+@contextmanager
+def engine_on(
+    path: str,
+    drive: DriveMode = DriveMode.COUPLED,
+    limits: SafetyLimits = GENEROUS,
+    cfg: SerialRigConfig = CFG,
+) -> Iterator[tuple[TickEngine, SerialRig]]:
+    rig = SerialRig(path, limits, cfg)
+    rig.configure()  # before the engine: it reads rig.gear_ratios
+    eng = TickEngine(rig, mode=LoopMode.DEVICE_CLOCKED, limits=limits, drive_mode=drive)
+    eng.open()
+    # SCHED_FIFO where allowed (root, rtprio); plain priority otherwise.
+    eng.start(realtime=True)
+    try:
+        yield eng, rig
+    finally:
+        eng.close()
+        assert eng.crash is None, eng.crash
+
+
+def relay_closed(emu: EmulatorProcess) -> bool:
+    st = emu.status()
+    return bool(st["relay_closed"] and st["fault"] == "NONE")
+
+
+def link_errors(c: dict[str, int]) -> int:
+    return c["crc_errors"] + c["framing_errors"] + c["oversize"] + c["unknown_type"]
+
+
+# --------------------------------------------------------------- smoke
+def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> None:
+    with EmulatorProcess(["--seed", "2"]) as emu, engine_on(emu.path, DriveMode.ASSISTED) as (
+        eng,
+        rig,
+    ):
+        wait_until(lambda: eng.ticks > 0, what="first tick")
+        t0, ticks0 = time.monotonic(), eng.ticks
+        while time.monotonic() - t0 < 1.2:
+            time.sleep(0.05)
+            assert eng.fault is None, eng.fault
+        running = emu.status()
+        assert running["relay_closed"] and running["bridge_enabled"] and running["armed"]
+        assert running["fault"] == "NONE"
+        eng.stop()
+        c = rig.counters()
+        ticks = eng.ticks
+        assert ticks - ticks0 >= 1000  # ≥ 1 s of 1 kHz frames, device-clocked
+        assert eng.fault is None
+        assert link_errors(c) == 0 and c["seq_gaps"] == 0 and c["disconnects"] == 0
+        # one command answers each fresh frame, never more
+        assert c["commands_sent"] == ticks - c["stale_reads"]
+        assert c["commands_sent"] <= c["frames"]
+        time.sleep(0.05)
+        st = emu.status()
+        assert st["commands"] == c["commands_sent"]  # every command arrived, valid
+        assert st["rx_crc_errors"] == st["rx_framing_errors"] == st["rx_seq_gaps"] == 0
+        # the handles stayed at rest
+        assert abs(st["theta_1_rad"]) < 1e-3 and abs(st["theta_2_rad"]) < 1e-3
+
+
+# --------------------------------------------------------------- unplug
+def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
+    tmp_path: Path,
+) -> None:
+    link = str(tmp_path / "rig")
+    with EmulatorProcess(["--seed", "3"], link=link) as emu, engine_on(link) as (eng, rig):
+        wait_until(lambda: relay_closed(emu), what="relay closed")
+        since = emu.mark()
+        emu.command("unplug")
+        wait_until(lambda: eng.fault is not None, what="host fault")
+        assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
+        assert not rig.connected and rig.counters()["disconnects"] == 1
+        # the firmware lost its host too: its own watchdog opened the relay
+        ev = emu.wait_event("fault", since=since)
+        assert ev["fault"] == "WATCHDOG" and ev["relay_closed_before"] is True
+        st = emu.status()
+        assert not st["relay_closed"] and not st["bridge_enabled"]
+        assert st["outputs_on_while_latched"] == 0
+
+        emu.command("replug")
+        wait_until(lambda: rig.counters()["reconnects"] == 1, what="reconnect")
+        ticks = eng.ticks
+        wait_until(lambda: eng.ticks > ticks + 100, what="fresh frames after reconnect")
+        # reconnected, but the latched fault stays until the therapist resets
+        assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
+        st = emu.status()
+        assert st["hellos"] == 2 and st["limits_loaded"] and not st["relay_closed"]
+        eng.submit(Reset())
+        wait_until(lambda: eng.fault is None, what="reset accepted")
+        wait_until(lambda: relay_closed(emu), what="coupling resumed")
+        assert outputs_after_fault(eng.ring) == 0
+
+
+# --------------------------------------------------------------- noise
+def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
+    with EmulatorProcess(["--seed", "4"]) as emu, engine_on(emu.path) as (eng, rig):
+        wait_until(lambda: relay_closed(emu), what="relay closed")
+        before = rig.counters()
+        for _ in range(10):
+            emu.command("garbage 64")
+            time.sleep(0.02)
+        for _ in range(10):
+            emu.command("flip 1")
+            time.sleep(0.02)
+        for _ in range(5):
+            emu.command("rxflip 1")  # corrupt commands on their way to the firmware
+            time.sleep(0.02)
+        frames = rig.counters()["frames"]
+        wait_until(lambda: rig.counters()["frames"] > frames + 200, what="frames after noise")
+        c = rig.counters()
+        assert link_errors(c) - link_errors(before) >= 20  # ≥ 1 per burst and per flip
+        assert c["crc_errors"] > before["crc_errors"]
+        assert c["seq_gaps"] > before["seq_gaps"]  # the frames those bytes belonged to
+        assert c["connected"] == 1 and c["disconnects"] == 0
+        assert eng.fault is None
+        st = emu.status()
+        assert st["fault"] == "NONE" and st["relay_closed"]
+        assert st["rx_crc_errors"] + st["rx_framing_errors"] >= 5
+        # the firmware reports its rx counters to the host in STATUS heartbeats
+        wait_until(
+            lambda: rig.counters()["firmware_rx_crc_errors"]
+            + rig.counters()["firmware_rx_framing_errors"]
+            >= 5,
+            what="firmware rx counters in STATUS",
+        )
+
+
+def test_dropped_frames_are_counted_as_gaps_and_a_long_drop_latches_comms() -> None:
+    with EmulatorProcess(["--seed", "5"]) as emu, engine_on(emu.path) as (eng, rig):
+        wait_until(lambda: relay_closed(emu), what="relay closed")
+        before = rig.counters()
+        skipped = eng.stats.skipped
+        for _ in range(20):
+            emu.command("drop 1")
+            time.sleep(0.02)
+        wait_until(lambda: emu.status()["dropped_frames"] == 20, what="drops done")
+        frames = rig.counters()["frames"]
+        wait_until(lambda: rig.counters()["frames"] > frames + 20, what="frames after drops")
+        c = rig.counters()
+        assert c["lost_frames"] - before["lost_frames"] == 20
+        assert c["seq_gaps"] - before["seq_gaps"] == 20
+        assert eng.stats.skipped - skipped >= 20  # the engine saw the periods it missed
+        assert link_errors(c) == 0 and eng.fault is None
+
+        # frames stop for far longer than the comms limit → latched comms fault
+        since = emu.mark()
+        emu.command("drop 2000")
+        wait_until(lambda: eng.fault is not None, what="comms fault")
+        assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
+        assert "comms" in eng.fault.reason
+        # the host withheld its commands meanwhile: the firmware tripped as well
+        assert emu.wait_event("fault", since=since)["fault"] == "WATCHDOG"
+        emu.command("clear")  # frames resume; the fault stays latched
+        ticks = eng.ticks
+        wait_until(lambda: eng.ticks > ticks + 50, what="frames resume")
+        assert eng.fault.code is FaultCode.COMMS
+        assert outputs_after_fault(eng.ring) == 0
+        assert not emu.status()["relay_closed"]
+
+
+# --------------------------------------------------------------- host stall
+class Probe:
+    """``python -m gateway.rig.serial.probe`` as a subprocess, JSON lines parsed."""
+
+    def __init__(self, path: str, *args: str) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "gateway.rig.serial.probe", path, *args],
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        self.events: list[dict[str, Any]] = []
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.events.append(json.loads(line))
+
+    def event(self, kind: str) -> dict[str, Any] | None:
+        return next((e for e in self.events if e["event"] == kind), None)
+
+    def finish(self) -> dict[str, Any]:
+        if self.proc.poll() is None:
+            os.kill(self.proc.pid, signal.SIGCONT)
+            self.proc.terminate()
+        self.proc.wait(10)
+        self._t.join(5)
+        report = self.event("report")
+        assert report is not None, self.events
+        return report
+
+
+def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() -> None:
+    stall_s = 0.05  # 10× the 5 ms watchdog under test
+    with EmulatorProcess(["--seed", "6"]) as emu:
+        # The watchdog is the protocol default, 5 ms; the host's own comms
+        # check is not under test and must not fire on VM noise first.
+        for attempt in range(5):
+            probe = Probe(emu.path, "--seconds", "0", "--drive", "coupled",
+                          "--comms-timeout-ms", "500", "--watchdog-ms", "5")  # fmt: skip
+            try:
+                wait_until(lambda: probe.event("ready") is not None, 20, "probe ready")
+                wait_until(lambda: relay_closed(emu) or emu.status()["fault"] != "NONE", 5)
+                pre = emu.status()
+                if not (pre["relay_closed"] and pre["armed"] and pre["fault"] == "NONE"):
+                    continue  # VM noise tripped the 5 ms watchdog before the stall: retry
+                since = emu.mark()
+                os.kill(probe.proc.pid, signal.SIGSTOP)
+                time.sleep(stall_s)
+                os.kill(probe.proc.pid, signal.SIGCONT)
+                ev = emu.wait_event("fault", since=since)
+                time.sleep(0.2)  # the woken gateway sees the latched status
+                post = emu.status()
+            finally:
+                report = probe.finish()
+            break
+        else:
+            pytest.fail("the 5 ms watchdog kept tripping on VM noise before the stall")
+        # The emulator opened its relay 5 firmware-ms after the last command.
+        assert ev["fault"] == "WATCHDOG" and ev["tick"] > pre["tick"]
+        assert ev["ms_since_last_command"] <= 5 and ev["watchdog_ms"] == 5
+        assert ev["relay_closed_before"] is True and ev["bridge_enabled_before"] is True
+        assert ev["wall_ms_since_last_command"] is not None  # logged, not asserted tight
+        # ... and stays safe: latched, outputs off, nothing applied since
+        assert post["fault"] == "WATCHDOG" and not post["relay_closed"]
+        assert not post["bridge_enabled"] and post["rig_output_bits"] == 0
+        assert post["outputs_on_while_latched"] == 0
+        # The gateway, once resumed, latched the firmware's fault and sent only
+        # the safe state afterwards.
+        assert report["fault"] == "firmware", report
+        assert report["outputs_after_fault"] == 0
+        assert report["crash"] is None
+        assert attempt < 5
