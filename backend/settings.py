@@ -40,6 +40,10 @@ class Settings(BaseSettings):
     login_max_failures: int = Field(default=5, ge=1)
     login_window_s: int = Field(default=60, ge=1)
     frontend_dist: Path = PROJECT_ROOT / "frontend" / "dist"
+    gateway_ws_url: str = Field(
+        default="ws://127.0.0.1:8765/ws",
+        description="Where browsers reach the rig's gateway websocket (make run starts one).",
+    )
     allowed_origins: list[str] = Field(
         default_factory=lambda: ["http://127.0.0.1:8000", "http://localhost:8000"]
     )

@@ -5,6 +5,24 @@ export type ClientOptions = {
 };
 
 /**
+ * ClientConfig
+ */
+export type ClientConfig = {
+    /**
+     * Environment
+     */
+    environment: string;
+    /**
+     * Gateway Ws Url
+     */
+    gateway_ws_url: string;
+    /**
+     * Version
+     */
+    version: string;
+};
+
+/**
  * ControlDirection
  *
  * Which limb provides the active force (SPEC §4).
@@ -1187,6 +1205,31 @@ export type LogoutApiV1AuthLogoutPostResponses = {
 };
 
 export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
+
+export type ClientConfigApiV1ConfigGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/config';
+};
+
+export type ClientConfigApiV1ConfigGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type ClientConfigApiV1ConfigGetError = ClientConfigApiV1ConfigGetErrors[keyof ClientConfigApiV1ConfigGetErrors];
+
+export type ClientConfigApiV1ConfigGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: ClientConfig;
+};
+
+export type ClientConfigApiV1ConfigGetResponse = ClientConfigApiV1ConfigGetResponses[keyof ClientConfigApiV1ConfigGetResponses];
 
 export type HealthApiV1HealthGetData = {
     body?: never;
