@@ -372,6 +372,12 @@ class TickEngine:
             self.crash = exc
             log.exception("tick thread crashed; rig set safe")
             self._emergency_safe()
+            return
+        if self.mode is LoopMode.DEVICE_CLOCKED:
+            # A real rig must not hold the last command once nobody ticks (its
+            # watchdog would open the relay 5 ms later anyway; do it now). The
+            # simulator is left alone: a write would advance its physics.
+            self._emergency_safe()
 
     def _emergency_safe(self) -> None:
         try:

@@ -22,9 +22,11 @@ firmware            firmware fault / watchdog status bit  always
 
 Our choices where the spec is silent:
 
-* The gap limit applies only while the loop is requested closed (relay
-  closed): with the relay open the handles are free and may legitimately be
-  apart. Every other limit applies whatever the requested command.
+* The gap and acceleration limits apply only while the loop is requested
+  closed (relay closed): with the relay open the handles are free, may
+  legitimately be apart, and a brisk free arm motion is no hazard (it would
+  only latch nuisance faults during rests). Position, current, comms, e-stop
+  and firmware limits apply whatever the requested command.
 * Comms loss is checked only for device-clocked rigs (``check_comms=True``).
   A self-clocked simulator has no link to lose; a VM stall there is an
   overrun for the loop to count, not a fault (SPEC §3).
@@ -437,17 +439,19 @@ class SafetySupervisor:
                 f"|i|={abs(current):.3f} A > {lim.current_max_a:.3f} A",
             )
             return SAFE_COMMAND
-        amax = self._accel_max
-        if accel_1 > amax or accel_1 < -amax or accel_2 > amax or accel_2 < -amax:
-            side, acc = (1, accel_1) if abs(accel_1) > amax else (2, accel_2)
-            self.trip(
-                now_s,
-                FaultCode.ACCELERATION,
-                f"terminal {side} acceleration above limit",
-                f"{math.degrees(abs(acc)):.0f}°/s² > {math.degrees(amax):.0f}°/s²",
-            )
-            return SAFE_COMMAND
         if requested.relay_closed:
+            # Coupled-loop limits: with the relay open the handles are free and
+            # a brisk free motion or a gap between them is not a hazard.
+            amax = self._accel_max
+            if accel_1 > amax or accel_1 < -amax or accel_2 > amax or accel_2 < -amax:
+                side, acc = (1, accel_1) if abs(accel_1) > amax else (2, accel_2)
+                self.trip(
+                    now_s,
+                    FaultCode.ACCELERATION,
+                    f"terminal {side} acceleration above limit",
+                    f"{math.degrees(abs(acc)):.0f}°/s² > {math.degrees(amax):.0f}°/s²",
+                )
+                return SAFE_COMMAND
             gap = theta_1 - theta_2
             if gap > self._gap_max or gap < -self._gap_max:
                 self.trip(

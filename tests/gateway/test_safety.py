@@ -196,12 +196,14 @@ def test_self_clocked_stall_is_not_a_comms_fault() -> None:
     assert not sup.tripped
 
 
-def test_gap_ignored_while_handles_free() -> None:
+def test_gap_and_acceleration_ignored_while_handles_free() -> None:
     sup = SafetySupervisor()
     free = Command()
-    est = Estimates(math.radians(60), 0, 0, math.radians(0), 0, 0)
+    est = Estimates(math.radians(60), 0, 20.0, math.radians(0), 0, -20.0)  # 1146 °/s²
     assert sup.check(0.0, est, sample(0), free) is free
     assert not sup.tripped
+    # Engaging in that state trips at once.
+    assert sup.check(DT, est, sample(1), ENGAGED) == SAFE_COMMAND and sup.tripped
 
 
 def test_duty_clamped_and_nan_trips() -> None:

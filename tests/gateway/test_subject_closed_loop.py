@@ -5,7 +5,9 @@ from __future__ import annotations
 import math
 import threading
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import pytest
 
 from gateway.control.controller import MasterSlaveController
@@ -204,3 +206,38 @@ def test_interactive_limb_through_the_tick_engine() -> None:
     assert row is not None
     assert math.degrees(row.theta_2_rad) == pytest.approx(15.0, abs=3.0)
     engine.close()
+
+
+@dataclass(frozen=True)
+class Hold:
+    """A reference that does not move (what the runner uses to align the handles)."""
+
+    t_s: Any
+    theta_ref_rad: Any
+
+
+@pytest.mark.parametrize(
+    ("mode", "pattern"),
+    [("active-assisted", "bimanual"), ("passive-driven", "bimanual"),
+     ("active-resisted", "unilateral")],
+)
+def test_subject_aligns_free_handles_at_the_start_angle(mode: str, pattern: str) -> None:
+    from gateway.rig.base import SAFE_COMMAND
+    from gateway.rig.sim.physics import PhysicsState
+
+    params = RigParams()
+    vs = VirtualSubject(SubjectConfig(seed=5), gravity_torque=gravity_from_params(params))
+    rig = SimRig(params, vs)
+    rig.configure()
+    rig.activate()
+    rig.physics.set_state(PhysicsState(0.0, math.radians(12.0), 0.0, math.radians(-3.0), 0.0))
+    start = math.radians(5.0)
+    n = 6000
+    vs.set_task(Hold(np.arange(n) * 1e-3, np.full(n, start)), mode, "right-to-left", pattern)
+    for _ in range(n):  # relay open: the handles are independent
+        rig.read()
+        rig.write(SAFE_COMMAND)
+    ph = rig.physics
+    assert abs(math.degrees(ph.theta_1 - ph.theta_2)) < 1.0
+    assert math.degrees(ph.theta_1) == pytest.approx(5.0, abs=2.0)
+    assert abs(math.degrees(ph.omega_1)) < 2.0 and abs(math.degrees(ph.omega_2)) < 2.0

@@ -255,6 +255,11 @@ class SubjectConfig(BaseModel):
         1.0, ge=0, le=1, description="Fraction of a limp limb's weight carried by an arm "
         "support (1 = fully supported, as when a therapist rests it on the table).")
 
+    centre_integral_1_s: float = Field(
+        1.5, ge=0, description="Integral gain (1/s) with which the subject closes the gap "
+        "between the two handles it holds (matters when the loop is open).")
+    centre_integral_limit_deg: float = Field(5.0, gt=0)
+
     # --- force sharing ---
     assist_share: float = Field(
         0.5, ge=0, lt=1, description="Fraction of the drive the helper limb gives in "
@@ -398,6 +403,8 @@ class LimbPair:
         self._noise_cv = 0.0
         self._positioning = True
         self._roles = _Roles.positioning(self._active)
+        self._xd = 0.0  # integral of the handles' gap (differential centring)
+        self._centre_limit = math.radians(self.config.centre_integral_limit_deg)
 
     def _set_roles(self, mode: object, direction: object, pattern: object) -> None:
         mode_s, pattern_s = mode_value(mode), mode_value(pattern)
@@ -457,9 +464,16 @@ class LimbPair:
             # pair's mean. It sums to zero (the drive is untouched) and vanishes
             # while the loop mirrors the handles; with the loop open (between tasks,
             # after a fault) it brings the two handles together, as a subject does.
+            # Seeing both handles, the subject also integrates their gap away, so
+            # friction cannot leave them stuck a few degrees apart.
             k = 0.5 * c.drive_stiffness_nm_rad
             b = 0.5 * c.drive_damping_nm_s_rad
-            d = 0.5 * (k * (th2 - th1) + b * (w2 - w1))
+            gap = th2 - th1
+            lim = self._centre_limit
+            xd = self._xd + c.centre_integral_1_s * gap * self.dt_s
+            xd = lim if xd > lim else (-lim if xd < -lim else xd)
+            self._xd = xd
+            d = 0.5 * (k * (gap + xd) + b * (w2 - w1))
             v1 += d
             v2 -= d
         noise_cv = self._noise_cv
@@ -630,6 +644,8 @@ class VirtualSubject(LimbPair):
         if band is not None and c.aim_limit_band_fraction > 0.0:
             h = 0.5 * float(band) * c.aim_limit_band_fraction
             drift = h * np.tanh(drift / h)
+        if self._positioning:
+            drift[:] = 0.0  # a start marker is not a band: the aim is on it
         # Unit-variance band-limited motor noise per limb (by role).
         phi_n = math.exp(-2.0 * math.pi * c.motor_noise_bandwidth_hz * dt)
         noise_act = _ar1(rng.standard_normal(n), phi_n, 1.0, stationary_start=True)
