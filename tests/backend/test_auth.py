@@ -136,3 +136,20 @@ def test_subject_role_cannot_manage_subject_records(
     response = client.get("/api/v1/subjects", headers=headers)
     assert response.status_code == 403
     assert response.json()["error"]["code"] == "forbidden"
+
+
+def test_websocket_ticket_verifies_with_the_shared_secret(
+    client: TestClient, therapist_headers: dict[str, str]
+) -> None:
+    from gateway.stream.tickets import TicketError, verify_ticket
+    from tests.conftest import TEST_SECRET
+
+    body = client.post("/api/v1/gateway/tickets", headers=therapist_headers).json()
+    claims = verify_ticket(TEST_SECRET, body["ticket"])
+    assert claims.extra["role"] == "therapist"
+    assert body["ws_url"].startswith("ws://")
+    import pytest
+
+    with pytest.raises(TicketError):
+        verify_ticket("another-secret-entirely", body["ticket"])
+    assert client.post("/api/v1/gateway/tickets").status_code == 401

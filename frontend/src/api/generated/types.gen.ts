@@ -1148,6 +1148,24 @@ export type UserOut = {
     role: 'admin' | 'therapist' | 'subject';
 };
 
+/**
+ * WebsocketTicket
+ */
+export type WebsocketTicket = {
+    /**
+     * Expires In S
+     */
+    expires_in_s: number;
+    /**
+     * Ticket
+     */
+    ticket: string;
+    /**
+     * Ws Url
+     */
+    ws_url: string;
+};
+
 export type LoginApiV1AuthLoginPostData = {
     body: LoginRequest;
     path?: never;
@@ -1230,6 +1248,31 @@ export type ClientConfigApiV1ConfigGetResponses = {
 };
 
 export type ClientConfigApiV1ConfigGetResponse = ClientConfigApiV1ConfigGetResponses[keyof ClientConfigApiV1ConfigGetResponses];
+
+export type WebsocketTicketApiV1GatewayTicketsPostData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/gateway/tickets';
+};
+
+export type WebsocketTicketApiV1GatewayTicketsPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type WebsocketTicketApiV1GatewayTicketsPostError = WebsocketTicketApiV1GatewayTicketsPostErrors[keyof WebsocketTicketApiV1GatewayTicketsPostErrors];
+
+export type WebsocketTicketApiV1GatewayTicketsPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: WebsocketTicket;
+};
+
+export type WebsocketTicketApiV1GatewayTicketsPostResponse = WebsocketTicketApiV1GatewayTicketsPostResponses[keyof WebsocketTicketApiV1GatewayTicketsPostResponses];
 
 export type HealthApiV1HealthGetData = {
     body?: never;
