@@ -16,7 +16,18 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend import __version__
-from backend.api import auth, config, exports, health, rigs, sessions, subjects, users
+from backend.api import (
+    assessments,
+    auth,
+    config,
+    dashboards,
+    exports,
+    health,
+    rigs,
+    sessions,
+    subjects,
+    users,
+)
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory
 from backend.errors import NotFound, install_error_handlers
@@ -96,6 +107,8 @@ def create_app(
 
     api = APIRouter(prefix=API_PREFIX)
     for module in (health, auth, config, users, subjects, rigs, sessions, exports):
+        api.include_router(module.router)
+    for module in (dashboards, assessments):
         api.include_router(module.router)
     app.include_router(api)
     _mount_frontend(app, settings.frontend_dist)

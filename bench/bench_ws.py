@@ -27,11 +27,11 @@ from __future__ import annotations
 import argparse
 import asyncio
 import base64
+import contextlib
 import json
 import os
 import platform
 import socket
-import subprocess
 import sys
 import tempfile
 import time
@@ -99,7 +99,7 @@ async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, An
                     break
                 now = time.perf_counter()
                 rec["messages"] += 1
-                if raw[:20].find('"samples"') < 0:
+                if '"samples"' not in raw[:20]:
                     continue
                 msg = json.loads(raw)
                 if first is None:
@@ -117,8 +117,10 @@ async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, An
     return {"clients": per}
 
 
-def client_main(port: int, n_readers: int, duration_s: float) -> None:
-    print(json.dumps(asyncio.run(_clients(port, n_readers, duration_s))))
+def client_main(port: int, n_readers: int, duration_s: float, out: str) -> None:
+    # Results go to a file, not a pipe: the gateway process must not buffer
+    # them (it would show up in the RSS being measured).
+    Path(out).write_text(json.dumps(asyncio.run(_clients(port, n_readers, duration_s))))
 
 
 # =========================================================== gateway process
@@ -128,7 +130,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     from gateway.settings import GatewaySettings
 
     outbox = tempfile.mkdtemp(prefix="bench-ws-")
-    settings = GatewaySettings(_env_file=None, env="development", backend_url=None,  # type: ignore[call-arg]
+    settings = GatewaySettings(_env_file=None, env="development", backend_url=None,
                                rig_token=None, gateway_outbox=Path(outbox))
     app = GatewayApp(settings, AppOptions(port=0, loop_mode=LoopMode.SELF_CLOCKED,
                                           realtime=True))
@@ -142,8 +144,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
 
     eng.tick = stamped_tick  # type: ignore[method-assign]
     await app.start()
-    if os.environ.get('SWI'):
-        sys.setswitchinterval(float(os.environ['SWI']))
+    if args.switch_interval is not None:
+        sys.setswitchinterval(args.switch_interval)  # after the engine set its own
     stats = eng.stats
     try:
         await asyncio.sleep(args.warmup)
@@ -155,36 +157,37 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         over_a = stats.overruns - over_a0
 
         # ---- phase B: N readers + 1 stalled, in another process
+        out_path = Path(outbox) / "clients.json"
         proc = await asyncio.create_subprocess_exec(
             sys.executable, __file__, "--client-mode", "--port", str(app.port),
             "--clients", str(args.clients - 1), "--duration", str(args.duration),
-            stdout=subprocess.PIPE, cwd=str(ROOT),
+            "--out", str(out_path), cwd=str(ROOT),
         )
         async with asyncio.timeout(30):
             while len(app.server.clients) < args.clients:
                 await asyncio.sleep(0.05)
         rss_start = _rss_kib()
+        rss_samples: list[int] = []
         b0 = stats.ticks
         over_b0 = stats.overruns
         max_q = 0
         stalled_session = None
         t_b = time.perf_counter()
         while proc.returncode is None:
+            if len(app.server.clients) >= args.clients - 1:  # readers still connected
+                rss_samples.append(_rss_kib())
             for c in list(app.server.clients):
                 max_q = max(max_q, len(c.queue))
                 if c.dropped_batches and (stalled_session is None
                                           or c.dropped_batches > stalled_session.dropped_batches):
                     stalled_session = c
-            try:
+            with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(proc.wait(), timeout=0.5)
-            except TimeoutError:
-                pass
         span_b = time.perf_counter() - t_b
+        rss_end = rss_samples[-1] if rss_samples else _rss_kib()
         lat_b = stats.recent()[-(stats.ticks - b0):]
         over_b = stats.overruns - over_b0
-        rss_end = _rss_kib()
-        assert proc.stdout is not None
-        result = json.loads(await proc.stdout.read())
+        result = json.loads(out_path.read_text())
     finally:
         await app.stop()
 
@@ -208,7 +211,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "realtime": None if eng.realtime is None else str(eng.realtime)},
         "config": {"clients": args.clients, "stalled_clients": 1, "duration_s": args.duration,
-                   "baseline_s": args.baseline, "batch_period_ms": 20.0},
+                   "baseline_s": args.baseline, "batch_period_ms": 20.0,
+                   "switch_interval_s": sys.getswitchinterval()},
         "latency_tick_to_client_ms": {
             "p50": round(float(np.percentile(lat, 50)), 3),
             "p95": round(float(np.percentile(lat, 95)), 3),
@@ -234,8 +238,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "p50_us_20_clients": round(float(np.percentile(lat_b, 50)) * 1e6, 1),
             "overruns_0_clients": over_a,
             "overruns_20_clients": over_b,
-            "ticks_0_clients": int(len(lat_a)),
-            "ticks_20_clients": int(len(lat_b)),
+            "ticks_0_clients": len(lat_a),
+            "ticks_20_clients": len(lat_b),
             "goal_ratio": GOAL_LATENESS_RATIO,
             "ok": bool(p99_a > 0 and p99_b / p99_a <= GOAL_LATENESS_RATIO),
         },
@@ -243,6 +247,9 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "rss_kib_clients_connected": rss_start,
             "rss_kib_after": rss_end,
             "growth_kib": rss_end - rss_start,
+            "rss_kib_max": max(rss_samples, default=rss_end),
+            # Every ~5 s while the readers are connected: a trend, not a step.
+            "rss_kib_timeline": rss_samples[::10],
             "over_s": round(span_b, 1),
             "max_client_queue": max_q,
             "queue_bound": srv.config.queue_max,
@@ -264,11 +271,14 @@ def main() -> None:
     p.add_argument("--baseline", type=float, default=10.0, help="seconds with 0 clients")
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--clients", type=int, default=20, help="clients in total, one stalled")
+    p.add_argument("--switch-interval", type=float, default=None,
+                   help="override sys.setswitchinterval (s) to study GIL hand-off")
     p.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
+    p.add_argument("--out", default="", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.client_mode:
-        client_main(args.port, args.clients, args.duration)
+        client_main(args.port, args.clients, args.duration, args.out)
         return
     import logging
 

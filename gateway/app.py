@@ -134,6 +134,10 @@ class _ModeHooks:
         self.app = app
         self.inner = inner
 
+    def on_prepare(self, step: Step, start_rad: float) -> None:
+        if self.inner is not None:
+            self.inner.on_prepare(step, start_rad)
+
     def on_task_start(self, step: Step, reference: Reference) -> None:
         self.app.mode = str(step.mode)  # type: ignore[assignment]
         self.app.direction = str(step.direction)  # type: ignore[assignment]
@@ -152,6 +156,11 @@ class _InteractiveHooks:
 
     def __init__(self, limb: Any) -> None:
         self.limb = limb
+
+    def on_prepare(self, step: Step, start_rad: float) -> None:
+        # The person at the browser brings the handles there (the runner's
+        # "align" event says where), as the therapist does on the real rig.
+        pass
 
     def on_task_start(self, step: Step, reference: Reference) -> None:
         self.limb.set_mode(step.mode, step.direction, step.pattern)
@@ -172,7 +181,8 @@ def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
     limbs = SubjectConfig(seed=options.seed)
     if options.interactive:
         limb = InteractiveLimb(limbs=limbs, gravity_torque=gravity)
-        return SimRig(params, limb), limb, _InteractiveHooks(limb)
+        hooks: TaskHooks = _InteractiveHooks(limb)
+        return SimRig(params, limb), limb, hooks
     subject = VirtualSubject(limbs, gravity_torque=gravity)
     return SimRig(params, subject), subject, VirtualSubjectHooks(subject)
 
@@ -205,11 +215,10 @@ def _comms(rig: Rig) -> CommsCounters:
         source = source()
     if source is None:
         return CommsCounters()
+    found: dict[str, Any] = source if isinstance(source, dict) else vars(source)
     values: dict[str, int] = {}
     for name in CommsCounters.model_fields:
-        key = name if (name in source if isinstance(source, dict) else hasattr(source, name)) \
-            else _COMMS_ALIASES.get(name, name)
-        raw = source.get(key) if isinstance(source, dict) else getattr(source, key, None)
+        raw = found.get(name, found.get(_COMMS_ALIASES.get(name, name)))
         if isinstance(raw, int) and not isinstance(raw, bool) and raw >= 0:
             values[name] = raw
     return CommsCounters(**values)
@@ -305,6 +314,7 @@ class GatewayApp:
         self.tasks_stored = 0
         self.stopped = asyncio.Event()
         self.exit_code = 0
+        self._done: asyncio.Event | None = None
 
     # ------------------------------------------------------------- lifecycle
     async def start(self) -> None:
@@ -449,9 +459,8 @@ class GatewayApp:
             if not self.engine.running and self.engine.crash is not None:
                 log.error("tick thread died (%r): stopping the gateway", self.engine.crash)
                 self.exit_code = 1
-                done = getattr(self, "_done", None)
-                if done is not None:
-                    done.set()
+                if self._done is not None:
+                    self._done.set()
                 return
 
     # ---------------------------------------------------------------- events

@@ -118,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="logging level (default info)",
     )
     _add_serve_arguments(p)
-    sub = p.add_subparsers(dest="command", metavar="{experiment,bench}")
+    sub = p.add_subparsers(dest="command", metavar="{experiment,bench,run-protocol,flush-outbox}")
     ex = sub.add_parser("experiment", help="run one scripted experiment, print one JSON object")
     ex.add_argument("name", help="experiment name (see 'python -m gateway experiment list')")
     ex.add_argument("--json", action="store_true", help="compact single-line JSON")
@@ -128,6 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument(
         "--lateness-ticks", type=_positive_int, default=3_000, help="paced ticks per side"
     )
+    from gateway import batch
+
+    batch.add_parser(sub)
+    batch.add_flush_parser(sub)
     return p
 
 
@@ -263,6 +267,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_experiment(parser, args)
     if args.command == "bench":
         return _cmd_bench(args)
+    if args.command in ("run-protocol", "flush-outbox"):
+        return int(args.func(args))
     if args.ws_port is not None:
         return _cmd_serve(args)
     return _cmd_run(parser, args)

@@ -24,6 +24,7 @@ applied (DESIGN §5).
 from __future__ import annotations
 
 import enum
+import gc
 import logging
 import math
 import sys
@@ -254,6 +255,7 @@ class TickEngine:
         supply_voltage_v: float | None = None,
         limb_input_sink: LimbSink | None = None,
         max_commands_per_tick: int = 16,
+        freeze_gc: bool = True,
     ) -> None:
         if dt_s <= 0.0:
             raise ValueError(f"dt_s must be > 0, got {dt_s}")
@@ -277,6 +279,7 @@ class TickEngine:
         self.events: deque[EngineEvent] = deque(maxlen=4096)
         self._commands: deque[EngineCommand] = deque()
         self._max_cmds = max_commands_per_tick
+        self.freeze_gc = freeze_gc
         if supply_voltage_v is None:
             params = getattr(rig, "params", None)
             supply_voltage_v = float(getattr(params, "supply_voltage_v", 12.0))
@@ -339,15 +342,31 @@ class TickEngine:
         sched = Scheduler(self.dt_s, self.mode, self.clock, self.stats)
         return sched.run(self.tick, max_ticks=max_ticks, stop=stop)
 
+    def freeze_heap(self) -> None:
+        """Exclude every object alive now from cyclic GC scans (``gc.freeze``).
+
+        A gen-2 collection traverses every tracked container — the subject's
+        precomputed plans, references, numpy-free lists of 70,000 floats — and
+        lands inside some tick: it roughly doubled the tick's p99 CPU time in
+        the bench. Frozen objects are still freed by reference counting; only
+        cyclic garbage among them would linger. O(1); called at start and
+        whenever a reference is loaded.
+        """
+        if self.freeze_gc:
+            gc.freeze()
+
     def start(self, *, realtime: bool = True, cpu: int | None = None) -> None:
         """Run the loop in a background thread until :meth:`stop`."""
         if self._thread is not None and self._thread.is_alive():
             raise RuntimeError("engine already running")
         self._stop.clear()
-        if realtime:
-            # A thread waiting for the GIL is forced in only every switch
-            # interval (5 ms by default): far longer than a tick.
-            sys.setswitchinterval(min(sys.getswitchinterval(), 2.5e-4))
+        if self.freeze_gc:
+            gc.collect()  # once, off the RT thread: start from a clean heap
+            self.freeze_heap()
+        # A thread waiting for the GIL is let in only every switch interval
+        # (5 ms by default, far longer than a tick): the tick thread waking
+        # from its sleep while asyncio computes would wait that long.
+        sys.setswitchinterval(min(sys.getswitchinterval(), 2.5e-4))
         self._thread = threading.Thread(
             target=self._thread_main, args=(realtime, cpu), name="gateway-tick", daemon=True
         )
@@ -418,7 +437,8 @@ class TickEngine:
         if sup.fault is None and drive is DriveMode.ASSISTED:
             duty = ctl.update(th1, w1, th2, w2)
             self._ctl_live = True
-            requested = Command(duty=duty, bridge_enabled=True, relay_closed=True)
+            # Positional: ~0.4 µs cheaper than keywords on a frozen dataclass.
+            requested = Command(duty, True, True)
         else:
             if self._ctl_live:
                 ctl.reset()  # no stale integral when assistance resumes
@@ -542,6 +562,7 @@ class TickEngine:
                 if self._task_running:
                     self._finish_task_early()
                 self._reference = cmd.reference
+                self.freeze_heap()  # the new plan must not be scanned mid-task
             elif isinstance(cmd, StartTask):
                 if self._reference is None:
                     self.events.append(

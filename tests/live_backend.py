@@ -31,7 +31,10 @@ class LiveBackend:
 
 
 def start_backend(
-    database_url: str, port: int | None = None, frontend_dist: Path | None = None
+    database_url: str,
+    port: int | None = None,
+    frontend_dist: Path | None = None,
+    gateway_ws_url: str | None = None,
 ) -> LiveBackend:
     import uvicorn
 
@@ -41,6 +44,8 @@ def start_backend(
     kwargs: dict[str, Any] = {}
     if frontend_dist is not None:
         kwargs["frontend_dist"] = frontend_dist
+    if gateway_ws_url is not None:
+        kwargs["gateway_ws_url"] = gateway_ws_url
     settings = Settings(env="test", database_url=database_url, secret_key=TEST_SECRET, **kwargs)
     port = port or free_port()
     server = uvicorn.Server(

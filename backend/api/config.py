@@ -19,8 +19,9 @@ class ClientConfig(BaseModel):
 
 @router.get("/config", response_model=ClientConfig)
 def client_config(settings: SettingsDep, _user: CurrentUser) -> ClientConfig:
-    return ClientConfig(version=__version__, environment=settings.env,
-                        gateway_ws_url=settings.gateway_ws_url)
+    return ClientConfig(
+        version=__version__, environment=settings.env, gateway_ws_url=settings.gateway_ws_url
+    )
 
 
 class WebsocketTicket(BaseModel):
@@ -39,5 +40,4 @@ def websocket_ticket(settings: SettingsDep, user: CurrentUser) -> WebsocketTicke
     from gateway.stream.tickets import issue_ticket
 
     ticket = issue_ticket(settings.secret_key, str(user.id), ttl_s=TICKET_TTL_S, role=user.role)
-    return WebsocketTicket(ticket=ticket, expires_in_s=TICKET_TTL_S,
-                           ws_url=settings.gateway_ws_url)
+    return WebsocketTicket(ticket=ticket, expires_in_s=TICKET_TTL_S, ws_url=settings.gateway_ws_url)

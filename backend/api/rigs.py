@@ -17,6 +17,9 @@ from backend.schemas.sessions import (
     RigCreate,
     RigCreated,
     RigOut,
+    RigSessionCreate,
+    SessionAssignment,
+    SessionCreate,
     SessionOut,
     SessionStatusIn,
     TaskUploadResult,
@@ -62,6 +65,44 @@ def heartbeat(
     now = clock()
     rigs.heartbeat(rig, body, now)
     return HeartbeatOut(server_time=now, assignment=sessions.assignment_for(session, rig))
+
+
+@router.post(
+    "/rig/sessions",
+    response_model=SessionAssignment,
+    status_code=status.HTTP_201_CREATED,
+    tags=["gateway"],
+    responses=_ERRORS,
+)
+def create_rig_session(
+    body: RigSessionCreate, rig: CurrentRig, session: SessionDep
+) -> SessionAssignment:
+    """Batch mode: a rig schedules a session for a subject by code (audited as the rig)."""
+    from backend.db.repositories.subjects import SubjectRepository
+
+    subject = SubjectRepository(session).by_code(body.subject_code)
+    if subject is None:
+        raise FieldValidationError(
+            f"No subject with code {body.subject_code}", fields={"subject_code": "unknown subject"}
+        )
+    created = sessions.create_session(
+        session,
+        SessionCreate(
+            subject_id=subject.id,
+            rig_id=rig.id,
+            protocol_name=body.protocol_name,
+            protocol=body.protocol,
+            notes=body.notes,
+        ),
+        actor_id=None,
+    )
+    return SessionAssignment(
+        session_id=created.id,
+        subject_code=subject.code,
+        protocol=created.protocol_spec,
+        position_limits=created.position_limits,
+        impaired_side=subject.impaired_side,
+    )
 
 
 @router.post(

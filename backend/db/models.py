@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import date, datetime
 
 from sqlalchemy import (
     JSON,
     CheckConstraint,
+    Date,
     Float,
     ForeignKey,
     Index,
@@ -21,6 +22,7 @@ from sqlalchemy.orm import Mapped, mapped_column
 from backend.db.base import Base, UTCDateTime, utcnow
 
 __all__ = [
+    "Assessment",
     "AuditEvent",
     "AuthSession",
     "LoginFailure",
@@ -261,3 +263,39 @@ class Recording(Base):
     size_bytes: Mapped[int] = mapped_column(Integer)
     sha256: Mapped[str] = mapped_column(String(64))
     content: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class Assessment(Base):
+    """A clinical assessment of a subject on one date (issue 8).
+
+    Any of: Fugl-Meyer upper extremity (total 0–66, optional item scores),
+    Modified Ashworth grades per muscle group, free-form measures, and a
+    range-of-motion measurement. Rows are never edited; the ROM history is
+    derived from the assessments that carry a ROM.
+    """
+
+    __tablename__ = "assessments"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    subject_id: Mapped[int] = mapped_column(ForeignKey("subjects.id", ondelete="RESTRICT"))
+    assessed_on: Mapped[date] = mapped_column(Date)
+    timepoint: Mapped[str | None] = mapped_column(String(32))
+    assessor: Mapped[str] = mapped_column(String(200))
+    notes: Mapped[str | None] = mapped_column(Text)
+    fma_total: Mapped[int | None] = mapped_column(Integer)
+    fma_items: Mapped[dict[str, int] | None] = mapped_column(JSON)
+    ashworth: Mapped[list[dict[str, object]]] = mapped_column(JSON)
+    measures: Mapped[list[dict[str, object]]] = mapped_column(JSON)
+    rom_left_min_deg: Mapped[float | None] = mapped_column(Float)
+    rom_left_max_deg: Mapped[float | None] = mapped_column(Float)
+    rom_right_min_deg: Mapped[float | None] = mapped_column(Float)
+    rom_right_max_deg: Mapped[float | None] = mapped_column(Float)
+    created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    __table_args__ = (
+        Index("ix_assessments_subject_date", "subject_id", "assessed_on"),
+        CheckConstraint(
+            "fma_total IS NULL OR (fma_total >= 0 AND fma_total <= 66)", name="fma_total_range"
+        ),
+    )

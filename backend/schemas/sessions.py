@@ -18,6 +18,7 @@ __all__ = [
     "RigCreate",
     "RigCreated",
     "RigOut",
+    "RigSessionCreate",
     "SessionAssignment",
     "SessionCreate",
     "SessionDetail",
@@ -181,6 +182,21 @@ class HeartbeatIn(StrictModel):
 class HeartbeatOut(BaseModel):
     server_time: datetime
     assignment: SessionAssignment | None
+
+
+class RigSessionCreate(StrictModel):
+    """A rig scheduling its own session (batch simulation, research scripts)."""
+
+    subject_code: str = Field(min_length=1, max_length=32)
+    protocol_name: str | None = None
+    protocol: ProtocolSpec | None = None
+    notes: str | None = Field(default=None, max_length=4000)
+
+    @model_validator(mode="after")
+    def _one_protocol(self) -> RigSessionCreate:
+        if (self.protocol_name is None) == (self.protocol is None):
+            raise ValueError("give exactly one of protocol_name or protocol")
+        return self
 
 
 class SessionStatusIn(StrictModel):

@@ -63,7 +63,7 @@ def _check_peaks(protocol: ProtocolSpec, limits: PositionLimits) -> None:
         )
 
 
-def create_session(session: Session, body: SessionCreate, actor_id: int) -> TrainingSession:
+def create_session(session: Session, body: SessionCreate, actor_id: int | None) -> TrainingSession:
     subject = get_subject(session, body.subject_id)
     if subject.archived_at is not None:
         raise Conflict(f"Subject {subject.code} is archived", fields={"subject_id": "archived"})

@@ -15,6 +15,8 @@ Figures, all from one run:
 
 from __future__ import annotations
 
+import gc
+import os
 import threading
 import time
 from typing import Any
@@ -92,6 +94,8 @@ def run_bench(
     setup = SimSetup(mode=LoopMode.FAST)
     eng = setup.engine
     eng.run(max_ticks=1_000)  # warm-up: caches, first-call paths
+    gc.collect()
+    eng.freeze_heap()  # what TickEngine.start() does for the RT thread
     t0 = time.perf_counter()
     c0 = time.thread_time_ns()
     eng.run(max_ticks=ticks)
@@ -111,6 +115,8 @@ def run_bench(
     # 3. Scheduler lateness, engine vs bare tick, alternating blocks, in a
     # thread of its own so SCHED_FIFO (when granted) covers only the paced part.
     paced = SimSetup(mode=LoopMode.SELF_CLOCKED, clock=WallClock())
+    gc.collect()
+    paced.engine.freeze_heap()
     bare_stats, eng_stats = OverrunStats(), OverrunStats()
     per_block = max(1, lateness_ticks // blocks)
     rt_msg = ["real-time scheduling not requested"]
@@ -152,6 +158,9 @@ def run_bench(
             "overruns_engine": eng_stats.overruns,
             "overruns_bare": bare_stats.overruns,
             "realtime": rt_msg[0],
+            # Context: the figures are only comparable on a quiet machine.
+            "loadavg_1min": round(os.getloadavg()[0], 2),
+            "cpus": os.cpu_count(),
             "fault": None if fault is None else fault.reason,
         },
         "goals": {

@@ -75,6 +75,21 @@ class BackendClient:
         result: dict[str, Any] = response.json()
         return result
 
+    async def create_session(
+        self, subject_code: str, protocol_name: str | None, protocol: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        """Batch mode: schedule a session for a subject on this rig; returns the assignment."""
+        body: dict[str, Any] = {"subject_code": subject_code}
+        if protocol is not None:
+            body["protocol"] = protocol
+        else:
+            body["protocol_name"] = protocol_name
+        response = await self._client.post("/rig/sessions", json=body)
+        if response.status_code != 201:
+            raise PermanentUploadError(f"{response.status_code}: {_error_message(response)}")
+        result: dict[str, Any] = response.json()
+        return result
+
     async def report_status(self, session_id: str, status: str, reason: str | None = None) -> None:
         response = await self._client.post(
             f"/rig/sessions/{session_id}/status", json={"status": status, "reason": reason}

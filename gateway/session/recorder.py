@@ -13,7 +13,7 @@ import numpy as np
 
 from gateway.loop.ring import FLAG_TASK, RingChunk, TickRing
 
-__all__ = ["RecordedTask", "TaskRecorder", "ring_to_channels"]
+__all__ = ["RecordedTask", "TaskRecorder", "placeholder_channels", "ring_to_channels"]
 
 
 @dataclass
@@ -36,6 +36,7 @@ class TaskRecorder:
     _active: bool = False
     _start_tick: int = 0
     _dropped: int = 0
+    _journaled: int = 0
 
     def poll(self) -> int:
         """Read every new row; keep those of the running task. Returns rows read."""
@@ -49,9 +50,18 @@ class TaskRecorder:
         """Start keeping task rows from ``start_tick`` on (rows before it are skipped)."""
         self.poll()  # drop everything before the task
         self._chunks.clear()
+        self._journaled = 0
         self._dropped = 0
         self._start_tick = start_tick
         self._active = True
+
+    def take_new(self) -> dict[str, np.ndarray]:
+        """Rows kept since the last call (for the in-flight journal)."""
+        fresh = self._chunks[self._journaled :]
+        self._journaled = len(self._chunks)
+        if not fresh:
+            return {}
+        return {k: np.concatenate([c[k] for c in fresh]) for k in fresh[0]}
 
     def finish(self, end_tick: int | None = None) -> RecordedTask:
         """Stop recording; rows with tick < end_tick (or all seen so far) make the task."""
@@ -104,3 +114,25 @@ def ring_to_channels(recorded: RecordedTask, dt_s: float = 1e-3) -> dict[str, np
         "fault_bits": c["fault_code"].astype(np.float64),
         "lateness_s": c["lateness_s"],
     }
+
+
+def placeholder_channels() -> dict[str, np.ndarray]:
+    """One all-zero sample: an attempt cut short before its first tick is still recorded."""
+    names = (
+        "t_s",
+        "theta_ref_rad",
+        "omega_ref_rad_s",
+        "theta_upper_rad",
+        "theta_lower_rad",
+        "theta_1_rad",
+        "theta_2_rad",
+        "omega_1_rad_s",
+        "omega_2_rad_s",
+        "loop_current_a",
+        "duty",
+        "e_sup_v",
+        "master_side",
+        "fault_bits",
+        "lateness_s",
+    )
+    return {name: np.zeros(1) for name in names}

@@ -31,7 +31,13 @@ from gateway.engine import (
     StopTask,
     TickEngine,
 )
-from gateway.session.recorder import RecordedTask, TaskRecorder, ring_to_channels
+from gateway.session.journal import TaskJournal
+from gateway.session.recorder import (
+    RecordedTask,
+    TaskRecorder,
+    placeholder_channels,
+    ring_to_channels,
+)
 from gateway.stream.messages import EventMessage, ProtocolStatus
 from training.metrics import compute_task_metrics
 from training.protocol import Event, Step, StepKind, expand_protocol, needs_retry, retry_steps
@@ -98,6 +104,8 @@ class ProtocolRunner:
         measured_side: int = 2,
         align_tolerance_deg: float = 2.0,
         align_rest_dps: float = 5.0,
+        journal: TaskJournal | None = None,
+        journal_every_s: float = 0.5,
     ) -> None:
         self.engine = engine
         self.recorder = TaskRecorder(engine.ring, engine.dt_s)
@@ -109,6 +117,8 @@ class ProtocolRunner:
         self.measured_side = measured_side
         self.align_tolerance_rad = math.radians(align_tolerance_deg)
         self.align_rest_rad_s = math.radians(align_rest_dps)
+        self.journal = journal
+        self.journal_every_s = journal_every_s
         self.status = RunnerState()
         self.session_id: str | None = None
         self._ctl = _Control()
@@ -237,6 +247,9 @@ class ProtocolRunner:
         self.recorder.begin(start_tick)
         self.engine.submit(StartTask())
         started_at = datetime.now(UTC)
+        metadata = self._metadata(step, started_at)
+        if self.journal is not None:
+            await asyncio.to_thread(self.journal.begin, metadata["task_id"], metadata)
         self.status.step = "practice" if step.kind is StepKind.PRACTICE else "task"
         if Event.BEEP in step.start_events:
             self._emit("beep", message="start")
@@ -247,7 +260,7 @@ class ProtocolRunner:
             attempt=step.attempt,
             duration_s=step.duration_s,
         )
-        abort_reason = await self._wait_task(len(prepared))
+        abort_reason = await self._wait_task(len(prepared), metadata["task_id"])
         recorded = self.recorder.finish()
         self.engine.submit(SetDriveMode(DriveMode.FREE))
         if self.hooks is not None:
@@ -255,8 +268,11 @@ class ProtocolRunner:
         if Event.BEEP in step.end_events:
             self._emit("beep", message="end")
 
-        finished = await asyncio.to_thread(self._finish, step, recorded, started_at, abort_reason)
+        finished = await asyncio.to_thread(self._finish, step, recorded, metadata, abort_reason)
         await self._on_task(finished)
+        if self.journal is not None:
+            # Only now is the attempt safely in the outbox.
+            await asyncio.to_thread(self.journal.discard, metadata["task_id"])
         self._emit(
             "task_end",
             phase_index=step.phase_index,
@@ -279,11 +295,40 @@ class ProtocolRunner:
             )
         return finished.score
 
+    def _metadata(self, step: Step, started_at: datetime) -> dict[str, Any]:
+        """Upload metadata (docs/upload-protocol.md); status is settled when the task ends."""
+        assert step.task is not None
+        phase = self._phase(step)
+        return {
+            "task_id": str(uuid.uuid4()),
+            "session_id": self.session_id,
+            "phase_index": step.phase_index,
+            "task_index": step.task_index or 0,
+            "attempt": step.attempt,
+            "kind": "practice" if step.kind is StepKind.PRACTICE else "task",
+            "status": "aborted",
+            "fault_reason": "gateway stopped during the task",
+            "started_at": started_at.isoformat(),
+            "mode": str(step.mode),
+            "direction": str(step.direction),
+            "pattern": str(step.pattern),
+            "measured_side": self.measured_side,
+            "parameters": step.task.model_dump(mode="json"),
+            "retry_below_score": phase.retry_below_score,
+            "supply_v": self.engine.supply_voltage_v,
+            "live_score": None,
+            "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}],
+        }
+
     def _finish(
-        self, step: Step, recorded: RecordedTask, started_at: datetime, abort_reason: str | None
+        self,
+        step: Step,
+        recorded: RecordedTask,
+        metadata: dict[str, Any],
+        abort_reason: str | None,
     ) -> FinishedTask:
         assert step.task is not None
-        channels = ring_to_channels(recorded, self.engine.dt_s)
+        channels = ring_to_channels(recorded, self.engine.dt_s) or placeholder_channels()
         score: float | None = None
         if recorded.n_samples >= 2 and abort_reason is None:
             try:
@@ -300,38 +345,22 @@ class ProtocolRunner:
                 ).score
             except ValueError as exc:
                 log.warning("task could not be scored: %s", exc)
-        phase = self._phase(step)
         metadata = {
-            "task_id": str(uuid.uuid4()),
-            "session_id": self.session_id,
-            "phase_index": step.phase_index,
-            "task_index": step.task_index or 0,
-            "attempt": step.attempt,
-            "kind": "practice" if step.kind is StepKind.PRACTICE else "task",
+            **metadata,
             "status": "completed" if abort_reason is None else "aborted",
             "fault_reason": abort_reason,
-            "started_at": started_at.isoformat(),
-            "mode": str(step.mode),
-            "direction": str(step.direction),
-            "pattern": str(step.pattern),
-            "measured_side": self.measured_side,
-            "parameters": step.task.model_dump(mode="json"),
-            "retry_below_score": phase.retry_below_score,
-            "supply_v": self.engine.supply_voltage_v,
             "live_score": score,
-            "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}]
-            + (
-                [
-                    {
-                        "t_s": channels["t_s"][-1] if recorded.n_samples else 0.0,
-                        "kind": "task_abort",
-                        "detail": {"reason": abort_reason, "dropped_rows": recorded.dropped_rows},
-                    }
-                ]
-                if abort_reason
-                else []
-            ),
         }
+        if abort_reason is not None:
+            end_t = float(channels["t_s"][-1]) if recorded.n_samples else 0.0
+            metadata["events"] = [
+                *metadata["events"],
+                {
+                    "t_s": end_t,
+                    "kind": "task_abort",
+                    "detail": {"reason": abort_reason, "dropped_rows": recorded.dropped_rows},
+                },
+            ]
         return FinishedTask(metadata=metadata, channels=channels, score=score)
 
     def _phase(self, step: Step) -> PhaseSpec:
@@ -366,8 +395,12 @@ class ProtocolRunner:
                     return
             if not asked:
                 asked = True
-                self._emit("align", phase_index=step.phase_index, task_index=step.task_index,
-                           message=f"bring both handles to {math.degrees(start_rad):.0f}°")
+                self._emit(
+                    "align",
+                    phase_index=step.phase_index,
+                    task_index=step.task_index,
+                    message=f"bring both handles to {math.degrees(start_rad):.0f}°",
+                )
             if self._ctl.stop:
                 raise _Stopped
             if self._ctl.pause or self.engine.fault is not None:
@@ -375,13 +408,18 @@ class ProtocolRunner:
                 await self._hold_until_resumed()
             await asyncio.sleep(self.poll_s * 4)
 
-    async def _wait_task(self, n_samples: int) -> str | None:
+    async def _wait_task(self, n_samples: int, task_id: str) -> str | None:
         """Until the reference has run out; returns why it was cut short, if it was."""
         engine = self.engine
         self._step_end_tick = engine.ticks + n_samples
         begun = False
+        loop = asyncio.get_running_loop()
+        next_journal = loop.time() + self.journal_every_s
         while True:
             self.recorder.poll()
+            if self.journal is not None and loop.time() >= next_journal:
+                next_journal = loop.time() + self.journal_every_s
+                await asyncio.to_thread(self.journal.append, task_id, self.recorder.take_new())
             if self._ctl.stop:
                 engine.submit(StopTask())
                 await self._settle()

@@ -24,4 +24,3 @@ class VirtualSubjectHooks:
 
     def on_task_end(self, step: Step) -> None:
         self.subject.end_task()
-

@@ -229,3 +229,20 @@ def test_cli_serves_and_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+async def test_stop_leaves_the_rig_safe_and_finalized(tmp_path: Path) -> None:
+    from gateway.engine import DriveMode, SetDriveMode
+    from gateway.loop.ring import FLAG_RELAY
+    from gateway.rig.base import RigState
+
+    gw = await started(GatewayApp(make_settings(tmp_path), make_options()))
+    r = await open_reader(gw)
+    gw.engine.submit(SetDriveMode(DriveMode.COUPLED))
+    await until(lambda: bool((latest := gw.engine.ring.latest()) and latest.flags & FLAG_RELAY))
+    await gw.stop()
+    await r.task  # closed by the server (going away)
+    assert r.ws.close_code == 1001
+    assert not gw.engine.running and gw.engine.rig.state is RigState.FINALIZED
+    applied = gw.engine.rig.applied  # type: ignore[attr-defined]
+    assert not applied.relay_closed and not applied.bridge_enabled

@@ -12,6 +12,8 @@ import os
 import stat
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -88,6 +90,11 @@ class Host:
 
 def make_fw(**kw: object) -> Firmware:
     return Firmware(SimRig(RigParams().without_limbs(), None), **kw)  # type: ignore[arg-type]
+
+
+def fault_of(fw: Firmware) -> FirmwareFault:
+    """The latched fault, read afresh (a call, so type checkers don't narrow it)."""
+    return fw.fault
 
 
 def of(frames: list[Frame], kind: type) -> list:  # type: ignore[type-arg]
@@ -213,7 +220,7 @@ def test_latch_holds_until_clear_fault_with_outputs_off() -> None:
     host.step(host.command(Command(0.0, True, True, clear_fault=True)))
     assert fw.fault == FirmwareFault.WATCHDOG
     out = host.step(host.command(Command(clear_fault=True)))
-    assert fw.fault == FirmwareFault.NONE
+    assert fault_of(fw) == FirmwareFault.NONE
     assert any(isinstance(f, StatusFrame) and f.fault == 0 for f in out)
     host.step(host.command(RELAY_BRIDGE))
     assert fw.applied.relay_closed
@@ -239,7 +246,7 @@ def test_hello_clears_the_latch_and_forgets_the_limits() -> None:
         host.step()
     assert fw.fault == FirmwareFault.WATCHDOG
     host.hello()
-    assert fw.fault == FirmwareFault.NONE and fw.limits is None and not fw.armed
+    assert fault_of(fw) == FirmwareFault.NONE and fw.limits is None and not fw.armed
 
 
 # --------------------------------------------------------------- own limits
@@ -336,3 +343,43 @@ def test_cli_rejects_bad_gear_ratios() -> None:
         timeout=30,
     )
     assert r.returncode == 2 and "N1,N2" in r.stderr
+
+
+def test_hardware_estop_latches_and_clears_only_once_released() -> None:
+    fw = make_fw()
+    host = Host(fw)
+    host.session()
+    fw.set_estop(True)
+    (s,) = of(host.step(host.command(RELAY_BRIDGE)), SensorFrame)
+    assert fw.fault == FirmwareFault.ESTOP_BUTTON and s.status & StatusBits.ESTOP_BUTTON
+    assert not fw.applied.relay_closed
+    host.step(host.command(Command(clear_fault=True)))
+    assert fw.fault == FirmwareFault.ESTOP_BUTTON  # still pressed
+    fw.set_estop(False)
+    host.step(host.command(Command(clear_fault=True)))
+    assert fault_of(fw) == FirmwareFault.NONE
+
+
+def test_periodic_fault_flags_inject_on_the_wire(tmp_path: Path) -> None:
+    from gateway.rig.serial.driver import SerialRig, SerialRigConfig
+
+    link = str(tmp_path / "rig")
+    args = ["--drop-every-ms", "20", "--flip-every-ms", "30", "--garbage-every-ms", "45",
+            "--unplug-after-ms", "600", "--replug-after-ms", "100"]  # fmt: skip
+    with EmulatorProcess(args, link=link) as emu:
+        assert emu.path == link
+        cfg = SerialRigConfig(watchdog_s=0.1, backoff_initial_s=0.02, backoff_max_s=0.1)
+        rig = SerialRig(link, SafetyLimits(comms_timeout_s=0.2), cfg)
+        rig.configure()
+        try:
+            rig.activate()
+            deadline = time.monotonic() + 10.0
+            while rig.counters()["reconnects"] < 1 and time.monotonic() < deadline:
+                rig.read()
+                rig.write(Command())
+            c = rig.counters()
+            assert c["lost_frames"] > 0 and c["crc_errors"] + c["framing_errors"] > 0
+            assert c["disconnects"] >= 1 and c["reconnects"] >= 1  # unplugged, replugged
+            assert emu.wait_event("unplugged") and emu.wait_event("plugged")["path"] == link
+        finally:
+            rig.finalize()

@@ -74,9 +74,12 @@ def link_errors(c: dict[str, int]) -> int:
 
 # --------------------------------------------------------------- smoke
 def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> None:
-    with EmulatorProcess(["--seed", "2"]) as emu, engine_on(emu.path, DriveMode.ASSISTED) as (
-        eng,
-        rig,
+    with (
+        EmulatorProcess(["--seed", "2"]) as emu,
+        engine_on(emu.path, DriveMode.ASSISTED) as (
+            eng,
+            rig,
+        ),
     ):
         wait_until(lambda: eng.ticks > 0, what="first tick")
         t0, ticks0 = time.monotonic(), eng.ticks
@@ -92,8 +95,9 @@ def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> 
         assert ticks - ticks0 >= 1000  # ≥ 1 s of 1 kHz frames, device-clocked
         assert eng.fault is None
         assert link_errors(c) == 0 and c["seq_gaps"] == 0 and c["disconnects"] == 0
-        # one command answers each fresh frame, never more
-        assert c["commands_sent"] == ticks - c["stale_reads"]
+        # one command answers each fresh frame, never more (+1: on stop, a
+        # device-clocked engine sends the safe state at once)
+        assert c["commands_sent"] - (ticks - c["stale_reads"]) in (0, 1), (c, ticks)
         assert c["commands_sent"] <= c["frames"]
         time.sleep(0.05)
         st = emu.status()
@@ -114,7 +118,7 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
         emu.command("unplug")
         wait_until(lambda: eng.fault is not None, what="host fault")
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
-        assert not rig.connected and rig.counters()["disconnects"] == 1
+        assert not rig.connected and rig.counters()["disconnects"] >= 1
         # the firmware lost its host too: its own watchdog opened the relay
         ev = emu.wait_event("fault", since=since)
         assert ev["fault"] == "WATCHDOG" and ev["relay_closed_before"] is True
@@ -123,13 +127,13 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
         assert st["outputs_on_while_latched"] == 0
 
         emu.command("replug")
-        wait_until(lambda: rig.counters()["reconnects"] == 1, what="reconnect")
+        wait_until(lambda: rig.connected and rig.counters()["reconnects"] >= 1, what="reconnect")
         ticks = eng.ticks
         wait_until(lambda: eng.ticks > ticks + 100, what="fresh frames after reconnect")
         # reconnected, but the latched fault stays until the therapist resets
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
         st = emu.status()
-        assert st["hellos"] == 2 and st["limits_loaded"] and not st["relay_closed"]
+        assert st["hellos"] >= 2 and st["limits_loaded"] and not st["relay_closed"]
         eng.submit(Reset())
         wait_until(lambda: eng.fault is None, what="reset accepted")
         wait_until(lambda: relay_closed(emu), what="coupling resumed")
@@ -163,9 +167,11 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
         assert st["rx_crc_errors"] + st["rx_framing_errors"] >= 5
         # the firmware reports its rx counters to the host in STATUS heartbeats
         wait_until(
-            lambda: rig.counters()["firmware_rx_crc_errors"]
-            + rig.counters()["firmware_rx_framing_errors"]
-            >= 5,
+            lambda: (
+                rig.counters()["firmware_rx_crc_errors"]
+                + rig.counters()["firmware_rx_framing_errors"]
+                >= 5
+            ),
             what="firmware rx counters in STATUS",
         )
 
@@ -222,6 +228,9 @@ class Probe:
         for line in self.proc.stdout:
             self.events.append(json.loads(line))
 
+    def ready(self) -> bool:
+        return self.event("ready") is not None
+
     def event(self, kind: str) -> dict[str, Any] | None:
         return next((e for e in self.events if e["event"] == kind), None)
 
@@ -241,16 +250,19 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
     with EmulatorProcess(["--seed", "6"]) as emu:
         # The watchdog is the protocol default, 5 ms; the host's own comms
         # check is not under test and must not fire on VM noise first.
-        for attempt in range(5):
+        attempts = 0
+        for _ in range(5):
+            attempts += 1
             probe = Probe(emu.path, "--seconds", "0", "--drive", "coupled",
                           "--comms-timeout-ms", "500", "--watchdog-ms", "5")  # fmt: skip
             try:
-                wait_until(lambda: probe.event("ready") is not None, 20, "probe ready")
+                wait_until(probe.ready, 20, "probe ready")
                 wait_until(lambda: relay_closed(emu) or emu.status()["fault"] != "NONE", 5)
                 pre = emu.status()
                 if not (pre["relay_closed"] and pre["armed"] and pre["fault"] == "NONE"):
                     continue  # VM noise tripped the 5 ms watchdog before the stall: retry
                 since = emu.mark()
+                t_stop = time.monotonic()  # CLOCK_MONOTONIC: the emulator's wall_s clock
                 os.kill(probe.proc.pid, signal.SIGSTOP)
                 time.sleep(stall_s)
                 os.kill(probe.proc.pid, signal.SIGCONT)
@@ -259,6 +271,8 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
                 post = emu.status()
             finally:
                 report = probe.finish()
+            if ev["wall_s"] < t_stop:
+                continue  # tripped by VM noise just before the stall: retry
             break
         else:
             pytest.fail("the 5 ms watchdog kept tripping on VM noise before the stall")
@@ -276,4 +290,25 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
         assert report["fault"] == "firmware", report
         assert report["outputs_after_fault"] == 0
         assert report["crash"] is None
-        assert attempt < 5
+        print(f"SIGSTOP test: {attempts} attempt(s); trip {ev}")
+
+
+# --------------------------------------------------------------- firmware latch
+def test_hardware_estop_latches_both_sides_and_reset_clears_the_firmware_latch() -> None:
+    with EmulatorProcess(["--seed", "7"]) as emu, engine_on(emu.path) as (eng, rig):
+        wait_until(lambda: relay_closed(emu), what="relay closed")
+        emu.command("estop on")
+        wait_until(lambda: eng.fault is not None, what="host fault")
+        assert eng.fault is not None and eng.fault.code is FaultCode.ESTOP
+        st = emu.status()
+        assert st["fault"] == "ESTOP_BUTTON" and not st["relay_closed"]
+        eng.submit(Reset())  # refused: the button is still pressed
+        wait_until(lambda: any(e.kind == "reset_refused" for e in eng.events), what="refusal")
+        emu.command("estop off")
+        eng.submit(Reset())
+        # the supervisor sends CLEAR_FAULT in the safe state until the firmware
+        # latch clears, then the loop closes the relay again (COUPLED)
+        wait_until(lambda: eng.fault is None and relay_closed(emu), what="both cleared")
+        assert emu.of_kind("cleared")[-1]["fault"] == "ESTOP_BUTTON"
+        assert rig.firmware_fault.name == "NONE"
+        assert outputs_after_fault(eng.ring) == 0

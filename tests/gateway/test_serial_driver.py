@@ -7,6 +7,7 @@ descheduled process cannot trip them; assertions are on states and counters.
 
 from __future__ import annotations
 
+import itertools
 import math
 import os
 import time
@@ -108,7 +109,7 @@ def test_read_blocks_for_the_next_frame_and_seq_advances(rig: SerialRig) -> None
         s = rig.read()
         rig.write(SAFE_COMMAND)
         seqs.append(s.seq)
-    assert all(b > a for a, b in zip(seqs, seqs[1:], strict=False))
+    assert all(b > a for a, b in itertools.pairwise(seqs))
     c = rig.counters()
     assert c["connected"] == 1 and c["frames"] >= 50
     assert c["crc_errors"] == c["framing_errors"] == 0
@@ -124,7 +125,7 @@ def test_frames_stopping_gives_the_stale_sample_after_the_timeout(
         rig.activate()
         first = rig.read()
         rig.write(SAFE_COMMAND)
-        emulator.command("drop 400")  # frames stop for 400 ms
+        emulator.command("drop 5000")  # frames stop (until "clear")
         time.sleep(0.05)
         last = rig.read()  # whatever was already in flight
         rig.write(SAFE_COMMAND)
@@ -153,7 +154,7 @@ def test_safer_command_goes_out_even_after_a_stale_read(emulator: EmulatorProces
         rig.activate()
         rig.read()
         assert rig.write(COUPLED).relay_closed
-        emulator.command("drop 300")
+        emulator.command("drop 5000")
         time.sleep(0.05)
         rig.read()
         rig.read()  # stale

@@ -163,6 +163,8 @@ def test_interactive_other_limb_follows_mode() -> None:
     assert all(limb.torques(0.3 + i * 1e-3, State())[0] == 0.0 for i in range(300))
     with pytest.raises(ValueError):
         limb.set_mode("hovering", "right-to-left", "unilateral")
+    limb.set_positioning(True)  # between tasks both handles are held together
+    assert all(limb.torques(0.6 + i * 1e-3, State())[0] != 0.0 for i in range(1, 50))
 
 
 def test_interactive_input_validation_and_threads() -> None:
@@ -216,12 +218,13 @@ class Hold:
     theta_ref_rad: Any
 
 
+@pytest.mark.parametrize("how", ["hold_posture", "reference"])
 @pytest.mark.parametrize(
     ("mode", "pattern"),
     [("active-assisted", "bimanual"), ("passive-driven", "bimanual"),
      ("active-resisted", "unilateral")],
 )
-def test_subject_aligns_free_handles_at_the_start_angle(mode: str, pattern: str) -> None:
+def test_subject_aligns_free_handles_at_the_start_angle(mode: str, pattern: str, how: str) -> None:
     from gateway.rig.base import SAFE_COMMAND
     from gateway.rig.sim.physics import PhysicsState
 
@@ -231,13 +234,22 @@ def test_subject_aligns_free_handles_at_the_start_angle(mode: str, pattern: str)
     rig.configure()
     rig.activate()
     rig.physics.set_state(PhysicsState(0.0, math.radians(12.0), 0.0, math.radians(-3.0), 0.0))
-    start = math.radians(5.0)
+    start = math.radians(25.0)
     n = 6000
+    # The roles of the coming task are known; the hold must not depend on them.
     vs.set_task(Hold(np.arange(n) * 1e-3, np.full(n, start)), mode, "right-to-left", pattern)
+    if how == "hold_posture":
+        vs.hold_posture(start)
+    peak = 0.0
     for _ in range(n):  # relay open: the handles are independent
         rig.read()
         rig.write(SAFE_COMMAND)
+        info = rig.physics.info
+        peak = max(peak, abs(info.accel_1_rad_s2), abs(info.accel_2_rad_s2))
     ph = rig.physics
     assert abs(math.degrees(ph.theta_1 - ph.theta_2)) < 1.0
-    assert math.degrees(ph.theta_1) == pytest.approx(5.0, abs=2.0)
+    assert math.degrees(ph.theta_1) == pytest.approx(25.0, abs=1.5)
     assert abs(math.degrees(ph.omega_1)) < 2.0 and abs(math.degrees(ph.omega_2)) < 2.0
+    assert math.degrees(peak) < 400.0  # well inside the 500 °/s² trip
+    vs.end_task()
+    assert vs.tasks_done == 0  # positioning is not practice

@@ -94,3 +94,33 @@ export async function call<T>(pending: Promise<SdkResult<T>>): Promise<Result<T>
   }
   return { ok: false, error: toApiError(result.error, response?.status), response };
 }
+
+// Dashboards, session report, cohorts and clinical assessments (issue 8).
+export {
+  subjectProgressApiV1SubjectsSubjectIdProgressGet as getSubjectProgress,
+  sessionReportApiV1SessionsSessionIdReportGet as getSessionReport,
+  getTaskSamplesApiV1TasksTaskIdSamplesGet as getTaskSamples,
+  cohortGroupsApiV1CohortsGroupsGet as getCohortGroups,
+  cohortCompareApiV1CohortsCompareGet as compareCohorts,
+  cohortCompareCsvApiV1CohortsCompareCsvGet as compareCohortsCsv,
+  listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet as listAssessments,
+  createAssessmentApiV1SubjectsSubjectIdAssessmentsPost as createAssessment,
+  deleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDelete as deleteAssessment,
+} from './generated/sdk.gen';
+export type {
+  AssessmentCreate,
+  AssessmentList,
+  AssessmentOut,
+  CohortComparison,
+  HotellingOut,
+  MetricInfo,
+  PairedOut,
+  PhaseEffect,
+  ProgressSession,
+  ProgressTask,
+  SessionReport,
+  SubjectProgress,
+  TaskOut,
+  TimelineItem,
+  Trend,
+} from './generated/types.gen';

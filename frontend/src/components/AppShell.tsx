@@ -20,6 +20,9 @@ export function AppShell() {
           <NavLink to="/subjects" end={false}>
             Subjects
           </NavLink>
+          <NavLink to="/cohorts">Cohorts</NavLink>
+          <NavLink to="/console">Console</NavLink>
+          <NavLink to="/train">Training</NavLink>
         </nav>
         <div className="shell__user">
           <span data-testid="current-user">

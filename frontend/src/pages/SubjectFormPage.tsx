@@ -170,6 +170,7 @@ export function SubjectFormPage() {
             <Link to="/subjects">Subjects</Link> <span aria-hidden="true">›</span>
           </p>
           <h1 id="subject-heading">{isNew ? 'New subject' : `Subject ${subject?.code ?? ''}`}</h1>
+          {subject && <Link to={`/subjects/${subject.id}/progress`} data-testid="subject-progress-link">Progress and assessments</Link>}
         </div>
         {subject && (
           <p className="muted meta">

@@ -72,8 +72,10 @@ from gateway.rig.base import (
     StatusBits,
 )
 from gateway.rig.serial.codec import (
+    DUTY_SCALE,
     PROTOCOL_VERSION,
     SEQ_MODULUS,
+    CommandFlags,
     CommandFrame,
     Decoder,
     FirmwareFault,
@@ -106,6 +108,12 @@ _HALF = SEQ_MODULUS // 2
 #: Bytes per os.read; a full read means more may be waiting.
 _CHUNK = 4096
 _LIMITS_LOADED = int(StatusFlags.LIMITS_LOADED)
+_BRIDGE = int(CommandFlags.BRIDGE_ENABLE)
+_RELAY = int(CommandFlags.RELAY_CLOSE)
+_CLEAR = int(CommandFlags.CLEAR_FAULT)
+_TORQUE_BIT = int(StatusBits.TORQUE_CHANNELS)
+#: wire status word → StatusBits (constructing an IntFlag costs µs per tick)
+_STATUS_CACHE: dict[int, StatusBits] = {}
 
 
 # ----------------------------------------------------------------- errors
@@ -221,6 +229,10 @@ def firmware_limits(
 _HANGUP = select.POLLHUP | select.POLLERR | select.POLLNVAL
 
 
+#: Consecutive "readable, 0 bytes" results taken as a hang-up (see read_after_wait).
+_MAX_EMPTY_READS = 1000
+
+
 class _Hangup(OSError):
     """The port went away under us."""
 
@@ -229,7 +241,7 @@ class _Link:
     """One open port: the pyserial object (open, termios, exclusive lock) and
     its raw non-blocking fd, which the hot path uses directly."""
 
-    __slots__ = ("_poll", "fd", "ser")
+    __slots__ = ("_poll", "empty_reads", "fd", "ser")
 
     def __init__(self, path: str, baudrate: int) -> None:
         try:
@@ -239,6 +251,7 @@ class _Link:
         except (serial.SerialException, OSError, ValueError) as exc:
             raise SerialPortError(_port_message(path, exc)) from None
         self.fd = self.ser.fileno()
+        self.empty_reads = 0
         self._poll = select.poll()
         self._poll.register(self.fd, select.POLLIN | _HANGUP)
         fl = fcntl.fcntl(self.fd, fcntl.F_GETFL)
@@ -269,14 +282,24 @@ class _Link:
 
     def read_after_wait(self, revents: int) -> bytes:
         """Read once :meth:`wait` said something happened; raise _Hangup if the
-        port is gone (hang-up, or readable with nothing to read, as pyserial
-        reads it)."""
+        port is gone (POLLHUP/POLLERR with nothing left to read).
+
+        "Readable but 0 bytes" alone is *not* a hang-up: ttys (ptys under
+        load, some USB serial drivers) report it spuriously — pyserial's
+        "device reports readiness to read but returned no data" (pyserial
+        issue #341). Only a long run of them counts, so a device that signals
+        removal no other way is still noticed.
+        """
         data = self.read_available()
-        if revents & _HANGUP and not data:
+        if data:
+            self.empty_reads = 0
+            return data
+        if revents & _HANGUP:
             raise _Hangup("port hung up (device removed or closed by the rig)")
-        if not data:
-            raise _Hangup("port readable but returned no data (device removed?)")
-        return data
+        self.empty_reads += 1
+        if self.empty_reads >= _MAX_EMPTY_READS:
+            raise _Hangup(f"port readable but returned no data {_MAX_EMPTY_READS} times")
+        return b""
 
     def write(self, data: bytes) -> int:
         try:
@@ -334,7 +357,6 @@ class SerialRig(Rig):
         self._s2 = -1
         self._sensor_wire_seq = 0  # wire seq of the newest sensor frame (answered next)
         self._fresh = False  # a sensor frame was read since the last command
-        self._rx_time = 0.0
         self._last_sample = SensorSample(0, 0.0, 0, 0, 0.0, StatusBits.NONE)
         self._last_sent: Command = SAFE_COMMAND
         self._partial = False  # the previous write was cut short
@@ -432,6 +454,8 @@ class SerialRig(Rig):
             # Validate now, in the caller's thread (encode raises ValueError).
             encode(firmware_limits(limits, self.firmware.gear_ratios, self.config))
         self.limits = limits
+        if self.config.frame_timeout_s is None:
+            self.frame_timeout_s = limits.comms_timeout_s  # keep pace with the supervisor
         if self._state is RigState.ACTIVE:
             self._limits_loaded = False
             self._pending.append(
@@ -531,10 +555,24 @@ class SerialRig(Rig):
         except OSError as exc:  # _Hangup included
             self._link_lost(link, str(exc) or type(exc).__name__)
             return self._stale()
-        self._rx_time = time.perf_counter()
         self._sensor_wire_seq = newest.seq
         self._fresh = True
-        sample = newest.to_sample(seq=self._sample_seq(newest))
+        # SensorFrame.to_sample, minus the IntFlag construction per tick
+        # (enum calls dominate the per-tick cost otherwise).
+        f = newest
+        st = f.status
+        bits = _STATUS_CACHE.get(st)
+        if bits is None:
+            bits = _STATUS_CACHE[st] = StatusBits(st)
+        if st & _TORQUE_BIT:
+            t1: float | None = f.torque_1_mnm * 1e-3
+            t2: float | None = f.torque_2_mnm * 1e-3
+        else:
+            t1 = t2 = None
+        sample = SensorSample(
+            self._sample_seq(f), f.t_us * 1e-6, f.counts_1, f.counts_2,
+            f.current_ma * 1e-3, bits, t1, t2,
+        )  # fmt: skip
         self._last_sample = sample
         return sample
 
@@ -572,7 +610,11 @@ class SerialRig(Rig):
         self._fresh = False
         self.commands_sent += 1
         self._recent_cmds.append((self._sensor_wire_seq, seq))
-        applied = frame.to_command()
+        # CommandFrame.to_command without IntFlag arithmetic (hot path).
+        raw, flags = frame.duty, frame.flags
+        applied = Command(
+            raw / DUTY_SCALE, bool(flags & _BRIDGE), bool(flags & _RELAY), bool(flags & _CLEAR)
+        )
         self._last_sent = applied
         return applied
 

@@ -90,6 +90,7 @@ class InteractiveLimb(LimbPair):
         self._positioning = False  # the person drives in the mode's roles at all times
         self._set_roles(mode, direction, pattern)
         self._pending_roles: tuple[object, object, object] | None = None  # from set_mode
+        self._pending_positioning: bool | None = None
         # Real-time state (touched by the tick thread only).
         self._target: float | None = None
         self._target_w = 0.0
@@ -127,6 +128,11 @@ class InteractiveLimb(LimbPair):
         with self._lock:
             self._pending_roles = (mode, direction, pattern)
 
+    def set_positioning(self, on: bool) -> None:
+        """Between tasks (loop open): both handles follow the input together, as when a
+        therapist places the limp or free handle (see ``VirtualSubject``)."""
+        self._pending_positioning = bool(on)
+
     # --- real-time side ----------------------------------------------------------
     def torques(self, t_s: float, state: HandleState) -> tuple[float, float]:
         """Handle-side limb torques (τ_limb,1, τ_limb,2) in N·m for this tick."""
@@ -134,6 +140,10 @@ class InteractiveLimb(LimbPair):
         if roles is not None:
             self._pending_roles = None
             self._set_roles(*roles)
+        positioning = self._pending_positioning
+        if positioning is not None:
+            self._pending_positioning = None
+            self._set_positioning(positioning)
         cfg = self.input_config
         th1 = state.theta_1_rad
         w1 = state.omega_1_rad_s

@@ -43,6 +43,14 @@ unless cited):
   - unilateral: only the active limb holds a handle; the other handle is free
     (zero limb torque), unless ``helper_on_free_handle`` models a second
     person loading it as in [LI] §4.3 (training No. 3).
+* **Positioning.** Between tasks, and while a reference does not move (the
+  runner's "bring both handles to the start angle" hold), both handles are held
+  actively in every mode and pattern (the therapist places a limp or free
+  handle, as on the real rig), and the aim has no drift. Whenever two handles
+  are held actively, each arm also holds its own handle: a differential
+  stiffness (with integral) about the pair's mean, which sums to zero, vanishes
+  while the loop mirrors the handles and closes their gap when the loop is
+  open (between tasks, after a fault).
 * **Impairment** (``impaired_side``): weakness scales that limb's torque cap;
   spasticity adds velocity-dependent resistance above a velocity threshold.
 * **Learning**: after each task (``end_task``) the delay, visual gains, aim
@@ -228,6 +236,8 @@ class SubjectConfig(BaseModel):
     visual_integral_initial_1_s: float = Field(1.0, ge=0)
     visual_integral_final_1_s: float = Field(
         1.6, ge=0, description="Integral gain (1/s) of the delayed seen error.")
+    visual_error_limit_deg: float = Field(
+        5.0, gt=0, description="Bound of the seen error the visual loop acts on.")
     visual_integral_limit_deg: float = Field(
         8.0, gt=0, description="Anti-windup bound of the visual correction.")
 
@@ -259,6 +269,11 @@ class SubjectConfig(BaseModel):
         1.5, ge=0, description="Integral gain (1/s) with which the subject closes the gap "
         "between the two handles it holds (matters when the loop is open).")
     centre_integral_limit_deg: float = Field(5.0, gt=0)
+    centre_gap_limit_deg: float = Field(
+        3.0, gt=0, description="Gap beyond which the centring effort stops growing.")
+    positioning_speed_rad_s: float = Field(
+        math.radians(15.0), gt=0, description="Speed at which the held posture moves to a "
+        "new angle between tasks (hold_posture) and a task's start offset is removed.")
 
     # --- force sharing ---
     assist_share: float = Field(
@@ -405,6 +420,7 @@ class LimbPair:
         self._roles = _Roles.positioning(self._active)
         self._xd = 0.0  # integral of the handles' gap (differential centring)
         self._centre_limit = math.radians(self.config.centre_integral_limit_deg)
+        self._centre_gap_limit = math.radians(self.config.centre_gap_limit_deg)
 
     def _set_roles(self, mode: object, direction: object, pattern: object) -> None:
         mode_s, pattern_s = mode_value(mode), mode_value(pattern)
@@ -473,7 +489,11 @@ class LimbPair:
             xd = self._xd + c.centre_integral_1_s * gap * self.dt_s
             xd = lim if xd > lim else (-lim if xd < -lim else xd)
             self._xd = xd
-            d = 0.5 * (k * (gap + xd) + b * (w2 - w1))
+            # A large gap is closed at a bounded effort, not with a torque step.
+            g = gap + xd
+            glim = self._centre_gap_limit
+            g = glim if g > glim else (-glim if g < -glim else g)
+            d = 0.5 * (k * g + b * (w2 - w1))
             v1 += d
             v2 -= d
         noise_cv = self._noise_cv
@@ -549,7 +569,9 @@ class VirtualSubject(LimbPair):
         self._task_index = 0  # tasks started, for per-task seeds
         self._has_task = False
         self._t0: float | None = None
-        self._hold: float | None = None
+        self._hold: float | None = None  # commanded hold angle between tasks
+        self._hold_target: float | None = None  # where hold_posture asked to go
+        self._x_hold = 0.0  # integral action of the hold (friction, gravity residual)
         self._n = 0
         self._ref: list[float] = []
         self._plan_th: list[float] = []
@@ -562,7 +584,9 @@ class VirtualSubject(LimbPair):
         self._ring: list[float] = [0.0]
         self._ring_ref: list[float] = [0.0]
         self._x = 0.0
+        self._x0 = 0.0  # start offset, removed at positioning speed
         self._e_v = 0.0
+        self._e_limit = math.radians(self.config.visual_error_limit_deg)
         self._theta_c = 0.0
         self._last_tick = -1
         self.learned = self.learned_params()
@@ -659,11 +683,13 @@ class VirtualSubject(LimbPair):
         self._drift = drift.tolist()
         self._noise_act = noise_act.tolist()
         self._noise_help = noise_help.tolist()
+        self._e_limit = math.radians(c.visual_error_limit_deg)
         self._delay_ticks = max(0, round(lp.visual_delay_s / dt))
         size = self._delay_ticks + 1
         self._ring = [float("nan")] * size
         self._ring_ref = [float("nan")] * size
         self._x = 0.0
+        self._x0 = 0.0
         self._e_v = 0.0
         self._last_tick = -1
         mid = 0.5 * (float(ref.min()) + float(ref.max()))
@@ -679,14 +705,21 @@ class VirtualSubject(LimbPair):
         """
         if self._has_task:
             self.end_task()
-        self._hold = float(angle_rad)
+        # The commanded angle slews there (positioning_speed_rad_s) rather than
+        # jumping: a step would fling free handles past the acceleration limit.
+        self._hold_target = float(angle_rad)
 
     def end_task(self) -> None:
-        """Finish the task: count it as practice and hold the current posture."""
-        if self._has_task:
+        """Finish the task: count it as practice and hold the current posture.
+
+        A positioning hold (a reference that does not move) is not practice.
+        """
+        if self._has_task and not self._positioning:
             self.tasks_done += 1
         # Hold the last commanded posture, so ending a task is bumpless too.
         self._hold = self._theta_c if self._has_task and self._last_tick >= 0 else None
+        self._hold_target = None
+        self._x_hold = 0.0
         self._has_task = False
         self._set_positioning(True)
         self.learned = self.learned_params()
@@ -708,8 +741,9 @@ class VirtualSubject(LimbPair):
             if self._last_tick < 0:
                 # Bumpless start: the commanded posture begins where the subject
                 # was holding (or is), and vision then pulls it onto the plan.
-                start = self._hold if self._hold is not None else seen
-                self._x = start - self._plan_th[0] - self._drift[0]
+                start = self._theta_c if self._hold is not None else seen
+                self._x0 = start - self._plan_th[0] - self._drift[0]
+                self._x = 0.0
             i = round((t_s - self._t0) / self.dt_s)
             if i < 0:
                 i = 0
@@ -721,30 +755,63 @@ class VirtualSubject(LimbPair):
             size = len(ring)
             slot = i % size
             if i != self._last_tick:
+                # The start offset is removed by a deliberate movement at a bounded
+                # speed; the subject expects it, so vision does not fight it.
+                x0 = self._x0
+                if x0 != 0.0:
+                    step = c.positioning_speed_rad_s * self.dt_s
+                    x0 = x0 - step if x0 > step else (x0 + step if x0 < -step else 0.0)
+                    self._x0 = x0
                 old_seen = ring[slot]
                 old_ref = self._ring_ref[slot]
                 ring[slot] = seen
                 # The subject compares the handle with where it *thinks* the
                 # centre is, so the aim drift is not corrected by vision.
-                self._ring_ref[slot] = self._ref[k] + self._drift[k]
+                self._ring_ref[slot] = self._ref[k] + self._drift[k] + x0
                 e_v = 0.0 if old_seen != old_seen else old_ref - old_seen  # NaN: not yet seen
+                # A subject answers a large error with a controlled movement, not
+                # a proportional jump (and a positioning hold may start far off).
+                elim = self._e_limit
+                e_v = elim if e_v > elim else (-elim if e_v < -elim else e_v)
                 lim = math.radians(c.visual_integral_limit_deg)
                 x = self._x + self.learned.visual_integral_1_s * e_v * self.dt_s
                 self._x = lim if x > lim else (-lim if x < -lim else x)
                 self._e_v = e_v
                 self._last_tick = i
             e_v = self._e_v
-            theta_c = self._plan_th[k] + self._drift[k] + self._x + self.learned.visual_gain * e_v
+            theta_c = (
+                self._plan_th[k] + self._drift[k] + self._x0 + self._x
+                + self.learned.visual_gain * e_v
+            )
             self._theta_c = theta_c
             omega_c = self._plan_w[k]
             ff = self._ff[k]
             n1 = self._noise_act[k]
             n2 = self._noise_help[k]
         else:
-            if self._hold is None:
-                self._hold = seen
-            theta_c = self._hold
+            hold = self._hold
+            if hold is None:
+                hold = seen
             omega_c = 0.0
+            target = self._hold_target
+            if target is not None and target != hold:
+                step = c.positioning_speed_rad_s * self.dt_s
+                if target > hold + step:
+                    hold += step
+                    omega_c = c.positioning_speed_rad_s
+                elif target < hold - step:
+                    hold -= step
+                    omega_c = -c.positioning_speed_rad_s
+                else:
+                    hold = target
+            self._hold = hold
+            # Integral action (what vision does during a task), so friction and
+            # the gravity residual cannot leave the handles short of the target.
+            lim = math.radians(c.visual_integral_limit_deg)
+            xh = self._x_hold + self.learned.visual_integral_1_s * (hold - seen) * self.dt_s
+            self._x_hold = xh = lim if xh > lim else (-lim if xh < -lim else xh)
+            theta_c = hold + xh
+            self._theta_c = theta_c
             ff = 0.0
             n1 = n2 = 0.0
 

@@ -2,7 +2,7 @@
 
 import type { Client, Options as Options2, TDataShape } from './client';
 import { client } from './client.gen';
-import type { AbortSessionApiV1SessionsSessionIdAbortPostData, AbortSessionApiV1SessionsSessionIdAbortPostErrors, AbortSessionApiV1SessionsSessionIdAbortPostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, ClientConfigApiV1ConfigGetData, ClientConfigApiV1ConfigGetErrors, ClientConfigApiV1ConfigGetResponses, CreateRigApiV1RigsPostData, CreateRigApiV1RigsPostErrors, CreateRigApiV1RigsPostResponses, CreateSessionApiV1SessionsPostData, CreateSessionApiV1SessionsPostErrors, CreateSessionApiV1SessionsPostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, GetSessionApiV1SessionsSessionIdGetData, GetSessionApiV1SessionsSessionIdGetErrors, GetSessionApiV1SessionsSessionIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, GetTaskApiV1TasksTaskIdGetData, GetTaskApiV1TasksTaskIdGetErrors, GetTaskApiV1TasksTaskIdGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetData, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, HeartbeatApiV1RigHeartbeatPostData, HeartbeatApiV1RigHeartbeatPostErrors, HeartbeatApiV1RigHeartbeatPostResponses, ListRigsApiV1RigsGetData, ListRigsApiV1RigsGetErrors, ListRigsApiV1RigsGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetData, SessionZipApiV1SessionsSessionIdExportZipGetErrors, SessionZipApiV1SessionsSessionIdExportZipGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetData, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UploadTaskApiV1RigTasksPostData, UploadTaskApiV1RigTasksPostErrors, UploadTaskApiV1RigTasksPostResponses, WebsocketTicketApiV1GatewayTicketsPostData, WebsocketTicketApiV1GatewayTicketsPostErrors, WebsocketTicketApiV1GatewayTicketsPostResponses } from './types.gen';
+import type { AbortSessionApiV1SessionsSessionIdAbortPostData, AbortSessionApiV1SessionsSessionIdAbortPostErrors, AbortSessionApiV1SessionsSessionIdAbortPostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, ClientConfigApiV1ConfigGetData, ClientConfigApiV1ConfigGetErrors, ClientConfigApiV1ConfigGetResponses, CohortCompareApiV1CohortsCompareGetData, CohortCompareApiV1CohortsCompareGetErrors, CohortCompareApiV1CohortsCompareGetResponses, CohortCompareCsvApiV1CohortsCompareCsvGetData, CohortCompareCsvApiV1CohortsCompareCsvGetErrors, CohortCompareCsvApiV1CohortsCompareCsvGetResponses, CohortGroupsApiV1CohortsGroupsGetData, CohortGroupsApiV1CohortsGroupsGetErrors, CohortGroupsApiV1CohortsGroupsGetResponses, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses, CreateRigApiV1RigsPostData, CreateRigApiV1RigsPostErrors, CreateRigApiV1RigsPostResponses, CreateRigSessionApiV1RigSessionsPostData, CreateRigSessionApiV1RigSessionsPostErrors, CreateRigSessionApiV1RigSessionsPostResponses, CreateSessionApiV1SessionsPostData, CreateSessionApiV1SessionsPostErrors, CreateSessionApiV1SessionsPostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses, GetSessionApiV1SessionsSessionIdGetData, GetSessionApiV1SessionsSessionIdGetErrors, GetSessionApiV1SessionsSessionIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, GetTaskApiV1TasksTaskIdGetData, GetTaskApiV1TasksTaskIdGetErrors, GetTaskApiV1TasksTaskIdGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetData, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, HeartbeatApiV1RigHeartbeatPostData, HeartbeatApiV1RigHeartbeatPostErrors, HeartbeatApiV1RigHeartbeatPostResponses, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses, ListRigsApiV1RigsGetData, ListRigsApiV1RigsGetErrors, ListRigsApiV1RigsGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionReportApiV1SessionsSessionIdReportGetData, SessionReportApiV1SessionsSessionIdReportGetErrors, SessionReportApiV1SessionsSessionIdReportGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetData, SessionZipApiV1SessionsSessionIdExportZipGetErrors, SessionZipApiV1SessionsSessionIdExportZipGetResponses, SubjectProgressApiV1SubjectsSubjectIdProgressGetData, SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors, SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetData, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UploadTaskApiV1RigTasksPostData, UploadTaskApiV1RigTasksPostErrors, UploadTaskApiV1RigTasksPostResponses, WebsocketTicketApiV1GatewayTicketsPostData, WebsocketTicketApiV1GatewayTicketsPostErrors, WebsocketTicketApiV1GatewayTicketsPostResponses } from './types.gen';
 
 export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends boolean = boolean, TResponse = unknown> = Options2<TData, ThrowOnError, TResponse> & {
     /**
@@ -36,6 +36,41 @@ export const loginApiV1AuthLoginPost = <ThrowOnError extends boolean = false>(op
 export const logoutApiV1AuthLogoutPost = <ThrowOnError extends boolean = false>(options?: Options<LogoutApiV1AuthLogoutPostData, ThrowOnError>) => (options?.client ?? client).post<LogoutApiV1AuthLogoutPostResponses, LogoutApiV1AuthLogoutPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/auth/logout',
+    ...options
+});
+
+/**
+ * Cohort Compare
+ *
+ * Two groups (by label or explicit ids): distributions, exact rank-sum between the
+ * groups, paired first-vs-last per group, Hotelling's T² on (θ̄, θ_SD, ω_SD). A test
+ * that cannot be computed has pvalue null and a note.
+ */
+export const cohortCompareApiV1CohortsCompareGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareApiV1CohortsCompareGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareApiV1CohortsCompareGetResponses, CohortCompareApiV1CohortsCompareGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/cohorts/compare',
+    ...options
+});
+
+/**
+ * Cohort Compare Csv
+ *
+ * The per-subject table of the comparison as CSV.
+ */
+export const cohortCompareCsvApiV1CohortsCompareCsvGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareCsvApiV1CohortsCompareCsvGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareCsvApiV1CohortsCompareCsvGetResponses, CohortCompareCsvApiV1CohortsCompareCsvGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/cohorts/compare.csv',
+    ...options
+});
+
+/**
+ * Cohort Groups
+ *
+ * Group labels in use (active subjects) with their subject counts.
+ */
+export const cohortGroupsApiV1CohortsGroupsGet = <ThrowOnError extends boolean = false>(options?: Options<CohortGroupsApiV1CohortsGroupsGetData, ThrowOnError>) => (options?.client ?? client).get<CohortGroupsApiV1CohortsGroupsGetResponses, CohortGroupsApiV1CohortsGroupsGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/cohorts/groups',
     ...options
 });
 
@@ -82,6 +117,21 @@ export const meApiV1MeGet = <ThrowOnError extends boolean = false>(options?: Opt
 export const heartbeatApiV1RigHeartbeatPost = <ThrowOnError extends boolean = false>(options: Options<HeartbeatApiV1RigHeartbeatPostData, ThrowOnError>) => (options.client ?? client).post<HeartbeatApiV1RigHeartbeatPostResponses, HeartbeatApiV1RigHeartbeatPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/heartbeat',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Create Rig Session
+ *
+ * Batch mode: a rig schedules a session for a subject by code (audited as the rig).
+ */
+export const createRigSessionApiV1RigSessionsPost = <ThrowOnError extends boolean = false>(options: Options<CreateRigSessionApiV1RigSessionsPostData, ThrowOnError>) => (options.client ?? client).post<CreateRigSessionApiV1RigSessionsPostResponses, CreateRigSessionApiV1RigSessionsPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/rig/sessions',
     ...options,
     headers: {
         'Content-Type': 'application/json',
@@ -201,6 +251,18 @@ export const sessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGet = <ThrowOnEr
 });
 
 /**
+ * Session Report
+ *
+ * Phases, every attempt with its metrics and pass/fail, phase effects, and the
+ * fault/event timeline. Trajectories: GET /tasks/{task_id}/samples.
+ */
+export const sessionReportApiV1SessionsSessionIdReportGet = <ThrowOnError extends boolean = false>(options: Options<SessionReportApiV1SessionsSessionIdReportGetData, ThrowOnError>) => (options.client ?? client).get<SessionReportApiV1SessionsSessionIdReportGetResponses, SessionReportApiV1SessionsSessionIdReportGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/report',
+    ...options
+});
+
+/**
  * List Subjects
  */
 export const listSubjectsApiV1SubjectsGet = <ThrowOnError extends boolean = false>(options?: Options<ListSubjectsApiV1SubjectsGetData, ThrowOnError>) => (options?.client ?? client).get<ListSubjectsApiV1SubjectsGetResponses, ListSubjectsApiV1SubjectsGetErrors, ThrowOnError>({
@@ -254,11 +316,60 @@ export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError ext
 });
 
 /**
+ * List Assessments
+ *
+ * All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
+ * ROM history.
+ */
+export const listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet = <ThrowOnError extends boolean = false>(options: Options<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData, ThrowOnError>) => (options.client ?? client).get<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/assessments',
+    ...options
+});
+
+/**
+ * Create Assessment
+ */
+export const createAssessmentApiV1SubjectsSubjectIdAssessmentsPost = <ThrowOnError extends boolean = false>(options: Options<CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData, ThrowOnError>) => (options.client ?? client).post<CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/assessments',
+    ...options,
+    headers: {
+        'Content-Type': 'application/json',
+        ...options.headers
+    }
+});
+
+/**
+ * Delete Assessment
+ *
+ * Remove an assessment entered by mistake (its content is kept in the audit log).
+ */
+export const deleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDelete = <ThrowOnError extends boolean = false>(options: Options<DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData, ThrowOnError>) => (options.client ?? client).delete<DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}',
+    ...options
+});
+
+/**
  * Subject Zip
  */
 export const subjectZipApiV1SubjectsSubjectIdExportZipGet = <ThrowOnError extends boolean = false>(options: Options<SubjectZipApiV1SubjectsSubjectIdExportZipGetData, ThrowOnError>) => (options.client ?? client).get<SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/export.zip',
+    ...options
+});
+
+/**
+ * Subject Progress
+ *
+ * Per-task and per-session trends, first-order fits, relative improvement I ([KIM]
+ * Eq. 15) and first-vs-last per phase ([LI] Table VI). Practice runs and aborted
+ * attempts are excluded from every aggregate.
+ */
+export const subjectProgressApiV1SubjectsSubjectIdProgressGet = <ThrowOnError extends boolean = false>(options: Options<SubjectProgressApiV1SubjectsSubjectIdProgressGetData, ThrowOnError>) => (options.client ?? client).get<SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses, SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/progress',
     ...options
 });
 

@@ -5,6 +5,217 @@ export type ClientOptions = {
 };
 
 /**
+ * AshworthScore
+ */
+export type AshworthScore = {
+    /**
+     * Grade
+     *
+     * 0, 1, 1+, 2, 3 or 4
+     */
+    grade: '0' | '1' | '1+' | '2' | '3' | '4';
+    /**
+     * Muscle Group
+     */
+    muscle_group: string;
+    /**
+     * Side
+     */
+    side?: 'left' | 'right' | null;
+};
+
+/**
+ * AssessmentComparison
+ */
+export type AssessmentComparison = {
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Post Date
+     */
+    post_date: string | null;
+    /**
+     * Post Id
+     */
+    post_id: number | null;
+    /**
+     * Pre Date
+     */
+    pre_date: string | null;
+    /**
+     * Pre Id
+     */
+    pre_id: number | null;
+    /**
+     * Rows
+     */
+    rows: Array<ComparisonRow>;
+};
+
+/**
+ * AssessmentCreate
+ */
+export type AssessmentCreate = {
+    /**
+     * Ashworth
+     */
+    ashworth?: Array<AshworthScore>;
+    /**
+     * Assessed On
+     */
+    assessed_on: string;
+    /**
+     * Assessor
+     */
+    assessor: string;
+    /**
+     * Fma Items
+     *
+     * Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); their sum must equal fma_total when both are given
+     */
+    fma_items?: {
+        [key: string]: number;
+    } | null;
+    /**
+     * Fma Total
+     *
+     * Fugl-Meyer upper extremity total, 0–66
+     */
+    fma_total?: number | null;
+    /**
+     * Measures
+     */
+    measures?: Array<Measure>;
+    /**
+     * Notes
+     */
+    notes?: string | null;
+    /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg?: number | null;
+    /**
+     * Rom Left Min Deg
+     */
+    rom_left_min_deg?: number | null;
+    /**
+     * Rom Right Max Deg
+     */
+    rom_right_max_deg?: number | null;
+    /**
+     * Rom Right Min Deg
+     */
+    rom_right_min_deg?: number | null;
+    /**
+     * Timepoint
+     *
+     * Free label, e.g. "pre", "post", "follow-up"
+     */
+    timepoint?: string | null;
+};
+
+/**
+ * AssessmentList
+ */
+export type AssessmentList = {
+    comparison: AssessmentComparison;
+    /**
+     * Current Rom
+     *
+     * The subject record's ROM (what the rig's position limits use)
+     */
+    current_rom: {
+        [key: string]: number | null;
+    };
+    /**
+     * Items
+     *
+     * Oldest first
+     */
+    items: Array<AssessmentOut>;
+    /**
+     * Rom History
+     *
+     * Assessments that recorded a range of motion, oldest first
+     */
+    rom_history: Array<RomHistoryEntry>;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+};
+
+/**
+ * AssessmentOut
+ */
+export type AssessmentOut = {
+    /**
+     * Ashworth
+     */
+    ashworth: Array<AshworthScore>;
+    /**
+     * Assessed On
+     */
+    assessed_on: string;
+    /**
+     * Assessor
+     */
+    assessor: string;
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Fma Items
+     */
+    fma_items: {
+        [key: string]: number;
+    } | null;
+    /**
+     * Fma Total
+     */
+    fma_total: number | null;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Measures
+     */
+    measures: Array<Measure>;
+    /**
+     * Notes
+     */
+    notes: string | null;
+    /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg: number | null;
+    /**
+     * Rom Left Min Deg
+     */
+    rom_left_min_deg: number | null;
+    /**
+     * Rom Right Max Deg
+     */
+    rom_right_max_deg: number | null;
+    /**
+     * Rom Right Min Deg
+     */
+    rom_right_min_deg: number | null;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Timepoint
+     */
+    timepoint: string | null;
+};
+
+/**
  * ClientConfig
  */
 export type ClientConfig = {
@@ -23,11 +234,244 @@ export type ClientConfig = {
 };
 
 /**
+ * CohortComparison
+ */
+export type CohortComparison = {
+    /**
+     * Alpha
+     */
+    alpha: number;
+    /**
+     * Basis
+     */
+    basis: 'improvement' | 'last';
+    /**
+     * Basis Description
+     */
+    basis_description: string;
+    filters: ProgressFilters;
+    /**
+     * Groups
+     */
+    groups: Array<CohortGroupOut>;
+    /**
+     * Hotelling
+     */
+    hotelling: Array<HotellingOut>;
+    /**
+     * Metric
+     */
+    metric: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+    /**
+     * Notes
+     */
+    notes: Array<string>;
+    /**
+     * Paired
+     */
+    paired: Array<PairedOut>;
+    rank_sum: RankSumOut;
+    /**
+     * Subjects
+     */
+    subjects: Array<CohortSubjectRow>;
+};
+
+/**
+ * CohortGroupOut
+ */
+export type CohortGroupOut = {
+    /**
+     * Label
+     */
+    label: string;
+    /**
+     * Name
+     */
+    name: 'A' | 'B';
+    /**
+     * Subject Ids
+     */
+    subject_ids: Array<number>;
+    summary: DistributionSummary;
+    /**
+     * Values
+     *
+     * One value per subject that has one (the basis)
+     */
+    values: Array<number>;
+};
+
+/**
+ * CohortGroups
+ */
+export type CohortGroups = {
+    /**
+     * Groups
+     *
+     * [{"label": "robot", "n_subjects": 12}, …]
+     */
+    groups: Array<{
+        [key: string]: unknown;
+    }>;
+};
+
+/**
+ * CohortSubjectRow
+ */
+export type CohortSubjectRow = {
+    /**
+     * Change
+     *
+     * last − first
+     */
+    change: number | null;
+    /**
+     * Code
+     */
+    code: string;
+    /**
+     * First
+     *
+     * First session scalar
+     */
+    first: number | null;
+    /**
+     * Group
+     */
+    group: 'A' | 'B';
+    /**
+     * Group Label
+     */
+    group_label: string | null;
+    /**
+     * Improvement Pct
+     *
+     * Relative improvement I ([KIM] Eq. 15)
+     */
+    improvement_pct: number | null;
+    /**
+     * Last
+     *
+     * Last session scalar
+     */
+    last: number | null;
+    /**
+     * N Sessions
+     */
+    n_sessions: number;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Slope
+     *
+     * Slope of the first-order fit per session
+     */
+    slope: number | null;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Value
+     *
+     * The value compared between the groups
+     */
+    value: number | null;
+};
+
+/**
+ * ComparisonRow
+ *
+ * One quantity before and after ([KIM] Table III layout).
+ */
+export type ComparisonRow = {
+    /**
+     * Difference
+     *
+     * post − pre, in the quantity's points/unit
+     */
+    difference: number | null;
+    /**
+     * Key
+     *
+     * e.g. "fma_total", "ashworth:elbow flexors:left", "measure:grip"
+     */
+    key: string;
+    /**
+     * Label
+     */
+    label: string;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Percent
+     *
+     * (post − pre)/pre × 100; null when undefined
+     */
+    percent: number | null;
+    /**
+     * Post
+     */
+    post: number | null;
+    /**
+     * Pre
+     */
+    pre: number | null;
+    /**
+     * Unit
+     */
+    unit: string;
+};
+
+/**
  * ControlDirection
  *
  * Which limb provides the active force (SPEC §4).
  */
 export type ControlDirection = 'left-to-right' | 'right-to-left';
+
+/**
+ * DistributionSummary
+ */
+export type DistributionSummary = {
+    /**
+     * Max
+     */
+    max: number | null;
+    /**
+     * Mean
+     */
+    mean: number | null;
+    /**
+     * Median
+     */
+    median: number | null;
+    /**
+     * Min
+     */
+    min: number | null;
+    /**
+     * N
+     */
+    n: number;
+    /**
+     * Q1
+     */
+    q1: number | null;
+    /**
+     * Q3
+     */
+    q3: number | null;
+    /**
+     * Sd
+     */
+    sd: number | null;
+};
 
 /**
  * ErrorBody
@@ -124,6 +568,58 @@ export type HeartbeatOut = {
 };
 
 /**
+ * HotellingOut
+ */
+export type HotellingOut = {
+    /**
+     * Df1
+     */
+    df1: number | null;
+    /**
+     * Df2
+     */
+    df2: number | null;
+    /**
+     * F
+     */
+    f: number | null;
+    /**
+     * Group
+     */
+    group: 'A' | 'B' | 'A vs B';
+    /**
+     * Mean Difference
+     */
+    mean_difference: {
+        [key: string]: number | null;
+    };
+    /**
+     * N
+     */
+    n: number;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Pvalue
+     */
+    pvalue: number | null;
+    /**
+     * Significant
+     */
+    significant: boolean | null;
+    /**
+     * T2
+     */
+    t2: number | null;
+    /**
+     * Test
+     */
+    test: 'paired' | 'two-sample';
+};
+
+/**
  * LoginRequest
  */
 export type LoginRequest = {
@@ -179,6 +675,46 @@ export type Me = {
 };
 
 /**
+ * Measure
+ */
+export type Measure = {
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Unit
+     */
+    unit?: string;
+    /**
+     * Value
+     */
+    value: number;
+};
+
+/**
+ * MetricInfo
+ */
+export type MetricInfo = {
+    /**
+     * Better
+     */
+    better: 'higher' | 'lower';
+    /**
+     * Key
+     */
+    key: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+    /**
+     * Label
+     */
+    label: string;
+    /**
+     * Unit
+     */
+    unit: string;
+};
+
+/**
  * Mode
  *
  * Training mode (SPEC §4, [LI] §2.3).
@@ -186,11 +722,153 @@ export type Me = {
 export type Mode = 'passive-driven' | 'active-assisted' | 'active-resisted';
 
 /**
+ * PairedOut
+ */
+export type PairedOut = {
+    /**
+     * Df
+     */
+    df?: number | null;
+    /**
+     * Group
+     */
+    group: 'A' | 'B';
+    /**
+     * Mean Difference
+     *
+     * mean(last − first)
+     */
+    mean_difference: number | null;
+    /**
+     * Method
+     */
+    method: 't' | 'signed-rank';
+    /**
+     * N
+     */
+    n: number;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Pvalue
+     */
+    pvalue: number | null;
+    /**
+     * Significant
+     */
+    significant: boolean | null;
+    /**
+     * Statistic
+     */
+    statistic: number | null;
+};
+
+/**
  * Pattern
  *
  * Bimanual, or one limb on a handle (SPEC §4, [LI] §4.3).
  */
 export type Pattern = 'bimanual' | 'unilateral';
+
+/**
+ * PhaseEffect
+ *
+ * First vs last task of one phase ([LI] Table VI); change = last − first.
+ */
+export type PhaseEffect = {
+    /**
+     * Change
+     */
+    change: {
+        [key: string]: number | null;
+    };
+    /**
+     * Direction
+     */
+    direction: string;
+    /**
+     * First
+     */
+    first: {
+        [key: string]: number | null;
+    };
+    /**
+     * First Task Id
+     */
+    first_task_id: string;
+    /**
+     * Last
+     */
+    last: {
+        [key: string]: number | null;
+    };
+    /**
+     * Last Task Id
+     */
+    last_task_id: string;
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * Pattern
+     */
+    pattern: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Session Number
+     */
+    session_number: number;
+};
+
+/**
+ * PhaseEffectSummary
+ */
+export type PhaseEffectSummary = {
+    /**
+     * Change Mean
+     */
+    change_mean: {
+        [key: string]: number | null;
+    };
+    /**
+     * Direction
+     */
+    direction: string;
+    /**
+     * First Mean
+     */
+    first_mean: {
+        [key: string]: number | null;
+    };
+    /**
+     * Last Mean
+     */
+    last_mean: {
+        [key: string]: number | null;
+    };
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * N
+     */
+    n: number;
+    /**
+     * Pattern
+     */
+    pattern: string;
+};
 
 /**
  * PhaseOut
@@ -305,6 +983,126 @@ export type PositionLimits = {
 };
 
 /**
+ * ProgressFilters
+ */
+export type ProgressFilters = {
+    /**
+     * Direction
+     */
+    direction?: string | null;
+    /**
+     * Mode
+     */
+    mode?: string | null;
+    /**
+     * Pattern
+     */
+    pattern?: string | null;
+};
+
+/**
+ * ProgressSession
+ */
+export type ProgressSession = {
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * N Tasks
+     *
+     * Completed 'task' attempts matching the filters
+     */
+    n_tasks: number;
+    /**
+     * Protocol Name
+     */
+    protocol_name: string;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Session Number
+     *
+     * 1, 2, … over the subject's sessions that have a completed task attempt
+     */
+    session_number: number;
+    /**
+     * Started At
+     */
+    started_at: string | null;
+    /**
+     * Status
+     */
+    status: string;
+    /**
+     * Values
+     *
+     * Session scalar per metric: mean over those attempts
+     */
+    values: {
+        [key: string]: number | null;
+    };
+};
+
+/**
+ * ProgressTask
+ */
+export type ProgressTask = {
+    /**
+     * Attempt
+     */
+    attempt: number;
+    /**
+     * Direction
+     */
+    direction: string;
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * Passed
+     */
+    passed: boolean | null;
+    /**
+     * Pattern
+     */
+    pattern: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Session Number
+     */
+    session_number: number;
+    /**
+     * Started At
+     */
+    started_at: string;
+    /**
+     * Task Id
+     */
+    task_id: string;
+    /**
+     * Task Index
+     */
+    task_index: number;
+    /**
+     * Values
+     */
+    values: {
+        [key: string]: number | null;
+    };
+};
+
+/**
  * ProtocolSpec
  *
  * A session protocol: a list of phases (SPEC §6).
@@ -334,6 +1132,123 @@ export type ProtocolSpec = {
      * Rest Between Phases S
      */
     rest_between_phases_s?: number;
+};
+
+/**
+ * RankSumOut
+ */
+export type RankSumOut = {
+    /**
+     * Exact
+     */
+    exact: boolean | null;
+    /**
+     * N A
+     */
+    n_a: number;
+    /**
+     * N B
+     */
+    n_b: number;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Pvalue
+     */
+    pvalue: number | null;
+    /**
+     * Significant
+     */
+    significant: boolean | null;
+    /**
+     * Statistic
+     *
+     * W: sum of group A's midranks
+     */
+    statistic: number | null;
+    /**
+     * Z
+     */
+    z?: number | null;
+};
+
+/**
+ * ReportPhase
+ */
+export type ReportPhase = {
+    /**
+     * Attempts
+     */
+    attempts: Array<TaskOut>;
+    /**
+     * Direction
+     */
+    direction: string;
+    effect: PhaseEffect | null;
+    /**
+     * Effect Note
+     */
+    effect_note?: string | null;
+    /**
+     * Mode
+     */
+    mode: string;
+    /**
+     * Name
+     */
+    name: string;
+    /**
+     * Pattern
+     */
+    pattern: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Task Count
+     */
+    task_count: number;
+};
+
+/**
+ * ReportSummary
+ */
+export type ReportSummary = {
+    /**
+     * Duration S
+     */
+    duration_s: number;
+    /**
+     * Mean Score
+     */
+    mean_score: number | null;
+    /**
+     * N Aborted
+     */
+    n_aborted: number;
+    /**
+     * N Attempts
+     */
+    n_attempts: number;
+    /**
+     * N Failed
+     */
+    n_failed: number;
+    /**
+     * N Passed
+     */
+    n_passed: number;
+    /**
+     * N Practice
+     */
+    n_practice: number;
+    /**
+     * N Task Attempts
+     */
+    n_task_attempts: number;
 };
 
 /**
@@ -414,6 +1329,69 @@ export type RigOut = {
      * Online
      */
     online?: boolean;
+};
+
+/**
+ * RigSessionCreate
+ *
+ * A rig scheduling its own session (batch simulation, research scripts).
+ */
+export type RigSessionCreate = {
+    /**
+     * Notes
+     */
+    notes?: string | null;
+    protocol?: ProtocolSpec | null;
+    /**
+     * Protocol Name
+     */
+    protocol_name?: string | null;
+    /**
+     * Subject Code
+     */
+    subject_code: string;
+};
+
+/**
+ * RomHistoryEntry
+ */
+export type RomHistoryEntry = {
+    /**
+     * Assessed On
+     */
+    assessed_on: string;
+    /**
+     * Assessment Id
+     */
+    assessment_id: number;
+    /**
+     * Assessor
+     */
+    assessor: string;
+    /**
+     * Left Span Deg
+     */
+    left_span_deg: number | null;
+    /**
+     * Right Span Deg
+     */
+    right_span_deg: number | null;
+    /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg: number | null;
+    /**
+     * Rom Left Min Deg
+     */
+    rom_left_min_deg: number | null;
+    /**
+     * Rom Right Max Deg
+     */
+    rom_right_max_deg: number | null;
+    /**
+     * Rom Right Min Deg
+     */
+    rom_right_min_deg: number | null;
 };
 
 /**
@@ -603,6 +1581,32 @@ export type SessionOut = {
 };
 
 /**
+ * SessionReport
+ */
+export type SessionReport = {
+    /**
+     * Phases
+     */
+    phases: Array<ReportPhase>;
+    /**
+     * Protocol
+     */
+    protocol: {
+        [key: string]: unknown;
+    };
+    session: SessionOut;
+    /**
+     * Subject Code
+     */
+    subject_code: string;
+    summary: ReportSummary;
+    /**
+     * Timeline
+     */
+    timeline: Array<TimelineItem>;
+};
+
+/**
  * SessionStatusIn
  */
 export type SessionStatusIn = {
@@ -778,6 +1782,63 @@ export type SubjectPage = {
      * Total
      */
     total: number;
+};
+
+/**
+ * SubjectProgress
+ */
+export type SubjectProgress = {
+    /**
+     * Available
+     *
+     * Filter values present in the data
+     */
+    available: {
+        [key: string]: Array<string>;
+    };
+    /**
+     * Definition
+     *
+     * How the session scalar is formed (practice and aborted runs excluded)
+     */
+    definition: string;
+    filters: ProgressFilters;
+    /**
+     * Metrics
+     */
+    metrics: Array<MetricInfo>;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Phase Effects
+     */
+    phase_effects: Array<PhaseEffect>;
+    /**
+     * Phase Summary
+     */
+    phase_summary: Array<PhaseEffectSummary>;
+    /**
+     * Sessions
+     */
+    sessions: Array<ProgressSession>;
+    /**
+     * Subject Code
+     */
+    subject_code: string;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Tasks
+     */
+    tasks: Array<ProgressTask>;
+    /**
+     * Trends
+     */
+    trends: Array<Trend>;
 };
 
 /**
@@ -1097,6 +2158,102 @@ export type TaskUploadResult = {
 };
 
 /**
+ * TimelineItem
+ */
+export type TimelineItem = {
+    /**
+     * At
+     */
+    at: string;
+    /**
+     * Attempt
+     */
+    attempt: number;
+    /**
+     * Detail
+     */
+    detail?: {
+        [key: string]: unknown;
+    };
+    /**
+     * Kind
+     */
+    kind: 'start' | 'end' | 'event' | 'fault';
+    /**
+     * Label
+     */
+    label: string;
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * T Session S
+     *
+     * Seconds since the session's first attempt started
+     */
+    t_session_s: number;
+    /**
+     * Task Id
+     */
+    task_id: string;
+    /**
+     * Task Index
+     */
+    task_index: number;
+};
+
+/**
+ * Trend
+ *
+ * First-order fit across sessions and relative improvement I ([KIM] Eq. 15).
+ */
+export type Trend = {
+    /**
+     * First Session
+     */
+    first_session: number | null;
+    /**
+     * Fitted First
+     */
+    fitted_first: number | null;
+    /**
+     * Fitted Last
+     */
+    fitted_last: number | null;
+    /**
+     * Intercept
+     */
+    intercept: number | null;
+    /**
+     * Last Session
+     */
+    last_session: number | null;
+    /**
+     * Metric
+     */
+    metric: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+    /**
+     * N Sessions
+     */
+    n_sessions: number;
+    /**
+     * Note
+     */
+    note?: string | null;
+    /**
+     * Relative Improvement Pct
+     *
+     * I = (X̂(S) − X̂(1))/X̂(1)·100 on the fit
+     */
+    relative_improvement_pct: number | null;
+    /**
+     * Slope
+     */
+    slope: number | null;
+};
+
+/**
  * UserCreate
  */
 export type UserCreate = {
@@ -1223,6 +2380,189 @@ export type LogoutApiV1AuthLogoutPostResponses = {
 };
 
 export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
+
+export type CohortCompareApiV1CohortsCompareGetData = {
+    body?: never;
+    path?: never;
+    query?: {
+        /**
+         * Metric
+         */
+        metric?: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+        /**
+         * Basis
+         *
+         * Compare each subject's relative improvement I, or last-session value
+         */
+        basis?: 'improvement' | 'last';
+        /**
+         * A Group
+         *
+         * Group label
+         */
+        a_group?: string | null;
+        /**
+         * A Ids
+         *
+         * Explicit subject ids (repeat)
+         */
+        a_ids?: Array<number> | null;
+        /**
+         * B Group
+         *
+         * Group label
+         */
+        b_group?: string | null;
+        /**
+         * B Ids
+         *
+         * Explicit subject ids (repeat)
+         */
+        b_ids?: Array<number> | null;
+        /**
+         * Mode
+         */
+        mode?: string | null;
+        /**
+         * Direction
+         */
+        direction?: string | null;
+        /**
+         * Pattern
+         */
+        pattern?: string | null;
+    };
+    url: '/api/v1/cohorts/compare';
+};
+
+export type CohortCompareApiV1CohortsCompareGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CohortCompareApiV1CohortsCompareGetError = CohortCompareApiV1CohortsCompareGetErrors[keyof CohortCompareApiV1CohortsCompareGetErrors];
+
+export type CohortCompareApiV1CohortsCompareGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: CohortComparison;
+};
+
+export type CohortCompareApiV1CohortsCompareGetResponse = CohortCompareApiV1CohortsCompareGetResponses[keyof CohortCompareApiV1CohortsCompareGetResponses];
+
+export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
+    body?: never;
+    path?: never;
+    query?: {
+        /**
+         * Metric
+         */
+        metric?: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+        /**
+         * Basis
+         *
+         * Compare each subject's relative improvement I, or last-session value
+         */
+        basis?: 'improvement' | 'last';
+        /**
+         * A Group
+         *
+         * Group label
+         */
+        a_group?: string | null;
+        /**
+         * A Ids
+         *
+         * Explicit subject ids (repeat)
+         */
+        a_ids?: Array<number> | null;
+        /**
+         * B Group
+         *
+         * Group label
+         */
+        b_group?: string | null;
+        /**
+         * B Ids
+         *
+         * Explicit subject ids (repeat)
+         */
+        b_ids?: Array<number> | null;
+        /**
+         * Mode
+         */
+        mode?: string | null;
+        /**
+         * Direction
+         */
+        direction?: string | null;
+        /**
+         * Pattern
+         */
+        pattern?: string | null;
+    };
+    url: '/api/v1/cohorts/compare.csv';
+};
+
+export type CohortCompareCsvApiV1CohortsCompareCsvGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CohortCompareCsvApiV1CohortsCompareCsvGetError = CohortCompareCsvApiV1CohortsCompareCsvGetErrors[keyof CohortCompareCsvApiV1CohortsCompareCsvGetErrors];
+
+export type CohortCompareCsvApiV1CohortsCompareCsvGetResponses = {
+    /**
+     * CSV table
+     */
+    200: unknown;
+};
+
+export type CohortGroupsApiV1CohortsGroupsGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/cohorts/groups';
+};
+
+export type CohortGroupsApiV1CohortsGroupsGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type CohortGroupsApiV1CohortsGroupsGetError = CohortGroupsApiV1CohortsGroupsGetErrors[keyof CohortGroupsApiV1CohortsGroupsGetErrors];
+
+export type CohortGroupsApiV1CohortsGroupsGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: CohortGroups;
+};
+
+export type CohortGroupsApiV1CohortsGroupsGetResponse = CohortGroupsApiV1CohortsGroupsGetResponses[keyof CohortGroupsApiV1CohortsGroupsGetResponses];
 
 export type ClientConfigApiV1ConfigGetData = {
     body?: never;
@@ -1352,6 +2692,47 @@ export type HeartbeatApiV1RigHeartbeatPostResponses = {
 };
 
 export type HeartbeatApiV1RigHeartbeatPostResponse = HeartbeatApiV1RigHeartbeatPostResponses[keyof HeartbeatApiV1RigHeartbeatPostResponses];
+
+export type CreateRigSessionApiV1RigSessionsPostData = {
+    body: RigSessionCreate;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rig/sessions';
+};
+
+export type CreateRigSessionApiV1RigSessionsPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CreateRigSessionApiV1RigSessionsPostError = CreateRigSessionApiV1RigSessionsPostErrors[keyof CreateRigSessionApiV1RigSessionsPostErrors];
+
+export type CreateRigSessionApiV1RigSessionsPostResponses = {
+    /**
+     * Successful Response
+     */
+    201: SessionAssignment;
+};
+
+export type CreateRigSessionApiV1RigSessionsPostResponse = CreateRigSessionApiV1RigSessionsPostResponses[keyof CreateRigSessionApiV1RigSessionsPostResponses];
 
 export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData = {
     body: SessionStatusIn;
@@ -1747,6 +3128,44 @@ export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses = {
     200: unknown;
 };
 
+export type SessionReportApiV1SessionsSessionIdReportGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/report';
+};
+
+export type SessionReportApiV1SessionsSessionIdReportGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionReportApiV1SessionsSessionIdReportGetError = SessionReportApiV1SessionsSessionIdReportGetErrors[keyof SessionReportApiV1SessionsSessionIdReportGetErrors];
+
+export type SessionReportApiV1SessionsSessionIdReportGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: SessionReport;
+};
+
+export type SessionReportApiV1SessionsSessionIdReportGetResponse = SessionReportApiV1SessionsSessionIdReportGetResponses[keyof SessionReportApiV1SessionsSessionIdReportGetResponses];
+
 export type ListSubjectsApiV1SubjectsGetData = {
     body?: never;
     path?: never;
@@ -1962,6 +3381,144 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses = {
 
 export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponse = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses];
 
+export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: {
+        /**
+         * Pre Id
+         *
+         * Defaults to the earliest
+         */
+        pre_id?: number | null;
+        /**
+         * Post Id
+         *
+         * Defaults to the latest
+         */
+        post_id?: number | null;
+    };
+    url: '/api/v1/subjects/{subject_id}/assessments';
+};
+
+export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetError = ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors[keyof ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors];
+
+export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: AssessmentList;
+};
+
+export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponse = ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses[keyof ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses];
+
+export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData = {
+    body: AssessmentCreate;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: {
+        /**
+         * Apply Rom
+         *
+         * Also set the subject's current ROM (the rig's limits)
+         */
+        apply_rom?: boolean;
+    };
+    url: '/api/v1/subjects/{subject_id}/assessments';
+};
+
+export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostError = CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors[keyof CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors];
+
+export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses = {
+    /**
+     * Successful Response
+     */
+    201: AssessmentOut;
+};
+
+export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponse = CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses[keyof CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses];
+
+export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+        /**
+         * Assessment Id
+         */
+        assessment_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}';
+};
+
+export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteError = DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors[keyof DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors];
+
+export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses = {
+    /**
+     * Successful Response
+     */
+    204: void;
+};
+
+export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponse = DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses[keyof DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses];
+
 export type SubjectZipApiV1SubjectsSubjectIdExportZipGetData = {
     body?: never;
     path: {
@@ -1997,6 +3554,57 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses = {
      */
     200: unknown;
 };
+
+export type SubjectProgressApiV1SubjectsSubjectIdProgressGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: {
+        /**
+         * Mode
+         */
+        mode?: string | null;
+        /**
+         * Direction
+         */
+        direction?: string | null;
+        /**
+         * Pattern
+         */
+        pattern?: string | null;
+    };
+    url: '/api/v1/subjects/{subject_id}/progress';
+};
+
+export type SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SubjectProgressApiV1SubjectsSubjectIdProgressGetError = SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors[keyof SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors];
+
+export type SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: SubjectProgress;
+};
+
+export type SubjectProgressApiV1SubjectsSubjectIdProgressGetResponse = SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses[keyof SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses];
 
 export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
     body?: never;

@@ -1,0 +1,60 @@
+"""Clinical assessments of a subject (Fugl-Meyer UE, Modified Ashworth, measures, ROM)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, status
+
+from backend.api.deps import SessionDep, StaffUser
+from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
+from backend.schemas.common import ErrorBody
+from backend.services import assessments as service
+
+router = APIRouter(tags=["assessments"])
+_ERRORS = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+
+
+@router.get("/subjects/{subject_id}/assessments", response_model=AssessmentList, responses=_ERRORS)
+def list_assessments(
+    subject_id: int,
+    session: SessionDep,
+    _user: StaffUser,
+    pre_id: Annotated[int | None, Query(description="Defaults to the earliest")] = None,
+    post_id: Annotated[int | None, Query(description="Defaults to the latest")] = None,
+) -> AssessmentList:
+    """All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
+    ROM history."""
+    return service.list_assessments(session, subject_id, pre_id, post_id)
+
+
+@router.post(
+    "/subjects/{subject_id}/assessments",
+    response_model=AssessmentOut,
+    status_code=status.HTTP_201_CREATED,
+    responses=_ERRORS,
+)
+def create_assessment(
+    subject_id: int,
+    body: AssessmentCreate,
+    session: SessionDep,
+    user: StaffUser,
+    apply_rom: Annotated[
+        bool, Query(description="Also set the subject's current ROM (the rig's limits)")
+    ] = False,
+) -> AssessmentOut:
+    return AssessmentOut.model_validate(
+        service.create_assessment(session, subject_id, body, user.id, apply_rom=apply_rom)
+    )
+
+
+@router.delete(
+    "/subjects/{subject_id}/assessments/{assessment_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses=_ERRORS,
+)
+def delete_assessment(
+    subject_id: int, assessment_id: int, session: SessionDep, user: StaffUser
+) -> None:
+    """Remove an assessment entered by mistake (its content is kept in the audit log)."""
+    service.delete_assessment(session, subject_id, assessment_id, user.id)

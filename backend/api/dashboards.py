@@ -1,0 +1,148 @@
+"""Dashboards: subject progress, session report, cohort comparison (SPEC §7, issue 8)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query, Response
+
+from backend.api.deps import SessionDep, StaffUser
+from backend.db.repositories.dashboards import DashboardRepository
+from backend.schemas.common import ErrorBody
+from backend.schemas.dashboards import (
+    CohortComparison,
+    CohortGroups,
+    MetricKey,
+    ProgressFilters,
+    SessionReport,
+    SubjectProgress,
+)
+from backend.services import dashboards as service
+
+router = APIRouter(tags=["dashboards"])
+_ERRORS = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+
+Filter = Annotated[str | None, Query(max_length=32)]
+
+
+@router.get("/subjects/{subject_id}/progress", response_model=SubjectProgress, responses=_ERRORS)
+def subject_progress(
+    subject_id: int,
+    session: SessionDep,
+    _user: StaffUser,
+    mode: Filter = None,
+    direction: Filter = None,
+    pattern: Filter = None,
+) -> SubjectProgress:
+    """Per-task and per-session trends, first-order fits, relative improvement I ([KIM]
+    Eq. 15) and first-vs-last per phase ([LI] Table VI). Practice runs and aborted
+    attempts are excluded from every aggregate."""
+    filters = ProgressFilters(
+        mode=mode or None, direction=direction or None, pattern=pattern or None
+    )
+    return service.subject_progress(session, subject_id, filters)
+
+
+@router.get("/sessions/{session_id}/report", response_model=SessionReport, responses=_ERRORS)
+def session_report(session_id: str, session: SessionDep, _user: StaffUser) -> SessionReport:
+    """Phases, every attempt with its metrics and pass/fail, phase effects, and the
+    fault/event timeline. Trajectories: GET /tasks/{task_id}/samples."""
+    return service.session_report(session, session_id)
+
+
+@router.get("/cohorts/groups", response_model=CohortGroups)
+def cohort_groups(session: SessionDep, _user: StaffUser) -> CohortGroups:
+    """Group labels in use (active subjects) with their subject counts."""
+    return CohortGroups(
+        groups=[
+            {"label": label, "n_subjects": int(n)}
+            for label, n in DashboardRepository(session).groups()
+        ]
+    )
+
+
+def _compare(
+    session: SessionDep,
+    a_group: str | None,
+    a_ids: list[int] | None,
+    b_group: str | None,
+    b_ids: list[int] | None,
+    metric: str,
+    basis: str,
+    mode: str | None,
+    direction: str | None,
+    pattern: str | None,
+) -> CohortComparison:
+    return service.cohort_comparison(
+        session,
+        a_label=a_group or None,
+        a_ids=a_ids,
+        b_label=b_group or None,
+        b_ids=b_ids,
+        metric=metric,
+        basis=basis,
+        filters=ProgressFilters(
+            mode=mode or None, direction=direction or None, pattern=pattern or None
+        ),
+    )
+
+
+GroupLabel = Annotated[str | None, Query(max_length=64, description="Group label")]
+GroupIds = Annotated[
+    list[int] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
+]
+Basis = Annotated[
+    Literal["improvement", "last"],
+    Query(description="Compare each subject's relative improvement I, or last-session value"),
+]
+
+
+@router.get("/cohorts/compare", response_model=CohortComparison, responses=_ERRORS)
+def cohort_compare(
+    session: SessionDep,
+    _user: StaffUser,
+    metric: MetricKey = "score",
+    basis: Basis = "improvement",
+    a_group: GroupLabel = None,
+    a_ids: GroupIds = None,
+    b_group: GroupLabel = None,
+    b_ids: GroupIds = None,
+    mode: Filter = None,
+    direction: Filter = None,
+    pattern: Filter = None,
+) -> CohortComparison:
+    """Two groups (by label or explicit ids): distributions, exact rank-sum between the
+    groups, paired first-vs-last per group, Hotelling's T² on (θ̄, θ_SD, ω_SD). A test
+    that cannot be computed has pvalue null and a note."""
+    return _compare(
+        session, a_group, a_ids, b_group, b_ids, metric, basis, mode, direction, pattern
+    )
+
+
+@router.get(
+    "/cohorts/compare.csv",
+    responses={**_ERRORS, 200: {"content": {"text/csv": {}}, "description": "CSV table"}},
+    response_class=Response,
+)
+def cohort_compare_csv(
+    session: SessionDep,
+    _user: StaffUser,
+    metric: MetricKey = "score",
+    basis: Basis = "improvement",
+    a_group: GroupLabel = None,
+    a_ids: GroupIds = None,
+    b_group: GroupLabel = None,
+    b_ids: GroupIds = None,
+    mode: Filter = None,
+    direction: Filter = None,
+    pattern: Filter = None,
+) -> Response:
+    """The per-subject table of the comparison as CSV."""
+    result = _compare(
+        session, a_group, a_ids, b_group, b_ids, metric, basis, mode, direction, pattern
+    )
+    return Response(
+        service.cohort_csv(result),
+        media_type="text/csv",
+        headers={"Content-Disposition": f'attachment; filename="cohort-{metric}-{basis}.csv"'},
+    )

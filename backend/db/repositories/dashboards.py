@@ -1,0 +1,169 @@
+"""Read queries behind the dashboards (progress, session report, cohorts) and assessments.
+
+Only the columns the aggregates need are selected (never the events/parameters
+JSON of thousands of attempts); the cohort query averages per session in SQL so
+a cohort of 200 subjects × 24 sessions × 14 tasks returns 4 800 rows, not 67 200.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+from sqlalchemy import Row, and_, case, func, select
+from sqlalchemy.orm import Session
+
+from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
+
+__all__ = ["METRIC_COLUMNS", "AssessmentRepository", "DashboardRepository"]
+
+#: Metrics shown on the dashboards, in display order (column names of task_attempts).
+METRIC_COLUMNS: tuple[str, ...] = (
+    "score",
+    "theta_bar_deg",
+    "theta_sd_deg",
+    "omega_sd_dps",
+    "rom_deg",
+    "travel_deg",
+    "efficiency_index",
+)
+
+_SCORED = and_(TaskAttempt.kind == "task", TaskAttempt.status == "completed")
+
+
+class DashboardRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def sessions_of(self, subject_id: int) -> Sequence[Row[Any]]:
+        return self.session.execute(
+            select(
+                TrainingSession.id,
+                TrainingSession.created_at,
+                TrainingSession.started_at,
+                TrainingSession.status,
+                TrainingSession.protocol_name,
+            )
+            .where(TrainingSession.subject_id == subject_id)
+            .order_by(TrainingSession.created_at, TrainingSession.id)
+        ).all()
+
+    def scored_attempts_of(self, subject_id: int) -> Sequence[Row[Any]]:
+        """Completed 'task' attempts (practice and aborted runs excluded), session order."""
+        return self.session.execute(
+            select(
+                TaskAttempt.id,
+                TaskAttempt.session_id,
+                TaskAttempt.phase_index,
+                TaskAttempt.task_index,
+                TaskAttempt.attempt,
+                TaskAttempt.started_at,
+                TaskAttempt.mode,
+                TaskAttempt.direction,
+                TaskAttempt.pattern,
+                TaskAttempt.passed,
+                *(getattr(TaskAttempt, m) for m in METRIC_COLUMNS),
+            )
+            .join(TrainingSession, TrainingSession.id == TaskAttempt.session_id)
+            .where(TrainingSession.subject_id == subject_id, _SCORED)
+            .order_by(
+                TrainingSession.created_at,
+                TrainingSession.id,
+                TaskAttempt.phase_index,
+                TaskAttempt.started_at,
+                TaskAttempt.task_index,
+                TaskAttempt.attempt,
+            )
+        ).all()
+
+    def session_means(
+        self,
+        subject_ids: Sequence[int],
+        metrics: Sequence[str],
+        *,
+        mode: str | None = None,
+        direction: str | None = None,
+        pattern: str | None = None,
+    ) -> Sequence[Row[Any]]:
+        """Per (subject, session): count of matching attempts and the mean of each metric.
+
+        Every session with a completed task attempt is returned (so sessions are numbered
+        the same with and without filters); the filters only decide which attempts count.
+        """
+        conditions = [
+            c
+            for c, v in (
+                (TaskAttempt.mode == mode, mode),
+                (TaskAttempt.direction == direction, direction),
+                (TaskAttempt.pattern == pattern, pattern),
+            )
+            if v is not None
+        ]
+        match = and_(*conditions) if conditions else None
+
+        def only_matching(col: Any) -> Any:
+            return col if match is None else case((match, col), else_=None)
+
+        return self.session.execute(
+            select(
+                TrainingSession.subject_id,
+                TrainingSession.id,
+                TrainingSession.created_at,
+                func.count(only_matching(TaskAttempt.id)).label("n"),
+                *(func.avg(only_matching(getattr(TaskAttempt, m))).label(m) for m in metrics),
+            )
+            .join(TaskAttempt, TaskAttempt.session_id == TrainingSession.id)
+            .where(TrainingSession.subject_id.in_(list(subject_ids)), _SCORED)
+            .group_by(TrainingSession.subject_id, TrainingSession.id, TrainingSession.created_at)
+            .order_by(TrainingSession.subject_id, TrainingSession.created_at, TrainingSession.id)
+        ).all()
+
+    def subjects_by_group(self, label: str) -> list[Subject]:
+        return list(
+            self.session.scalars(
+                select(Subject)
+                .where(Subject.group_label == label, Subject.archived_at.is_(None))
+                .order_by(Subject.code)
+            )
+        )
+
+    def subjects_by_ids(self, ids: Sequence[int]) -> list[Subject]:
+        return list(
+            self.session.scalars(
+                select(Subject).where(Subject.id.in_(list(ids))).order_by(Subject.code)
+            )
+        )
+
+    def groups(self) -> Sequence[Row[Any]]:
+        return self.session.execute(
+            select(Subject.group_label, func.count(Subject.id))
+            .where(Subject.group_label.is_not(None), Subject.archived_at.is_(None))
+            .group_by(Subject.group_label)
+            .order_by(Subject.group_label)
+        ).all()
+
+
+class AssessmentRepository:
+    def __init__(self, session: Session) -> None:
+        self.session = session
+
+    def get(self, assessment_id: int) -> Assessment | None:
+        return self.session.get(Assessment, assessment_id)
+
+    def for_subject(self, subject_id: int) -> list[Assessment]:
+        return list(
+            self.session.scalars(
+                select(Assessment)
+                .where(Assessment.subject_id == subject_id)
+                .order_by(Assessment.assessed_on, Assessment.id)
+            )
+        )
+
+    def add(self, assessment: Assessment) -> Assessment:
+        self.session.add(assessment)
+        self.session.flush()
+        return assessment
+
+    def delete(self, assessment: Assessment) -> None:
+        self.session.delete(assessment)
+        self.session.flush()

@@ -1,0 +1,150 @@
+"""Clinical assessments: Fugl-Meyer UE, Modified Ashworth, free-form measures, ROM (issue 8)."""
+
+from __future__ import annotations
+
+from datetime import date, datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from backend.schemas.common import StrictModel
+
+__all__ = [
+    "ASHWORTH_GRADES",
+    "ASHWORTH_NUMERIC",
+    "AshworthGrade",
+    "AshworthScore",
+    "AssessmentComparison",
+    "AssessmentCreate",
+    "AssessmentList",
+    "AssessmentOut",
+    "ComparisonRow",
+    "Measure",
+    "RomHistoryEntry",
+]
+
+#: Modified Ashworth grades, in order (Bohannon & Smith 1987).
+ASHWORTH_GRADES: tuple[str, ...] = ("0", "1", "1+", "2", "3", "4")
+#: The usual numeric coding for differences (1+ = 1.5).
+ASHWORTH_NUMERIC: dict[str, float] = {"0": 0, "1": 1, "1+": 1.5, "2": 2, "3": 3, "4": 4}
+AshworthGrade = Literal["0", "1", "1+", "2", "3", "4"]
+FMA_MAX = 66
+AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+
+
+class AshworthScore(StrictModel):
+    muscle_group: str = Field(min_length=1, max_length=100, examples=["elbow flexors"])
+    side: Literal["left", "right"] | None = None
+    grade: AshworthGrade = Field(description="0, 1, 1+, 2, 3 or 4")
+
+
+class Measure(StrictModel):
+    name: str = Field(min_length=1, max_length=100, examples=["grip strength"])
+    value: float = Field(allow_inf_nan=False)
+    unit: str = Field(default="", max_length=32, examples=["kg"])
+
+
+class AssessmentCreate(StrictModel):
+    assessed_on: date
+    timepoint: str | None = Field(
+        default=None, max_length=32, description='Free label, e.g. "pre", "post", "follow-up"'
+    )
+    assessor: str = Field(min_length=1, max_length=200)
+    notes: str | None = Field(default=None, max_length=10000)
+    fma_total: int | None = Field(
+        default=None, ge=0, le=FMA_MAX, description="Fugl-Meyer upper extremity total, 0–66"
+    )
+    fma_items: dict[str, int] | None = Field(
+        default=None,
+        description="Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); "
+        "their sum must equal fma_total when both are given",
+    )
+    ashworth: list[AshworthScore] = Field(default_factory=list, max_length=40)
+    measures: list[Measure] = Field(default_factory=list, max_length=100)
+    rom_left_min_deg: AngleDeg | None = None
+    rom_left_max_deg: AngleDeg | None = None
+    rom_right_min_deg: AngleDeg | None = None
+    rom_right_max_deg: AngleDeg | None = None
+
+    @field_validator("fma_items")
+    @classmethod
+    def _items(cls, items: dict[str, int] | None) -> dict[str, int] | None:
+        if items is None:
+            return None
+        if len(items) > 33:
+            raise ValueError("FMA-UE has 33 items; got more")
+        bad = [k for k, v in items.items() if v not in (0, 1, 2) or not k.strip()]
+        if bad:
+            raise ValueError(f"item scores must be 0, 1 or 2 (check: {', '.join(bad[:5])})")
+        return items
+
+    @field_validator("timepoint", "notes")
+    @classmethod
+    def _blank_is_none(cls, value: str | None) -> str | None:
+        return value or None
+
+
+class AssessmentOut(BaseModel):
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    subject_id: int
+    assessed_on: date
+    timepoint: str | None
+    assessor: str
+    notes: str | None
+    fma_total: int | None
+    fma_items: dict[str, int] | None
+    ashworth: list[AshworthScore]
+    measures: list[Measure]
+    rom_left_min_deg: float | None
+    rom_left_max_deg: float | None
+    rom_right_min_deg: float | None
+    rom_right_max_deg: float | None
+    created_at: datetime
+
+
+class ComparisonRow(BaseModel):
+    """One quantity before and after ([KIM] Table III layout)."""
+
+    key: str = Field(description='e.g. "fma_total", "ashworth:elbow flexors:left", "measure:grip"')
+    label: str
+    unit: str
+    pre: float | None
+    post: float | None
+    difference: float | None = Field(description="post − pre, in the quantity's points/unit")
+    percent: float | None = Field(description="(post − pre)/pre × 100; null when undefined")
+    note: str | None = None
+
+
+class AssessmentComparison(BaseModel):
+    pre_id: int | None
+    post_id: int | None
+    pre_date: date | None
+    post_date: date | None
+    rows: list[ComparisonRow]
+    note: str | None = None
+
+
+class RomHistoryEntry(BaseModel):
+    assessment_id: int
+    assessed_on: date
+    assessor: str
+    rom_left_min_deg: float | None
+    rom_left_max_deg: float | None
+    rom_right_min_deg: float | None
+    rom_right_max_deg: float | None
+    left_span_deg: float | None
+    right_span_deg: float | None
+
+
+class AssessmentList(BaseModel):
+    subject_id: int
+    items: list[AssessmentOut] = Field(description="Oldest first")
+    comparison: AssessmentComparison
+    rom_history: list[RomHistoryEntry] = Field(
+        description="Assessments that recorded a range of motion, oldest first"
+    )
+    current_rom: dict[str, float | None] = Field(
+        description="The subject record's ROM (what the rig's position limits use)"
+    )

@@ -1,0 +1,41 @@
+import { useMemo } from 'react';
+import type uPlot from 'uplot';
+
+import { COLOURS } from './format';
+import { UPlotChart } from './UPlotChart';
+
+/**
+ * Two groups' distributions as strip plots: x = group (1 = A, 2 = B, a small
+ * deterministic jitter so ties stay visible), y = each subject's value.
+ */
+export function DistributionChart({ a, b, label }: { a: number[]; b: number[]; label: string }) {
+  const data = useMemo<uPlot.AlignedData>(() => {
+    const points: Array<[number, number | null, number | null]> = [];
+    a.forEach((v, i) => points.push([1 + jitter(i), v, null]));
+    b.forEach((v, i) => points.push([2 + jitter(i), null, v]));
+    points.sort((p, q) => p[0] - q[0]);
+    return [points.map((p) => p[0]), points.map((p) => p[1]), points.map((p) => p[2])];
+  }, [a, b]);
+  const options = useMemo<Omit<uPlot.Options, 'width' | 'height'>>(
+    () => ({
+      mode: 1,
+      scales: { x: { time: false, range: [0.5, 2.5] } },
+      axes: [
+        { label: 'Group', splits: () => [1, 2], values: (_u, vals) => vals.map((v) => (v === 1 ? 'A' : v === 2 ? 'B' : '')) },
+        { label, size: 60 },
+      ],
+      series: [
+        { label: 'Group' },
+        { label: 'A', stroke: COLOURS[0], width: 0, points: { show: true, size: 9, fill: COLOURS[0] } },
+        { label: 'B', stroke: COLOURS[1], width: 0, points: { show: true, size: 9, fill: COLOURS[1] } },
+      ],
+      cursor: { drag: { x: false, y: false } },
+    }),
+    [label],
+  );
+  return <UPlotChart options={options} data={data} height={260} title="Distributions" testId="distribution-chart" />;
+}
+
+function jitter(i: number): number {
+  return ((i * 37) % 11) / 11 * 0.3 - 0.15;
+}

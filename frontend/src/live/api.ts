@@ -1,0 +1,39 @@
+/**
+ * The REST calls the live pages need, through the generated client (no
+ * hand-written fetches). Short names here rather than in ../api/client.ts so
+ * parallel work on that file does not collide; fold them in later if wanted.
+ */
+export {
+  abortSessionApiV1SessionsSessionIdAbortPost as abortSession,
+  clientConfigApiV1ConfigGet as readClientConfig,
+  createSessionApiV1SessionsPost as createSession,
+  listRigsApiV1RigsGet as listRigs,
+  websocketTicketApiV1GatewayTicketsPost as createWsTicket,
+} from '../api/generated/sdk.gen';
+export type { ClientConfig, RigOut as Rig, SessionOut as Session, WebsocketTicket } from '../api/generated/types.gen';
+
+import { call } from '../api/client';
+import { clientConfigApiV1ConfigGet, websocketTicketApiV1GatewayTicketsPost } from '../api/generated/sdk.gen';
+
+/** Append a ticket to a websocket URL. */
+export function withTicket(url: string, ticket: string): string {
+  const u = new URL(url);
+  u.searchParams.set('ticket', ticket);
+  return u.toString();
+}
+
+/**
+ * Where to open the gateway websocket: a fresh ticket from the backend when it
+ * issues one (production), else the configured URL as is (development: the
+ * gateway lets loopback clients in without one). `?ws=` in the page URL
+ * overrides both (handy with `npm run dev` and a gateway elsewhere).
+ */
+export async function resolveGatewayUrl(): Promise<string> {
+  const override = new URLSearchParams(window.location.search).get('ws');
+  if (override) return override;
+  const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
+  if (ticket.ok && ticket.data.ws_url) return withTicket(ticket.data.ws_url, ticket.data.ticket);
+  const config = await call(clientConfigApiV1ConfigGet());
+  if (config.ok) return config.data.gateway_ws_url;
+  throw new Error(config.error.message);
+}

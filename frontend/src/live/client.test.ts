@@ -1,0 +1,186 @@
+import { describe, expect, it, vi } from 'vitest';
+
+import { LiveClient, type SocketLike } from './client';
+
+class FakeSocket implements SocketLike {
+  readyState = 0;
+  sent: string[] = [];
+  onopen: ((ev: Event) => void) | null = null;
+  onclose: ((ev: CloseEvent) => void) | null = null;
+  onerror: ((ev: Event) => void) | null = null;
+  onmessage: ((ev: MessageEvent) => void) | null = null;
+  closed: number | null = null;
+  send(data: string) {
+    this.sent.push(data);
+  }
+  close(code?: number) {
+    this.closed = code ?? 1000;
+  }
+  open() {
+    this.readyState = 1;
+    this.onopen?.(new Event('open'));
+  }
+  receive(msg: unknown) {
+    this.onmessage?.({ data: JSON.stringify(msg) } as MessageEvent);
+  }
+}
+
+const HELLO = {
+  type: 'hello',
+  schema_version: 1,
+  rig: 'sim',
+  gateway_version: '0.1.0',
+  auth: 'none',
+  sample_rate_hz: 1000,
+  batch_hz: 50,
+  channels: ['t', 'theta_1', 'theta_2', 'theta_ref', 'theta_upper', 'theta_lower', 'omega_1', 'omega_2', 'duty'],
+};
+
+function state(extra: Record<string, unknown> = {}, protocol: Record<string, unknown> = {}) {
+  return {
+    type: 'state',
+    t: 10,
+    rig_state: 'active',
+    fault: null,
+    master: 1,
+    mode: 'active-assisted',
+    direction: 'left-to-right',
+    pattern: 'bimanual',
+    protocol: {
+      status: 'running',
+      protocol: 'quick-demo',
+      phase_index: 0,
+      phase_count: 1,
+      task_index: 0,
+      task_count: 2,
+      attempt: 1,
+      step: 'countdown',
+      countdown_s: 2.5,
+      last_score: null,
+      ...protocol,
+    },
+    outbox: { count: 0, oldest_age_s: null },
+    loop: { ticks: 10000, overruns: 0, lateness_p99_ms: 0.2, comms: {} },
+    ...extra,
+  };
+}
+
+function samples(seq: number, t0: number, n = 20) {
+  const t = Array.from({ length: n }, (_, i) => t0 + i / 1000);
+  const th = t.map(() => 30);
+  const nul = t.map(() => null);
+  return { type: 'samples', seq, t, theta_1: th, theta_2: th, theta_ref: nul, theta_upper: nul, theta_lower: nul, omega_1: th, omega_2: th, duty: th, dropped: 0 };
+}
+
+async function connected() {
+  const sock = new FakeSocket();
+  const client = new LiveClient({ url: async () => 'ws://test/ws', socket: () => sock, reconnect: false });
+  client.start();
+  await vi.waitFor(() => expect(sock.onmessage).not.toBeNull());
+  sock.open();
+  sock.receive(HELLO);
+  return { client, sock };
+}
+
+describe('LiveClient message handling', () => {
+  it('opens on hello and fills the ring from samples without notifying React', async () => {
+    const { client, sock } = await connected();
+    expect(client.getSnapshot().connection).toBe('open');
+    const listener = vi.fn();
+    client.subscribe(listener);
+    sock.receive(samples(1, 1.0));
+    sock.receive(samples(2, 1.02));
+    expect(client.ring.length).toBe(40);
+    expect(client.batches).toBe(2);
+    expect(listener).not.toHaveBeenCalled();
+    sock.receive(samples(5, 1.04));
+    expect(client.seqGaps).toBe(1);
+  });
+
+  it('keeps state and the latched fault from state and fault messages', async () => {
+    const { client, sock } = await connected();
+    sock.receive(state());
+    expect(client.getSnapshot().state?.protocol.step).toBe('countdown');
+    sock.receive({ type: 'fault', reason: 'e-stop pressed', code: 'estop', t: 12, detail: null });
+    expect(client.getSnapshot().fault?.reason).toBe('e-stop pressed');
+    sock.receive(state({ fault: { reason: 'e-stop pressed', code: 'estop', t: 12, detail: null } }));
+    expect(client.getSnapshot().fault?.code).toBe('estop');
+    sock.receive(state());
+    expect(client.getSnapshot().fault).toBeNull();
+  });
+
+  it('shows the score after a task, the retry below 60, and clears it on the next task', async () => {
+    const { client, sock } = await connected();
+    const events: string[] = [];
+    client.onEvent((e) => events.push(e.event));
+    sock.receive({ type: 'event', event: 'score', t: 30, phase_index: 0, task_index: 0, attempt: 1, score: 72.5, passed: true });
+    expect(client.getSnapshot().score).toMatchObject({ score: 72.5, passed: true, retry: false });
+    sock.receive({ type: 'event', event: 'score', t: 60, phase_index: 0, task_index: 1, attempt: 1, score: 41, passed: false });
+    sock.receive({ type: 'event', event: 'retry', t: 60, phase_index: 0, task_index: 1, attempt: 1, score: 41, message: "Let's repeat this one" });
+    expect(client.getSnapshot().score).toMatchObject({ score: 41, passed: false, retry: true, taskIndex: 1 });
+    sock.receive({ type: 'event', event: 'task_start', t: 70, phase_index: 0, task_index: 1, attempt: 2 });
+    expect(client.getSnapshot().score).toBeNull();
+    expect(events).toEqual(['score', 'score', 'retry', 'task_start']);
+  });
+
+  it('passes beeps to listeners and ignores unknown message types', async () => {
+    const { client, sock } = await connected();
+    const beeps: (string | null | undefined)[] = [];
+    client.onEvent((e) => e.event === 'beep' && beeps.push(e.message));
+    sock.receive({ type: 'event', event: 'beep', t: 1, message: 'start' });
+    sock.receive({ type: 'brand-new-thing', x: 1 });
+    sock.onmessage?.({ data: 'not json' } as MessageEvent);
+    expect(beeps).toEqual(['start']);
+    expect(client.getSnapshot().connection).toBe('open');
+  });
+
+  it('refuses a schema version it does not know', async () => {
+    const sock = new FakeSocket();
+    const client = new LiveClient({ url: async () => 'ws://x', socket: () => sock, reconnect: false });
+    client.start();
+    await vi.waitFor(() => expect(sock.onmessage).not.toBeNull());
+    sock.open();
+    sock.receive({ ...HELLO, schema_version: 99 });
+    expect(client.getSnapshot().connection).toBe('incompatible');
+    expect(sock.closed).toBe(1000);
+  });
+
+  it('sends commands as JSON only when open; e-stop carries its source', async () => {
+    const { client, sock } = await connected();
+    expect(client.send({ type: 'start_protocol', protocol: 'quick-demo' })).toBe(true);
+    expect(client.estop('keyboard')).toBe(true);
+    expect(sock.sent.map((s) => JSON.parse(s))).toEqual([
+      { type: 'start_protocol', protocol: 'quick-demo' },
+      { type: 'estop', source: 'keyboard' },
+    ]);
+    sock.readyState = 3;
+    expect(client.send({ type: 'pause' })).toBe(false);
+  });
+
+  it('records rejected commands and a preview reference', async () => {
+    const { client, sock } = await connected();
+    sock.receive({ type: 'error', message: 'limb input needs the interactive simulator', field: null, command: 'limb_input' });
+    expect(client.getSnapshot().error?.command).toBe('limb_input');
+    sock.receive({ type: 'reference', t0: 5, dt: 0.02, theta_upper: [2, 3], theta_lower: [-2, -1] });
+    expect(client.preview?.length).toBe(2);
+    sock.receive({ type: 'event', event: 'task_end', t: 20 });
+    expect(client.preview).toBeNull();
+  });
+
+  it('reconnects after the socket closes', async () => {
+    vi.useFakeTimers();
+    try {
+      const socks: FakeSocket[] = [];
+      const client = new LiveClient({ url: async () => 'ws://x', socket: () => { const s = new FakeSocket(); socks.push(s); return s; } });
+      client.start();
+      await vi.waitFor(() => expect(socks.length).toBe(1));
+      socks[0]?.onclose?.({ code: 1006, reason: '' } as CloseEvent);
+      expect(client.getSnapshot().connection).toBe('closed');
+      await vi.advanceTimersByTimeAsync(600);
+      expect(socks.length).toBe(2);
+      client.stop();
+    } finally {
+      vi.useRealTimers();
+    }
+  });
+});

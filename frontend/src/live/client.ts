@@ -1,0 +1,332 @@
+/**
+ * LiveClient: one websocket to the rig's gateway (docs/websocket-protocol.md).
+ *
+ * - `samples` go straight into a preallocated {@link SampleRing}; they never
+ *   notify React (the canvas reads the ring on its own animation frame).
+ * - Slow-changing things (connection, hello, state, fault, score, errors) live
+ *   in a small immutable snapshot; `subscribe` + `getSnapshot` fit React's
+ *   useSyncExternalStore.
+ * - Events are also handed to `onEvent` listeners (beeps).
+ * - Reconnects with a capped backoff; a schema version it does not know is
+ *   shown and not retried.
+ */
+import { SampleRing } from './ring';
+import { ReferencePreview } from './reveal';
+import {
+  SCHEMA_VERSION,
+  parseServerMessage,
+  type ClientCommand,
+  type ErrorMessage,
+  type EventMessage,
+  type FaultInfo,
+  type HelloMessage,
+  type ServerMessage,
+  type StateMessage,
+} from './protocol';
+
+export type ConnectionStatus = 'idle' | 'connecting' | 'open' | 'closed' | 'incompatible';
+
+export interface ScoreInfo {
+  score: number;
+  passed: boolean;
+  phaseIndex: number | null;
+  taskIndex: number | null;
+  attempt: number | null;
+  /** The runner asked for this task again (score below the pass line). */
+  retry: boolean;
+  /** Gateway time of the score event. */
+  t: number;
+}
+
+export interface LiveSnapshot {
+  connection: ConnectionStatus;
+  /** Why the connection is not open (for people). */
+  connectionMessage: string | null;
+  hello: HelloMessage | null;
+  state: StateMessage | null;
+  /** The latched fault: from `state.fault`, or the last `fault` message until a state says otherwise. */
+  fault: FaultInfo | null;
+  /** Last task's score, shown after the task until the next one starts. */
+  score: ScoreInfo | null;
+  /** Last rejected command. */
+  error: ErrorMessage | null;
+  lastEvent: EventMessage | null;
+  /** Message of the last `align` / free-text event (e.g. "bring both handles to 0°"). */
+  notice: string | null;
+  /** Bumped on each state message (the countdown anchors on it). */
+  stateSeq: number;
+}
+
+const INITIAL: LiveSnapshot = {
+  connection: 'idle',
+  connectionMessage: null,
+  hello: null,
+  state: null,
+  fault: null,
+  score: null,
+  error: null,
+  lastEvent: null,
+  notice: null,
+  stateSeq: 0,
+};
+
+export interface SocketLike {
+  readyState: number;
+  send(data: string): void;
+  close(code?: number, reason?: string): void;
+  onopen: ((ev: Event) => void) | null;
+  onclose: ((ev: CloseEvent) => void) | null;
+  onerror: ((ev: Event) => void) | null;
+  onmessage: ((ev: MessageEvent) => void) | null;
+}
+
+export interface LiveClientOptions {
+  /** Resolves the URL to open (may fetch a ticket each time). */
+  url: () => Promise<string>;
+  /** Ring capacity in samples (default 30 s at 1 kHz). */
+  capacity?: number;
+  /** Factory for the socket (tests inject a fake). */
+  socket?: (url: string) => SocketLike;
+  reconnect?: boolean;
+  maxBackoffMs?: number;
+}
+
+const OPEN = 1;
+
+export class LiveClient {
+  readonly ring: SampleRing;
+  /** The whole band of the current task, when the gateway sends it in advance. */
+  preview: ReferencePreview | null = null;
+  /** Batches received (for tests and the bench). */
+  batches = 0;
+  /** Sequence gaps seen (slow client). */
+  seqGaps = 0;
+
+  private snap: LiveSnapshot = INITIAL;
+  private listeners = new Set<() => void>();
+  private eventListeners = new Set<(e: EventMessage) => void>();
+  private ws: SocketLike | null = null;
+  private lastSeq = -1;
+  private stopped = true;
+  private backoffMs = 500;
+  private timer: ReturnType<typeof setTimeout> | null = null;
+  private readonly opts: LiveClientOptions;
+
+  constructor(opts: LiveClientOptions) {
+    this.opts = opts;
+    this.ring = new SampleRing(opts.capacity ?? 30_000);
+  }
+
+  // ---------------------------------------------------------------- store
+  subscribe = (listener: () => void): (() => void) => {
+    this.listeners.add(listener);
+    return () => this.listeners.delete(listener);
+  };
+
+  getSnapshot = (): LiveSnapshot => this.snap;
+
+  onEvent(listener: (e: EventMessage) => void): () => void {
+    this.eventListeners.add(listener);
+    return () => this.eventListeners.delete(listener);
+  }
+
+  private update(patch: Partial<LiveSnapshot>): void {
+    this.snap = { ...this.snap, ...patch };
+    for (const l of this.listeners) l();
+  }
+
+  // ------------------------------------------------------------ lifecycle
+  start(): void {
+    if (!this.stopped) return;
+    this.stopped = false;
+    void this.open();
+  }
+
+  stop(): void {
+    this.stopped = true;
+    if (this.timer !== null) clearTimeout(this.timer);
+    this.timer = null;
+    const ws = this.ws;
+    this.ws = null;
+    if (ws) {
+      ws.onclose = null;
+      ws.onmessage = null;
+      ws.close(1000, 'page closed');
+    }
+    this.update({ connection: 'closed', connectionMessage: null });
+  }
+
+  private async open(): Promise<void> {
+    if (this.stopped) return;
+    this.update({ connection: 'connecting', connectionMessage: null });
+    let url: string;
+    try {
+      url = await this.opts.url();
+    } catch (err) {
+      this.scheduleReconnect(`Cannot find the rig: ${err instanceof Error ? err.message : String(err)}`);
+      return;
+    }
+    if (this.stopped) return;
+    let ws: SocketLike;
+    try {
+      ws = (this.opts.socket ?? ((u: string) => new WebSocket(u) as unknown as SocketLike))(url);
+    } catch (err) {
+      this.scheduleReconnect(`Cannot open ${url}: ${err instanceof Error ? err.message : String(err)}`);
+      return;
+    }
+    this.ws = ws;
+    this.lastSeq = -1;
+    ws.onmessage = (ev: MessageEvent) => {
+      if (typeof ev.data === 'string') this.handleText(ev.data);
+    };
+    ws.onopen = () => {
+      this.backoffMs = 500;
+    };
+    ws.onerror = () => {
+      /* onclose follows and carries the story */
+    };
+    ws.onclose = (ev: CloseEvent) => {
+      if (this.ws !== ws) return;
+      this.ws = null;
+      if (this.snap.connection === 'incompatible') return;
+      const why = ev.reason ? `${ev.reason} (${ev.code})` : `connection lost (${ev.code})`;
+      this.scheduleReconnect(`Rig connection closed: ${why}`);
+    };
+  }
+
+  private scheduleReconnect(message: string): void {
+    this.update({ connection: 'closed', connectionMessage: message });
+    if (this.stopped || this.opts.reconnect === false) return;
+    const delay = this.backoffMs;
+    this.backoffMs = Math.min(this.backoffMs * 2, this.opts.maxBackoffMs ?? 5000);
+    this.timer = setTimeout(() => {
+      this.timer = null;
+      void this.open();
+    }, delay);
+  }
+
+  // --------------------------------------------------------------- sending
+  /** Send a command; false when not connected (nothing is queued: commands are live). */
+  send(cmd: ClientCommand): boolean {
+    const ws = this.ws;
+    if (!ws || ws.readyState !== OPEN || this.snap.connection !== 'open') return false;
+    ws.send(JSON.stringify(cmd));
+    return true;
+  }
+
+  /** E-stop: sent even before `hello` if the socket is open at all. */
+  estop(source: 'button' | 'keyboard' | 'gamepad'): boolean {
+    const ws = this.ws;
+    if (!ws || ws.readyState !== OPEN) return false;
+    ws.send(JSON.stringify({ type: 'estop', source }));
+    return true;
+  }
+
+  clearError(): void {
+    if (this.snap.error) this.update({ error: null });
+  }
+
+  // -------------------------------------------------------------- receiving
+  /** Handle one text frame (public for tests). */
+  handleText(text: string): void {
+    const msg = parseServerMessage(text);
+    if (msg) this.handle(msg);
+  }
+
+  handle(msg: ServerMessage): void {
+    switch (msg.type) {
+      case 'samples':
+        if (this.lastSeq >= 0 && msg.seq !== this.lastSeq + 1) this.seqGaps++;
+        this.lastSeq = msg.seq;
+        this.ring.push(msg);
+        this.batches++;
+        return;
+      case 'hello':
+        if (msg.schema_version !== SCHEMA_VERSION) {
+          this.update({
+            connection: 'incompatible',
+            connectionMessage: `The rig speaks protocol version ${msg.schema_version}; this page knows ${SCHEMA_VERSION}. Reload the page after an update.`,
+            hello: msg,
+          });
+          const ws = this.ws;
+          this.ws = null;
+          ws?.close(1000, 'unsupported schema version');
+          this.stopped = true;
+          return;
+        }
+        this.ring.clear();
+        this.update({ connection: 'open', connectionMessage: null, hello: msg });
+        return;
+      case 'state':
+        this.update({ state: msg, fault: msg.fault, stateSeq: this.snap.stateSeq + 1 });
+        return;
+      case 'fault':
+        this.update({ fault: { reason: msg.reason, code: msg.code, t: msg.t, detail: msg.detail ?? null } });
+        return;
+      case 'error':
+        this.update({ error: msg });
+        return;
+      case 'event':
+        this.handleEvent(msg);
+        return;
+      case 'reference':
+        this.preview = new ReferencePreview(msg.t0, msg.dt, msg.theta_upper, msg.theta_lower);
+        return;
+      case 'pong':
+        return;
+    }
+  }
+
+  private handleEvent(e: EventMessage): void {
+    const patch: Partial<LiveSnapshot> = { lastEvent: e };
+    switch (e.event) {
+      case 'score':
+        if (typeof e.score === 'number') {
+          patch.score = {
+            score: e.score,
+            passed: e.passed ?? e.score >= 60,
+            phaseIndex: e.phase_index ?? null,
+            taskIndex: e.task_index ?? null,
+            attempt: e.attempt ?? null,
+            retry: false,
+            t: e.t,
+          };
+        }
+        break;
+      case 'retry': {
+        const prev = this.snap.score;
+        patch.score = {
+          score: e.score ?? prev?.score ?? 0,
+          passed: false,
+          phaseIndex: e.phase_index ?? prev?.phaseIndex ?? null,
+          taskIndex: e.task_index ?? prev?.taskIndex ?? null,
+          attempt: e.attempt ?? prev?.attempt ?? null,
+          retry: true,
+          t: e.t,
+        };
+        break;
+      }
+      case 'task_start':
+        patch.score = null;
+        patch.notice = null;
+        break;
+      case 'protocol_start':
+        patch.score = null;
+        patch.notice = null;
+        this.preview = null;
+        break;
+      case 'task_end':
+        // The preview belongs to the task that just ended.
+        this.preview = null;
+        break;
+      case 'align':
+        patch.notice = e.message ?? null;
+        break;
+      case 'reset':
+        if (e.message === 'accepted') patch.fault = null;
+        break;
+    }
+    this.update(patch);
+    for (const l of this.eventListeners) l(e);
+  }
+}

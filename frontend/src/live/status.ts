@@ -1,0 +1,55 @@
+/** Words for the slow chrome, from the state message (pure, unit-tested). */
+import type { Direction, ProtocolStatus, StateMessage } from './protocol';
+
+/** The subject's active limb per the control direction: left-to-right → 1 (left handle). */
+export function activeTerminal(direction: Direction | null | undefined): 1 | 2 {
+  return direction === 'right-to-left' ? 2 : 1;
+}
+
+export function progressText(p: ProtocolStatus | undefined | null): string | null {
+  if (!p || p.status === 'idle' || p.task_count === 0 || p.task_index === null) return null;
+  const parts = [`Task ${p.task_index + 1} of ${p.task_count}`];
+  if (p.phase_count > 1 && p.phase_index !== null) parts.push(`phase ${p.phase_index + 1} of ${p.phase_count}`);
+  if (p.attempt > 1) parts.push(`attempt ${p.attempt}`);
+  return parts.join(' · ');
+}
+
+export type Screen = 'offline' | 'idle' | 'countdown' | 'practice' | 'task' | 'rest' | 'paused' | 'done' | 'fault';
+
+export function screenFor(state: StateMessage | null, connected: boolean): Screen {
+  if (!connected || !state) return 'offline';
+  if (state.fault) return 'fault';
+  const p = state.protocol;
+  if (p.status === 'paused') return 'paused';
+  if (p.status === 'running' || p.status === 'faulted') {
+    switch (p.step) {
+      case 'countdown':
+        return 'countdown';
+      case 'practice':
+        return 'practice';
+      case 'task':
+        return 'task';
+      case 'rest':
+      case 'phase_rest':
+        return 'rest';
+      default:
+        return 'countdown';
+    }
+  }
+  if (p.status === 'finished') return 'done';
+  return 'idle';
+}
+
+/** Whole seconds for a countdown display (3, 2, 1 …), never negative. */
+export function wholeSeconds(s: number | null): number | null {
+  if (s === null || !Number.isFinite(s)) return null;
+  return Math.max(0, Math.ceil(s - 1e-6));
+}
+
+export function mmss(s: number | null): string {
+  const n = wholeSeconds(s);
+  if (n === null) return '';
+  const m = Math.floor(n / 60);
+  const r = n % 60;
+  return m > 0 ? `${m}:${String(r).padStart(2, '0')}` : `${r} s`;
+}

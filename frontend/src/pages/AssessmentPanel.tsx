@@ -1,0 +1,318 @@
+import { useEffect, useState } from 'react';
+
+import { call, createAssessment, listAssessments, type AssessmentCreate, type AssessmentList } from '../api/client';
+import { fmt, fmtDate, fmtSigned } from '../components/charts/format';
+
+const GRADES = ['0', '1', '1+', '2', '3', '4'] as const;
+type Grade = (typeof GRADES)[number];
+interface MasRow {
+  muscle_group: string;
+  side: '' | 'left' | 'right';
+  grade: Grade;
+}
+interface MeasureRow {
+  name: string;
+  value: string;
+  unit: string;
+}
+
+const today = () => new Date().toISOString().slice(0, 10);
+const ROM_FIELDS = ['rom_left_min_deg', 'rom_left_max_deg', 'rom_right_min_deg', 'rom_right_max_deg'] as const;
+
+/** The subject's clinical assessments: pre/post table ([KIM] Table III), ROM history, entry form. */
+export function AssessmentPanel({ subjectId }: { subjectId: number }) {
+  const [data, setData] = useState<AssessmentList | null>(null);
+  const [loadError, setLoadError] = useState<string | null>(null);
+  const [reload, setReload] = useState(0);
+  const [open, setOpen] = useState(false);
+
+  useEffect(() => {
+    let cancelled = false;
+    void call(listAssessments({ path: { subject_id: subjectId } })).then((r) => {
+      if (cancelled) return;
+      if (r.ok) setData(r.data);
+      else setLoadError(r.error.message);
+    });
+    return () => {
+      cancelled = true;
+    };
+  }, [subjectId, reload]);
+
+  return (
+    <div data-testid="assessment-panel">
+      <h2>Clinical assessments</h2>
+      {loadError && <p className="alert alert--error">{loadError}</p>}
+      {data && data.items.length === 0 && <p className="note">No assessments recorded yet.</p>}
+      {data && data.items.length > 0 && (
+        <table className="table table--compact" data-testid="assessment-list">
+          <thead>
+            <tr>
+              <th scope="col">Date</th>
+              <th scope="col">Time point</th>
+              <th scope="col" className="num">FMA-UE</th>
+              <th scope="col">Assessor</th>
+            </tr>
+          </thead>
+          <tbody>
+            {data.items.map((a) => (
+              <tr key={a.id}>
+                <td>{fmtDate(a.assessed_on)}</td>
+                <td>{a.timepoint ?? '—'}</td>
+                <td className="num">{a.fma_total ?? '—'}</td>
+                <td>{a.assessor}</td>
+              </tr>
+            ))}
+          </tbody>
+        </table>
+      )}
+      {data && (
+        <>
+          <h3>Pre / post</h3>
+          {data.comparison.note ? (
+            <p className="note" data-testid="comparison-note">
+              {data.comparison.note}
+            </p>
+          ) : (
+            <table className="table table--compact" data-testid="comparison-table">
+              <caption className="muted">
+                {fmtDate(data.comparison.pre_date)} → {fmtDate(data.comparison.post_date)}
+              </caption>
+              <thead>
+                <tr>
+                  <th scope="col">Measure</th>
+                  <th scope="col" className="num">Pre</th>
+                  <th scope="col" className="num">Post</th>
+                  <th scope="col" className="num">Δ</th>
+                  <th scope="col" className="num">Δ %</th>
+                </tr>
+              </thead>
+              <tbody>
+                {data.comparison.rows.map((r) => (
+                  <tr key={r.key} title={r.note ?? undefined}>
+                    <th scope="row">
+                      {r.label}
+                      {r.unit && <span className="muted"> ({r.unit})</span>}
+                    </th>
+                    <td className="num">{fmt(r.pre, 1)}</td>
+                    <td className="num">{fmt(r.post, 1)}</td>
+                    <td className="num">{fmtSigned(r.difference, 1)}</td>
+                    <td className="num">{r.percent == null ? <span className="note">{r.note ? 'n/a' : '—'}</span> : fmtSigned(r.percent, 1)}</td>
+                  </tr>
+                ))}
+              </tbody>
+            </table>
+          )}
+          <h3>Range of motion</h3>
+          <p className="muted">
+            Current (rig limits): left {fmt(data.current_rom.rom_left_min_deg, 0)}…{fmt(data.current_rom.rom_left_max_deg, 0)}°, right{' '}
+            {fmt(data.current_rom.rom_right_min_deg, 0)}…{fmt(data.current_rom.rom_right_max_deg, 0)}°
+          </p>
+          {data.rom_history.length > 0 ? (
+            <table className="table table--compact" data-testid="rom-history">
+              <thead>
+                <tr>
+                  <th scope="col">Date</th>
+                  <th scope="col" className="num">Left (°)</th>
+                  <th scope="col" className="num">Right (°)</th>
+                </tr>
+              </thead>
+              <tbody>
+                {data.rom_history.map((h) => (
+                  <tr key={h.assessment_id}>
+                    <td>{fmtDate(h.assessed_on)}</td>
+                    <td className="num">
+                      {fmt(h.rom_left_min_deg, 0)}…{fmt(h.rom_left_max_deg, 0)} ({fmt(h.left_span_deg, 0)})
+                    </td>
+                    <td className="num">
+                      {fmt(h.rom_right_min_deg, 0)}…{fmt(h.rom_right_max_deg, 0)} ({fmt(h.right_span_deg, 0)})
+                    </td>
+                  </tr>
+                ))}
+              </tbody>
+            </table>
+          ) : (
+            <p className="note">No ROM measured in an assessment yet.</p>
+          )}
+        </>
+      )}
+      <div className="no-print">
+        {open ? (
+          <AssessmentForm
+            subjectId={subjectId}
+            onDone={() => {
+              setOpen(false);
+              setReload((n) => n + 1);
+            }}
+            onCancel={() => setOpen(false)}
+          />
+        ) : (
+          <button type="button" className="button" data-testid="assessment-new" onClick={() => setOpen(true)}>
+            Record an assessment
+          </button>
+        )}
+      </div>
+    </div>
+  );
+}
+
+function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; onDone: () => void; onCancel: () => void }) {
+  const [date, setDate] = useState(today());
+  const [timepoint, setTimepoint] = useState('');
+  const [assessor, setAssessor] = useState('');
+  const [fma, setFma] = useState('');
+  const [notes, setNotes] = useState('');
+  const [mas, setMas] = useState<MasRow[]>([]);
+  const [measures, setMeasures] = useState<MeasureRow[]>([]);
+  const [rom, setRom] = useState<Record<string, string>>({});
+  const [applyRom, setApplyRom] = useState(false);
+  const [errors, setErrors] = useState<Record<string, string>>({});
+  const [formError, setFormError] = useState<string | null>(null);
+  const [busy, setBusy] = useState(false);
+
+  async function submit() {
+    const local: Record<string, string> = {};
+    const fmaValue = fma.trim() === '' ? null : Number(fma);
+    if (fmaValue !== null && !(Number.isInteger(fmaValue) && fmaValue >= 0 && fmaValue <= 66)) {
+      local.fma_total = 'Fugl-Meyer UE total must be a whole number from 0 to 66';
+    }
+    const romBody: Record<string, number | null> = {};
+    for (const f of ROM_FIELDS) {
+      const raw = (rom[f] ?? '').trim();
+      romBody[f] = raw === '' ? null : Number(raw);
+      if (raw !== '' && !Number.isFinite(romBody[f])) local[f] = 'must be a number';
+    }
+    measures.forEach((m, i) => {
+      if (m.value.trim() === '' || !Number.isFinite(Number(m.value))) local[`measures.${i}.value`] = 'must be a number';
+    });
+    if (Object.keys(local).length) {
+      setErrors(local);
+      setFormError('Some fields need attention.');
+      return;
+    }
+    const body: AssessmentCreate = {
+      assessed_on: date,
+      timepoint: timepoint || null,
+      assessor,
+      notes: notes || null,
+      fma_total: fmaValue,
+      ashworth: mas.map((m) => ({ muscle_group: m.muscle_group, side: m.side || null, grade: m.grade })),
+      measures: measures.map((m) => ({ name: m.name, value: Number(m.value), unit: m.unit })),
+      ...romBody,
+    };
+    setBusy(true);
+    const r = await call(createAssessment({ path: { subject_id: subjectId }, query: { apply_rom: applyRom }, body }));
+    setBusy(false);
+    if (r.ok) {
+      onDone();
+      return;
+    }
+    setErrors(r.error.fields);
+    setFormError(r.error.message);
+  }
+
+  const err = (name: string) =>
+    errors[name] ? (
+      <span className="field__error" data-testid={`assessment-error-${name}`}>
+        {errors[name]}
+      </span>
+    ) : null;
+
+  return (
+    <form
+      className="assessment-form"
+      data-testid="assessment-form"
+      onSubmit={(e) => {
+        e.preventDefault();
+        void submit();
+      }}
+    >
+      {formError && (
+        <p className="alert alert--error" role="alert" data-testid="assessment-form-error">
+          {formError}
+        </p>
+      )}
+      <div className="row">
+        <label>
+          Date <input type="date" required value={date} onChange={(e) => setDate(e.target.value)} />
+        </label>
+        <label>
+          Time point <input data-testid="assessment-timepoint" placeholder="pre / post" value={timepoint} onChange={(e) => setTimepoint(e.target.value)} />
+        </label>
+      </div>
+      <div className="row">
+        <label>
+          Assessor <input data-testid="assessment-assessor" value={assessor} onChange={(e) => setAssessor(e.target.value)} />
+        </label>
+        {err('assessor')}
+      </div>
+      <div className="row">
+        <label>
+          Fugl-Meyer UE total (0–66) <input data-testid="assessment-fma" inputMode="numeric" value={fma} onChange={(e) => setFma(e.target.value)} />
+        </label>
+        {err('fma_total')}
+      </div>
+      <fieldset>
+        <legend>Modified Ashworth</legend>
+        {mas.map((m, i) => (
+          <div className="row" key={i}>
+            <input aria-label="Muscle group" placeholder="muscle group" value={m.muscle_group} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, muscle_group: e.target.value } : x)))} />
+            <select aria-label="Side" value={m.side} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, side: e.target.value as MasRow['side'] } : x)))}>
+              <option value="">side</option>
+              <option value="left">left</option>
+              <option value="right">right</option>
+            </select>
+            <select aria-label="Grade" value={m.grade} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, grade: e.target.value as Grade } : x)))}>
+              {GRADES.map((g) => (
+                <option key={g}>{g}</option>
+              ))}
+            </select>
+            {err(`ashworth.${i}.muscle_group`)}
+          </div>
+        ))}
+        <button type="button" className="button" onClick={() => setMas([...mas, { muscle_group: '', side: '', grade: '0' }])}>
+          Add muscle group
+        </button>
+      </fieldset>
+      <fieldset>
+        <legend>Other measures</legend>
+        {measures.map((m, i) => (
+          <div className="row" key={i}>
+            <input aria-label="Name" placeholder="name" value={m.name} onChange={(e) => setMeasures(measures.map((x, j) => (j === i ? { ...x, name: e.target.value } : x)))} />
+            <input aria-label="Value" placeholder="value" inputMode="decimal" value={m.value} onChange={(e) => setMeasures(measures.map((x, j) => (j === i ? { ...x, value: e.target.value } : x)))} />
+            <input aria-label="Unit" placeholder="unit" value={m.unit} onChange={(e) => setMeasures(measures.map((x, j) => (j === i ? { ...x, unit: e.target.value } : x)))} />
+            {err(`measures.${i}.value`)}
+          </div>
+        ))}
+        <button type="button" className="button" onClick={() => setMeasures([...measures, { name: '', value: '', unit: '' }])}>
+          Add measure
+        </button>
+      </fieldset>
+      <fieldset>
+        <legend>Range of motion (°)</legend>
+        <div className="row">
+          {ROM_FIELDS.map((f) => (
+            <label key={f}>
+              {f.replace('rom_', '').replace('_deg', '').replace('_', ' ')}
+              <input size={5} inputMode="decimal" value={rom[f] ?? ''} onChange={(e) => setRom({ ...rom, [f]: e.target.value })} />
+              {err(f)}
+            </label>
+          ))}
+        </div>
+        <label className="checkbox">
+          <input type="checkbox" checked={applyRom} onChange={(e) => setApplyRom(e.target.checked)} /> Also set as the subject's current ROM (rig limits)
+        </label>
+      </fieldset>
+      <label>
+        Notes <textarea rows={2} value={notes} onChange={(e) => setNotes(e.target.value)} />
+      </label>
+      <div className="row">
+        <button type="submit" className="button button--primary" data-testid="assessment-save" disabled={busy}>
+          Save assessment
+        </button>
+        <button type="button" className="button" onClick={onCancel}>
+          Cancel
+        </button>
+      </div>
+    </form>
+  );
+}

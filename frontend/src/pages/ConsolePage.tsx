@@ -1,0 +1,309 @@
+import { useCallback, useEffect, useState } from 'react';
+
+import { call, listSubjects, type Subject } from '../api/client';
+import { ConfirmDialog } from '../components/ConfirmDialog';
+import { FaultBanner } from '../components/FaultBanner';
+import { LiveCanvas } from '../components/LiveCanvas';
+import { ScoreCard } from '../components/ScoreCard';
+import type { LiveClient } from '../live/client';
+import { abortSession, createSession, listRigs, type Rig, type Session } from '../live/api';
+import { PROTOCOL_TEMPLATES } from '../live/protocol';
+import { activeTerminal, mmss, progressText } from '../live/status';
+import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
+import '../live/live.css';
+
+const PROTOCOL_LABELS: Record<string, string> = {
+  'quick-demo': 'Quick demo (1 practice, 2 × 20 s)',
+  'training-1': 'Training No. 1 (resisted + assisted, 7 × 70 s)',
+  'training-2': 'Training No. 2 (assisted, resisted, single-limb, 6 × 70 s)',
+  'training-3': 'Training No. 3 (4 patterns × 2 directions, 6 × 20 s)',
+};
+
+/** Seconds to keep asking the gateway to start a just-scheduled session (it learns of it by heartbeat). */
+const SESSION_PICKUP_S = 30;
+
+function fmt(v: number | null | undefined, digits = 2): string {
+  return v === null || v === undefined || !Number.isFinite(v) ? '—' : v.toFixed(digits);
+}
+
+function romText(s: Subject | undefined): string {
+  if (!s) return '—';
+  const side = (lo: number | null | undefined, hi: number | null | undefined) =>
+    lo === null || lo === undefined || hi === null || hi === undefined ? 'rig defaults' : `${lo}° … ${hi}°`;
+  return `left handle ${side(s.rom_left_min_deg, s.rom_left_max_deg)}; right handle ${side(s.rom_right_min_deg, s.rom_right_max_deg)}`;
+}
+
+function limitsText(limits: Record<string, number> | undefined): string | null {
+  if (!limits) return null;
+  const g = (k: string) => (typeof limits[k] === 'number' ? `${limits[k]}°` : '?');
+  return `left handle ${g('theta_1_min_deg')} … ${g('theta_1_max_deg')}; right handle ${g('theta_2_min_deg')} … ${g('theta_2_max_deg')}`;
+}
+
+/**
+ * /console: the therapist runs the rig. Pick subject, protocol and rig; start,
+ * pause, resume, abort; watch the rig's health and the same live view as the
+ * subject; reset a latched fault after a confirm step. Keyboard-operable
+ * throughout (native controls, a focus-trapped dialog).
+ */
+export function ConsolePage({ client: injected }: { client?: LiveClient }) {
+  const client = useLiveClient(injected);
+  const snap = useLiveSnapshot(client);
+  const state = snap.state;
+  const connected = snap.connection === 'open';
+  const left = useCountdown(client, snap);
+
+  const [subjects, setSubjects] = useState<Subject[]>([]);
+  const [rigs, setRigs] = useState<Rig[]>([]);
+  const [subjectId, setSubjectId] = useState('');
+  const [rigId, setRigId] = useState('');
+  const [protocol, setProtocol] = useState<string>('quick-demo');
+  const [record, setRecord] = useState(false);
+  const [session, setSession] = useState<Session | null>(null);
+  const [pickupUntil, setPickupUntil] = useState<number | null>(null);
+  const [status, setStatus] = useState<string | null>(null);
+  const [apiError, setApiError] = useState<string | null>(null);
+  const [confirmReset, setConfirmReset] = useState(false);
+
+  useEffect(() => {
+    void call(listSubjects({ query: { page_size: 100 } })).then((r) => {
+      if (r.ok) setSubjects(r.data.items);
+      else setApiError(`Subjects: ${r.error.message}`);
+    });
+    void call(listRigs()).then((r) => {
+      if (r.ok) {
+        setRigs(r.data);
+        const online = r.data.find((rig) => rig.online);
+        if (online) setRigId(String(online.id));
+      } else setApiError(`Rigs: ${r.error.message}`);
+    });
+  }, []);
+
+  const subject = subjects.find((s) => String(s.id) === subjectId);
+  const p = state?.protocol;
+  const running = p?.status === 'running' || p?.status === 'paused' || p?.status === 'faulted';
+  const canRecord = Boolean(subjectId && rigId);
+
+  // A scheduled session reaches the gateway with its next heartbeat: keep asking until it runs.
+  useEffect(() => {
+    if (pickupUntil === null || !session) return;
+    if (running) {
+      setPickupUntil(null);
+      setStatus(`Session ${session.id.slice(0, 8)} running.`);
+      return;
+    }
+    const id = setInterval(() => {
+      if (Date.now() > pickupUntil) {
+        setPickupUntil(null);
+        setStatus(null);
+        setApiError('The rig did not pick up the session. Is its gateway connected to this backend?');
+        return;
+      }
+      client.clearError();
+      client.send({ type: 'start_protocol', protocol: session.protocol_name, session_id: session.id });
+    }, 1000);
+    return () => clearInterval(id);
+  }, [pickupUntil, session, running, client]);
+
+  const start = useCallback(async () => {
+    setApiError(null);
+    client.clearError();
+    if (record && canRecord) {
+      setStatus('Scheduling the session…');
+      const r = await call(
+        createSession({ body: { subject_id: Number(subjectId), rig_id: Number(rigId), protocol_name: protocol } }),
+      );
+      if (!r.ok) {
+        setStatus(null);
+        setApiError(`Could not schedule the session: ${r.error.message}`);
+        return;
+      }
+      setSession(r.data);
+      setStatus('Waiting for the rig to pick up the session…');
+      client.send({ type: 'start_protocol', protocol: r.data.protocol_name, session_id: r.data.id });
+      setPickupUntil(Date.now() + SESSION_PICKUP_S * 1000);
+      return;
+    }
+    setSession(null);
+    const sent = client.send(
+      subjectId ? { type: 'start_protocol', protocol, subject_id: subjectId } : { type: 'start_protocol', protocol },
+    );
+    setStatus(sent ? `Starting ${protocol}…` : 'Not connected to the rig.');
+  }, [client, record, canRecord, subjectId, rigId, protocol]);
+
+  const abort = useCallback(async () => {
+    setPickupUntil(null);
+    const sent = client.send({ type: 'stop' });
+    let text = sent ? 'Stopped.' : 'Not connected to the rig.';
+    if (session) {
+      const r = await call(abortSession({ path: { session_id: session.id } }));
+      if (r.ok) text += ` Session ${session.id.slice(0, 8)} aborted.`;
+      else if (r.error.status !== 409) setApiError(`Could not mark the session aborted: ${r.error.message}`);
+      else text += ' Session already closed.';
+      setSession(null);
+    }
+    setStatus(text);
+  }, [client, session]);
+
+  const rigError = snap.error;
+  const loop = state?.loop;
+  const comms = loop?.comms;
+  const pickingUp = pickupUntil !== null;
+
+  return (
+    <section className="console" aria-labelledby="console-heading">
+      <div className="page-header">
+        <h1 id="console-heading">Rig console</h1>
+        <p className="meta" data-testid="connection" data-state={snap.connection}>
+          {connected ? `Connected to ${snap.hello?.rig === 'sim' ? 'the simulator' : 'the rig'}` : snap.connectionMessage ?? 'Connecting…'}
+        </p>
+      </div>
+
+      <FaultBanner fault={snap.fault} hint="Both handles are free. Check the subject, bring both handles to rest, then reset." />
+      {apiError ? (
+        <p className="alert alert--error" role="alert" data-testid="console-error">
+          {apiError}
+        </p>
+      ) : null}
+      {rigError && !(pickingUp && rigError.field === 'session_id') ? (
+        <p className="alert alert--error" role="alert" data-testid="rig-error">
+          The rig refused {rigError.command ?? 'a command'}: {rigError.message}
+        </p>
+      ) : null}
+      <p className="status" role="status" data-testid="console-status">
+        {status ?? ''}
+      </p>
+
+      <div className="console__grid">
+        <form
+          className="console__setup"
+          aria-label="Session setup"
+          onSubmit={(e) => {
+            e.preventDefault();
+            void start();
+          }}
+        >
+          <div className="field">
+            <label htmlFor="console-subject">Subject</label>
+            <select id="console-subject" data-testid="console-subject" value={subjectId} onChange={(e) => setSubjectId(e.target.value)}>
+              <option value="">— none (demo) —</option>
+              {subjects.map((s) => (
+                <option key={s.id} value={String(s.id)}>
+                  {s.code}
+                </option>
+              ))}
+            </select>
+            <p className="field__hint" data-testid="position-limits">
+              Position limits: {limitsText(session?.position_limits) ?? romText(subject)}
+            </p>
+          </div>
+          <div className="field">
+            <label htmlFor="console-protocol">Protocol</label>
+            <select id="console-protocol" data-testid="console-protocol" value={protocol} onChange={(e) => setProtocol(e.target.value)}>
+              {PROTOCOL_TEMPLATES.map((name) => (
+                <option key={name} value={name}>
+                  {PROTOCOL_LABELS[name] ?? name}
+                </option>
+              ))}
+            </select>
+          </div>
+          <div className="field">
+            <label htmlFor="console-rig">Rig</label>
+            <select id="console-rig" data-testid="console-rig" value={rigId} onChange={(e) => setRigId(e.target.value)}>
+              <option value="">— this gateway only —</option>
+              {rigs.map((r) => (
+                <option key={r.id} value={String(r.id)}>
+                  {r.name} {r.online ? '(online)' : '(offline)'}
+                </option>
+              ))}
+            </select>
+          </div>
+          <label className="checkbox">
+            <input type="checkbox" data-testid="console-record" checked={record} disabled={!canRecord} onChange={(e) => setRecord(e.target.checked)} />
+            Record as a session (subject + rig)
+          </label>
+          <div className="console__buttons">
+            <button type="submit" className="button button--primary" data-testid="console-start" disabled={!connected || running || pickingUp || Boolean(snap.fault)}>
+              Start
+            </button>
+            <button type="button" className="button" data-testid="console-pause" disabled={!connected || p?.status !== 'running'} onClick={() => client.send({ type: 'pause' })}>
+              Pause
+            </button>
+            <button type="button" className="button" data-testid="console-resume" disabled={!connected || (p?.status !== 'paused' && p?.status !== 'faulted') || Boolean(snap.fault)} onClick={() => client.send({ type: 'resume' })}>
+              Resume
+            </button>
+            <button type="button" className="button button--secondary" data-testid="console-abort" disabled={!connected || (!running && !pickingUp)} onClick={() => void abort()}>
+              Abort
+            </button>
+            <button type="button" className="button button--secondary" data-testid="console-reset" disabled={!connected || !snap.fault} onClick={() => setConfirmReset(true)}>
+              Reset fault…
+            </button>
+            <button type="button" className="stop-button stop-button--small" data-testid="console-estop" onClick={() => client.estop('button')}>
+              <span aria-hidden="true">■ </span>E-stop
+            </button>
+          </div>
+        </form>
+
+        <div className="console__live">
+          <LiveCanvas client={client} cueTerminal={activeTerminal(state?.direction)} className="live-canvas live-canvas--console" />
+          <p className="console__step" data-testid="console-step">
+            {p ? `${p.protocol ?? 'No protocol'} · ${p.status} · ${p.step}${left !== null ? ` · ${mmss(left)}` : ''}` : '—'}
+            {progressText(p) ? ` · ${progressText(p)}` : ''}
+          </p>
+          {snap.score ? <ScoreCard score={snap.score} /> : null}
+        </div>
+
+        <section className="console__rig" aria-labelledby="rig-heading">
+          <h2 id="rig-heading">Rig</h2>
+          <dl className="facts">
+            <dt>Lifecycle</dt>
+            <dd data-testid="rig-state">{state?.rig_state ?? '—'}</dd>
+            <dt>Protocol</dt>
+            <dd data-testid="protocol-status">{p?.status ?? '—'}</dd>
+            <dt>Master side</dt>
+            <dd data-testid="rig-master">{state?.master ? (state.master === 1 ? '1 (left)' : '2 (right)') : 'none'}</dd>
+            <dt>Mode</dt>
+            <dd>{state?.mode ? `${state.mode}, ${state.direction ?? '—'}, ${state.pattern ?? '—'}` : '—'}</dd>
+            <dt>Latched fault</dt>
+            <dd data-testid="rig-fault">{snap.fault ? `${snap.fault.reason} [${snap.fault.code}]` : 'none'}</dd>
+            <dt>Loop</dt>
+            <dd data-testid="rig-loop">
+              {loop ? `${loop.ticks} ticks, ${loop.overruns} overruns, lateness p99 ${fmt(loop.lateness_p99_ms)} ms` : '—'}
+            </dd>
+            <dt>Comms</dt>
+            <dd data-testid="rig-comms">
+              {comms
+                ? `${comms.frames} frames, CRC ${comms.crc_errors}, framing ${comms.framing_errors}, gaps ${comms.seq_gaps}, lost ${comms.frames_lost}, stale ${comms.stale}`
+                : '—'}
+            </dd>
+            <dt>Outbox</dt>
+            <dd data-testid="rig-outbox">
+              {state ? `${state.outbox.count} waiting${state.outbox.oldest_age_s !== null ? `, oldest ${fmt(state.outbox.oldest_age_s, 0)} s` : ''}` : '—'}
+            </dd>
+            <dt>Registered rigs</dt>
+            <dd>{rigs.length ? rigs.map((r) => `${r.name}${r.online ? ' ●online' : ' ○offline'}`).join(', ') : 'none'}</dd>
+          </dl>
+        </section>
+      </div>
+
+      {confirmReset ? (
+        <ConfirmDialog
+          title="Reset the latched fault?"
+          confirmLabel="Reset now"
+          testId="reset-dialog"
+          confirmTestId="reset-confirm"
+          onCancel={() => setConfirmReset(false)}
+          onConfirm={() => {
+            setConfirmReset(false);
+            client.send({ type: 'reset', confirm: true });
+            setStatus('Reset requested: the rig accepts it only with both handles at rest inside their limits.');
+          }}
+        >
+          <p>
+            Fault: <strong>{snap.fault?.reason ?? '—'}</strong>
+          </p>
+          <p>Check the subject first. Both handles must be at rest and inside their limits, or the rig refuses.</p>
+        </ConfirmDialog>
+      ) : null}
+    </section>
+  );
+}

@@ -1,0 +1,98 @@
+import { act, fireEvent, render, screen } from '@testing-library/react';
+import { MemoryRouter } from 'react-router';
+import { describe, expect, it } from 'vitest';
+
+import { LiveClient, type SocketLike } from '../live/client';
+import { TrainingPage } from './TrainingPage';
+
+class FakeSocket implements SocketLike {
+  readyState = 1;
+  sent: unknown[] = [];
+  onopen = null;
+  onclose = null;
+  onerror = null;
+  onmessage: ((ev: MessageEvent) => void) | null = null;
+  send(data: string) {
+    this.sent.push(JSON.parse(data));
+  }
+  close() {}
+}
+
+const HELLO = { type: 'hello', schema_version: 1, rig: 'sim', gateway_version: '0', auth: 'none', sample_rate_hz: 1000, batch_hz: 50, channels: [] };
+
+function stateMsg(protocol: Record<string, unknown>, fault: unknown = null) {
+  return {
+    type: 'state',
+    t: 10,
+    rig_state: 'active',
+    fault,
+    master: 1,
+    mode: 'active-assisted',
+    direction: 'left-to-right',
+    pattern: 'bimanual',
+    protocol: { status: 'running', protocol: 'quick-demo', phase_index: 0, phase_count: 1, task_index: 0, task_count: 2, attempt: 1, step: 'countdown', countdown_s: 2.4, last_score: null, ...protocol },
+    outbox: { count: 0, oldest_age_s: null },
+    loop: { ticks: 1, overruns: 0, lateness_p99_ms: null, comms: {} },
+  };
+}
+
+async function setup() {
+  const sock = new FakeSocket();
+  const client = new LiveClient({ url: async () => 'ws://x', socket: () => sock, reconnect: false });
+  client.start();
+  await new Promise((r) => setTimeout(r, 0));
+  const receive = (m: unknown) => act(() => client.handleText(JSON.stringify(m)));
+  receive(HELLO);
+  render(
+    <MemoryRouter>
+      <TrainingPage client={client} />
+    </MemoryRouter>,
+  );
+  return { client, sock, receive };
+}
+
+describe('TrainingPage', () => {
+  it('shows the countdown and progress from state', async () => {
+    const { receive } = await setup();
+    receive(stateMsg({}));
+    expect(screen.getByTestId('countdown').textContent).toBe('3');
+    expect(screen.getByTestId('progress').textContent).toBe('Task 1 of 2');
+  });
+
+  it('stop button and Space / Escape send an e-stop with their source', async () => {
+    const { sock } = await setup();
+    fireEvent.click(screen.getByTestId('stop-button'));
+    fireEvent.keyDown(window, { key: ' ' });
+    fireEvent.keyDown(window, { key: 'Escape' });
+    expect(sock.sent).toEqual([
+      { type: 'estop', source: 'button' },
+      { type: 'estop', source: 'keyboard' },
+      { type: 'estop', source: 'keyboard' },
+    ]);
+  });
+
+  it('shows the score, and asks to repeat below 60', async () => {
+    const { receive } = await setup();
+    receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
+    expect(screen.getByTestId('score').textContent).toContain('81');
+    expect(screen.getByTestId('score').textContent).toContain('Well done');
+    receive({ type: 'event', event: 'score', t: 60, task_index: 1, attempt: 1, score: 42, passed: false });
+    receive({ type: 'event', event: 'retry', t: 60, task_index: 1, attempt: 1, score: 42 });
+    expect(screen.getByTestId('score').textContent).toContain("Let's repeat this one");
+    expect(screen.getByTestId('score').dataset.passed).toBe('false');
+  });
+
+  it('shows a fault banner with the reason', async () => {
+    const { receive } = await setup();
+    receive({ type: 'fault', reason: 'e-stop (ui)', code: 'estop', t: 12 });
+    expect(screen.getByTestId('fault-banner').textContent).toContain('e-stop (ui)');
+  });
+
+  it('starts the quick demo when idle, and offers the driver toggle on the simulator', async () => {
+    const { receive, sock } = await setup();
+    receive(stateMsg({ status: 'idle', step: 'idle', task_index: null, task_count: 0, countdown_s: null }));
+    fireEvent.click(screen.getByTestId('start-demo'));
+    expect(sock.sent).toContainEqual({ type: 'start_protocol', protocol: 'quick-demo' });
+    expect(screen.getByTestId('driver-toggle')).toBeTruthy();
+  });
+});

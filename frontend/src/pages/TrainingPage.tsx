@@ -1,0 +1,247 @@
+import { useCallback, useEffect, useMemo, useRef, useState } from 'react';
+import { Link } from 'react-router';
+
+import { FaultBanner } from '../components/FaultBanner';
+import { LiveCanvas } from '../components/LiveCanvas';
+import { ScoreCard } from '../components/ScoreCard';
+import { StopButton } from '../components/StopButton';
+import { Beeper } from '../live/audio';
+import type { LiveClient } from '../live/client';
+import { InputDriver } from '../live/input';
+import type { LiveRenderer } from '../live/renderer';
+import { activeTerminal, mmss, progressText, screenFor, wholeSeconds } from '../live/status';
+import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
+import '../live/live.css';
+
+type Driver = 'virtual' | 'me';
+
+/** An inline protocol from `?spec=<json>` (demos, tests); else null. */
+function specFromUrl(): Record<string, unknown> | null {
+  const raw = new URLSearchParams(window.location.search).get('spec');
+  if (!raw) return null;
+  try {
+    const value: unknown = JSON.parse(raw);
+    return typeof value === 'object' && value !== null && !Array.isArray(value) ? (value as Record<string, unknown>) : null;
+  } catch {
+    return null;
+  }
+}
+
+/**
+ * /train: the subject's view. Large and calm: the live canvas, the step
+ * (countdown, task, rest), the score after each task, progress, and a big stop
+ * button (also Space / Escape). React renders only this slow chrome; the
+ * canvas draws itself every animation frame.
+ */
+export function TrainingPage({ client: injected }: { client?: LiveClient }) {
+  const client = useLiveClient(injected);
+  const snap = useLiveSnapshot(client);
+  const connected = snap.connection === 'open';
+  const state = snap.state;
+  const screen = screenFor(state, connected);
+  const left = useCountdown(client, snap);
+  const cue = activeTerminal(state?.direction);
+  const isSim = snap.hello?.rig === 'sim';
+  const [driver, setDriver] = useState<Driver>('virtual');
+  const [stopSent, setStopSent] = useState<string | null>(null);
+  const beeper = useMemo(() => new Beeper(), []);
+  const [beeps, setBeeps] = useState(0);
+  const rendererRef = useRef<LiveRenderer | null>(null);
+  const canvasWrapRef = useRef<HTMLDivElement>(null);
+  const inputRef = useRef<InputDriver | null>(null);
+  const spec = useMemo(specFromUrl, []);
+
+  const estop = useCallback(
+    (source: 'button' | 'keyboard' | 'gamepad') => {
+      const ok = client.estop(source);
+      setStopSent(ok ? 'Stop sent to the rig.' : 'Not connected to the rig: use the rig’s own stop switch.');
+    },
+    [client],
+  );
+
+  // Beeps: unlock audio on the first gesture, play on `beep` events.
+  useEffect(() => {
+    const off = beeper.unlockOnFirstGesture();
+    const offEvents = client.onEvent((e) => {
+      if (e.event === 'beep') {
+        beeper.beep(e.message === 'start' ? 'start' : e.message === 'end' ? 'end' : 'other');
+        setBeeps(beeper.played);
+      }
+    });
+    return () => {
+      off();
+      offEvents();
+      beeper.close();
+    };
+  }, [beeper, client]);
+
+  // Space and Escape stop the rig from anywhere on this page.
+  useEffect(() => {
+    const onKey = (e: KeyboardEvent) => {
+      if (e.key === ' ' || e.key === 'Spacebar' || e.key === 'Escape') {
+        e.preventDefault();
+        if (e.type === 'keydown' && !e.repeat) estop('keyboard');
+      }
+    };
+    window.addEventListener('keydown', onKey, true);
+    window.addEventListener('keyup', onKey, true);
+    return () => {
+      window.removeEventListener('keydown', onKey, true);
+      window.removeEventListener('keyup', onKey, true);
+    };
+  }, [estop]);
+
+  // Interactive simulator: pointer / wheel / keys / gamepad → limb_input.
+  const onRenderer = useCallback((r: LiveRenderer | null) => {
+    rendererRef.current = r;
+  }, []);
+  useEffect(() => {
+    const el = canvasWrapRef.current;
+    if (!el) return;
+    const drv = new InputDriver(client, el, {
+      yToDegrees: (y) => rendererRef.current?.yToDegrees(y) ?? 0,
+      currentAngle: () => client.ring.last(activeTerminal(client.getSnapshot().state?.direction) === 1 ? 'theta_1' : 'theta_2'),
+    });
+    inputRef.current = drv;
+    return () => {
+      drv.dispose();
+      inputRef.current = null;
+    };
+  }, [client]);
+  useEffect(() => {
+    inputRef.current?.setEnabled(isSim && connected && driver === 'me');
+  }, [isSim, connected, driver]);
+
+  const limbError = snap.error?.command === 'limb_input' ? snap.error.message : null;
+  const startError = snap.error?.command === 'start_protocol' ? snap.error.message : null;
+  const running = state?.protocol.status === 'running' || state?.protocol.status === 'paused';
+
+  function startDemo() {
+    client.clearError();
+    setStopSent(null);
+    if (spec) client.send({ type: 'start_protocol', spec });
+    else client.send({ type: 'start_protocol', protocol: 'quick-demo' });
+  }
+
+  const progress = progressText(state?.protocol);
+  const countdownN = wholeSeconds(left);
+
+  return (
+    <div className="training" data-screen={screen} data-beeps={beeps} data-driver={driver}>
+      <header className="training__bar">
+        <Link to="/" className="brand training__brand" aria-label="Duet home">
+          Duet
+        </Link>
+        <p className="training__progress" data-testid="progress">
+          {progress ?? (connected ? 'Ready' : 'Connecting to the rig…')}
+        </p>
+        <p className="training__conn" data-testid="connection" data-state={snap.connection}>
+          {connected ? (isSim ? 'Simulator' : 'Rig connected') : snap.connectionMessage ?? 'Connecting…'}
+        </p>
+        <StopButton onStop={() => estop('button')} />
+      </header>
+
+      <FaultBanner
+        fault={snap.fault}
+        hint="Both handles are free. The therapist resets the rig from the console once both handles are at rest."
+      />
+      {stopSent && !snap.fault ? (
+        <p className="training__note" role="status">
+          {stopSent}
+        </p>
+      ) : null}
+
+      <div className="training__body">
+        <div className="training__canvas" ref={canvasWrapRef} data-interactive={driver === 'me' && isSim}>
+          <LiveCanvas client={client} cueTerminal={cue} onRenderer={onRenderer} />
+          <ul className="legend" aria-label="Legend">
+            <li>
+              <span className="legend__swatch legend__swatch--band" aria-hidden="true" /> Target band
+            </li>
+            <li>
+              <span className="legend__swatch legend__swatch--t1" aria-hidden="true" /> Left handle
+              {cue === 1 ? ' (you)' : ''}
+            </li>
+            <li>
+              <span className="legend__swatch legend__swatch--t2" aria-hidden="true" /> Right handle
+              {cue === 2 ? ' (you)' : ''}
+            </li>
+          </ul>
+        </div>
+
+        <aside className="training__side" aria-live="polite">
+          {screen === 'countdown' ? (
+            <section className="step step--countdown">
+              <p className="step__title">Get ready</p>
+              <p className="step__big" data-testid="countdown" data-seconds={countdownN ?? ''}>
+                {countdownN ?? '…'}
+              </p>
+              {snap.notice ? <p className="step__hint">{snap.notice}</p> : null}
+            </section>
+          ) : null}
+          {screen === 'task' || screen === 'practice' ? (
+            <section className="step step--task" data-testid="task-running">
+              <p className="step__title">{screen === 'practice' ? 'Practice run' : 'Follow the band'}</p>
+              <p className="step__sub">{mmss(left)} left</p>
+            </section>
+          ) : null}
+          {screen === 'rest' ? (
+            <section className="step step--rest" data-testid="rest-screen">
+              <p className="step__title">Rest</p>
+              <p className="step__big" data-testid="rest-countdown">
+                {mmss(left)}
+              </p>
+              <p className="step__hint">Relax your arms. The next task starts after the countdown.</p>
+            </section>
+          ) : null}
+          {screen === 'paused' ? (
+            <section className="step">
+              <p className="step__title">Paused</p>
+              <p className="step__hint">Your therapist will continue the session.</p>
+            </section>
+          ) : null}
+          {screen === 'done' ? (
+            <section className="step" data-testid="done">
+              <p className="step__title">All done — thank you!</p>
+            </section>
+          ) : null}
+
+          {snap.score ? <ScoreCard score={snap.score} /> : null}
+
+          {connected && !running && !snap.fault ? (
+            <button type="button" className="button button--primary button--big" data-testid="start-demo" onClick={startDemo}>
+              Start quick demo
+            </button>
+          ) : null}
+          {startError ? (
+            <p className="alert alert--error" role="alert" data-testid="start-error">
+              {startError}
+            </p>
+          ) : null}
+
+          {isSim ? (
+            <fieldset className="driver-toggle" data-testid="driver-toggle">
+              <legend>Who moves the active limb?</legend>
+              <label>
+                <input type="radio" name="driver" value="virtual" checked={driver === 'virtual'} onChange={() => setDriver('virtual')} />{' '}
+                Virtual subject
+              </label>
+              <label>
+                <input type="radio" name="driver" value="me" checked={driver === 'me'} onChange={() => setDriver('me')} data-testid="drive-me" />{' '}
+                I&apos;ll drive
+              </label>
+              {driver === 'me' ? (
+                <p className="driver-toggle__hint">Drag on the plot, use the mouse wheel, hold ↑ / ↓, or a gamepad stick.</p>
+              ) : null}
+              {driver === 'me' && limbError ? (
+                <p className="alert alert--error" role="alert" data-testid="limb-error">
+                  {limbError}
+                </p>
+              ) : null}
+            </fieldset>
+          ) : null}
+        </aside>
+      </div>
+    </div>
+  );
+}

@@ -1,0 +1,225 @@
+"""Batch mode: run a protocol on the simulator with the virtual subject, un-paced, and upload it.
+
+``python -m gateway run-protocol --backend URL --subject CODE --protocol quick-demo --fast``
+
+The rig token comes from ``DUET_RIG_TOKEN`` (or ``--token``). The session is
+scheduled on this rig for the subject (``POST /api/v1/rig/sessions``), run
+with the same runner, recorder, outbox and uploader as a live session, and
+reported completed. Prints one JSON summary; exit code 2 on bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from gateway.control.safety import SafetyLimits
+from gateway.engine import SetLimits, TickEngine
+from gateway.loop.scheduler import LoopMode
+from gateway.rig.sim.params import RigParams
+from gateway.rig.sim.rig import SimRig
+from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
+from gateway.session.backend_client import (
+    BackendClient,
+    PermanentUploadError,
+)
+from gateway.session.journal import TaskJournal
+from gateway.session.outbox import Outbox
+from gateway.session.recording import build_recording
+from gateway.session.runner import FinishedTask, ProtocolRunner
+from gateway.session.sim_hooks import VirtualSubjectHooks
+from gateway.session.uploader import Uploader
+from training.protocol import validate_protocol
+
+__all__ = [
+    "add_flush_parser",
+    "add_parser",
+    "flush_main",
+    "flush_outbox",
+    "limits_from_assignment",
+    "main",
+    "run_batch",
+]
+
+EXIT_USAGE = 2
+
+
+def limits_from_assignment(position_limits_deg: dict[str, float]) -> SafetyLimits:
+    return SafetyLimits(
+        **{
+            f"theta_{side}_{bound}_rad": math.radians(
+                position_limits_deg[f"theta_{side}_{bound}_deg"]
+            )
+            for side in (1, 2)
+            for bound in ("min", "max")
+        }
+    )
+
+
+async def run_batch(
+    backend_url: str,
+    token: str,
+    subject_code: str,
+    protocol: str,
+    *,
+    seed: int = 0,
+    outbox_dir: Path | None = None,
+    fast: bool = True,
+    max_upload_rounds: int = 50,
+) -> dict[str, Any]:
+    client = BackendClient(backend_url, token)
+    try:
+        assignment = await client.create_session(subject_code, protocol)
+        spec = validate_protocol(assignment["protocol"])
+        params = RigParams(seed=seed)
+        subject = VirtualSubject(
+            SubjectConfig(seed=seed), gravity_torque=gravity_from_params(params)
+        )
+        engine = TickEngine(
+            SimRig(params, subject),
+            mode=LoopMode.FAST if fast else LoopMode.SELF_CLOCKED,
+            limits=limits_from_assignment(assignment["position_limits"]),
+        )
+        engine.submit(SetLimits(limits_from_assignment(assignment["position_limits"])))
+        directory = outbox_dir or Path(tempfile.mkdtemp(prefix="duet-batch-"))
+        outbox = Outbox(directory)
+        uploader = Uploader(outbox, client)
+        results: list[dict[str, Any]] = []
+
+        async def keep(task: FinishedTask) -> None:
+            body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
+            outbox.put(task.metadata["task_id"], body)
+            results.append(
+                {
+                    k: task.metadata[k]
+                    for k in ("task_id", "kind", "phase_index", "task_index", "attempt", "status")
+                }
+                | {"score": task.score}
+            )
+            await uploader.run_once()
+
+        runner = ProtocolRunner(
+            engine,
+            on_event=lambda _e: None,
+            on_task=keep,
+            hooks=VirtualSubjectHooks(subject),
+            countdown_s=0.5 if fast else 3.0,
+            journal=TaskJournal(directory / "inflight"),
+        )
+        engine.open()
+        engine.start(realtime=not fast)
+        try:
+            await client.report_status(assignment["session_id"], "running")
+            outcome = await runner.run(spec, assignment["session_id"])
+        finally:
+            engine.close()
+        for _ in range(max_upload_rounds):
+            if await uploader.run_once() and outbox.status().count == 0:
+                break
+            await asyncio.sleep(0.5)
+        await client.report_status(
+            assignment["session_id"], "completed" if outcome == "finished" else "aborted"
+        )
+        status = outbox.status()
+        return {
+            "session_id": assignment["session_id"],
+            "subject_code": subject_code,
+            "protocol": spec.name,
+            "outcome": outcome,
+            "tasks": results,
+            "uploaded": uploader.uploaded,
+            "outbox_left": status.count,
+            "rejected": status.rejected,
+        }
+    finally:
+        await client.close()
+
+
+def add_parser(sub: Any) -> None:
+    p = sub.add_parser("run-protocol", help="run a protocol with the virtual subject and upload it")
+    p.add_argument("--backend", required=True, help="backend base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument("--subject", required=True, help="subject code")
+    p.add_argument("--protocol", default="quick-demo", help="template name")
+    p.add_argument("--fast", action="store_true", help="un-paced (faster than real time)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--token", help="rig token (default: DUET_RIG_TOKEN)")
+    p.add_argument("--outbox", type=Path, help="outbox directory (default: a temporary one)")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    token = args.token or os.environ.get("DUET_RIG_TOKEN")
+    if not token:
+        print("error: a rig token is required (--token or DUET_RIG_TOKEN)", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        summary = asyncio.run(
+            run_batch(
+                args.backend,
+                token,
+                args.subject,
+                args.protocol,
+                seed=args.seed,
+                outbox_dir=args.outbox,
+                fast=args.fast,
+            )
+        )
+    except PermanentUploadError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:
+        print(f"error: cannot reach the backend at {args.backend}: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    print(json.dumps(summary))
+    return 0 if summary["outbox_left"] == 0 else 1
+
+
+async def flush_outbox(
+    backend_url: str, token: str, outbox_dir: Path, max_rounds: int = 20
+) -> dict[str, Any]:
+    """Recover tasks cut short by a crash, then upload everything in the outbox."""
+    from gateway.session.recovery import recover_interrupted_tasks
+
+    outbox = Outbox(outbox_dir)
+    recovered = recover_interrupted_tasks(TaskJournal(outbox_dir / "inflight"), outbox)
+    client = BackendClient(backend_url, token)
+    try:
+        uploader = Uploader(outbox, client)
+        for _ in range(max_rounds):
+            if await uploader.run_once() and outbox.status().count == 0:
+                break
+            await asyncio.sleep(0.5)
+    finally:
+        await client.close()
+    status = outbox.status()
+    return {
+        "recovered": recovered,
+        "uploaded": uploader.uploaded,
+        "outbox_left": status.count,
+        "rejected": status.rejected,
+    }
+
+
+def add_flush_parser(sub: Any) -> None:
+    p = sub.add_parser("flush-outbox", help="recover interrupted tasks and upload the outbox")
+    p.add_argument("--backend", required=True)
+    p.add_argument("--outbox", type=Path, required=True)
+    p.add_argument("--token", help="rig token (default: DUET_RIG_TOKEN)")
+    p.set_defaults(func=flush_main)
+
+
+def flush_main(args: argparse.Namespace) -> int:
+    token = args.token or os.environ.get("DUET_RIG_TOKEN")
+    if not token:
+        print("error: a rig token is required (--token or DUET_RIG_TOKEN)", file=sys.stderr)
+        return EXIT_USAGE
+    summary = asyncio.run(flush_outbox(args.backend, token, args.outbox))
+    print(json.dumps(summary))
+    return 0 if summary["outbox_left"] == 0 else 1
