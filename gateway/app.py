@@ -315,13 +315,18 @@ class GatewayApp:
         self.stopped = asyncio.Event()
         self.exit_code = 0
         self._done: asyncio.Event | None = None
+        self._fault_t: float | None = None
 
     # ------------------------------------------------------------- lifecycle
     async def start(self) -> None:
         """Open the rig, start the RT thread, then listen."""
         opts = self.options
         try:
-            await asyncio.to_thread(self.engine.open)
+            # Synchronously, right before the RT thread starts: a serial rig's
+            # firmware arms its 5 ms command watchdog at activation, so no
+            # event-loop hop may sit between the two (start-up blocking of
+            # the loop is harmless: nothing is listening yet).
+            self.engine.open()
         except Exception as exc:
             with contextlib.suppress(Exception):
                 self.engine.rig.finalize()
@@ -413,7 +418,10 @@ class GatewayApp:
             t=eng.ticks * eng.dt_s,
             rig_state=eng.rig.state.value,
             fault=None if fault is None else FaultInfo(
-                reason=fault.reason, code=fault.code.label, t=fault.t_s,
+                # Engine time of the tick that latched it, as in the fault
+                # message (a device-clocked supervisor stamps host time).
+                reason=fault.reason, code=fault.code.label,
+                t=self._fault_t if self._fault_t is not None else fault.t_s,
                 detail=fault.detail or None,
             ),
             master=master if master in (1, 2) else None,
@@ -475,6 +483,7 @@ class GatewayApp:
     def _on_engine_event(self, ev: EngineEvent) -> None:
         t = ev.tick * self.engine.dt_s
         if ev.kind == "fault":
+            self._fault_t = t
             d = ev.data
             self.server.broadcast(FaultMessage(
                 reason=str(d.get("reason", "fault")), code=str(d.get("code", "unknown")), t=t,
@@ -483,6 +492,7 @@ class GatewayApp:
             log.warning("FAULT %s: %s %s", d.get("code"), d.get("reason"), d.get("detail", ""))
             self.server.push_state()
         elif ev.kind == "reset_accepted":
+            self._fault_t = None
             self.server.broadcast(EventMessage(event="reset", t=t, message="accepted"))
             self.server.push_state()
         elif ev.kind == "reset_refused":

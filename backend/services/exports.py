@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import scipy.io
 
@@ -65,14 +66,16 @@ def downsample_columns(
 
 
 def samples_csv_chunks(recording: TaskRecording) -> Iterator[bytes]:
+    """The task's samples as CSV, in chunks (Arrow's C++ writer: shortest round-trip floats)."""
     columns = export_table(recording)
     names = list(columns)
     yield (",".join(names) + "\n").encode()
-    matrix = np.column_stack([columns[name] for name in names])
-    for start in range(0, len(matrix), _CSV_CHUNK_ROWS):
-        buffer = io.StringIO()
-        np.savetxt(buffer, matrix[start : start + _CSV_CHUNK_ROWS], delimiter=",", fmt="%.9g")
-        yield buffer.getvalue().replace("nan", "").encode()
+    table = pa.table({name: pa.array(values) for name, values in columns.items()})
+    options = pacsv.WriteOptions(include_header=False, batch_size=_CSV_CHUNK_ROWS)
+    for start in range(0, table.num_rows, _CSV_CHUNK_ROWS):
+        buffer = io.BytesIO()
+        pacsv.write_csv(table.slice(start, _CSV_CHUNK_ROWS), buffer, write_options=options)
+        yield buffer.getvalue()
 
 
 def samples_parquet(recording: TaskRecording) -> bytes:
