@@ -8,6 +8,7 @@ import json
 import logging
 import os
 import sys
+from pathlib import Path
 
 from pydantic import ValidationError
 
@@ -122,6 +123,47 @@ def cmd_rig_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_demo_seed(args: argparse.Namespace) -> int:
+    """Idempotent: a simulated rig (token written to a 0600 file) and a demo subject."""
+    from backend.db.models import Subject
+    from backend.db.repositories.sessions import RigRepository
+    from backend.db.repositories.subjects import SubjectRepository
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.services.rigs import register_rig
+
+    settings = _settings()
+    token_file = Path(args.token_file)
+    engine = create_db_engine(settings.database_url)
+    created = False
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            rig = RigRepository(session).by_name(args.rig)
+            if rig is None or not token_file.exists():
+                if rig is not None:  # token lost: retire the old registration, make a new one
+                    rig.name = f"{rig.name}-retired-{rig.id}"
+                    from backend.db.base import utcnow
+
+                    rig.retired_at = utcnow()
+                    session.flush()
+                _, token = register_rig(session, settings.secret_key, args.rig, actor_id=None)
+                token_file.parent.mkdir(parents=True, exist_ok=True)
+                token_file.write_text(token + "\n")
+                token_file.chmod(0o600)
+            if SubjectRepository(session).by_code(args.subject) is None:
+                session.add(Subject(
+                    code=args.subject, year_of_birth=1958, sex="undisclosed", height_cm=172,
+                    weight_kg=74, dominant_hand="right", impaired_side="left",
+                    diagnosis="demo record (simulated subject)", group_label="demo",
+                    rom_left_min_deg=-10, rom_left_max_deg=110, rom_right_min_deg=-10,
+                    rom_right_max_deg=120,
+                ))
+                created = True
+    finally:
+        engine.dispose()
+    print("new" if created else "existing")
+    return 0
+
+
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
     from backend.settings import Settings
@@ -166,6 +208,12 @@ def build_parser() -> argparse.ArgumentParser:
     rig_add = rig.add_parser("add", help="register a rig and print its gateway token once")
     rig_add.add_argument("name")
     rig_add.set_defaults(func=cmd_rig_add)
+
+    demo = sub.add_parser("demo-seed", help="create the demo rig and subject for make run")
+    demo.add_argument("--rig", default="sim-rig")
+    demo.add_argument("--subject", default="DEMO-01")
+    demo.add_argument("--token-file", default="var/sim-rig.token")
+    demo.set_defaults(func=cmd_demo_seed)
 
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi
