@@ -383,8 +383,8 @@ class GatewayApp:
         self.stopped.set()
         log.info("gateway stopped: %s", self.engine.stats.to_dict() | {"lateness_hist": "…"})
 
-    async def run_until_signal(self) -> int:
-        """start(), then run until SIGINT/SIGTERM or the RT loop dies; stop()."""
+    async def run_until_signal(self, duration_s: float | None = None) -> int:
+        """start(), run until SIGINT/SIGTERM, the RT loop dying, or ``duration_s``; stop()."""
         loop = asyncio.get_running_loop()
         done = asyncio.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -393,7 +393,8 @@ class GatewayApp:
         self._done = done
         await self.start()
         try:
-            await done.wait()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(done.wait(), timeout=duration_s)
         finally:
             await self.stop()
         return self.exit_code
@@ -707,7 +708,7 @@ def serve_main(args: Any, *, settings_factory: Callable[[], GatewaySettings] = G
     except (ConfigError, BindRefused) as exc:
         return fail(str(exc))
     try:
-        return asyncio.run(app.run_until_signal())
+        return asyncio.run(app.run_until_signal(getattr(args, "duration", None)))
     except ConfigError as exc:
         return fail(str(exc))
     except OSError as exc:  # e.g. the port is taken

@@ -299,3 +299,23 @@ class Assessment(Base):
             "fma_total IS NULL OR (fma_total >= 0 AND fma_total <= 66)", name="fma_total_range"
         ),
     )
+
+
+#: Covering index for the dashboards' per-session aggregates (issue 8, bench/bench_dashboards.py):
+#: the cohort query reads only these columns, never the wide rows with their JSON.
+Index(
+    "ix_task_attempts_scored_metrics",
+    TaskAttempt.session_id,
+    TaskAttempt.kind,
+    TaskAttempt.status,
+    TaskAttempt.mode,
+    TaskAttempt.direction,
+    TaskAttempt.pattern,
+    TaskAttempt.score,
+    TaskAttempt.theta_bar_deg,
+    TaskAttempt.theta_sd_deg,
+    TaskAttempt.omega_sd_dps,
+    TaskAttempt.rom_deg,
+    TaskAttempt.travel_deg,
+    TaskAttempt.efficiency_index,
+)

@@ -486,7 +486,8 @@ def cohort_comparison(
         )
     everyone = [*subjects_a, *subjects_b]
     metrics = sorted({metric, *PHASE_KEYS}, key=METRIC_COLUMNS.index)
-    rows_by_subject: dict[int, list[Any]] = defaultdict(list)
+    # (count of matching attempts, {metric: session mean}) per session, in session order
+    rows_by_subject: dict[int, list[tuple[int, dict[str, float | None]]]] = defaultdict(list)
     if everyone:
         for row in DashboardRepository(session).session_means(
             [s.id for s in everyone],
@@ -495,7 +496,9 @@ def cohort_comparison(
             direction=filters.direction,
             pattern=filters.pattern,
         ):
-            rows_by_subject[row.subject_id].append(row)
+            rows_by_subject[row[0]].append(
+                (int(row[2] or 0), dict(zip(metrics, row[3:], strict=True)))
+            )
 
     subject_rows: list[CohortSubjectRow] = []
     # per group: (first, last) of the metric, and first/last vectors of PHASE_KEYS
@@ -507,9 +510,9 @@ def cohort_comparison(
         for subj in group:
             numbered = list(enumerate(rows_by_subject.get(subj.id, []), start=1))
             pts = [
-                (float(n), float(getattr(r, metric)))
-                for n, r in numbered
-                if r.n and getattr(r, metric) is not None
+                (float(n), float(v[metric]))  # type: ignore[arg-type]
+                for n, (count, v) in numbered
+                if count and v[metric] is not None
             ]
             note = None
             first = last = slope = rel = None
@@ -529,9 +532,9 @@ def cohort_comparison(
                     else "only one session: no first-vs-last or improvement"
                 )
             mv = [
-                [float(getattr(r, k)) for k in PHASE_KEYS]
-                for _n, r in numbered
-                if r.n and all(getattr(r, k) is not None for k in PHASE_KEYS)
+                [float(v[k]) for k in PHASE_KEYS]  # type: ignore[arg-type]
+                for _n, (count, v) in numbered
+                if count and all(v[k] is not None for k in PHASE_KEYS)
             ]
             if len(mv) >= 2:
                 mv_first[name].append(mv[0])

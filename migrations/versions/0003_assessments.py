@@ -18,6 +18,23 @@ branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
 
+_SCORED_METRICS = (
+    "session_id",
+    "kind",
+    "status",
+    "mode",
+    "direction",
+    "pattern",
+    "score",
+    "theta_bar_deg",
+    "theta_sd_deg",
+    "omega_sd_dps",
+    "rom_deg",
+    "travel_deg",
+    "efficiency_index",
+)
+
+
 def upgrade() -> None:
     op.create_table(
         "assessments",
@@ -60,8 +77,14 @@ def upgrade() -> None:
             "ix_assessments_subject_date", ["subject_id", "assessed_on"], unique=False
         )
 
+    # Covering index for the dashboards' per-session aggregates (bench/bench_dashboards.py).
+    with op.batch_alter_table("task_attempts", schema=None) as batch_op:
+        batch_op.create_index("ix_task_attempts_scored_metrics", list(_SCORED_METRICS))
+
 
 def downgrade() -> None:
+    with op.batch_alter_table("task_attempts", schema=None) as batch_op:
+        batch_op.drop_index("ix_task_attempts_scored_metrics")
     with op.batch_alter_table("assessments", schema=None) as batch_op:
         batch_op.drop_index("ix_assessments_subject_date")
     op.drop_table("assessments")

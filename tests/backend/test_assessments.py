@@ -28,8 +28,10 @@ PRE = {
         {"muscle_group": "elbow flexors", "side": "left", "grade": "2"},
         {"muscle_group": "wrist flexors", "side": "left", "grade": "1+"},
     ],
-    "measures": [{"name": "grip strength", "value": 10, "unit": "kg"},
-                 {"name": "box and block", "value": 0, "unit": "blocks"}],
+    "measures": [
+        {"name": "grip strength", "value": 10, "unit": "kg"},
+        {"name": "box and block", "value": 0, "unit": "blocks"},
+    ],
     "rom_left_min_deg": -5,
     "rom_left_max_deg": 60,
 }
@@ -39,8 +41,10 @@ POST = {
     "assessor": "Dr. B",
     "fma_items": {f"item{i}": 2 for i in range(20)},  # 40 points
     "ashworth": [{"muscle_group": "elbow flexors", "side": "left", "grade": "1+"}],
-    "measures": [{"name": "grip strength", "value": 12, "unit": "kg"},
-                 {"name": "box and block", "value": 5, "unit": "blocks"}],
+    "measures": [
+        {"name": "grip strength", "value": 12, "unit": "kg"},
+        {"name": "box and block", "value": 5, "unit": "blocks"},
+    ],
     "rom_left_min_deg": -10,
     "rom_left_max_deg": 80,
     "notes": "after 24 sessions",
@@ -48,7 +52,9 @@ POST = {
 
 
 def test_pre_post_differences_and_rom_history(
-    client: TestClient, therapist_headers: dict[str, str], subject: dict[str, Any],
+    client: TestClient,
+    therapist_headers: dict[str, str],
+    subject: dict[str, Any],
     session_factory: sessionmaker[Session],
 ) -> None:
     url = f"/api/v1/subjects/{subject['id']}/assessments"
@@ -93,8 +99,14 @@ def test_apply_rom_updates_the_subject(
     client: TestClient, therapist_headers: dict[str, str], subject: dict[str, Any]
 ) -> None:
     url = f"/api/v1/subjects/{subject['id']}/assessments"
-    body = {"assessed_on": "2026-02-01", "assessor": "PT", "rom_left_min_deg": 0,
-            "rom_left_max_deg": 70, "rom_right_min_deg": -5, "rom_right_max_deg": 95}
+    body = {
+        "assessed_on": "2026-02-01",
+        "assessor": "PT",
+        "rom_left_min_deg": 0,
+        "rom_left_max_deg": 70,
+        "rom_right_min_deg": -5,
+        "rom_right_max_deg": 95,
+    }
     r = client.post(url, params={"apply_rom": "true"}, json=body, headers=therapist_headers)
     assert r.status_code == 201, r.text
     current = client.get(f"/api/v1/subjects/{subject['id']}", headers=therapist_headers).json()
@@ -117,8 +129,11 @@ def test_apply_rom_updates_the_subject(
     ],
 )
 def test_out_of_range_scores_are_refused(
-    client: TestClient, therapist_headers: dict[str, str], subject: dict[str, Any],
-    change: dict[str, Any], field: str,
+    client: TestClient,
+    therapist_headers: dict[str, str],
+    subject: dict[str, Any],
+    change: dict[str, Any],
+    field: str,
 ) -> None:
     body = {"assessed_on": "2026-01-01", "assessor": "X", **change}
     if not change:
@@ -137,7 +152,9 @@ def test_delete_and_not_found(
     created = client.post(url, json=PRE, headers=therapist_headers).json()
     assert client.delete(f"{url}/{created['id']}", headers=therapist_headers).status_code == 204
     assert client.delete(f"{url}/{created['id']}", headers=therapist_headers).status_code == 404
-    assert client.get("/api/v1/subjects/999999/assessments",
-                      headers=therapist_headers).status_code == 404
+    assert (
+        client.get("/api/v1/subjects/999999/assessments", headers=therapist_headers).status_code
+        == 404
+    )
     bad = client.get(url, params={"pre_id": 123456}, headers=therapist_headers)
     assert bad.status_code == 422 and "pre_id" in bad.json()["error"]["fields"]

@@ -138,15 +138,38 @@ def progress_subject(db_session: Session) -> dict[str, Any]:
         ts = add_session(db_session, subject, rig, k, phases)
         d = 0.5 * k
         add_attempt(db_session, ts, kind="practice", score=0.0, offset_s=0)
-        add_attempt(db_session, ts, task=0, score=40 + 10 * k, theta=(3 - d, 4 - d, 5 - d),
-                    offset_s=60)
-        add_attempt(db_session, ts, task=1, status="aborted", score=0.0, offset_s=120,
-                    fault_reason="position limit")
-        add_attempt(db_session, ts, task=1, attempt=2, score=60 + 10 * k,
-                    theta=(2 - d, 3 - d, 4 - d), offset_s=180)
+        add_attempt(
+            db_session, ts, task=0, score=40 + 10 * k, theta=(3 - d, 4 - d, 5 - d), offset_s=60
+        )
+        add_attempt(
+            db_session,
+            ts,
+            task=1,
+            status="aborted",
+            score=0.0,
+            offset_s=120,
+            fault_reason="position limit",
+        )
+        add_attempt(
+            db_session,
+            ts,
+            task=1,
+            attempt=2,
+            score=60 + 10 * k,
+            theta=(2 - d, 3 - d, 4 - d),
+            offset_s=180,
+        )
         if k == 3:
-            add_attempt(db_session, ts, phase=1, task=0, score=10.0, mode="active-resisted",
-                        direction="right-to-left", offset_s=300)
+            add_attempt(
+                db_session,
+                ts,
+                phase=1,
+                task=0,
+                score=10.0,
+                mode="active-resisted",
+                direction="right-to-left",
+                offset_s=300,
+            )
         sessions.append(ts)
     db_session.commit()
     return {"subject": subject, "sessions": sessions}
@@ -213,7 +236,8 @@ def test_progress_filters_to_one_session_explains(
     trend = next(t for t in body["trends"] if t["metric"] == "score")
     assert trend["relative_improvement_pct"] is None and "two sessions" in trend["note"]
     none = client.get(
-        f"/api/v1/subjects/{sid}/progress", params={"pattern": "unilateral"},
+        f"/api/v1/subjects/{sid}/progress",
+        params={"pattern": "unilateral"},
         headers=therapist_headers,
     ).json()
     assert none["sessions"] == [] and "match" in none["note"]
@@ -229,7 +253,9 @@ def test_progress_subject_without_sessions(
     body = r.json()
     assert body["sessions"] == [] and body["tasks"] == [] and "no completed" in body["note"]
     assert all(t["slope"] is None and t["note"] for t in body["trends"])
-    assert client.get("/api/v1/subjects/999999/progress", headers=therapist_headers).status_code == 404
+    assert (
+        client.get("/api/v1/subjects/999999/progress", headers=therapist_headers).status_code == 404
+    )
 
 
 def test_progress_zero_first_value_gives_null_improvement(
@@ -262,8 +288,14 @@ def test_session_report(
     s = body["summary"]
     # task attempts: 70, 0 (aborted, not counted in the mean), 90, 10 → mean of 70, 90, 10
     assert s == {
-        "n_attempts": 5, "n_practice": 1, "n_task_attempts": 4, "n_passed": 2, "n_failed": 1,
-        "n_aborted": 1, "mean_score": pytest.approx(170 / 3), "duration_s": 100.0,
+        "n_attempts": 5,
+        "n_practice": 1,
+        "n_task_attempts": 4,
+        "n_passed": 2,
+        "n_failed": 1,
+        "n_aborted": 1,
+        "mean_score": pytest.approx(170 / 3),
+        "duration_s": 100.0,
     }
     faults = [i for i in body["timeline"] if i["kind"] == "fault"]
     assert len(faults) == 1 and "position limit" in faults[0]["label"]
@@ -293,8 +325,12 @@ def cohort(db_session: Session) -> dict[str, list[Subject]]:
             for day, score in ((1, 50.0), (2, m2)):
                 ts = add_session(db_session, subject, rig, day, [("active-assisted", "l", "b")])
                 j = (i + 1) * (day + 1) * (2 if group == "robot" else 1)
-                add_attempt(db_session, ts, score=score,
-                            theta=(1 + 0.1 * j, 2 + 0.03 * j * j, 3 + 0.5 * (j % 3)))
+                add_attempt(
+                    db_session,
+                    ts,
+                    score=score,
+                    theta=(1 + 0.1 * j, 2 + 0.03 * j * j, 3 + 0.5 * (j % 3)),
+                )
             out[group].append(subject)
     db_session.commit()
     return out
@@ -354,8 +390,12 @@ def test_cohort_explicit_ids_small_and_identical(
     # Identical values: first-session values are all 50 → basis=last on a 1-session view
     same = client.get(
         "/api/v1/cohorts/compare",
-        params={"a_ids": [robot[0].id, robot[1].id], "b_ids": [control[0].id, control[1].id],
-                "metric": "rom_deg", "basis": "last"},
+        params={
+            "a_ids": [robot[0].id, robot[1].id],
+            "b_ids": [control[0].id, control[1].id],
+            "metric": "rom_deg",
+            "basis": "last",
+        },
         headers=therapist_headers,
     ).json()
     assert same["rank_sum"]["pvalue"] == 1.0 and "identical" in same["rank_sum"]["note"]
@@ -368,17 +408,22 @@ def test_cohort_bad_input(
     client: TestClient, therapist_headers: dict[str, str], cohort: dict[str, list[Subject]]
 ) -> None:
     empty = client.get(
-        "/api/v1/cohorts/compare", params={"a_group": "robot", "b_group": "nobody"},
+        "/api/v1/cohorts/compare",
+        params={"a_group": "robot", "b_group": "nobody"},
         headers=therapist_headers,
     )
     assert empty.status_code == 200
     assert empty.json()["rank_sum"]["pvalue"] is None
     assert "Group B has no subjects." in empty.json()["notes"]
-    missing = client.get("/api/v1/cohorts/compare", params={"a_group": "robot"},
-                         headers=therapist_headers)
+    missing = client.get(
+        "/api/v1/cohorts/compare", params={"a_group": "robot"}, headers=therapist_headers
+    )
     assert missing.status_code == 422 and "b_group" in missing.json()["error"]["fields"]
-    unknown = client.get("/api/v1/cohorts/compare", params={"a_ids": [999999], "b_group": "x"},
-                         headers=therapist_headers)
+    unknown = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_ids": [999999], "b_group": "x"},
+        headers=therapist_headers,
+    )
     assert unknown.status_code == 422 and "a_ids" in unknown.json()["error"]["fields"]
     overlap = client.get(
         "/api/v1/cohorts/compare",
@@ -386,9 +431,11 @@ def test_cohort_bad_input(
         headers=therapist_headers,
     )
     assert overlap.status_code == 422
-    bad_metric = client.get("/api/v1/cohorts/compare",
-                            params={"a_group": "robot", "b_group": "control", "metric": "nan"},
-                            headers=therapist_headers)
+    bad_metric = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_group": "robot", "b_group": "control", "metric": "nan"},
+        headers=therapist_headers,
+    )
     assert bad_metric.status_code == 422
     groups = client.get("/api/v1/cohorts/groups", headers=therapist_headers).json()["groups"]
     assert {"label": "robot", "n_subjects": 3} in groups

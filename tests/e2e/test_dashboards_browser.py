@@ -32,20 +32,37 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
             ts = add_session(db, main, rig, day, [("active-assisted", "left-to-right", "bimanual")])
             add_attempt(db, ts, kind="practice", score=30.0)
             for task in range(3):
-                add_attempt(db, ts, task=task, score=50 + 5 * day + task,
-                            theta=(2 - 0.2 * day, 3 - 0.3 * day, 4 - 0.1 * day - 0.05 * task),
-                            offset_s=60 * (task + 1),
-                            events=[{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}])
+                add_attempt(
+                    db,
+                    ts,
+                    task=task,
+                    score=50 + 5 * day + task,
+                    theta=(2 - 0.2 * day, 3 - 0.3 * day, 4 - 0.1 * day - 0.05 * task),
+                    offset_s=60 * (task + 1),
+                    events=[{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}],
+                )
             out["session_id"] = ts.id
         ts.status = "running"
         task_id, body = make_task_body(
-            ts.id, offset_deg=1.5, task_index=3, status="aborted", fault_reason="e-stop: ui",
+            ts.id,
+            offset_deg=1.5,
+            task_index=3,
+            status="aborted",
+            fault_reason="e-stop: ui",
             started_at=datetime(2026, 3, 5, 9, 10, tzinfo=UTC).isoformat(),
-            events=[{"t_s": 0.0, "kind": "beep", "detail": {}},
-                    {"t_s": 5.0, "kind": "fault", "detail": {"reason": "e-stop"}}],
+            events=[
+                {"t_s": 0.0, "kind": "beep", "detail": {}},
+                {"t_s": 5.0, "kind": "fault", "detail": {"reason": "e-stop"}},
+            ],
         )
-        ingest_task(db, rig, idempotency_key=task_id, declared_sha256=hashlib.sha256(body).hexdigest(),
-                    content=body, now=datetime(2026, 3, 5, 10, 0, tzinfo=UTC))
+        ingest_task(
+            db,
+            rig,
+            idempotency_key=task_id,
+            declared_sha256=hashlib.sha256(body).hexdigest(),
+            content=body,
+            now=datetime(2026, 3, 5, 10, 0, tzinfo=UTC),
+        )
         out["subject_id"] = main.id
         for group, gain in (("dash-robot", 10.0), ("dash-control", 1.0)):
             for i in range(3 if group == "dash-control" else 2):
@@ -65,7 +82,9 @@ def sign_in(page: Any, server: LiveServer, path: str) -> None:
     page.get_by_test_id("login-submit").click()
 
 
-def test_subject_progress_draws_charts(page: Any, live_server: LiveServer, seeded: dict[str, Any]) -> None:
+def test_subject_progress_draws_charts(
+    page: Any, live_server: LiveServer, seeded: dict[str, Any]
+) -> None:
     sign_in(page, live_server, f"/subjects/{seeded['subject_id']}/progress")
     page.get_by_test_id("trend-charts").wait_for()
     # uPlot draws on canvases; each trend chart has one, with a real size and painted pixels.
@@ -126,7 +145,9 @@ def test_session_report_and_print_preview(
     assert 1 <= pages <= 2, f"report printed on {pages} pages"
 
 
-def test_cohort_comparison_shows_p_value(page: Any, live_server: LiveServer, seeded: dict[str, Any]) -> None:
+def test_cohort_comparison_shows_p_value(
+    page: Any, live_server: LiveServer, seeded: dict[str, Any]
+) -> None:
     sign_in(page, live_server, "/cohorts")
     page.get_by_test_id("cohort-form").wait_for()
     page.get_by_test_id("group-a-label").select_option("dash-robot")

@@ -109,4 +109,19 @@ def test_interactive_keys_move_the_trace(
         page.keyboard.up("ArrowUp")
     after = float(page.get_by_test_id("live-canvas").get_attribute("data-theta1"))
     assert after > before + 3.0, json.dumps({"before": before, "after": after})
+
+    # Drag on the plot: the limb follows the angle under the pointer (position input).
+    box = page.get_by_test_id("live-canvas").bounding_box()
+    x = box["x"] + box["width"] * 0.5
+    page.mouse.move(x, box["y"] + box["height"] * 0.25)
+    page.mouse.down()
+    page.mouse.move(x, box["y"] + box["height"] * 0.2, steps=3)
+    target = page.evaluate(LIVE)["theta1"]
+    try:
+        page.wait_for_function(
+            f"() => window.__duetLive.stats().theta1 > {max(target, after) + 10.0}",
+            timeout=20_000,
+        )
+    finally:
+        page.mouse.up()
     assert page.locator("[data-testid=limb-error]").count() == 0

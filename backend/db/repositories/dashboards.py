@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import Row, and_, case, func, select
+from sqlalchemy import Row, and_, case, func, literal, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
@@ -104,17 +104,19 @@ class DashboardRepository:
         def only_matching(col: Any) -> Any:
             return col if match is None else case((match, col), else_=None)
 
+        # Grouped by the session's primary key only (PostgreSQL allows ordering by its
+        # other columns then), and no timestamp selected: nothing to convert per row.
+        # Every column read here is in ix_task_attempts_scored_metrics (covering index).
         return self.session.execute(
             select(
                 TrainingSession.subject_id,
                 TrainingSession.id,
-                TrainingSession.created_at,
-                func.count(only_matching(TaskAttempt.id)).label("n"),
+                func.sum(only_matching(literal(1))).label("n"),
                 *(func.avg(only_matching(getattr(TaskAttempt, m))).label(m) for m in metrics),
             )
             .join(TaskAttempt, TaskAttempt.session_id == TrainingSession.id)
             .where(TrainingSession.subject_id.in_(list(subject_ids)), _SCORED)
-            .group_by(TrainingSession.subject_id, TrainingSession.id, TrainingSession.created_at)
+            .group_by(TrainingSession.id)
             .order_by(TrainingSession.subject_id, TrainingSession.created_at, TrainingSession.id)
         ).all()
 

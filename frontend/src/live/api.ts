@@ -8,6 +8,7 @@ export {
   clientConfigApiV1ConfigGet as readClientConfig,
   createSessionApiV1SessionsPost as createSession,
   listRigsApiV1RigsGet as listRigs,
+  listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet as listSubjectSessions,
   websocketTicketApiV1GatewayTicketsPost as createWsTicket,
 } from '../api/generated/sdk.gen';
 export type { ClientConfig, RigOut as Rig, SessionOut as Session, WebsocketTicket } from '../api/generated/types.gen';

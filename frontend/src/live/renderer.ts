@@ -42,6 +42,8 @@ export interface LiveStats {
 }
 
 const STATS_N = 600;
+/** Largest canvas backing store drawn every frame (≈ 1600 × 900). */
+const MAX_PIXELS = 1.5e6;
 
 function percentile(values: Float64Array, n: number, p: number): number {
   if (n === 0) return NaN;
@@ -163,7 +165,11 @@ export class LiveRenderer {
 
   private resize(): void {
     const rect = this.canvas.getBoundingClientRect();
-    this.dpr = Math.max(1, Math.min(2, window.devicePixelRatio || 1));
+    // Backing store: device pixels, capped at MAX_PIXELS (a big screen is then
+    // drawn slightly softer rather than slower; raster cost grows with area).
+    const want = Math.max(1, Math.min(2, window.devicePixelRatio || 1));
+    const area = Math.max(1, rect.width * rect.height);
+    this.dpr = Math.max(0.5, Math.min(want, Math.sqrt(MAX_PIXELS / area)));
     const w = Math.max(1, Math.round(rect.width * this.dpr));
     const h = Math.max(1, Math.round(rect.height * this.dpr));
     if (w !== this.widthPx || h !== this.heightPx) {
@@ -242,7 +248,8 @@ export class LiveRenderer {
     // Vertical range: sticky, covering what is visible.
     let vmin = Infinity;
     let vmax = -Infinity;
-    const step = Math.max(1, Math.floor((iTo - iFrom) / Math.max(1, pw)));
+    // About one point per 2 device pixels: smooth lines, bounded work on large screens.
+    const step = Math.max(1, Math.floor((iTo - iFrom) / Math.max(1, pw / 2)));
     const chans: Channel[] = ['theta_1', 'theta_2', 'theta_upper', 'theta_lower'];
     for (const c of chans) {
       const col = ring.ch[c];
@@ -273,18 +280,16 @@ export class LiveRenderer {
 
     this.drawAxes(px, py, pw, ph, yLo, yHi, win);
 
-    ctx.save();
-    ctx.beginPath();
-    ctx.rect(px, py, pw, ph);
-    ctx.clip();
+    // No clip(): x stays inside the plot by construction and the sticky range
+    // covers every visible value (clipping is costly in software raster).
 
     // --- band: from the preview (revealed up to now + look-ahead), else as streamed.
     ctx.lineWidth = 3 * dpr;
-    ctx.lineJoin = 'round';
+    ctx.lineJoin = 'bevel';
     if (preview) {
       const [a, b] = preview.revealedRange(win.t0, win.t1, win.revealUntil);
       if (b > a) {
-        const pstep = Math.max(1, Math.floor((b - a) / pw));
+        const pstep = Math.max(1, Math.floor((b - a) / Math.max(1, pw / 2)));
         this.drawBand(
           a,
           b,
@@ -326,7 +331,6 @@ export class LiveRenderer {
     ctx.lineTo(xNow, py + ph);
     ctx.stroke();
     ctx.setLineDash([]);
-    ctx.restore();
 
     // --- inside/outside cue for the active limb
     const cue = this.opts.cueTerminal?.() ?? 1;

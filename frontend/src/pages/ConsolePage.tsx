@@ -6,7 +6,7 @@ import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
 import type { LiveClient } from '../live/client';
-import { abortSession, createSession, listRigs, type Rig, type Session } from '../live/api';
+import { abortSession, createSession, listRigs, listSubjectSessions, type Rig, type Session } from '../live/api';
 import { PROTOCOL_TEMPLATES } from '../live/protocol';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
@@ -63,6 +63,22 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const [status, setStatus] = useState<string | null>(null);
   const [apiError, setApiError] = useState<string | null>(null);
   const [confirmReset, setConfirmReset] = useState(false);
+  const [scheduled, setScheduled] = useState<Session[]>([]);
+  const [scheduledId, setScheduledId] = useState('');
+
+  // Sessions already scheduled for this subject (e.g. from the dashboard) can be run as they are.
+  useEffect(() => {
+    setScheduled([]);
+    setScheduledId('');
+    if (!subjectId) return;
+    let cancelled = false;
+    void call(listSubjectSessions({ path: { subject_id: Number(subjectId) } })).then((r) => {
+      if (!cancelled && r.ok) setScheduled(r.data.filter((x) => x.status === 'scheduled'));
+    });
+    return () => {
+      cancelled = true;
+    };
+  }, [subjectId]);
 
   useEffect(() => {
     void call(listSubjects({ query: { page_size: 100 } })).then((r) => {
@@ -107,6 +123,14 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const start = useCallback(async () => {
     setApiError(null);
     client.clearError();
+    const chosen = scheduled.find((x) => x.id === scheduledId);
+    if (chosen) {
+      setSession(chosen);
+      setStatus('Waiting for the rig to pick up the session…');
+      client.send({ type: 'start_protocol', protocol: chosen.protocol_name, session_id: chosen.id });
+      setPickupUntil(Date.now() + SESSION_PICKUP_S * 1000);
+      return;
+    }
     if (record && canRecord) {
       setStatus('Scheduling the session…');
       const r = await call(
@@ -128,7 +152,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       subjectId ? { type: 'start_protocol', protocol, subject_id: subjectId } : { type: 'start_protocol', protocol },
     );
     setStatus(sent ? `Starting ${protocol}…` : 'Not connected to the rig.');
-  }, [client, record, canRecord, subjectId, rigId, protocol]);
+  }, [client, record, canRecord, subjectId, rigId, protocol, scheduled, scheduledId]);
 
   const abort = useCallback(async () => {
     setPickupUntil(null);
@@ -193,12 +217,25 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
               ))}
             </select>
             <p className="field__hint" data-testid="position-limits">
-              Position limits: {limitsText(session?.position_limits) ?? romText(subject)}
+              Position limits: {limitsText(session?.position_limits ?? scheduled.find((x) => x.id === scheduledId)?.position_limits) ?? romText(subject)}
             </p>
           </div>
+          {scheduled.length ? (
+            <div className="field">
+              <label htmlFor="console-scheduled">Scheduled session</label>
+              <select id="console-scheduled" data-testid="console-scheduled" value={scheduledId} onChange={(e) => setScheduledId(e.target.value)}>
+                <option value="">— start a new one —</option>
+                {scheduled.map((x) => (
+                  <option key={x.id} value={x.id}>
+                    {x.protocol_name} · {new Date(x.created_at).toLocaleString()} · rig {rigs.find((r) => r.id === x.rig_id)?.name ?? x.rig_id}
+                  </option>
+                ))}
+              </select>
+            </div>
+          ) : null}
           <div className="field">
             <label htmlFor="console-protocol">Protocol</label>
-            <select id="console-protocol" data-testid="console-protocol" value={protocol} onChange={(e) => setProtocol(e.target.value)}>
+            <select id="console-protocol" data-testid="console-protocol" value={protocol} disabled={Boolean(scheduledId)} onChange={(e) => setProtocol(e.target.value)}>
               {PROTOCOL_TEMPLATES.map((name) => (
                 <option key={name} value={name}>
                   {PROTOCOL_LABELS[name] ?? name}
@@ -218,7 +255,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             </select>
           </div>
           <label className="checkbox">
-            <input type="checkbox" data-testid="console-record" checked={record} disabled={!canRecord} onChange={(e) => setRecord(e.target.checked)} />
+            <input type="checkbox" data-testid="console-record" checked={record} disabled={!canRecord || Boolean(scheduledId)} onChange={(e) => setRecord(e.target.checked)} />
             Record as a session (subject + rig)
           </label>
           <div className="console__buttons">

@@ -4,6 +4,18 @@ import 'uplot/dist/uPlot.min.css';
 
 import './charts.css';
 
+let drawable: boolean | null = null;
+function canDraw(): boolean {
+  if (drawable === null) {
+    try {
+      drawable = document.createElement('canvas').getContext('2d') != null;
+    } catch {
+      drawable = false;
+    }
+  }
+  return drawable;
+}
+
 export interface UPlotChartProps {
   /** uPlot options without width/height (the chart fills its container's width). */
   options: Omit<uPlot.Options, 'width' | 'height'>;
@@ -45,6 +57,11 @@ export function UPlotChart({ options, data, height = 220, title, testId, onZoom 
         },
       ],
     };
+    if (!canDraw()) {
+      // No 2-D canvas (e.g. a DOM without one): the tables beside the chart still carry the data.
+      el.textContent = 'Chart unavailable in this browser.';
+      return;
+    }
     const made = new uPlot({ ...options, width, height, hooks }, dataRef.current, el);
     plot.current = made;
     let observer: ResizeObserver | null = null;
