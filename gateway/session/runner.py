@@ -280,6 +280,8 @@ class ProtocolRunner:
             attempt=step.attempt,
             message=abort_reason,
         )
+        if abort_reason == _STOPPED_REASON:
+            raise _Stopped  # the attempt is kept (outbox) and marked; the protocol ends
         if abort_reason is not None:
             return "aborted"
         if finished.score is not None:
@@ -316,9 +318,17 @@ class ProtocolRunner:
             "parameters": step.task.model_dump(mode="json"),
             "retry_below_score": phase.retry_below_score,
             "supply_v": self.engine.supply_voltage_v,
+            "emf_constant_v_s": self._emf_constant(),
             "live_score": None,
             "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}],
         }
+
+    def _emf_constant(self) -> float:
+        """kE·N of the measured (slave) side, for η_E ([LI] Eq. 12); SPEC defaults otherwise."""
+        params = getattr(self.engine.rig, "params", None)
+        ke = float(getattr(params, "torque_constant_nm_per_a", 0.0199) or 0.0199)
+        ratio = float(self.engine.rig.gear_ratios[self.measured_side - 1])
+        return ke * ratio
 
     def _finish(
         self,
@@ -423,7 +433,7 @@ class ProtocolRunner:
             if self._ctl.stop:
                 engine.submit(StopTask())
                 await self._settle()
-                raise _Stopped
+                return _STOPPED_REASON
             fault = engine.fault
             if fault is not None:
                 engine.submit(StopTask())
@@ -492,6 +502,9 @@ class ProtocolRunner:
     def _emit(self, kind: str, **fields: Any) -> None:
         message = EventMessage(event=kind, t=self.engine.ticks * self.engine.dt_s, **fields)  # type: ignore[arg-type]
         self._on_event(message)
+
+
+_STOPPED_REASON = "stopped by therapist"
 
 
 class _Stopped(Exception):

@@ -29,7 +29,10 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
         rig = add_rig(db, "e2e-dash-rig")
         main = add_subject(db, "E2E-DASH", "dash-robot")
         for day in range(1, 5):
-            ts = add_session(db, main, rig, day, [("active-assisted", "left-to-right", "bimanual")])
+            phases = [("active-assisted", "left-to-right", "bimanual")]
+            if day == 4:
+                phases.append(("active-resisted", "left-to-right", "bimanual"))
+            ts = add_session(db, main, rig, day, phases)
             add_attempt(db, ts, kind="practice", score=30.0)
             for task in range(3):
                 add_attempt(
@@ -42,6 +45,24 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
                     events=[{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}],
                 )
             out["session_id"] = ts.id
+        # The report's session is full size (a second phase of 7 tasks, one retried), each
+        # scoring the session's mean (71) so the progress figures below stay simple.
+        for task in range(7):
+            for attempt in (1, 2) if task == 2 else (1,):
+                add_attempt(
+                    db,
+                    ts,
+                    phase=1,
+                    task=task,
+                    attempt=attempt,
+                    score=71.0,
+                    mode="active-resisted",
+                    offset_s=300 + 100 * task + 40 * attempt,
+                    events=[
+                        {"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}},
+                        {"t_s": 20.0, "kind": "beep", "detail": {"at": "end"}},
+                    ],
+                )
         ts.status = "running"
         task_id, body = make_task_body(
             ts.id,
@@ -83,7 +104,7 @@ def sign_in(page: Any, server: LiveServer, path: str) -> None:
 
 
 def test_subject_progress_draws_charts(
-    page: Any, live_server: LiveServer, seeded: dict[str, Any]
+    page: Any, live_server: LiveServer, seeded: dict[str, Any], tmp_path: Any
 ) -> None:
     sign_in(page, live_server, f"/subjects/{seeded['subject_id']}/progress")
     page.get_by_test_id("trend-charts").wait_for()
@@ -102,6 +123,7 @@ def test_subject_progress_draws_charts(
     assert painted["w"] > 200 and painted["h"] > 100 and painted["n"] > 500
     # Four sessions: score means 56, 61, 66, 71 → I = 15/56 = +26.8 %
     assert page.get_by_test_id("improvement-score").inner_text() == "+26.8"
+    (tmp_path / "progress.png").write_bytes(page.screenshot(full_page=True))
     assert page.get_by_test_id("task-series-chart").locator("canvas").count() == 1
     assert page.get_by_test_id("phase-table").locator("tbody tr").count() >= 4
     # A bad assessment gets a clear message; a good one shows up.
@@ -121,7 +143,7 @@ def test_session_report_and_print_preview(
 ) -> None:
     sign_in(page, live_server, f"/sessions/{seeded['session_id']}/report")
     page.get_by_test_id("session-report").wait_for()
-    assert page.get_by_test_id("attempt-row").count() == 5
+    assert page.get_by_test_id("attempt-row").count() == 13
     # The recorded (aborted) task is the only one with samples: replay it.
     page.get_by_test_id("replay-button").last.click()
     page.get_by_test_id("trajectory-chart").locator("canvas").wait_for()

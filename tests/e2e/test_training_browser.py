@@ -125,3 +125,20 @@ def test_interactive_keys_move_the_trace(
     finally:
         page.mouse.up()
     assert page.locator("[data-testid=limb-error]").count() == 0
+
+
+def test_driving_a_non_interactive_simulator_says_why(
+    page: Any, live_stack: LiveStack, gateway: Gateway
+) -> None:
+    open_training(page, live_stack)
+    page.get_by_test_id("drive-me").check()
+    page.keyboard.down("ArrowUp")
+    try:
+        error = page.get_by_test_id("limb-error")
+        error.wait_for()
+    finally:
+        page.keyboard.up("ArrowUp")
+    assert "interactive" in error.inner_text()
+    # The page stopped sending at the first refusal: still connected, back to the virtual subject.
+    assert page.locator("[data-testid=connection][data-state=open]").count() == 1
+    assert page.locator(".training").get_attribute("data-driver") == "virtual"

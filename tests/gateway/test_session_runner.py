@@ -120,13 +120,18 @@ async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(
 
 
 async def test_stop_ends_the_protocol_and_frees_the_handles(engine: TickEngine) -> None:
-    runner, events, _tasks = make_runner(engine)
+    runner, events, tasks = make_runner(engine)
     run = asyncio.create_task(runner.run(short_demo()))
     while not engine.task_running:
         await asyncio.sleep(0.01)
+    await asyncio.sleep(0.05)
     runner.stop()
     assert await asyncio.wait_for(run, timeout=30) == "stopped"
     await asyncio.sleep(0.05)
     latest: Any = engine.ring.latest()
     assert latest is not None and latest.flags & 1 == 0  # relay open
     assert events[-1].event == "stopped"
+    # The attempt cut short is kept and marked, never dropped.
+    assert tasks and tasks[-1].metadata["status"] == "aborted"
+    assert tasks[-1].metadata["fault_reason"] == "stopped by therapist"
+    assert tasks[-1].metadata["emf_constant_v_s"] > 0

@@ -26,12 +26,10 @@ export function withTicket(url: string, ticket: string): string {
 /**
  * Where to open the gateway websocket: a fresh ticket from the backend when it
  * issues one (production), else the configured URL as is (development: the
- * gateway lets loopback clients in without one). `?ws=` in the page URL
- * overrides both (handy with `npm run dev` and a gateway elsewhere).
+ * gateway lets loopback clients in without one). Never taken from the page
+ * URL: a link must not be able to point the stop button at another rig.
  */
 export async function resolveGatewayUrl(): Promise<string> {
-  const override = new URLSearchParams(window.location.search).get('ws');
-  if (override) return override;
   const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
   if (ticket.ok && ticket.data.ws_url) return withTicket(ticket.data.ws_url, ticket.data.ticket);
   const config = await call(clientConfigApiV1ConfigGet());

@@ -191,3 +191,46 @@ export class InputDriver {
     }
   };
 }
+
+/**
+ * E-stop from a gamepad: the east face button (B / ○, standard mapping index
+ * 1) pressed sends `estop` with source "gamepad". Polled at 20 Hz only while
+ * a gamepad is connected.
+ */
+export class GamepadStop {
+  private timer: ReturnType<typeof setInterval> | null = null;
+  private wasDown = false;
+  private readonly onStop: () => void;
+
+  constructor(onStop: () => void) {
+    this.onStop = onStop;
+    window.addEventListener('gamepadconnected', this.onConnect);
+    window.addEventListener('gamepaddisconnected', this.onDisconnect);
+  }
+
+  private onConnect = (): void => {
+    if (this.timer === null) this.timer = setInterval(this.poll, 50);
+  };
+
+  private onDisconnect = (): void => {
+    const any = typeof navigator.getGamepads === 'function' && navigator.getGamepads().some((p) => p);
+    if (!any && this.timer !== null) {
+      clearInterval(this.timer);
+      this.timer = null;
+    }
+  };
+
+  private poll = (): void => {
+    if (typeof navigator.getGamepads !== 'function') return;
+    const down = navigator.getGamepads().some((pad) => Boolean(pad?.buttons[1]?.pressed));
+    if (down && !this.wasDown) this.onStop();
+    this.wasDown = down;
+  };
+
+  dispose(): void {
+    window.removeEventListener('gamepadconnected', this.onConnect);
+    window.removeEventListener('gamepaddisconnected', this.onDisconnect);
+    if (this.timer !== null) clearInterval(this.timer);
+    this.timer = null;
+  }
+}

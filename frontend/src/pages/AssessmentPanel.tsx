@@ -16,6 +16,10 @@ interface MeasureRow {
   unit: string;
 }
 
+function romText(low: number | null | undefined, high: number | null | undefined): string {
+  return low == null || high == null ? 'not recorded' : `${fmt(low, 0)}…${fmt(high, 0)}°`;
+}
+
 const today = () => new Date().toISOString().slice(0, 10);
 const ROM_FIELDS = ['rom_left_min_deg', 'rom_left_max_deg', 'rom_right_min_deg', 'rom_right_max_deg'] as const;
 
@@ -103,9 +107,9 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
             </table>
           )}
           <h3>Range of motion</h3>
-          <p className="muted">
-            Current (rig limits): left {fmt(data.current_rom.rom_left_min_deg, 0)}…{fmt(data.current_rom.rom_left_max_deg, 0)}°, right{' '}
-            {fmt(data.current_rom.rom_right_min_deg, 0)}…{fmt(data.current_rom.rom_right_max_deg, 0)}°
+          <p className="muted" data-testid="current-rom">
+            Current (rig limits): left {romText(data.current_rom.rom_left_min_deg, data.current_rom.rom_left_max_deg)}, right{' '}
+            {romText(data.current_rom.rom_right_min_deg, data.current_rom.rom_right_max_deg)}
           </p>
           {data.rom_history.length > 0 ? (
             <table className="table table--compact" data-testid="rom-history">

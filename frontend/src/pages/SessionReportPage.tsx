@@ -220,7 +220,7 @@ export function SessionReportPage() {
         <h2>Faults and events</h2>
         <ol className="timeline" data-testid="timeline">
           {report.timeline.map((item, i) => (
-            <li key={i} className={item.kind === 'fault' ? 'timeline__fault' : undefined}>
+            <li key={i} className={`timeline__${item.kind}`}>
               <span className="timeline__time">{mmss(item.t_session_s)}</span> {item.kind === 'fault' ? '⚠ ' : ''}
               {item.label}
             </li>

@@ -7,7 +7,7 @@ import { ScoreCard } from '../components/ScoreCard';
 import { StopButton } from '../components/StopButton';
 import { Beeper } from '../live/audio';
 import type { LiveClient } from '../live/client';
-import { InputDriver } from '../live/input';
+import { GamepadStop, InputDriver } from '../live/input';
 import type { LiveRenderer } from '../live/renderer';
 import { activeTerminal, mmss, progressText, screenFor, wholeSeconds } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
@@ -91,6 +91,12 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
     };
   }, [estop]);
 
+  // The gamepad's B / ○ button stops the rig too.
+  useEffect(() => {
+    const pad = new GamepadStop(() => estop('gamepad'));
+    return () => pad.dispose();
+  }, [estop]);
+
   // Interactive simulator: pointer / wheel / keys / gamepad → limb_input.
   const onRenderer = useCallback((r: LiveRenderer | null) => {
     rendererRef.current = r;
@@ -112,14 +118,24 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
     inputRef.current?.setEnabled(isSim && connected && driver === 'me');
   }, [isSim, connected, driver]);
 
-  const limbError = snap.error?.command === 'limb_input' ? snap.error.message : null;
+  // A gateway without --interactive refuses limb_input: stop sending at once
+  // (repeated errors would get this page disconnected) and say why.
+  const [limbError, setLimbError] = useState<string | null>(null);
+  useEffect(() => {
+    if (snap.error?.command === 'limb_input') {
+      setLimbError(snap.error.message);
+      setDriver('virtual');
+      inputRef.current?.setEnabled(false);
+    }
+  }, [snap.error]);
   const startError = snap.error?.command === 'start_protocol' ? snap.error.message : null;
   const running = state?.protocol.status === 'running' || state?.protocol.status === 'paused';
 
   function startDemo() {
     client.clearError();
     setStopSent(null);
-    if (spec) client.send({ type: 'start_protocol', spec });
+    // An inline protocol from the page URL is honoured on the simulator only.
+    if (spec && isSim) client.send({ type: 'start_protocol', spec });
     else client.send({ type: 'start_protocol', protocol: 'quick-demo' });
   }
 
@@ -227,15 +243,19 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
                 Virtual subject
               </label>
               <label>
-                <input type="radio" name="driver" value="me" checked={driver === 'me'} onChange={() => setDriver('me')} data-testid="drive-me" />{' '}
+                <input type="radio" name="driver" value="me" checked={driver === 'me'} onChange={() => {
+                    client.clearError();
+                    setLimbError(null);
+                    setDriver('me');
+                  }} data-testid="drive-me" />{' '}
                 I&apos;ll drive
               </label>
               {driver === 'me' ? (
                 <p className="driver-toggle__hint">Drag on the plot, use the mouse wheel, hold ↑ / ↓, or a gamepad stick.</p>
               ) : null}
-              {driver === 'me' && limbError ? (
+              {limbError ? (
                 <p className="alert alert--error" role="alert" data-testid="limb-error">
-                  {limbError}
+                  Driving is not available on this simulator: {limbError}
                 </p>
               ) : null}
             </fieldset>
