@@ -35,7 +35,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import create_engine, insert, text
+from sqlalchemy import bindparam, create_engine, insert, text
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -251,11 +251,52 @@ def _analyze(url: str, sql: str | None = None) -> None:
     engine.dispose()
 
 
+_SUMMARY_SQL = """
+CREATE TABLE bench_session_summaries AS
+SELECT ts.subject_id AS subject_id, ts.id AS session_id, ts.created_at AS created_at,
+       count(*) AS n, avg(ta.score) AS score, avg(ta.theta_bar_deg) AS theta_bar_deg,
+       avg(ta.theta_sd_deg) AS theta_sd_deg, avg(ta.omega_sd_dps) AS omega_sd_dps
+FROM training_sessions ts JOIN task_attempts ta ON ta.session_id = ts.id
+WHERE ta.kind = 'task' AND ta.status = 'completed'
+GROUP BY ts.id
+"""
+
+
+def aggregate_only(url: str, ids: dict[str, Any], quick: bool) -> dict[str, Any]:
+    """The cohort's database part alone: the live per-session aggregate over 67 200
+    attempts (as the repository runs it) vs reading a precomputed per-session summary
+    table (what an ingest-maintained aggregate would give; not in the app)."""
+    from backend.db.repositories.dashboards import DashboardRepository
+
+    engine = create_db_engine(url)
+    factory = make_session_factory(engine)
+    subjects = ids["subject_ids"]
+    metrics = ["score", "theta_bar_deg", "theta_sd_deg", "omega_sd_dps"]
+    n = 10 if quick else 30
+    with factory() as session:
+        live = timed(lambda: DashboardRepository(session).session_means(subjects, metrics), n)
+    with engine.begin() as conn:
+        conn.execute(text(_SUMMARY_SQL))
+        conn.execute(text("CREATE INDEX ix_bench_summ ON bench_session_summaries (subject_id)"))
+    _analyze(url)
+    select_sql = text(
+        "SELECT subject_id, session_id, n, score, theta_bar_deg, theta_sd_deg, omega_sd_dps "
+        "FROM bench_session_summaries WHERE subject_id IN :ids ORDER BY subject_id, created_at"
+    ).bindparams(bindparam("ids", expanding=True))
+    with engine.connect() as conn:
+        pre = timed(lambda: conn.execute(select_sql, {"ids": subjects}).all(), n)
+    with engine.begin() as conn:
+        conn.execute(text("DROP TABLE bench_session_summaries"))
+    engine.dispose()
+    return {"live_aggregate": live, "precomputed_summary_table": pre}
+
+
 def variants(url: str, ids: dict[str, Any], quick: bool) -> dict[str, Any]:
     """Same data, three index sets, measured one after the other in this run."""
     rng = random.Random(7)
     _analyze(url)
     result = {"migrated": measure(url, ids, rng, quick)}
+    result["cohort_database_part"] = aggregate_only(url, ids, quick)
     _analyze(url, "DROP INDEX ix_task_attempts_scored_metrics")
     result["no_covering_index"] = measure(url, ids, rng, quick)
     _analyze(url, "DROP INDEX ix_task_attempts_session_order")

@@ -145,7 +145,9 @@ def test_session_report_and_print_preview(
     page.get_by_test_id("session-report").wait_for()
     assert page.get_by_test_id("attempt-row").count() == 13
     # The recorded (aborted) task is the only one with samples: replay it.
-    page.get_by_test_id("replay-button").last.click()
+    page.get_by_test_id("attempt-row").filter(has_text="aborted").get_by_test_id(
+        "replay-button"
+    ).click()
     page.get_by_test_id("trajectory-chart").locator("canvas").wait_for()
     page.wait_for_function(
         "() => /Overview: \\d+ points/.test(document.querySelector('[data-testid=samples-note]')"

@@ -352,3 +352,30 @@ async def test_slow_client_gets_dropped_count_in_next_batch(tmp_path: Path) -> N
         await r.close()
     finally:
         await gw.stop()
+
+
+async def test_estop_while_20_clients_stream_every_client_sees_it_and_nothing_unsafe_follows(
+    app: GatewayApp,
+) -> None:
+    from gateway.loop.ring import FLAG_BRIDGE
+
+    readers = [await open_reader(app) for _ in range(20)]
+    app.engine.submit(SetDriveMode(DriveMode.ASSISTED))
+    await until(lambda: (lambda r: r is not None and bool(r.flags & FLAG_RELAY))(
+        app.engine.ring.latest()))
+    for r in readers:
+        await r.wait_for(lambda m: m["type"] == "samples")
+    cursor = app.engine.ring.count
+    await readers[7].send({"type": "estop", "source": "keyboard"})
+    faults = [await r.wait_for(lambda m: m["type"] == "fault") for r in readers]
+    assert all(f["code"] == "estop" and f == faults[0] for f in faults)
+    await asyncio.sleep(0.2)  # let a few hundred more ticks run after the trip
+    rows = app.engine.ring.read_since(cursor).columns
+    tripped = [i for i, code in enumerate(rows["fault_code"]) if code != 0]
+    assert tripped, "the fault must be in the record"
+    after = rows["flags"][tripped[0]:]
+    # From the tripping tick on, no tick applied a closed relay or an enabled bridge.
+    assert len(after) > 50 and not any(int(f) & (FLAG_RELAY | FLAG_BRIDGE) for f in after)
+    assert all(float(d) == 0.0 for d in rows["duty"][tripped[0]:])
+    for r in readers:
+        await r.close()

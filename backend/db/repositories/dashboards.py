@@ -107,7 +107,8 @@ class DashboardRepository:
         # Grouped by the session's primary key only (PostgreSQL allows ordering by its
         # other columns then), and no timestamp selected: nothing to convert per row.
         # Every column read here is in ix_task_attempts_scored_metrics (covering index).
-        return self.session.execute(
+        # Core execution on the session's connection: plain rows, no ORM loading overhead.
+        return self.session.connection().execute(
             select(
                 TrainingSession.subject_id,
                 TrainingSession.id,

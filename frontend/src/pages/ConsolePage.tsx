@@ -159,7 +159,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
     const sent = client.send({ type: 'stop' });
     let text = sent ? 'Stopped.' : 'Not connected to the rig.';
     if (session) {
-      const r = await call(abortSession({ path: { session_id: session.id } }));
+      // The gateway reports the stop to the backend at the same moment; a
+      // transient server error (e.g. a busy database) is worth a retry or two.
+      let r = await call(abortSession({ path: { session_id: session.id } }));
+      for (let i = 0; i < 3 && !r.ok && (r.error.status === 0 || r.error.status >= 500); i++) {
+        await new Promise((resolve) => setTimeout(resolve, 400 * (i + 1)));
+        r = await call(abortSession({ path: { session_id: session.id } }));
+      }
       if (r.ok) text += ` Session ${session.id.slice(0, 8)} aborted.`;
       else if (r.error.status !== 409) setApiError(`Could not mark the session aborted: ${r.error.message}`);
       else text += ' Session already closed.';

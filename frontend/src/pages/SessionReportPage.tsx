@@ -222,6 +222,7 @@ export function SessionReportPage() {
           {report.timeline.map((item, i) => (
             <li key={i} className={`timeline__${item.kind}`}>
               <span className="timeline__time">{mmss(item.t_session_s)}</span> {item.kind === 'fault' ? '⚠ ' : ''}
+              {report.phases.length > 1 ? `Phase ${item.phase_index + 1} · ` : ''}
               {item.label}
             </li>
           ))}
