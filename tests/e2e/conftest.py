@@ -2,17 +2,17 @@
 
 from __future__ import annotations
 
-import socket
-import threading
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.conftest import TEST_SECRET, require
+from tests.conftest import require
+from tests.live_backend import LiveBackend as LiveServer
+from tests.live_backend import free_port, start_backend
+
+__all__ = ["LiveServer", "free_port", "start_backend"]
 
 ROOT = Path(__file__).resolve().parents[2]
 THERAPIST_EMAIL = "therapist@clinic.test"
@@ -29,27 +29,12 @@ CHROMIUM_ARGS = [
 ]
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-@dataclass
-class LiveServer:
-    url: str
-    database_url: str
-
-
 @pytest.fixture(scope="session")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    import uvicorn
-
-    from backend.app import create_app
+    """The real backend with the built front end, on a loopback port, one therapist."""
     from backend.db.migrate import upgrade
     from backend.db.session import create_db_engine, make_session_factory
     from backend.services.users import create_user
-    from backend.settings import Settings
 
     dist = ROOT / "frontend" / "dist"
     require((dist / "index.html").is_file(), "frontend not built (run make setup)")
@@ -57,36 +42,12 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     upgrade(database_url)
     engine = create_db_engine(database_url)
     with make_session_factory(engine)() as session, session.begin():
-        create_user(
-            session,
-            email=THERAPIST_EMAIL,
-            password=THERAPIST_PASSWORD,
-            role="therapist",
-            full_name="Test Therapist",
-        )
+        create_user(session, email=THERAPIST_EMAIL, password=THERAPIST_PASSWORD,
+                    role="therapist", full_name="Test Therapist")
     engine.dispose()
-    settings = Settings(
-        env="test", database_url=database_url, secret_key=TEST_SECRET, frontend_dist=dist
-    )
-    port = free_port()
-    server = uvicorn.Server(
-        uvicorn.Config(
-            create_app(settings, bootstrap_admin=False),
-            host="127.0.0.1",
-            port=port,
-            log_level="warning",
-        )
-    )
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("backend did not start")
-        time.sleep(0.05)
-    yield LiveServer(url=f"http://127.0.0.1:{port}", database_url=database_url)
-    server.should_exit = True
-    thread.join(timeout=10)
+    server = start_backend(database_url, frontend_dist=dist)
+    yield server
+    server.stop()
 
 
 @pytest.fixture(scope="session")
