@@ -234,7 +234,7 @@ def measure(url: str, ids: dict[str, Any], rng: random.Random, quick: bool) -> d
             lambda: get(
                 "/api/v1/cohorts/compare", a_group="robot", b_group="control", metric="theta_sd_deg"
             ),
-            max(5, n // 5),
+            max(5, n // 2),
         )
     engine.dispose()
     return out

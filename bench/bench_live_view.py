@@ -22,8 +22,8 @@ from a shared, noisy VM: read them as orders of magnitude.
 
     .venv/bin/python bench/bench_live_view.py [--seconds 10] [--width W --height H] [--no-large]
 
-The canvas backing store is capped at 1.5 Mpx (renderer.ts MAX_PIXELS), so a
-large screen costs about what 1600 × 900 does.
+The canvas backing store is capped at 1 Mpx (renderer.ts MAX_PIXELS), so a
+large screen costs about what a 1330 × 750 canvas does.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, status
 
-from backend.api.deps import SessionDep, StaffUser
+from backend.api.deps import ClockDep, SessionDep, StaffUser
 from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
 from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
@@ -39,12 +39,15 @@ def create_assessment(
     body: AssessmentCreate,
     session: SessionDep,
     user: StaffUser,
+    clock: ClockDep,
     apply_rom: Annotated[
         bool, Query(description="Also set the subject's current ROM (the rig's limits)")
     ] = False,
 ) -> AssessmentOut:
     return AssessmentOut.model_validate(
-        service.create_assessment(session, subject_id, body, user.id, apply_rom=apply_rom)
+        service.create_assessment(
+            session, subject_id, body, user.id, apply_rom=apply_rom, today=clock().date()
+        )
     )
 
 

@@ -18,6 +18,7 @@ from backend.recordings.parquet import TaskRecording, parse_recording
 from backend.recordings.store import DatabaseRecordingStore
 from backend.schemas.common import ErrorBody
 from backend.services import exports
+from backend.services.assessments import assessments_json
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 
@@ -173,6 +174,7 @@ def subject_zip(subject_id: int, session: SessionDep, _user: StaffUser) -> Strea
                 ).encode(),
             )
             all_tasks = [t for sid in session_ids for t in TaskRepository(reader).for_session(sid)]
+            yield "assessments.json", assessments_json(reader, subject_id)
             yield "metrics.csv", exports.metrics_csv(all_tasks).encode()
             for index, sid in enumerate(session_ids, start=1):
                 yield from _session_entries(

@@ -15,6 +15,7 @@ that sets the rig's limits, and an assessment can copy its ROM there
 from __future__ import annotations
 
 import json
+from datetime import date
 from typing import Any
 
 from sqlalchemy.orm import Session
@@ -47,10 +48,18 @@ _ROM = ("rom_left_min_deg", "rom_left_max_deg", "rom_right_min_deg", "rom_right_
 
 
 def create_assessment(
-    session: Session, subject_id: int, body: AssessmentCreate, actor_id: int, *, apply_rom: bool
+    session: Session,
+    subject_id: int,
+    body: AssessmentCreate,
+    actor_id: int,
+    *,
+    apply_rom: bool,
+    today: date | None = None,
 ) -> Assessment:
     subject = get_subject(session, subject_id)
     fields: dict[str, str] = {}
+    if today is not None and body.assessed_on > today:
+        fields["assessed_on"] = f"cannot be in the future (today is {today.isoformat()})"
     values = body.model_dump()
     rom = {k: values[k] for k in _ROM}
     fields.update(check_rom_order(rom))

@@ -125,6 +125,7 @@ def test_apply_rom_updates_the_subject(
         ({"rom_left_min_deg": 50, "rom_left_max_deg": 10}, "rom_left_max_deg"),
         ({"rom_left_min_deg": 5}, "rom_left_max_deg"),
         ({"assessor": ""}, "assessor"),
+        ({"assessed_on": "2026-06-02"}, "assessed_on"),  # the test clock says 2026-06-01
         ({}, "body"),
     ],
 )

@@ -439,3 +439,52 @@ def test_cohort_bad_input(
     assert bad_metric.status_code == 422
     groups = client.get("/api/v1/cohorts/groups", headers=therapist_headers).json()["groups"]
     assert {"label": "robot", "n_subjects": 3} in groups
+
+
+def test_cohort_hotelling_paired_matches_the_formula(
+    client: TestClient, therapist_headers: dict[str, str], db_session: Session
+) -> None:
+    """Five subjects, two sessions each, one attempt per session: the session scalars are
+    the attempts' values, so T² must equal hotelling_t2_paired on these matrices."""
+    from training.stats import hotelling_t2_paired
+
+    rig = add_rig(db_session, "rig-hot")
+    firsts = [(2.0, 3.0, 4.0), (2.5, 3.1, 4.4), (1.8, 2.7, 3.9), (2.2, 3.6, 4.1), (2.9, 3.3, 4.8)]
+    lasts = [(1.5, 2.6, 3.1), (2.1, 2.9, 3.5), (1.6, 2.0, 3.6), (1.4, 3.0, 3.3), (2.0, 3.1, 4.6)]
+    ids = []
+    for i, (f, la) in enumerate(zip(firsts, lasts, strict=True)):
+        subject = add_subject(db_session, f"HOT-{i}", "hot")
+        for day, theta in ((1, f), (2, la)):
+            ts = add_session(db_session, subject, rig, day, [("active-assisted", "l", "b")])
+            add_attempt(db_session, ts, score=50.0 + day, theta=theta)
+        ids.append(subject.id)
+    db_session.commit()
+    body = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_ids": ids[:3], "b_ids": ids[3:], "metric": "theta_sd_deg"},
+        headers=therapist_headers,
+    ).json()
+    body_all = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_group": "hot", "b_ids": [ids[0]], "metric": "theta_sd_deg"},
+        headers=therapist_headers,
+    )
+    assert body_all.status_code == 422  # subject 0 is in both groups
+    two = next(h for h in body["hotelling"] if h["test"] == "two-sample")
+    assert two["n"] == 5 and two["df1"] == 3 and two["df2"] == 1
+    rows = {s["subject_id"]: s for s in body["subjects"]}
+    assert rows[ids[0]]["change"] == pytest.approx(2.6 - 3.0)
+    # Five subjects in one group: paired T² computable (n = 5 > p = 3).
+    five = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_ids": ids, "b_group": "nobody", "metric": "theta_sd_deg"},
+        headers=therapist_headers,
+    ).json()
+    paired = next(h for h in five["hotelling"] if h["test"] == "paired" and h["group"] == "A")
+    expected = hotelling_t2_paired(firsts, lasts)
+    assert paired["t2"] == pytest.approx(expected.statistic)
+    assert paired["pvalue"] == pytest.approx(expected.pvalue)
+    assert (paired["df1"], paired["df2"]) == (3, 2)
+    assert paired["mean_difference"]["theta_bar_deg"] == pytest.approx(
+        sum(la[0] - f[0] for f, la in zip(firsts, lasts, strict=True)) / 5
+    )

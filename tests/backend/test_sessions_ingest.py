@@ -383,6 +383,7 @@ def test_session_and_subject_zips_contain_dictionary_metrics_and_samples(
         )
     )
     assert "subject.json" in subject_zip.namelist()
+    assert "assessments.json" in subject_zip.namelist()
     assert sum(n.endswith(".csv") and "/tasks/" in n for n in subject_zip.namelist()) == 2
     sessions = client.get(
         f"/api/v1/subjects/{subject_id}/sessions", headers=therapist_headers

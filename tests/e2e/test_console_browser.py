@@ -127,11 +127,12 @@ def test_console_runs_and_aborts_a_recorded_session(
     page.get_by_test_id("console-abort").click()
     wait_status(page, "stopped")
     page.wait_for_function(
-        "() => /Session .* (aborted|already closed)/"
+        "() => /Session( \\S+)? (aborted|already closed)/"
         ".test(document.querySelector('[data-testid=console-status]').textContent)"
     )
-    sessions = page.request.get(live_stack.url + "/api/v1/subjects").json()["items"]
-    subject_id = next(s["id"] for s in sessions if s["code"] == code)
+    # The session is closed in the backend (by the console's abort, or by the gateway's
+    # own "aborted" report when both raced).
+    subjects = page.request.get(live_stack.url + "/api/v1/subjects").json()["items"]
+    subject_id = next(s["id"] for s in subjects if s["code"] == code)
     listing = page.request.get(f"{live_stack.url}/api/v1/subjects/{subject_id}/sessions").json()
-    items = listing["items"] if isinstance(listing, dict) else listing
-    assert items and items[0]["status"] == "aborted"
+    assert listing and listing[0]["status"] == "aborted"

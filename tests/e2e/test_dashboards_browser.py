@@ -170,7 +170,7 @@ def test_session_report_and_print_preview(
 
 
 def test_cohort_comparison_shows_p_value(
-    page: Any, live_server: LiveServer, seeded: dict[str, Any]
+    page: Any, live_server: LiveServer, seeded: dict[str, Any], tmp_path: Any
 ) -> None:
     sign_in(page, live_server, "/cohorts")
     page.get_by_test_id("cohort-form").wait_for()
@@ -182,6 +182,7 @@ def test_cohort_comparison_shows_p_value(
     # separation, 3 vs 3 → exact p = 0.1
     assert page.get_by_test_id("ranksum-p").inner_text() == "0.1000"
     assert page.get_by_test_id("distribution-chart").locator("canvas").count() == 1
+    (tmp_path / "cohort.png").write_bytes(page.screenshot(full_page=True))
     # A group of one: no p-value, an explanation instead.
     page.get_by_test_id("group-b").locator("select").first.select_option("ids")
     page.get_by_test_id("group-b-ids").fill(str(seeded["subject_id"] + 1))

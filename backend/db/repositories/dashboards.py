@@ -108,18 +108,24 @@ class DashboardRepository:
         # other columns then), and no timestamp selected: nothing to convert per row.
         # Every column read here is in ix_task_attempts_scored_metrics (covering index).
         # Core execution on the session's connection: plain rows, no ORM loading overhead.
-        return self.session.connection().execute(
-            select(
-                TrainingSession.subject_id,
-                TrainingSession.id,
-                func.sum(only_matching(literal(1))).label("n"),
-                *(func.avg(only_matching(getattr(TaskAttempt, m))).label(m) for m in metrics),
+        return (
+            self.session.connection()
+            .execute(
+                select(
+                    TrainingSession.subject_id,
+                    TrainingSession.id,
+                    func.sum(only_matching(literal(1))).label("n"),
+                    *(func.avg(only_matching(getattr(TaskAttempt, m))).label(m) for m in metrics),
+                )
+                .join(TaskAttempt, TaskAttempt.session_id == TrainingSession.id)
+                .where(TrainingSession.subject_id.in_(list(subject_ids)), _SCORED)
+                .group_by(TrainingSession.id)
+                .order_by(
+                    TrainingSession.subject_id, TrainingSession.created_at, TrainingSession.id
+                )
             )
-            .join(TaskAttempt, TaskAttempt.session_id == TrainingSession.id)
-            .where(TrainingSession.subject_id.in_(list(subject_ids)), _SCORED)
-            .group_by(TrainingSession.id)
-            .order_by(TrainingSession.subject_id, TrainingSession.created_at, TrainingSession.id)
-        ).all()
+            .all()
+        )
 
     def subjects_by_group(self, label: str) -> list[Subject]:
         return list(

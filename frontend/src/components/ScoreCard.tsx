@@ -6,18 +6,20 @@ export const PASS_SCORE = 60;
 export function ScoreCard({ score }: { score: ScoreInfo }) {
   const value = Math.round(score.score);
   const passed = score.passed && !score.retry;
+  const tone = score.practice || passed ? 'score-card--pass' : 'score-card--retry';
   return (
     <section
-      className={`score-card ${passed ? 'score-card--pass' : 'score-card--retry'}`}
+      className={`score-card ${tone}`}
       data-testid="score"
       data-score={score.score.toFixed(1)}
       data-passed={String(passed)}
       data-retry={String(score.retry)}
+      data-practice={String(score.practice)}
       data-task-index={score.taskIndex ?? ''}
       data-attempt={score.attempt ?? ''}
       aria-live="polite"
     >
-      <p className="score-card__label">Your score</p>
+      <p className="score-card__label">{score.practice ? 'Practice run — your score' : 'Your score'}</p>
       <p className="score-card__value">{value}</p>
       <div className="score-meter" aria-hidden="true">
         <div className="score-meter__fill" style={{ width: `${Math.max(0, Math.min(100, score.score))}%` }} />
@@ -26,7 +28,11 @@ export function ScoreCard({ score }: { score: ScoreInfo }) {
         </div>
       </div>
       <p className="score-card__message">
-        {passed ? (
+        {score.practice ? (
+          <>
+            <span aria-hidden="true">✓ </span>Practice done — the scored tasks come next.
+          </>
+        ) : passed ? (
           <>
             <span aria-hidden="true">✓ </span>Well done — that one counts.
           </>

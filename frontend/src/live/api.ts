@@ -7,6 +7,7 @@ export {
   abortSessionApiV1SessionsSessionIdAbortPost as abortSession,
   clientConfigApiV1ConfigGet as readClientConfig,
   createSessionApiV1SessionsPost as createSession,
+  getSessionApiV1SessionsSessionIdGet as getSession,
   listRigsApiV1RigsGet as listRigs,
   listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet as listSubjectSessions,
   websocketTicketApiV1GatewayTicketsPost as createWsTicket,

@@ -123,6 +123,16 @@ describe('LiveClient message handling', () => {
     expect(events).toEqual(['score', 'score', 'retry', 'task_start']);
   });
 
+  it('marks the score of a practice run as practice', async () => {
+    const { client, sock } = await connected();
+    sock.receive(state({}, { step: 'practice' }));
+    sock.receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 40, passed: false });
+    expect(client.getSnapshot().score?.practice).toBe(true);
+    sock.receive(state({}, { step: 'task' }));
+    sock.receive({ type: 'event', event: 'score', t: 60, task_index: 0, attempt: 1, score: 70, passed: true });
+    expect(client.getSnapshot().score?.practice).toBe(false);
+  });
+
   it('passes beeps to listeners and ignores unknown message types', async () => {
     const { client, sock } = await connected();
     const beeps: (string | null | undefined)[] = [];

@@ -36,6 +36,8 @@ export interface ScoreInfo {
   retry: boolean;
   /** Gateway time of the score event. */
   t: number;
+  /** A practice run (not held to the pass line). */
+  practice: boolean;
 }
 
 export interface LiveSnapshot {
@@ -290,6 +292,7 @@ export class LiveClient {
             attempt: e.attempt ?? null,
             retry: false,
             t: e.t,
+            practice: this.snap.state?.protocol.step === 'practice',
           };
         }
         break;
@@ -303,6 +306,7 @@ export class LiveClient {
           attempt: e.attempt ?? prev?.attempt ?? null,
           retry: true,
           t: e.t,
+          practice: false,
         };
         break;
       }

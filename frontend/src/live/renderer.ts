@@ -42,8 +42,8 @@ export interface LiveStats {
 }
 
 const STATS_N = 600;
-/** Largest canvas backing store drawn every frame (≈ 1600 × 900). */
-const MAX_PIXELS = 1.5e6;
+/** Largest canvas backing store drawn every frame (≈ 1330 × 750). */
+const MAX_PIXELS = 1.0e6;
 
 function percentile(values: Float64Array, n: number, p: number): number {
   if (n === 0) return NaN;

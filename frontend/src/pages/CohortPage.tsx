@@ -226,7 +226,7 @@ export function CohortPage() {
               {n}
             </p>
           ))}
-          <div className="dash-layout">
+          <div className="chart-grid">
             <DistributionChart a={result.groups[0]?.values ?? []} b={result.groups[1]?.values ?? []} label={valueLabel} />
             <table className="table table--compact" data-testid="cohort-summary">
               <thead>

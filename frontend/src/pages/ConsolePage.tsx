@@ -6,7 +6,7 @@ import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
 import type { LiveClient } from '../live/client';
-import { abortSession, createSession, listRigs, listSubjectSessions, type Rig, type Session } from '../live/api';
+import { abortSession, createSession, getSession, listRigs, listSubjectSessions, type Rig, type Session } from '../live/api';
 import { PROTOCOL_TEMPLATES } from '../live/protocol';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
@@ -167,8 +167,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
         r = await call(abortSession({ path: { session_id: session.id } }));
       }
       if (r.ok) text += ` Session ${session.id.slice(0, 8)} aborted.`;
-      else if (r.error.status !== 409) setApiError(`Could not mark the session aborted: ${r.error.message}`);
-      else text += ' Session already closed.';
+      else if (r.error.status === 409) text += ' Session already closed.';
+      else {
+        // The gateway may have closed it meanwhile (it reports the stop itself).
+        const now = await call(getSession({ path: { session_id: session.id } }));
+        if (now.ok && (now.data.status === 'aborted' || now.data.status === 'completed')) text += ' Session already closed.';
+        else setApiError(`Could not mark the session aborted: ${r.error.message}`);
+      }
       setSession(null);
     }
     setStatus(text);

@@ -185,10 +185,12 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           </ul>
         </div>
 
-        <aside className="training__side" aria-live="polite">
+        <aside className="training__side">
           {screen === 'countdown' ? (
             <section className="step step--countdown">
-              <p className="step__title">Get ready</p>
+              <p className="step__title" role="status">
+                Get ready
+              </p>
               <p className="step__big" data-testid="countdown" data-seconds={countdownN ?? ''}>
                 {countdownN ?? '…'}
               </p>
@@ -203,7 +205,9 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           ) : null}
           {screen === 'rest' ? (
             <section className="step step--rest" data-testid="rest-screen">
-              <p className="step__title">Rest</p>
+              <p className="step__title" role="status">
+                Rest
+              </p>
               <p className="step__big" data-testid="rest-countdown">
                 {mmss(left)}
               </p>
