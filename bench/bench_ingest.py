@@ -32,7 +32,6 @@ from backend.app import create_app  # noqa: E402
 from backend.db.migrate import upgrade  # noqa: E402
 from backend.db.session import create_db_engine  # noqa: E402
 from backend.recordings.parquet import parse_recording  # noqa: E402
-from backend.services.users import create_user  # noqa: E402
 from backend.settings import Settings  # noqa: E402
 from tests.backend.recordings import make_task_body  # noqa: E402
 from tests.conftest import TEST_SECRET, create_postgres_database, drop_postgres_database  # noqa: E402
@@ -108,7 +107,9 @@ def bench_naive(url: str, body: bytes) -> float:
         engine.dispose()
 
 
-def bench_export(client: TestClient, headers: dict[str, str], task_ids: list[str]) -> dict[str, Any]:
+def bench_export(
+    client: TestClient, headers: dict[str, str], task_ids: list[str]
+) -> dict[str, Any]:
     tracemalloc.start()
     start = time.perf_counter()
     total = 0
