@@ -38,7 +38,7 @@ run: setup
 
 lint: $(VENV)/.stamp-deps
 	$(VENV)/bin/ruff check backend gateway training tests bench migrations
-	$(VENV)/bin/mypy training gateway/control
+	$(VENV)/bin/mypy training gateway backend
 
 test-python: setup
 	$(PY) -m pytest

@@ -12,13 +12,14 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
+from backend.settings import Settings
+
 __all__ = ["main"]
 
 EXIT_USAGE = 2
 
 
-def _settings():  # type: ignore[no-untyped-def]
-    from backend.settings import Settings
+def _settings() -> Settings:
 
     try:
         return Settings()
@@ -166,7 +167,6 @@ def cmd_demo_seed(args: argparse.Namespace) -> int:
 
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
-    from backend.settings import Settings
 
     app = create_app(Settings(database_url="sqlite://"), bootstrap_admin=False)
     print(json.dumps(app.openapi(), indent=2, sort_keys=True))

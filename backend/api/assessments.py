@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, status
 
@@ -12,7 +12,7 @@ from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
 
 router = APIRouter(tags=["assessments"])
-_ERRORS = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+_ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
 
 @router.get("/subjects/{subject_id}/assessments", response_model=AssessmentList, responses=_ERRORS)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Response
 
@@ -20,7 +20,7 @@ from backend.schemas.dashboards import (
 from backend.services import dashboards as service
 
 router = APIRouter(tags=["dashboards"])
-_ERRORS = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+_ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
 Filter = Annotated[str | None, Query(max_length=32)]
 

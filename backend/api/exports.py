@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from typing import Any
 
 from fastapi import APIRouter, Response
 from fastapi.responses import StreamingResponse
@@ -23,7 +24,7 @@ from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 
 router = APIRouter(tags=["exports"])
-_ERRORS = {404: {"model": ErrorBody}}
+_ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}}
 
 
 def _attachment(name: str) -> dict[str, str]:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Request, status
 from starlette.concurrency import run_in_threadpool
@@ -29,7 +29,7 @@ from backend.services import ingest, rigs, sessions
 router = APIRouter()
 
 MAX_UPLOAD_BYTES = 64 * 1024 * 1024
-_ERRORS = {
+_ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": ErrorBody},
     409: {"model": ErrorBody},
     413: {"model": ErrorBody},

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, status
 from starlette.concurrency import run_in_threadpool
@@ -20,7 +20,11 @@ from backend.services.views import session_detail, task_out
 from training.channels import CHANNELS
 
 router = APIRouter(tags=["sessions"])
-_ERRORS = {404: {"model": ErrorBody}, 409: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+_ERRORS: dict[int | str, dict[str, Any]] = {
+    404: {"model": ErrorBody},
+    409: {"model": ErrorBody},
+    422: {"model": ErrorBody},
+}
 
 
 @router.post(

@@ -169,7 +169,8 @@ def compare(pre: Assessment | None, post: Assessment | None) -> AssessmentCompar
         elif b == 0:
             note = "pre value is 0: percentage undefined"
         else:
-            pct = diff / abs(b) * 100.0  # type: ignore[operator]
+            assert b is not None
+            pct = diff / abs(b) * 100.0
         rows.append(
             ComparisonRow(
                 key=key,

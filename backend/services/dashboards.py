@@ -258,7 +258,7 @@ def subject_progress(
         items = per_session.get(s.id, [])
         values: dict[str, float | None] = {}
         for m in METRIC_COLUMNS:
-            vals = [t.values[m] for t in items if t.values[m] is not None]
+            vals = [float(v) for t in items if (v := t.values[m]) is not None]
             values[m] = _finite(stats.session_scalar(vals)) if vals else None
         sessions.append(
             ProgressSession(
@@ -274,7 +274,7 @@ def subject_progress(
         )
     trends = []
     for m in METRIC_COLUMNS:
-        pts = [(s.session_number, s.values[m]) for s in sessions if s.values[m] is not None]
+        pts = [(s.session_number, v) for s in sessions if (v := s.values[m]) is not None]
         trends.append(_trend(m, [float(x) for x, _ in pts], [float(y) for _, y in pts]))
     effects = _phase_effects(tasks)
     note = None
@@ -695,7 +695,9 @@ def cohort_comparison(
             )
         else:
             hot("paired", n, k, stats.hotelling_t2_paired, mv_first[n], mv_last[n])
-    ch = {n: np.subtract(mv_last[n], mv_first[n]) if mv_first[n] else [] for n in ("A", "B")}
+    ch: dict[str, Any] = {
+        n: np.subtract(mv_last[n], mv_first[n]) if mv_first[n] else [] for n in ("A", "B")
+    }
     n1, n2 = len(mv_first["A"]), len(mv_first["B"])
     if n1 < 2 or n2 < 2 or n1 + n2 <= p + 1:
         hotelling.append(

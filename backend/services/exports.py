@@ -133,7 +133,7 @@ def metrics_rows(tasks: Iterable[TaskAttempt]) -> list[dict[str, Any]]:
             "sample_count": task.sample_count,
             "speed_dps": params.get("speed_dps"),
             "band_width_deg": params.get("band_width_deg"),
-            "peaks_deg": ";".join(f"{p:g}" for p in params.get("peaks_deg", [])),
+            "peaks_deg": ";".join(f"{p:g}" for p in _peaks(params)),
             "passed": task.passed,
         }
         for name, *_ in METRIC_COLUMNS:
@@ -141,6 +141,11 @@ def metrics_rows(tasks: Iterable[TaskAttempt]) -> list[dict[str, Any]]:
         row["metrics_error"] = task.metrics_error
         rows.append(row)
     return rows
+
+
+def _peaks(params: dict[str, Any]) -> list[float]:
+    peaks = params.get("peaks_deg") or []
+    return [float(p) for p in peaks] if isinstance(peaks, list) else []
 
 
 def metrics_csv(tasks: Iterable[TaskAttempt]) -> str:

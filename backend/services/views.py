@@ -18,9 +18,9 @@ def task_out(task: TaskAttempt) -> TaskOut:
         phase_index=task.phase_index,
         task_index=task.task_index,
         attempt=task.attempt,
-        kind=task.kind,  # type: ignore[arg-type]
+        kind=task.kind,
         status=task.status,
-        fault_reason=task.fault_reason,  # type: ignore[arg-type]
+        fault_reason=task.fault_reason,
         mode=task.mode,
         direction=task.direction,
         pattern=task.pattern,

@@ -52,16 +52,17 @@ class Outbox:
     def put(self, task_id: str, body: bytes) -> OutboxEntry:
         sha = hashlib.sha256(body).hexdigest()
         data_path = self.directory / f"{task_id}.parquet"
+        queued_at = self._clock()
         meta = {
             "task_id": task_id,
             "sha256": sha,
-            "queued_at": self._clock(),
+            "queued_at": queued_at,
             "attempts": 0,
             "last_error": None,
         }
         _atomic_write(data_path, body)
         _atomic_write(self._meta_path(task_id), json.dumps(meta).encode())
-        return OutboxEntry(task_id, data_path, sha, meta["queued_at"], 0)
+        return OutboxEntry(task_id, data_path, sha, queued_at, 0)
 
     def pending(self) -> list[OutboxEntry]:
         entries = []

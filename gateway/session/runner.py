@@ -189,7 +189,7 @@ class ProtocolRunner:
                     continue
                 if (
                     step.kind is StepKind.TASK
-                    and result is not None
+                    and isinstance(result, float)
                     and needs_retry(result, phase, step.attempt)
                 ):
                     self._emit(

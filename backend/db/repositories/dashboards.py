@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import Row, and_, case, func, literal, select
+from sqlalchemy import and_, case, func, literal, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
@@ -35,7 +35,7 @@ class DashboardRepository:
     def __init__(self, session: Session) -> None:
         self.session = session
 
-    def sessions_of(self, subject_id: int) -> Sequence[Row[Any]]:
+    def sessions_of(self, subject_id: int) -> Sequence[Any]:
         return self.session.execute(
             select(
                 TrainingSession.id,
@@ -48,7 +48,7 @@ class DashboardRepository:
             .order_by(TrainingSession.created_at, TrainingSession.id)
         ).all()
 
-    def scored_attempts_of(self, subject_id: int) -> Sequence[Row[Any]]:
+    def scored_attempts_of(self, subject_id: int) -> Sequence[Any]:
         """Completed 'task' attempts (practice and aborted runs excluded), session order."""
         return self.session.execute(
             select(
@@ -84,7 +84,7 @@ class DashboardRepository:
         mode: str | None = None,
         direction: str | None = None,
         pattern: str | None = None,
-    ) -> Sequence[Row[Any]]:
+    ) -> Sequence[Any]:
         """Per (subject, session): count of matching attempts and the mean of each metric.
 
         Every session with a completed task attempt is returned (so sessions are numbered
@@ -143,7 +143,7 @@ class DashboardRepository:
             )
         )
 
-    def groups(self) -> Sequence[Row[Any]]:
+    def groups(self) -> Sequence[Any]:
         return self.session.execute(
             select(Subject.group_label, func.count(Subject.id))
             .where(Subject.group_label.is_not(None), Subject.archived_at.is_(None))
