@@ -43,8 +43,10 @@ from gateway.engine import EngineEvent, Reset, SetLimits, TickEngine
 from gateway.loop.scheduler import LoopMode
 from gateway.rig.base import Rig
 from gateway.session.backend_client import BackendClient
+from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox
 from gateway.session.recording import build_recording
+from gateway.session.recovery import recover_interrupted_tasks
 from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
 from gateway.session.sync import Assignment, BackendSync
 from gateway.session.uploader import Uploader
@@ -70,6 +72,7 @@ from gateway.stream.messages import (
     ProtocolError,
     ResetCommand,
     ResumeCommand,
+    SetDriverCommand,
     SetModeCommand,
     StartProtocolCommand,
     StateMessage,
@@ -169,6 +172,62 @@ class _InteractiveHooks:
         pass
 
 
+class _DriverSwitch:
+    """Simulated limbs: the virtual subject, or the browser driving the active limb.
+
+    ``--interactive`` starts with the browser; otherwise the virtual subject
+    drives until a ``limb_input`` (or ``set_driver``) hands the limb over. The
+    hand-over is bumpless: the interactive limb starts from where the handles are.
+    """
+
+    def __init__(self, subject: Any, interactive: Any, browser: bool) -> None:
+        self.subject = subject
+        self.interactive = interactive
+        self.browser = browser  # read by the tick thread: a plain bool swap
+
+    def torques(self, t_s: float, state: Any) -> tuple[float, float]:
+        source = self.interactive if self.browser else self.subject
+        result: tuple[float, float] = source.torques(t_s, state)
+        return result
+
+    def use_browser(self, on: bool) -> bool:
+        """Switch; returns True when it changed."""
+        if on == self.browser:
+            return False
+        if on:
+            self.interactive.rebase()
+        self.browser = on
+        return True
+
+    def set_input(self, **kw: Any) -> None:
+        self.use_browser(True)
+        self.interactive.set_input(**kw)
+
+    def set_mode(self, mode: object, direction: object, pattern: object) -> None:
+        self.interactive.set_mode(mode, direction, pattern)
+
+
+class _SwitchHooks:
+    def __init__(self, switch: _DriverSwitch, subject_hooks: TaskHooks,
+                 browser_hooks: TaskHooks) -> None:
+        self.switch, self.subject_hooks, self.browser_hooks = switch, subject_hooks, browser_hooks
+
+    def _hooks(self) -> TaskHooks:
+        return self.browser_hooks if self.switch.browser else self.subject_hooks
+
+    def on_prepare(self, step: Step, start_rad: float) -> None:
+        self._hooks().on_prepare(step, start_rad)
+
+    def on_task_start(self, step: Step, reference: Reference) -> None:
+        # Both learn the task: switching driver mid-task stays consistent.
+        self.browser_hooks.on_task_start(step, reference)
+        self.subject_hooks.on_task_start(step, reference)
+
+    def on_task_end(self, step: Step) -> None:
+        self.browser_hooks.on_task_end(step)
+        self.subject_hooks.on_task_end(step)
+
+
 def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
     from gateway.rig.sim.interactive import InteractiveLimb
     from gateway.rig.sim.params import RigParams
@@ -179,12 +238,11 @@ def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
     params = RigParams(seed=options.seed)
     gravity = gravity_from_params(params)
     limbs = SubjectConfig(seed=options.seed)
-    if options.interactive:
-        limb = InteractiveLimb(limbs=limbs, gravity_torque=gravity)
-        hooks: TaskHooks = _InteractiveHooks(limb)
-        return SimRig(params, limb), limb, hooks
+    limb = InteractiveLimb(limbs=limbs, gravity_torque=gravity)
     subject = VirtualSubject(limbs, gravity_torque=gravity)
-    return SimRig(params, subject), subject, VirtualSubjectHooks(subject)
+    switch = _DriverSwitch(subject, limb, browser=options.interactive)
+    hooks = _SwitchHooks(switch, VirtualSubjectHooks(subject), _InteractiveHooks(limb))
+    return SimRig(params, switch), switch, hooks
 
 
 def _build_serial(port: str, limits: SafetyLimits) -> Rig:
@@ -272,18 +330,26 @@ class GatewayApp:
         )
         self.default_limits = opts.limits or SafetyLimits()
         self.engine = TickEngine(rig, mode=mode, limits=self.default_limits)
-        self.interactive = opts.interactive and self.rig_kind == "sim"
+        # Every simulator accepts limb input (the browser can take over the limb).
+        self.interactive = self.rig_kind == "sim"
         self.mode: Mode | None = None
         self.direction: Direction | None = None
         self.pattern: Pattern | None = None
+        self.outbox = Outbox(Path(settings.gateway_outbox))
+        # Tasks cut short by a crash of this process: kept, marked aborted, uploaded.
+        self.journal = TaskJournal(Path(settings.gateway_outbox) / "inflight")
+        recovered = recover_interrupted_tasks(self.journal, self.outbox)
+        if recovered:
+            log.warning("recovered %d task(s) interrupted by the last stop", len(recovered))
         self.runner = ProtocolRunner(
             self.engine,
             on_event=self._on_runner_event,
             on_task=self._on_task,
             hooks=_ModeHooks(self, hooks),
             countdown_s=opts.countdown_s,
+            journal=self.journal,
+            on_reference=self._on_runner_event,
         )
-        self.outbox = Outbox(Path(settings.gateway_outbox))
         self.backend: BackendClient | None = backend
         if self.backend is None and settings.uploads_enabled:
             assert settings.backend_url is not None and settings.rig_token is not None
@@ -503,7 +569,7 @@ class GatewayApp:
         elif ev.kind == "error":
             log.warning("engine: %s", ev.data)
 
-    def _on_runner_event(self, message: EventMessage) -> None:
+    def _on_runner_event(self, message: BaseModel) -> None:
         self.server.broadcast(message)
         self.server.push_state()
 
@@ -526,7 +592,7 @@ class GatewayApp:
         eng = self.engine
         if isinstance(msg, EstopCommand):
             # Straight to the supervisor (not the queue): it trips this tick.
-            eng.estop("ui")
+            eng.estop(f"ui {msg.source}")
             log.warning("e-stop from %s (%s)", client.peer, msg.source)
             self.server.broadcast(EventMessage(event="estop", t=eng.ticks * eng.dt_s,
                                                message=f"{msg.source} from {client.peer}"))
@@ -559,6 +625,15 @@ class GatewayApp:
                 event="mode_changed", t=eng.ticks * eng.dt_s,
                 message=f"{msg.mode} {msg.direction} {msg.pattern}"))
             self.server.push_state()
+            return None
+        if isinstance(msg, SetDriverCommand):
+            if not self.interactive or not isinstance(self.limb, _DriverSwitch):
+                raise ProtocolError("only the simulator has a virtual subject", "driver",
+                                    "set_driver")
+            if self.limb.use_browser(msg.driver == "browser"):
+                self.server.broadcast(EventMessage(
+                    event="mode_changed", t=eng.ticks * eng.dt_s,
+                    message=f"driver: {msg.driver}"))
             return None
         if isinstance(msg, LimbInputCommand):
             self._limb_input(msg)

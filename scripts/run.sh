@@ -36,7 +36,7 @@ for _ in $(seq 1 100); do
 done
 
 export DUET_RIG_TOKEN="$(cat var/sim-rig.token)" DUET_BACKEND_URL="$BACKEND_URL"
-"$PY" -m gateway --rig sim --ws-port "$WS_PORT" &
+"$PY" -m gateway --rig sim --ws-port "$WS_PORT" --ws-host 127.0.0.1 &
 pids+=($!)
 
 if [ "$seed" = "new" ]; then

@@ -55,6 +55,13 @@ class TaskRecorder:
         self._start_tick = start_tick
         self._active = True
 
+    def first_row(self) -> dict[str, float] | None:
+        """tick and t_s of the task's first recorded row, once one exists."""
+        if not self._chunks:
+            return None
+        first = self._chunks[0]
+        return {"tick": float(first["tick"][0]), "t_s": float(first["t_s"][0])}
+
     def take_new(self) -> dict[str, np.ndarray]:
         """Rows kept since the last call (for the in-flight journal)."""
         fresh = self._chunks[self._journaled :]

@@ -38,7 +38,7 @@ from gateway.session.recorder import (
     placeholder_channels,
     ring_to_channels,
 )
-from gateway.stream.messages import EventMessage, ProtocolStatus
+from gateway.stream.messages import EventMessage, ProtocolStatus, ReferenceMessage
 from training.metrics import compute_task_metrics
 from training.protocol import Event, Step, StepKind, expand_protocol, needs_retry, retry_steps
 from training.reference import Reference, generate_reference
@@ -106,6 +106,7 @@ class ProtocolRunner:
         align_rest_dps: float = 5.0,
         journal: TaskJournal | None = None,
         journal_every_s: float = 0.5,
+        on_reference: Callable[[ReferenceMessage], None] | None = None,
     ) -> None:
         self.engine = engine
         self.recorder = TaskRecorder(engine.ring, engine.dt_s)
@@ -119,6 +120,8 @@ class ProtocolRunner:
         self.align_rest_rad_s = math.radians(align_rest_dps)
         self.journal = journal
         self.journal_every_s = journal_every_s
+        self._on_reference = on_reference
+        self._band: tuple[list[float], list[float]] | None = None
         self.status = RunnerState()
         self.session_id: str | None = None
         self._ctl = _Control()
@@ -259,6 +262,11 @@ class ProtocolRunner:
             task_index=step.task_index,
             attempt=step.attempt,
             duration_s=step.duration_s,
+        )
+        # The band at 100 Hz in degrees, announced once the first task row exists.
+        self._band = (
+            [math.degrees(x) for x in prepared.upper[::_BAND_DECIMATION]],
+            [math.degrees(x) for x in prepared.lower[::_BAND_DECIMATION]],
         )
         abort_reason = await self._wait_task(len(prepared), metadata["task_id"])
         recorded = self.recorder.finish()
@@ -427,6 +435,14 @@ class ProtocolRunner:
         next_journal = loop.time() + self.journal_every_s
         while True:
             self.recorder.poll()
+            if self._band is not None and self._on_reference is not None:
+                first = self.recorder.first_row()
+                if first is not None:
+                    upper, lower = self._band
+                    self._band = None
+                    self._on_reference(ReferenceMessage(
+                        t0=first["t_s"], dt=engine.dt_s * _BAND_DECIMATION,
+                        theta_upper=upper, theta_lower=lower))
             if self.journal is not None and loop.time() >= next_journal:
                 next_journal = loop.time() + self.journal_every_s
                 await asyncio.to_thread(self.journal.append, task_id, self.recorder.take_new())
@@ -505,6 +521,8 @@ class ProtocolRunner:
 
 
 _STOPPED_REASON = "stopped by therapist"
+#: Ticks per point of the band sent for the look-ahead (1 kHz → 100 Hz).
+_BAND_DECIMATION = 10
 
 
 class _Stopped(Exception):

@@ -67,12 +67,14 @@ __all__ = [
     "PongMessage",
     "ProtocolError",
     "ProtocolStatus",
+    "ReferenceMessage",
     "ResetCommand",
     "ResumeCommand",
     "RigKind",
     "RigLifecycle",
     "SamplesMessage",
     "ServerMessage",
+    "SetDriverCommand",
     "SetModeCommand",
     "StartProtocolCommand",
     "StateMessage",
@@ -185,6 +187,8 @@ class StartProtocolCommand(_Message):
 
     @model_validator(mode="after")
     def _exactly_one_source(self) -> StartProtocolCommand:
+        if self.session_id is not None and self.protocol is None and self.spec is None:
+            return self  # the session's own protocol (from the backend's assignment)
         if (self.protocol is None) == (self.spec is None):
             raise PydanticCustomError(
                 "one_of", "give exactly one of protocol (a name) or spec", {"field": "protocol"}
@@ -244,6 +248,16 @@ class LimbInputCommand(_Message):
         return self
 
 
+class SetDriverCommand(_Message):
+    """Simulator only: who moves the active limb — the virtual subject or the browser.
+
+    ``limb_input`` also hands the limb to the browser; this switches it back.
+    """
+
+    type: Literal["set_driver"]
+    driver: Literal["virtual", "browser"]
+
+
 class PingCommand(_Message):
     """Liveness / round-trip check; answered with ``pong`` echoing id and t."""
 
@@ -261,6 +275,7 @@ ClientMessage: TypeAlias = Annotated[
     | StopCommand
     | SetModeCommand
     | LimbInputCommand
+    | SetDriverCommand
     | PingCommand,
     Field(discriminator="type"),
 ]
@@ -490,6 +505,18 @@ class ErrorMessage(_Message):
     command: str | None = None
 
 
+class ReferenceMessage(_Message):
+    """The running task's whole band, sent once at its start, so the view can reveal
+    it with a short look-ahead (SPEC §5). Sample i is at t0 + i·dt (same clock as
+    samples' t), angles in degrees; decimated to 100 Hz (the view needs no more)."""
+
+    type: Literal["reference"] = "reference"
+    t0: float
+    dt: Annotated[float, Field(gt=0)]
+    theta_upper: list[float]
+    theta_lower: list[float]
+
+
 class PongMessage(_Message):
     """Answer to ``ping``."""
 
@@ -506,7 +533,8 @@ ServerMessage: TypeAlias = Annotated[
     | EventMessage
     | FaultMessage
     | ErrorMessage
-    | PongMessage,
+    | PongMessage
+    | ReferenceMessage,
     Field(discriminator="type"),
 ]
 

@@ -231,10 +231,10 @@ async def test_bad_messages_get_errors_naming_the_field_and_connection_survives(
     assert oversize
     spec_err = next(m for m in r.of("error") if m["field"] == "spec")
     assert "phases" in spec_err["message"]  # names the field inside the spec
-    # limb_input without --interactive is refused politely too.
-    mark = await r.send({"type": "limb_input", "velocity_dps": 5.0})
+    # The driver switch names its field too.
+    mark = await r.send({"type": "set_driver", "driver": "robot"})
     err = await r.wait_for(lambda m: m["type"] == "error", after=mark)
-    assert err["command"] == "limb_input" and "interactive" in err["message"]
+    assert err["field"] == "driver"
     # Still connected and still streaming.
     mark = await r.send({"type": "ping", "id": "still-here"})
     await r.wait_for(lambda m: m["type"] == "pong", after=mark)
@@ -379,3 +379,22 @@ async def test_estop_while_20_clients_stream_every_client_sees_it_and_nothing_un
     assert all(float(d) == 0.0 for d in rows["duty"][tripped[0]:])
     for r in readers:
         await r.close()
+
+
+async def test_browser_takes_over_the_limb_and_hands_it_back(app: GatewayApp) -> None:
+    """Without --interactive the virtual subject drives until the browser sends input."""
+    r = await open_reader(app)
+    switch = app.limb
+    assert switch is not None and switch.browser is False
+    await r.send({"type": "limb_input", "velocity_dps": 20.0})
+    await until(lambda: switch.browser is True)
+    start = app.engine.ring.latest()
+    assert start is not None
+    for _ in range(20):  # keys held: velocity input is re-sent while active
+        await r.send({"type": "limb_input", "velocity_dps": 20.0})
+        await asyncio.sleep(0.05)
+    moved = app.engine.ring.latest()
+    assert moved is not None and moved.theta_1_rad > start.theta_1_rad + 0.01
+    await r.send({"type": "set_driver", "driver": "virtual"})
+    await until(lambda: switch.browser is False)
+    await r.close()

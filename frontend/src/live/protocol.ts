@@ -186,6 +186,7 @@ export type ClientCommand =
   | { type: 'resume' }
   | { type: 'stop' }
   | { type: 'set_mode'; mode: Mode; direction: Direction; pattern: Pattern }
+  | { type: 'set_driver'; driver: 'virtual' | 'browser' }
   | { type: 'limb_input'; position_deg: number; side?: 1 | 2 }
   | { type: 'limb_input'; velocity_dps: number; side?: 1 | 2 }
   | { type: 'ping'; id?: number | string; t?: number };

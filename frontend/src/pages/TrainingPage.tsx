@@ -243,7 +243,10 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
             <fieldset className="driver-toggle" data-testid="driver-toggle">
               <legend>Who moves the active limb?</legend>
               <label>
-                <input type="radio" name="driver" value="virtual" checked={driver === 'virtual'} onChange={() => setDriver('virtual')} />{' '}
+                <input type="radio" name="driver" value="virtual" checked={driver === 'virtual'} onChange={() => {
+                    setDriver('virtual');
+                    client.send({ type: 'set_driver', driver: 'virtual' });
+                  }} />{' '}
                 Virtual subject
               </label>
               <label>
@@ -251,6 +254,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
                     client.clearError();
                     setLimbError(null);
                     setDriver('me');
+                    client.send({ type: 'set_driver', driver: 'browser' });
                   }} data-testid="drive-me" />{' '}
                 I&apos;ll drive
               </label>

@@ -91,6 +91,7 @@ class InteractiveLimb(LimbPair):
         self._set_roles(mode, direction, pattern)
         self._pending_roles: tuple[object, object, object] | None = None  # from set_mode
         self._pending_positioning: bool | None = None
+        self._pending_rebase = False
         # Real-time state (touched by the tick thread only).
         self._target: float | None = None
         self._target_w = 0.0
@@ -128,6 +129,10 @@ class InteractiveLimb(LimbPair):
         with self._lock:
             self._pending_roles = (mode, direction, pattern)
 
+    def rebase(self) -> None:
+        """Start again from where the handles are (bumpless take-over from another source)."""
+        self._pending_rebase = True
+
     def set_positioning(self, on: bool) -> None:
         """Between tasks (loop open): both handles follow the input together, as when a
         therapist places the limp or free handle (see ``VirtualSubject``)."""
@@ -144,6 +149,13 @@ class InteractiveLimb(LimbPair):
         if positioning is not None:
             self._pending_positioning = None
             self._set_positioning(positioning)
+        if self._pending_rebase:
+            self._pending_rebase = False
+            self._target = None
+            self._target_w = 0.0
+            with self._lock:
+                self._seq += 1
+                self._input = (self._seq, 0, 0.0)
         cfg = self.input_config
         th1 = state.theta_1_rad
         w1 = state.omega_1_rad_s
