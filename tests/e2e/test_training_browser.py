@@ -107,8 +107,13 @@ def test_interactive_keys_move_the_trace(
         )
     finally:
         page.keyboard.up("ArrowUp")
-    after = float(page.get_by_test_id("live-canvas").get_attribute("data-theta1"))
+    after = page.evaluate(LIVE)["theta1"]
     assert after > before + 3.0, json.dumps({"before": before, "after": after})
+    # The canvas's data attribute (updated a few times a second) follows too.
+    page.wait_for_function(
+        "() => Number(document.querySelector('[data-testid=live-canvas]')"
+        f".getAttribute('data-theta1')) > {before + 3.0}"
+    )
 
     # Drag on the plot: the limb follows the angle under the pointer (position input).
     box = page.get_by_test_id("live-canvas").bounding_box()
@@ -127,18 +132,22 @@ def test_interactive_keys_move_the_trace(
     assert page.locator("[data-testid=limb-error]").count() == 0
 
 
-def test_driving_a_non_interactive_simulator_says_why(
+def test_the_make_run_simulator_lets_the_browser_take_over_and_hand_back(
     page: Any, live_stack: LiveStack, gateway: Gateway
 ) -> None:
+    """The default gateway (virtual subject) hands the limb to the browser on demand."""
     open_training(page, live_stack)
     page.get_by_test_id("drive-me").check()
+    page.wait_for_function(LIVE + " && Number.isFinite(window.__duetLive.stats().theta1)")
+    before = page.evaluate(LIVE)["theta1"]
     page.keyboard.down("ArrowUp")
     try:
-        error = page.get_by_test_id("limb-error")
-        error.wait_for()
+        page.wait_for_function(
+            f"() => window.__duetLive.stats().theta1 > {before + 5.0}", timeout=20_000
+        )
     finally:
         page.keyboard.up("ArrowUp")
-    assert "interactive" in error.inner_text()
-    # The page stopped sending at the first refusal: still connected, back to the virtual subject.
-    assert page.locator("[data-testid=connection][data-state=open]").count() == 1
+    assert page.locator("[data-testid=limb-error]").count() == 0
+    page.get_by_label("Virtual subject").check()
     assert page.locator(".training").get_attribute("data-driver") == "virtual"
+    assert page.locator("[data-testid=connection][data-state=open]").count() == 1
