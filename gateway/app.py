@@ -369,6 +369,7 @@ class GatewayApp:
             hello=self._hello,
             state=self._state,
             on_command=self._on_command,
+            on_last_client_gone=self._on_last_client_gone,
             auth=AuthPolicy(settings.development, settings.ticket_secret),
             config=server_cfg,
         )
@@ -568,6 +569,16 @@ class GatewayApp:
                                                message=f"refused: {reason}"[:500]))
         elif ev.kind == "error":
             log.warning("engine: %s", ev.data)
+
+    def _on_last_client_gone(self) -> None:
+        """Nobody can see the target or reach the stop button: free the handles.
+
+        A task in progress is cut short (kept, marked) and the protocol pauses;
+        the therapist resumes it once a view is back.
+        """
+        if self.runner.status.status == "running":
+            log.warning("last viewer disconnected: pausing the protocol (handles free)")
+            self.runner.pause("paused: the training view lost its connection")
 
     def _on_runner_event(self, message: BaseModel) -> None:
         self.server.broadcast(message)

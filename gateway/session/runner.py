@@ -121,6 +121,7 @@ class ProtocolRunner:
         self.journal = journal
         self.journal_every_s = journal_every_s
         self._on_reference = on_reference
+        self._pause_reason = "paused by therapist"
         self._band: tuple[list[float], list[float]] | None = None
         self.status = RunnerState()
         self.session_id: str | None = None
@@ -133,8 +134,9 @@ class ProtocolRunner:
     def running(self) -> bool:
         return self.status.status in ("running", "paused", "faulted")
 
-    def pause(self) -> None:
+    def pause(self, reason: str = "paused by therapist") -> None:
         if self.status.status == "running":
+            self._pause_reason = reason
             self._ctl.pause = True
             self._ctl.resume.clear()
 
@@ -461,7 +463,7 @@ class ProtocolRunner:
                 await self._settle()
                 self.status.status = "paused"
                 self._emit("paused", message="paused during a task")
-                return "paused by therapist"
+                return self._pause_reason
             if engine.task_running:
                 begun = True
             elif begun:

@@ -279,6 +279,7 @@ class StreamServer:
         hello: Callable[[AuthMode], HelloMessage],
         state: Callable[[], StateMessage],
         on_command: CommandHandler,
+        on_last_client_gone: Callable[[], None] | None = None,
         auth: AuthPolicy,
         config: ServerConfig | None = None,
     ) -> None:
@@ -288,6 +289,7 @@ class StreamServer:
         self._hello = hello
         self._state = state
         self._on_command = on_command
+        self._on_last_client_gone = on_last_client_gone
         self._auth = auth
         self.clients: set[ClientSession] = set()
         self._auth_results: weakref.WeakKeyDictionary[ServerConnection, AuthResult] = (
@@ -638,6 +640,8 @@ class StreamServer:
         finally:
             self.clients.discard(client)
             client.queue.clear()
+            if not self.clients and self._on_last_client_gone is not None:
+                self._on_last_client_gone()
             writer.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await writer

@@ -151,3 +151,20 @@ def test_the_make_run_simulator_lets_the_browser_take_over_and_hand_back(
     page.get_by_label("Virtual subject").check()
     assert page.locator(".training").get_attribute("data-driver") == "virtual"
     assert page.locator("[data-testid=connection][data-state=open]").count() == 1
+
+
+def test_lost_gateway_shows_a_banner_and_the_view_reconnects(
+    page: Any, live_stack: LiveStack, gateway_factory: GatewayFactory
+) -> None:
+    first = gateway_factory()
+    open_training(page, live_stack)
+    assert page.get_by_test_id("connection-banner").count() == 0
+    first.stop()  # the gateway goes away (crash, unplugged network)
+    banner = page.get_by_test_id("connection-banner")
+    banner.wait_for(timeout=15_000)
+    assert "safe state" in banner.inner_text()
+    gateway_factory()  # back on the same port
+    page.wait_for_selector("[data-testid=connection][data-state=open]", timeout=30_000)
+    assert page.get_by_test_id("connection-banner").count() == 0
+    # One view, not two: a single live canvas after the reconnect.
+    assert page.get_by_test_id("live-canvas").count() == 1

@@ -246,3 +246,31 @@ async def test_stop_leaves_the_rig_safe_and_finalized(tmp_path: Path) -> None:
     assert not gw.engine.running and gw.engine.rig.state is RigState.FINALIZED
     applied = gw.engine.rig.applied  # type: ignore[attr-defined]
     assert not applied.relay_closed and not applied.bridge_enabled
+
+
+async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
+    tmp_path: Path,
+) -> None:
+    from websockets.asyncio.client import connect
+
+    from gateway.loop.ring import FLAG_RELAY
+    from tests.gateway.test_ws_server import Reader, make_options, make_settings, until
+
+    app = GatewayApp(make_settings(tmp_path), make_options())
+    await app.start()
+    try:
+        reader = Reader(await connect(f"ws://127.0.0.1:{app.port}/ws"))
+        await reader.send({"type": "start_protocol", "protocol": "quick-demo"})
+        await until(lambda: app.engine.task_running)
+        await reader.close()  # the training view goes away mid-task
+        await until(lambda: app.runner.status.status == "paused")
+        await until(lambda: not app.engine.task_running)
+        await asyncio.sleep(0.1)
+        latest = app.engine.ring.latest()
+        assert latest is not None and not latest.flags & FLAG_RELAY  # handles free
+        kept = list((tmp_path / "outbox").glob("*.json"))
+        assert kept, "the attempt cut short is kept in the outbox"
+        meta = json.loads(kept[0].read_text())
+        assert meta["task_id"]
+    finally:
+        await app.stop()

@@ -157,6 +157,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
         <StopButton onStop={() => estop('button')} />
       </header>
 
+      <ConnectionBanner connection={snap.connection} message={snap.connectionMessage} />
       <FaultBanner
         fault={snap.fault}
         hint="Both handles are free. The therapist resets the rig from the console once both handles are at rest."
@@ -270,6 +271,27 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           ) : null}
         </aside>
       </div>
+    </div>
+  );
+}
+
+
+/**
+ * Says plainly when the live link is down. Once the view had the rig and lost
+ * it, the gateway has paused the protocol with both handles free (it does so
+ * when its last viewer goes), so "safe state" is what the rig is really in.
+ */
+function ConnectionBanner({ connection, message }: { connection: string; message: string | null }) {
+  const [hadRig, setHadRig] = useState(false);
+  useEffect(() => {
+    if (connection === 'open') setHadRig(true);
+  }, [connection]);
+  if (connection !== 'closed') return null;
+  return (
+    <div className="alert alert--error" role="alert" data-testid="connection-banner">
+      {hadRig
+        ? 'Connection lost — the rig is in its safe state. Reconnecting…'
+        : `Cannot reach the rig's gateway. Is it running? Retrying… ${message ?? ''}`}
     </div>
   );
 }
