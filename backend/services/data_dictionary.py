@@ -121,17 +121,4 @@ def data_dictionary_markdown() -> str:
         "  `metrics.csv`, and `tasks/*.csv` (one sample file per attempt).",
         "",
     ]
-    lines += [
-        "## Subject ZIP extras",
-        "",
-        "- `subject.json`: the pseudonymous record (code, year of birth, sex, height_cm,",
-        "  weight_kg, dominant hand, impaired side, diagnosis, group, ROM per side in degrees).",
-        "- `assessments.json`: clinical assessments (Fugl-Meyer upper extremity 0–66 with",
-        "  optional items, Modified Ashworth per muscle group coded 0, 1, 1.5 (= 1+), 2, 3, 4,",
-        "  free-form measures with units), the pre/post comparison in points and percent",
-        "  ([KIM] Table III) and the range-of-motion history.",
-        "- `sessions/NNN-<id>/`: `session.json` (protocol, position limits in degrees),",
-        "  `metrics.csv`, and `tasks/*.csv` (one sample file per attempt).",
-        "",
-    ]
     return "\n".join(lines)
