@@ -4,7 +4,8 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Depends, Query, Response
+from sqlalchemy.orm import Session
 
 from backend.api.deps import SessionDep, StaffUser
 from backend.db.repositories.dashboards import DashboardRepository
@@ -61,32 +62,6 @@ def cohort_groups(session: SessionDep, _user: StaffUser) -> CohortGroups:
     )
 
 
-def _compare(
-    session: SessionDep,
-    a_group: str | None,
-    a_ids: list[int] | None,
-    b_group: str | None,
-    b_ids: list[int] | None,
-    metric: str,
-    basis: str,
-    mode: str | None,
-    direction: str | None,
-    pattern: str | None,
-) -> CohortComparison:
-    return service.cohort_comparison(
-        session,
-        a_label=a_group or None,
-        a_ids=a_ids,
-        b_label=b_group or None,
-        b_ids=b_ids,
-        metric=metric,
-        basis=basis,
-        filters=ProgressFilters(
-            mode=mode or None, direction=direction or None, pattern=pattern or None
-        ),
-    )
-
-
 GroupLabel = Annotated[str | None, Query(max_length=64, description="Group label")]
 GroupIds = Annotated[
     list[int] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
@@ -97,26 +72,50 @@ Basis = Annotated[
 ]
 
 
+class CohortQuery:
+    """The query both cohort endpoints take: two groups, a metric, a basis, filters."""
+
+    def __init__(
+        self,
+        metric: MetricKey = "score",
+        basis: Basis = "improvement",
+        a_group: GroupLabel = None,
+        a_ids: GroupIds = None,
+        b_group: GroupLabel = None,
+        b_ids: GroupIds = None,
+        mode: Filter = None,
+        direction: Filter = None,
+        pattern: Filter = None,
+    ) -> None:
+        self.metric, self.basis = metric, basis
+        self.a_group, self.a_ids, self.b_group, self.b_ids = a_group, a_ids, b_group, b_ids
+        self.filters = ProgressFilters(
+            mode=mode or None, direction=direction or None, pattern=pattern or None
+        )
+
+    def run(self, session: Session) -> CohortComparison:
+        return service.cohort_comparison(
+            session,
+            a_label=self.a_group or None,
+            a_ids=self.a_ids,
+            b_label=self.b_group or None,
+            b_ids=self.b_ids,
+            metric=self.metric,
+            basis=self.basis,
+            filters=self.filters,
+        )
+
+
 @router.get("/cohorts/compare", response_model=CohortComparison, responses=_ERRORS)
 def cohort_compare(
     session: SessionDep,
     _user: StaffUser,
-    metric: MetricKey = "score",
-    basis: Basis = "improvement",
-    a_group: GroupLabel = None,
-    a_ids: GroupIds = None,
-    b_group: GroupLabel = None,
-    b_ids: GroupIds = None,
-    mode: Filter = None,
-    direction: Filter = None,
-    pattern: Filter = None,
+    query: Annotated[CohortQuery, Depends()],
 ) -> CohortComparison:
     """Two groups (by label or explicit ids): distributions, exact rank-sum between the
     groups, paired first-vs-last per group, Hotelling's T² on (θ̄, θ_SD, ω_SD). A test
     that cannot be computed has pvalue null and a note."""
-    return _compare(
-        session, a_group, a_ids, b_group, b_ids, metric, basis, mode, direction, pattern
-    )
+    return query.run(session)
 
 
 @router.get(
@@ -127,22 +126,14 @@ def cohort_compare(
 def cohort_compare_csv(
     session: SessionDep,
     _user: StaffUser,
-    metric: MetricKey = "score",
-    basis: Basis = "improvement",
-    a_group: GroupLabel = None,
-    a_ids: GroupIds = None,
-    b_group: GroupLabel = None,
-    b_ids: GroupIds = None,
-    mode: Filter = None,
-    direction: Filter = None,
-    pattern: Filter = None,
+    query: Annotated[CohortQuery, Depends()],
 ) -> Response:
     """The per-subject table of the comparison as CSV."""
-    result = _compare(
-        session, a_group, a_ids, b_group, b_ids, metric, basis, mode, direction, pattern
-    )
+    result = query.run(session)
     return Response(
         service.cohort_csv(result),
         media_type="text/csv",
-        headers={"Content-Disposition": f'attachment; filename="cohort-{metric}-{basis}.csv"'},
+        headers={
+            "Content-Disposition": f'attachment; filename="cohort-{query.metric}-{query.basis}.csv"'
+        },
     )

@@ -89,3 +89,15 @@ def test_first_start_creates_admin_and_prints_generated_password_once(tmp_path: 
     with contextlib.redirect_stdout(second), TestClient(create_app(settings)):
         pass
     assert "password" not in second.getvalue()  # shown once, never again
+
+
+def test_committed_openapi_schema_matches_the_app() -> None:
+    """The front end's generated client is built from frontend/openapi.json: keep it current
+    (`make openapi`)."""
+    import json
+
+    from backend.app import create_app
+
+    live = create_app(Settings(database_url="sqlite://"), bootstrap_admin=False).openapi()
+    committed = json.loads((ROOT / "frontend" / "openapi.json").read_text())
+    assert committed == json.loads(json.dumps(live)), "run `make openapi` and commit the result"
