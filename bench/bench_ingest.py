@@ -70,6 +70,7 @@ def bench_database(url: str, repeats: int) -> dict[str, Any]:
                             json={"email": "t@clinic.test", "password": "a-long-password"})
         staff = {"Authorization": f"Bearer {login.json()['access_token']}"}
         export = bench_export(client, staff, [tid for tid, _ in bodies[1:8]])
+    export_http = bench_export_http(url, staff, [tid for tid, _ in bodies[1:8]])
 
     naive_ms = bench_naive(url, bodies[0][1])
     p50 = statistics.median(ingest_ms)
@@ -81,6 +82,7 @@ def bench_database(url: str, repeats: int) -> dict[str, Any]:
         "goal_speedup": 20,
         "body_bytes": len(bodies[0][1]),
         "session_csv_export": export,
+        "session_csv_export_over_loopback_http": export_http,
     }
 
 
@@ -123,6 +125,28 @@ def bench_export(
     return {"tasks": len(task_ids), "megabytes": round(total / 1e6, 1),
             "mb_per_s": round(total / 1e6 / elapsed, 1), "goal_mb_per_s": 50,
             "peak_python_heap_mb": round(peak / 1e6, 1)}
+
+
+def bench_export_http(url: str, headers: dict[str, str], task_ids: list[str]) -> dict[str, Any]:
+    """The same export from a real uvicorn server over loopback (how a browser gets it)."""
+    import httpx
+
+    from tests.live_backend import start_backend
+
+    server = start_backend(url)
+    try:
+        start = time.perf_counter()
+        total = 0
+        with httpx.Client(base_url=server.url, headers=headers, timeout=60) as client:
+            for task_id in task_ids:
+                with client.stream("GET", f"/api/v1/tasks/{task_id}/samples.csv") as r:
+                    for chunk in r.iter_bytes():
+                        total += len(chunk)
+        elapsed = time.perf_counter() - start
+    finally:
+        server.stop()
+    return {"tasks": len(task_ids), "megabytes": round(total / 1e6, 1),
+            "mb_per_s": round(total / 1e6 / elapsed, 1), "goal_mb_per_s": 50}
 
 
 def main() -> int:
