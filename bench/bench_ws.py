@@ -11,7 +11,11 @@ then measures, side by side in one run:
   own receive time. Goal p95 ≤ 20 ms.
 * message rate per client (batches/s, all messages/s). Goal ≥ 50 batches/s.
 * loop lateness p99 with 20 clients, one of them stalled (handshake, then
-  never reads), against 0 clients in the same run. Goal ratio ≤ 1.1.
+  never reads), against 0 clients in the same run (``--baseline`` s before
+  the clients and again after them, pooled). Goal ratio ≤ 1.1. Beside it,
+  the CPU time of the gateway's event-loop thread per second in each phase:
+  with the websocket server in its own process (the default) the gateway's
+  share of streaming is small, which is why the ratio holds.
 * gateway RSS when the 20 clients are connected and after ``--duration`` s
   with the stalled client. Goal: flat (bounded queues, no growth).
 
@@ -51,8 +55,15 @@ GOAL_BATCH_HZ = 50.0
 _STAMPS = 1 << 17  # > 2 min of ticks: a stamp is never overwritten before it is read
 
 
-def _rss_kib() -> int:
-    with open("/proc/self/status") as f:
+def _thread_cpu_s() -> float:
+    """CPU time of the calling thread (the gateway's event loop thread)."""
+    return time.thread_time()
+
+
+def _rss_kib(pid: int | str | None = "self") -> int:
+    if pid is None:
+        return 0
+    with open(f"/proc/{pid}/status") as f:
         for line in f:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1])
@@ -133,7 +144,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     settings = GatewaySettings(_env_file=None, env="development", backend_url=None,
                                rig_token=None, gateway_outbox=Path(outbox))
     app = GatewayApp(settings, AppOptions(port=0, loop_mode=LoopMode.SELF_CLOCKED,
-                                          realtime=True))
+                                          realtime=True,
+                                          stream_process=args.stream == "process"))
     eng = app.engine
     stamps = array("d", bytes(8 * _STAMPS))
     inner = eng.tick
@@ -150,11 +162,13 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     try:
         await asyncio.sleep(args.warmup)
         # ---- phase A: no clients
+        loop_cpu_a0 = _thread_cpu_s()
         a0 = stats.ticks
         over_a0 = stats.overruns
         await asyncio.sleep(args.baseline)
         lat_a = stats.recent()[-(stats.ticks - a0):]
         over_a = stats.overruns - over_a0
+        loop_cpu_a = (_thread_cpu_s() - loop_cpu_a0) / args.baseline
 
         # ---- phase B: N readers + 1 stalled, in another process
         out_path = Path(outbox) / "clients.json"
@@ -166,28 +180,42 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         async with asyncio.timeout(30):
             while len(app.server.clients) < args.clients:
                 await asyncio.sleep(0.05)
-        rss_start = _rss_kib()
+        srv = app.server
+        ws_pid = getattr(srv, "pid", None)  # the websocket process, if it has its own
+
+        def rss() -> int:
+            return _rss_kib() + _rss_kib(ws_pid)
+
+        rss_start = rss()
         rss_samples: list[int] = []
         b0 = stats.ticks
         over_b0 = stats.overruns
         max_q = 0
         stalled_session = None
         t_b = time.perf_counter()
+        loop_cpu_b0 = _thread_cpu_s()
         while proc.returncode is None:
             if len(app.server.clients) >= args.clients - 1:  # readers still connected
-                rss_samples.append(_rss_kib())
+                rss_samples.append(rss())
             for c in list(app.server.clients):
-                max_q = max(max_q, len(c.queue))
+                max_q = max(max_q, c.queue_len if hasattr(c, "queue_len") else len(c.queue))
                 if c.dropped_batches and (stalled_session is None
                                           or c.dropped_batches > stalled_session.dropped_batches):
                     stalled_session = c
             with contextlib.suppress(TimeoutError):
                 await asyncio.wait_for(proc.wait(), timeout=0.5)
         span_b = time.perf_counter() - t_b
-        rss_end = rss_samples[-1] if rss_samples else _rss_kib()
+        loop_cpu_b = (_thread_cpu_s() - loop_cpu_b0) / span_b
+        rss_end = rss_samples[-1] if rss_samples else rss()
         lat_b = stats.recent()[-(stats.ticks - b0):]
         over_b = stats.overruns - over_b0
         result = json.loads(out_path.read_text())
+        # ---- phase A again: the machine's noise drifts over a minute, so the
+        # 0-client baseline is taken on both sides of phase B and pooled.
+        await asyncio.sleep(1.0)  # let the closing connections settle
+        a2 = stats.ticks
+        await asyncio.sleep(args.baseline)
+        lat_a = np.concatenate((lat_a, stats.recent()[-(stats.ticks - a2):]))
     finally:
         await app.stop()
 
@@ -205,12 +233,12 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     lat = np.asarray(lat_ms)
     p99_a = float(np.percentile(lat_a, 99)) * 1e6
     p99_b = float(np.percentile(lat_b, 99)) * 1e6
-    srv = app.server
     return {
         "bench": "ws",
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "realtime": None if eng.realtime is None else str(eng.realtime)},
-        "config": {"clients": args.clients, "stalled_clients": 1, "duration_s": args.duration,
+        "config": {"stream": args.stream, "clients": args.clients, "stalled_clients": 1,
+                   "duration_s": args.duration,
                    "baseline_s": args.baseline, "batch_period_ms": 20.0,
                    "switch_interval_s": sys.getswitchinterval()},
         "latency_tick_to_client_ms": {
@@ -236,6 +264,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "ratio": round(p99_b / p99_a, 3) if p99_a > 0 else None,
             "p50_us_0_clients": round(float(np.percentile(lat_a, 50)) * 1e6, 1),
             "p50_us_20_clients": round(float(np.percentile(lat_b, 50)) * 1e6, 1),
+            "event_loop_cpu_ms_per_s_0_clients": round(loop_cpu_a * 1e3, 2),
+            "event_loop_cpu_ms_per_s_20_clients": round(loop_cpu_b * 1e3, 2),
             "overruns_0_clients": over_a,
             "overruns_20_clients": over_b,
             "ticks_0_clients": len(lat_a),
@@ -256,6 +286,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "stalled_dropped_batches": None if stalled_session is None
             else stalled_session.dropped_batches,
             "disconnected_slow": srv.disconnected_slow,
+            "measured": "RSS of the gateway process plus its websocket process",
             "goal": "flat (growth well under 1 MiB)",
             "ok": bool(rss_end - rss_start < 1024),
         },
@@ -271,6 +302,9 @@ def main() -> None:
     p.add_argument("--baseline", type=float, default=10.0, help="seconds with 0 clients")
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--clients", type=int, default=20, help="clients in total, one stalled")
+    p.add_argument("--stream", choices=("process", "in-process"), default="process",
+                   help="websocket server in its own process (the gateway's default) or "
+                        "in the gateway process (as before issue 5's fix), for comparison")
     p.add_argument("--switch-interval", type=float, default=None,
                    help="override sys.setswitchinterval (s) to study GIL hand-off")
     p.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)

@@ -3,8 +3,8 @@
 ::
 
     rig (SimRig + VirtualSubject | InteractiveLimb, or SerialRig)
-      └─ TickEngine (RT thread)  ──ring──►  StreamServer (asyncio, ws://HOST:PORT/ws)
-                 ▲ submit()/estop()             │ commands
+      └─ TickEngine (RT thread)  ──ring (shared memory)──►  websocket process
+                 ▲ submit()/estop()             │ commands    (StreamServer, ws://HOST:PORT/ws)
                  └──────── ProtocolRunner ◄─────┘
                                │ on_task: Parquet → Outbox → Uploader ──► backend
                                BackendSync (heartbeats, session assignment)
@@ -78,10 +78,11 @@ from gateway.stream.messages import (
     StateMessage,
     StopCommand,
 )
+from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
     BindRefused,
-    ClientSession,
+    ClientInfo,
     ServerConfig,
     StreamServer,
     check_bind_host,
@@ -124,6 +125,10 @@ class AppOptions:
     #: Default position limits when no session says otherwise.
     limits: SafetyLimits | None = None
     server: ServerConfig = field(default_factory=ServerConfig)
+    #: Run the websocket server in its own process (gateway.stream.process),
+    #: so streaming to browsers never holds the tick thread's GIL. False: in
+    #: this process (tests that reach into the server's internals).
+    stream_process: bool = True
     #: How often engine events (faults, resets) are turned into messages.
     pump_period_s: float = 0.005
     housekeeping_period_s: float = 1.0
@@ -363,7 +368,8 @@ class GatewayApp:
         server_cfg = opts.server
         if not server_cfg.origins:
             server_cfg = replace(server_cfg, origins=tuple(settings.gateway_allowed_origins))
-        self.server = StreamServer(
+        server_type = StreamProcess if opts.stream_process else StreamServer
+        self.server: StreamProcess | StreamServer = server_type(
             self.engine.ring,
             self.engine.dt_s,
             hello=self._hello,
@@ -599,7 +605,7 @@ class GatewayApp:
         self.server.push_state()
 
     # -------------------------------------------------------------- commands
-    async def _on_command(self, client: ClientSession, msg: ClientMessage) -> BaseModel | None:
+    async def _on_command(self, client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
         eng = self.engine
         if isinstance(msg, EstopCommand):
             # Straight to the supervisor (not the queue): it trips this tick.

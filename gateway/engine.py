@@ -296,6 +296,8 @@ class TickEngine:
         self.ticks = 0
         self.t_s = 0.0
         self._cols: tuple[Any, ...] = tuple(self.ring.arrays.values())
+        self._count_cell = self.ring.count_cell
+        self._ring_capacity = self.ring.capacity
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.realtime: RealtimeStatus | None = None
@@ -481,8 +483,9 @@ class TickEngine:
         tq2 = sample.torque_2_nm
         duty_out = applied.duty if applied.bridge_enabled else 0.0
 
-        ring = self.ring
-        j = ring.count % ring.capacity
+        count_cell = self._count_cell
+        row = count_cell[0]
+        j = row % self._ring_capacity
         (
             c_tick, c_t, c_th1, c_th2, c_w1, c_w2, c_a1, c_a2, c_i, c_duty, c_esup,
             c_tq1, c_tq2, c_ref, c_wref, c_up, c_lo, c_master, c_fault, c_status,
@@ -510,7 +513,7 @@ class TickEngine:
         c_status[j] = int(sample.status)
         c_flags[j] = flags
         c_late[j] = lateness_s
-        ring.count += 1
+        count_cell[0] = row + 1  # publish: after the row is complete
         self.ticks = tick + 1
 
     def _report_fault(self, tick: int, now: float, fault: Fault) -> None:

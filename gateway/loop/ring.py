@@ -1,19 +1,30 @@
 """Preallocated single-writer ring of 1 kHz tick records (DESIGN §1).
 
-The tick thread writes one row per tick into per-channel ``array.array``
-buffers (item assignment of a Python float is the cheapest store available
-without numpy scalar overhead) and then bumps ``count``. Readers on other
-threads (websocket fan-out, task recorder) take zero-copy numpy views of the
-same buffers and copy out the rows they have not seen yet; a seqlock-style
-re-check of ``count`` after the copy discards rows the writer may have
-overwritten meanwhile, so a slow reader loses old rows, never reads torn ones,
-and never slows the writer (no lock is shared).
+The tick thread writes one row per tick into per-channel buffers (item
+assignment of a Python float into a typed memoryview is the cheapest store
+available without numpy scalar overhead) and then bumps ``count``. Readers
+take zero-copy numpy views of the same buffers and copy out the rows they
+have not seen yet; a seqlock-style re-check of ``count`` after the copy
+discards rows the writer may have overwritten meanwhile, so a slow reader
+loses old rows, never reads torn ones, and never slows the writer (no lock is
+shared).
+
+The buffers live in one shared memory file (``memfd``; header = ``count``,
+then one block per channel), so a reader may also be another *process*: the
+websocket fan-out runs in its own process (:mod:`gateway.stream.process`) and
+attaches with :meth:`TickRing.attach`, read-only. The writer stores a row
+before it stores ``count``; x86-64 keeps stores in order, and a reader in
+another process additionally stays ``settle_rows`` behind the newest row so a
+weakly ordered CPU (ARM) has long since made that row visible too.
 """
 
 from __future__ import annotations
 
-from array import array
+import mmap
+import os
+import weakref
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -81,20 +92,76 @@ class RingChunk:
 
 
 class TickRing:
-    """Fixed-capacity ring; ``arrays[name][row % capacity]`` holds a channel."""
+    """Fixed-capacity ring; ``arrays[name][row % capacity]`` holds a channel.
 
-    def __init__(self, capacity: int = 1 << 16) -> None:
+    ``TickRing(capacity)`` creates the shared buffers (the writer's side);
+    :meth:`attach` maps them read-only in another process from :attr:`fd`.
+    """
+
+    _HEADER_BYTES = 64  # count (int64), then padding to a cache line
+
+    def __init__(self, capacity: int = 1 << 16, *, _attach_fd: int | None = None) -> None:
         if capacity < 2:
             raise ValueError(f"capacity must be >= 2, got {capacity}")
         self.capacity = capacity
-        self.arrays: dict[str, array[float] | array[int]] = {}
+        size = self.size_bytes(capacity)
+        self.writable = _attach_fd is None
+        if _attach_fd is None:
+            fd = os.memfd_create("duet-tick-ring", os.MFD_CLOEXEC)
+            os.ftruncate(fd, size)  # zero-filled
+            self._mm = mmap.mmap(fd, size)
+        else:
+            fd = _attach_fd
+            self._mm = mmap.mmap(fd, size, access=mmap.ACCESS_READ)
+        # Fault every page in now (zeros in the writer, a read in a reader):
+        # the ring's memory is then resident from the start, so a process's
+        # RSS stays flat while the ring fills instead of growing by 11 MiB
+        # over its first minute, and no tick pays a page fault.
+        pages = np.frombuffer(self._mm, dtype=np.uint8)[:: mmap.PAGESIZE]
+        if self.writable:
+            pages[:] = 0
+        else:
+            int(pages.sum())
+        del pages
+        #: File descriptor of the shared buffers (for :meth:`attach` in a child
+        #: process); closed when this ring is garbage-collected.
+        self.fd = fd
+        weakref.finalize(self, os.close, fd)
+        buf = memoryview(self._mm)
+        self._count_cell = buf[: self._HEADER_BYTES].cast("q")
+        self.arrays: dict[str, Any] = {}
         self._views: dict[str, np.ndarray] = {}
+        offset = self._HEADER_BYTES
         for name, code in CHANNELS.items():
-            buf = array(code, bytes(8 * capacity))
-            self.arrays[name] = buf
-            self._views[name] = np.frombuffer(buf, dtype=np.float64 if code == "d" else np.int64)
-        #: Rows written so far (monotonic); the writer bumps it after a row is complete.
-        self.count = 0
+            block = buf[offset : offset + 8 * capacity]
+            self.arrays[name] = block.cast("d") if code == "d" else block.cast("q")
+            self._views[name] = np.frombuffer(
+                block, dtype=np.float64 if code == "d" else np.int64
+            )
+            offset += 8 * capacity
+
+    @classmethod
+    def size_bytes(cls, capacity: int) -> int:
+        return cls._HEADER_BYTES + 8 * capacity * len(CHANNELS)
+
+    @classmethod
+    def attach(cls, fd: int, capacity: int) -> TickRing:
+        """Map a ring another process created (read-only; ``write`` raises)."""
+        return cls(capacity, _attach_fd=fd)
+
+    @property
+    def count(self) -> int:
+        """Rows written so far (monotonic); the writer bumps it after a row is complete."""
+        return int(self._count_cell[0])
+
+    @count.setter
+    def count(self, value: int) -> None:
+        self._count_cell[0] = value
+
+    @property
+    def count_cell(self) -> memoryview:
+        """The shared ``count`` as a one-item int64 view (the engine's fast path)."""
+        return self._count_cell
 
     # -- writer side (tick thread) ----------------------------------------
     def write(self, record: TickRecord) -> None:
@@ -105,10 +172,16 @@ class TickRing:
         self.count += 1
 
     # -- reader side (any thread) -----------------------------------------
-    def read_since(self, cursor: int, max_rows: int | None = None) -> RingChunk:
-        """Copy rows from ``cursor`` to the newest; pass ``chunk.stop`` next time."""
+    def read_since(
+        self, cursor: int, max_rows: int | None = None, settle_rows: int = 0
+    ) -> RingChunk:
+        """Copy rows from ``cursor`` to the newest; pass ``chunk.stop`` next time.
+
+        ``settle_rows``: leave the newest rows for the next read (a reader in
+        another process; see the module docstring).
+        """
         cap = self.capacity
-        end = self.count
+        end = max(0, self.count - settle_rows)
         start = max(cursor, end - cap + 1)
         if max_rows is not None and end - start > max_rows:
             end = start + max_rows
@@ -137,7 +210,7 @@ class TickRing:
             return None
         i = (n - 1) % self.capacity
         values = {name: self.arrays[name][i] for name in CHANNELS}
-        return TickRecord(**values)  # type: ignore[arg-type]
+        return TickRecord(**values)
 
     @staticmethod
     def structured(chunk: RingChunk) -> np.ndarray:

@@ -43,7 +43,7 @@ import weakref
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from pydantic import BaseModel
@@ -76,6 +76,7 @@ __all__ = [
     "AuthRefused",
     "AuthResult",
     "BindRefused",
+    "ClientInfo",
     "ClientSession",
     "CommandHandler",
     "ServerConfig",
@@ -206,8 +207,19 @@ class ServerConfig:
     max_rows_per_batch: int = 8192
 
 
+class ClientInfo(Protocol):
+    """Who sent a command: a :class:`ClientSession` here, or its stand-in in
+    the gateway process when the server runs in its own process."""
+
+    @property
+    def peer(self) -> str: ...
+
+    @property
+    def auth(self) -> AuthResult: ...
+
+
 #: Called for every valid client message; returns a reply for that client only.
-CommandHandler = Callable[["ClientSession", ClientMessage], Awaitable[BaseModel | None]]
+CommandHandler = Callable[[ClientInfo, ClientMessage], Awaitable[BaseModel | None]]
 
 # A queued message: (utf-8 payload, samples in it (0: not a samples batch),
 # the ``dropped`` value encoded in it).
@@ -252,6 +264,19 @@ class ClientSession:
     def __repr__(self) -> str:
         return f"<ClientSession {self.peer} q={len(self.queue)} dropped={self.dropped_batches}>"
 
+    def snapshot(self) -> dict[str, Any]:
+        """Counters as plain data (reported across the process boundary)."""
+        return {
+            "peer": self.peer,
+            "auth": self.auth.mode,
+            "queue_len": len(self.queue),
+            "max_queue_seen": self.max_queue_seen,
+            "dropped_batches": self.dropped_batches,
+            "dropped_samples": self.dropped_samples,
+            "sent": self.sent,
+            "close_code": self.close_code,
+        }
+
 
 # ========================================================================== server
 class StreamServer:
@@ -269,6 +294,11 @@ class StreamServer:
     on_command:
         Handles a valid client message; may raise :class:`ProtocolError` for a
         semantically invalid one (answered with ``error``).
+    on_client:
+        Told ``(client, True)`` when a client has joined and ``(client,
+        False)`` when it has left (after it is out of :attr:`clients`).
+    settle_rows:
+        Newest ring rows left for the next batch (a reader in another process).
     """
 
     def __init__(
@@ -280,8 +310,10 @@ class StreamServer:
         state: Callable[[], StateMessage],
         on_command: CommandHandler,
         on_last_client_gone: Callable[[], None] | None = None,
+        on_client: Callable[[ClientSession, bool], None] | None = None,
         auth: AuthPolicy,
         config: ServerConfig | None = None,
+        settle_rows: int = 0,
     ) -> None:
         self.ring = ring
         self.dt_s = dt_s
@@ -290,6 +322,8 @@ class StreamServer:
         self._state = state
         self._on_command = on_command
         self._on_last_client_gone = on_last_client_gone
+        self._on_client = on_client
+        self._settle_rows = settle_rows
         self._auth = auth
         self.clients: set[ClientSession] = set()
         self._auth_results: weakref.WeakKeyDictionary[ServerConnection, AuthResult] = (
@@ -368,7 +402,12 @@ class StreamServer:
         """Send a non-samples message to every client (never dropped)."""
         if not self.clients:
             return
-        self._fan_out((encode_message(message).encode("utf-8"), 0, 0))
+        self.broadcast_encoded(encode_message(message).encode("utf-8"))
+
+    def broadcast_encoded(self, payload: bytes) -> None:
+        """:meth:`broadcast` of a message already encoded (UTF-8 JSON text)."""
+        if self.clients:
+            self._fan_out((payload, 0, 0))
 
     def send(self, client: ClientSession, message: BaseModel) -> None:
         """Send a non-samples message to one client (never dropped)."""
@@ -518,7 +557,9 @@ class StreamServer:
                 log.exception("samples batch failed")
 
     def _emit_batch(self) -> None:
-        chunk = self.ring.read_since(self._cursor, self.config.max_rows_per_batch)
+        chunk = self.ring.read_since(
+            self._cursor, self.config.max_rows_per_batch, self._settle_rows
+        )
         self._cursor = chunk.stop
         self._ring_dropped += chunk.dropped
         n = len(chunk)
@@ -628,6 +669,8 @@ class StreamServer:
         self.clients.add(client)
         self.send(client, self._hello(auth.mode))
         self.send(client, self._state())
+        if self._on_client is not None:
+            self._on_client(client, True)
         writer = asyncio.create_task(self._writer(client), name=f"ws-writer-{client.peer}")
         log.info("websocket client %s connected (auth %s)", client.peer, auth.mode)
         try:
@@ -640,6 +683,8 @@ class StreamServer:
         finally:
             self.clients.discard(client)
             client.queue.clear()
+            if self._on_client is not None:
+                self._on_client(client, False)
             if not self.clients and self._on_last_client_gone is not None:
                 self._on_last_client_gone()
             writer.cancel()

@@ -193,14 +193,19 @@ async def test_interactive_limb_input_drives_the_active_handle(tmp_path: Path) -
 
 
 # -------------------------------------------------------------------------- CLI
-def test_cli_serves_and_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
+def spawn_cli_gateway(tmp_path: Path) -> subprocess.Popen[str]:
+    """``python -m gateway`` on the simulator, a free port, development mode, stderr piped."""
     env = {**os.environ, "DUET_ENV": "development", "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
            "PYTHONPATH": str(REPO)}
     env.pop("DUET_BACKEND_URL", None)
-    proc = subprocess.Popen(
+    return subprocess.Popen(
         [sys.executable, "-m", "gateway", "--rig", "sim", "--ws-port", "0", "--no-realtime"],
         cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
     )
+
+
+def test_cli_serves_and_stops_cleanly_on_sigterm(tmp_path: Path) -> None:
+    proc = spawn_cli_gateway(tmp_path)
     try:
         assert proc.stderr is not None
         port = None

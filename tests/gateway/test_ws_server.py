@@ -255,7 +255,7 @@ async def test_repeated_abuse_closes_with_1008_and_others_are_unaffected(
     await bad.task
     assert bad.closed is not None and bad.closed.rcvd is not None
     assert bad.closed.rcvd.code == 1008
-    assert app.server.disconnected_abuse == 1
+    await until(lambda: app.server.disconnected_abuse == 1)  # reported by the ws process
     n = len(good.of("samples"))
     await until(lambda: len(good.of("samples")) > n + 3)
     assert good.task.done() is False
@@ -309,6 +309,7 @@ async def test_stalled_client_is_bounded_and_cut_off_without_hurting_others(
             str(stalled.getsockname()[1])))
         # It loses batches (counted) or is cut off; its queue never exceeds the bound.
         await until(lambda: gw.server.disconnected_slow >= 1)
+        await until(lambda: not session.connected)  # its last counters are in
         assert session.dropped_batches > 0
         assert session.max_queue_seen <= cfg.queue_max
         assert session.close_code == 1008
@@ -328,8 +329,9 @@ async def test_stalled_client_is_bounded_and_cut_off_without_hurting_others(
 
 async def test_slow_client_gets_dropped_count_in_next_batch(tmp_path: Path) -> None:
     """Drop accounting without timing: fill one client's queue by hand."""
+    # In-process server: this test reaches into its queues.
     gw = await started(GatewayApp(make_settings(tmp_path), make_options(
-        server=ServerConfig(queue_max=4, stall_timeout_s=60.0))))
+        server=ServerConfig(queue_max=4, stall_timeout_s=60.0), stream_process=False)))
     try:
         r = await open_reader(gw)
         await r.wait_for(lambda m: m["type"] == "samples")
