@@ -78,6 +78,7 @@ from gateway.stream.messages import (
     StateMessage,
     StopCommand,
 )
+from gateway.stream.permissions import role_may_send
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
@@ -607,6 +608,13 @@ class GatewayApp:
     # -------------------------------------------------------------- commands
     async def _on_command(self, client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
         eng = self.engine
+        if client.auth.mode == "token":
+            role = client.auth.claims.get("role")
+            if not role_may_send(role, msg.type):
+                raise ProtocolError(
+                    f"{msg.type} needs a therapist or admin login "
+                    f"(this login's role: {role if isinstance(role, str) else 'none'})",
+                    None, msg.type)
         if isinstance(msg, EstopCommand):
             # Straight to the supervisor (not the queue): it trips this tick.
             eng.estop(f"ui {msg.source}")

@@ -79,3 +79,57 @@ async def test_production_mode_requires_a_valid_ticket(tmp_path: Path) -> None:
         await r.close()
     finally:
         await gw.stop()
+
+
+# ------------------------------------------------------------ who may send what
+def test_every_client_command_has_a_decided_audience() -> None:
+    from typing import get_args
+
+    from gateway.stream.messages import ClientMessage
+    from gateway.stream.permissions import OPEN_COMMANDS, STAFF_COMMANDS
+
+    union = get_args(ClientMessage)[0]
+    types = {get_args(m.model_fields["type"].annotation)[0] for m in get_args(union)}
+    assert types == OPEN_COMMANDS | STAFF_COMMANDS and not OPEN_COMMANDS & STAFF_COMMANDS
+
+
+async def test_a_subject_can_stop_the_rig_but_not_start_or_reset_it(tmp_path: Path) -> None:
+    settings = make_settings(tmp_path, env="production", secret_key=SECRET)
+    gw = await started(GatewayApp(settings, make_options()))
+    url = f"ws://127.0.0.1:{gw.port}/ws"
+    try:
+        subject = Reader(await connect(f"{url}?ticket={issue_ticket(SECRET, 's1', role='subject')}"))
+        therapist = Reader(await connect(
+            f"{url}?ticket={issue_ticket(SECRET, 't1', role='therapist')}"))
+        for command in ({"type": "start_protocol", "protocol": "quick-demo"},
+                        {"type": "set_mode", "mode": "active-assisted", "direction": "left-to-right",
+                         "pattern": "bimanual"},
+                        {"type": "reset", "confirm": True}):
+            mark = await subject.send(command)
+            err = await subject.wait_for(lambda m: m["type"] == "error", after=mark)
+            assert err["command"] == command["type"] and "therapist" in err["message"]
+            assert "subject" in err["message"]
+        assert gw.runner.status.status != "running" and gw.mode is None
+        # The stop button works for everyone.
+        await subject.send({"type": "estop", "source": "button"})
+        fault = await therapist.wait_for(lambda m: m["type"] == "fault")
+        assert fault["code"] == "estop"
+        # A therapist clears it and starts.
+        mark = await therapist.send({"type": "reset", "confirm": True})
+        event = await therapist.wait_for(lambda m: m["type"] == "event" and m["event"] == "reset",
+                                         after=mark)
+        assert event["message"] == "accepted"
+        await therapist.send({"type": "start_protocol", "protocol": "quick-demo"})
+        await therapist.wait_for(lambda m: m["type"] == "state"
+                                 and m["protocol"]["status"] == "running")
+        # A ticket without a role may still stop, and nothing more.
+        anon = Reader(await connect(f"{url}?ticket={issue_ticket(SECRET, 'x')}"))
+        mark = await anon.send({"type": "resume"})
+        err = await anon.wait_for(lambda m: m["type"] == "error", after=mark)
+        assert err["command"] == "resume" and "role: none" in err["message"]
+        await anon.send({"type": "estop", "source": "keyboard"})
+        await anon.wait_for(lambda m: m["type"] == "state" and m["fault"] is not None)
+        for r in (subject, therapist, anon):
+            await r.close()
+    finally:
+        await gw.stop()
