@@ -18,7 +18,8 @@ interface AuthContextValue {
   refresh: () => Promise<void>;
 }
 
-const AuthContext = createContext<AuthContextValue | null>(null);
+/** Exported for tests that render a page as a given user; pages use the hooks. */
+export const AuthContext = createContext<AuthContextValue | null>(null);
 
 export function AuthProvider({ children }: { children: ReactNode }) {
   const [state, setState] = useState<AuthState>({ status: 'loading' });
@@ -60,6 +61,12 @@ export function useAuth(): AuthContextValue {
   const ctx = useContext(AuthContext);
   if (!ctx) throw new Error('useAuth must be used inside <AuthProvider>');
   return ctx;
+}
+
+/** The signed-in user, or null when there is none (or no <AuthProvider> above). */
+export function useOptionalUser(): Me | null {
+  const ctx = useContext(AuthContext);
+  return ctx && ctx.state.status === 'signed-in' ? ctx.state.user : null;
 }
 
 /** The signed-in user; only valid below <RequireAuth>. */

@@ -2,6 +2,7 @@ import { act, fireEvent, render, screen } from '@testing-library/react';
 import { MemoryRouter } from 'react-router';
 import { describe, expect, it } from 'vitest';
 
+import { AuthContext } from '../auth';
 import { LiveClient, type SocketLike } from '../live/client';
 import { TrainingPage } from './TrainingPage';
 
@@ -36,18 +37,24 @@ function stateMsg(protocol: Record<string, unknown>, fault: unknown = null) {
   };
 }
 
-async function setup() {
+async function setup(role?: 'admin' | 'therapist' | 'subject') {
   const sock = new FakeSocket();
   const client = new LiveClient({ url: async () => 'ws://x', socket: () => sock, reconnect: false });
   client.start();
   await new Promise((r) => setTimeout(r, 0));
   const receive = (m: unknown) => act(() => client.handleText(JSON.stringify(m)));
   receive(HELLO);
-  render(
+  const page = (
     <MemoryRouter>
       <TrainingPage client={client} />
-    </MemoryRouter>,
+    </MemoryRouter>
   );
+  if (role === undefined) render(page);
+  else {
+    const user = { id: 1, email: 'u@example.org', full_name: null, role };
+    const auth = { state: { status: 'signed-in' as const, user }, signedIn: () => {}, signOut: async () => {}, refresh: async () => {} };
+    render(<AuthContext.Provider value={auth}>{page}</AuthContext.Provider>);
+  }
   return { client, sock, receive };
 }
 
@@ -94,5 +101,21 @@ describe('TrainingPage', () => {
     fireEvent.click(screen.getByTestId('start-demo'));
     expect(sock.sent).toContainEqual({ type: 'start_protocol', protocol: 'quick-demo' });
     expect(screen.getByTestId('driver-toggle')).toBeTruthy();
+  });
+
+  it('tells a subject that the therapist starts, instead of offering a start the gateway refuses', async () => {
+    const { receive, sock } = await setup('subject');
+    receive(stateMsg({ status: 'idle', step: 'idle', task_index: null, task_count: 0, countdown_s: null }));
+    expect(screen.queryByTestId('start-demo')).toBeNull();
+    expect(screen.getByTestId('wait-for-therapist').textContent).toContain('therapist');
+    fireEvent.click(screen.getByRole('button', { name: /stop/i }));
+    expect(sock.sent).toContainEqual({ type: 'estop', source: 'button' });
+  });
+
+  it('offers the start to a therapist', async () => {
+    const { receive } = await setup('therapist');
+    receive(stateMsg({ status: 'idle', step: 'idle', task_index: null, task_count: 0, countdown_s: null }));
+    expect(screen.getByTestId('start-demo')).toBeTruthy();
+    expect(screen.queryByTestId('wait-for-therapist')).toBeNull();
   });
 });

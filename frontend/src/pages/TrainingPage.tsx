@@ -1,6 +1,7 @@
 import { useCallback, useEffect, useMemo, useRef, useState } from 'react';
 import { Link } from 'react-router';
 
+import { useOptionalUser } from '../auth';
 import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
@@ -129,6 +130,10 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
     }
   }, [snap.error]);
   const startError = snap.error?.command === 'start_protocol' ? snap.error.message : null;
+  // The gateway only takes start/resume/reset from a therapist or admin
+  // ticket (docs/websocket-protocol.md §4.5): a subject is told who starts.
+  const user = useOptionalUser();
+  const mayStart = user === null || user.role !== 'subject';
   const running = state?.protocol.status === 'running' || state?.protocol.status === 'paused';
 
   function startDemo() {
@@ -229,10 +234,15 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
 
           {snap.score ? <ScoreCard score={snap.score} /> : null}
 
-          {connected && !running && !snap.fault ? (
+          {connected && !running && !snap.fault && mayStart ? (
             <button type="button" className="button button--primary button--big" data-testid="start-demo" onClick={startDemo}>
               Start quick demo
             </button>
+          ) : null}
+          {connected && !running && !snap.fault && !mayStart ? (
+            <p className="training__note" role="status" data-testid="wait-for-therapist">
+              Your therapist starts the session from the console.
+            </p>
           ) : null}
           {startError ? (
             <p className="alert alert--error" role="alert" data-testid="start-error">
