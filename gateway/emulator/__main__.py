@@ -60,7 +60,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="stdin: read control commands from stdin (and exit at EOF)",
     )
     p.add_argument("--max-seconds", type=float, default=None, help="exit after this long")
-    p.add_argument("--realtime", action="store_true", help="try SCHED_FIFO for the loop")
+    p.add_argument(
+        "--realtime",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help=(
+            "run the 1 kHz loop under SCHED_FIFO if the process may (default: on; "
+            "--no-realtime: time-shared, so host CPU load pauses the stream)"
+        ),
+    )
     g = p.add_argument_group("fault injection (periods in firmware ms)")
     g.add_argument("--garbage-every-ms", type=int, metavar="MS")
     g.add_argument("--garbage-bytes", type=int, default=32, metavar="N")
@@ -87,6 +95,29 @@ def _make_firmware(args: argparse.Namespace) -> Firmware:
         params = params.without_limbs()
     rig = SimRig(params, limb)
     return Firmware(rig, firmware_id=args.firmware_id, protocol_version=args.protocol_version)
+
+
+def _go_realtime(emu: Emulator) -> None:
+    """Put the 1 kHz loop (this thread) under SCHED_FIFO, if the process may.
+
+    The emulator stands in for an MCU whose clock nothing on the host can
+    delay. Time-shared, it is not one: while the gateway starts up (its main
+    thread busy, its tick thread under SCHED_FIFO) or anything else loads the
+    CPUs, it waits on the run queue for 4-30 ms, its SENSOR stream really
+    stops, and the gateway rightly latches comms loss. Call this after the
+    control thread has started, so only the loop thread is real-time.
+    """
+    from gateway.loop.rt import try_realtime
+
+    status = try_realtime()
+    emu.emit({"event": "realtime", "fifo": status.fifo, "message": status.message})
+    if not status.fifo:
+        print(
+            "gateway.emulator: no SCHED_FIFO for the 1 kHz loop; under CPU load the "
+            "stream can pause for > 3 ms, which the gateway reports as comms loss",
+            file=sys.stderr,
+            flush=True,
+        )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -116,9 +147,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.control == "stdin":
         emu.start_control_thread(sys.stdin)
     if args.realtime:
-        from gateway.loop.rt import try_realtime
-
-        emu.emit({"event": "realtime", "message": try_realtime().message})
+        _go_realtime(emu)
     max_ticks = None if args.max_seconds is None else round(args.max_seconds * 1000)
     t0 = time.monotonic()
     try:

@@ -35,8 +35,8 @@ class EmulatorProcess:
         cmd = [sys.executable, "-m", "gateway.emulator", "--pty", "--control", "stdin"]
         if link:
             cmd += ["--link", link]
-        if realtime:
-            cmd.append("--realtime")
+        # The emulator is real-time by default; ask explicitly either way.
+        cmd.append("--realtime" if realtime else "--no-realtime")
         cmd += list(args)
         self.cmd = cmd
         self.events: list[Event] = []

@@ -383,3 +383,88 @@ def test_periodic_fault_flags_inject_on_the_wire(tmp_path: Path) -> None:
             assert emu.wait_event("unplugged") and emu.wait_event("plugged")["path"] == link
         finally:
             rig.finalize()
+
+
+# ------------------------------------------------------- real-time by default
+# The emulator stands in for an MCU: time-shared, it sat on the run queue for
+# 4-30 ms while the gateway started up, its stream really stopped and the
+# gateway (rightly) latched comms loss. So the CLI puts its loop under
+# SCHED_FIFO unless told not to. These tests check the request, not timing.
+def test_cli_is_realtime_by_default_and_can_opt_out() -> None:
+    from gateway.emulator.__main__ import build_parser
+
+    p = build_parser()
+    assert p.parse_args(["--pty"]).realtime is True
+    assert p.parse_args(["--pty", "--realtime"]).realtime is True
+    assert p.parse_args(["--pty", "--no-realtime"]).realtime is False
+
+
+@pytest.mark.parametrize("fifo", [True, False])
+def test_main_puts_the_loop_thread_under_sched_fifo_before_it_runs(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], fifo: bool
+) -> None:
+    import threading
+
+    import gateway.loop.rt as rt
+    from gateway.emulator import __main__ as cli
+    from gateway.emulator.shell import Emulator
+
+    calls: list[tuple[str, int]] = []
+
+    def fake_try_realtime(priority: int = 50, cpu: int | None = None) -> rt.RealtimeStatus:
+        calls.append(("realtime", threading.get_ident()))
+        return rt.RealtimeStatus(fifo=fifo, priority=priority if fifo else 0, cpus=None,
+                                 message="fake")  # fmt: skip
+
+    def fake_run(self: Emulator, max_ticks: int | None = None) -> None:
+        calls.append(("run", threading.get_ident()))
+
+    monkeypatch.setattr(rt, "try_realtime", fake_try_realtime)
+    monkeypatch.setattr(Emulator, "run", fake_run)
+    assert cli.main(["--pty"]) == 0
+    (rt_call, run_call) = calls  # requested once, before the loop, in the loop's thread
+    assert rt_call[0] == "realtime" and run_call[0] == "run" and rt_call[1] == run_call[1]
+    out, err = capsys.readouterr()
+    events = [line for line in out.splitlines()[1:] if '"realtime"' in line]
+    assert len(events) == 1 and f'"fifo": {str(fifo).lower()}' in events[0]
+    assert ("comms loss" in err) is not fifo  # warn when the stream is not real-time
+
+
+def test_main_with_no_realtime_stays_time_shared(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import gateway.loop.rt as rt
+    from gateway.emulator import __main__ as cli
+    from gateway.emulator.shell import Emulator
+
+    def refuse(*a: object, **k: object) -> rt.RealtimeStatus:
+        raise AssertionError("--no-realtime must not ask for SCHED_FIFO")
+
+    monkeypatch.setattr(rt, "try_realtime", refuse)
+    monkeypatch.setattr(Emulator, "run", lambda self, max_ticks=None: None)
+    assert cli.main(["--pty", "--no-realtime"]) == 0
+    assert '"realtime"' not in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(("realtime", "flag"), [(True, "--realtime"), (False, "--no-realtime")])
+def test_emulator_process_passes_its_realtime_choice_explicitly(
+    monkeypatch: pytest.MonkeyPatch, realtime: bool, flag: str
+) -> None:
+    import io
+
+    import gateway.emulator.process as process
+
+    class FakePopen:
+        def __init__(self, cmd: list[str], **kw: object) -> None:
+            self.cmd = cmd
+            self.stdin = io.StringIO()
+            self.stdout = io.StringIO("/dev/pts/fake\n")
+            self.returncode = 0
+
+        def poll(self) -> int:
+            return 0
+
+    monkeypatch.setattr(process.subprocess, "Popen", FakePopen)
+    emu = process.EmulatorProcess(realtime=realtime)
+    emu.close()
+    assert flag in emu.cmd and ("--realtime" in emu.cmd) is realtime

@@ -189,6 +189,18 @@ def test_firmware_latch_cleared_through_clear_fault() -> None:
     assert sup2.tripped
 
 
+def test_a_rig_that_never_sends_a_fresh_frame_trips_comms_no_grace() -> None:
+    """No start-up grace: the comms timeout runs from the first tick, whatever
+    the clock reads then, and the same (never refreshed) sample trips it."""
+    sup = SafetySupervisor(check_comms=True)
+    t0 = 10.0  # engine time is not zero at start-up: measured from tick 1, not t = 0
+    never = sample(0)  # the driver's placeholder: no SENSOR frame has arrived
+    assert sup.check(t0, at(), never, ENGAGED) is ENGAGED
+    assert sup.check(t0 + 3e-3, at(), never, ENGAGED) is ENGAGED  # exactly 3 ms: allowed
+    assert sup.check(t0 + 3.001e-3, at(), never, ENGAGED) == SAFE_COMMAND
+    assert sup.fault is not None and sup.fault.code is FaultCode.COMMS
+
+
 def test_self_clocked_stall_is_not_a_comms_fault() -> None:
     sup = SafetySupervisor(check_comms=False)
     sup.check(0.0, at(), sample(0), ENGAGED)

@@ -225,3 +225,72 @@ def test_deactivate_disarms_the_firmware_watchdog(
     assert not st["armed"] and not st["limits_loaded"] and st["fault"] == "NONE"
     s1 = rig.read()
     assert rig.read().seq > s1.seq  # still streaming (inactive = monitoring)
+
+
+# ----------------------------------------------- a rig that handshakes, then is silent
+def test_rig_that_never_streams_trips_the_supervisors_comms_check() -> None:
+    """Handshake and LIMITS are acknowledged, but no SENSOR frame ever comes:
+    every read is the same stale sample and the supervisor latches ``comms``
+    once ``comms_timeout_s`` has passed since its first tick (engine time is
+    injected: nothing here depends on how fast the VM is)."""
+    import select
+    import threading
+
+    from gateway.control.safety import Estimates, FaultCode, SafetySupervisor
+    from gateway.rig.serial.codec import (
+        Decoder,
+        HelloAckFrame,
+        HelloFrame,
+        LimitsFrame,
+        StatusFlags,
+        StatusFrame,
+        encode,
+    )
+
+    master, slave = os.openpty()
+    stop = threading.Event()
+
+    def mute_firmware() -> None:  # answers HELLO and LIMITS, never streams
+        dec, seq = Decoder(), 0
+        while not stop.is_set():
+            if not select.select([master], [], [], 0.02)[0]:
+                continue
+            try:
+                data = os.read(master, 4096)
+            except OSError:
+                return
+            for f in dec.feed(data):
+                seq += 1
+                if isinstance(f, HelloFrame):
+                    os.write(master, encode(HelloAckFrame(seq, 1, f.nonce, "mute", 66.0, 66.0)))
+                elif isinstance(f, LimitsFrame):
+                    flags = int(StatusFlags.HANDSHAKE_DONE | StatusFlags.LIMITS_LOADED)
+                    os.write(master, encode(StatusFrame(seq, 0, 0, flags=flags, ack_seq=f.seq)))
+
+    fw = threading.Thread(target=mute_firmware, daemon=True)
+    fw.start()
+    limits = SafetyLimits()  # the real 3 ms comms timeout
+    cfg = SerialRigConfig(frame_timeout_s=0.002, handshake_timeout_s=10.0, limits_ack_timeout_s=5.0)
+    rig = SerialRig(os.ttyname(slave), limits, cfg)
+    sup = SafetySupervisor(limits, check_comms=True)
+    try:
+        rig.configure()
+        rig.activate()
+        assert rig.limits_loaded
+        t0, seqs, tripped_at = 5.0, set(), None
+        for k in range(6):  # ticks 1 ms apart in engine time
+            s = rig.read()
+            seqs.add(s.seq)
+            rig.write(sup.check(t0 + k * 1e-3, Estimates(), s, SAFE_COMMAND))
+            if sup.fault is not None and tripped_at is None:
+                tripped_at = k
+        assert len(seqs) == 1  # never a fresh frame
+        assert rig.counters()["frames"] == 0 and rig.counters()["stale_reads"] == 6
+        assert sup.fault is not None and sup.fault.code is FaultCode.COMMS
+        assert tripped_at == 4  # 4 ms > 3 ms after the first tick; 3 ms was still allowed
+    finally:
+        stop.set()
+        rig.finalize()
+        fw.join(2.0)
+        os.close(slave)
+        os.close(master)

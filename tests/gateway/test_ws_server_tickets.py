@@ -98,12 +98,13 @@ async def test_a_subject_can_stop_the_rig_but_not_start_or_reset_it(tmp_path: Pa
     gw = await started(GatewayApp(settings, make_options()))
     url = f"ws://127.0.0.1:{gw.port}/ws"
     try:
-        subject = Reader(await connect(f"{url}?ticket={issue_ticket(SECRET, 's1', role='subject')}"))
+        subject = Reader(await connect(
+            f"{url}?ticket={issue_ticket(SECRET, 's1', role='subject')}"))
         therapist = Reader(await connect(
             f"{url}?ticket={issue_ticket(SECRET, 't1', role='therapist')}"))
-        for command in ({"type": "start_protocol", "protocol": "quick-demo"},
-                        {"type": "set_mode", "mode": "active-assisted", "direction": "left-to-right",
-                         "pattern": "bimanual"},
+        set_mode = {"type": "set_mode", "mode": "active-assisted",
+                    "direction": "left-to-right", "pattern": "bimanual"}
+        for command in ({"type": "start_protocol", "protocol": "quick-demo"}, set_mode,
                         {"type": "reset", "confirm": True}):
             mark = await subject.send(command)
             err = await subject.wait_for(lambda m: m["type"] == "error", after=mark)
