@@ -11,15 +11,19 @@ then measures, side by side in one run:
   own receive time. Goal p95 ≤ 20 ms.
 * message rate per client (batches/s, all messages/s). Goal ≥ 50 batches/s.
 * loop lateness p99 with 20 clients, one of them stalled (handshake, then
-  never reads), against 0 clients in the same run (``--baseline`` s before
-  the clients and again after them, pooled). Goal ratio ≤ 1.1. Beside it,
-  the CPU time of the gateway's event-loop thread per second in each phase:
-  with the websocket server in its own process (the default) the gateway's
-  share of streaming is small, which is why the ratio holds.
+  never reads), against 0 clients in the same run. Goal ratio ≤ 1.1. The two
+  conditions alternate in ``--window`` s windows (``--cycles`` of each) and
+  each is pooled, because this VM's own noise drifts over tens of seconds:
+  two phases a minute apart compared the drift, not the clients. Beside it,
+  the CPU time of the gateway's event-loop thread per second in each
+  condition: with the websocket server in its own process (the default) the
+  gateway's share of streaming is small, which is what keeps the GIL free for
+  the tick thread.
 * gateway RSS when the 20 clients are connected and after ``--duration`` s
   with the stalled client. Goal: flat (bounded queues, no growth).
 
-    .venv/bin/python bench/bench_ws.py [--duration 60] [--baseline 10] [--clients 20]
+    .venv/bin/python bench/bench_ws.py [--duration 60] [--cycles 6 --window 5] [--clients 20]
+                                       [--stream process|in-process]
 
 The stamp wrapper costs the same in both phases, so the ratio compares like
 with like. The client process competes for the same 2 shared cores: that is
@@ -31,7 +35,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import base64
-import contextlib
 import json
 import os
 import platform
@@ -53,6 +56,12 @@ GOAL_LATENCY_P95_MS = 20.0
 GOAL_LATENESS_RATIO = 1.1
 GOAL_BATCH_HZ = 50.0
 _STAMPS = 1 << 17  # > 2 min of ticks: a stamp is never overwritten before it is read
+
+
+async def _until(cond: Any, timeout_s: float = 30.0) -> None:
+    async with asyncio.timeout(timeout_s):
+        while not cond():
+            await asyncio.sleep(0.02)
 
 
 def _thread_cpu_s() -> float:
@@ -128,10 +137,20 @@ async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, An
     return {"clients": per}
 
 
-def client_main(port: int, n_readers: int, duration_s: float, out: str) -> None:
-    # Results go to a file, not a pipe: the gateway process must not buffer
-    # them (it would show up in the RSS being measured).
+def client_main(port: int, n_readers: int, duration_s: float, out: str, window_s: float) -> None:
+    """Phase 1, then one window of streaming per ``go`` line on stdin.
+
+    Results go to a file, not a pipe: the gateway process must not buffer
+    them (it would show up in the RSS being measured). Progress lines go to
+    stdout: ``phase1`` when phase 1 is over, ``done`` after each window.
+    """
     Path(out).write_text(json.dumps(asyncio.run(_clients(port, n_readers, duration_s))))
+    print("phase1", flush=True)
+    for line in sys.stdin:
+        if line.strip() != "go":
+            break
+        asyncio.run(_clients(port, n_readers, window_s))
+        print("done", flush=True)
 
 
 # =========================================================== gateway process
@@ -161,25 +180,17 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     stats = eng.stats
     try:
         await asyncio.sleep(args.warmup)
-        # ---- phase A: no clients
-        loop_cpu_a0 = _thread_cpu_s()
-        a0 = stats.ticks
-        over_a0 = stats.overruns
-        await asyncio.sleep(args.baseline)
-        lat_a = stats.recent()[-(stats.ticks - a0):]
-        over_a = stats.overruns - over_a0
-        loop_cpu_a = (_thread_cpu_s() - loop_cpu_a0) / args.baseline
-
-        # ---- phase B: N readers + 1 stalled, in another process
+        # ---- phase 1: N readers + 1 stalled, in another process, --duration s:
+        # latency, message rate and memory.
         out_path = Path(outbox) / "clients.json"
         proc = await asyncio.create_subprocess_exec(
             sys.executable, __file__, "--client-mode", "--port", str(app.port),
             "--clients", str(args.clients - 1), "--duration", str(args.duration),
-            "--out", str(out_path), cwd=str(ROOT),
+            "--window", str(args.window), "--out", str(out_path), cwd=str(ROOT),
+            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
         )
-        async with asyncio.timeout(30):
-            while len(app.server.clients) < args.clients:
-                await asyncio.sleep(0.05)
+        assert proc.stdin is not None and proc.stdout is not None
+        await _until(lambda: len(app.server.clients) >= args.clients)
         srv = app.server
         ws_pid = getattr(srv, "pid", None)  # the websocket process, if it has its own
 
@@ -188,13 +199,11 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
 
         rss_start = rss()
         rss_samples: list[int] = []
-        b0 = stats.ticks
-        over_b0 = stats.overruns
         max_q = 0
         stalled_session = None
-        t_b = time.perf_counter()
-        loop_cpu_b0 = _thread_cpu_s()
-        while proc.returncode is None:
+        t_1 = time.perf_counter()
+        phase1_over = asyncio.ensure_future(proc.stdout.readline())
+        while not phase1_over.done():
             if len(app.server.clients) >= args.clients - 1:  # readers still connected
                 rss_samples.append(rss())
             for c in list(app.server.clients):
@@ -202,20 +211,45 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
                 if c.dropped_batches and (stalled_session is None
                                           or c.dropped_batches > stalled_session.dropped_batches):
                     stalled_session = c
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(proc.wait(), timeout=0.5)
-        span_b = time.perf_counter() - t_b
-        loop_cpu_b = (_thread_cpu_s() - loop_cpu_b0) / span_b
+            await asyncio.wait({phase1_over}, timeout=0.5)
+        span_1 = time.perf_counter() - t_1
         rss_end = rss_samples[-1] if rss_samples else rss()
-        lat_b = stats.recent()[-(stats.ticks - b0):]
-        over_b = stats.overruns - over_b0
         result = json.loads(out_path.read_text())
-        # ---- phase A again: the machine's noise drifts over a minute, so the
-        # 0-client baseline is taken on both sides of phase B and pooled.
-        await asyncio.sleep(1.0)  # let the closing connections settle
-        a2 = stats.ticks
-        await asyncio.sleep(args.baseline)
-        lat_a = np.concatenate((lat_a, stats.recent()[-(stats.ticks - a2):]))
+
+        # ---- phase 2: lateness, 0 clients against 20 (one stalled), in
+        # alternating windows. This VM's own noise drifts over tens of
+        # seconds (the 0-client p99 alone ranged 0.35-0.78 ms between runs),
+        # so the two conditions are sampled in turn and pooled rather than
+        # measured a minute apart.
+        lat_a: list[np.ndarray] = []
+        lat_b: list[np.ndarray] = []
+        cpu_a = cpu_b = time_a = time_b = 0.0
+        over_a = over_b = 0
+        per_cycle: list[float] = []
+        for _ in range(args.cycles):
+            await _until(lambda: not app.server.clients)
+            await asyncio.sleep(args.settle)
+            ta, ca, oa, a0 = time.perf_counter(), _thread_cpu_s(), stats.overruns, stats.ticks
+            await asyncio.sleep(args.window)
+            window_a = stats.recent()[-(stats.ticks - a0):]
+            time_a += time.perf_counter() - ta
+            cpu_a += _thread_cpu_s() - ca
+            over_a += stats.overruns - oa
+            proc.stdin.write(b"go\n")
+            await proc.stdin.drain()
+            await _until(lambda: len(app.server.clients) >= args.clients)
+            tb, cb, ob, b0 = time.perf_counter(), _thread_cpu_s(), stats.overruns, stats.ticks
+            line = await proc.stdout.readline()  # the window is over
+            assert line.strip() == b"done", line
+            window_b = stats.recent()[-(stats.ticks - b0):]
+            time_b += time.perf_counter() - tb
+            cpu_b += _thread_cpu_s() - cb
+            over_b += stats.overruns - ob
+            lat_a.append(window_a)
+            lat_b.append(window_b)
+            per_cycle.append(float(np.percentile(window_b, 99) / np.percentile(window_a, 99)))
+        proc.stdin.close()
+        await proc.wait()
     finally:
         await app.stop()
 
@@ -231,15 +265,17 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             msg_rates.append(rec["messages"] / rec["span_s"])
         dropped += rec["dropped"]
     lat = np.asarray(lat_ms)
-    p99_a = float(np.percentile(lat_a, 99)) * 1e6
-    p99_b = float(np.percentile(lat_b, 99)) * 1e6
+    all_a = np.concatenate(lat_a)
+    all_b = np.concatenate(lat_b)
+    p99_a = float(np.percentile(all_a, 99)) * 1e6
+    p99_b = float(np.percentile(all_b, 99)) * 1e6
     return {
         "bench": "ws",
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "realtime": None if eng.realtime is None else str(eng.realtime)},
         "config": {"stream": args.stream, "clients": args.clients, "stalled_clients": 1,
-                   "duration_s": args.duration,
-                   "baseline_s": args.baseline, "batch_period_ms": 20.0,
+                   "duration_s": args.duration, "lateness_cycles": args.cycles,
+                   "lateness_window_s": args.window, "batch_period_ms": 20.0,
                    "switch_interval_s": sys.getswitchinterval()},
         "latency_tick_to_client_ms": {
             "p50": round(float(np.percentile(lat, 50)), 3),
@@ -262,14 +298,15 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "p99_us_0_clients": round(p99_a, 1),
             "p99_us_20_clients": round(p99_b, 1),
             "ratio": round(p99_b / p99_a, 3) if p99_a > 0 else None,
-            "p50_us_0_clients": round(float(np.percentile(lat_a, 50)) * 1e6, 1),
-            "p50_us_20_clients": round(float(np.percentile(lat_b, 50)) * 1e6, 1),
-            "event_loop_cpu_ms_per_s_0_clients": round(loop_cpu_a * 1e3, 2),
-            "event_loop_cpu_ms_per_s_20_clients": round(loop_cpu_b * 1e3, 2),
-            "overruns_0_clients": over_a,
-            "overruns_20_clients": over_b,
-            "ticks_0_clients": len(lat_a),
-            "ticks_20_clients": len(lat_b),
+            "ratio_per_cycle": [round(r, 3) for r in per_cycle],
+            "p50_us_0_clients": round(float(np.percentile(all_a, 50)) * 1e6, 1),
+            "p50_us_20_clients": round(float(np.percentile(all_b, 50)) * 1e6, 1),
+            "event_loop_cpu_ms_per_s_0_clients": round(cpu_a / time_a * 1e3, 2),
+            "event_loop_cpu_ms_per_s_20_clients": round(cpu_b / time_b * 1e3, 2),
+            "overruns_per_s_0_clients": round(over_a / time_a, 2),
+            "overruns_per_s_20_clients": round(over_b / time_b, 2),
+            "ticks_0_clients": int(all_a.size),
+            "ticks_20_clients": int(all_b.size),
             "goal_ratio": GOAL_LATENESS_RATIO,
             "ok": bool(p99_a > 0 and p99_b / p99_a <= GOAL_LATENESS_RATIO),
         },
@@ -280,7 +317,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "rss_kib_max": max(rss_samples, default=rss_end),
             # Every ~5 s while the readers are connected: a trend, not a step.
             "rss_kib_timeline": rss_samples[::10],
-            "over_s": round(span_b, 1),
+            "over_s": round(span_1, 1),
             "max_client_queue": max_q,
             "queue_bound": srv.config.queue_max,
             "stalled_dropped_batches": None if stalled_session is None
@@ -299,7 +336,12 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0,
                    help="seconds with 20 clients (one stalled); default 60")
-    p.add_argument("--baseline", type=float, default=10.0, help="seconds with 0 clients")
+    p.add_argument("--cycles", type=int, default=6,
+                   help="lateness: alternating windows of 0 and 20 clients; default 6")
+    p.add_argument("--window", type=float, default=5.0,
+                   help="lateness: seconds per window; default 5")
+    p.add_argument("--settle", type=float, default=0.5,
+                   help="lateness: seconds after the clients left before a 0-client window")
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--clients", type=int, default=20, help="clients in total, one stalled")
     p.add_argument("--stream", choices=("process", "in-process"), default="process",
@@ -312,7 +354,7 @@ def main() -> None:
     p.add_argument("--out", default="", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.client_mode:
-        client_main(args.port, args.clients, args.duration, args.out)
+        client_main(args.port, args.clients, args.duration, args.out, args.window)
         return
     import logging
 
