@@ -1,0 +1,755 @@
+"""Adaptive difficulty and subject-specific range: the pure core (SPEC §8, [MIAO] §II.C–D).
+
+After each task, three performance indicators are normalised by their
+thresholds ([MIAO] Eq. 11–14) and weighted into one adjustment Δk
+([MIAO] Eq. 15), which moves the next task's difficulty — band width d,
+speed v and peak scale — within therapist-set bounds. Every adjustment comes
+back as an :class:`AdjustmentRecord` holding its inputs, indicators, weights,
+Δk, the difficulty before and after, and which bound clipped it, so a
+therapist can see why the next task changed.
+
+Mapping from [MIAO] (a planar reaching rig with an admittance controller) to
+the trapezoid task (SPEC §5):
+
+==========================  ==========================================  =========
+[MIAO]                      here                                        default
+==========================  ==========================================  =========
+e_q  position deviation     band error: θ̄ ([LI] Eq. 23) or θ_SD (24)    θ̄
+e_θ  angle deviation        velocity error: ω_SD ([LI] Eq. 25) or ω_MD   ω_SD
+e_t  time deviation t − t_d score deficit S* − S ([LI] Eq. 22)           S* = 80
+Δk   compliance increment   log-step of d (up), v and peak scale (down)
+==========================  ==========================================  =========
+
+Sign convention: Δk > 0 makes the next task easier (wider band, slower,
+smaller peaks), as in [MIAO], where Δk adds compliance to the admittance
+(Eq. 1: stiffness (K_d⁻¹ + Δk)⁻¹) and a larger position deviation raises it
+(ω_q > 0). All our weights are ≥ 0, so worse performance never makes the next
+task harder (our choice; [MIAO]'s ω_θ, ω_t are negative, see docs/metrics.md).
+
+Where the paper is silent (all "our choice", configurable, documented in
+docs/metrics.md "Adaptive difficulty"): every indicator has a target (like
+[MIAO]'s t_d) so that performance at target leaves the difficulty unchanged;
+indicators are also floored at −1 (the paper caps only above); saturation is
+applied to the task aggregate, not per sample; Δk accumulates task by task
+as a multiplicative (log) step on each parameter, with a per-parameter gain.
+
+Units: SI inside (rad, rad/s, s) for everything compared with
+:class:`~training.metrics.TaskMetrics` and for the range of motion; degrees
+(and °/s) only where :class:`~training.schemas.TaskParameters` already uses
+them — :class:`Difficulty`, :class:`DifficultyBounds` and the task window in
+degrees mirror ``band_width_deg``, ``speed_dps`` and ``peaks_deg``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from enum import StrEnum
+from typing import Literal, Self
+
+import numpy as np
+import numpy.typing as npt
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+from .metrics import TaskMetrics
+from .schemas import TaskParameters
+
+__all__ = [
+    "DEFAULT_TASK_MARGIN_RAD",
+    "AdaptationConfig",
+    "AdjustmentRecord",
+    "BandErrorMetric",
+    "ClipSide",
+    "Difficulty",
+    "DifficultyBounds",
+    "IndicatorInputs",
+    "IndicatorValues",
+    "RangeOfMotion",
+    "RealisedTask",
+    "RomSource",
+    "SubjectLimits",
+    "VelocityErrorMetric",
+    "adapt",
+    "apply_difficulty",
+    "compute_indicators",
+    "delta_k",
+    "delta_k_range",
+    "fit_task_to_range",
+    "indicator_inputs",
+    "normalised_indicator",
+    "step_difficulty",
+    "subject_limits",
+    "weighted_adjustment",
+]
+
+#: Clearance between a task's band edge and the subject's range of motion
+#: (our choice): the trapezoid's band θ_ref ± d/2 stays this far inside the
+#: range, leaving room for overshoot before the position limit trips (SPEC §3).
+DEFAULT_TASK_MARGIN_RAD: float = math.radians(3.0)
+
+ClipSide = Literal["min", "max"]
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+# ---------------------------------------------------------------- the equations
+
+
+def normalised_indicator(
+    value: float, target: float, threshold: float, *, floor: float | None = -1.0
+) -> float:
+    """Saturated, normalised deviation e' = min(x − x*, thr)/thr ([MIAO] Eq. 11–14).
+
+    ``floor=None`` is [MIAO]'s form exactly: Eq. 11 caps the time deviation
+    t − t_d at T_thr from above only, and Eq. 12–14 divide by the threshold;
+    with ``target=0`` it is Eq. 4/9 (deviations capped at the tunnel width)
+    followed by Eq. 12/13. The default floor −1 also caps the deviation at
+    −thr from below (our choice), so e' ∈ [−1, 1]: one excellent task cannot
+    make the next one more than one full step harder.
+    """
+    for name, v in (("value", value), ("target", target), ("threshold", threshold)):
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v!r}")
+    if not threshold > 0:
+        raise ValueError(f"threshold must be positive, got {threshold!r}")
+    e = min(value - target, threshold) / threshold
+    if floor is not None:
+        e = max(e, floor)
+    return e
+
+
+def weighted_adjustment(indicators: Sequence[float], weights: Sequence[float]) -> float:
+    """Δk = Σ ω_i·e'_i ([MIAO] Eq. 15: Δk = ω_q e_q' + ω_θ e_θ' + ω_t e_t').
+
+    Any finite weights (the paper's are 0.04, −0.02, −0.04); a non-finite
+    input or an overflowing sum raises ValueError rather than returning inf.
+    """
+    if len(indicators) != len(weights):
+        raise ValueError(f"{len(indicators)} indicators for {len(weights)} weights")
+    total = 0.0
+    for i, (e, w) in enumerate(zip(indicators, weights, strict=True)):
+        if not (math.isfinite(e) and math.isfinite(w)):
+            raise ValueError(f"indicator {i} ({e!r}) and weight {i} ({w!r}) must be finite")
+        total += w * e
+    if not math.isfinite(total):
+        raise ValueError("Δk overflows: indicators or weights too large")
+    return total
+
+
+# ---------------------------------------------------------------- configuration
+
+
+class BandErrorMetric(StrEnum):
+    """Which SPEC §7 band metric feeds the position indicator (e_q's place)."""
+
+    THETA_BAR = "theta_bar"  # mean band error θ̄, [LI] Eq. 23 (a mean, as [MIAO] Eq. 8)
+    THETA_SD = "theta_sd"  # band RMS error θ_SD, [LI] Eq. 24
+
+
+class VelocityErrorMetric(StrEnum):
+    """Which SPEC §7 velocity metric feeds the second indicator (e_θ's place)."""
+
+    OMEGA_SD = "omega_sd"  # velocity RMS error ω_SD, [LI] Eq. 25
+    OMEGA_MD = "omega_md"  # mean |ω_ref − ω_s|, [LI] Eq. 28 (a mean, as [MIAO] Eq. 10)
+
+
+class AdaptationConfig(BaseModel):
+    """Targets, thresholds, weights and gains of the adaptation (SPEC §8).
+
+    Thresholds play [MIAO]'s Q_thr, Θ_thr, T_thr (Eq. 12–14); targets play
+    t_d (Eq. 11) for every indicator; weights are ω_q, ω_θ, ω_t (Eq. 15),
+    all ≥ 0 here so worse performance always eases the next task. Gains turn
+    Δk into each parameter's log-step: d·e^(g_d·Δk), v·e^(−g_v·Δk),
+    s·e^(−g_s·Δk); a gain of 0 holds that parameter. Defaults: docs/metrics.md.
+    """
+
+    model_config = _STRICT
+
+    band_metric: BandErrorMetric = BandErrorMetric.THETA_BAR
+    band_error_target_rad: float = Field(
+        math.radians(0.25), ge=0, description="band error at which e'_band = 0, rad"
+    )
+    band_error_threshold_rad: float = Field(
+        math.radians(1.0), gt=0, description="band error deviation counted as one full step, rad"
+    )
+    velocity_metric: VelocityErrorMetric = VelocityErrorMetric.OMEGA_SD
+    velocity_error_target_rad_s: float = Field(
+        math.radians(3.6), ge=0, description="velocity error at which e'_vel = 0, rad/s"
+    )
+    velocity_error_threshold_rad_s: float = Field(
+        math.radians(3.6), gt=0, description="velocity error deviation of one full step, rad/s"
+    )
+    score_target: float = Field(80.0, ge=0, le=100, description="score S* at which e'_score = 0")
+    score_threshold: float = Field(
+        20.0, gt=0, le=100, description="score deficit of one full step, points"
+    )
+    weight_band: float = Field(0.04, ge=0, le=1, description="ω for the band indicator")
+    weight_velocity: float = Field(0.02, ge=0, le=1, description="ω for the velocity indicator")
+    weight_score: float = Field(0.04, ge=0, le=1, description="ω for the score indicator")
+    gain_band_width: float = Field(1.0, ge=0, le=10, description="g_d: ln(d'/d) = g_d·Δk")
+    gain_speed: float = Field(1.0, ge=0, le=10, description="g_v: ln(v'/v) = −g_v·Δk")
+    gain_peak_scale: float = Field(1.0, ge=0, le=10, description="g_s: ln(s'/s) = −g_s·Δk")
+
+    @property
+    def weights(self) -> tuple[float, float, float]:
+        """(ω_band, ω_velocity, ω_score), the order of :class:`IndicatorValues`."""
+        return (self.weight_band, self.weight_velocity, self.weight_score)
+
+
+def _check_above_min(cls_name: str, value: float, info: ValidationInfo) -> float:
+    """Field validator body: ``*_max*`` must be above its ``*_min*`` sibling."""
+    name = info.field_name
+    assert name is not None
+    lo_name = name.replace("_max", "_min")
+    lo = info.data.get(lo_name)
+    if lo is not None and not lo < value:
+        raise ValueError(f"{cls_name}.{name}={value:g} must be above {lo_name}={lo:g}")
+    return value
+
+
+class DifficultyBounds(BaseModel):
+    """Therapist-set bounds on the adapted parameters (SPEC §8).
+
+    Degrees and °/s, as :class:`~training.schemas.TaskParameters`. Each
+    minimum must lie below its maximum (checked on defaults too, so raising
+    only a minimum above the default maximum is an error on the maximum); all
+    are positive. The peak scale multiplies the nominal task's amplitudes
+    (peak − base angle).
+    """
+
+    model_config = _STRICT
+
+    band_width_min_deg: float = Field(2.0, gt=0, description="narrowest band d, deg")
+    band_width_max_deg: float = Field(
+        10.0, gt=0, validate_default=True, description="widest band d, deg"
+    )
+    speed_min_dps: float = Field(4.0, gt=0, description="slowest ramp speed v, deg/s")
+    speed_max_dps: float = Field(
+        16.0, gt=0, validate_default=True, description="fastest ramp speed v, deg/s"
+    )
+    peak_scale_min: float = Field(0.5, gt=0, description="smallest amplitude scale")
+    peak_scale_max: float = Field(
+        1.2, gt=0, validate_default=True, description="largest amplitude scale"
+    )
+
+    @field_validator("band_width_max_deg", "speed_max_dps", "peak_scale_max")
+    @classmethod
+    def _above_min(cls, value: float, info: ValidationInfo) -> float:
+        return _check_above_min(cls.__name__, value, info)
+
+
+class Difficulty(BaseModel):
+    """The adapted difficulty of a task: band d, speed v, peak scale s (SPEC §5, §8).
+
+    d and v in the units of :class:`~training.schemas.TaskParameters`
+    (deg, deg/s); s is dimensionless (1 = the nominal peaks).
+    """
+
+    model_config = _STRICT
+
+    band_width_deg: float = Field(4.0, gt=0, description="band width d, deg")
+    speed_dps: float = Field(8.0, gt=0, description="ramp speed v, deg/s")
+    peak_scale: float = Field(1.0, gt=0, description="amplitude scale s of the nominal peaks")
+
+    @classmethod
+    def from_task(cls, task: TaskParameters, peak_scale: float = 1.0) -> Difficulty:
+        """The difficulty a task already has (its d and v; scale 1 unless given)."""
+        return cls(
+            band_width_deg=task.band_width_deg, speed_dps=task.speed_dps, peak_scale=peak_scale
+        )
+
+    def within(self, bounds: DifficultyBounds) -> bool:
+        """True when every parameter lies inside ``bounds`` (inclusive)."""
+        return (
+            bounds.band_width_min_deg <= self.band_width_deg <= bounds.band_width_max_deg
+            and bounds.speed_min_dps <= self.speed_dps <= bounds.speed_max_dps
+            and bounds.peak_scale_min <= self.peak_scale <= bounds.peak_scale_max
+        )
+
+
+# ---------------------------------------------------------------- indicators
+
+
+class IndicatorInputs(BaseModel):
+    """The three task metrics the indicators are computed from (SI)."""
+
+    model_config = _STRICT
+
+    band_error_rad: float = Field(ge=0, description="θ̄ or θ_SD (per the config), rad")
+    velocity_error_rad_s: float = Field(ge=0, description="ω_SD or ω_MD (per the config), rad/s")
+    score: float = Field(ge=0, le=100, description="task score, [LI] Eq. 22")
+
+
+class IndicatorValues(BaseModel):
+    """One value per indicator: normalised indicators e', or their terms ω·e' in Eq. 15."""
+
+    model_config = _STRICT
+
+    band_error: float
+    velocity_error: float
+    score_deficit: float
+
+    def as_tuple(self) -> tuple[float, float, float]:
+        return (self.band_error, self.velocity_error, self.score_deficit)
+
+
+def indicator_inputs(
+    metrics: TaskMetrics, config: AdaptationConfig | None = None
+) -> IndicatorInputs:
+    """Pick the band error, velocity error and score of one task per ``config``.
+
+    Raises ValueError (a pydantic ValidationError naming the field) for a
+    negative or non-finite error or a score outside [0, 100].
+    """
+    cfg = config if config is not None else AdaptationConfig()
+    band = (
+        metrics.theta_bar_rad
+        if cfg.band_metric is BandErrorMetric.THETA_BAR
+        else metrics.theta_sd_rad
+    )
+    vel = (
+        metrics.omega_sd_rad_s
+        if cfg.velocity_metric is VelocityErrorMetric.OMEGA_SD
+        else metrics.omega_md_rad_s
+    )
+    return IndicatorInputs(band_error_rad=band, velocity_error_rad_s=vel, score=metrics.score)
+
+
+def compute_indicators(
+    inputs: IndicatorInputs | TaskMetrics, config: AdaptationConfig | None = None
+) -> IndicatorValues:
+    """Normalised indicators of one task ([MIAO] Eq. 11–14, floored at −1).
+
+    e'_band = clip(x_band − x*_band, ±thr_band)/thr_band, the same for the
+    velocity error, and e'_score = clip(S* − S, ±thr_S)/thr_S (the score
+    deficit in e_t's place). Each is 0 at its target, 1 at one threshold worse.
+    """
+    cfg = config if config is not None else AdaptationConfig()
+    x = inputs if isinstance(inputs, IndicatorInputs) else indicator_inputs(inputs, cfg)
+    return IndicatorValues(
+        band_error=normalised_indicator(
+            x.band_error_rad, cfg.band_error_target_rad, cfg.band_error_threshold_rad
+        ),
+        velocity_error=normalised_indicator(
+            x.velocity_error_rad_s,
+            cfg.velocity_error_target_rad_s,
+            cfg.velocity_error_threshold_rad_s,
+        ),
+        # deficit = S* − S: value −S against target −S*
+        score_deficit=normalised_indicator(-x.score, -cfg.score_target, cfg.score_threshold),
+    )
+
+
+def delta_k(indicators: IndicatorValues, config: AdaptationConfig | None = None) -> float:
+    """Δk of [MIAO] Eq. 15 with the config's weights; Δk > 0 eases the next task."""
+    cfg = config if config is not None else AdaptationConfig()
+    return weighted_adjustment(indicators.as_tuple(), cfg.weights)
+
+
+def delta_k_range(config: AdaptationConfig | None = None) -> tuple[float, float]:
+    """Smallest and largest Δk any task can produce under ``config``.
+
+    Errors are ≥ 0 and the score lies in [0, 100], so e'_band ≥ −x*/thr,
+    e'_score ∈ [(S* − 100)/thr, S*/thr], everything within [−1, 1].
+    """
+    cfg = config if config is not None else AdaptationConfig()
+    lo = (
+        max(-cfg.band_error_target_rad / cfg.band_error_threshold_rad, -1.0),
+        max(-cfg.velocity_error_target_rad_s / cfg.velocity_error_threshold_rad_s, -1.0),
+        max((cfg.score_target - 100.0) / cfg.score_threshold, -1.0),
+    )
+    hi = (1.0, 1.0, min(cfg.score_target / cfg.score_threshold, 1.0))
+    w = cfg.weights
+    return (
+        sum(wi * e for wi, e in zip(w, lo, strict=True)),
+        sum(wi * e for wi, e in zip(w, hi, strict=True)),
+    )
+
+
+# ---------------------------------------------------------------- applying Δk
+
+# exp() argument cap: beyond it the step saturates at a bound anyway.
+_MAX_LOG_STEP = 700.0
+
+
+def _scaled(value: float, log_step: float, lo: float, hi: float) -> tuple[float, ClipSide | None]:
+    # value·exp(0) is exactly value, so Δk = 0 leaves an in-bounds value untouched.
+    raw = value * math.exp(max(-_MAX_LOG_STEP, min(_MAX_LOG_STEP, log_step)))
+    if raw < lo:
+        return lo, "min"
+    if raw > hi:
+        return hi, "max"
+    return raw, None
+
+
+def step_difficulty(
+    before: Difficulty,
+    delta_k: float,
+    bounds: DifficultyBounds | None = None,
+    config: AdaptationConfig | None = None,
+) -> tuple[Difficulty, dict[str, ClipSide]]:
+    """Move the difficulty by Δk within ``bounds``; return it and the clipped fields.
+
+    d' = clip(d·e^(g_d·Δk)), v' = clip(v·e^(−g_v·Δk)), s' = clip(s·e^(−g_s·Δk))
+    (our choice: a dimensionless Δk becomes a relative step, so one number
+    moves parameters in different units). The dict maps each field a bound
+    held (``band_width_deg``, ``speed_dps``, ``peak_scale``) to ``"min"`` or
+    ``"max"``. A difficulty already outside tightened bounds is clipped too.
+    """
+    if not math.isfinite(delta_k):
+        raise ValueError(f"delta_k must be finite, got {delta_k!r}")
+    b = bounds if bounds is not None else DifficultyBounds()
+    cfg = config if config is not None else AdaptationConfig()
+    clipped: dict[str, ClipSide] = {}
+    values: dict[str, float] = {}
+    for name, log_step, lo, hi in (
+        (
+            "band_width_deg",
+            cfg.gain_band_width * delta_k,
+            b.band_width_min_deg,
+            b.band_width_max_deg,
+        ),
+        ("speed_dps", -cfg.gain_speed * delta_k, b.speed_min_dps, b.speed_max_dps),
+        ("peak_scale", -cfg.gain_peak_scale * delta_k, b.peak_scale_min, b.peak_scale_max),
+    ):
+        values[name], side = _scaled(getattr(before, name), log_step, lo, hi)
+        if side is not None:
+            clipped[name] = side
+    return Difficulty(**values), clipped
+
+
+# ---------------------------------------------------------------- subject range
+
+
+class RomSource(StrEnum):
+    """Where a range of motion came from (SPEC §8)."""
+
+    ASSESSMENT = "assessment"
+    THERAPIST = "therapist"
+    ANTHROPOMETRIC = "anthropometric"
+
+
+def _trace_range(name: str, x: npt.ArrayLike) -> tuple[float, float]:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1 or a.shape[0] == 0:
+        raise ValueError(f"{name} must be a non-empty one-dimensional array, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ValueError(f"{name} contains NaN or infinite samples")
+    return float(np.min(a)), float(np.max(a))
+
+
+class RangeOfMotion(BaseModel):
+    """Per-terminal range of motion, rad, each terminal in its own frame (SPEC §1, §8).
+
+    Terminal 1 is the left handle, terminal 2 the right; mirror-symmetric
+    motion is θ1 = θ2, so a task (one reference for both) must fit both ranges.
+    Angles lie in [−π, π]; each minimum below its maximum.
+    """
+
+    model_config = _STRICT
+
+    theta_1_min_rad: float = Field(ge=-math.pi, le=math.pi, description="terminal 1 lowest angle")
+    theta_1_max_rad: float = Field(ge=-math.pi, le=math.pi, description="terminal 1 highest angle")
+    theta_2_min_rad: float = Field(ge=-math.pi, le=math.pi, description="terminal 2 lowest angle")
+    theta_2_max_rad: float = Field(ge=-math.pi, le=math.pi, description="terminal 2 highest angle")
+    source: RomSource = RomSource.THERAPIST
+
+    @field_validator("theta_1_max_rad", "theta_2_max_rad")
+    @classmethod
+    def _above_min(cls, value: float, info: ValidationInfo) -> float:
+        return _check_above_min(cls.__name__, value, info)
+
+    @classmethod
+    def from_degrees(
+        cls,
+        theta_1_min_deg: float,
+        theta_1_max_deg: float,
+        theta_2_min_deg: float,
+        theta_2_max_deg: float,
+        source: RomSource = RomSource.THERAPIST,
+    ) -> RangeOfMotion:
+        """Therapist entry in degrees (the backend's ``rom_left/right_*_deg``)."""
+        return cls(
+            theta_1_min_rad=math.radians(theta_1_min_deg),
+            theta_1_max_rad=math.radians(theta_1_max_deg),
+            theta_2_min_rad=math.radians(theta_2_min_deg),
+            theta_2_max_rad=math.radians(theta_2_max_deg),
+            source=source,
+        )
+
+    @classmethod
+    def from_assessment(
+        cls, theta_1_rad: npt.ArrayLike, theta_2_rad: npt.ArrayLike
+    ) -> RangeOfMotion:
+        """Range of motion from an assessment: min and max of each terminal's trace, rad."""
+        lo1, hi1 = _trace_range("theta_1_rad", theta_1_rad)
+        lo2, hi2 = _trace_range("theta_2_rad", theta_2_rad)
+        return cls(
+            theta_1_min_rad=lo1,
+            theta_1_max_rad=hi1,
+            theta_2_min_rad=lo2,
+            theta_2_max_rad=hi2,
+            source=RomSource.ASSESSMENT,
+        )
+
+    @property
+    def common_rad(self) -> tuple[float, float]:
+        """Angles both terminals can reach: (max of minima, min of maxima); may be empty."""
+        return (
+            max(self.theta_1_min_rad, self.theta_2_min_rad),
+            min(self.theta_1_max_rad, self.theta_2_max_rad),
+        )
+
+
+class SubjectLimits(BaseModel):
+    """Position limits and task window of one subject (SPEC §3, §8).
+
+    The position limits (where the safety supervisor trips) are the range of
+    motion itself, per terminal. The peaks — what adaptation scales — must
+    keep their whole band θ_ref ± d/2 at least ``margin_rad`` inside the
+    range both terminals share: every peak lies in the task window
+    [common_min + margin + d/2, common_max − margin − d/2]. The base angle is
+    the protocol's rest position and need only lie inside the shared range,
+    as :meth:`~training.schemas.TaskParameters.check_rom` requires.
+    """
+
+    model_config = _STRICT
+
+    rom: RangeOfMotion
+    margin_rad: float = Field(DEFAULT_TASK_MARGIN_RAD, ge=0, description="band-edge clearance")
+
+    @model_validator(mode="after")
+    def _room(self) -> Self:
+        lo, hi = self.rom.common_rad
+        if not hi - lo > 2.0 * self.margin_rad:
+            raise ValueError(
+                f"no room for a task: the terminals share [{math.degrees(lo):.1f}, "
+                f"{math.degrees(hi):.1f}]° and margin_rad={self.margin_rad:g} "
+                f"({math.degrees(self.margin_rad):.1f}°) is needed on each side"
+            )
+        return self
+
+    def position_limits_rad(self) -> dict[str, float]:
+        """``theta_{1,2}_{min,max}_rad``: keyword arguments of the gateway's SafetyLimits."""
+        return {
+            f"theta_{k}_{b}_rad": float(getattr(self.rom, f"theta_{k}_{b}_rad"))
+            for k in (1, 2)
+            for b in ("min", "max")
+        }
+
+    def position_limits_deg(self) -> dict[str, float]:
+        """``theta_{1,2}_{min,max}_deg``: the backend's PositionLimits fields."""
+        return {
+            key.replace("_rad", "_deg"): math.degrees(v)
+            for key, v in self.position_limits_rad().items()
+        }
+
+    def task_window_rad(self, band_width_rad: float) -> tuple[float, float]:
+        """Where the base angle and every peak of a task with band d must lie, rad.
+
+        Raises ValueError when the band is too wide to fit the shared range.
+        """
+        if not (math.isfinite(band_width_rad) and band_width_rad > 0):
+            raise ValueError(f"band_width_rad must be positive and finite, got {band_width_rad!r}")
+        lo, hi = self.rom.common_rad
+        inset = self.margin_rad + 0.5 * band_width_rad
+        w_lo, w_hi = lo + inset, hi - inset
+        if not w_lo < w_hi:
+            raise ValueError(
+                f"band {math.degrees(band_width_rad):.2f}° plus margin "
+                f"{math.degrees(self.margin_rad):.1f}° each side does not fit the shared range "
+                f"[{math.degrees(lo):.1f}, {math.degrees(hi):.1f}]°"
+            )
+        return w_lo, w_hi
+
+    def task_window_deg(self, band_width_deg: float) -> tuple[float, float]:
+        """:meth:`task_window_rad` in degrees, for :class:`TaskParameters` peaks."""
+        lo, hi = self.task_window_rad(math.radians(band_width_deg))
+        return math.degrees(lo), math.degrees(hi)
+
+
+def subject_limits(
+    rom: RangeOfMotion, margin_rad: float = DEFAULT_TASK_MARGIN_RAD
+) -> SubjectLimits:
+    """Position limits and task window from an assessment or therapist entry (SPEC §8)."""
+    return SubjectLimits(rom=rom, margin_rad=margin_rad)
+
+
+# ---------------------------------------------------------------- the next task
+
+
+class RealisedTask(BaseModel):
+    """The next task as it will run, and what shaped it."""
+
+    model_config = _STRICT
+
+    task: TaskParameters
+    peak_scale: float = Field(gt=0, description="requested amplitude scale s")
+    clamped_peaks: tuple[int, ...] = Field(
+        default=(), description="0-based periods whose peak was held at the task window"
+    )
+    duration_shrink: float = Field(
+        1.0, gt=0, le=1, description="factor on all amplitudes so the ramps fit the duration"
+    )
+    task_window_deg: tuple[float, float] | None = None
+
+
+def _realise(
+    nominal: TaskParameters,
+    band_width_deg: float,
+    speed_dps: float,
+    peak_scale: float,
+    limits: SubjectLimits | None,
+) -> RealisedTask:
+    base = nominal.base_angle_deg
+    peaks = [base + peak_scale * (p - base) for p in nominal.peaks_deg]
+    window: tuple[float, float] | None = None
+    clamped: list[int] = []
+    if limits is not None:
+        common = tuple(math.degrees(a) for a in limits.rom.common_rad)
+        if not common[0] <= base <= common[1]:
+            raise ValueError(
+                f"base_angle_deg={base:g} lies outside the range both terminals share "
+                f"[{common[0]:.2f}, {common[1]:.2f}]°"
+            )
+        window = limits.task_window_deg(band_width_deg)
+        lo, hi = window
+        for j, p in enumerate(peaks):
+            q = min(max(p, lo), hi)
+            if (q - base) * (p - base) <= 0.0:
+                # the window lies on the other side of the base: a held peak
+                # would reverse the period or leave no motion at all
+                raise ValueError(
+                    f"peaks_deg[{j}]: no room for motion from base_angle_deg={base:g} towards "
+                    f"{p:.2f}° inside the task window [{lo:.2f}, {hi:.2f}]°"
+                )
+            if q != p:
+                clamped.append(j)
+                peaks[j] = q
+    # Keep the protocol's duration: if the ramps at v no longer fit, shrink the
+    # amplitudes (the easier direction), as generate_task_set does.
+    free = nominal.duration_s - nominal.lead_in_s - 2.0 * len(peaks) * nominal.min_dwell_s
+    if not free > 0:
+        raise ValueError("lead-in and minimum dwells leave no time for the ramps")
+    ramps = sum(2.0 * abs(p - base) for p in peaks) / speed_dps
+    shrink = 1.0
+    if ramps > free:
+        shrink = free / ramps * (1.0 - 1e-12)
+        peaks = [base + shrink * (p - base) for p in peaks]
+    task = TaskParameters.model_validate(
+        {
+            **nominal.model_dump(),
+            "band_width_deg": band_width_deg,
+            "speed_dps": speed_dps,
+            "peaks_deg": peaks,
+        }
+    )
+    return RealisedTask(
+        task=task,
+        peak_scale=peak_scale,
+        clamped_peaks=tuple(clamped),
+        duration_shrink=shrink,
+        task_window_deg=window,
+    )
+
+
+def apply_difficulty(
+    nominal: TaskParameters, difficulty: Difficulty, limits: SubjectLimits | None = None
+) -> RealisedTask:
+    """The next task: ``nominal`` with the adapted band, speed and scaled peaks.
+
+    Peaks become base + s·(A_j − base); with ``limits`` each is held inside
+    the subject's task window (the base angle must lie inside the shared
+    range of motion, else ValueError).
+    Duration, lead-in, dwell rule and base are the protocol's; if the ramps at
+    the new speed no longer fit the duration, all amplitudes shrink by one
+    factor until they do (``duration_shrink``). Both limits only ever make
+    the task easier than requested, never harder.
+    """
+    return _realise(
+        nominal, difficulty.band_width_deg, difficulty.speed_dps, difficulty.peak_scale, limits
+    )
+
+
+def fit_task_to_range(task: TaskParameters, limits: SubjectLimits) -> RealisedTask:
+    """Hold a task's peaks inside the subject's task window, nothing else changed."""
+    return _realise(task, task.band_width_deg, task.speed_dps, 1.0, limits)
+
+
+# ---------------------------------------------------------------- the record
+
+
+class AdjustmentRecord(BaseModel):
+    """One adaptation step with everything needed to explain it (SPEC §8)."""
+
+    model_config = _STRICT
+
+    version: Literal[1] = 1
+    inputs: IndicatorInputs
+    config: AdaptationConfig = Field(description="metrics, targets, thresholds, weights, gains")
+    bounds: DifficultyBounds
+    indicators: IndicatorValues = Field(description="e' per indicator ([MIAO] Eq. 12–14)")
+    contributions: IndicatorValues = Field(description="ω·e' per indicator (terms of Eq. 15)")
+    delta_k: float = Field(description="Δk ([MIAO] Eq. 15); > 0 eases the next task")
+    before: Difficulty
+    after: Difficulty
+    clipped_at: dict[str, ClipSide] = Field(
+        default_factory=dict, description="parameters held at a bound: field → min/max"
+    )
+    next_task: RealisedTask | None = None
+
+    @property
+    def clipped(self) -> bool:
+        """True when a therapist bound held at least one parameter."""
+        return bool(self.clipped_at)
+
+    @property
+    def direction(self) -> Literal["easier", "harder", "unchanged"]:
+        """Sign of Δk in words (the bounds may still have held the parameters)."""
+        if self.delta_k > 0:
+            return "easier"
+        if self.delta_k < 0:
+            return "harder"
+        return "unchanged"
+
+
+def adapt(
+    metrics: TaskMetrics | IndicatorInputs,
+    before: Difficulty,
+    config: AdaptationConfig | None = None,
+    bounds: DifficultyBounds | None = None,
+    *,
+    next_task: TaskParameters | None = None,
+    limits: SubjectLimits | None = None,
+) -> AdjustmentRecord:
+    """One task's adaptation step: indicators → Δk → next difficulty (SPEC §8).
+
+    ``metrics`` is the finished task's :class:`~training.metrics.TaskMetrics`
+    (or the three inputs directly); ``before`` the difficulty it ran at. With
+    ``next_task`` (the protocol's nominal next task) the record also holds the
+    realised next task (:func:`apply_difficulty`), bounded by ``limits``.
+    """
+    cfg = config if config is not None else AdaptationConfig()
+    b = bounds if bounds is not None else DifficultyBounds()
+    if limits is not None and next_task is None:
+        raise ValueError("limits bound the next task: pass next_task with them")
+    inputs = metrics if isinstance(metrics, IndicatorInputs) else indicator_inputs(metrics, cfg)
+    ind = compute_indicators(inputs, cfg)
+    terms = [w * e for w, e in zip(cfg.weights, ind.as_tuple(), strict=True)]
+    dk = delta_k(ind, cfg)
+    after, clipped = step_difficulty(before, dk, b, cfg)
+    realised = apply_difficulty(next_task, after, limits) if next_task is not None else None
+    return AdjustmentRecord(
+        inputs=inputs,
+        config=cfg,
+        bounds=b,
+        indicators=ind,
+        contributions=IndicatorValues(
+            band_error=terms[0], velocity_error=terms[1], score_deficit=terms[2]
+        ),
+        delta_k=dk,
+        before=before,
+        after=after,
+        clipped_at=clipped,
+        next_task=realised,
+    )
