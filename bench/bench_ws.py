@@ -198,6 +198,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             return _rss_kib() + _rss_kib(ws_pid)
 
         rss_start = rss()
+        rss_ws_start = _rss_kib(ws_pid)
         rss_samples: list[int] = []
         max_q = 0
         stalled_session = None
@@ -214,6 +215,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             await asyncio.wait({phase1_over}, timeout=0.5)
         span_1 = time.perf_counter() - t_1
         rss_end = rss_samples[-1] if rss_samples else rss()
+        rss_ws_growth = _rss_kib(ws_pid) - rss_ws_start if ws_pid is not None else None
         result = json.loads(out_path.read_text())
 
         # ---- phase 2: lateness, 0 clients against 20 (one stalled), in
@@ -298,6 +300,8 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "p99_us_0_clients": round(p99_a, 1),
             "p99_us_20_clients": round(p99_b, 1),
             "ratio": round(p99_b / p99_a, 3) if p99_a > 0 else None,
+            # Robust to a burst of VM noise landing in one window only.
+            "ratio_median_of_cycles": round(float(np.median(per_cycle)), 3),
             "ratio_per_cycle": [round(r, 3) for r in per_cycle],
             "p50_us_0_clients": round(float(np.percentile(all_a, 50)) * 1e6, 1),
             "p50_us_20_clients": round(float(np.percentile(all_b, 50)) * 1e6, 1),
@@ -314,6 +318,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "rss_kib_clients_connected": rss_start,
             "rss_kib_after": rss_end,
             "growth_kib": rss_end - rss_start,
+            "growth_kib_websocket_process": rss_ws_growth,
             "rss_kib_max": max(rss_samples, default=rss_end),
             # Every ~5 s while the readers are connected: a trend, not a step.
             "rss_kib_timeline": rss_samples[::10],
@@ -336,10 +341,10 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0,
                    help="seconds with 20 clients (one stalled); default 60")
-    p.add_argument("--cycles", type=int, default=6,
-                   help="lateness: alternating windows of 0 and 20 clients; default 6")
-    p.add_argument("--window", type=float, default=5.0,
-                   help="lateness: seconds per window; default 5")
+    p.add_argument("--cycles", type=int, default=10,
+                   help="lateness: alternating windows of 0 and 20 clients; default 10")
+    p.add_argument("--window", type=float, default=3.0,
+                   help="lateness: seconds per window; default 3")
     p.add_argument("--settle", type=float, default=0.5,
                    help="lateness: seconds after the clients left before a 0-client window")
     p.add_argument("--warmup", type=float, default=2.0)

@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="compact single-line JSON")
     b.add_argument("--ticks", type=_positive_int, default=20_000, help="un-paced ticks")
     b.add_argument(
-        "--lateness-ticks", type=_positive_int, default=3_000, help="paced ticks per side"
+        "--lateness-ticks", type=_positive_int, default=20_000,
+        help="paced ticks per side, in alternating 1 s blocks",
     )
     from gateway import batch
 

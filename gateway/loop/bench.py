@@ -87,9 +87,20 @@ def _pcts(x: np.ndarray) -> tuple[float, float]:
 
 
 def run_bench(
-    ticks: int = 20_000, lateness_ticks: int = 3_000, blocks: int = 6, realtime: bool = True
+    ticks: int = 20_000,
+    lateness_ticks: int = 20_000,
+    blocks: int | None = None,
+    realtime: bool = True,
 ) -> dict[str, Any]:
-    """Measure the three DESIGN §4 figures; see the module docstring."""
+    """Measure the three DESIGN §4 figures; see the module docstring.
+
+    ``blocks`` (default: one per 1000 paced ticks, i.e. 1 s blocks): the
+    machine's noise drifts over seconds, so short alternating blocks and a
+    p99 over 20,000 ticks per side (200 ticks above it) keep the ratio from
+    comparing two moments instead of two loops.
+    """
+    if blocks is None:
+        blocks = max(1, lateness_ticks // 200)
     # 1. Un-paced throughput of the full chain.
     setup = SimSetup(mode=LoopMode.FAST)
     eng = setup.engine
