@@ -275,9 +275,13 @@ class StreamProcess:
             child.writer.write(encode_frame(op, head, body))
 
     def broadcast(self, message: Any) -> None:
-        """Send a non-samples message to every client (never dropped)."""
-        if self._clients:
-            self._send("broadcast", None, encode_message(message).encode())
+        """Send a non-samples message to every client (never dropped).
+
+        Sent even when no client is known here: one may have joined in the
+        child a moment before its ``client`` frame arrives (events are rare,
+        and the child drops them when nobody is connected).
+        """
+        self._send("broadcast", None, encode_message(message).encode())
 
     def push_state(self) -> None:
         """Send state now even if nothing compared as changed."""
