@@ -64,11 +64,6 @@ async def _until(cond: Any, timeout_s: float = 30.0) -> None:
             await asyncio.sleep(0.02)
 
 
-def _thread_cpu_s() -> float:
-    """CPU time of the calling thread (the gateway's event loop thread)."""
-    return time.thread_time()
-
-
 def _rss_kib(pid: int | str | None = "self") -> int:
     if pid is None:
         return 0
@@ -231,21 +226,21 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         for _ in range(args.cycles):
             await _until(lambda: not app.server.clients)
             await asyncio.sleep(args.settle)
-            ta, ca, oa, a0 = time.perf_counter(), _thread_cpu_s(), stats.overruns, stats.ticks
+            ta, ca, oa, a0 = time.perf_counter(), time.thread_time(), stats.overruns, stats.ticks
             await asyncio.sleep(args.window)
             window_a = stats.recent()[-(stats.ticks - a0):]
             time_a += time.perf_counter() - ta
-            cpu_a += _thread_cpu_s() - ca
+            cpu_a += time.thread_time() - ca
             over_a += stats.overruns - oa
             proc.stdin.write(b"go\n")
             await proc.stdin.drain()
             await _until(lambda: len(app.server.clients) >= args.clients)
-            tb, cb, ob, b0 = time.perf_counter(), _thread_cpu_s(), stats.overruns, stats.ticks
+            tb, cb, ob, b0 = time.perf_counter(), time.thread_time(), stats.overruns, stats.ticks
             line = await proc.stdout.readline()  # the window is over
             assert line.strip() == b"done", line
             window_b = stats.recent()[-(stats.ticks - b0):]
             time_b += time.perf_counter() - tb
-            cpu_b += _thread_cpu_s() - cb
+            cpu_b += time.thread_time() - cb
             over_b += stats.overruns - ob
             lat_a.append(window_a)
             lat_b.append(window_b)

@@ -105,7 +105,6 @@ class TickRing:
             raise ValueError(f"capacity must be >= 2, got {capacity}")
         self.capacity = capacity
         size = self.size_bytes(capacity)
-        self.writable = _attach_fd is None
         if _attach_fd is None:
             fd = os.memfd_create("duet-tick-ring", os.MFD_CLOEXEC)
             os.ftruncate(fd, size)  # zero-filled
@@ -118,7 +117,7 @@ class TickRing:
         # RSS stays flat while the ring fills instead of growing by 11 MiB
         # over its first minute, and no tick pays a page fault.
         pages = np.frombuffer(self._mm, dtype=np.uint8)[:: mmap.PAGESIZE]
-        if self.writable:
+        if _attach_fd is None:
             pages[:] = 0
         else:
             int(pages.sum())

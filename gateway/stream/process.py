@@ -26,7 +26,7 @@ import os
 import socket
 import sys
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +41,13 @@ from gateway.stream.messages import (
     encode_message,
     parse_client_message,
 )
-from gateway.stream.server import AuthPolicy, AuthResult, ClientInfo, ServerConfig
-from gateway.stream.worker import config_to_wire
+from gateway.stream.server import (
+    AuthPolicy,
+    AuthResult,
+    ClientInfo,
+    ServerConfig,
+    StreamServer,
+)
 
 __all__ = ["ClientStats", "RemoteClient", "StreamProcess", "StreamProcessError"]
 
@@ -78,13 +83,12 @@ class ClientStats:
     connected: bool = True
 
     def update(self, snap: dict[str, Any]) -> None:
-        for name in ("auth", "queue_len", "max_queue_seen", "dropped_batches",
-                     "dropped_samples", "sent", "close_code"):
-            if name in snap:
-                setattr(self, name, snap[name])
+        """Take the counters of a :meth:`ClientSession.snapshot`."""
+        for name in snap.keys() & _REPORTED:
+            setattr(self, name, snap[name])
 
 
-_COUNTERS = ("batches", "samples_sent", "disconnected_slow", "disconnected_abuse", "connections")
+_REPORTED = frozenset(f.name for f in fields(ClientStats)) - {"peer", "connected"}
 
 CommandHandler = Callable[[ClientInfo, ClientMessage], Awaitable[Any]]
 
@@ -235,7 +239,7 @@ class StreamProcess:
         auth = {"development": self._auth.development, "secret": self._auth.secret}
         head = {
             "host": self._host, "port": self._port, "dt_s": self.dt_s,
-            "config": config_to_wire(self.config), "auth": auth,
+            "config": self.config.to_wire(), "auth": auth,
             "hello": encode_message(self._hello("none")),
         }
         writer.write(encode_frame("init", head, encode_message(self._state()).encode()))
@@ -379,15 +383,14 @@ class StreamProcess:
                 if gone is not None:
                     gone.update(snap)
                     gone.connected = False
+                    if not self._clients and self._on_last_client_gone is not None:
+                        self._on_last_client_gone()
         elif op == "stats":
             for snap in head.get("clients", []):
                 known = self._clients.get(str(snap.get("peer")))
                 if known is not None:
                     known.update(snap)
             self._take_counters(head)
-        elif op == "last_client_gone":
-            if self._on_last_client_gone is not None:
-                self._on_last_client_gone()
         elif op == "ready":
             if not child.ready.done():
                 child.ready.set_result(int(head["port"]))
@@ -400,7 +403,8 @@ class StreamProcess:
 
     def _take_counters(self, head: dict[str, Any]) -> None:
         self._last = {k: v for k, v in head.items()
-                      if k in _COUNTERS and isinstance(v, int) and not isinstance(v, bool)}
+                      if k in StreamServer.COUNTERS and isinstance(v, int)
+                      and not isinstance(v, bool)}
 
     async def _command(self, head: dict[str, Any], body: bytes) -> None:
         cid = head.get("id")

@@ -42,7 +42,7 @@ import urllib.parse
 import weakref
 from collections import deque
 from collections.abc import Awaitable, Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -206,6 +206,14 @@ class ServerConfig:
     #: several batches rather than in one huge frame).
     max_rows_per_batch: int = 8192
 
+    def to_wire(self) -> dict[str, Any]:
+        """Plain JSON data (for the websocket process's ``init`` frame)."""
+        return asdict(self)
+
+    @classmethod
+    def from_wire(cls, raw: dict[str, Any]) -> ServerConfig:
+        return cls(**{**raw, "origins": tuple(raw.get("origins", ()))})
+
 
 class ClientInfo(Protocol):
     """Who sent a command: a :class:`ClientSession` here, or its stand-in in
@@ -342,6 +350,13 @@ class StreamServer:
         self.disconnected_slow = 0
         self.disconnected_abuse = 0
         self.connections = 0
+
+    #: The counters :meth:`counters` reports (and the websocket process relays).
+    COUNTERS = ("batches", "samples_sent", "disconnected_slow", "disconnected_abuse",
+                "connections")
+
+    def counters(self) -> dict[str, int]:
+        return {name: getattr(self, name) for name in self.COUNTERS}
 
     # ------------------------------------------------------------ lifecycle
     async def start(self, host: str, port: int) -> None:

@@ -20,7 +20,8 @@ here → gateway
     ``ready`` (the port it listens on) or ``fatal`` (could not listen),
     ``command`` (a validated client message, with who sent it; the client's
     next message waits for the reply, as in-process), ``client`` (joined or
-    left, with its counters), ``stats`` (every 0.5 s), ``last_client_gone``.
+    left, with the server's counters), ``stats`` (every 0.5 s). The gateway
+    knows the last client is gone when a ``client`` frame leaves none.
 
 It exits when the gateway closes the socket or dies (end of stream), so it
 never outlives the gateway; Ctrl-C in a terminal goes to the gateway, which
@@ -63,18 +64,6 @@ STATS_PERIOD_S = 0.5
 SETTLE_ROWS = 1
 
 
-def config_to_wire(config: ServerConfig) -> dict[str, Any]:
-    from dataclasses import asdict
-
-    return asdict(config)
-
-
-def config_from_wire(raw: dict[str, Any]) -> ServerConfig:
-    fields = dict(raw)
-    fields["origins"] = tuple(fields.get("origins", ()))
-    return ServerConfig(**fields)
-
-
 class Worker:
     def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
                  ring: TickRing) -> None:
@@ -114,21 +103,13 @@ class Worker:
         snap = client.snapshot()
         if not joined and snap["close_code"] is None:
             snap["close_code"] = client.ws.close_code
-        counters = self._stats()
-        del counters["clients"]
-        self._send("client", {"joined": joined, "client": snap, **counters})
+        assert self.server is not None
+        self._send("client", {"joined": joined, "client": snap, **self.server.counters()})
 
     def _stats(self) -> dict[str, Any]:
         srv = self.server
         assert srv is not None
-        return {
-            "clients": [c.snapshot() for c in srv.clients],
-            "batches": srv.batches,
-            "samples_sent": srv.samples_sent,
-            "disconnected_slow": srv.disconnected_slow,
-            "disconnected_abuse": srv.disconnected_abuse,
-            "connections": srv.connections,
-        }
+        return {"clients": [c.snapshot() for c in srv.clients], **srv.counters()}
 
     async def _report_stats(self) -> None:
         while True:
@@ -151,10 +132,9 @@ class Worker:
         self.server = StreamServer(
             self.ring, float(head["dt_s"]),
             hello=self._hello_for, state=self._current_state, on_command=self._command,
-            on_last_client_gone=lambda: self._send("last_client_gone"),
             on_client=self._on_client,
             auth=AuthPolicy(bool(auth["development"]), auth.get("secret")),
-            config=config_from_wire(head["config"]), settle_rows=SETTLE_ROWS,
+            config=ServerConfig.from_wire(head["config"]), settle_rows=SETTLE_ROWS,
         )
         try:
             await self.server.start(str(head["host"]), int(head["port"]))
