@@ -88,6 +88,8 @@ from gateway.stream.server import (
     StreamServer,
     check_bind_host,
 )
+from training.envelope import Envelope, EnvelopeError, effective_envelope, intersect
+from training.envelope import protocol_violations as envelope_violations
 from training.protocol import Step, get_template, validate_protocol
 from training.reference import Reference
 from training.schemas import ProtocolSpec
@@ -182,8 +184,12 @@ class _DriverSwitch:
     """Simulated limbs: the virtual subject, or the browser driving the active limb.
 
     ``--interactive`` starts with the browser; otherwise the virtual subject
-    drives until a ``limb_input`` (or ``set_driver``) hands the limb over. The
-    hand-over is bumpless: the interactive limb starts from where the handles are.
+    drives until a ``limb_input`` (or ``set_driver``) hands the limb over. Both
+    hand-overs are bumpless: the interactive limb starts from where the handles
+    are and how fast they move; handed back, the virtual subject starts from the
+    browser's commanded state (angle, velocity, drive torque) and blends onto its
+    own plan at bounded acceleration (issue 12: jumping back tripped the
+    acceleration limit).
     """
 
     def __init__(self, subject: Any, interactive: Any, browser: bool) -> None:
@@ -192,8 +198,12 @@ class _DriverSwitch:
         self.browser = browser  # read by the tick thread: a plain bool swap
 
     def torques(self, t_s: float, state: Any) -> tuple[float, float]:
-        source = self.interactive if self.browser else self.subject
-        result: tuple[float, float] = source.torques(t_s, state)
+        result: tuple[float, float]
+        if self.browser:
+            self.subject.note_time(t_s)  # the subject's task clock runs on
+            result = self.interactive.torques(t_s, state)
+        else:
+            result = self.subject.torques(t_s, state)
         return result
 
     def use_browser(self, on: bool) -> bool:
@@ -202,6 +212,9 @@ class _DriverSwitch:
             return False
         if on:
             self.interactive.rebase()
+        else:
+            limb = self.interactive
+            self.subject.rebase(limb.target_rad, limb.target_w_rad_s, limb.breakdown.drive_nm)
         self.browser = on
         return True
 
@@ -326,15 +339,22 @@ class GatewayApp:
             rig, self.limb, hooks = _build_sim(opts)
             self.rig_kind = "sim"
         elif opts.rig.startswith("serial:") and len(opts.rig) > len("serial:"):
-            rig = _build_serial(opts.rig.removeprefix("serial:"), opts.limits or SafetyLimits())
+            rig = _build_serial(opts.rig.removeprefix("serial:"),
+                                self._gateway_limits(settings, opts, None))
             self.rig_kind = "serial"
         else:
             raise ConfigError(f"--rig: expected 'sim' or 'serial:PORT', got {opts.rig!r}")
         self.rig = rig
+        # The envelope only narrows (DESIGN §1): the rig's hard limits (settings
+        # ∩ what the firmware reports) bound everything a session may set.
+        self.default_limits = self._gateway_limits(settings, opts, rig)
+        self.hard_envelope = self.default_limits.envelope
+        send = getattr(rig, "send_limits", None)
+        if self.rig_kind == "serial" and callable(send):
+            send(self.default_limits)  # before activate(): only stored, sent at activation
         mode = opts.loop_mode or (
             LoopMode.SELF_CLOCKED if self.rig_kind == "sim" else LoopMode.DEVICE_CLOCKED
         )
-        self.default_limits = opts.limits or SafetyLimits()
         self.engine = TickEngine(rig, mode=mode, limits=self.default_limits)
         # Every simulator accepts limb input (the browser can take over the limb).
         self.interactive = self.rig_kind == "sim"
@@ -368,7 +388,7 @@ class GatewayApp:
         )
         server_cfg = opts.server
         if not server_cfg.origins:
-            server_cfg = replace(server_cfg, origins=tuple(settings.gateway_allowed_origins))
+            server_cfg = replace(server_cfg, origins=settings.allowed_origins)
         server_type = StreamProcess if opts.stream_process else StreamServer
         self.server: StreamProcess | StreamServer = server_type(
             self.engine.ring,
@@ -706,36 +726,78 @@ class GatewayApp:
             # The backend's session is the source of truth for what to run.
             try:
                 spec = validate_protocol(assigned.protocol)
-                limits = self._session_limits(assigned.position_limits_deg)
-            except (ValidationError, ValueError, TypeError) as exc:
+                limits = self._session_limits(assigned)
+            except (ValidationError, ValueError, TypeError, KeyError) as exc:
                 text = _validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
                 raise ProtocolError(f"assigned session is invalid: {text}", "session_id",
                                     cmd) from None
+            self._check_fits(spec, limits, "session_id", cmd)
         elif msg.protocol is not None:
             try:
                 spec = get_template(msg.protocol)
             except ValueError as exc:
                 raise ProtocolError(str(exc), "protocol", cmd) from None
+            self._check_fits(spec, self.default_limits, "protocol", cmd)
         else:
             try:
                 spec = validate_protocol(msg.spec)
             except ValidationError as exc:
                 raise ProtocolError(_validation_text(exc), "spec", cmd) from None
+            self._check_fits(spec, self.default_limits, "spec", cmd)
         self._run_task = asyncio.create_task(self._run_protocol(spec, assignment, limits))
 
-    def _session_limits(self, limits_deg: dict[str, float]) -> SafetyLimits:
-        """The assignment's position limits (°) over the gateway's other limits."""
-        values = self.default_limits.model_dump()
-        for side in (1, 2):
-            for end in ("min", "max"):
-                key = f"theta_{side}_{end}_deg"
-                if key in limits_deg:
-                    values[f"theta_{side}_{end}_rad"] = math.radians(float(limits_deg[key]))
-        return SafetyLimits(**values)
+    @staticmethod
+    def _gateway_limits(settings: GatewaySettings, opts: AppOptions,
+                        rig: Rig | None) -> SafetyLimits:
+        """The rig's limits outside a session: settings ∩ firmware ∩ ``opts.limits``.
+
+        ``opts.limits`` (tests, tools) may narrow the position limits and sets
+        the other limits; it never widens the rig's.
+        """
+        base = opts.limits or SafetyLimits()
+        reported = getattr(rig, "hard_limits", None)
+        try:
+            env = intersect([
+                ("rig limits (DUET_RIG_POSITION_*_DEG)", settings.rig_envelope),
+                ("firmware limits", reported if isinstance(reported, Envelope) else None),
+                ("gateway default limits", base.envelope),
+            ])
+        except EnvelopeError as exc:
+            raise ConfigError(f"position limits: {exc}") from None
+        return base.with_envelope(env)
+
+    def _session_limits(self, assignment: Assignment) -> SafetyLimits:
+        """The session's envelope: rig ∩ subject's range of motion ∩ session limits.
+
+        Raises EnvelopeError (a layer is malformed or the layers share no range).
+        """
+        rom = assignment.subject_rom_deg
+        env = effective_envelope(
+            self.hard_envelope,
+            subject=Envelope.from_deg(rom) if rom is not None else None,
+            session=Envelope.from_deg(assignment.position_limits_deg),
+        )
+        return self.default_limits.with_envelope(env)
+
+    @staticmethod
+    def _check_fits(spec: ProtocolSpec, limits: SafetyLimits, field: str, cmd: str) -> None:
+        """Refuse, before it starts, a protocol whose angles leave the envelope."""
+        bad = envelope_violations(spec, limits.envelope)
+        if bad:
+            where, what = next(iter(bad.items()))
+            more = f" (and {len(bad) - 1} more task(s))" if len(bad) > 1 else ""
+            raise ProtocolError(
+                f"protocol {spec.name!r} leaves the safety envelope: {where}: {what}{more}",
+                field, cmd)
 
     def _apply_limits(self, limits: SafetyLimits) -> None:
+        # Clamp whatever arrives to the rig's hard limits: nothing widens them,
+        # whatever path built ``limits`` (an empty intersection is refused).
+        limits = limits.with_envelope(
+            intersect([("rig limits", self.hard_envelope), ("requested", limits.envelope)]))
         # The host supervisor first; a serial rig's firmware backstop too (the
-        # driver widens them by its margins so the host trips first).
+        # driver widens them by its margins so the host trips first, but never
+        # beyond the firmware's own hard limits).
         self.engine.submit(SetLimits(limits))
         send = getattr(self.engine.rig, "send_limits", None)
         if callable(send):

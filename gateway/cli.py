@@ -118,7 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="logging level (default info)",
     )
     _add_serve_arguments(p)
-    sub = p.add_subparsers(dest="command", metavar="{experiment,bench,run-protocol,flush-outbox}")
+    sub = p.add_subparsers(
+        dest="command", metavar="{experiment,bench,run-protocol,flush-outbox,supervise}"
+    )
     ex = sub.add_parser("experiment", help="run one scripted experiment, print one JSON object")
     ex.add_argument("name", help="experiment name (see 'python -m gateway experiment list')")
     ex.add_argument("--json", action="store_true", help="compact single-line JSON")
@@ -133,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     batch.add_parser(sub)
     batch.add_flush_parser(sub)
+    # Listed for --help only: main() hands "supervise" its raw arguments (gateway.supervise).
+    sub.add_parser("supervise", add_help=False,
+                   help="run the gateway, restarting it with backoff (make run uses it)")
     return p
 
 
@@ -257,8 +262,14 @@ def _cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    raw = list(sys.argv[1:] if argv is None else argv)
+    if raw[:1] == ["supervise"]:
+        # Everything after "supervise" belongs to it (and, after "--", to the child gateway).
+        from gateway import supervise
+
+        return supervise.main(raw[1:])
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(raw)
     logging.basicConfig(
         level=getattr(logging, args.log_level.upper()),
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",

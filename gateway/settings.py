@@ -8,29 +8,75 @@ so one ``.env`` can configure both processes:
 ``DUET_BACKEND_URL``           e.g. http://127.0.0.1:8000; unset: uploads off
 ``DUET_RIG_TOKEN``             the rig's bearer token (``rig_…``); unset: uploads off
 ``DUET_GATEWAY_OUTBOX``        outbox directory (default ``var/outbox``)
-``DUET_GATEWAY_ALLOWED_ORIGINS``  comma-separated browser origins for the websocket
+``DUET_GATEWAY_ALLOWED_ORIGINS``  comma-separated browser origins for the websocket;
+                               unset: derived from ``DUET_BACKEND_URL`` (see
+                               :func:`default_allowed_origins`)
 ``DUET_GATEWAY_WS_PORT``       websocket port (default 8765; ``--ws-port`` wins)
 ``DUET_SECRET_KEY``            verifies websocket tickets outside development
+``DUET_RIG_POSITION_MIN_DEG``  the rig's hard lower position limit (default −30°)
+``DUET_RIG_POSITION_MAX_DEG``  the rig's hard upper position limit (default 150°)
 =============================  =====================================================
 """
 
 from __future__ import annotations
 
+import ipaddress
+import urllib.parse
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-__all__ = ["DEFAULT_ALLOWED_ORIGINS", "GatewaySettings"]
+from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
-#: The backend's own pages and the Vite dev server (``npm run dev``).
-DEFAULT_ALLOWED_ORIGINS: tuple[str, ...] = (
-    "http://127.0.0.1:8000",
-    "http://localhost:8000",
-    "http://127.0.0.1:5173",
-    "http://localhost:5173",
-)
+__all__ = ["DEFAULT_BACKEND_ORIGIN", "VITE_DEV_PORT", "GatewaySettings",
+           "default_allowed_origins"]
+
+#: Where the backend serves its pages when nothing says otherwise (``make run``).
+DEFAULT_BACKEND_ORIGIN = "http://127.0.0.1:8000"
+#: The Vite dev server's port (``npm run dev``; frontend/vite.config.ts ``server.port``).
+VITE_DEV_PORT = 5173
+
+
+def _loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _origin(scheme: str, host: str, port: int | None) -> str:
+    default_port = {"http": 80, "https": 443}.get(scheme)
+    shown = f"[{host}]" if ":" in host else host
+    # Browsers omit the scheme's default port from Origin.
+    return f"{scheme}://{shown}" if port in (None, default_port) else f"{scheme}://{shown}:{port}"
+
+
+def default_allowed_origins(backend_url: str | None) -> tuple[str, ...]:
+    """The browser origins that may open the websocket when none are configured.
+
+    The pages come from the backend, so its origin (from ``DUET_BACKEND_URL``)
+    is the one browsers send; a loopback backend is reachable as both
+    127.0.0.1 and localhost, which browsers treat as different origins, so
+    both are allowed. The Vite dev server's loopback origins are added for
+    ``npm run dev``. Pure; ``make run`` on ``DUET_PORT=9500`` gives
+    ``http://127.0.0.1:9500`` and ``http://localhost:9500`` this way.
+    """
+    url = urllib.parse.urlsplit(backend_url or DEFAULT_BACKEND_ORIGIN)
+    scheme = url.scheme.lower() or "http"
+    host = (url.hostname or "127.0.0.1").lower()
+    try:
+        port = url.port
+    except ValueError:  # not a port number: leave only what can be derived
+        port = None
+    hosts = ("127.0.0.1", "localhost") if _loopback(host) else (host,)
+    found = [_origin(scheme, h, port) for h in hosts]
+    found += [_origin("http", h, VITE_DEV_PORT) for h in ("127.0.0.1", "localhost")]
+    return tuple(dict.fromkeys(found))
+
 #: Must match ``backend.settings.DEFAULT_SECRET_KEY`` (not imported: the
 #: gateway does not depend on the backend package).
 _DEFAULT_SECRET_KEY = "duet-development-secret-change-me"
@@ -50,19 +96,46 @@ class GatewaySettings(BaseSettings):
     backend_url: str | None = Field(default=None, description="Backend base URL.")
     rig_token: str | None = Field(default=None, description="Bearer token of this rig.")
     gateway_outbox: Path = Field(default=Path("var/outbox"), description="Outbox directory.")
-    gateway_allowed_origins: Annotated[tuple[str, ...], NoDecode] = Field(
-        default=DEFAULT_ALLOWED_ORIGINS,
-        description="Origins allowed to open the websocket (comma-separated in the env).",
+    gateway_allowed_origins: Annotated[tuple[str, ...] | None, NoDecode] = Field(
+        default=None,
+        description="Origins allowed to open the websocket (comma-separated in the env); "
+        "unset: derived from backend_url (see allowed_origins).",
     )
     gateway_ws_port: int = Field(default=8765, ge=0, le=65535)
     secret_key: str = Field(default=_DEFAULT_SECRET_KEY, min_length=16)
+    # The rig's hard position limits (both terminals). Everything else only
+    # narrows them (training.envelope); the backend reads the same variables
+    # to refuse ranges of motion the rig cannot do.
+    rig_position_min_deg: float = Field(
+        default=DEFAULT_RIG_MIN_DEG, ge=-180, le=180, allow_inf_nan=False,
+        description="The rig's hard lower position limit, degrees (both terminals).",
+    )
+    rig_position_max_deg: float = Field(
+        default=DEFAULT_RIG_MAX_DEG, ge=-180, le=180, allow_inf_nan=False,
+        description="The rig's hard upper position limit, degrees (both terminals).",
+    )
+
+    @model_validator(mode="after")
+    def _rig_limits_ordered(self) -> GatewaySettings:
+        if not self.rig_position_min_deg < self.rig_position_max_deg:
+            raise ValueError(
+                f"rig_position_min_deg ({self.rig_position_min_deg:g}°) must be below "
+                f"rig_position_max_deg ({self.rig_position_max_deg:g}°)"
+            )
+        return self
+
+    @property
+    def rig_envelope(self) -> Envelope:
+        """The rig's hard limits from the settings (a serial rig's firmware may narrow them)."""
+        return Envelope.symmetric_deg(self.rig_position_min_deg, self.rig_position_max_deg)
 
     @field_validator("gateway_allowed_origins", mode="before")
     @classmethod
     def _split_origins(cls, value: object) -> object:
         # "a, b" in the environment; a list/tuple when constructed in code.
         if isinstance(value, str):
-            return tuple(o.strip().rstrip("/") for o in value.split(",") if o.strip())
+            origins = tuple(o.strip().rstrip("/") for o in value.split(",") if o.strip())
+            return origins or None  # empty: as if unset, not "refuse every browser"
         return value
 
     @field_validator("backend_url", "rig_token", mode="before")
@@ -73,6 +146,13 @@ class GatewaySettings(BaseSettings):
     @property
     def development(self) -> bool:
         return self.env == "development"
+
+    @property
+    def allowed_origins(self) -> tuple[str, ...]:
+        """The configured origins, else those derived from the backend's URL."""
+        if self.gateway_allowed_origins is not None:
+            return self.gateway_allowed_origins
+        return default_allowed_origins(self.backend_url)
 
     @property
     def uploads_enabled(self) -> bool:

@@ -3,6 +3,12 @@
 # simulated rig's gateway, print the URL; Ctrl-C stops everything cleanly.
 # On first start it seeds a demo subject (DEMO-01) with a few simulated
 # sessions, so the dashboards have data.
+#
+# The gateway runs under `python -m gateway supervise` (gateway/supervise.py):
+# if it dies it is restarted with backoff while the backend stays up (the
+# console shows the rig offline meanwhile). It allows browser origins derived
+# from DUET_BACKEND_URL, so DUET_PORT=9500 works without more settings.
+# DUET_RUN_DIR (default var) is where the rig token and demo outboxes go.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=.venv/bin/python
@@ -11,12 +17,13 @@ HOST="${DUET_HOST:-127.0.0.1}"
 PORT="${DUET_PORT:-8000}"
 WS_PORT="${DUET_GATEWAY_WS_PORT:-8765}"
 BACKEND_URL="http://127.0.0.1:$PORT"
+RUN_DIR="${DUET_RUN_DIR:-var}"
 export DUET_GATEWAY_WS_URL="${DUET_GATEWAY_WS_URL:-ws://127.0.0.1:$WS_PORT/ws}"
 # One BLAS thread: the metrics are small vector ops, and threads only fight the tick.
 export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 
 "$PY" -m backend migrate
-seed=$("$PY" -m backend demo-seed --token-file var/sim-rig.token)
+seed=$("$PY" -m backend demo-seed --token-file "$RUN_DIR/sim-rig.token")
 
 pids=()
 stop() {
@@ -35,15 +42,15 @@ for _ in $(seq 1 100); do
   sleep 0.2
 done
 
-export DUET_RIG_TOKEN="$(cat var/sim-rig.token)" DUET_BACKEND_URL="$BACKEND_URL"
-"$PY" -m gateway --rig sim --ws-port "$WS_PORT" --ws-host 127.0.0.1 &
+export DUET_RIG_TOKEN="$(cat "$RUN_DIR/sim-rig.token")" DUET_BACKEND_URL="$BACKEND_URL"
+"$PY" -m gateway supervise -- --rig sim --ws-port "$WS_PORT" --ws-host 127.0.0.1 &
 pids+=($!)
 
 if [ "$seed" = "new" ]; then
   (
     for s in 1 2 3; do
       "$PY" -m gateway run-protocol --fast --backend "$BACKEND_URL" --subject DEMO-01 \
-        --protocol quick-demo --seed "$s" --outbox "var/demo-outbox-$s" >/dev/null 2>&1 || true
+        --protocol quick-demo --seed "$s" --outbox "$RUN_DIR/demo-outbox-$s" >/dev/null 2>&1 || true
     done
     echo "  Demo data ready: subject DEMO-01 has 3 simulated sessions."
   ) &
@@ -55,4 +62,6 @@ echo "  Duet is running: http://$HOST:$PORT/"
 echo "  Gateway (simulated rig): ws://127.0.0.1:$WS_PORT/ws"
 echo "  Press Ctrl-C to stop."
 echo
+# The supervisor outlives gateway crashes, so this returns when the backend
+# (or the supervisor itself) stops; the EXIT trap then stops the rest.
 wait -n "${pids[0]}" "${pids[1]}"
