@@ -53,6 +53,7 @@ from dataclasses import dataclass
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gateway.rig.base import SAFE_COMMAND, Command, SensorSample, StatusBits
+from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 __all__ = [
     "CLEAR_FAULT_COMMAND",
@@ -129,12 +130,20 @@ class SafetyLimits(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    # Default ROM (our choice, until a subject's assessment sets it, SPEC §8):
-    # a generous elbow range; sessions must pass the subject's own limits.
-    theta_1_min_rad: float = Field(math.radians(-30.0), description="terminal 1 lower limit")
-    theta_1_max_rad: float = Field(math.radians(150.0), description="terminal 1 upper limit")
-    theta_2_min_rad: float = Field(math.radians(-30.0), description="terminal 2 lower limit")
-    theta_2_max_rad: float = Field(math.radians(150.0), description="terminal 2 upper limit")
+    # Defaults: the rig's default hard limits (training.envelope, one
+    # definition). A session only ever narrows them (with_envelope).
+    theta_1_min_rad: float = Field(
+        math.radians(DEFAULT_RIG_MIN_DEG), description="terminal 1 lower limit"
+    )
+    theta_1_max_rad: float = Field(
+        math.radians(DEFAULT_RIG_MAX_DEG), description="terminal 1 upper limit"
+    )
+    theta_2_min_rad: float = Field(
+        math.radians(DEFAULT_RIG_MIN_DEG), description="terminal 2 lower limit"
+    )
+    theta_2_max_rad: float = Field(
+        math.radians(DEFAULT_RIG_MAX_DEG), description="terminal 2 upper limit"
+    )
     current_max_a: float = Field(3.0, gt=0.0, description="loop current, [LI] Table III bridge")
     accel_max_rad_s2: float = Field(
         math.radians(500.0), gt=0.0, description="terminal acceleration, [LI13] §III"
@@ -173,6 +182,21 @@ class SafetyLimits(BaseModel):
                     f"theta_{side}_min_rad ({lo}) must be < theta_{side}_max_rad ({hi})"
                 )
         return self
+
+    @property
+    def envelope(self) -> Envelope:
+        """The position limits as an :class:`~training.envelope.Envelope`."""
+        return Envelope(
+            self.theta_1_min_rad, self.theta_1_max_rad, self.theta_2_min_rad, self.theta_2_max_rad
+        )
+
+    def with_envelope(self, envelope: Envelope) -> SafetyLimits:
+        """These limits with the position limits replaced by ``envelope``.
+
+        Only pass an envelope computed by :func:`training.envelope.effective_envelope`
+        (or intersected with this one): this method does not narrow by itself.
+        """
+        return SafetyLimits(**{**self.model_dump(), **envelope.to_rad()})
 
     @classmethod
     def from_rom_deg(cls, min_deg: float, max_deg: float, **overrides: float) -> SafetyLimits:

@@ -31,6 +31,10 @@ class Assignment:
     protocol: dict[str, Any]
     position_limits_deg: dict[str, float]
     impaired_side: str | None
+    #: The subject's range of motion as the backend holds it now (``theta_*_deg``);
+    #: None when not on record. The gateway intersects it with the rig's and
+    #: the session's limits (training.envelope): it only ever narrows them.
+    subject_rom_deg: dict[str, float] | None = None
 
 
 class BackendSync:
@@ -65,6 +69,7 @@ class BackendSync:
                 protocol=raw["protocol"],
                 position_limits_deg=raw["position_limits"],
                 impaired_side=raw.get("impaired_side"),
+                subject_rom_deg=raw.get("subject_rom"),
             )
         )
         return self.assignment

@@ -89,6 +89,7 @@ from gateway.rig.serial.codec import (
     StatusFrame,
     encode,
 )
+from training.envelope import Envelope
 
 __all__ = [
     "FirmwareInfo",
@@ -206,16 +207,22 @@ def firmware_limits(
     config: SerialRigConfig | None = None,
     seq: int = 0,
     counts_per_rev: int = COUNTS_PER_MOTOR_REV,
+    hard_limits: Envelope | None = None,
 ) -> LimitsFrame:
     """The LIMITS frame for the host ``limits``: wider by the config's margins,
-    so the host supervisor trips first and the firmware is the backstop."""
+    so the host supervisor trips first and the firmware is the backstop, but
+    never beyond ``hard_limits`` (the firmware's own, when it reports them).
+
+    ``limits`` must already be the effective envelope (training.envelope):
+    the margin is the only widening, and only of the backstop.
+    """
     cfg = config if config is not None else SerialRigConfig()
-    m = cfg.position_margin_rad
+    env = limits.envelope.widened(cfg.position_margin_rad, cap=hard_limits)
     return LimitsFrame.from_si(
         seq,
         position_limits_rad=(
-            (limits.theta_1_min_rad - m, limits.theta_1_max_rad + m),
-            (limits.theta_2_min_rad - m, limits.theta_2_max_rad + m),
+            (env.theta_1_min_rad, env.theta_1_max_rad),
+            (env.theta_2_min_rad, env.theta_2_max_rad),
         ),
         gear_ratios=gear_ratios,
         current_limit_a=limits.current_max_a + cfg.current_margin_a,
@@ -344,6 +351,10 @@ class SerialRig(Rig):
             cfg.frame_timeout_s if cfg.frame_timeout_s is not None else self.limits.comms_timeout_s
         )
         self.firmware: FirmwareInfo | None = None
+        #: The firmware's own hard position limits, when it reports them; the
+        #: gateway's envelope and the LIMITS backstop never exceed them.
+        #: Protocol v1 has no frame that carries them, so None unless set.
+        self.hard_limits: Envelope | None = None
         #: Last STATUS frame from the firmware (fault code, flags, rx counters).
         self.firmware_status: StatusFrame | None = None
         self._link: _Link | None = None
@@ -452,14 +463,16 @@ class SerialRig(Rig):
         """
         if self.firmware is not None:
             # Validate now, in the caller's thread (encode raises ValueError).
-            encode(firmware_limits(limits, self.firmware.gear_ratios, self.config))
+            encode(firmware_limits(limits, self.firmware.gear_ratios, self.config,
+                                   hard_limits=self.hard_limits))
         self.limits = limits
         if self.config.frame_timeout_s is None:
             self.frame_timeout_s = limits.comms_timeout_s  # keep pace with the supervisor
         if self._state is RigState.ACTIVE:
             self._limits_loaded = False
             self._pending.append(
-                firmware_limits(limits, self.gear_ratios, self.config, 0, self._cpr())
+                firmware_limits(limits, self.gear_ratios, self.config, 0, self._cpr(),
+                                self.hard_limits)
             )
 
     # ------------------------------------------------------------ lifecycle
@@ -791,7 +804,8 @@ class SerialRig(Rig):
 
     def _load_limits_io(self, link: _Link, decoder: Decoder) -> None:
         frame = firmware_limits(
-            self.limits, self.gear_ratios, self.config, self._next_seq(), self._cpr()
+            self.limits, self.gear_ratios, self.config, self._next_seq(), self._cpr(),
+            self.hard_limits,
         )
         try:
             link.write(encode(frame))
