@@ -1,6 +1,14 @@
 # Production-shaped deployment: PostgreSQL, the backend, one gateway on the simulator.
 # Not runnable on the development VMs (no Docker engine); kept consistent with
-# backend/settings.py (every DUET_* variable is documented in README.md).
+# backend/settings.py and gateway/settings.py by tests/backend/test_compose.py
+# (every DUET_* variable is documented in README.md).
+#
+# Put in .env: POSTGRES_PASSWORD, DUET_SECRET_KEY (one long random value: the
+# backend signs websocket tickets with it and the gateway verifies them), and
+# optionally DUET_ADMIN_EMAIL / DUET_ADMIN_PASSWORD (unset: a password is
+# generated and printed once in the backend's log). Uploads from the gateway
+# need a rig token: `docker compose run --rm backend python -m backend rig add
+# NAME` prints one; set DUET_RIG_TOKEN to it and restart the gateway.
 services:
   postgres:
     image: postgres:15
@@ -25,6 +33,8 @@ services:
       DUET_ADMIN_EMAIL: ${DUET_ADMIN_EMAIL:-admin@duet.local}
       DUET_ADMIN_PASSWORD: ${DUET_ADMIN_PASSWORD:-}
       DUET_COOKIE_SECURE: "true"
+      # Where browsers reach the gateway (its published port below).
+      DUET_GATEWAY_WS_URL: ws://127.0.0.1:8765/ws
     command: ["python", "-m", "backend", "serve", "--host", "0.0.0.0", "--port", "8000"]
     ports:
       - "127.0.0.1:8000:8000"
@@ -45,7 +55,11 @@ services:
       DUET_ENV: production
       DUET_BACKEND_URL: http://backend:8000
       DUET_RIG_TOKEN: ${DUET_RIG_TOKEN:-}
+      DUET_SECRET_KEY: ${DUET_SECRET_KEY:?set DUET_SECRET_KEY to a long random value}
       DUET_GATEWAY_OUTBOX: /app/var/outbox
+      # Browsers load the pages from the backend as published below, not from
+      # DUET_BACKEND_URL (the container network name), so name that origin.
+      DUET_GATEWAY_ALLOWED_ORIGINS: http://127.0.0.1:8000,http://localhost:8000
     command: ["python", "-m", "gateway", "--rig", "sim", "--ws-host", "0.0.0.0", "--ws-port", "8765"]
     ports:
       - "127.0.0.1:8765:8765"

@@ -48,6 +48,13 @@ class Settings(BaseSettings):
         default_factory=lambda: ["http://127.0.0.1:8000", "http://localhost:8000"]
     )
 
+    @field_validator("admin_email", "admin_password", mode="before")
+    @classmethod
+    def _empty_is_unset(cls, value: object) -> object:
+        # docker-compose passes ${DUET_ADMIN_PASSWORD:-} as "": that means "not set"
+        # (generate one), not a too-short password that stops the backend.
+        return None if isinstance(value, str) and not value.strip() else value
+
     @field_validator("database_url")
     @classmethod
     def _known_driver(cls, value: str) -> str:

@@ -326,11 +326,9 @@ class GatewayApp:
         self.settings = settings
         self.options = opts = options or AppOptions()
         check_bind_host(opts.host, settings.development)
-        if not settings.development and settings.ticket_secret is None:
-            raise ConfigError(
-                f"DUET_ENV={settings.env}: set DUET_SECRET_KEY (shared with the backend) "
-                "to verify websocket tickets"
-            )
+        problem = settings.serve_problem()
+        if problem is not None:
+            raise ConfigError(problem)
         self.limb: Any = None
         hooks: TaskHooks | None = None
         if rig is not None:

@@ -158,6 +158,19 @@ class GatewaySettings(BaseSettings):
     def uploads_enabled(self) -> bool:
         return bool(self.backend_url and self.rig_token)
 
+    def serve_problem(self) -> str | None:
+        """Why the websocket gateway cannot start with these settings (None: it can).
+
+        One place for the rule, so tests/backend/test_compose.py checks a deployment's
+        environment against the same thing the gateway refuses at start-up.
+        """
+        if not self.development and self.ticket_secret is None:
+            return (
+                f"DUET_ENV={self.env}: set DUET_SECRET_KEY (shared with the backend) "
+                "to verify websocket tickets"
+            )
+        return None
+
     @property
     def ticket_secret(self) -> str | None:
         """The secret tickets are verified with; None when only the default exists.
