@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -14,6 +16,7 @@ from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, PlainTextResponse
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
 
 from backend import __version__
 from backend.api import (
@@ -28,6 +31,7 @@ from backend.api import (
     subjects,
     users,
 )
+from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory
 from backend.errors import NotFound, install_error_handlers
@@ -76,7 +80,14 @@ def create_app(
                     "  (shown once; set DUET_ADMIN_EMAIL/DUET_ADMIN_PASSWORD to choose them)\n",
                     flush=True,
                 )
-        yield
+        # Sessions whose gateway went silent become 'interrupted' (backend.services.liveness).
+        sweeper = asyncio.create_task(_sweep_forever(app), name="session-sweep")
+        try:
+            yield
+        finally:
+            sweeper.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await sweeper
         engine.dispose()
 
     app = FastAPI(
@@ -113,6 +124,25 @@ def create_app(
     app.include_router(api)
     _mount_frontend(app, settings.frontend_dist)
     return app
+
+
+async def _sweep_forever(app: FastAPI) -> None:
+    """Every ``session_sweep_period_s``: interrupt running sessions on silent rigs."""
+    settings: Settings = app.state.settings
+    while True:
+        await asyncio.sleep(settings.session_sweep_period_s)
+        try:
+            n = await run_in_threadpool(
+                sweep_now,
+                app.state.session_factory,
+                app.state.clock(),
+                settings.rig_heartbeat_timeout_s,
+            )
+        except Exception:  # a busy or unreachable database: try again next period
+            log.exception("session sweep failed")
+            continue
+        if n:
+            log.warning("%d session(s) interrupted: their gateway stopped heartbeating", n)
 
 
 def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:

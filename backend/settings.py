@@ -47,6 +47,15 @@ class Settings(BaseSettings):
     allowed_origins: list[str] = Field(
         default_factory=lambda: ["http://127.0.0.1:8000", "http://localhost:8000"]
     )
+    rig_heartbeat_timeout_s: float = Field(
+        default=60.0,
+        gt=0,
+        description="A running session whose gateway has not sent a heartbeat for this long "
+        "becomes 'interrupted' (gateways beat every 5 s).",
+    )
+    session_sweep_period_s: float = Field(
+        default=10.0, gt=0, description="How often the backend looks for such sessions."
+    )
 
     @field_validator("admin_email", "admin_password", mode="before")
     @classmethod

@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, Query, Response
 from sqlalchemy.orm import Session
 
 from backend.api.deps import SessionDep, StaffUser
+from backend.api.liveness import FreshSessions
 from backend.db.repositories.dashboards import DashboardRepository
 from backend.schemas.common import ErrorBody
 from backend.schemas.dashboards import (
@@ -26,7 +27,12 @@ _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"mo
 Filter = Annotated[str | None, Query(max_length=32)]
 
 
-@router.get("/subjects/{subject_id}/progress", response_model=SubjectProgress, responses=_ERRORS)
+@router.get(
+    "/subjects/{subject_id}/progress",
+    response_model=SubjectProgress,
+    responses=_ERRORS,
+    dependencies=[FreshSessions],
+)
 def subject_progress(
     subject_id: int,
     session: SessionDep,
@@ -44,7 +50,12 @@ def subject_progress(
     return service.subject_progress(session, subject_id, filters)
 
 
-@router.get("/sessions/{session_id}/report", response_model=SessionReport, responses=_ERRORS)
+@router.get(
+    "/sessions/{session_id}/report",
+    response_model=SessionReport,
+    responses=_ERRORS,
+    dependencies=[FreshSessions],
+)
 def session_report(session_id: str, session: SessionDep, _user: StaffUser) -> SessionReport:
     """Phases, every attempt with its metrics and pass/fail, phase effects, and the
     fault/event timeline. Trajectories: GET /tasks/{task_id}/samples."""

@@ -9,7 +9,7 @@ from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import AdminUser, ClockDep, CurrentRig, SessionDep, SettingsDep, StaffUser
 from backend.db.repositories.sessions import RigRepository
-from backend.errors import ApiError, FieldValidationError
+from backend.errors import ApiError, FieldValidationError, NotFound
 from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import (
     HeartbeatIn,
@@ -17,6 +17,7 @@ from backend.schemas.sessions import (
     RigCreate,
     RigCreated,
     RigOut,
+    RigRejectedOut,
     RigSessionCreate,
     SessionAssignment,
     SessionCreate,
@@ -24,7 +25,7 @@ from backend.schemas.sessions import (
     SessionStatusIn,
     TaskUploadResult,
 )
-from backend.services import ingest, rigs, sessions
+from backend.services import ingest, liveness, rigs, sessions
 
 router = APIRouter()
 
@@ -57,6 +58,21 @@ def create_rig(
     return RigCreated(**rigs.rig_out(rig, clock()).model_dump(), token=token)
 
 
+@router.get(
+    "/rigs/{rig_id}/rejected", response_model=RigRejectedOut, tags=["rigs"], responses=_ERRORS
+)
+def list_rejected_uploads(rig_id: int, session: SessionDep, _user: StaffUser) -> RigRejectedOut:
+    """Uploads the backend refused for good, as the rig's gateway last reported them.
+
+    Each keeps the backend's reason; the gateway holds the files in
+    outbox/rejected under a count and size cap (oldest evicted first).
+    """
+    rig = RigRepository(session).get(rig_id)
+    if rig is None or rig.retired_at is not None:
+        raise NotFound(f"Rig {rig_id} not found")
+    return rigs.rejected_out(rig)
+
+
 @router.post("/rig/heartbeat", response_model=HeartbeatOut, tags=["gateway"])
 def heartbeat(
     body: HeartbeatIn, rig: CurrentRig, session: SessionDep, clock: ClockDep
@@ -64,6 +80,7 @@ def heartbeat(
     """Gateways call this every few seconds; the answer carries the session to run, if any."""
     now = clock()
     rigs.heartbeat(rig, body, now)
+    liveness.heard_again(session, rig.id, body.active_session_id, now)
     return HeartbeatOut(server_time=now, assignment=sessions.assignment_for(session, rig))
 
 
@@ -80,11 +97,20 @@ def create_rig_session(
     """Batch mode: a rig schedules a session for a subject by code (audited as the rig)."""
     from backend.db.repositories.subjects import SubjectRepository
 
-    subject = SubjectRepository(session).by_code(body.subject_code)
-    if subject is None:
-        raise FieldValidationError(
-            f"No subject with code {body.subject_code}", fields={"subject_code": "unknown subject"}
-        )
+    repo = SubjectRepository(session)
+    if body.subject_id is not None:
+        subject = repo.get(body.subject_id)
+        if subject is None:
+            raise FieldValidationError(
+                f"No subject with id {body.subject_id}", fields={"subject_id": "unknown subject"}
+            )
+    else:
+        subject = repo.by_code(str(body.subject_code))
+        if subject is None:
+            raise FieldValidationError(
+                f"No subject with code {body.subject_code}",
+                fields={"subject_code": "unknown subject"},
+            )
     created = sessions.create_session(
         session,
         SessionCreate(

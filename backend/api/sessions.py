@@ -8,6 +8,7 @@ from fastapi import APIRouter, Query, status
 from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.api.liveness import FreshSessions
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, NotFound
 from backend.recordings.parquet import parse_recording
@@ -35,7 +36,12 @@ def create_session(body: SessionCreate, session: SessionDep, user: StaffUser) ->
     return SessionOut.model_validate(session_service.create_session(session, body, user.id))
 
 
-@router.get("/subjects/{subject_id}/sessions", response_model=list[SessionOut], responses=_ERRORS)
+@router.get(
+    "/subjects/{subject_id}/sessions",
+    response_model=list[SessionOut],
+    responses=_ERRORS,
+    dependencies=[FreshSessions],
+)
 def list_subject_sessions(
     subject_id: int, session: SessionDep, _user: StaffUser
 ) -> list[SessionOut]:
@@ -48,7 +54,12 @@ def list_subject_sessions(
     return out
 
 
-@router.get("/sessions/{session_id}", response_model=SessionDetail, responses=_ERRORS)
+@router.get(
+    "/sessions/{session_id}",
+    response_model=SessionDetail,
+    responses=_ERRORS,
+    dependencies=[FreshSessions],
+)
 def get_session(session_id: str, session: SessionDep, _user: StaffUser) -> SessionDetail:
     return session_detail(session, session_service.get_session(session, session_id))
 

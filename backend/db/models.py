@@ -167,12 +167,17 @@ class TrainingSession(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     ended_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: When the backend stopped hearing from the gateway running it (or the
+    #: gateway said it restarted); kept if the session later ends otherwise.
+    interrupted_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: Why it ended as it did (aborted, interrupted), in plain words.
+    status_reason: Mapped[str | None] = mapped_column(Text)
     notes: Mapped[str | None] = mapped_column(Text)
 
     __table_args__ = (
         Index("ix_training_sessions_subject_created", "subject_id", "created_at"),
         CheckConstraint(
-            "status IN ('scheduled', 'running', 'paused', 'completed', 'aborted')",
+            "status IN ('scheduled', 'running', 'paused', 'completed', 'aborted', 'interrupted')",
             name="status_known",
         ),
     )

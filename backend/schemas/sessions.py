@@ -15,9 +15,11 @@ __all__ = [
     "HeartbeatOut",
     "PhaseOut",
     "PositionLimits",
+    "RejectedUpload",
     "RigCreate",
     "RigCreated",
     "RigOut",
+    "RigRejectedOut",
     "RigSessionCreate",
     "SessionAssignment",
     "SessionCreate",
@@ -29,7 +31,7 @@ __all__ = [
     "TaskUploadResult",
 ]
 
-SessionStatus = Literal["scheduled", "running", "paused", "completed", "aborted"]
+SessionStatus = Literal["scheduled", "running", "paused", "completed", "aborted", "interrupted"]
 
 
 class RigCreate(StrictModel):
@@ -98,6 +100,13 @@ class SessionOut(BaseModel):
     created_at: datetime
     started_at: datetime | None
     ended_at: datetime | None
+    interrupted_at: datetime | None = Field(
+        default=None,
+        description="When its gateway went silent (or said it restarted) during the session",
+    )
+    status_reason: str | None = Field(
+        default=None, description="Why the session was aborted or interrupted"
+    )
     notes: str | None
     task_count: int = 0
     mean_score: float | None = None
@@ -170,6 +179,20 @@ class SessionAssignment(BaseModel):
     impaired_side: str | None
 
 
+#: Newest rejected uploads a heartbeat carries (the count and bytes cover all of them).
+MAX_REJECTED_LISTED = 50
+
+
+class RejectedUpload(StrictModel):
+    """A finished task the backend refused for good; the gateway keeps it in outbox/rejected."""
+
+    task_id: str = Field(max_length=64)
+    session_id: str | None = Field(default=None, max_length=64)
+    reason: str = Field(max_length=500, description="The backend's answer, e.g. '404: ...'")
+    rejected_at: datetime
+    size_bytes: int = Field(ge=0)
+
+
 class HeartbeatIn(StrictModel):
     gateway_version: str = Field(max_length=32)
     rig_state: str = Field(max_length=32)
@@ -177,6 +200,26 @@ class HeartbeatIn(StrictModel):
     outbox_oldest_s: float | None = Field(default=None, ge=0)
     active_session_id: str | None = Field(default=None, max_length=36)
     detail: dict[str, Any] = Field(default_factory=dict)
+    rejected_count: int = Field(default=0, ge=0, description="Uploads kept in outbox/rejected")
+    rejected_bytes: int = Field(default=0, ge=0)
+    rejected_evicted: int = Field(
+        default=0, ge=0, description="Oldest rejected uploads deleted to stay under the cap"
+    )
+    rejected: list[RejectedUpload] = Field(
+        default_factory=list, max_length=MAX_REJECTED_LISTED, description="Newest first"
+    )
+
+
+class RigRejectedOut(BaseModel):
+    """What the rig's gateway last reported about the uploads the backend refused."""
+
+    rig_id: int
+    rig_name: str
+    reported_at: datetime | None = Field(description="The heartbeat that carried this list")
+    count: int
+    bytes: int
+    evicted: int
+    items: list[RejectedUpload] = Field(description="Newest first, at most 50")
 
 
 class HeartbeatOut(BaseModel):
@@ -187,7 +230,13 @@ class HeartbeatOut(BaseModel):
 class RigSessionCreate(StrictModel):
     """A rig scheduling its own session (batch simulation, research scripts)."""
 
-    subject_code: str = Field(min_length=1, max_length=32)
+    subject_code: str | None = Field(default=None, min_length=1, max_length=32)
+    subject_id: int | None = Field(
+        default=None,
+        ge=1,
+        le=2**53,
+        description="Instead of subject_code: a console start naming a subject (always recorded)",
+    )
     protocol_name: str | None = None
     protocol: ProtocolSpec | None = None
     notes: str | None = Field(default=None, max_length=4000)
@@ -196,11 +245,13 @@ class RigSessionCreate(StrictModel):
     def _one_protocol(self) -> RigSessionCreate:
         if (self.protocol_name is None) == (self.protocol is None):
             raise ValueError("give exactly one of protocol_name or protocol")
+        if (self.subject_code is None) == (self.subject_id is None):
+            raise ValueError("give exactly one of subject_code or subject_id")
         return self
 
 
 class SessionStatusIn(StrictModel):
-    status: Literal["running", "paused", "completed", "aborted"]
+    status: Literal["running", "paused", "completed", "aborted", "interrupted"]
     reason: str | None = Field(default=None, max_length=500)
 
 

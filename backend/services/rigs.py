@@ -12,9 +12,16 @@ from backend.db.models import Rig
 from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import RigRepository
 from backend.errors import Conflict
-from backend.schemas.sessions import HeartbeatIn, RigOut
+from backend.schemas.sessions import HeartbeatIn, RejectedUpload, RigOut, RigRejectedOut
 
-__all__ = ["ONLINE_WINDOW_S", "RIG_TOKEN_PREFIX", "heartbeat", "register_rig", "rig_out"]
+__all__ = [
+    "ONLINE_WINDOW_S",
+    "RIG_TOKEN_PREFIX",
+    "heartbeat",
+    "register_rig",
+    "rejected_out",
+    "rig_out",
+]
 
 RIG_TOKEN_PREFIX = "rig_"
 #: A rig counts as online when its last heartbeat is this recent (gateways beat every 5 s).
@@ -35,7 +42,29 @@ def register_rig(
 
 def heartbeat(rig: Rig, body: HeartbeatIn, now: datetime) -> None:
     rig.last_seen_at = now
-    rig.last_status = body.model_dump()
+    # The rejected list lives on the gateway's disk (outbox/rejected, with each
+    # reason), so it survives a gateway restart; keeping its last report here
+    # lets staff see it while the gateway is offline and after a backend restart.
+    rig.last_status = body.model_dump(mode="json")
+
+
+def rejected_out(rig: Rig) -> RigRejectedOut:
+    status = rig.last_status or {}
+    items = []
+    for raw in status.get("rejected") or []:
+        try:
+            items.append(RejectedUpload.model_validate(raw))
+        except ValueError:  # a report from an older gateway: skip what does not fit
+            continue
+    return RigRejectedOut(
+        rig_id=rig.id,
+        rig_name=rig.name,
+        reported_at=rig.last_seen_at,
+        count=int(status.get("rejected_count") or len(items)),
+        bytes=int(status.get("rejected_bytes") or 0),
+        evicted=int(status.get("rejected_evicted") or 0),
+        items=items,
+    )
 
 
 def rig_out(rig: Rig, now: datetime) -> RigOut:

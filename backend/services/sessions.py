@@ -133,17 +133,33 @@ def set_status(
     actor_id: int | None,
     reason: str | None = None,
 ) -> TrainingSession:
-    if training_session.status in _FINAL:
-        if training_session.status == status:
+    """Move a session to ``status`` at ``now`` (audited).
+
+    completed and aborted are final. interrupted is not: it is the backend's
+    conclusion from silence, and the gateway may still have the last word (its
+    crash recovery reports "gateway restarted"; a gateway that was only cut off
+    reports running, completed or aborted).
+    """
+    current = training_session.status
+    if current in _FINAL:
+        if current == status:
             return training_session  # repeated report: idempotent
         raise Conflict(
-            f"Session is already {training_session.status}",
-            fields={"status": f"session is {training_session.status}"},
+            f"Session is already {current}",
+            fields={"status": f"session is {current}"},
         )
+    if current == status == "interrupted" and reason in (None, training_session.status_reason):
+        return training_session  # repeated report: idempotent
     if status in ("running", "paused") and training_session.started_at is None:
         training_session.started_at = now
-    if status in _FINAL:
+    if status in _FINAL or status == "interrupted":
         training_session.ended_at = now
+    elif current == "interrupted":
+        training_session.ended_at = None  # heard again, still running it
+    if status == "interrupted" and training_session.interrupted_at is None:
+        training_session.interrupted_at = now
+    if status in ("aborted", "interrupted") and reason:
+        training_session.status_reason = reason[:500]
     training_session.status = status
     record_audit(
         session,
@@ -151,9 +167,15 @@ def set_status(
         action=f"session.{status}",
         entity="session",
         entity_id=training_session.id,
-        detail={"reason": reason} if reason else None,
+        detail={"reason": reason, "previous": current} if reason else {"previous": current},
     )
     return training_session
+
+
+def subject_rom_deg(subject: Subject) -> dict[str, float] | None:
+    """The subject's current range of motion as ``theta_*_deg`` (for the gateway), or None."""
+    env = rom_envelope(subject)
+    return None if env is None else env.to_deg()
 
 
 def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:

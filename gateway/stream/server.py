@@ -70,6 +70,7 @@ from gateway.stream.messages import (
 from gateway.stream.tickets import TicketError, verify_ticket
 
 __all__ = [
+    "CLOSE_ORIGIN_REFUSED",
     "CLOSE_POLICY",
     "CLOSE_TOO_SLOW",
     "AuthPolicy",
@@ -90,6 +91,10 @@ log = logging.getLogger("gateway.stream")
 CLOSE_POLICY = 1008  # repeated invalid messages
 CLOSE_TOO_SLOW = 1008  # queue full beyond the stall limit (a policy: keep up or leave)
 CLOSE_GOING_AWAY = 1001  # gateway shutting down
+#: The page's origin is not allowed (private-use range: 4000 + the HTTP status).
+#: Sent after an ``error`` frame naming the origin, because a browser cannot
+#: read why a handshake was refused with 403; see :meth:`StreamServer._refuse_origin`.
+CLOSE_ORIGIN_REFUSED = 4403
 
 
 # ============================================================================ auth
@@ -335,6 +340,10 @@ class StreamServer:
         self._auth = auth
         self.clients: set[ClientSession] = set()
         self._auth_results: weakref.WeakKeyDictionary[ServerConnection, AuthResult] = (
+            weakref.WeakKeyDictionary()
+        )
+        # Browsers from an origin not on the list: accepted only to be told why, then closed.
+        self._refused_origins: weakref.WeakKeyDictionary[ServerConnection, str] = (
             weakref.WeakKeyDictionary()
         )
         self._server: Server | None = None
@@ -655,8 +664,15 @@ class StreamServer:
             if not cfg.allow_no_origin:
                 return connection.respond(http.HTTPStatus.FORBIDDEN, "Origin header required\n")
         elif origin.rstrip("/") not in cfg.origins:
-            log.info("refused websocket from origin %s", origin)
-            return connection.respond(http.HTTPStatus.FORBIDDEN, "origin not allowed\n")
+            log.warning("refused websocket from origin %s (allowed: %s; set "
+                        "DUET_GATEWAY_ALLOWED_ORIGINS)", origin, ", ".join(cfg.origins) or "none")
+            if origin == _MULTIPLE_ORIGINS:
+                return connection.respond(http.HTTPStatus.FORBIDDEN, "origin not allowed\n")
+            # Not a 403: a browser shows its page nothing but "connection failed"
+            # for one. The handshake completes so _handler can say which origin was
+            # refused; no hello, state or command ever passes on this connection.
+            self._refused_origins[connection] = origin
+            return None
         tickets = urllib.parse.parse_qs(url.query).get("ticket")
         peer = connection.remote_address
         try:
@@ -670,6 +686,10 @@ class StreamServer:
         return None
 
     async def _handler(self, ws: ServerConnection) -> None:
+        refused = self._refused_origins.pop(ws, None)
+        if refused is not None:
+            await self._refuse_origin(ws, refused)
+            return
         auth = self._auth_results.pop(ws, None)
         if auth is None:  # pragma: no cover - process_request always ran
             await ws.close(CLOSE_POLICY, "not authenticated")
@@ -707,6 +727,22 @@ class StreamServer:
                 await writer
             log.info("websocket client %s gone (code %s, %d batches dropped)",
                      client.peer, ws.close_code, client.dropped_batches)
+
+    async def _refuse_origin(self, ws: ServerConnection, origin: str) -> None:
+        """Tell a browser from a disallowed origin which origin it was, then close (4403).
+
+        The page learns only its own origin (which it knows): not the allow-list,
+        not whether a ticket would have passed. Bounded: one frame, then the
+        close handshake with the usual timeout.
+        """
+        error = ErrorMessage(
+            message=f"origin {origin} is not allowed on this gateway's websocket "
+            "(DUET_GATEWAY_ALLOWED_ORIGINS)",
+            field="origin",
+        )
+        with contextlib.suppress(ConnectionClosed):
+            await ws.send(encode_message(error))
+            await ws.close(CLOSE_ORIGIN_REFUSED, _close_reason(f"origin not allowed: {origin}"))
 
     async def _on_frame(self, client: ClientSession, raw: str | bytes) -> None:
         try:
@@ -786,10 +822,22 @@ def _write_frame_to_all(connections: list[ServerConnection], payload: bytes) -> 
         broadcast(slow, payload, text=True)
 
 
+#: Stands for "several Origin headers": in no allow-list, and refused with a plain 403.
+_MULTIPLE_ORIGINS = "\x00multiple"
+
+
 def _origin(headers: Headers) -> str | None:
     values = headers.get_all("Origin")
     if not values:
         return None
     # Several Origin headers is not something a browser sends: treat as
     # disallowed by returning a value no allow-list contains.
-    return values[0] if len(values) == 1 else "\x00multiple"
+    return values[0] if len(values) == 1 else _MULTIPLE_ORIGINS
+
+
+def _close_reason(text: str) -> str:
+    """A close reason within RFC 6455's 123 bytes (UTF-8), cut on a character boundary."""
+    raw = text.encode("utf-8")
+    if len(raw) <= 123:
+        return text
+    return raw[:120].decode("utf-8", "ignore") + "…"

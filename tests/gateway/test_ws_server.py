@@ -262,9 +262,25 @@ async def test_repeated_abuse_closes_with_1008_and_others_are_unaffected(
     await good.close()
 
 
-async def test_disallowed_origin_is_refused_with_403(app: GatewayApp) -> None:
+async def test_disallowed_origin_is_told_which_origin_then_closed_with_4403(
+    app: GatewayApp,
+) -> None:
+    # A browser cannot read a 403's body, so the refusal is a frame and a close code it can.
+    bad = await open_reader(app, origin="http://127.0.0.1:9500")  # type: ignore[arg-type]
+    await asyncio.wait_for(bad.task, DEADLINE_S)
+    assert [m["type"] for m in bad.messages] == ["error"]  # no hello, no state, no samples
+    assert bad.messages[0]["field"] == "origin"
+    assert "http://127.0.0.1:9500" in bad.messages[0]["message"]
+    assert bad.ws.close_code == 4403
+    assert bad.ws.close_reason == "origin not allowed: http://127.0.0.1:9500"
+    # Commands from such a page are never acted on (it is closed before reading any).
+    assert app.server.connections == 0
+    # Several Origin headers (no browser sends them): a plain 403.
     with pytest.raises(InvalidStatus) as exc:
-        await connect(f"ws://127.0.0.1:{app.port}/ws", origin="http://evil.example")  # type: ignore[arg-type]
+        await connect(
+            f"ws://127.0.0.1:{app.port}/ws",
+            additional_headers=[("Origin", "http://localhost:5173"), ("Origin", "http://x.example")],
+        )
     assert exc.value.response.status_code == 403
     ok = await open_reader(app, origin="http://localhost:5173")
     await ok.wait_for(lambda m: m["type"] == "hello")
@@ -400,3 +416,12 @@ async def test_browser_takes_over_the_limb_and_hands_it_back(app: GatewayApp) ->
     await r.send({"type": "set_driver", "driver": "virtual"})
     await until(lambda: switch.browser is False)
     await r.close()
+
+
+def test_close_reasons_fit_rfc6455s_123_bytes() -> None:
+    from gateway.stream.server import _close_reason
+
+    assert _close_reason("origin not allowed: http://a") == "origin not allowed: http://a"
+    long = _close_reason("origin not allowed: http://" + "é" * 200)
+    assert len(long.encode("utf-8")) <= 123
+    assert long.endswith("…")
