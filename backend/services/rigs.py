@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import secrets
 from datetime import datetime, timedelta
+from typing import Any
 
 from sqlalchemy.orm import Session
 
@@ -49,20 +50,25 @@ def heartbeat(rig: Rig, body: HeartbeatIn, now: datetime) -> None:
 
 
 def rejected_out(rig: Rig) -> RigRejectedOut:
-    status = rig.last_status or {}
+    status: dict[str, Any] = dict(rig.last_status or {})
     items = []
     for raw in status.get("rejected") or []:
         try:
             items.append(RejectedUpload.model_validate(raw))
         except ValueError:  # a report from an older gateway: skip what does not fit
             continue
+
+    def count(key: str, default: int = 0) -> int:
+        value = status.get(key)
+        return value if isinstance(value, int) and value >= 0 else default
+
     return RigRejectedOut(
         rig_id=rig.id,
         rig_name=rig.name,
         reported_at=rig.last_seen_at,
-        count=int(status.get("rejected_count") or len(items)),
-        bytes=int(status.get("rejected_bytes") or 0),
-        evicted=int(status.get("rejected_evicted") or 0),
+        count=count("rejected_count", len(items)),
+        bytes=count("rejected_bytes"),
+        evicted=count("rejected_evicted"),
         items=items,
     )
 

@@ -172,12 +172,6 @@ def set_status(
     return training_session
 
 
-def subject_rom_deg(subject: Subject) -> dict[str, float] | None:
-    """The subject's current range of motion as ``theta_*_deg`` (for the gateway), or None."""
-    env = rom_envelope(subject)
-    return None if env is None else env.to_deg()
-
-
 def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:
     next_session = SessionRepository(session).next_for_rig(rig.id)
     if next_session is None:

@@ -17,7 +17,7 @@ class LivenessRepository:
         self.session = session
 
     @staticmethod
-    def _silent(statuses: tuple[str, ...], cutoff: datetime) -> Select[tuple[TrainingSession]]:
+    def _silent(statuses: tuple[str, ...], cutoff: datetime) -> Select[TrainingSession]:
         return (
             select(TrainingSession)
             .join(Rig, Rig.id == TrainingSession.rig_id)

@@ -177,6 +177,37 @@ describe('LiveClient message handling', () => {
     expect(client.preview).toBeNull();
   });
 
+  it('names the origin the gateway refused (close 4403) and keeps saying so while it retries', async () => {
+    vi.useFakeTimers();
+    try {
+      const socks: FakeSocket[] = [];
+      const client = new LiveClient({ url: async () => 'ws://gw:9765/ws?ticket=secret', socket: () => { const s = new FakeSocket(); socks.push(s); return s; } });
+      client.start();
+      await vi.waitFor(() => expect(socks.length).toBe(1));
+      socks[0]?.open();
+      socks[0]?.receive({ type: 'error', message: 'origin http://127.0.0.1:9500 is not allowed', field: 'origin', command: null });
+      socks[0]?.onclose?.({ code: 4403, reason: 'origin not allowed: http://127.0.0.1:9500' } as CloseEvent);
+      const snap = client.getSnapshot();
+      expect(snap.connection).toBe('closed');
+      expect(snap.refusedOrigin).toBe('http://127.0.0.1:9500');
+      expect(snap.connectionMessage).toContain('http://127.0.0.1:9500');
+      expect(snap.error).toBeNull(); // not shown as a rejected command
+      expect(snap.gatewayUrl).toBe('ws://gw:9765/ws'); // never the ticket
+      await vi.advanceTimersByTimeAsync(600);
+      expect(socks.length).toBe(2);
+      // The retry does not flash "connecting": the rig is still offline until it opens.
+      expect(client.getSnapshot().connection).toBe('closed');
+      expect(client.getSnapshot().refusedOrigin).toBe('http://127.0.0.1:9500');
+      socks[1]?.open();
+      socks[1]?.receive(HELLO);
+      expect(client.getSnapshot().connection).toBe('open');
+      expect(client.getSnapshot().refusedOrigin).toBeNull();
+      client.stop();
+    } finally {
+      vi.useRealTimers();
+    }
+  });
+
   it('reconnects after the socket closes', async () => {
     vi.useFakeTimers();
     try {

@@ -8,7 +8,11 @@
  *   useSyncExternalStore.
  * - Events are also handed to `onEvent` listeners (beeps).
  * - Reconnects with a capped backoff; a schema version it does not know is
- *   shown and not retried.
+ *   shown and not retried. While it retries the status stays `closed` (the
+ *   rig is offline) rather than flickering through `connecting`.
+ * - A gateway that refuses this page's origin says so (an `error` frame, then
+ *   close code 4403): `refusedOrigin` names it, since a browser is told
+ *   nothing about a refused handshake.
  */
 import { SampleRing } from './ring';
 import { ReferencePreview } from './reveal';
@@ -26,6 +30,9 @@ import {
 
 export type ConnectionStatus = 'idle' | 'connecting' | 'open' | 'closed' | 'incompatible';
 
+/** The gateway's close code for "this page's origin is not allowed" (docs/websocket-protocol.md §4.8). */
+export const CLOSE_ORIGIN_REFUSED = 4403;
+
 export interface ScoreInfo {
   score: number;
   passed: boolean;
@@ -42,8 +49,12 @@ export interface ScoreInfo {
 
 export interface LiveSnapshot {
   connection: ConnectionStatus;
-  /** Why the connection is not open (for people). */
+  /** Why the connection is not open (for people: the therapist's detail). */
   connectionMessage: string | null;
+  /** The origin the gateway refused (close 4403), until a connection opens. */
+  refusedOrigin: string | null;
+  /** The websocket URL last tried, without its query (no ticket). */
+  gatewayUrl: string | null;
   hello: HelloMessage | null;
   state: StateMessage | null;
   /** The latched fault: from `state.fault`, or the last `fault` message until a state says otherwise. */
@@ -62,6 +73,8 @@ export interface LiveSnapshot {
 const INITIAL: LiveSnapshot = {
   connection: 'idle',
   connectionMessage: null,
+  refusedOrigin: null,
+  gatewayUrl: null,
   hello: null,
   state: null,
   fault: null,
@@ -160,7 +173,8 @@ export class LiveClient {
 
   private async open(): Promise<void> {
     if (this.stopped) return;
-    this.update({ connection: 'connecting', connectionMessage: null });
+    // A retry keeps saying why the last attempt failed until this one succeeds.
+    if (this.snap.connection !== 'closed') this.update({ connection: 'connecting', connectionMessage: null });
     let url: string;
     try {
       url = await this.opts.url();
@@ -178,6 +192,7 @@ export class LiveClient {
     }
     this.ws = ws;
     this.lastSeq = -1;
+    this.update({ gatewayUrl: withoutQuery(url) });
     ws.onmessage = (ev: MessageEvent) => {
       if (typeof ev.data === 'string') this.handleText(ev.data);
     };
@@ -191,6 +206,14 @@ export class LiveClient {
       if (this.ws !== ws) return;
       this.ws = null;
       if (this.snap.connection === 'incompatible') return;
+      if (ev.code === CLOSE_ORIGIN_REFUSED) {
+        const origin = refusedOriginOf(ev.reason);
+        this.update({ refusedOrigin: origin });
+        this.scheduleReconnect(
+          `The rig's gateway refused this page's origin ${origin}. Add it to DUET_GATEWAY_ALLOWED_ORIGINS on the gateway (or start both with make run) and restart the gateway.`,
+        );
+        return;
+      }
       const why = ev.reason ? `${ev.reason} (${ev.code})` : `connection lost (${ev.code})`;
       this.scheduleReconnect(`Rig connection closed: ${why}`);
     };
@@ -257,7 +280,7 @@ export class LiveClient {
           return;
         }
         this.ring.clear();
-        this.update({ connection: 'open', connectionMessage: null, hello: msg });
+        this.update({ connection: 'open', connectionMessage: null, refusedOrigin: null, hello: msg });
         return;
       case 'state':
         this.update({ state: msg, fault: msg.fault, stateSeq: this.snap.stateSeq + 1 });
@@ -266,6 +289,8 @@ export class LiveClient {
         this.update({ fault: { reason: msg.reason, code: msg.code, t: msg.t, detail: msg.detail ?? null } });
         return;
       case 'error':
+        // An origin refusal is not a rejected command: the 4403 close that follows tells it.
+        if (msg.field === 'origin' && this.snap.connection !== 'open') return;
         this.update({ error: msg });
         return;
       case 'event':
@@ -333,4 +358,21 @@ export class LiveClient {
     this.update(patch);
     for (const l of this.eventListeners) l(e);
   }
+}
+
+function withoutQuery(url: string): string {
+  try {
+    const u = new URL(url);
+    u.search = '';
+    return u.toString();
+  } catch {
+    return url.split('?')[0] ?? url;
+  }
+}
+
+/** The origin named in a 4403 close reason ("origin not allowed: X"), else this page's own. */
+export function refusedOriginOf(reason: string): string {
+  const m = /^origin not allowed: (.+)$/.exec(reason);
+  if (m?.[1]) return m[1];
+  return globalThis.location?.origin ?? 'this page';
 }

@@ -7,6 +7,7 @@ import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
 import type { LiveClient } from '../live/client';
 import { abortSession, createSession, getSession, listRigs, listSubjectSessions, type Rig, type Session } from '../live/api';
+import { linkStatusText } from '../live/link';
 import { PROTOCOL_TEMPLATES } from '../live/protocol';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
@@ -92,6 +93,17 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
         if (online) setRigId(String(online.id));
       } else setApiError(`Rigs: ${r.error.message}`);
     });
+  }, []);
+
+  // Registered rigs' online flags come from their heartbeats to the backend: keep them current
+  // (a restarted gateway comes back online, a dead one goes offline within the backend's window).
+  useEffect(() => {
+    const id = setInterval(() => {
+      void call(listRigs()).then((r) => {
+        if (r.ok) setRigs(r.data);
+      });
+    }, 10_000);
+    return () => clearInterval(id);
   }, []);
 
   const subject = subjects.find((s) => String(s.id) === subjectId);
@@ -189,7 +201,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       <div className="page-header">
         <h1 id="console-heading">Rig console</h1>
         <p className="meta" data-testid="connection" data-state={snap.connection}>
-          {connected ? `Connected to ${snap.hello?.rig === 'sim' ? 'the simulator' : 'the rig'}` : snap.connectionMessage ?? 'Connecting…'}
+          {linkStatusText(snap, { detail: true, rigName: `Connected to ${snap.hello?.rig === 'sim' ? 'the simulator' : 'the rig'}` })}
         </p>
       </div>
 
@@ -304,7 +316,8 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
           <h2 id="rig-heading">Rig</h2>
           <dl className="facts">
             <dt>Lifecycle</dt>
-            <dd data-testid="rig-state">{state?.rig_state ?? '—'}</dd>
+            {/* The last state of a gateway that is gone says nothing about the rig now. */}
+            <dd data-testid="rig-state">{connected ? state?.rig_state ?? '—' : 'offline (no link to the gateway)'}</dd>
             <dt>Protocol</dt>
             <dd data-testid="protocol-status">{p?.status ?? '—'}</dd>
             <dt>Master side</dt>

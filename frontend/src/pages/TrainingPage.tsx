@@ -9,6 +9,7 @@ import { StopButton } from '../components/StopButton';
 import { Beeper } from '../live/audio';
 import type { LiveClient } from '../live/client';
 import { GamepadStop, InputDriver } from '../live/input';
+import { linkBanner, linkStatusText, type LinkState } from '../live/link';
 import type { LiveRenderer } from '../live/renderer';
 import { activeTerminal, mmss, progressText, screenFor, wholeSeconds } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
@@ -157,12 +158,12 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           {progress ?? (connected ? 'Ready' : 'Connecting to the rig…')}
         </p>
         <p className="training__conn" data-testid="connection" data-state={snap.connection}>
-          {connected ? (isSim ? 'Simulator' : 'Rig connected') : snap.connectionMessage ?? 'Connecting…'}
+          {linkStatusText(snap, { detail: false, rigName: isSim ? 'Simulator' : 'Rig connected' })}
         </p>
         <StopButton onStop={() => estop('button')} />
       </header>
 
-      <ConnectionBanner connection={snap.connection} message={snap.connectionMessage} />
+      <ConnectionBanner link={snap} therapist={mayStart} />
       <FaultBanner
         fault={snap.fault}
         hint="Both handles are free. The therapist resets the rig from the console once both handles are at rest."
@@ -287,21 +288,21 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
 
 
 /**
- * Says plainly when the live link is down. Once the view had the rig and lost
- * it, the gateway has paused the protocol with both handles free (it does so
- * when its last viewer goes), so "safe state" is what the rig is really in.
+ * Says plainly when the live link is down (words: live/link.ts): calm words
+ * for the subject; for the therapist also what is wrong, e.g. which origin
+ * the gateway refused.
  */
-function ConnectionBanner({ connection, message }: { connection: string; message: string | null }) {
+function ConnectionBanner({ link, therapist }: { link: LinkState; therapist: boolean }) {
   const [hadRig, setHadRig] = useState(false);
   useEffect(() => {
-    if (connection === 'open') setHadRig(true);
-  }, [connection]);
-  if (connection !== 'closed') return null;
+    if (link.connection === 'open') setHadRig(true);
+  }, [link.connection]);
+  const banner = linkBanner(link, { hadRig, therapist });
+  if (banner === null) return null;
   return (
-    <div className="alert alert--error" role="alert" data-testid="connection-banner">
-      {hadRig
-        ? 'Connection lost — the rig is in its safe state. Reconnecting…'
-        : `Cannot reach the rig's gateway. Is it running? Retrying… ${message ?? ''}`}
+    <div className="alert alert--error" role="alert" data-testid="connection-banner" data-refused-origin={link.refusedOrigin ?? undefined}>
+      {banner.text}
+      {banner.detail ? <p className="alert__detail" data-testid="connection-detail">{banner.detail}</p> : null}
     </div>
   );
 }
