@@ -9,6 +9,8 @@ from typing import Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
+
 __all__ = ["DEFAULT_SECRET_KEY", "PROJECT_ROOT", "Settings", "get_settings"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -56,6 +58,39 @@ class Settings(BaseSettings):
     session_sweep_period_s: float = Field(
         default=10.0, gt=0, description="How often the backend looks for such sessions."
     )
+
+    @field_validator("admin_email", "admin_password", mode="before")
+    @classmethod
+    def _empty_is_unset(cls, value: object) -> object:
+        # docker-compose passes ${DUET_ADMIN_PASSWORD:-} as "": that means "not set"
+        # (generate one), not a too-short password that stops the backend.
+        return None if isinstance(value, str) and not value.strip() else value
+
+    # The rig's hard position limits, degrees, both terminals: the same
+    # variables and defaults as the gateway's (one .env configures both), so
+    # the backend refuses a range of motion or session limits the rig cannot do.
+    rig_position_min_deg: float = Field(
+        default=DEFAULT_RIG_MIN_DEG, ge=-180, le=180, allow_inf_nan=False,
+        description="The rig's hard lower position limit, degrees (DUET_RIG_POSITION_MIN_DEG).",
+    )
+    rig_position_max_deg: float = Field(
+        default=DEFAULT_RIG_MAX_DEG, ge=-180, le=180, allow_inf_nan=False,
+        description="The rig's hard upper position limit, degrees (DUET_RIG_POSITION_MAX_DEG).",
+    )
+
+    @property
+    def rig_envelope(self) -> Envelope:
+        """What the rig can do: subjects' ranges of motion and session limits must fit it."""
+        return Envelope.symmetric_deg(self.rig_position_min_deg, self.rig_position_max_deg)
+
+    @model_validator(mode="after")
+    def _rig_limits_ordered(self) -> Settings:
+        if not self.rig_position_min_deg < self.rig_position_max_deg:
+            raise ValueError(
+                f"rig_position_min_deg ({self.rig_position_min_deg:g}°) must be below "
+                f"rig_position_max_deg ({self.rig_position_max_deg:g}°)"
+            )
+        return self
 
     @field_validator("admin_email", "admin_password", mode="before")
     @classmethod

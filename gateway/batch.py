@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import math
 import os
 import sys
 import tempfile
@@ -36,6 +35,8 @@ from gateway.session.recording import build_recording
 from gateway.session.runner import FinishedTask, ProtocolRunner
 from gateway.session.sim_hooks import VirtualSubjectHooks
 from gateway.session.uploader import Uploader
+from gateway.settings import GatewaySettings
+from training.envelope import Envelope, effective_envelope, protocol_violations
 from training.protocol import validate_protocol
 
 __all__ = [
@@ -51,16 +52,21 @@ __all__ = [
 EXIT_USAGE = 2
 
 
-def limits_from_assignment(position_limits_deg: dict[str, float]) -> SafetyLimits:
-    return SafetyLimits(
-        **{
-            f"theta_{side}_{bound}_rad": math.radians(
-                position_limits_deg[f"theta_{side}_{bound}_deg"]
-            )
-            for side in (1, 2)
-            for bound in ("min", "max")
-        }
+def limits_from_assignment(
+    assignment: dict[str, Any], rig: Envelope | None = None
+) -> SafetyLimits:
+    """The session's envelope: rig ∩ subject's range of motion ∩ session limits.
+
+    ``rig`` defaults to the hard limits in the settings (``DUET_RIG_POSITION_*_DEG``).
+    Raises EnvelopeError when they share no range.
+    """
+    rom = assignment.get("subject_rom")
+    env = effective_envelope(
+        rig if rig is not None else GatewaySettings().rig_envelope,
+        subject=Envelope.from_deg(rom) if rom is not None else None,
+        session=Envelope.from_deg(assignment["position_limits"]),
     )
+    return SafetyLimits().with_envelope(env)
 
 
 async def run_batch(
@@ -78,6 +84,13 @@ async def run_batch(
     try:
         assignment = await client.create_session(subject_code, protocol)
         spec = validate_protocol(assignment["protocol"])
+        limits = limits_from_assignment(assignment)
+        bad = protocol_violations(spec, limits.envelope)
+        if bad:
+            raise ValueError(
+                "the protocol leaves the safety envelope: "
+                + "; ".join(f"{k}: {v}" for k, v in bad.items())
+            )
         params = RigParams(seed=seed)
         subject = VirtualSubject(
             SubjectConfig(seed=seed), gravity_torque=gravity_from_params(params)
@@ -85,9 +98,9 @@ async def run_batch(
         engine = TickEngine(
             SimRig(params, subject),
             mode=LoopMode.FAST if fast else LoopMode.SELF_CLOCKED,
-            limits=limits_from_assignment(assignment["position_limits"]),
+            limits=limits,
         )
-        engine.submit(SetLimits(limits_from_assignment(assignment["position_limits"])))
+        engine.submit(SetLimits(limits))
         directory = outbox_dir or Path(tempfile.mkdtemp(prefix="duet-batch-"))
         outbox = Outbox(directory)
         uploader = Uploader(outbox, client)
@@ -172,6 +185,9 @@ def main(args: argparse.Namespace) -> int:
             )
         )
     except PermanentUploadError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except ValueError as exc:  # e.g. the session's limits or protocol leave the envelope
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as exc:

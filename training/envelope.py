@@ -29,10 +29,12 @@ from dataclasses import dataclass
 from .schemas import ProtocolSpec
 
 __all__ = [
+    "DEFAULT_RIG_ENVELOPE",
     "DEFAULT_RIG_MAX_DEG",
     "DEFAULT_RIG_MIN_DEG",
     "Envelope",
     "EnvelopeError",
+    "angles_outside",
     "effective_envelope",
     "intersect",
     "protocol_violations",
@@ -138,8 +140,14 @@ class Envelope:
         }
 
     def to_deg(self) -> dict[str, float]:
-        """``theta_{1,2}_{min,max}_deg``: the backend's PositionLimits fields."""
-        return {k.replace("_rad", "_deg"): math.degrees(v) for k, v in self.to_rad().items()}
+        """``theta_{1,2}_{min,max}_deg``: the backend's PositionLimits fields.
+
+        Rounded to 1e-9°, so a value entered in degrees comes back as entered
+        (the trip through radians is off by an ulp for many tenths of a degree).
+        """
+        return {
+            k.replace("_rad", "_deg"): round(math.degrees(v), 9) for k, v in self.to_rad().items()
+        }
 
     @property
     def common_rad(self) -> tuple[float, float]:
@@ -179,6 +187,10 @@ class Envelope:
     def describe_deg(self, terminal: int) -> str:
         lo, hi = self.bounds_rad(terminal)
         return f"[{_deg(lo)}, {_deg(hi)}]°"
+
+
+#: The rig's default hard limits as an envelope (both terminals).
+DEFAULT_RIG_ENVELOPE = Envelope.symmetric_deg(DEFAULT_RIG_MIN_DEG, DEFAULT_RIG_MAX_DEG)
 
 
 def intersect(layers: Iterable[tuple[str, Envelope | None]]) -> Envelope:
@@ -226,6 +238,30 @@ def effective_envelope(
             ("session limits", session),
         ]
     )
+
+
+def angles_outside(
+    values_deg: Mapping[str, float | None],
+    terminal_of: Mapping[str, int],
+    envelope: Envelope,
+    what: str = "the rig's hard limits",
+) -> dict[str, str]:
+    """Key → message for every given angle (°) outside its terminal's range in ``envelope``.
+
+    ``terminal_of`` maps each key to check to its terminal (1 or 2); None
+    values are skipped (not on record). For the backend's 422s: a subject's
+    range of motion or a session's limits the rig cannot do.
+    """
+    bounds = envelope.to_deg()
+    errors: dict[str, str] = {}
+    for key, terminal in terminal_of.items():
+        value = values_deg.get(key)
+        if value is None:
+            continue
+        lo, hi = bounds[f"theta_{terminal}_min_deg"], bounds[f"theta_{terminal}_max_deg"]
+        if not lo <= value <= hi:
+            errors[key] = f"{value:g}° lies outside {what} [{lo:g}, {hi:g}]°"
+    return errors
 
 
 def protocol_violations(protocol: ProtocolSpec, envelope: Envelope) -> dict[str, str]:

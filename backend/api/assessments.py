@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, status
 
-from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
 from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
 from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
@@ -40,13 +40,15 @@ def create_assessment(
     session: SessionDep,
     user: StaffUser,
     clock: ClockDep,
+    settings: SettingsDep,
     apply_rom: Annotated[
         bool, Query(description="Also set the subject's current ROM (the rig's limits)")
     ] = False,
 ) -> AssessmentOut:
     return AssessmentOut.model_validate(
         service.create_assessment(
-            session, subject_id, body, user.id, apply_rom=apply_rom, today=clock().date()
+            session, subject_id, body, user.id, apply_rom=apply_rom, today=clock().date(),
+            rig_limits=settings.rig_envelope,
         )
     )
 

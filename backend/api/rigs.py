@@ -92,7 +92,7 @@ def heartbeat(
     responses=_ERRORS,
 )
 def create_rig_session(
-    body: RigSessionCreate, rig: CurrentRig, session: SessionDep
+    body: RigSessionCreate, rig: CurrentRig, session: SessionDep, settings: SettingsDep
 ) -> SessionAssignment:
     """Batch mode: a rig schedules a session for a subject by code (audited as the rig)."""
     from backend.db.repositories.subjects import SubjectRepository
@@ -121,6 +121,7 @@ def create_rig_session(
             notes=body.notes,
         ),
         actor_id=None,
+        rig_limits=settings.rig_envelope,
     )
     return SessionAssignment(
         session_id=created.id,
@@ -128,6 +129,7 @@ def create_rig_session(
         protocol=created.protocol_spec,
         position_limits=created.position_limits,
         impaired_side=subject.impaired_side,
+        subject_rom=sessions.subject_rom_deg(subject),
     )
 
 

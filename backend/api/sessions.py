@@ -7,7 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, status
 from starlette.concurrency import run_in_threadpool
 
-from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
 from backend.api.liveness import FreshSessions
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, NotFound
@@ -31,9 +31,16 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 @router.post(
     "/sessions", response_model=SessionOut, status_code=status.HTTP_201_CREATED, responses=_ERRORS
 )
-def create_session(body: SessionCreate, session: SessionDep, user: StaffUser) -> SessionOut:
-    """Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat."""
-    return SessionOut.model_validate(session_service.create_session(session, body, user.id))
+def create_session(
+    body: SessionCreate, session: SessionDep, user: StaffUser, settings: SettingsDep
+) -> SessionOut:
+    """Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat.
+
+    Its position limits are the intersection of the rig's, the subject's range
+    of motion and ``position_limits`` (422 outside what the rig can do)."""
+    return SessionOut.model_validate(
+        session_service.create_session(session, body, user.id, rig_limits=settings.rig_envelope)
+    )
 
 
 @router.get(

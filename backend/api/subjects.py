@@ -4,7 +4,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, status
 
-from backend.api.deps import ClockDep, SessionDep, StaffUser
+from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
 from backend.db.repositories.subjects import SubjectRepository
 from backend.schemas.common import ErrorBody
 from backend.schemas.subjects import SubjectCreate, SubjectOut, SubjectPage, SubjectUpdate
@@ -50,8 +50,13 @@ def list_subjects(
     status_code=status.HTTP_201_CREATED,
     responses=_ERRORS,
 )
-def create_subject(body: SubjectCreate, session: SessionDep, user: StaffUser) -> SubjectOut:
-    return SubjectOut.model_validate(subject_service.create_subject(session, body, user.id))
+def create_subject(
+    body: SubjectCreate, session: SessionDep, user: StaffUser, settings: SettingsDep
+) -> SubjectOut:
+    """A range of motion outside what the rig can do (DUET_RIG_POSITION_*_DEG) is a 422."""
+    return SubjectOut.model_validate(
+        subject_service.create_subject(session, body, user.id, rig_limits=settings.rig_envelope)
+    )
 
 
 @router.get("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
@@ -61,10 +66,13 @@ def get_subject(subject_id: int, session: SessionDep, _user: StaffUser) -> Subje
 
 @router.patch("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
 def update_subject(
-    subject_id: int, body: SubjectUpdate, session: SessionDep, user: StaffUser
+    subject_id: int, body: SubjectUpdate, session: SessionDep, user: StaffUser,
+    settings: SettingsDep,
 ) -> SubjectOut:
     return SubjectOut.model_validate(
-        subject_service.update_subject(session, subject_id, body, user.id)
+        subject_service.update_subject(
+            session, subject_id, body, user.id, rig_limits=settings.rig_envelope
+        )
     )
 
 

@@ -177,6 +177,11 @@ class SessionAssignment(BaseModel):
     protocol: dict[str, Any]
     position_limits: dict[str, float]
     impaired_side: str | None
+    subject_rom: dict[str, float] | None = Field(
+        default=None,
+        description="The subject's range of motion now (theta_{1,2}_{min,max}_deg), if on "
+        "record; the gateway intersects it with its own and the session's limits.",
+    )
 
 
 #: Newest rejected uploads a heartbeat carries (the count and bytes cover all of them).

@@ -35,6 +35,7 @@ from backend.schemas.assessments import (
 )
 from backend.schemas.subjects import SubjectUpdate, check_rom_order
 from backend.services.subjects import get_subject, update_subject
+from training.envelope import Envelope
 
 __all__ = [
     "assessments_json",
@@ -55,6 +56,7 @@ def create_assessment(
     *,
     apply_rom: bool,
     today: date | None = None,
+    rig_limits: Envelope | None = None,
 ) -> Assessment:
     subject = get_subject(session, subject_id)
     fields: dict[str, str] = {}
@@ -103,7 +105,10 @@ def create_assessment(
     )
     if apply_rom:
         changes = {k: v for k, v in rom.items() if v is not None}
-        update_subject(session, subject.id, SubjectUpdate(**changes), actor_id)
+        # Applied as the subject's ROM, it must fit the rig (422 otherwise).
+        update_subject(
+            session, subject.id, SubjectUpdate(**changes), actor_id, rig_limits=rig_limits
+        )
     return assessment
 
 

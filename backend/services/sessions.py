@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import uuid
 from datetime import datetime
+from typing import NoReturn
 
 from sqlalchemy.orm import Session
 
@@ -12,58 +13,101 @@ from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import RigRepository, SessionRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
 from backend.schemas.sessions import PositionLimits, SessionAssignment, SessionCreate
-from backend.services.subjects import get_subject
+from backend.services.subjects import ROM_TERMINALS, get_subject, rom_envelope
+from training.envelope import (
+    DEFAULT_RIG_ENVELOPE,
+    Envelope,
+    EnvelopeError,
+    angles_outside,
+    effective_envelope,
+    protocol_violations,
+)
 from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
 
-__all__ = ["assignment_for", "create_session", "get_session", "position_limits_for", "set_status"]
+__all__ = [
+    "assignment_for",
+    "create_session",
+    "get_session",
+    "session_envelope",
+    "set_status",
+    "subject_rom_deg",
+]
 
-_TERMINAL = {1: "left", 2: "right"}  # terminal 1 is the left handle (SPEC §1 frame)
 _FINAL = ("completed", "aborted")
 
 
-def position_limits_for(subject: Subject) -> PositionLimits:
-    """The subject's range of motion per side becomes the rig's position limits (SPEC §3, §8)."""
-    values: dict[str, float] = {}
-    missing: dict[str, str] = {}
-    for terminal, side in _TERMINAL.items():
-        for bound in ("min", "max"):
-            value = getattr(subject, f"rom_{side}_{bound}_deg")
-            if value is None:
-                missing[f"rom_{side}_{bound}_deg"] = "needed to set the rig's position limits"
-            else:
-                values[f"theta_{terminal}_{bound}_deg"] = value
-    if missing:
-        raise FieldValidationError(
-            f"Subject {subject.code} has no complete range of motion on record: record it "
-            "or pass position_limits",
-            fields={"position_limits": "; ".join(sorted(missing)), **missing},
+def _require_rom(subject: Subject) -> NoReturn:
+    missing = {
+        f: "needed to set the rig's position limits"
+        for f in ROM_TERMINALS
+        if getattr(subject, f) is None
+    }
+    raise FieldValidationError(
+        f"Subject {subject.code} has no complete range of motion on record: record it "
+        "or pass position_limits",
+        fields={"position_limits": "; ".join(sorted(missing)), **missing},
+    )
+
+
+def session_envelope(
+    subject: Subject, requested: PositionLimits | None, rig_limits: Envelope | None = None
+) -> Envelope:
+    """The session's envelope: rig ∩ the subject's range of motion ∩ ``requested`` (SPEC §3, §8).
+
+    Only ever narrows (training.envelope). 422 for requested limits the rig
+    cannot do, for a subject with neither a complete range of motion nor
+    requested limits, and for layers that share no range.
+    """
+    rig = rig_limits or DEFAULT_RIG_ENVELOPE
+    if requested is not None:
+        values = requested.model_dump()
+        errors = angles_outside(
+            values, {k: 1 if k.startswith("theta_1_") else 2 for k in values}, rig,
+            "what the rig can do",
         )
-    return PositionLimits(**values)
-
-
-def _check_peaks(protocol: ProtocolSpec, limits: PositionLimits) -> None:
-    # Mirror motion: both terminals follow one reference, so every angle must fit both sides.
-    low = max(limits.theta_1_min_deg, limits.theta_2_min_deg)
-    high = min(limits.theta_1_max_deg, limits.theta_2_max_deg)
-    fields: dict[str, str] = {}
-    for p, phase in enumerate(protocol.phases):
-        for t, task in enumerate(phase.tasks):
-            if not low < high:
-                bad = ["the two sides' ranges do not overlap"]
-            else:
-                bad = task.rom_violations(low, high)
-            if bad:
-                fields[f"protocol.phases.{p}.tasks.{t}"] = (
-                    f"outside the range of motion [{low:g}, {high:g}]°: {', '.join(bad)}"
-                )
-    if fields:
+        if errors:
+            raise FieldValidationError(
+                "Position limits outside what the rig can do: "
+                + "; ".join(f"position_limits.{k}: {v}" for k, v in errors.items()),
+                fields={f"position_limits.{k}": v for k, v in errors.items()},
+            )
+    subject_env = rom_envelope(subject)
+    if requested is None and subject_env is None:
+        _require_rom(subject)
+    try:
+        return effective_envelope(
+            rig,
+            subject=subject_env,
+            session=Envelope.from_deg(requested.model_dump()) if requested else None,
+        )
+    except EnvelopeError as exc:
         raise FieldValidationError(
-            "The protocol asks for motion outside the subject's range of motion", fields=fields
+            f"No room to move: {exc}", fields={"position_limits": str(exc)}
+        ) from None
+
+
+def _check_peaks(protocol: ProtocolSpec, envelope: Envelope) -> None:
+    bad = protocol_violations(protocol, envelope)
+    if bad:
+        raise FieldValidationError(
+            "The protocol asks for motion outside the session's envelope (rig limits, "
+            "the subject's range of motion and the session's limits): "
+            + "; ".join(f"protocol.{k}: {v}" for k, v in bad.items()),
+            fields={f"protocol.{k}": v for k, v in bad.items()},
         )
 
 
-def create_session(session: Session, body: SessionCreate, actor_id: int | None) -> TrainingSession:
+def create_session(
+    session: Session,
+    body: SessionCreate,
+    actor_id: int | None,
+    *,
+    rig_limits: Envelope | None = None,
+) -> TrainingSession:
+    """Schedule a session. ``rig_limits``: what the rig can do (``Settings.rig_envelope``;
+    None: the defaults). The stored position_limits are the session's effective
+    envelope: rig ∩ subject's range of motion ∩ the requested limits."""
     subject = get_subject(session, body.subject_id)
     if subject.archived_at is not None:
         raise Conflict(f"Subject {subject.code} is archived", fields={"subject_id": "archived"})
@@ -80,15 +124,15 @@ def create_session(session: Session, body: SessionCreate, actor_id: int | None) 
                 fields={"protocol_name": "one of " + ", ".join(sorted(TEMPLATES))},
             )
         protocol = TEMPLATES[body.protocol_name]
-    limits = body.position_limits or position_limits_for(subject)
-    _check_peaks(protocol, limits)
+    envelope = session_envelope(subject, body.position_limits, rig_limits)
+    _check_peaks(protocol, envelope)
     training_session = TrainingSession(
         id=str(uuid.uuid4()),
         subject_id=subject.id,
         rig_id=rig.id,
         protocol_name=protocol.name,
         protocol_spec=protocol.model_dump(mode="json"),
-        position_limits=limits.model_dump(),
+        position_limits=envelope.to_deg(),
         status="scheduled",
         created_by_id=actor_id,
         notes=body.notes,
@@ -172,6 +216,12 @@ def set_status(
     return training_session
 
 
+def subject_rom_deg(subject: Subject) -> dict[str, float] | None:
+    """The subject's current range of motion as ``theta_*_deg`` (for the gateway), or None."""
+    env = rom_envelope(subject)
+    return None if env is None else env.to_deg()
+
+
 def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:
     next_session = SessionRepository(session).next_for_rig(rig.id)
     if next_session is None:
@@ -183,4 +233,5 @@ def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:
         protocol=next_session.protocol_spec,
         position_limits=next_session.position_limits,
         impaired_side=subject.impaired_side,
+        subject_rom=subject_rom_deg(subject),
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from datetime import datetime
 from typing import Any
 
@@ -12,13 +13,54 @@ from backend.db.repositories.audit import record_audit
 from backend.db.repositories.subjects import SubjectRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
 from backend.schemas.subjects import SubjectCreate, SubjectUpdate, check_rom_order
+from training.envelope import DEFAULT_RIG_ENVELOPE, Envelope, angles_outside
 
-__all__ = ["archive_subject", "create_subject", "get_subject", "restore_subject", "update_subject"]
+__all__ = [
+    "ROM_TERMINALS",
+    "archive_subject",
+    "create_subject",
+    "get_subject",
+    "restore_subject",
+    "rom_envelope",
+    "update_subject",
+]
 
 _ROM_FIELDS = ("rom_left_min_deg", "rom_left_max_deg", "rom_right_min_deg", "rom_right_max_deg")
+#: ROM field → rig terminal (terminal 1 is the left handle, SPEC §1 frame).
+ROM_TERMINALS = {f: 1 if "_left_" in f else 2 for f in _ROM_FIELDS}
 
 
-def _check_rom(values: dict[str, Any]) -> None:
+def rom_envelope(subject: Subject) -> Envelope | None:
+    """The subject's range of motion as an envelope layer; None unless all four are recorded."""
+    values = {f: getattr(subject, f) for f in _ROM_FIELDS}
+    if any(v is None for v in values.values()):
+        return None
+    return Envelope.from_deg(
+        {f"theta_{ROM_TERMINALS[f]}_{'min' if f.endswith('_min_deg') else 'max'}_deg": v
+         for f, v in values.items()}
+    )
+
+
+def _check_rom(
+    values: dict[str, Any], rig_limits: Envelope | None, changed: Iterable[str] | None = None
+) -> None:
+    """422 for ROM fields the rig cannot do (only ``changed`` ones, when given: a
+    record from before this rule stays editable), then for min ≥ max."""
+    # Refused here, not silently clipped later: the record is what therapists
+    # read and sessions are built from (the gateway clamps whatever gets through).
+    keys = set(_ROM_FIELDS if changed is None else changed)
+    errors = angles_outside(
+        values,
+        {f: t for f, t in ROM_TERMINALS.items() if f in keys},
+        rig_limits or DEFAULT_RIG_ENVELOPE,
+        "what the rig can do",
+    )
+    if errors:
+        raise FieldValidationError(
+            "Range of motion outside what the rig can do: "
+            + "; ".join(f"{k}: {v}" for k, v in errors.items()),
+            fields=errors,
+        )
     errors = check_rom_order(values)
     if errors:
         raise FieldValidationError(
@@ -42,10 +84,13 @@ def get_subject(session: Session, subject_id: int) -> Subject:
     return subject
 
 
-def create_subject(session: Session, body: SubjectCreate, actor_id: int) -> Subject:
+def create_subject(
+    session: Session, body: SubjectCreate, actor_id: int, *, rig_limits: Envelope | None = None
+) -> Subject:
+    """``rig_limits``: what the rig can do (``Settings.rig_envelope``; None: the defaults)."""
     repo = SubjectRepository(session)
     values = body.model_dump()
-    _check_rom(values)
+    _check_rom(values, rig_limits)
     _check_code_free(repo, body.code)
     subject = repo.add(Subject(**values, created_by_id=actor_id))
     record_audit(
@@ -55,7 +100,12 @@ def create_subject(session: Session, body: SubjectCreate, actor_id: int) -> Subj
 
 
 def update_subject(
-    session: Session, subject_id: int, body: SubjectUpdate, actor_id: int
+    session: Session,
+    subject_id: int,
+    body: SubjectUpdate,
+    actor_id: int,
+    *,
+    rig_limits: Envelope | None = None,
 ) -> Subject:
     repo = SubjectRepository(session)
     subject = get_subject(session, subject_id)
@@ -65,7 +115,7 @@ def update_subject(
             raise FieldValidationError("The code cannot be removed", fields={"code": "required"})
         _check_code_free(repo, changes["code"], own_id=subject.id)
     merged = {f: changes.get(f, getattr(subject, f)) for f in _ROM_FIELDS}
-    _check_rom(merged)
+    _check_rom(merged, rig_limits, changed=changes)
     for field, value in changes.items():
         setattr(subject, field, value)
     session.flush()

@@ -551,6 +551,28 @@ export type HeartbeatIn = {
      */
     outbox_oldest_s?: number | null;
     /**
+     * Rejected
+     *
+     * Newest first
+     */
+    rejected?: Array<RejectedUpload>;
+    /**
+     * Rejected Bytes
+     */
+    rejected_bytes?: number;
+    /**
+     * Rejected Count
+     *
+     * Uploads kept in outbox/rejected
+     */
+    rejected_count?: number;
+    /**
+     * Rejected Evicted
+     *
+     * Oldest rejected uploads deleted to stay under the cap
+     */
+    rejected_evicted?: number;
+    /**
      * Rig State
      */
     rig_state: string;
@@ -1175,6 +1197,36 @@ export type RankSumOut = {
 };
 
 /**
+ * RejectedUpload
+ *
+ * A finished task the backend refused for good; the gateway keeps it in outbox/rejected.
+ */
+export type RejectedUpload = {
+    /**
+     * Reason
+     *
+     * The backend's answer, e.g. '404: ...'
+     */
+    reason: string;
+    /**
+     * Rejected At
+     */
+    rejected_at: string;
+    /**
+     * Session Id
+     */
+    session_id?: string | null;
+    /**
+     * Size Bytes
+     */
+    size_bytes: number;
+    /**
+     * Task Id
+     */
+    task_id: string;
+};
+
+/**
  * ReportPhase
  */
 export type ReportPhase = {
@@ -1332,6 +1384,46 @@ export type RigOut = {
 };
 
 /**
+ * RigRejectedOut
+ *
+ * What the rig's gateway last reported about the uploads the backend refused.
+ */
+export type RigRejectedOut = {
+    /**
+     * Bytes
+     */
+    bytes: number;
+    /**
+     * Count
+     */
+    count: number;
+    /**
+     * Evicted
+     */
+    evicted: number;
+    /**
+     * Items
+     *
+     * Newest first, at most 50
+     */
+    items: Array<RejectedUpload>;
+    /**
+     * Reported At
+     *
+     * The heartbeat that carried this list
+     */
+    reported_at: string | null;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Rig Name
+     */
+    rig_name: string;
+};
+
+/**
  * RigSessionCreate
  *
  * A rig scheduling its own session (batch simulation, research scripts).
@@ -1349,7 +1441,13 @@ export type RigSessionCreate = {
     /**
      * Subject Code
      */
-    subject_code: string;
+    subject_code?: string | null;
+    /**
+     * Subject Id
+     *
+     * Instead of subject_code: a console start naming a subject (always recorded)
+     */
+    subject_id?: number | null;
 };
 
 /**
@@ -1475,6 +1573,12 @@ export type SessionDetail = {
      */
     id: string;
     /**
+     * Interrupted At
+     *
+     * When its gateway went silent (or said it restarted) during the session
+     */
+    interrupted_at?: string | null;
+    /**
      * Mean Score
      */
     mean_score?: number | null;
@@ -1513,7 +1617,13 @@ export type SessionDetail = {
     /**
      * Status
      */
-    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted';
+    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted' | 'interrupted';
+    /**
+     * Status Reason
+     *
+     * Why the session was aborted or interrupted
+     */
+    status_reason?: string | null;
     /**
      * Subject Id
      */
@@ -1540,6 +1650,12 @@ export type SessionOut = {
      * Id
      */
     id: string;
+    /**
+     * Interrupted At
+     *
+     * When its gateway went silent (or said it restarted) during the session
+     */
+    interrupted_at?: string | null;
     /**
      * Mean Score
      */
@@ -1569,7 +1685,13 @@ export type SessionOut = {
     /**
      * Status
      */
-    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted';
+    status: 'scheduled' | 'running' | 'paused' | 'completed' | 'aborted' | 'interrupted';
+    /**
+     * Status Reason
+     *
+     * Why the session was aborted or interrupted
+     */
+    status_reason?: string | null;
     /**
      * Subject Id
      */
@@ -1617,7 +1739,7 @@ export type SessionStatusIn = {
     /**
      * Status
      */
-    status: 'running' | 'paused' | 'completed' | 'aborted';
+    status: 'running' | 'paused' | 'completed' | 'aborted' | 'interrupted';
 };
 
 /**
@@ -2898,6 +3020,52 @@ export type CreateRigApiV1RigsPostResponses = {
 };
 
 export type CreateRigApiV1RigsPostResponse = CreateRigApiV1RigsPostResponses[keyof CreateRigApiV1RigsPostResponses];
+
+export type ListRejectedUploadsApiV1RigsRigIdRejectedGetData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/rejected';
+};
+
+export type ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ListRejectedUploadsApiV1RigsRigIdRejectedGetError = ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors[keyof ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors];
+
+export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: RigRejectedOut;
+};
+
+export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponse = ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses[keyof ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses];
 
 export type CreateSessionApiV1SessionsPostData = {
     body: SessionCreate;
