@@ -211,10 +211,9 @@ class _DriverSwitch:
         if on == self.browser:
             return False
         if on:
-            self.interactive.rebase()
+            self.interactive.rebase(self.subject.breakdown.drive_nm)
         else:
-            limb = self.interactive
-            self.subject.rebase(limb.target_rad, limb.target_w_rad_s, limb.breakdown.drive_nm)
+            self.subject.rebase(*self.interactive.handover_state())
         self.browser = on
         return True
 

@@ -92,6 +92,7 @@ class InteractiveLimb(LimbPair):
         self._pending_roles: tuple[object, object, object] | None = None  # from set_mode
         self._pending_positioning: bool | None = None
         self._pending_rebase = False
+        self._rebase_drive: float | None = None
         # Real-time state (touched by the tick thread only).
         self._target: float | None = None
         self._target_w = 0.0
@@ -129,9 +130,26 @@ class InteractiveLimb(LimbPair):
         with self._lock:
             self._pending_roles = (mode, direction, pattern)
 
-    def rebase(self) -> None:
-        """Start again from where the handles are (bumpless take-over from another source)."""
+    def rebase(self, drive_nm: float | None = None) -> None:
+        """Start again from where the handles are and how fast they move (bumpless
+        take-over from another source), from that source's central drive
+        ``drive_nm`` (None: not known). An input left from an earlier turn is
+        dropped here, not at the tick, so input sent right after still counts."""
+        if drive_nm is not None and not math.isfinite(drive_nm):
+            raise ValueError("drive_nm must be finite")
+        with self._lock:
+            self._seq += 1
+            self._input = (self._seq, 0, 0.0)
+        self._rebase_drive = drive_nm
         self._pending_rebase = True
+
+    def handover_state(self) -> tuple[float | None, float | None, float | None]:
+        """(target θ rad, target ω rad/s, central drive N·m) to hand the limb on
+        with; all None when not known (no tick since the take-over)."""
+        target = self._target
+        if target is None or self._pending_rebase:
+            return None, None, None
+        return target, self._target_w, self.breakdown.drive_nm
 
     def set_positioning(self, on: bool) -> None:
         """Between tasks (loop open): both handles follow the input together, as when a
@@ -149,13 +167,10 @@ class InteractiveLimb(LimbPair):
         if positioning is not None:
             self._pending_positioning = None
             self._set_positioning(positioning)
-        if self._pending_rebase:
-            self._pending_rebase = False
+        rebase = self._pending_rebase
+        if rebase:
             self._target = None
-            self._target_w = 0.0
-            with self._lock:
-                self._seq += 1
-                self._input = (self._seq, 0, 0.0)
+            self._last_t = None  # the time since our last turn is not one tick
         cfg = self.input_config
         th1 = state.theta_1_rad
         w1 = state.omega_1_rad_s
@@ -165,7 +180,10 @@ class InteractiveLimb(LimbPair):
         dt = self.dt_s if self._last_t is None else max(t_s - self._last_t, 0.0)
         self._last_t = t_s
         if self._target is None:
+            # From the handles' state: a target at rest under a moving limb
+            # would stop it with a torque step.
             self._target = seen
+            self._target_w = seen_w
             self._rest = seen
 
         seq, kind, value = self._input
@@ -182,6 +200,17 @@ class InteractiveLimb(LimbPair):
             want_w = 0.0
         vmax = cfg.max_target_speed_rad_s
         want_w = vmax if want_w > vmax else (-vmax if want_w < -vmax else want_w)
+        # Brake ahead of the angle bounds at the acceleration limit: a target
+        # stopped dead at a bound flung the handles past the safety limit.
+        two_a = 2.0 * cfg.max_target_accel_rad_s2
+        if want_w > 0.0:
+            room = cfg.max_angle_rad - self._target
+            reach = math.sqrt(two_a * room) if room > 0.0 else 0.0
+            want_w = reach if want_w > reach else want_w
+        elif want_w < 0.0:
+            room = self._target - cfg.min_angle_rad
+            reach = math.sqrt(two_a * room) if room > 0.0 else 0.0
+            want_w = -reach if want_w < -reach else want_w
         dv = cfg.max_target_accel_rad_s2 * dt
         w = self._target_w
         w = w + dv if want_w > w + dv else (w - dv if want_w < w - dv else want_w)
@@ -190,13 +219,27 @@ class InteractiveLimb(LimbPair):
             target, w = cfg.max_angle_rad, 0.0
         elif target < cfg.min_angle_rad:
             target, w = cfg.min_angle_rad, 0.0
+        # The target's acceleration, fed forward through the limbs' internal model
+        # of the moved inertia (as the virtual subject does): without it the
+        # impedance lags and overshoots, and a key released after a held key
+        # gave ~550 °/s² at the handles for a 200 °/s² target (issue 12).
+        # Bounded: a target stopped at its angle bound is not an acceleration.
+        accel = (w - self._target_w) / dt if dt > 0.0 else 0.0
+        amax = cfg.max_target_accel_rad_s2
+        accel = amax if accel > amax else (-amax if accel < -amax else accel)
         self._target, self._target_w = target, w
 
         drive = (
             cfg.stiffness_nm_rad * (target - seen)
             + cfg.damping_nm_s_rad * (w - seen_w)
             + cfg.friction_ff_nm * math.tanh(w / cfg.friction_omega_scale_rad_s)
+            + self.config.ff_inertia_kg_m2 * accel
         )
+        if rebase:
+            self._pending_rebase = False
+            self._take_drive(self._rebase_drive, drive)
+        if self._drive_off != 0.0:
+            drive = self._carry_drive(drive)
         self.breakdown.theta_c_rad = target
         # The person supplies their own variability: no synthetic motor noise.
         return self._distribute(drive, w, th1, w1, th2, w2, 0.0, 0.0)

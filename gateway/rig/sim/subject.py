@@ -275,6 +275,15 @@ class SubjectConfig(BaseModel):
         math.radians(15.0), gt=0, description="Speed at which the held posture moves to a "
         "new angle between tasks (hold_posture) and a task's start offset is removed.")
 
+    # --- hand-over from another driver (the browser's "I'll drive", SPEC §9) ---
+    handover_accel_rad_s2: float = Field(
+        math.radians(150.0), gt=0, description="Acceleration bound of the commanded "
+        "trajectory while it blends from the hand-over state onto the subject's own, "
+        "well under the 500 °/s² safety trip.")
+    handover_time_constant_s: float = Field(
+        0.5, gt=0, description="Time constant of that blend, and of the decay of the drive "
+        "torque the previous driver was giving (bumpless transfer).")
+
     # --- force sharing ---
     assist_share: float = Field(
         0.5, ge=0, lt=1, description="Fraction of the drive the helper limb gives in "
@@ -419,6 +428,10 @@ class LimbPair:
         self._positioning = True
         self._roles = _Roles.positioning(self._active)
         self._xd = 0.0  # integral of the handles' gap (differential centring)
+        # Bumpless transfer between drivers: the previous driver's drive torque
+        # minus ours, decaying (see _take_drive).
+        self._drive_off = 0.0
+        self._drive_decay = math.exp(-dt_s / self.config.handover_time_constant_s)
         self._centre_limit = math.radians(self.config.centre_integral_limit_deg)
         self._centre_gap_limit = math.radians(self.config.centre_gap_limit_deg)
 
@@ -444,6 +457,19 @@ class LimbPair:
             self._roles = _Roles.for_task(
                 self._mode, self._pattern, self._active, self.config.helper_on_free_handle,
                 self.config.assist_share)
+
+    def _take_drive(self, previous_nm: float | None, drive_nm: float) -> None:
+        """Taking over from a driver that gave ``previous_nm`` (None: not known):
+        start from its drive torque rather than step to ours (a torque step is an
+        acceleration step for the safety supervisor)."""
+        self._drive_off = 0.0 if previous_nm is None else previous_nm - drive_nm
+
+    def _carry_drive(self, drive_nm: float) -> float:
+        """``drive_nm`` plus the decaying hand-over offset (real-time path)."""
+        off = self._drive_off
+        decayed = off * self._drive_decay
+        self._drive_off = decayed if (decayed if decayed > 0.0 else -decayed) > 1e-6 else 0.0
+        return drive_nm + off
 
     def _seen(self, th1: float, w1: float, th2: float, w2: float) -> tuple[float, float]:
         """Angle and rate the drive acts on: the mean of the handles the subject moves."""
@@ -549,6 +575,10 @@ class LimbPair:
         return active + support + passive, passive
 
 
+#: A hand-over state: (θ rad, ω rad/s, central drive N·m); None = not known.
+_Rebase = tuple[float | None, float | None, float | None]
+
+
 class VirtualSubject(LimbPair):
     """Simulated human on both handles; implements ``LimbTorqueSource``.
 
@@ -588,7 +618,15 @@ class VirtualSubject(LimbPair):
         self._e_v = 0.0
         self._e_limit = math.radians(self.config.visual_error_limit_deg)
         self._theta_c = 0.0
+        self._omega_c = 0.0
         self._last_tick = -1
+        # Hand-over from another driver (rebase): published by one attribute
+        # assignment, taken by the tick thread; then the commanded trajectory
+        # carries a decaying offset (position, velocity) and drive torque.
+        self._pending_rebase: _Rebase | None = None
+        self._blending = False
+        self._blend_e = 0.0
+        self._blend_w = 0.0
         self.learned = self.learned_params()
         self._noise_cv = self.learned.motor_noise_cv
 
@@ -725,6 +763,35 @@ class VirtualSubject(LimbPair):
         self.learned = self.learned_params()
         self._noise_cv = self.learned.motor_noise_cv
 
+    def rebase(
+        self, theta_rad: float | None = None, omega_rad_s: float | None = None,
+        drive_nm: float | None = None,
+    ) -> None:
+        """Take the limb over from another driver (the browser) without a bump.
+
+        From the next tick the commanded trajectory starts at ``theta_rad`` /
+        ``omega_rad_s`` (None: where the handles are and how fast they move) and
+        blends onto the subject's own — the task's plan, or the held posture,
+        which becomes where the limb comes to rest — at bounded acceleration
+        (``handover_accel_rad_s2``); the previous driver's central drive
+        ``drive_nm`` (None: not known) is where the drive torque starts, the
+        difference decaying over ``handover_time_constant_s``. Jumping straight to the subject's
+        own trajectory tripped the acceleration limit (issue 12). Any thread.
+        """
+        values: _Rebase = (theta_rad, omega_rad_s, drive_nm)
+        if not all(v is None or math.isfinite(v) for v in values):
+            raise ValueError("rebase state must be finite")
+        self._pending_rebase = values
+
+    def note_time(self, t_s: float) -> None:
+        """Another driver holds the limb at ``t_s``: keep the task's clock running.
+
+        A task's t = 0 is the subject's first tick after ``set_task``; while the
+        browser drives, that tick is this call (cheap: real-time thread).
+        """
+        if self._has_task and self._t0 is None:
+            self._t0 = t_s
+
     # --- real-time path ----------------------------------------------------------
     def torques(self, t_s: float, state: HandleState) -> tuple[float, float]:
         """Handle-side limb torques (τ_limb,1, τ_limb,2) in N·m for this tick."""
@@ -734,11 +801,26 @@ class VirtualSubject(LimbPair):
         th2 = state.theta_2_rad
         w2 = state.omega_2_rad_s
         seen, seen_w = self._seen(th1, w1, th2, w2)
+        rebase = self._pending_rebase
+        if rebase is not None:
+            self._pending_rebase = None
+            th0 = seen if rebase[0] is None else rebase[0]
+            w0 = seen_w if rebase[1] is None else rebase[1]
 
         if self._has_task:
             if self._t0 is None:
                 self._t0 = t_s
-            if self._last_tick < 0:
+            if rebase is not None:
+                # What vision remembers is from before the other driver took over,
+                # and the task's start offset is the blend's job now.
+                ring_size = len(self._ring)
+                self._ring = [float("nan")] * ring_size
+                self._ring_ref = [float("nan")] * ring_size
+                self._e_v = 0.0
+                self._x0 = 0.0
+                if self._last_tick < 0:
+                    self._x = 0.0
+            elif self._last_tick < 0:
                 # Bumpless start: the commanded posture begins where the subject
                 # was holding (or is), and vision then pulls it onto the plan.
                 start = self._theta_c if self._hold is not None else seen
@@ -749,6 +831,9 @@ class VirtualSubject(LimbPair):
                 i = 0
             last = self._n - 1
             k = i if i < last else last
+            if rebase is not None:
+                self._start_blend(
+                    th0 - (self._plan_th[k] + self._drift[k] + self._x), w0 - self._plan_w[k])
             # Delayed visual error: the ring holds what was on screen D ticks ago.
             # Only advance once per tick so repeated calls (diagnostics) are harmless.
             ring = self._ring
@@ -762,6 +847,9 @@ class VirtualSubject(LimbPair):
                     step = c.positioning_speed_rad_s * self.dt_s
                     x0 = x0 - step if x0 > step else (x0 + step if x0 < -step else 0.0)
                     self._x0 = x0
+                if self._blending:
+                    self._blend_step(True)
+                    x0 += self._blend_e  # the subject expects its own blend too
                 old_seen = ring[slot]
                 old_ref = self._ring_ref[slot]
                 ring[slot] = seen
@@ -783,8 +871,11 @@ class VirtualSubject(LimbPair):
                 self._plan_th[k] + self._drift[k] + self._x0 + self._x
                 + self.learned.visual_gain * e_v
             )
-            self._theta_c = theta_c
             omega_c = self._plan_w[k]
+            if self._blending:
+                theta_c += self._blend_e
+                omega_c += self._blend_w
+            self._theta_c = theta_c
             ff = self._ff[k]
             n1 = self._noise_act[k]
             n2 = self._noise_help[k]
@@ -792,16 +883,26 @@ class VirtualSubject(LimbPair):
             hold = self._hold
             if hold is None:
                 hold = seen
+            if rebase is not None:
+                # The held posture is where the other driver left the limb; its
+                # motion is stopped at bounded deceleration, not at once.
+                hold = th0
+                self._x_hold = 0.0
+                self._start_blend(0.0, w0)
             omega_c = 0.0
+            if self._blending:
+                self._blend_step(False)
+                hold += self._blend_w * self.dt_s
+                omega_c = self._blend_w
             target = self._hold_target
             if target is not None and target != hold:
                 step = c.positioning_speed_rad_s * self.dt_s
                 if target > hold + step:
                     hold += step
-                    omega_c = c.positioning_speed_rad_s
+                    omega_c += c.positioning_speed_rad_s
                 elif target < hold - step:
                     hold -= step
-                    omega_c = -c.positioning_speed_rad_s
+                    omega_c -= c.positioning_speed_rad_s
                 else:
                     hold = target
             self._hold = hold
@@ -820,8 +921,36 @@ class VirtualSubject(LimbPair):
             + c.drive_damping_nm_s_rad * (omega_c - seen_w)
             + ff
         )
+        if rebase is not None:
+            self._take_drive(rebase[2], drive)
+        if self._drive_off != 0.0:
+            drive = self._carry_drive(drive)
         self.breakdown.theta_c_rad = theta_c
         return self._distribute(drive, omega_c, th1, w1, th2, w2, n1, n2)
+
+    def _start_blend(self, e_rad: float, w_rad_s: float) -> None:
+        self._blend_e, self._blend_w = e_rad, w_rad_s
+        self._blending = True
+
+    def _blend_step(self, to_zero: bool) -> None:
+        """Advance the hand-over offset one tick: towards zero at ≤ positioning speed
+        (or, ``to_zero`` False, only its velocity to zero) at bounded acceleration."""
+        c = self.config
+        dt = self.dt_s
+        e, w = self._blend_e, self._blend_w
+        if to_zero:
+            vmax = c.positioning_speed_rad_s
+            want = -e / c.handover_time_constant_s
+            want = vmax if want > vmax else (-vmax if want < -vmax else want)
+        else:
+            want = 0.0
+        dv = c.handover_accel_rad_s2 * dt
+        w = w + dv if want > w + dv else (w - dv if want < w - dv else want)
+        e = e + w * dt if to_zero else 0.0
+        if (e if e > 0.0 else -e) < 1e-5 and (w if w > 0.0 else -w) < 1e-4:
+            e = w = 0.0
+            self._blending = False
+        self._blend_e, self._blend_w = e, w
 
 def _lowpass(x: np.ndarray, a: float, x0: float) -> np.ndarray:
     """First-order low-pass y[i] = y[i-1] + a·(x[i] − y[i-1]), y[-1] = x0."""
