@@ -208,6 +208,9 @@ export const listRejectedUploadsApiV1RigsRigIdRejectedGet = <ThrowOnError extend
  * Create Session
  *
  * Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat.
+ *
+ * Its position limits are the intersection of the rig's, the subject's range
+ * of motion and ``position_limits`` (422 outside what the rig can do).
  */
 export const createSessionApiV1SessionsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSessionApiV1SessionsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSessionApiV1SessionsPostResponses, CreateSessionApiV1SessionsPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -287,6 +290,8 @@ export const listSubjectsApiV1SubjectsGet = <ThrowOnError extends boolean = fals
 
 /**
  * Create Subject
+ *
+ * A range of motion outside what the rig can do (DUET_RIG_POSITION_*_DEG) is a 422.
  */
 export const createSubjectApiV1SubjectsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSubjectApiV1SubjectsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSubjectApiV1SubjectsPostResponses, CreateSubjectApiV1SubjectsPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],

@@ -1522,6 +1522,14 @@ export type SessionAssignment = {
      * Subject Code
      */
     subject_code: string;
+    /**
+     * Subject Rom
+     *
+     * The subject's range of motion now (theta_{1,2}_{min,max}_deg), if on record; the gateway intersects it with its own and the session's limits.
+     */
+    subject_rom?: {
+        [key: string]: number;
+    } | null;
 };
 
 /**
