@@ -59,13 +59,6 @@ class Settings(BaseSettings):
         default=10.0, gt=0, description="How often the backend looks for such sessions."
     )
 
-    @field_validator("admin_email", "admin_password", mode="before")
-    @classmethod
-    def _empty_is_unset(cls, value: object) -> object:
-        # docker-compose passes ${DUET_ADMIN_PASSWORD:-} as "": that means "not set"
-        # (generate one), not a too-short password that stops the backend.
-        return None if isinstance(value, str) and not value.strip() else value
-
     # The rig's hard position limits, degrees, both terminals: the same
     # variables and defaults as the gateway's (one .env configures both), so
     # the backend refuses a range of motion or session limits the rig cannot do.
