@@ -35,6 +35,7 @@ from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory
 from backend.errors import NotFound, install_error_handlers
+from backend.recordings.store import RecordingStore, open_recording_store
 from backend.schemas.common import ErrorBody
 from backend.services.users import ensure_admin
 from backend.settings import Settings, get_settings
@@ -62,6 +63,7 @@ def create_app(
     session_factory: sessionmaker[Session] | None = None,
     clock: Callable[[], datetime] = utcnow,
     bootstrap_admin: bool = True,
+    recording_store: RecordingStore | None = None,
 ) -> FastAPI:
     settings = settings or get_settings()
     engine = engine or create_db_engine(settings.database_url)
@@ -103,6 +105,7 @@ def create_app(
     app.state.engine = engine
     app.state.session_factory = session_factory
     app.state.clock = clock
+    app.state.recording_store = recording_store or open_recording_store(settings)
     install_error_handlers(app)
 
     @app.middleware("http")

@@ -1,4 +1,4 @@
-"""`python -m backend`: migrate, serve, user add, openapi."""
+"""`python -m backend`: migrate, serve, user add, rig add, backup, restore, openapi."""
 
 from __future__ import annotations
 
@@ -17,6 +17,7 @@ from backend.settings import Settings
 __all__ = ["main"]
 
 EXIT_USAGE = 2
+EXIT_FAILED = 1
 
 
 def _settings() -> Settings:
@@ -32,9 +33,10 @@ def _settings() -> Settings:
 
 def cmd_migrate(_args: argparse.Namespace) -> int:
     from backend.db.migrate import upgrade
+    from backend.recordings.store import open_recording_store
 
     settings = _settings()
-    upgrade(settings.database_url)
+    upgrade(settings.database_url, recording_store=open_recording_store(settings))
     print(f"database at head: {_redact(settings.database_url)}")
     return 0
 
@@ -44,9 +46,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     from backend.app import create_app
     from backend.db.migrate import upgrade
+    from backend.recordings.store import open_recording_store
 
     settings = _settings()
-    upgrade(settings.database_url)
+    upgrade(settings.database_url, recording_store=open_recording_store(settings))
     host = args.host or settings.host
     port = args.port or settings.port
     app = create_app(settings)
@@ -165,6 +168,42 @@ def cmd_demo_seed(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_backup(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.recordings.store import open_recording_store
+    from backend.services.backups import BackupError, backup
+
+    settings = _settings()
+    try:
+        summary = backup(
+            settings.database_url, open_recording_store(settings), Path(args.dest), now=utcnow
+        )
+    except BackupError as exc:
+        print(f"backup failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(f"backup written to {summary.path}: {summary.line()}")
+    return 0
+
+
+def cmd_restore(args: argparse.Namespace) -> int:
+    from backend.recordings.store import open_recording_store
+    from backend.services.backups import BackupError, restore
+
+    settings = _settings()
+    try:
+        summary = restore(
+            Path(args.src), settings.database_url, open_recording_store(settings), force=args.force
+        )
+    except BackupError as exc:
+        print(f"restore failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    print(
+        f"restored {summary.path} into {_redact(settings.database_url)} "
+        f"and {settings.recordings_dir}: {summary.line()}"
+    )
+    return 0
+
+
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
 
@@ -214,6 +253,20 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--subject", default="DEMO-01")
     demo.add_argument("--token-file", default="var/sim-rig.token")
     demo.set_defaults(func=cmd_demo_seed)
+
+    backup = sub.add_parser(
+        "backup", help="write a consistent snapshot of the database and recordings to DEST"
+    )
+    backup.add_argument("dest", metavar="DEST", help="a new (or empty) directory")
+    backup.set_defaults(func=cmd_backup)
+    restore = sub.add_parser(
+        "restore", help="restore a backup into this deployment's database and recording store"
+    )
+    restore.add_argument("src", metavar="SRC", help="a directory written by `backup`")
+    restore.add_argument(
+        "--force", action="store_true", help="replace a database that already holds rows"
+    )
+    restore.set_defaults(func=cmd_restore)
 
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi

@@ -30,6 +30,14 @@ class Settings(BaseSettings):
         default=f"sqlite:///{PROJECT_ROOT / 'var' / 'duet.db'}",
         description="SQLAlchemy URL: sqlite:///path or postgresql+psycopg://user@host/db.",
     )
+    recordings_dir: Path = Field(
+        default=PROJECT_ROOT / "var" / "recordings",
+        description="The file recording store: task recordings, content-addressed by SHA-256.",
+    )
+    recordings_backend: Literal["file"] = Field(
+        default="file",
+        description="Which recording store holds the bytes (an object store can be added here).",
+    )
     secret_key: str = Field(default=DEFAULT_SECRET_KEY, min_length=16)
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)

@@ -48,8 +48,14 @@ def _percentile(values: list[float], q: float) -> float:
 
 def bench_database(url: str, repeats: int) -> dict[str, Any]:
     upgrade(url)
+    with tempfile.TemporaryDirectory(prefix="duet-bench-recordings-") as recordings:
+        return _bench_database(url, repeats, Path(recordings))
+
+
+def _bench_database(url: str, repeats: int, recordings_dir: Path) -> dict[str, Any]:
     token, session_id = seed_rig_and_session(url)
-    settings = Settings(env="test", database_url=url, secret_key=TEST_SECRET)
+    settings = Settings(env="test", database_url=url, secret_key=TEST_SECRET,
+                        recordings_dir=recordings_dir)
     app = create_app(settings, bootstrap_admin=False)
     bodies = [make_task_body(session_id, params=TASK_70S, task_index=i, seed=i)
               for i in range(repeats + 1)]
@@ -70,7 +76,7 @@ def bench_database(url: str, repeats: int) -> dict[str, Any]:
                             json={"email": "t@clinic.test", "password": "a-long-password"})
         staff = {"Authorization": f"Bearer {login.json()['access_token']}"}
         export = bench_export(client, staff, [tid for tid, _ in bodies[1:8]])
-    export_http = bench_export_http(url, staff, [tid for tid, _ in bodies[1:8]])
+    export_http = bench_export_http(url, recordings_dir, staff, [tid for tid, _ in bodies[1:8]])
 
     naive_ms = bench_naive(url, bodies[0][1])
     p50 = statistics.median(ingest_ms)
@@ -127,13 +133,15 @@ def bench_export(
             "peak_python_heap_mb": round(peak / 1e6, 1)}
 
 
-def bench_export_http(url: str, headers: dict[str, str], task_ids: list[str]) -> dict[str, Any]:
+def bench_export_http(
+    url: str, recordings_dir: Path, headers: dict[str, str], task_ids: list[str]
+) -> dict[str, Any]:
     """The same export from a real uvicorn server over loopback (how a browser gets it)."""
     import httpx
 
     from tests.live_backend import start_backend
 
-    server = start_backend(url)
+    server = start_backend(url, recordings_dir=recordings_dir)
     try:
         start = time.perf_counter()
         total = 0

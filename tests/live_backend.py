@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import socket
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ class LiveBackend:
     database_url: str
     server: Any
     thread: threading.Thread
+    recordings_dir: Path
 
     def stop(self) -> None:
         self.server.should_exit = True
@@ -35,6 +37,7 @@ def start_backend(
     port: int | None = None,
     frontend_dist: Path | None = None,
     gateway_ws_url: str | None = None,
+    recordings_dir: Path | None = None,
 ) -> LiveBackend:
     import uvicorn
 
@@ -46,6 +49,9 @@ def start_backend(
         kwargs["frontend_dist"] = frontend_dist
     if gateway_ws_url is not None:
         kwargs["gateway_ws_url"] = gateway_ws_url
+    # Recordings beside a throwaway SQLite file, or in a fresh temporary directory:
+    # never in the developer's var/recordings.
+    kwargs["recordings_dir"] = recordings_dir or _recordings_dir_for(database_url)
     settings = Settings(env="test", database_url=database_url, secret_key=TEST_SECRET, **kwargs)
     port = port or free_port()
     server = uvicorn.Server(
@@ -63,7 +69,18 @@ def start_backend(
         if time.monotonic() > deadline or not thread.is_alive():
             raise RuntimeError("backend did not start")
         time.sleep(0.05)
-    return LiveBackend(f"http://127.0.0.1:{port}", database_url, server, thread)
+    return LiveBackend(
+        f"http://127.0.0.1:{port}", database_url, server, thread, settings.recordings_dir
+    )
+
+
+def _recordings_dir_for(database_url: str) -> Path:
+    from sqlalchemy.engine import make_url
+
+    url = make_url(database_url)
+    if url.get_backend_name() == "sqlite" and url.database not in (None, "", ":memory:"):
+        return Path(str(url.database)).parent / "recordings"
+    return Path(tempfile.mkdtemp(prefix="duet-recordings-"))
 
 
 def seed_rig_and_session(database_url: str) -> tuple[str, str]:

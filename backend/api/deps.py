@@ -15,6 +15,7 @@ from backend.db.models import Rig, User
 from backend.db.repositories.users import AuthSessionRepository
 from backend.db.session import session_scope
 from backend.errors import Forbidden, Unauthorized
+from backend.recordings.store import RecordingStore
 from backend.schemas.users import Role
 from backend.settings import Settings
 
@@ -24,6 +25,7 @@ __all__ = [
     "ClockDep",
     "CurrentRig",
     "CurrentUser",
+    "RecordingStoreDep",
     "SessionDep",
     "SettingsDep",
     "StaffUser",
@@ -116,3 +118,12 @@ def get_current_rig(
 
 
 CurrentRig = Annotated[Rig, Depends(get_current_rig)]
+
+
+def get_recording_store(request: Request) -> RecordingStore:
+    store: RecordingStore = request.app.state.recording_store
+    return store
+
+
+#: Where recording bytes live; the rows (``TaskRecordings``) say which bytes are whose.
+RecordingStoreDep = Annotated[RecordingStore, Depends(get_recording_store)]

@@ -11,12 +11,12 @@ from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
-from backend.api.deps import SessionDep, StaffUser
+from backend.api.deps import RecordingStoreDep, SessionDep, StaffUser
 from backend.db.models import TaskAttempt
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import NotFound
 from backend.recordings.parquet import TaskRecording, parse_recording
-from backend.recordings.store import DatabaseRecordingStore
+from backend.recordings.store import RecordingStore, TaskRecordings
 from backend.schemas.common import ErrorBody
 from backend.services import exports
 from backend.services.assessments import assessments_json
@@ -31,10 +31,10 @@ def _attachment(name: str) -> dict[str, str]:
     return {"Content-Disposition": f'attachment; filename="{name}"'}
 
 
-def _recording(session: Session, task_id: str) -> TaskRecording:
+def _recording(session: Session, store: RecordingStore, task_id: str) -> TaskRecording:
     if TaskRepository(session).get(task_id) is None:
         raise NotFound(f"Task {task_id} not found")
-    content = DatabaseRecordingStore(session).get(task_id)
+    content = TaskRecordings(session, store).get(task_id)
     if content is None:
         raise NotFound(f"Task {task_id} has no recording")
     return parse_recording(content)
@@ -42,9 +42,9 @@ def _recording(session: Session, task_id: str) -> TaskRecording:
 
 @router.get("/tasks/{task_id}/samples.csv", responses=_ERRORS, response_class=StreamingResponse)
 async def task_samples_csv(
-    task_id: str, session: SessionDep, _user: StaffUser
+    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> StreamingResponse:
-    recording = await run_in_threadpool(_recording, session, task_id)
+    recording = await run_in_threadpool(_recording, session, store, task_id)
     return StreamingResponse(
         exports.samples_csv_chunks(recording),
         media_type="text/csv",
@@ -53,8 +53,10 @@ async def task_samples_csv(
 
 
 @router.get("/tasks/{task_id}/samples.parquet", responses=_ERRORS)
-async def task_samples_parquet(task_id: str, session: SessionDep, _user: StaffUser) -> Response:
-    recording = await run_in_threadpool(_recording, session, task_id)
+async def task_samples_parquet(
+    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+) -> Response:
+    recording = await run_in_threadpool(_recording, session, store, task_id)
     body = await run_in_threadpool(exports.samples_parquet, recording)
     return Response(
         body,
@@ -64,8 +66,10 @@ async def task_samples_parquet(task_id: str, session: SessionDep, _user: StaffUs
 
 
 @router.get("/tasks/{task_id}/samples.mat", responses=_ERRORS)
-async def task_samples_mat(task_id: str, session: SessionDep, _user: StaffUser) -> Response:
-    recording = await run_in_threadpool(_recording, session, task_id)
+async def task_samples_mat(
+    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+) -> Response:
+    recording = await run_in_threadpool(_recording, session, store, task_id)
     body = await run_in_threadpool(exports.samples_mat, recording)
     return Response(
         body, media_type="application/x-matlab-data", headers=_attachment(f"task-{task_id}.mat")
@@ -91,12 +95,12 @@ def session_metrics_json(session_id: str, session: SessionDep, _user: StaffUser)
 
 
 def _task_entries(
-    factory: sessionmaker[Session], prefix: str, tasks: list[TaskAttempt]
+    factory: sessionmaker[Session], store: RecordingStore, prefix: str, tasks: list[TaskAttempt]
 ) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
     for task in tasks:
         # A fresh short transaction per task: one recording in memory at a time.
         with factory() as reader:
-            content = DatabaseRecordingStore(reader).get(task.id)
+            content = TaskRecordings(reader, store).get(task.id)
         if content is None:
             continue
         recording = parse_recording(content)
@@ -108,27 +112,33 @@ def _task_entries(
 
 
 def _session_entries(
-    session: Session, factory: sessionmaker[Session], session_id: str, prefix: str
+    session: Session,
+    factory: sessionmaker[Session],
+    store: RecordingStore,
+    session_id: str,
+    prefix: str,
 ) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
     training_session = get_session(session, session_id)
     subject = get_subject(session, training_session.subject_id)
     tasks = TaskRepository(session).for_session(session_id)
     yield f"{prefix}session.json", exports.session_manifest(subject, training_session)
     yield f"{prefix}metrics.csv", exports.metrics_csv(tasks).encode()
-    yield from _task_entries(factory, f"{prefix}tasks/", tasks)
+    yield from _task_entries(factory, store, f"{prefix}tasks/", tasks)
 
 
 @router.get(
     "/sessions/{session_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
-def session_zip(session_id: str, session: SessionDep, _user: StaffUser) -> StreamingResponse:
+def session_zip(
+    session_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+) -> StreamingResponse:
     get_session(session, session_id)
     factory = sessionmaker(bind=session.get_bind(), expire_on_commit=False)
 
     def entries() -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
         yield exports.dictionary_entry()
         with factory() as reader:
-            yield from _session_entries(reader, factory, session_id, "")
+            yield from _session_entries(reader, factory, store, session_id, "")
 
     return StreamingResponse(
         exports.stream_zip(entries()),
@@ -140,7 +150,9 @@ def session_zip(session_id: str, session: SessionDep, _user: StaffUser) -> Strea
 @router.get(
     "/subjects/{subject_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
-def subject_zip(subject_id: int, session: SessionDep, _user: StaffUser) -> StreamingResponse:
+def subject_zip(
+    subject_id: int, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+) -> StreamingResponse:
     subject = get_subject(session, subject_id)
     code = subject.code
     session_ids = [s.id for s, _n, _m in SessionRepository(session).for_subject(subject_id)]
@@ -179,7 +191,7 @@ def subject_zip(subject_id: int, session: SessionDep, _user: StaffUser) -> Strea
             yield "metrics.csv", exports.metrics_csv(all_tasks).encode()
             for index, sid in enumerate(session_ids, start=1):
                 yield from _session_entries(
-                    reader, factory, sid, f"sessions/{index:03d}-{sid[:8]}/"
+                    reader, factory, store, sid, f"sessions/{index:03d}-{sid[:8]}/"
                 )
 
     return StreamingResponse(

@@ -7,7 +7,15 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Header, Request, status
 from starlette.concurrency import run_in_threadpool
 
-from backend.api.deps import AdminUser, ClockDep, CurrentRig, SessionDep, SettingsDep, StaffUser
+from backend.api.deps import (
+    AdminUser,
+    ClockDep,
+    CurrentRig,
+    RecordingStoreDep,
+    SessionDep,
+    SettingsDep,
+    StaffUser,
+)
 from backend.db.repositories.sessions import RigRepository
 from backend.errors import ApiError, FieldValidationError, NotFound
 from backend.schemas.common import ErrorBody
@@ -172,6 +180,7 @@ async def upload_task(
     rig: CurrentRig,
     session: SessionDep,
     clock: ClockDep,
+    store: RecordingStoreDep,
     idempotency_key: Annotated[str, Header(alias="Idempotency-Key", min_length=36, max_length=36)],
     content_sha256: Annotated[str | None, Header(alias="X-Content-SHA256", max_length=64)] = None,
 ) -> TaskUploadResult:
@@ -195,6 +204,7 @@ async def upload_task(
         declared_sha256=content_sha256,
         content=content,
         now=clock(),
+        recordings=store,
     )
     return result
 

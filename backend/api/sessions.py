@@ -7,12 +7,12 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, status
 from starlette.concurrency import run_in_threadpool
 
-from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
+from backend.api.deps import ClockDep, RecordingStoreDep, SessionDep, SettingsDep, StaffUser
 from backend.api.liveness import FreshSessions
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, NotFound
 from backend.recordings.parquet import parse_recording
-from backend.recordings.store import DatabaseRecordingStore
+from backend.recordings.store import TaskRecordings
 from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import SessionCreate, SessionDetail, SessionOut, TaskOut
 from backend.services import sessions as session_service
@@ -101,6 +101,7 @@ def get_task(task_id: str, session: SessionDep, _user: StaffUser) -> TaskOut:
 async def get_task_samples(
     task_id: str,
     session: SessionDep,
+    store: RecordingStoreDep,
     _user: StaffUser,
     max_points: Annotated[
         int | None, Query(ge=10, le=200_000, description="Downsample for charts")
@@ -112,7 +113,7 @@ async def get_task_samples(
     of the measured terminals so peaks survive downsampling; zoom with start_s/end_s."""
     from backend.services.exports import downsample_columns
 
-    content = DatabaseRecordingStore(session).get(task_id)
+    content = await run_in_threadpool(TaskRecordings(session, store).get, task_id)
     if content is None:
         raise NotFound(f"Task {task_id} has no recording")
     recording = await run_in_threadpool(parse_recording, content)

@@ -12,7 +12,6 @@ from sqlalchemy import (
     ForeignKey,
     Index,
     Integer,
-    LargeBinary,
     String,
     Text,
     UniqueConstraint,
@@ -257,7 +256,11 @@ class TaskAttempt(Base):
 
 
 class Recording(Base):
-    """The task's samples at rest: a Parquet file (all channels, 1 kHz, units in the schema)."""
+    """The task's samples at rest: a Parquet file (all channels, 1 kHz, units in the schema).
+
+    The row holds what the file is; the bytes live in the content-addressed
+    recording store (backend/recordings/store.py) under ``sha256``.
+    """
 
     __tablename__ = "recordings"
 
@@ -266,8 +269,7 @@ class Recording(Base):
     )
     media_type: Mapped[str] = mapped_column(String(64))
     size_bytes: Mapped[int] = mapped_column(Integer)
-    sha256: Mapped[str] = mapped_column(String(64))
-    content: Mapped[bytes] = mapped_column(LargeBinary)
+    sha256: Mapped[str] = mapped_column(String(64), index=True)
 
 
 class Assessment(Base):

@@ -26,7 +26,7 @@ from backend.recordings.parquet import (
     TaskRecording,
     parse_recording,
 )
-from backend.recordings.store import DatabaseRecordingStore
+from backend.recordings.store import RecordingStore, TaskRecordings
 from backend.schemas.sessions import TaskUploadResult
 from training.metrics import TorqueChannels, compute_task_metrics
 from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
@@ -108,6 +108,7 @@ def ingest_task(
     declared_sha256: str | None,
     content: bytes,
     now: datetime,
+    recordings: RecordingStore,
 ) -> TaskUploadResult:
     digest = sha256_hex(content)
     if declared_sha256 is not None and declared_sha256.lower() != digest:
@@ -186,9 +187,7 @@ def ingest_task(
         else task.score >= meta.retry_below_score
     )
     tasks.add(task)  # flushed, so the recording's FK finds it
-    DatabaseRecordingStore(session).put(
-        task.id, content, media_type=PARQUET_MEDIA_TYPE, sha256=digest
-    )
+    TaskRecordings(session, recordings).put(task.id, content, media_type=PARQUET_MEDIA_TYPE)
     record_audit(
         session,
         user_id=None,

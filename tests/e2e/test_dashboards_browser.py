@@ -21,6 +21,7 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
     """A subject with 4 sessions (one task per session recorded for replay) and two groups
     of three subjects for the cohort view."""
     from backend.db.session import create_db_engine, make_session_factory
+    from backend.recordings.store import FileRecordingStore
     from backend.services.ingest import ingest_task
 
     engine = create_db_engine(live_server.database_url)
@@ -83,6 +84,7 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
             declared_sha256=hashlib.sha256(body).hexdigest(),
             content=body,
             now=datetime(2026, 3, 5, 10, 0, tzinfo=UTC),
+            recordings=FileRecordingStore(live_server.recordings_dir),
         )
         out["subject_id"] = main.id
         for group, gain in (("dash-robot", 10.0), ("dash-control", 1.0)):
