@@ -5,8 +5,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, status
 
 from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
+from backend.api.params import IdPath, PageQuery, PageSizeQuery
 from backend.db.repositories.subjects import SubjectRepository
-from backend.schemas.common import ErrorBody
+from backend.schemas.common import ErrorBody, Text
 from backend.schemas.subjects import SubjectCreate, SubjectOut, SubjectPage, SubjectUpdate
 from backend.services import subjects as subject_service
 
@@ -23,11 +24,11 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 def list_subjects(
     session: SessionDep,
     _user: StaffUser,
-    q: Annotated[str | None, Query(max_length=64, description="Search code or group")] = None,
-    group: Annotated[str | None, Query(max_length=64)] = None,
+    q: Annotated[Text | None, Query(max_length=64, description="Search code or group")] = None,
+    group: Annotated[Text | None, Query(max_length=64)] = None,
     include_archived: bool = False,
-    page: Annotated[int, Query(ge=1)] = 1,
-    page_size: Annotated[int, Query(ge=1, le=200)] = 25,
+    page: PageQuery = 1,
+    page_size: PageSizeQuery = 25,
 ) -> SubjectPage:
     rows, total = SubjectRepository(session).search(
         query=q,
@@ -60,13 +61,13 @@ def create_subject(
 
 
 @router.get("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
-def get_subject(subject_id: int, session: SessionDep, _user: StaffUser) -> SubjectOut:
+def get_subject(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> SubjectOut:
     return SubjectOut.model_validate(subject_service.get_subject(session, subject_id))
 
 
 @router.patch("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
 def update_subject(
-    subject_id: int, body: SubjectUpdate, session: SessionDep, user: StaffUser,
+    subject_id: IdPath, body: SubjectUpdate, session: SessionDep, user: StaffUser,
     settings: SettingsDep,
 ) -> SubjectOut:
     return SubjectOut.model_validate(
@@ -78,7 +79,7 @@ def update_subject(
 
 @router.post("/subjects/{subject_id}/archive", response_model=SubjectOut, responses=_ERRORS)
 def archive_subject(
-    subject_id: int, session: SessionDep, user: StaffUser, clock: ClockDep
+    subject_id: IdPath, session: SessionDep, user: StaffUser, clock: ClockDep
 ) -> SubjectOut:
     return SubjectOut.model_validate(
         subject_service.archive_subject(session, subject_id, user.id, clock())
@@ -86,5 +87,5 @@ def archive_subject(
 
 
 @router.post("/subjects/{subject_id}/restore", response_model=SubjectOut, responses=_ERRORS)
-def restore_subject(subject_id: int, session: SessionDep, user: StaffUser) -> SubjectOut:
+def restore_subject(subject_id: IdPath, session: SessionDep, user: StaffUser) -> SubjectOut:
     return SubjectOut.model_validate(subject_service.restore_subject(session, subject_id, user.id))

@@ -59,6 +59,8 @@ export interface LiveSnapshot {
   state: StateMessage | null;
   /** The latched fault: from `state.fault`, or the last `fault` message until a state says otherwise. */
   fault: FaultInfo | null;
+  /** Every fault since the last reset, the latched one first; later ones never replace it. */
+  faults: FaultInfo[];
   /** Last task's score, shown after the task until the next one starts. */
   score: ScoreInfo | null;
   /** Last rejected command. */
@@ -78,6 +80,7 @@ const INITIAL: LiveSnapshot = {
   hello: null,
   state: null,
   fault: null,
+  faults: [],
   score: null,
   error: null,
   lastEvent: null,
@@ -210,7 +213,7 @@ export class LiveClient {
         const origin = refusedOriginOf(ev.reason);
         this.update({ refusedOrigin: origin });
         this.scheduleReconnect(
-          `The rig's gateway refused this page's origin ${origin}. Add it to DUET_GATEWAY_ALLOWED_ORIGINS on the gateway (or start both with make run) and restart the gateway.`,
+          `The rig's gateway refused this page's origin ${origin}: add it to DUET_GATEWAY_ALLOWED_ORIGINS where the gateway runs, then restart the gateway.`,
         );
         return;
       }
@@ -283,11 +286,20 @@ export class LiveClient {
         this.update({ connection: 'open', connectionMessage: null, refusedOrigin: null, hello: msg });
         return;
       case 'state':
-        this.update({ state: msg, fault: msg.fault, stateSeq: this.snap.stateSeq + 1 });
+        this.update({
+          state: msg,
+          fault: msg.fault,
+          faults: msg.faults ?? (msg.fault ? [msg.fault] : []),
+          stateSeq: this.snap.stateSeq + 1,
+        });
         return;
-      case 'fault':
-        this.update({ fault: { reason: msg.reason, code: msg.code, t: msg.t, detail: msg.detail ?? null } });
+      case 'fault': {
+        const info: FaultInfo = { reason: msg.reason, code: msg.code, t: msg.t, detail: msg.detail ?? null };
+        // A fault reported while another is latched is added, never shown as the cause.
+        if (msg.while_latched && this.snap.fault) this.update({ faults: [...this.snap.faults, info] });
+        else this.update({ fault: info, faults: [info] });
         return;
+      }
       case 'error':
         // An origin refusal is not a rejected command: the 4403 close that follows tells it.
         if (msg.field === 'origin' && this.snap.connection !== 'open') return;
@@ -352,7 +364,10 @@ export class LiveClient {
         patch.notice = e.message ?? null;
         break;
       case 'reset':
-        if (e.message === 'accepted') patch.fault = null;
+        if (e.message === 'accepted') {
+          patch.fault = null;
+          patch.faults = [];
+        }
         break;
     }
     this.update(patch);

@@ -14,7 +14,7 @@ describe('link words', () => {
   it('names the refused origin to the therapist, with how to fix it', () => {
     const b = linkBanner(refused, { hadRig: false, therapist: true });
     expect(b?.text).toContain('http://127.0.0.1:9500');
-    expect(b?.detail).toContain('Add it');
+    expect(b?.detail).toContain('DUET_GATEWAY_ALLOWED_ORIGINS');
   });
 
   it('gives the subject calm words and no configuration detail', () => {

@@ -20,7 +20,12 @@ export function linkBanner(link: LinkState, opts: { hadRig: boolean; therapist: 
   const detail = opts.therapist ? link.connectionMessage : null;
   if (link.refusedOrigin !== null) {
     return opts.therapist
-      ? { text: `The rig's gateway refused this page's origin ${link.refusedOrigin}.`, detail }
+      ? {
+          text: `The rig's gateway refused this page's origin ${link.refusedOrigin}.`,
+          detail:
+            'Add it to DUET_GATEWAY_ALLOWED_ORIGINS (comma-separated) where the gateway runs, then restart the gateway. ' +
+            "Unset, the gateway allows the backend's own address from DUET_BACKEND_URL (as 127.0.0.1 and localhost), which is what make run uses.",
+        }
       : { text: 'The rig is not connected to this screen yet. Please wait for your therapist.', detail: null };
   }
   if (opts.hadRig) return { text: 'Connection lost — the rig is in its safe state. Reconnecting…', detail };
