@@ -32,21 +32,24 @@ import signal
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+import httpx
 from pydantic import BaseModel, ValidationError
 
 from gateway.control.safety import SafetyLimits
 from gateway.engine import EngineEvent, Reset, SetLimits, TickEngine
 from gateway.loop.scheduler import LoopMode
 from gateway.rig.base import Rig
-from gateway.session.backend_client import BackendClient
+from gateway.session.backend_client import BackendClient, PermanentUploadError
 from gateway.session.journal import TaskJournal
-from gateway.session.outbox import Outbox
+from gateway.session.outbox import Outbox, RejectedSummary
 from gateway.session.recording import build_recording
 from gateway.session.recovery import recover_interrupted_tasks
+from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
 from gateway.session.sync import Assignment, BackendSync
 from gateway.session.uploader import Uploader
@@ -358,12 +361,20 @@ class GatewayApp:
         self.mode: Mode | None = None
         self.direction: Direction | None = None
         self.pattern: Pattern | None = None
-        self.outbox = Outbox(Path(settings.gateway_outbox))
+        self.outbox = Outbox(
+            Path(settings.gateway_outbox),
+            rejected_max_count=settings.gateway_rejected_max_count,
+            rejected_max_bytes=settings.gateway_rejected_max_bytes,
+        )
         # Tasks cut short by a crash of this process: kept, marked aborted, uploaded.
         self.journal = TaskJournal(Path(settings.gateway_outbox) / "inflight")
         recovered = recover_interrupted_tasks(self.journal, self.outbox)
         if recovered:
             log.warning("recovered %d task(s) interrupted by the last stop", len(recovered))
+        # A session's end is told to the backend after its tasks are uploaded; one
+        # the last process never ended (killed) is reported interrupted.
+        self.reports = SessionReports(Path(settings.gateway_outbox) / "reports")
+        self.reports.recover()
         self.runner = ProtocolRunner(
             self.engine,
             on_event=self._on_runner_event,
@@ -377,7 +388,9 @@ class GatewayApp:
         if self.backend is None and settings.uploads_enabled:
             assert settings.backend_url is not None and settings.rig_token is not None
             self.backend = BackendClient(settings.backend_url, settings.rig_token)
-        self.uploader = Uploader(self.outbox, self.backend) if self.backend else None
+        self.uploader = (
+            Uploader(self.outbox, self.backend, reports=self.reports) if self.backend else None
+        )
         self.sync = (
             BackendSync(self.backend, self._heartbeat_state,
                         interval_s=opts.heartbeat_interval_s)
@@ -398,6 +411,7 @@ class GatewayApp:
             config=server_cfg,
         )
         self._outbox_status = OutboxStatus()
+        self._rejected = RejectedSummary()
         self._loop_health = LoopHealth()
         self._tasks: list[asyncio.Task[None]] = []
         self._run_task: asyncio.Task[None] | None = None
@@ -532,13 +546,25 @@ class GatewayApp:
             "outbox_count": self._outbox_status.count,
             "outbox_oldest_s": self._outbox_status.oldest_age_s,
             "active_session_id": self._session.session_id if self._session else None,
+            # What the backend refused, with its reasons: staff see it in the console.
+            "rejected_count": self._rejected.count,
+            "rejected_bytes": self._rejected.bytes,
+            "rejected_evicted": self._rejected.evicted,
+            "rejected": [
+                {"task_id": r.task_id, "session_id": r.session_id, "reason": r.reason,
+                 "rejected_at": datetime.fromtimestamp(r.rejected_at, UTC).isoformat(),
+                 "size_bytes": r.size_bytes}
+                for r in self._rejected.items
+            ],
             "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status},
         }
 
     async def _refresh_outbox(self) -> None:
         # Outbox.status() globs and parses sidecars: disk I/O, off the loop.
         st = await asyncio.to_thread(self.outbox.status)
-        self._outbox_status = OutboxStatus(count=st.count, oldest_age_s=st.oldest_age_s)
+        self._rejected = await asyncio.to_thread(self.outbox.rejected_summary)
+        self._outbox_status = OutboxStatus(count=st.count, oldest_age_s=st.oldest_age_s,
+                                           rejected=st.rejected)
 
     def _refresh_loop_health(self) -> None:
         stats = self.engine.stats
@@ -613,7 +639,9 @@ class GatewayApp:
         # thread keeps the event loop's 20 ms cadence.
         body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
         task_id = str(task.metadata["task_id"])
-        await asyncio.to_thread(self.outbox.put, task_id, body)
+        session_id = task.metadata.get("session_id")
+        await asyncio.to_thread(self.outbox.put, task_id, body,
+                                session_id if isinstance(session_id, str) else None)
         self.tasks_stored += 1
         log.info("task %s (%s, %s) in the outbox: %d bytes, score %s", task_id,
                  task.metadata.get("kind"), task.metadata.get("status"), len(body), task.score)
@@ -741,7 +769,48 @@ class GatewayApp:
             except ValidationError as exc:
                 raise ProtocolError(_validation_text(exc), "spec", cmd) from None
             self._check_fits(spec, self.default_limits, "spec", cmd)
+        if assignment is None and msg.subject_id is not None:
+            # A run with a subject is always recorded: its session is made first.
+            assignment = await self._session_for_subject(msg.subject_id, msg, spec, cmd)
+            limits = self._session_limits(assignment)
+            self._check_fits(spec, limits, "subject_id", cmd)
         self._run_task = asyncio.create_task(self._run_protocol(spec, assignment, limits))
+
+    async def _session_for_subject(self, subject_id: str, msg: StartProtocolCommand,
+                                   spec: ProtocolSpec, cmd: str) -> Assignment:
+        """Create the backend session for a start that names a subject (issue 12 item 4).
+
+        Refused when there is no backend to record it in: the run would save
+        nothing while the therapist believes it is the subject's session.
+        """
+        if self.backend is None:
+            raise ProtocolError(
+                "a run with a subject is recorded, and this gateway has no backend "
+                "(set DUET_BACKEND_URL and DUET_RIG_TOKEN), or start a practice run "
+                "without a subject", "subject_id", cmd)
+        if not subject_id.isdigit() or not 0 < int(subject_id) <= 2**53:
+            raise ProtocolError("expected the backend's subject id (digits)", "subject_id", cmd)
+        try:
+            raw = await self.backend.create_session(
+                None,
+                msg.protocol,
+                spec.model_dump(mode="json") if msg.protocol is None else None,
+                subject_id=int(subject_id),
+            )
+        except PermanentUploadError as exc:
+            raise ProtocolError(f"the backend refused the session: {exc}"[:500], "subject_id",
+                                cmd) from None
+        except httpx.HTTPError as exc:
+            raise ProtocolError(f"cannot reach the backend to record the session: {exc}"[:500],
+                                "subject_id", cmd) from None
+        return Assignment(
+            session_id=raw["session_id"],
+            subject_code=raw["subject_code"],
+            protocol=raw["protocol"],
+            position_limits_deg=raw["position_limits"],
+            impaired_side=raw.get("impaired_side"),
+            subject_rom_deg=raw.get("subject_rom"),
+        )
 
     @staticmethod
     def _gateway_limits(settings: GatewaySettings, opts: AppOptions,
@@ -818,10 +887,14 @@ class GatewayApp:
         if limits is not None:
             self._apply_limits(limits)
         if session_id is not None:
+            # Until its end is queued: a crash from here on is reported at restart.
+            await asyncio.to_thread(self.reports.begin, session_id)
             await self._report(session_id, "running")
+        else:
+            log.info("practice run of %s: not recorded (no subject, no session)", spec.name)
         outcome = "error"
         try:
-            outcome = await self.runner.run(spec, session_id)
+            outcome = await self.runner.run(spec, session_id, recorded=session_id is not None)
         except asyncio.CancelledError:
             outcome = "stopped"
             raise
@@ -836,7 +909,10 @@ class GatewayApp:
             if session_id is not None:
                 status = "completed" if outcome == "finished" else "aborted"
                 reason = None if outcome == "finished" else outcome
-                await self._report(session_id, status, reason)
+                # Sent by the uploader once the session's last tasks are uploaded.
+                self.reports.end(session_id, status, reason)
+                if self.uploader is not None:
+                    self.uploader.notify()
             self._session = None
             self.server.push_state()
 

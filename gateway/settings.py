@@ -8,6 +8,9 @@ so one ``.env`` can configure both processes:
 ``DUET_BACKEND_URL``           e.g. http://127.0.0.1:8000; unset: uploads off
 ``DUET_RIG_TOKEN``             the rig's bearer token (``rig_…``); unset: uploads off
 ``DUET_GATEWAY_OUTBOX``        outbox directory (default ``var/outbox``)
+``DUET_GATEWAY_REJECTED_MAX_COUNT``  uploads the backend refused, kept at most
+                               (default 200; oldest deleted first, each logged)
+``DUET_GATEWAY_REJECTED_MAX_BYTES``  and at most this many bytes (default 256 MiB)
 ``DUET_GATEWAY_ALLOWED_ORIGINS``  comma-separated browser origins for the websocket;
                                unset: derived from ``DUET_BACKEND_URL`` (see
                                :func:`default_allowed_origins`)
@@ -96,6 +99,12 @@ class GatewaySettings(BaseSettings):
     backend_url: str | None = Field(default=None, description="Backend base URL.")
     rig_token: str | None = Field(default=None, description="Bearer token of this rig.")
     gateway_outbox: Path = Field(default=Path("var/outbox"), description="Outbox directory.")
+    gateway_rejected_max_count: int = Field(
+        default=200, ge=1,
+        description="Refused uploads kept in outbox/rejected; past it the oldest is deleted.")
+    gateway_rejected_max_bytes: int = Field(
+        default=256 * 1024 * 1024, ge=1,
+        description="Bytes kept in outbox/rejected; past it the oldest is deleted.")
     gateway_allowed_origins: Annotated[tuple[str, ...] | None, NoDecode] = Field(
         default=None,
         description="Origins allowed to open the websocket (comma-separated in the env); "

@@ -76,10 +76,20 @@ class BackendClient:
         return result
 
     async def create_session(
-        self, subject_code: str, protocol_name: str | None, protocol: dict[str, Any] | None = None
+        self,
+        subject_code: str | None,
+        protocol_name: str | None,
+        protocol: dict[str, Any] | None = None,
+        *,
+        subject_id: int | None = None,
     ) -> dict[str, Any]:
-        """Batch mode: schedule a session for a subject on this rig; returns the assignment."""
-        body: dict[str, Any] = {"subject_code": subject_code}
+        """Schedule a session for a subject (by code, or by the backend's id) on this rig.
+
+        Batch mode and console starts that name a subject; returns the assignment.
+        """
+        body: dict[str, Any] = (
+            {"subject_id": subject_id} if subject_id is not None else {"subject_code": subject_code}
+        )
         if protocol is not None:
             body["protocol"] = protocol
         else:

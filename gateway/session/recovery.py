@@ -1,4 +1,8 @@
-"""After a crash: turn in-flight journals into aborted tasks in the outbox."""
+"""After a crash: turn in-flight journals into aborted tasks in the outbox.
+
+Only recorded runs keep a journal, so only they come back; the session's
+own end is reported by gateway.session.reports once these are uploaded.
+"""
 
 from __future__ import annotations
 
@@ -30,6 +34,11 @@ def recover_interrupted_tasks(
         if not channels:
             channels = placeholder_channels()
         if metadata["task_id"] not in {e.task_id for e in outbox.pending()}:
-            outbox.put(metadata["task_id"], build_recording(metadata, channels))
+            session_id = metadata.get("session_id")
+            outbox.put(
+                metadata["task_id"],
+                build_recording(metadata, channels),
+                session_id=session_id if isinstance(session_id, str) else None,
+            )
 
     return journal.recover(finish)

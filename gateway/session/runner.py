@@ -82,6 +82,10 @@ class RunnerState:
     attempt: int = 0
     step: str = "idle"
     last_score: float | None = None
+    #: True when a backend session stands behind the run (its tasks are kept
+    #: and uploaded); False for a practice run, which keeps nothing.
+    recorded: bool = False
+    session_id: str | None = None
 
 
 @dataclass
@@ -125,6 +129,7 @@ class ProtocolRunner:
         self._band: tuple[list[float], list[float]] | None = None
         self.status = RunnerState()
         self.session_id: str | None = None
+        self._recorded = True
         self._ctl = _Control()
         self._spec: ProtocolSpec | None = None
         self._step_end_tick: int | None = None
@@ -158,15 +163,23 @@ class ProtocolRunner:
         return ProtocolStatus(**fields, countdown_s=countdown)
 
     # ---------------------------------------------------------------- run
-    async def run(self, spec: ProtocolSpec, session_id: str | None = None) -> str:
-        """Run the whole protocol; returns "finished" or "stopped"."""
+    async def run(
+        self, spec: ProtocolSpec, session_id: str | None = None, *, recorded: bool = True
+    ) -> str:
+        """Run the whole protocol; returns "finished" or "stopped".
+
+        ``recorded=False`` is a practice run: scores are shown, but no task is
+        journaled or handed to ``on_task`` (nothing to upload it to).
+        """
         self._spec = spec
         self.session_id = session_id or str(uuid.uuid4())
+        self._recorded = recorded
         self._ctl = _Control()
         plan = expand_protocol(spec)
         task_counts = [len(p.tasks) for p in spec.phases]
         self.status = RunnerState(
-            status="running", protocol=spec.name, phase_count=len(spec.phases)
+            status="running", protocol=spec.name, phase_count=len(spec.phases),
+            recorded=recorded, session_id=session_id if recorded else None,
         )
         self._emit("protocol_start", message=spec.name)
         outcome = "finished"
@@ -219,6 +232,8 @@ class ProtocolRunner:
             phase_count=len(spec.phases),
             step="done",
             last_score=self.status.last_score,
+            recorded=recorded,
+            session_id=self.status.session_id,
         )
         self._emit("protocol_end" if outcome == "finished" else "stopped", message=outcome)
         return outcome
@@ -253,8 +268,9 @@ class ProtocolRunner:
         self.engine.submit(StartTask())
         started_at = datetime.now(UTC)
         metadata = self._metadata(step, started_at)
-        if self.journal is not None:
-            await asyncio.to_thread(self.journal.begin, metadata["task_id"], metadata)
+        journal = self.journal if self._recorded else None
+        if journal is not None:
+            await asyncio.to_thread(journal.begin, metadata["task_id"], metadata)
         self.status.step = "practice" if step.kind is StepKind.PRACTICE else "task"
         if Event.BEEP in step.start_events:
             self._emit("beep", message="start")
@@ -279,10 +295,11 @@ class ProtocolRunner:
             self._emit("beep", message="end")
 
         finished = await asyncio.to_thread(self._finish, step, recorded, metadata, abort_reason)
-        await self._on_task(finished)
-        if self.journal is not None:
+        if self._recorded:
+            await self._on_task(finished)
+        if journal is not None:
             # Only now is the attempt safely in the outbox.
-            await asyncio.to_thread(self.journal.discard, metadata["task_id"])
+            await asyncio.to_thread(journal.discard, metadata["task_id"])
         self._emit(
             "task_end",
             phase_index=step.phase_index,
@@ -445,7 +462,7 @@ class ProtocolRunner:
                     self._on_reference(ReferenceMessage(
                         t0=first["t_s"], dt=engine.dt_s * _BAND_DECIMATION,
                         theta_upper=upper, theta_lower=lower))
-            if self.journal is not None and loop.time() >= next_journal:
+            if self.journal is not None and self._recorded and loop.time() >= next_journal:
                 next_journal = loop.time() + self.journal_every_s
                 await asyncio.to_thread(self.journal.append, task_id, self.recorder.take_new())
             if self._ctl.stop:

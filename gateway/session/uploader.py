@@ -1,4 +1,8 @@
-"""Uploads the outbox, oldest first, with exponential backoff; survives downtime and restarts."""
+"""Uploads the outbox, oldest first, with exponential backoff; survives downtime and restarts.
+
+After the tasks, the sessions' final statuses (gateway.session.reports): each
+is sent once none of its session's tasks is still waiting.
+"""
 
 from __future__ import annotations
 
@@ -8,12 +12,15 @@ import logging
 import random
 from collections.abc import Awaitable, Callable
 
+import httpx
+
 from gateway.session.backend_client import (
     BackendClient,
     PermanentUploadError,
     TransientUploadError,
 )
 from gateway.session.outbox import Outbox
+from gateway.session.reports import SessionReports
 
 __all__ = ["Uploader"]
 
@@ -31,8 +38,11 @@ class Uploader:
         idle_poll_s: float = 1.0,
         sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
         rng: random.Random | None = None,
+        reports: SessionReports | None = None,
     ) -> None:
         self.outbox = outbox
+        self.reports = reports
+        self.reported = 0
         self.client = client
         self.initial_backoff_s = initial_backoff_s
         self.max_backoff_s = max_backoff_s
@@ -73,7 +83,37 @@ class Uploader:
                 self.outbox.record_attempt(entry, "checksum echo mismatch")
                 self.last_error = "checksum echo mismatch"
                 return False
+        if not await self._send_reports():
+            return False
         self.last_error = None
+        return True
+
+    async def _send_reports(self) -> bool:
+        if self.reports is None:
+            return True
+        waiting = self.outbox.pending_sessions()
+        for report in self.reports.pending():
+            if report.session_id in waiting:
+                continue  # its tasks first
+            try:
+                await self.client.report_status(report.session_id, report.status, report.reason)
+            except httpx.HTTPStatusError as exc:
+                if exc.response.status_code >= 500 or exc.response.status_code == 429:
+                    self.last_error = f"session report: {exc.response.status_code}"
+                    return False
+                # The backend will never take it (unknown session, another rig's).
+                log.error("backend refused the final status %s of session %s: %s",
+                          report.status, report.session_id, exc.response.text[:200])
+            except httpx.HTTPError as exc:
+                self.last_error = f"session report: {type(exc).__name__}: {exc}"
+                log.warning("could not report session %s %s, will retry: %s",
+                            report.session_id, report.status, exc)
+                return False
+            else:
+                self.reported += 1
+                log.info("session %s reported %s (%s)", report.session_id, report.status,
+                         report.reason or "no reason")
+            self.reports.done(report.session_id)
         return True
 
     async def run(self) -> None:

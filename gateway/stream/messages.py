@@ -415,13 +415,18 @@ class ProtocolStatus(_Message):
     step: StepKind = "idle"
     countdown_s: Annotated[float, Field(ge=0)] | None = None  # until the step ends
     last_score: Annotated[float, Field(ge=0, le=100)] | None = None
+    #: A backend session stands behind this run (its tasks are kept and
+    #: uploaded). False: a practice run without a subject, nothing is kept.
+    recorded: bool = False
+    session_id: _Id | None = None  # the backend session, when recorded
 
 
 class OutboxStatus(_Message):
-    """Finished tasks waiting for upload."""
+    """Finished tasks waiting for upload, and those the backend refused for good."""
 
     count: _Count = 0
     oldest_age_s: Annotated[float, Field(ge=0)] | None = None
+    rejected: _Count = 0  # kept in outbox/rejected (capped; see GET /rigs/{id}/rejected)
 
 
 class CommsCounters(_Message):

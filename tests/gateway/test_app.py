@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import pyarrow.parquet as pq
 import pytest
 from websockets.asyncio.client import connect
 
@@ -71,11 +70,16 @@ def test_cli_serve_configuration_errors_exit_2_with_one_line(
 
 
 # --------------------------------------------------------------------- protocols
-async def test_start_protocol_runs_emits_events_and_fills_the_outbox(tmp_path: Path) -> None:
-    gw = await started(GatewayApp(make_settings(tmp_path), make_options(loop_mode=LoopMode.FAST)))
+async def test_practice_run_emits_events_and_keeps_nothing(tmp_path: Path) -> None:
+    """No subject, no session: a practice run, said so in the state, never in the outbox."""
+    # Paced in real time with short tasks: a FAST loop floods a reader on a busy machine.
+    gw = await started(GatewayApp(make_settings(tmp_path), make_options()))
     try:
         r = await open_reader(gw)
-        mark = await r.send({"type": "start_protocol", "spec": short_demo()})
+        spec = short_demo()
+        for task in spec["phases"][0]["tasks"]:
+            task.update(duration_s=9.0, peaks_deg=[10.0, 15.0], speed_dps=20.0)
+        mark = await r.send({"type": "start_protocol", "spec": spec})
         await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "protocol_start",
                          after=mark)
         await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "task_start")
@@ -83,6 +87,7 @@ async def test_start_protocol_runs_emits_events_and_fills_the_outbox(tmp_path: P
                               and m["protocol"]["status"] == "running"
                               and m["protocol"]["step"] in ("practice", "task"))
         assert st["protocol"]["protocol"] == "quick-demo" and st["mode"] == "active-assisted"
+        assert st["protocol"]["recorded"] is False and st["protocol"]["session_id"] is None
         # A second start while running is refused.
         mark2 = await r.send({"type": "start_protocol", "protocol": "quick-demo"})
         err = await r.wait_for(lambda m: m["type"] == "error", after=mark2)
@@ -91,18 +96,27 @@ async def test_start_protocol_runs_emits_events_and_fills_the_outbox(tmp_path: P
         await r.wait_for(lambda m: m["type"] == "samples" and m["theta_ref"][-1] is not None)
         end = await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "task_end")
         assert end["phase_index"] == 0
-        await r.wait_for(lambda m: m["type"] == "state" and m["outbox"]["count"] >= 1)
-        files = list((tmp_path / "outbox").glob("*.parquet"))
-        assert files
-        meta = json.loads(pq.read_schema(files[0]).metadata[b"duet.task"])
-        assert meta["kind"] == "practice" and meta["status"] == "completed"
-        assert len(pq.read_table(files[0])) == 20_000  # every tick of the 20 s practice run
+        # Scored like any task, but neither journaled nor queued for upload.
+        await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "score")
+        st = await r.wait_for(lambda m: m["type"] == "state" and m["protocol"]["step"] != "task")
+        assert st["outbox"]["count"] == 0 and gw.tasks_stored == 0
+        assert not list((tmp_path / "outbox").rglob("*.parquet"))
+        assert not list((tmp_path / "outbox" / "inflight").iterdir())
         mark = await r.send({"type": "stop"})
         await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "stopped", after=mark)
         await until(lambda: not gw.runner.running)
         await r.close()
     finally:
         await gw.stop()
+
+
+def task_metadata(body: bytes) -> dict[str, Any]:
+    import io
+
+    import pyarrow.parquet as pq
+
+    meta: dict[str, Any] = json.loads(pq.read_schema(io.BytesIO(body)).metadata[b"duet.task"])
+    return meta
 
 
 class FakeBackend:
@@ -112,6 +126,7 @@ class FakeBackend:
         self.assignment = assignment
         self.statuses: list[tuple[str, str | None]] = []
         self.uploads: list[str] = []
+        self.bodies: list[bytes] = []
 
     def handler(self, request: httpx.Request) -> httpx.Response:
         path = request.url.path
@@ -126,6 +141,7 @@ class FakeBackend:
             sha = hashlib.sha256(request.content).hexdigest()
             assert request.headers["X-Content-SHA256"] == sha
             self.uploads.append(request.headers["Idempotency-Key"])
+            self.bodies.append(request.content)
             return httpx.Response(200, json={"task_id": self.uploads[-1], "sha256": sha,
                                              "score": 70.0, "replayed": False})
         return httpx.Response(404, json={"error": {"message": "no route"}})
@@ -261,11 +277,21 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     from gateway.loop.ring import FLAG_RELAY
     from tests.gateway.test_ws_server import Reader, make_options, make_settings, until
 
-    app = GatewayApp(make_settings(tmp_path), make_options())
+    fake = FakeBackend({
+        "session_id": "sess-2", "subject_code": "S01", "protocol": short_demo(),
+        "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
+                            "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
+        "impaired_side": None,
+    })
+    client = BackendClient("http://backend.test", "rig_token",
+                           transport=httpx.MockTransport(fake.handler))
+    settings = make_settings(tmp_path, backend_url="http://backend.test", rig_token="rig_token")
+    app = GatewayApp(settings, make_options(heartbeat_interval_s=0.1), backend=client)
     await app.start()
     try:
+        await until(lambda: app.sync is not None and app.sync.assignment is not None)
         reader = Reader(await connect(f"ws://127.0.0.1:{app.port}/ws"))
-        await reader.send({"type": "start_protocol", "protocol": "quick-demo"})
+        await reader.send({"type": "start_protocol", "session_id": "sess-2"})
         await until(lambda: app.engine.task_running)
         await reader.close()  # the training view goes away mid-task
         await until(lambda: app.runner.status.status == "paused")
@@ -273,9 +299,10 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
         await asyncio.sleep(0.1)
         latest = app.engine.ring.latest()
         assert latest is not None and not latest.flags & FLAG_RELAY  # handles free
-        kept = list((tmp_path / "outbox").glob("*.json"))
-        assert kept, "the attempt cut short is kept in the outbox"
-        meta = json.loads(kept[0].read_text())
-        assert meta["task_id"]
+        # The attempt cut short is kept (outbox), marked, and uploaded.
+        await until(lambda: len(fake.bodies) == 1)
+        meta = task_metadata(fake.bodies[0])
+        assert meta["session_id"] == "sess-2" and meta["status"] == "aborted"
+        assert "paused" in meta["fault_reason"]
     finally:
         await app.stop()
