@@ -31,6 +31,8 @@ from backend.api import (
     subjects,
     users,
 )
+from backend.api.deps import SESSION_COOKIE, bearer_scheme
+from backend.api.guard import RequestGuard
 from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory
@@ -107,6 +109,16 @@ def create_app(
     app.state.clock = clock
     app.state.recording_store = recording_store or open_recording_store(settings)
     install_error_handlers(app)
+    # Inside the security-headers middleware, so its 401/413 answers carry them too.
+    app.add_middleware(
+        RequestGuard,
+        routes=app.router.routes,
+        credential_scheme=bearer_scheme,
+        session_cookie=SESSION_COOKIE,
+        max_body_bytes=settings.max_body_bytes,
+        max_upload_bytes=settings.max_upload_bytes,
+        large_endpoints=(rigs.upload_task,),
+    )
 
     @app.middleware("http")
     async def _security_headers(request: Request, call_next: Callable) -> Response:  # type: ignore[type-arg]

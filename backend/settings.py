@@ -57,6 +57,24 @@ class Settings(BaseSettings):
     allowed_origins: list[str] = Field(
         default_factory=lambda: ["http://127.0.0.1:8000", "http://localhost:8000"]
     )
+    max_body_bytes: int = Field(
+        default=1024 * 1024,
+        ge=1024,
+        description="Largest request body on JSON routes; bigger ones get 413 before they are "
+        "read (the largest real one, a custom protocol, is a few kB).",
+    )
+    max_upload_bytes: int = Field(
+        default=64 * 1024 * 1024,
+        ge=1024,
+        description="Largest task upload (POST /api/v1/rig/tasks, a Parquet recording; a 70 s "
+        "task is about 6 MB).",
+    )
+    upload_clock_skew_s: float = Field(
+        default=300.0,
+        ge=0,
+        description="How far a task's started_at may lie ahead of the backend's clock, or "
+        "before its session was created, before the upload is refused (gateway clock skew).",
+    )
     rig_heartbeat_timeout_s: float = Field(
         default=60.0,
         gt=0,

@@ -173,9 +173,11 @@ class Supervisor:
             failures = self.policy.failures_after(failures, ran_s)
             delay = self.policy.delay_s(failures)
             self.exits.append(Exit(code, ran_s, delay))
+            streak = ("after a healthy run" if failures == 1 and ran_s >= self.policy.healthy_s
+                      else f"quick failure {failures} in a row")
             log.warning(
-                "gateway (pid %d) exited with status %d after %.1f s; restarting in %.1f s "
-                "(quick failure %d in a row)", child.pid, code, ran_s, delay, failures,
+                "gateway (pid %d) exited with status %d after %.1f s; restarting in %.1f s (%s)",
+                child.pid, code, ran_s, delay, streak,
             )
             if self._sleep(delay):
                 break

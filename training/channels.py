@@ -16,12 +16,15 @@ __all__ = [
     "EXPORT_COLUMNS",
     "RECORDING_MEDIA_TYPE",
     "RECORDING_METADATA_KEY",
+    "RECORDING_RATE_HZ",
     "RECORDING_SCHEMA_VERSION",
     "REQUIRED_CHANNELS",
     "Channel",
 ]
 
 RECORDING_SCHEMA_VERSION = 1
+#: Every channel is recorded once per control tick (SPEC: 1 kHz).
+RECORDING_RATE_HZ = 1000.0
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, status
 
 from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
+from backend.api.params import IdPath, OptionalIdQuery
 from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
 from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
@@ -17,11 +18,11 @@ _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"mo
 
 @router.get("/subjects/{subject_id}/assessments", response_model=AssessmentList, responses=_ERRORS)
 def list_assessments(
-    subject_id: int,
+    subject_id: IdPath,
     session: SessionDep,
     _user: StaffUser,
-    pre_id: Annotated[int | None, Query(description="Defaults to the earliest")] = None,
-    post_id: Annotated[int | None, Query(description="Defaults to the latest")] = None,
+    pre_id: Annotated[OptionalIdQuery, Query(description="Defaults to the earliest")] = None,
+    post_id: Annotated[OptionalIdQuery, Query(description="Defaults to the latest")] = None,
 ) -> AssessmentList:
     """All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
     ROM history."""
@@ -35,7 +36,7 @@ def list_assessments(
     responses=_ERRORS,
 )
 def create_assessment(
-    subject_id: int,
+    subject_id: IdPath,
     body: AssessmentCreate,
     session: SessionDep,
     user: StaffUser,
@@ -59,7 +60,7 @@ def create_assessment(
     responses=_ERRORS,
 )
 def delete_assessment(
-    subject_id: int, assessment_id: int, session: SessionDep, user: StaffUser
+    subject_id: IdPath, assessment_id: IdPath, session: SessionDep, user: StaffUser
 ) -> None:
     """Remove an assessment entered by mistake (its content is kept in the audit log)."""
     service.delete_assessment(session, subject_id, assessment_id, user.id)

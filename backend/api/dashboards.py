@@ -9,8 +9,9 @@ from sqlalchemy.orm import Session
 
 from backend.api.deps import SessionDep, StaffUser
 from backend.api.liveness import FreshSessions
+from backend.api.params import IdPath, KeyPath
 from backend.db.repositories.dashboards import DashboardRepository
-from backend.schemas.common import ErrorBody
+from backend.schemas.common import ErrorBody, Id, Text
 from backend.schemas.dashboards import (
     CohortComparison,
     CohortGroups,
@@ -24,7 +25,7 @@ from backend.services import dashboards as service
 router = APIRouter(tags=["dashboards"])
 _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
 
-Filter = Annotated[str | None, Query(max_length=32)]
+Filter = Annotated[Text | None, Query(max_length=32)]
 
 
 @router.get(
@@ -34,7 +35,7 @@ Filter = Annotated[str | None, Query(max_length=32)]
     dependencies=[FreshSessions],
 )
 def subject_progress(
-    subject_id: int,
+    subject_id: IdPath,
     session: SessionDep,
     _user: StaffUser,
     mode: Filter = None,
@@ -56,7 +57,7 @@ def subject_progress(
     responses=_ERRORS,
     dependencies=[FreshSessions],
 )
-def session_report(session_id: str, session: SessionDep, _user: StaffUser) -> SessionReport:
+def session_report(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> SessionReport:
     """Phases, every attempt with its metrics and pass/fail, phase effects, and the
     fault/event timeline. Trajectories: GET /tasks/{task_id}/samples."""
     return service.session_report(session, session_id)
@@ -73,9 +74,9 @@ def cohort_groups(session: SessionDep, _user: StaffUser) -> CohortGroups:
     )
 
 
-GroupLabel = Annotated[str | None, Query(max_length=64, description="Group label")]
+GroupLabel = Annotated[Text | None, Query(max_length=64, description="Group label")]
 GroupIds = Annotated[
-    list[int] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
+    list[Id] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
 ]
 Basis = Annotated[
     Literal["improvement", "last"],

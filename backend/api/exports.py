@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import RecordingStoreDep, SessionDep, StaffUser
+from backend.api.params import IdPath, KeyPath
 from backend.db.models import TaskAttempt
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import NotFound
@@ -42,7 +43,7 @@ def _recording(session: Session, store: RecordingStore, task_id: str) -> TaskRec
 
 @router.get("/tasks/{task_id}/samples.csv", responses=_ERRORS, response_class=StreamingResponse)
 async def task_samples_csv(
-    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> StreamingResponse:
     recording = await run_in_threadpool(_recording, session, store, task_id)
     return StreamingResponse(
@@ -54,7 +55,7 @@ async def task_samples_csv(
 
 @router.get("/tasks/{task_id}/samples.parquet", responses=_ERRORS)
 async def task_samples_parquet(
-    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> Response:
     recording = await run_in_threadpool(_recording, session, store, task_id)
     body = await run_in_threadpool(exports.samples_parquet, recording)
@@ -67,7 +68,7 @@ async def task_samples_parquet(
 
 @router.get("/tasks/{task_id}/samples.mat", responses=_ERRORS)
 async def task_samples_mat(
-    task_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> Response:
     recording = await run_in_threadpool(_recording, session, store, task_id)
     body = await run_in_threadpool(exports.samples_mat, recording)
@@ -77,7 +78,7 @@ async def task_samples_mat(
 
 
 @router.get("/sessions/{session_id}/metrics.csv", responses=_ERRORS)
-def session_metrics_csv(session_id: str, session: SessionDep, _user: StaffUser) -> Response:
+def session_metrics_csv(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
     get_session(session, session_id)
     body = exports.metrics_csv(TaskRepository(session).for_session(session_id))
     return Response(
@@ -86,7 +87,7 @@ def session_metrics_csv(session_id: str, session: SessionDep, _user: StaffUser) 
 
 
 @router.get("/sessions/{session_id}/metrics.json", responses=_ERRORS)
-def session_metrics_json(session_id: str, session: SessionDep, _user: StaffUser) -> Response:
+def session_metrics_json(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
     get_session(session, session_id)
     rows = exports.metrics_rows(TaskRepository(session).for_session(session_id))
     return Response(
@@ -115,7 +116,7 @@ def _session_entries(
     session: Session,
     factory: sessionmaker[Session],
     store: RecordingStore,
-    session_id: str,
+    session_id: KeyPath,
     prefix: str,
 ) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
     training_session = get_session(session, session_id)
@@ -130,7 +131,7 @@ def _session_entries(
     "/sessions/{session_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
 def session_zip(
-    session_id: str, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    session_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> StreamingResponse:
     get_session(session, session_id)
     factory = sessionmaker(bind=session.get_bind(), expire_on_commit=False)
@@ -151,7 +152,7 @@ def session_zip(
     "/subjects/{subject_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
 def subject_zip(
-    subject_id: int, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    subject_id: IdPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> StreamingResponse:
     subject = get_subject(session, subject_id)
     code = subject.code

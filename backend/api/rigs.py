@@ -16,8 +16,9 @@ from backend.api.deps import (
     SettingsDep,
     StaffUser,
 )
+from backend.api.params import IdPath, KeyPath
 from backend.db.repositories.sessions import RigRepository
-from backend.errors import ApiError, FieldValidationError, NotFound
+from backend.errors import FieldValidationError, NotFound
 from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import (
     HeartbeatIn,
@@ -37,7 +38,6 @@ from backend.services import ingest, liveness, rigs, sessions
 
 router = APIRouter()
 
-MAX_UPLOAD_BYTES = 64 * 1024 * 1024
 _ERRORS: dict[int | str, dict[str, Any]] = {
     404: {"model": ErrorBody},
     409: {"model": ErrorBody},
@@ -69,7 +69,7 @@ def create_rig(
 @router.get(
     "/rigs/{rig_id}/rejected", response_model=RigRejectedOut, tags=["rigs"], responses=_ERRORS
 )
-def list_rejected_uploads(rig_id: int, session: SessionDep, _user: StaffUser) -> RigRejectedOut:
+def list_rejected_uploads(rig_id: IdPath, session: SessionDep, _user: StaffUser) -> RigRejectedOut:
     """Uploads the backend refused for good, as the rig's gateway last reported them.
 
     Each keeps the backend's reason; the gateway holds the files in
@@ -100,7 +100,11 @@ def heartbeat(
     responses=_ERRORS,
 )
 def create_rig_session(
-    body: RigSessionCreate, rig: CurrentRig, session: SessionDep, settings: SettingsDep
+    body: RigSessionCreate,
+    rig: CurrentRig,
+    session: SessionDep,
+    clock: ClockDep,
+    settings: SettingsDep,
 ) -> SessionAssignment:
     """Batch mode: a rig schedules a session for a subject by code (audited as the rig)."""
     from backend.db.repositories.subjects import SubjectRepository
@@ -129,6 +133,7 @@ def create_rig_session(
             notes=body.notes,
         ),
         actor_id=None,
+        now=clock(),
         rig_limits=settings.rig_envelope,
     )
     return SessionAssignment(
@@ -148,7 +153,11 @@ def create_rig_session(
     responses=_ERRORS,
 )
 def report_session_status(
-    session_id: str, body: SessionStatusIn, rig: CurrentRig, session: SessionDep, clock: ClockDep
+    session_id: KeyPath,
+    body: SessionStatusIn,
+    rig: CurrentRig,
+    session: SessionDep,
+    clock: ClockDep,
 ) -> SessionOut:
     training_session = sessions.get_session(session, session_id)
     if training_session.rig_id != rig.id:
@@ -180,22 +189,16 @@ async def upload_task(
     rig: CurrentRig,
     session: SessionDep,
     clock: ClockDep,
+    settings: SettingsDep,
     store: RecordingStoreDep,
     idempotency_key: Annotated[str, Header(alias="Idempotency-Key", min_length=36, max_length=36)],
     content_sha256: Annotated[str | None, Header(alias="X-Content-SHA256", max_length=64)] = None,
 ) -> TaskUploadResult:
-    """One finished task: a Parquet recording with its metadata (docs/upload-protocol.md)."""
-    declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > MAX_UPLOAD_BYTES:
-        raise _TooLarge(f"Recording larger than {MAX_UPLOAD_BYTES} bytes")
-    chunks: list[bytes] = []
-    size = 0
-    async for chunk in request.stream():
-        size += len(chunk)
-        if size > MAX_UPLOAD_BYTES:
-            raise _TooLarge(f"Recording larger than {MAX_UPLOAD_BYTES} bytes")
-        chunks.append(chunk)
-    content = b"".join(chunks)
+    """One finished task: a Parquet recording with its metadata (docs/upload-protocol.md).
+
+    The body is bounded by DUET_MAX_UPLOAD_BYTES before it gets here (backend.api.guard),
+    and read only after the rig token was checked."""
+    content = b"".join([chunk async for chunk in request.stream()])
     result = await run_in_threadpool(
         ingest.ingest_task,
         session,
@@ -205,9 +208,6 @@ async def upload_task(
         content=content,
         now=clock(),
         recordings=store,
+        clock_skew_s=settings.upload_clock_skew_s,
     )
     return result
-
-
-class _TooLarge(ApiError):
-    status, code = 413, "payload_too_large"

@@ -9,6 +9,7 @@ from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import ClockDep, RecordingStoreDep, SessionDep, SettingsDep, StaffUser
 from backend.api.liveness import FreshSessions
+from backend.api.params import IdPath, KeyPath
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, NotFound
 from backend.recordings.parquet import parse_recording
@@ -32,14 +33,20 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     "/sessions", response_model=SessionOut, status_code=status.HTTP_201_CREATED, responses=_ERRORS
 )
 def create_session(
-    body: SessionCreate, session: SessionDep, user: StaffUser, settings: SettingsDep
+    body: SessionCreate,
+    session: SessionDep,
+    user: StaffUser,
+    clock: ClockDep,
+    settings: SettingsDep,
 ) -> SessionOut:
     """Schedule a session on a rig; the rig's gateway picks it up with its next heartbeat.
 
     Its position limits are the intersection of the rig's, the subject's range
     of motion and ``position_limits`` (422 outside what the rig can do)."""
     return SessionOut.model_validate(
-        session_service.create_session(session, body, user.id, rig_limits=settings.rig_envelope)
+        session_service.create_session(
+            session, body, user.id, now=clock(), rig_limits=settings.rig_envelope
+        )
     )
 
 
@@ -50,7 +57,7 @@ def create_session(
     dependencies=[FreshSessions],
 )
 def list_subject_sessions(
-    subject_id: int, session: SessionDep, _user: StaffUser
+    subject_id: IdPath, session: SessionDep, _user: StaffUser
 ) -> list[SessionOut]:
     get_subject(session, subject_id)
     out = []
@@ -67,13 +74,13 @@ def list_subject_sessions(
     responses=_ERRORS,
     dependencies=[FreshSessions],
 )
-def get_session(session_id: str, session: SessionDep, _user: StaffUser) -> SessionDetail:
+def get_session(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> SessionDetail:
     return session_detail(session, session_service.get_session(session, session_id))
 
 
 @router.post("/sessions/{session_id}/abort", response_model=SessionOut, responses=_ERRORS)
 def abort_session(
-    session_id: str, session: SessionDep, user: StaffUser, clock: ClockDep
+    session_id: KeyPath, session: SessionDep, user: StaffUser, clock: ClockDep
 ) -> SessionOut:
     training_session = session_service.get_session(session, session_id)
     if training_session.status in ("completed", "aborted"):
@@ -90,7 +97,7 @@ def abort_session(
 
 
 @router.get("/tasks/{task_id}", response_model=TaskOut, responses=_ERRORS)
-def get_task(task_id: str, session: SessionDep, _user: StaffUser) -> TaskOut:
+def get_task(task_id: KeyPath, session: SessionDep, _user: StaffUser) -> TaskOut:
     task = TaskRepository(session).get(task_id)
     if task is None:
         raise NotFound(f"Task {task_id} not found")
@@ -99,15 +106,15 @@ def get_task(task_id: str, session: SessionDep, _user: StaffUser) -> TaskOut:
 
 @router.get("/tasks/{task_id}/samples", responses=_ERRORS)
 async def get_task_samples(
-    task_id: str,
+    task_id: KeyPath,
     session: SessionDep,
     store: RecordingStoreDep,
     _user: StaffUser,
     max_points: Annotated[
         int | None, Query(ge=10, le=200_000, description="Downsample for charts")
     ] = None,
-    start_s: Annotated[float | None, Query(ge=0)] = None,
-    end_s: Annotated[float | None, Query(ge=0)] = None,
+    start_s: Annotated[float | None, Query(ge=0, allow_inf_nan=False)] = None,
+    end_s: Annotated[float | None, Query(ge=0, allow_inf_nan=False)] = None,
 ) -> dict[str, object]:
     """Columns in degrees (export names). With max_points, each bucket keeps its min and max
     of the measured terminals so peaks survive downsampling; zoom with start_s/end_s."""

@@ -23,9 +23,12 @@ __all__ = [
     "METADATA_KEY",
     "PARQUET_MEDIA_TYPE",
     "RecordingError",
+    "RecordingFooter",
     "TaskRecording",
+    "decode_recording",
     "export_table",
     "parse_recording",
+    "read_footer",
 ]
 
 PARQUET_MEDIA_TYPE = RECORDING_MEDIA_TYPE
@@ -53,12 +56,34 @@ class TaskRecording:
         return len(self.columns["t_s"])
 
 
-def parse_recording(content: bytes) -> TaskRecording:
+@dataclass(frozen=True)
+class RecordingFooter:
+    """What a recording says about itself, read from its Parquet footer alone.
+
+    Nothing here decodes a column: a 1 MB file can claim 200 million rows, and the
+    caller must be able to refuse it (``decode_recording(..., max_rows=...)``)
+    before any of them is decoded.
+    """
+
+    metadata: dict[str, Any]
+    num_rows: int
+    column_names: tuple[str, ...]
+    file: pq.ParquetFile
+
+    @property
+    def decoded_bytes(self) -> int:
+        """Most memory the decoded columns may take: 8-byte numbers plus a validity bitmap."""
+        return len(self.column_names) * (self.num_rows * 8 + self.num_rows // 8 + 64)
+
+
+def read_footer(content: bytes) -> RecordingFooter:
     try:
-        table = pq.read_table(pa.BufferReader(content))
+        parquet = pq.ParquetFile(pa.BufferReader(content))
+        schema = parquet.schema_arrow
+        num_rows = parquet.metadata.num_rows
     except (pa.ArrowException, OSError) as exc:
         raise RecordingError("body", f"not a Parquet file ({exc.__class__.__name__})") from None
-    raw_meta = (table.schema.metadata or {}).get(METADATA_KEY)
+    raw_meta = (schema.metadata or {}).get(METADATA_KEY)
     if raw_meta is None:
         raise RecordingError("metadata", "Parquet schema metadata 'duet.task' is missing")
     try:
@@ -72,16 +97,46 @@ def parse_recording(content: bytes) -> TaskRecording:
         raise RecordingError(
             "metadata.schema_version", f"expected {RECORDING_SCHEMA_VERSION}, got {version!r}"
         )
-    missing = [name for name in REQUIRED_CHANNELS if name not in table.column_names]
+    names = tuple(schema.names)
+    missing = [name for name in REQUIRED_CHANNELS if name not in names]
     if missing:
         raise RecordingError(
             f"columns.{missing[0]}", f"required channel(s) missing: {', '.join(missing)}"
         )
-    unknown = [name for name in table.column_names if name not in _UNITS]
+    unknown = [name for name in names if name not in _UNITS]
     if unknown:
         raise RecordingError(f"columns.{unknown[0]}", "unknown channel")
-    if table.num_rows < 1:
+    if len(set(names)) != len(names):
+        raise RecordingError("columns", "a channel appears twice")
+    for field in schema:
+        # Fixed-width numbers only: a string or nested column could decode to any size.
+        if not (pa.types.is_floating(field.type) or pa.types.is_integer(field.type)):
+            raise RecordingError(f"columns.{field.name}", "must be numeric")
+    if num_rows < 1:
         raise RecordingError("columns.t_s", "the recording has no samples")
+    return RecordingFooter(metadata=metadata, num_rows=num_rows, column_names=names, file=parquet)
+
+
+def decode_recording(footer: RecordingFooter, *, max_rows: int | None = None) -> TaskRecording:
+    """Decode the columns, refusing first (from the footer) more rows than ``max_rows``."""
+    if max_rows is not None and footer.num_rows > max_rows:
+        raise RecordingError(
+            "columns.t_s",
+            f"{footer.num_rows} samples where the task allows at most {max_rows}",
+        )
+    try:
+        table = footer.file.read()
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        raise RecordingError(
+            "body", f"unreadable Parquet data ({exc.__class__.__name__})"
+        ) from None
+    if table.num_rows != footer.num_rows or table.nbytes > footer.decoded_bytes:
+        # The pages disagree with the footer the bound was computed from.
+        raise RecordingError(
+            "body",
+            f"decoded {table.num_rows} rows ({table.nbytes} bytes) where the footer "
+            f"declares {footer.num_rows} rows ({footer.decoded_bytes} bytes)",
+        )
     columns: dict[str, np.ndarray] = {}
     for name in table.column_names:
         try:
@@ -97,7 +152,12 @@ def parse_recording(content: bytes) -> TaskRecording:
     t = columns["t_s"]
     if len(t) > 1 and not bool(np.all(np.diff(t) > 0)):
         raise RecordingError("columns.t_s", "time must be strictly increasing")
-    return TaskRecording(metadata=metadata, columns=columns)
+    return TaskRecording(metadata=footer.metadata, columns=columns)
+
+
+def parse_recording(content: bytes, *, max_rows: int | None = None) -> TaskRecording:
+    """Footer, then columns: a stored recording (already bounded at ingest) or an upload."""
+    return decode_recording(read_footer(content), max_rows=max_rows)
 
 
 def export_table(recording: TaskRecording) -> dict[str, np.ndarray]:

@@ -1,15 +1,90 @@
+"""Shapes shared by every router: the error body, pages, and the bounded input types.
+
+Every id and page number is a 32-bit signed integer at most (PostgreSQL ``integer``;
+SQLite overflows at 64 bits in OFFSET arithmetic), and no text may carry a NUL
+character (PostgreSQL text cannot store one). Refusing both here, once, turns what
+used to be a database error (500) into a 422 naming the field.
+"""
+
 from __future__ import annotations
 
-from typing import Generic, TypeVar
+from collections.abc import Mapping
+from typing import Annotated, Any, Generic, TypeVar
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 T = TypeVar("T")
 
-__all__ = ["ErrorBody", "ErrorDetail", "Page", "StrictModel"]
+__all__ = [
+    "INT32_MAX",
+    "ErrorBody",
+    "ErrorDetail",
+    "Id",
+    "NulFreeModel",
+    "Page",
+    "StrictModel",
+    "Text",
+    "find_nul",
+    "refuse_nul",
+]
+
+#: Largest id or page number we accept: PostgreSQL's ``integer`` (int4) maximum.
+INT32_MAX = 2**31 - 1
+NUL_MESSAGE = "must not contain NUL (\\x00) characters"
 
 
-class StrictModel(BaseModel):
+def refuse_nul(value: str) -> str:
+    if "\x00" in value:
+        raise ValueError(NUL_MESSAGE)
+    return value
+
+
+#: Any text we store or query with: NUL refused.
+Text = Annotated[str, AfterValidator(refuse_nul)]
+#: A row id (subjects, rigs, assessments, …) anywhere in a body.
+Id = Annotated[int, Field(ge=1, le=INT32_MAX)]
+
+
+def find_nul(value: Any, path: str = "") -> str | None:
+    """Where in a (nested) value a string or key holds NUL: '' for the value itself,
+    'phases.0.name' for a nested one; None when there is none."""
+    if isinstance(value, str):
+        return path if "\x00" in value else None
+    if isinstance(value, BaseModel):
+        value = {name: getattr(value, name) for name in type(value).model_fields}
+    if isinstance(value, Mapping):
+        for key, item in value.items():
+            where = f"{path}.{key}" if path else str(key)
+            if isinstance(key, str) and "\x00" in key:
+                return where
+            found = find_nul(item, where)
+            if found is not None:
+                return found
+    elif isinstance(value, (list, tuple, set, frozenset)):
+        for index, item in enumerate(value):
+            found = find_nul(item, f"{path}.{index}" if path else str(index))
+            if found is not None:
+                return found
+    return None
+
+
+class NulFreeModel(BaseModel):
+    """No text anywhere inside a field (nested models, free-form dicts, lists) holds NUL.
+
+    A check on every field, inherited, rather than a type on each str field: it also
+    covers free-form JSON (heartbeat detail, task events), the training package's
+    models nested in bodies (protocols), and any field added later."""
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _no_nul(cls, value: Any) -> Any:
+        where = find_nul(value)
+        if where is not None:
+            raise ValueError(f"{NUL_MESSAGE} (at {where})" if where else NUL_MESSAGE)
+        return value
+
+
+class StrictModel(NulFreeModel):
     """Request bodies: unknown fields are an error, not silently dropped."""
 
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)

@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from backend.schemas.common import StrictModel
+from backend.schemas.common import Id, StrictModel
 from training.schemas import ProtocolSpec
 
 __all__ = [
@@ -70,8 +70,8 @@ class PositionLimits(StrictModel):
 
 
 class SessionCreate(StrictModel):
-    subject_id: int
-    rig_id: int
+    subject_id: Id
+    rig_id: Id
     protocol_name: str | None = Field(
         default=None, description="A built-in template (training.protocol.TEMPLATES)"
     )

@@ -9,14 +9,14 @@ from __future__ import annotations
 
 import hashlib
 import math
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import AwareDatetime, ConfigDict, Field, ValidationError
 from sqlalchemy.orm import Session
 
-from backend.db.models import Rig, TaskAttempt
+from backend.db.models import Rig, TaskAttempt, TrainingSession
 from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
@@ -24,10 +24,13 @@ from backend.recordings.parquet import (
     PARQUET_MEDIA_TYPE,
     RecordingError,
     TaskRecording,
-    parse_recording,
+    decode_recording,
+    read_footer,
 )
 from backend.recordings.store import RecordingStore, TaskRecordings
+from backend.schemas.common import INT32_MAX, NulFreeModel
 from backend.schemas.sessions import TaskUploadResult
+from training.channels import RECORDING_RATE_HZ
 from training.metrics import TorqueChannels, compute_task_metrics
 from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 
@@ -52,27 +55,27 @@ _METRIC_COLUMNS = (
 )
 
 
-class TaskEvent(BaseModel):
+class TaskEvent(NulFreeModel):
     t_s: float = Field(allow_inf_nan=False)
     kind: str = Field(max_length=32)
     detail: dict[str, Any] = Field(default_factory=dict)
 
 
-class TaskMetadata(BaseModel):
+class TaskMetadata(NulFreeModel):
     """The 'duet.task' JSON inside an uploaded recording (docs/upload-protocol.md)."""
 
-    model_config = {"extra": "forbid"}
+    model_config = ConfigDict(extra="forbid")
 
     schema_version: int
     task_id: str = Field(pattern=r"^[0-9a-f-]{36}$")
     session_id: str = Field(pattern=r"^[0-9a-f-]{36}$")
-    phase_index: int = Field(ge=0)
-    task_index: int = Field(ge=0)
-    attempt: int = Field(ge=1)
+    phase_index: int = Field(ge=0, le=INT32_MAX)
+    task_index: int = Field(ge=0, le=INT32_MAX)
+    attempt: int = Field(ge=1, le=INT32_MAX)
     kind: str = Field(pattern="^(practice|task)$")
     status: str = Field(pattern="^(completed|aborted)$")
     fault_reason: str | None = Field(default=None, max_length=500)
-    started_at: datetime
+    started_at: AwareDatetime
     mode: Mode
     direction: ControlDirection
     pattern: Pattern
@@ -109,7 +112,15 @@ def ingest_task(
     content: bytes,
     now: datetime,
     recordings: RecordingStore,
+    clock_skew_s: float = 300.0,
 ) -> TaskUploadResult:
+    """Store one uploaded task, or refuse it whole (422 naming the field).
+
+    Refused: a task that does not fit its session (a finished session it started
+    after, a phase or task the protocol does not have, a start outside the session's
+    lifetime ± ``clock_skew_s``), the same attempt again under a new id, and more
+    samples than the task's duration allows (counted from the Parquet footer, before
+    any column is decoded)."""
     digest = sha256_hex(content)
     if declared_sha256 is not None and declared_sha256.lower() != digest:
         raise FieldValidationError(
@@ -126,12 +137,10 @@ def ingest_task(
             fields={"Idempotency-Key": "already used with another body"},
         )
     try:
-        recording = parse_recording(content)
-        meta = TaskMetadata.model_validate(recording.metadata)
+        footer = read_footer(content)  # the footer only: no column decoded yet
+        meta = TaskMetadata.model_validate(footer.metadata)
     except RecordingError as exc:
-        raise FieldValidationError(
-            f"Invalid recording — {exc}", fields={exc.field: exc.message}
-        ) from None
+        raise _invalid_recording(exc) from None
     except ValidationError as exc:
         err = exc.errors()[0]
         field = "metadata." + ".".join(str(p) for p in err["loc"])
@@ -154,6 +163,26 @@ def ingest_task(
             "This session belongs to another rig",
             fields={"metadata.session_id": "assigned to another rig"},
         )
+    _check_belongs(training_session, meta, now, timedelta(seconds=clock_skew_s))
+    duplicate = tasks.same_attempt(
+        meta.session_id,
+        phase_index=meta.phase_index,
+        task_index=meta.task_index,
+        kind=meta.kind,
+        attempt=meta.attempt,
+        started_at=meta.started_at,
+    )
+    if duplicate is not None:
+        raise FieldValidationError(
+            f"Task {meta.task_id} duplicates stored task {duplicate.id}",
+            fields={
+                "metadata.task_id": f"same phase, task, attempt and started_at as {duplicate.id}"
+            },
+        )
+    try:
+        recording = decode_recording(footer, max_rows=_max_rows(training_session, meta))
+    except RecordingError as exc:
+        raise _invalid_recording(exc) from None
 
     metrics, metrics_error = _metrics(recording, meta)
     task = TaskAttempt(
@@ -202,6 +231,91 @@ def ingest_task(
         },
     )
     return _result(task, replayed=False)
+
+
+def _invalid_recording(exc: RecordingError) -> FieldValidationError:
+    return FieldValidationError(f"Invalid recording — {exc}", fields={exc.field: exc.message})
+
+
+def _check_belongs(
+    training_session: TrainingSession, meta: TaskMetadata, now: datetime, skew: timedelta
+) -> None:
+    """The task fits its session: time, state and place in the protocol."""
+    started = meta.started_at
+    earliest = training_session.created_at - skew
+    latest = now + skew
+    if not earliest <= started <= latest:
+        # A start in the year 9999 (or 1) would be stored and break every report after.
+        raise FieldValidationError(
+            f"started_at {started.isoformat()} is outside the session's lifetime",
+            fields={
+                "metadata.started_at": (
+                    f"must lie between {earliest.isoformat()} (session created, less "
+                    f"{skew.total_seconds():g} s clock skew) and {latest.isoformat()} (now, "
+                    "plus the skew)"
+                )
+            },
+        )
+    ended = training_session.ended_at
+    # The gateway reports the end before its outbox has drained, so tasks it ran
+    # before the end still arrive afterwards; a task started later is not this session's.
+    if (
+        training_session.status in ("completed", "aborted")
+        and ended is not None
+        and started > ended + skew
+    ):
+        raise FieldValidationError(
+            f"Session {training_session.id} is {training_session.status}",
+            fields={
+                "metadata.session_id": (
+                    f"session {training_session.status} at {ended.isoformat()}; "
+                    "this task started after it ended"
+                )
+            },
+        )
+    phases = _protocol_phases(training_session)
+    if meta.phase_index >= len(phases):
+        raise FieldValidationError(
+            f"Phase {meta.phase_index} is not in the session's protocol",
+            fields={"metadata.phase_index": f"the protocol has {len(phases)} phase(s)"},
+        )
+    phase = phases[meta.phase_index]
+    n_tasks = len(phase.get("tasks") or ())
+    if meta.task_index >= n_tasks:
+        raise FieldValidationError(
+            f"Task {meta.task_index} is not in phase {meta.phase_index} of the protocol",
+            fields={"metadata.task_index": f"phase {meta.phase_index} has {n_tasks} task(s)"},
+        )
+    if meta.kind == "practice" and (phase.get("practice_runs", 3) == 0 or meta.task_index != 0):
+        raise FieldValidationError(
+            f"Phase {meta.phase_index} has no such practice run",
+            fields={
+                "metadata.kind": "practice runs use the phase's first task (task_index 0), "
+                "in phases that have practice runs"
+            },
+        )
+
+
+def _protocol_phases(training_session: TrainingSession) -> list[dict[str, Any]]:
+    phases = training_session.protocol_spec.get("phases")
+    return [p for p in phases if isinstance(p, dict)] if isinstance(phases, list) else []
+
+
+#: Rows a recording may have beyond duration × rate: the recorder stops on the
+#: asyncio side, a poll after the task's last tick.
+_ROW_MARGIN_FRACTION = 0.01
+_ROW_MARGIN = 1000
+
+
+def _max_rows(training_session: TrainingSession, meta: TaskMetadata) -> int:
+    """Samples the task may have: its protocol duration × 1 kHz, plus a small margin."""
+    phase = _protocol_phases(training_session)[meta.phase_index]
+    task = phase["tasks"][meta.task_index]
+    duration_s = meta.parameters.duration_s
+    if isinstance(task, dict) and isinstance(task.get("duration_s"), (int, float)):
+        # The protocol's, not the upload's: adaptation never changes a task's duration.
+        duration_s = float(task["duration_s"])
+    return math.ceil(duration_s * RECORDING_RATE_HZ * (1 + _ROW_MARGIN_FRACTION)) + _ROW_MARGIN
 
 
 def _metrics(

@@ -103,10 +103,14 @@ def create_session(
     body: SessionCreate,
     actor_id: int | None,
     *,
+    now: datetime | None = None,
     rig_limits: Envelope | None = None,
 ) -> TrainingSession:
-    """Schedule a session. ``rig_limits``: what the rig can do (``Settings.rig_envelope``;
-    None: the defaults). The stored position_limits are the session's effective
+    """Schedule a session; ``now`` is the request's injected clock (uploads are checked
+    against the creation time, so it must be the same clock that judges them).
+
+    ``rig_limits``: what the rig can do (``Settings.rig_envelope``; None: the
+    defaults). The stored position_limits are the session's effective
     envelope: rig ∩ subject's range of motion ∩ the requested limits."""
     subject = get_subject(session, body.subject_id)
     if subject.archived_at is not None:
@@ -137,6 +141,8 @@ def create_session(
         created_by_id=actor_id,
         notes=body.notes,
     )
+    if now is not None:
+        training_session.created_at = now
     phases = [
         SessionPhase(
             session_id=training_session.id,

@@ -73,7 +73,8 @@ def make_task_body(
         "kind": kind,
         "status": status,
         "fault_reason": None,
-        "started_at": datetime(2026, 6, 1, 9, 5, tzinfo=UTC).isoformat(),
+        # 30 s after the FakeClock's default now, when the test's session was created.
+        "started_at": datetime(2026, 6, 1, 9, 0, 30, tzinfo=UTC).isoformat(),
         "mode": "active-assisted",
         "direction": "left-to-right",
         "pattern": "bimanual",
@@ -83,3 +84,33 @@ def make_task_body(
         **meta_overrides,
     }
     return task_id, build_recording(metadata, columns)
+
+
+def _varint(value: int) -> bytes:
+    out = bytearray()
+    while True:
+        byte, value = value & 0x7F, value >> 7
+        out.append(byte | (0x80 if value else 0))
+        if not value:
+            return bytes(out)
+
+
+def claim_rows(body: bytes, rows: int) -> bytes:
+    """The same recording with its Parquet footer claiming ``rows`` rows.
+
+    The file-, row-group- and column-chunk counts in the footer (Thrift compact
+    protocol: field-id delta 1, type i64, zigzag varint) are rewritten; the pages
+    keep the few real rows. A 200-million-row claim in a few kB, made in
+    microseconds: what the backend must refuse from the footer alone.
+    """
+    import io
+
+    import pyarrow.parquet as pq
+
+    n = pq.ParquetFile(io.BytesIO(body)).metadata.num_rows
+    footer_len = int.from_bytes(body[-8:-4], "little")
+    start = len(body) - 8 - footer_len
+    footer = body[start:-8].replace(b"\x16" + _varint(2 * n), b"\x16" + _varint(2 * rows))
+    out = body[:start] + footer + len(footer).to_bytes(4, "little") + b"PAR1"
+    assert pq.ParquetFile(io.BytesIO(out)).metadata.num_rows == rows
+    return out

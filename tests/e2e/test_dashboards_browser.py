@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from tests.backend.recordings import make_task_body
+from tests.backend.recordings import QUICK_TASK, make_task_body
 from tests.backend.test_dashboards import add_attempt, add_rig, add_session, add_subject
 from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD, LiveServer
 
@@ -65,6 +65,14 @@ def seeded(live_server: LiveServer) -> dict[str, Any]:
                     ],
                 )
         ts.status = "running"
+        # Ingest checks the task against the session's protocol: give it the shape seeded.
+        ts.protocol_spec = {
+            "name": "test",
+            "phases": [
+                {"name": f"phase {i}", "tasks": [QUICK_TASK.model_dump(mode="json")] * 7}
+                for i in range(2)
+            ],
+        }
         task_id, body = make_task_body(
             ts.id,
             offset_deg=1.5,

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import httpx
@@ -165,7 +166,13 @@ async def test_kill_9_backend_during_uploads_stores_every_task_exactly_once(
     box = Outbox(tmp_path / "outbox")
     ids = []
     for i in range(6):
-        task_id, body = make_task_body(session_id, task_index=i, offset_deg=0.3 * i)
+        # Attempts of the session's first task, started now (the live backend checks both).
+        task_id, body = make_task_body(
+            session_id,
+            attempt=i + 1,
+            offset_deg=0.3 * i,
+            started_at=(datetime.now(UTC) + timedelta(seconds=i)).isoformat(),
+        )
         box.put(task_id, body)
         ids.append(task_id)
     backend = _serve_backend(url, port)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
@@ -61,7 +62,11 @@ async def test_uploads_survive_backend_downtime_and_gateway_restart(
     port = free_port()
     outbox_dir = tmp_path / "outbox"
     box = Outbox(outbox_dir)
-    bodies = [make_task_body(session_id, task_index=i, offset_deg=0.5 * i) for i in range(3)]
+    # Attempts of the session's first task, started now: ingest checks both against it.
+    bodies = [
+        make_task_body(session_id, attempt=i + 1, offset_deg=0.5 * i, started_at=_now(i))
+        for i in range(3)
+    ]
     for task_id, body in bodies:
         box.put(task_id, body)
 
@@ -153,3 +158,8 @@ async def test_heartbeat_survives_backend_down(tmp_path: Path) -> None:
     assert sync.connected is False and sync.last_error
     await client.close()
     await asyncio.sleep(0)
+
+
+def _now(offset_s: float = 0.0) -> str:
+    """A started_at the live backend (real clock) accepts."""
+    return (datetime.now(UTC) + timedelta(seconds=offset_s)).isoformat()

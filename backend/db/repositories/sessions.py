@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import datetime
+
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
@@ -127,6 +129,31 @@ class TaskRepository:
                 )
             )
         )
+
+    def same_attempt(
+        self,
+        session_id: str,
+        *,
+        phase_index: int,
+        task_index: int,
+        kind: str,
+        attempt: int,
+        started_at: datetime,
+    ) -> TaskAttempt | None:
+        """A stored task that is this attempt: same place in the protocol, same start
+        instant (a gateway never starts two attempts at once), whatever its id."""
+        return self.session.scalars(
+            select(TaskAttempt)
+            .where(
+                TaskAttempt.session_id == session_id,
+                TaskAttempt.phase_index == phase_index,
+                TaskAttempt.task_index == task_index,
+                TaskAttempt.kind == kind,
+                TaskAttempt.attempt == attempt,
+                TaskAttempt.started_at == started_at,
+            )
+            .limit(1)
+        ).first()
 
     def add(self, task: TaskAttempt) -> None:
         self.session.add(task)

@@ -1,0 +1,171 @@
+"""Request guard (pure ASGI): refuse oversized bodies and credential-less calls up front.
+
+FastAPI reads and parses a route's whole JSON body before it runs the route's
+dependencies, authentication included: an unauthenticated 200 MB body used to be
+read and parsed (600 MB of memory) only to be answered 401. This guard runs before
+any of that:
+
+* a protected route (its dependencies include the bearer scheme) called with no
+  credential at all (no Authorization header, no session cookie) gets 401 without
+  a byte of its body read; a present but invalid credential is judged by the route
+  as before, its body bounded by the limit below;
+* a body larger than the limit gets 413: at once when Content-Length says so,
+  otherwise (chunked) as soon as the bytes received pass the limit. Task uploads
+  (``large_endpoints``) have their own, larger limit.
+
+Pure ASGI rather than BaseHTTPMiddleware: it must see the body as a stream, and
+pass the app a receive that stops at the limit, never a buffered copy.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Collection
+from typing import Any
+
+from fastapi.dependencies.models import Dependant
+from fastapi.routing import RouteContext, iter_route_contexts
+from starlette.requests import cookie_parser
+from starlette.routing import BaseRoute, Match
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from backend.errors import error_response
+
+__all__ = ["RequestGuard"]
+
+log = logging.getLogger(__name__)
+
+
+class RequestGuard:
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        routes: list[BaseRoute],
+        credential_scheme: object,
+        session_cookie: str,
+        max_body_bytes: int,
+        max_upload_bytes: int,
+        large_endpoints: Collection[Callable[..., Any]] = (),
+    ) -> None:
+        self.app = app
+        self.routes = routes  # the app's own list, complete by the first request
+        self._contexts: list[RouteContext] | None = None
+        self.credential_scheme = credential_scheme
+        self.session_cookie = session_cookie
+        self.max_body_bytes = max_body_bytes
+        self.max_upload_bytes = max_upload_bytes
+        self.large_endpoints = frozenset(large_endpoints)
+        self._protected: dict[int, bool] = {}
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        route = self._route(scope)
+        if (
+            route is not None
+            and self._needs_credentials(route)
+            and not self._has_credentials(scope)
+        ):
+            await error_response(
+                401, "unauthorized", "Not signed in", headers={"WWW-Authenticate": "Bearer"}
+            )(scope, receive, send)
+            return
+        limit = (
+            self.max_upload_bytes
+            if route is not None and route.endpoint in self.large_endpoints
+            else self.max_body_bytes
+        )
+        declared = _header(scope, b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            await _too_large(limit)(scope, receive, send)
+            return
+        await self._run_limited(scope, receive, send, limit)
+
+    async def _run_limited(self, scope: Scope, receive: Receive, send: Send, limit: int) -> None:
+        received = 0
+        started = refused = False
+
+        async def limited_receive() -> Message:
+            nonlocal received, refused
+            if refused:
+                return {"type": "http.disconnect"}
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > limit:
+                    # Stop here: answer 413 ourselves, and tell the app the client left.
+                    refused = True
+                    if not started:
+                        await _too_large(limit)(scope, receive, send)
+                    return {"type": "http.disconnect"}
+            return message
+
+        async def guarded_send(message: Message) -> None:
+            nonlocal started
+            if refused:
+                return  # the 413 has gone out; the app's late answer is dropped
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await self.app(scope, limited_receive, guarded_send)
+        except Exception:
+            if not refused:
+                raise
+            # The app saw a disconnect mid-body; the client already has its 413.
+            log.debug("request refused at the body limit; app stopped", exc_info=True)
+
+    def _route(self, scope: Scope) -> RouteContext | None:
+        # The router's own matching, in its order (included routers flattened the way
+        # FastAPI resolves them): the first full match is the route that will run.
+        if self._contexts is None:
+            self._contexts = list(iter_route_contexts(self.routes))
+        for route in self._contexts:
+            match, _ = route.matches(scope)
+            if match is Match.FULL:
+                return route
+        return None
+
+    def _needs_credentials(self, route: RouteContext) -> bool:
+        key = id(route)
+        if key not in self._protected:
+            dependant = getattr(route, "dependant", None)
+            self._protected[key] = isinstance(dependant, Dependant) and _depends_on(
+                dependant, self.credential_scheme
+            )
+        return self._protected[key]
+
+    def _has_credentials(self, scope: Scope) -> bool:
+        if _header(scope, b"authorization"):
+            return True
+        cookie = _header(scope, b"cookie")
+        return cookie is not None and bool(cookie_parser(cookie).get(self.session_cookie))
+
+
+def _depends_on(dependant: Dependant, call: object) -> bool:
+    stack = [dependant]
+    while stack:
+        current = stack.pop()
+        if current.call is call:
+            return True
+        stack.extend(current.dependencies)
+    return False
+
+
+def _header(scope: Scope, name: bytes) -> str | None:
+    for key, value in scope.get("headers", ()):
+        if key == name:
+            return str(value.decode("latin-1"))
+    return None
+
+
+def _too_large(limit: int) -> Any:
+    return error_response(
+        413,
+        "payload_too_large",
+        f"Request body larger than {limit} bytes",
+        fields={"body": f"at most {limit} bytes"},
+    )
