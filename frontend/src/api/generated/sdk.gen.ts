@@ -156,6 +156,9 @@ export const reportSessionStatusApiV1RigSessionsSessionIdStatusPost = <ThrowOnEr
  * Upload Task
  *
  * One finished task: a Parquet recording with its metadata (docs/upload-protocol.md).
+ *
+ * The body is bounded by DUET_MAX_UPLOAD_BYTES before it gets here (backend.api.guard),
+ * and read only after the rig token was checked.
  */
 export const uploadTaskApiV1RigTasksPost = <ThrowOnError extends boolean = false>(options: Options<UploadTaskApiV1RigTasksPostData, ThrowOnError>) => (options.client ?? client).post<UploadTaskApiV1RigTasksPostResponses, UploadTaskApiV1RigTasksPostErrors, ThrowOnError>({
     bodySerializer: null,
