@@ -40,10 +40,11 @@ from typing import Any
 import httpx
 from pydantic import BaseModel, ValidationError
 
+from gateway.control.safety import MAX_FAULTS as _MAX_FAULTS
 from gateway.control.safety import SafetyLimits
 from gateway.engine import EngineEvent, Reset, SetLimits, TickEngine
 from gateway.loop.scheduler import LoopMode
-from gateway.rig.base import Rig
+from gateway.rig.base import Rig, RigState
 from gateway.session.backend_client import BackendClient, PermanentUploadError
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox, RejectedSummary
@@ -75,6 +76,7 @@ from gateway.stream.messages import (
     ProtocolError,
     ResetCommand,
     ResumeCommand,
+    RigLifecycle,
     SetDriverCommand,
     SetModeCommand,
     StartProtocolCommand,
@@ -266,6 +268,14 @@ def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
     return SimRig(params, switch), switch, hooks
 
 
+def rig_lifecycle(rig: Rig) -> RigLifecycle:
+    """``state.rig_state``: the lifecycle, or "disconnected" while a configured
+    rig's link is down (issue 12: a lost link still read "active")."""
+    if rig.state in (RigState.ACTIVE, RigState.INACTIVE) and not rig.connected:
+        return "disconnected"
+    return rig.state.value
+
+
 def _build_serial(port: str, limits: SafetyLimits) -> Rig:
     """Open and handshake the serial rig (before the engine: it needs the gear ratios)."""
     # Lazy: the serial driver (and pyserial) are only needed for a real rig.
@@ -421,6 +431,7 @@ class GatewayApp:
         self.exit_code = 0
         self._done: asyncio.Event | None = None
         self._fault_t: float | None = None
+        self._faults: list[FaultInfo] = []  # since the last reset, as reported
 
     # ------------------------------------------------------------- lifecycle
     async def start(self) -> None:
@@ -522,7 +533,7 @@ class GatewayApp:
         master = eng.controller.master
         return StateMessage(
             t=eng.ticks * eng.dt_s,
-            rig_state=eng.rig.state.value,
+            rig_state=rig_lifecycle(eng.rig),
             fault=None if fault is None else FaultInfo(
                 # Engine time of the tick that latched it, as in the fault
                 # message (a device-clocked supervisor stamps host time).
@@ -530,6 +541,7 @@ class GatewayApp:
                 t=self._fault_t if self._fault_t is not None else fault.t_s,
                 detail=fault.detail or None,
             ),
+            faults=list(self._faults) if fault is not None else [],
             master=master if master in (1, 2) else None,
             mode=self.mode,
             direction=self.direction,
@@ -542,7 +554,7 @@ class GatewayApp:
     def _heartbeat_state(self) -> dict[str, Any]:
         return {
             "gateway_version": gateway_version(),
-            "rig_state": self.engine.rig.state.value,
+            "rig_state": rig_lifecycle(self.engine.rig),
             "outbox_count": self._outbox_status.count,
             "outbox_oldest_s": self._outbox_status.oldest_age_s,
             "active_session_id": self._session.session_id if self._session else None,
@@ -601,16 +613,29 @@ class GatewayApp:
     def _on_engine_event(self, ev: EngineEvent) -> None:
         t = ev.tick * self.engine.dt_s
         if ev.kind == "fault":
-            self._fault_t = t
             d = ev.data
+            later = bool(d.get("while_latched"))
+            info = FaultInfo(reason=str(d.get("reason", "fault")),
+                             code=str(d.get("code", "unknown")), t=t,
+                             detail=str(d["detail"]) if d.get("detail") else None)
+            # Every fault is sent and kept, also one that comes while another is
+            # latched (issue 12); the latched one stays the cause in state.fault.
+            if later:
+                if len(self._faults) < _MAX_FAULTS:
+                    self._faults.append(info)
+            else:
+                self._fault_t = t
+                self._faults = [info]
             self.server.broadcast(FaultMessage(
-                reason=str(d.get("reason", "fault")), code=str(d.get("code", "unknown")), t=t,
-                detail=str(d["detail"]) if d.get("detail") else None,
+                reason=info.reason, code=info.code, t=t, detail=info.detail,
+                while_latched=later,
             ))
-            log.warning("FAULT %s: %s %s", d.get("code"), d.get("reason"), d.get("detail", ""))
+            log.warning("FAULT %s%s: %s %s", info.code, " (while latched)" if later else "",
+                        info.reason, info.detail or "")
             self.server.push_state()
         elif ev.kind == "reset_accepted":
             self._fault_t = None
+            self._faults = []
             self.server.broadcast(EventMessage(event="reset", t=t, message="accepted"))
             self.server.push_state()
         elif ev.kind == "reset_refused":

@@ -287,7 +287,7 @@ class TickEngine:
         self.limb_input_sink = limb_input_sink
         self._drive = DriveMode(drive_mode)
         self._ctl_live = False
-        self._fault_reported = False
+        self._faults_reported = 0  # of supervisor.faults, since the last reset
         self._reference: PreparedReference | None = None
         self._task_running = False
         self._task_tick = 0
@@ -447,8 +447,8 @@ class TickEngine:
                 self._ctl_live = False
             requested = _COUPLED_CMD if drive is DriveMode.COUPLED else _FREE_CMD
         allowed = sup.check_tick(now, th1, w1, a1, th2, w2, a2, sample, requested)
-        if sup.fault is not None and not self._fault_reported:
-            self._report_fault(tick, now, sup.fault)
+        if len(sup.faults) != self._faults_reported:
+            self._report_faults(tick, now)
         applied = rig.write(allowed)
 
         # Reference indexed by task tick.
@@ -516,22 +516,28 @@ class TickEngine:
         count_cell[0] = row + 1  # publish: after the row is complete
         self.ticks = tick + 1
 
-    def _report_fault(self, tick: int, now: float, fault: Fault) -> None:
-        self._fault_reported = True
-        self.events.append(
-            EngineEvent(
-                "fault",
-                tick,
-                now,
-                {"code": fault.code.label, "reason": fault.reason, "detail": fault.detail},
+    def _report_faults(self, tick: int, now: float) -> None:
+        """One ``fault`` event per new fault: the latched one and every one after it
+        (``while_latched``), so a later fault is never swallowed by the first."""
+        faults = self.supervisor.faults
+        for i in range(self._faults_reported, len(faults)):
+            fault = faults[i]
+            self.events.append(
+                EngineEvent(
+                    "fault",
+                    tick,
+                    now,
+                    {"code": fault.code.label, "reason": fault.reason, "detail": fault.detail,
+                     "while_latched": i > 0},
+                )
             )
-        )
+        self._faults_reported = len(faults)
 
     def _do_reset(self, now: float, sample: Any) -> None:
         self._pending_reset = False
         sup = self.supervisor
         if sup.request_reset(now, self.estimates, sample):
-            self._fault_reported = False
+            self._faults_reported = 0
             self.controller.reset()
             self._ctl_live = False
             self.events.append(EngineEvent("reset_accepted", self.ticks, now))

@@ -38,6 +38,12 @@ Our choices where the spec is silent:
   (at most ``firmware_clear_timeout_s``, else the fault latches again).
 * A non-finite duty request (a controller bug) trips as ``invalid_command``;
   a finite duty outside [−1, 1] is clamped.
+* Faults latch: the first stays ``fault`` until a reset. While it is latched
+  the conditions that do not follow from the trip — e-stop (UI or button),
+  firmware fault, firmware watchdog, comms loss — are still watched, and each
+  one that *starts* is appended to ``faults`` so it is reported and recorded
+  too (issue 12). Position, acceleration, gap and current are not: with both
+  handles free they are effects of the trip.
 
 Hot path: ``check_tick`` takes plain floats and returns either the request
 itself, ``SAFE_COMMAND`` or (rarely) a clamped copy, so it allocates nothing
@@ -69,6 +75,16 @@ CLEAR_FAULT_COMMAND = Command(duty=0.0, bridge_enabled=False, relay_closed=False
 
 _FIRMWARE_BITS = int(StatusBits.FIRMWARE_FAULT | StatusBits.WATCHDOG_EXPIRED)
 _ESTOP_BIT = int(StatusBits.ESTOP_BUTTON)
+_WATCHDOG_BIT = int(StatusBits.WATCHDOG_EXPIRED)
+
+# Conditions watched while a fault is latched: the status word's e-stop and
+# firmware bits as they are, plus one bit (outside the status word) for comms.
+_W_STATUS = _ESTOP_BIT | _FIRMWARE_BITS
+_W_COMMS = 1 << 16
+
+#: Faults kept per latch (the latched one and those reported after it); a
+#: condition is reported when it *starts*, so this is only a runaway guard.
+MAX_FAULTS = 64
 
 
 class FaultCode(enum.IntEnum):
@@ -211,6 +227,11 @@ class SafetyLimits(BaseModel):
         )
 
 
+def _firmware_reason(status: int) -> str:
+    # FIRMWARE_FAULT is set for every firmware latch; the watchdog bit says which.
+    return "firmware watchdog" if status & _WATCHDOG_BIT else "firmware fault"
+
+
 def _range_detail(name: str, value: float, lo: float, hi: float) -> str:
     return (
         f"{name}={math.degrees(value):.2f}° not in "
@@ -243,7 +264,9 @@ class SafetySupervisor:
         "_t1_lo",
         "_t2_hi",
         "_t2_lo",
+        "_watched",
         "fault",
+        "faults",
         "last_refusal",
         "limits",
         "trips",
@@ -253,6 +276,11 @@ class SafetySupervisor:
         self.set_limits(limits if limits is not None else SafetyLimits())
         self._comms = check_comms
         self.fault: Fault | None = None
+        #: Every fault since the last reset, in order: ``faults[0]`` is the latched
+        #: one (the cause); later ones were reported while it stayed latched.
+        #: Appended by the tick thread only; a reset replaces the list.
+        self.faults: list[Fault] = []
+        self._watched = 0  # conditions asserted while latched (_W_* bits)
         self.last_refusal = ""
         self.trips = 0
         self._estop_source: str | None = None
@@ -291,10 +319,23 @@ class SafetySupervisor:
         self._estop_source = source
 
     def trip(self, now_s: float, code: FaultCode, reason: str, detail: str = "") -> None:
-        """Latch a fault (first one wins: it is the cause, later ones are effects)."""
+        """Latch a fault, or report one while another is latched.
+
+        The first fault stays latched (it is the cause, and what a reset
+        clears); a later one is appended to :attr:`faults` so it is still sent
+        and recorded (issue 12: a link lost under a latched watchdog fault went
+        unreported).
+        """
         self.trips += 1
+        fault = Fault(reason=reason, code=code, t_s=now_s, detail=detail)
         if self.fault is None:
-            self.fault = Fault(reason=reason, code=code, t_s=now_s, detail=detail)
+            self.fault = fault
+            self.faults = [fault]
+            # What is asserted now is not news on the next tick: check_tick
+            # sets it for the causes it watches (button, firmware, comms).
+            self._watched = 0
+        elif len(self.faults) < MAX_FAULTS:
+            self.faults.append(fault)
         self._clearing = False
 
     def request_reset(self, now_s: float, est: Estimates, sample: SensorSample) -> bool:
@@ -311,6 +352,8 @@ class SafetySupervisor:
             return False
         self.last_refusal = ""
         self.fault = None
+        self.faults = []
+        self._watched = 0
         self._estop_source = None
         if int(sample.status) & _FIRMWARE_BITS:
             self._clearing = True
@@ -360,6 +403,39 @@ class SafetySupervisor:
             requested,
         )
 
+    def _watch_latched(self, now_s: float, status: int) -> None:
+        """While latched, report conditions that *start* (e-stop, firmware, comms).
+
+        The motion limits (position, acceleration, gap, current) are not watched:
+        with both handles free after a trip they are effects of the trip. What
+        is watched is independent of it and must reach the therapist: a link
+        lost, a firmware fault, a button pressed.
+        """
+        source = self._estop_source
+        if source is not None:  # every e-stop press is an event
+            self._estop_source = None
+            self.trip(now_s, FaultCode.ESTOP, f"e-stop ({source})")
+        asserted = status & _W_STATUS
+        stale = now_s - self._last_fresh_s
+        if self._comms and stale > self._comms_limit:
+            asserted |= _W_COMMS
+        started = asserted & ~self._watched
+        self._watched = asserted
+        if not started:
+            return
+        if started & _ESTOP_BIT:
+            self.trip(now_s, FaultCode.ESTOP, "e-stop (hardware button)")
+        if started & _FIRMWARE_BITS:
+            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status),
+                      f"status=0x{status:02x}")
+        if started & _W_COMMS:
+            self.trip(
+                now_s,
+                FaultCode.COMMS,
+                "comms loss: no fresh rig frame",
+                f"{stale * 1e3:.2f} ms > {self.limits.comms_timeout_s * 1e3:.2f} ms",
+            )
+
     def check_tick(
         self,
         now_s: float,
@@ -383,6 +459,7 @@ class SafetySupervisor:
             self._last_seq = seq
             self._last_fresh_s = now_s
         if self.fault is not None:
+            self._watch_latched(now_s, int(sample.status))
             return SAFE_COMMAND
         lim = self.limits
         status = int(sample.status)
@@ -392,18 +469,14 @@ class SafetySupervisor:
             return SAFE_COMMAND
         if status & _ESTOP_BIT:
             self.trip(now_s, FaultCode.ESTOP, "e-stop (hardware button)")
+            self._watched = status & _W_STATUS
             return SAFE_COMMAND
         if status & _FIRMWARE_BITS:
             if self._clearing and now_s <= self._clear_deadline:
                 return CLEAR_FAULT_COMMAND
-            self.trip(
-                now_s,
-                FaultCode.FIRMWARE,
-                "firmware fault"
-                if status & int(StatusBits.FIRMWARE_FAULT)
-                else "firmware watchdog",
-                f"status=0x{status:02x}",
-            )
+            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status),
+                      f"status=0x{status:02x}")
+            self._watched = status & _W_STATUS
             return SAFE_COMMAND
         self._clearing = False
         if self._comms and now_s - self._last_fresh_s > self._comms_limit:
@@ -413,6 +486,7 @@ class SafetySupervisor:
                 "comms loss: no fresh rig frame",
                 f"{(now_s - self._last_fresh_s) * 1e3:.2f} ms > {lim.comms_timeout_s * 1e3:.2f} ms",
             )
+            self._watched = _W_COMMS
             return SAFE_COMMAND
         if theta_1 < self._t1_lo or theta_1 > self._t1_hi:
             self.trip(

@@ -101,6 +101,11 @@ class Rig:
     def state(self) -> RigState:
         return self._state
 
+    @property
+    def connected(self) -> bool:
+        """Whether the link to the rig is up; a simulator has no link to lose."""
+        return True
+
     # --- lifecycle ---------------------------------------------------------
     def configure(self) -> None:
         self._require(RigState.UNCONFIGURED)

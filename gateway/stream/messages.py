@@ -114,7 +114,11 @@ Direction: TypeAlias = Literal["left-to-right", "right-to-left"]
 Pattern: TypeAlias = Literal["bimanual", "unilateral"]
 RigKind: TypeAlias = Literal["sim", "serial"]
 AuthMode: TypeAlias = Literal["none", "token", "cookie"]
-RigLifecycle: TypeAlias = Literal["unconfigured", "inactive", "active", "finalized"]
+#: The rig's lifecycle state, or "disconnected" when it is configured but its
+#: link is down (serial port gone; the driver reconnects in the background).
+RigLifecycle: TypeAlias = Literal[
+    "unconfigured", "inactive", "active", "disconnected", "finalized"
+]
 StepKind: TypeAlias = Literal["idle", "countdown", "practice", "task", "rest", "phase_rest", "done"]
 RunnerStatus: TypeAlias = Literal["idle", "running", "paused", "stopped", "finished", "faulted"]
 EventKind: TypeAlias = Literal[
@@ -467,6 +471,9 @@ class StateMessage(_Message):
     t: float
     rig_state: RigLifecycle
     fault: FaultInfo | None = None  # the latched fault, until reset
+    #: Every fault since the last reset, in order; the first is ``fault``, later
+    #: ones were reported while it stayed latched.
+    faults: Annotated[list[FaultInfo], Field(max_length=64)] = []
     master: _Side | None = None
     mode: Mode | None = None
     direction: Direction | None = None
@@ -499,6 +506,9 @@ class FaultMessage(_Message):
     code: str  # stable machine code, e.g. "position_limit", "estop", "comms"
     t: float
     detail: str | None = None
+    #: True: another fault was already latched. This one is reported and kept in
+    #: ``state.faults``, but ``state.fault`` (the cause, what a reset clears) stays.
+    while_latched: bool = False
 
 
 class ErrorMessage(_Message):
