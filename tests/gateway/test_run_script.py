@@ -132,6 +132,7 @@ def start_run_script(tmp_path: Path) -> Iterator[RunScript]:
         "DUET_GATEWAY_WS_PORT": str(ws_port),
         "DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'duet.db'}",
         "DUET_GATEWAY_OUTBOX": str(tmp_path / "outbox"),
+        "DUET_RECORDINGS_DIR": str(tmp_path / "recordings"),
         "DUET_RUN_DIR": str(tmp_path / "run"),
         "PYTHONUNBUFFERED": "1",
     })

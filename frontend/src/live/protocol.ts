@@ -10,7 +10,8 @@
 export const SCHEMA_VERSION = 1;
 
 export type RigKind = 'sim' | 'serial';
-export type RigLifecycle = 'unconfigured' | 'inactive' | 'active' | 'finalized';
+/** `disconnected`: configured, but the link to the rig is down (it reconnects by itself). */
+export type RigLifecycle = 'unconfigured' | 'inactive' | 'active' | 'disconnected' | 'finalized';
 export type StepKind = 'idle' | 'countdown' | 'practice' | 'task' | 'rest' | 'phase_rest' | 'done';
 export type RunnerStatus = 'idle' | 'running' | 'paused' | 'stopped' | 'finished' | 'faulted';
 export type Mode = 'passive-driven' | 'active-assisted' | 'active-resisted';
@@ -81,6 +82,8 @@ export interface StateMessage {
   t: number;
   rig_state: RigLifecycle;
   fault: FaultInfo | null;
+  /** Every fault since the last reset, in order; the first is `fault` (absent from older gateways). */
+  faults?: FaultInfo[];
   master: 1 | 2 | null;
   mode: Mode | null;
   direction: Direction | null;
@@ -110,6 +113,8 @@ export interface FaultMessage {
   code: string;
   t: number;
   detail?: string | null;
+  /** Another fault was already latched: this one is reported, the latched one stays the cause. */
+  while_latched?: boolean;
 }
 
 export interface ErrorMessage {

@@ -1,5 +1,5 @@
 /** Words for the slow chrome, from the state message (pure, unit-tested). */
-import type { Direction, ProtocolStatus, StateMessage } from './protocol';
+import type { Direction, FaultInfo, ProtocolStatus, RigLifecycle, StateMessage } from './protocol';
 
 /** The subject's active limb per the control direction: left-to-right → 1 (left handle). */
 export function activeTerminal(direction: Direction | null | undefined): 1 | 2 {
@@ -52,4 +52,32 @@ export function mmss(s: number | null): string {
   const m = Math.floor(n / 60);
   const r = n % 60;
   return m > 0 ? `${m}:${String(r).padStart(2, '0')}` : `${r} s`;
+}
+
+/**
+ * Calm plain words for the person training: what happened and what to do, no
+ * codes, numbers or jargon (the therapist sees those on the console). Null when
+ * nothing is wrong. `rigState` is the live one (undefined while offline).
+ */
+export function patientFaultText(fault: FaultInfo | null, rigState: RigLifecycle | undefined): string | null {
+  if (rigState === 'disconnected') {
+    return 'The machine has lost its connection and has stopped. The handles are free. Please rest your arms; your therapist will sort it out.';
+  }
+  if (!fault) return null;
+  if (fault.code === 'estop') {
+    return 'Stopped, as asked. The handles are free. Please rest your arms; your therapist will carry on with you.';
+  }
+  return 'The machine has paused to keep you safe. The handles are free. Please rest your arms; your therapist will help you carry on.';
+}
+
+/**
+ * The therapist's technical lines for every fault since the last reset: the
+ * latched one (the cause) first, then each reported while it stayed latched.
+ */
+export function faultDetailLines(faults: FaultInfo[]): string[] {
+  return faults.map((f, i) => {
+    const detail = f.detail ? ` (${f.detail})` : '';
+    const when = Number.isFinite(f.t) ? ` at t = ${f.t.toFixed(3)} s` : '';
+    return `${i === 0 ? '' : 'then: '}${f.reason} [${f.code}]${detail}${when}`;
+  });
 }

@@ -205,7 +205,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
         </p>
       </div>
 
-      <FaultBanner fault={snap.fault} hint="Both handles are free. Check the subject, bring both handles to rest, then reset." />
+      <FaultBanner fault={snap.fault} faults={snap.faults} hint="Both handles are free. Check the subject, bring both handles to rest, then reset." />
       {apiError ? (
         <p className="alert alert--error" role="alert" data-testid="console-error">
           {apiError}

@@ -2,7 +2,7 @@ import { useCallback, useEffect, useMemo, useRef, useState } from 'react';
 import { Link } from 'react-router';
 
 import { useOptionalUser } from '../auth';
-import { FaultBanner } from '../components/FaultBanner';
+import { CalmStopNotice, FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
 import { StopButton } from '../components/StopButton';
@@ -11,7 +11,7 @@ import type { LiveClient } from '../live/client';
 import { GamepadStop, InputDriver } from '../live/input';
 import { linkBanner, linkStatusText, type LinkState } from '../live/link';
 import type { LiveRenderer } from '../live/renderer';
-import { activeTerminal, mmss, progressText, screenFor, wholeSeconds } from '../live/status';
+import { activeTerminal, mmss, patientFaultText, progressText, screenFor, wholeSeconds } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
 
@@ -164,10 +164,15 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
       </header>
 
       <ConnectionBanner link={snap} therapist={mayStart} />
-      <FaultBanner
-        fault={snap.fault}
-        hint="Both handles are free. The therapist resets the rig from the console once both handles are at rest."
-      />
+      {/* The person training gets calm words; a therapist at this screen also the detail. */}
+      <CalmStopNotice text={patientFaultText(snap.fault, connected ? state?.rig_state : undefined)} />
+      {mayStart ? (
+        <FaultBanner
+          fault={snap.fault}
+          faults={snap.faults}
+          hint="Both handles are free. The therapist resets the rig from the console once both handles are at rest."
+        />
+      ) : null}
       {stopSent && !snap.fault ? (
         <p className="training__note" role="status">
           {stopSent}

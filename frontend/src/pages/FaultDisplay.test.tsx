@@ -1,0 +1,136 @@
+/**
+ * Faults are always reported (issue 12 item 11): a fault that arrives while
+ * another is latched is shown to the therapist with its technical detail and
+ * never replaces the cause; a lost link reads "disconnected"; the person
+ * training gets calm plain words, no codes.
+ */
+import { act, render, screen } from '@testing-library/react';
+import { MemoryRouter } from 'react-router';
+import { describe, expect, it } from 'vitest';
+
+import { AuthContext } from '../auth';
+import { FaultBanner } from '../components/FaultBanner';
+import { LiveClient, type SocketLike } from '../live/client';
+import { faultDetailLines, patientFaultText } from '../live/status';
+import { TrainingPage } from './TrainingPage';
+
+class FakeSocket implements SocketLike {
+  readyState = 1;
+  sent: unknown[] = [];
+  onopen = null;
+  onclose = null;
+  onerror = null;
+  onmessage: ((ev: MessageEvent) => void) | null = null;
+  send(data: string) {
+    this.sent.push(JSON.parse(data));
+  }
+  close() {}
+}
+
+const HELLO = { type: 'hello', schema_version: 1, rig: 'serial', gateway_version: '0', auth: 'none', sample_rate_hz: 1000, batch_hz: 50, channels: [] };
+const WATCHDOG = { reason: 'firmware watchdog', code: 'firmware', t: 1.25, detail: 'status=0x18' };
+const COMMS = { reason: 'comms loss: no fresh rig frame', code: 'comms', t: 9.5, detail: '201.30 ms > 200.00 ms' };
+
+function stateMsg(rigState: string, faults: unknown[]) {
+  return {
+    type: 'state',
+    t: 10,
+    rig_state: rigState,
+    fault: faults[0] ?? null,
+    faults,
+    master: null,
+    mode: null,
+    direction: null,
+    pattern: null,
+    protocol: { status: 'idle', protocol: null, phase_index: null, phase_count: 0, task_index: null, task_count: 0, attempt: 0, step: 'idle', countdown_s: null, last_score: null },
+    outbox: { count: 0, oldest_age_s: null },
+    loop: { ticks: 1, overruns: 0, lateness_p99_ms: null, comms: {} },
+  };
+}
+
+async function connectedClient() {
+  const sock = new FakeSocket();
+  const client = new LiveClient({ url: async () => 'ws://x', socket: () => sock, reconnect: false });
+  client.start();
+  await new Promise((r) => setTimeout(r, 0));
+  const receive = (m: unknown) => act(() => client.handleText(JSON.stringify(m)));
+  receive(HELLO);
+  return { client, receive };
+}
+
+async function training(role: 'therapist' | 'subject') {
+  const { client, receive } = await connectedClient();
+  const user = { id: 1, email: 'u@example.org', full_name: null, role };
+  const auth = { state: { status: 'signed-in' as const, user }, signedIn: () => {}, signOut: async () => {}, refresh: async () => {} };
+  render(
+    <AuthContext.Provider value={auth}>
+      <MemoryRouter>
+        <TrainingPage client={client} />
+      </MemoryRouter>
+    </AuthContext.Provider>,
+  );
+  return { client, receive };
+}
+
+describe('live client: faults while latched', () => {
+  it('adds a fault sent while another is latched and keeps the cause', async () => {
+    const { client, receive } = await connectedClient();
+    receive({ type: 'fault', ...WATCHDOG });
+    receive({ type: 'fault', ...COMMS, while_latched: true });
+    const snap = client.getSnapshot();
+    expect(snap.fault?.code).toBe('firmware');
+    expect(snap.faults.map((f) => f.code)).toEqual(['firmware', 'comms']);
+    // The state carries the same list; a reset clears it.
+    receive(stateMsg('disconnected', [WATCHDOG, COMMS]));
+    expect(client.getSnapshot().faults).toHaveLength(2);
+    receive({ type: 'event', event: 'reset', t: 20, message: 'accepted' });
+    expect(client.getSnapshot().fault).toBeNull();
+    expect(client.getSnapshot().faults).toEqual([]);
+  });
+});
+
+describe('fault words', () => {
+  it('gives the therapist every fault with its detail, in order', () => {
+    expect(faultDetailLines([WATCHDOG, COMMS])).toEqual([
+      'firmware watchdog [firmware] (status=0x18) at t = 1.250 s',
+      'then: comms loss: no fresh rig frame [comms] (201.30 ms > 200.00 ms) at t = 9.500 s',
+    ]);
+  });
+
+  it('gives the person training calm words without codes or numbers', () => {
+    const lost = patientFaultText(WATCHDOG, 'disconnected');
+    expect(lost).toMatch(/lost its connection/);
+    expect(patientFaultText(WATCHDOG, 'active')).toMatch(/paused to keep you safe/);
+    expect(patientFaultText({ ...WATCHDOG, code: 'estop', reason: 'e-stop (ui button)' }, 'active')).toMatch(/Stopped, as asked/);
+    expect(patientFaultText(null, 'active')).toBeNull();
+    for (const text of [lost, patientFaultText(WATCHDOG, 'active')]) {
+      expect(text).not.toMatch(/firmware|watchdog|comms|status|\d/);
+    }
+  });
+
+  it('lists the later faults under the latched one in the banner', () => {
+    render(<FaultBanner fault={WATCHDOG} faults={[WATCHDOG, COMMS]} />);
+    expect(screen.getByTestId('fault-banner').dataset.code).toBe('firmware');
+    expect(screen.getByTestId('fault-banner').textContent).toContain('firmware watchdog (status=0x18)');
+    expect(screen.getByTestId('fault-later').textContent).toContain('comms loss: no fresh rig frame [comms] (201.30 ms > 200.00 ms)');
+  });
+});
+
+describe('training view', () => {
+  it('tells the subject calmly that the link is lost, without the technical detail', async () => {
+    const { receive } = await training('subject');
+    receive({ type: 'fault', ...WATCHDOG });
+    receive({ type: 'fault', ...COMMS, while_latched: true });
+    receive(stateMsg('disconnected', [WATCHDOG, COMMS]));
+    expect(screen.getByTestId('calm-stop').textContent).toMatch(/lost its connection/);
+    expect(screen.queryByTestId('fault-banner')).toBeNull();
+    expect(document.body.textContent).not.toMatch(/watchdog|comms loss|status=0x18/);
+  });
+
+  it('shows a therapist at the training view the detail as well', async () => {
+    const { receive } = await training('therapist');
+    receive(stateMsg('disconnected', [WATCHDOG, COMMS]));
+    expect(screen.getByTestId('calm-stop').textContent).toMatch(/lost its connection/);
+    expect(screen.getByTestId('fault-later').textContent).toContain('comms loss');
+  });
+});
