@@ -19,6 +19,7 @@ import sys
 import tempfile
 import time
 import tracemalloc
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -53,11 +54,14 @@ def bench_database(url: str, repeats: int) -> dict[str, Any]:
 
 
 def _bench_database(url: str, repeats: int, recordings_dir: Path) -> dict[str, Any]:
-    token, session_id = seed_rig_and_session(url)
+    # training-1: 7 tasks of 70 s per phase, what the uploads below claim to be (ingest checks).
+    token, session_id = seed_rig_and_session(url, "training-1")
     settings = Settings(env="test", database_url=url, secret_key=TEST_SECRET,
                         recordings_dir=recordings_dir)
     app = create_app(settings, bootstrap_admin=False)
-    bodies = [make_task_body(session_id, params=TASK_70S, task_index=i, seed=i)
+    now = datetime.now(UTC)
+    bodies = [make_task_body(session_id, params=TASK_70S, task_index=i % 7, attempt=i // 7 + 1,
+                             seed=i, started_at=(now + timedelta(seconds=i)).isoformat())
               for i in range(repeats + 1)]
     ingest_ms = []
     with TestClient(app) as client:

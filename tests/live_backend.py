@@ -83,8 +83,11 @@ def _recordings_dir_for(database_url: str) -> Path:
     return Path(tempfile.mkdtemp(prefix="duet-recordings-"))
 
 
-def seed_rig_and_session(database_url: str) -> tuple[str, str]:
-    """Register a rig and schedule a quick-demo session; returns (rig token, session id)."""
+def seed_rig_and_session(
+    database_url: str, protocol_name: str = "quick-demo"
+) -> tuple[str, str]:
+    """Register a rig and schedule a session (quick-demo unless told); returns (rig token,
+    session id)."""
     from backend.db.models import Subject
     from backend.db.session import create_db_engine, make_session_factory
     from backend.schemas.sessions import SessionCreate
@@ -110,7 +113,7 @@ def seed_rig_and_session(database_url: str) -> tuple[str, str]:
             rig, token = register_rig(session, TEST_SECRET, "rig-live", user.id)
             created = create_session(
                 session,
-                SessionCreate(subject_id=subject.id, rig_id=rig.id, protocol_name="quick-demo"),
+                SessionCreate(subject_id=subject.id, rig_id=rig.id, protocol_name=protocol_name),
                 user.id,
             )
             return token, created.id
