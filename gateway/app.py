@@ -568,7 +568,9 @@ class GatewayApp:
                  "size_bytes": r.size_bytes}
                 for r in self._rejected.items
             ],
-            "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status},
+            # The faults since the last reset (the backend keeps the last report).
+            "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status,
+                       "faults": [f.model_dump(mode="json") for f in self._faults]},
         }
 
     async def _refresh_outbox(self) -> None:

@@ -121,6 +121,10 @@ async def test_killed_emulator_under_a_latched_watchdog_fault_is_reported(
             assert state["fault"]["code"] == "firmware"  # the cause stays latched
             assert [f["code"] for f in state["faults"]] == ["firmware", "comms"]
             assert state["faults"][1]["detail"]  # the technical detail is kept
+            # ...and goes to the backend with the heartbeat (kept as the rig's last status).
+            beat = gw._heartbeat_state()
+            assert beat["rig_state"] == "disconnected"
+            assert [f["code"] for f in beat["detail"]["faults"]] == ["firmware", "comms"]
             await r.close()
         finally:
             await gw.stop()
