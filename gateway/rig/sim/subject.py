@@ -618,7 +618,6 @@ class VirtualSubject(LimbPair):
         self._e_v = 0.0
         self._e_limit = math.radians(self.config.visual_error_limit_deg)
         self._theta_c = 0.0
-        self._omega_c = 0.0
         self._last_tick = -1
         # Hand-over from another driver (rebase): published by one attribute
         # assignment, taken by the tick thread; then the commanded trajectory
