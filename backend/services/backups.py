@@ -137,7 +137,7 @@ def backup(
         raise BackupError(f"{dest.parent} does not exist")
     kind = _kind(database_url)
     work = dest.parent / f".{dest.name}.partial-{uuid.uuid4().hex[:8]}"
-    work.mkdir()
+    work.mkdir(mode=0o700)  # health records: only the backing-up account may read them
     try:
         db_file = work / _DB_FILES[kind]
         if kind == "sqlite":
@@ -386,9 +386,9 @@ def _require_empty(database_url: str, kind: DatabaseKind, store: RecordingStore)
     occupied = {name: n for name, n in _live_counts(database_url, kind).items() if n}
     occupied.pop("alembic_version", None)
     if occupied:
-        listing = ", ".join(f"{n} in {name}" for name, n in sorted(occupied.items()))
+        listing = ", ".join(f"{name}: {n}" for name, n in sorted(occupied.items()))
         raise BackupError(
-            f"the target database is not empty ({listing} rows); use --force to replace it"
+            f"the target database is not empty (rows in {listing}); use --force to replace it"
         )
     if next(iter(store.hashes()), None) is not None:
         raise BackupError("the target recording store is not empty; use --force to restore into it")

@@ -16,6 +16,7 @@ import json
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -148,7 +149,12 @@ def _seed(deployment: Deployment, n_tasks: int = 3) -> dict[str, Any]:
         rig_headers = {"Authorization": f"Bearer {rig['token']}"}
         for i in range(n_tasks):
             task_id, body = make_task_body(
-                scheduled["id"], offset_deg=0.5 * i, task_index=i % 2, attempt=1 + i // 2, seed=i
+                scheduled["id"],
+                offset_deg=0.5 * i,
+                task_index=i % 2,
+                attempt=1 + i // 2,
+                seed=i,
+                started_at=_wall_clock().isoformat(),  # ingest checks the session's lifetime
             )
             r = client.post(
                 "/api/v1/rig/tasks",
@@ -280,7 +286,12 @@ def test_backup_is_consistent_while_the_server_writes(tmp_path: Path) -> None:
         i = 10
         while not stop.is_set() and i < 40:
             task_id, body = make_task_body(
-                seeded["session_id"], seed=i, offset_deg=0.01 * i, task_index=i % 2, attempt=i
+                seeded["session_id"],
+                seed=i,
+                offset_deg=0.01 * i,
+                task_index=i % 2,
+                attempt=i,
+                started_at=_wall_clock().isoformat(),
             )
             with factory() as session, session.begin():
                 rig = session.get(Rig, rig_id)
@@ -291,7 +302,7 @@ def test_backup_is_consistent_while_the_server_writes(tmp_path: Path) -> None:
                     idempotency_key=task_id,
                     declared_sha256=None,
                     content=body,
-                    now=_now(),
+                    now=_wall_clock(),
                     recordings=live.store,
                 )
             written.append(task_id)
@@ -324,10 +335,15 @@ def _scalar(engine: Engine, sql: str) -> Any:
         return conn.execute(text(sql)).scalar_one()
 
 
-def _now() -> Any:
-    from datetime import UTC, datetime
-
+def _now() -> datetime:
+    """The backup's created_at: any fixed time will do."""
     return datetime(2026, 6, 1, 12, 0, tzinfo=UTC)
+
+
+def _wall_clock() -> datetime:
+    # Sessions are created by the app's real clock, and ingest refuses a task that
+    # starts outside its session's lifetime: uploads are stamped with the same clock.
+    return datetime.now(UTC)
 
 
 # --------------------------------------------------------------------------- bad input
