@@ -15,6 +15,7 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import pytest
+from hypothesis import settings as hypothesis_settings
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session, sessionmaker
@@ -25,6 +26,12 @@ POSTGRES_ADMIN_URL = os.environ.get(
 )
 CHROMIUM = os.environ.get("DUET_TEST_CHROMIUM", "/usr/bin/chromium")
 TEST_SECRET = "test-secret-key-not-for-production"
+
+# Hypothesis's per-example deadline is a wall-clock assertion: on a busy CI
+# machine it fails tests whose logic is right. Examples stay bounded by count,
+# and every test by pytest-timeout.
+hypothesis_settings.register_profile("duet", deadline=None)
+hypothesis_settings.load_profile("duet")
 
 
 def require(condition: bool, reason: str) -> None:
