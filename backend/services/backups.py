@@ -40,6 +40,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from sqlalchemy import Connection, text
 from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import SQLAlchemyError
 
 from backend import __version__
 from backend.db.session import create_db_engine
@@ -130,6 +131,13 @@ def backup(
     database_url: str, store: RecordingStore, dest: Path, *, now: Callable[[], datetime]
 ) -> BackupSummary:
     """Write a complete backup to ``dest`` (absent or an empty directory), or nothing."""
+    with _one_line_errors():
+        return _backup(database_url, store, dest, now)
+
+
+def _backup(
+    database_url: str, store: RecordingStore, dest: Path, now: Callable[[], datetime]
+) -> BackupSummary:
     dest = dest.absolute()
     if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
         raise BackupError(f"{dest} already exists and is not an empty directory")
@@ -321,6 +329,11 @@ def restore(
 
     Everything is checked before anything is written; an occupied target needs ``force``.
     """
+    with _one_line_errors():
+        return _restore(src, database_url, store, force)
+
+
+def _restore(src: Path, database_url: str, store: RecordingStore, force: bool) -> BackupSummary:
     src = src.absolute()
     manifest = read_manifest(src)
     kind = _kind(database_url)
@@ -480,6 +493,25 @@ def _compare(
 
 
 # --------------------------------------------------------------------------- helpers
+
+
+@contextmanager
+def _one_line_errors() -> Iterator[None]:
+    """A database that cannot be reached, a full disk, a file we may not read: one line each."""
+    try:
+        yield
+    except SQLAlchemyError as exc:
+        cause = getattr(exc, "orig", None) or exc
+        raise BackupError(f"database error: {_first_line(cause)}") from None
+    except sqlite3.Error as exc:
+        raise BackupError(f"SQLite error: {_first_line(exc)}") from None
+    except OSError as exc:
+        raise BackupError(_first_line(exc)) from None
+
+
+def _first_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    return lines[0] if lines else type(exc).__name__
 
 
 def _kind(database_url: str) -> DatabaseKind:

@@ -435,3 +435,29 @@ def test_backup_refuses_a_non_empty_destination_and_leaves_no_partial_copy(
     with pytest.raises(BackupError, match=f"recording {sha256} is not in"):
         backup(live.database_url, live.store, tmp_path / "new", now=_now)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["deployment-1", "occupied"]
+
+
+def test_an_unreachable_database_is_one_line_too(
+    sqlite_backup: tuple[Path, Deployment],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    postgres_available: str | None,
+) -> None:
+    src, _target = sqlite_backup
+    monkeypatch.setenv("DUET_DATABASE_URL", f"sqlite:///{tmp_path / 'absent' / 'duet.db'}")
+    code, _out, err = _cli(["backup", str(tmp_path / "b2")])
+    assert code == 1 and err.startswith("backup failed: no SQLite database at")
+    assert err.count("\n") == 1
+    require(postgres_available is None, postgres_available or "")
+    from tests.conftest import POSTGRES_ADMIN_URL
+
+    missing = POSTGRES_ADMIN_URL.rsplit("/", 1)[0] + "/duet_no_such_database"
+    monkeypatch.setenv("DUET_DATABASE_URL", missing)
+    code, _out, err = _cli(["backup", str(tmp_path / "b3")])
+    assert code == 1 and err.startswith("backup failed: database error:"), err
+    assert err.count("\n") == 1 and "duet_no_such_database" in err
+    assert not (tmp_path / "b3").exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".b3.partial-")]
+    # A SQLite backup does not restore into PostgreSQL (and says so before connecting).
+    code, _out, err = _cli(["restore", str(src)])
+    assert code == 1 and "the target is postgresql" in err and err.count("\n") == 1
