@@ -191,8 +191,10 @@ def _sqlite_snapshot(
         # One step (pages=-1): the whole copy reads a single read transaction's view, so
         # it is consistent while the server writes (WAL: writers are not blocked).
         live.backup(snapshot)
-        # A self-contained file: no -wal/-shm companions to lose on the way.
+        # A self-contained file: no -wal/-shm companions to lose on the way; compacted, so
+        # the pages freed when recordings left the database (0005) are not copied along.
         snapshot.execute("PRAGMA journal_mode=DELETE")
+        snapshot.execute("VACUUM")
         return _sqlite_contents(snapshot)
     except sqlite3.Error as exc:
         raise BackupError(f"SQLite backup of {source} failed: {exc}") from None
