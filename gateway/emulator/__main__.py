@@ -8,6 +8,7 @@ See docs/serial-protocol.md ("Driver and emulator") for the flags.
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -17,6 +18,7 @@ from types import FrameType
 from gateway.emulator.faults import FaultInjector
 from gateway.emulator.firmware import Firmware
 from gateway.emulator.shell import Emulator, PeriodicFault, PtyPort
+from gateway.rig.base import COUNTS_PER_MOTOR_REV
 from gateway.rig.serial.codec import PROTOCOL_VERSION
 from gateway.rig.sim.params import RigParams
 from gateway.rig.sim.rig import LimbTorqueSource, SimRig
@@ -31,6 +33,16 @@ def _gear_ratios(text: str) -> tuple[float, float]:
         raise argparse.ArgumentTypeError(f"expected N1,N2 (e.g. 66,66), got {text!r}") from None
     if a <= 0 or b <= 0:
         raise argparse.ArgumentTypeError("gear ratios must be > 0")
+    return a, b
+
+
+def _angle_range(text: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected MIN,MAX in degrees, got {text!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b) and a < b):
+        raise argparse.ArgumentTypeError("MIN must be below MAX (finite degrees)")
     return a, b
 
 
@@ -50,6 +62,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="forearms on the handles, held by a virtual subject (default: no forearms)",
     )
     p.add_argument("--firmware-id", default="duet-emu 1.0.0")
+    p.add_argument(
+        "--hard-limits-deg",
+        type=_angle_range,
+        default=None,
+        metavar="MIN,MAX",
+        help="the firmware's own hard position limits, handle degrees, both sides: reported "
+        "in HARD_LIMITS at the handshake and enforced on LIMITS (default: none)",
+    )
     p.add_argument(
         "--protocol-version", type=int, default=PROTOCOL_VERSION, help="to test a mismatch"
     )
@@ -94,7 +114,14 @@ def _make_firmware(args: argparse.Namespace) -> Firmware:
         # where they are (handle gravity is not modelled, SPEC §1.1).
         params = params.without_limbs()
     rig = SimRig(params, limb)
-    return Firmware(rig, firmware_id=args.firmware_id, protocol_version=args.protocol_version)
+    hard: tuple[int, int, int, int] | None = None
+    if args.hard_limits_deg is not None:
+        lo, hi = (math.radians(a) for a in args.hard_limits_deg)
+        k1, k2 = (COUNTS_PER_MOTOR_REV * n / (2 * math.pi) for n in (n1, n2))
+        # rounded inwards: the firmware's stops are where it says, not a count beyond
+        hard = (math.ceil(lo * k1), math.floor(hi * k1), math.ceil(lo * k2), math.floor(hi * k2))
+    return Firmware(rig, firmware_id=args.firmware_id, protocol_version=args.protocol_version,
+                    hard_limits_counts=hard)
 
 
 def _go_realtime(emu: Emulator) -> None:

@@ -33,6 +33,7 @@ from gateway.rig.serial.codec import (
     Decoder,
     FirmwareFault,
     Frame,
+    HardLimitsFrame,
     HelloAckFrame,
     HelloFrame,
     LimitsFrame,
@@ -67,7 +68,11 @@ class Firmware:
         protocol_version: int = PROTOCOL_VERSION,
         heartbeat_ms: int = 100,
         accel_window: int = 10,
+        hard_limits_counts: tuple[int, int, int, int] | None = None,
     ) -> None:
+        """``hard_limits_counts``: (min 1, max 1, min 2, max 2) motor counts, the
+        firmware's own hard position limits: reported before each HELLO_ACK
+        (HARD_LIMITS) and enforced on every LIMITS frame. None: none reported."""
         if rig.state is RigState.UNCONFIGURED:
             rig.configure()
         if rig.state is RigState.INACTIVE:
@@ -76,6 +81,7 @@ class Firmware:
         self.firmware_id = firmware_id
         self.protocol_version = protocol_version
         self.heartbeat_ms = heartbeat_ms
+        self.hard_limits_counts = hard_limits_counts
         self.torque_channels = 3 if rig.params.torque_channels else 0
         self.decoder = Decoder()
         self.events: list[FirmwareEvent] = []
@@ -409,6 +415,9 @@ class Firmware:
         accepted = f.protocol_version == self.protocol_version
         self.handshake_done = accepted
         n1, n2 = self.rig.gear_ratios
+        if accepted and self.hard_limits_counts is not None:
+            # Before the ack, so the host has them when its handshake returns.
+            out.append(HardLimitsFrame(self._next_seq(), f.nonce, *self.hard_limits_counts))
         out.append(
             HelloAckFrame(
                 self._next_seq(),
@@ -440,6 +449,15 @@ class Firmware:
             and f.accel_limit_2 > 0
             and 1 <= f.watchdog_ms <= 100
         )
+        hard = self.hard_limits_counts
+        if hard is not None and ok:
+            # Never beyond the firmware's own hard limits, whatever the host says.
+            ok = (
+                f.pos_min_1 >= hard[0]
+                and f.pos_max_1 <= hard[1]
+                and f.pos_min_2 >= hard[2]
+                and f.pos_max_2 <= hard[3]
+            )
         if ok:
             self.limits = f
         else:

@@ -43,6 +43,7 @@ __all__ = [
     "FirmwareFault",
     "Frame",
     "FrameType",
+    "HardLimitsFrame",
     "HelloAckFrame",
     "HelloFrame",
     "LimitsFrame",
@@ -87,6 +88,7 @@ class FrameType(enum.IntEnum):
     HELLO_ACK = 0x81
     STATUS = 0x82
     SENSOR = 0x83
+    HARD_LIMITS = 0x84
 
 
 class CommandFlags(enum.IntFlag):
@@ -249,6 +251,21 @@ class HelloAckFrame(NamedTuple):
     accepted: bool = True  # False: incompatible version, rig stays silent
 
 
+class HardLimitsFrame(NamedTuple):
+    """Rig → host, optional, just before HELLO_ACK: the firmware's own hard
+    position limits (motor counts, as in LIMITS). The host never sets limits
+    beyond them, and the firmware refuses a LIMITS frame that does
+    (``BAD_LIMITS``). Firmware without hard limits does not send it; a host
+    that does not know the type counts it as ``unknown_type`` and goes on."""
+
+    seq: int
+    nonce: int  # the HELLO's nonce, as in HELLO_ACK
+    pos_min_1: int
+    pos_max_1: int
+    pos_min_2: int
+    pos_max_2: int
+
+
 class LimitsFrame(NamedTuple):
     """Host → rig at session start: the firmware's own, independent limits."""
 
@@ -278,12 +295,15 @@ class LimitsFrame(NamedTuple):
         k1 = counts_per_rev * gear_ratios[0] / (2 * math.pi)
         k2 = counts_per_rev * gear_ratios[1] / (2 * math.pi)
         (lo1, hi1), (lo2, hi2) = position_limits_rad
+        # Outwards, except within 1e-6 count of a whole count: a limit that came
+        # from counts (HARD_LIMITS) must map back to those counts, not one beyond.
+        eps = 1e-6
         return cls(
             seq,
-            math.floor(lo1 * k1),
-            math.ceil(hi1 * k1),
-            math.floor(lo2 * k2),
-            math.ceil(hi2 * k2),
+            math.floor(lo1 * k1 + eps),
+            math.ceil(hi1 * k1 - eps),
+            math.floor(lo2 * k2 + eps),
+            math.ceil(hi2 * k2 - eps),
             round(current_limit_a * 1000),
             round(accel_limit_rad_s2 * k1),
             round(accel_limit_rad_s2 * k2),
@@ -425,7 +445,15 @@ def _sat16(x: float) -> int:
 
 _TORQUE_BIT = int(StatusBits.TORQUE_CHANNELS)
 
-Frame = HelloFrame | HelloAckFrame | LimitsFrame | CommandFrame | StatusFrame | SensorFrame
+Frame = (
+    HelloFrame
+    | HelloAckFrame
+    | LimitsFrame
+    | CommandFrame
+    | StatusFrame
+    | SensorFrame
+    | HardLimitsFrame
+)
 
 # Layouts: "<" little-endian, no padding. The header (type:u8, seq:u16) is part
 # of each struct; bodies are documented field by field in docs/serial-protocol.md.
@@ -436,6 +464,7 @@ _FORMATS: dict[FrameType, str] = {
     FrameType.COMMAND: "<BHhBH",
     FrameType.STATUS: "<BHQHBBHiHHH",
     FrameType.SENSOR: "<BHQiihhhHH",
+    FrameType.HARD_LIMITS: "<BHIiiii",
 }
 _CLASSES: dict[FrameType, type[NamedTuple]] = {
     FrameType.HELLO: HelloFrame,
@@ -444,6 +473,7 @@ _CLASSES: dict[FrameType, type[NamedTuple]] = {
     FrameType.COMMAND: CommandFrame,
     FrameType.STATUS: StatusFrame,
     FrameType.SENSOR: SensorFrame,
+    FrameType.HARD_LIMITS: HardLimitsFrame,
 }
 _STRUCTS = {t: struct.Struct(f) for t, f in _FORMATS.items()}
 #: Same layouts without the type byte, for unpack_from(payload, 1).

@@ -80,6 +80,7 @@ from gateway.rig.serial.codec import (
     Decoder,
     FirmwareFault,
     Frame,
+    HardLimitsFrame,
     HelloAckFrame,
     HelloFrame,
     LimitsFrame,
@@ -188,16 +189,26 @@ class FirmwareInfo:
     counts_per_rev: int
     sample_rate_hz: int
     torque_channels: int
+    #: The firmware's own hard position limits (HARD_LIMITS before the ack), if reported.
+    hard_limits: Envelope | None = None
 
     @classmethod
-    def from_ack(cls, ack: HelloAckFrame) -> FirmwareInfo:
+    def from_ack(cls, ack: HelloAckFrame, hard: HardLimitsFrame | None = None) -> FirmwareInfo:
+        ratios = (float(ack.gear_ratio_1), float(ack.gear_ratio_2))
+        envelope = None
+        if hard is not None:
+            k1, k2 = (ack.counts_per_rev * n / (2 * math.pi) for n in ratios)
+            envelope = Envelope(
+                hard.pos_min_1 / k1, hard.pos_max_1 / k1, hard.pos_min_2 / k2, hard.pos_max_2 / k2
+            )
         return cls(
             ack.firmware_id,
             ack.protocol_version,
-            (float(ack.gear_ratio_1), float(ack.gear_ratio_2)),
+            ratios,
             ack.counts_per_rev,
             ack.sample_rate_hz,
             ack.torque_channels,
+            envelope,
         )
 
 
@@ -351,9 +362,9 @@ class SerialRig(Rig):
             cfg.frame_timeout_s if cfg.frame_timeout_s is not None else self.limits.comms_timeout_s
         )
         self.firmware: FirmwareInfo | None = None
-        #: The firmware's own hard position limits, when it reports them; the
-        #: gateway's envelope and the LIMITS backstop never exceed them.
-        #: Protocol v1 has no frame that carries them, so None unless set.
+        #: The firmware's own hard position limits, when it reports them
+        #: (HARD_LIMITS at the handshake): the gateway's envelope and the LIMITS
+        #: backstop never exceed them. None: not reported.
         self.hard_limits: Envelope | None = None
         #: Last STATUS frame from the firmware (fault code, flags, rx counters).
         self.firmware_status: StatusFrame | None = None
@@ -487,6 +498,8 @@ class SerialRig(Rig):
             raise
         self.firmware = info
         self.gear_ratios = info.gear_ratios
+        if info.hard_limits is not None:
+            self.hard_limits = info.hard_limits
         self._adopt(link)
         log.info(
             "serial rig %s: %s, protocol v%d, gear ratios %g:%g",
@@ -688,7 +701,8 @@ class SerialRig(Rig):
             elif t is StatusFrame:
                 assert isinstance(f, StatusFrame)
                 self._on_status(f)
-            elif t is not HelloAckFrame:  # an ack is a late answer to a HELLO retry
+            elif t is not HelloAckFrame and t is not HardLimitsFrame:
+                # (an ack or hard limits are a late answer to a HELLO retry)
                 self.unexpected_frames += 1
         return newest
 
@@ -747,6 +761,7 @@ class SerialRig(Rig):
         cfg = self.config
         decoder.reset()
         end = time.monotonic() + cfg.handshake_timeout_s
+        hard: HardLimitsFrame | None = None
         while True:
             nonce = random.getrandbits(32)
             link.write(encode(HelloFrame(self._next_seq(), PROTOCOL_VERSION, nonce)))
@@ -766,7 +781,9 @@ class SerialRig(Rig):
                                 f"protocol v{f.protocol_version}, gateway speaks "
                                 f"v{PROTOCOL_VERSION}"
                             )
-                        return FirmwareInfo.from_ack(f)
+                        return FirmwareInfo.from_ack(f, hard)
+                    if type(f) is HardLimitsFrame and f.nonce == nonce:
+                        hard = f  # sent just before the ack (§6.8)
                     if type(f) is StatusFrame:
                         self.firmware_status = f
             if time.monotonic() >= end:
