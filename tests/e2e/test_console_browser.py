@@ -117,7 +117,10 @@ def test_console_runs_and_aborts_a_recorded_session(
     # The subject's range of motion is what the backend will use as position limits.
     assert "100°" in page.get_by_test_id("position-limits").inner_text()
     page.get_by_test_id("console-rig").select_option(value=str(rig_id))
-    page.get_by_test_id("console-record").check()
+    # A run with a subject is always recorded, and the console says so before Start.
+    note = page.get_by_test_id("console-recording")
+    assert note.get_attribute("data-recorded") == "true"
+    assert f"Recorded as a session for {code}" in note.inner_text()
     page.get_by_test_id("console-protocol").select_option("quick-demo")
     page.get_by_test_id("console-start").click()
     # The gateway learns of the session with its next heartbeat; the console keeps asking.

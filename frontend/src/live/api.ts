@@ -8,11 +8,18 @@ export {
   clientConfigApiV1ConfigGet as readClientConfig,
   createSessionApiV1SessionsPost as createSession,
   getSessionApiV1SessionsSessionIdGet as getSession,
+  listRejectedUploadsApiV1RigsRigIdRejectedGet as listRejectedUploads,
   listRigsApiV1RigsGet as listRigs,
   listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet as listSubjectSessions,
   websocketTicketApiV1GatewayTicketsPost as createWsTicket,
 } from '../api/generated/sdk.gen';
-export type { ClientConfig, RigOut as Rig, SessionOut as Session, WebsocketTicket } from '../api/generated/types.gen';
+export type {
+  ClientConfig,
+  RigOut as Rig,
+  RigRejectedOut as RejectedUploads,
+  SessionOut as Session,
+  WebsocketTicket,
+} from '../api/generated/types.gen';
 
 import { call } from '../api/client';
 import { clientConfigApiV1ConfigGet, websocketTicketApiV1GatewayTicketsPost } from '../api/generated/sdk.gen';

@@ -64,6 +64,9 @@ export interface ProtocolStatus {
   step: StepKind;
   countdown_s: number | null;
   last_score: number | null;
+  /** A backend session stands behind the run; false: a practice run, nothing is kept. */
+  recorded?: boolean;
+  session_id?: string | null;
 }
 
 export interface CommsCounters {
@@ -89,7 +92,8 @@ export interface StateMessage {
   direction: Direction | null;
   pattern: Pattern | null;
   protocol: ProtocolStatus;
-  outbox: { count: number; oldest_age_s: number | null };
+  /** rejected: uploads the backend refused for good (kept on the rig, listed via GET /rigs/{id}/rejected). */
+  outbox: { count: number; oldest_age_s: number | null; rejected?: number };
   loop: { ticks: number; overruns: number; lateness_p99_ms: number | null; comms: CommsCounters };
 }
 

@@ -6,9 +6,19 @@ import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
 import type { LiveClient } from '../live/client';
-import { abortSession, createSession, getSession, listRigs, listSubjectSessions, type Rig, type Session } from '../live/api';
+import {
+  abortSession,
+  createSession,
+  getSession,
+  listRejectedUploads,
+  listRigs,
+  listSubjectSessions,
+  type RejectedUploads,
+  type Rig,
+  type Session,
+} from '../live/api';
 import { linkStatusText } from '../live/link';
-import { PROTOCOL_TEMPLATES } from '../live/protocol';
+import { PROTOCOL_TEMPLATES, type StateMessage } from '../live/protocol';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
@@ -40,6 +50,47 @@ function limitsText(limits: Record<string, number> | undefined): string | null {
   return `left handle ${g('theta_1_min_deg')} … ${g('theta_1_max_deg')}; right handle ${g('theta_2_min_deg')} … ${g('theta_2_max_deg')}`;
 }
 
+function recordingText(
+  p: StateMessage['protocol'] | undefined,
+  running: boolean,
+  scheduled: boolean,
+  subject: Subject | undefined,
+  rig: Rig | undefined,
+): { recorded: boolean; text: string } {
+  if (running && p) {
+    return p.recorded
+      ? { recorded: true, text: `Recording session ${p.session_id?.slice(0, 8) ?? ''}: every task is kept.` }
+      : { recorded: false, text: 'Practice run: not recorded. Nothing from this run is kept.' };
+  }
+  if (scheduled) return { recorded: true, text: 'Recorded: runs the scheduled session.' };
+  if (subject) {
+    const where = rig ? ` on ${rig.name}` : " on this gateway's rig";
+    return { recorded: true, text: `Recorded as a session for ${subject.code}${where}.` };
+  }
+  return { recorded: false, text: 'Practice run: not recorded. Choose a subject to record a session.' };
+}
+
+/** The chosen rig's rejected uploads with the backend's reasons (newest first). */
+function RejectedList({ rejected, live, rigChosen }: { rejected: RejectedUploads | null; live: number | null; rigChosen: boolean }) {
+  if (!rigChosen) return <>{live === null ? '—' : live === 0 ? 'none' : `${live} kept on this gateway (choose its rig to see why)`}</>;
+  if (!rejected) return <>{live === null ? '—' : String(live)}</>;
+  if (rejected.count === 0) return <>none</>;
+  const mb = (rejected.bytes / 1e6).toFixed(1);
+  return (
+    <>
+      {`${rejected.count} kept on the rig (${mb} MB)`}
+      {rejected.evicted ? `, ${rejected.evicted} oldest deleted to stay under the cap` : ''}
+      <ul className="rejected-list" data-testid="rejected-list">
+        {rejected.items.slice(0, 10).map((item) => (
+          <li key={item.task_id} data-testid="rejected-item">
+            <code>{item.task_id.slice(0, 8)}</code> {new Date(item.rejected_at).toLocaleString()}: {item.reason}
+          </li>
+        ))}
+      </ul>
+    </>
+  );
+}
+
 /**
  * /console: the therapist runs the rig. Pick subject, protocol and rig; start,
  * pause, resume, abort; watch the rig's health and the same live view as the
@@ -58,7 +109,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const [subjectId, setSubjectId] = useState('');
   const [rigId, setRigId] = useState('');
   const [protocol, setProtocol] = useState<string>('quick-demo');
-  const [record, setRecord] = useState(false);
+  const [rejected, setRejected] = useState<RejectedUploads | null>(null);
   const [session, setSession] = useState<Session | null>(null);
   const [pickupUntil, setPickupUntil] = useState<number | null>(null);
   const [status, setStatus] = useState<string | null>(null);
@@ -109,7 +160,29 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const subject = subjects.find((s) => String(s.id) === subjectId);
   const p = state?.protocol;
   const running = p?.status === 'running' || p?.status === 'paused' || p?.status === 'faulted';
-  const canRecord = Boolean(subjectId && rigId);
+  const rejectedCount = state?.outbox.rejected ?? null;
+  const rig = rigs.find((r) => String(r.id) === rigId);
+
+  // Uploads the backend refused, as the rig's gateway reports them with its heartbeats
+  // (kept on the rig with the reason): fetched for the chosen rig, again when the count moves.
+  useEffect(() => {
+    setRejected(null);
+    if (!rigId) return;
+    let cancelled = false;
+    const load = () =>
+      void call(listRejectedUploads({ path: { rig_id: Number(rigId) } })).then((r) => {
+        if (!cancelled && r.ok) setRejected(r.data);
+      });
+    load();
+    const id = setInterval(load, 10_000);
+    return () => {
+      cancelled = true;
+      clearInterval(id);
+    };
+  }, [rigId, rejectedCount]);
+
+  // Said before Start: a run with a subject is always recorded; without one it is practice.
+  const recording = recordingText(p, running, Boolean(scheduledId), subject, rig);
 
   // A scheduled session reaches the gateway with its next heartbeat: keep asking until it runs.
   useEffect(() => {
@@ -143,7 +216,9 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       setPickupUntil(Date.now() + SESSION_PICKUP_S * 1000);
       return;
     }
-    if (record && canRecord) {
+    if (subjectId && rigId) {
+      // A subject is named: the run is always recorded as a session (scheduled here, audited
+      // as this therapist; the rig picks it up with its next heartbeat).
       setStatus('Scheduling the session…');
       const r = await call(
         createSession({ body: { subject_id: Number(subjectId), rig_id: Number(rigId), protocol_name: protocol } }),
@@ -160,11 +235,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       return;
     }
     setSession(null);
+    // With a subject but no registered rig chosen, the gateway has its backend record the
+    // session (it refuses when it has none); without a subject it is a practice run.
     const sent = client.send(
       subjectId ? { type: 'start_protocol', protocol, subject_id: subjectId } : { type: 'start_protocol', protocol },
     );
-    setStatus(sent ? `Starting ${protocol}…` : 'Not connected to the rig.');
-  }, [client, record, canRecord, subjectId, rigId, protocol, scheduled, scheduledId]);
+    setStatus(sent ? `Starting ${protocol}${subjectId ? '' : ' (practice, not recorded)'}…` : 'Not connected to the rig.');
+  }, [client, subjectId, rigId, protocol, scheduled, scheduledId]);
 
   const abort = useCallback(async () => {
     setPickupUntil(null);
@@ -277,10 +354,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
               ))}
             </select>
           </div>
-          <label className="checkbox">
-            <input type="checkbox" data-testid="console-record" checked={record} disabled={!canRecord || Boolean(scheduledId)} onChange={(e) => setRecord(e.target.checked)} />
-            Record as a session (subject + rig)
-          </label>
+          <p
+            className={recording.recorded ? 'recording-note' : 'recording-note recording-note--practice'}
+            data-testid="console-recording"
+            data-recorded={recording.recorded ? 'true' : 'false'}
+          >
+            {recording.text}
+          </p>
           <div className="console__buttons">
             <button type="submit" className="button button--primary" data-testid="console-start" disabled={!connected || running || pickingUp || Boolean(snap.fault)}>
               Start
@@ -339,6 +419,10 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             <dt>Outbox</dt>
             <dd data-testid="rig-outbox">
               {state ? `${state.outbox.count} waiting${state.outbox.oldest_age_s !== null ? `, oldest ${fmt(state.outbox.oldest_age_s, 0)} s` : ''}` : '—'}
+            </dd>
+            <dt>Rejected uploads</dt>
+            <dd data-testid="rig-rejected">
+              <RejectedList rejected={rejected} live={rejectedCount} rigChosen={Boolean(rigId)} />
             </dd>
             <dt>Registered rigs</dt>
             <dd>{rigs.length ? rigs.map((r) => `${r.name}${r.online ? ' ●online' : ' ○offline'}`).join(', ') : 'none'}</dd>

@@ -89,8 +89,15 @@ export function SessionReportPage() {
             Session report — {report.subject_code}, {fmtDateTime(s.started_at ?? s.created_at)}
           </h1>
           <p className="muted">
-            Protocol {s.protocol_name} · status {s.status} · session {s.id.slice(0, 8)}
+            Protocol {s.protocol_name} · status <span data-testid="report-status">{s.status}</span> · session {s.id.slice(0, 8)}
           </p>
+          {s.status === 'interrupted' || s.status_reason ? (
+            <p className={s.status === 'interrupted' ? 'alert alert--error' : 'muted'} data-testid="report-status-reason">
+              {s.status === 'interrupted'
+                ? `Interrupted${s.interrupted_at ? ` at ${fmtDateTime(s.interrupted_at)}` : ''}: ${s.status_reason ?? 'the rig stopped reporting'}.`
+                : `Ended: ${s.status_reason}.`}
+            </p>
+          ) : null}
         </div>
         <button type="button" className="button no-print" data-testid="print-report" onClick={() => window.print()}>
           Print / PDF

@@ -241,9 +241,20 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           {snap.score ? <ScoreCard score={snap.score} /> : null}
 
           {connected && !running && !snap.fault && mayStart ? (
-            <button type="button" className="button button--primary button--big" data-testid="start-demo" onClick={startDemo}>
-              Start quick demo
-            </button>
+            <>
+              <button type="button" className="button button--primary button--big" data-testid="start-demo" onClick={startDemo} aria-describedby="start-demo-note">
+                Start quick demo
+              </button>
+              {/* Said before it starts: a demo has no subject, so no session keeps it. */}
+              <p className="training__recording" id="start-demo-note" data-testid="not-recorded">
+                Practice run: not recorded. To record a session, start it from the console with a subject.
+              </p>
+            </>
+          ) : null}
+          {running && state?.protocol.recorded === false ? (
+            <p className="training__recording" data-testid="running-not-recorded">
+              Practice run: not recorded.
+            </p>
           ) : null}
           {connected && !running && !snap.fault && !mayStart ? (
             <p className="training__note" role="status" data-testid="wait-for-therapist">
