@@ -15,7 +15,7 @@ from __future__ import annotations
 import json
 import re
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import pytest
@@ -334,3 +334,80 @@ def test_every_id_path_and_query_parameter_is_bounded(
 
 def _fill(path: str, values: dict[str, str]) -> str:
     return re.sub(r"\{(\w+)(?::\w+)?\}", lambda m: values[m.group(1)], path)
+
+
+# ------------------------------------------------ a real server, a raw socket
+
+
+@pytest.fixture
+def live(tmp_path: Any) -> Iterator[tuple[int, str]]:
+    """uvicorn on loopback with a fresh SQLite database and one therapist; (port, token)."""
+    import httpx
+
+    from backend.db.migrate import upgrade
+    from tests.backend.conftest import PASSWORD, make_user
+    from tests.live_backend import start_backend
+
+    url = f"sqlite:///{tmp_path / 'live.db'}"
+    upgrade(url)
+    from backend.db.session import create_db_engine, make_session_factory
+
+    engine = create_db_engine(url)
+    make_user(make_session_factory(engine), "t@clinic.test", "therapist")
+    engine.dispose()
+    backend = start_backend(url)
+    try:
+        login = httpx.post(
+            f"{backend.url}/api/v1/auth/login",
+            json={"email": "t@clinic.test", "password": PASSWORD},
+        )
+        yield int(backend.url.rsplit(":", 1)[1]), login.json()["access_token"]
+    finally:
+        backend.stop()
+
+
+def _exchange(port: int, head: str, chunks: Sequence[bytes] = ()) -> tuple[int, dict[str, Any]]:
+    """Send a request head (and maybe some body), return the answer: it must come while
+    the rest of the declared body is still unsent (the socket timeout fails the test)."""
+    import socket
+
+    with socket.create_connection(("127.0.0.1", port), timeout=15) as sock:
+        sock.sendall(head.encode())
+        for chunk in chunks:
+            sock.sendall(chunk)
+        data = b""
+        while b"\r\n\r\n" not in data:
+            data += sock.recv(65536)
+        header, _, rest = data.partition(b"\r\n\r\n")
+        found = re.search(rb"(?i)content-length: *(\d+)", header)
+        assert found is not None, header
+        length = int(found.group(1))
+        while len(rest) < length:
+            rest += sock.recv(65536)
+    return int(header.split()[1]), json.loads(rest[:length])
+
+
+def _head(path: str, extra: str) -> str:
+    return (
+        f"POST {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: application/json\r\n{extra}\r\n"
+    )
+
+
+def test_real_server_answers_before_an_unwanted_body_is_sent(live: tuple[int, str]) -> None:
+    """The reproduction on uvicorn: a 200 MB body, unauthenticated, then too large."""
+    port, token = live
+    declared = f"Content-Length: {200 * MiB}\r\n"
+    status, payload = _exchange(port, _head("/api/v1/subjects", declared))
+    assert status == 401 and _error(payload, 401)["code"] == "unauthorized"
+    auth = f"Authorization: Bearer {token}\r\n"
+    status, payload = _exchange(port, _head("/api/v1/subjects", auth + declared))
+    assert status == 413 and _error(payload, 413)["code"] == "payload_too_large"
+    # Chunked, no length: answered once a little more than the limit has arrived.
+    chunk = b" " * (64 * 1024)
+    framed = f"{len(chunk):x}\r\n".encode() + chunk + b"\r\n"
+    status, payload = _exchange(
+        port,
+        _head("/api/v1/subjects", auth + "Transfer-Encoding: chunked\r\n"),
+        [framed] * (MiB // len(chunk) + 2),
+    )
+    assert status == 413 and _error(payload, 413)["code"] == "payload_too_large"
