@@ -172,3 +172,17 @@ def test_200_million_rows_are_refused_from_the_footer_without_decoding(
     assert "200000000" in message
     assert peak < 20 * 1024 * 1024, f"peak Python allocation {peak} bytes"
     assert _count(db_session) == 0
+
+
+def test_pages_that_disagree_with_the_footer_are_refused() -> None:
+    """The row bound is computed from the footer; the decoded data must then match it."""
+    from backend.recordings.parquet import RecordingError, decode_recording, read_footer
+
+    _, body = make_task_body("00000000-0000-0000-0000-000000000000", n_samples=1000)
+    footer = read_footer(claim_rows(body, 1500))  # within any bound, but only 1000 real rows
+    with pytest.raises(RecordingError) as refused:
+        decode_recording(footer, max_rows=20_000)
+    assert refused.value.field == "body" and "1500" in refused.value.message
+    assert decode_recording(read_footer(body), max_rows=1000).n_samples == 1000
+    with pytest.raises(RecordingError, match="at most 999"):
+        decode_recording(read_footer(body), max_rows=999)
