@@ -211,8 +211,8 @@ def test_restore_into_an_empty_deployment_finds_every_row_and_recording(
     assert manifest["database"]["kind"] == deployments.kind
     assert manifest["tables"]["task_attempts"] == 3 and manifest["tables"]["audit_events"] > 0
 
-    # An empty deployment: SQLite without even a file yet; PostgreSQL migrated, no rows.
-    target = deployments.new(migrated=deployments.kind == "postgresql")
+    # An empty deployment: a new database nothing has touched, a new store directory.
+    target = deployments.new(migrated=False)
     target.env(monkeypatch)
     code, out, err = _cli(["restore", str(tmp_path / "backup")])
     assert code == 0, err
@@ -247,6 +247,21 @@ def test_restore_into_an_empty_deployment_finds_every_row_and_recording(
         task_id = after["task_attempts"][0][0]
         parquet = client.get(f"/api/v1/tasks/{task_id}/samples.parquet", headers=headers)
         assert parquet.status_code == 200 and len(parquet.content) > 1000
+
+
+def test_restore_into_a_migrated_but_empty_deployment(
+    deployments: _Deployments, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What `migrate` leaves (tables, alembic_version, no rows) counts as empty: no --force."""
+    live = deployments.new()
+    _seed(live, n_tasks=1)
+    live.env(monkeypatch)
+    assert _cli(["backup", str(tmp_path / "b")])[0] == 0
+    target = deployments.new(migrated=True)
+    target.env(monkeypatch)
+    code, _out, err = _cli(["restore", str(tmp_path / "b")])
+    assert code == 0, err
+    assert _rows(target.database_url) == _rows(live.database_url)
 
 
 def test_restore_refuses_an_occupied_target_unless_forced(
