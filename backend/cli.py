@@ -1,4 +1,5 @@
-"""`python -m backend`: migrate, serve, user add, rig add, backup, restore, openapi."""
+"""`python -m backend`: migrate, serve, user add, rig add, backup, restore, recordings prune,
+openapi."""
 
 from __future__ import annotations
 
@@ -204,6 +205,29 @@ def cmd_restore(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_recordings_prune(args: argparse.Namespace) -> int:
+    from datetime import timedelta
+
+    from backend.db.base import utcnow
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.recordings.store import open_recording_store, prune_unreferenced
+
+    settings = _settings()
+    engine = create_db_engine(settings.database_url)
+    try:
+        with make_session_factory(engine)() as session:
+            pruned = prune_unreferenced(
+                session,
+                open_recording_store(settings),
+                now=utcnow(),
+                min_age=timedelta(hours=args.min_age_h),
+            )
+    finally:
+        engine.dispose()
+    print(f"deleted {len(pruned)} unreferenced recordings from {settings.recordings_dir}")
+    return 0
+
+
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
 
@@ -267,6 +291,20 @@ def build_parser() -> argparse.ArgumentParser:
         "--force", action="store_true", help="replace a database that already holds rows"
     )
     restore.set_defaults(func=cmd_restore)
+
+    recordings = sub.add_parser("recordings", help="the recording store").add_subparsers(
+        dest="recordings_cmd", required=True
+    )
+    prune = recordings.add_parser(
+        "prune", help="delete stored recordings no task references (rolled-back uploads)"
+    )
+    prune.add_argument(
+        "--min-age-h",
+        type=float,
+        default=24.0,
+        help="only objects older than this (an upload in flight stores its bytes first)",
+    )
+    prune.set_defaults(func=cmd_recordings_prune)
 
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi

@@ -15,9 +15,11 @@ import os
 import re
 import tempfile
 from collections.abc import Iterator
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Protocol
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Recording
@@ -32,6 +34,7 @@ __all__ = [
     "TaskRecordings",
     "fsync_dir",
     "open_recording_store",
+    "prune_unreferenced",
 ]
 
 _SHA256 = re.compile(r"^[0-9a-f]{64}$")
@@ -68,6 +71,10 @@ class RecordingStore(Protocol):
 
     def hashes(self) -> Iterator[str]:
         """Every stored object's hash, in no particular order."""
+        ...
+
+    def stored_at(self, sha256: str) -> datetime:
+        """When the object was written (UTC); RecordingMissing if it is not stored."""
         ...
 
 
@@ -130,6 +137,12 @@ class FileRecordingStore:
     def delete(self, sha256: str) -> None:
         self.path(sha256).unlink(missing_ok=True)
 
+    def stored_at(self, sha256: str) -> datetime:
+        try:
+            return datetime.fromtimestamp(self.path(sha256).stat().st_mtime, UTC)
+        except FileNotFoundError:
+            raise RecordingMissing(f"recording {sha256} is not in {self.root}") from None
+
     def hashes(self) -> Iterator[str]:
         if not self.root.is_dir():
             return
@@ -180,3 +193,29 @@ class TaskRecordings:
         """The task's bytes (hash-checked), or None if the task has no recording."""
         recording = self.session.get(Recording, task_id)
         return None if recording is None else self.store.get(recording.sha256)
+
+
+def prune_unreferenced(
+    session: Session, store: RecordingStore, *, now: datetime, min_age: timedelta
+) -> list[str]:
+    """Delete stored objects no recording row names, if older than ``min_age``; their hashes.
+
+    Such objects come from uploads whose transaction rolled back, or from a
+    deployment a forced restore replaced. The age matters: an upload stores its
+    bytes before its row commits, so a fresh unreferenced object may be one
+    that is about to be referenced. The store is listed before the rows are
+    read, so a row committed meanwhile is seen.
+    """
+    cutoff = now - min_age
+    candidates = []
+    for sha256 in store.hashes():
+        try:
+            if store.stored_at(sha256) <= cutoff:
+                candidates.append(sha256)
+        except RecordingMissing:
+            continue  # deleted meanwhile
+    referenced = set(session.scalars(select(Recording.sha256)))
+    pruned = [sha256 for sha256 in candidates if sha256 not in referenced]
+    for sha256 in pruned:
+        store.delete(sha256)
+    return pruned

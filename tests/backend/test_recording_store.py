@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import hashlib
 import os
+import time
 import uuid
 from collections.abc import Iterator
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from backend.recordings.store import (
     FileRecordingStore,
     RecordingCorrupt,
     RecordingMissing,
+    prune_unreferenced,
 )
 from tests.backend.recordings import make_task_body
 from tests.conftest import create_postgres_database, drop_postgres_database, require
@@ -129,6 +131,20 @@ def test_upload_stores_bytes_in_the_store_and_only_metadata_in_the_database(
         f"/api/v1/tasks/{task_id}/samples?max_points=100", headers=therapist_headers
     )
     assert samples.status_code == 200 and samples.json()["n"] <= 102
+
+    # Prune: only objects no row names, and only old ones (a fresh one may be an upload
+    # whose row is about to commit).
+    store = app.state.recording_store
+    orphan_old, orphan_new = store.put(b"rolled back long ago"), store.put(b"in flight")
+    day_ago = time.time() - 86400
+    for old in (sha256, orphan_old):
+        os.utime(store.path(old), (day_ago, day_ago))
+    now = datetime.now(UTC)
+    assert prune_unreferenced(db_session, store, now=now, min_age=timedelta(hours=1)) == [
+        orphan_old
+    ]
+    assert sorted(store.hashes()) == sorted([sha256, orphan_new])
+    assert store.get(sha256) == body
 
 
 # --------------------------------------------------------------------------- migration
