@@ -37,7 +37,9 @@ __all__ = [
     "angles_outside",
     "effective_envelope",
     "intersect",
+    "intersect_deg",
     "protocol_violations",
+    "protocol_violations_deg",
 ]
 
 #: The rig's hard position limits when the deployment sets none: the [LI]
@@ -218,6 +220,24 @@ def intersect(layers: Iterable[tuple[str, Envelope | None]]) -> Envelope:
     return Envelope(bounds[0], bounds[1], bounds[2], bounds[3])
 
 
+def intersect_deg(
+    layers: Iterable[tuple[str, Mapping[str, float] | None]],
+) -> dict[str, float]:
+    """:func:`intersect` for layers in degrees (``theta_{1,2}_{min,max}_deg``), in degrees.
+
+    Same rule and errors (it calls :func:`intersect`); each bound of the answer
+    is exactly one of the given values, so a stored intersection is never an
+    ulp wider than its layers after a trip through radians.
+    """
+    given = [(name, d) for name, d in layers if d is not None]
+    intersect([(name, Envelope.from_deg(d)) for name, d in given])  # validates; may raise
+    keys = [f"theta_{k}_{b}_deg" for k in _TERMINALS for b in ("min", "max")]
+    return {
+        key: (max if key.endswith("_min_deg") else min)(float(d[key]) for _, d in given)
+        for key in keys
+    }
+
+
 def effective_envelope(
     rig: Envelope,
     *,
@@ -270,15 +290,24 @@ def protocol_violations(protocol: ProtocolSpec, envelope: Envelope) -> dict[str,
     Mirror motion: both terminals follow one reference, so the base angle and
     every peak must fit the range both terminals share. Empty: it fits.
     """
-    lo, hi = (math.degrees(a) for a in envelope.common_rad)
+    return protocol_violations_deg(protocol, envelope.to_deg())
+
+
+def protocol_violations_deg(
+    protocol: ProtocolSpec, limits_deg: Mapping[str, float]
+) -> dict[str, str]:
+    """:func:`protocol_violations` for limits in degrees (``theta_{1,2}_{min,max}_deg``)."""
+    lo = max(limits_deg["theta_1_min_deg"], limits_deg["theta_2_min_deg"])
+    hi = min(limits_deg["theta_1_max_deg"], limits_deg["theta_2_max_deg"])
     fields: dict[str, str] = {}
     for p, phase in enumerate(protocol.phases):
         for t, task in enumerate(phase.tasks):
             where = f"phases.{p}.tasks.{t}"
             if not lo < hi:
                 fields[where] = (
-                    f"the terminals share no range ({envelope.describe_deg(1)} and "
-                    f"{envelope.describe_deg(2)})"
+                    f"the terminals share no range ([{limits_deg['theta_1_min_deg']:.6g}, "
+                    f"{limits_deg['theta_1_max_deg']:.6g}]° and "
+                    f"[{limits_deg['theta_2_min_deg']:.6g}, {limits_deg['theta_2_max_deg']:.6g}]°)"
                 )
                 continue
             bad = task.rom_violations(lo, hi)

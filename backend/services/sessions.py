@@ -13,14 +13,14 @@ from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import RigRepository, SessionRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
 from backend.schemas.sessions import PositionLimits, SessionAssignment, SessionCreate
-from backend.services.subjects import ROM_TERMINALS, get_subject, rom_envelope
+from backend.services.subjects import ROM_TERMINALS, get_subject, rom_deg
 from training.envelope import (
     DEFAULT_RIG_ENVELOPE,
     Envelope,
     EnvelopeError,
     angles_outside,
-    effective_envelope,
-    protocol_violations,
+    intersect_deg,
+    protocol_violations_deg,
 )
 from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
@@ -52,12 +52,14 @@ def _require_rom(subject: Subject) -> NoReturn:
 
 def session_envelope(
     subject: Subject, requested: PositionLimits | None, rig_limits: Envelope | None = None
-) -> Envelope:
-    """The session's envelope: rig ∩ the subject's range of motion ∩ ``requested`` (SPEC §3, §8).
+) -> dict[str, float]:
+    """The session's envelope, ``theta_*_deg``: rig ∩ the subject's range of motion ∩
+    ``requested`` (SPEC §3, §8).
 
-    Only ever narrows (training.envelope). 422 for requested limits the rig
-    cannot do, for a subject with neither a complete range of motion nor
-    requested limits, and for layers that share no range.
+    Only ever narrows (training.envelope); each bound is one of the given
+    values exactly. 422 for requested limits the rig cannot do, for a subject
+    with neither a complete range of motion nor requested limits, and for
+    layers that share no range.
     """
     rig = rig_limits or DEFAULT_RIG_ENVELOPE
     if requested is not None:
@@ -72,23 +74,23 @@ def session_envelope(
                 + "; ".join(f"position_limits.{k}: {v}" for k, v in errors.items()),
                 fields={f"position_limits.{k}": v for k, v in errors.items()},
             )
-    subject_env = rom_envelope(subject)
-    if requested is None and subject_env is None:
+    subject_rom = rom_deg(subject)
+    if requested is None and subject_rom is None:
         _require_rom(subject)
     try:
-        return effective_envelope(
-            rig,
-            subject=subject_env,
-            session=Envelope.from_deg(requested.model_dump()) if requested else None,
-        )
+        return intersect_deg([
+            ("rig limits", rig.to_deg()),
+            ("subject range of motion", subject_rom),
+            ("session limits", requested.model_dump() if requested else None),
+        ])
     except EnvelopeError as exc:
         raise FieldValidationError(
             f"No room to move: {exc}", fields={"position_limits": str(exc)}
         ) from None
 
 
-def _check_peaks(protocol: ProtocolSpec, envelope: Envelope) -> None:
-    bad = protocol_violations(protocol, envelope)
+def _check_peaks(protocol: ProtocolSpec, limits_deg: dict[str, float]) -> None:
+    bad = protocol_violations_deg(protocol, limits_deg)
     if bad:
         raise FieldValidationError(
             "The protocol asks for motion outside the session's envelope (rig limits, "
@@ -136,7 +138,7 @@ def create_session(
         rig_id=rig.id,
         protocol_name=protocol.name,
         protocol_spec=protocol.model_dump(mode="json"),
-        position_limits=envelope.to_deg(),
+        position_limits=envelope,
         status="scheduled",
         created_by_id=actor_id,
         notes=body.notes,
@@ -224,8 +226,7 @@ def set_status(
 
 def subject_rom_deg(subject: Subject) -> dict[str, float] | None:
     """The subject's current range of motion as ``theta_*_deg`` (for the gateway), or None."""
-    env = rom_envelope(subject)
-    return None if env is None else env.to_deg()
+    return rom_deg(subject)
 
 
 def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:

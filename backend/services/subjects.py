@@ -21,6 +21,7 @@ __all__ = [
     "create_subject",
     "get_subject",
     "restore_subject",
+    "rom_deg",
     "rom_envelope",
     "update_subject",
 ]
@@ -30,15 +31,22 @@ _ROM_FIELDS = ("rom_left_min_deg", "rom_left_max_deg", "rom_right_min_deg", "rom
 ROM_TERMINALS = {f: 1 if "_left_" in f else 2 for f in _ROM_FIELDS}
 
 
-def rom_envelope(subject: Subject) -> Envelope | None:
-    """The subject's range of motion as an envelope layer; None unless all four are recorded."""
+def rom_deg(subject: Subject) -> dict[str, float] | None:
+    """The subject's range of motion as ``theta_{1,2}_{min,max}_deg`` (an envelope layer,
+    degrees as recorded); None unless all four are recorded."""
     values = {f: getattr(subject, f) for f in _ROM_FIELDS}
     if any(v is None for v in values.values()):
         return None
-    return Envelope.from_deg(
-        {f"theta_{ROM_TERMINALS[f]}_{'min' if f.endswith('_min_deg') else 'max'}_deg": v
-         for f, v in values.items()}
-    )
+    return {
+        f"theta_{ROM_TERMINALS[f]}_{'min' if f.endswith('_min_deg') else 'max'}_deg": float(v)
+        for f, v in values.items()
+    }
+
+
+def rom_envelope(subject: Subject) -> Envelope | None:
+    """The subject's range of motion as an envelope layer; None unless all four are recorded."""
+    values = rom_deg(subject)
+    return None if values is None else Envelope.from_deg(values)
 
 
 def _check_rom(

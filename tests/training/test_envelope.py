@@ -13,6 +13,7 @@ from training.envelope import (
     EnvelopeError,
     effective_envelope,
     intersect,
+    intersect_deg,
     protocol_violations,
 )
 from training.protocol import get_template
@@ -29,6 +30,31 @@ def envelopes(draw: st.DrawFn) -> Envelope:
         lo = draw(st.floats(-180.0, 179.0))
         values += [lo, draw(st.floats(lo + 0.01, 180.0))]
     return Envelope(*(math.radians(v) for v in values))
+
+
+@given(layers=st.lists(st.none() | st.tuples(st.floats(-180, 179), st.floats(0.01, 200))
+                      .map(lambda r: {"theta_1_min_deg": r[0], "theta_1_max_deg": r[0] + r[1],
+                                      "theta_2_min_deg": r[0], "theta_2_max_deg": r[0] + r[1]}),
+                      min_size=1, max_size=4))
+@settings(max_examples=300, deadline=None)
+def test_intersect_deg_answers_with_given_values_never_wider(
+    layers: list[dict[str, float] | None],
+) -> None:
+    named = [(f"l{i}", d) for i, d in enumerate(layers)]
+    if all(d is None for d in layers):
+        with pytest.raises(EnvelopeError):
+            intersect_deg(named)
+        return
+    try:
+        out = intersect_deg(named)
+    except EnvelopeError:
+        return
+    for d in layers:
+        if d is not None:
+            assert out["theta_1_min_deg"] >= d["theta_1_min_deg"]
+            assert out["theta_1_max_deg"] <= d["theta_1_max_deg"]
+    for key, value in out.items():
+        assert any(d is not None and d[key] == value for d in layers)
 
 
 @given(subject=st.none() | envelopes(), session=st.none() | envelopes(),
@@ -132,7 +158,9 @@ def test_a_protocol_passes_only_when_its_angles_fit_the_shared_range(
 ) -> None:
     spec = _with_peak(get_template("quick-demo"), peak)
     bad = protocol_violations(spec, env)
-    lo, hi = (math.degrees(a) for a in env.common_rad)
+    deg = env.to_deg()  # the check is in degrees, as entered (1e-9° resolution)
+    lo = max(deg["theta_1_min_deg"], deg["theta_2_min_deg"])
+    hi = min(deg["theta_1_max_deg"], deg["theta_2_max_deg"])
     task = spec.phases[0].tasks[0]
     fits = lo < hi and all(lo <= a <= hi for a in (task.base_angle_deg, *task.peaks_deg))
     assert (not bad) == fits
