@@ -181,8 +181,34 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
     };
   }, [rigId, rejectedCount]);
 
+  // The last recorded session, watched in the backend: if its gateway dies mid-run the
+  // backend marks it interrupted (heartbeat timeout), and the therapist is told here.
+  const [watchId, setWatchId] = useState<string | null>(null);
+  const [watched, setWatched] = useState<Session | null>(null);
+  useEffect(() => {
+    if (session) setWatchId(session.id);
+  }, [session]);
+  useEffect(() => {
+    if (p?.recorded && p.session_id) setWatchId(p.session_id);
+  }, [p?.recorded, p?.session_id]);
+  useEffect(() => {
+    setWatched(null);
+    if (!watchId) return;
+    let cancelled = false;
+    const load = () =>
+      void call(getSession({ path: { session_id: watchId } })).then((r) => {
+        if (!cancelled && r.ok) setWatched(r.data);
+      });
+    const id = setInterval(load, 10_000);
+    return () => {
+      cancelled = true;
+      clearInterval(id);
+    };
+  }, [watchId]);
+
   // Said before Start: a run with a subject is always recorded; without one it is practice.
-  const recording = recordingText(p, running, Boolean(scheduledId), subject, rig);
+  // A dead gateway's last state is not a run in progress (the rig panel says offline).
+  const recording = recordingText(p, running && connected, Boolean(scheduledId), subject, rig);
 
   // A scheduled session reaches the gateway with its next heartbeat: keep asking until it runs.
   useEffect(() => {
@@ -208,6 +234,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const start = useCallback(async () => {
     setApiError(null);
     client.clearError();
+    setWatchId(null);
     const chosen = scheduled.find((x) => x.id === scheduledId);
     if (chosen) {
       setSession(chosen);
@@ -269,6 +296,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   }, [client, session]);
 
   const rigError = snap.error;
+  const interrupted = watched?.status === 'interrupted' ? watched : null;
   const loop = state?.loop;
   const comms = loop?.comms;
   const pickingUp = pickupUntil !== null;
@@ -286,6 +314,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       {apiError ? (
         <p className="alert alert--error" role="alert" data-testid="console-error">
           {apiError}
+        </p>
+      ) : null}
+      {interrupted ? (
+        <p className="alert alert--error" role="alert" data-testid="session-interrupted">
+          Session {interrupted.id.slice(0, 8)} interrupted
+          {interrupted.interrupted_at ? ` at ${new Date(interrupted.interrupted_at).toLocaleTimeString()}` : ''}: {interrupted.status_reason ?? 'the rig stopped reporting'}.
+          The tasks it finished are kept.
         </p>
       ) : null}
       {rigError && !(pickingUp && rigError.field === 'session_id') ? (
