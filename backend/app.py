@@ -31,7 +31,7 @@ from backend.api import (
     subjects,
     users,
 )
-from backend.api.deps import SESSION_COOKIE, bearer_scheme
+from backend.api.deps import SESSION_COOKIE, get_current_rig, get_current_user
 from backend.api.guard import RequestGuard
 from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
@@ -113,7 +113,9 @@ def create_app(
     app.add_middleware(
         RequestGuard,
         routes=app.router.routes,
-        credential_scheme=bearer_scheme,
+        # Routes needing these get 401 before their body is read when no credential is sent
+        # (logout, which only uses one if present, is not among them).
+        authenticators=(get_current_user, get_current_rig),
         session_cookie=SESSION_COOKIE,
         max_body_bytes=settings.max_body_bytes,
         max_upload_bytes=settings.max_upload_bytes,

@@ -5,10 +5,11 @@ dependencies, authentication included: an unauthenticated 200 MB body used to be
 read and parsed (600 MB of memory) only to be answered 401. This guard runs before
 any of that:
 
-* a protected route (its dependencies include the bearer scheme) called with no
-  credential at all (no Authorization header, no session cookie) gets 401 without
-  a byte of its body read; a present but invalid credential is judged by the route
-  as before, its body bounded by the limit below;
+* a protected route (one that depends on an authenticating dependency: the signed-in
+  user or the rig token) called with no credential at all (no Authorization header,
+  no session cookie) gets 401 without a byte of its body read; a present but
+  invalid credential is judged by the route as before, its body bounded by the
+  limit below;
 * a body larger than the limit gets 413: at once when Content-Length says so,
   otherwise (chunked) as soon as the bytes received pass the limit. Task uploads
   (``large_endpoints``) have their own, larger limit.
@@ -42,7 +43,7 @@ class RequestGuard:
         app: ASGIApp,
         *,
         routes: list[BaseRoute],
-        credential_scheme: object,
+        authenticators: Collection[Callable[..., Any]],
         session_cookie: str,
         max_body_bytes: int,
         max_upload_bytes: int,
@@ -51,7 +52,7 @@ class RequestGuard:
         self.app = app
         self.routes = routes  # the app's own list, complete by the first request
         self._contexts: list[RouteContext] | None = None
-        self.credential_scheme = credential_scheme
+        self.authenticators = frozenset(authenticators)
         self.session_cookie = session_cookie
         self.max_body_bytes = max_body_bytes
         self.max_upload_bytes = max_upload_bytes
@@ -134,7 +135,7 @@ class RequestGuard:
         if key not in self._protected:
             dependant = getattr(route, "dependant", None)
             self._protected[key] = isinstance(dependant, Dependant) and _depends_on(
-                dependant, self.credential_scheme
+                dependant, self.authenticators
             )
         return self._protected[key]
 
@@ -145,11 +146,11 @@ class RequestGuard:
         return cookie is not None and bool(cookie_parser(cookie).get(self.session_cookie))
 
 
-def _depends_on(dependant: Dependant, call: object) -> bool:
+def _depends_on(dependant: Dependant, calls: frozenset[Callable[..., Any]]) -> bool:
     stack = [dependant]
     while stack:
         current = stack.pop()
-        if current.call is call:
+        if current.call in calls:
             return True
         stack.extend(current.dependencies)
     return False

@@ -170,6 +170,8 @@ def test_public_routes_and_small_bodies_pass(client: TestClient) -> None:
     assert client.get("/api/v1/health").status_code == 200
     login = client.post("/api/v1/auth/login", json={"email": "nobody@x.test", "password": "x"})
     assert login.status_code == 401  # judged on its content: the route is public
+    # Logout uses a credential only when one is sent: without one it still just clears.
+    assert client.post("/api/v1/auth/logout").status_code == 204
 
 
 # --------------------------------------------------------------- edge inputs → 422
