@@ -117,8 +117,10 @@ def data_dictionary_markdown() -> str:
         "  optional items, Modified Ashworth per muscle group coded 0, 1, 1.5 (= 1+), 2, 3, 4,",
         "  free-form measures with units), the pre/post comparison in points and percent",
         "  ([KIM] Table III) and the range-of-motion history.",
-        "- `sessions/NNN-<id>/`: `session.json` (protocol, position limits in degrees),",
-        "  `metrics.csv`, and `tasks/*.csv` (one sample file per attempt).",
+        "- `sessions/NNN-<id>/`: `session.json` (protocol, position limits in degrees,",
+        "  `status`: scheduled, running, paused, completed, aborted or interrupted — the",
+        "  rig's gateway went silent or restarted during it, with `interrupted_at` and",
+        "  `status_reason`), `metrics.csv`, and `tasks/*.csv` (one sample file per attempt).",
         "",
     ]
     lines += [

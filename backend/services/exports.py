@@ -208,6 +208,11 @@ def session_manifest(subject: Subject, training_session: TrainingSession) -> byt
             "ended_at": training_session.ended_at.isoformat()
             if training_session.ended_at
             else None,
+            # Sessions cut short by a silent or restarted gateway (issue 12 item 5).
+            "interrupted_at": training_session.interrupted_at.isoformat()
+            if training_session.interrupted_at
+            else None,
+            "status_reason": training_session.status_reason,
         },
         indent=2,
         sort_keys=True,
