@@ -24,6 +24,7 @@ from fastapi.routing import RouteContext, iter_route_contexts
 from fastapi.testclient import TestClient
 
 from backend.api.deps import get_current_rig
+from backend.schemas.common import NulFreeModel
 from tests.backend.test_sessions_ingest import (  # noqa: F401  (fixtures)
     SUBJECT,
     rig,
@@ -246,6 +247,21 @@ def test_nul_nested_in_free_form_and_protocol_bodies_is_422(
 
 
 # ------------------------------------------- every route's ids, found from the app
+
+
+def test_every_request_body_refuses_nul_anywhere(app: FastAPI) -> None:
+    """Every JSON body model derives from NulFreeModel (StrictModel does), so a route
+    added with a plain BaseModel body fails here instead of storing NUL (500 on PG)."""
+    bodies = []
+    for route in _api_routes(app):
+        stack = [route.dependant]
+        while stack:
+            dependant = stack.pop()
+            bodies += [(route.path, p.field_info.annotation) for p in dependant.body_params]
+            stack.extend(dependant.dependencies)
+    assert len(bodies) >= 8
+    for path, model in bodies:
+        assert isinstance(model, type) and issubclass(model, NulFreeModel), (path, model)
 
 
 def _api_routes(app: FastAPI) -> list[RouteContext]:
