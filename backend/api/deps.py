@@ -20,6 +20,7 @@ from backend.schemas.users import Role
 from backend.settings import Settings
 
 __all__ = [
+    "READ_METHODS",
     "SESSION_COOKIE",
     "AdminUser",
     "ClockDep",
@@ -42,8 +43,18 @@ def get_settings_dep(request: Request) -> Settings:
     return settings
 
 
+#: Requests that only read (RFC 9110 safe methods) get a read-only unit of work: on
+#: SQLite no write lock, so an export or a dashboard never makes a write wait, and a
+#: write attempted by one of them fails loudly. Authentication is part of that rule:
+#: it only reads (``AuthSessionRepository.active_user``); should it ever need to write
+#: on a read (e.g. a last-seen time), do it in its own short write transaction.
+READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
 def get_session(request: Request) -> Iterator[Session]:
-    yield from session_scope(request.app.state.session_factory)
+    yield from session_scope(
+        request.app.state.session_factory, read_only=request.method in READ_METHODS
+    )
 
 
 def get_clock(request: Request) -> Callable[[], datetime]:

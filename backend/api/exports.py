@@ -3,26 +3,24 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Callable
 from typing import Any
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 from fastapi.responses import StreamingResponse
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import RecordingStoreDep, SessionDep, StaffUser
 from backend.api.params import IdPath, KeyPath
-from backend.db.models import TaskAttempt
-from backend.db.repositories.sessions import SessionRepository, TaskRepository
+from backend.db.repositories.sessions import TaskRepository
+from backend.db.session import read_only_session
 from backend.errors import NotFound
 from backend.recordings.parquet import TaskRecording, parse_recording
 from backend.recordings.store import RecordingStore, TaskRecordings
 from backend.schemas.common import ErrorBody
 from backend.services import exports
-from backend.services.assessments import assessments_json
 from backend.services.sessions import get_session
-from backend.services.subjects import get_subject
 
 router = APIRouter(tags=["exports"])
 _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}}
@@ -95,108 +93,56 @@ def session_metrics_json(session_id: KeyPath, session: SessionDep, _user: StaffU
     )
 
 
-def _task_entries(
-    factory: sessionmaker[Session], store: RecordingStore, prefix: str, tasks: list[TaskAttempt]
-) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
-    for task in tasks:
-        # A fresh short transaction per task: one recording in memory at a time.
-        with factory() as reader:
-            content = TaskRecordings(reader, store).get(task.id)
-        if content is None:
-            continue
-        recording = parse_recording(content)
-        name = (
-            f"{prefix}phase{task.phase_index}-{task.kind}{task.task_index}"
-            f"-attempt{task.attempt}-{task.id[:8]}"
-        )
-        yield f"{name}.csv", exports.samples_csv_chunks(recording)
+def _recording_loader(
+    factory: sessionmaker[Session], store: RecordingStore
+) -> Callable[[str], bytes | None]:
+    """Load one recording in its own short read-only transaction (closed before the stream
+    yields again): a ZIP that streams for minutes, or a client that stops reading, holds no
+    transaction and no lock."""
+
+    def load(task_id: str) -> bytes | None:
+        with read_only_session(factory) as reader:
+            return TaskRecordings(reader, store).get(task_id)
+
+    return load
 
 
-def _session_entries(
-    session: Session,
-    factory: sessionmaker[Session],
-    store: RecordingStore,
-    session_id: KeyPath,
-    prefix: str,
-) -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
-    training_session = get_session(session, session_id)
-    subject = get_subject(session, training_session.subject_id)
-    tasks = TaskRepository(session).for_session(session_id)
-    yield f"{prefix}session.json", exports.session_manifest(subject, training_session)
-    yield f"{prefix}metrics.csv", exports.metrics_csv(tasks).encode()
-    yield from _task_entries(factory, store, f"{prefix}tasks/", tasks)
+def _zip_response(
+    request: Request, store: RecordingStore, plan: exports.ZipPlan, filename: str
+) -> StreamingResponse:
+    factory: sessionmaker[Session] = request.app.state.session_factory
+    return StreamingResponse(
+        exports.stream_zip(exports.zip_entries(plan, _recording_loader(factory, store))),
+        media_type="application/zip",
+        headers=_attachment(filename),
+    )
 
 
 @router.get(
     "/sessions/{session_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
 def session_zip(
-    session_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    session_id: KeyPath,
+    request: Request,
+    session: SessionDep,
+    store: RecordingStoreDep,
+    _user: StaffUser,
 ) -> StreamingResponse:
-    get_session(session, session_id)
-    factory = sessionmaker(bind=session.get_bind(), expire_on_commit=False)
-
-    def entries() -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
-        yield exports.dictionary_entry()
-        with factory() as reader:
-            yield from _session_entries(reader, factory, store, session_id, "")
-
-    return StreamingResponse(
-        exports.stream_zip(entries()),
-        media_type="application/zip",
-        headers=_attachment(f"session-{session_id}.zip"),
-    )
+    # Planned in the request's read transaction (one snapshot, 404 before any byte is sent),
+    # which ends before the first byte is streamed (SessionDep's scope="function").
+    plan = exports.session_zip_plan(session, session_id)
+    return _zip_response(request, store, plan, f"session-{session_id}.zip")
 
 
 @router.get(
     "/subjects/{subject_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
 )
 def subject_zip(
-    subject_id: IdPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    subject_id: IdPath,
+    request: Request,
+    session: SessionDep,
+    store: RecordingStoreDep,
+    _user: StaffUser,
 ) -> StreamingResponse:
-    subject = get_subject(session, subject_id)
-    code = subject.code
-    session_ids = [s.id for s, _n, _m in SessionRepository(session).for_subject(subject_id)]
-    factory = sessionmaker(bind=session.get_bind(), expire_on_commit=False)
-
-    def entries() -> Iterator[tuple[str, Iterator[bytes] | bytes]]:
-        yield exports.dictionary_entry()
-        with factory() as reader:
-            subject_row = get_subject(reader, subject_id)
-            yield (
-                "subject.json",
-                json.dumps(
-                    {
-                        k: getattr(subject_row, k)
-                        for k in (
-                            "code",
-                            "year_of_birth",
-                            "sex",
-                            "height_cm",
-                            "weight_kg",
-                            "dominant_hand",
-                            "impaired_side",
-                            "diagnosis",
-                            "group_label",
-                            "rom_left_min_deg",
-                            "rom_left_max_deg",
-                            "rom_right_min_deg",
-                            "rom_right_max_deg",
-                        )
-                    },
-                    indent=2,
-                ).encode(),
-            )
-            all_tasks = [t for sid in session_ids for t in TaskRepository(reader).for_session(sid)]
-            yield "assessments.json", assessments_json(reader, subject_id)
-            yield "metrics.csv", exports.metrics_csv(all_tasks).encode()
-            for index, sid in enumerate(session_ids, start=1):
-                yield from _session_entries(
-                    reader, factory, store, sid, f"sessions/{index:03d}-{sid[:8]}/"
-                )
-
-    return StreamingResponse(
-        exports.stream_zip(entries()),
-        media_type="application/zip",
-        headers=_attachment(f"subject-{code}.zip"),
-    )
+    subject, plan = exports.subject_zip_plan(session, subject_id)
+    return _zip_response(request, store, plan, f"subject-{subject.code}.zip")

@@ -10,7 +10,7 @@ from starlette.concurrency import run_in_threadpool
 from backend.api.deps import ClockDep, RecordingStoreDep, SessionDep, SettingsDep, StaffUser
 from backend.api.liveness import FreshSessions
 from backend.api.params import IdPath, KeyPath
-from backend.db.repositories.sessions import SessionRepository, TaskRepository
+from backend.db.repositories.sessions import TaskRepository
 from backend.errors import Conflict, NotFound
 from backend.recordings.parquet import parse_recording
 from backend.recordings.store import TaskRecordings
@@ -18,7 +18,7 @@ from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import SessionCreate, SessionDetail, SessionOut, TaskOut
 from backend.services import sessions as session_service
 from backend.services.subjects import get_subject
-from backend.services.views import session_detail, task_out
+from backend.services.views import session_detail, session_list, task_out
 from training.channels import CHANNELS
 
 router = APIRouter(tags=["sessions"])
@@ -60,12 +60,7 @@ def list_subject_sessions(
     subject_id: IdPath, session: SessionDep, _user: StaffUser
 ) -> list[SessionOut]:
     get_subject(session, subject_id)
-    out = []
-    for training_session, n_tasks, mean_score in SessionRepository(session).for_subject(subject_id):
-        item = SessionOut.model_validate(training_session)
-        item.task_count, item.mean_score = n_tasks, mean_score
-        out.append(item)
-    return out
+    return session_list(session, subject_id)
 
 
 @router.get(

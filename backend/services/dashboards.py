@@ -4,7 +4,9 @@ Definitions (our choices where SPEC leaves them open):
 
 - The session scalar of a metric is the mean over the session's *completed
   'task' attempts* with that metric (``training.stats.session_scalar``);
-  practice runs and aborted attempts are excluded. Every retry counts.
+  practice runs and aborted attempts are excluded. Every retry counts. That is
+  the session score's definition (docs/metrics.md, "Session score"): one
+  predicate, ``SCORED_ATTEMPT`` in the sessions repository, for every view.
 - Sessions are numbered 1, 2, … over the subject's sessions that have at least
   one completed task attempt, the same with or without filters; the fit
   ([KIM] §V, ``first_order_fit``) uses those numbers as x, so a filter that
@@ -59,10 +61,9 @@ from backend.schemas.dashboards import (
     TimelineItem,
     Trend,
 )
-from backend.schemas.sessions import SessionOut
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
-from backend.services.views import task_out
+from backend.services.views import session_out, task_out
 from training import stats
 
 __all__ = [
@@ -393,10 +394,7 @@ def session_report(session: Session, session_id: str) -> SessionReport:
             )
         )
     scored = [t for t in tasks if t.kind == "task"]
-    scores = [t.score for t in scored if t.status == "completed" and t.score is not None]
-    base = SessionOut.model_validate(training_session)
-    base.task_count = len(scored)
-    base.mean_score = _finite(stats.session_scalar(scores)) if scores else None
+    base = session_out(training_session, SessionRepository(session).score(session_id))
     return SessionReport(
         session=base,
         subject_code=subject.code,

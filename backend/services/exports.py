@@ -2,6 +2,15 @@
 
 Large responses are generators: a ZIP is written entry by entry into a small
 buffer that is drained after each write, so memory stays bounded by one task.
+
+A ZIP is planned, then streamed. The plan (``session_zip_plan``,
+``subject_zip_plan``) is made in the request's own read transaction: every
+small entry (manifests, metrics tables) rendered from one consistent snapshot,
+and each task's samples kept as a ``RecordingEntry`` (just the task id). While
+the archive streams, ``zip_entries`` loads one recording at a time through a
+caller-supplied loader that opens and closes its own short read transaction, so
+no transaction is ever open while the stream yields (DESIGN §1: reads never
+block writes; a client that stops reading holds nothing in the database).
 """
 
 from __future__ import annotations
@@ -10,7 +19,8 @@ import csv
 import io
 import json
 import zipfile
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -18,20 +28,31 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import scipy.io
+from sqlalchemy.orm import Session
 
 from backend.db.models import Subject, TaskAttempt, TrainingSession
-from backend.recordings.parquet import TaskRecording, export_table
+from backend.db.repositories.sessions import SessionRepository, TaskRepository
+from backend.recordings.parquet import TaskRecording, export_table, parse_recording
+from backend.services.assessments import assessments_json
 from backend.services.data_dictionary import METRIC_COLUMNS, TASK_COLUMNS, data_dictionary_markdown
+from backend.services.sessions import get_session
+from backend.services.subjects import get_subject
 from training.channels import CHANNELS
 
 __all__ = [
+    "ZIP_COMPRESSLEVEL",
+    "RecordingEntry",
+    "ZipPlan",
     "downsample_columns",
     "metrics_csv",
     "metrics_rows",
     "samples_csv_chunks",
     "samples_mat",
     "samples_parquet",
+    "session_zip_plan",
     "stream_zip",
+    "subject_zip_plan",
+    "zip_entries",
 ]
 
 _CSV_CHUNK_ROWS = 10_000
@@ -177,10 +198,18 @@ class _Drain(io.RawIOBase):
         return out
 
 
+#: Deflate level of ZIP exports. Level 1 deflates these CSVs 4× faster than zlib's
+#: default 6 for a 13 % larger archive (a 20 s task: 0.88 vs 0.78 MB): the backend's CPU is
+#: shared with the dashboards and the rigs' uploads, so an export should not hog it.
+ZIP_COMPRESSLEVEL = 1
+
+
 def stream_zip(entries: Iterable[tuple[str, Iterable[bytes] | bytes]]) -> Iterator[bytes]:
     """ZIP the (name, content) entries lazily; content may be bytes or an iterator of chunks."""
     sink = _Drain()
-    with zipfile.ZipFile(sink, mode="w", compression=zipfile.ZIP_DEFLATED) as archive:
+    with zipfile.ZipFile(
+        sink, mode="w", compression=zipfile.ZIP_DEFLATED, compresslevel=ZIP_COMPRESSLEVEL
+    ) as archive:
         for name, content in entries:
             with archive.open(name, mode="w", force_zip64=True) as member:
                 chunks = [content] if isinstance(content, bytes) else content
@@ -221,3 +250,100 @@ def session_manifest(subject: Subject, training_session: TrainingSession) -> byt
 
 def dictionary_entry() -> tuple[str, bytes]:
     return "data-dictionary.md", data_dictionary_markdown().encode()
+
+
+# --------------------------------------------------------------------------- ZIP plans
+
+
+@dataclass(frozen=True)
+class RecordingEntry:
+    """A task's samples CSV in a ZIP: only the id is planned; its recording is read in turn."""
+
+    name: str
+    task_id: str
+
+
+ZipPlan = list[tuple[str, bytes] | RecordingEntry]
+_SUBJECT_FIELDS = (
+    "code",
+    "year_of_birth",
+    "sex",
+    "height_cm",
+    "weight_kg",
+    "dominant_hand",
+    "impaired_side",
+    "diagnosis",
+    "group_label",
+    "rom_left_min_deg",
+    "rom_left_max_deg",
+    "rom_right_min_deg",
+    "rom_right_max_deg",
+)
+
+
+def _task_entries(prefix: str, tasks: Iterable[TaskAttempt]) -> list[RecordingEntry]:
+    return [
+        RecordingEntry(
+            f"{prefix}phase{t.phase_index}-{t.kind}{t.task_index}-attempt{t.attempt}-{t.id[:8]}.csv",
+            t.id,
+        )
+        for t in tasks
+    ]
+
+
+def _session_plan(
+    training_session: TrainingSession, subject: Subject, tasks: list[TaskAttempt], prefix: str
+) -> ZipPlan:
+    return [
+        (f"{prefix}session.json", session_manifest(subject, training_session)),
+        (f"{prefix}metrics.csv", metrics_csv(tasks).encode()),
+        *_task_entries(f"{prefix}tasks/", tasks),
+    ]
+
+
+def session_zip_plan(session: Session, session_id: str) -> ZipPlan:
+    """Everything in a session's ZIP, from the caller's transaction (404 if unknown)."""
+    training_session = get_session(session, session_id)
+    subject = get_subject(session, training_session.subject_id)
+    tasks = TaskRepository(session).for_session(session_id)
+    return [dictionary_entry(), *_session_plan(training_session, subject, tasks, "")]
+
+
+def subject_zip_plan(session: Session, subject_id: int) -> tuple[Subject, ZipPlan]:
+    """Everything in a subject's ZIP, from the caller's transaction (404 if unknown)."""
+    subject = get_subject(session, subject_id)
+    sessions = SessionRepository(session).for_subject(subject_id)
+    tasks = TaskRepository(session)
+    by_session = {s.id: tasks.for_session(s.id) for s in sessions}
+    plan: ZipPlan = [
+        dictionary_entry(),
+        (
+            "subject.json",
+            json.dumps({k: getattr(subject, k) for k in _SUBJECT_FIELDS}, indent=2).encode(),
+        ),
+        ("assessments.json", assessments_json(session, subject_id)),
+        ("metrics.csv", metrics_csv(t for s in sessions for t in by_session[s.id]).encode()),
+    ]
+    for index, training_session in enumerate(sessions, start=1):
+        prefix = f"sessions/{index:03d}-{training_session.id[:8]}/"
+        plan += _session_plan(training_session, subject, by_session[training_session.id], prefix)
+    return subject, plan
+
+
+def zip_entries(
+    plan: ZipPlan, load_recording: Callable[[str], bytes | None]
+) -> Iterator[tuple[str, Iterable[bytes] | bytes]]:
+    """The plan's entries for ``stream_zip``; each recording is loaded only when its turn comes.
+
+    ``load_recording`` must open and close its own (read-only) transaction: it is
+    called between yields, and nothing may stay open while the consumer is away.
+    A task whose recording is missing is left out, as before.
+    """
+    for entry in plan:
+        if isinstance(entry, RecordingEntry):
+            content = load_recording(entry.task_id)
+            if content is None:
+                continue
+            yield entry.name, samples_csv_chunks(parse_recording(content))
+        else:
+            yield entry

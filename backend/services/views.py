@@ -5,10 +5,10 @@ from __future__ import annotations
 from sqlalchemy.orm import Session
 
 from backend.db.models import TaskAttempt, TrainingSession
-from backend.db.repositories.sessions import SessionRepository, TaskRepository
+from backend.db.repositories.sessions import SessionRepository, SessionScore, TaskRepository
 from backend.schemas.sessions import PhaseOut, SessionDetail, SessionOut, TaskMetricsOut, TaskOut
 
-__all__ = ["session_detail", "task_out"]
+__all__ = ["session_detail", "session_list", "session_out", "task_out"]
 
 
 def task_out(task: TaskAttempt) -> TaskOut:
@@ -37,6 +37,20 @@ def task_out(task: TaskAttempt) -> TaskOut:
     )
 
 
+def session_out(training_session: TrainingSession, score: SessionScore) -> SessionOut:
+    """A session as listed; its counts come from the repository's one score query."""
+    out = SessionOut.model_validate(training_session)
+    out.task_count, out.mean_score = score.task_count, score.mean_score
+    return out
+
+
+def session_list(session: Session, subject_id: int) -> list[SessionOut]:
+    return [
+        session_out(s, score)
+        for s, score in SessionRepository(session).scored_for_subject(subject_id)
+    ]
+
+
 def session_detail(session: Session, training_session: TrainingSession) -> SessionDetail:
     tasks = TaskRepository(session).for_session(training_session.id)
     by_phase: dict[int, list[TaskOut]] = {}
@@ -54,10 +68,6 @@ def session_detail(session: Session, training_session: TrainingSession) -> Sessi
         )
         for p in SessionRepository(session).phases(training_session.id)
     ]
-    scored = [t.score for t in tasks if t.kind == "task" and t.score is not None]
-    base = SessionOut.model_validate(training_session).model_dump()
-    base.update(
-        task_count=sum(1 for t in tasks if t.kind == "task"),
-        mean_score=sum(scored) / len(scored) if scored else None,
-    )
+    score = SessionRepository(session).score(training_session.id)
+    base = session_out(training_session, score).model_dump()
     return SessionDetail(**base, protocol=training_session.protocol_spec, phases=phases)

@@ -304,6 +304,43 @@ def test_session_report(
     assert client.get("/api/v1/sessions/nope/report", headers=therapist_headers).status_code == 404
 
 
+def test_mean_session_score_is_one_definition_everywhere(
+    client: TestClient, therapist_headers: dict[str, str], progress_subject: dict[str, Any]
+) -> None:
+    """The session list, the session view, the report and the progress dashboard give the
+    same mean score and task count for sessions with aborted attempts, retries and practice
+    runs (docs/metrics.md "Session score"). Before, the list averaged every 'task' attempt
+    (aborted ones too, with score 0) and the session view every scored one: 40 and 40 for
+    session 1 where the dashboards said 60."""
+    sid = progress_subject["subject"].id
+    expected = {0: 60.0, 1: 70.0, 2: 170 / 3}  # see the fixture's docstring
+    listed = {
+        s["id"]: s
+        for s in client.get(f"/api/v1/subjects/{sid}/sessions", headers=therapist_headers).json()
+    }
+    progress = client.get(f"/api/v1/subjects/{sid}/progress", headers=therapist_headers).json()
+    by_progress = {s["session_id"]: s["values"]["score"] for s in progress["sessions"]}
+    for k, ts in enumerate(progress_subject["sessions"]):
+        detail = client.get(f"/api/v1/sessions/{ts.id}", headers=therapist_headers).json()
+        report = client.get(f"/api/v1/sessions/{ts.id}/report", headers=therapist_headers).json()
+        means = {
+            "list": listed[ts.id]["mean_score"],
+            "session": detail["mean_score"],
+            "report": report["session"]["mean_score"],
+            "report summary": report["summary"]["mean_score"],
+            "progress": by_progress[ts.id],
+        }
+        assert means == {view: pytest.approx(expected[k], rel=1e-12) for view in means}, k
+        # counts: every 'task' attempt (aborted and retried ones included), never practice
+        counts = {
+            listed[ts.id]["task_count"],
+            detail["task_count"],
+            report["session"]["task_count"],
+            report["summary"]["n_task_attempts"],
+        }
+        assert counts == {4 if k == 2 else 3}, k
+
+
 def test_dashboards_need_staff(client: TestClient, progress_subject: dict[str, Any]) -> None:
     sid = progress_subject["subject"].id
     assert client.get(f"/api/v1/subjects/{sid}/progress").status_code == 401

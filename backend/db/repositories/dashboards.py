@@ -14,6 +14,7 @@ from sqlalchemy import and_, case, func, literal, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
+from backend.db.repositories.sessions import SCORED_ATTEMPT
 
 __all__ = ["METRIC_COLUMNS", "AssessmentRepository", "DashboardRepository"]
 
@@ -28,7 +29,8 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "efficiency_index",
 )
 
-_SCORED = and_(TaskAttempt.kind == "task", TaskAttempt.status == "completed")
+#: The session score's definition applies to every dashboard metric (docs/metrics.md).
+_SCORED = SCORED_ATTEMPT
 
 
 class DashboardRepository:

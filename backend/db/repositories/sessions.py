@@ -2,14 +2,54 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import case, func, select
+from sqlalchemy import Select, and_, case, func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Rig, SessionPhase, TaskAttempt, TrainingSession
 
-__all__ = ["RigRepository", "SessionRepository", "TaskRepository"]
+__all__ = [
+    "SCORED_ATTEMPT",
+    "RigRepository",
+    "SessionRepository",
+    "SessionScore",
+    "TaskRepository",
+]
+
+#: The attempts a session's scalars average over (docs/metrics.md, "Session score"): every
+#: completed 'task' attempt, retries included; practice runs and aborted attempts excluded.
+#: The one definition: the session list, the session view, the report and the dashboards
+#: all select through it.
+SCORED_ATTEMPT = and_(TaskAttempt.kind == "task", TaskAttempt.status == "completed")
+
+
+@dataclass(frozen=True)
+class SessionScore:
+    """A session's task-attempt count (every 'task' attempt) and mean score (None: none scored)."""
+
+    task_count: int
+    mean_score: float | None
+
+
+def _score_stats() -> Select[str, int, float | None]:
+    # count: every 'task' attempt (what the therapist sees listed); mean: SCORED_ATTEMPT only,
+    # and AVG skips attempts without a score (too short to score: metrics_error says why).
+    return (
+        select(
+            TaskAttempt.session_id,
+            func.count(TaskAttempt.id).label("n"),
+            func.avg(case((SCORED_ATTEMPT, TaskAttempt.score), else_=None)).label("mean_score"),
+        )
+        .where(TaskAttempt.kind == "task")
+        .group_by(TaskAttempt.session_id)
+    )
+
+
+def _score(n: int | None, mean: float | None) -> SessionScore:
+    return SessionScore(int(n or 0), None if mean is None else float(mean))
 
 
 class RigRepository:
@@ -61,25 +101,37 @@ class SessionRepository:
             )
         )
 
-    def for_subject(self, subject_id: int) -> list[tuple[TrainingSession, int, float | None]]:
-        """Sessions with their task count and mean task score (practice excluded)."""
-        stats = (
-            select(
-                TaskAttempt.session_id,
-                func.count(TaskAttempt.id).label("n"),
-                func.avg(TaskAttempt.score).label("mean_score"),
+    def for_subject(self, subject_id: int) -> list[TrainingSession]:
+        """The subject's sessions, oldest first."""
+        return list(
+            self.session.scalars(
+                select(TrainingSession)
+                .where(TrainingSession.subject_id == subject_id)
+                .order_by(TrainingSession.created_at, TrainingSession.id)
             )
-            .where(TaskAttempt.kind == "task")
-            .group_by(TaskAttempt.session_id)
-            .subquery()
         )
+
+    def scored_for_subject(self, subject_id: int) -> list[tuple[TrainingSession, SessionScore]]:
+        """The subject's sessions, oldest first, each with its ``SessionScore``."""
+        stats = _score_stats().subquery()
         rows = self.session.execute(
             select(TrainingSession, stats.c.n, stats.c.mean_score)
             .outerjoin(stats, stats.c.session_id == TrainingSession.id)
             .where(TrainingSession.subject_id == subject_id)
             .order_by(TrainingSession.created_at, TrainingSession.id)
         )
-        return [(s, int(n or 0), None if m is None else float(m)) for s, n, m in rows]
+        return [(s, _score(n, m)) for s, n, m in rows]
+
+    def scores(self, session_ids: Sequence[str]) -> dict[str, SessionScore]:
+        """``SessionScore`` per session id (a session without task attempts: 0 and None)."""
+        rows = self.session.execute(
+            _score_stats().where(TaskAttempt.session_id.in_(list(session_ids)))
+        )
+        found = {sid: _score(n, m) for sid, n, m in rows}
+        return {sid: found.get(sid, SessionScore(0, None)) for sid in session_ids}
+
+    def score(self, session_id: str) -> SessionScore:
+        return self.scores([session_id])[session_id]
 
     def next_for_rig(self, rig_id: int) -> TrainingSession | None:
         """The session the rig should run: one already started, else the oldest scheduled."""
