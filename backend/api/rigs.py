@@ -191,7 +191,9 @@ async def upload_task(
     clock: ClockDep,
     settings: SettingsDep,
     store: RecordingStoreDep,
-    idempotency_key: Annotated[str, Header(alias="Idempotency-Key", min_length=36, max_length=36)],
+    idempotency_key: Annotated[
+        str, Header(alias="Idempotency-Key", pattern=r"^[0-9A-Fa-f-]{36}$", description="Task UUID")
+    ],
     content_sha256: Annotated[str | None, Header(alias="X-Content-SHA256", max_length=64)] = None,
 ) -> TaskUploadResult:
     """One finished task: a Parquet recording with its metadata (docs/upload-protocol.md).

@@ -186,3 +186,19 @@ def test_pages_that_disagree_with_the_footer_are_refused() -> None:
     assert decode_recording(read_footer(body), max_rows=1000).n_samples == 1000
     with pytest.raises(RecordingError, match="at most 999"):
         decode_recording(read_footer(body), max_rows=999)
+
+
+def test_idempotency_key_must_look_like_a_uuid(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+    db_session: Session,
+) -> None:
+    _, body = make_task_body(scheduled["id"])
+    response = client.post(
+        "/api/v1/rig/tasks",
+        content=body,
+        headers={**rig_headers, "Idempotency-Key": "x" * 36},
+    )
+    _refused(response, "Idempotency-Key")
+    assert _count(db_session) == 0
