@@ -2915,6 +2915,8 @@ export type UploadTaskApiV1RigTasksPostData = {
     headers: {
         /**
          * Idempotency-Key
+         *
+         * Task UUID
          */
         'Idempotency-Key': string;
         /**
