@@ -32,6 +32,7 @@ from gateway.session.backend_client import (
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox
 from gateway.session.recording import build_recording
+from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner
 from gateway.session.sim_hooks import VirtualSubjectHooks
 from gateway.session.uploader import Uploader
@@ -205,11 +206,18 @@ async def flush_outbox(
 
     outbox = Outbox(outbox_dir)
     recovered = recover_interrupted_tasks(TaskJournal(outbox_dir / "inflight"), outbox)
+    # A session the crashed gateway was running is reported interrupted, after its tasks.
+    reports = SessionReports(outbox_dir / "reports")
+    reports.recover()
     client = BackendClient(backend_url, token)
     try:
-        uploader = Uploader(outbox, client)
+        uploader = Uploader(outbox, client, reports=reports)
         for _ in range(max_rounds):
-            if await uploader.run_once() and outbox.status().count == 0:
+            if (
+                await uploader.run_once()
+                and outbox.status().count == 0
+                and not reports.pending()
+            ):
                 break
             await asyncio.sleep(0.5)
     finally:
@@ -218,6 +226,7 @@ async def flush_outbox(
     return {
         "recovered": recovered,
         "uploaded": uploader.uploaded,
+        "sessions_reported": uploader.reported,
         "outbox_left": status.count,
         "rejected": status.rejected,
     }

@@ -220,3 +220,32 @@ async def test_a_start_naming_a_subject_without_a_backend_is_refused(tmp_path: P
         await r.close()
     finally:
         await gw.stop()
+
+
+async def test_flush_outbox_reports_the_session_a_crash_left_running(tmp_path: Path) -> None:
+    """`python -m gateway flush-outbox` after a crash: the kept tasks, then the session's end."""
+    from backend.db.migrate import upgrade
+    from backend.db.models import TrainingSession
+    from backend.db.session import create_db_engine, make_session_factory
+    from gateway.batch import flush_outbox
+    from tests.live_backend import seed_rig_and_session, start_backend
+
+    database_url = f"sqlite:///{tmp_path / 'duet.db'}"
+    upgrade(database_url)
+    token, session_id = seed_rig_and_session(database_url)
+    outbox_dir = tmp_path / "outbox"
+    SessionReports(outbox_dir / "reports").begin(session_id)  # then kill -9
+    backend = start_backend(database_url)
+    try:
+        summary = await flush_outbox(backend.url, token, outbox_dir)
+    finally:
+        backend.stop()
+    assert summary["sessions_reported"] == 1 and summary["outbox_left"] == 0
+    engine = create_db_engine(database_url)
+    try:
+        with make_session_factory(engine)() as s:
+            row = s.get(TrainingSession, session_id)
+            assert row is not None and row.status == "interrupted"
+            assert row.status_reason == RESTART_REASON and row.interrupted_at is not None
+    finally:
+        engine.dispose()
