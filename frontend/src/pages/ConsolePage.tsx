@@ -18,7 +18,8 @@ import {
   type Session,
 } from '../live/api';
 import { linkStatusText } from '../live/link';
-import { PROTOCOL_TEMPLATES, type StateMessage } from '../live/protocol';
+import { PROTOCOL_TEMPLATES } from '../live/protocol';
+import { recordingText } from '../live/recording';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
@@ -48,26 +49,6 @@ function limitsText(limits: Record<string, number> | undefined): string | null {
   if (!limits) return null;
   const g = (k: string) => (typeof limits[k] === 'number' ? `${limits[k]}°` : '?');
   return `left handle ${g('theta_1_min_deg')} … ${g('theta_1_max_deg')}; right handle ${g('theta_2_min_deg')} … ${g('theta_2_max_deg')}`;
-}
-
-function recordingText(
-  p: StateMessage['protocol'] | undefined,
-  running: boolean,
-  scheduled: boolean,
-  subject: Subject | undefined,
-  rig: Rig | undefined,
-): { recorded: boolean; text: string } {
-  if (running && p) {
-    return p.recorded
-      ? { recorded: true, text: `Recording session ${p.session_id?.slice(0, 8) ?? ''}: every task is kept.` }
-      : { recorded: false, text: 'Practice run: not recorded. Nothing from this run is kept.' };
-  }
-  if (scheduled) return { recorded: true, text: 'Recorded: runs the scheduled session.' };
-  if (subject) {
-    const where = rig ? ` on ${rig.name}` : " on this gateway's rig";
-    return { recorded: true, text: `Recorded as a session for ${subject.code}${where}.` };
-  }
-  return { recorded: false, text: 'Practice run: not recorded. Choose a subject to record a session.' };
 }
 
 /** The chosen rig's rejected uploads with the backend's reasons (newest first). */
@@ -208,7 +189,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
 
   // Said before Start: a run with a subject is always recorded; without one it is practice.
   // A dead gateway's last state is not a run in progress (the rig panel says offline).
-  const recording = recordingText(p, running && connected, Boolean(scheduledId), subject, rig);
+  const recording = recordingText(p, running && connected, Boolean(scheduledId), subject?.code, rig?.name);
 
   // A scheduled session reaches the gateway with its next heartbeat: keep asking until it runs.
   useEffect(() => {
