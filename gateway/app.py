@@ -570,7 +570,10 @@ class GatewayApp:
             ],
             # The faults since the last reset (the backend keeps the last report).
             "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status,
-                       "faults": [f.model_dump(mode="json") for f in self._faults]},
+                       "faults": [f.model_dump(mode="json") for f in self._faults],
+                       # The rig's hard limits (settings ∩ firmware): the backend
+                       # schedules sessions inside them.
+                       "position_limits_deg": self.hard_envelope.to_deg()},
         }
 
     async def _refresh_outbox(self) -> None:

@@ -29,12 +29,14 @@ __all__ = [
     "assignment_for",
     "create_session",
     "get_session",
+    "reported_rig_limits",
     "session_envelope",
     "set_status",
     "subject_rom_deg",
 ]
 
 _FINAL = ("completed", "aborted")
+_LIMIT_KEYS = tuple(f"theta_{k}_{b}_deg" for k in (1, 2) for b in ("min", "max"))
 
 
 def _require_rom(subject: Subject) -> NoReturn:
@@ -50,8 +52,25 @@ def _require_rom(subject: Subject) -> NoReturn:
     )
 
 
+def reported_rig_limits(rig: Rig) -> dict[str, float] | None:
+    """The hard limits the rig's gateway last reported (heartbeat ``detail.position_limits_deg``:
+    its settings ∩ its firmware's), or None if it has not (or sent something malformed)."""
+    detail = (rig.last_status or {}).get("detail")
+    raw = detail.get("position_limits_deg") if isinstance(detail, dict) else None
+    if not isinstance(raw, dict):
+        return None
+    try:
+        Envelope.from_deg(raw)  # every bound present, numeric, finite, ordered
+    except EnvelopeError:
+        return None
+    return {k: float(raw[k]) for k in _LIMIT_KEYS}
+
+
 def session_envelope(
-    subject: Subject, requested: PositionLimits | None, rig_limits: Envelope | None = None
+    subject: Subject,
+    requested: PositionLimits | None,
+    rig_limits: Envelope | None = None,
+    reported: dict[str, float] | None = None,
 ) -> dict[str, float]:
     """The session's envelope, ``theta_*_deg``: rig ∩ the subject's range of motion ∩
     ``requested`` (SPEC §3, §8).
@@ -59,9 +78,19 @@ def session_envelope(
     Only ever narrows (training.envelope); each bound is one of the given
     values exactly. 422 for requested limits the rig cannot do, for a subject
     with neither a complete range of motion nor requested limits, and for
-    layers that share no range.
+    layers that share no range. ``reported``: the rig's own report of its hard
+    limits (:func:`reported_rig_limits`), which narrows ``rig_limits`` further.
     """
-    rig = rig_limits or DEFAULT_RIG_ENVELOPE
+    try:
+        rig_deg = intersect_deg([
+            ("rig limits (DUET_RIG_POSITION_*_DEG)", (rig_limits or DEFAULT_RIG_ENVELOPE).to_deg()),
+            ("the rig's reported hard limits", reported),
+        ])
+    except EnvelopeError as exc:
+        raise FieldValidationError(
+            f"The rig cannot run sessions: {exc}", fields={"rig_id": str(exc)}
+        ) from None
+    rig = Envelope.from_deg(rig_deg)
     if requested is not None:
         values = requested.model_dump()
         errors = angles_outside(
@@ -79,7 +108,7 @@ def session_envelope(
         _require_rom(subject)
     try:
         return intersect_deg([
-            ("rig limits", rig.to_deg()),
+            ("rig limits", rig_deg),
             ("subject range of motion", subject_rom),
             ("session limits", requested.model_dump() if requested else None),
         ])
@@ -130,7 +159,9 @@ def create_session(
                 fields={"protocol_name": "one of " + ", ".join(sorted(TEMPLATES))},
             )
         protocol = TEMPLATES[body.protocol_name]
-    envelope = session_envelope(subject, body.position_limits, rig_limits)
+    envelope = session_envelope(
+        subject, body.position_limits, rig_limits, reported_rig_limits(rig)
+    )
     _check_peaks(protocol, envelope)
     training_session = TrainingSession(
         id=str(uuid.uuid4()),

@@ -184,6 +184,28 @@ def test_the_assignment_carries_the_subject_rom_and_the_intersection(
     assert assignment["subject_rom"] == _limits(-10, 90, -5, 100)
 
 
+def test_the_rigs_reported_hard_limits_narrow_what_it_can_do(
+    client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
+) -> None:
+    """The gateway reports settings ∩ firmware limits in its heartbeat; sessions fit them."""
+    beat = client.post("/api/v1/rig/heartbeat", json={
+        "gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 0,
+        "detail": {"position_limits_deg": _limits(-10, 120, -10, 120)}},
+        headers={"Authorization": f"Bearer {rig['token']}"})
+    assert beat.status_code == 200, beat.text
+    sid = client.post("/api/v1/subjects", json={"code": _code(), **_rom(-20, 140, -20, 140)},
+                      headers=therapist_headers).json()["id"]
+    body = {"subject_id": sid, "rig_id": rig["id"], "protocol_name": "quick-demo"}
+    r = client.post("/api/v1/sessions", json={**body, "position_limits": _limits(0, 130, 0, 100)},
+                    headers=therapist_headers)
+    assert r.status_code == 422, r.text
+    assert r.json()["error"]["fields"] == {
+        "position_limits.theta_1_max_deg": "130° lies outside what the rig can do [-10, 120]°"}
+    ok = client.post("/api/v1/sessions", json=body, headers=therapist_headers)
+    assert ok.status_code == 201, ok.text
+    assert ok.json()["position_limits"] == _limits(-10, 120, -10, 120)
+
+
 def test_limits_sharing_no_range_are_422(
     client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
 ) -> None:

@@ -169,6 +169,9 @@ def test_limits_the_firmware_reports_narrow_the_rig(tmp_path: Path) -> None:
     limits = gw._session_limits(Assignment("s", "S", {}, _deg_limits(-180, 180, -180, 180),
                                            None, None))
     assert limits.envelope == Envelope.symmetric_deg(-5.0, 120.0)
+    # ... and the backend hears them with every heartbeat, to schedule inside them.
+    assert gw._heartbeat_state()["detail"]["position_limits_deg"] == _deg_limits(
+        -5.0, 120.0, -5.0, 120.0)
 
 
 # ------------------------------------------------------ serial LIMITS frame
