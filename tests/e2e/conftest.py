@@ -50,7 +50,11 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     server.stop()
 
 
-@pytest.fixture(scope="session")
+# Module scope, not session: Playwright's sync API keeps an asyncio loop running
+# in this thread while it is open, and every async test collected after the
+# browser tests (tests/gateway) would fail with "asyncio.run() cannot be called
+# from a running event loop".
+@pytest.fixture(scope="module")
 def browser(chromium_path_session: str) -> Iterator[Any]:
     from playwright.sync_api import sync_playwright
 
