@@ -65,7 +65,9 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
   );
 
   const romInput = (name: NumberField, label: string) =>
-    numberInput(name, label, '−180 to 180', { min: -180, max: 180, step: 'any' });
+    // The rig's hard limits (DUET_RIG_POSITION_*_DEG) bound these; the backend
+    // knows them and names the field when a value lies outside.
+    numberInput(name, label, 'within the rig', { min: -180, max: 180, step: 'any' });
 
   return (
     // noValidate: the backend is the judge; its 422 messages appear beside the fields.
@@ -114,7 +116,10 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
 
       <fieldset>
         <legend>Range of motion</legend>
-        <p className="fieldset__hint">Degrees. On each side the minimum must be less than the maximum.</p>
+        <p className="fieldset__hint">
+          Degrees. On each side the minimum must be less than the maximum, and both within what the rig can do
+          (its hard limits): the rig never moves beyond them, whatever is recorded here.
+        </p>
         <div className="grid grid--4">
           {romInput('rom_left_min_deg', 'Left min (°)')}
           {romInput('rom_left_max_deg', 'Left max (°)')}
