@@ -36,8 +36,8 @@ from backend.api.guard import RequestGuard
 from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory
-from backend.errors import NotFound, install_error_handlers
-from backend.recordings.store import RecordingStore, open_recording_store
+from backend.errors import NotFound, error_response, install_error_handlers
+from backend.recordings.store import RecordingStore, RecordingStoreError, open_recording_store
 from backend.schemas.common import ErrorBody
 from backend.services.users import ensure_admin
 from backend.settings import Settings, get_settings
@@ -109,6 +109,7 @@ def create_app(
     app.state.clock = clock
     app.state.recording_store = recording_store or open_recording_store(settings)
     install_error_handlers(app)
+    _install_recording_store_handler(app)
     # Inside the security-headers middleware, so its 401/413 answers carry them too.
     app.add_middleware(
         RequestGuard,
@@ -160,6 +161,24 @@ async def _sweep_forever(app: FastAPI) -> None:
             continue
         if n:
             log.warning("%d session(s) interrupted: their gateway stopped heartbeating", n)
+
+
+def _install_recording_store_handler(app: FastAPI) -> None:
+    """A stored recording that is gone or damaged is a clear 503, not a bare 500.
+
+    The request was fine; the deployment lost data. Staff get the usual error body
+    with what to do; the hash and the store path go to the log for the administrator.
+    """
+
+    @app.exception_handler(RecordingStoreError)
+    async def _recording_unavailable(_request: Request, exc: RecordingStoreError) -> Response:
+        log.error("recording store: %s", exc)
+        return error_response(
+            503,
+            "recording_unavailable",
+            "A stored recording is missing or damaged, so it cannot be served. "
+            "An administrator can restore it from a backup (python -m backend restore).",
+        )
 
 
 def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:

@@ -303,3 +303,55 @@ def test_migration_without_a_given_store_uses_the_settings(
         get_settings.cache_clear()
     sha256 = hashlib.sha256(body).hexdigest()
     assert FileRecordingStore(tmp_path / "from-env").get(sha256) == body
+
+
+@pytest.mark.parametrize("damage", ["missing", "corrupt"])
+def test_a_lost_recording_is_a_clear_503_not_a_500(
+    client: TestClient,
+    admin_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    app: Any,
+    damage: str,
+) -> None:
+    rig = client.post("/api/v1/rigs", json={"name": f"rig-{damage}"}, headers=admin_headers).json()
+    subject = client.post(
+        "/api/v1/subjects",
+        json={
+            "code": f"LOST-{damage}",
+            "rom_left_min_deg": -10,
+            "rom_left_max_deg": 90,
+            "rom_right_min_deg": -5,
+            "rom_right_max_deg": 100,
+        },
+        headers=therapist_headers,
+    ).json()
+    scheduled = client.post(
+        "/api/v1/sessions",
+        json={"subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
+        headers=therapist_headers,
+    ).json()
+    task_id, body = make_task_body(scheduled["id"])
+    sha256 = hashlib.sha256(body).hexdigest()
+    uploaded = client.post(
+        "/api/v1/rig/tasks",
+        content=body,
+        headers={
+            "Authorization": f"Bearer {rig['token']}",
+            "Idempotency-Key": task_id,
+            "X-Content-SHA256": sha256,
+            "Content-Type": "application/vnd.apache.parquet",
+        },
+    )
+    assert uploaded.status_code == 200, uploaded.text
+    path = app.state.recording_store.path(sha256)
+    if damage == "missing":
+        path.unlink()
+    else:
+        path.write_bytes(b"not what was stored")
+
+    r = client.get(f"/api/v1/tasks/{task_id}/samples?max_points=10", headers=therapist_headers)
+    assert r.status_code == 503, r.text
+    error = r.json()["error"]
+    assert error["code"] == "recording_unavailable"
+    assert "backup" in error["message"]
+    assert str(path) not in r.text  # the store's layout stays in the server's log
