@@ -17,6 +17,7 @@ from fastapi import Depends, Request
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.db.repositories.liveness import LivenessRepository
+from backend.db.session import read_only_session
 from backend.services.liveness import ACTIVE_STATUSES, interrupt_stale_sessions
 
 __all__ = ["FreshSessions", "sweep_now"]
@@ -27,7 +28,9 @@ def sweep_now(
 ) -> int:
     """Interrupt sessions on silent rigs in a transaction of its own; returns how many."""
     cutoff = now - timedelta(seconds=timeout_s)
-    with factory() as probe:
+    # The probe only reads: a read-only session, so it takes no write lock on SQLite
+    # (every session read runs it; it must not queue behind an upload).
+    with read_only_session(factory) as probe:
         if not LivenessRepository(probe).any_active_on_silent_rigs(ACTIVE_STATUSES, cutoff):
             return 0
     with factory() as session, session.begin():
