@@ -191,12 +191,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   // A dead gateway's last state is not a run in progress (the rig panel says offline).
   const recording = recordingText(p, running && connected, Boolean(scheduledId), subject?.code, rig?.name);
 
+  const runningText = session ? `Session ${session.id.slice(0, 8)} running.` : null;
   // A scheduled session reaches the gateway with its next heartbeat: keep asking until it runs.
   useEffect(() => {
     if (pickupUntil === null || !session) return;
     if (running) {
       setPickupUntil(null);
-      setStatus(`Session ${session.id.slice(0, 8)} running.`);
+      setStatus(runningText);
       return;
     }
     const id = setInterval(() => {
@@ -210,7 +211,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       client.send({ type: 'start_protocol', protocol: session.protocol_name, session_id: session.id });
     }, 1000);
     return () => clearInterval(id);
-  }, [pickupUntil, session, running, client]);
+  }, [pickupUntil, session, running, client, runningText]);
 
   const start = useCallback(async () => {
     setApiError(null);
@@ -278,6 +279,11 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
 
   const rigError = snap.error;
   const interrupted = watched?.status === 'interrupted' ? watched : null;
+  // "Session … running." must not outlive the run: an interruption (or the run's end)
+  // replaces it, so the therapist never reads "running" under "interrupted".
+  useEffect(() => {
+    if (interrupted || !running) setStatus((current) => (current === runningText ? null : current));
+  }, [interrupted, running, runningText]);
   const loop = state?.loop;
   const comms = loop?.comms;
   const pickingUp = pickupUntil !== null;
