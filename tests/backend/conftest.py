@@ -23,6 +23,12 @@ def settings(database_url: str, tmp_path: Path) -> Settings:
         database_url=database_url,
         secret_key=TEST_SECRET,
         recordings_dir=tmp_path / "recordings",
+        # These apps share the test's one connection (rolled back at the end), so the
+        # lifespan's periodic sweep would use it from another thread mid-request and
+        # break the request's SAVEPOINT (seen under schemathesis on PostgreSQL). The
+        # sweep itself is tested directly with a fake clock, on reads, and against
+        # real servers (test_session_liveness, test_gateway_crash_report).
+        session_sweep_period_s=1e9,
     )
 
 
