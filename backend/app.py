@@ -31,11 +31,16 @@ from backend.api import (
     subjects,
     users,
 )
-from backend.api.deps import SESSION_COOKIE, get_current_rig, get_current_user
+from backend.api.deps import (
+    SESSION_COOKIE,
+    credential_is_live,
+    get_current_rig,
+    get_current_user,
+)
 from backend.api.guard import RequestGuard
 from backend.api.liveness import sweep_now
 from backend.db.base import utcnow
-from backend.db.session import create_db_engine, make_session_factory
+from backend.db.session import create_db_engine, make_session_factory, read_only_session
 from backend.errors import NotFound, error_response, install_error_handlers
 from backend.recordings.store import RecordingStore, RecordingStoreError, open_recording_store
 from backend.schemas.common import ErrorBody
@@ -121,6 +126,8 @@ def create_app(
         max_body_bytes=settings.max_body_bytes,
         max_upload_bytes=settings.max_upload_bytes,
         large_endpoints=(rigs.upload_task,),
+        # ...and 401 before their body is read when the credential is not live.
+        credential_is_live=lambda token: _credential_is_live(app, token),
     )
 
     @app.middleware("http")
@@ -161,6 +168,14 @@ async def _sweep_forever(app: FastAPI) -> None:
             continue
         if n:
             log.warning("%d session(s) interrupted: their gateway stopped heartbeating", n)
+
+
+def _credential_is_live(app: FastAPI, token: str) -> bool:
+    """The guard's question, in its own short read-only unit of work (no write lock)."""
+    with read_only_session(app.state.session_factory) as session:
+        return credential_is_live(
+            session, app.state.settings.secret_key, app.state.clock(), token
+        )
 
 
 def _install_recording_store_handler(app: FastAPI) -> None:

@@ -30,6 +30,7 @@ __all__ = [
     "SessionDep",
     "SettingsDep",
     "StaffUser",
+    "credential_is_live",
     "require_roles",
 ]
 
@@ -94,6 +95,21 @@ def get_current_user(
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def credential_is_live(session: Session, secret_key: str, now: datetime, token: str) -> bool:
+    """Whether a bearer token or session cookie names a live user session or rig.
+
+    The request guard asks this before a protected route's body is read; the
+    route's own dependency (get_current_user / get_current_rig) still decides who
+    the caller is and what they may do.
+    """
+    from backend.db.repositories.sessions import RigRepository
+
+    digest = token_digest(secret_key, token)
+    if token.startswith("rig_"):
+        return RigRepository(session).by_token_hash(digest) is not None
+    return AuthSessionRepository(session).active_user(digest, now) is not None
 
 
 def require_roles(*roles: Role) -> Callable[[User], User]:

@@ -7,9 +7,10 @@ any of that:
 
 * a protected route (one that depends on an authenticating dependency: the signed-in
   user or the rig token) called with no credential at all (no Authorization header,
-  no session cookie) gets 401 without a byte of its body read; a present but
-  invalid credential is judged by the route as before, its body bounded by the
-  limit below;
+  no session cookie) gets 401 without a byte of its body read; so does one whose
+  credential is not live (unknown, expired, revoked, retired rig), checked with
+  ``credential_is_live`` in a worker thread before any body is read (only where a
+  body can come: GET, HEAD and OPTIONS are left to the route);
 * a body larger than the limit gets 413: at once when Content-Length says so,
   otherwise (chunked) as soon as the bytes received pass the limit. Task uploads
   (``large_endpoints``) have their own, larger limit.
@@ -24,6 +25,7 @@ import logging
 from collections.abc import Callable, Collection
 from typing import Any
 
+import anyio.to_thread
 from fastapi.dependencies.models import Dependant
 from fastapi.routing import RouteContext, iter_route_contexts
 from starlette.requests import cookie_parser
@@ -48,6 +50,7 @@ class RequestGuard:
         max_body_bytes: int,
         max_upload_bytes: int,
         large_endpoints: Collection[Callable[..., Any]] = (),
+        credential_is_live: Callable[[str], bool] | None = None,
     ) -> None:
         self.app = app
         self.routes = routes  # the app's own list, complete by the first request
@@ -57,6 +60,7 @@ class RequestGuard:
         self.max_body_bytes = max_body_bytes
         self.max_upload_bytes = max_upload_bytes
         self.large_endpoints = frozenset(large_endpoints)
+        self.credential_is_live = credential_is_live
         self._protected: dict[int, bool] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -64,15 +68,18 @@ class RequestGuard:
             await self.app(scope, receive, send)
             return
         route = self._route(scope)
-        if (
-            route is not None
-            and self._needs_credentials(route)
-            and not self._has_credentials(scope)
-        ):
-            await error_response(
-                401, "unauthorized", "Not signed in", headers={"WWW-Authenticate": "Bearer"}
-            )(scope, receive, send)
-            return
+        if route is not None and self._needs_credentials(route):
+            token = self._credential(scope)
+            if token is None:
+                await _unauthorized("Not signed in")(scope, receive, send)
+                return
+            if (
+                self.credential_is_live is not None
+                and scope["method"] not in _BODILESS_METHODS
+                and not await anyio.to_thread.run_sync(self.credential_is_live, token)
+            ):
+                await _unauthorized("Session expired or invalid")(scope, receive, send)
+                return
         limit = (
             self.max_upload_bytes
             if route is not None and route.endpoint in self.large_endpoints
@@ -139,11 +146,16 @@ class RequestGuard:
             )
         return self._protected[key]
 
-    def _has_credentials(self, scope: Scope) -> bool:
-        if _header(scope, b"authorization"):
-            return True
+    def _credential(self, scope: Scope) -> str | None:
+        # As deps.request_token reads it: a Bearer token, else the session cookie.
+        authorization = _header(scope, b"authorization")
+        if authorization:
+            scheme, _, token = authorization.partition(" ")
+            if scheme.lower() == "bearer" and token.strip():
+                return token.strip()
         cookie = _header(scope, b"cookie")
-        return cookie is not None and bool(cookie_parser(cookie).get(self.session_cookie))
+        value = cookie_parser(cookie).get(self.session_cookie) if cookie else None
+        return value or None
 
 
 def _depends_on(dependant: Dependant, calls: frozenset[Callable[..., Any]]) -> bool:
@@ -161,6 +173,13 @@ def _header(scope: Scope, name: bytes) -> str | None:
         if key == name:
             return str(value.decode("latin-1"))
     return None
+
+
+_BODILESS_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+
+def _unauthorized(message: str) -> Any:
+    return error_response(401, "unauthorized", message, headers={"WWW-Authenticate": "Bearer"})
 
 
 def _too_large(limit: int) -> Any:

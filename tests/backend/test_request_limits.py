@@ -136,16 +136,37 @@ async def test_unauthenticated_body_is_never_read(
     assert body.pulled == 0
 
 
-async def test_invalid_credential_reads_at_most_the_limit(
-    app: FastAPI, client: TestClient, settings: Any
+@pytest.mark.parametrize("declare_length", [True, False])
+@pytest.mark.parametrize(
+    "credential",
+    [
+        {"Authorization": "Bearer not-a-session"},
+        {"Authorization": "Bearer rig_not-a-rig"},
+        {"Cookie": "duet_session=not-a-session"},
+    ],
+    ids=["bearer", "rig-token", "cookie"],
+)
+async def test_invalid_credential_body_is_never_read(
+    app: FastAPI, client: TestClient, credential: dict[str, str], declare_length: bool
 ) -> None:
-    bogus = {"Authorization": "Bearer not-a-session"}
     body = Body(200 * MiB)
-    status, _ = await call(app, "POST", "/api/v1/subjects", body, bogus, declare_length=False)
-    assert status == 413
-    assert body.pulled * body.chunk <= settings.max_body_bytes + body.chunk
-    small = client.post("/api/v1/subjects", json=SUBJECT, headers=bogus)
+    status, payload = await call(
+        app, "POST", "/api/v1/subjects", body, credential, declare_length=declare_length
+    )
+    assert status == 401
+    assert _error(payload, 401)["message"] == "Session expired or invalid"
+    assert body.pulled == 0
+    small = client.post("/api/v1/subjects", json=SUBJECT, headers=credential)
     assert small.status_code == 401
+
+
+async def test_signed_out_session_body_is_never_read(
+    app: FastAPI, client: TestClient, admin_headers: dict[str, str]
+) -> None:
+    assert client.post("/api/v1/auth/logout", headers=admin_headers).status_code == 204
+    body = Body(200 * MiB)
+    status, _ = await call(app, "POST", "/api/v1/subjects", body, admin_headers)
+    assert status == 401 and body.pulled == 0
 
 
 async def test_task_uploads_have_their_own_larger_limit(
