@@ -81,18 +81,19 @@ def test_a_failed_write_leaves_no_object(tmp_path: Path, monkeypatch: pytest.Mon
     assert [p for p in tmp_path.rglob("*") if p.is_file()] == []
 
 
-def test_upload_stores_bytes_in_the_store_and_only_metadata_in_the_database(
+def upload_one_task(
     client: TestClient,
     admin_headers: dict[str, str],
     therapist_headers: dict[str, str],
-    db_session: Session,
-    app: Any,
-) -> None:
-    rig = client.post("/api/v1/rigs", json={"name": "rig-store"}, headers=admin_headers).json()
+    name: str,
+) -> tuple[str, bytes]:
+    """Register a rig, add a subject, schedule a session and upload one task through the
+    API; returns (task id, the uploaded bytes)."""
+    rig = client.post("/api/v1/rigs", json={"name": f"rig-{name}"}, headers=admin_headers).json()
     subject = client.post(
         "/api/v1/subjects",
         json={
-            "code": "ST-1",
+            "code": name.upper(),
             "rom_left_min_deg": -10,
             "rom_left_max_deg": 90,
             "rom_right_min_deg": -5,
@@ -111,18 +112,29 @@ def test_upload_stores_bytes_in_the_store_and_only_metadata_in_the_database(
     ).json()
     assert "id" in scheduled, scheduled
     task_id, body = make_task_body(scheduled["id"])
-    sha256 = hashlib.sha256(body).hexdigest()
     r = client.post(
         "/api/v1/rig/tasks",
         content=body,
         headers={
             "Authorization": f"Bearer {rig['token']}",
             "Idempotency-Key": task_id,
-            "X-Content-SHA256": sha256,
+            "X-Content-SHA256": hashlib.sha256(body).hexdigest(),
             "Content-Type": "application/vnd.apache.parquet",
         },
     )
     assert r.status_code == 200, r.text
+    return task_id, body
+
+
+def test_upload_stores_bytes_in_the_store_and_only_metadata_in_the_database(
+    client: TestClient,
+    admin_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    db_session: Session,
+    app: Any,
+) -> None:
+    task_id, body = upload_one_task(client, admin_headers, therapist_headers, "st-1")
+    sha256 = hashlib.sha256(body).hexdigest()
     row = db_session.get(Recording, task_id)
     assert row is not None and row.sha256 == sha256 and row.size_bytes == len(body)
     assert "content" not in sa.inspect(Recording).columns
@@ -313,36 +325,8 @@ def test_a_lost_recording_is_a_clear_503_not_a_500(
     app: Any,
     damage: str,
 ) -> None:
-    rig = client.post("/api/v1/rigs", json={"name": f"rig-{damage}"}, headers=admin_headers).json()
-    subject = client.post(
-        "/api/v1/subjects",
-        json={
-            "code": f"LOST-{damage}",
-            "rom_left_min_deg": -10,
-            "rom_left_max_deg": 90,
-            "rom_right_min_deg": -5,
-            "rom_right_max_deg": 100,
-        },
-        headers=therapist_headers,
-    ).json()
-    scheduled = client.post(
-        "/api/v1/sessions",
-        json={"subject_id": subject["id"], "rig_id": rig["id"], "protocol_name": "quick-demo"},
-        headers=therapist_headers,
-    ).json()
-    task_id, body = make_task_body(scheduled["id"])
+    task_id, body = upload_one_task(client, admin_headers, therapist_headers, f"lost-{damage}")
     sha256 = hashlib.sha256(body).hexdigest()
-    uploaded = client.post(
-        "/api/v1/rig/tasks",
-        content=body,
-        headers={
-            "Authorization": f"Bearer {rig['token']}",
-            "Idempotency-Key": task_id,
-            "X-Content-SHA256": sha256,
-            "Content-Type": "application/vnd.apache.parquet",
-        },
-    )
-    assert uploaded.status_code == 200, uploaded.text
     path = app.state.recording_store.path(sha256)
     if damage == "missing":
         path.unlink()
