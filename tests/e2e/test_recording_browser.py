@@ -26,15 +26,14 @@ live_stack = gateway_fixtures.live_stack
 gateway_factory = gateway_fixtures.gateway_factory
 gateway = gateway_fixtures.gateway
 
-SHOTS = Path("/tmp/duet-shots")  # screenshots of the walk, outside the repo
-
-
 def shot(page: Any, name: str) -> None:
+    """Screenshots of the walk, only when asked: DUET_SCREENSHOTS=<directory>."""
     import os
 
-    if os.environ.get("DUET_SCREENSHOTS"):
-        SHOTS.mkdir(exist_ok=True)
-        page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+    directory = os.environ.get("DUET_SCREENSHOTS")
+    if directory:
+        Path(directory).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(directory) / f"{name}.png"), full_page=True)
 
 
 def open_console(page: Any, stack: LiveStack) -> None:
