@@ -36,6 +36,7 @@ __all__ = [
     "OutboxStatus",
     "RejectedEntry",
     "RejectedSummary",
+    "atomic_write",
 ]
 
 log = logging.getLogger("gateway.outbox")
@@ -126,8 +127,8 @@ class Outbox:
             "attempts": 0,
             "last_error": None,
         }
-        _atomic_write(data_path, body)
-        _atomic_write(self._meta_path(task_id), json.dumps(meta).encode())
+        atomic_write(data_path, body)
+        atomic_write(self._meta_path(task_id), json.dumps(meta).encode())
         return OutboxEntry(task_id, data_path, sha, queued_at, 0, session_id)
 
     def pending(self) -> list[OutboxEntry]:
@@ -142,7 +143,7 @@ class Outbox:
         meta = json.loads(self._meta_path(entry.task_id).read_text())
         meta["attempts"] = int(meta.get("attempts", 0)) + 1
         meta["last_error"] = error
-        _atomic_write(self._meta_path(entry.task_id), json.dumps(meta).encode())
+        atomic_write(self._meta_path(entry.task_id), json.dumps(meta).encode())
 
     def confirm(self, entry: OutboxEntry, echoed_sha256: str) -> bool:
         """Delete the local copy only when the backend echoed our checksum."""
@@ -161,7 +162,7 @@ class Outbox:
             meta["rejected_reason"] = reason
             meta["rejected_at"] = self._clock()
             meta["size_bytes"] = size
-            _atomic_write(self.rejected_dir / f"{entry.task_id}.json", json.dumps(meta).encode())
+            atomic_write(self.rejected_dir / f"{entry.task_id}.json", json.dumps(meta).encode())
             self._meta_path(entry.task_id).unlink(missing_ok=True)
             rejected = self._load_rejected()
             rejected.append(_rejected_entry(meta, size))
@@ -244,7 +245,7 @@ class Outbox:
             )
             record = {"count": int(record.get("count", 0)) + len(evicted),
                       "recent": recent[-_EVICTIONS_KEPT:]}
-            _atomic_write(self.rejected_dir / "evicted.json", json.dumps(record).encode())
+            atomic_write(self.rejected_dir / "evicted.json", json.dumps(record).encode())
 
     def _read_evictions(self) -> dict[str, Any]:
         try:
@@ -289,7 +290,7 @@ class Outbox:
                     "attempts": 0,
                     "last_error": None,
                 }
-                _atomic_write(self._meta_path(data_path.stem), json.dumps(meta).encode())
+                atomic_write(self._meta_path(data_path.stem), json.dumps(meta).encode())
 
 
 def _rejected_entry(meta: dict[str, object], size: int) -> RejectedEntry:
@@ -304,7 +305,8 @@ def _rejected_entry(meta: dict[str, object], size: int) -> RejectedEntry:
     )
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
+    """Write, fsync, rename, fsync the directory: after a crash the file is whole or absent."""
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as handle:
         handle.write(data)

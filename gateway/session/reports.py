@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from gateway.session.outbox import atomic_write
 
 __all__ = ["RESTART_REASON", "SessionReport", "SessionReports"]
 
@@ -44,7 +45,7 @@ class SessionReports:
     # ------------------------------------------------------- the run in progress
     def begin(self, session_id: str) -> None:
         """A recorded run starts: remember it until its end is queued."""
-        _atomic_write(self._active, {"session_id": session_id})
+        atomic_write(self._active, json.dumps({"session_id": session_id}).encode())
 
     def end(self, session_id: str, status: str, reason: str | None) -> None:
         """The run ended: queue its final status, then forget it as active."""
@@ -69,10 +70,8 @@ class SessionReports:
 
     # ------------------------------------------------------------- the queue
     def put(self, report: SessionReport) -> None:
-        _atomic_write(
-            self._path(report.session_id),
-            {"session_id": report.session_id, "status": report.status, "reason": report.reason},
-        )
+        record = {"session_id": report.session_id, "status": report.status, "reason": report.reason}
+        atomic_write(self._path(report.session_id), json.dumps(record).encode())
 
     def pending(self) -> list[SessionReport]:
         found = []
@@ -98,17 +97,3 @@ def _mtime(path: Path) -> float:
         return path.stat().st_mtime
     except OSError:
         return 0.0
-
-
-def _atomic_write(path: Path, data: dict[str, object]) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        handle.write(json.dumps(data).encode())
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
