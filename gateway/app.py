@@ -35,7 +35,7 @@ from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import httpx
 from pydantic import BaseModel, ValidationError
@@ -546,10 +546,17 @@ class GatewayApp:
             mode=self.mode,
             direction=self.direction,
             pattern=self.pattern,
+            driver=self._driver(),
             protocol=self.runner.protocol_status(),
             outbox=self._outbox_status,
             loop=self._loop_health,
         )
+
+    def _driver(self) -> Literal["virtual", "browser"] | None:
+        # The switch itself is the one truth (limb_input also hands it over).
+        if not isinstance(self.limb, _DriverSwitch):
+            return None
+        return "browser" if self.limb.browser else "virtual"
 
     def _heartbeat_state(self) -> dict[str, Any]:
         return {
@@ -734,6 +741,8 @@ class GatewayApp:
                 self.server.broadcast(EventMessage(
                     event="mode_changed", t=eng.ticks * eng.dt_s,
                     message=f"driver: {msg.driver}"))
+                # Every tab's toggle follows the state: send it now, not at the next poll.
+                self.server.push_state()
             return None
         if isinstance(msg, LimbInputCommand):
             self._limb_input(msg)

@@ -478,6 +478,11 @@ class StateMessage(_Message):
     mode: Mode | None = None
     direction: Direction | None = None
     pattern: Pattern | None = None
+    #: Who moves the simulated active limb: the virtual subject or the browser's
+    #: ``limb_input``; None on a real rig. Every client shows this one value, so a
+    #: newly opened tab never contradicts the rig (issue 13: it showed "virtual"
+    #: while the gateway kept the last tab's "browser").
+    driver: Literal["virtual", "browser"] | None = None
     protocol: ProtocolStatus = ProtocolStatus()
     outbox: OutboxStatus = OutboxStatus()
     loop: LoopHealth = LoopHealth()

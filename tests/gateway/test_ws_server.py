@@ -418,6 +418,30 @@ async def test_browser_takes_over_the_limb_and_hands_it_back(app: GatewayApp) ->
     await r.close()
 
 
+async def test_state_reports_the_driver_to_every_client_including_late_ones(
+    app: GatewayApp,
+) -> None:
+    """Issue 13: a tab opened later showed "virtual" while the gateway kept the last
+    tab's "browser". The state carries the driver, so every client shows the rig's."""
+    a = await open_reader(app)
+    first = await a.wait_for(lambda m: m["type"] == "state")
+    assert first["driver"] == "virtual"
+    mark = await a.send({"type": "set_driver", "driver": "browser"})
+    st = await a.wait_for(lambda m: m["type"] == "state" and m["driver"] == "browser", after=mark)
+    assert app.limb is not None and app.limb.browser is True
+    # A client connecting afterwards learns it from its very first state.
+    b = await open_reader(app)
+    b_first = await b.wait_for(lambda m: m["type"] == "state")
+    assert b_first["driver"] == "browser" and b_first["t"] >= st["t"]
+    # Handing it back is seen by both.
+    mark_a, mark_b = len(a.messages), len(b.messages)
+    await b.send({"type": "set_driver", "driver": "virtual"})
+    for r, mark in ((a, mark_a), (b, mark_b)):
+        await r.wait_for(lambda m: m["type"] == "state" and m["driver"] == "virtual", after=mark)
+    await a.close()
+    await b.close()
+
+
 def test_close_reasons_fit_rfc6455s_123_bytes() -> None:
     from gateway.stream.server import _close_reason
 
