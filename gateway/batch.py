@@ -6,6 +6,10 @@ The rig token comes from ``DUET_RIG_TOKEN`` (or ``--token``). The session is
 scheduled on this rig for the subject (``POST /api/v1/rig/sessions``), run
 with the same runner, recorder, outbox and uploader as a live session, and
 reported completed. Prints one JSON summary; exit code 2 on bad input.
+
+With ``--fast`` the tasks' ``started_at`` follow simulated time from the
+session's creation (see :func:`simulated_clock`), so the report's timeline reads
+like a real session's.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ import json
 import os
 import sys
 import tempfile
+from collections.abc import Callable
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -38,7 +44,8 @@ from gateway.session.sim_hooks import VirtualSubjectHooks
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
 from training.envelope import Envelope, effective_envelope, protocol_violations
-from training.protocol import validate_protocol
+from training.protocol import StepKind, expand_protocol, validate_protocol
+from training.schemas import ProtocolSpec
 
 __all__ = [
     "add_flush_parser",
@@ -51,6 +58,32 @@ __all__ = [
 ]
 
 EXIT_USAGE = 2
+
+#: How far ahead of the wall clock a fast run's simulated timeline may reach.
+#: The backend refuses a task that starts more than DUET_UPLOAD_CLOCK_SKEW_S
+#: (300 s) after its *now* (backend/services/ingest.py); this keeps a margin
+#: for alignment time, which the plan does not know.
+SIMULATED_LEAD_LIMIT_S = 240.0
+
+
+def planned_length_s(spec: ProtocolSpec, countdown_s: float) -> float:
+    """Simulated seconds the protocol takes without retries: steps, rests, countdowns."""
+    steps = expand_protocol(spec)
+    return sum(s.duration_s for s in steps) + countdown_s * sum(
+        1 for s in steps if s.kind is not StepKind.REST
+    )
+
+
+def simulated_clock(
+    engine: TickEngine, anchor: datetime, anchor_ticks: int
+) -> Callable[[], datetime]:
+    """Session time as the simulation lives it: the anchor plus engine ticks × dt.
+
+    A fast run covers 70 simulated seconds in a few wall seconds; stamping its
+    tasks with the wall clock made Practice 1 (0:00–0:20) overlap Task 1 (0:02)
+    in the report. Rests and countdowns are engine time too, so they count.
+    """
+    return lambda: anchor + timedelta(seconds=(engine.ticks - anchor_ticks) * engine.dt_s)
 
 
 def limits_from_assignment(
@@ -106,6 +139,14 @@ async def run_batch(
         outbox = Outbox(directory)
         uploader = Uploader(outbox, client)
         results: list[dict[str, Any]] = []
+        countdown_s = 0.5 if fast else 3.0
+        # Fast: the session runs in simulated time from now (the session was just
+        # created, so every start lies inside its lifetime). A protocol too long
+        # for its simulated timeline to stay within the backend's clock skew of
+        # the wall clock keeps wall-clock times (compressed, but accepted).
+        simulated = fast and planned_length_s(spec, countdown_s) <= SIMULATED_LEAD_LIMIT_S
+        # Ticks do not advance before engine.start, so this anchors tick 0 at now.
+        clock = simulated_clock(engine, datetime.now(UTC), engine.ticks) if simulated else None
 
         async def keep(task: FinishedTask) -> None:
             body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
@@ -124,8 +165,9 @@ async def run_batch(
             on_event=lambda _e: None,
             on_task=keep,
             hooks=VirtualSubjectHooks(subject),
-            countdown_s=0.5 if fast else 3.0,
+            countdown_s=countdown_s,
             journal=TaskJournal(directory / "inflight"),
+            clock=clock,
         )
         engine.open()
         engine.start(realtime=not fast)

@@ -111,8 +111,13 @@ class ProtocolRunner:
         journal: TaskJournal | None = None,
         journal_every_s: float = 0.5,
         on_reference: Callable[[ReferenceMessage], None] | None = None,
+        clock: Callable[[], datetime] | None = None,
     ) -> None:
         self.engine = engine
+        # When a task starts (its started_at). The wall clock on a live rig; a fast
+        # batch passes simulated time, else its tasks' times would be compressed
+        # into the few wall seconds the run takes and overlap in the report.
+        self._clock = clock or (lambda: datetime.now(UTC))
         self.recorder = TaskRecorder(engine.ring, engine.dt_s)
         self._on_event = on_event
         self._on_task = on_task
@@ -266,7 +271,7 @@ class ProtocolRunner:
         start_tick = self.engine.ticks
         self.recorder.begin(start_tick)
         self.engine.submit(StartTask())
-        started_at = datetime.now(UTC)
+        started_at = self._clock()
         metadata = self._metadata(step, started_at)
         journal = self.journal if self._recorded else None
         if journal is not None:

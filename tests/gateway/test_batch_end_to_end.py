@@ -128,6 +128,66 @@ async def test_batch_session_is_stored_and_rescored_offline_identically(
         backend.stop()
 
 
+async def test_fast_batch_timeline_follows_simulated_time_without_overlap(
+    fresh_db: str, tmp_path: Path
+) -> None:
+    """Issue 13 item 9: a fast run's tasks are stamped in simulated time, rests included.
+
+    With wall-clock stamps, 70 simulated seconds were squeezed into the few wall
+    seconds of the run: Practice 1 (0:00–0:20) overlapped Task 1 (0:02).
+    """
+    token, _ = seed_rig_and_session(fresh_db)
+    backend = start_backend(fresh_db)
+    try:
+        before = datetime.now(UTC)
+        summary = await run_batch(
+            backend.url, token, "LIVE-1", "quick-demo", seed=3, outbox_dir=tmp_path / "outbox"
+        )
+        assert summary["outcome"] == "finished" and summary["outbox_left"] == 0
+        headers = staff_headers(backend.url)
+        session = httpx.get(
+            f"{backend.url}/api/v1/sessions/{summary['session_id']}", headers=headers
+        ).json()
+        stored = [t for phase in session["phases"] for t in phase["tasks"]]
+        # Protocol order is the order the runner ran them (the summary's order).
+        order = {t["task_id"]: i for i, t in enumerate(summary["tasks"])}
+        stored.sort(key=lambda t: order[t["id"]])
+        starts = [datetime.fromisoformat(t["started_at"]) for t in stored]
+        for prev, prev_start, start in zip(stored, starts, starts[1:], strict=False):
+            prev_end = prev_start + timedelta(seconds=prev["duration_s"])
+            assert start >= prev_end, (prev["kind"], prev["task_index"], prev_end, start)
+        # The session starts when it was created, not before (the backend's lifetime rule).
+        assert starts[0] >= before - timedelta(seconds=1)
+        # Rests and countdowns count: quick-demo's practice (20 s), rest and tasks
+        # span well over a minute of session time, however fast the run was.
+        last_end = starts[-1] + timedelta(seconds=stored[-1]["duration_s"])
+        assert (last_end - starts[0]).total_seconds() >= 60.0
+
+        report = httpx.get(
+            f"{backend.url}/api/v1/sessions/{summary['session_id']}/report", headers=headers
+        )
+        assert report.status_code == 200, report.text
+        timeline = report.json()["timeline"]
+        offsets = [item["t_session_s"] for item in timeline]
+        assert offsets == sorted(offsets) and offsets[0] == 0.0
+        # Read in order, every attempt's start is followed by its own end (or
+        # fault) before the next attempt starts: no two attempts overlap.
+        bounds = [
+            (item["kind"], item["task_id"])
+            for item in timeline
+            if item["kind"] in ("start", "end", "fault")
+        ]
+        assert len(bounds) == 2 * len(stored)
+        for (open_kind, open_id), (close_kind, close_id) in zip(
+            bounds[::2], bounds[1::2], strict=True
+        ):
+            assert open_kind == "start" and close_kind in ("end", "fault")
+            assert open_id == close_id
+        assert [tid for _, tid in bounds[::2]] == [t["id"] for t in stored]
+    finally:
+        backend.stop()
+
+
 def _serve_backend(database_url: str, port: int) -> subprocess.Popen[bytes]:
     env = {
         **os.environ,
