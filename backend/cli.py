@@ -45,6 +45,7 @@ def cmd_migrate(_args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from backend.access_log import uvicorn_log_config
     from backend.app import create_app
     from backend.db.migrate import upgrade
     from backend.recordings.store import open_recording_store
@@ -58,7 +59,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
         f"Duet backend: http://{host}:{port}/  (database {_redact(settings.database_url)})",
         flush=True,
     )
-    uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False)
+    # The access log without a line per successful rig heartbeat (backend.access_log).
+    uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False,
+                log_config=uvicorn_log_config())
     return 0
 
 

@@ -275,6 +275,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
+    # httpx logs every request at INFO: one line per heartbeat. The heartbeat's
+    # own DEBUG line (gateway.session.sync) replaces it; failures still warn there.
+    logging.getLogger("httpx").setLevel(max(logging.WARNING, logging.root.level))
     if args.command == "experiment":
         return _cmd_experiment(parser, args)
     if args.command == "bench":

@@ -60,6 +60,7 @@ class BackendSync:
         self.connected = True
         self.last_error = None
         raw = answer.get("assignment")
+        log.debug("heartbeat ok (assignment %s)", None if raw is None else raw.get("session_id"))
         self.assignment = (
             None
             if raw is None
