@@ -91,6 +91,8 @@ export interface StateMessage {
   mode: Mode | null;
   direction: Direction | null;
   pattern: Pattern | null;
+  /** Simulator: who moves the active limb now (null on a real rig; absent from older gateways). */
+  driver?: 'virtual' | 'browser' | null;
   protocol: ProtocolStatus;
   /** rejected: uploads the backend refused for good (kept on the rig, listed via GET /rigs/{id}/rejected). */
   outbox: { count: number; oldest_age_s: number | null; rejected?: number };

@@ -1,7 +1,7 @@
 import { describe, expect, it } from 'vitest';
 
 import { axisToVelocity, keysToVelocity } from './input';
-import { activeTerminal, mmss, progressText, screenFor, wholeSeconds } from './status';
+import { activeTerminal, DRIVER_CONFIRM_S, mmss, progressText, protocolLoaded, screenFor, shownDriver, visibleNote, wholeSeconds } from './status';
 import type { StateMessage } from './protocol';
 
 const base: StateMessage = {
@@ -72,5 +72,59 @@ describe('input mapping', () => {
     expect(axisToVelocity(0.1, 30)).toBe(0);
     expect(axisToVelocity(-1, 30)).toBe(30);
     expect(axisToVelocity(1, 30)).toBe(-30);
+  });
+});
+
+describe('the view never contradicts the rig (issue 13)', () => {
+  it('shows the gateway driver, not a default, in a newly opened tab', () => {
+    // A tab opened after another chose "I'll drive": no click of its own yet.
+    expect(shownDriver({ ...base, driver: 'browser' }, null)).toBe('me');
+    expect(shownDriver({ ...base, driver: 'virtual' }, null)).toBe('virtual');
+  });
+
+  it('shows a click at once, then follows the state', () => {
+    const asked = { choice: 'me' as const, t: 10 };
+    // The state from before the gateway acted still says virtual: the click shows.
+    expect(shownDriver({ ...base, t: 10.02, driver: 'virtual' }, asked)).toBe('me');
+    expect(shownDriver({ ...base, t: 10.05, driver: 'browser' }, asked)).toBe('me');
+    // Refused or overtaken by another tab: the rig's driver wins once the grace is over.
+    expect(shownDriver({ ...base, t: 10 + DRIVER_CONFIRM_S, driver: 'virtual' }, asked)).toBe('virtual');
+    // Another tab hands it back later: this tab follows.
+    expect(shownDriver({ ...base, t: 30, driver: 'virtual' }, asked)).toBe('virtual');
+  });
+
+  it('keeps the page choice for a gateway that does not report the driver', () => {
+    expect(shownDriver(base, null)).toBe('virtual');
+    expect(shownDriver(base, { choice: 'me', t: 0 })).toBe('me');
+    expect(shownDriver(null, { choice: 'me', t: 0 })).toBe('me');
+    expect(shownDriver({ ...base, t: 99, driver: null }, { choice: 'me', t: 0 })).toBe('me');
+  });
+
+  it('waits for the therapist after a fault reset instead of a frozen step', () => {
+    // Reset done, protocol held on the interrupted practice run with 11 s "left".
+    const held = withProtocol({ status: 'faulted', step: 'practice', countdown_s: 11.2, task_index: 0, task_count: 2 });
+    expect(screenFor(held, true)).toBe('waiting');
+    // Still latched: the fault screen, as before.
+    expect(screenFor({ ...held, fault: { reason: 'x', code: 'estop', t: 1 } }, true)).toBe('fault');
+    // Resumed: the running step again.
+    expect(screenFor(withProtocol({ status: 'running', step: 'practice' }), true)).toBe('practice');
+  });
+
+  it('counts a held protocol as loaded, so no demo is offered inside a session', () => {
+    for (const status of ['running', 'paused', 'faulted'] as const) {
+      expect(protocolLoaded(withProtocol({ status }).protocol)).toBe(true);
+    }
+    for (const status of ['idle', 'stopped', 'finished'] as const) {
+      expect(protocolLoaded(withProtocol({ status }).protocol)).toBe(false);
+    }
+    expect(protocolLoaded(null)).toBe(false);
+  });
+
+  it('drops a transient note once its screen has moved on', () => {
+    const note = { text: 'Stop sent to the rig.', screen: 'practice' as const };
+    expect(visibleNote(note, 'practice')).toBe('Stop sent to the rig.');
+    expect(visibleNote(note, 'fault')).toBeNull();
+    expect(visibleNote(note, 'waiting')).toBeNull();
+    expect(visibleNote(null, 'idle')).toBeNull();
   });
 });

@@ -14,14 +14,18 @@ export function progressText(p: ProtocolStatus | undefined | null): string | nul
   return parts.join(' · ');
 }
 
-export type Screen = 'offline' | 'idle' | 'countdown' | 'practice' | 'task' | 'rest' | 'paused' | 'done' | 'fault';
+export type Screen = 'offline' | 'idle' | 'countdown' | 'practice' | 'task' | 'rest' | 'paused' | 'waiting' | 'done' | 'fault';
 
 export function screenFor(state: StateMessage | null, connected: boolean): Screen {
   if (!connected || !state) return 'offline';
   if (state.fault) return 'fault';
   const p = state.protocol;
   if (p.status === 'paused') return 'paused';
-  if (p.status === 'running' || p.status === 'faulted') {
+  // Fault reset, protocol held until the therapist resumes: the step and its
+  // countdown are the interrupted one's, frozen, so showing them would say
+  // "Practice run 11 s left" while nothing runs (issue 13).
+  if (p.status === 'faulted') return 'waiting';
+  if (p.status === 'running') {
     switch (p.step) {
       case 'countdown':
         return 'countdown';
@@ -38,6 +42,59 @@ export function screenFor(state: StateMessage | null, connected: boolean): Scree
   }
   if (p.status === 'finished') return 'done';
   return 'idle';
+}
+
+/**
+ * A protocol is loaded on the rig (running, paused, or held after a fault): the
+ * view must not offer to start another one (the gateway would refuse it).
+ */
+export function protocolLoaded(p: ProtocolStatus | undefined | null): boolean {
+  return p?.status === 'running' || p?.status === 'paused' || p?.status === 'faulted';
+}
+
+/** The toggle's two choices; 'me' is the browser's `limb_input`. */
+export type DriverChoice = 'virtual' | 'me';
+
+/** A click on the toggle: the choice sent, and the gateway clock (last state's t) then. */
+export interface DriverRequest {
+  choice: DriverChoice;
+  t: number;
+}
+
+/**
+ * Gateway seconds a click shows before the state confirms it. The gateway sends
+ * the state at once after a `set_driver`, so this only bridges the round trip;
+ * a refused or overtaken request falls back to the rig's driver after it.
+ */
+export const DRIVER_CONFIRM_S = 1.0;
+
+/**
+ * Which driver the toggle shows: the gateway's (`state.driver`), because the rig
+ * keeps one driver for every tab — a newly opened tab shows what the rig does,
+ * not a default. A click shows its choice until the state confirms it (or for
+ * DRIVER_CONFIRM_S of gateway time). An older gateway that does not report the
+ * driver leaves the page's own last choice.
+ */
+export function shownDriver(state: StateMessage | null, request: DriverRequest | null): DriverChoice {
+  const reported = state?.driver;
+  if (state === null || reported === undefined || reported === null) return request?.choice ?? 'virtual';
+  const truth: DriverChoice = reported === 'browser' ? 'me' : 'virtual';
+  if (request !== null && truth !== request.choice && state.t < request.t + DRIVER_CONFIRM_S) return request.choice;
+  return truth;
+}
+
+/** A short-lived note ("Stop sent to the rig.") and the screen it was said on. */
+export interface TransientNote {
+  text: string;
+  screen: Screen;
+}
+
+/**
+ * The note while the screen it answered is still showing; once the screen moves
+ * on (fault latched, reset, next step) it is old news and is not shown again.
+ */
+export function visibleNote(note: TransientNote | null, screen: Screen): string | null {
+  return note !== null && note.screen === screen ? note.text : null;
 }
 
 /** Whole seconds for a countdown display (3, 2, 1 …), never negative. */

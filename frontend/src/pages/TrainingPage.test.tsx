@@ -118,4 +118,33 @@ describe('TrainingPage', () => {
     expect(screen.getByTestId('start-demo')).toBeTruthy();
     expect(screen.queryByTestId('wait-for-therapist')).toBeNull();
   });
+
+  it('checks the driver the gateway reports, in a tab that never clicked (issue 13)', async () => {
+    const { receive } = await setup();
+    receive({ ...stateMsg({ status: 'idle', step: 'idle', task_index: null, task_count: 0, countdown_s: null }), driver: 'browser' });
+    expect((screen.getByTestId('drive-me') as HTMLInputElement).checked).toBe(true);
+    expect((screen.getByTestId('drive-virtual') as HTMLInputElement).checked).toBe(false);
+    // Another tab hands the limb back: this one follows.
+    receive({ ...stateMsg({ status: 'idle', step: 'idle', task_index: null, task_count: 0, countdown_s: null }), t: 11, driver: 'virtual' });
+    expect((screen.getByTestId('drive-virtual') as HTMLInputElement).checked).toBe(true);
+  });
+
+  it('after a fault reset waits for the therapist: no frozen step, no demo button, no old stop note', async () => {
+    const { receive } = await setup('therapist');
+    receive(stateMsg({ step: 'practice', countdown_s: 11.2 }));
+    expect(screen.getByTestId('task-running').textContent).toContain('Practice run');
+    fireEvent.click(screen.getByTestId('stop-button'));
+    expect(screen.getByText('Stop sent to the rig.')).toBeTruthy();
+    const fault = { reason: 'e-stop (button)', code: 'estop', t: 10 };
+    receive({ type: 'fault', ...fault });
+    receive(stateMsg({ status: 'faulted', step: 'practice', countdown_s: 11.2 }, fault));
+    // The therapist resets the rig; the protocol is held until resumed.
+    receive({ type: 'event', event: 'reset', t: 12 });
+    receive({ ...stateMsg({ status: 'faulted', step: 'practice', countdown_s: 11.2 }), t: 12 });
+    expect(screen.getByTestId('waiting-for-therapist').textContent).toContain('Waiting for your therapist to continue.');
+    expect(screen.queryByTestId('task-running')).toBeNull();
+    expect(screen.queryByText(/11 s left/)).toBeNull();
+    expect(screen.queryByTestId('start-demo')).toBeNull();
+    expect(screen.queryByText('Stop sent to the rig.')).toBeNull();
+  });
 });

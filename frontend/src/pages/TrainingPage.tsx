@@ -11,11 +11,22 @@ import type { LiveClient } from '../live/client';
 import { GamepadStop, InputDriver } from '../live/input';
 import { linkBanner, linkStatusText, type LinkState } from '../live/link';
 import type { LiveRenderer } from '../live/renderer';
-import { activeTerminal, mmss, patientFaultText, progressText, screenFor, wholeSeconds } from '../live/status';
+import {
+  activeTerminal,
+  mmss,
+  patientFaultText,
+  progressText,
+  protocolLoaded,
+  screenFor,
+  shownDriver,
+  visibleNote,
+  wholeSeconds,
+  type DriverChoice,
+  type DriverRequest,
+  type TransientNote,
+} from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
-
-type Driver = 'virtual' | 'me';
 
 /** An inline protocol from `?spec=<json>` (demos, tests); else null. */
 function specFromUrl(): Record<string, unknown> | null {
@@ -44,8 +55,18 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
   const left = useCountdown(client, snap);
   const cue = activeTerminal(state?.direction);
   const isSim = snap.hello?.rig === 'sim';
-  const [driver, setDriver] = useState<Driver>('virtual');
-  const [stopSent, setStopSent] = useState<string | null>(null);
+  // The toggle shows the gateway's driver (state.driver), one for every tab;
+  // A click shows at once and the state confirms it (live/status.ts).
+  const [request, setRequest] = useState<DriverRequest | null>(null);
+  const driver = shownDriver(state, request);
+  // "Stop sent" answers the screen it was pressed on; it goes when that screen does.
+  const [stopNote, setStopNote] = useState<TransientNote | null>(null);
+  const stopSent = visibleNote(stopNote, screen);
+  useEffect(() => {
+    // Dropped, not just hidden: back on the same screen later (idle → fault →
+    // reset → idle) the old note must not come back.
+    if (stopNote !== null && stopNote.screen !== screen) setStopNote(null);
+  }, [stopNote, screen]);
   const beeper = useMemo(() => new Beeper(), []);
   const [beeps, setBeeps] = useState(0);
   const rendererRef = useRef<LiveRenderer | null>(null);
@@ -56,7 +77,11 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
   const estop = useCallback(
     (source: 'button' | 'keyboard' | 'gamepad') => {
       const ok = client.estop(source);
-      setStopSent(ok ? 'Stop sent to the rig.' : 'Not connected to the rig: use the rig’s own stop switch.');
+      const now = client.getSnapshot();
+      setStopNote({
+        text: ok ? 'Stop sent to the rig.' : 'Not connected to the rig: use the rig’s own stop switch.',
+        screen: screenFor(now.state, now.connection === 'open'),
+      });
     },
     [client],
   );
@@ -126,20 +151,25 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
   useEffect(() => {
     if (snap.error?.command === 'limb_input') {
       setLimbError(snap.error.message);
-      setDriver('virtual');
+      setRequest({ choice: 'virtual', t: client.getSnapshot().state?.t ?? 0 });
       inputRef.current?.setEnabled(false);
     }
-  }, [snap.error]);
+  }, [snap.error, client]);
   const startError = snap.error?.command === 'start_protocol' ? snap.error.message : null;
   // The gateway only takes start/resume/reset from a therapist or admin
   // ticket (docs/websocket-protocol.md §4.5): a subject is told who starts.
   const user = useOptionalUser();
   const mayStart = user === null || user.role !== 'subject';
-  const running = state?.protocol.status === 'running' || state?.protocol.status === 'paused';
+  // Running, paused or held after a fault: never offer a demo inside a session.
+  const running = protocolLoaded(state?.protocol);
+
+  function chooseDriver(choice: DriverChoice) {
+    setRequest({ choice, t: client.getSnapshot().state?.t ?? 0 });
+  }
 
   function startDemo() {
     client.clearError();
-    setStopSent(null);
+    setStopNote(null);
     // An inline protocol from the page URL is honoured on the simulator only.
     if (spec && isSim) client.send({ type: 'start_protocol', spec });
     else client.send({ type: 'start_protocol', protocol: 'quick-demo' });
@@ -232,6 +262,14 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
               <p className="step__hint">Your therapist will continue the session.</p>
             </section>
           ) : null}
+          {screen === 'waiting' ? (
+            <section className="step" data-testid="waiting-for-therapist">
+              <p className="step__title" role="status">
+                Waiting for your therapist to continue.
+              </p>
+              <p className="step__hint">Please rest your arms.</p>
+            </section>
+          ) : null}
           {screen === 'done' ? (
             <section className="step" data-testid="done">
               <p className="step__title">All done — thank you!</p>
@@ -272,16 +310,16 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
               <legend>Who moves the active limb?</legend>
               <label>
                 <input type="radio" name="driver" value="virtual" checked={driver === 'virtual'} onChange={() => {
-                    setDriver('virtual');
+                    chooseDriver('virtual');
                     client.send({ type: 'set_driver', driver: 'virtual' });
-                  }} />{' '}
+                  }} data-testid="drive-virtual" />{' '}
                 Virtual subject
               </label>
               <label>
                 <input type="radio" name="driver" value="me" checked={driver === 'me'} onChange={() => {
                     client.clearError();
                     setLimbError(null);
-                    setDriver('me');
+                    chooseDriver('me');
                     client.send({ type: 'set_driver', driver: 'browser' });
                   }} data-testid="drive-me" />{' '}
                 I&apos;ll drive
