@@ -1,5 +1,5 @@
-"""`python -m backend`: migrate, serve, user add, rig add, backup, restore, recordings prune,
-openapi."""
+"""`python -m backend`: migrate, serve, user add|list|disable|enable|set-password|set-role,
+rig add, backup, restore, recordings prune, openapi."""
 
 from __future__ import annotations
 
@@ -9,11 +9,18 @@ import json
 import logging
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import ValidationError
 
 from backend.settings import Settings
+
+if TYPE_CHECKING:
+    from sqlalchemy.orm import Session
+
+    from backend.db.models import User
 
 __all__ = ["main"]
 
@@ -101,6 +108,103 @@ def cmd_user_add(args: argparse.Namespace) -> int:
     finally:
         engine.dispose()
     return 0
+
+
+def _user_session(args: argparse.Namespace, action: Callable[[Session], str]) -> int:
+    """Run one user action in a transaction; print its line, or a one-line error."""
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.errors import ApiError
+
+    settings = _settings()
+    engine = create_db_engine(settings.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            line = action(session)
+    except ApiError as exc:
+        detail = "; ".join(f"{k}: {v}" for k, v in exc.fields.items())
+        print(f"error: {exc.message}" + (f" ({detail})" if detail else ""), file=sys.stderr)
+        return EXIT_FAILED if exc.status == 409 else EXIT_USAGE
+    finally:
+        engine.dispose()
+    print(line)
+    return 0
+
+
+def _user_by_email(session: Session, email: str) -> User:
+    from backend.db.repositories.users import UserRepository
+    from backend.errors import NotFound
+
+    user = UserRepository(session).by_email(email)
+    if user is None:
+        raise NotFound(f"no user with email {email}")
+    return user
+
+
+def cmd_user_list(args: argparse.Namespace) -> int:
+    from backend.services.users import list_users
+
+    def action(session: Session) -> str:
+        lines = [f"{'ID':>4}  {'EMAIL':<32} {'ROLE':<9} {'ACTIVE':<6} LAST LOGIN (UTC)"]
+        for row in list_users(session):
+            u = row.user
+            last = row.last_login_at.strftime("%Y-%m-%d %H:%M") if row.last_login_at else "never"
+            lines.append(
+                f"{u.id:>4}  {u.email:<32} {u.role:<9} {'yes' if u.is_active else 'no':<6} {last}"
+            )
+        return "\n".join(lines)
+
+    return _user_session(args, action)
+
+
+def cmd_user_active(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.users import update_user
+
+    active = args.user_cmd == "enable"
+
+    def action(session: Session) -> str:
+        user = _user_by_email(session, args.email)
+        update_user(session, user, is_active=active, actor_id=None, now=utcnow())
+        return f"{'enabled' if active else 'disabled'} {user.email}" + (
+            "" if active else " (its sessions are revoked)"
+        )
+
+    return _user_session(args, action)
+
+
+def cmd_user_set_role(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.users import update_user
+
+    def action(session: Session) -> str:
+        user = _user_by_email(session, args.email)
+        update_user(session, user, role=args.role, actor_id=None, now=utcnow())
+        return f"{user.email} is now {user.role}"
+
+    return _user_session(args, action)
+
+
+def cmd_user_set_password(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.users import set_password
+
+    if args.password_stdin:
+        password = sys.stdin.readline().rstrip("\r\n")
+    elif sys.stdin.isatty():
+        password = getpass.getpass(f"New password for {args.email}: ")
+        if getpass.getpass("Repeat it: ") != password:
+            print("error: the passwords do not match", file=sys.stderr)
+            return EXIT_USAGE
+    else:
+        print("error: no terminal to prompt on; pass --password-stdin", file=sys.stderr)
+        return EXIT_USAGE
+
+    def action(session: Session) -> str:
+        user = _user_by_email(session, args.email)
+        set_password(session, user, password, actor_id=None, now=utcnow())
+        return f"password set for {user.email} (its sessions are revoked)"
+
+    return _user_session(args, action)
 
 
 def cmd_rig_add(args: argparse.Namespace) -> int:
@@ -269,6 +373,28 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])
     add.add_argument("--name", help="full name")
     add.set_defaults(func=cmd_user_add)
+    user.add_parser("list", help="list users with role, active flag and last login").set_defaults(
+        func=cmd_user_list
+    )
+    for name, text in (
+        ("disable", "deactivate a user; their sessions end at once"),
+        ("enable", "reactivate a user"),
+    ):
+        toggle = user.add_parser(name, help=text)
+        toggle.add_argument("email")
+        toggle.set_defaults(func=cmd_user_active)
+    set_pw = user.add_parser(
+        "set-password", help="set a user's password (prompted, or one line on stdin)"
+    )
+    set_pw.add_argument("email")
+    set_pw.add_argument(
+        "--password-stdin", action="store_true", help="read the password from the first stdin line"
+    )
+    set_pw.set_defaults(func=cmd_user_set_password)
+    set_role = user.add_parser("set-role", help="change a user's role")
+    set_role.add_argument("email")
+    set_role.add_argument("role", choices=["admin", "therapist", "subject"])
+    set_role.set_defaults(func=cmd_user_set_role)
 
     rig = sub.add_parser("rig", help="manage rigs").add_subparsers(dest="rig_cmd", required=True)
     rig_add = rig.add_parser("add", help="register a rig and print its gateway token once")

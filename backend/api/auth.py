@@ -14,9 +14,10 @@ from backend.api.deps import (
     bearer_scheme,
     request_token,
 )
+from backend.auth.tokens import token_digest
 from backend.errors import Unauthorized
 from backend.schemas.common import ErrorBody
-from backend.schemas.users import LoginRequest, LoginResponse, Me
+from backend.schemas.users import LoginRequest, LoginResponse, Me, PasswordChange
 from backend.services import users as user_service
 
 router = APIRouter(tags=["auth"])
@@ -87,3 +88,31 @@ def logout(
 @router.get("/me", response_model=Me, responses={401: {"model": ErrorBody}})
 def me(user: CurrentUser) -> Me:
     return Me.model_validate(user)
+
+
+@router.post(
+    "/auth/change-password",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses={401: {"model": ErrorBody}, 422: {"model": ErrorBody}},
+)
+def change_password(
+    body: PasswordChange,
+    request: Request,
+    user: CurrentUser,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> Response:
+    """Change your own password (the current one is required). Your other sessions end;
+    the one making this request stays signed in."""
+    token = request_token(request, credentials)
+    user_service.change_own_password(
+        session,
+        user,
+        current_password=body.current_password,
+        new_password=body.new_password,
+        keep_token_hash=token_digest(settings.secret_key, token) if token else None,
+        now=clock(),
+    )
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -2,18 +2,28 @@ from __future__ import annotations
 
 from fastapi import APIRouter, status
 
-from backend.api.deps import AdminUser, SessionDep
-from backend.db.repositories.users import UserRepository
+from backend.api.deps import AdminUser, ClockDep, SessionDep
+from backend.api.params import IdPath
 from backend.schemas.common import ErrorBody
-from backend.schemas.users import UserCreate, UserOut
+from backend.schemas.users import PasswordReset, UserCreate, UserOut, UserUpdate
 from backend.services import users as user_service
 
 router = APIRouter(tags=["users"])
 
+_ADMIN_ERRORS: dict[int | str, dict[str, object]] = {
+    401: {"model": ErrorBody},
+    403: {"model": ErrorBody},
+    404: {"model": ErrorBody},
+}
+
+
+def _out(row: user_service.UserRow) -> UserOut:
+    return UserOut.model_validate(row.user).model_copy(update={"last_login_at": row.last_login_at})
+
 
 @router.get("/users", response_model=list[UserOut])
 def list_users(session: SessionDep, _admin: AdminUser) -> list[UserOut]:
-    return [UserOut.model_validate(u) for u in UserRepository(session).list()]
+    return [_out(row) for row in user_service.list_users(session)]
 
 
 @router.post(
@@ -32,3 +42,37 @@ def create_user(body: UserCreate, session: SessionDep, admin: AdminUser) -> User
         actor_id=admin.id,
     )
     return UserOut.model_validate(user)
+
+
+@router.patch(
+    "/users/{user_id}",
+    response_model=UserOut,
+    responses={**_ADMIN_ERRORS, 409: {"model": ErrorBody}},
+)
+def update_user(
+    user_id: IdPath, body: UserUpdate, session: SessionDep, admin: AdminUser, clock: ClockDep
+) -> UserOut:
+    """Change role and/or active flag. Deactivating ends the user's sessions at once;
+    a change that would leave no active admin is refused with 409."""
+    user = user_service.update_user(
+        session,
+        user_service.get_user(session, user_id),
+        role=body.role,
+        is_active=body.is_active,
+        actor_id=admin.id,
+        now=clock(),
+    )
+    return _out(user_service.user_row(session, user))
+
+
+@router.post(
+    "/users/{user_id}/reset-password", response_model=PasswordReset, responses=_ADMIN_ERRORS
+)
+def reset_password(
+    user_id: IdPath, session: SessionDep, admin: AdminUser, clock: ClockDep
+) -> PasswordReset:
+    """Generate a new password for the user, returned only in this response; the user's
+    sessions end. Pass it on to the user, who should change it after signing in."""
+    user = user_service.get_user(session, user_id)
+    password = user_service.reset_password(session, user, actor_id=admin.id, now=clock())
+    return PasswordReset(user_id=user.id, password=password)

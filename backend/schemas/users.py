@@ -8,7 +8,23 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from backend.schemas.common import StrictModel
 
-__all__ = ["LoginRequest", "LoginResponse", "Me", "Role", "UserCreate", "UserOut"]
+__all__ = [
+    "MAX_PASSWORD_LENGTH",
+    "MIN_PASSWORD_LENGTH",
+    "LoginRequest",
+    "LoginResponse",
+    "Me",
+    "PasswordChange",
+    "PasswordReset",
+    "Role",
+    "UserCreate",
+    "UserOut",
+    "UserUpdate",
+]
+
+#: The one password-length rule (the services apply it to CLI input too).
+MIN_PASSWORD_LENGTH = 10
+MAX_PASSWORD_LENGTH = 256
 
 Role = Literal["admin", "therapist", "subject"]
 
@@ -40,13 +56,37 @@ class Me(BaseModel):
 class UserOut(Me):
     is_active: bool
     created_at: datetime
+    # Derived from the user's latest login session; None if they never signed in.
+    last_login_at: datetime | None = None
+
+
+NewPassword = Annotated[str, Field(min_length=MIN_PASSWORD_LENGTH, max_length=MAX_PASSWORD_LENGTH)]
 
 
 class UserCreate(StrictModel):
     email: Email
-    password: str = Field(min_length=10, max_length=256)
+    password: NewPassword
     role: Role = "therapist"
     full_name: str | None = Field(default=None, max_length=200)
+
+
+class UserUpdate(StrictModel):
+    """Fields an admin may change; omitted fields stay as they are."""
+
+    role: Role | None = None
+    is_active: bool | None = None
+
+
+class PasswordReset(BaseModel):
+    """A generated one-time password: shown to the admin once, stored only as a hash."""
+
+    user_id: int
+    password: str
+
+
+class PasswordChange(StrictModel):
+    current_password: str = Field(min_length=1, max_length=MAX_PASSWORD_LENGTH)
+    new_password: NewPassword
 
 
 class LoginRequest(StrictModel):

@@ -1,4 +1,5 @@
-"""User management: creation, first admin, login with rate limiting. Never commits."""
+"""User management: creation, first admin, login with rate limiting, role and activity
+changes, password resets. Never commits. Every change an admin makes writes an audit row."""
 
 from __future__ import annotations
 
@@ -18,10 +19,25 @@ from backend.db.repositories.users import (
     LoginFailureRepository,
     UserRepository,
 )
-from backend.errors import Conflict, RateLimited, Unauthorized
+from backend.errors import Conflict, FieldValidationError, NotFound, RateLimited, Unauthorized
+from backend.schemas.users import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
 from backend.settings import Settings
 
-__all__ = ["LoginResult", "create_user", "ensure_admin", "login", "logout"]
+__all__ = [
+    "LoginResult",
+    "UserRow",
+    "change_own_password",
+    "create_user",
+    "ensure_admin",
+    "get_user",
+    "list_users",
+    "login",
+    "logout",
+    "reset_password",
+    "set_password",
+    "update_user",
+    "user_row",
+]
 
 log = logging.getLogger(__name__)
 
@@ -122,3 +138,163 @@ def login(
 
 def logout(session: Session, settings: Settings, token: str, now: datetime) -> None:
     AuthSessionRepository(session).revoke(token_digest(settings.secret_key, token), now)
+
+
+@dataclass(frozen=True)
+class UserRow:
+    """A user as the admin list shows it: the account plus its last login."""
+
+    user: User
+    last_login_at: datetime | None
+
+
+def list_users(session: Session) -> list[UserRow]:
+    last = AuthSessionRepository(session).last_logins()
+    return [UserRow(u, last.get(u.id)) for u in UserRepository(session).list()]
+
+
+def user_row(session: Session, user: User) -> UserRow:
+    return UserRow(user, AuthSessionRepository(session).last_logins().get(user.id))
+
+
+def get_user(session: Session, user_id: int) -> User:
+    user = UserRepository(session).get(user_id)
+    if user is None:
+        raise NotFound(f"User {user_id} not found")
+    return user
+
+
+def update_user(
+    session: Session,
+    user: User,
+    *,
+    role: str | None = None,
+    is_active: bool | None = None,
+    actor_id: int | None,
+    now: datetime,
+) -> User:
+    """Change a user's role and/or active flag.
+
+    Refuses (409) any change that would leave no active admin, whoever makes it:
+    with none left, nobody could manage users from the interface again. Deactivating
+    revokes every session of the user at once, so a token issued before stops working
+    on its next request (the token check also requires an active user; this makes the
+    revocation durable if the user is re-enabled later).
+    """
+    new_role = user.role if role is None else role
+    new_active = user.is_active if is_active is None else is_active
+    was_active_admin = user.role == "admin" and user.is_active
+    stays_active_admin = new_role == "admin" and new_active
+    if (
+        was_active_admin
+        and not stays_active_admin
+        and UserRepository(session).count_active_admins() <= 1
+    ):
+        field = "is_active" if not new_active else "role"
+        raise Conflict(
+            f"{user.email} is the last active admin; make another user an admin first",
+            fields={field: "would leave no active admin"},
+        )
+    changes: dict[str, object] = {}
+    if new_role != user.role:
+        changes["role"] = {"from": user.role, "to": new_role}
+        user.role = new_role
+    if new_active != user.is_active:
+        changes["is_active"] = {"from": user.is_active, "to": new_active}
+        user.is_active = new_active
+    if not changes:
+        return user
+    revoked = 0
+    if not new_active:
+        revoked = AuthSessionRepository(session).revoke_all(user.id, now)
+        changes["sessions_revoked"] = revoked
+    session.flush()
+    action = (
+        "user.deactivate"
+        if "is_active" in changes and not new_active
+        else "user.reactivate"
+        if "is_active" in changes
+        else "user.set_role"
+    )
+    record_audit(
+        session, user_id=actor_id, action=action, entity="user", entity_id=user.id, detail=changes
+    )
+    return user
+
+
+def set_password(
+    session: Session, user: User, password: str, *, actor_id: int | None, now: datetime
+) -> None:
+    """An admin (or the CLI) sets a user's password; the user's sessions end."""
+    _check_password(password, "password")
+    user.password_hash = hash_password(password)
+    revoked = AuthSessionRepository(session).revoke_all(user.id, now)
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="user.set_password",
+        entity="user",
+        entity_id=user.id,
+        detail={"sessions_revoked": revoked},
+    )
+
+
+def reset_password(session: Session, user: User, *, actor_id: int | None, now: datetime) -> str:
+    """Give the user a generated password, returned once and stored only as a hash."""
+    password = secrets.token_urlsafe(12)  # 16 characters, ~96 bits
+    user.password_hash = hash_password(password)
+    revoked = AuthSessionRepository(session).revoke_all(user.id, now)
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="user.reset_password",
+        entity="user",
+        entity_id=user.id,
+        detail={"sessions_revoked": revoked},
+    )
+    return password
+
+
+def change_own_password(
+    session: Session,
+    user: User,
+    *,
+    current_password: str,
+    new_password: str,
+    keep_token_hash: str | None,
+    now: datetime,
+) -> None:
+    """The signed-in user changes their password; their other sessions end, this one stays."""
+    if not verify_password(user.password_hash, current_password):
+        # 422 naming the field, not 401: the caller is signed in, only this field is wrong.
+        raise FieldValidationError(
+            "The current password is not correct",
+            fields={"current_password": "does not match"},
+        )
+    _check_password(new_password, "new_password")
+    if verify_password(user.password_hash, new_password):
+        raise FieldValidationError(
+            "The new password must differ from the current one",
+            fields={"new_password": "same as the current password"},
+        )
+    user.password_hash = hash_password(new_password)
+    revoked = AuthSessionRepository(session).revoke_all(
+        user.id, now, keep_token_hash=keep_token_hash
+    )
+    record_audit(
+        session,
+        user_id=user.id,
+        action="user.change_password",
+        entity="user",
+        entity_id=user.id,
+        detail={"sessions_revoked": revoked},
+    )
+
+
+def _check_password(password: str, field: str) -> None:
+    # The same rule as the request schemas, for callers that bypass them (the CLI).
+    if not MIN_PASSWORD_LENGTH <= len(password) <= MAX_PASSWORD_LENGTH:
+        raise FieldValidationError(
+            f"Password must be {MIN_PASSWORD_LENGTH} to {MAX_PASSWORD_LENGTH} characters",
+            fields={field: f"{MIN_PASSWORD_LENGTH} to {MAX_PASSWORD_LENGTH} characters"},
+        )

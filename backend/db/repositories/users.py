@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import delete, func, select
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
 from backend.db.models import AuthSession, LoginFailure, User
@@ -27,6 +27,14 @@ class UserRepository:
 
     def any_admin(self) -> bool:
         return self.session.scalar(select(User.id).where(User.role == "admin").limit(1)) is not None
+
+    def count_active_admins(self) -> int:
+        return int(
+            self.session.scalar(
+                select(func.count()).where(User.role == "admin", User.is_active.is_(True))
+            )
+            or 0
+        )
 
     def add(self, user: User) -> User:
         self.session.add(user)
@@ -54,6 +62,28 @@ class AuthSessionRepository:
                 User.is_active.is_(True),
             )
         )
+
+    def last_logins(self) -> dict[int, datetime]:
+        """Each user's latest login. Every login creates a session row, so the latest
+        row's creation time is the last login; no separate column to keep in step."""
+        rows = self.session.execute(
+            select(AuthSession.user_id, func.max(AuthSession.created_at)).group_by(
+                AuthSession.user_id
+            )
+        )
+        return {user_id: at for user_id, at in rows if at is not None}
+
+    def revoke_all(self, user_id: int, now: datetime, *, keep_token_hash: str | None = None) -> int:
+        """Revoke every live session of a user (optionally sparing the caller's own)."""
+        stmt = update(AuthSession).where(
+            AuthSession.user_id == user_id, AuthSession.revoked_at.is_(None)
+        )
+        if keep_token_hash is not None:
+            stmt = stmt.where(AuthSession.token_hash != keep_token_hash)
+        result = self.session.execute(
+            stmt.values(revoked_at=now).execution_options(synchronize_session="fetch")
+        )
+        return int(getattr(result, "rowcount", 0) or 0)
 
     def revoke(self, token_hash: str, now: datetime) -> None:
         auth = self.session.scalar(select(AuthSession).where(AuthSession.token_hash == token_hash))

@@ -788,6 +788,36 @@ export type PairedOut = {
 };
 
 /**
+ * PasswordChange
+ */
+export type PasswordChange = {
+    /**
+     * Current Password
+     */
+    current_password: string;
+    /**
+     * New Password
+     */
+    new_password: string;
+};
+
+/**
+ * PasswordReset
+ *
+ * A generated one-time password: shown to the admin once, stored only as a hash.
+ */
+export type PasswordReset = {
+    /**
+     * Password
+     */
+    password: string;
+    /**
+     * User Id
+     */
+    user_id: number;
+};
+
+/**
  * Pattern
  *
  * Bimanual, or one limb on a handle (SPEC §4, [LI] §4.3).
@@ -2430,9 +2460,29 @@ export type UserOut = {
      */
     is_active: boolean;
     /**
+     * Last Login At
+     */
+    last_login_at?: string | null;
+    /**
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
+};
+
+/**
+ * UserUpdate
+ *
+ * Fields an admin may change; omitted fields stay as they are.
+ */
+export type UserUpdate = {
+    /**
+     * Is Active
+     */
+    is_active?: boolean | null;
+    /**
+     * Role
+     */
+    role?: 'admin' | 'therapist' | 'subject' | null;
 };
 
 /**
@@ -2452,6 +2502,35 @@ export type WebsocketTicket = {
      */
     ws_url: string;
 };
+
+export type ChangePasswordApiV1AuthChangePasswordPostData = {
+    body: PasswordChange;
+    path?: never;
+    query?: never;
+    url: '/api/v1/auth/change-password';
+};
+
+export type ChangePasswordApiV1AuthChangePasswordPostErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ChangePasswordApiV1AuthChangePasswordPostError = ChangePasswordApiV1AuthChangePasswordPostErrors[keyof ChangePasswordApiV1AuthChangePasswordPostErrors];
+
+export type ChangePasswordApiV1AuthChangePasswordPostResponses = {
+    /**
+     * Successful Response
+     */
+    204: void;
+};
+
+export type ChangePasswordApiV1AuthChangePasswordPostResponse = ChangePasswordApiV1AuthChangePasswordPostResponses[keyof ChangePasswordApiV1AuthChangePasswordPostResponses];
 
 export type LoginApiV1AuthLoginPostData = {
     body: LoginRequest;
@@ -4144,3 +4223,91 @@ export type CreateUserApiV1UsersPostResponses = {
 };
 
 export type CreateUserApiV1UsersPostResponse = CreateUserApiV1UsersPostResponses[keyof CreateUserApiV1UsersPostResponses];
+
+export type UpdateUserApiV1UsersUserIdPatchData = {
+    body: UserUpdate;
+    path: {
+        /**
+         * User Id
+         */
+        user_id: number;
+    };
+    query?: never;
+    url: '/api/v1/users/{user_id}';
+};
+
+export type UpdateUserApiV1UsersUserIdPatchErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type UpdateUserApiV1UsersUserIdPatchError = UpdateUserApiV1UsersUserIdPatchErrors[keyof UpdateUserApiV1UsersUserIdPatchErrors];
+
+export type UpdateUserApiV1UsersUserIdPatchResponses = {
+    /**
+     * Successful Response
+     */
+    200: UserOut;
+};
+
+export type UpdateUserApiV1UsersUserIdPatchResponse = UpdateUserApiV1UsersUserIdPatchResponses[keyof UpdateUserApiV1UsersUserIdPatchResponses];
+
+export type ResetPasswordApiV1UsersUserIdResetPasswordPostData = {
+    body?: never;
+    path: {
+        /**
+         * User Id
+         */
+        user_id: number;
+    };
+    query?: never;
+    url: '/api/v1/users/{user_id}/reset-password';
+};
+
+export type ResetPasswordApiV1UsersUserIdResetPasswordPostErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type ResetPasswordApiV1UsersUserIdResetPasswordPostError = ResetPasswordApiV1UsersUserIdResetPasswordPostErrors[keyof ResetPasswordApiV1UsersUserIdResetPasswordPostErrors];
+
+export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: PasswordReset;
+};
+
+export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponse = ResetPasswordApiV1UsersUserIdResetPasswordPostResponses[keyof ResetPasswordApiV1UsersUserIdResetPasswordPostResponses];
