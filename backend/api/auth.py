@@ -12,12 +12,13 @@ from backend.api.deps import (
     SessionDep,
     SettingsDep,
     bearer_scheme,
+    get_current_user,
     request_token,
 )
 from backend.auth.tokens import token_digest
 from backend.errors import Unauthorized
 from backend.schemas.common import ErrorBody
-from backend.schemas.users import LoginRequest, LoginResponse, Me, PasswordChange
+from backend.schemas.users import AuthSession, LoginRequest, LoginResponse, Me, PasswordChange
 from backend.services import users as user_service
 
 router = APIRouter(tags=["auth"])
@@ -116,3 +117,24 @@ def change_password(
         now=clock(),
     )
     return Response(status_code=status.HTTP_204_NO_CONTENT)
+
+
+@router.get("/auth/session", response_model=AuthSession)
+def auth_session(
+    request: Request,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> AuthSession:
+    """Who is signed in, if anyone: the front end's probe on load.
+
+    Unlike ``/me`` it answers 200 with ``user: null`` for an anonymous caller,
+    because not being signed in is the expected state on the login page and
+    browsers log every 4xx fetch as a console error. The check is ``/me``'s own.
+    """
+    try:
+        user = get_current_user(request, session, settings, clock, credentials)
+    except Unauthorized:
+        return AuthSession(user=None)
+    return AuthSession(user=Me.model_validate(user))

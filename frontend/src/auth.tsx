@@ -1,7 +1,7 @@
 import { createContext, useCallback, useContext, useEffect, useMemo, useState, type ReactNode } from 'react';
 import { Navigate, Outlet, useLocation, useNavigate } from 'react-router';
 
-import { call, logout as apiLogout, onUnauthorized, readMe, type Me } from './api/client';
+import { call, logout as apiLogout, onUnauthorized, readSession, type Me } from './api/client';
 
 type AuthState =
   | { status: 'loading' }
@@ -14,7 +14,7 @@ interface AuthContextValue {
   /** Called by the login page with the user from the login response. */
   signedIn: (user: Me) => void;
   signOut: () => Promise<void>;
-  /** Re-ask the server who we are (GET /me). */
+  /** Re-ask the server who we are (GET /auth/session). */
   refresh: () => Promise<void>;
 }
 
@@ -25,9 +25,14 @@ export function AuthProvider({ children }: { children: ReactNode }) {
   const [state, setState] = useState<AuthState>({ status: 'loading' });
   const navigate = useNavigate();
 
+  // GET /auth/session, not /me: it answers 200 with user null when nobody is
+  // signed in, so the login page has no "401" console error from this probe.
   const refresh = useCallback(async () => {
-    const result = await call(readMe());
-    if (result.ok) setState({ status: 'signed-in', user: result.data });
+    const result = await call(readSession());
+    if (result.ok) {
+      const user = result.data.user;
+      setState(user ? { status: 'signed-in', user } : { status: 'signed-out' });
+    }
     else if (result.error.status === 401) setState({ status: 'signed-out' });
     else setState({ status: 'error', message: result.error.message });
   }, []);

@@ -106,6 +106,8 @@ def test_every_route_but_health_and_login_requires_auth(client: TestClient) -> N
         ("/api/v1/health", "get"),
         ("/api/v1/auth/login", "post"),
         ("/api/v1/auth/logout", "post"),
+        # The sign-in probe: 200 with user null when anonymous (test_auth_session.py).
+        ("/api/v1/auth/session", "get"),
     }
     for path, item in schema["paths"].items():
         for method in item:

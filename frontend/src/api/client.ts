@@ -20,6 +20,7 @@ export {
   loginApiV1AuthLoginPost as login,
   logoutApiV1AuthLogoutPost as logout,
   meApiV1MeGet as readMe,
+  authSessionApiV1AuthSessionGet as readSession,
   healthApiV1HealthGet as health,
   listSubjectsApiV1SubjectsGet as listSubjects,
   createSubjectApiV1SubjectsPost as createSubject,
