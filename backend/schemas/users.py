@@ -51,12 +51,8 @@ class Me(BaseModel):
     email: str
     full_name: str | None
     role: Role
-
-
-class AuthSession(BaseModel):
-    """GET /auth/session: the signed-in user, or None when nobody is signed in."""
-
-    user: Me | None
+    # True after an admin reset the password: the front end should ask for a new one.
+    must_change_password: bool = False
 
 
 class UserOut(Me):

@@ -243,6 +243,7 @@ def reset_password(session: Session, user: User, *, actor_id: int | None, now: d
     """Give the user a generated password, returned once and stored only as a hash."""
     password = secrets.token_urlsafe(12)  # 16 characters, ~96 bits
     user.password_hash = hash_password(password)
+    user.must_change_password = True  # the admin has seen it: the user should replace it
     revoked = AuthSessionRepository(session).revoke_all(user.id, now)
     record_audit(
         session,
@@ -278,6 +279,7 @@ def change_own_password(
             fields={"new_password": "same as the current password"},
         )
     user.password_hash = hash_password(new_password)
+    user.must_change_password = False
     revoked = AuthSessionRepository(session).revoke_all(
         user.id, now, keep_token_hash=keep_token_hash
     )

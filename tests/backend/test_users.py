@@ -280,3 +280,27 @@ def test_cli_set_password_from_stdin_then_login(
         # Disabling from the CLI ends the session the running server handed out.
         assert main(["user", "disable", "t@clinic.test"]) == 0
         assert client.get("/api/v1/me", headers=headers).status_code == 401
+
+
+def test_a_reset_password_asks_for_a_change_until_the_user_makes_one(
+    client: TestClient, session_factory: sessionmaker[Session], admin_headers: dict[str, str]
+) -> None:
+    make_user(session_factory, "t@clinic.test", "therapist")
+    uid = _user_id(session_factory, "t@clinic.test")
+    generated = client.post(f"/api/v1/users/{uid}/reset-password", headers=admin_headers).json()[
+        "password"
+    ]
+    signed_in = client.post(
+        "/api/v1/auth/login", json={"email": "t@clinic.test", "password": generated}
+    )
+    assert signed_in.json()["user"]["must_change_password"] is True
+    client.cookies.clear()
+    headers = {"Authorization": f"Bearer {signed_in.json()['access_token']}"}
+    assert client.get("/api/v1/me", headers=headers).json()["must_change_password"] is True
+    changed = client.post(
+        "/api/v1/auth/change-password",
+        json={"current_password": generated, "new_password": "mine-and-only-mine"},
+        headers=headers,
+    )
+    assert changed.status_code == 204
+    assert client.get("/api/v1/me", headers=headers).json()["must_change_password"] is False
