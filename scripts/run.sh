@@ -26,21 +26,41 @@ export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 seed=$("$PY" -m backend demo-seed --token-file "$RUN_DIR/sim-rig.token")
 
 pids=()
+# Ctrl-C or TERM is a requested stop: exit 0, so `make run` does not report
+# "Error 130". Any other exit (a process died, a set -e failure) keeps its status.
 stop() {
+  local status="$1"
   trap - INT TERM EXIT
   for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
   wait 2>/dev/null || true
   echo "Duet stopped."
+  exit "$status"
 }
-trap stop INT TERM EXIT
+trap 'stop 0' INT TERM
+trap 'stop $?' EXIT
+
+# Bounded waits: true once it answers, false after about 20 s.
+backend_answers() {
+  "$PY" -c "import urllib.request; urllib.request.urlopen('$BACKEND_URL/api/v1/health', timeout=1)" 2>/dev/null
+}
+gateway_answers() {
+  "$PY" -c "import socket; socket.create_connection(('127.0.0.1', $WS_PORT), timeout=1).close()" 2>/dev/null
+}
+wait_for() {
+  for _ in $(seq 1 100); do
+    "$1" && return 0
+    sleep 0.2
+  done
+  return 1
+}
 
 "$PY" -m backend serve --host "$HOST" --port "$PORT" &
 pids+=($!)
 
-for _ in $(seq 1 100); do
-  "$PY" -c "import urllib.request,sys; urllib.request.urlopen('$BACKEND_URL/api/v1/health', timeout=1)" 2>/dev/null && break
-  sleep 0.2
-done
+if ! wait_for backend_answers; then
+  echo "  The backend did not answer at $BACKEND_URL/api/v1/health; see its messages above." >&2
+  exit 1
+fi
 
 export DUET_RIG_TOKEN="$(cat "$RUN_DIR/sim-rig.token")" DUET_BACKEND_URL="$BACKEND_URL"
 "$PY" -m gateway supervise -- --rig sim --ws-port "$WS_PORT" --ws-host 127.0.0.1 &
@@ -57,9 +77,16 @@ if [ "$seed" = "new" ]; then
   pids+=($!)
 fi
 
+# "Running" only once both answer. The supervisor keeps restarting a gateway
+# that is slow or crashing, so the backend stays up, but say plainly it is not.
 echo
-echo "  Duet is running: http://$HOST:$PORT/"
-echo "  Gateway (simulated rig): ws://127.0.0.1:$WS_PORT/ws"
+if wait_for gateway_answers; then
+  echo "  Duet is running: http://$HOST:$PORT/"
+  echo "  Gateway (simulated rig): ws://127.0.0.1:$WS_PORT/ws"
+else
+  echo "  The backend is up at http://$HOST:$PORT/, but the gateway (simulated rig) is not"
+  echo "  accepting connections on ws://127.0.0.1:$WS_PORT/ws; see its messages above."
+fi
 echo "  Press Ctrl-C to stop."
 echo
 # The supervisor outlives gateway crashes, so this returns when the backend

@@ -55,6 +55,12 @@ class Me(BaseModel):
     must_change_password: bool = False
 
 
+class AuthSession(BaseModel):
+    """GET /auth/session: the signed-in user, or None when nobody is signed in."""
+
+    user: Me | None
+
+
 class UserOut(Me):
     is_active: bool
     created_at: datetime

@@ -10,7 +10,11 @@ temporary directory. Checked here:
 * a killed gateway (SIGKILL) comes back under its supervisor while the
   backend keeps answering ``/api/v1/health``;
 * Ctrl-C (SIGINT to the whole process group, as a terminal sends it) stops
-  every process.
+  every process, and run.sh exits 0 (so ``make run`` reports no error); so does
+  SIGTERM;
+* "Duet is running" is printed only once both the backend and the gateway
+  answer: with the gateway's port taken, run.sh says plainly that the gateway
+  is not accepting connections instead.
 
 No wall-clock assertions: every wait is "until it happens, or fail after a
 generous deadline".
@@ -22,6 +26,7 @@ import asyncio
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -124,8 +129,10 @@ def listening(run: RunScript) -> bool:
     return hello["type"] == "hello"
 
 
-def start_run_script(tmp_path: Path) -> Iterator[RunScript]:
-    port, ws_port = free_port(), free_port()
+def start_run_script(
+    tmp_path: Path, ws_port: int | None = None, wait_for_gateway: bool = True
+) -> Iterator[RunScript]:
+    port, ws_port = free_port(), ws_port or free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("DUET_")}
     env.update({
         "DUET_PORT": str(port),
@@ -152,7 +159,9 @@ def start_run_script(tmp_path: Path) -> Iterator[RunScript]:
     run = RunScript(process, port, ws_port, log)
     try:
         wait_until(lambda: health(run) == 200, "the backend", run)
-        wait_until(lambda: listening(run), "the gateway", run)
+        if wait_for_gateway:
+            wait_until(lambda: listening(run), "the gateway", run)
+            wait_until(lambda: "Duet is running" in run.output(), "the banner", run)
         yield run
     finally:
         if process.poll() is None:
@@ -201,19 +210,45 @@ def test_a_killed_gateway_comes_back_and_the_backend_stays_up(run_script: RunScr
     assert "restarting in" in run.output()
 
 
-def test_ctrl_c_stops_everything(own_run_script: RunScript) -> None:
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
+def test_ctrl_c_stops_everything_and_exits_0(
+    own_run_script: RunScript, stop_signal: signal.Signals
+) -> None:
     run = own_run_script
     group = os.getpgid(run.process.pid)
     members = [p for p in _all_pids() if _pgid(p) == group]
     assert len(members) >= 4  # bash, backend, supervisor, gateway (and its websocket process)
-    os.killpg(group, signal.SIGINT)  # what a terminal sends on Ctrl-C
-    run.process.wait(timeout=DEADLINE_S)
+    os.killpg(group, stop_signal)  # SIGINT is what a terminal sends on Ctrl-C
+    # 0, not 130/143: `make run` would print "make: *** [Makefile:37: run] Error 130".
+    assert run.process.wait(timeout=DEADLINE_S) == 0, run.output()
     deadline = time.monotonic() + DEADLINE_S
     while time.monotonic() < deadline and any(_pgid(p) == group for p in _all_pids()):
         time.sleep(0.1)
     left = [(p, _cmdline(p)) for p in _all_pids() if _pgid(p) == group]
     assert not left, f"still running after Ctrl-C: {left}\n{run.output()}"
     assert "Duet stopped." in run.output()
+
+
+def test_duet_is_running_is_not_printed_while_the_gateway_does_not_answer(
+    tmp_path: Path,
+) -> None:
+    # A bound, non-listening socket: the gateway cannot bind the port and a
+    # connection to it is refused, so the gateway never answers.
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        ws_port = taken.getsockname()[1]
+        stack = start_run_script(tmp_path, ws_port=ws_port, wait_for_gateway=False)
+        run = next(stack)
+        try:
+            wait_until(lambda: "accepting connections on ws:" in run.output(),
+                       "run.sh to give up on the gateway", run)
+            out = run.output()
+            assert "the gateway (simulated rig) is not" in out
+            assert f"ws://127.0.0.1:{ws_port}/ws" in out
+            assert "Duet is running" not in out
+            assert health(run) == 200  # the backend stays up meanwhile
+        finally:
+            stack.close()
 
 
 def _all_pids() -> list[int]:

@@ -216,6 +216,15 @@ export type AssessmentOut = {
 };
 
 /**
+ * AuthSession
+ *
+ * GET /auth/session: the signed-in user, or None when nobody is signed in.
+ */
+export type AuthSession = {
+    user: Me | null;
+};
+
+/**
  * ClientConfig
  */
 export type ClientConfig = {
@@ -2597,6 +2606,31 @@ export type LogoutApiV1AuthLogoutPostResponses = {
 };
 
 export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
+
+export type AuthSessionApiV1AuthSessionGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/auth/session';
+};
+
+export type AuthSessionApiV1AuthSessionGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+};
+
+export type AuthSessionApiV1AuthSessionGetError = AuthSessionApiV1AuthSessionGetErrors[keyof AuthSessionApiV1AuthSessionGetErrors];
+
+export type AuthSessionApiV1AuthSessionGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: AuthSession;
+};
+
+export type AuthSessionApiV1AuthSessionGetResponse = AuthSessionApiV1AuthSessionGetResponses[keyof AuthSessionApiV1AuthSessionGetResponses];
 
 export type CohortCompareApiV1CohortsCompareGetData = {
     body?: never;
