@@ -12,6 +12,7 @@ temporary directory. Checked here:
 * Ctrl-C (SIGINT to the whole process group, as a terminal sends it) stops
   every process, and run.sh exits 0 (so ``make run`` reports no error); so does
   SIGTERM;
+* a heartbeat prints no INFO line (neither uvicorn's access line nor httpx's);
 * "Duet is running" is printed only once both the backend and the gateway
   answer: with the gateway's port taken, run.sh says plainly that the gateway
   is not accepting connections instead.
@@ -208,6 +209,28 @@ def test_a_killed_gateway_comes_back_and_the_backend_stays_up(run_script: RunScr
     wait_until(lambda: listening(run), "the restarted gateway", run)
     assert health(run) == 200
     assert "restarting in" in run.output()
+
+
+def last_heartbeat(run: RunScript) -> str | None:
+    """The sim rig's ``last_seen_at`` in run.sh's database (set by each heartbeat)."""
+    import sqlite3
+
+    with sqlite3.connect(run.log.parent / "duet.db") as db:
+        row = db.execute("SELECT max(last_seen_at) FROM rigs").fetchone()
+    return None if row is None or row[0] is None else str(row[0])
+
+
+def test_heartbeats_leave_no_info_lines(run_script: RunScript) -> None:
+    run = run_script
+    wait_until(lambda: last_heartbeat(run) is not None, "a heartbeat", run)
+    first = last_heartbeat(run)
+    wait_until(lambda: last_heartbeat(run) != first, "the next heartbeat", run)
+    out = run.output()
+    # Neither the backend's access line nor httpx's request line in the gateway.
+    assert "/api/v1/rig/heartbeat" not in out, out
+    assert "HTTP Request:" not in out, out
+    # The access log itself is still on: run.sh's own health probes are there.
+    assert '"GET /api/v1/health HTTP/1.1" 200' in out
 
 
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
