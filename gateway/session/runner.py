@@ -515,6 +515,14 @@ class ProtocolRunner:
                 await self._hold_until_resumed()
                 last = engine.ticks
                 continue
+            if engine.fault is not None:
+                # A fault during a rest or countdown holds the protocol as one during a
+                # task does: after the reset only the therapist's resume carries on. (A
+                # fault reset before the rest ended used to let the next task start.)
+                self.status.status = "faulted"
+                await self._hold_until_resumed()
+                last = engine.ticks
+                continue
             await asyncio.sleep(self.poll_s)
             now = engine.ticks
             remaining_ticks -= now - last

@@ -119,6 +119,34 @@ async def test_fault_aborts_task_keeps_it_and_pauses_until_reset_and_resume(
     assert any(e.event == "resumed" for e in events)
 
 
+async def test_fault_reset_during_a_rest_waits_for_the_therapists_resume(
+    engine: TickEngine,
+) -> None:
+    spec = get_template("quick-demo")
+    spec = spec.model_copy(update={"phases": [spec.phases[0].model_copy(update={"rest_s": 30.0})]})
+    runner, events, tasks = make_runner(engine)
+    run = asyncio.create_task(runner.run(spec, "s-rest"))
+    while not any(e.event == "rest_start" for e in events):
+        await asyncio.sleep(0.01)
+    done_before = len(tasks)
+    engine.submit(EStop("test during rest"))
+    while engine.fault is None:
+        await asyncio.sleep(0.01)
+    engine.submit(Reset())
+    while engine.fault is not None:
+        await asyncio.sleep(0.01)
+    # Well past the end of the 30 s rest in engine time: still held, no task started.
+    target = engine.ticks + round(40.0 / engine.dt_s)
+    while engine.ticks < target:
+        await asyncio.sleep(0.01)
+    assert runner.status.status == "faulted"
+    assert not engine.task_running and len(tasks) == done_before
+    runner.resume()
+    outcome = await asyncio.wait_for(run, timeout=120)
+    assert outcome == "finished"
+    assert any(e.event == "resumed" for e in events)
+
+
 async def test_stop_ends_the_protocol_and_frees_the_handles(engine: TickEngine) -> None:
     runner, events, tasks = make_runner(engine)
     run = asyncio.create_task(runner.run(short_demo()))
