@@ -227,32 +227,16 @@ def set_password(
 ) -> None:
     """An admin (or the CLI) sets a user's password; the user's sessions end."""
     _check_password(password, "password")
-    user.password_hash = hash_password(password)
-    revoked = AuthSessionRepository(session).revoke_all(user.id, now)
-    record_audit(
-        session,
-        user_id=actor_id,
-        action="user.set_password",
-        entity="user",
-        entity_id=user.id,
-        detail={"sessions_revoked": revoked},
-    )
+    _replace_password(session, user, password, action="user.set_password", actor_id=actor_id,
+                      now=now)
 
 
 def reset_password(session: Session, user: User, *, actor_id: int | None, now: datetime) -> str:
     """Give the user a generated password, returned once and stored only as a hash."""
     password = secrets.token_urlsafe(12)  # 16 characters, ~96 bits
-    user.password_hash = hash_password(password)
-    user.must_change_password = True  # the admin has seen it: the user should replace it
-    revoked = AuthSessionRepository(session).revoke_all(user.id, now)
-    record_audit(
-        session,
-        user_id=actor_id,
-        action="user.reset_password",
-        entity="user",
-        entity_id=user.id,
-        detail={"sessions_revoked": revoked},
-    )
+    # The admin has seen it: the user should replace it.
+    _replace_password(session, user, password, action="user.reset_password", actor_id=actor_id,
+                      now=now, must_change=True)
     return password
 
 
@@ -278,15 +262,33 @@ def change_own_password(
             "The new password must differ from the current one",
             fields={"new_password": "same as the current password"},
         )
-    user.password_hash = hash_password(new_password)
-    user.must_change_password = False
+    _replace_password(session, user, new_password, action="user.change_password",
+                      actor_id=user.id, now=now, must_change=False,
+                      keep_token_hash=keep_token_hash)
+
+
+def _replace_password(
+    session: Session,
+    user: User,
+    password: str,
+    *,
+    action: str,
+    actor_id: int | None,
+    now: datetime,
+    must_change: bool | None = None,
+    keep_token_hash: str | None = None,
+) -> None:
+    """Store the new hash, end the user's sessions (but the one kept), audit how many."""
+    user.password_hash = hash_password(password)
+    if must_change is not None:
+        user.must_change_password = must_change
     revoked = AuthSessionRepository(session).revoke_all(
         user.id, now, keep_token_hash=keep_token_hash
     )
     record_audit(
         session,
-        user_id=user.id,
-        action="user.change_password",
+        user_id=actor_id,
+        action=action,
         entity="user",
         entity_id=user.id,
         detail={"sessions_revoked": revoked},
