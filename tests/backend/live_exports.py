@@ -7,7 +7,6 @@ ingest, metrics and the recording store are the real ones.
 
 from __future__ import annotations
 
-import hashlib
 import socket
 import uuid
 from dataclasses import dataclass, field
@@ -16,7 +15,7 @@ from datetime import UTC, datetime, timedelta
 import h11
 import httpx
 
-from tests.backend.recordings import QUICK_TASK, make_task_body
+from tests.backend.recordings import QUICK_TASK, make_task_body, upload_task
 from training.schemas import TaskParameters
 
 PASSWORD = "a-long-password"
@@ -97,16 +96,7 @@ def seed_subject(
                     # a real server checks it against the session's lifetime (real clock)
                     started_at=(datetime.now(UTC) - timedelta(seconds=30 - task_index)).isoformat(),
                 )
-                response = client.post(
-                    "/api/v1/rig/tasks",
-                    content=body,
-                    headers={
-                        **rig_headers,
-                        "Idempotency-Key": task_id,
-                        "X-Content-SHA256": hashlib.sha256(body).hexdigest(),
-                        "Content-Type": "application/vnd.apache.parquet",
-                    },
-                )
+                response = upload_task(client, rig_headers, task_id, body)
                 assert response.status_code == 200, response.text
                 seeded.task_ids.append(task_id)
                 if keep_bodies:

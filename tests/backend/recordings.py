@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import math
 import uuid
 from datetime import UTC, datetime
@@ -114,3 +115,24 @@ def claim_rows(body: bytes, rows: int) -> bytes:
     out = body[:start] + footer + len(footer).to_bytes(4, "little") + b"PAR1"
     assert pq.ParquetFile(io.BytesIO(out)).metadata.num_rows == rows
     return out
+
+
+def upload_task(
+    client: Any,
+    rig_headers: dict[str, str],
+    task_id: str,
+    body: bytes,
+    checksum: str | None = None,
+) -> Any:
+    """POST one task the way a rig does (TestClient or httpx client): idempotency key and
+    SHA-256 of the body (give ``checksum`` to send a wrong one)."""
+    return client.post(
+        "/api/v1/rig/tasks",
+        content=body,
+        headers={
+            **rig_headers,
+            "Idempotency-Key": task_id,
+            "X-Content-SHA256": checksum or hashlib.sha256(body).hexdigest(),
+            "Content-Type": "application/vnd.apache.parquet",
+        },
+    )

@@ -33,7 +33,7 @@ from backend.recordings.store import FileRecordingStore
 from backend.services.backups import MANIFEST_NAME, BackupError, backup, restore
 from backend.services.users import create_user
 from backend.settings import Settings
-from tests.backend.recordings import make_task_body
+from tests.backend.recordings import make_task_body, upload_task
 from tests.conftest import (
     TEST_SECRET,
     create_postgres_database,
@@ -156,16 +156,7 @@ def _seed(deployment: Deployment, n_tasks: int = 3) -> dict[str, Any]:
                 seed=i,
                 started_at=_wall_clock().isoformat(),  # ingest checks the session's lifetime
             )
-            r = client.post(
-                "/api/v1/rig/tasks",
-                content=body,
-                headers={
-                    **rig_headers,
-                    "Idempotency-Key": task_id,
-                    "X-Content-SHA256": hashlib.sha256(body).hexdigest(),
-                    "Content-Type": "application/vnd.apache.parquet",
-                },
-            )
+            r = upload_task(client, rig_headers, task_id, body)
             assert r.status_code == 200, r.text
     engine.dispose()
     return {"session_id": scheduled["id"], "subject_id": subject["id"]}

@@ -26,7 +26,7 @@ from backend.recordings.store import (
     RecordingMissing,
     prune_unreferenced,
 )
-from tests.backend.recordings import make_task_body
+from tests.backend.recordings import make_task_body, upload_task
 from tests.conftest import create_postgres_database, drop_postgres_database, require
 
 
@@ -112,16 +112,7 @@ def upload_one_task(
     ).json()
     assert "id" in scheduled, scheduled
     task_id, body = make_task_body(scheduled["id"])
-    r = client.post(
-        "/api/v1/rig/tasks",
-        content=body,
-        headers={
-            "Authorization": f"Bearer {rig['token']}",
-            "Idempotency-Key": task_id,
-            "X-Content-SHA256": hashlib.sha256(body).hexdigest(),
-            "Content-Type": "application/vnd.apache.parquet",
-        },
-    )
+    r = upload_task(client, {"Authorization": f"Bearer {rig['token']}"}, task_id, body)
     assert r.status_code == 200, r.text
     return task_id, body
 

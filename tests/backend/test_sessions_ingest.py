@@ -18,7 +18,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import AuditEvent, Recording, TaskAttempt
-from tests.backend.recordings import make_task_body
+from tests.backend.recordings import make_task_body, upload_task
 
 ROOT = Path(__file__).resolve().parents[2]
 SUBJECT = {
@@ -58,23 +58,7 @@ def scheduled(
     return created.json()
 
 
-def upload(
-    client: TestClient,
-    rig_headers: dict[str, str],
-    task_id: str,
-    body: bytes,
-    checksum: str | None = None,
-) -> Any:
-    return client.post(
-        "/api/v1/rig/tasks",
-        content=body,
-        headers={
-            **rig_headers,
-            "Idempotency-Key": task_id,
-            "X-Content-SHA256": checksum or hashlib.sha256(body).hexdigest(),
-            "Content-Type": "application/vnd.apache.parquet",
-        },
-    )
+upload = upload_task  # the name the tests here (and their importers) use
 
 
 def test_session_takes_limits_from_subject_rom(scheduled: dict[str, Any]) -> None:
