@@ -1,0 +1,38 @@
+import { useId, useState } from 'react';
+import { GLOSSARY, termLabel, type GlossaryEntry, type GlossaryId } from '../glossary';
+
+/**
+ * A label from the glossary ("Mean band error (θ̄)") with its explanation on
+ * hover or keyboard focus. The explanation is a real element tied with
+ * aria-describedby, so screen readers read it too; the glossary page
+ * (/glossary) lists every entry with its source.
+ */
+export function Term({ id, withUnit = false }: { id: GlossaryId; withUnit?: boolean }) {
+  const entry: GlossaryEntry = GLOSSARY[id];
+  const tipId = useId();
+  const [open, setOpen] = useState(false);
+  return (
+    <span
+      className="term"
+      onMouseEnter={() => setOpen(true)}
+      onMouseLeave={() => setOpen(false)}
+    >
+      <span
+        className="term__label"
+        tabIndex={0}
+        aria-describedby={tipId}
+        data-term={id}
+        onFocus={() => setOpen(true)}
+        onBlur={() => setOpen(false)}
+        onKeyDown={(e) => {
+          if (e.key === 'Escape') setOpen(false);
+        }}
+      >
+        {termLabel(id, { withUnit })}
+      </span>
+      <span id={tipId} role="tooltip" className={open ? 'term__tip term__tip--open' : 'term__tip'}>
+        {entry.explanation}
+      </span>
+    </span>
+  );
+}
