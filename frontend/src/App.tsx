@@ -4,6 +4,7 @@ import { AuthProvider, RequireAuth } from './auth';
 import { AppShell } from './components/AppShell';
 import { CohortPage } from './pages/CohortPage';
 import { ConsolePage } from './pages/ConsolePage';
+import { GlossaryPage } from './pages/GlossaryPage';
 import { LoginPage } from './pages/LoginPage';
 import { NotFoundPage } from './pages/NotFoundPage';
 import { SessionReportPage } from './pages/SessionReportPage';
@@ -36,6 +37,7 @@ export function App() {
             <Route path="/subjects/:id/progress" element={<SubjectDashboardPage />} />
             <Route path="/sessions/:id/report" element={<SessionReportPage />} />
             <Route path="/cohorts" element={<CohortPage />} />
+            <Route path="/glossary" element={<GlossaryPage />} />
             <Route path="*" element={<NotFoundPage />} />
           </Route>
         </Route>
