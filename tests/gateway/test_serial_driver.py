@@ -147,12 +147,22 @@ def test_frames_stopping_gives_the_stale_sample_after_the_timeout(
         emulator.command("clear")
 
 
+def _read_until_fresh(rig: SerialRig, attempts: int = 200) -> None:
+    """Read until one read returns a fresh frame (the stale-read counter stays put)."""
+    for _ in range(attempts):
+        before = rig.counters()["stale_reads"]
+        rig.read()
+        if rig.counters()["stale_reads"] == before:
+            return
+    raise AssertionError(f"no fresh sensor frame in {attempts} reads")
+
+
 def test_safer_command_goes_out_even_after_a_stale_read(emulator: EmulatorProcess) -> None:
     rig = SerialRig(emulator.path, SafetyLimits(comms_timeout_s=0.02), CFG)
     rig.configure()
     try:
         rig.activate()
-        rig.read()
+        _read_until_fresh(rig)  # on a busy machine a 20 ms wait can miss the first frame
         assert rig.write(COUPLED).relay_closed
         emulator.command("drop 5000")
         time.sleep(0.05)
