@@ -12,6 +12,8 @@
 services:
   postgres:
     image: postgres:15
+    # Come back after a crash or a reboot of the host, as a clinic expects.
+    restart: unless-stopped
     environment:
       POSTGRES_USER: duet
       POSTGRES_PASSWORD: ${POSTGRES_PASSWORD:?set POSTGRES_PASSWORD}
@@ -26,6 +28,8 @@ services:
 
   backend:
     build: .
+    # Come back after a crash or a reboot of the host, as a clinic expects.
+    restart: unless-stopped
     environment:
       DUET_ENV: production
       DUET_DATABASE_URL: postgresql+psycopg://duet:${POSTGRES_PASSWORD}@postgres:5432/duet
@@ -51,6 +55,8 @@ services:
 
   gateway:
     build: .
+    # Come back after a crash or a reboot of the host, as a clinic expects.
+    restart: unless-stopped
     environment:
       DUET_ENV: production
       DUET_BACKEND_URL: http://backend:8000

@@ -196,3 +196,10 @@ def test_the_interpolation_helper_follows_compose() -> None:
     with pytest.raises(MissingVariable):
         interpolate("${E:?needed}", env)
     assert interpolate("${E?needed}", env) == ""
+
+
+def test_every_service_comes_back_after_a_crash_or_reboot() -> None:
+    services = load_compose()["services"]
+    assert {name: svc.get("restart") for name, svc in services.items()} == {
+        name: "unless-stopped" for name in services
+    }
