@@ -75,13 +75,62 @@ async def task_samples_mat(
     )
 
 
+#: The metrics table's formats: codec, media type (one table, three renderings; see
+#: docs/data-dictionary.md). Bodies are whole (small), so Response sets Content-Length.
+_METRICS_FORMATS: dict[str, tuple[Callable[[exports.MetricsTable], str | bytes], str]] = {
+    "csv": (exports.metrics_csv, "text/csv; charset=utf-8"),
+    "parquet": (exports.metrics_parquet, "application/vnd.apache.parquet"),
+    "mat": (exports.metrics_mat, "application/x-matlab-data"),
+}
+
+
+def _metrics_response(table: exports.MetricsTable, fmt: str, stem: str) -> Response:
+    codec, media_type = _METRICS_FORMATS[fmt]
+    return Response(
+        codec(table), media_type=media_type, headers=_attachment(f"{stem}-metrics.{fmt}")
+    )
+
+
+def _session_metrics(session_id: str, session: Session, fmt: str) -> Response:
+    table = exports.session_metrics_table(session, session_id)
+    return _metrics_response(table, fmt, f"session-{session_id}")
+
+
+def _subject_metrics(subject_id: int, session: Session, fmt: str) -> Response:
+    subject, table = exports.subject_metrics_table(session, subject_id)
+    return _metrics_response(table, fmt, f"subject-{subject.code}")
+
+
 @router.get("/sessions/{session_id}/metrics.csv", responses=_ERRORS)
 def session_metrics_csv(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
-    get_session(session, session_id)
-    body = exports.metrics_csv(TaskRepository(session).for_session(session_id))
-    return Response(
-        body, media_type="text/csv", headers=_attachment(f"session-{session_id}-metrics.csv")
-    )
+    """The session's metrics table, one row per task attempt."""
+    return _session_metrics(session_id, session, "csv")
+
+
+@router.get("/sessions/{session_id}/metrics.parquet", responses=_ERRORS)
+def session_metrics_parquet(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
+    return _session_metrics(session_id, session, "parquet")
+
+
+@router.get("/sessions/{session_id}/metrics.mat", responses=_ERRORS)
+def session_metrics_mat(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
+    return _session_metrics(session_id, session, "mat")
+
+
+@router.get("/subjects/{subject_id}/metrics.csv", responses=_ERRORS)
+def subject_metrics_csv(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
+    """Every task of every session of the subject, with session number and date."""
+    return _subject_metrics(subject_id, session, "csv")
+
+
+@router.get("/subjects/{subject_id}/metrics.parquet", responses=_ERRORS)
+def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
+    return _subject_metrics(subject_id, session, "parquet")
+
+
+@router.get("/subjects/{subject_id}/metrics.mat", responses=_ERRORS)
+def subject_metrics_mat(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
+    return _subject_metrics(subject_id, session, "mat")
 
 
 @router.get("/sessions/{session_id}/metrics.json", responses=_ERRORS)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from training.channels import CHANNELS
 
-__all__ = ["METRIC_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
+__all__ = ["METRIC_COLUMNS", "SESSION_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
 
 #: Per-task metric columns: (name, unit, definition, source).
 METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
@@ -43,6 +43,12 @@ METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
     ),
     ("eta_e_pct", "%", "energy recycling efficiency η_E (torque channels only)", "[LI] Eq. 13"),
     ("eta_sys_pct", "%", "system efficiency η_sys (torque channels only)", "[LI] Eq. 20"),
+)
+
+#: Leading columns of a subject's metrics table (all tasks of all its sessions).
+SESSION_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("session_number", "—", "the subject's session number, from 1 (oldest first)"),
+    ("session_date", "UTC", "session start (its scheduling time if it never started), ISO 8601"),
 )
 
 #: Per-task descriptive columns in the metrics table.
@@ -93,7 +99,21 @@ def data_dictionary_markdown() -> str:
         )
     lines += [
         "",
-        "## Metrics table (`metrics.csv`, `metrics.json`; one row per task attempt)",
+        "## Metrics table (`metrics.csv`, `.parquet`, `.mat`, `.json`; one row per task attempt)",
+        "",
+        "The report's and the subject page's \"Metrics CSV / Parquet / .mat\" buttons download",
+        "this table: `GET /api/v1/sessions/{id}/metrics.{csv,parquet,mat,json}` for one",
+        "session, `GET /api/v1/subjects/{id}/metrics.{csv,parquet,mat}` for every task of every",
+        "session of a subject (staff only). Units are in the column names (`_deg`, `_dps`,",
+        "`_s`, `_pct`) and in the table below. A subject's table starts with two more columns:",
+        "",
+        "| column | unit | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {name} | {unit} | {meaning} |" for name, unit, meaning in SESSION_COLUMNS]
+    lines += [
+        "",
+        "Then, in every metrics table:",
         "",
         "| column | unit | meaning |",
         "|---|---|---|",
@@ -106,6 +126,14 @@ def data_dictionary_markdown() -> str:
         "A metric is empty (CSV) or null (JSON) when it is undefined for the task — for",
         "example torque metrics without torque channels, or a task aborted before it had",
         "two samples (`metrics_error` then says why). No metric is ever NaN.",
+        "",
+        "Formats: CSV (UTF-8, header row; `passed` is True or False). Parquet: typed",
+        "columns (integers, booleans, float64, text; `started_at` and `session_date` as",
+        "ISO 8601 text) with each field's unit in its metadata (`unit`), a missing value",
+        "null. MATLAB `.mat` (v5, compressed): one column vector per column — numbers as",
+        "double, `passed` as 1/0, text as a cell array of char; a missing number is NaN there",
+        "(MATLAB has no null), missing text an empty string — and `column_names` and",
+        "`units` cell arrays in column order.",
         "",
     ]
     lines += [

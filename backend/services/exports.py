@@ -19,7 +19,7 @@ import csv
 import io
 import json
 import zipfile
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,23 +34,34 @@ from backend.db.models import Subject, TaskAttempt, TrainingSession
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.recordings.parquet import TaskRecording, export_table, parse_recording
 from backend.services.assessments import assessments_json
-from backend.services.data_dictionary import METRIC_COLUMNS, TASK_COLUMNS, data_dictionary_markdown
+from backend.services.data_dictionary import (
+    METRIC_COLUMNS,
+    SESSION_COLUMNS,
+    TASK_COLUMNS,
+    data_dictionary_markdown,
+)
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 from training.channels import CHANNELS
 
 __all__ = [
     "ZIP_COMPRESSLEVEL",
+    "MetricsTable",
     "RecordingEntry",
     "ZipPlan",
     "downsample_columns",
     "metrics_csv",
+    "metrics_mat",
+    "metrics_parquet",
     "metrics_rows",
+    "metrics_table",
     "samples_csv_chunks",
     "samples_mat",
     "samples_parquet",
+    "session_metrics_table",
     "session_zip_plan",
     "stream_zip",
+    "subject_metrics_table",
     "subject_zip_plan",
     "zip_entries",
 ]
@@ -132,11 +143,21 @@ def samples_mat(recording: TaskRecording) -> bytes:
     return sink.getvalue()
 
 
-def metrics_rows(tasks: Iterable[TaskAttempt]) -> list[dict[str, Any]]:
+def metrics_rows(
+    tasks: Iterable[TaskAttempt], sessions: Mapping[str, TrainingSession] | None = None
+) -> list[dict[str, Any]]:
+    """One row per task attempt; with ``sessions`` (a subject's table, by session id, in the
+    subject's order) each row also names its session's number and date."""
+    numbers = {sid: i for i, sid in enumerate(sessions or {}, start=1)}
     rows = []
     for task in tasks:
         params = task.parameters
-        row: dict[str, Any] = {
+        row: dict[str, Any] = {}
+        if sessions is not None:
+            owner = sessions[task.session_id]
+            row["session_number"] = numbers[task.session_id]
+            row["session_date"] = (owner.started_at or owner.created_at).isoformat()
+        row |= {
             "session_id": task.session_id,
             "task_id": task.id,
             "phase_index": task.phase_index,
@@ -169,14 +190,123 @@ def _peaks(params: dict[str, Any]) -> list[float]:
     return [float(p) for p in peaks] if isinstance(peaks, list) else []
 
 
-def metrics_csv(tasks: Iterable[TaskAttempt]) -> str:
-    header = [c[0] for c in TASK_COLUMNS] + [m[0] for m in METRIC_COLUMNS] + ["metrics_error"]
+@dataclass(frozen=True)
+class MetricsTable:
+    """A metrics table (one row per task attempt) and its columns; rendered by the codecs below
+    (CSV, Parquet, MATLAB), so the three formats and the ZIPs' metrics.csv hold the same data."""
+
+    rows: list[dict[str, Any]]
+    with_session: bool
+
+    @property
+    def columns(self) -> list[tuple[str, str]]:
+        """(name, unit) of every column, in order."""
+        lead = [(n, u) for n, u, _ in SESSION_COLUMNS] if self.with_session else []
+        return [
+            *lead,
+            *((n, u) for n, u, _ in TASK_COLUMNS),
+            *((n, u) for n, u, *_ in METRIC_COLUMNS),
+            ("metrics_error", "—"),
+        ]
+
+
+def metrics_table(
+    tasks: Iterable[TaskAttempt], sessions: Mapping[str, TrainingSession] | None = None
+) -> MetricsTable:
+    return MetricsTable(metrics_rows(tasks, sessions), with_session=sessions is not None)
+
+
+def session_metrics_table(session: Session, session_id: str) -> MetricsTable:
+    """The session's metrics table (404 if the session is unknown)."""
+    get_session(session, session_id)
+    return metrics_table(TaskRepository(session).for_session(session_id))
+
+
+def subject_metrics_table(session: Session, subject_id: int) -> tuple[Subject, MetricsTable]:
+    """Every task of every session of the subject, with session number and date (404 if unknown)."""
+    subject = get_subject(session, subject_id)
+    sessions = SessionRepository(session).for_subject(subject_id)
+    tasks = TaskRepository(session)
+    by_id = {s.id: s for s in sessions}
+    return subject, metrics_table((t for s in sessions for t in tasks.for_session(s.id)), by_id)
+
+
+def metrics_csv(table: MetricsTable) -> str:
+    """The metrics table as CSV (a missing value is an empty field)."""
+    header = [name for name, _ in table.columns]
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=header, lineterminator="\n")
     writer.writeheader()
-    for row in metrics_rows(tasks):
+    for row in table.rows:
         writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
     return buffer.getvalue()
+
+
+#: Arrow types of the metrics table's non-float columns (the rest are float64).
+_INT_COLUMNS = frozenset(
+    {"session_number", "phase_index", "task_index", "attempt", "measured_side", "sample_count"}
+)
+_BOOL_COLUMNS = frozenset({"passed"})
+_STRING_COLUMNS = frozenset(
+    {
+        "session_date",
+        "session_id",
+        "task_id",
+        "kind",
+        "status",
+        "fault_reason",
+        "mode",
+        "direction",
+        "pattern",
+        "started_at",
+        "peaks_deg",
+        "metrics_error",
+    }
+)
+
+
+def _arrow_type(name: str) -> pa.DataType:
+    if name in _INT_COLUMNS:
+        return pa.int64()
+    if name in _BOOL_COLUMNS:
+        return pa.bool_()
+    if name in _STRING_COLUMNS:
+        return pa.string()
+    return pa.float64()
+
+
+def metrics_parquet(table: MetricsTable) -> bytes:
+    """The metrics table as Parquet: typed columns, each field's unit in its metadata,
+    a missing value is null."""
+    fields = [
+        pa.field(name, _arrow_type(name), metadata={b"unit": unit.encode()})
+        for name, unit in table.columns
+    ]
+    schema = pa.schema(fields, metadata={b"duet.table": b"metrics"})
+    arrays = [pa.array([row.get(f.name) for row in table.rows], type=f.type) for f in fields]
+    sink = io.BytesIO()
+    pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink, compression="zstd")
+    return sink.getvalue()
+
+
+def metrics_mat(table: MetricsTable) -> bytes:
+    """The metrics table as a MATLAB file: one column vector per column (numbers as double,
+    a missing number NaN, passed as 1/0/NaN; text as a cell array of char), plus
+    ``column_names`` and ``units`` (cell arrays, in column order)."""
+    out: dict[str, Any] = {}
+    for name, _ in table.columns:
+        values = [row.get(name) for row in table.rows]
+        if name in _STRING_COLUMNS:
+            out[name] = np.array(["" if v is None else str(v) for v in values], dtype=object)
+        else:
+            out[name] = np.array(
+                [np.nan if v is None else float(v) for v in values], dtype=np.float64
+            )
+    out["column_names"] = np.array([name for name, _ in table.columns], dtype=object)
+    out["units"] = np.array([unit for _, unit in table.columns], dtype=object)
+    sink = io.BytesIO()
+    scipy.io.savemat(sink, out, do_compression=True, oned_as="column")
+    return sink.getvalue()
 
 
 class _Drain(io.RawIOBase):
@@ -296,7 +426,7 @@ def _session_plan(
 ) -> ZipPlan:
     return [
         (f"{prefix}session.json", session_manifest(subject, training_session)),
-        (f"{prefix}metrics.csv", metrics_csv(tasks).encode()),
+        (f"{prefix}metrics.csv", metrics_csv(metrics_table(tasks)).encode()),
         *_task_entries(f"{prefix}tasks/", tasks),
     ]
 
@@ -322,7 +452,14 @@ def subject_zip_plan(session: Session, subject_id: int) -> tuple[Subject, ZipPla
             json.dumps({k: getattr(subject, k) for k in _SUBJECT_FIELDS}, indent=2).encode(),
         ),
         ("assessments.json", assessments_json(session, subject_id)),
-        ("metrics.csv", metrics_csv(t for s in sessions for t in by_session[s.id]).encode()),
+        (
+            "metrics.csv",
+            metrics_csv(
+                metrics_table(
+                    (t for s in sessions for t in by_session[s.id]), {s.id: s for s in sessions}
+                )
+            ).encode(),
+        ),
     ]
     for index, training_session in enumerate(sessions, start=1):
         prefix = f"sessions/{index:03d}-{training_session.id[:8]}/"
