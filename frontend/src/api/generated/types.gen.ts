@@ -3427,6 +3427,78 @@ export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses = {
     200: unknown;
 };
 
+export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/metrics.mat';
+};
+
+export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetError = SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors[keyof SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors];
+
+export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/metrics.parquet';
+};
+
+export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetError = SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors[keyof SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors];
+
+export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
 export type SessionReportApiV1SessionsSessionIdReportGetData = {
     body?: never;
     path: {
@@ -3848,6 +3920,114 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors = {
 export type SubjectZipApiV1SubjectsSubjectIdExportZipGetError = SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors[keyof SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors];
 
 export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/metrics.csv';
+};
+
+export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetError = SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors[keyof SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors];
+
+export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/metrics.mat';
+};
+
+export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetError = SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors[keyof SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors];
+
+export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: unknown;
+};
+
+export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/metrics.parquet';
+};
+
+export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors = {
+    /**
+     * Not signed in
+     */
+    401: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetError = SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors[keyof SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors];
+
+export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses = {
     /**
      * Successful Response
      */
