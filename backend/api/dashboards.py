@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Query, Response
+from pydantic import StringConstraints
 from sqlalchemy.orm import Session
 
 from backend.api.deps import SessionDep, StaffUser
@@ -42,9 +43,9 @@ def subject_progress(
     direction: Filter = None,
     pattern: Filter = None,
 ) -> SubjectProgress:
-    """Per-task and per-session trends, first-order fits, relative improvement I ([KIM]
-    Eq. 15) and first-vs-last per phase ([LI] Table VI). Practice runs and aborted
-    attempts are excluded from every aggregate."""
+    """Per-task and per-session trends, the trend line (first-order fit) and relative
+    improvement I ([KIM] Eq. 15), and first vs last task per phase ([LI] Table VI).
+    Practice runs and aborted attempts are excluded from every aggregate."""
     filters = ProgressFilters(
         mode=mode or None, direction=direction or None, pattern=pattern or None
     )
@@ -78,6 +79,13 @@ GroupLabel = Annotated[Text | None, Query(max_length=64, description="Group labe
 GroupIds = Annotated[
     list[Id] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
 ]
+GroupCodes = Annotated[
+    list[Annotated[str, StringConstraints(min_length=1, max_length=32)]] | None,
+    Query(
+        max_length=500,
+        description="Explicit subject codes (repeat); an unknown code is a 422 naming it",
+    ),
+]
 Basis = Annotated[
     Literal["improvement", "last"],
     Query(description="Compare each subject's relative improvement I, or last-session value"),
@@ -93,14 +101,17 @@ class CohortQuery:
         basis: Basis = "improvement",
         a_group: GroupLabel = None,
         a_ids: GroupIds = None,
+        a_codes: GroupCodes = None,
         b_group: GroupLabel = None,
         b_ids: GroupIds = None,
+        b_codes: GroupCodes = None,
         mode: Filter = None,
         direction: Filter = None,
         pattern: Filter = None,
     ) -> None:
         self.metric, self.basis = metric, basis
         self.a_group, self.a_ids, self.b_group, self.b_ids = a_group, a_ids, b_group, b_ids
+        self.a_codes, self.b_codes = a_codes, b_codes
         self.filters = ProgressFilters(
             mode=mode or None, direction=direction or None, pattern=pattern or None
         )
@@ -112,6 +123,8 @@ class CohortQuery:
             a_ids=self.a_ids,
             b_label=self.b_group or None,
             b_ids=self.b_ids,
+            a_codes=self.a_codes,
+            b_codes=self.b_codes,
             metric=self.metric,
             basis=self.basis,
             filters=self.filters,
@@ -124,9 +137,9 @@ def cohort_compare(
     _user: StaffUser,
     query: Annotated[CohortQuery, Depends()],
 ) -> CohortComparison:
-    """Two groups (by label or explicit ids): distributions, exact rank-sum between the
-    groups, paired first-vs-last per group, Hotelling's T² on (θ̄, θ_SD, ω_SD). A test
-    that cannot be computed has pvalue null and a note."""
+    """Two groups (by label, or explicit subject codes or ids): distributions, exact
+    rank-sum between the groups, paired first-vs-last per group, Hotelling's T² on
+    (θ̄, θ_SD, ω_SD). A test that cannot be computed has pvalue null and a note."""
     return query.run(session)
 
 

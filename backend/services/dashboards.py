@@ -34,6 +34,7 @@ from datetime import timedelta
 from typing import Any, TypeVar
 
 import numpy as np
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Subject, TaskAttempt
@@ -75,19 +76,20 @@ __all__ = [
 ]
 
 METRICS: tuple[MetricInfo, ...] = (
+    # Words first, the paper's symbol second (the front end's glossary has the explanations).
     MetricInfo(key="score", label="Score", unit="", better="higher"),
-    MetricInfo(key="theta_bar_deg", label="Mean band error θ̄", unit="°", better="lower"),
-    MetricInfo(key="theta_sd_deg", label="Band RMS error θ_SD", unit="°", better="lower"),
-    MetricInfo(key="omega_sd_dps", label="Velocity RMS error ω_SD", unit="°/s", better="lower"),
-    MetricInfo(key="rom_deg", label="Range of motion", unit="°", better="higher"),
+    MetricInfo(key="theta_bar_deg", label="Mean band error (θ̄)", unit="°", better="lower"),
+    MetricInfo(key="theta_sd_deg", label="Band error spread (θ_SD)", unit="°", better="lower"),
+    MetricInfo(key="omega_sd_dps", label="Speed error (ω_SD)", unit="°/s", better="lower"),
+    MetricInfo(key="rom_deg", label="Range of motion used (ROM)", unit="°", better="higher"),
     MetricInfo(key="travel_deg", label="Travel distance", unit="°", better="higher"),
     MetricInfo(key="efficiency_index", label="Efficiency index", unit="", better="higher"),
 )
 assert tuple(m.key for m in METRICS) == METRIC_COLUMNS
 PHASE_KEYS = stats.PHASE_CHANGE_KEYS
 DEFINITION = (
-    "Session scalar = mean over the session's completed 'task' attempts (every retry "
-    "counted); practice runs and aborted attempts are excluded."
+    "Each session's value is the mean over its completed tasks, every retry counted; "
+    "practice runs and stopped tasks are left out."
 )
 T = TypeVar("T")
 
@@ -440,10 +442,58 @@ def _significant(p: float | None) -> bool | None:
     return None if p is None else p < stats.ALPHA
 
 
+def subjects_by_codes(session: Session, codes: Sequence[str]) -> tuple[list[Subject], list[str]]:
+    """The subjects with these codes (exact, else the one case-insensitive match), in the
+    order given, and the codes that match no subject (or more than one, ignoring case)."""
+    wanted = list(dict.fromkeys(c.strip() for c in codes if c.strip()))
+    if not wanted:
+        return [], []
+    rows = list(
+        session.scalars(
+            select(Subject).where(func.lower(Subject.code).in_([c.lower() for c in wanted]))
+        )
+    )
+    exact = {s.code: s for s in rows}
+    folded: dict[str, list[Subject]] = defaultdict(list)
+    for s in rows:
+        folded[s.code.lower()].append(s)
+    found: list[Subject] = []
+    unknown: list[str] = []
+    for code in wanted:
+        match = exact.get(code)
+        if match is None and len(folded.get(code.lower(), [])) == 1:
+            match = folded[code.lower()][0]
+        if match is None:
+            unknown.append(code)
+        elif match not in found:
+            found.append(match)
+    return found, unknown
+
+
 def resolve_group(
-    session: Session, name: str, label: str | None, ids: Sequence[int] | None
+    session: Session,
+    name: str,
+    label: str | None,
+    ids: Sequence[int] | None,
+    codes: Sequence[str] | None = None,
 ) -> tuple[str, list[Subject]]:
     repo = DashboardRepository(session)
+    if codes:
+        found_c, unknown = subjects_by_codes(session, codes)
+        field = f"{name.lower()}_codes"
+        if unknown:
+            listed = ", ".join(unknown)
+            plural = "s" if len(unknown) > 1 else ""
+            raise FieldValidationError(
+                f"Group {name}: unknown subject code{plural} {listed}",
+                fields={field: f"Unknown subject code{plural} {listed}"},
+            )
+        if not found_c:
+            raise FieldValidationError(
+                f"Group {name}: enter at least one subject code",
+                fields={field: "Enter at least one subject code"},
+            )
+        return (label or ", ".join(s.code for s in found_c)), found_c
     field = f"{name.lower()}_ids" if ids else f"{name.lower()}_group"
     if ids:
         unique = list(dict.fromkeys(ids))
@@ -458,8 +508,8 @@ def resolve_group(
     if label:
         return label, repo.subjects_by_group(label)
     raise FieldValidationError(
-        f"Choose group {name}: a group label or a list of subject ids",
-        fields={f"{name.lower()}_group": "give a group label or subject ids"},
+        f"Choose group {name}: a group label or a list of subject codes",
+        fields={f"{name.lower()}_group": "Choose a group label or enter subject codes"},
     )
 
 
@@ -473,14 +523,18 @@ def cohort_comparison(
     metric: str,
     basis: str,
     filters: ProgressFilters,
+    a_codes: Sequence[str] | None = None,
+    b_codes: Sequence[str] | None = None,
 ) -> CohortComparison:
-    label_a, subjects_a = resolve_group(session, "A", a_label, a_ids)
-    label_b, subjects_b = resolve_group(session, "B", b_label, b_ids)
+    label_a, subjects_a = resolve_group(session, "A", a_label, a_ids, a_codes)
+    label_b, subjects_b = resolve_group(session, "B", b_label, b_ids, b_codes)
     overlap = {s.id for s in subjects_a} & {s.id for s in subjects_b}
     if overlap:
+        shared = ", ".join(sorted(s.code for s in subjects_a if s.id in overlap))
+        field = "b_codes" if b_codes else "b_ids" if b_ids else "b_group"
         raise FieldValidationError(
-            "The two groups share subject(s): " + ", ".join(map(str, sorted(overlap))),
-            fields={"b_ids": "a subject may be in only one group"},
+            f"The two groups share subject(s): {shared}",
+            fields={field: f"A subject may be in only one group ({shared} is in both)"},
         )
     everyone = [*subjects_a, *subjects_b]
     metrics = sorted({metric, *PHASE_KEYS}, key=METRIC_COLUMNS.index)

@@ -525,3 +525,57 @@ def test_cohort_hotelling_paired_matches_the_formula(
     assert paired["mean_difference"]["theta_bar_deg"] == pytest.approx(
         sum(la[0] - f[0] for f, la in zip(firsts, lasts, strict=True)) / 5
     )
+
+
+def test_cohort_by_subject_codes(
+    client: TestClient, therapist_headers: dict[str, str], cohort: dict[str, list[Subject]]
+) -> None:
+    """The explicit-list mode picks subjects by their codes (what staff see), never by
+    internal ids: same result as by label, codes matched ignoring case, unknown codes
+    named in a 422, a subject in both groups refused."""
+    by_label = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_group": "robot", "b_group": "control"},
+        headers=therapist_headers,
+    ).json()
+    by_codes = client.get(
+        "/api/v1/cohorts/compare",
+        params={
+            "a_codes": ["ROB-0", "rob-1", " ROB-2 "],
+            "b_codes": ["CON-0", "CON-1", "CON-2"],
+        },
+        headers=therapist_headers,
+    )
+    assert by_codes.status_code == 200, by_codes.text
+    body = by_codes.json()
+    assert body["rank_sum"]["pvalue"] == by_label["rank_sum"]["pvalue"]
+    assert sorted(body["groups"][0]["values"]) == pytest.approx([10.0, 20.0, 30.0])
+    assert body["groups"][0]["label"] == "ROB-0, ROB-1, ROB-2"
+    assert {r["code"] for r in body["subjects"] if r["group"] == "B"} == {"CON-0", "CON-1", "CON-2"}
+
+    unknown = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_codes": ["ROB-0", "XYZ", "NOPE"], "b_group": "control"},
+        headers=therapist_headers,
+    )
+    assert unknown.status_code == 422
+    fields = unknown.json()["error"]["fields"]
+    assert fields["a_codes"] == "Unknown subject codes XYZ, NOPE"
+
+    overlap = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_group": "robot", "b_codes": ["CON-0", "ROB-1"]},
+        headers=therapist_headers,
+    )
+    assert overlap.status_code == 422
+    assert "ROB-1" in overlap.json()["error"]["fields"]["b_codes"]
+
+    csv_r = client.get(
+        "/api/v1/cohorts/compare.csv",
+        params={"a_codes": ["ROB-0", "ROB-1"], "b_codes": ["CON-0", "CON-1"]},
+        headers=therapist_headers,
+    )
+    assert csv_r.status_code == 200
+    assert {r["code"] for r in csv.DictReader(io.StringIO(csv_r.text))} == {
+        "ROB-0", "ROB-1", "CON-0", "CON-1"
+    }
