@@ -188,6 +188,9 @@ class TimelineItem(BaseModel):
 class SessionReport(BaseModel):
     session: SessionOut
     subject_code: str
+    therapist: str | None = Field(
+        default=None, description="Who scheduled the session: full name, else email"
+    )
     protocol: dict[str, Any]
     phases: list[ReportPhase]
     summary: ReportSummary

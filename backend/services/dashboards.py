@@ -37,7 +37,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Subject, TaskAttempt
+from backend.db.models import Subject, TaskAttempt, User
 from backend.db.repositories.dashboards import METRIC_COLUMNS, DashboardRepository
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import FieldValidationError
@@ -351,6 +351,12 @@ def _timeline(tasks: Sequence[TaskAttempt]) -> list[TimelineItem]:
     return items
 
 
+def _therapist(session: Session, user_id: int | None) -> str | None:
+    """The name the printed report gives the session's therapist (who scheduled it)."""
+    user = None if user_id is None else session.get(User, user_id)
+    return None if user is None else (user.full_name or user.email)
+
+
 def session_report(session: Session, session_id: str) -> SessionReport:
     training_session = get_session(session, session_id)
     subject = get_subject(session, training_session.subject_id)
@@ -400,6 +406,7 @@ def session_report(session: Session, session_id: str) -> SessionReport:
     return SessionReport(
         session=base,
         subject_code=subject.code,
+        therapist=_therapist(session, training_session.created_by_id),
         protocol=training_session.protocol_spec,
         phases=report_phases,
         summary=ReportSummary(
