@@ -707,23 +707,6 @@ export type Me = {
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
-    subject?: SubjectRef | null;
-};
-
-/**
- * MeTraining
- *
- * GET /me/training: a subject-role user's own training context.
- */
-export type MeTraining = {
-    /**
-     * Session Id
-     */
-    session_id: string | null;
-    /**
-     * Subject Code
-     */
-    subject_code: string | null;
 };
 
 /**
@@ -2032,22 +2015,6 @@ export type SubjectProgress = {
 };
 
 /**
- * SubjectRef
- *
- * The subject record a subject-role login trains (its code is what people see).
- */
-export type SubjectRef = {
-    /**
-     * Code
-     */
-    code: string;
-    /**
-     * Id
-     */
-    id: number;
-};
-
-/**
  * SubjectUpdate
  *
  * Partial update: only the fields sent are changed; null clears a field.
@@ -2479,10 +2446,6 @@ export type UserCreate = {
      * Role
      */
     role?: 'admin' | 'therapist' | 'subject';
-    /**
-     * Subject Code
-     */
-    subject_code?: string | null;
 };
 
 /**
@@ -2521,16 +2484,12 @@ export type UserOut = {
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
-    subject?: SubjectRef | null;
 };
 
 /**
  * UserUpdate
  *
  * Fields an admin may change; omitted fields stay as they are.
- *
- * ``subject_code``: link a subject-role user to the subject record with this code;
- * ``null`` unlinks. Changing the role away from subject unlinks too.
  */
 export type UserUpdate = {
     /**
@@ -2541,10 +2500,6 @@ export type UserUpdate = {
      * Role
      */
     role?: 'admin' | 'therapist' | 'subject' | null;
-    /**
-     * Subject Code
-     */
-    subject_code?: string | null;
 };
 
 /**
@@ -2704,12 +2659,6 @@ export type CohortCompareApiV1CohortsCompareGetData = {
          */
         a_ids?: Array<number> | null;
         /**
-         * A Codes
-         *
-         * Explicit subject codes (repeat); an unknown code is a 422 naming it
-         */
-        a_codes?: Array<string> | null;
-        /**
          * B Group
          *
          * Group label
@@ -2721,12 +2670,6 @@ export type CohortCompareApiV1CohortsCompareGetData = {
          * Explicit subject ids (repeat)
          */
         b_ids?: Array<number> | null;
-        /**
-         * B Codes
-         *
-         * Explicit subject codes (repeat); an unknown code is a 422 naming it
-         */
-        b_codes?: Array<string> | null;
         /**
          * Mode
          */
@@ -2796,12 +2739,6 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
          */
         a_ids?: Array<number> | null;
         /**
-         * A Codes
-         *
-         * Explicit subject codes (repeat); an unknown code is a 422 naming it
-         */
-        a_codes?: Array<string> | null;
-        /**
          * B Group
          *
          * Group label
@@ -2813,12 +2750,6 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
          * Explicit subject ids (repeat)
          */
         b_ids?: Array<number> | null;
-        /**
-         * B Codes
-         *
-         * Explicit subject codes (repeat); an unknown code is a 422 naming it
-         */
-        b_codes?: Array<string> | null;
         /**
          * Mode
          */
@@ -2983,35 +2914,6 @@ export type MeApiV1MeGetResponses = {
 };
 
 export type MeApiV1MeGetResponse = MeApiV1MeGetResponses[keyof MeApiV1MeGetResponses];
-
-export type MyTrainingApiV1MeTrainingGetData = {
-    body?: never;
-    path?: never;
-    query?: never;
-    url: '/api/v1/me/training';
-};
-
-export type MyTrainingApiV1MeTrainingGetErrors = {
-    /**
-     * Unauthorized
-     */
-    401: ErrorBody;
-    /**
-     * Forbidden
-     */
-    403: ErrorBody;
-};
-
-export type MyTrainingApiV1MeTrainingGetError = MyTrainingApiV1MeTrainingGetErrors[keyof MyTrainingApiV1MeTrainingGetErrors];
-
-export type MyTrainingApiV1MeTrainingGetResponses = {
-    /**
-     * Successful Response
-     */
-    200: MeTraining;
-};
-
-export type MyTrainingApiV1MeTrainingGetResponse = MyTrainingApiV1MeTrainingGetResponses[keyof MyTrainingApiV1MeTrainingGetResponses];
 
 export type HeartbeatApiV1RigHeartbeatPostData = {
     body: HeartbeatIn;
