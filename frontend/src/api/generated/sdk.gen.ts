@@ -73,9 +73,9 @@ export const authSessionApiV1AuthSessionGet = <ThrowOnError extends boolean = fa
 /**
  * Cohort Compare
  *
- * Two groups (by label or explicit ids): distributions, exact rank-sum between the
- * groups, paired first-vs-last per group, Hotelling's T² on (θ̄, θ_SD, ω_SD). A test
- * that cannot be computed has pvalue null and a note.
+ * Two groups (by label, or explicit subject codes or ids): distributions, exact
+ * rank-sum between the groups, paired first-vs-last per group, Hotelling's T² on
+ * (θ̄, θ_SD, ω_SD). A test that cannot be computed has pvalue null and a note.
  */
 export const cohortCompareApiV1CohortsCompareGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareApiV1CohortsCompareGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareApiV1CohortsCompareGetResponses, CohortCompareApiV1CohortsCompareGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -465,9 +465,9 @@ export const subjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGet = <Thr
 /**
  * Subject Progress
  *
- * Per-task and per-session trends, first-order fits, relative improvement I ([KIM]
- * Eq. 15) and first-vs-last per phase ([LI] Table VI). Practice runs and aborted
- * attempts are excluded from every aggregate.
+ * Per-task and per-session trends, the trend line (first-order fit) and relative
+ * improvement I ([KIM] Eq. 15), and first vs last task per phase ([LI] Table VI).
+ * Practice runs and aborted attempts are excluded from every aggregate.
  */
 export const subjectProgressApiV1SubjectsSubjectIdProgressGet = <ThrowOnError extends boolean = false>(options: Options<SubjectProgressApiV1SubjectsSubjectIdProgressGetData, ThrowOnError>) => (options.client ?? client).get<SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses, SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],

@@ -2659,6 +2659,12 @@ export type CohortCompareApiV1CohortsCompareGetData = {
          */
         a_ids?: Array<number> | null;
         /**
+         * A Codes
+         *
+         * Explicit subject codes (repeat); an unknown code is a 422 naming it
+         */
+        a_codes?: Array<string> | null;
+        /**
          * B Group
          *
          * Group label
@@ -2670,6 +2676,12 @@ export type CohortCompareApiV1CohortsCompareGetData = {
          * Explicit subject ids (repeat)
          */
         b_ids?: Array<number> | null;
+        /**
+         * B Codes
+         *
+         * Explicit subject codes (repeat); an unknown code is a 422 naming it
+         */
+        b_codes?: Array<string> | null;
         /**
          * Mode
          */
@@ -2739,6 +2751,12 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
          */
         a_ids?: Array<number> | null;
         /**
+         * A Codes
+         *
+         * Explicit subject codes (repeat); an unknown code is a 422 naming it
+         */
+        a_codes?: Array<string> | null;
+        /**
          * B Group
          *
          * Group label
@@ -2750,6 +2768,12 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
          * Explicit subject ids (repeat)
          */
         b_ids?: Array<number> | null;
+        /**
+         * B Codes
+         *
+         * Explicit subject codes (repeat); an unknown code is a 422 naming it
+         */
+        b_codes?: Array<string> | null;
         /**
          * Mode
          */
