@@ -72,10 +72,12 @@ class AssessmentCreate(StrictModel):
         if items is None:
             return None
         if len(items) > 33:
-            raise ValueError("FMA-UE has 33 items; got more")
+            raise ValueError(f"Fugl-Meyer has 33 items; {len(items)} were given")
         bad = [k for k, v in items.items() if v not in (0, 1, 2) or not k.strip()]
         if bad:
-            raise ValueError(f"item scores must be 0, 1 or 2 (check: {', '.join(bad[:5])})")
+            raise ValueError(
+                f"Fugl-Meyer item scores must be 0, 1 or 2 (check: {', '.join(bad[:5])})"
+            )
         return items
 
     @field_validator("timepoint", "notes")

@@ -36,8 +36,9 @@ class _SubjectFields(StrictModel):
     @field_validator("year_of_birth")
     @classmethod
     def _not_in_future(cls, value: int | None) -> int | None:
-        if value is not None and value > datetime.now(UTC).year:
-            raise ValueError("year of birth cannot be in the future")
+        year = datetime.now(UTC).year
+        if value is not None and value > year:
+            raise ValueError(f"Year of birth must be between 1900 and {year}")
         return value
 
     @field_validator("diagnosis", "group_label", "notes")
@@ -52,7 +53,9 @@ def check_rom_order(values: dict[str, float | None]) -> dict[str, str]:
     for side in ("left", "right"):
         low, high = values.get(f"rom_{side}_min_deg"), values.get(f"rom_{side}_max_deg")
         if low is not None and high is not None and low >= high:
-            errors[f"rom_{side}_max_deg"] = f"must be greater than rom_{side}_min_deg ({low:g}°)"
+            errors[f"rom_{side}_max_deg"] = (
+                f"{side.capitalize()} maximum must be greater than the {side} minimum ({low:g}°)"
+            )
     return errors
 
 
