@@ -1,5 +1,6 @@
-"""`python -m backend`: migrate, serve, user add|list|disable|enable|set-password|set-role,
-rig add, backup, restore, recordings prune, openapi."""
+"""`python -m backend`: migrate, serve,
+user add|list|disable|enable|set-password|set-role|set-subject, rig add, backup, restore,
+recordings prune, openapi."""
 
 from __future__ import annotations
 
@@ -74,7 +75,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_user_add(args: argparse.Namespace) -> int:
     from backend.db.session import create_db_engine, make_session_factory
-    from backend.errors import Conflict
+    from backend.errors import ApiError
     from backend.schemas.users import UserCreate
     from backend.services.users import create_user
 
@@ -85,7 +86,13 @@ def cmd_user_add(args: argparse.Namespace) -> int:
         else sys.stdin.readline().strip()
     )
     try:
-        body = UserCreate(email=args.email, password=password, role=args.role, full_name=args.name)
+        body = UserCreate(
+            email=args.email,
+            password=password,
+            role=args.role,
+            full_name=args.name,
+            subject_code=args.subject,
+        )
     except ValidationError as exc:
         err = exc.errors()[0]
         print(f"error: {'.'.join(map(str, err['loc']))}: {err['msg']}", file=sys.stderr)
@@ -100,9 +107,11 @@ def cmd_user_add(args: argparse.Namespace) -> int:
                 password=body.password,
                 role=body.role,
                 full_name=body.full_name,
+                subject_code=body.subject_code,
             )
-            print(f"created {user.role} {user.email} (id {user.id})")
-    except Conflict as exc:
+            linked = f", linked to subject {user.subject.code}" if user.subject else ""
+            print(f"created {user.role} {user.email} (id {user.id}{linked})")
+    except ApiError as exc:
         print(f"error: {exc.message}", file=sys.stderr)
         return EXIT_USAGE
     finally:
@@ -148,8 +157,10 @@ def cmd_user_list(args: argparse.Namespace) -> int:
         for row in list_users(session):
             u = row.user
             last = row.last_login_at.strftime("%Y-%m-%d %H:%M") if row.last_login_at else "never"
+            subject = f"  subject {u.subject.code}" if u.subject else ""
             lines.append(
                 f"{u.id:>4}  {u.email:<32} {u.role:<9} {'yes' if u.is_active else 'no':<6} {last}"
+                + subject
             )
         return "\n".join(lines)
 
@@ -180,6 +191,23 @@ def cmd_user_set_role(args: argparse.Namespace) -> int:
         user = _user_by_email(session, args.email)
         update_user(session, user, role=args.role, actor_id=None, now=utcnow())
         return f"{user.email} is now {user.role}"
+
+    return _user_session(args, action)
+
+
+def cmd_user_set_subject(args: argparse.Namespace) -> int:
+    from backend.services.users import set_subject
+
+    if (args.code is None) == (not args.none):
+        print("error: give a subject code, or --none to unlink", file=sys.stderr)
+        return EXIT_USAGE
+
+    def action(session: Session) -> str:
+        user = _user_by_email(session, args.email)
+        set_subject(session, user, None if args.none else args.code, actor_id=None)
+        if user.subject is None:
+            return f"{user.email} is not linked to a subject record"
+        return f"{user.email} is linked to subject {user.subject.code}"
 
     return _user_session(args, action)
 
@@ -372,6 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     add.add_argument("email")
     add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])
     add.add_argument("--name", help="full name")
+    add.add_argument("--subject", metavar="CODE", help="subject role: link to this subject record")
     add.set_defaults(func=cmd_user_add)
     user.add_parser("list", help="list users with role, active flag and last login").set_defaults(
         func=cmd_user_list
@@ -395,6 +424,13 @@ def build_parser() -> argparse.ArgumentParser:
     set_role.add_argument("email")
     set_role.add_argument("role", choices=["admin", "therapist", "subject"])
     set_role.set_defaults(func=cmd_user_set_role)
+    set_subject = user.add_parser(
+        "set-subject", help="link a subject-role user to a subject record by its code"
+    )
+    set_subject.add_argument("email")
+    set_subject.add_argument("code", nargs="?", help="the subject record's code")
+    set_subject.add_argument("--none", action="store_true", help="unlink instead")
+    set_subject.set_defaults(func=cmd_user_set_subject)
 
     rig = sub.add_parser("rig", help="manage rigs").add_subparsers(dest="rig_cmd", required=True)
     rig_add = rig.add_parser("add", help="register a rig and print its gateway token once")

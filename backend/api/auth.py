@@ -11,6 +11,7 @@ from backend.api.deps import (
     CurrentUser,
     SessionDep,
     SettingsDep,
+    SubjectUser,
     bearer_scheme,
     get_current_user,
     request_token,
@@ -18,7 +19,14 @@ from backend.api.deps import (
 from backend.auth.tokens import token_digest
 from backend.errors import Unauthorized
 from backend.schemas.common import ErrorBody
-from backend.schemas.users import AuthSession, LoginRequest, LoginResponse, Me, PasswordChange
+from backend.schemas.users import (
+    AuthSession,
+    LoginRequest,
+    LoginResponse,
+    Me,
+    MeTraining,
+    PasswordChange,
+)
 from backend.services import users as user_service
 
 router = APIRouter(tags=["auth"])
@@ -89,6 +97,19 @@ def logout(
 @router.get("/me", response_model=Me, responses={401: {"model": ErrorBody}})
 def me(user: CurrentUser) -> Me:
     return Me.model_validate(user)
+
+
+@router.get(
+    "/me/training",
+    response_model=MeTraining,
+    responses={401: {"model": ErrorBody}, 403: {"model": ErrorBody}},
+)
+def my_training(user: SubjectUser, session: SessionDep) -> MeTraining:
+    """A subject-role user's own training context: the linked subject's code and its
+    session now scheduled or in progress (None if none). The training view shows a
+    live run only when the gateway's recorded session is this one. Other roles: 403."""
+    context = user_service.training_context(session, user)
+    return MeTraining(subject_code=context.subject_code, session_id=context.session_id)
 
 
 @router.post(

@@ -26,10 +26,12 @@ __all__ = [
     "ClockDep",
     "CurrentRig",
     "CurrentUser",
+    "PasswordChangeRequired",
     "RecordingStoreDep",
     "SessionDep",
     "SettingsDep",
     "StaffUser",
+    "SubjectUser",
     "credential_is_live",
     "require_roles",
 ]
@@ -63,6 +65,18 @@ def get_clock(request: Request) -> Callable[[], datetime]:
     return clock
 
 
+class PasswordChangeRequired(Forbidden):
+    """403 for a user who must choose a new password first (after an admin reset)."""
+
+    code = "password_change_required"
+
+
+#: Routes a user who must change their password may still call (paths below /api/v1):
+#: who am I, change it, sign out, the deployment's config.
+PASSWORD_CHANGE_EXEMPT = frozenset(
+    {"/me", "/auth/session", "/auth/change-password", "/auth/logout", "/config"}
+)
+
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 # scope="function": commit before the response is sent, so a client acting on a 2xx
 # always finds the write (the default "request" scope commits after sending).
@@ -91,7 +105,21 @@ def get_current_user(
     )
     if user is None:
         raise Unauthorized("Session expired or invalid", headers={"WWW-Authenticate": "Bearer"})
+    if user.must_change_password and _route_path(request) not in PASSWORD_CHANGE_EXEMPT:
+        # Enforced here, not only in the front end: the generated password was seen by
+        # the admin who reset it, so nothing else is served until it is replaced.
+        raise PasswordChangeRequired(
+            "Please choose a new password before continuing "
+            "(POST /api/v1/auth/change-password)"
+        )
     return user
+
+
+def _route_path(request: Request) -> str:
+    """The matched route's path template below the API prefix (e.g. ``/users/{user_id}``)."""
+    route = request.scope.get("route")
+    path = str(getattr(route, "path", request.url.path))
+    return path.removeprefix("/api/v1")
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
@@ -124,6 +152,8 @@ def require_roles(*roles: Role) -> Callable[[User], User]:
 AdminUser = Annotated[User, Depends(require_roles("admin"))]
 #: Therapists and admins manage subject records; subjects do not.
 StaffUser = Annotated[User, Depends(require_roles("admin", "therapist"))]
+#: A subject-role login (the person training).
+SubjectUser = Annotated[User, Depends(require_roles("subject"))]
 
 
 def get_current_rig(

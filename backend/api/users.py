@@ -21,6 +21,14 @@ def _out(row: user_service.UserRow) -> UserOut:
     return UserOut.model_validate(row.user).model_copy(update={"last_login_at": row.last_login_at})
 
 
+# 422 names the field (e.g. an unknown subject_code); 409 a conflict (email taken,
+# subject record already linked to another login, last active admin).
+_WRITE_ERRORS: dict[int | str, dict[str, object]] = {
+    409: {"model": ErrorBody},
+    422: {"model": ErrorBody},
+}
+
+
 @router.get("/users", response_model=list[UserOut])
 def list_users(session: SessionDep, _admin: AdminUser) -> list[UserOut]:
     return [_out(row) for row in user_service.list_users(session)]
@@ -30,15 +38,18 @@ def list_users(session: SessionDep, _admin: AdminUser) -> list[UserOut]:
     "/users",
     response_model=UserOut,
     status_code=status.HTTP_201_CREATED,
-    responses={409: {"model": ErrorBody}, 403: {"model": ErrorBody}},
+    responses={**_WRITE_ERRORS, 403: {"model": ErrorBody}},
 )
 def create_user(body: UserCreate, session: SessionDep, admin: AdminUser) -> UserOut:
+    """Create a user. A subject-role user may be linked to a subject record by its
+    ``subject_code`` (unknown code: 422 naming ``subject_code``)."""
     user = user_service.create_user(
         session,
         email=str(body.email),
         password=body.password,
         role=body.role,
         full_name=body.full_name,
+        subject_code=body.subject_code,
         actor_id=admin.id,
     )
     return UserOut.model_validate(user)
@@ -47,18 +58,22 @@ def create_user(body: UserCreate, session: SessionDep, admin: AdminUser) -> User
 @router.patch(
     "/users/{user_id}",
     response_model=UserOut,
-    responses={**_ADMIN_ERRORS, 409: {"model": ErrorBody}},
+    responses={**_ADMIN_ERRORS, **_WRITE_ERRORS},
 )
 def update_user(
     user_id: IdPath, body: UserUpdate, session: SessionDep, admin: AdminUser, clock: ClockDep
 ) -> UserOut:
-    """Change role and/or active flag. Deactivating ends the user's sessions at once;
-    a change that would leave no active admin is refused with 409."""
+    """Change role, active flag and/or linked subject record (``subject_code``, null
+    unlinks; a role other than subject unlinks too). Deactivating ends the user's
+    sessions at once; a change that would leave no active admin is refused with 409."""
     user = user_service.update_user(
         session,
         user_service.get_user(session, user_id),
         role=body.role,
         is_active=body.is_active,
+        subject_code=(
+            body.subject_code if "subject_code" in body.model_fields_set else user_service.UNCHANGED
+        ),
         actor_id=admin.id,
         now=clock(),
     )

@@ -17,7 +17,7 @@ from sqlalchemy import (
     UniqueConstraint,
     false,
 )
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from backend.db.base import Base, UTCDateTime, utcnow
 
@@ -49,9 +49,18 @@ class User(Base):
     # Set when an admin resets the password (the generated one was seen by the admin);
     # cleared when the user changes it. The front end sends such a user to change it.
     must_change_password: Mapped[bool] = mapped_column(default=False, server_default=false())
+    # A subject-role login is linked to one subject record (and a record to at most one
+    # login); it trains only that record. Other roles have none.
+    subject_id: Mapped[int | None] = mapped_column(
+        # use_alter: subjects.created_by_id points back at users; this breaks the cycle.
+        ForeignKey("subjects.id", ondelete="RESTRICT", use_alter=True), unique=True
+    )
+    # Many-to-one, loaded with the user (one join): every answer about a user shows it.
+    subject: Mapped[Subject | None] = relationship(lazy="joined", foreign_keys=[subject_id])
 
     __table_args__ = (
         CheckConstraint("role IN ('admin', 'therapist', 'subject')", name="role_known"),
+        CheckConstraint("role = 'subject' OR subject_id IS NULL", name="subject_link_role"),
     )
 
 

@@ -14,9 +14,11 @@ __all__ = [
     "LoginRequest",
     "LoginResponse",
     "Me",
+    "MeTraining",
     "PasswordChange",
     "PasswordReset",
     "Role",
+    "SubjectRef",
     "UserCreate",
     "UserOut",
     "UserUpdate",
@@ -44,6 +46,15 @@ def _email(value: str) -> str:
 Email = Annotated[str, Field(max_length=254), AfterValidator(_email)]
 
 
+class SubjectRef(BaseModel):
+    """The subject record a subject-role login trains (its code is what people see)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    id: int
+    code: str
+
+
 class Me(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
@@ -53,6 +64,17 @@ class Me(BaseModel):
     role: Role
     # True after an admin reset the password: the front end should ask for a new one.
     must_change_password: bool = False
+    # Subject role only: the one subject record this login trains; None if not linked.
+    subject: SubjectRef | None = None
+
+
+class MeTraining(BaseModel):
+    """GET /me/training: a subject-role user's own training context."""
+
+    subject_code: str | None
+    # The linked subject's session now scheduled or in progress (None if none), so the
+    # training view can tell the patient's own run from another person's.
+    session_id: str | None
 
 
 class AuthSession(BaseModel):
@@ -71,18 +93,28 @@ class UserOut(Me):
 NewPassword = Annotated[str, Field(min_length=MIN_PASSWORD_LENGTH, max_length=MAX_PASSWORD_LENGTH)]
 
 
+SubjectCode = Annotated[str, Field(min_length=1, max_length=32)]
+
+
 class UserCreate(StrictModel):
     email: Email
     password: NewPassword
     role: Role = "therapist"
     full_name: str | None = Field(default=None, max_length=200)
+    # Subject role only: the code of the subject record this login trains.
+    subject_code: SubjectCode | None = None
 
 
 class UserUpdate(StrictModel):
-    """Fields an admin may change; omitted fields stay as they are."""
+    """Fields an admin may change; omitted fields stay as they are.
+
+    ``subject_code``: link a subject-role user to the subject record with this code;
+    ``null`` unlinks. Changing the role away from subject unlinks too.
+    """
 
     role: Role | None = None
     is_active: bool | None = None
+    subject_code: SubjectCode | None = None
 
 
 class PasswordReset(BaseModel):

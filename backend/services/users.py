@@ -12,8 +12,9 @@ from sqlalchemy.orm import Session
 
 from backend.auth.passwords import DUMMY_HASH, hash_password, needs_rehash, verify_password
 from backend.auth.tokens import new_token, token_digest
-from backend.db.models import AuthSession, User
+from backend.db.models import AuthSession, Subject, User
 from backend.db.repositories.audit import record_audit
+from backend.db.repositories.subjects import SubjectRepository
 from backend.db.repositories.users import (
     AuthSessionRepository,
     LoginFailureRepository,
@@ -24,7 +25,9 @@ from backend.schemas.users import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
 from backend.settings import Settings
 
 __all__ = [
+    "UNCHANGED",
     "LoginResult",
+    "TrainingContext",
     "UserRow",
     "change_own_password",
     "create_user",
@@ -35,11 +38,23 @@ __all__ = [
     "logout",
     "reset_password",
     "set_password",
+    "set_subject",
+    "training_context",
     "update_user",
     "user_row",
 ]
 
 log = logging.getLogger(__name__)
+
+
+class _Unchanged:
+    """Marks an optional argument that was not given (None means "unlink")."""
+
+    def __repr__(self) -> str:
+        return "UNCHANGED"
+
+
+UNCHANGED = _Unchanged()
 
 
 def create_user(
@@ -49,6 +64,7 @@ def create_user(
     password: str,
     role: str,
     full_name: str | None = None,
+    subject_code: str | None = None,
     actor_id: int | None = None,
 ) -> User:
     users = UserRepository(session)
@@ -56,23 +72,100 @@ def create_user(
         raise Conflict(
             f"A user with email {email} already exists", fields={"email": "already registered"}
         )
+    subject = None if subject_code is None else _linkable_subject(session, subject_code, role)
     user = users.add(
         User(
             email=email.lower(),
             full_name=full_name,
             role=role,
             password_hash=hash_password(password),
+            subject=subject,
         )
     )
+    detail: dict[str, object] = {"role": role}
+    if subject is not None:
+        detail["subject"] = subject.code
     record_audit(
         session,
         user_id=actor_id,
         action="user.create",
         entity="user",
         entity_id=user.id,
-        detail={"role": role},
+        detail=detail,
     )
     return user
+
+
+def _linkable_subject(
+    session: Session, code: str, role: str, *, for_user: User | None = None
+) -> Subject:
+    """The subject record with this code, if a ``role`` user may be linked to it."""
+    if role != "subject":
+        raise FieldValidationError(
+            "Only a user with the subject role can be linked to a subject record",
+            fields={"subject_code": "only for the subject role"},
+        )
+    subject = SubjectRepository(session).by_code(code)
+    if subject is None:
+        raise FieldValidationError(
+            f"There is no subject record with the code {code}",
+            fields={"subject_code": f"no subject record with the code {code}"},
+        )
+    holder = UserRepository(session).by_subject(subject.id)
+    if holder is not None and holder is not for_user:
+        raise Conflict(
+            f"Subject {subject.code} is already linked to the login {holder.email}",
+            fields={"subject_code": f"already linked to {holder.email}"},
+        )
+    return subject
+
+
+def set_subject(
+    session: Session, user: User, subject_code: str | None, *, actor_id: int | None
+) -> User:
+    """Link a subject-role user to the record with this code (None: unlink). Audited."""
+    subject = (
+        None
+        if subject_code is None
+        else _linkable_subject(session, subject_code, user.role, for_user=user)
+    )
+    _relink(session, user, subject, actor_id=actor_id)
+    return user
+
+
+def _relink(session: Session, user: User, subject: Subject | None, *, actor_id: int | None) -> None:
+    before = user.subject
+    if (before.id if before else None) == (subject.id if subject else None):
+        return
+    user.subject = subject
+    session.flush()
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="user.link_subject" if subject is not None else "user.unlink_subject",
+        entity="user",
+        entity_id=user.id,
+        detail={"subject": {"from": before.code if before else None,
+                            "to": subject.code if subject else None}},
+    )
+
+
+@dataclass(frozen=True)
+class TrainingContext:
+    """What a subject-role user's training view needs: whose run is theirs."""
+
+    subject_code: str | None
+    session_id: str | None
+
+
+def training_context(session: Session, user: User) -> TrainingContext:
+    subject = user.subject
+    if subject is None:
+        return TrainingContext(subject_code=None, session_id=None)
+    return TrainingContext(
+        subject_code=subject.code,
+        session_id=UserRepository(session).current_session_id(subject.id),
+    )
 
 
 def ensure_admin(session: Session, settings: Settings) -> str | None:
@@ -88,6 +181,7 @@ def ensure_admin(session: Session, settings: Settings) -> str | None:
     existing = users.by_email(email)
     if existing is not None:
         existing.role = "admin"
+        existing.subject = None  # only a subject-role login is linked to a record
         log.warning("promoted existing user %s to admin (no admin existed)", email)
         return None
     create_user(session, email=email, password=password, role="admin", full_name="Administrator")
@@ -170,10 +264,14 @@ def update_user(
     *,
     role: str | None = None,
     is_active: bool | None = None,
+    subject_code: str | _Unchanged | None = UNCHANGED,
     actor_id: int | None,
     now: datetime,
 ) -> User:
-    """Change a user's role and/or active flag.
+    """Change a user's role, active flag and/or linked subject record.
+
+    ``subject_code`` links a subject-role user to that record (None unlinks); a role
+    changed away from subject unlinks as well. Each link change is its own audit row.
 
     Refuses (409) any change that would leave no active admin, whoever makes it:
     with none left, nobody could manage users from the interface again. Deactivating
@@ -195,6 +293,19 @@ def update_user(
             f"{user.email} is the last active admin; make another user an admin first",
             fields={field: "would leave no active admin"},
         )
+    # Resolve the link before changing anything: a bad code changes nothing.
+    link: Subject | _Unchanged | None = UNCHANGED
+    if not isinstance(subject_code, _Unchanged):
+        link = (
+            None
+            if subject_code is None
+            else _linkable_subject(session, subject_code, new_role, for_user=user)
+        )
+    elif new_role != "subject" and user.subject is not None:
+        link = None
+    if new_role != "subject" and link is None and user.subject is not None:
+        # Unlink first: the role check constraint allows no link on another role.
+        _relink(session, user, None, actor_id=actor_id)
     changes: dict[str, object] = {}
     if new_role != user.role:
         changes["role"] = {"from": user.role, "to": new_role}
@@ -202,6 +313,10 @@ def update_user(
     if new_active != user.is_active:
         changes["is_active"] = {"from": user.is_active, "to": new_active}
         user.is_active = new_active
+    if not isinstance(link, _Unchanged) and link is not None:
+        _relink(session, user, link, actor_id=actor_id)
+    elif link is None and user.subject is not None:
+        _relink(session, user, None, actor_id=actor_id)
     if not changes:
         return user
     revoked = 0

@@ -7,9 +7,12 @@ from datetime import datetime
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
 
-from backend.db.models import AuthSession, LoginFailure, User
+from backend.db.models import AuthSession, LoginFailure, TrainingSession, User
 
 __all__ = ["AuthSessionRepository", "LoginFailureRepository", "UserRepository"]
+
+#: A session the rig may be running now (or is about to): not yet ended.
+_OPEN_SESSION_STATUSES = ("scheduled", "running", "paused")
 
 
 class UserRepository:
@@ -34,6 +37,27 @@ class UserRepository:
                 select(func.count()).where(User.role == "admin", User.is_active.is_(True))
             )
             or 0
+        )
+
+    def by_subject(self, subject_id: int) -> User | None:
+        """The login linked to a subject record (at most one: unique column)."""
+        return self.session.scalar(select(User).where(User.subject_id == subject_id))
+
+    def current_session_id(self, subject_id: int) -> str | None:
+        """The subject's open session (running or paused first, else the newest
+        scheduled), or None: what a subject-role user's training view may show."""
+        return self.session.scalar(
+            select(TrainingSession.id)
+            .where(
+                TrainingSession.subject_id == subject_id,
+                TrainingSession.status.in_(_OPEN_SESSION_STATUSES),
+            )
+            .order_by(
+                (TrainingSession.status == "scheduled").asc(),
+                TrainingSession.created_at.desc(),
+                TrainingSession.id,
+            )
+            .limit(1)
         )
 
     def add(self, user: User) -> User:
