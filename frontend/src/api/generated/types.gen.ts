@@ -1774,6 +1774,12 @@ export type SessionReport = {
     subject_code: string;
     summary: ReportSummary;
     /**
+     * Therapist
+     *
+     * Who scheduled the session: full name, else email
+     */
+    therapist?: string | null;
+    /**
      * Timeline
      */
     timeline: Array<TimelineItem>;
