@@ -707,6 +707,23 @@ export type Me = {
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
+    subject?: SubjectRef | null;
+};
+
+/**
+ * MeTraining
+ *
+ * GET /me/training: a subject-role user's own training context.
+ */
+export type MeTraining = {
+    /**
+     * Session Id
+     */
+    session_id: string | null;
+    /**
+     * Subject Code
+     */
+    subject_code: string | null;
 };
 
 /**
@@ -2021,6 +2038,22 @@ export type SubjectProgress = {
 };
 
 /**
+ * SubjectRef
+ *
+ * The subject record a subject-role login trains (its code is what people see).
+ */
+export type SubjectRef = {
+    /**
+     * Code
+     */
+    code: string;
+    /**
+     * Id
+     */
+    id: number;
+};
+
+/**
  * SubjectUpdate
  *
  * Partial update: only the fields sent are changed; null clears a field.
@@ -2452,6 +2485,10 @@ export type UserCreate = {
      * Role
      */
     role?: 'admin' | 'therapist' | 'subject';
+    /**
+     * Subject Code
+     */
+    subject_code?: string | null;
 };
 
 /**
@@ -2490,12 +2527,16 @@ export type UserOut = {
      * Role
      */
     role: 'admin' | 'therapist' | 'subject';
+    subject?: SubjectRef | null;
 };
 
 /**
  * UserUpdate
  *
  * Fields an admin may change; omitted fields stay as they are.
+ *
+ * ``subject_code``: link a subject-role user to the subject record with this code;
+ * ``null`` unlinks. Changing the role away from subject unlinks too.
  */
 export type UserUpdate = {
     /**
@@ -2506,6 +2547,10 @@ export type UserUpdate = {
      * Role
      */
     role?: 'admin' | 'therapist' | 'subject' | null;
+    /**
+     * Subject Code
+     */
+    subject_code?: string | null;
 };
 
 /**
@@ -2944,6 +2989,35 @@ export type MeApiV1MeGetResponses = {
 };
 
 export type MeApiV1MeGetResponse = MeApiV1MeGetResponses[keyof MeApiV1MeGetResponses];
+
+export type MyTrainingApiV1MeTrainingGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/me/training';
+};
+
+export type MyTrainingApiV1MeTrainingGetErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+};
+
+export type MyTrainingApiV1MeTrainingGetError = MyTrainingApiV1MeTrainingGetErrors[keyof MyTrainingApiV1MeTrainingGetErrors];
+
+export type MyTrainingApiV1MeTrainingGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: MeTraining;
+};
+
+export type MyTrainingApiV1MeTrainingGetResponse = MyTrainingApiV1MeTrainingGetResponses[keyof MyTrainingApiV1MeTrainingGetResponses];
 
 export type HeartbeatApiV1RigHeartbeatPostData = {
     body: HeartbeatIn;
