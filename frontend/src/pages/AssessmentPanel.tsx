@@ -1,7 +1,9 @@
 import { useEffect, useState } from 'react';
 
 import { call, createAssessment, listAssessments, type AssessmentCreate, type AssessmentList } from '../api/client';
+import { useOptionalUser } from '../auth';
 import { fmt, fmtDate, fmtSigned } from '../components/charts/format';
+import { Term } from '../components/Term';
 
 const GRADES = ['0', '1', '1+', '2', '3', '4'] as const;
 type Grade = (typeof GRADES)[number];
@@ -17,13 +19,24 @@ interface MeasureRow {
 }
 
 function romText(low: number | null | undefined, high: number | null | undefined): string {
-  return low == null || high == null ? 'not recorded' : `${fmt(low, 0)}…${fmt(high, 0)}°`;
+  return low == null || high == null ? 'not recorded' : `${fmt(low, 0)}° to ${fmt(high, 0)}°`;
+}
+
+/** Fugl-Meyer totals are whole points; other measures keep one decimal. */
+export function measureDigits(key: string): number {
+  return key === 'fma_total' || key.startsWith('fma') ? 0 : 1;
 }
 
 const today = () => new Date().toISOString().slice(0, 10);
 const ROM_FIELDS = ['rom_left_min_deg', 'rom_left_max_deg', 'rom_right_min_deg', 'rom_right_max_deg'] as const;
+const ROM_LABELS: Record<(typeof ROM_FIELDS)[number], string> = {
+  rom_left_min_deg: 'Left, smallest angle (°)',
+  rom_left_max_deg: 'Left, largest angle (°)',
+  rom_right_min_deg: 'Right, smallest angle (°)',
+  rom_right_max_deg: 'Right, largest angle (°)',
+};
 
-/** The subject's clinical assessments: pre/post table ([KIM] Table III), ROM history, entry form. */
+/** The subject's clinical assessments: before/after table, range-of-motion history, entry form. */
 export function AssessmentPanel({ subjectId }: { subjectId: number }) {
   const [data, setData] = useState<AssessmentList | null>(null);
   const [loadError, setLoadError] = useState<string | null>(null);
@@ -45,6 +58,8 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
   return (
     <div data-testid="assessment-panel">
       <h2>Clinical assessments</h2>
+      <div className="assessments">
+      <div>
       {loadError && <p className="alert alert--error">{loadError}</p>}
       {data && data.items.length === 0 && <p className="note">No assessments recorded yet.</p>}
       {data && data.items.length > 0 && (
@@ -53,7 +68,9 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
             <tr>
               <th scope="col">Date</th>
               <th scope="col">Time point</th>
-              <th scope="col" className="num">FMA-UE</th>
+              <th scope="col" className="num">
+                <Term id="fugl_meyer" />
+              </th>
               <th scope="col">Assessor</th>
             </tr>
           </thead>
@@ -69,9 +86,13 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
           </tbody>
         </table>
       )}
+      </div>
       {data && (
         <>
-          <h3>Pre / post</h3>
+          <div>
+          <h3>
+            <Term id="pre_post" />
+          </h3>
           {data.comparison.note ? (
             <p className="note" data-testid="comparison-note">
               {data.comparison.note}
@@ -84,10 +105,10 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
               <thead>
                 <tr>
                   <th scope="col">Measure</th>
-                  <th scope="col" className="num">Pre</th>
-                  <th scope="col" className="num">Post</th>
-                  <th scope="col" className="num">Δ</th>
-                  <th scope="col" className="num">Δ %</th>
+                  <th scope="col" className="num">Before</th>
+                  <th scope="col" className="num">After</th>
+                  <th scope="col" className="num">Change</th>
+                  <th scope="col" className="num">Change (%)</th>
                 </tr>
               </thead>
               <tbody>
@@ -97,18 +118,20 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
                       {r.label}
                       {r.unit && <span className="muted"> ({r.unit})</span>}
                     </th>
-                    <td className="num">{fmt(r.pre, 1)}</td>
-                    <td className="num">{fmt(r.post, 1)}</td>
-                    <td className="num">{fmtSigned(r.difference, 1)}</td>
+                    <td className="num">{fmt(r.pre, measureDigits(r.key))}</td>
+                    <td className="num">{fmt(r.post, measureDigits(r.key))}</td>
+                    <td className="num">{fmtSigned(r.difference, measureDigits(r.key))}</td>
                     <td className="num">{r.percent == null ? <span className="note">{r.note ? 'n/a' : '—'}</span> : fmtSigned(r.percent, 1)}</td>
                   </tr>
                 ))}
               </tbody>
             </table>
           )}
+          </div>
+          <div>
           <h3>Range of motion</h3>
           <p className="muted" data-testid="current-rom">
-            Current (rig limits): left {romText(data.current_rom.rom_left_min_deg, data.current_rom.rom_left_max_deg)}, right{' '}
+            Current (the rig's limits): left {romText(data.current_rom.rom_left_min_deg, data.current_rom.rom_left_max_deg)}, right{' '}
             {romText(data.current_rom.rom_right_min_deg, data.current_rom.rom_right_max_deg)}
           </p>
           {data.rom_history.length > 0 ? (
@@ -116,8 +139,8 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
               <thead>
                 <tr>
                   <th scope="col">Date</th>
-                  <th scope="col" className="num">Left (°)</th>
-                  <th scope="col" className="num">Right (°)</th>
+                  <th scope="col" className="num">Left (°), span</th>
+                  <th scope="col" className="num">Right (°), span</th>
                 </tr>
               </thead>
               <tbody>
@@ -125,20 +148,22 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
                   <tr key={h.assessment_id}>
                     <td>{fmtDate(h.assessed_on)}</td>
                     <td className="num">
-                      {fmt(h.rom_left_min_deg, 0)}…{fmt(h.rom_left_max_deg, 0)} ({fmt(h.left_span_deg, 0)})
+                      {fmt(h.rom_left_min_deg, 0)} to {fmt(h.rom_left_max_deg, 0)} ({fmt(h.left_span_deg, 0)})
                     </td>
                     <td className="num">
-                      {fmt(h.rom_right_min_deg, 0)}…{fmt(h.rom_right_max_deg, 0)} ({fmt(h.right_span_deg, 0)})
+                      {fmt(h.rom_right_min_deg, 0)} to {fmt(h.rom_right_max_deg, 0)} ({fmt(h.right_span_deg, 0)})
                     </td>
                   </tr>
                 ))}
               </tbody>
             </table>
           ) : (
-            <p className="note">No ROM measured in an assessment yet.</p>
+            <p className="note">No range of motion measured in an assessment yet.</p>
           )}
+          </div>
         </>
       )}
+      </div>
       <div className="no-print">
         {open ? (
           <AssessmentForm
@@ -160,9 +185,11 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
 }
 
 function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; onDone: () => void; onCancel: () => void }) {
+  const user = useOptionalUser();
   const [date, setDate] = useState(today());
   const [timepoint, setTimepoint] = useState('');
-  const [assessor, setAssessor] = useState('');
+  // The signed-in therapist is usually the assessor; the field stays editable.
+  const [assessor, setAssessor] = useState(() => (user?.full_name?.trim() || user?.email) ?? '');
   const [fma, setFma] = useState('');
   const [notes, setNotes] = useState('');
   const [mas, setMas] = useState<MasRow[]>([]);
@@ -183,10 +210,10 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
     for (const f of ROM_FIELDS) {
       const raw = (rom[f] ?? '').trim();
       romBody[f] = raw === '' ? null : Number(raw);
-      if (raw !== '' && !Number.isFinite(romBody[f])) local[f] = 'must be a number';
+      if (raw !== '' && !Number.isFinite(romBody[f])) local[f] = `${ROM_LABELS[f].replace(' (°)', '')} must be a number of degrees`;
     }
     measures.forEach((m, i) => {
-      if (m.value.trim() === '' || !Number.isFinite(Number(m.value))) local[`measures.${i}.value`] = 'must be a number';
+      if (m.value.trim() === '' || !Number.isFinite(Number(m.value))) local[`measures.${i}.value`] = `Value of ${m.name.trim() || 'the measure'} must be a number`;
     });
     if (Object.keys(local).length) {
       setErrors(local);
@@ -251,7 +278,8 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
       </div>
       <div className="row">
         <label>
-          Fugl-Meyer UE total (0–66) <input data-testid="assessment-fma" inputMode="numeric" value={fma} onChange={(e) => setFma(e.target.value)} />
+          Fugl-Meyer upper extremity total (whole points, 0–66){' '}
+          <input data-testid="assessment-fma" inputMode="numeric" size={4} value={fma} onChange={(e) => setFma(e.target.value)} />
         </label>
         {err('fma_total')}
       </div>
@@ -292,18 +320,18 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
         </button>
       </fieldset>
       <fieldset>
-        <legend>Range of motion (°)</legend>
+        <legend>Range of motion (degrees)</legend>
         <div className="row">
           {ROM_FIELDS.map((f) => (
             <label key={f}>
-              {f.replace('rom_', '').replace('_deg', '').replace('_', ' ')}
-              <input size={5} inputMode="decimal" value={rom[f] ?? ''} onChange={(e) => setRom({ ...rom, [f]: e.target.value })} />
+              {ROM_LABELS[f]}{' '}
+              <input size={5} inputMode="decimal" data-testid={`assessment-${f}`} value={rom[f] ?? ''} onChange={(e) => setRom({ ...rom, [f]: e.target.value })} />
               {err(f)}
             </label>
           ))}
         </div>
         <label className="checkbox">
-          <input type="checkbox" checked={applyRom} onChange={(e) => setApplyRom(e.target.checked)} /> Also set as the subject's current ROM (rig limits)
+          <input type="checkbox" checked={applyRom} onChange={(e) => setApplyRom(e.target.checked)} /> Also use as the subject's current range of motion (the rig's limits)
         </label>
       </fieldset>
       <label>

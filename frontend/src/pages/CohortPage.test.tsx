@@ -1,8 +1,8 @@
-import { fireEvent, render, screen } from '@testing-library/react';
+import { fireEvent, render, screen, waitFor } from '@testing-library/react';
 import { MemoryRouter } from 'react-router';
 import { describe, expect, it, vi } from 'vitest';
 
-import { CohortPage, parseIds } from './CohortPage';
+import { CohortPage, parseCodes } from './CohortPage';
 
 const json = (body: unknown, status = 200) => new Response(JSON.stringify(body), { status, headers: { 'Content-Type': 'application/json' } });
 
@@ -24,9 +24,82 @@ const SMALL = {
 };
 
 describe('cohort page', () => {
-  it('parses subject id lists and reports the rest', () => {
-    expect(parseIds('3, 5 7;9')).toEqual({ ids: [3, 5, 7, 9], bad: [] });
-    expect(parseIds('3, x, -1').bad).toEqual(['x', '-1']);
+  it('reads code lists once each, ignoring case and separators', () => {
+    expect(parseCodes('ROB-1, rob-2  ROB-1;CON-3')).toEqual(['ROB-1', 'rob-2', 'CON-3']);
+    expect(parseCodes('rob-1 ROB-1')).toEqual(['rob-1']);
+    expect(parseCodes(null)).toEqual([]);
+    expect(parseCodes(' , ')).toEqual([]);
+  });
+
+  it('picks the explicit list by subject code, refuses an unknown code, and sends codes (never ids)', async () => {
+    const SUBJECTS = [
+      { id: 11, code: 'ROB-0' },
+      { id: 12, code: 'ROB-1' },
+      { id: 21, code: 'CON-0' },
+    ];
+    const compareQueries: URLSearchParams[] = [];
+    vi.stubGlobal(
+      'fetch',
+      vi.fn(async (request: Request) => {
+        const url = new URL(request.url);
+        if (url.pathname.endsWith('/cohorts/groups')) return json({ groups: [{ label: 'control', n_subjects: 1 }] });
+        if (url.pathname.endsWith('/subjects')) {
+          const q = (url.searchParams.get('q') ?? '').toLowerCase();
+          const items = SUBJECTS.filter((s) => s.code.toLowerCase().includes(q));
+          return json({ items, total: items.length, page: 1, page_size: 25 });
+        }
+        if (url.pathname.endsWith('/cohorts/compare')) {
+          compareQueries.push(url.searchParams);
+          return json(SMALL);
+        }
+        return json({ error: { status: 404, code: 'not_found', message: 'no', fields: {} } }, 404);
+      }),
+    );
+    render(
+      <MemoryRouter initialEntries={['/cohorts?a_by=codes&b_group=control']}>
+        <CohortPage />
+      </MemoryRouter>,
+    );
+    const input = await screen.findByTestId('group-a-code-input');
+    fireEvent.change(input, { target: { value: 'rob-0' } });
+    fireEvent.click(screen.getByTestId('group-a-code-add'));
+    // The stored spelling is kept.
+    expect((await screen.findByTestId('group-a-chip')).textContent).toContain('ROB-0');
+
+    fireEvent.change(input, { target: { value: 'XYZ' } });
+    fireEvent.click(screen.getByTestId('group-a-code-add'));
+    expect((await screen.findByTestId('group-a-codes-error')).textContent).toBe('Unknown subject code XYZ');
+    expect(screen.getAllByTestId('group-a-chip')).toHaveLength(1);
+
+    fireEvent.change(input, { target: { value: 'ROB-1' } });
+    fireEvent.click(screen.getByTestId('group-a-code-add'));
+    await waitFor(() => expect(screen.getAllByTestId('group-a-chip')).toHaveLength(2));
+    expect(screen.queryByTestId('group-a-codes-error')).toBeNull();
+
+    fireEvent.click(screen.getByTestId('cohort-compare'));
+    await screen.findByTestId('cohort-result');
+    const sent = compareQueries[0];
+    expect(sent?.getAll('a_codes')).toEqual(['ROB-0', 'ROB-1']);
+    expect(sent?.get('b_group')).toBe('control');
+    expect(sent?.has('a_ids')).toBe(false);
+  });
+
+  it('shows the server naming an unknown code next to the group', async () => {
+    vi.stubGlobal(
+      'fetch',
+      vi.fn(async (request: Request) => {
+        const path = new URL(request.url).pathname;
+        if (path.endsWith('/cohorts/groups')) return json({ groups: [] });
+        return json({ error: { status: 422, code: 'validation_error', message: 'Group A: unknown subject code GONE', fields: { a_codes: 'Unknown subject code GONE' } } }, 422);
+      }),
+    );
+    render(
+      <MemoryRouter initialEntries={['/cohorts?a_by=codes&a_codes=GONE&b_by=codes&b_codes=CON-0']}>
+        <CohortPage />
+      </MemoryRouter>,
+    );
+    fireEvent.click(await screen.findByTestId('cohort-compare'));
+    expect((await screen.findByTestId('group-a-codes-error')).textContent).toBe('Unknown subject code GONE');
   });
 
   it('shows the explanation, not a number, when a test cannot be computed', async () => {

@@ -1,19 +1,23 @@
 import { useEffect, useState } from 'react';
-import { useSearchParams } from 'react-router';
+import { Link, useSearchParams } from 'react-router';
 
-import { call, compareCohorts, compareCohortsCsv, getCohortGroups, type CohortComparison } from '../api/client';
+import { call, compareCohorts, compareCohortsCsv, getCohortGroups, listSubjects, type CohortComparison } from '../api/client';
 import type { CohortCompareApiV1CohortsCompareGetData } from '../api/generated/types.gen';
 import { DistributionChart } from '../components/charts/DistributionChart';
 import { fmt, fmtP, fmtSigned } from '../components/charts/format';
 import '../components/charts/charts.css';
+import { axisKind } from '../components/charts/format';
+import { Term } from '../components/Term';
+import { termLabel } from '../glossary';
+import './subject.css';
 
 const METRICS: Array<[string, string]> = [
-  ['score', 'Score'],
-  ['theta_bar_deg', 'Mean band error θ̄ (°)'],
-  ['theta_sd_deg', 'Band RMS error θ_SD (°)'],
-  ['omega_sd_dps', 'Velocity RMS error ω_SD (°/s)'],
-  ['rom_deg', 'Range of motion (°)'],
-  ['travel_deg', 'Travel distance (°)'],
+  ['score', termLabel('score')],
+  ['theta_bar_deg', termLabel('theta_bar_deg', { withUnit: true })],
+  ['theta_sd_deg', termLabel('theta_sd_deg', { withUnit: true })],
+  ['omega_sd_dps', termLabel('omega_sd_dps', { withUnit: true })],
+  ['rom_deg', termLabel('rom_deg', { withUnit: true })],
+  ['travel_deg', 'Travel distance, °'],
   ['efficiency_index', 'Efficiency index'],
 ];
 const FILTER_VALUES: Record<string, string[]> = {
@@ -23,37 +27,158 @@ const FILTER_VALUES: Record<string, string[]> = {
 };
 type CompareQuery = NonNullable<CohortCompareApiV1CohortsCompareGetData['query']>;
 type Metric = 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
+type GroupName = 'a' | 'b';
 
-/** "3, 5 7" → [3, 5, 7]; anything else that is not a positive integer is reported. */
-export function parseIds(raw: string): { ids: number[]; bad: string[] } {
-  const parts = raw.split(/[\s,;]+/).filter(Boolean);
-  const ids: number[] = [];
-  const bad: string[] = [];
-  for (const p of parts) {
-    const n = Number(p);
-    if (Number.isInteger(n) && n > 0) ids.push(n);
-    else bad.push(p);
+/** "ROB-1, rob-2  ROB-1" → ["ROB-1", "rob-2"]: the codes in a URL or typed list, trimmed, once each (ignoring case). */
+export function parseCodes(raw: string | null | undefined): string[] {
+  const seen = new Set<string>();
+  const out: string[] = [];
+  for (const part of (raw ?? '').split(/[\s,;]+/)) {
+    const code = part.trim();
+    if (!code || seen.has(code.toLowerCase())) continue;
+    seen.add(code.toLowerCase());
+    out.push(code);
   }
-  return { ids, bad };
+  return out;
 }
 
-function GroupPicker({ name, params, set, labels }: { name: 'a' | 'b'; params: URLSearchParams; set: (k: string, v: string) => void; labels: Array<{ label: string; n_subjects: number }> }) {
-  const byIds = params.get(`${name}_by`) === 'ids';
+/** A typed code checked against the subjects the server knows: the stored spelling, or an error naming the code. */
+export async function lookUpCode(raw: string): Promise<{ code: string } | { error: string }> {
+  const code = raw.trim();
+  if (!code) return { error: 'Enter a subject code' };
+  const r = await call(listSubjects({ query: { q: code, include_archived: true, page: 1, page_size: 25 } }));
+  if (!r.ok) return { error: r.error.message };
+  const hit = r.data.items.find((s) => s.code === code) ?? r.data.items.find((s) => s.code.toLowerCase() === code.toLowerCase());
+  return hit ? { code: hit.code } : { error: `Unknown subject code ${code}` };
+}
+
+function CodePicker({ name, codes, onChange, serverError }: { name: GroupName; codes: string[]; onChange: (codes: string[]) => void; serverError?: string }) {
+  const [text, setText] = useState('');
+  const [error, setError] = useState<string | null>(null);
+  const [busy, setBusy] = useState(false);
+  const [suggestions, setSuggestions] = useState<string[]>([]);
+  const inputId = `group-${name}-code-input`;
+  const errorId = `group-${name}-codes-error`;
+
+  // Suggestions while typing: one search request after a short pause.
+  useEffect(() => {
+    const q = text.trim();
+    if (q.length < 1) {
+      setSuggestions([]);
+      return;
+    }
+    let cancelled = false;
+    const timer = setTimeout(() => {
+      void call(listSubjects({ query: { q, page: 1, page_size: 10 } })).then((r) => {
+        if (!cancelled && r.ok) setSuggestions(r.data.items.map((s) => s.code));
+      });
+    }, 200);
+    return () => {
+      cancelled = true;
+      clearTimeout(timer);
+    };
+  }, [text]);
+
+  async function add() {
+    const wanted = parseCodes(text);
+    if (!wanted.length) {
+      setError('Enter a subject code');
+      return;
+    }
+    setBusy(true);
+    const next = [...codes];
+    const unknown: string[] = [];
+    for (const w of wanted) {
+      const r = await lookUpCode(w);
+      if ('code' in r) {
+        if (!next.some((c) => c.toLowerCase() === r.code.toLowerCase())) next.push(r.code);
+      } else unknown.push(w);
+    }
+    setBusy(false);
+    onChange(next);
+    setText(unknown.join(' '));
+    setError(unknown.length ? `Unknown subject code${unknown.length > 1 ? 's' : ''} ${unknown.join(', ')}` : null);
+  }
+
+  const shown = error ?? serverError ?? null;
   return (
-    <fieldset className="filters" data-testid={`group-${name}`}>
+    <div className="code-picker" data-testid={`group-${name}-codes`}>
+      <label htmlFor={inputId}>Subject codes</label>
+      <div className="code-picker__entry">
+        <input
+          id={inputId}
+          data-testid={`group-${name}-code-input`}
+          list={`${inputId}-list`}
+          placeholder="e.g. S-001"
+          autoComplete="off"
+          value={text}
+          aria-invalid={shown ? true : undefined}
+          aria-describedby={shown ? errorId : undefined}
+          onChange={(e) => {
+            setText(e.target.value);
+            setError(null);
+          }}
+          onKeyDown={(e) => {
+            if (e.key === 'Enter' || e.key === ',') {
+              e.preventDefault();
+              void add();
+            }
+          }}
+        />
+        <datalist id={`${inputId}-list`}>
+          {suggestions.map((c) => (
+            <option key={c} value={c} />
+          ))}
+        </datalist>
+        <button type="button" className="button" data-testid={`group-${name}-code-add`} disabled={busy} onClick={() => void add()}>
+          Add
+        </button>
+      </div>
+      {shown && (
+        <span className="field__error" id={errorId} data-testid={`group-${name}-codes-error`} role="alert">
+          {shown}
+        </span>
+      )}
+      <ul className="code-picker__chips" aria-label={`Subjects in group ${name.toUpperCase()}`}>
+        {codes.map((c) => (
+          <li key={c} className="code-picker__chip" data-testid={`group-${name}-chip`}>
+            {c}
+            <button type="button" aria-label={`Remove ${c} from group ${name.toUpperCase()}`} onClick={() => onChange(codes.filter((x) => x !== c))}>
+              ×
+            </button>
+          </li>
+        ))}
+      </ul>
+    </div>
+  );
+}
+
+function GroupPicker({
+  name,
+  params,
+  set,
+  labels,
+  serverError,
+}: {
+  name: GroupName;
+  params: URLSearchParams;
+  set: (k: string, v: string) => void;
+  labels: Array<{ label: string; n_subjects: number }>;
+  serverError?: string;
+}) {
+  const byCodes = params.get(`${name}_by`) === 'codes';
+  return (
+    <fieldset className="filters cohort-group" data-testid={`group-${name}`}>
       <legend>Group {name.toUpperCase()}</legend>
       <label>
         Choose by
-        <select value={byIds ? 'ids' : 'label'} onChange={(e) => set(`${name}_by`, e.target.value === 'ids' ? 'ids' : '')}>
+        <select data-testid={`group-${name}-by`} value={byCodes ? 'codes' : 'label'} onChange={(e) => set(`${name}_by`, e.target.value === 'codes' ? 'codes' : '')}>
           <option value="label">group label</option>
-          <option value="ids">subject ids</option>
+          <option value="codes">a list of subject codes</option>
         </select>
       </label>
-      {byIds ? (
-        <label>
-          Subject ids
-          <input data-testid={`group-${name}-ids`} placeholder="e.g. 3, 5, 8" value={params.get(`${name}_ids`) ?? ''} onChange={(e) => set(`${name}_ids`, e.target.value)} />
-        </label>
+      {byCodes ? (
+        <CodePicker name={name} codes={parseCodes(params.get(`${name}_codes`))} onChange={(codes) => set(`${name}_codes`, codes.join(','))} serverError={serverError} />
       ) : (
         <label>
           Group label
@@ -77,6 +202,7 @@ export function CohortPage() {
   const [labels, setLabels] = useState<Array<{ label: string; n_subjects: number }>>([]);
   const [result, setResult] = useState<CohortComparison | null>(null);
   const [error, setError] = useState<string | null>(null);
+  const [fieldErrors, setFieldErrors] = useState<Record<string, string>>({});
   const [busy, setBusy] = useState(false);
 
   useEffect(() => {
@@ -86,6 +212,7 @@ export function CohortPage() {
   }, []);
 
   function set(key: string, value: string) {
+    setFieldErrors({});
     setParams(
       (prev) => {
         const next = new URLSearchParams(prev);
@@ -103,11 +230,10 @@ export function CohortPage() {
       basis: params.get('basis') === 'last' ? 'last' : 'improvement',
     };
     for (const name of ['a', 'b'] as const) {
-      if (params.get(`${name}_by`) === 'ids') {
-        const { ids, bad } = parseIds(params.get(`${name}_ids`) ?? '');
-        if (bad.length) return { problem: `Group ${name.toUpperCase()}: “${bad.join(', ')}” is not a subject id.` };
-        if (!ids.length) return { problem: `Group ${name.toUpperCase()}: enter at least one subject id.` };
-        q[`${name}_ids`] = ids;
+      if (params.get(`${name}_by`) === 'codes') {
+        const codes = parseCodes(params.get(`${name}_codes`));
+        if (!codes.length) return { problem: `Group ${name.toUpperCase()}: add at least one subject code.` };
+        q[`${name}_codes`] = codes;
       } else {
         const label = params.get(`${name}_group`);
         if (!label) return { problem: `Choose group ${name.toUpperCase()}.` };
@@ -133,9 +259,11 @@ export function CohortPage() {
     if (r.ok) {
       setResult(r.data);
       setError(null);
+      setFieldErrors({});
     } else {
       setResult(null);
       setError(r.error.message);
+      setFieldErrors(r.error.fields);
     }
   }
 
@@ -157,10 +285,11 @@ export function CohortPage() {
   }
 
   const metricLabel = METRICS.find(([k]) => k === (result?.metric ?? params.get('metric') ?? 'score'))?.[1] ?? '';
-  const valueLabel = result?.basis === 'last' ? `${metricLabel}, last session` : `Improvement I of ${metricLabel} (%)`;
+  const valueLabel = result?.basis === 'last' ? `${metricLabel}, last session` : `Relative improvement (%)`;
+  const chartKind = result?.basis === 'last' ? axisKind(result.metric) : 'free';
 
   return (
-    <section aria-labelledby="cohort-heading">
+    <section className="cohort-page" aria-labelledby="cohort-heading">
       <div className="page-header">
         <h1 id="cohort-heading">Cohort comparison</h1>
       </div>
@@ -172,8 +301,10 @@ export function CohortPage() {
           void compare();
         }}
       >
-        <GroupPicker name="a" params={params} set={set} labels={labels} />
-        <GroupPicker name="b" params={params} set={set} labels={labels} />
+        <div className="cohort-groups">
+          <GroupPicker name="a" params={params} set={set} labels={labels} serverError={fieldErrors.a_codes} />
+          <GroupPicker name="b" params={params} set={set} labels={labels} serverError={fieldErrors.b_codes} />
+        </div>
         <div className="filters">
           <label>
             Metric
@@ -188,7 +319,7 @@ export function CohortPage() {
           <label>
             Compare
             <select data-testid="cohort-basis" value={params.get('basis') ?? 'improvement'} onChange={(e) => set('basis', e.target.value === 'last' ? 'last' : '')}>
-              <option value="improvement">each subject's relative improvement I</option>
+              <option value="improvement">each subject's relative improvement (I)</option>
               <option value="last">each subject's last-session value</option>
             </select>
           </label>
@@ -226,8 +357,8 @@ export function CohortPage() {
               {n}
             </p>
           ))}
-          <div className="chart-grid">
-            <DistributionChart a={result.groups[0]?.values ?? []} b={result.groups[1]?.values ?? []} label={valueLabel} />
+          <div className="cohort-summary-grid">
+            <DistributionChart a={result.groups[0]?.values ?? []} b={result.groups[1]?.values ?? []} label={valueLabel} kind={chartKind} />
             <table className="table table--compact" data-testid="cohort-summary">
               <thead>
                 <tr>
@@ -258,14 +389,27 @@ export function CohortPage() {
             </table>
           </div>
 
+          <p className="cohort-headline" data-testid="cohort-headline">
+            Difference between group A and group B: <Term id="p_value" /> ={' '}
+            <strong data-testid="cohort-headline-p">{fmtP(result.rank_sum.pvalue)}</strong> (Wilcoxon rank-sum test)
+            {result.rank_sum.significant == null
+              ? ` — ${result.rank_sum.note ?? 'not computable'}.`
+              : result.rank_sum.significant
+                ? `, below ${result.alpha}: unlikely to be chance alone.`
+                : `, not below ${result.alpha}: no clear difference.`}
+          </p>
+
           <h2>Tests</h2>
+          <div className="table-scroll">
           <table className="table table--compact" data-testid="cohort-tests">
             <thead>
               <tr>
                 <th scope="col">Test</th>
                 <th scope="col" className="num">n</th>
                 <th scope="col" className="num">Statistic</th>
-                <th scope="col" className="num">p</th>
+                <th scope="col" className="num">
+                  <Term id="p_value" />
+                </th>
                 <th scope="col">Significant</th>
                 <th scope="col">Note</th>
               </tr>
@@ -298,7 +442,7 @@ export function CohortPage() {
               {result.hotelling.map((h) => (
                 <tr key={`${h.test}-${h.group}`}>
                   <th scope="row">
-                    Hotelling T² on (θ̄, θ_SD, ω_SD), {h.test === 'paired' ? `first vs last, group ${h.group}` : 'change, A vs B'}
+                    <Term id="hotelling" />, {h.test === 'paired' ? `first vs last session, group ${h.group}` : 'change, A vs B'}
                   </th>
                   <td className="num">{h.n}</td>
                   <td className="num">
@@ -312,8 +456,10 @@ export function CohortPage() {
               ))}
             </tbody>
           </table>
+          </div>
 
           <h2>Subjects</h2>
+          <div className="table-scroll">
           <table className="table table--compact" data-testid="cohort-subjects">
             <thead>
               <tr>
@@ -322,16 +468,22 @@ export function CohortPage() {
                 <th scope="col" className="num">Sessions</th>
                 <th scope="col" className="num">First</th>
                 <th scope="col" className="num">Last</th>
-                <th scope="col" className="num">Slope</th>
-                <th scope="col" className="num">I (%)</th>
+                <th scope="col" className="num">Change per session</th>
+                <th scope="col" className="num">
+                  <Term id="relative_improvement_pct" withUnit />
+                </th>
                 <th scope="col">Note</th>
               </tr>
             </thead>
             <tbody>
               {result.subjects.map((r) => (
-                <tr key={r.subject_id}>
+                <tr key={r.subject_id} data-testid="cohort-subject-row">
                   <td>{r.group}</td>
-                  <td>{r.code}</td>
+                  <td>
+                    <Link to={`/subjects/${r.subject_id}`} data-testid="cohort-subject-link">
+                      {r.code}
+                    </Link>
+                  </td>
                   <td className="num">{r.n_sessions}</td>
                   <td className="num">{fmt(r.first)}</td>
                   <td className="num">{fmt(r.last)}</td>
@@ -342,6 +494,7 @@ export function CohortPage() {
               ))}
             </tbody>
           </table>
+          </div>
         </div>
       )}
     </section>

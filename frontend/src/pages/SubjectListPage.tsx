@@ -1,7 +1,8 @@
 import { useEffect, useState } from 'react';
-import { Link, useSearchParams } from 'react-router';
+import { Link, useNavigate, useSearchParams } from 'react-router';
 
 import { call, listSubjects, type SubjectPage } from '../api/client';
+import './subject.css';
 
 export const PAGE_SIZE = 25;
 const SEARCH_DELAY_MS = 250;
@@ -14,8 +15,13 @@ function positiveInt(raw: string | null, fallback: number): number {
   return Number.isInteger(value) && value >= 1 ? value : fallback;
 }
 
-/** /subjects: searchable, paginated list. Search, filter and page live in the URL. */
+/**
+ * /subjects: searchable, paginated list. Search, filter and page live in the URL.
+ * A row opens the subject's page (the code is the real link, for the keyboard;
+ * a click anywhere else on the row does the same); "Edit" opens the form.
+ */
 export function SubjectListPage() {
+  const navigate = useNavigate();
   const [params, setParams] = useSearchParams();
   const q = params.get('q') ?? '';
   const includeArchived = params.get('archived') === '1';
@@ -122,24 +128,44 @@ export function SubjectListPage() {
             <th scope="col">Sex</th>
             <th scope="col">Impaired side</th>
             <th scope="col">Status</th>
+            <th scope="col">
+              <span className="visually-hidden">Actions</span>
+            </th>
           </tr>
         </thead>
         <tbody>
           {items.map((subject) => (
-            <tr key={subject.id} data-testid="subject-row" className={subject.archived_at ? 'row--archived' : undefined}>
+            <tr
+              key={subject.id}
+              data-testid="subject-row"
+              className={subject.archived_at ? 'row-link row--archived' : 'row-link'}
+              onClick={(e) => {
+                // The links in the row handle their own clicks; elsewhere the row opens the subject.
+                if ((e.target as HTMLElement).closest('a, button, input, select')) return;
+                if (window.getSelection()?.toString()) return;
+                void navigate(`/subjects/${subject.id}`);
+              }}
+            >
               <th scope="row">
-                <Link to={`/subjects/${subject.id}`}>{subject.code}</Link>
+                <Link to={`/subjects/${subject.id}`} data-testid="subject-link">
+                  {subject.code}
+                </Link>
               </th>
               <td>{subject.group_label ?? '—'}</td>
               <td>{subject.year_of_birth ?? '—'}</td>
               <td>{subject.sex ? SEX_LABELS[subject.sex] : '—'}</td>
               <td>{subject.impaired_side ? SIDE_LABELS[subject.impaired_side] : '—'}</td>
               <td>{subject.archived_at ? <span className="badge badge--archived">Archived</span> : <span className="badge badge--active">Active</span>}</td>
+              <td>
+                <Link to={`/subjects/${subject.id}/edit`} data-testid="subject-edit-link" aria-label={`Edit ${subject.code}`}>
+                  Edit
+                </Link>
+              </td>
             </tr>
           ))}
           {!loading && data && items.length === 0 && (
             <tr>
-              <td colSpan={6} className="table__empty" data-testid="subject-empty">
+              <td colSpan={7} className="table__empty" data-testid="subject-empty">
                 {q ? `No subjects match “${q}”.` : 'No subjects yet.'}
               </td>
             </tr>

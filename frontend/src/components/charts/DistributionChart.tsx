@@ -1,14 +1,16 @@
 import { useMemo } from 'react';
 import type uPlot from 'uplot';
 
-import { COLOURS } from './format';
+import { axisRange, COLOURS, type AxisKind } from './format';
 import { UPlotChart } from './UPlotChart';
 
 /**
  * Two groups' distributions as strip plots: x = group (1 = A, 2 = B, a small
- * deterministic jitter so ties stay visible), y = each subject's value.
+ * deterministic jitter so ties stay visible), y = each subject's value. The
+ * y-axis always includes 0 for an improvement (no change) and the natural
+ * range of the metric otherwise (kind).
  */
-export function DistributionChart({ a, b, label }: { a: number[]; b: number[]; label: string }) {
+export function DistributionChart({ a, b, label, kind = 'free' }: { a: number[]; b: number[]; label: string; kind?: AxisKind }) {
   const data = useMemo<uPlot.AlignedData>(() => {
     const points: Array<[number, number | null, number | null]> = [];
     a.forEach((v, i) => points.push([1 + jitter(i), v, null]));
@@ -19,10 +21,13 @@ export function DistributionChart({ a, b, label }: { a: number[]; b: number[]; l
   const options = useMemo<Omit<uPlot.Options, 'width' | 'height'>>(
     () => ({
       mode: 1,
-      scales: { x: { time: false, range: [0.5, 2.5] } },
+      scales: {
+        x: { time: false, range: [0.5, 2.5] },
+        y: { range: (_u, lo, hi) => (kind === 'free' ? axisRange(Math.min(0, lo ?? 0), Math.max(0, hi ?? 0), 'free') : axisRange(lo, hi, kind)) },
+      },
       axes: [
         { label: 'Group', splits: () => [1, 2], values: (_u, vals) => vals.map((v) => (v === 1 ? 'A' : v === 2 ? 'B' : '')) },
-        { label, size: 60 },
+        { label, size: 60, labelSize: 22 },
       ],
       series: [
         { label: 'Group' },
@@ -31,9 +36,9 @@ export function DistributionChart({ a, b, label }: { a: number[]; b: number[]; l
       ],
       cursor: { drag: { x: false, y: false } },
     }),
-    [label],
+    [label, kind],
   );
-  return <UPlotChart options={options} data={data} height={260} title="Distributions" testId="distribution-chart" />;
+  return <UPlotChart options={options} data={data} height={320} title="Each subject's value, by group" testId="distribution-chart" />;
 }
 
 function jitter(i: number): number {

@@ -1,4 +1,4 @@
-import { useEffect, useRef } from 'react';
+import { useEffect, useRef, useState, type ReactNode } from 'react';
 import uPlot from 'uplot';
 import 'uplot/dist/uPlot.min.css';
 
@@ -22,8 +22,14 @@ export interface UPlotChartProps {
   /** Columnar data: x first, then one array per series (null = gap). */
   data: uPlot.AlignedData;
   height?: number;
-  title?: string;
+  title?: ReactNode;
   testId?: string;
+  /**
+   * Drag across the plot to zoom in on x; a "Reset zoom" button (and a
+   * double-click) shows everything again. Off for charts that handle a drag
+   * themselves (onZoom).
+   */
+  zoom?: boolean;
   /** Called after a drag-zoom on x (min, max), or with null when the zoom is reset. */
   onZoom?: (range: { min: number; max: number } | null) => void;
 }
@@ -32,13 +38,14 @@ export interface UPlotChartProps {
  * A uPlot chart that owns its canvas: created once per options object, fed new
  * columns with setData (no React re-render of the plot), resized with its box.
  */
-export function UPlotChart({ options, data, height = 220, title, testId, onZoom }: UPlotChartProps) {
+export function UPlotChart({ options, data, height = 300, title, testId, onZoom, zoom = false }: UPlotChartProps) {
   const box = useRef<HTMLDivElement>(null);
   const plot = useRef<uPlot | null>(null);
   const zoomRef = useRef(onZoom);
   zoomRef.current = onZoom;
   const dataRef = useRef(data);
   dataRef.current = data;
+  const [zoomed, setZoomed] = useState(false);
 
   useEffect(() => {
     const el = box.current;
@@ -46,6 +53,13 @@ export function UPlotChart({ options, data, height = 220, title, testId, onZoom 
     const width = Math.max(el.clientWidth || 0, 320);
     const hooks: uPlot.Hooks.Arrays = {
       ...(options.hooks ?? {}),
+      setScale: [
+        ...(options.hooks?.setScale ?? []),
+        (u: uPlot, key: string) => {
+          if (key !== 'x') return;
+          setZoomed(isZoomed(u));
+        },
+      ],
       setSelect: [
         ...(options.hooks?.setSelect ?? []),
         (u: uPlot) => {
@@ -62,7 +76,10 @@ export function UPlotChart({ options, data, height = 220, title, testId, onZoom 
       el.textContent = 'Chart unavailable in this browser.';
       return;
     }
-    const made = new uPlot({ ...options, width, height, hooks }, dataRef.current, el);
+    const cursor: uPlot.Cursor | undefined = zoom
+      ? { ...(options.cursor ?? {}), drag: { x: true, y: false, setScale: true } }
+      : options.cursor;
+    const made = new uPlot({ ...options, cursor, width, height, hooks }, dataRef.current, el);
     plot.current = made;
     let observer: ResizeObserver | null = null;
     if (typeof ResizeObserver !== 'undefined') {
@@ -77,16 +94,54 @@ export function UPlotChart({ options, data, height = 220, title, testId, onZoom 
       made.destroy();
       plot.current = null;
     };
-  }, [options, height]);
+  }, [options, height, zoom]);
 
   useEffect(() => {
     plot.current?.setData(data);
+    setZoomed(false);
   }, [data]);
 
+  function resetZoom() {
+    const u = plot.current;
+    if (!u) return;
+    u.setData(u.data, true);
+    setZoomed(false);
+  }
+
   return (
-    <figure className="chart" data-testid={testId}>
-      {title && <figcaption className="chart__title">{title}</figcaption>}
-      <div ref={box} className="chart__plot" />
+    <figure className="chart" data-testid={testId} data-zoomed={zoomed ? 'true' : 'false'}>
+      {(title || zoom) && (
+        <div className="chart__head">
+          {title && <figcaption className="chart__title">{title}</figcaption>}
+          {zoom && (
+            <button
+              type="button"
+              className="button button--small chart__reset no-print"
+              data-testid="chart-reset-zoom"
+              disabled={!zoomed}
+              onClick={resetZoom}
+              title="Drag across the chart to zoom in; this shows all sessions again"
+            >
+              Reset zoom
+            </button>
+          )}
+        </div>
+      )}
+      <div ref={box} className="chart__plot" style={{ minHeight: height }} />
+      {zoom && <p className="chart__hint no-print">{zoomed ? 'Zoomed in.' : 'Drag across the chart to zoom in.'}</p>}
     </figure>
   );
+}
+
+/** True when the x scale shows less than the whole data range. */
+function isZoomed(u: uPlot): boolean {
+  const xs = u.data[0];
+  if (!xs || xs.length < 2) return false;
+  const lo = xs[0] as number;
+  const hi = xs[xs.length - 1] as number;
+  const eps = (hi - lo) * 1e-6;
+  const scale = u.scales.x;
+  if (!scale) return false;
+  const { min, max } = scale;
+  return min != null && max != null && (min > lo + eps || max < hi - eps);
 }
