@@ -36,6 +36,9 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -120,6 +123,87 @@ def measure(page: Any, seconds: float) -> dict[str, Any]:
     }
 
 
+BENCH_EMAIL, BENCH_PASSWORD = "bench@clinic.test", "bench-password-123"
+
+
+@dataclass
+class BenchStack:
+    """A backend serving the built front end and a simulator gateway it points browsers at."""
+
+    backend: Any
+    gateway: Any
+    database_url: str
+
+    @property
+    def url(self) -> str:
+        return str(self.backend.url)
+
+
+@contextmanager
+def bench_stack(seed: Callable[[Any], None] | None = None) -> Iterator[BenchStack]:
+    """Start the stack (gateway as a subprocess, as `make run` does) with one therapist
+    (BENCH_EMAIL) in a fresh SQLite file; ``seed(db)`` may add rows in the same transaction."""
+    import logging
+
+    from backend.db.migrate import upgrade
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.services.users import create_user
+    from tests.e2e.conftest import free_port
+    from tests.e2e.gateway_fixtures import start_gateway
+    from tests.live_backend import start_backend
+
+    work = Path(tempfile.mkdtemp(prefix="duet-bench-live-"))
+    database_url = f"sqlite:///{work / 'duet.db'}"
+    logging.disable(logging.WARNING)
+    upgrade(database_url)
+    engine = create_db_engine(database_url)
+    with make_session_factory(engine)() as session, session.begin():
+        create_user(session, email=BENCH_EMAIL, password=BENCH_PASSWORD, role="therapist",
+                    full_name="Bench")
+        if seed is not None:
+            seed(session)
+    engine.dispose()
+    gw_port = free_port()
+    backend = start_backend(
+        database_url, frontend_dist=ROOT / "frontend" / "dist",
+        gateway_ws_url=f"ws://127.0.0.1:{gw_port}/ws",
+    )
+    try:
+        gateway = start_gateway(gw_port, work, [backend.url])
+        try:
+            yield BenchStack(backend, gateway, database_url)
+        finally:
+            gateway.stop()
+    finally:
+        backend.stop()
+
+
+def sign_in(page: Any, url: str, email: str = BENCH_EMAIL, password: str = BENCH_PASSWORD) -> None:
+    page.goto(url + "/login")
+    page.get_by_test_id("login-email").fill(email)
+    page.get_by_test_id("login-password").fill(password)
+    page.get_by_test_id("login-submit").click()
+    page.wait_for_function("() => !location.pathname.startsWith('/login')")
+
+
+def start_live_task(page: Any) -> None:
+    """On an open training view: wait for the gateway, start the demo, wait until the task
+    runs, then let the band and traces fill the history window."""
+    page.wait_for_selector("[data-testid=connection][data-state=open]")
+    page.wait_for_selector("[data-testid=start-demo]").click()
+    page.wait_for_selector("[data-testid=task-running]", timeout=60_000)
+    time.sleep(2.0)
+
+
+def stop_protocol(stack: BenchStack) -> None:
+    """Stop the running protocol (a fresh start for the next run), and let it settle."""
+    from websockets.sync.client import connect
+
+    with connect(stack.gateway.ws_url) as ws:
+        ws.send(json.dumps({"type": "stop"}))
+    time.sleep(2.0)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=10.0)
@@ -132,62 +216,24 @@ def main() -> int:
 
     from playwright.sync_api import sync_playwright
 
-    from backend.db.migrate import upgrade
-    from backend.db.session import create_db_engine, make_session_factory
-    from backend.services.users import create_user
     from tests.conftest import CHROMIUM
-    from tests.e2e.conftest import CHROMIUM_ARGS, free_port
-    from tests.e2e.gateway_fixtures import spec_query, start_gateway
-    from tests.live_backend import start_backend
+    from tests.e2e.conftest import CHROMIUM_ARGS
+    from tests.e2e.gateway_fixtures import spec_query
 
-    email, password = "bench@clinic.test", "bench-password-123"
-    work = Path(tempfile.mkdtemp(prefix="duet-bench-live-"))
-    database_url = f"sqlite:///{work / 'duet.db'}"
-    import logging
-
-    logging.disable(logging.WARNING)
-    upgrade(database_url)
-    engine = create_db_engine(database_url)
-    with make_session_factory(engine)() as session, session.begin():
-        create_user(session, email=email, password=password, role="therapist", full_name="Bench")
-    engine.dispose()
-    gw_port = free_port()
-    backend = start_backend(
-        database_url, frontend_dist=ROOT / "frontend" / "dist",
-        gateway_ws_url=f"ws://127.0.0.1:{gw_port}/ws",
-    )
-    gateway = start_gateway(gw_port, work, [backend.url])
     sizes = [(args.width, args.height)] + ([] if args.no_large else [(2560, 1440)])
     results: dict[str, Any] = {}
-    try:
-        with sync_playwright() as pw:
-            browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
-            for width, height in sizes:
-                page = browser.new_page(viewport={"width": width, "height": height})
-                page.set_default_timeout(30_000)
-                page.goto(backend.url + "/login")
-                page.get_by_test_id("login-email").fill(email)
-                page.get_by_test_id("login-password").fill(password)
-                page.get_by_test_id("login-submit").click()
-                page.wait_for_function("() => !location.pathname.startsWith('/login')")
-                page.goto(backend.url + "/train" + spec_query(BENCH_SPEC))
-                page.wait_for_selector("[data-testid=connection][data-state=open]")
-                page.wait_for_selector("[data-testid=start-demo]").click()
-                page.wait_for_selector("[data-testid=task-running]", timeout=60_000)
-                time.sleep(2.0)  # band and traces fill the history window
-                results[f"{width}x{height}"] = measure(page, args.seconds)
-                page.evaluate("() => 0")
-                page.close()
-                # Stop the protocol for the next size (a fresh start per size).
-                from websockets.sync.client import connect
-
-                with connect(gateway.ws_url) as ws:
-                    ws.send(json.dumps({"type": "stop"}))
-                time.sleep(2.0)
-            browser.close()
-    finally:
-        gateway.stop()
-        backend.stop()
+    with bench_stack() as stack, sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        for width, height in sizes:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            page.set_default_timeout(30_000)
+            sign_in(page, stack.url)
+            page.goto(stack.url + "/train" + spec_query(BENCH_SPEC))
+            start_live_task(page)
+            results[f"{width}x{height}"] = measure(page, args.seconds)
+            page.close()
+            stop_protocol(stack)
+        browser.close()
 
     out = {
         "bench": "live_view",
