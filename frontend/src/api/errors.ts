@@ -4,8 +4,13 @@
  * Every 4xx from the backend looks like
  *   {"error": {"status": 422, "code": "validation_error", "message": "…",
  *              "fields": {"height_cm": "Input should be less than or equal to 250"}}}
- * `fields` maps a flat field name to its message (present for 422).
+ * `fields` maps a flat field name to its message (present for 422), and a 422 from
+ * request validation also lists `issues`: [{field, type, limits}] (pydantic's kind
+ * and the limits, never its pattern). The messages people read come from one
+ * catalog (./errorsCatalog): "Height must be at most 250 cm", not the server's raw
+ * wording nor a regular expression; an unknown field reads "<Label> is not valid".
  */
+import { fieldLabel, looksRaw, problemFromServer, sentenceFor } from './errorsCatalog';
 
 export type FieldErrors = Record<string, string>;
 
@@ -34,12 +39,44 @@ function isRecord(value: unknown): value is Record<string, unknown> {
   return typeof value === 'object' && value !== null && !Array.isArray(value);
 }
 
-function stringFields(value: unknown): FieldErrors {
+const WHOLE_REQUEST = new Set(['', '__root__', 'body']);
+
+/**
+ * A field message the server wrote, fit to show: raw framework wording or a
+ * pattern becomes "<Label> is not valid"; a fragment ("180° lies outside what the
+ * rig can do") gets the field's label in front; a sentence stays as it is.
+ */
+export function humaneFieldMessage(field: string, message: string): string {
+  if (looksRaw(message)) return sentenceFor(field, { kind: 'invalid' });
+  const first = message.charAt(0);
+  if (first === '' || first !== first.toLowerCase() || !/[a-z0-9\-]/.test(first)) return message;
+  if (WHOLE_REQUEST.has(field)) return first.toUpperCase() + message.slice(1);
+  const label = fieldLabel(field);
+  if (message.toLowerCase().includes(label.toLowerCase())) return first.toUpperCase() + message.slice(1);
+  return `${label}: ${message}`;
+}
+
+/** One issue (the server's `issues` item, or FastAPI's stock `detail` item) as a sentence, or null. */
+function issueSentence(field: string, type: unknown, limits: unknown): string | null {
+  if (typeof type !== 'string' || WHOLE_REQUEST.has(field)) return null;
+  const problem = problemFromServer(type, isRecord(limits) ? limits : {});
+  return problem ? sentenceFor(field, problem) : null;
+}
+
+function stringFields(value: unknown, issues: unknown): FieldErrors {
   const out: FieldErrors = {};
-  if (!isRecord(value)) return out;
-  for (const [name, message] of Object.entries(value)) {
-    if (typeof message === 'string' && message !== '') out[name] = message;
-    else if (Array.isArray(message) && typeof message[0] === 'string') out[name] = message[0];
+  if (isRecord(value)) {
+    for (const [name, message] of Object.entries(value)) {
+      const text = typeof message === 'string' ? message : Array.isArray(message) && typeof message[0] === 'string' ? message[0] : '';
+      if (text !== '') out[name] = humaneFieldMessage(name, text);
+    }
+  }
+  if (Array.isArray(issues)) {
+    for (const issue of issues) {
+      if (!isRecord(issue) || typeof issue.field !== 'string') continue;
+      const sentence = issueSentence(issue.field, issue.type, issue.limits);
+      if (sentence) out[issue.field] = sentence;
+    }
   }
   return out;
 }
@@ -53,9 +90,10 @@ function fieldsFromFastApiDetail(detail: unknown): FieldErrors {
   if (!Array.isArray(detail)) return out;
   for (const item of detail) {
     if (!isRecord(item) || !Array.isArray(item.loc) || typeof item.msg !== 'string') continue;
-    const loc = item.loc.filter((part): part is string => typeof part === 'string' && part !== 'body');
-    const name = loc[loc.length - 1];
-    if (name !== undefined && !(name in out)) out[name] = item.msg;
+    const loc = item.loc.filter((part) => part !== 'body' && part !== 'query' && part !== 'path').map(String);
+    const name = loc.length ? loc.join('.') : 'body';
+    if (name in out) continue;
+    out[name] = issueSentence(name, item.type, item.ctx) ?? humaneFieldMessage(name, item.msg);
   }
   return out;
 }
@@ -73,8 +111,8 @@ export function toApiError(body: unknown, status: number | undefined): ApiError 
     return {
       status: typeof err.status === 'number' ? err.status : httpStatus,
       code: typeof err.code === 'string' ? err.code : `http_${httpStatus}`,
-      message: typeof err.message === 'string' && err.message !== '' ? err.message : fallback,
-      fields: stringFields(err.fields),
+      message: typeof err.message === 'string' && err.message !== '' && !looksRaw(err.message) ? err.message : fallback,
+      fields: stringFields(err.fields, err.issues),
     };
   }
   if (isRecord(body) && 'detail' in body) {
@@ -82,7 +120,7 @@ export function toApiError(body: unknown, status: number | undefined): ApiError 
     return {
       status: httpStatus,
       code: httpStatus === 422 ? 'validation_error' : `http_${httpStatus}`,
-      message: typeof body.detail === 'string' ? body.detail : fallback,
+      message: typeof body.detail === 'string' && !looksRaw(body.detail) ? body.detail : fallback,
       fields,
     };
   }
@@ -109,7 +147,8 @@ export function fieldErrorsFor(
 
   for (const [name, message] of Object.entries(error.fields)) {
     if (known.has(name)) fields[name] = message;
-    else leftovers.push(name === '' || name === '__root__' ? message : `${name}: ${message}`);
+    // Already a sentence naming its field (see humaneFieldMessage): shown as it is.
+    else leftovers.push(message.endsWith('.') ? message : `${message}.`);
   }
 
   if (error.status === 409 && Object.keys(fields).length === 0 && known.has('code')) {

@@ -15,7 +15,7 @@ describe('SubjectForm', () => {
     render(
       <SubjectForm
         values={{ ...emptyFormValues(), code: 'S-001', height_cm: '999' }}
-        errors={{ height_cm: 'Input should be less than or equal to 250' }}
+        errors={{ height_cm: 'Height must be at most 250 cm' }}
         formError={null}
         busy={false}
         submitLabel="Create subject"
@@ -27,7 +27,7 @@ describe('SubjectForm', () => {
     expect(input).toBe(screen.getByTestId('field-height_cm'));
     expect(input.getAttribute('aria-invalid')).toBe('true');
     const error = screen.getByTestId('error-height_cm');
-    expect(error.textContent).toContain('Input should be less than or equal to 250');
+    expect(error.textContent).toContain('Height must be at most 250 cm');
     expect(input.getAttribute('aria-describedby')).toContain(error.id);
     expect(screen.queryByTestId('error-code')).toBeNull();
     expect(screen.queryByTestId('form-error')).toBeNull();
@@ -46,14 +46,32 @@ describe('SubjectFormPage', () => {
     );
   }
 
-  it('sends numbers and nulls, and shows the 422 field messages inline', async () => {
+  it('checks values itself first, in words, without asking the server', async () => {
+    const fetchMock = vi.fn<(request: Request) => Promise<Response>>();
+    vi.stubGlobal('fetch', fetchMock);
+    renderNewSubject();
+    fireEvent.change(screen.getByTestId('field-code'), { target: { value: 'S 001' } });
+    fireEvent.change(screen.getByTestId('field-height_cm'), { target: { value: '999' } });
+    fireEvent.click(screen.getByTestId('subject-save'));
+
+    expect((await screen.findByTestId('error-height_cm')).textContent).toBe('Height must be at most 250 cm');
+    expect(screen.getByTestId('error-code').textContent).toBe("Code may use letters, digits, '-' and '_' (up to 32 characters)");
+    expect(document.activeElement).toBe(screen.getByTestId('field-code'));
+    expect(fetchMock).not.toHaveBeenCalled();
+  });
+
+  it('sends numbers and nulls, and shows the 422 field messages inline in words', async () => {
     const fetchMock = vi.fn<(request: Request) => Promise<Response>>(async () =>
       jsonResponse(422, {
         error: {
           status: 422,
           code: 'validation_error',
-          message: 'Invalid subject',
-          fields: { height_cm: 'Input should be less than or equal to 250' },
+          message: 'Range of motion outside what the rig can do',
+          fields: {
+            rom_left_max_deg: '170° lies outside what the rig can do [-30, 150]°',
+            height_cm: 'Input should be less than or equal to 250',
+          },
+          issues: [{ field: 'height_cm', type: 'less_than_equal', limits: { le: 250 } }],
         },
       }),
     );
@@ -61,11 +79,14 @@ describe('SubjectFormPage', () => {
     renderNewSubject();
 
     fireEvent.change(screen.getByTestId('field-code'), { target: { value: 'S-001' } });
-    fireEvent.change(screen.getByTestId('field-height_cm'), { target: { value: '999' } });
+    fireEvent.change(screen.getByTestId('field-height_cm'), { target: { value: '200' } });
+    fireEvent.change(screen.getByTestId('field-rom_left_min_deg'), { target: { value: '0' } });
+    fireEvent.change(screen.getByTestId('field-rom_left_max_deg'), { target: { value: '170' } });
     fireEvent.click(screen.getByTestId('subject-save'));
 
-    const error = await screen.findByTestId('error-height_cm');
-    expect(error.textContent).toContain('Input should be less than or equal to 250');
+    const error = await screen.findByTestId('error-rom_left_max_deg');
+    expect(error.textContent).toBe('Left maximum: 170° lies outside what the rig can do [-30, 150]°');
+    expect(screen.getByTestId('error-height_cm').textContent).toBe('Height must be at most 250 cm');
     expect(screen.queryByTestId('form-error')).toBeNull();
 
     expect(fetchMock).toHaveBeenCalledTimes(1);
@@ -75,7 +96,7 @@ describe('SubjectFormPage', () => {
     expect(request.credentials).toBe('include');
     const body = (await request.json()) as Record<string, unknown>;
     expect(body.code).toBe('S-001');
-    expect(body.height_cm).toBe(999);
+    expect(body.height_cm).toBe(200);
     expect(body.weight_kg).toBeNull();
   });
 

@@ -81,7 +81,7 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
       <fieldset>
         <legend>Identification</legend>
         <div className="grid grid--4">
-          <Field name="code" label="Code" hint="required · A–Z, 0–9, - or _" error={errors.code}>
+          <Field name="code" label="Code" hint="required · letters, digits, - or _" error={errors.code}>
             {(control) => (
               <input
                 {...control}

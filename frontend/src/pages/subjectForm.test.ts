@@ -78,11 +78,30 @@ describe('formValuesToPayload', () => {
     expect(typeof payload.height_cm).toBe('number');
   });
 
-  it('leaves range checks to the server but flags what is not a number', () => {
-    const values = { ...emptyFormValues(), code: 'S-003', height_cm: '999', weight_kg: 'heavy', year_of_birth: '1968.5' };
-    const { payload, errors } = formValuesToPayload(values);
-    expect(payload.height_cm).toBe(999);
-    expect(errors).toEqual({ weight_kg: 'Enter a number.', year_of_birth: 'Enter a whole year, for example 1968.' });
+  it('checks every value against the field catalog, in words naming the field and unit', () => {
+    const year = new Date().getFullYear();
+    const values = {
+      ...emptyFormValues(),
+      code: 'S 003',
+      height_cm: '999',
+      weight_kg: 'heavy',
+      year_of_birth: '1968.5',
+      rom_right_min_deg: '90',
+      rom_right_max_deg: '10',
+    };
+    const { errors } = formValuesToPayload(values);
+    expect(errors).toEqual({
+      code: "Code may use letters, digits, '-' and '_' (up to 32 characters)",
+      height_cm: 'Height must be at most 250 cm',
+      weight_kg: 'Weight must be a number (in kg)',
+      year_of_birth: 'Year of birth must be a whole year, for example 1968',
+      rom_right_max_deg: 'Right maximum must be greater than the right minimum (90°)',
+    });
+    expect(formValuesToPayload({ ...emptyFormValues(), code: 'A', year_of_birth: String(year + 1) }).errors).toEqual({
+      year_of_birth: `Year of birth must be between 1900 and ${year}`,
+    });
+    expect(formValuesToPayload({ ...emptyFormValues(), code: '' }).errors).toEqual({ code: 'Code is required' });
+    for (const message of Object.values(errors)) expect(message).not.toMatch(/\^|\$|\[A-Z|Input should/);
   });
 
   it('round-trips a stored subject', () => {

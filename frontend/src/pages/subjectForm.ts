@@ -4,6 +4,7 @@
  * No React here, so it can be unit-tested alone.
  */
 import type { DominantHand, ImpairedSide, Sex, Subject, SubjectCreate } from '../api/client';
+import { checkValue, sentenceFor } from '../api/errorsCatalog';
 
 export const NUMBER_FIELDS = [
   'year_of_birth',
@@ -79,19 +80,33 @@ export function parseText(raw: string): string | null {
 }
 
 /**
- * Convert the form's strings into the request body. Only problems the browser
- * cannot send are caught here (a number field that is not a number); ranges and
- * the rest are the backend's to judge, and its 422 `fields` show inline.
+ * Convert the form's strings into the request body, and check each value
+ * against the field catalog (api/errorsCatalog.ts) in the same words the
+ * server's 422 would use ("Height must be at most 250 cm"). What only the
+ * server knows (the rig's limits, a code already taken) stays its to judge;
+ * its 422 `fields` show inline the same way.
  */
 export function formValuesToPayload(values: FormValues): { payload: SubjectPayload; errors: Record<string, string> } {
   const errors: Record<string, string> = {};
   const payload: SubjectPayload = { code: values.code.trim() };
 
+  for (const name of ['code', ...NUMBER_FIELDS, ...TEXT_FIELDS] as const) {
+    const problem = checkValue(name, values[name]);
+    if (problem) errors[name] = problem;
+  }
   for (const name of NUMBER_FIELDS) {
     const parsed = parseNumber(values[name]);
-    if (parsed === undefined) errors[name] = 'Enter a number.';
-    else if (name === 'year_of_birth' && parsed !== null && !Number.isInteger(parsed)) errors[name] = 'Enter a whole year, for example 1968.';
+    if (parsed === undefined) errors[name] ??= sentenceFor(name, { kind: 'not_a_number' });
     else payload[name] = parsed;
+  }
+  for (const side of ['left', 'right'] as const) {
+    const low = payload[`rom_${side}_min_deg`];
+    const high = payload[`rom_${side}_max_deg`];
+    const key = `rom_${side}_max_deg` as const;
+    if (typeof low === 'number' && typeof high === 'number' && low >= high && !errors[key]) {
+      const Side = side === 'left' ? 'Left' : 'Right';
+      errors[key] = `${Side} maximum must be greater than the ${side} minimum (${low}°)`;
+    }
   }
   for (const name of TEXT_FIELDS) payload[name] = parseText(values[name]);
   payload.sex = (parseText(values.sex) as Sex | null) ?? null;
