@@ -63,6 +63,19 @@ export const GLOSSARY = {
     explanation: 'The largest minus the smallest handle angle reached during the task.',
     source: '[KIM] Eq. 5',
   },
+  travel_deg: {
+    label: 'Travel distance',
+    unit: '°',
+    explanation: 'How far the handle moved in total during the task, adding up every back-and-forth movement.',
+    source: '[KIM] Eq. 6',
+  },
+  efficiency_index: {
+    label: 'Efficiency index',
+    symbol: 'EI',
+    explanation:
+      'From 0 to 1: high when both handles move together, close to the target and while actually moving; it falls with a gap between the hands, a large tracking error, or pauses.',
+    source: '[KIM] Eq. 10–12',
+  },
   relative_improvement_pct: {
     label: 'Relative improvement',
     symbol: 'I',

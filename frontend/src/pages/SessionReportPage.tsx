@@ -1,31 +1,90 @@
 import { useEffect, useState } from 'react';
 import { Link, useParams } from 'react-router';
 
-import { call, getSessionReport, getTaskSamples, type SessionReport, type TaskOut } from '../api/client';
+import { call, getSessionReport, getSubject, getTaskSamples, type SessionReport, type Subject, type TaskOut } from '../api/client';
+import { ExportButtons } from '../components/ExportButtons';
+import { DownloadError, downloadFile } from '../components/download';
+import { Term } from '../components/Term';
 import { fmt, fmtDateTime, fmtSigned } from '../components/charts/format';
 import { TrajectoryChart, type Columns } from '../components/charts/TrajectoryChart';
 import '../components/charts/charts.css';
+import { PrintTrajectory, attemptName, clock, mmss, timelineSentences } from './SessionReportPage.parts';
+import './report.css';
 
 const OVERVIEW_POINTS = 2000;
+/** Enough points for a trajectory 17 cm wide on paper (min/max per bucket keeps the peaks). */
+const PRINT_POINTS = 800;
 
-function attemptName(t: TaskOut): string {
-  return `${t.kind === 'practice' ? 'Practice' : 'Task'} ${t.task_index + 1}${t.attempt > 1 ? ` · attempt ${t.attempt}` : ''}`;
+const SIDE: Record<string, string> = { left: 'left', right: 'right', none: 'neither side' };
+
+function subjectLine(subject: Subject | null): string {
+  if (!subject) return '—';
+  const parts: string[] = [];
+  if (subject.year_of_birth) parts.push(`born ${subject.year_of_birth}`);
+  if (subject.sex && subject.sex !== 'undisclosed') parts.push(subject.sex);
+  if (subject.impaired_side) parts.push(`impaired side: ${SIDE[subject.impaired_side] ?? subject.impaired_side}`);
+  if (subject.dominant_hand) parts.push(`dominant hand: ${subject.dominant_hand}`);
+  if (subject.diagnosis) parts.push(`diagnosis: ${subject.diagnosis}`);
+  if (subject.group_label) parts.push(`group: ${subject.group_label}`);
+  return parts.length ? parts.join(' · ') : 'no further details recorded';
 }
 
-function mmss(seconds: number): string {
-  const s = Math.max(0, Math.round(seconds));
-  return `${Math.floor(s / 60)}:${String(s % 60).padStart(2, '0')}`;
+/** "Samples CSV" of one task: a real link (copyable, middle-click), fetched with the cookie on click. */
+function SamplesLink({ task }: { task: TaskOut }) {
+  const [error, setError] = useState<string | null>(null);
+  const [busy, setBusy] = useState(false);
+  if (task.sample_count < 1) return <span className="muted">no samples</span>;
+  const href = `/api/v1/tasks/${encodeURIComponent(task.id)}/samples.csv`;
+  return (
+    <>
+      <a
+        href={href}
+        download
+        data-testid="samples-csv"
+        aria-busy={busy || undefined}
+        aria-label={`Samples CSV of ${attemptName(task)}, phase ${task.phase_index + 1}`}
+        onClick={(e) => {
+          e.preventDefault();
+          if (busy) return;
+          setBusy(true);
+          setError(null);
+          downloadFile(href, { fallbackName: `task-${task.id}.csv` })
+            .catch((thrown: unknown) =>
+              setError(thrown instanceof DownloadError ? thrown.message : 'The export could not be made: something went wrong in the browser.'),
+            )
+            .finally(() => setBusy(false));
+        }}
+      >
+        {busy ? 'Samples CSV…' : 'Samples CSV'}
+      </a>
+      {error ? (
+        <span className="report-row-error" role="alert">
+          {' '}
+          {error}
+        </span>
+      ) : null}
+    </>
+  );
 }
 
-/** /sessions/:id/report — phases, every attempt, trajectory replay, fault/event timeline; prints cleanly. */
+/** /sessions/:id/report — phases, every attempt, trajectory replay, event timeline; prints as a document to file. */
 export function SessionReportPage() {
   const { id = '' } = useParams();
   const [report, setReport] = useState<SessionReport | null>(null);
+  const [subject, setSubject] = useState<Subject | null>(null);
   const [error, setError] = useState<string | null>(null);
   const [taskId, setTaskId] = useState<string | null>(null);
   const [zoom, setZoom] = useState<{ min: number; max: number } | null>(null);
   const [columns, setColumns] = useState<Columns | null>(null);
   const [samplesNote, setSamplesNote] = useState<string | null>(null);
+  const [printColumns, setPrintColumns] = useState<Record<string, Columns>>({});
+  const [printedAt, setPrintedAt] = useState(() => new Date());
+
+  useEffect(() => {
+    const stamp = () => setPrintedAt(new Date());
+    window.addEventListener('beforeprint', stamp);
+    return () => window.removeEventListener('beforeprint', stamp);
+  }, []);
 
   useEffect(() => {
     let cancelled = false;
@@ -35,12 +94,32 @@ export function SessionReportPage() {
         setReport(r.data);
         const first = r.data.phases.flatMap((p) => p.attempts).find((t) => t.kind === 'task' && t.sample_count > 1);
         setTaskId((current) => current ?? first?.id ?? null);
+        void call(getSubject({ path: { subject_id: r.data.session.subject_id } })).then((s) => {
+          if (!cancelled && s.ok) setSubject(s.data);
+        });
       } else setError(r.error.status === 404 ? 'Session not found.' : r.error.message);
     });
     return () => {
       cancelled = true;
     };
   }, [id]);
+
+  // The printed copy draws every recorded attempt in full: fetch each one's overview once.
+  useEffect(() => {
+    if (!report) return;
+    let cancelled = false;
+    const recorded = report.phases.flatMap((p) => p.attempts).filter((t) => t.sample_count > 1);
+    for (const t of recorded) {
+      void call(getTaskSamples({ path: { task_id: t.id }, query: { max_points: PRINT_POINTS } })).then((r) => {
+        if (cancelled || !r.ok) return;
+        const body = r.data as { columns?: Columns };
+        if (body.columns) setPrintColumns((prev) => ({ ...prev, [t.id]: body.columns as Columns }));
+      });
+    }
+    return () => {
+      cancelled = true;
+    };
+  }, [report]);
 
   useEffect(() => {
     if (!taskId) return;
@@ -75,38 +154,89 @@ export function SessionReportPage() {
   if (!report) return <p className="page-status" role="status">Loading…</p>;
   const s = report.session;
   const sm = report.summary;
-  const selected = report.phases.flatMap((p) => p.attempts).find((t) => t.id === taskId);
+  const attempts = report.phases.flatMap((p) => p.attempts);
+  const selected = attempts.find((t) => t.id === taskId);
+  const sessionDate = s.started_at ?? s.created_at;
+  const sentences = timelineSentences(report);
+  const recorded = attempts.filter((t) => t.sample_count > 1);
+  const protocolName = typeof report.protocol.name === 'string' ? report.protocol.name : s.protocol_name;
 
   return (
     <section aria-labelledby="report-heading" data-testid="session-report" className="report">
       <div className="page-header">
         <div>
           <p className="breadcrumb no-print">
-            <Link to="/subjects">Subjects</Link> <span aria-hidden="true">›</span> <Link to={`/subjects/${s.subject_id}/progress`}>{report.subject_code}</Link>{' '}
+            <Link to="/subjects">Subjects</Link> <span aria-hidden="true">›</span> <Link to={`/subjects/${s.subject_id}`}>{report.subject_code}</Link>{' '}
             <span aria-hidden="true">›</span>
           </p>
           <h1 id="report-heading">
-            Session report — {report.subject_code}, {fmtDateTime(s.started_at ?? s.created_at)}
+            Session report — {report.subject_code}, {fmtDateTime(sessionDate)}
           </h1>
-          <p className="muted">
-            Protocol {s.protocol_name} · status <span data-testid="report-status">{s.status}</span> · session {s.id.slice(0, 8)}
-          </p>
-          {s.status === 'interrupted' || s.status_reason ? (
-            <p className={s.status === 'interrupted' ? 'alert alert--error' : 'muted'} data-testid="report-status-reason">
-              {s.status === 'interrupted'
-                ? `Interrupted${s.interrupted_at ? ` at ${fmtDateTime(s.interrupted_at)}` : ''}: ${s.status_reason ?? 'the rig stopped reporting'}.`
-                : `Ended: ${s.status_reason}.`}
-            </p>
-          ) : null}
         </div>
-        <button type="button" className="button no-print" data-testid="print-report" onClick={() => window.print()}>
-          Print / PDF
-        </button>
+        <div className="report-actions no-print">
+          <Link className="button" to={`/subjects/${s.subject_id}`} data-testid="report-subject-link">
+            Subject page
+          </Link>
+          <Link className="button" to={`/console?subject=${s.subject_id}`} data-testid="report-console-link">
+            Start another session
+          </Link>
+          <button type="button" className="button button--primary" data-testid="print-report" onClick={() => window.print()}>
+            Print report
+          </button>
+        </div>
+      </div>
+
+      <dl className="report-facts" data-testid="report-facts">
+        <div>
+          <dt>Subject</dt>
+          <dd data-testid="report-subject">
+            {report.subject_code} — {subjectLine(subject)}
+          </dd>
+        </div>
+        <div>
+          <dt>Session date</dt>
+          <dd data-testid="report-date">{fmtDateTime(sessionDate)}</dd>
+        </div>
+        <div>
+          <dt>Therapist</dt>
+          <dd data-testid="report-therapist">{report.therapist ?? 'not recorded'}</dd>
+        </div>
+        <div>
+          <dt>Protocol</dt>
+          <dd data-testid="report-protocol">{protocolName}</dd>
+        </div>
+        <div>
+          <dt>Status</dt>
+          <dd>
+            <span data-testid="report-status">{s.status}</span>
+            {s.ended_at ? ` (ended ${fmtDateTime(s.ended_at)})` : ''}
+          </dd>
+        </div>
+        <div>
+          <dt>Session</dt>
+          <dd>{s.id}</dd>
+        </div>
+        <div className="print-only">
+          <dt>Printed</dt>
+          <dd data-testid="report-printed">{fmtDateTime(printedAt.toISOString())}</dd>
+        </div>
+      </dl>
+      {s.status === 'interrupted' || s.status_reason ? (
+        <p className={s.status === 'interrupted' ? 'alert alert--error' : 'muted'} data-testid="report-status-reason">
+          {s.status === 'interrupted'
+            ? `Interrupted${s.interrupted_at ? ` at ${fmtDateTime(s.interrupted_at)}` : ''}: ${s.status_reason ?? 'the rig stopped reporting'}.`
+            : `Ended: ${s.status_reason}.`}
+        </p>
+      ) : null}
+
+      <div className="dash-section no-print">
+        <h2>Download this session</h2>
+        <ExportButtons scope={{ kind: 'session', id: s.id }} />
       </div>
 
       <ul className="summary-list" data-testid="report-summary">
         <li>
-          <strong>{fmt(sm.mean_score, 1)}</strong> mean score
+          <strong>{fmt(sm.mean_score, 1)}</strong> mean <Term id="score" />
         </li>
         <li>
           <strong>{sm.n_passed}</strong> passed
@@ -133,19 +263,35 @@ export function SessionReportPage() {
           <p className="muted">
             {p.mode}, {p.direction}, {p.pattern} · {p.task_count} tasks planned
           </p>
-          <table className="table table--compact" data-testid="attempt-table">
+          <table className="table table--compact report-table" data-testid="attempt-table">
             <thead>
               <tr>
                 <th scope="col">Attempt</th>
                 <th scope="col">Result</th>
-                <th scope="col" className="num">Score</th>
-                <th scope="col" className="num">θ̄ (°)</th>
-                <th scope="col" className="num">θ_SD (°)</th>
-                <th scope="col" className="num">ω_SD (°/s)</th>
-                <th scope="col" className="num">ROM (°)</th>
-                <th scope="col" className="num">Travel (°)</th>
-                <th scope="col" className="num">EI</th>
-                <th scope="col" className="no-print">Replay</th>
+                <th scope="col" className="num">
+                  <Term id="score" />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="theta_bar_deg" withUnit />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="theta_sd_deg" withUnit />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="omega_sd_dps" withUnit />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="rom_deg" withUnit />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="travel_deg" withUnit />
+                </th>
+                <th scope="col" className="num">
+                  <Term id="efficiency_index" />
+                </th>
+                <th scope="col" className="no-print">
+                  Data
+                </th>
               </tr>
             </thead>
             <tbody>
@@ -172,19 +318,21 @@ export function SessionReportPage() {
                   <td className="num">{fmt(t.metrics.rom_deg, 1)}</td>
                   <td className="num">{fmt(t.metrics.travel_deg, 0)}</td>
                   <td className="num">{fmt(t.metrics.efficiency_index, 3)}</td>
-                  <td className="no-print">
+                  <td className="no-print report-row-actions">
                     <button
                       type="button"
-                      className="button"
+                      className="button button--small"
                       data-testid="replay-button"
                       disabled={t.sample_count < 2}
+                      aria-pressed={t.id === taskId}
                       onClick={() => {
                         setZoom(null);
                         setTaskId(t.id);
                       }}
                     >
                       Replay
-                    </button>
+                    </button>{' '}
+                    <SamplesLink task={t} />
                   </td>
                 </tr>
               ))}
@@ -192,25 +340,28 @@ export function SessionReportPage() {
           </table>
           {p.effect ? (
             <p data-testid="phase-effect">
-              First → last task (change): θ̄ {fmt(p.effect.first.theta_bar_deg)} → {fmt(p.effect.last.theta_bar_deg)} ({fmtSigned(p.effect.change.theta_bar_deg)}) °, θ_SD{' '}
-              {fmt(p.effect.first.theta_sd_deg)} → {fmt(p.effect.last.theta_sd_deg)} ({fmtSigned(p.effect.change.theta_sd_deg)}) °, ω_SD {fmt(p.effect.first.omega_sd_dps)} →{' '}
-              {fmt(p.effect.last.omega_sd_dps)} ({fmtSigned(p.effect.change.omega_sd_dps)}) °/s
+              First → last task (change): <Term id="theta_bar_deg" /> {fmt(p.effect.first.theta_bar_deg)} → {fmt(p.effect.last.theta_bar_deg)} (
+              {fmtSigned(p.effect.change.theta_bar_deg)}) °, <Term id="theta_sd_deg" /> {fmt(p.effect.first.theta_sd_deg)} → {fmt(p.effect.last.theta_sd_deg)} (
+              {fmtSigned(p.effect.change.theta_sd_deg)}) °, <Term id="omega_sd_dps" /> {fmt(p.effect.first.omega_sd_dps)} → {fmt(p.effect.last.omega_sd_dps)} (
+              {fmtSigned(p.effect.change.omega_sd_dps)}) °/s
             </p>
           ) : (
-            <p className="note">Phase effect: {p.effect_note}</p>
+            <p className="note">
+              <Term id="phase_effect" />: {p.effect_note}
+            </p>
           )}
         </div>
       ))}
 
-      <div className="dash-section">
+      <div className="dash-section no-print" data-testid="replay-section">
         <h2>Trajectory {selected ? `— ${attemptName(selected)} (phase ${selected.phase_index + 1})` : ''}</h2>
         {columns && columns.t_s && columns.t_s.length > 0 ? (
           <>
             <TrajectoryChart columns={columns} onZoom={(r) => setZoom(r)} />
             <p className="muted" data-testid="samples-note">
-              {samplesNote} <span className="no-print">Drag across the chart to zoom.</span>{' '}
+              {samplesNote} Drag across the chart to zoom.{' '}
               {zoom && (
-                <button type="button" className="button no-print" data-testid="zoom-reset" onClick={() => setZoom(null)}>
+                <button type="button" className="button" data-testid="zoom-reset" onClick={() => setZoom(null)}>
                   Reset zoom
                 </button>
               )}
@@ -224,17 +375,32 @@ export function SessionReportPage() {
       </div>
 
       <div className="dash-section">
-        <h2>Faults and events</h2>
-        <ol className="timeline" data-testid="timeline">
-          {report.timeline.map((item, i) => (
-            <li key={i} className={`timeline__${item.kind}`}>
-              <span className="timeline__time">{mmss(item.t_session_s)}</span> {item.kind === 'fault' ? '⚠ ' : ''}
-              {report.phases.length > 1 ? `Phase ${item.phase_index + 1} · ` : ''}
-              {item.label}
+        <h2>Events</h2>
+        <ol className="report-timeline" data-testid="timeline">
+          {sentences.map((item, i) => (
+            <li key={i} className={`report-timeline__${item.kind}`} data-testid="timeline-item">
+              <span className="report-timeline__time">
+                {clock(item.at)} <span className="muted">({item.t_s < 0 ? `−${mmss(-item.t_s)}` : mmss(item.t_s)})</span>
+              </span>{' '}
+              {item.kind === 'fault' ? <span aria-hidden="true">⚠ </span> : null}
+              {item.text}
             </li>
           ))}
-          {report.timeline.length === 0 && <li className="note">No attempts recorded.</li>}
+          {sentences.length === 0 && <li className="note">No attempts recorded.</li>}
         </ol>
+        <p className="muted report-timeline__note">
+          Times: clock time, and in brackets minutes:seconds since the first task started. A pause between tasks is not recorded; a
+          pause during a task stops that task and is listed.
+        </p>
+      </div>
+
+      <div className="print-only report-print-trajectories" data-testid="print-trajectories">
+        <h2>Trajectories</h2>
+        {recorded.length === 0 ? <p className="note">No recorded task.</p> : null}
+        {recorded.map((t) => {
+          const cols = printColumns[t.id];
+          return cols ? <PrintTrajectory key={t.id} task={t} columns={cols} /> : null;
+        })}
       </div>
     </section>
   );
