@@ -1,10 +1,12 @@
-import { useCallback, useEffect, useState } from 'react';
+import { useCallback, useEffect, useRef, useState } from 'react';
+import { Link, useSearchParams } from 'react-router';
 
-import { call, listSubjects, type Subject } from '../api/client';
+import { call, getSubject, listSubjects, type Subject } from '../api/client';
 import { ConfirmDialog } from '../components/ConfirmDialog';
 import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
+import { Term } from '../components/Term';
 import type { LiveClient } from '../live/client';
 import {
   abortSession,
@@ -23,12 +25,22 @@ import { recordingText } from '../live/recording';
 import { activeTerminal, mmss, progressText } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
+import './console.css';
 
 const PROTOCOL_LABELS: Record<string, string> = {
   'quick-demo': 'Quick demo (1 practice, 2 × 20 s)',
   'training-1': 'Training No. 1 (resisted + assisted, 7 × 70 s)',
   'training-2': 'Training No. 2 (assisted, resisted, single-limb, 6 × 70 s)',
   'training-3': 'Training No. 3 (4 patterns × 2 directions, 6 × 20 s)',
+};
+
+/** Where the focus goes when the pressed console button disables itself (first enabled wins). */
+const NEXT_FOCUS: Record<string, string[]> = {
+  'console-start': ['console-pause', 'console-abort', 'console-reset'],
+  'console-pause': ['console-resume', 'console-abort'],
+  'console-resume': ['console-pause', 'console-abort'],
+  'console-abort': ['console-start', 'console-reset'],
+  'console-reset': ['console-resume', 'console-start', 'console-abort'],
 };
 
 /** Seconds to keep asking the gateway to start a just-scheduled session (it learns of it by heartbeat). */
@@ -87,7 +99,25 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
 
   const [subjects, setSubjects] = useState<Subject[]>([]);
   const [rigs, setRigs] = useState<Rig[]>([]);
-  const [subjectId, setSubjectId] = useState('');
+  // `/console?subject=<id>` (the subject page's "Start a session") preselects that subject;
+  // choosing another keeps the address in step, so a reload or a shared link says the same.
+  const [params, setParams] = useSearchParams();
+  const [subjectId, setSubjectIdState] = useState(() => params.get('subject') ?? '');
+  const setSubjectId = useCallback(
+    (id: string) => {
+      setSubjectIdState(id);
+      setParams(
+        (prev) => {
+          const next = new URLSearchParams(prev);
+          if (id) next.set('subject', id);
+          else next.delete('subject');
+          return next;
+        },
+        { replace: true },
+      );
+    },
+    [setParams],
+  );
   const [rigId, setRigId] = useState('');
   const [protocol, setProtocol] = useState<string>('quick-demo');
   const [rejected, setRejected] = useState<RejectedUploads | null>(null);
@@ -114,9 +144,23 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   }, [subjectId]);
 
   useEffect(() => {
-    void call(listSubjects({ query: { page_size: 100 } })).then((r) => {
-      if (r.ok) setSubjects(r.data.items);
-      else setApiError(`Subjects: ${r.error.message}`);
+    const wanted = params.get('subject');
+    void call(listSubjects({ query: { page_size: 100 } })).then(async (r) => {
+      if (!r.ok) {
+        setApiError(`Subjects: ${r.error.message}`);
+        return;
+      }
+      let items = r.data.items;
+      // A preselected subject beyond the first page (or archived) is fetched on its own.
+      if (wanted && /^\d+$/.test(wanted) && !items.some((x) => String(x.id) === wanted)) {
+        const one = await call(getSubject({ path: { subject_id: Number(wanted) } }));
+        if (one.ok) items = [...items, one.data];
+        else {
+          setSubjectIdState('');
+          setApiError(`Subject ${wanted}: ${one.error.message}`);
+        }
+      }
+      setSubjects(items);
     });
     void call(listRigs()).then((r) => {
       if (r.ok) {
@@ -125,6 +169,8 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
         if (online) setRigId(String(online.id));
       } else setApiError(`Rigs: ${r.error.message}`);
     });
+    // Only on arrival: later changes of the query are this page's own (setSubjectId).
+    // eslint-disable-next-line react-hooks/exhaustive-deps
   }, []);
 
   // Registered rigs' online flags come from their heartbeats to the backend: keep them current
@@ -287,14 +333,58 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   const loop = state?.loop;
   const comms = loop?.comms;
   const pickingUp = pickupUntil !== null;
+  // The recorded session running now, or the one that just finished: its report is one link away.
+  const reportId = (p?.recorded && p.session_id) || session?.id || watchId;
+
+  const startDisabled = !connected || running || pickingUp || Boolean(snap.fault);
+  const pauseDisabled = !connected || p?.status !== 'running';
+  const resumeDisabled = !connected || (p?.status !== 'paused' && p?.status !== 'faulted') || Boolean(snap.fault);
+  const abortDisabled = !connected || (!running && !pickingUp);
+  const resetDisabled = !connected || !snap.fault;
+
+  // Keyboard users: a button that disables itself once pressed (Start, Pause, Resume,
+  // Abort) would drop the focus to the page; it moves to the control that comes next
+  // instead (Start → Pause, Pause → Resume, Resume → Pause, Abort → Start, …).
+  const buttonsRef = useRef<HTMLDivElement>(null);
+  const lastButton = useRef<string | null>(null);
+  useEffect(() => {
+    const box = buttonsRef.current;
+    const last = lastButton.current;
+    if (!box || !last) return;
+    const active = document.activeElement;
+    // (A browser drops the focus of a disabled button to the page; jsdom keeps it on it.)
+    if (active && active !== document.body && !(active instanceof HTMLButtonElement && active.disabled)) return;
+    const from = box.querySelector<HTMLButtonElement>(`[data-testid="${last}"]`);
+    if (!from || !from.disabled) return;
+    const order = NEXT_FOCUS[last] ?? [];
+    for (const id of order) {
+      const next = box.querySelector<HTMLButtonElement>(`[data-testid="${id}"]`);
+      if (next && !next.disabled) {
+        next.focus();
+        return;
+      }
+    }
+  });
 
   return (
     <section className="console" aria-labelledby="console-heading">
-      <div className="page-header">
-        <h1 id="console-heading">Rig console</h1>
-        <p className="meta" data-testid="connection" data-state={snap.connection}>
-          {linkStatusText(snap, { detail: true, rigName: `Connected to ${snap.hello?.rig === 'sim' ? 'the simulator' : 'the rig'}` })}
-        </p>
+      <div className="page-header console__header">
+        <div>
+          <h1 id="console-heading">Rig console</h1>
+          <p className="meta" data-testid="connection" data-state={snap.connection}>
+            {linkStatusText(snap, { detail: true, rigName: `Connected to ${snap.hello?.rig === 'sim' ? 'the simulator' : 'the rig'}` })}
+          </p>
+        </div>
+        {/* First control of the page (skip link, then Tab): the stop is never far. */}
+        <button
+          type="button"
+          className="stop-button stop-button--small console__estop"
+          data-testid="console-estop"
+          title="Emergency stop: the rig stops and frees both handles"
+          onClick={() => client.estop('button')}
+        >
+          <span aria-hidden="true">■ </span>E-stop
+        </button>
       </div>
 
       <FaultBanner fault={snap.fault} faults={snap.faults} hint="Both handles are free. Check the subject, bring both handles to rest, then reset." />
@@ -341,6 +431,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             <p className="field__hint" data-testid="position-limits">
               Position limits: {limitsText(session?.position_limits ?? scheduled.find((x) => x.id === scheduledId)?.position_limits) ?? romText(subject)}
             </p>
+            {subject ? (
+              <p className="console__link">
+                <Link to={`/subjects/${subject.id}`} data-testid="console-subject-link">
+                  {subject.code}: subject page
+                </Link>
+              </p>
+            ) : null}
           </div>
           {scheduled.length ? (
             <div className="field">
@@ -383,24 +480,28 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
           >
             {recording.text}
           </p>
-          <div className="console__buttons">
-            <button type="submit" className="button button--primary" data-testid="console-start" disabled={!connected || running || pickingUp || Boolean(snap.fault)}>
+          <div
+            className="console__buttons"
+            ref={buttonsRef}
+            onFocus={(e) => {
+              const id = (e.target as HTMLElement).dataset.testid;
+              if (id) lastButton.current = id;
+            }}
+          >
+            <button type="submit" className="button button--primary" data-testid="console-start" disabled={startDisabled}>
               Start
             </button>
-            <button type="button" className="button" data-testid="console-pause" disabled={!connected || p?.status !== 'running'} onClick={() => client.send({ type: 'pause' })}>
+            <button type="button" className="button" data-testid="console-pause" disabled={pauseDisabled} onClick={() => client.send({ type: 'pause' })}>
               Pause
             </button>
-            <button type="button" className="button" data-testid="console-resume" disabled={!connected || (p?.status !== 'paused' && p?.status !== 'faulted') || Boolean(snap.fault)} onClick={() => client.send({ type: 'resume' })}>
+            <button type="button" className="button" data-testid="console-resume" disabled={resumeDisabled} onClick={() => client.send({ type: 'resume' })}>
               Resume
             </button>
-            <button type="button" className="button button--secondary" data-testid="console-abort" disabled={!connected || (!running && !pickingUp)} onClick={() => void abort()}>
+            <button type="button" className="button button--secondary" data-testid="console-abort" disabled={abortDisabled} onClick={() => void abort()}>
               Abort
             </button>
-            <button type="button" className="button button--secondary" data-testid="console-reset" disabled={!connected || !snap.fault} onClick={() => setConfirmReset(true)}>
+            <button type="button" className="button button--secondary" data-testid="console-reset" disabled={resetDisabled} onClick={() => setConfirmReset(true)}>
               Reset fault…
-            </button>
-            <button type="button" className="stop-button stop-button--small" data-testid="console-estop" onClick={() => client.estop('button')}>
-              <span aria-hidden="true">■ </span>E-stop
             </button>
           </div>
         </form>
@@ -411,6 +512,13 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             {p ? `${p.protocol ?? 'No protocol'} · ${p.status} · ${p.step}${left !== null ? ` · ${mmss(left)}` : ''}` : '—'}
             {progressText(p) ? ` · ${progressText(p)}` : ''}
           </p>
+          {reportId ? (
+            <p className="console__link">
+              <Link to={`/sessions/${reportId}/report`} data-testid="console-report-link">
+                {running ? 'Report of this session (so far)' : 'Report of the last session'}
+              </Link>
+            </p>
+          ) : null}
           {snap.score ? <ScoreCard score={snap.score} /> : null}
         </div>
 
@@ -427,17 +535,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             <dt>Mode</dt>
             <dd>{state?.mode ? `${state.mode}, ${state.direction ?? '—'}, ${state.pattern ?? '—'}` : '—'}</dd>
             <dt>Latched fault</dt>
-            <dd data-testid="rig-fault">{snap.fault ? `${snap.fault.reason} [${snap.fault.code}]` : 'none'}</dd>
-            <dt>Loop</dt>
-            <dd data-testid="rig-loop">
-              {loop ? `${loop.ticks} ticks, ${loop.overruns} overruns, lateness p99 ${fmt(loop.lateness_p99_ms)} ms` : '—'}
-            </dd>
-            <dt>Comms</dt>
-            <dd data-testid="rig-comms">
-              {comms
-                ? `${comms.frames} frames, CRC ${comms.crc_errors}, framing ${comms.framing_errors}, gaps ${comms.seq_gaps}, lost ${comms.frames_lost}, stale ${comms.stale}`
-                : '—'}
-            </dd>
+            <dd data-testid="rig-fault">{snap.fault ? `${snap.fault.reason} [${snap.fault.code}]${snap.fault.detail ? ` (${snap.fault.detail})` : ''}` : 'none'}</dd>
             <dt>Outbox</dt>
             <dd data-testid="rig-outbox">
               {state ? `${state.outbox.count} waiting${state.outbox.oldest_age_s !== null ? `, oldest ${fmt(state.outbox.oldest_age_s, 0)} s` : ''}` : '—'}
@@ -449,6 +547,26 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             <dt>Registered rigs</dt>
             <dd>{rigs.length ? rigs.map((r) => `${r.name}${r.online ? ' ●online' : ' ○offline'}`).join(', ') : 'none'}</dd>
           </dl>
+          {/* Loop and link counters are for whoever looks after the rig: behind a detail. */}
+          <details className="rig-health" data-testid="rig-health">
+            <summary>Rig health</summary>
+            <dl className="facts">
+              <dt>
+                <Term id="overruns" />
+              </dt>
+              <dd data-testid="rig-overruns">{loop ? String(loop.overruns) : '—'}</dd>
+              <dt>Loop</dt>
+              <dd data-testid="rig-loop">
+                {loop ? `${loop.ticks} ticks, ${loop.overruns} overruns, lateness p99 ${fmt(loop.lateness_p99_ms)} ms` : '—'}
+              </dd>
+              <dt>Comms</dt>
+              <dd data-testid="rig-comms">
+                {comms
+                  ? `${comms.frames} frames, CRC ${comms.crc_errors}, framing ${comms.framing_errors}, gaps ${comms.seq_gaps}, lost ${comms.frames_lost}, stale ${comms.stale}`
+                  : '—'}
+              </dd>
+            </dl>
+          </details>
         </section>
       </div>
 

@@ -111,7 +111,9 @@ describe('fault words', () => {
   it('lists the later faults under the latched one in the banner', () => {
     render(<FaultBanner fault={WATCHDOG} faults={[WATCHDOG, COMMS]} />);
     expect(screen.getByTestId('fault-banner').dataset.code).toBe('firmware');
-    expect(screen.getByTestId('fault-banner').textContent).toContain('firmware watchdog (status=0x18)');
+    expect(screen.getByTestId('fault-plain').textContent).toMatch(/^The rig stopped to keep the subject safe\. The rig's controller stopped itself\.$/);
+    const detail = screen.getByTestId('fault-detail').textContent ?? '';
+    for (const part of ['firmware watchdog', 'firmware', 'status=0x18', 't = 1.250 s']) expect(detail).toContain(part);
     expect(screen.getByTestId('fault-later').textContent).toContain('comms loss: no fresh rig frame [comms] (201.30 ms > 200.00 ms)');
   });
 });
