@@ -1,7 +1,15 @@
 import { createContext, useCallback, useContext, useEffect, useMemo, useState, type ReactNode } from 'react';
 import { Navigate, Outlet, useLocation, useNavigate } from 'react-router';
 
-import { call, logout as apiLogout, onUnauthorized, readSession, type Me } from './api/client';
+import { call, logout as apiLogout, onUnauthorized, readSession, type Me, type Role } from './api/client';
+
+/** Said on /account when the server asks for a new password first (after a reset). */
+export const MUST_CHANGE_NOTICE = 'Please choose a new password before continuing.';
+
+/** Where a user lands after signing in: the person training on the training view, staff on the subject list. */
+export function landingFor(user: Me): string {
+  return user.role === 'subject' ? '/train' : '/subjects';
+}
 
 type AuthState =
   | { status: 'loading' }
@@ -68,6 +76,11 @@ export function useAuth(): AuthContextValue {
   return ctx;
 }
 
+/** The auth context, or null without an <AuthProvider> above (pages rendered alone in tests). */
+export function useOptionalAuth(): AuthContextValue | null {
+  return useContext(AuthContext);
+}
+
 /** The signed-in user, or null when there is none (or no <AuthProvider> above). */
 export function useOptionalUser(): Me | null {
   const ctx = useContext(AuthContext);
@@ -81,7 +94,11 @@ export function useUser(): Me {
   return state.user;
 }
 
-/** Route guard: renders child routes for a signed-in user, else redirects to /login. */
+/**
+ * Route guard: renders child routes for a signed-in user, else redirects to /login.
+ * A user who must change their password (the server answers 403
+ * password_change_required everywhere else) is kept on /account until done.
+ */
 export function RequireAuth() {
   const { state, refresh } = useAuth();
   const location = useLocation();
@@ -105,6 +122,26 @@ export function RequireAuth() {
         </div>
       );
     case 'signed-in':
+      if (state.user.must_change_password && location.pathname !== '/account') {
+        return <Navigate to="/account" replace state={{ notice: MUST_CHANGE_NOTICE }} />;
+      }
       return <Outlet />;
   }
+}
+
+/**
+ * Route guard by role, below <RequireAuth>. A subject-role user reaching a staff
+ * page goes to their training view; anyone else without the role sees a plain
+ * "not allowed" page (e.g. a therapist at /users).
+ */
+export function RequireRole({ roles }: { roles: readonly Role[] }) {
+  const user = useUser();
+  if (roles.includes(user.role)) return <Outlet />;
+  if (user.role === 'subject') return <Navigate to="/train" replace />;
+  return (
+    <section data-testid="not-allowed">
+      <h1>Not allowed</h1>
+      <p>This page is for administrators. Ask an administrator if you need a change here.</p>
+    </section>
+  );
 }

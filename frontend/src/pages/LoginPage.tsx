@@ -2,7 +2,7 @@ import { useState, type FormEvent } from 'react';
 import { Navigate, useLocation, useNavigate } from 'react-router';
 
 import { call, login } from '../api/client';
-import { useAuth } from '../auth';
+import { landingFor, useAuth } from '../auth';
 
 /** Shown for every failed sign-in, whatever the reason: it must not tell which part was wrong. */
 export const GENERIC_LOGIN_ERROR = 'The email or password is incorrect.';
@@ -19,14 +19,17 @@ export function LoginPage() {
   const { state, signedIn } = useAuth();
   const navigate = useNavigate();
   const location = useLocation();
-  const from = (location.state as { from?: string } | null)?.from ?? '/subjects';
+  // Back to the page that sent here, else the user's own landing (by role); "/"
+  // counts as none, so a subject-role user lands on /train, staff on /subjects.
+  const fromState = (location.state as { from?: string } | null)?.from;
+  const from = fromState && fromState !== '/' ? fromState : null;
 
   const [email, setEmail] = useState('');
   const [password, setPassword] = useState('');
   const [error, setError] = useState<string | null>(null);
   const [busy, setBusy] = useState(false);
 
-  if (state.status === 'signed-in') return <Navigate to={from} replace />;
+  if (state.status === 'signed-in') return <Navigate to={from ?? landingFor(state.user)} replace />;
 
   async function onSubmit(event: FormEvent<HTMLFormElement>) {
     event.preventDefault();
@@ -36,7 +39,7 @@ export function LoginPage() {
     setBusy(false);
     if (result.ok) {
       signedIn(result.data.user);
-      navigate(from, { replace: true });
+      navigate(from ?? landingFor(result.data.user), { replace: true });
       return;
     }
     const { status } = result.error;

@@ -1,10 +1,15 @@
-import { act, fireEvent, render, screen } from '@testing-library/react';
+import { act, fireEvent, render, screen, waitFor } from '@testing-library/react';
 import { MemoryRouter } from 'react-router';
-import { describe, expect, it } from 'vitest';
+import { afterEach, describe, expect, it, vi } from 'vitest';
 
 import { AuthContext } from '../auth';
 import { LiveClient, type SocketLike } from '../live/client';
-import { TrainingPage } from './TrainingPage';
+import { jsonResponse, stubFetch, type Seen } from '../test/fakeBackend';
+import { OTHER_TRAINING_TEXT, TrainingPage } from './TrainingPage';
+
+afterEach(() => {
+  vi.unstubAllGlobals();
+});
 
 class FakeSocket implements SocketLike {
   readyState = 1;
@@ -37,7 +42,11 @@ function stateMsg(protocol: Record<string, unknown>, fault: unknown = null) {
   };
 }
 
-async function setup(role?: 'admin' | 'therapist' | 'subject') {
+async function setup(role?: 'admin' | 'therapist' | 'subject', ownSession: string | null = null) {
+  // A subject-role user's page asks the backend which session is theirs.
+  const seen: Seen[] = stubFetch((req) =>
+    req.path === '/api/v1/me/training' ? jsonResponse(200, { subject_code: 'PT-01', session_id: ownSession }) : undefined,
+  );
   const sock = new FakeSocket();
   const client = new LiveClient({ url: async () => 'ws://x', socket: () => sock, reconnect: false });
   client.start();
@@ -51,12 +60,14 @@ async function setup(role?: 'admin' | 'therapist' | 'subject') {
   );
   if (role === undefined) render(page);
   else {
-    const user = { id: 1, email: 'u@example.org', full_name: null, role };
+    const user = { id: 1, email: 'u@example.org', full_name: role === 'subject' ? 'Pat Doe' : null, role, subject: role === 'subject' ? { id: 3, code: 'PT-01' } : null };
     const auth = { state: { status: 'signed-in' as const, user }, signedIn: () => {}, signOut: async () => {}, refresh: async () => {} };
     render(<AuthContext.Provider value={auth}>{page}</AuthContext.Provider>);
   }
-  return { client, sock, receive };
+  return { client, sock, receive, seen };
 }
+
+const recorded = (sessionId: string) => ({ status: 'running', step: 'task', countdown_s: 12, recorded: true, session_id: sessionId });
 
 describe('TrainingPage', () => {
   it('shows the countdown and progress from state', async () => {
@@ -146,5 +157,40 @@ describe('TrainingPage', () => {
     expect(screen.queryByText(/11 s left/)).toBeNull();
     expect(screen.queryByTestId('start-demo')).toBeNull();
     expect(screen.queryByText('Stop sent to the rig.')).toBeNull();
+  });
+
+  it('hides another person\'s live run from the person training, calmly (issue 13)', async () => {
+    const { receive, seen } = await setup('subject', 'mine');
+    receive(stateMsg(recorded('someone-else')));
+    expect((await screen.findByTestId('other-training')).textContent).toBe(OTHER_TRAINING_TEXT);
+    receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
+    expect(screen.queryByTestId('score')).toBeNull();
+    expect(screen.queryByTestId('task-running')?.closest('[hidden]')).toBeTruthy();
+    expect(seen.some((r) => r.path === '/api/v1/me/training')).toBe(true);
+    // The stop button stays, whoever's run it is.
+    expect(screen.getByTestId('stop-button')).toBeTruthy();
+    // Their own session: the run is shown; the other run's score does not come back.
+    receive({ ...stateMsg(recorded('mine')), t: 40 });
+    await waitFor(() => expect(screen.queryByTestId('other-training')).toBeNull());
+    expect(screen.getByTestId('task-running').closest('[hidden]')).toBeNull();
+    expect(screen.queryByTestId('score')).toBeNull();
+    receive({ type: 'event', event: 'score', t: 60, task_index: 1, attempt: 1, score: 77, passed: true });
+    expect(screen.getByTestId('score').textContent).toContain('77');
+  });
+
+  it('gives the person training their name, Account and Sign out, and no way into the console', async () => {
+    await setup('subject');
+    expect(screen.getByTestId('training-me').textContent).toContain('Pat Doe');
+    expect(screen.getByTestId('account-link').getAttribute('href')).toBe('/account');
+    expect(screen.getByTestId('logout')).toBeTruthy();
+    expect(screen.queryByTestId('back-to-console')).toBeNull();
+  });
+
+  it('gives staff a way back to the console, and shows them any recorded run', async () => {
+    const { receive } = await setup('therapist');
+    expect(screen.getByTestId('back-to-console').getAttribute('href')).toBe('/console');
+    expect(screen.queryByTestId('training-me')).toBeNull();
+    receive(stateMsg(recorded('someone')));
+    expect(screen.queryByTestId('other-training')).toBeNull();
   });
 });

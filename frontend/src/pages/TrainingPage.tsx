@@ -1,7 +1,9 @@
 import { useCallback, useEffect, useMemo, useRef, useState } from 'react';
 import { Link } from 'react-router';
 
-import { useOptionalUser } from '../auth';
+import { call } from '../api/client';
+import { myTrainingApiV1MeTrainingGet as readMyTraining } from '../api/generated/sdk.gen';
+import { useOptionalAuth, useOptionalUser } from '../auth';
 import { CalmStopNotice, FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
@@ -27,6 +29,32 @@ import {
 } from '../live/status';
 import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
+import './training-roles.css';
+
+/** Said to the person training when the rig runs somebody else's session. */
+export const OTHER_TRAINING_TEXT = 'The rig is set up for another training. Please wait for your therapist.';
+
+/**
+ * A subject-role user's own session (GET /me/training), asked again whenever the
+ * gateway runs a recorded session this page does not know as theirs (the
+ * therapist may have just scheduled it). Null for staff and while unknown.
+ */
+function useOwnSession(enabled: boolean, gatewaySession: string | null): { known: boolean; sessionId: string | null } {
+  const [own, setOwn] = useState<{ known: boolean; sessionId: string | null; asked: string | null }>({ known: false, sessionId: null, asked: null });
+  useEffect(() => {
+    if (!enabled) return;
+    if (own.known && (gatewaySession === null || gatewaySession === own.sessionId || gatewaySession === own.asked)) return;
+    let cancelled = false;
+    void call(readMyTraining()).then((result) => {
+      if (cancelled) return;
+      setOwn({ known: true, sessionId: result.ok ? result.data.session_id : null, asked: gatewaySession });
+    });
+    return () => {
+      cancelled = true;
+    };
+  }, [enabled, gatewaySession, own]);
+  return { known: own.known, sessionId: own.sessionId };
+}
 
 /** An inline protocol from `?spec=<json>` (demos, tests); else null. */
 function specFromUrl(): Record<string, unknown> | null {
@@ -159,9 +187,22 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
   // The gateway only takes start/resume/reset from a therapist or admin
   // ticket (docs/websocket-protocol.md §4.5): a subject is told who starts.
   const user = useOptionalUser();
-  const mayStart = user === null || user.role !== 'subject';
+  const auth = useOptionalAuth();
+  const isSubject = user !== null && user.role === 'subject';
+  const mayStart = !isSubject;
   // Running, paused or held after a fault: never offer a demo inside a session.
   const running = protocolLoaded(state?.protocol);
+  // The person training sees only their own recorded session: another person's
+  // live run (trace, score) stays off their screen.
+  const gatewaySession = running && state?.protocol.recorded ? (state.protocol.session_id ?? null) : null;
+  const own = useOwnSession(isSubject, gatewaySession);
+  const otherTraining = isSubject && gatewaySession !== null && (!own.known || own.sessionId !== gatewaySession);
+  // A score given during another person's run stays hidden after it ends, too.
+  const [foreignScore, setForeignScore] = useState<typeof snap.score>(null);
+  useEffect(() => {
+    if (otherTraining && snap.score) setForeignScore(snap.score);
+  }, [otherTraining, snap.score]);
+  const shownScore = otherTraining || snap.score === foreignScore ? null : snap.score;
 
   function chooseDriver(choice: DriverChoice) {
     setRequest({ choice, t: client.getSnapshot().state?.t ?? 0 });
@@ -190,6 +231,23 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
         <p className="training__conn" data-testid="connection" data-state={snap.connection}>
           {linkStatusText(snap, { detail: false, rigName: isSim ? 'Simulator' : 'Rig connected' })}
         </p>
+        {isSubject && user ? (
+          <nav className="training__me" aria-label="Your account" data-testid="training-me">
+            <span className="training__me-name" data-testid="current-user">{user.full_name || user.email}</span>
+            <Link to="/account" className="button" data-testid="account-link">
+              Account
+            </Link>
+            {auth ? (
+              <button type="button" className="button" data-testid="logout" onClick={() => void auth.signOut()}>
+                Sign out
+              </button>
+            ) : null}
+          </nav>
+        ) : user !== null ? (
+          <Link to="/console" className="button training__back" data-testid="back-to-console">
+            Back to console
+          </Link>
+        ) : null}
         <StopButton onStop={() => estop('button')} />
       </header>
 
@@ -209,7 +267,14 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
         </p>
       ) : null}
 
-      <div className="training__body">
+      {otherTraining ? (
+        <section className="training__other" data-testid="other-training">
+          <p className="step__title" role="status">
+            {OTHER_TRAINING_TEXT}
+          </p>
+        </section>
+      ) : null}
+      <div className="training__body" hidden={otherTraining}>
         <div className="training__canvas" ref={canvasWrapRef} data-interactive={driver === 'me' && isSim}>
           <LiveCanvas client={client} cueTerminal={cue} onRenderer={onRenderer} />
           <ul className="legend" aria-label="Legend">
@@ -276,7 +341,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
             </section>
           ) : null}
 
-          {snap.score ? <ScoreCard score={snap.score} /> : null}
+          {shownScore ? <ScoreCard score={shownScore} /> : null}
 
           {connected && !running && !snap.fault && mayStart ? (
             <>
