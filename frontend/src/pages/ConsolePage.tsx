@@ -549,7 +549,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
           </dl>
           {/* Loop and link counters are for whoever looks after the rig: behind a detail. */}
           <details className="rig-health" data-testid="rig-health">
-            <summary>Rig health</summary>
+            <summary data-testid="rig-health-summary">Rig health</summary>
             <dl className="facts">
               <dt>
                 <Term id="overruns" />
