@@ -782,9 +782,10 @@ def cohort_comparison(
         metric=metric,
         basis=basis,
         basis_description=(
-            "relative improvement I = (X̂(S) − X̂(1))/X̂(1)·100 of each subject's first-order fit"
+            "each subject's relative improvement: how much their trend line changed from "
+            "the first to the last session, as a percentage of the first"
             if basis == "improvement"
-            else "each subject's last-session scalar"
+            else "each subject's value in their last session"
         ),
         filters=filters,
         alpha=stats.ALPHA,

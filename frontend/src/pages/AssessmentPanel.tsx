@@ -321,8 +321,9 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
       </fieldset>
       <fieldset>
         <legend>Range of motion (degrees)</legend>
-        <div className="row">
-          {ROM_FIELDS.map((f) => (
+        {[ROM_FIELDS.slice(0, 2), ROM_FIELDS.slice(2)].map((pair) => (
+        <div className="row" key={pair[0]}>
+          {pair.map((f) => (
             <label key={f}>
               {ROM_LABELS[f]}{' '}
               <input size={5} inputMode="decimal" data-testid={`assessment-${f}`} value={rom[f] ?? ''} onChange={(e) => setRom({ ...rom, [f]: e.target.value })} />
@@ -330,6 +331,7 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
             </label>
           ))}
         </div>
+        ))}
         <label className="checkbox">
           <input type="checkbox" checked={applyRom} onChange={(e) => setApplyRom(e.target.checked)} /> Also use as the subject's current range of motion (the rig's limits)
         </label>

@@ -442,7 +442,7 @@ export function CohortPage() {
               {result.hotelling.map((h) => (
                 <tr key={`${h.test}-${h.group}`}>
                   <th scope="row">
-                    <Term id="hotelling" />, {h.test === 'paired' ? `first vs last session, group ${h.group}` : 'change, A vs B'}
+                    {h.test === 'paired' ? `First vs last session, group ${h.group}` : 'Change, A vs B'}: <Term id="hotelling" />
                   </th>
                   <td className="num">{h.n}</td>
                   <td className="num">

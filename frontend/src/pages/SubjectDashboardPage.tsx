@@ -62,13 +62,24 @@ export function SubjectDashboardPage() {
       if (r.ok) setSubject(r.data);
       else setError(r.error.status === 404 ? 'Subject not found.' : r.error.message);
     });
+    return () => {
+      cancelled = true;
+    };
+  }, [subjectId, valid]);
+
+  // The session list and the assessments wait for the progress answer, so the charts'
+  // request has the server to itself (the page's charts must be up within 500 ms).
+  const progressArrived = data !== null;
+  useEffect(() => {
+    if (!valid || !progressArrived) return;
+    let cancelled = false;
     void call(listSubjectSessions({ path: { subject_id: subjectId } })).then((r) => {
       if (!cancelled && r.ok) setSessions(r.data);
     });
     return () => {
       cancelled = true;
     };
-  }, [subjectId, valid]);
+  }, [subjectId, valid, progressArrived]);
 
   useEffect(() => {
     if (!valid) return;
@@ -110,7 +121,9 @@ export function SubjectDashboardPage() {
       </section>
     );
   }
-  if (!subject) return <p className="page-status" role="status">Loading…</p>;
+  // The charts need only the progress answer: draw them as soon as it is here.
+  const code = subject?.code ?? data?.subject_code;
+  if (!code) return <p className="page-status" role="status">Loading…</p>;
 
   return (
     <section className="subject-page" aria-labelledby="subject-heading" data-testid="subject-page">
@@ -120,16 +133,16 @@ export function SubjectDashboardPage() {
             <Link to="/subjects">Subjects</Link> <span aria-hidden="true">›</span>
           </p>
           <h1 id="subject-heading" data-testid="subject-heading">
-            {subject.code}
-            {subject.archived_at && <span className="badge badge--archived subject-page__badge">Archived</span>}
+            {code}
+            {subject?.archived_at && <span className="badge badge--archived subject-page__badge">Archived</span>}
           </h1>
         </div>
         <div className="subject-page__actions no-print">
-          <Link className="button" to={`/subjects/${subject.id}/edit`} data-testid="edit-subject">
+          <Link className="button" to={`/subjects/${subjectId}/edit`} data-testid="edit-subject">
             Edit details
           </Link>
-          {!subject.archived_at && (
-            <Link className="button button--primary" to={`/console?subject=${subject.id}`} data-testid="start-session">
+          {!subject?.archived_at && (
+            <Link className="button button--primary" to={`/console?subject=${subjectId}`} data-testid="start-session">
               Start a session
             </Link>
           )}
@@ -137,19 +150,19 @@ export function SubjectDashboardPage() {
       </div>
 
       <div className="subject-top">
-        <SubjectDetails subject={subject} />
+        {subject ? <SubjectDetails subject={subject} /> : <p role="status">Loading details…</p>}
         <SessionTable sessions={sessions} progress={data} />
       </div>
 
       <section className="dash-section subject-exports no-print" aria-labelledby="exports-heading" data-testid="subject-exports">
         <h2 id="exports-heading">Export data</h2>
-        <ExportButtons scope={{ kind: 'subject', id: subject.id, code: subject.code }} />
+        <ExportButtons scope={{ kind: 'subject', id: subjectId, code }} />
       </section>
 
       {data ? <Progress data={data} filters={filters} setFilter={setFilter} sessionId={sessionId} setSessionId={setSessionId} taskMetric={taskMetric} setTaskMetric={setTaskMetric} /> : <p role="status">Loading progress…</p>}
 
       <section className="dash-section" aria-label="Clinical assessments">
-        <AssessmentPanel subjectId={subject.id} />
+        {progressArrived ? <AssessmentPanel subjectId={subjectId} /> : <p role="status">Loading assessments…</p>}
       </section>
     </section>
   );
@@ -190,6 +203,11 @@ function SessionTable({ sessions, progress }: { sessions: SessionOut[] | null; p
   return (
     <section className="subject-sessions" aria-labelledby="sessions-heading">
       <h2 id="sessions-heading">Sessions</h2>
+      {sessions && rows.length > 0 && (
+        <p className="muted subject-sessions__count" data-testid="session-count">
+          {rows.length} session{rows.length === 1 ? '' : 's'}, newest first
+        </p>
+      )}
       <div className="table-scroll">
         <table className="table table--compact" data-testid="session-table" aria-busy={sessions === null}>
           <thead>
@@ -382,22 +400,57 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
           {data.phase_effects.length === 0 ? (
             <p className="note">No phase has both a completed first and last task yet.</p>
           ) : (
-            <div className="table-scroll">
-              <table className="table table--compact" data-testid="phase-table">
-                <caption className="muted subject-caption">First task → last task (change); negative changes are improvements.</caption>
-                <thead>
-                  <tr>
-                    <th scope="col">Session</th>
-                    <th scope="col">Phase</th>
-                    <th scope="col">Mode</th>
-                    {PHASE_KEYS.map((k) => (
-                      <th key={k} scope="col" className="num">
-                        {metricByKey.get(k) ? metricTerm(metricByKey.get(k) as MetricInfo) : k}
-                      </th>
+            <>
+              <div className="table-scroll">
+                <table className="table table--compact" data-testid="phase-summary-table">
+                  <caption className="muted subject-caption">
+                    First task → last task (change), mean over the phases of each kind; for these error measures a negative change is an improvement.
+                  </caption>
+                  <thead>
+                    <tr>
+                      <th scope="col">Phases</th>
+                      <th scope="col">Mode</th>
+                      {PHASE_KEYS.map((k) => (
+                        <th key={k} scope="col" className="num">
+                          {metricByKey.get(k) ? metricTerm(metricByKey.get(k) as MetricInfo) : k}
+                        </th>
+                      ))}
+                    </tr>
+                  </thead>
+                  <tbody>
+                    {data.phase_summary.map((s) => (
+                      <tr key={`sum-${s.mode}-${s.direction}-${s.pattern}`}>
+                        <th scope="row">Mean of {s.n}</th>
+                        <td>
+                          {s.mode}, {s.direction}, {s.pattern}
+                        </td>
+                        {PHASE_KEYS.map((k) => (
+                          <td key={k} className="num">
+                            {fmt(s.first_mean[k])} → {fmt(s.last_mean[k])} ({fmtSigned(s.change_mean[k])})
+                          </td>
+                        ))}
+                      </tr>
                     ))}
-                  </tr>
-                </thead>
-                <tbody>
+                  </tbody>
+                </table>
+              </div>
+              <details className="subject-details-toggle" data-testid="phase-details">
+                <summary>Every phase, session by session ({data.phase_effects.length})</summary>
+                <div className="table-scroll">
+                  <table className="table table--compact" data-testid="phase-table">
+                    <thead>
+                      <tr>
+                        <th scope="col">Session</th>
+                        <th scope="col">Phase</th>
+                        <th scope="col">Mode</th>
+                        {PHASE_KEYS.map((k) => (
+                          <th key={k} scope="col" className="num">
+                            {metricByKey.get(k) ? metricTerm(metricByKey.get(k) as MetricInfo) : k}
+                          </th>
+                        ))}
+                      </tr>
+                    </thead>
+                    <tbody>
                   {data.phase_effects.map((e) => (
                     <tr key={`${e.session_id}-${e.phase_index}`}>
                       <td>
@@ -414,24 +467,11 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
                       ))}
                     </tr>
                   ))}
-                  {data.phase_summary.map((s) => (
-                    <tr key={`sum-${s.mode}-${s.direction}-${s.pattern}`} className="row--summary">
-                      <th scope="row" colSpan={2}>
-                        Mean of {s.n}
-                      </th>
-                      <td>
-                        {s.mode}, {s.direction}, {s.pattern}
-                      </td>
-                      {PHASE_KEYS.map((k) => (
-                        <td key={k} className="num">
-                          {fmt(s.first_mean[k])} → {fmt(s.last_mean[k])} ({fmtSigned(s.change_mean[k])})
-                        </td>
-                      ))}
-                    </tr>
-                  ))}
-                </tbody>
-              </table>
-            </div>
+                    </tbody>
+                  </table>
+                </div>
+              </details>
+            </>
           )}
         </section>
       </div>

@@ -34,6 +34,8 @@ export function DistributionChart({ a, b, label, kind = 'free' }: { a: number[];
         { label: 'A', stroke: COLOURS[0], width: 0, points: { show: true, size: 9, fill: COLOURS[0] } },
         { label: 'B', stroke: COLOURS[1], width: 0, points: { show: true, size: 9, fill: COLOURS[1] } },
       ],
+      // The axis names the groups; a hover legend of jittered x values says nothing.
+      legend: { show: false },
       cursor: { drag: { x: false, y: false } },
     }),
     [label, kind],

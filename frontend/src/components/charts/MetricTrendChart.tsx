@@ -2,7 +2,7 @@ import { useMemo } from 'react';
 import type uPlot from 'uplot';
 
 import type { MetricInfo, ProgressSession, Trend } from '../../api/client';
-import { axisKind, axisRange, COLOURS } from './format';
+import { axisKind, axisRange, COLOURS, legendValue } from './format';
 import { axisTitle, metricTerm } from './metricLabel';
 import { UPlotChart } from './UPlotChart';
 
@@ -33,14 +33,15 @@ export function MetricTrendChart({ metric, sessions, trend, height = 300 }: { me
         { label: axisTitle(metric), size: 56, labelSize: 22 },
       ],
       series: [
-        { label: 'Session' },
+        { label: 'Session', value: (_u, v) => legendValue(v) },
         {
           label: 'Session mean',
+          value: (_u, v) => legendValue(v),
           stroke: COLOURS[0],
           width: 0,
           points: { show: true, size: 8, fill: COLOURS[0] },
         },
-        { label: 'Trend line', stroke: COLOURS[1], width: 2, dash: [6, 4], points: { show: false } },
+        { label: 'Trend line', value: (_u, v) => legendValue(v), stroke: COLOURS[1], width: 2, dash: [6, 4], points: { show: false } },
       ],
       legend: { show: true },
     };

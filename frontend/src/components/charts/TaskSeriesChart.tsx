@@ -2,7 +2,7 @@ import { useMemo, type ReactNode } from 'react';
 import type uPlot from 'uplot';
 
 import type { MetricInfo, ProgressTask } from '../../api/client';
-import { axisKind, axisRange, COLOURS } from './format';
+import { axisKind, axisRange, COLOURS, legendValue } from './format';
 import { axisTitle } from './metricLabel';
 import { UPlotChart } from './UPlotChart';
 
@@ -24,8 +24,8 @@ export function TaskSeriesChart({ metric, tasks, title }: { metric: MetricInfo; 
         { label: axisTitle(metric), size: 56, labelSize: 22 },
       ],
       series: [
-        { label: 'Attempt' },
-        { label: metric.label, stroke: COLOURS[2], width: 2, points: { show: true, size: 7, fill: COLOURS[2] } },
+        { label: 'Attempt', value: (_u, v) => legendValue(v) },
+        { label: metric.label, value: (_u, v) => legendValue(v), stroke: COLOURS[2], width: 2, points: { show: true, size: 7, fill: COLOURS[2] } },
       ],
     };
   }, [metric]);

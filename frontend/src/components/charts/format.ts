@@ -26,6 +26,12 @@ export function fmtDateTime(iso: string | null | undefined): string {
   return Number.isNaN(d.getTime()) ? iso : d.toLocaleString(undefined, { dateStyle: 'medium', timeStyle: 'short' });
 }
 
+/** A chart legend's value: two decimals at most, a dash for no value (never "--" or 63.26666). */
+export function legendValue(v: number | null | undefined): string {
+  if (v == null || !Number.isFinite(v)) return '—';
+  return String(Number(v.toFixed(2)));
+}
+
 /** Series colours: Okabe–Ito, darkened for contrast on white; never the only carrier of meaning. */
 export const COLOURS = ['#0a4f9e', '#b35900', '#007a5e', '#8e3a80', '#5f6b7a'];
 
