@@ -28,7 +28,7 @@ const FIELD_LABELS: Record<string, string> = {
 export function lastLoginText(at: string | null | undefined): string {
   if (!at) return 'Never';
   const date = new Date(at);
-  return Number.isNaN(date.getTime()) ? at : date.toLocaleString(undefined, { dateStyle: 'medium', timeStyle: 'short' });
+  return Number.isNaN(date.getTime()) ? at : date.toLocaleString(undefined, { dateStyle: 'short', timeStyle: 'short' });
 }
 
 /**
@@ -266,14 +266,14 @@ function UserRow({
         <th scope="row">{user.email}</th>
         <td>{user.full_name ?? ''}</td>
         <td data-testid="user-role">{ROLE_LABELS[user.role]}</td>
-        <td data-testid="user-subject">{user.subject?.code ?? (user.role === 'subject' ? 'Not linked' : '')}</td>
+        <td className="users-table__nowrap" data-testid="user-subject">{user.subject?.code ?? (user.role === 'subject' ? 'Not linked' : '')}</td>
         <td data-testid="user-active">
           <span className={`badge ${user.is_active ? 'badge--active' : 'badge--archived'}`}>{user.is_active ? 'Active' : 'Deactivated'}</span>
         </td>
-        <td>{lastLoginText(user.last_login_at)}</td>
+        <td className="users-table__nowrap">{lastLoginText(user.last_login_at)}</td>
         <td className="users-table__actions">
-          <button type="button" className="button" onClick={onEdit} aria-expanded={editing} data-testid="user-edit">
-            Role and subject
+          <button type="button" className="button" onClick={onEdit} aria-expanded={editing} aria-label={`Edit role and subject of ${user.email}`} data-testid="user-edit">
+            Edit
           </button>
           <button type="button" className="button" onClick={onReset} data-testid="user-reset">
             Reset password
@@ -306,7 +306,7 @@ function UserRow({
                 {role === 'subject' ? (
                   <div className="field field--inline">
                     <label htmlFor={`code-${user.id}`}>Subject code</label>
-                    <input id={`code-${user.id}`} value={code} onChange={(e) => setCode(e.target.value)} maxLength={32} placeholder="e.g. PT-014" data-testid="edit-subject-code" aria-describedby={`code-hint-${user.id}`} />
+                    <input id={`code-${user.id}`} type="text" value={code} onChange={(e) => setCode(e.target.value)} maxLength={32} placeholder="e.g. PT-014" data-testid="edit-subject-code" aria-describedby={`code-hint-${user.id}`} />
                     <span className="field__hint" id={`code-hint-${user.id}`}>
                       Empty: not linked to a subject record.
                     </span>
@@ -441,7 +441,7 @@ function CreateUserForm({ onCreated }: { onCreated: (text: string, generated: On
         </div>
         <div className="field">
           <label htmlFor="new-name">Name</label>
-          <input id="new-name" value={name} onChange={(e) => setName(e.target.value)} maxLength={200} data-testid="new-name" />
+          <input id="new-name" type="text" value={name} onChange={(e) => setName(e.target.value)} maxLength={200} data-testid="new-name" />
           {err('full_name')}
         </div>
         <div className="field">
@@ -457,7 +457,7 @@ function CreateUserForm({ onCreated }: { onCreated: (text: string, generated: On
         {role === 'subject' ? (
           <div className="field">
             <label htmlFor="new-subject-code">Subject code</label>
-            <input id="new-subject-code" value={code} onChange={(e) => setCode(e.target.value)} maxLength={32} placeholder="e.g. PT-014" aria-invalid={!!errors.subject_code} aria-describedby={`new-subject-code-hint${errors.subject_code ? ' new-subject_code-error' : ''}`} data-testid="new-subject-code" />
+            <input id="new-subject-code" type="text" value={code} onChange={(e) => setCode(e.target.value)} maxLength={32} placeholder="e.g. PT-014" aria-invalid={!!errors.subject_code} aria-describedby={`new-subject-code-hint${errors.subject_code ? ' new-subject_code-error' : ''}`} data-testid="new-subject-code" />
             <span className="field__hint" id="new-subject-code-hint">
               The subject record this person trains. Can be set later.
             </span>

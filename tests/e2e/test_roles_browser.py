@@ -1,0 +1,186 @@
+"""Roles in real Chromium (issue 13 items 1 and 2): an admin creates a subject-role
+user linked to a subject record on the Users page; that person signs in, lands on
+the training view and cannot reach any staff page; the admin deactivates them and
+their open browser session is refused on its next request, and they cannot sign in.
+
+Screenshots (1280×720) go to /tmp/shots-roles/. Every wait is for a condition.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from tests.e2e import gateway_fixtures
+from tests.e2e.gateway_fixtures import Gateway, LiveStack
+
+pytestmark = pytest.mark.browser
+
+live_stack = gateway_fixtures.live_stack
+gateway_factory = gateway_fixtures.gateway_factory
+gateway = gateway_fixtures.gateway
+
+SHOTS = Path("/tmp/shots-roles")
+ADMIN_EMAIL = "roles-admin@clinic.test"
+ADMIN_PASSWORD = "roles-admin-password"
+PATIENT_EMAIL = "pat.roles@clinic.test"
+PATIENT_PASSWORD = "pat-has-a-long-password"
+CODE = "PT-ROLES-1"
+
+
+@pytest.fixture(scope="module")
+def seeded(live_stack: LiveStack) -> None:
+    """An admin and a subject record in the stack's database."""
+    from backend.db.models import Subject
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.services.users import create_user
+
+    engine = create_db_engine(live_stack.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            create_user(session, email=ADMIN_EMAIL, password=ADMIN_PASSWORD, role="admin",
+                        full_name="Ada Admin")
+            session.add(Subject(code=CODE, year_of_birth=1961, sex="female"))
+    finally:
+        engine.dispose()
+
+
+def _shot(page: Any, name: str) -> None:
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / f"{name}.png"))
+
+
+def _sign_in(page: Any, stack: LiveStack, email: str, password: str) -> None:
+    page.goto(stack.url + "/login")
+    page.get_by_test_id("login-email").fill(email)
+    page.get_by_test_id("login-password").fill(password)
+    page.get_by_test_id("login-submit").click()
+
+
+def _context(browser: Any) -> Any:
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
+    context.set_default_timeout(15_000)
+    return context
+
+
+def test_admin_links_a_patient_who_lands_on_training_and_is_cut_off_on_deactivation(
+    browser: Any, live_stack: LiveStack, gateway: Gateway, seeded: None
+) -> None:
+    admin_ctx, patient_ctx = _context(browser), _context(browser)
+    try:
+        admin = admin_ctx.new_page()
+        _sign_in(admin, live_stack, ADMIN_EMAIL, ADMIN_PASSWORD)
+        admin.wait_for_url("**/subjects")
+        admin.get_by_role("navigation", name="Main").get_by_role("link", name="Users").click()
+        admin.wait_for_url("**/users")
+        admin.get_by_test_id("users-table").wait_for()
+
+        # An unknown code is refused, naming the field, in words.
+        admin.get_by_test_id("new-email").fill(PATIENT_EMAIL)
+        admin.get_by_test_id("new-name").fill("Pat Roles")
+        admin.get_by_test_id("new-role").select_option("subject")
+        admin.get_by_test_id("new-subject-code").fill("PT-NOPE")
+        admin.get_by_test_id("new-type-password").check()
+        admin.get_by_test_id("new-password").fill(PATIENT_PASSWORD)
+        admin.get_by_test_id("new-user-submit").click()
+        error = admin.get_by_test_id("new-subject_code-error")
+        error.wait_for()
+        expected = "Subject code: There is no subject record with the code PT-NOPE"
+        assert error.inner_text() == expected
+        _shot(admin, "01-users-unknown-code")
+
+        admin.get_by_test_id("new-subject-code").fill(CODE)
+        admin.get_by_test_id("new-user-submit").click()
+        admin.get_by_test_id("users-status").wait_for()
+        row = admin.get_by_test_id(f"user-row-{PATIENT_EMAIL}")
+        row.wait_for()
+        assert row.get_by_test_id("user-subject").inner_text() == CODE
+        assert row.get_by_test_id("user-active").inner_text() == "Active"
+        # The table fits 1280 px: no column cut off, no sideways scrolling.
+        assert admin.evaluate("document.documentElement.scrollWidth <= window.innerWidth")
+        _shot(admin, "02-users-patient-created")
+
+        # The patient signs in and lands on their training view: no staff pages.
+        patient = patient_ctx.new_page()
+        _sign_in(patient, live_stack, PATIENT_EMAIL, PATIENT_PASSWORD)
+        patient.wait_for_url("**/train")
+        patient.get_by_test_id("training-me").wait_for()
+        assert "Pat Roles" in patient.get_by_test_id("training-me").inner_text()
+        patient.wait_for_selector("[data-testid=connection][data-state=open]")
+        assert patient.get_by_role("navigation", name="Main").count() == 0
+        assert patient.get_by_role("link", name="Console").count() == 0
+        assert patient.get_by_role("link", name="Subjects").count() == 0
+        assert patient.get_by_test_id("back-to-console").count() == 0
+        assert patient.get_by_test_id("start-demo").count() == 0
+        _shot(patient, "03-patient-training-view")
+
+        for path in ("/subjects", "/console", "/users", "/subjects/new"):
+            patient.goto(live_stack.url + path)
+            patient.wait_for_url("**/train")
+            patient.get_by_test_id("training-me").wait_for()
+        assert patient.get_by_test_id("subject-list").count() == 0
+        assert patient.get_by_text("New subject").count() == 0
+
+        # Their own account page, with no staff navigation.
+        patient.get_by_test_id("account-link").click()
+        patient.wait_for_url("**/account")
+        patient.get_by_test_id("account-page").wait_for()
+        nav = patient.get_by_role("navigation", name="Main")
+        assert nav.get_by_role("link").all_inner_texts() == ["My training"]
+        _shot(patient, "04-patient-account")
+        patient.get_by_role("link", name="My training").click()
+        patient.wait_for_url("**/train")
+
+        # The admin deactivates the patient (after a confirm step).
+        row.get_by_test_id("user-toggle-active").click()
+        admin.get_by_test_id("confirm-active").wait_for()
+        _shot(admin, "05-users-confirm-deactivate")
+        admin.get_by_test_id("confirm-active-ok").click()
+        admin.wait_for_function(
+            "email => document.querySelector(`[data-testid='user-row-${email}'] "
+            "[data-testid=user-active]`)?.textContent === 'Deactivated'",
+            arg=PATIENT_EMAIL,
+        )
+        _shot(admin, "06-users-patient-deactivated")
+
+        # The patient's open session is refused on its next request ...
+        status = patient.evaluate(
+            "async () => (await fetch('/api/v1/me', {credentials: 'include'})).status"
+        )
+        assert status == 401
+        patient.reload()
+        patient.wait_for_url("**/login**")
+        # ... and they cannot sign in again.
+        _sign_in(patient, live_stack, PATIENT_EMAIL, PATIENT_PASSWORD)
+        patient.get_by_test_id("login-error").wait_for()
+        assert "/login" in patient.url
+        _shot(patient, "07-patient-deactivated-login-refused")
+    finally:
+        admin_ctx.close()
+        patient_ctx.close()
+
+
+def test_a_therapist_has_no_users_page(
+    browser: Any, live_stack: LiveStack, seeded: None
+) -> None:
+    from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD
+
+    context = _context(browser)
+    try:
+        page = context.new_page()
+        _sign_in(page, live_stack, THERAPIST_EMAIL, THERAPIST_PASSWORD)
+        page.wait_for_url("**/subjects")
+        nav = page.get_by_role("navigation", name="Main")
+        assert nav.get_by_role("link", name="Users").count() == 0
+        assert nav.get_by_role("link", name="Console").count() == 1
+        page.goto(live_stack.url + "/users")
+        page.get_by_test_id("not-allowed").wait_for()
+        _shot(page, "08-therapist-users-not-allowed")
+        # The training view gives staff the way back.
+        page.goto(live_stack.url + "/train")
+        page.get_by_test_id("back-to-console").click()
+        page.wait_for_url("**/console")
+    finally:
+        context.close()
