@@ -155,7 +155,10 @@ export function PrintTrajectory({ task, columns }: { task: TaskOut; columns: Col
   if (n < 2) return null;
   const t0 = t[0] ?? 0;
   const tEnd = t[n - 1] ?? 0;
-  const xHi = Math.max(tEnd, task.duration_s);
+  // The axis runs to the first round tick at or past the task's end, so its last label is ≥ the length.
+  const span = Math.max(tEnd, task.duration_s);
+  const xStep = niceStep(span, 10);
+  const xHi = Math.max(xStep, Math.ceil(span / xStep - 1e-9) * xStep);
   let yLo = Infinity;
   let yHi = -Infinity;
   for (const arr of Object.values(series))

@@ -187,7 +187,7 @@ export function SessionReportPage() {
       </div>
 
       <dl className="report-facts" data-testid="report-facts">
-        <div>
+        <div className="report-facts__wide">
           <dt>Subject</dt>
           <dd data-testid="report-subject">
             {report.subject_code} — {subjectLine(subject)}
@@ -236,7 +236,7 @@ export function SessionReportPage() {
 
       <ul className="summary-list" data-testid="report-summary">
         <li>
-          <strong>{fmt(sm.mean_score, 1)}</strong> mean <Term id="score" />
+          <strong>{fmt(sm.mean_score, 1)}</strong> mean score
         </li>
         <li>
           <strong>{sm.n_passed}</strong> passed
