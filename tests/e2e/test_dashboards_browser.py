@@ -113,39 +113,153 @@ def sign_in(page: Any, server: LiveServer, path: str) -> None:
     page.get_by_test_id("login-submit").click()
 
 
-def test_subject_progress_draws_charts(
+def _painted(page: Any, test_id: str) -> dict[str, int]:
+    return page.evaluate(
+        """(id) => {
+          const c = document.querySelector(`[data-testid=${id}] canvas`);
+          const r = c.getBoundingClientRect();
+          const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+          let n = 0; for (let i = 3; i < data.length; i += 4) if (data[i] > 0) n++;
+          return {w: c.width, h: c.height, css_h: Math.round(r.height), n};
+        }""",
+        test_id,
+    )
+
+
+def _drag_across(page: Any, chart: Any, start: float, end: float) -> None:
+    box = chart.locator(".u-over").bounding_box()
+    y = box["y"] + box["height"] / 2
+    page.mouse.move(box["x"] + box["width"] * start, y)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] * end, y, steps=8)
+    page.mouse.up()
+
+
+def test_subject_page_from_the_list(
     page: Any, live_server: LiveServer, seeded: dict[str, Any], tmp_path: Any
 ) -> None:
-    sign_in(page, live_server, f"/subjects/{seeded['subject_id']}/progress")
-    page.get_by_test_id("trend-charts").wait_for()
+    """The list's code opens the subject page: details, Start a session, every session
+    linking to its report, progress charts (≥ 300 px, score on 0–100, drag-to-zoom and
+    Reset zoom), plain headings, assessments; nothing wider than a 1280 px window."""
+    subject_id = seeded["subject_id"]
+    sign_in(page, live_server, "/subjects")
+    page.get_by_test_id("subject-search").fill("E2E-DASH")
+    row = page.get_by_test_id("subject-row").filter(has_text="E2E-DASH")
+    row.get_by_test_id("subject-link").click()
+    page.wait_for_url(f"**/subjects/{subject_id}")
+    assert page.get_by_test_id("subject-heading").inner_text() == "E2E-DASH"
+    assert "dash-robot" in page.get_by_test_id("subject-details").inner_text()
+    start = page.get_by_test_id("start-session")
+    assert start.get_attribute("href") == f"/console?subject={subject_id}"
+    assert page.get_by_test_id("edit-subject").get_attribute("href") == (
+        f"/subjects/{subject_id}/edit"
+    )
+    page.get_by_test_id("subject-exports").get_by_role("button").first.wait_for()
+
     # uPlot draws on canvases; each trend chart has one, with a real size and painted pixels.
     page.wait_for_function(
         "() => document.querySelectorAll('[data-testid^=trend-chart-] canvas').length >= 7"
     )
-    painted = page.evaluate(
-        """() => {
-          const c = document.querySelector('[data-testid=trend-chart-score] canvas');
-          const data = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
-          let n = 0; for (let i = 3; i < data.length; i += 4) if (data[i] > 0) n++;
-          return {w: c.width, h: c.height, n};
-        }"""
+    painted = _painted(page, "trend-chart-score")
+    assert painted["w"] > 200 and painted["css_h"] >= 300 and painted["n"] > 500
+    heights = page.evaluate(
+        "[...document.querySelectorAll('[data-testid^=trend-chart-] canvas')]"
+        ".map(c => c.getBoundingClientRect().height)"
     )
-    assert painted["w"] > 200 and painted["h"] > 100 and painted["n"] > 500
+    assert min(heights) >= 300, heights
     # Four sessions: score means 56, 61, 66, 71 → I = 15/56 = +26.8 %
     assert page.get_by_test_id("improvement-score").inner_text() == "+26.8"
-    (tmp_path / "progress.png").write_bytes(page.screenshot(full_page=True))
-    assert page.get_by_test_id("task-series-chart").locator("canvas").count() == 1
-    assert page.get_by_test_id("phase-table").locator("tbody tr").count() >= 4
-    # A bad assessment gets a clear message; a good one shows up.
+    text = page.locator("main").inner_text()
+    assert "[KIM]" not in text and "[LI]" not in text
+    assert "Trend across sessions" in text and "First vs last task of a phase" in text
+    assert "Mean band error (θ̄)" in text
+
+    sessions = page.get_by_test_id("session-row")
+    sessions.nth(3).wait_for()
+    assert sessions.count() == 4
+    hrefs = [
+        sessions.nth(i).get_by_test_id("session-report-link").get_attribute("href")
+        for i in range(4)
+    ]
+    assert all(h.startswith("/sessions/") and h.endswith("/report") for h in hrefs)
+    assert f"/sessions/{seeded['session_id']}/report" in hrefs
+
+    # Nothing wider than the window at 1280 px, assessment form open or not.
+    assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     page.get_by_test_id("assessment-new").click()
-    page.get_by_test_id("assessment-assessor").fill("Dr. E2E")
+    assert page.evaluate("document.documentElement.scrollWidth") <= 1280
+    (tmp_path / "subject-1280.png").write_bytes(page.screenshot(full_page=True))
+
+    # Drag across the score chart to zoom in; Reset zoom shows every session again.
+    chart = page.get_by_test_id("trend-chart-score")
+    chart.scroll_into_view_if_needed()
+    reset = chart.get_by_test_id("chart-reset-zoom")
+    assert reset.is_disabled()
+    pixels = "() => document.querySelector('[data-testid=trend-chart-score] canvas').toDataURL()"
+    before = page.evaluate(pixels)
+    _drag_across(page, chart, 0.1, 0.55)
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=trend-chart-score]').dataset.zoomed === 'true'"
+    )
+    assert reset.is_enabled()
+    assert page.evaluate(pixels) != before  # redrawn on the dragged sessions
+    reset.click()
+    page.wait_for_function(
+        "() => document.querySelector('[data-testid=trend-chart-score]').dataset.zoomed === 'false'"
+    )
+    assert reset.is_disabled()
+    assert page.evaluate(pixels) == before  # every session again, as first drawn
+
+    # The per-phase rows sit behind their means.
+    assert page.get_by_test_id("phase-summary-table").locator("tbody tr").count() >= 1
+    page.get_by_test_id("phase-details").locator("summary").click()
+    assert page.get_by_test_id("phase-table").locator("tbody tr").count() >= 4
+    assert page.get_by_test_id("task-series-chart").locator("canvas").count() == 1
+
+    # The assessor is the signed-in therapist; Fugl-Meyer is whole points 0–66.
+    assert page.get_by_test_id("assessment-assessor").input_value() == "Test Therapist"
     page.get_by_test_id("assessment-fma").fill("70")
     page.get_by_test_id("assessment-save").click()
     assert "0 to 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
+    page.get_by_test_id("assessment-fma").fill("33.5")
+    page.get_by_test_id("assessment-save").click()
+    assert "whole number" in page.get_by_test_id("assessment-error-fma_total").inner_text()
     page.get_by_test_id("assessment-fma").fill("33")
     page.get_by_test_id("assessment-save").click()
     page.get_by_test_id("assessment-list").wait_for()
-    assert "33" in page.get_by_test_id("assessment-list").inner_text()
+    listed = page.get_by_test_id("assessment-list").inner_text()
+    assert "33" in listed and "33.0" not in listed and "Test Therapist" in listed
+
+    # A session row opens its report.
+    page.get_by_test_id("session-row").first.get_by_test_id("session-report-link").click()
+    page.wait_for_url("**/sessions/*/report")
+    page.get_by_test_id("session-report").wait_for()
+
+
+def test_subject_page_uses_a_wide_window_and_the_old_address_redirects(
+    browser: Any, live_server: LiveServer, seeded: dict[str, Any], tmp_path: Any
+) -> None:
+    context = browser.new_context(viewport={"width": 1920, "height": 1080})
+    page = context.new_page()
+    page.set_default_timeout(10_000)
+    try:
+        subject_id = seeded["subject_id"]
+        sign_in(page, live_server, f"/subjects/{subject_id}/progress")
+        page.wait_for_url(f"**/subjects/{subject_id}")
+        page.wait_for_function(
+            "() => document.querySelectorAll('[data-testid^=trend-chart-] canvas').length >= 7"
+        )
+        assert page.evaluate("document.documentElement.scrollWidth") <= 1920
+        grid = page.get_by_test_id("trend-charts").bounding_box()
+        assert grid["width"] > 1600, grid  # not the 1280 px column of the other pages
+        tops = page.evaluate(
+            "[...document.querySelectorAll('[data-testid^=trend-chart-]')]"
+            ".map(c => Math.round(c.getBoundingClientRect().top))"
+        )
+        assert tops.count(tops[0]) >= 3, tops  # three or more charts side by side
+        (tmp_path / "subject-1920.png").write_bytes(page.screenshot(full_page=True))
+    finally:
+        context.close()
 
 
 def test_session_report_and_print_preview(
@@ -191,13 +305,30 @@ def test_cohort_comparison_shows_p_value(
     # robot: E2E-DASH (I = 26.8 %) and gains 20 %, 40 %; control: 2, 4, 6 % → complete
     # separation, 3 vs 3 → exact p = 0.1
     assert page.get_by_test_id("ranksum-p").inner_text() == "0.1000"
+    assert page.get_by_test_id("cohort-headline-p").inner_text() == "0.1000"
     assert page.get_by_test_id("distribution-chart").locator("canvas").count() == 1
+    assert _painted(page, "distribution-chart")["css_h"] >= 300
+    assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     (tmp_path / "cohort.png").write_bytes(page.screenshot(full_page=True))
+
+    # Each subject row opens that subject's page.
+    link = page.get_by_test_id("cohort-subject-link").filter(has_text="E2E-DASH")
+    assert link.get_attribute("href") == f"/subjects/{seeded['subject_id']}"
+
+    # The explicit list is picked by subject code; an unknown code is named.
+    page.get_by_test_id("group-a-by").select_option("codes")
+    page.get_by_test_id("group-a-code-input").fill("e2e-dash XYZ-404")
+    page.get_by_test_id("group-a-code-add").click()
+    error = page.get_by_test_id("group-a-codes-error")
+    error.wait_for()
+    assert error.inner_text() == "Unknown subject code XYZ-404"
+    assert page.get_by_test_id("group-a-chip").all_inner_texts()[0].startswith("E2E-DASH")
+    page.get_by_test_id("group-b-by").select_option("codes")
+    page.get_by_test_id("group-b-code-input").fill("E2E-CON-0")
+    page.get_by_test_id("group-b-code-input").press("Enter")
+    page.get_by_test_id("group-b-chip").wait_for()
+    assert "ids" not in page.url and "a_codes=E2E-DASH" in page.url
     # A group of one: no p-value, an explanation instead.
-    page.get_by_test_id("group-b").locator("select").first.select_option("ids")
-    page.get_by_test_id("group-b-ids").fill(str(seeded["subject_id"] + 1))
-    page.get_by_test_id("group-a").locator("select").first.select_option("ids")
-    page.get_by_test_id("group-a-ids").fill(str(seeded["subject_id"]))
     page.get_by_test_id("cohort-compare").click()
     page.wait_for_function(
         "() => document.querySelector('[data-testid=ranksum-p]')?.textContent === '—'"
