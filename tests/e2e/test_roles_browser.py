@@ -184,3 +184,71 @@ def test_a_therapist_has_no_users_page(
         page.wait_for_url("**/console")
     finally:
         context.close()
+
+
+def test_a_reset_password_is_shown_once_and_the_user_must_replace_it(
+    browser: Any, live_stack: LiveStack, seeded: None
+) -> None:
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.services.users import create_user
+
+    email, password = "reset.roles@clinic.test", "first-password-123"
+    engine = create_db_engine(live_stack.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            create_user(session, email=email, password=password, role="therapist",
+                        full_name="Rae Reset")
+    finally:
+        engine.dispose()
+
+    admin_ctx, user_ctx = _context(browser), _context(browser)
+    try:
+        admin = admin_ctx.new_page()
+        _sign_in(admin, live_stack, ADMIN_EMAIL, ADMIN_PASSWORD)
+        admin.wait_for_url("**/subjects")
+        admin.goto(live_stack.url + "/users")
+        row = admin.get_by_test_id(f"user-row-{email}")
+        row.get_by_test_id("user-reset").click()
+        admin.get_by_test_id("confirm-reset-ok").click()
+        box = admin.get_by_test_id("one-time-password")
+        box.wait_for()
+        assert "will not be shown again" in box.inner_text()
+        one_time = box.get_by_test_id("one-time-value").inner_text()
+        assert len(one_time) >= 16
+        _shot(admin, "09-users-one-time-password")
+        box.get_by_test_id("one-time-done").click()
+        assert admin.get_by_text(one_time).count() == 0
+
+        # The old password no longer works; the one-time one leads to /account only.
+        page = user_ctx.new_page()
+        _sign_in(page, live_stack, email, password)
+        page.get_by_test_id("login-error").wait_for()
+        _sign_in(page, live_stack, email, one_time)
+        page.wait_for_url("**/account")
+        notice = page.get_by_test_id("account-notice")
+        assert notice.inner_text() == "Please choose a new password before continuing."
+        page.goto(live_stack.url + "/subjects")
+        page.wait_for_url("**/account")
+        # The server refuses the other routes too, not only the front end.
+        status = page.evaluate(
+            "async () => (await fetch('/api/v1/subjects', {credentials: 'include'})).json()"
+        )
+        assert status["error"]["code"] == "password_change_required"
+        _shot(page, "10-must-change-password")
+
+        page.get_by_test_id("current-password").fill(one_time)
+        page.get_by_test_id("new-password").fill("short")
+        page.get_by_test_id("confirm-password").fill("short")
+        page.get_by_test_id("change-password").click()
+        page.get_by_text("The new password must be at least 10 characters long.").wait_for()
+        page.get_by_test_id("new-password").fill("my-own-new-password")
+        page.get_by_test_id("confirm-password").fill("my-own-new-password")
+        page.get_by_test_id("change-password").click()
+        page.get_by_test_id("password-changed").wait_for()
+        _shot(page, "11-password-changed")
+        page.get_by_role("link", name="Continue").click()
+        page.wait_for_url("**/subjects")
+        page.get_by_test_id("subject-list").wait_for()
+    finally:
+        admin_ctx.close()
+        user_ctx.close()
