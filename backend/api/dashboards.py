@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, Query, Response
-from pydantic import StringConstraints
+from pydantic import Field
 from sqlalchemy.orm import Session
 
 from backend.api.deps import SessionDep, StaffUser
@@ -79,8 +79,9 @@ GroupLabel = Annotated[Text | None, Query(max_length=64, description="Group labe
 GroupIds = Annotated[
     list[Id] | None, Query(max_length=500, description="Explicit subject ids (repeat)")
 ]
+SubjectCodeParam = Annotated[Text, Field(min_length=1, max_length=32)]
 GroupCodes = Annotated[
-    list[Annotated[str, StringConstraints(min_length=1, max_length=32)]] | None,
+    list[SubjectCodeParam] | None,
     Query(
         max_length=500,
         description="Explicit subject codes (repeat); an unknown code is a 422 naming it",

@@ -570,6 +570,15 @@ def test_cohort_by_subject_codes(
     assert overlap.status_code == 422
     assert "ROB-1" in overlap.json()["error"]["fields"]["b_codes"]
 
+    for bad in ("S\x00", "X" * 33):
+        refused = client.get(
+            "/api/v1/cohorts/compare",
+            params={"a_codes": ["ROB-0", bad], "b_group": "control"},
+            headers=therapist_headers,
+        )
+        assert refused.status_code == 422
+        assert "a_codes.1" in refused.json()["error"]["fields"]
+
     csv_r = client.get(
         "/api/v1/cohorts/compare.csv",
         params={"a_codes": ["ROB-0", "ROB-1"], "b_codes": ["CON-0", "CON-1"]},
