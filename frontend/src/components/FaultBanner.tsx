@@ -21,6 +21,25 @@ export function plainFaultSentence(fault: FaultInfo): string {
 }
 
 /**
+ * The faults reported after the latched one, a run of the same one folded into
+ * one line ("× 13, the last …"): a lost link reports itself every few ms.
+ */
+export function laterLines(faults: FaultInfo[]): string[] {
+  const lines: string[] = [];
+  const rest = faults.slice(1);
+  for (let i = 0; i < rest.length; ) {
+    const first = rest[i] as FaultInfo;
+    let j = i + 1;
+    while (j < rest.length && rest[j]?.code === first.code && rest[j]?.reason === first.reason) j++;
+    const last = rest[j - 1] as FaultInfo;
+    const [line] = faultDetailLines([first, last]).slice(1);
+    lines.push(j - i === 1 ? (line ?? '') : (line ?? '').replace(`[${first.code}]`, `[${first.code}] × ${j - i}, the last`));
+    i = j;
+  }
+  return lines;
+}
+
+/**
  * For the therapist: a plain first sentence, then the technical reason, code
  * and numbers (the fault's detail and time), and every fault reported after it
  * while it stayed latched (a lost link under a watchdog fault, a second
@@ -38,7 +57,7 @@ export function FaultBanner({
   actions?: ReactNode;
 }) {
   if (!fault) return null;
-  const later = faultDetailLines(faults.length ? faults : [fault]).slice(1);
+  const later = laterLines(faults.length ? faults : [fault]);
   return (
     <div className="fault-banner" role="alert" data-testid="fault-banner" data-code={fault.code}>
       <strong className="fault-banner__title" data-testid="fault-plain">
@@ -57,7 +76,7 @@ export function FaultBanner({
         </div>
         {fault.detail ? (
           <div>
-            <dt>Measured</dt>
+            <dt>Detail</dt>
             <dd>{fault.detail}</dd>
           </div>
         ) : null}

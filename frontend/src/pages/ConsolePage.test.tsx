@@ -165,6 +165,10 @@ describe('ConsolePage', () => {
     expect(banner.dataset.code).toBe('comms');
     expect(screen.getByTestId('rig-fault').textContent).toContain('201.30 ms > 200.00 ms');
     expect((screen.getByTestId('console-reset') as HTMLButtonElement).disabled).toBe(false);
+    // A reset is offered right by the cause, behind the same confirm step.
+    fireEvent.click(screen.getByTestId('fault-reset'));
+    expect(screen.getByTestId('reset-dialog')).toBeTruthy();
+    expect(document.activeElement).toBe(screen.getByTestId('dialog-cancel'));
   });
 
   it('puts the e-stop first among the page controls and sends it', async () => {

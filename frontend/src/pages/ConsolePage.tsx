@@ -329,6 +329,8 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
   // replaces it, so the therapist never reads "running" under "interrupted".
   useEffect(() => {
     if (interrupted || !running) setStatus((current) => (current === runningText ? null : current));
+    // "Starting …" is answered once the run is under way (the step line says what runs).
+    if (running) setStatus((current) => (current?.startsWith('Starting ') ? null : current));
   }, [interrupted, running, runningText]);
   const loop = state?.loop;
   const comms = loop?.comms;
@@ -387,7 +389,17 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
         </button>
       </div>
 
-      <FaultBanner fault={snap.fault} faults={snap.faults} hint="Both handles are free. Check the subject, bring both handles to rest, then reset." />
+      <FaultBanner
+        fault={snap.fault}
+        faults={snap.faults}
+        hint="Both handles are free. Check the subject, bring both handles to rest, then reset."
+        actions={
+          // Next to the cause (one Tab from the e-stop), as well as with the run's buttons.
+          <button type="button" className="button button--secondary" data-testid="fault-reset" disabled={resetDisabled} onClick={() => setConfirmReset(true)}>
+            Reset fault…
+          </button>
+        }
+      />
       {apiError ? (
         <p className="alert alert--error" role="alert" data-testid="console-error">
           {apiError}

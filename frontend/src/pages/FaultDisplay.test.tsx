@@ -118,6 +118,18 @@ describe('fault words', () => {
   });
 });
 
+describe('fault banner: repeats', () => {
+  it('folds a run of the same fault into one line with its count and the last numbers', () => {
+    const later = [1, 2, 3].map((i) => ({ ...COMMS, t: 9 + i, detail: `20${i}.00 ms > 200.00 ms` }));
+    render(<FaultBanner fault={WATCHDOG} faults={[WATCHDOG, ...later, { ...WATCHDOG, t: 20 }]} />);
+    const items = Array.from(screen.getByTestId('fault-later').querySelectorAll('li')).map((li) => li.textContent);
+    expect(items).toEqual([
+      'then: comms loss: no fresh rig frame [comms] × 3, the last (203.00 ms > 200.00 ms) at t = 12.000 s',
+      'then: firmware watchdog [firmware] (status=0x18) at t = 20.000 s',
+    ]);
+  });
+});
+
 describe('training view', () => {
   it('tells the subject calmly that the link is lost, without the technical detail', async () => {
     const { receive } = await training('subject');
