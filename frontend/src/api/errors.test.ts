@@ -15,7 +15,7 @@ describe('toApiError', () => {
         error: {
           status: 422,
           code: 'validation_error',
-          message: 'Please check: Height must be at most 250 cm',
+          message: 'Please check: Height must be at most 250\u00a0cm',
           fields: { height_cm: 'Input should be less than or equal to 250' },
           issues: [{ field: 'height_cm', type: 'less_than_equal', limits: { le: 250 } }],
         },
@@ -25,8 +25,8 @@ describe('toApiError', () => {
     expect(error).toEqual({
       status: 422,
       code: 'validation_error',
-      message: 'Please check: Height must be at most 250 cm',
-      fields: { height_cm: 'Height must be at most 250 cm' },
+      message: 'Please check: Height must be at most 250\u00a0cm',
+      fields: { height_cm: 'Height must be at most 250\u00a0cm' },
     });
   });
 
@@ -89,20 +89,20 @@ describe('toApiError', () => {
       { detail: [{ loc: ['body', 'weight_kg'], msg: 'Input should be greater than or equal to 20', type: 'greater_than_equal', ctx: { ge: 20 } }] },
       422,
     );
-    expect(error.fields).toEqual({ weight_kg: 'Weight must be at least 20 kg' });
+    expect(error.fields).toEqual({ weight_kg: 'Weight must be at least 20\u00a0kg' });
   });
 });
 
 describe('the field catalog: each kind of constraint → one sentence', () => {
   const cases: Array<[string, Problem, string]> = [
-    ['height_cm', { kind: 'too_large', limit: 250 }, 'Height must be at most 250 cm'],
-    ['height_cm', { kind: 'too_small', limit: 50 }, 'Height must be at least 50 cm'],
+    ['height_cm', { kind: 'too_large', limit: 250 }, 'Height must be at most 250\u00a0cm'],
+    ['height_cm', { kind: 'too_small', limit: 50 }, 'Height must be at least 50\u00a0cm'],
     ['rom_left_min_deg', { kind: 'too_small', limit: -180 }, 'Left minimum must be at least -180°'],
-    ['weight_kg', { kind: 'too_large', limit: 300, exclusive: true }, 'Weight must be less than 300 kg'],
+    ['weight_kg', { kind: 'too_large', limit: 300, exclusive: true }, 'Weight must be less than 300\u00a0kg'],
     ['year_of_birth', { kind: 'too_small', limit: 1900 }, `Year of birth must be between 1900 and ${YEAR}`],
     ['year_of_birth', { kind: 'too_large' }, `Year of birth must be between 1900 and ${YEAR}`],
     ['year_of_birth', { kind: 'not_whole' }, 'Year of birth must be a whole year, for example 1968'],
-    ['fma_total', { kind: 'too_large', limit: 66 }, 'Fugl-Meyer total must be between 0 and 66 points'],
+    ['fma_total', { kind: 'too_large', limit: 66 }, 'Fugl-Meyer total must be between 0 and 66\u00a0points'],
     ['fma_total', { kind: 'not_whole' }, 'Fugl-Meyer total must be a whole number'],
     ['height_cm', { kind: 'not_a_number' }, 'Height must be a number (in cm)'],
     ['code', { kind: 'pattern' }, "Code may use letters, digits, '-' and '_' (up to 32 characters)"],
@@ -134,7 +134,7 @@ describe('the field catalog: each kind of constraint → one sentence', () => {
   });
 
   it('checks a value the way the server does, in the same words', () => {
-    expect(checkValue('height_cm', '300')).toBe('Height must be at most 250 cm');
+    expect(checkValue('height_cm', '300')).toBe('Height must be at most 250\u00a0cm');
     expect(checkValue('height_cm', '170,5')).toBeNull();
     expect(checkValue('height_cm', 'tall')).toBe('Height must be a number (in cm)');
     expect(checkValue('year_of_birth', '1899')).toBe(`Year of birth must be between 1900 and ${YEAR}`);
@@ -155,13 +155,13 @@ describe('fieldErrorsFor', () => {
           status: 422,
           code: 'validation_error',
           message: 'Please check',
-          fields: { height_cm: 'Height must be at most 250 cm', weight_kg: 'Weight must be at least 20 kg' },
+          fields: { height_cm: 'Height must be at most 250\u00a0cm', weight_kg: 'Weight must be at least 20\u00a0kg' },
         },
       },
       422,
     );
     expect(fieldErrorsFor(error, FIELDS)).toEqual({
-      fields: { height_cm: 'Height must be at most 250 cm', weight_kg: 'Weight must be at least 20 kg' },
+      fields: { height_cm: 'Height must be at most 250\u00a0cm', weight_kg: 'Weight must be at least 20\u00a0kg' },
       formError: null,
     });
   });

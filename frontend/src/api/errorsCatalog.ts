@@ -104,11 +104,14 @@ function maxOf(spec: FieldSpec): number | undefined {
   return typeof spec.max === 'function' ? spec.max() : spec.max;
 }
 
+/** A no-break space: "250 cm" never wraps between the number and its unit. */
+export const NBSP = '\u00a0';
+
 /** "250 cm", "180°", "1900". */
 export function amount(value: number | string | undefined, unit?: string): string {
   const text = value === undefined ? '?' : String(value);
   if (!unit) return text;
-  return unit === '°' ? `${text}°` : `${text} ${unit}`;
+  return unit === '°' ? `${text}°` : `${text}${NBSP}${unit}`;
 }
 
 function list(words: readonly string[]): string {

@@ -15,7 +15,7 @@ describe('SubjectForm', () => {
     render(
       <SubjectForm
         values={{ ...emptyFormValues(), code: 'S-001', height_cm: '999' }}
-        errors={{ height_cm: 'Height must be at most 250 cm' }}
+        errors={{ height_cm: 'Height must be at most 250\u00a0cm' }}
         formError={null}
         busy={false}
         submitLabel="Create subject"
@@ -27,7 +27,7 @@ describe('SubjectForm', () => {
     expect(input).toBe(screen.getByTestId('field-height_cm'));
     expect(input.getAttribute('aria-invalid')).toBe('true');
     const error = screen.getByTestId('error-height_cm');
-    expect(error.textContent).toContain('Height must be at most 250 cm');
+    expect(error.textContent).toContain('Height must be at most 250\u00a0cm');
     expect(input.getAttribute('aria-describedby')).toContain(error.id);
     expect(screen.queryByTestId('error-code')).toBeNull();
     expect(screen.queryByTestId('form-error')).toBeNull();
@@ -54,7 +54,7 @@ describe('SubjectFormPage', () => {
     fireEvent.change(screen.getByTestId('field-height_cm'), { target: { value: '999' } });
     fireEvent.click(screen.getByTestId('subject-save'));
 
-    expect((await screen.findByTestId('error-height_cm')).textContent).toBe('Height must be at most 250 cm');
+    expect((await screen.findByTestId('error-height_cm')).textContent).toBe('Height must be at most 250\u00a0cm');
     expect(screen.getByTestId('error-code').textContent).toBe("Code may use letters, digits, '-' and '_' (up to 32 characters)");
     expect(document.activeElement).toBe(screen.getByTestId('field-code'));
     expect(fetchMock).not.toHaveBeenCalled();
@@ -86,7 +86,7 @@ describe('SubjectFormPage', () => {
 
     const error = await screen.findByTestId('error-rom_left_max_deg');
     expect(error.textContent).toBe('Left maximum: 170° lies outside what the rig can do [-30, 150]°');
-    expect(screen.getByTestId('error-height_cm').textContent).toBe('Height must be at most 250 cm');
+    expect(screen.getByTestId('error-height_cm').textContent).toBe('Height must be at most 250\u00a0cm');
     expect(screen.queryByTestId('form-error')).toBeNull();
 
     expect(fetchMock).toHaveBeenCalledTimes(1);

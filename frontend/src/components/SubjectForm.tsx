@@ -81,7 +81,7 @@ export function SubjectForm({ values, errors, formError, busy, submitLabel, onCh
       <fieldset>
         <legend>Identification</legend>
         <div className="grid grid--4">
-          <Field name="code" label="Code" hint="required · letters, digits, - or _" error={errors.code}>
+          <Field name="code" label="Code" hint="required, e.g. P-017" error={errors.code}>
             {(control) => (
               <input
                 {...control}

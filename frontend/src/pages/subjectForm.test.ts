@@ -92,7 +92,7 @@ describe('formValuesToPayload', () => {
     const { errors } = formValuesToPayload(values);
     expect(errors).toEqual({
       code: "Code may use letters, digits, '-' and '_' (up to 32 characters)",
-      height_cm: 'Height must be at most 250 cm',
+      height_cm: 'Height must be at most 250\u00a0cm',
       weight_kg: 'Weight must be a number (in kg)',
       year_of_birth: 'Year of birth must be a whole year, for example 1968',
       rom_right_max_deg: 'Right maximum must be greater than the right minimum (90°)',
