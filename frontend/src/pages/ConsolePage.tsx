@@ -170,7 +170,6 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       } else setApiError(`Rigs: ${r.error.message}`);
     });
     // Only on arrival: later changes of the query are this page's own (setSubjectId).
-    // eslint-disable-next-line react-hooks/exhaustive-deps
   }, []);
 
   // Registered rigs' online flags come from their heartbeats to the backend: keep them current
