@@ -45,7 +45,16 @@ export function UPlotChart({ options, data, height = 300, title, testId, onZoom,
   zoomRef.current = onZoom;
   const dataRef = useRef(data);
   dataRef.current = data;
-  const [zoomed, setZoomed] = useState(false);
+  const [zoomed, setZoomedState] = useState(false);
+  const zoomedRef = useRef(false);
+  // Only a real change re-renders (uPlot calls setScale on every draw).
+  const setZoomed = (value: boolean) => {
+    if (zoomedRef.current === value) return;
+    zoomedRef.current = value;
+    setZoomedState(value);
+  };
+  // The data the plot was created with: the data effect need not draw it a second time.
+  const drawnData = useRef<uPlot.AlignedData | null>(null);
 
   useEffect(() => {
     const el = box.current;
@@ -79,6 +88,7 @@ export function UPlotChart({ options, data, height = 300, title, testId, onZoom,
     const cursor: uPlot.Cursor | undefined = zoom
       ? { ...(options.cursor ?? {}), drag: { x: true, y: false, setScale: true } }
       : options.cursor;
+    drawnData.current = dataRef.current;
     const made = new uPlot({ ...options, cursor, width, height, hooks }, dataRef.current, el);
     plot.current = made;
     let observer: ResizeObserver | null = null;
@@ -97,7 +107,9 @@ export function UPlotChart({ options, data, height = 300, title, testId, onZoom,
   }, [options, height, zoom]);
 
   useEffect(() => {
-    plot.current?.setData(data);
+    if (!plot.current || drawnData.current === data) return;
+    drawnData.current = data;
+    plot.current.setData(data);
     setZoomed(false);
   }, [data]);
 
