@@ -190,12 +190,17 @@ Opener = Callable[[Any, LiveStack, Seeded], None]
 PAGES: list[tuple[str, Opener, bool]] = [
     ("login", open_login, False),
     ("subject list", open_subject_list, False),
+    ("subject page", open_subject_page, False),
     ("subject form (new)", open_subject_form_new, False),
+    ("subject form (edit)", open_subject_form_edit, False),
     ("console", open_console, True),
     ("training view (staff)", open_training_staff, True),
+    ("training view (subject role)", open_training_subject_role, True),
     ("session report", open_report, False),
     ("cohort", open_cohort, False),
     ("glossary", open_glossary, False),
+    ("users (admin)", open_users, False),
+    ("account", open_account, False),
 ]
 
 
