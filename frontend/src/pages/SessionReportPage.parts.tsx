@@ -66,10 +66,11 @@ export function timelineSentences(report: SessionReport): TimelineSentence[] {
   const out: TimelineSentence[] = [];
   const s = report.session;
   if (s.started_at) out.push({ at: s.started_at, t_s: since(s.started_at), kind: 'session', text: 'Session started' });
+  const multiPhase = report.phases.length > 1;
   let held = false;
   for (const item of items) {
     const task = attempts.get(item.task_id);
-    const name = task ? attemptName(task) : `Task ${item.task_index + 1}`;
+    const name = (task ? attemptName(task) : `Task ${item.task_index + 1}`) + (multiPhase ? ` of phase ${item.phase_index + 1}` : '');
     if (item.kind === 'start') {
       out.push({
         at: item.at,
@@ -112,7 +113,11 @@ export function timelineSentences(report: SessionReport): TimelineSentence[] {
             : `Session ${s.status}`;
     out.push({ at: end, t_s: since(end), kind: 'session', text });
   }
-  return out;
+  // Oldest first (stable: a start stays before what happened at the same moment).
+  return out
+    .map((sentence, i) => ({ sentence, i, t: new Date(sentence.at).getTime() }))
+    .sort((a, b) => a.t - b.t || a.i - b.i)
+    .map(({ sentence }) => sentence);
 }
 
 /** Round "nice" tick step for a span (1, 2, 2.5, 5 × 10^k). */
@@ -136,8 +141,8 @@ function label(v: number): string {
 }
 
 const W = 720;
-const H = 230;
-const PAD = { left: 46, right: 10, top: 8, bottom: 34 };
+const H = 180;
+const PAD = { left: 46, right: 10, top: 6, bottom: 32 };
 
 /**
  * A static trajectory for paper: the reference band and both terminals from
@@ -234,7 +239,7 @@ export function PrintTrajectory({ task, columns }: { task: TaskOut; columns: Col
         <path d={path(series.th2)} fill="none" stroke="#b35900" strokeWidth="1.2" strokeDasharray="5 3" />
       </svg>
       <p className="report-print-chart__legend">
-        Grey band: target band (upper and lower reference) · solid blue: terminal 1 (left) · dashed orange: terminal 2 (right)
+        Grey band: target band · solid blue: terminal 1 (left) · dashed orange: terminal 2 (right)
       </p>
     </figure>
   );

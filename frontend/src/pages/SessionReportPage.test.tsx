@@ -134,6 +134,17 @@ describe('timelineSentences', () => {
   });
 });
 
+describe('timelineSentences with phases', () => {
+  it('names the phase when there are several, and keeps the sentences in time order', () => {
+    const r = makeReport();
+    r.phases.push({ ...r.phases[0]!, phase_index: 1, name: 'Resisted', attempts: [] });
+    r.session.ended_at = iso(100); // an end reported before the last tasks (a late upload)
+    const texts = timelineSentences(r).map((s) => s.text);
+    expect(texts).toContain('Resumed — Task 2 (attempt 2) of phase 1 started');
+    expect(texts.indexOf('Session completed')).toBe(texts.indexOf('Paused by the therapist — Task 2 of phase 1 stopped') + 1);
+  });
+});
+
 describe('PrintTrajectory', () => {
   it('draws from the first to the last sample with x ticks up to the task length', () => {
     const n = 401;

@@ -380,7 +380,7 @@ export function SessionReportPage() {
           {sentences.map((item, i) => (
             <li key={i} className={`report-timeline__${item.kind}`} data-testid="timeline-item">
               <span className="report-timeline__time">
-                {clock(item.at)} <span className="muted">({item.t_s < 0 ? `−${mmss(-item.t_s)}` : mmss(item.t_s)})</span>
+                {clock(item.at)} <span className="muted report-timeline__elapsed">({item.t_s < 0 ? `−${mmss(-item.t_s)}` : mmss(item.t_s)})</span>
               </span>{' '}
               {item.kind === 'fault' ? <span aria-hidden="true">⚠ </span> : null}
               {item.text}
@@ -389,8 +389,8 @@ export function SessionReportPage() {
           {sentences.length === 0 && <li className="note">No attempts recorded.</li>}
         </ol>
         <p className="muted report-timeline__note">
-          Times: clock time, and in brackets minutes:seconds since the first task started. A pause between tasks is not recorded; a
-          pause during a task stops that task and is listed.
+          Times: clock time<span className="no-print">, and in brackets minutes:seconds since the first task started</span>. A pause
+          between tasks is not recorded; a pause during a task stops that task and is listed.
         </p>
       </div>
 
