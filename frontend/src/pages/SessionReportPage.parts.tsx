@@ -101,6 +101,13 @@ export function timelineSentences(report: SessionReport): TimelineSentence[] {
       out.push({ at: item.at, t_s: item.t_session_s, kind: 'event', text: eventText(item.label) });
     }
   }
+  // Tasks in time order (stable: a start stays before what happened at the same moment).
+  const ordered = out
+    .map((sentence, i) => ({ sentence, i, t: new Date(sentence.at).getTime() }))
+    .sort((a, b) => (a.sentence.kind === 'session' ? -1 : 0) - (b.sentence.kind === 'session' ? -1 : 0) || a.t - b.t || a.i - b.i)
+    .map(({ sentence }) => sentence);
+  // The session's end closes the list, at whatever time it was reported (a rig that
+  // uploads late, or a simulated session, can report its end before its last task's).
   const end = s.ended_at ?? s.interrupted_at;
   if (end) {
     const text =
@@ -111,13 +118,9 @@ export function timelineSentences(report: SessionReport): TimelineSentence[] {
           : s.status === 'interrupted'
             ? `Session interrupted: ${s.status_reason ?? 'the rig stopped reporting'}`
             : `Session ${s.status}`;
-    out.push({ at: end, t_s: since(end), kind: 'session', text });
+    ordered.push({ at: end, t_s: since(end), kind: 'session', text });
   }
-  // Oldest first (stable: a start stays before what happened at the same moment).
-  return out
-    .map((sentence, i) => ({ sentence, i, t: new Date(sentence.at).getTime() }))
-    .sort((a, b) => a.t - b.t || a.i - b.i)
-    .map(({ sentence }) => sentence);
+  return ordered;
 }
 
 /** Round "nice" tick step for a span (1, 2, 2.5, 5 × 10^k). */

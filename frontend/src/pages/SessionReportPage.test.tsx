@@ -135,13 +135,15 @@ describe('timelineSentences', () => {
 });
 
 describe('timelineSentences with phases', () => {
-  it('names the phase when there are several, and keeps the sentences in time order', () => {
+  it('names the phase when there are several; the session start opens and its end closes the list', () => {
     const r = makeReport();
     r.phases.push({ ...r.phases[0]!, phase_index: 1, name: 'Resisted', attempts: [] });
     r.session.ended_at = iso(100); // an end reported before the last tasks (a late upload)
     const texts = timelineSentences(r).map((s) => s.text);
     expect(texts).toContain('Resumed — Task 2 (attempt 2) of phase 1 started');
-    expect(texts.indexOf('Session completed')).toBe(texts.indexOf('Paused by the therapist — Task 2 of phase 1 stopped') + 1);
+    expect(texts[0]).toBe('Session started');
+    expect(texts[texts.length - 1]).toBe('Session completed');
+    expect(texts.indexOf('Task 3 of phase 1 started')).toBeGreaterThan(texts.indexOf('Task 1 of phase 1 started'));
   });
 });
 
