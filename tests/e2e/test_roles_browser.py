@@ -252,3 +252,75 @@ def test_a_reset_password_is_shown_once_and_the_user_must_replace_it(
     finally:
         admin_ctx.close()
         user_ctx.close()
+
+
+def test_the_person_training_does_not_see_another_persons_recorded_run(
+    browser: Any, live_stack: LiveStack, gateway_factory: Any, seeded: None
+) -> None:
+    """The rig runs a session of another subject record: the patient's view says so
+    calmly and shows neither the trace nor the score."""
+    import json
+
+    from websockets.sync.client import connect
+
+    from backend.db.models import Subject
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.schemas.sessions import SessionCreate
+    from backend.services.rigs import register_rig
+    from backend.services.sessions import create_session
+    from backend.services.users import create_user
+    from tests.conftest import TEST_SECRET
+
+    email, password = "pat.other@clinic.test", "pat-other-password"
+    engine = create_db_engine(live_stack.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            rom = {"rom_left_min_deg": -10, "rom_left_max_deg": 100,
+                   "rom_right_min_deg": -10, "rom_right_max_deg": 100}
+            mine = Subject(code="PT-ROLES-MINE", **rom)
+            other = Subject(code="PT-ROLES-OTHER", **rom)
+            session.add_all([mine, other])
+            session.flush()
+            create_user(session, email=email, password=password, role="subject",
+                        full_name="Pat Other", subject_code=mine.code)
+            rig, token = register_rig(session, TEST_SECRET, "rig-roles", None)
+            other_session = create_session(
+                session,
+                SessionCreate(subject_id=other.id, rig_id=rig.id, protocol_name="quick-demo"),
+                None,
+            ).id
+    finally:
+        engine.dispose()
+    gw = gateway_factory(backend_url=live_stack.url, rig_token=token)
+
+    context = _context(browser)
+    try:
+        page = context.new_page()
+        _sign_in(page, live_stack, email, password)
+        page.wait_for_url("**/train")
+        page.wait_for_selector("[data-testid=connection][data-state=open]")
+        assert page.get_by_test_id("other-training").count() == 0
+
+        # The therapist starts the other person's session on this rig.
+        with connect(gw.ws_url, origin=live_stack.url) as ws:  # type: ignore[arg-type]
+            ws.send(json.dumps({"type": "start_protocol", "session_id": other_session}))
+            deadline_msgs = 200
+            while deadline_msgs:
+                msg = json.loads(ws.recv(timeout=15))
+                deadline_msgs -= 1
+                protocol = msg.get("protocol") if msg.get("type") == "state" else None
+                if protocol and protocol.get("session_id") == other_session:
+                    break
+            assert deadline_msgs, "the gateway never ran the other session"
+        other_box = page.get_by_test_id("other-training")
+        other_box.wait_for(timeout=20_000)
+        assert other_box.inner_text() == (
+            "The rig is set up for another training. Please wait for your therapist."
+        )
+        assert not page.get_by_test_id("live-canvas").is_visible()
+        assert page.get_by_test_id("score").count() == 0
+        assert page.get_by_test_id("progress").inner_text() == "Please wait"
+        assert page.get_by_test_id("stop-button").is_visible()  # stopping stays possible
+        _shot(page, "12-patient-other-training")
+    finally:
+        context.close()

@@ -163,6 +163,7 @@ describe('TrainingPage', () => {
     const { receive, seen } = await setup('subject', 'mine');
     receive(stateMsg(recorded('someone-else')));
     expect((await screen.findByTestId('other-training')).textContent).toBe(OTHER_TRAINING_TEXT);
+    expect(screen.getByTestId('progress').textContent).toBe('Please wait');
     receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
     expect(screen.queryByTestId('score')).toBeNull();
     expect(screen.queryByTestId('task-running')?.closest('[hidden]')).toBeTruthy();

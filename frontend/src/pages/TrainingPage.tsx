@@ -226,7 +226,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           Duet
         </Link>
         <p className="training__progress" data-testid="progress">
-          {progress ?? (connected ? 'Ready' : 'Connecting to the rig…')}
+          {otherTraining ? 'Please wait' : progress ?? (connected ? 'Ready' : 'Connecting to the rig…')}
         </p>
         <p className="training__conn" data-testid="connection" data-state={snap.connection}>
           {linkStatusText(snap, { detail: false, rigName: isSim ? 'Simulator' : 'Rig connected' })}
