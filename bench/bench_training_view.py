@@ -88,8 +88,20 @@ def seed_patient(db: Any) -> None:
     user.subject_id = subject.id
 
 
+def start_from_the_console(page: Any, stack: Any) -> None:
+    """A subject-role login cannot start a run (the gateway takes that from staff only): the
+    therapist's side sends the same inline task (as the console does), the patient's view
+    shows it running."""
+    from websockets.sync.client import connect
+
+    page.wait_for_selector("[data-testid=connection][data-state=open]")
+    with connect(stack.gateway.ws_url, origin=stack.url) as ws:
+        ws.send(json.dumps({"type": "start_protocol", "spec": BENCH_SPEC}))
+    page.wait_for_selector("[data-testid=task-running]", timeout=60_000)
+    time.sleep(2.0)  # band and traces fill the history window
+
+
 def run_one(page: Any, seconds: float) -> dict[str, Any]:
-    start_live_task(page)
     observers = page.evaluate(OBSERVER_PROBE)
     figures = measure(page, seconds)
     loaf: list[dict[str, float]] = page.evaluate("() => window.__benchLoaf")
@@ -142,14 +154,11 @@ def main() -> int:
                     # A subject-role login lands on its training view by itself.
                     page.wait_for_function("() => location.pathname.startsWith('/train')",
                                            timeout=15_000)
-                    page.wait_for_selector("[data-testid=connection][data-state=open]")
+                    start_from_the_console(page, stack)
                 else:
                     sign_in(page, stack.url)
-                    page.goto(stack.url + "/train")
-                # The same inline task for both (the view's own ?spec=, kept beside any
-                # query the landing put there).
-                url = page.url
-                page.goto(url + ("&" if "?" in url else "?") + spec_query(BENCH_SPEC)[1:])
+                    page.goto(stack.url + "/train" + spec_query(BENCH_SPEC))
+                    start_live_task(page)
                 results[who] = run_one(page, args.seconds)
             except Exception as exc:  # a bench reports; it does not stop at one view
                 notes[who] = f"not measured: {type(exc).__name__}: {str(exc).splitlines()[0]}"
