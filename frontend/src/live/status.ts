@@ -124,7 +124,7 @@ export function patientFaultText(fault: FaultInfo | null, rigState: RigLifecycle
   if (fault.code === 'estop') {
     return 'Stopped, as asked. The handles are free. Please rest your arms; your therapist will carry on with you.';
   }
-  return 'The machine has paused to keep you safe. The handles are free. Please rest your arms; your therapist will help you carry on.';
+  return 'The rig stopped to keep you safe. The handles are free. Please rest your arms; your therapist will restart it.';
 }
 
 /**

@@ -100,7 +100,7 @@ describe('fault words', () => {
   it('gives the person training calm words without codes or numbers', () => {
     const lost = patientFaultText(WATCHDOG, 'disconnected');
     expect(lost).toMatch(/lost its connection/);
-    expect(patientFaultText(WATCHDOG, 'active')).toMatch(/paused to keep you safe/);
+    expect(patientFaultText(WATCHDOG, 'active')).toMatch(/^The rig stopped to keep you safe\. .*your therapist will restart it\.$/);
     expect(patientFaultText({ ...WATCHDOG, code: 'estop', reason: 'e-stop (ui button)' }, 'active')).toMatch(/Stopped, as asked/);
     expect(patientFaultText(null, 'active')).toBeNull();
     for (const text of [lost, patientFaultText(WATCHDOG, 'active')]) {
