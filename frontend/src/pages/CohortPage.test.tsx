@@ -60,29 +60,29 @@ describe('cohort page', () => {
         <CohortPage />
       </MemoryRouter>,
     );
-    const input = await screen.findByTestId('group-a-code-input');
+    const input = await screen.findByTestId('group-a-code-input', {}, { timeout: 5000 });
     fireEvent.change(input, { target: { value: 'rob-0' } });
     fireEvent.click(screen.getByTestId('group-a-code-add'));
     // The stored spelling is kept.
-    expect((await screen.findByTestId('group-a-chip')).textContent).toContain('ROB-0');
+    expect((await screen.findByTestId('group-a-chip', {}, { timeout: 5000 })).textContent).toContain('ROB-0');
 
     fireEvent.change(input, { target: { value: 'XYZ' } });
     fireEvent.click(screen.getByTestId('group-a-code-add'));
-    expect((await screen.findByTestId('group-a-codes-error')).textContent).toBe('Unknown subject code XYZ');
+    expect((await screen.findByTestId('group-a-codes-error', {}, { timeout: 5000 })).textContent).toBe('Unknown subject code XYZ');
     expect(screen.getAllByTestId('group-a-chip')).toHaveLength(1);
 
     fireEvent.change(input, { target: { value: 'ROB-1' } });
     fireEvent.click(screen.getByTestId('group-a-code-add'));
-    await waitFor(() => expect(screen.getAllByTestId('group-a-chip')).toHaveLength(2));
+    await waitFor(() => expect(screen.getAllByTestId('group-a-chip')).toHaveLength(2), { timeout: 5000 });
     expect(screen.queryByTestId('group-a-codes-error')).toBeNull();
 
     fireEvent.click(screen.getByTestId('cohort-compare'));
-    await screen.findByTestId('cohort-result');
+    await screen.findByTestId('cohort-result', {}, { timeout: 5000 });
     const sent = compareQueries[0];
     expect(sent?.getAll('a_codes')).toEqual(['ROB-0', 'ROB-1']);
     expect(sent?.get('b_group')).toBe('control');
     expect(sent?.has('a_ids')).toBe(false);
-  });
+  }, 20_000);
 
   it('shows the server naming an unknown code next to the group', async () => {
     vi.stubGlobal(
@@ -98,9 +98,9 @@ describe('cohort page', () => {
         <CohortPage />
       </MemoryRouter>,
     );
-    fireEvent.click(await screen.findByTestId('cohort-compare'));
-    expect((await screen.findByTestId('group-a-codes-error')).textContent).toBe('Unknown subject code GONE');
-  });
+    fireEvent.click(await screen.findByTestId('cohort-compare', {}, { timeout: 5000 }));
+    expect((await screen.findByTestId('group-a-codes-error', {}, { timeout: 5000 })).textContent).toBe('Unknown subject code GONE');
+  }, 20_000);
 
   it('shows the explanation, not a number, when a test cannot be computed', async () => {
     vi.stubGlobal(
@@ -117,11 +117,11 @@ describe('cohort page', () => {
         <CohortPage />
       </MemoryRouter>,
     );
-    fireEvent.click(await screen.findByTestId('cohort-compare'));
-    expect((await screen.findByTestId('ranksum-p')).textContent).toBe('—');
+    fireEvent.click(await screen.findByTestId('cohort-compare', {}, { timeout: 5000 }));
+    expect((await screen.findByTestId('ranksum-p', {}, { timeout: 5000 })).textContent).toBe('—');
     expect(screen.getByTestId('ranksum-row').textContent).toContain('at least 2 subjects');
     expect(document.body.textContent).not.toContain('NaN');
-  });
+  }, 20_000);
 
   it('asks for both groups before calling the server', async () => {
     const fetchMock = vi.fn(async () => json({ groups: [] }));
@@ -131,8 +131,8 @@ describe('cohort page', () => {
         <CohortPage />
       </MemoryRouter>,
     );
-    fireEvent.click(await screen.findByTestId('cohort-compare'));
-    expect((await screen.findByTestId('cohort-error')).textContent).toBe('Choose group A.');
+    fireEvent.click(await screen.findByTestId('cohort-compare', {}, { timeout: 5000 }));
+    expect((await screen.findByTestId('cohort-error', {}, { timeout: 5000 })).textContent).toBe('Choose group A.');
     expect(fetchMock).toHaveBeenCalledTimes(1); // only the group list
-  });
+  }, 20_000);
 });

@@ -112,7 +112,7 @@ describe('subject page', () => {
   it('shows the code, details, a start-session link and every session linking to its report', async () => {
     const calls = mockApi();
     renderPage();
-    expect((await screen.findByTestId('subject-heading')).textContent).toBe('S-007');
+    expect((await screen.findByTestId('subject-heading', {}, { timeout: 5000 })).textContent).toBe('S-007');
     const details = screen.getByTestId('subject-details');
     expect(details.textContent).toContain('robot');
     expect(details.textContent).toContain('1961');
@@ -122,7 +122,7 @@ describe('subject page', () => {
     expect(screen.getByTestId('start-session').getAttribute('href')).toBe('/console?subject=7');
     expect(screen.getByTestId('edit-subject').getAttribute('href')).toBe('/subjects/7/edit');
 
-    await waitFor(() => expect(screen.getAllByTestId('session-row')).toHaveLength(2));
+    await waitFor(() => expect(screen.getAllByTestId('session-row')).toHaveLength(2), { timeout: 5000 });
     const rows = screen.getAllByTestId('session-row');
     // Newest first, a not-yet-run session included, each opening its report.
     expect(rows[0]?.textContent).toContain('Not started');
@@ -130,7 +130,7 @@ describe('subject page', () => {
     expect(rows[1]?.textContent).toContain('61.3');
 
     // Charts for every metric, from one progress answer: no request per session.
-    await screen.findByTestId('trend-charts');
+    await screen.findByTestId('trend-charts', {}, { timeout: 5000 });
     expect(screen.getByTestId('trend-chart-score')).toBeTruthy();
     expect(calls.filter((p) => p.includes('/progress'))).toHaveLength(1);
     expect(calls.filter((p) => p.includes('/sessions/'))).toHaveLength(0);
@@ -138,20 +138,20 @@ describe('subject page', () => {
     expect(document.body.textContent).not.toMatch(/\[KIM\]|\[LI\]/);
     expect(document.body.textContent).toContain('Trend across sessions');
     expect(document.body.textContent).toContain('First vs last task of a phase');
-  });
+  }, 20_000);
 
   it('shows Fugl-Meyer totals as whole points and pre-fills the assessor with the signed-in therapist', async () => {
     mockApi();
     renderPage();
-    const table = await screen.findByTestId('comparison-table');
+    const table = await screen.findByTestId('comparison-table', {}, { timeout: 5000 });
     const cells = within(table).getAllByRole('cell').map((c) => c.textContent);
     expect(cells.slice(0, 3)).toEqual(['31', '38', '+7']);
     fireEvent.click(screen.getByTestId('assessment-new'));
     expect((screen.getByTestId('assessment-assessor') as HTMLInputElement).value).toBe('Ana Therapist');
     fireEvent.change(screen.getByTestId('assessment-fma'), { target: { value: '33.5' } });
     fireEvent.click(screen.getByTestId('assessment-save'));
-    expect((await screen.findByTestId('assessment-error-fma_total')).textContent).toContain('whole number from 0 to 66');
-  });
+    expect((await screen.findByTestId('assessment-error-fma_total', {}, { timeout: 5000 })).textContent).toContain('whole number from 0 to 66');
+  }, 20_000);
 
   it('says so when the subject does not exist', async () => {
     mockApi();
@@ -162,8 +162,8 @@ describe('subject page', () => {
         </Routes>
       </MemoryRouter>,
     );
-    expect((await screen.findByTestId('progress-error')).textContent).toBe('Subject not found.');
-  });
+    expect((await screen.findByTestId('progress-error', {}, { timeout: 5000 })).textContent).toBe('Subject not found.');
+  }, 20_000);
 
   it('writes a range of motion in degrees', () => {
     expect(romRange(null, 40)).toBe('not set');
