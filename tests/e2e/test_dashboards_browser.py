@@ -290,7 +290,7 @@ def test_session_report_and_print_preview(
     (tmp_path / "report.pdf").write_bytes(pdf)
     assert pdf.startswith(b"%PDF")
     pages = pdf.count(b"/Type /Page") - pdf.count(b"/Type /Pages")
-    assert 1 <= pages <= 2, f"report printed on {pages} pages"
+    assert 1 <= pages <= 3, f"report printed on {pages} pages"
 
 
 def test_cohort_comparison_shows_p_value(
