@@ -24,6 +24,10 @@ describe('axis ranges', () => {
     expect(axisRange(67.5, 70, 'score')).toEqual([0, 100]);
     expect(axisRange(null, null, 'score')).toEqual([0, 100]);
   });
+  it('keeps the efficiency index on its 0–1 scale', () => {
+    expect(axisKind('efficiency_index')).toBe('fraction');
+    expect(axisRange(0.48, 0.52, 'fraction')).toEqual([0, 1]);
+  });
   it('starts error measures and ranges of motion at zero, above the largest value', () => {
     expect(axisKind('theta_bar_deg')).toBe('from-zero');
     expect(axisKind('omega_sd_dps')).toBe('from-zero');

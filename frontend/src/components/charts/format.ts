@@ -40,11 +40,12 @@ export const COLOURS = ['#0a4f9e', '#b35900', '#007a5e', '#8e3a80', '#5f6b7a'];
  * scale (a 2-point change must not fill the plot), a non-negative quantity
  * (an error, a range of motion) starts at 0, anything else gets padding.
  */
-export type AxisKind = 'score' | 'from-zero' | 'free';
+export type AxisKind = 'score' | 'fraction' | 'from-zero' | 'free';
 
 export function axisKind(metricKey: string): AxisKind {
   if (metricKey === 'score') return 'score';
-  if (metricKey.endsWith('_deg') || metricKey.endsWith('_dps') || metricKey === 'efficiency_index') return 'from-zero';
+  if (metricKey === 'efficiency_index') return 'fraction';
+  if (metricKey.endsWith('_deg') || metricKey.endsWith('_dps')) return 'from-zero';
   return 'free';
 }
 
@@ -58,7 +59,8 @@ function niceStep(span: number): number {
 
 /**
  * The y range [min, max] for data between dataMin and dataMax (null when there
- * is no data). Score: 0–100, widened only if a value falls outside. From zero:
+ * is no data). Score: 0–100, widened only if a value falls outside; fraction:
+ * 0–1 likewise. From zero:
  * 0 to a round number above the largest value (negative data extends below 0).
  * Free: the data range padded to round numbers. Never an empty range.
  */
@@ -68,6 +70,10 @@ export function axisRange(dataMin: number | null | undefined, dataMax: number | 
     const lo = finite(dataMin) ? Math.min(0, Math.floor(dataMin)) : 0;
     const hi = finite(dataMax) ? Math.max(100, Math.ceil(dataMax)) : 100;
     return [lo, hi];
+  }
+  if (kind === 'fraction') {
+    // A 0–1 index (the efficiency index): its whole scale, widened only by values outside it.
+    return [finite(dataMin) ? Math.min(0, dataMin) : 0, finite(dataMax) ? Math.max(1, dataMax) : 1];
   }
   if (!finite(dataMin) || !finite(dataMax)) return [0, 1];
   let lo = Math.min(dataMin, dataMax);
