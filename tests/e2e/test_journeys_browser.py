@@ -309,6 +309,20 @@ def steer(page: Any, target_deg: float, tolerance_deg: float = 1.5) -> None:
     raise AssertionError(f"the handle did not reach {target_deg}° (at {theta}°)")
 
 
+def wait_session_completed(page: Any, stack: RunStack, session_id: str) -> None:
+    import time
+
+    deadline = time.monotonic() + 60
+    status = None
+    while time.monotonic() < deadline:
+        report = page.request.get(f"{stack.url}/api/v1/sessions/{session_id}/report")
+        status = report.json()["session"]["status"] if report.ok else report.status
+        if status == "completed":
+            return
+        page.wait_for_timeout(500)
+    raise AssertionError(f"session {session_id} not completed in the backend: {status}")
+
+
 def protocol_status(page: Any) -> str:
     return str(page.get_by_test_id("protocol-status").inner_text())
 
@@ -408,6 +422,10 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     therapist.get_by_test_id("console-report-link").click()
     therapist.get_by_test_id("session-report").wait_for()
     session_id = therapist.url.split("/sessions/")[1].split("/")[0]
+    # The gateway closes the session in the backend just after its protocol ends: wait for
+    # that (polling the report's API), then show the report as filed.
+    wait_session_completed(therapist, stack, session_id)
+    therapist.reload()
     therapist.get_by_test_id("attempt-row").first.wait_for()
     # Every recorded attempt's printed trajectory has loaded.
     therapist.wait_for_function(
