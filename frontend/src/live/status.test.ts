@@ -44,6 +44,8 @@ describe('status words', () => {
     expect(progressText(base.protocol)).toBeNull();
     const p = withProtocol({ status: 'running', task_index: 1, task_count: 7, phase_index: 0, phase_count: 2, attempt: 2 }).protocol;
     expect(progressText(p)).toBe('Task 2 of 7 · phase 1 of 2 · attempt 2');
+    expect(progressText({ ...p, step: 'practice', task_index: 0, attempt: 1 })).toBe('Practice run · phase 1 of 2');
+    expect(progressText({ ...p, step: 'practice', task_index: 0, attempt: 2 })).toBe('Practice run · phase 1 of 2 · attempt 2');
   });
 
   it('picks the screen from state (fault first)', () => {

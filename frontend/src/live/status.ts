@@ -8,7 +8,9 @@ export function activeTerminal(direction: Direction | null | undefined): 1 | 2 {
 
 export function progressText(p: ProtocolStatus | undefined | null): string | null {
   if (!p || p.status === 'idle' || p.task_count === 0 || p.task_index === null) return null;
-  const parts = [`Task ${p.task_index + 1} of ${p.task_count}`];
+  // A practice run is not one of the counted tasks: naming it "Task 1 of 2"
+  // beside the "Practice run" card contradicted the screen (issue 13).
+  const parts = [p.step === 'practice' ? 'Practice run' : `Task ${p.task_index + 1} of ${p.task_count}`];
   if (p.phase_count > 1 && p.phase_index !== null) parts.push(`phase ${p.phase_index + 1} of ${p.phase_count}`);
   if (p.attempt > 1) parts.push(`attempt ${p.attempt}`);
   return parts.join(' · ');

@@ -191,6 +191,9 @@ describe('SessionReportPage', () => {
     expect(screen.getByTestId('export-zip')).toBeTruthy();
     const rows = screen.getAllByTestId('attempt-row');
     expect(rows).toHaveLength(5);
+    // A stopped attempt is not graded: "—", not the score of its partial trace.
+    expect(within(rows[2]!).getByTestId('attempt-score').textContent).toBe('—');
+    expect(within(rows[1]!).getByTestId('attempt-score').textContent).toBe('80.0');
     const link = within(rows[1]!).getByTestId('samples-csv');
     expect(link.getAttribute('href')).toBe('/api/v1/tasks/t1/samples.csv');
     // Labels are words first with the symbol second; no paper citations in headings.

@@ -311,7 +311,11 @@ export function SessionReportPage() {
                       <span className="note">{t.metrics_error ?? 'not scored'}</span>
                     )}
                   </td>
-                  <td className="num">{fmt(t.metrics.score, 1)}</td>
+                  {/* A stopped attempt's score would grade a partial trace; the other
+                      measures stay, as a record of what happened before the stop. */}
+                  <td className="num" data-testid="attempt-score">
+                    {t.status === 'aborted' ? <span title="Stopped early: not scored">—</span> : fmt(t.metrics.score, 1)}
+                  </td>
                   <td className="num">{fmt(t.metrics.theta_bar_deg)}</td>
                   <td className="num">{fmt(t.metrics.theta_sd_deg)}</td>
                   <td className="num">{fmt(t.metrics.omega_sd_dps)}</td>
