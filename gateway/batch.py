@@ -172,7 +172,11 @@ async def run_batch(
         engine.open()
         engine.start(realtime=not fast)
         try:
-            await client.report_status(assignment["session_id"], "running")
+            # The session's start and end follow the tasks' clock (simulated in a
+            # fast run), so the report never ends it before its last task.
+            await client.report_status(
+                assignment["session_id"], "running", at=clock() if clock else None
+            )
             outcome = await runner.run(spec, assignment["session_id"])
         finally:
             engine.close()
@@ -181,7 +185,9 @@ async def run_batch(
                 break
             await asyncio.sleep(0.5)
         await client.report_status(
-            assignment["session_id"], "completed" if outcome == "finished" else "aborted"
+            assignment["session_id"],
+            "completed" if outcome == "finished" else "aborted",
+            at=clock() if clock else None,
         )
         status = outbox.status()
         return {

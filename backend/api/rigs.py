@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from datetime import timedelta
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, Request, status
@@ -158,14 +159,19 @@ def report_session_status(
     rig: CurrentRig,
     session: SessionDep,
     clock: ClockDep,
+    settings: SettingsDep,
 ) -> SessionOut:
     training_session = sessions.get_session(session, session_id)
     if training_session.rig_id != rig.id:
         raise FieldValidationError(
             "This session belongs to another rig", fields={"session_id": "assigned to another rig"}
         )
+    now = clock()
+    when = sessions.reported_time(
+        training_session, body.at, now, timedelta(seconds=settings.upload_clock_skew_s)
+    )
     sessions.set_status(
-        session, training_session, body.status, clock(), actor_id=None, reason=body.reason
+        session, training_session, body.status, when, actor_id=None, reason=body.reason
     )
     return SessionOut.model_validate(training_session)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
 
 from backend.schemas.common import Id, StrictModel
 from training.schemas import ProtocolSpec
@@ -258,6 +258,17 @@ class RigSessionCreate(StrictModel):
 class SessionStatusIn(StrictModel):
     status: Literal["running", "paused", "completed", "aborted", "interrupted"]
     reason: str | None = Field(default=None, max_length=500)
+    #: The rig's time of the change. A fast simulated run stamps its tasks in
+    #: simulated time, so its start and end must follow the same clock or the
+    #: report would end the session before its last task (issue 13 item 9).
+    at: AwareDatetime | None = Field(
+        default=None,
+        description=(
+            "When the rig saw the change (UTC, with offset); omitted: when the backend "
+            "receives the report. Must lie between the session's creation and now, each "
+            "widened by DUET_UPLOAD_CLOCK_SKEW_S."
+        ),
+    )
 
 
 class TaskUploadResult(BaseModel):

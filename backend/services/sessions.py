@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import uuid
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import NoReturn
 
 from sqlalchemy.orm import Session
@@ -205,6 +205,33 @@ def get_session(session: Session, session_id: str) -> TrainingSession:
     if found is None:
         raise NotFound(f"Session {session_id} not found")
     return found
+
+
+def reported_time(
+    training_session: TrainingSession, at: datetime | None, now: datetime, skew: timedelta
+) -> datetime:
+    """The time a rig gives for a status change, or ``now`` when it gives none.
+
+    Held to the same window as an uploaded task's ``started_at``: from the
+    session's creation to now, each widened by the clock skew, so a rig's clock
+    cannot date a session into another year.
+    """
+    if at is None:
+        return now
+    earliest = training_session.created_at - skew
+    latest = now + skew
+    if not earliest <= at <= latest:
+        raise FieldValidationError(
+            f"at {at.isoformat()} is outside the session's lifetime",
+            fields={
+                "at": (
+                    f"must lie between {earliest.isoformat()} (session created, less "
+                    f"{skew.total_seconds():g} s clock skew) and {latest.isoformat()} (now, "
+                    "plus the skew)"
+                )
+            },
+        )
+    return at
 
 
 def set_status(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Any
 
 import httpx
@@ -100,10 +101,19 @@ class BackendClient:
         result: dict[str, Any] = response.json()
         return result
 
-    async def report_status(self, session_id: str, status: str, reason: str | None = None) -> None:
-        response = await self._client.post(
-            f"/rig/sessions/{session_id}/status", json={"status": status, "reason": reason}
-        )
+    async def report_status(
+        self,
+        session_id: str,
+        status: str,
+        reason: str | None = None,
+        *,
+        at: datetime | None = None,
+    ) -> None:
+        """``at``: the rig's time of the change (a fast run's simulated clock); None: now."""
+        body: dict[str, str | None] = {"status": status, "reason": reason}
+        if at is not None:
+            body["at"] = at.isoformat()
+        response = await self._client.post(f"/rig/sessions/{session_id}/status", json=body)
         if response.status_code not in (200, 409):
             response.raise_for_status()
 

@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from datetime import datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -387,6 +388,40 @@ def test_status_reports_follow_the_lifecycle(
     assert done.json()["ended_at"] is not None
     assert client.post(url, json={"status": "completed"}, headers=rig_headers).status_code == 200
     assert client.post(url, json={"status": "running"}, headers=rig_headers).status_code == 409
+
+
+def test_status_report_may_carry_the_rigs_time_within_the_sessions_lifetime(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    scheduled: dict[str, Any],
+) -> None:
+    """A fast simulated run reports its start and end on its simulated clock (issue 13
+    item 9), so the session never ends before its last task; a time outside the
+    session's lifetime is refused, naming the field, and changes nothing."""
+    url = f"/api/v1/rig/sessions/{scheduled['id']}/status"
+    created = datetime.fromisoformat(scheduled["created_at"])
+    start, end = created + timedelta(seconds=1), created + timedelta(seconds=95)
+    running = client.post(
+        url, json={"status": "running", "at": start.isoformat()}, headers=rig_headers
+    )
+    assert running.status_code == 200, running.text
+    assert datetime.fromisoformat(running.json()["started_at"]) == start
+    for bad in (created - timedelta(days=1), created + timedelta(days=365)):
+        refused = client.post(
+            url, json={"status": "completed", "at": bad.isoformat()}, headers=rig_headers
+        )
+        assert refused.status_code == 422, refused.text
+        assert "at" in refused.json()["error"]["fields"]
+    naive = client.post(
+        url, json={"status": "completed", "at": "2026-06-01T09:00:00"}, headers=rig_headers
+    )
+    assert naive.status_code == 422
+    done = client.post(
+        url, json={"status": "completed", "at": end.isoformat()}, headers=rig_headers
+    )
+    assert done.status_code == 200, done.text
+    assert done.json()["status"] == "completed"
+    assert datetime.fromisoformat(done.json()["ended_at"]) == end
 
 
 def test_data_dictionary_doc_matches_generator() -> None:

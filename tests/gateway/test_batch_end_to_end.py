@@ -162,6 +162,14 @@ async def test_fast_batch_timeline_follows_simulated_time_without_overlap(
         # span well over a minute of session time, however fast the run was.
         last_end = starts[-1] + timedelta(seconds=stored[-1]["duration_s"])
         assert (last_end - starts[0]).total_seconds() >= 60.0
+        # The session's own start and end follow the same simulated clock: it
+        # starts before its first task and ends after its last (it used to end
+        # on the wall clock, a minute before its last task in the report).
+        session_start = datetime.fromisoformat(session["started_at"])
+        session_end = datetime.fromisoformat(session["ended_at"])
+        assert session_start <= starts[0] and session_end >= last_end, (
+            session_start, starts[0], last_end, session_end
+        )
 
         report = httpx.get(
             f"{backend.url}/api/v1/sessions/{summary['session_id']}/report", headers=headers

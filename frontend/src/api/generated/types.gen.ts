@@ -506,6 +506,10 @@ export type ErrorDetail = {
         [key: string]: string;
     };
     /**
+     * Issues
+     */
+    issues?: Array<ErrorIssue> | null;
+    /**
      * Message
      */
     message: string;
@@ -513,6 +517,34 @@ export type ErrorDetail = {
      * Status
      */
     status: number;
+};
+
+/**
+ * ErrorIssue
+ *
+ * One invalid field, machine-readable, so a client can word it in its own language.
+ */
+export type ErrorIssue = {
+    /**
+     * Field
+     *
+     * Dotted path of the field, e.g. height_cm or measures.0.value
+     */
+    field: string;
+    /**
+     * Limits
+     *
+     * The bounds that applied, e.g. {'le': 250}; never a pattern
+     */
+    limits?: {
+        [key: string]: number | string;
+    };
+    /**
+     * Type
+     *
+     * The kind of problem, e.g. less_than_equal, missing
+     */
+    type: string;
 };
 
 /**
@@ -1806,6 +1838,12 @@ export type SessionReport = {
  * SessionStatusIn
  */
 export type SessionStatusIn = {
+    /**
+     * At
+     *
+     * When the rig saw the change (UTC, with offset); omitted: when the backend receives the report. Must lie between the session's creation and now, each widened by DUET_UPLOAD_CLOCK_SKEW_S.
+     */
+    at?: string | null;
     /**
      * Reason
      */
