@@ -19,6 +19,7 @@ __all__ = [
     "INT32_MAX",
     "ErrorBody",
     "ErrorDetail",
+    "ErrorIssue",
     "Id",
     "NulFreeModel",
     "Page",
@@ -90,11 +91,23 @@ class StrictModel(NulFreeModel):
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
 
 
+class ErrorIssue(BaseModel):
+    """One invalid field, machine-readable, so a client can word it in its own language."""
+
+    field: str = Field(description="Dotted path of the field, e.g. height_cm or measures.0.value")
+    type: str = Field(description="The kind of problem, e.g. less_than_equal, missing")
+    limits: dict[str, float | str] = Field(
+        default={}, description="The bounds that applied, e.g. {'le': 250}; never a pattern"
+    )
+
+
 class ErrorDetail(BaseModel):
     status: int
     code: str
     message: str
     fields: dict[str, str] = {}
+    #: Request validation errors (422) only: one entry per field in ``fields``.
+    issues: list[ErrorIssue] | None = None
 
 
 class ErrorBody(BaseModel):
