@@ -220,10 +220,10 @@ def test_subject_page_from_the_list(
     assert page.get_by_test_id("assessment-assessor").input_value() == "Test Therapist"
     page.get_by_test_id("assessment-fma").fill("70")
     page.get_by_test_id("assessment-save").click()
-    assert "0 to 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
+    assert "between 0 and 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
     page.get_by_test_id("assessment-fma").fill("33.5")
     page.get_by_test_id("assessment-save").click()
-    assert "whole number" in page.get_by_test_id("assessment-error-fma_total").inner_text()
+    assert "whole number from 0 to 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
     page.get_by_test_id("assessment-fma").fill("33")
     page.get_by_test_id("assessment-save").click()
     page.get_by_test_id("assessment-list").wait_for()

@@ -103,7 +103,7 @@ describe('the field catalog: each kind of constraint → one sentence', () => {
     ['year_of_birth', { kind: 'too_large' }, `Year of birth must be between 1900 and ${YEAR}`],
     ['year_of_birth', { kind: 'not_whole' }, 'Year of birth must be a whole year, for example 1968'],
     ['fma_total', { kind: 'too_large', limit: 66 }, 'Fugl-Meyer total must be between 0 and 66\u00a0points'],
-    ['fma_total', { kind: 'not_whole' }, 'Fugl-Meyer total must be a whole number'],
+    ['fma_total', { kind: 'not_whole' }, 'Fugl-Meyer total must be a whole number from 0 to 66\u00a0points'],
     ['height_cm', { kind: 'not_a_number' }, 'Height must be a number (in cm)'],
     ['code', { kind: 'pattern' }, "Code may use letters, digits, '-' and '_' (up to 32 characters)"],
     ['code', { kind: 'required' }, 'Code is required'],

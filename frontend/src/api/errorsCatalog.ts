@@ -145,7 +145,12 @@ export function sentenceFor(field: string, problem: Problem): string {
     case 'not_a_number':
       return `${label} must be a number${unit ? ` (in ${unit === '°' ? 'degrees' : unit})` : ''}`;
     case 'not_whole':
-      return field === 'year_of_birth' ? `${label} must be a whole year, for example 1968` : `${label} must be a whole number`;
+      if (field === 'year_of_birth') return `${label} must be a whole year, for example 1968`;
+      // A bounded count says its range too: "a whole number from 0 to 66 points".
+      if (spec.between && spec.min !== undefined && max !== undefined) {
+        return `${label} must be a whole number from ${amount(spec.min)} to ${amount(max, unit)}`;
+      }
+      return `${label} must be a whole number`;
     case 'too_small':
     case 'too_large': {
       if (spec.between && spec.min !== undefined && max !== undefined) {

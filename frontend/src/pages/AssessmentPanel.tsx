@@ -1,6 +1,7 @@
 import { useEffect, useState } from 'react';
 
 import { call, createAssessment, listAssessments, type AssessmentCreate, type AssessmentList } from '../api/client';
+import { checkValue, sentenceFor } from '../api/errorsCatalog';
 import { useOptionalUser } from '../auth';
 import { fmt, fmtDate, fmtSigned } from '../components/charts/format';
 import { Term } from '../components/Term';
@@ -202,18 +203,19 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
 
   async function submit() {
     const local: Record<string, string> = {};
+    // The field catalog's checks: the same sentences the server's 422 issues become.
     const fmaValue = fma.trim() === '' ? null : Number(fma);
-    if (fmaValue !== null && !(Number.isInteger(fmaValue) && fmaValue >= 0 && fmaValue <= 66)) {
-      local.fma_total = 'Fugl-Meyer UE total must be a whole number from 0 to 66';
-    }
+    const fmaProblem = checkValue('fma_total', fma);
+    if (fmaProblem) local.fma_total = fmaProblem;
     const romBody: Record<string, number | null> = {};
     for (const f of ROM_FIELDS) {
       const raw = (rom[f] ?? '').trim();
       romBody[f] = raw === '' ? null : Number(raw);
-      if (raw !== '' && !Number.isFinite(romBody[f])) local[f] = `${ROM_LABELS[f].replace(' (°)', '')} must be a number of degrees`;
+      const romProblem = checkValue(f, raw);
+      if (romProblem) local[f] = romProblem;
     }
     measures.forEach((m, i) => {
-      if (m.value.trim() === '' || !Number.isFinite(Number(m.value))) local[`measures.${i}.value`] = `Value of ${m.name.trim() || 'the measure'} must be a number`;
+      if (m.value.trim() === '' || !Number.isFinite(Number(m.value))) local[`measures.${i}.value`] = sentenceFor(`measures.${i}.value`, { kind: 'not_a_number' });
     });
     if (Object.keys(local).length) {
       setErrors(local);
