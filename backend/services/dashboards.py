@@ -25,8 +25,6 @@ Definitions (our choices where SPEC leaves them open):
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections import defaultdict
 from collections.abc import Callable, Sequence
@@ -62,6 +60,7 @@ from backend.schemas.dashboards import (
     TimelineItem,
     Trend,
 )
+from backend.services.csv_cells import csv_text
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 from backend.services.views import session_out, task_out
@@ -799,43 +798,42 @@ def cohort_comparison(
 
 
 def cohort_csv(result: CohortComparison) -> str:
-    """The per-subject table, one row per subject (group, code, sessions, values)."""
-    buffer = io.StringIO()
-    writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(
+    """The per-subject table, one row per subject (group, code, sessions, values); text cells
+    through backend/services/csv_cells.py (a group label like ``=1+1`` is written ``'=1+1``),
+    numbers as numbers (a negative change stays ``-1.5``)."""
+    header = [
+        "group",
+        "group_label",
+        "subject_id",
+        "code",
+        "metric",
+        "n_sessions",
+        "first",
+        "last",
+        "change",
+        "slope_per_session",
+        "improvement_pct",
+        "basis",
+        "value",
+        "note",
+    ]
+    rows = (
         [
-            "group",
-            "group_label",
-            "subject_id",
-            "code",
-            "metric",
-            "n_sessions",
-            "first",
-            "last",
-            "change",
-            "slope_per_session",
-            "improvement_pct",
-            "basis",
-            "value",
-            "note",
+            r.group,
+            r.group_label,
+            r.subject_id,
+            r.code,
+            result.metric,
+            r.n_sessions,
+            r.first,
+            r.last,
+            r.change,
+            r.slope,
+            r.improvement_pct,
+            result.basis,
+            r.value,
+            r.note,
         ]
+        for r in result.subjects
     )
-    for r in result.subjects:
-        writer.writerow(
-            [
-                r.group,
-                r.group_label or "",
-                r.subject_id,
-                r.code,
-                result.metric,
-                r.n_sessions,
-                *(
-                    "" if v is None else repr(v)
-                    for v in (r.first, r.last, r.change, r.slope, r.improvement_pct)
-                ),
-                result.basis,
-                "" if r.value is None else repr(r.value),
-                r.note or "",
-            ]
-        )
-    return buffer.getvalue()
+    return csv_text(header, rows)

@@ -15,7 +15,6 @@ block writes; a client that stops reading holds nothing in the database).
 
 from __future__ import annotations
 
-import csv
 import io
 import json
 import zipfile
@@ -34,6 +33,7 @@ from backend.db.models import Subject, TaskAttempt, TrainingSession
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.recordings.parquet import TaskRecording, export_table, parse_recording
 from backend.services.assessments import assessments_json
+from backend.services.csv_cells import csv_text, dict_csv_text
 from backend.services.data_dictionary import (
     METRIC_COLUMNS,
     SESSION_COLUMNS,
@@ -100,8 +100,9 @@ def downsample_columns(
 def samples_csv_chunks(recording: TaskRecording) -> Iterator[bytes]:
     """The task's samples as CSV, in chunks (Arrow's C++ writer: shortest round-trip floats)."""
     columns = export_table(recording)
-    names = list(columns)
-    yield (",".join(names) + "\n").encode()
+    # Every column is float64 (Arrow writes numbers only); the header is text, so it takes
+    # the same cell rule as every other CSV (backend/services/csv_cells.py).
+    yield csv_text(list(columns), []).encode()
     table = pa.table({name: pa.array(values) for name, values in columns.items()})
     options = pacsv.WriteOptions(include_header=False, batch_size=_CSV_CHUNK_ROWS)
     for start in range(0, table.num_rows, _CSV_CHUNK_ROWS):
@@ -232,14 +233,9 @@ def subject_metrics_table(session: Session, subject_id: int) -> tuple[Subject, M
 
 
 def metrics_csv(table: MetricsTable) -> str:
-    """The metrics table as CSV (a missing value is an empty field)."""
-    header = [name for name, _ in table.columns]
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=header, lineterminator="\n")
-    writer.writeheader()
-    for row in table.rows:
-        writer.writerow({k: ("" if v is None else v) for k, v in row.items()})
-    return buffer.getvalue()
+    """The metrics table as CSV (a missing value is an empty field; text that a spreadsheet
+    would run as a formula starts with a quote: backend/services/csv_cells.py)."""
+    return dict_csv_text([name for name, _ in table.columns], table.rows)
 
 
 #: Arrow types of the metrics table's non-float columns (the rest are float64).
