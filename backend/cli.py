@@ -68,7 +68,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         flush=True,
     )
     # The access log without a line per successful rig heartbeat (backend.access_log).
+    # proxy_headers=False always: uvicorn would otherwise believe X-Forwarded-For from
+    # its forwarded_allow_ips (127.0.0.1 by default). The backend reads that header
+    # itself, only from DUET_TRUSTED_PROXIES (backend.auth.throttle.client_address).
     uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False,
+                server_header=False,
                 log_config=uvicorn_log_config())
     return 0
 

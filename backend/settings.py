@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ipaddress
 from functools import lru_cache
 from pathlib import Path
 from typing import Literal
@@ -10,6 +11,8 @@ from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
+
+IPNetwork = ipaddress.IPv4Network | ipaddress.IPv6Network
 
 __all__ = ["DEFAULT_SECRET_KEY", "PROJECT_ROOT", "Settings", "get_settings"]
 
@@ -47,8 +50,34 @@ class Settings(BaseSettings):
     cookie_secure: bool = Field(
         default=False, description="Mark the session cookie Secure (set true behind HTTPS)."
     )
-    login_max_failures: int = Field(default=5, ge=1)
-    login_window_s: int = Field(default=60, ge=1)
+    login_max_failures: int = Field(
+        default=5,
+        ge=1,
+        description="Wrong passwords for one account from one address before that pair must "
+        "wait (the owner from another address is never held back by them).",
+    )
+    login_window_s: int = Field(
+        default=60,
+        ge=1,
+        description="The first wait after login_max_failures, seconds; each further wrong "
+        "password from that pair doubles it, up to login_max_delay_s.",
+    )
+    login_max_delay_s: int = Field(
+        default=900, ge=1, description="The longest wait for one (account, address) pair."
+    )
+    login_address_max_failures: int = Field(
+        default=100,
+        ge=1,
+        description="Wrong passwords from one address, on any accounts, within "
+        "login_address_window_s before that address must wait for the window to pass.",
+    )
+    login_address_window_s: int = Field(default=600, ge=1)
+    trusted_proxies: str = Field(
+        default="",
+        description="Comma-separated IPs/CIDRs of reverse proxies whose X-Forwarded-For is "
+        "believed (the right-most address not in this list is the client). Empty: the "
+        "header is ignored and the connecting address is the client.",
+    )
     frontend_dist: Path = PROJECT_ROOT / "frontend" / "dist"
     gateway_ws_url: str = Field(
         default="ws://127.0.0.1:8765/ws",
@@ -117,6 +146,28 @@ class Settings(BaseSettings):
         # docker-compose passes ${DUET_ADMIN_PASSWORD:-} as "": that means "not set"
         # (generate one), not a too-short password that stops the backend.
         return None if isinstance(value, str) and not value.strip() else value
+
+    @field_validator("trusted_proxies")
+    @classmethod
+    def _proxies_parse(cls, value: str) -> str:
+        for item in (part.strip() for part in value.split(",")):
+            if item:
+                try:
+                    ipaddress.ip_network(item, strict=False)
+                except ValueError:
+                    raise ValueError(
+                        f"DUET_TRUSTED_PROXIES: {item!r} is not an IP address or CIDR "
+                        "network (e.g. 10.0.0.5 or 10.0.0.0/24)"
+                    ) from None
+        return value
+
+    @property
+    def trusted_proxy_networks(self) -> tuple[IPNetwork, ...]:
+        return tuple(
+            ipaddress.ip_network(item.strip(), strict=False)
+            for item in self.trusted_proxies.split(",")
+            if item.strip()
+        )
 
     @field_validator("database_url")
     @classmethod

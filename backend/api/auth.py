@@ -16,6 +16,7 @@ from backend.api.deps import (
     get_current_user,
     request_token,
 )
+from backend.auth import throttle
 from backend.auth.tokens import token_digest
 from backend.errors import Unauthorized
 from backend.schemas.common import ErrorBody
@@ -28,12 +29,19 @@ from backend.schemas.users import (
     PasswordChange,
 )
 from backend.services import users as user_service
+from backend.settings import Settings
 
 router = APIRouter(tags=["auth"])
 
 
-def client_address(request: Request) -> str:
-    return request.client.host if request.client else "unknown"
+def client_address(request: Request, settings: Settings) -> str:
+    """The connecting peer, or the X-Forwarded-For client when the peer is a trusted
+    proxy (DUET_TRUSTED_PROXIES; backend.auth.throttle.client_address)."""
+    return throttle.client_address(
+        request.client.host if request.client else None,
+        request.headers.getlist("x-forwarded-for"),
+        settings.trusted_proxy_networks,
+    )
 
 
 @router.post(
@@ -55,7 +63,7 @@ def login(
             settings,
             email=body.email,
             password=body.password,
-            address=client_address(request),
+            address=client_address(request, settings),
             now=clock(),
         )
     except Unauthorized:

@@ -26,6 +26,7 @@ __all__ = [
     "AuditEvent",
     "AuthSession",
     "LoginFailure",
+    "LoginThrottle",
     "Recording",
     "Rig",
     "SessionPhase",
@@ -94,6 +95,28 @@ class LoginFailure(Base):
         Index("ix_login_failures_email_at", "email", "at"),
         Index("ix_login_failures_address_at", "address", "at"),
     )
+
+
+class LoginThrottle(Base):
+    """Sign-in attempt counters, one row per (account, address), updated atomically.
+
+    ``email`` is the lower-cased address typed at sign-in (known or not, so the answer
+    reveals nothing); the row with ``email == "*"`` counts the address's failures on all
+    accounts (the per-address ceiling). ``failures`` counts attempts let through to the
+    password check that did not succeed (a success resets the pair and gives back its
+    place in the address count); ``blocked_until`` is when the next attempt is let
+    through. Counted before the check, in one UPDATE, so concurrent attempts can never
+    pass more checks than the limit (backend.auth.throttle).
+    """
+
+    __tablename__ = "login_throttle"
+
+    email: Mapped[str] = mapped_column(String(254), primary_key=True)
+    address: Mapped[str] = mapped_column(String(64), primary_key=True)
+    failures: Mapped[int] = mapped_column(Integer, default=0)
+    first_at: Mapped[datetime] = mapped_column(UTCDateTime())
+    last_at: Mapped[datetime] = mapped_column(UTCDateTime())
+    blocked_until: Mapped[datetime | None] = mapped_column(UTCDateTime())
 
 
 class Subject(Base):

@@ -10,6 +10,7 @@ from datetime import datetime, timedelta
 
 from sqlalchemy.orm import Session
 
+from backend.auth import throttle
 from backend.auth.passwords import DUMMY_HASH, hash_password, needs_rehash, verify_password
 from backend.auth.tokens import new_token, token_digest
 from backend.db.models import AuthSession, Subject, User
@@ -17,10 +18,9 @@ from backend.db.repositories.audit import record_audit
 from backend.db.repositories.subjects import SubjectRepository
 from backend.db.repositories.users import (
     AuthSessionRepository,
-    LoginFailureRepository,
     UserRepository,
 )
-from backend.errors import Conflict, FieldValidationError, NotFound, RateLimited, Unauthorized
+from backend.errors import Conflict, FieldValidationError, NotFound, Unauthorized
 from backend.schemas.users import MAX_PASSWORD_LENGTH, MIN_PASSWORD_LENGTH
 from backend.settings import Settings
 
@@ -199,24 +199,18 @@ class LoginResult:
 def login(
     session: Session, settings: Settings, *, email: str, password: str, address: str, now: datetime
 ) -> LoginResult:
-    failures = LoginFailureRepository(session)
-    window_start = now - timedelta(seconds=settings.login_window_s)
-    by_email, by_address = failures.recent(email, address, window_start)
-    if max(by_email, by_address) >= settings.login_max_failures:
-        raise RateLimited(
-            "Too many failed sign-in attempts; wait a minute and try again",
-            headers={"Retry-After": str(settings.login_window_s)},
-        )
+    # Counted before the check and committed, so concurrent attempts see it (429 if
+    # this pair or address must wait; the password is then not checked).
+    admission = throttle.admit(session, settings, email=email, address=address, now=now)
+    session.commit()
     user = UserRepository(session).by_email(email)
     # Verify against a dummy hash for unknown accounts: same work, same answer.
     ok = verify_password(user.password_hash if user else DUMMY_HASH, password)
     if user is None or not ok or not user.is_active:
-        failures.record(email, address, now)
         raise Unauthorized("Incorrect email or password")
+    throttle.settle(session, admission, succeeded=True, now=now)
     if needs_rehash(user.password_hash):
         user.password_hash = hash_password(password)
-    failures.clear(email)
-    failures.prune(window_start)
     token = new_token()
     AuthSessionRepository(session).add(
         AuthSession(
