@@ -142,11 +142,12 @@ def data_dictionary_markdown() -> str:
         '"CSV Injection"): a text cell that starts with `=`, `+`, `-`, `@`, a tab or a',
         "carriage return is written with a single quote in front, so a spreadsheet shows it",
         "as text instead of running it as a formula — a fault reason `=HYPERLINK(…)` reads",
-        "`'=HYPERLINK(…)`, a group label `-2+3` reads `'-2+3`. The original text is the cell",
-        "without that first quote. Numbers are never changed: a negative value is written",
-        "as a number (`-1.5`). A cell holding a comma, a quote, a line feed or a carriage",
-        "return is quoted, so it cannot spill into the next cell or row. Parquet, `.mat`",
-        "and JSON hold the text unchanged.",
+        "`'=HYPERLINK(…)`, a group label `-2+3` reads `'-2+3`, and a `peaks_deg` list that",
+        "starts with a negative peak (text, not a number) reads `'-10;20`. The original",
+        "text is the cell without that first quote. Numbers are never changed: a negative",
+        "value is written as a number (`-1.5`). A cell holding a comma, a quote, a line",
+        "feed or a carriage return is quoted, so it cannot spill into the next cell or row.",
+        "Parquet, `.mat` and JSON hold the text unchanged.",
         "",
     ]
     lines += [
