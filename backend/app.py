@@ -128,6 +128,9 @@ def create_app(
         large_endpoints=(rigs.upload_task,),
         # ...and 401 before their body is read when the credential is not live.
         credential_is_live=lambda token: _credential_is_live(app, token),
+        # State-changing requests with the session cookie must come from our own pages
+        # (this origin by its Host header, or one of these): backend.api.csrf.
+        allowed_origins=settings.allowed_origins,
     )
 
     @app.middleware("http")

@@ -13,7 +13,12 @@ any of that:
   body can come: GET, HEAD and OPTIONS are left to the route);
 * a body larger than the limit gets 413: at once when Content-Length says so,
   otherwise (chunked) as soon as the bytes received pass the limit. Task uploads
-  (``large_endpoints``) have their own, larger limit.
+  (``large_endpoints``) have their own, larger limit;
+* a state-changing request that carries the session cookie (not a Bearer token)
+  and comes from another site's page, by its Origin (else Referer) header, gets
+  403 before its body is read or its route runs (cross-site request forgery,
+  ``backend.api.csrf``; a missing or dead credential is still 401 first);
+  so does one with no credential and a foreign Origin (login CSRF).
 
 Pure ASGI rather than BaseHTTPMiddleware: it must see the body as a stream, and
 pass the app a receive that stops at the limit, never a buffered copy.
@@ -32,6 +37,7 @@ from starlette.requests import cookie_parser
 from starlette.routing import BaseRoute, Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from backend.api.csrf import refusal as csrf_refusal
 from backend.errors import error_response
 
 __all__ = ["RequestGuard"]
@@ -51,6 +57,7 @@ class RequestGuard:
         max_upload_bytes: int,
         large_endpoints: Collection[Callable[..., Any]] = (),
         credential_is_live: Callable[[str], bool] | None = None,
+        allowed_origins: Collection[str] | None = None,
     ) -> None:
         self.app = app
         self.routes = routes  # the app's own list, complete by the first request
@@ -62,6 +69,9 @@ class RequestGuard:
         self.large_endpoints = frozenset(large_endpoints)
         self.credential_is_live = credential_is_live
         self._protected: dict[int, bool] = {}
+        #: None: no origin check (an app built without one); else the origins accepted
+        #: besides the backend's own (Host header + scheme).
+        self.allowed_origins = None if allowed_origins is None else tuple(allowed_origins)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -79,6 +89,13 @@ class RequestGuard:
                 and not await anyio.to_thread.run_sync(self.credential_is_live, token)
             ):
                 await _unauthorized("Session expired or invalid")(scope, receive, send)
+                return
+        # After the credential checks (a dead cookie is "not signed in", 401, wherever it
+        # comes from), before any body is read or any route runs.
+        if self.allowed_origins is not None:
+            reason = csrf_refusal(scope, self.session_cookie, self.allowed_origins)
+            if reason is not None:
+                await _cross_site(reason)(scope, receive, send)
                 return
         limit = (
             self.max_upload_bytes
@@ -180,6 +197,10 @@ _BODILESS_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 def _unauthorized(message: str) -> Any:
     return error_response(401, "unauthorized", message, headers={"WWW-Authenticate": "Bearer"})
+
+
+def _cross_site(message: str) -> Any:
+    return error_response(403, "cross_site_request", message)
 
 
 def _too_large(limit: int) -> Any:
