@@ -12,8 +12,9 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter, FastAPI, Request, Response
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
-from fastapi.responses import FileResponse, PlainTextResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
@@ -31,8 +32,10 @@ from backend.api import (
     subjects,
     users,
 )
+from backend.api.csrf import normalize_origin
 from backend.api.deps import (
     SESSION_COOKIE,
+    StaffUser,
     credential_is_live,
     get_current_rig,
     get_current_user,
@@ -50,17 +53,32 @@ from backend.settings import Settings, get_settings
 __all__ = ["API_PREFIX", "create_app"]
 
 API_PREFIX = "/api/v1"
+OPENAPI_URL = "/api/openapi.json"
+DOCS_URL = "/api/docs"
+REDOC_URL = "/api/redoc"
 log = logging.getLogger("duet.backend")
 
 _SECURITY_HEADERS = {
     "X-Content-Type-Options": "nosniff",
     "X-Frame-Options": "DENY",
     "Referrer-Policy": "same-origin",
-    "Content-Security-Policy": (
-        "default-src 'self'; connect-src 'self' ws://127.0.0.1:* ws://localhost:* wss:; "
-        "img-src 'self' data:; style-src 'self' 'unsafe-inline'; frame-ancestors 'none'"
-    ),
 }
+
+
+def security_headers(settings: Settings) -> dict[str, str]:
+    """The headers on every response; the CSP lets pages connect only here and to the
+    configured gateway (DUET_GATEWAY_WS_URL's origin), not to any websocket host."""
+    connect = ["'self'"]
+    gateway = normalize_origin(settings.gateway_ws_url)
+    if gateway is not None:
+        connect.append(gateway)
+    return {
+        **_SECURITY_HEADERS,
+        "Content-Security-Policy": (
+            f"default-src 'self'; connect-src {' '.join(connect)}; "
+            "img-src 'self' data:; style-src 'self' 'unsafe-inline'; frame-ancestors 'none'"
+        ),
+    }
 
 
 def create_app(
@@ -99,13 +117,16 @@ def create_app(
                 await sweeper
         engine.dispose()
 
+    # In production the API's documentation is for signed-in staff (_mount_private_docs);
+    # in development and tests FastAPI serves it openly.
+    open_docs = settings.env != "production"
     app = FastAPI(
         title="Duet API",
         version=__version__,
         summary="Records, dashboards and exports for bimanual rehabilitation training",
-        openapi_url="/api/openapi.json",
-        docs_url="/api/docs",
-        redoc_url=None,
+        openapi_url=OPENAPI_URL if open_docs else None,
+        docs_url=DOCS_URL if open_docs else None,
+        redoc_url=REDOC_URL if open_docs else None,
         lifespan=lifespan,
     )
     app.state.settings = settings
@@ -132,11 +153,12 @@ def create_app(
         # (this origin by its Host header, or one of these): backend.api.csrf.
         allowed_origins=settings.allowed_origins,
     )
+    headers = security_headers(settings)
 
     @app.middleware("http")
     async def _security_headers(request: Request, call_next: Callable) -> Response:  # type: ignore[type-arg]
         response: Response = await call_next(request)
-        for name, value in _SECURITY_HEADERS.items():
+        for name, value in headers.items():
             response.headers.setdefault(name, value)
         if request.url.path.startswith("/api/"):
             response.headers.setdefault("Cache-Control", "no-store")
@@ -150,6 +172,8 @@ def create_app(
     for module in (dashboards, assessments):
         api.include_router(module.router)
     app.include_router(api)
+    if not open_docs:
+        _mount_private_docs(app)
     _mount_frontend(app, settings.frontend_dist)
     return app
 
@@ -232,6 +256,23 @@ def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:
     components.pop("ValidationError", None)
     app.openapi_schema = schema
     return schema
+
+
+def _mount_private_docs(app: FastAPI) -> None:
+    """Production: the schema and its two viewers only for a signed-in therapist or admin
+    (401 without a login, 403 for a subject), before the SPA's catch-all route."""
+
+    @app.get(OPENAPI_URL, include_in_schema=False)
+    def openapi_json(_user: StaffUser) -> JSONResponse:
+        return JSONResponse(app.openapi())
+
+    @app.get(DOCS_URL, include_in_schema=False)
+    def swagger_ui(_user: StaffUser) -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=OPENAPI_URL, title=f"{app.title} - docs")
+
+    @app.get(REDOC_URL, include_in_schema=False)
+    def redoc(_user: StaffUser) -> HTMLResponse:
+        return get_redoc_html(openapi_url=OPENAPI_URL, title=f"{app.title} - ReDoc")
 
 
 def _mount_frontend(app: FastAPI, dist: Path) -> None:
