@@ -216,3 +216,29 @@ def ws_state(ws_url: str, origin: str | None = None, timeout_s: float = 5.0) -> 
             if msg.get("type") == "state":
                 return dict(msg)
     raise TimeoutError("no state message")
+
+
+def wait_for_state(
+    ws_url: str, predicate: Callable[[dict[str, Any]], bool], what: str, timeout_s: float = 20.0
+) -> dict[str, Any]:
+    """The first `state` message that satisfies ``predicate``, from one connection.
+
+    The gateway sends state on every change and at least once a second, so a
+    command the page just sent shows up here without polling the page; a busy
+    machine only makes it later, never wrong.
+    """
+    from websockets.sync.client import connect
+
+    last: dict[str, Any] | None = None
+    with connect(ws_url, open_timeout=timeout_s) as ws:
+        deadline = time.monotonic() + timeout_s
+        while (remaining := deadline - time.monotonic()) > 0:
+            try:
+                msg = json.loads(ws.recv(timeout=remaining))
+            except TimeoutError:
+                break
+            if msg.get("type") == "state":
+                last = dict(msg)
+                if predicate(last):
+                    return last
+    raise AssertionError(f"gateway state never showed {what}; last state: {last}")

@@ -223,7 +223,8 @@ def test_subject_page_from_the_list(
     assert "between 0 and 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
     page.get_by_test_id("assessment-fma").fill("33.5")
     page.get_by_test_id("assessment-save").click()
-    assert "whole number from 0 to 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
+    fma_error = page.get_by_test_id("assessment-error-fma_total").inner_text()
+    assert "whole number from 0 to 66" in fma_error
     page.get_by_test_id("assessment-fma").fill("33")
     page.get_by_test_id("assessment-save").click()
     page.get_by_test_id("assessment-list").wait_for()

@@ -11,7 +11,15 @@ from typing import Any
 import pytest
 
 from tests.e2e import gateway_fixtures
-from tests.e2e.gateway_fixtures import SHORT_SPEC, Gateway, LiveStack, sign_in, spec_query, ws_state
+from tests.e2e.gateway_fixtures import (
+    SHORT_SPEC,
+    Gateway,
+    LiveStack,
+    sign_in,
+    spec_query,
+    wait_for_state,
+    ws_state,
+)
 from tests.e2e.test_recording_browser import shot
 
 pytestmark = pytest.mark.browser
@@ -39,7 +47,7 @@ def test_a_tab_opened_later_shows_the_driver_the_gateway_keeps(
         "() => document.querySelector('.training').dataset.driver === 'me'"
     )
     # The gateway itself now has the browser driving.
-    assert ws_state(gateway.ws_url)["driver"] == "browser"
+    wait_for_state(gateway.ws_url, lambda s: s["driver"] == "browser", "the browser driving")
 
     tab_b = page.context.new_page()
     tab_b.set_default_timeout(10_000)
@@ -53,7 +61,7 @@ def test_a_tab_opened_later_shows_the_driver_the_gateway_keeps(
     # Tab B hands it back; tab A follows without a click of its own.
     tab_b.get_by_test_id("drive-virtual").click()
     page.wait_for_selector("[data-testid=drive-virtual]:checked")
-    assert ws_state(gateway.ws_url)["driver"] == "virtual"
+    wait_for_state(gateway.ws_url, lambda s: s["driver"] == "virtual", "the virtual subject")
     tab_b.close()
 
 
