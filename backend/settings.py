@@ -7,9 +7,11 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from backend.auth.passwords import password_problem
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 IPNetwork = ipaddress.IPv4Network | ipaddress.IPv6Network
@@ -45,7 +47,11 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     admin_email: str | None = None
-    admin_password: str | None = Field(default=None, min_length=8)
+    admin_password: str | None = Field(
+        default=None,
+        description="The first admin's password: held to the password policy "
+        "(backend.auth.passwords.password_problem); the backend refuses to start otherwise.",
+    )
     session_ttl_s: int = Field(default=12 * 3600, ge=60, description="Login lifetime.")
     cookie_secure: bool = Field(
         default=False, description="Mark the session cookie Secure (set true behind HTTPS)."
@@ -146,6 +152,18 @@ class Settings(BaseSettings):
         # docker-compose passes ${DUET_ADMIN_PASSWORD:-} as "": that means "not set"
         # (generate one), not a too-short password that stops the backend.
         return None if isinstance(value, str) and not value.strip() else value
+
+    @field_validator("admin_password", mode="after")
+    @classmethod
+    def _admin_password_policy(cls, value: str | None, info: ValidationInfo) -> str | None:
+        if value is None:
+            return None
+        email = info.data.get("admin_email") or "admin@duet.local"
+        problem = password_problem(value, email=email)
+        if problem is not None:
+            # PydanticCustomError: the message as written, without "Value error, ".
+            raise PydanticCustomError("weak_password", problem)
+        return value
 
     @field_validator("trusted_proxies")
     @classmethod

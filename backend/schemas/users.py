@@ -6,6 +6,7 @@ from typing import Annotated, Literal
 from email_validator import EmailNotValidError, validate_email
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from backend.auth.passwords import MIN_PASSWORD_LENGTH as _POLICY_MIN_LENGTH
 from backend.schemas.common import StrictModel
 
 __all__ = [
@@ -24,8 +25,9 @@ __all__ = [
     "UserUpdate",
 ]
 
-#: The one password-length rule (the services apply it to CLI input too).
-MIN_PASSWORD_LENGTH = 10
+#: The one password-length rule (the services apply it to CLI input too, and the
+#: strength policy to every password set: backend.auth.passwords.password_problem).
+MIN_PASSWORD_LENGTH = _POLICY_MIN_LENGTH
 MAX_PASSWORD_LENGTH = 256
 
 Role = Literal["admin", "therapist", "subject"]

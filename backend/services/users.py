@@ -11,7 +11,13 @@ from datetime import datetime, timedelta
 from sqlalchemy.orm import Session
 
 from backend.auth import throttle
-from backend.auth.passwords import DUMMY_HASH, hash_password, needs_rehash, verify_password
+from backend.auth.passwords import (
+    DUMMY_HASH,
+    hash_password,
+    needs_rehash,
+    password_problem,
+    verify_password,
+)
 from backend.auth.tokens import new_token, token_digest
 from backend.db.models import AuthSession, Subject, User
 from backend.db.repositories.audit import record_audit
@@ -67,6 +73,7 @@ def create_user(
     subject_code: str | None = None,
     actor_id: int | None = None,
 ) -> User:
+    _check_password(password, "password", email=email, full_name=full_name)
     users = UserRepository(session)
     if users.by_email(email) is not None:
         raise Conflict(
@@ -335,7 +342,7 @@ def set_password(
     session: Session, user: User, password: str, *, actor_id: int | None, now: datetime
 ) -> None:
     """An admin (or the CLI) sets a user's password; the user's sessions end."""
-    _check_password(password, "password")
+    _check_password(password, "password", email=user.email, full_name=user.full_name)
     _replace_password(session, user, password, action="user.set_password", actor_id=actor_id,
                       now=now)
 
@@ -365,7 +372,7 @@ def change_own_password(
             "The current password is not correct",
             fields={"current_password": "does not match"},
         )
-    _check_password(new_password, "new_password")
+    _check_password(new_password, "new_password", email=user.email, full_name=user.full_name)
     if verify_password(user.password_hash, new_password):
         raise FieldValidationError(
             "The new password must differ from the current one",
@@ -404,10 +411,18 @@ def _replace_password(
     )
 
 
-def _check_password(password: str, field: str) -> None:
-    # The same rule as the request schemas, for callers that bypass them (the CLI).
+def _check_password(
+    password: str, field: str, *, email: str | None = None, full_name: str | None = None
+) -> None:
+    # The length rule of the request schemas, for callers that bypass them (the CLI),
+    # and the strength policy for everyone (backend.auth.passwords.password_problem).
     if not MIN_PASSWORD_LENGTH <= len(password) <= MAX_PASSWORD_LENGTH:
         raise FieldValidationError(
             f"Password must be {MIN_PASSWORD_LENGTH} to {MAX_PASSWORD_LENGTH} characters",
             fields={field: f"{MIN_PASSWORD_LENGTH} to {MAX_PASSWORD_LENGTH} characters"},
         )
+    problem = password_problem(
+        password, email=email, other_inputs=tuple(full_name.split()) if full_name else ()
+    )
+    if problem is not None:
+        raise FieldValidationError(problem, fields={field: problem})
