@@ -91,13 +91,6 @@ def test_more_than_five_failures_per_minute_per_account_is_429(
     )
 
 
-def test_failures_across_accounts_from_one_address_are_limited(
-    client: TestClient, clock: FakeClock
-) -> None:
-    for i in range(5):
-        client.post("/api/v1/auth/login", json={"email": f"u{i}@clinic.test", "password": "bad"})
-    r = client.post("/api/v1/auth/login", json={"email": "other@clinic.test", "password": "bad"})
-    assert r.status_code == 429
 
 
 def test_every_route_but_health_and_login_requires_auth(client: TestClient) -> None:

@@ -274,6 +274,7 @@ def test_cli_set_password_from_stdin_then_login(
     with TestClient(create_app(settings, bootstrap_admin=False)) as client:
         new = {"email": "t@clinic.test", "password": "a-brand-new-secret"}
         assert client.post("/api/v1/auth/login", json=new).status_code == 200
+        client.cookies.clear()  # a script's next login carries no session cookie (CSRF check)
         old = {"email": "t@clinic.test", "password": PASSWORD}
         assert client.post("/api/v1/auth/login", json=old).status_code == 401
         headers = _signed_in(client, "t@clinic.test", "a-brand-new-secret")
