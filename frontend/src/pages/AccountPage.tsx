@@ -8,6 +8,8 @@ import './account.css';
 
 /** The server's password rule (backend/schemas/users.py): 10 to 256 characters. */
 export const MIN_PASSWORD = 10;
+/** The server's password-strength refusals, shown as they are (they are written for a person). */
+export const STRENGTH_REFUSAL = /too easy to guess|email address/i;
 export const MAX_PASSWORD = 256;
 
 type Field = 'current_password' | 'new_password' | 'confirm';
@@ -28,7 +30,9 @@ function serverErrors(error: ApiError): { fields: Errors; form: string | null } 
   if (np !== undefined) {
     fields.new_password = /same|differ/i.test(np) || /differ/i.test(error.message)
       ? 'The new password must be different from the current one.'
-      : `The new password must be ${MIN_PASSWORD} to ${MAX_PASSWORD} characters long.`;
+      : STRENGTH_REFUSAL.test(np)
+        ? np.replace(/^Password\b/, 'The new password')
+        : `The new password must be ${MIN_PASSWORD} to ${MAX_PASSWORD} characters long.`;
   }
   if (Object.keys(fields).length > 0) return { fields, form: null };
   if (error.status === 0) return { fields, form: 'Cannot reach the server. Check the connection and try again.' };

@@ -4,7 +4,7 @@ import { afterEach, describe, expect, it, vi } from 'vitest';
 
 import { AuthContext } from '../auth';
 import { jsonResponse, stubFetch } from '../test/fakeBackend';
-import { UsersPage } from './UsersPage';
+import { UsersPage, userErrorText } from './UsersPage';
 
 afterEach(() => {
   vi.unstubAllGlobals();
@@ -162,5 +162,16 @@ describe('UsersPage', () => {
       'Subject code: Only a user with the subject role can be linked to a subject record',
     );
     expect(seen.filter((r) => r.method === 'PATCH').at(-1)?.body).toEqual({ role: 'subject', subject_code: 'PT-01' });
+  });
+});
+
+describe('userErrorText', () => {
+  it("shows the strength policy's own sentence, and the length rule otherwise", () => {
+    const weak = 'Password is too easy to guess: Repeats like "aaa" are easy to guess.';
+    const base = { status: 422, code: 'validation_error', message: 'Invalid request' };
+    expect(userErrorText({ ...base, fields: { password: weak } })).toBe(weak);
+    expect(userErrorText({ ...base, fields: { password: 'String should have at least 10 characters' } })).toBe(
+      'Password: must be 10 to 256 characters long.',
+    );
   });
 });

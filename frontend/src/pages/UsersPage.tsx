@@ -10,7 +10,7 @@ import {
 import type { UserOut, UserUpdate } from '../api/generated/types.gen';
 import { useUser } from '../auth';
 import { ConfirmDialog } from '../components/ConfirmDialog';
-import { MAX_PASSWORD, MIN_PASSWORD } from './AccountPage';
+import { MAX_PASSWORD, MIN_PASSWORD, STRENGTH_REFUSAL } from './AccountPage';
 import './users.css';
 
 type Role = UserOut['role'];
@@ -44,7 +44,11 @@ export function userErrorText(error: ApiError): string {
   const label = FIELD_LABELS[name] ?? name;
   if (name === 'email' && error.status === 409) return 'Email: a user with this email already exists.';
   if (name === 'email') return 'Email: please enter a valid email address, like name@clinic.org.';
-  if (name === 'password') return `Password: must be ${MIN_PASSWORD} to ${MAX_PASSWORD} characters long.`;
+  if (name === 'password') {
+    // The strength policy's sentence names the field and says why ("too easy to guess: …").
+    const text = error.fields.password ?? '';
+    return STRENGTH_REFUSAL.test(text) ? text : `Password: must be ${MIN_PASSWORD} to ${MAX_PASSWORD} characters long.`;
+  }
   if (name === 'full_name') return 'Name: at most 200 characters.';
   if (name === 'subject_code' && error.status === 422 && /^Input|^String|should/i.test(error.message)) {
     return 'Subject code: enter the code of an existing subject record (at most 32 characters).';
