@@ -173,8 +173,10 @@ def test_a_therapist_has_no_users_page(
         _sign_in(page, live_stack, THERAPIST_EMAIL, THERAPIST_PASSWORD)
         page.wait_for_url("**/subjects")
         nav = page.get_by_role("navigation", name="Main")
-        assert nav.get_by_role("link", name="Users").count() == 0
+        # The URL changes before the shell has drawn: wait for the nav, then count.
+        nav.get_by_role("link", name="Console").wait_for()
         assert nav.get_by_role("link", name="Console").count() == 1
+        assert nav.get_by_role("link", name="Users").count() == 0
         page.goto(live_stack.url + "/users")
         page.get_by_test_id("not-allowed").wait_for()
         _shot(page, "08-therapist-users-not-allowed")
