@@ -85,3 +85,12 @@ def page(browser: Any) -> Iterator[Any]:
     page.set_default_timeout(10_000)
     yield page
     context.close()
+
+
+def shots_dir(name: str) -> Path:
+    """Where an e2e file keeps its screenshots: $DUET_SCREENSHOTS/<name>, else the
+    system's temporary directory (never a machine-specific absolute path)."""
+    import os
+    import tempfile
+
+    return Path(os.environ.get("DUET_SCREENSHOTS") or tempfile.gettempdir()) / name

@@ -40,12 +40,12 @@ from typing import Any
 
 import pytest
 
-from tests.e2e.conftest import ROOT
+from tests.e2e.conftest import ROOT, shots_dir
 
 pytestmark = pytest.mark.browser
 
 ADMIN_EMAIL, ADMIN_PASSWORD = "journey-admin@clinic.test", "journey-admin-password-1"
-SHOTS = Path(os.environ.get("DUET_JOURNEY_SHOTS", "/tmp/shots-journey"))
+SHOTS = shots_dir("shots-journey")
 START_DEADLINE_S = 90.0
 PATIENT_SUBJECT = "JRN-LINK"  # an existing record the Users page links a login to
 

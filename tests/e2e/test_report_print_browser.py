@@ -24,12 +24,12 @@ from typing import Any
 import pytest
 
 from tests.backend.recordings import QUICK_TASK, make_task_body
-from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD, LiveServer
+from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD, LiveServer, shots_dir
 from training import cli as training_cli
 
 pytestmark = pytest.mark.browser
 
-SHOTS = Path("/tmp/shots-report")
+SHOTS = shots_dir("shots-report")
 START = datetime(2026, 6, 1, 9, 0, 0, tzinfo=UTC)
 CODE = "E2E-RPT-1"
 PROTOCOL = "clinic-assisted-3"

@@ -3,17 +3,18 @@ user linked to a subject record on the Users page; that person signs in, lands o
 the training view and cannot reach any staff page; the admin deactivates them and
 their open browser session is refused on its next request, and they cannot sign in.
 
-Screenshots (1280×720) go to /tmp/shots-roles/. Every wait is for a condition.
+Screenshots (1280×720) go to shots-roles/ under $DUET_SCREENSHOTS (default: the temp
+directory). Every wait is for a condition.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import pytest
 
 from tests.e2e import gateway_fixtures
+from tests.e2e.conftest import shots_dir
 from tests.e2e.gateway_fixtures import Gateway, LiveStack
 
 pytestmark = pytest.mark.browser
@@ -22,7 +23,7 @@ live_stack = gateway_fixtures.live_stack
 gateway_factory = gateway_fixtures.gateway_factory
 gateway = gateway_fixtures.gateway
 
-SHOTS = Path("/tmp/shots-roles")
+SHOTS = shots_dir("shots-roles")
 ADMIN_EMAIL = "roles-admin@clinic.test"
 ADMIN_PASSWORD = "roles-admin-password"
 PATIENT_EMAIL = "pat.roles@clinic.test"
