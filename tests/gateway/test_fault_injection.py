@@ -98,7 +98,9 @@ def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> 
         # one command answers each fresh frame, never more (+1: on stop, a
         # device-clocked engine sends the safe state at once)
         assert c["commands_sent"] - (ticks - c["stale_reads"]) in (0, 1), (c, ticks)
-        assert c["commands_sent"] <= c["frames"]
+        # fresh frames consumed never exceed frames received; the stop's safe
+        # state is the one command with no frame behind it
+        assert c["commands_sent"] <= c["frames"] + 1, c
         time.sleep(0.05)
         st = emu.status()
         assert st["commands"] == c["commands_sent"]  # every command arrived, valid
