@@ -75,9 +75,15 @@ def _rss_kib(pid: int | str | None = "self") -> int:
 
 
 # ============================================================ client process
+def _local_addr(i: int) -> tuple[str, int]:
+    """Client i's loopback source address: 8 per address, the gateway's per-address cap."""
+    return (f"127.0.0.{2 + i // 8}", 0)
+
+
 def _stalled(port: int) -> socket.socket:
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    sock.bind(("127.0.0.250", 0))
     sock.connect(("127.0.0.1", port))
     key = base64.b64encode(os.urandom(16)).decode()
     sock.sendall(
@@ -101,7 +107,8 @@ async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, An
     async def reader(i: int) -> None:
         rec: dict[str, Any] = {"batches": 0, "messages": 0, "lat": [], "dropped": 0}
         per.append(rec)
-        async with connect(f"ws://127.0.0.1:{port}/ws", max_size=None) as ws:
+        async with connect(f"ws://127.0.0.1:{port}/ws", max_size=None,
+                           local_addr=_local_addr(i)) as ws:
             t_end = time.perf_counter() + duration_s
             first: float | None = None
             while True:

@@ -976,6 +976,7 @@ def serve_main(args: Any, *, settings_factory: Callable[[], GatewaySettings] = G
     options = AppOptions(
         rig=str(args.rig), host=args.ws_host, port=port, interactive=args.interactive,
         seed=args.seed, realtime=not args.no_realtime, cpu=args.cpu,
+        server=ServerConfig(limits=settings.stream_limits),
     )
     try:
         app = GatewayApp(settings, options)

@@ -15,6 +15,14 @@ so one ``.env`` can configure both processes:
                                unset: derived from ``DUET_BACKEND_URL`` (see
                                :func:`default_allowed_origins`)
 ``DUET_GATEWAY_WS_PORT``       websocket port (default 8765; ``--ws-port`` wins)
+``DUET_GATEWAY_WS_MAX_CONNECTIONS``  open websocket connections at most (default 64;
+                               0: no limit); more are refused with HTTP 503
+``DUET_GATEWAY_WS_MAX_PER_ADDRESS``  open connections per client address (default 8;
+                               0: no limit); more get HTTP 429. Behind a proxy every
+                               browser has the proxy's address: set it to the total
+``DUET_GATEWAY_WS_MESSAGE_RATE``  valid messages per second per connection (default
+                               100; 0: no limit); ``estop`` is never refused
+``DUET_GATEWAY_WS_MESSAGE_BURST``  messages a connection may send at once (default 200)
 ``DUET_SECRET_KEY``            verifies websocket tickets outside development
 ``DUET_RIG_POSITION_MIN_DEG``  the rig's hard lower position limit (default −30°)
 ``DUET_RIG_POSITION_MAX_DEG``  the rig's hard upper position limit (default 150°)
@@ -31,6 +39,7 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from gateway.stream.limits import StreamLimits
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 __all__ = ["DEFAULT_BACKEND_ORIGIN", "VITE_DEV_PORT", "GatewaySettings",
@@ -111,6 +120,21 @@ class GatewaySettings(BaseSettings):
         "unset: derived from backend_url (see allowed_origins).",
     )
     gateway_ws_port: int = Field(default=8765, ge=0, le=65535)
+    # Websocket limits (gateway/stream/limits.py; docs/websocket-protocol.md §4.9).
+    gateway_ws_max_connections: int = Field(
+        default=StreamLimits.max_connections, ge=0, le=100_000,
+        description="Open websocket connections per gateway (0: no limit); more get 503.")
+    gateway_ws_max_per_address: int = Field(
+        default=StreamLimits.max_connections_per_address, ge=0, le=100_000,
+        description="Open websocket connections per client address (0: no limit); "
+        "more get 429.")
+    gateway_ws_message_rate: float = Field(
+        default=StreamLimits.message_rate_per_s, ge=0, le=100_000, allow_inf_nan=False,
+        description="Valid messages per second per connection (0: no limit); estop is "
+        "never refused.")
+    gateway_ws_message_burst: int = Field(
+        default=StreamLimits.message_burst, ge=1, le=1_000_000,
+        description="Messages a connection may send at once before the rate applies.")
     secret_key: str = Field(default=_DEFAULT_SECRET_KEY, min_length=16)
     # The rig's hard position limits (both terminals). Everything else only
     # narrows them (training.envelope); the backend reads the same variables
@@ -132,6 +156,16 @@ class GatewaySettings(BaseSettings):
                 f"rig_position_max_deg ({self.rig_position_max_deg:g}°)"
             )
         return self
+
+    @property
+    def stream_limits(self) -> StreamLimits:
+        """The websocket limits these settings ask for."""
+        return StreamLimits(
+            max_connections=self.gateway_ws_max_connections,
+            max_connections_per_address=self.gateway_ws_max_per_address,
+            message_rate_per_s=self.gateway_ws_message_rate,
+            message_burst=self.gateway_ws_message_burst,
+        )
 
     @property
     def rig_envelope(self) -> Envelope:

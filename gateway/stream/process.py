@@ -79,6 +79,7 @@ class ClientStats:
     dropped_batches: int = 0
     dropped_samples: int = 0
     sent: int = 0
+    messages_dropped: int = 0
     close_code: int | None = None
     connected: bool = True
 
@@ -171,6 +172,21 @@ class StreamProcess:
     @property
     def connections(self) -> int:
         return self._counter("connections")
+
+    @property
+    def refused_connections(self) -> int:
+        """Handshakes refused by the connection caps (gateway/stream/limits.py)."""
+        return self._counter("refused_connections")
+
+    @property
+    def disconnected_rate(self) -> int:
+        """Connections closed for sending over their message rate (4429)."""
+        return self._counter("disconnected_rate")
+
+    @property
+    def messages_dropped(self) -> int:
+        """Valid messages dropped over their connection's rate."""
+        return self._counter("messages_dropped")
 
     @property
     def pid(self) -> int | None:

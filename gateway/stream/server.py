@@ -55,6 +55,13 @@ from websockets.http11 import Request, Response
 from websockets.protocol import State
 
 from gateway.loop.ring import TickRing
+from gateway.stream.limits import (
+    CLOSE_RATE_LIMITED,
+    ConnectionRefused,
+    ConnectionRegistry,
+    MessageLimiter,
+    StreamLimits,
+)
 from gateway.stream.messages import (
     MAX_CLIENT_MESSAGE_BYTES,
     AuthMode,
@@ -72,6 +79,7 @@ from gateway.stream.tickets import TicketError, verify_ticket
 __all__ = [
     "CLOSE_ORIGIN_REFUSED",
     "CLOSE_POLICY",
+    "CLOSE_RATE_LIMITED",
     "CLOSE_TOO_SLOW",
     "AuthPolicy",
     "AuthRefused",
@@ -210,6 +218,8 @@ class ServerConfig:
     #: Rows per batch at most (a reader that fell far behind catches up over
     #: several batches rather than in one huge frame).
     max_rows_per_batch: int = 8192
+    #: Connection caps and the per-connection message rate (gateway/stream/limits.py).
+    limits: StreamLimits = field(default_factory=StreamLimits)
 
     def to_wire(self) -> dict[str, Any]:
         """Plain JSON data (for the websocket process's ``init`` frame)."""
@@ -217,7 +227,8 @@ class ServerConfig:
 
     @classmethod
     def from_wire(cls, raw: dict[str, Any]) -> ServerConfig:
-        return cls(**{**raw, "origins": tuple(raw.get("origins", ()))})
+        return cls(**{**raw, "origins": tuple(raw.get("origins", ())),
+                      "limits": StreamLimits(**raw.get("limits", {}))})
 
 
 class ClientInfo(Protocol):
@@ -253,7 +264,8 @@ def _patch_dropped(payload: bytes, encoded: int, value: int) -> bytes:
 class ClientSession:
     """One connected browser: its queue, counters and abuse record."""
 
-    def __init__(self, ws: ServerConnection, auth: AuthResult, config: ServerConfig) -> None:
+    def __init__(self, ws: ServerConnection, auth: AuthResult, config: ServerConfig,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.ws = ws
         self.auth = auth
         self.config = config
@@ -271,6 +283,7 @@ class ClientSession:
         self.busy = False
         self.close_code: int | None = None
         self.max_queue_seen = 0
+        self.limiter = MessageLimiter(config.limits, clock)
         peer = ws.remote_address
         self.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
 
@@ -287,6 +300,7 @@ class ClientSession:
             "dropped_batches": self.dropped_batches,
             "dropped_samples": self.dropped_samples,
             "sent": self.sent,
+            "messages_dropped": self.limiter.dropped,
             "close_code": self.close_code,
         }
 
@@ -312,6 +326,8 @@ class StreamServer:
         False)`` when it has left (after it is out of :attr:`clients`).
     settle_rows:
         Newest ring rows left for the next batch (a reader in another process).
+    clock:
+        Monotonic seconds for the message rate limit (tests inject one).
     """
 
     def __init__(
@@ -327,6 +343,7 @@ class StreamServer:
         auth: AuthPolicy,
         config: ServerConfig | None = None,
         settle_rows: int = 0,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.ring = ring
         self.dt_s = dt_s
@@ -346,6 +363,13 @@ class StreamServer:
         self._refused_origins: weakref.WeakKeyDictionary[ServerConnection, str] = (
             weakref.WeakKeyDictionary()
         )
+        self._clock = clock
+        # Connection caps: a slot per connection from its handshake to its end.
+        self._registry = ConnectionRegistry(
+            self.config.limits, is_closed=lambda conn: conn.state is State.CLOSED)
+        self._slots: weakref.WeakKeyDictionary[ServerConnection, str] = (
+            weakref.WeakKeyDictionary()
+        )
         self._server: Server | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._close_tasks: set[asyncio.Task[None]] = set()
@@ -359,10 +383,14 @@ class StreamServer:
         self.disconnected_slow = 0
         self.disconnected_abuse = 0
         self.connections = 0
+        self.refused_connections = 0
+        self.disconnected_rate = 0
+        self.messages_dropped = 0
 
     #: The counters :meth:`counters` reports (and the websocket process relays).
     COUNTERS = ("batches", "samples_sent", "disconnected_slow", "disconnected_abuse",
-                "connections")
+                "connections", "refused_connections", "disconnected_rate",
+                "messages_dropped")
 
     def counters(self) -> dict[str, int]:
         return {name: getattr(self, name) for name in self.COUNTERS}
@@ -671,8 +699,10 @@ class StreamServer:
             # Not a 403: a browser shows its page nothing but "connection failed"
             # for one. The handshake completes so _handler can say which origin was
             # refused; no hello, state or command ever passes on this connection.
-            self._refused_origins[connection] = origin
-            return None
+            refused = self._admit(connection)
+            if refused is None:
+                self._refused_origins[connection] = origin
+            return refused
         tickets = urllib.parse.parse_qs(url.query).get("ticket")
         peer = connection.remote_address
         try:
@@ -682,10 +712,34 @@ class StreamServer:
         except AuthRefused as exc:
             log.info("refused websocket from %s: %s", peer, exc.reason)
             return connection.respond(exc.status, exc.reason + "\n")
-        self._auth_results[connection] = result
+        refused = self._admit(connection)
+        if refused is None:
+            self._auth_results[connection] = result
+        return refused
+
+    def _admit(self, connection: ServerConnection) -> Response | None:
+        """Take a connection slot (gateway/stream/limits.py), or refuse with 503/429."""
+        peer = connection.remote_address
+        try:
+            self._slots[connection] = self._registry.admit(
+                connection, None if not peer else str(peer[0]))
+        except ConnectionRefused as exc:
+            self.refused_connections += 1
+            log.warning("refused websocket from %s: %s", peer, exc.reason)
+            response = connection.respond(exc.status, exc.reason + "\n")
+            response.headers["Retry-After"] = "5"
+            return response
         return None
 
     async def _handler(self, ws: ServerConnection) -> None:
+        try:
+            await self._serve(ws)
+        finally:
+            key = self._slots.pop(ws, None)
+            if key is not None:
+                self._registry.release(ws, key)
+
+    async def _serve(self, ws: ServerConnection) -> None:
         refused = self._refused_origins.pop(ws, None)
         if refused is not None:
             await self._refuse_origin(ws, refused)
@@ -699,7 +753,7 @@ class StreamServer:
             sock = ws.transport.get_extra_info("socket")
             if sock is not None:
                 sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, cfg.socket_sndbuf)
-        client = ClientSession(ws, auth, cfg)
+        client = ClientSession(ws, auth, cfg, self._clock)
         self.connections += 1
         self.clients.add(client)
         self.send(client, self._hello(auth.mode))
@@ -750,6 +804,11 @@ class StreamServer:
         except ProtocolError as exc:
             self._reject(client, exc.to_message())
             return
+        estop = message.type == "estop"
+        verdict = client.limiter.check(estop)
+        if verdict != "ok":
+            self._over_limit(client, message.type, verdict)
+            return
         try:
             reply = await self._on_command(client, message)
         except ProtocolError as exc:
@@ -759,8 +818,30 @@ class StreamServer:
             log.exception("command %s failed", message.type)
             self._reject(client, ErrorMessage(message="internal error", command=message.type))
             return
+        finally:
+            if estop and client.limiter.persisted:
+                # Carried out, whatever the rate; but a flood still ends here.
+                self._over_limit(client, message.type, "close")
         if reply is not None:
             self.send(client, reply)
+
+    def _over_limit(self, client: ClientSession, command: str, verdict: str) -> None:
+        """A valid message over the connection's rate (gateway/stream/limits.py)."""
+        limits = self.config.limits
+        if command != "estop":
+            self.messages_dropped += 1
+        if verdict == "close":
+            if not client.closing:
+                self.disconnected_rate += 1
+                log.warning("client %s: over its message rate (%s) for too long, "
+                            "disconnecting", client.peer, limits.describe_rate())
+            self.disconnect(client, CLOSE_RATE_LIMITED, "too many messages")
+        elif verdict == "drop_and_tell":
+            self.send(client, ErrorMessage(
+                message=f"too many messages: {limits.describe_rate()} on one connection; "
+                f"this {command} was not carried out",
+                command=command,
+            ))
 
     def _reject(self, client: ClientSession, error: ErrorMessage) -> None:
         self.send(client, error)

@@ -377,7 +377,9 @@ async def test_estop_while_20_clients_stream_every_client_sees_it_and_nothing_un
 ) -> None:
     from gateway.loop.ring import FLAG_BRIDGE
 
-    readers = [await open_reader(app) for _ in range(20)]
+    # From three loopback addresses: at most 8 connections per address (limits.py).
+    readers = [await open_reader(app, local_addr=(f"127.0.0.{2 + i // 8}", 0))
+               for i in range(20)]
     app.engine.submit(SetDriveMode(DriveMode.ASSISTED))
     await until(lambda: (lambda r: r is not None and bool(r.flags & FLAG_RELAY))(
         app.engine.ring.latest()))
