@@ -18,6 +18,8 @@ from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTex
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
+from starlette.routing import Match
+from starlette.types import Scope
 
 from backend import __version__
 from backend.api import (
@@ -242,20 +244,48 @@ def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:
         for k, v in ErrorBody.model_json_schema(ref_template="#/components/schemas/{model}").items()
         if k != "$defs"
     }
-    error_ref = {
-        "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
-    }
     for path_item in schema.get("paths", {}).values():
         for operation in path_item.values():
-            responses = operation.get("responses", {})
-            if "422" in responses:
-                responses["422"] = {"description": "Validation error", **error_ref}
-            if operation.get("security") or "401" not in responses:
-                responses.setdefault("401", {"description": "Not signed in", **error_ref})
+            _document_shared_errors(operation)
     components.pop("HTTPValidationError", None)
     components.pop("ValidationError", None)
     app.openapi_schema = schema
     return schema
+
+
+_ERROR_REF = {
+    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorBody"}}}
+}
+
+
+def _document_shared_errors(operation: dict[str, Any]) -> None:
+    """The answers every route can give besides its own, with the ErrorBody shape.
+
+    401: no or a dead credential (the request guard, before any route). 403: a role
+    the route does not serve, or a login that must first change its password
+    (backend.api.deps). 400: a body that is not JSON text at all (not UTF-8);
+    413: a body over DUET_MAX_BODY_BYTES / DUET_MAX_UPLOAD_BYTES (the guard). 404: a
+    path naming a record that does not exist. 422: anything the request names that
+    fails validation, with ``fields`` naming each field.
+    """
+    responses = operation.setdefault("responses", {})
+    has_params = bool(operation.get("parameters")) or "requestBody" in operation
+    shared: dict[str, str] = {"401": "Not signed in, or the session or token is not valid"}
+    if {} not in operation.get("security", [{}]):  # a credential is required
+        shared["403"] = "Signed in, but this role may not do this (or must change its password)"
+    if "requestBody" in operation:
+        shared["400"] = "The body could not be read (not UTF-8 text)"
+        shared["413"] = "The body is larger than the server accepts"
+    if any(p.get("in") == "path" for p in operation.get("parameters", [])):
+        shared["404"] = "No such record"
+    if has_params:
+        shared["422"] = "Validation error: `fields` names each field and what is wrong"
+    for status_code, description in shared.items():
+        current = responses.get(status_code)
+        if current is None or status_code == "422":
+            responses[status_code] = {"description": description, **_ERROR_REF}
+        else:
+            current["content"] = _ERROR_REF["content"]
 
 
 def _mount_private_docs(app: FastAPI) -> None:
@@ -275,13 +305,44 @@ def _mount_private_docs(app: FastAPI) -> None:
         return get_redoc_html(openapi_url=OPENAPI_URL, title=f"{app.title} - ReDoc")
 
 
+_ALL_METHODS = ("GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS", "TRACE")
+
+
+def _allowed_methods(app: FastAPI, scope: Scope, catch_all: Callable[..., Any]) -> list[str]:
+    """The methods some route other than ``catch_all`` fully matches for this request's path."""
+    allowed = []
+    for method in _ALL_METHODS:
+        probe = {**scope, "method": method}
+        for route in app.router.routes:
+            if getattr(route, "endpoint", None) is catch_all:
+                continue
+            if route.matches(probe)[0] is Match.FULL:
+                allowed.append(method)
+                break
+    return allowed
+
+
 def _mount_frontend(app: FastAPI, dist: Path) -> None:
     """Serve the built SPA: real files as they are, any other page path → index.html."""
 
-    @app.get("/{path:path}", include_in_schema=False)
-    def spa(path: str) -> Response:
+    @app.api_route("/{path:path}", methods=list(_ALL_METHODS), include_in_schema=False)
+    def spa(path: str, request: Request) -> Response:
         if path.startswith("api/") or path == "api":
+            # A known API path asked with a method it does not have: 405 naming all the
+            # methods it has (Starlette would name only the first route's, and a GET to a
+            # POST-only path would land here as a 404).
+            allowed = _allowed_methods(app, request.scope, spa)
+            if allowed:
+                return error_response(
+                    405, "method_not_allowed", f"{request.method} is not allowed here",
+                    headers={"Allow": ", ".join(allowed)},
+                )
             raise NotFound(f"No API route /{path}")
+        if request.method not in ("GET", "HEAD"):
+            return error_response(
+                405, "method_not_allowed", f"{request.method} is not allowed here",
+                headers={"Allow": "GET, HEAD"},
+            )
         index = dist / "index.html"
         if not index.is_file():
             return PlainTextResponse(

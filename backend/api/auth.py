@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Request, Response, status
 from fastapi.security import HTTPAuthorizationCredentials
@@ -86,7 +86,14 @@ def login(
     )
 
 
-@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT)
+#: OpenAPI: a credential is optional here (an empty requirement is "none"): signing out
+#: or asking who is signed in without one is answered, not refused.
+OPTIONAL_AUTH: dict[str, Any] = {"security": [{}]}
+
+
+@router.post(
+    "/auth/logout", status_code=status.HTTP_204_NO_CONTENT, openapi_extra=OPTIONAL_AUTH
+)
 def logout(
     request: Request,
     session: SessionDep,
@@ -148,7 +155,7 @@ def change_password(
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
-@router.get("/auth/session", response_model=AuthSession)
+@router.get("/auth/session", response_model=AuthSession, openapi_extra=OPTIONAL_AUTH)
 def auth_session(
     request: Request,
     session: SessionDep,

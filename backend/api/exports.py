@@ -25,6 +25,23 @@ from backend.services.sessions import get_session
 router = APIRouter(tags=["exports"])
 _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}}
 
+#: The media type of each download, as the OpenAPI schema states it (the body is a file,
+#: not JSON): text for CSV, bytes for the others.
+CSV, PARQUET, MAT, ZIP = (
+    "text/csv", "application/vnd.apache.parquet", "application/x-matlab-data", "application/zip"
+)
+
+
+def _download(media_type: str, what: str) -> dict[int | str, dict[str, Any]]:
+    schema = {"type": "string"} if media_type == CSV else {"type": "string", "format": "binary"}
+    return {
+        **_ERRORS,
+        200: {
+            "description": f"{what} (an attachment)",
+            "content": {media_type: {"schema": schema}},
+        },
+    }
+
 
 def _attachment(name: str) -> dict[str, str]:
     return {"Content-Disposition": f'attachment; filename="{name}"'}
@@ -39,19 +56,27 @@ def _recording(session: Session, store: RecordingStore, task_id: str) -> TaskRec
     return parse_recording(content)
 
 
-@router.get("/tasks/{task_id}/samples.csv", responses=_ERRORS, response_class=StreamingResponse)
+@router.get(
+    "/tasks/{task_id}/samples.csv",
+    responses=_download(CSV, "The task's samples as CSV"),
+    response_class=StreamingResponse,
+)
 async def task_samples_csv(
     task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> StreamingResponse:
     recording = await run_in_threadpool(_recording, session, store, task_id)
     return StreamingResponse(
         exports.samples_csv_chunks(recording),
-        media_type="text/csv",
+        media_type=CSV,
         headers=_attachment(f"task-{task_id}.csv"),
     )
 
 
-@router.get("/tasks/{task_id}/samples.parquet", responses=_ERRORS)
+@router.get(
+    "/tasks/{task_id}/samples.parquet",
+    responses=_download(PARQUET, "The task's samples as Parquet"),
+    response_class=Response,
+)
 async def task_samples_parquet(
     task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> Response:
@@ -59,28 +84,32 @@ async def task_samples_parquet(
     body = await run_in_threadpool(exports.samples_parquet, recording)
     return Response(
         body,
-        media_type="application/vnd.apache.parquet",
+        media_type=PARQUET,
         headers=_attachment(f"task-{task_id}.parquet"),
     )
 
 
-@router.get("/tasks/{task_id}/samples.mat", responses=_ERRORS)
+@router.get(
+    "/tasks/{task_id}/samples.mat",
+    responses=_download(MAT, "The task's samples as a MATLAB file"),
+    response_class=Response,
+)
 async def task_samples_mat(
     task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
 ) -> Response:
     recording = await run_in_threadpool(_recording, session, store, task_id)
     body = await run_in_threadpool(exports.samples_mat, recording)
     return Response(
-        body, media_type="application/x-matlab-data", headers=_attachment(f"task-{task_id}.mat")
+        body, media_type=MAT, headers=_attachment(f"task-{task_id}.mat")
     )
 
 
 #: The metrics table's formats: codec, media type (one table, three renderings; see
 #: docs/data-dictionary.md). Bodies are whole (small), so Response sets Content-Length.
 _METRICS_FORMATS: dict[str, tuple[Callable[[exports.MetricsTable], str | bytes], str]] = {
-    "csv": (exports.metrics_csv, "text/csv; charset=utf-8"),
-    "parquet": (exports.metrics_parquet, "application/vnd.apache.parquet"),
-    "mat": (exports.metrics_mat, "application/x-matlab-data"),
+    "csv": (exports.metrics_csv, f"{CSV}; charset=utf-8"),
+    "parquet": (exports.metrics_parquet, PARQUET),
+    "mat": (exports.metrics_mat, MAT),
 }
 
 
@@ -101,34 +130,58 @@ def _subject_metrics(subject_id: int, session: Session, fmt: str) -> Response:
     return _metrics_response(table, fmt, f"subject-{subject.code}")
 
 
-@router.get("/sessions/{session_id}/metrics.csv", responses=_ERRORS)
+@router.get(
+    "/sessions/{session_id}/metrics.csv",
+    responses=_download(CSV, "The metrics table as CSV"),
+    response_class=Response,
+)
 def session_metrics_csv(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
     """The session's metrics table, one row per task attempt."""
     return _session_metrics(session_id, session, "csv")
 
 
-@router.get("/sessions/{session_id}/metrics.parquet", responses=_ERRORS)
+@router.get(
+    "/sessions/{session_id}/metrics.parquet",
+    responses=_download(PARQUET, "The metrics table as Parquet"),
+    response_class=Response,
+)
 def session_metrics_parquet(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
     return _session_metrics(session_id, session, "parquet")
 
 
-@router.get("/sessions/{session_id}/metrics.mat", responses=_ERRORS)
+@router.get(
+    "/sessions/{session_id}/metrics.mat",
+    responses=_download(MAT, "The metrics table as a MATLAB file"),
+    response_class=Response,
+)
 def session_metrics_mat(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
     return _session_metrics(session_id, session, "mat")
 
 
-@router.get("/subjects/{subject_id}/metrics.csv", responses=_ERRORS)
+@router.get(
+    "/subjects/{subject_id}/metrics.csv",
+    responses=_download(CSV, "The metrics table as CSV"),
+    response_class=Response,
+)
 def subject_metrics_csv(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
     """Every task of every session of the subject, with session number and date."""
     return _subject_metrics(subject_id, session, "csv")
 
 
-@router.get("/subjects/{subject_id}/metrics.parquet", responses=_ERRORS)
+@router.get(
+    "/subjects/{subject_id}/metrics.parquet",
+    responses=_download(PARQUET, "The metrics table as Parquet"),
+    response_class=Response,
+)
 def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
     return _subject_metrics(subject_id, session, "parquet")
 
 
-@router.get("/subjects/{subject_id}/metrics.mat", responses=_ERRORS)
+@router.get(
+    "/subjects/{subject_id}/metrics.mat",
+    responses=_download(MAT, "The metrics table as a MATLAB file"),
+    response_class=Response,
+)
 def subject_metrics_mat(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
     return _subject_metrics(subject_id, session, "mat")
 
@@ -162,13 +215,15 @@ def _zip_response(
     factory: sessionmaker[Session] = request.app.state.session_factory
     return StreamingResponse(
         exports.stream_zip(exports.zip_entries(plan, _recording_loader(factory, store))),
-        media_type="application/zip",
+        media_type=ZIP,
         headers=_attachment(filename),
     )
 
 
 @router.get(
-    "/sessions/{session_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
+    "/sessions/{session_id}/export.zip",
+    responses=_download(ZIP, "The session's recordings and metrics as a ZIP"),
+    response_class=StreamingResponse,
 )
 def session_zip(
     session_id: KeyPath,
@@ -184,7 +239,9 @@ def session_zip(
 
 
 @router.get(
-    "/subjects/{subject_id}/export.zip", responses=_ERRORS, response_class=StreamingResponse
+    "/subjects/{subject_id}/export.zip",
+    responses=_download(ZIP, "The subject's sessions as a ZIP"),
+    response_class=StreamingResponse,
 )
 def subject_zip(
     subject_id: IdPath,

@@ -31,6 +31,9 @@ _factory = make_session_factory(create_db_engine(_STATE["database_url"]))
 _lock = threading.Lock()
 RIG_PATHS = r"^/api/v1/rig/"
 
+# Task uploads are Parquet files: bytes (random bytes make a fine invalid one).
+schemathesis.serializer.alias("application/vnd.apache.parquet", "application/octet-stream")
+
 
 def _staff_token() -> str:
     """The admin's token; a new session (and the account restored) when the fuzzer ended it."""

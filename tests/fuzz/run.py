@@ -56,31 +56,48 @@ def _wait_healthy(base: str, server: subprocess.Popen[bytes], timeout_s: float =
 
 def _ok(response: httpx.Response) -> httpx.Response:
     if response.status_code >= 400:
-        raise SystemExit(f"fuzz: seeding {response.request.url.path} failed"
-                         f" ({response.status_code}): {response.text}")
+        raise SystemExit(
+            f"fuzz: seeding {response.request.url.path} failed"
+            f" ({response.status_code}): {response.text}"
+        )
     return response
 
 
 def _seed(base: str) -> dict[str, object]:
     """Sign in; register a rig; one subject with a scheduled session."""
     client = httpx.Client(base_url=base, timeout=30)
-    login = _ok(client.post("/api/v1/auth/login", json={"email": ADMIN_EMAIL, "password": ADMIN_PASSWORD}))
+    login = _ok(
+        client.post("/api/v1/auth/login", json={"email": ADMIN_EMAIL, "password": ADMIN_PASSWORD})
+    )
     token = login.json()["access_token"]
     staff = {"Authorization": f"Bearer {token}"}
     me = _ok(client.get("/api/v1/me", headers=staff))
     rig = _ok(client.post("/api/v1/rigs", json={"name": "fuzz-rig-1"}, headers=staff))
-    subject = _ok(client.post(
-        "/api/v1/subjects",
-        json={"code": "FZ-001", "rom_left_min_deg": -20, "rom_left_max_deg": 60,
-              "rom_right_min_deg": -20, "rom_right_max_deg": 60, "group_label": "A"},
-        headers=staff,
-    ))
-    _ok(client.post(
-        "/api/v1/sessions",
-        json={"subject_id": subject.json()["id"], "rig_id": rig.json()["id"],
-              "protocol_name": "quick-demo"},
-        headers=staff,
-    ))
+    subject = _ok(
+        client.post(
+            "/api/v1/subjects",
+            json={
+                "code": "FZ-001",
+                "rom_left_min_deg": -20,
+                "rom_left_max_deg": 60,
+                "rom_right_min_deg": -20,
+                "rom_right_max_deg": 60,
+                "group_label": "A",
+            },
+            headers=staff,
+        )
+    )
+    _ok(
+        client.post(
+            "/api/v1/sessions",
+            json={
+                "subject_id": subject.json()["id"],
+                "rig_id": rig.json()["id"],
+                "protocol_name": "quick-demo",
+            },
+            headers=staff,
+        )
+    )
     return {"token": token, "admin_id": me.json()["id"], "rig_token": rig.json()["token"]}
 
 
@@ -108,37 +125,71 @@ def main(argv: list[str] | None = None) -> int:
     }
     log = (work / "server.log").open("wb")
     server = subprocess.Popen(
-        [sys.executable, "-m", "backend", "serve", "--host", "127.0.0.1", "--port", str(port),
-         "--log-level", "warning"],
-        cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
+        [
+            sys.executable,
+            "-m",
+            "backend",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--log-level",
+            "warning",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT,
     )
     started = time.monotonic()
     try:
         _wait_healthy(base, server)
-        state = {**_seed(base), "base_url": base, "database_url": database_url,
-                 "secret_key": secret_key}
-        st_env = {**env, "DUET_FUZZ_STATE": json.dumps(state),
-                  "SCHEMATHESIS_HOOKS": "tests.fuzz.hooks",
-                  "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))}
+        state = {
+            **_seed(base),
+            "base_url": base,
+            "database_url": database_url,
+            "secret_key": secret_key,
+        }
+        st_env = {
+            **env,
+            "DUET_FUZZ_STATE": json.dumps(state),
+            "SCHEMATHESIS_HOOKS": "tests.fuzz.hooks",
+            "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")])),
+        }
         command = [
-            str(Path(sys.executable).with_name("schemathesis")), "run", f"{base}/api/openapi.json",
-            "--checks", "all",
-            "--max-examples", str(args.max_examples),
-            "--seed", str(args.seed),
+            str(Path(sys.executable).with_name("schemathesis")),
+            "run",
+            f"{base}/api/openapi.json",
+            "--checks",
+            "all",
+            "--max-examples",
+            str(args.max_examples),
+            "--seed",
+            str(args.seed),
             "--generation-deterministic",
-            "--workers", "1",
-            "--request-timeout", "30",
-            "--suppress-health-check", "all",
+            "--workers",
+            "1",
+            "--request-timeout",
+            "30",
+            "--suppress-health-check",
+            "all",
             "--no-color",
-            "--report", "junit",
-            "--report-dir", str(work / "report"),
+            "--report",
+            "junit",
+            "--report-dir",
+            str(work / "report"),
             *extra,
         ]
         print("fuzz:", " ".join(command[1:]), flush=True)
         code = subprocess.call(command, cwd=ROOT, env=st_env)
-        print(f"fuzz: {time.monotonic() - started:.0f} s, exit {code}; server log and report"
-              f" in {work}" if args.keep or code else f"fuzz: {time.monotonic() - started:.0f} s",
-              flush=True)
+        print(
+            f"fuzz: {time.monotonic() - started:.0f} s, exit {code}; server log and report"
+            f" in {work}"
+            if args.keep or code
+            else f"fuzz: {time.monotonic() - started:.0f} s",
+            flush=True,
+        )
         return code
     finally:
         server.terminate()

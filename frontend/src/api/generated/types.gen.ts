@@ -2618,11 +2618,23 @@ export type ChangePasswordApiV1AuthChangePasswordPostData = {
 
 export type ChangePasswordApiV1AuthChangePasswordPostErrors = {
     /**
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
      * Unauthorized
      */
     401: ErrorBody;
     /**
-     * Validation error
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -2647,11 +2659,19 @@ export type LoginApiV1AuthLoginPostData = {
 
 export type LoginApiV1AuthLoginPostErrors = {
     /**
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
      * Unauthorized
      */
     401: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
     /**
@@ -2680,7 +2700,7 @@ export type LogoutApiV1AuthLogoutPostData = {
 
 export type LogoutApiV1AuthLogoutPostErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
@@ -2705,7 +2725,7 @@ export type AuthSessionApiV1AuthSessionGetData = {
 
 export type AuthSessionApiV1AuthSessionGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
@@ -2789,15 +2809,19 @@ export type CohortCompareApiV1CohortsCompareGetData = {
 
 export type CohortCompareApiV1CohortsCompareGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -2881,15 +2905,19 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
 
 export type CohortCompareCsvApiV1CohortsCompareCsvGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -2912,9 +2940,13 @@ export type CohortGroupsApiV1CohortsGroupsGetData = {
 
 export type CohortGroupsApiV1CohortsGroupsGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type CohortGroupsApiV1CohortsGroupsGetError = CohortGroupsApiV1CohortsGroupsGetErrors[keyof CohortGroupsApiV1CohortsGroupsGetErrors];
@@ -2937,9 +2969,13 @@ export type ClientConfigApiV1ConfigGetData = {
 
 export type ClientConfigApiV1ConfigGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type ClientConfigApiV1ConfigGetError = ClientConfigApiV1ConfigGetErrors[keyof ClientConfigApiV1ConfigGetErrors];
@@ -2962,9 +2998,13 @@ export type WebsocketTicketApiV1GatewayTicketsPostData = {
 
 export type WebsocketTicketApiV1GatewayTicketsPostErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type WebsocketTicketApiV1GatewayTicketsPostError = WebsocketTicketApiV1GatewayTicketsPostErrors[keyof WebsocketTicketApiV1GatewayTicketsPostErrors];
@@ -2987,7 +3027,7 @@ export type HealthApiV1HealthGetData = {
 
 export type HealthApiV1HealthGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
@@ -3015,6 +3055,10 @@ export type MeApiV1MeGetErrors = {
      * Unauthorized
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type MeApiV1MeGetError = MeApiV1MeGetErrors[keyof MeApiV1MeGetErrors];
@@ -3066,11 +3110,23 @@ export type HeartbeatApiV1RigHeartbeatPostData = {
 
 export type HeartbeatApiV1RigHeartbeatPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
     /**
-     * Validation error
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3095,9 +3151,17 @@ export type CreateRigSessionApiV1RigSessionsPostData = {
 
 export type CreateRigSessionApiV1RigSessionsPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3111,7 +3175,7 @@ export type CreateRigSessionApiV1RigSessionsPostErrors = {
      */
     413: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3141,9 +3205,17 @@ export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData = {
 
 export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3157,7 +3229,7 @@ export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors = {
      */
     413: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3194,9 +3266,17 @@ export type UploadTaskApiV1RigTasksPostData = {
 
 export type UploadTaskApiV1RigTasksPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3210,7 +3290,7 @@ export type UploadTaskApiV1RigTasksPostErrors = {
      */
     413: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3235,9 +3315,13 @@ export type ListRigsApiV1RigsGetData = {
 
 export type ListRigsApiV1RigsGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type ListRigsApiV1RigsGetError = ListRigsApiV1RigsGetErrors[keyof ListRigsApiV1RigsGetErrors];
@@ -3262,9 +3346,17 @@ export type CreateRigApiV1RigsPostData = {
 
 export type CreateRigApiV1RigsPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3278,7 +3370,7 @@ export type CreateRigApiV1RigsPostErrors = {
      */
     413: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3308,9 +3400,13 @@ export type ListRejectedUploadsApiV1RigsRigIdRejectedGetData = {
 
 export type ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3324,7 +3420,7 @@ export type ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors = {
      */
     413: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3349,9 +3445,17 @@ export type CreateSessionApiV1SessionsPostData = {
 
 export type CreateSessionApiV1SessionsPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3361,7 +3465,11 @@ export type CreateSessionApiV1SessionsPostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3391,9 +3499,13 @@ export type GetSessionApiV1SessionsSessionIdGetData = {
 
 export type GetSessionApiV1SessionsSessionIdGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3403,7 +3515,7 @@ export type GetSessionApiV1SessionsSessionIdGetErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3433,9 +3545,13 @@ export type AbortSessionApiV1SessionsSessionIdAbortPostData = {
 
 export type AbortSessionApiV1SessionsSessionIdAbortPostErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3445,7 +3561,7 @@ export type AbortSessionApiV1SessionsSessionIdAbortPostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3475,15 +3591,19 @@ export type SessionZipApiV1SessionsSessionIdExportZipGetData = {
 
 export type SessionZipApiV1SessionsSessionIdExportZipGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3492,10 +3612,12 @@ export type SessionZipApiV1SessionsSessionIdExportZipGetError = SessionZipApiV1S
 
 export type SessionZipApiV1SessionsSessionIdExportZipGetResponses = {
     /**
-     * Successful Response
+     * The session's recordings and metrics as a ZIP (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SessionZipApiV1SessionsSessionIdExportZipGetResponse = SessionZipApiV1SessionsSessionIdExportZipGetResponses[keyof SessionZipApiV1SessionsSessionIdExportZipGetResponses];
 
 export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData = {
     body?: never;
@@ -3511,15 +3633,19 @@ export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData = {
 
 export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3528,10 +3654,12 @@ export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetError = SessionM
 
 export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as CSV (an attachment)
      */
-    200: unknown;
+    200: string;
 };
+
+export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponse = SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses[keyof SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses];
 
 export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData = {
     body?: never;
@@ -3547,15 +3675,19 @@ export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData = {
 
 export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3583,15 +3715,19 @@ export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData = {
 
 export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3600,10 +3736,12 @@ export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetError = SessionM
 
 export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as a MATLAB file (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponse = SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses[keyof SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses];
 
 export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData = {
     body?: never;
@@ -3619,15 +3757,19 @@ export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData = {
 
 export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3636,10 +3778,12 @@ export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetError = 
 
 export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as Parquet (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponse = SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses[keyof SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses];
 
 export type SessionReportApiV1SessionsSessionIdReportGetData = {
     body?: never;
@@ -3655,15 +3799,19 @@ export type SessionReportApiV1SessionsSessionIdReportGetData = {
 
 export type SessionReportApiV1SessionsSessionIdReportGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3711,11 +3859,15 @@ export type ListSubjectsApiV1SubjectsGetData = {
 
 export type ListSubjectsApiV1SubjectsGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
     /**
-     * Validation error
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3740,9 +3892,17 @@ export type CreateSubjectApiV1SubjectsPostData = {
 
 export type CreateSubjectApiV1SubjectsPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3752,7 +3912,11 @@ export type CreateSubjectApiV1SubjectsPostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3782,9 +3946,13 @@ export type GetSubjectApiV1SubjectsSubjectIdGetData = {
 
 export type GetSubjectApiV1SubjectsSubjectIdGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3794,7 +3962,7 @@ export type GetSubjectApiV1SubjectsSubjectIdGetErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3824,9 +3992,17 @@ export type UpdateSubjectApiV1SubjectsSubjectIdPatchData = {
 
 export type UpdateSubjectApiV1SubjectsSubjectIdPatchErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3836,7 +4012,11 @@ export type UpdateSubjectApiV1SubjectsSubjectIdPatchErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3866,9 +4046,13 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData = {
 
 export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -3878,7 +4062,7 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3921,15 +4105,19 @@ export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData = {
 
 export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -3966,15 +4154,27 @@ export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData = {
 
 export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4008,15 +4208,19 @@ export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteD
 
 export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4046,15 +4250,19 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetData = {
 
 export type SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4063,10 +4271,12 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetError = SubjectZipApiV1S
 
 export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses = {
     /**
-     * Successful Response
+     * The subject's sessions as a ZIP (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponse = SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses[keyof SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses];
 
 export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData = {
     body?: never;
@@ -4082,15 +4292,19 @@ export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData = {
 
 export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4099,10 +4313,12 @@ export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetError = SubjectM
 
 export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as CSV (an attachment)
      */
-    200: unknown;
+    200: string;
 };
+
+export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponse = SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses[keyof SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses];
 
 export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData = {
     body?: never;
@@ -4118,15 +4334,19 @@ export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData = {
 
 export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4135,10 +4355,12 @@ export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetError = SubjectM
 
 export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as a MATLAB file (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponse = SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses[keyof SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses];
 
 export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData = {
     body?: never;
@@ -4154,15 +4376,19 @@ export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData = {
 
 export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4171,10 +4397,12 @@ export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetError = 
 
 export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses = {
     /**
-     * Successful Response
+     * The metrics table as Parquet (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponse = SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses[keyof SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses];
 
 export type SubjectProgressApiV1SubjectsSubjectIdProgressGetData = {
     body?: never;
@@ -4203,15 +4431,19 @@ export type SubjectProgressApiV1SubjectsSubjectIdProgressGetData = {
 
 export type SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4241,9 +4473,13 @@ export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
 
 export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -4253,7 +4489,7 @@ export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4283,9 +4519,13 @@ export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData = {
 
 export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -4295,7 +4535,7 @@ export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4327,9 +4567,13 @@ export type GetTaskApiV1TasksTaskIdGetData = {
 
 export type GetTaskApiV1TasksTaskIdGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -4339,7 +4583,7 @@ export type GetTaskApiV1TasksTaskIdGetErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4384,9 +4628,13 @@ export type GetTaskSamplesApiV1TasksTaskIdSamplesGetData = {
 
 export type GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
@@ -4396,7 +4644,7 @@ export type GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4430,15 +4678,19 @@ export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData = {
 
 export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4447,10 +4699,12 @@ export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetError = TaskSamplesCsvApi
 
 export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses = {
     /**
-     * Successful Response
+     * The task's samples as CSV (an attachment)
      */
-    200: unknown;
+    200: string;
 };
+
+export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponse = TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses[keyof TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses];
 
 export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData = {
     body?: never;
@@ -4466,15 +4720,19 @@ export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData = {
 
 export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4483,10 +4741,12 @@ export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetError = TaskSamplesMatApi
 
 export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses = {
     /**
-     * Successful Response
+     * The task's samples as a MATLAB file (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponse = TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses[keyof TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses];
 
 export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData = {
     body?: never;
@@ -4502,15 +4762,19 @@ export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData = {
 
 export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
     /**
      * Not Found
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4519,10 +4783,12 @@ export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetError = TaskSampl
 
 export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses = {
     /**
-     * Successful Response
+     * The task's samples as Parquet (an attachment)
      */
-    200: unknown;
+    200: Blob | File;
 };
+
+export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponse = TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses[keyof TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses];
 
 export type ListUsersApiV1UsersGetData = {
     body?: never;
@@ -4533,9 +4799,13 @@ export type ListUsersApiV1UsersGetData = {
 
 export type ListUsersApiV1UsersGetErrors = {
     /**
-     * Not signed in
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type ListUsersApiV1UsersGetError = ListUsersApiV1UsersGetErrors[keyof ListUsersApiV1UsersGetErrors];
@@ -4560,7 +4830,11 @@ export type CreateUserApiV1UsersPostData = {
 
 export type CreateUserApiV1UsersPostErrors = {
     /**
-     * Not signed in
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
     /**
@@ -4572,7 +4846,11 @@ export type CreateUserApiV1UsersPostErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4602,6 +4880,10 @@ export type UpdateUserApiV1UsersUserIdPatchData = {
 
 export type UpdateUserApiV1UsersUserIdPatchErrors = {
     /**
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
      * Unauthorized
      */
     401: ErrorBody;
@@ -4618,7 +4900,11 @@ export type UpdateUserApiV1UsersUserIdPatchErrors = {
      */
     409: ErrorBody;
     /**
-     * Validation error
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
@@ -4660,7 +4946,7 @@ export type ResetPasswordApiV1UsersUserIdResetPasswordPostErrors = {
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
