@@ -1,5 +1,6 @@
 """`python -m backend`: migrate, serve,
-user add|list|disable|enable|set-password|set-role|set-subject, rig add, backup, restore,
+user add|list|disable|enable|set-password|set-role|set-subject,
+rig add|list|rotate|revoke|assign [--remove], backup, restore,
 recordings prune, openapi."""
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from backend.settings import Settings
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
 
-    from backend.db.models import User
+    from backend.db.models import Rig, User
 
 __all__ = ["main"]
 
@@ -267,13 +268,113 @@ def cmd_rig_add(args: argparse.Namespace) -> int:
     return 0
 
 
+def _rig_session(args: argparse.Namespace, action: Callable[[Session, Settings], str]) -> int:
+    """Run ``action`` on the rig named ``args.name`` in one transaction; print its line."""
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.errors import ApiError
+
+    settings = _settings()
+    engine = create_db_engine(settings.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            line = action(session, settings)
+    except ApiError as exc:
+        print(f"error: {exc.message}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        engine.dispose()
+    print(line)
+    return 0
+
+
+def _rig_by_name(session: Session, name: str) -> Rig:
+    from backend.db.repositories.sessions import RigRepository
+    from backend.errors import NotFound
+
+    rig = RigRepository(session).by_name(name)
+    if rig is None or rig.retired_at is not None:
+        raise NotFound(f"no rig named {name} (see `python -m backend rig list`)")
+    return rig
+
+
+def _when(value: object) -> str:
+    from datetime import datetime
+
+    return value.isoformat(timespec="seconds") if isinstance(value, datetime) else "never"
+
+
+def cmd_rig_list(_args: argparse.Namespace) -> int:
+    from backend.services.rigs import tokens_out
+
+    def action(session: Session, _settings: Settings) -> str:
+        lines = [
+            f"{t.rig_id}\t{t.rig_name}"
+            f"\t{'active' if t.active else 'revoked ' + _when(t.revoked_at)}"
+            f"\tissued {_when(t.issued_at)}\tlast used {_when(t.last_used_at)}"
+            f"\t{t.assigned_subjects} subject(s) assigned"
+            for t in tokens_out(session)
+        ]
+        return "\n".join(lines) if lines else "no rigs registered"
+
+    return _rig_session(_args, action)
+
+
+def cmd_rig_rotate(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.rigs import rotate_token
+
+    def action(session: Session, settings: Settings) -> str:
+        rig = _rig_by_name(session, args.name)
+        token = rotate_token(session, settings.secret_key, rig, actor_id=None, now=utcnow())
+        print("(the token is shown once; the old one no longer works)", file=sys.stderr)
+        return f"new token for rig {rig.name} (id {rig.id})\nDUET_RIG_TOKEN={token}"
+
+    return _rig_session(args, action)
+
+
+def cmd_rig_revoke(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.rigs import revoke_token
+
+    def action(session: Session, _settings: Settings) -> str:
+        rig = _rig_by_name(session, args.name)
+        revoke_token(session, rig, actor_id=None, now=utcnow())
+        return f"token of rig {rig.name} revoked (rotate to issue a new one)"
+
+    return _rig_session(args, action)
+
+
+def cmd_rig_assign(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.db.repositories.subjects import SubjectRepository
+    from backend.errors import NotFound
+    from backend.services.rigs import assign_subject, unassign_subject
+
+    def action(session: Session, _settings: Settings) -> str:
+        rig = _rig_by_name(session, args.name)
+        subject = SubjectRepository(session).by_code(args.code)
+        if subject is None:
+            raise NotFound(f"no subject with code {args.code}")
+        if args.remove:
+            unassign_subject(session, rig, subject.id, actor_id=None)
+            return f"subject {subject.code} no longer assigned to rig {rig.name}"
+        _, created = assign_subject(session, rig, subject.id, actor_id=None, now=utcnow())
+        return (
+            f"subject {subject.code} {'assigned' if created else 'already assigned'} to rig "
+            f"{rig.name}"
+        )
+
+    return _rig_session(args, action)
+
+
 def cmd_demo_seed(args: argparse.Namespace) -> int:
     """Idempotent: a simulated rig (token written to a 0600 file) and a demo subject."""
+    from backend.db.base import utcnow
     from backend.db.models import Subject
     from backend.db.repositories.sessions import RigRepository
     from backend.db.repositories.subjects import SubjectRepository
     from backend.db.session import create_db_engine, make_session_factory
-    from backend.services.rigs import register_rig
+    from backend.services.rigs import assign_subject, register_rig
 
     settings = _settings()
     token_file = Path(args.token_file)
@@ -285,23 +386,28 @@ def cmd_demo_seed(args: argparse.Namespace) -> int:
             if rig is None or not token_file.exists():
                 if rig is not None:  # token lost: retire the old registration, make a new one
                     rig.name = f"{rig.name}-retired-{rig.id}"
-                    from backend.db.base import utcnow
-
                     rig.retired_at = utcnow()
                     session.flush()
                 _, token = register_rig(session, settings.secret_key, args.rig, actor_id=None)
                 token_file.parent.mkdir(parents=True, exist_ok=True)
                 token_file.write_text(token + "\n")
                 token_file.chmod(0o600)
-            if SubjectRepository(session).by_code(args.subject) is None:
-                session.add(Subject(
+            subject = SubjectRepository(session).by_code(args.subject)
+            if subject is None:
+                subject = Subject(
                     code=args.subject, year_of_birth=1958, sex="undisclosed", height_cm=172,
                     weight_kg=74, dominant_hand="right", impaired_side="left",
                     diagnosis="demo record (simulated subject)", group_label="demo",
                     rom_left_min_deg=-10, rom_left_max_deg=110, rom_right_min_deg=-10,
                     rom_right_max_deg=120,
-                ))
+                )
+                session.add(subject)
+                session.flush()
                 created = True
+            # `make run` seeds its demo sessions as the rig (batch runs): assigned to it.
+            demo_rig = RigRepository(session).by_name(args.rig)
+            if demo_rig is not None and subject.archived_at is None:
+                assign_subject(session, demo_rig, subject.id, actor_id=None, now=utcnow())
     finally:
         engine.dispose()
     print("new" if created else "existing")
@@ -440,6 +546,25 @@ def build_parser() -> argparse.ArgumentParser:
     rig_add = rig.add_parser("add", help="register a rig and print its gateway token once")
     rig_add.add_argument("name")
     rig_add.set_defaults(func=cmd_rig_add)
+    rig.add_parser(
+        "list", help="list rigs with their token's state, issue time, last use, assignments"
+    ).set_defaults(func=cmd_rig_list)
+    rig_rotate = rig.add_parser(
+        "rotate", help="issue a new token (printed once); the old one stops working at once"
+    )
+    rig_rotate.add_argument("name")
+    rig_rotate.set_defaults(func=cmd_rig_rotate)
+    rig_revoke = rig.add_parser("revoke", help="revoke a rig's token at once (rotate re-issues)")
+    rig_revoke.add_argument("name")
+    rig_revoke.set_defaults(func=cmd_rig_revoke)
+    rig_assign = rig.add_parser(
+        "assign", help="let a rig open sessions itself for a subject (batch runs, console starts)"
+    )
+    rig_assign.add_argument("name")
+    rig_assign.add_argument("code", help="the subject's code")
+    rig_assign.add_argument("--remove", action="store_true", help="unassign instead")
+    rig_assign.set_defaults(func=cmd_rig_assign)
+
 
     demo = sub.add_parser("demo-seed", help="create the demo rig and subject for make run")
     demo.add_argument("--rig", default="sim-rig")

@@ -842,14 +842,7 @@ class GatewayApp:
         except httpx.HTTPError as exc:
             raise ProtocolError(f"cannot reach the backend to record the session: {exc}"[:500],
                                 "subject_id", cmd) from None
-        return Assignment(
-            session_id=raw["session_id"],
-            subject_code=raw["subject_code"],
-            protocol=raw["protocol"],
-            position_limits_deg=raw["position_limits"],
-            impaired_side=raw.get("impaired_side"),
-            subject_rom_deg=raw.get("subject_rom"),
-        )
+        return Assignment.from_backend(raw)
 
     @staticmethod
     def _gateway_limits(settings: GatewaySettings, opts: AppOptions,
@@ -872,16 +865,13 @@ class GatewayApp:
         return base.with_envelope(env)
 
     def _session_limits(self, assignment: Assignment) -> SafetyLimits:
-        """The session's envelope: rig ∩ subject's range of motion ∩ session limits.
+        """The session's envelope: rig ∩ the backend's (session limits ∩ subject's range of
+        motion, which the backend intersects: the rig never sees the subject's record).
 
         Raises EnvelopeError (a layer is malformed or the layers share no range).
         """
-        rom = assignment.subject_rom_deg
         env = effective_envelope(
-            self.hard_envelope,
-            subject=Envelope.from_deg(rom) if rom is not None else None,
-            session=Envelope.from_deg(assignment.position_limits_deg),
-        )
+            self.hard_envelope, session=Envelope.from_deg(assignment.position_limits_deg))
         return self.default_limits.with_envelope(env)
 
     @staticmethod

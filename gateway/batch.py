@@ -3,7 +3,8 @@
 ``python -m gateway run-protocol --backend URL --subject CODE --protocol quick-demo --fast``
 
 The rig token comes from ``DUET_RIG_TOKEN`` (or ``--token``). The session is
-scheduled on this rig for the subject (``POST /api/v1/rig/sessions``), run
+scheduled on this rig for the subject (``POST /api/v1/rig/sessions``; the subject must be
+assigned to this rig: ``python -m backend rig assign RIG CODE`` or the Rigs page), run
 with the same runner, recorder, outbox and uploader as a live session, and
 reported completed. Prints one JSON summary; exit code 2 on bad input.
 
@@ -89,15 +90,14 @@ def simulated_clock(
 def limits_from_assignment(
     assignment: dict[str, Any], rig: Envelope | None = None
 ) -> SafetyLimits:
-    """The session's envelope: rig ∩ subject's range of motion ∩ session limits.
+    """The session's envelope: rig ∩ the backend's position limits (the session's limits
+    ∩ the subject's range of motion, intersected by the backend).
 
     ``rig`` defaults to the hard limits in the settings (``DUET_RIG_POSITION_*_DEG``).
     Raises EnvelopeError when they share no range.
     """
-    rom = assignment.get("subject_rom")
     env = effective_envelope(
         rig if rig is not None else GatewaySettings().rig_envelope,
-        subject=Envelope.from_deg(rom) if rom is not None else None,
         session=Envelope.from_deg(assignment["position_limits"]),
     )
     return SafetyLimits().with_envelope(env)

@@ -83,15 +83,14 @@ def _recordings_dir_for(database_url: str) -> Path:
     return Path(tempfile.mkdtemp(prefix="duet-recordings-"))
 
 
-def seed_rig_and_session(
-    database_url: str, protocol_name: str = "quick-demo"
-) -> tuple[str, str]:
+def seed_rig_and_session(database_url: str, protocol_name: str = "quick-demo") -> tuple[str, str]:
     """Register a rig and schedule a session (quick-demo unless told); returns (rig token,
     session id)."""
+    from backend.db.base import utcnow
     from backend.db.models import Subject
     from backend.db.session import create_db_engine, make_session_factory
     from backend.schemas.sessions import SessionCreate
-    from backend.services.rigs import register_rig
+    from backend.services.rigs import assign_subject, register_rig
     from backend.services.sessions import create_session
     from backend.services.users import create_user
 
@@ -111,6 +110,8 @@ def seed_rig_and_session(
             session.add(subject)
             session.flush()
             rig, token = register_rig(session, TEST_SECRET, "rig-live", user.id)
+            # Batch runs open their own sessions: only for subjects assigned to the rig.
+            assign_subject(session, rig, subject.id, user.id, utcnow())
             created = create_session(
                 session,
                 SessionCreate(subject_id=subject.id, rig_id=rig.id, protocol_name=protocol_name),

@@ -159,10 +159,16 @@ SubjectUser = Annotated[User, Depends(require_roles("subject"))]
 def get_current_rig(
     session: SessionDep,
     settings: SettingsDep,
+    clock: ClockDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
 ) -> Rig:
-    """Gateways authenticate with their rig token (``Authorization: Bearer rig_…``)."""
+    """Gateways authenticate with their rig token (``Authorization: Bearer rig_…``).
+
+    Looked up on every request, so a rotated or revoked token fails at once. Its
+    last use is recorded at most once a minute (rig endpoints are all writes, so
+    this rides in the request's own unit of work)."""
     from backend.db.repositories.sessions import RigRepository
+    from backend.services.rigs import touch_token
 
     if credentials is None or not credentials.credentials.startswith("rig_"):
         raise Unauthorized("A rig token is required", headers={"WWW-Authenticate": "Bearer"})
@@ -170,7 +176,10 @@ def get_current_rig(
         token_digest(settings.secret_key, credentials.credentials)
     )
     if rig is None:
-        raise Unauthorized("Unknown or retired rig token", headers={"WWW-Authenticate": "Bearer"})
+        raise Unauthorized(
+            "Unknown, revoked or retired rig token", headers={"WWW-Authenticate": "Bearer"}
+        )
+    touch_token(rig, clock())
     return rig
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import timedelta
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, Request, status
+from fastapi import APIRouter, Header, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import (
@@ -19,7 +19,7 @@ from backend.api.deps import (
 )
 from backend.api.params import IdPath, KeyPath
 from backend.db.repositories.sessions import RigRepository
-from backend.errors import FieldValidationError, NotFound
+from backend.errors import NotFound
 from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import (
     HeartbeatIn,
@@ -29,6 +29,9 @@ from backend.schemas.sessions import (
     RigOut,
     RigRejectedOut,
     RigSessionCreate,
+    RigSubjectOut,
+    RigTokenIssued,
+    RigTokenOut,
     SessionAssignment,
     SessionCreate,
     SessionOut,
@@ -76,10 +79,89 @@ def list_rejected_uploads(rig_id: IdPath, session: SessionDep, _user: StaffUser)
     Each keeps the backend's reason; the gateway holds the files in
     outbox/rejected under a count and size cap (oldest evicted first).
     """
-    rig = RigRepository(session).get(rig_id)
-    if rig is None or rig.retired_at is not None:
-        raise NotFound(f"Rig {rig_id} not found")
-    return rigs.rejected_out(rig)
+    return rigs.rejected_out(rigs.get_rig(session, rig_id))
+
+
+@router.get("/rigs/tokens", response_model=list[RigTokenOut], tags=["rigs"])
+def list_rig_tokens(session: SessionDep, _admin: AdminUser) -> list[RigTokenOut]:
+    """Each registered rig's token: active or revoked, when issued, when last used."""
+    return rigs.tokens_out(session)
+
+
+@router.post(
+    "/rigs/{rig_id}/token/rotate", response_model=RigTokenIssued, tags=["rigs"], responses=_ERRORS
+)
+def rotate_rig_token(
+    rig_id: IdPath, session: SessionDep, settings: SettingsDep, admin: AdminUser, clock: ClockDep
+) -> RigTokenIssued:
+    """A new token for the rig, shown once; the old one stops working at once.
+
+    Also re-activates a revoked rig. Configure its gateway with the new
+    DUET_RIG_TOKEN and restart it."""
+    rig = rigs.get_rig(session, rig_id)
+    token = rigs.rotate_token(session, settings.secret_key, rig, admin.id, clock())
+    assigned = RigRepository(session).assignment_counts().get(rig.id, 0)
+    return RigTokenIssued(**rigs.token_out(rig, assigned).model_dump(), token=token)
+
+
+@router.post(
+    "/rigs/{rig_id}/token/revoke", response_model=RigTokenOut, tags=["rigs"], responses=_ERRORS
+)
+def revoke_rig_token(
+    rig_id: IdPath, session: SessionDep, admin: AdminUser, clock: ClockDep
+) -> RigTokenOut:
+    """The rig's token stops working at once (its gateway gets 401); rotate to re-issue."""
+    rig = rigs.get_rig(session, rig_id)
+    rigs.revoke_token(session, rig, admin.id, clock())
+    return rigs.token_out(rig, RigRepository(session).assignment_counts().get(rig.id, 0))
+
+
+@router.get(
+    "/rigs/{rig_id}/subjects",
+    response_model=list[RigSubjectOut],
+    tags=["rigs"],
+    responses=_ERRORS,
+)
+def list_rig_subjects(rig_id: IdPath, session: SessionDep, _user: StaffUser) -> list[RigSubjectOut]:
+    """Subjects this rig may open sessions for itself (batch runs, console starts naming them).
+
+    Sessions staff schedule for the rig need no assignment."""
+    return rigs.assigned_subjects(session, rigs.get_rig(session, rig_id))
+
+
+@router.put(
+    "/rigs/{rig_id}/subjects/{subject_id}",
+    response_model=RigSubjectOut,
+    tags=["rigs"],
+    responses={**_ERRORS, 201: {"model": RigSubjectOut, "description": "Newly assigned"}},
+)
+def assign_rig_subject(
+    rig_id: IdPath,
+    subject_id: IdPath,
+    response: Response,
+    session: SessionDep,
+    user: StaffUser,
+    clock: ClockDep,
+) -> RigSubjectOut:
+    """Assign a subject to the rig (201; 200 when it already was)."""
+    link, created = rigs.assign_subject(
+        session, rigs.get_rig(session, rig_id), subject_id, user.id, clock()
+    )
+    response.status_code = status.HTTP_201_CREATED if created else status.HTTP_200_OK
+    return link
+
+
+@router.delete(
+    "/rigs/{rig_id}/subjects/{subject_id}",
+    status_code=status.HTTP_204_NO_CONTENT,
+    tags=["rigs"],
+    responses=_ERRORS,
+)
+def unassign_rig_subject(
+    rig_id: IdPath, subject_id: IdPath, session: SessionDep, user: StaffUser
+) -> Response:
+    rigs.unassign_subject(session, rigs.get_rig(session, rig_id), subject_id, user.id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.post("/rig/heartbeat", response_model=HeartbeatOut, tags=["gateway"])
@@ -107,23 +189,13 @@ def create_rig_session(
     clock: ClockDep,
     settings: SettingsDep,
 ) -> SessionAssignment:
-    """Batch mode: a rig schedules a session for a subject by code (audited as the rig)."""
-    from backend.db.repositories.subjects import SubjectRepository
+    """A rig opens a session itself, for a subject assigned to it (audited as the rig).
 
-    repo = SubjectRepository(session)
-    if body.subject_id is not None:
-        subject = repo.get(body.subject_id)
-        if subject is None:
-            raise FieldValidationError(
-                f"No subject with id {body.subject_id}", fields={"subject_id": "unknown subject"}
-            )
-    else:
-        subject = repo.by_code(str(body.subject_code))
-        if subject is None:
-            raise FieldValidationError(
-                f"No subject with code {body.subject_code}",
-                fields={"subject_code": "unknown subject"},
-            )
+    Batch runs name the subject by code, console starts by id. Any other subject,
+    existing or not, gets the same 422 (no enumeration through the rig token);
+    sessions for other subjects are scheduled by staff and reach the rig with its
+    heartbeat. The answer carries only what the controller needs."""
+    subject = rigs.subject_for_rig(session, rig, code=body.subject_code, subject_id=body.subject_id)
     created = sessions.create_session(
         session,
         SessionCreate(
@@ -137,14 +209,7 @@ def create_rig_session(
         now=clock(),
         rig_limits=settings.rig_envelope,
     )
-    return SessionAssignment(
-        session_id=created.id,
-        subject_code=subject.code,
-        protocol=created.protocol_spec,
-        position_limits=created.position_limits,
-        impaired_side=subject.impaired_side,
-        subject_rom=sessions.subject_rom_deg(subject),
-    )
+    return sessions.session_assignment(session, created)
 
 
 @router.post(
@@ -163,9 +228,8 @@ def report_session_status(
 ) -> SessionOut:
     training_session = sessions.get_session(session, session_id)
     if training_session.rig_id != rig.id:
-        raise FieldValidationError(
-            "This session belongs to another rig", fields={"session_id": "assigned to another rig"}
-        )
+        # The same answer as for an unknown id: a rig learns nothing of other rigs' sessions.
+        raise NotFound(f"Session {session_id} not found")
     now = clock()
     when = sessions.reported_time(
         training_session, body.at, now, timedelta(seconds=settings.upload_clock_skew_s)

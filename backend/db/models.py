@@ -29,6 +29,7 @@ __all__ = [
     "LoginThrottle",
     "Recording",
     "Rig",
+    "RigSubject",
     "SessionPhase",
     "Subject",
     "TaskAttempt",
@@ -184,6 +185,25 @@ class Rig(Base):
     last_seen_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     last_status: Mapped[dict[str, object] | None] = mapped_column(JSON)
     retired_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: When the current token was issued (registration or the last rotation).
+    token_issued_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: When the token last authenticated a request (written at most once a minute).
+    token_last_used_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: Set by a revoke: the token stops working at once; a rotation issues a new one.
+    token_revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+
+
+class RigSubject(Base):
+    """A subject assigned to a rig: the rig may open sessions for them itself (batch runs,
+    console starts naming the subject). Staff edit these; other sessions staff schedule."""
+
+    __tablename__ = "rig_subjects"
+
+    rig_id: Mapped[int] = mapped_column(ForeignKey("rigs.id", ondelete="CASCADE"), primary_key=True)
+    subject_id: Mapped[int] = mapped_column(
+        ForeignKey("subjects.id", ondelete="CASCADE"), primary_key=True, index=True
+    )
+    assigned_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
 
 class TrainingSession(Base):

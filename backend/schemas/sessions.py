@@ -21,6 +21,9 @@ __all__ = [
     "RigOut",
     "RigRejectedOut",
     "RigSessionCreate",
+    "RigSubjectOut",
+    "RigTokenIssued",
+    "RigTokenOut",
     "SessionAssignment",
     "SessionCreate",
     "SessionDetail",
@@ -51,6 +54,38 @@ class RigOut(BaseModel):
 
 class RigCreated(RigOut):
     token: str = Field(description="Shown once; configure the gateway with DUET_RIG_TOKEN")
+
+
+class RigTokenOut(BaseModel):
+    """A rig's token as admins see it (never the token itself: only its digest is stored)."""
+
+    rig_id: int
+    rig_name: str
+    active: bool = Field(description="False once revoked; a rotation issues a working one")
+    issued_at: datetime | None = Field(description="Registration or the last rotation")
+    last_used_at: datetime | None = Field(
+        description="When the token last authenticated a request (updated at most once a minute)"
+    )
+    revoked_at: datetime | None
+    assigned_subjects: int = Field(
+        default=0, description="Subjects this rig may open sessions for itself"
+    )
+
+
+class RigTokenIssued(RigTokenOut):
+    token: str = Field(
+        description="The new token, shown once; the old one stopped working. Configure the "
+        "gateway with DUET_RIG_TOKEN and restart it"
+    )
+
+
+class RigSubjectOut(BaseModel):
+    """A subject assigned to a rig: the rig may open sessions for them itself."""
+
+    rig_id: int
+    subject_id: int
+    subject_code: str
+    assigned_at: datetime
 
 
 class PositionLimits(StrictModel):
@@ -170,17 +205,19 @@ class SessionDetail(SessionOut):
 
 
 class SessionAssignment(BaseModel):
-    """What the gateway needs to run a session."""
+    """What the gateway needs to run a session, and nothing more (issue 14 item 2).
+
+    No subject code, impaired side or range-of-motion record: the controller needs
+    only the session's id, its protocol and the envelope it must enforce.
+    """
 
     session_id: str
-    subject_code: str
     protocol: dict[str, Any]
-    position_limits: dict[str, float]
-    impaired_side: str | None
-    subject_rom: dict[str, float] | None = Field(
-        default=None,
-        description="The subject's range of motion now (theta_{1,2}_{min,max}_deg), if on "
-        "record; the gateway intersects it with its own and the session's limits.",
+    position_limits: dict[str, float] = Field(
+        description="The envelope to enforce, theta_{1,2}_{min,max}_deg: the session's limits "
+        "(rig ∩ the subject's range of motion ∩ the therapist's limits when scheduled) "
+        "narrowed by the subject's range of motion as recorded now. The gateway intersects "
+        "it with its own hard limits; it only ever narrows."
     )
 
 
@@ -236,10 +273,8 @@ class RigSessionCreate(StrictModel):
     """A rig scheduling its own session (batch simulation, research scripts)."""
 
     subject_code: str | None = Field(default=None, min_length=1, max_length=32)
-    subject_id: int | None = Field(
+    subject_id: Id | None = Field(
         default=None,
-        ge=1,
-        le=2**53,
         description="Instead of subject_code: a console start naming a subject (always recorded)",
     )
     protocol_name: str | None = None

@@ -153,15 +153,11 @@ def ingest_task(
             fields={"Idempotency-Key": f"expected {meta.task_id}"},
         )
     training_session = SessionRepository(session).get(meta.session_id)
-    if training_session is None:
+    if training_session is None or training_session.rig_id != rig.id:
+        # Another rig's session gets the answer an unknown id gets (no enumeration).
         raise NotFound(
             f"Session {meta.session_id} not found",
             fields={"metadata.session_id": "unknown session"},
-        )
-    if training_session.rig_id != rig.id:
-        raise FieldValidationError(
-            "This session belongs to another rig",
-            fields={"metadata.session_id": "assigned to another rig"},
         )
     _check_belongs(training_session, meta, now, timedelta(seconds=clock_skew_s))
     duplicate = tasks.same_attempt(

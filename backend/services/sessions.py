@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import logging
 import uuid
 from datetime import datetime, timedelta
-from typing import NoReturn
+from typing import NoReturn, cast
 
 from sqlalchemy.orm import Session
 
@@ -30,10 +31,12 @@ __all__ = [
     "create_session",
     "get_session",
     "reported_rig_limits",
+    "session_assignment",
     "session_envelope",
     "set_status",
-    "subject_rom_deg",
 ]
+
+log = logging.getLogger("backend.sessions")
 
 _FINAL = ("completed", "aborted")
 _LIMIT_KEYS = tuple(f"theta_{k}_{b}_deg" for k in (1, 2) for b in ("min", "max"))
@@ -282,21 +285,36 @@ def set_status(
     return training_session
 
 
-def subject_rom_deg(subject: Subject) -> dict[str, float] | None:
-    """The subject's current range of motion as ``theta_*_deg`` (for the gateway), or None."""
-    return rom_deg(subject)
+def session_assignment(session: Session, training_session: TrainingSession) -> SessionAssignment:
+    """What the rig gets to run ``training_session``: its id, protocol and envelope only.
+
+    The envelope is the stored one narrowed by the subject's range of motion as
+    recorded now (a correction after scheduling applies at once). Raises
+    EnvelopeError when the two share no range (the session cannot run safely).
+    """
+    subject = get_subject(session, training_session.subject_id)
+    limits = intersect_deg([
+        ("session limits", cast("dict[str, float]", training_session.position_limits)),
+        ("subject range of motion", rom_deg(subject)),
+    ])
+    return SessionAssignment(
+        session_id=training_session.id,
+        protocol=training_session.protocol_spec,
+        position_limits=limits,
+    )
 
 
 def assignment_for(session: Session, rig: Rig) -> SessionAssignment | None:
+    """The session staff scheduled (or the rig opened) for ``rig``, if any, as the rig sees it.
+
+    A session whose limits no longer overlap the subject's range of motion is not
+    offered (logged): it cannot run safely until the session is rescheduled.
+    """
     next_session = SessionRepository(session).next_for_rig(rig.id)
     if next_session is None:
         return None
-    subject = get_subject(session, next_session.subject_id)
-    return SessionAssignment(
-        session_id=next_session.id,
-        subject_code=subject.code,
-        protocol=next_session.protocol_spec,
-        position_limits=next_session.position_limits,
-        impaired_side=subject.impaired_side,
-        subject_rom=subject_rom_deg(subject),
-    )
+    try:
+        return session_assignment(session, next_session)
+    except EnvelopeError as exc:
+        log.warning("session %s not offered to rig %s: %s", next_session.id, rig.name, exc)
+        return None

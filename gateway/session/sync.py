@@ -26,15 +26,25 @@ log = logging.getLogger("gateway.sync")
 
 @dataclass(frozen=True)
 class Assignment:
+    """A session to run, as the backend hands it to this rig: no personal fields.
+
+    ``position_limits_deg`` is the envelope to enforce (the session's limits ∩ the
+    subject's range of motion as recorded now, computed by the backend); the
+    gateway intersects it with its own hard limits (training.envelope), so it
+    only ever narrows them.
+    """
+
     session_id: str
-    subject_code: str
     protocol: dict[str, Any]
     position_limits_deg: dict[str, float]
-    impaired_side: str | None
-    #: The subject's range of motion as the backend holds it now (``theta_*_deg``);
-    #: None when not on record. The gateway intersects it with the rig's and
-    #: the session's limits (training.envelope): it only ever narrows them.
-    subject_rom_deg: dict[str, float] | None = None
+
+    @classmethod
+    def from_backend(cls, raw: dict[str, Any]) -> Assignment:
+        return cls(
+            session_id=raw["session_id"],
+            protocol=raw["protocol"],
+            position_limits_deg=raw["position_limits"],
+        )
 
 
 class BackendSync:
@@ -61,18 +71,7 @@ class BackendSync:
         self.last_error = None
         raw = answer.get("assignment")
         log.debug("heartbeat ok (assignment %s)", None if raw is None else raw.get("session_id"))
-        self.assignment = (
-            None
-            if raw is None
-            else Assignment(
-                session_id=raw["session_id"],
-                subject_code=raw["subject_code"],
-                protocol=raw["protocol"],
-                position_limits_deg=raw["position_limits"],
-                impaired_side=raw.get("impaired_side"),
-                subject_rom_deg=raw.get("subject_rom"),
-            )
-        )
+        self.assignment = None if raw is None else Assignment.from_backend(raw)
         return self.assignment
 
     async def run(self) -> None:

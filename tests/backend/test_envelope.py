@@ -165,9 +165,11 @@ def test_a_wide_legacy_rom_is_clamped_and_a_170_degree_peak_refused(
     assert ok.json()["position_limits"] == _limits(-30, 150, -30, 150)
 
 
-def test_the_assignment_carries_the_subject_rom_and_the_intersection(
+def test_the_assignment_carries_the_envelope_narrowed_by_the_rom_as_recorded_now(
     client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
 ) -> None:
+    """Issue 14 item 2: the rig gets one envelope, not the subject's range-of-motion record;
+    a range of motion corrected after scheduling still narrows it (the backend intersects)."""
     sid = client.post("/api/v1/subjects", json={"code": _code(), **_rom(-10, 90, -5, 100)},
                       headers=therapist_headers).json()["id"]
     created = client.post("/api/v1/sessions", json={
@@ -176,12 +178,22 @@ def test_the_assignment_carries_the_subject_rom_and_the_intersection(
     assert created.status_code == 201, created.text
     # Requested limits wider than the subject's ROM are narrowed to it.
     assert created.json()["position_limits"] == _limits(0, 90, -5, 95)
-    beat = client.post("/api/v1/rig/heartbeat", json={
-        "gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 0},
-        headers={"Authorization": f"Bearer {rig['token']}"})
-    assignment = beat.json()["assignment"]
-    assert assignment["position_limits"] == _limits(0, 90, -5, 95)
-    assert assignment["subject_rom"] == _limits(-10, 90, -5, 100)
+
+    def assignment() -> dict[str, Any]:
+        beat = client.post("/api/v1/rig/heartbeat", json={
+            "gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 0},
+            headers={"Authorization": f"Bearer {rig['token']}"})
+        assert beat.status_code == 200, beat.text
+        result: dict[str, Any] = beat.json()["assignment"]
+        return result
+
+    first = assignment()
+    assert set(first) == {"session_id", "protocol", "position_limits"}
+    assert first["position_limits"] == _limits(0, 90, -5, 95)
+    patched = client.patch(f"/api/v1/subjects/{sid}", json=_rom(10, 80, -5, 100),
+                           headers=therapist_headers)
+    assert patched.status_code == 200, patched.text
+    assert assignment()["position_limits"] == _limits(10, 80, -5, 95)
 
 
 def test_the_rigs_reported_hard_limits_narrow_what_it_can_do(

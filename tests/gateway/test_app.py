@@ -151,10 +151,9 @@ async def test_assigned_session_applies_limits_reports_status_and_uploads(
     tmp_path: Path,
 ) -> None:
     fake = FakeBackend({
-        "session_id": "sess-1", "subject_code": "S01", "protocol": short_demo(),
+        "session_id": "sess-1", "protocol": short_demo(),
         "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
                             "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
-        "impaired_side": None,
     })
     client = BackendClient("http://backend.test", "rig_token",
                            transport=httpx.MockTransport(fake.handler))
@@ -278,10 +277,9 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     from tests.gateway.test_ws_server import Reader, make_options, make_settings, until
 
     fake = FakeBackend({
-        "session_id": "sess-2", "subject_code": "S01", "protocol": short_demo(),
+        "session_id": "sess-2", "protocol": short_demo(),
         "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
                             "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
-        "impaired_side": None,
     })
     client = BackendClient("http://backend.test", "rig_token",
                            transport=httpx.MockTransport(fake.handler))

@@ -93,15 +93,16 @@ def idle_gateway(tmp_path_factory: pytest.TempPathFactory) -> Iterator[GatewayAp
 
 
 # -------------------------------------------------------- assigned sessions
-@given(rom=st.none() | odd_limits, session=odd_limits, protocol_peaks=peaks)
+@given(session=odd_limits, protocol_peaks=peaks)
 @settings(max_examples=300, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_an_assignment_never_widens_the_rig(
-    idle_gateway: GatewayApp, rom: dict[str, Any] | None, session: dict[str, Any],
-    protocol_peaks: list[float],
+    idle_gateway: GatewayApp, session: dict[str, Any], protocol_peaks: list[float],
 ) -> None:
+    """The backend sends one envelope (session ∩ the subject's range of motion, issue 14
+    item 2); whatever it holds, the gateway never runs wider than the rig or than it."""
     gw = idle_gateway
-    assignment = Assignment("s", "S01", {}, session, None, rom)
+    assignment = Assignment("s", {}, session)
     try:
         limits = gw._session_limits(assignment)
     except (EnvelopeError, ValueError):
@@ -109,8 +110,6 @@ def test_an_assignment_never_widens_the_rig(
     assert _within_rig(limits)
     # ... and within every layer it was given.
     assert limits.envelope.within(Envelope.from_deg(session), TOL)
-    if rom is not None:
-        assert limits.envelope.within(Envelope.from_deg(rom), TOL)
     # The other limits are the gateway's own.
     assert limits.current_max_a == gw.default_limits.current_max_a
     # A protocol is refused before it starts iff an angle leaves the envelope.
@@ -166,8 +165,7 @@ def test_limits_the_firmware_reports_narrow_the_rig(tmp_path: Path) -> None:
     gw = GatewayApp(make_settings(tmp_path), make_options(loop_mode=LoopMode.FAST,
                                                           stream_process=False), rig=rig)
     assert gw.hard_envelope == Envelope.symmetric_deg(-5.0, 120.0)
-    limits = gw._session_limits(Assignment("s", "S", {}, _deg_limits(-180, 180, -180, 180),
-                                           None, None))
+    limits = gw._session_limits(Assignment("s", {}, _deg_limits(-180, 180, -180, 180)))
     assert limits.envelope == Envelope.symmetric_deg(-5.0, 120.0)
     # ... and the backend hears them with every heartbeat, to schedule inside them.
     assert gw._heartbeat_state()["detail"]["position_limits_deg"] == _deg_limits(
@@ -260,18 +258,16 @@ commands = st.one_of(
 )
 
 
-@given(script=st.lists(commands, min_size=1, max_size=6), rom=st.none() | limits_deg,
-       session=limits_deg)
+@given(script=st.lists(commands, min_size=1, max_size=6), session=limits_deg)
 @settings(max_examples=25, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 def test_no_websocket_command_sequence_widens_the_envelope(
-    live: _LoopThread, script: list[dict[str, Any]], rom: dict[str, float] | None,
-    session: dict[str, float],
+    live: _LoopThread, script: list[dict[str, Any]], session: dict[str, float],
 ) -> None:
     gw = live.gw
-    # The backend's (or an attacker's) assignment: any subject ROM, any session limits.
+    # The backend's (or an attacker's) assignment: any session limits.
     gw.sync = SimpleNamespace(assignment=Assignment(  # type: ignore[assignment]
-        "sess-x", "S01", _protocol([60.0]).model_dump(mode="json"), session, None, rom))
+        "sess-x", _protocol([60.0]).model_dump(mode="json"), session))
 
     async def play() -> None:
         r = await open_reader(gw)
@@ -301,9 +297,9 @@ async def test_rom_minus_180_to_180_and_a_170_degree_peak_cannot_pass_150(
     past it trips the position limit."""
     wide = _deg_limits(-180, 180, -180, 180)
     fake = FakeBackend({
-        "session_id": "sess-1", "subject_code": "S01",
+        "session_id": "sess-1",
         "protocol": _protocol([170.0]).model_dump(mode="json"),
-        "position_limits": wide, "subject_rom": wide, "impaired_side": None,
+        "position_limits": wide,
     })
     client = BackendClient("http://backend.test", "rig_token",
                            transport=httpx.MockTransport(fake.handler))

@@ -170,10 +170,9 @@ class SessionMaker:
             if body.get("subject_id") == 404:
                 return httpx.Response(422, json={"error": {"message": "No subject with id 404"}})
             return httpx.Response(201, json={
-                "session_id": "made-1", "subject_code": "S07", "protocol": short_demo(),
+                "session_id": "made-1", "protocol": short_demo(),
                 "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 100.0,
-                                    "theta_2_min_deg": -20.0, "theta_2_max_deg": 100.0},
-                "impaired_side": None})
+                                    "theta_2_min_deg": -20.0, "theta_2_max_deg": 100.0}})
         if m := re.search(r"/rig/sessions/([^/]+)/status$", path):
             self.statuses.append((m.group(1), json.loads(request.content)["status"]))
             return httpx.Response(200, json={})

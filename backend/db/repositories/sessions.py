@@ -9,7 +9,7 @@ from datetime import datetime
 from sqlalchemy import Select, and_, case, func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Rig, SessionPhase, TaskAttempt, TrainingSession
+from backend.db.models import Rig, RigSubject, SessionPhase, Subject, TaskAttempt, TrainingSession
 
 __all__ = [
     "SCORED_ATTEMPT",
@@ -63,9 +63,41 @@ class RigRepository:
         return self.session.scalar(select(Rig).where(Rig.name == name))
 
     def by_token_hash(self, token_hash: str) -> Rig | None:
+        """The live rig this token digest names: not retired, its token not revoked."""
         return self.session.scalar(
-            select(Rig).where(Rig.token_hash == token_hash, Rig.retired_at.is_(None))
+            select(Rig).where(
+                Rig.token_hash == token_hash,
+                Rig.retired_at.is_(None),
+                Rig.token_revoked_at.is_(None),
+            )
         )
+
+    def assigned_subject(self, rig_id: int, subject_id: int) -> RigSubject | None:
+        return self.session.get(RigSubject, (rig_id, subject_id))
+
+    def assigned_subjects(self, rig_id: int) -> list[tuple[RigSubject, Subject]]:
+        rows = self.session.execute(
+            select(RigSubject, Subject)
+            .join(Subject, Subject.id == RigSubject.subject_id)
+            .where(RigSubject.rig_id == rig_id)
+            .order_by(Subject.code)
+        )
+        return [(link, subject) for link, subject in rows]
+
+    def assignment_counts(self) -> dict[int, int]:
+        rows = self.session.execute(
+            select(RigSubject.rig_id, func.count()).group_by(RigSubject.rig_id)
+        )
+        return {int(rig_id): int(n) for rig_id, n in rows}
+
+    def assign(self, link: RigSubject) -> RigSubject:
+        self.session.add(link)
+        self.session.flush()
+        return link
+
+    def unassign(self, link: RigSubject) -> None:
+        self.session.delete(link)
+        self.session.flush()
 
     def list(self) -> list[Rig]:
         return list(
