@@ -8,6 +8,7 @@ import { ConsolePage } from './pages/ConsolePage';
 import { GlossaryPage } from './pages/GlossaryPage';
 import { LoginPage } from './pages/LoginPage';
 import { NotFoundPage } from './pages/NotFoundPage';
+import { RigsPage } from './pages/RigsPage';
 import { SessionReportPage } from './pages/SessionReportPage';
 import { SubjectDashboardPage } from './pages/SubjectDashboardPage';
 import { SubjectFormPage } from './pages/SubjectFormPage';
@@ -75,6 +76,7 @@ export function App() {
               <Route path="/glossary" element={<GlossaryPage />} />
               <Route element={<RequireRole roles={['admin']} />}>
                 <Route path="/users" element={<UsersPage />} />
+                <Route path="/rigs" element={<RigsPage />} />
               </Route>
               <Route path="*" element={<NotFoundPage />} />
             </Route>

@@ -31,7 +31,12 @@ export function AppShell() {
               <NavLink to="/console">Console</NavLink>
               <NavLink to="/train">Training view</NavLink>
               <NavLink to="/glossary">Glossary</NavLink>
-              {user.role === 'admin' ? <NavLink to="/users">Users</NavLink> : null}
+              {user.role === 'admin' ? (
+                <>
+                  <NavLink to="/users">Users</NavLink>
+                  <NavLink to="/rigs">Rigs</NavLink>
+                </>
+              ) : null}
             </>
           ) : (
             <NavLink to="/train">My training</NavLink>

@@ -1543,6 +1543,122 @@ export type RigSessionCreate = {
 };
 
 /**
+ * RigSubjectOut
+ *
+ * A subject assigned to a rig: the rig may open sessions for them itself.
+ */
+export type RigSubjectOut = {
+    /**
+     * Assigned At
+     */
+    assigned_at: string;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Subject Code
+     */
+    subject_code: string;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+};
+
+/**
+ * RigTokenIssued
+ */
+export type RigTokenIssued = {
+    /**
+     * Active
+     *
+     * False once revoked; a rotation issues a working one
+     */
+    active: boolean;
+    /**
+     * Assigned Subjects
+     *
+     * Subjects this rig may open sessions for itself
+     */
+    assigned_subjects?: number;
+    /**
+     * Issued At
+     *
+     * Registration or the last rotation
+     */
+    issued_at: string | null;
+    /**
+     * Last Used At
+     *
+     * When the token last authenticated a request (updated at most once a minute)
+     */
+    last_used_at: string | null;
+    /**
+     * Revoked At
+     */
+    revoked_at: string | null;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Rig Name
+     */
+    rig_name: string;
+    /**
+     * Token
+     *
+     * The new token, shown once; the old one stopped working. Configure the gateway with DUET_RIG_TOKEN and restart it
+     */
+    token: string;
+};
+
+/**
+ * RigTokenOut
+ *
+ * A rig's token as admins see it (never the token itself: only its digest is stored).
+ */
+export type RigTokenOut = {
+    /**
+     * Active
+     *
+     * False once revoked; a rotation issues a working one
+     */
+    active: boolean;
+    /**
+     * Assigned Subjects
+     *
+     * Subjects this rig may open sessions for itself
+     */
+    assigned_subjects?: number;
+    /**
+     * Issued At
+     *
+     * Registration or the last rotation
+     */
+    issued_at: string | null;
+    /**
+     * Last Used At
+     *
+     * When the token last authenticated a request (updated at most once a minute)
+     */
+    last_used_at: string | null;
+    /**
+     * Revoked At
+     */
+    revoked_at: string | null;
+    /**
+     * Rig Id
+     */
+    rig_id: number;
+    /**
+     * Rig Name
+     */
+    rig_name: string;
+};
+
+/**
  * RomHistoryEntry
  */
 export type RomHistoryEntry = {
@@ -1587,15 +1703,16 @@ export type RomHistoryEntry = {
 /**
  * SessionAssignment
  *
- * What the gateway needs to run a session.
+ * What the gateway needs to run a session, and nothing more (issue 14 item 2).
+ *
+ * No subject code, impaired side or range-of-motion record: the controller needs
+ * only the session's id, its protocol and the envelope it must enforce.
  */
 export type SessionAssignment = {
     /**
-     * Impaired Side
-     */
-    impaired_side: string | null;
-    /**
      * Position Limits
+     *
+     * The envelope to enforce, theta_{1,2}_{min,max}_deg: the session's limits (rig ∩ the subject's range of motion ∩ the therapist's limits when scheduled) narrowed by the subject's range of motion as recorded now. The gateway intersects it with its own hard limits; it only ever narrows.
      */
     position_limits: {
         [key: string]: number;
@@ -1610,18 +1727,6 @@ export type SessionAssignment = {
      * Session Id
      */
     session_id: string;
-    /**
-     * Subject Code
-     */
-    subject_code: string;
-    /**
-     * Subject Rom
-     *
-     * The subject's range of motion now (theta_{1,2}_{min,max}_deg), if on record; the gateway intersects it with its own and the session's limits.
-     */
-    subject_rom?: {
-        [key: string]: number;
-    } | null;
 };
 
 /**
@@ -3386,6 +3491,37 @@ export type CreateRigApiV1RigsPostResponses = {
 
 export type CreateRigApiV1RigsPostResponse = CreateRigApiV1RigsPostResponses[keyof CreateRigApiV1RigsPostResponses];
 
+export type ListRigTokensApiV1RigsTokensGetData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rigs/tokens';
+};
+
+export type ListRigTokensApiV1RigsTokensGetErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+};
+
+export type ListRigTokensApiV1RigsTokensGetError = ListRigTokensApiV1RigsTokensGetErrors[keyof ListRigTokensApiV1RigsTokensGetErrors];
+
+export type ListRigTokensApiV1RigsTokensGetResponses = {
+    /**
+     * Response List Rig Tokens Api V1 Rigs Tokens Get
+     *
+     * Successful Response
+     */
+    200: Array<RigTokenOut>;
+};
+
+export type ListRigTokensApiV1RigsTokensGetResponse = ListRigTokensApiV1RigsTokensGetResponses[keyof ListRigTokensApiV1RigsTokensGetResponses];
+
 export type ListRejectedUploadsApiV1RigsRigIdRejectedGetData = {
     body?: never;
     path: {
@@ -3435,6 +3571,270 @@ export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses = {
 };
 
 export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponse = ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses[keyof ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses];
+
+export type ListRigSubjectsApiV1RigsRigIdSubjectsGetData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/subjects';
+};
+
+export type ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type ListRigSubjectsApiV1RigsRigIdSubjectsGetError = ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors[keyof ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors];
+
+export type ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses = {
+    /**
+     * Response List Rig Subjects Api V1 Rigs  Rig Id  Subjects Get
+     *
+     * Successful Response
+     */
+    200: Array<RigSubjectOut>;
+};
+
+export type ListRigSubjectsApiV1RigsRigIdSubjectsGetResponse = ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses[keyof ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses];
+
+export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}';
+};
+
+export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteError = UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors[keyof UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors];
+
+export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses = {
+    /**
+     * Successful Response
+     */
+    204: void;
+};
+
+export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponse = UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses[keyof UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses];
+
+export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}';
+};
+
+export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutError = AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors[keyof AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors];
+
+export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses = {
+    /**
+     * Successful Response
+     */
+    200: RigSubjectOut;
+    /**
+     * Newly assigned
+     */
+    201: RigSubjectOut;
+};
+
+export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponse = AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses[keyof AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses];
+
+export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/token/revoke';
+};
+
+export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostError = RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors[keyof RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors];
+
+export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses = {
+    /**
+     * Successful Response
+     */
+    200: RigTokenOut;
+};
+
+export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponse = RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses[keyof RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses];
+
+export type RotateRigTokenApiV1RigsRigIdTokenRotatePostData = {
+    body?: never;
+    path: {
+        /**
+         * Rig Id
+         */
+        rig_id: number;
+    };
+    query?: never;
+    url: '/api/v1/rigs/{rig_id}/token/rotate';
+};
+
+export type RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Request Entity Too Large
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type RotateRigTokenApiV1RigsRigIdTokenRotatePostError = RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors[keyof RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors];
+
+export type RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses = {
+    /**
+     * Successful Response
+     */
+    200: RigTokenIssued;
+};
+
+export type RotateRigTokenApiV1RigsRigIdTokenRotatePostResponse = RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses[keyof RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses];
 
 export type CreateSessionApiV1SessionsPostData = {
     body: SessionCreate;
