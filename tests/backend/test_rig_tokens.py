@@ -271,5 +271,16 @@ def test_cli_lists_rotates_revokes_and_assigns(
         assert "no rig named no-such-rig" in capsys.readouterr().err
         assert main(["rig", "assign", "rig-cli", "NOPE"]) == 2
         assert "no subject with code NOPE" in capsys.readouterr().err
+
+        # `make run`'s demo seed assigns its subject to its rig (its batch runs open
+        # their sessions as the rig), idempotently.
+        token_file = tmp_path / "sim-rig.token"
+        for _ in range(2):
+            assert main(["demo-seed", "--token-file", str(token_file)]) == 0
+        with factory() as session:
+            demo = RigRepository(session).by_name("sim-rig")
+            assert demo is not None
+            codes = [s.code for _, s in RigRepository(session).assigned_subjects(demo.id)]
+            assert codes == ["DEMO-01"]
     finally:
         engine.dispose()
