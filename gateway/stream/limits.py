@@ -15,8 +15,10 @@ Pure policy (no I/O, an injected clock), called by
   dropped and the client gets one ``error`` (at most one a second); a
   connection that goes on sending over its limit (``overflow_close`` messages
   over the limit within ``overflow_window_s``) is closed with
-  :data:`CLOSE_RATE_LIMITED`. An ``estop`` is never dropped: it is carried out
-  whatever the bucket holds (and counted like any other message).
+  :data:`CLOSE_RATE_LIMITED`, and its address is refused (429) for
+  ``overflow_ban_s``, so a flooder cannot buy a fresh burst by reconnecting.
+  An ``estop`` is never dropped: it is carried out whatever the bucket holds
+  (and counted like any other message).
 
 Why these numbers: the browser's simulator view sends ``limb_input`` at
 50 Hz while a key or the pointer is held (frontend/src/live/input.ts), so the
@@ -76,6 +78,11 @@ class StreamLimits:
     overflow_window_s: float = 10.0
     #: At most one "too many messages" ``error`` per connection this often.
     overflow_error_interval_s: float = 1.0
+    #: After a 4429 close, new connections from that address are refused (429)
+    #: this long, so reconnecting does not buy a fresh burst every time. Only
+    #: with a per-address cap (behind a proxy, where that cap is off, every
+    #: browser shares one address and none is refused for another's flood).
+    overflow_ban_s: float = 10.0
 
     def __post_init__(self) -> None:
         for name in (
@@ -86,7 +93,12 @@ class StreamLimits:
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("message_rate_per_s", "overflow_window_s", "overflow_error_interval_s"):
+        for name in (
+            "message_rate_per_s",
+            "overflow_window_s",
+            "overflow_error_interval_s",
+            "overflow_ban_s",
+        ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
@@ -229,14 +241,21 @@ class ConnectionRegistry:
     """
 
     def __init__(
-        self, limits: StreamLimits, is_closed: Callable[[Any], bool] = lambda _conn: False
+        self,
+        limits: StreamLimits,
+        is_closed: Callable[[Any], bool] = lambda _conn: False,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.limits = limits
         self._is_closed = is_closed
+        self._clock = clock
         self._by_address: dict[str, set[Hashable]] = {}
+        #: Address -> until when (clock) it is refused after a 4429 close.
+        self._banned: dict[str, float] = {}
         self._count = 0
         self.refused_total = 0
         self.refused_per_address = 0
+        self.refused_banned = 0
 
     def __len__(self) -> int:
         return self._count
@@ -253,6 +272,19 @@ class ConnectionRegistry:
         """
         key = address_key(host)
         lim = self.limits
+        if self._banned:
+            until = self._banned.get(key)
+            now = self._clock()
+            for addr, end in list(self._banned.items()):
+                if end <= now:
+                    del self._banned[addr]
+            if until is not None and until > now:
+                self.refused_banned += 1
+                raise ConnectionRefused(
+                    http.HTTPStatus.TOO_MANY_REQUESTS,
+                    f"{key} was closed for sending too many messages; "
+                    f"retry in {math.ceil(until - now)} s",
+                )
         if self._full(key):
             self._reclaim()
         if lim.max_connections and self._count >= lim.max_connections:
@@ -273,6 +305,12 @@ class ConnectionRegistry:
             conns.add(conn)
             self._count += 1
         return key
+
+    def ban(self, key: str) -> None:
+        """Refuse ``key`` for ``overflow_ban_s`` (it was closed with 4429)."""
+        lim = self.limits
+        if lim.max_connections_per_address and lim.overflow_ban_s > 0:
+            self._banned[key] = self._clock() + lim.overflow_ban_s
 
     def release(self, conn: Hashable, key: str) -> None:
         """Give the slot back (idempotent)."""

@@ -366,7 +366,7 @@ class StreamServer:
         self._clock = clock
         # Connection caps: a slot per connection from its handshake to its end.
         self._registry = ConnectionRegistry(
-            self.config.limits, is_closed=lambda conn: conn.state is State.CLOSED)
+            self.config.limits, is_closed=lambda conn: conn.state is State.CLOSED, clock=clock)
         self._slots: weakref.WeakKeyDictionary[ServerConnection, str] = (
             weakref.WeakKeyDictionary()
         )
@@ -835,6 +835,9 @@ class StreamServer:
                 self.disconnected_rate += 1
                 log.warning("client %s: over its message rate (%s) for too long, "
                             "disconnecting", client.peer, limits.describe_rate())
+                key = self._slots.get(client.ws)
+                if key is not None:
+                    self._registry.ban(key)
             self.disconnect(client, CLOSE_RATE_LIMITED, "too many messages")
         elif verdict == "drop_and_tell":
             self.send(client, ErrorMessage(

@@ -175,6 +175,24 @@ def test_registry_reclaims_slots_of_connections_that_closed_unreleased() -> None
     assert len(reg) == 2
 
 
+def test_registry_refuses_a_banned_address_for_a_while_only_with_a_per_address_cap() -> None:
+    clock = FakeClock()
+    reg = ConnectionRegistry(StreamLimits(overflow_ban_s=10.0), clock=clock)
+    key = reg.admit("x", "10.0.0.1")
+    reg.release("x", key)
+    reg.ban(key)
+    with pytest.raises(ConnectionRefused) as exc:
+        reg.admit("y", "10.0.0.1")
+    assert exc.value.status == 429 and "retry in 10 s" in exc.value.reason
+    reg.admit("z", "10.0.0.2")  # other addresses are not affected
+    clock.t += 10.0
+    reg.admit("y", "10.0.0.1")
+    # Behind a proxy (no per-address cap) everyone shares one address: no bans.
+    shared = ConnectionRegistry(StreamLimits(max_connections_per_address=0), clock=clock)
+    shared.ban(shared.admit("a", "10.0.0.9"))
+    shared.admit("b", "10.0.0.9")
+
+
 def test_address_key() -> None:
     assert address_key("::ffff:127.0.0.1") == "127.0.0.1"
     assert address_key("fe80::1%eth0") == "fe80::1"
@@ -328,6 +346,15 @@ async def test_a_flood_that_persists_is_closed_with_4429_others_unaffected(
     assert limited.server.disconnected_rate == 1
     mark = await calm.send({"type": "ping", "id": 1})
     await calm.wait_for(lambda m: m["type"] == "pong", after=mark)
+    # Reconnecting buys no fresh burst: the address is refused for a while.
+    with pytest.raises(InvalidStatus) as exc:
+        await connect(limited.url)
+    assert exc.value.response.status_code == 429
+    assert b"too many messages" in exc.value.response.body
+    limited.clock.t += StreamLimits().overflow_ban_s + 0.1
+    again = Reader(await connect(limited.url))
+    await again.wait_for(lambda m: m["type"] == "hello")
+    await again.close()
     await calm.close()
 
 
