@@ -88,6 +88,40 @@ describe('RigsPage', () => {
     expect(seen.map((r) => `${r.method} ${r.path}`)).toContain('POST /api/v1/rigs/1/token/revoke');
   });
 
+  it('assigns a subject by code and removes it again', async () => {
+    let assigned: { rig_id: number; subject_id: number; subject_code: string; assigned_at: string }[] = [];
+    const seen = stubFetch((req) => {
+      if (req.path === '/api/v1/rigs/tokens') return jsonResponse(200, [token(1, 'rig-a', { assigned_subjects: assigned.length })]);
+      if (req.path === '/api/v1/rigs/1/subjects') return jsonResponse(200, assigned);
+      if (req.path === '/api/v1/subjects') return jsonResponse(200, { items: [{ id: 7, code: 'PT-07' }, { id: 8, code: 'PT-070' }], total: 2, page: 1, page_size: 100 });
+      if (req.path === '/api/v1/rigs/1/subjects/7' && req.method === 'PUT') {
+        assigned = [{ rig_id: 1, subject_id: 7, subject_code: 'PT-07', assigned_at: '2026-06-01T09:00:00Z' }];
+        return jsonResponse(201, assigned[0]);
+      }
+      if (req.path === '/api/v1/rigs/1/subjects/7' && req.method === 'DELETE') {
+        assigned = [];
+        return jsonResponse(204, null);
+      }
+      return undefined;
+    });
+    renderPage();
+    const row = await screen.findByTestId('rig-row-rig-a');
+    fireEvent.click(within(row).getByTestId('rig-subjects'));
+    const box = await screen.findByTestId('rig-subjects-rig-a');
+    await within(box).findByTestId('rig-subjects-empty');
+    fireEvent.change(within(box).getByTestId('rig-assign-code'), { target: { value: 'NOPE' } });
+    fireEvent.click(within(box).getByTestId('rig-assign-submit'));
+    expect((await within(box).findByTestId('rig-subjects-error')).textContent).toContain('no active subject with the code NOPE');
+    fireEvent.change(within(box).getByTestId('rig-assign-code'), { target: { value: 'pt-07' } });
+    fireEvent.click(within(box).getByTestId('rig-assign-submit'));
+    await within(box).findByTestId('rig-subjects-list');
+    expect(seen.map((r) => `${r.method} ${r.path}`)).toContain('PUT /api/v1/rigs/1/subjects/7');
+    await waitFor(() => expect(within(screen.getByTestId('rig-row-rig-a')).getByTestId('rig-assigned-count').textContent).toBe('1'));
+    fireEvent.click(within(box).getByTestId('rig-unassign-PT-07'));
+    await within(box).findByTestId('rig-subjects-empty');
+    expect(seen.map((r) => `${r.method} ${r.path}`)).toContain('DELETE /api/v1/rigs/1/subjects/7');
+  });
+
   it('says why a refused rotation was refused', async () => {
     stubFetch((req) => {
       if (req.path === '/api/v1/rigs/tokens') return jsonResponse(200, [token(1, 'rig-a')]);

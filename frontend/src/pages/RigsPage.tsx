@@ -1,12 +1,16 @@
-import { useCallback, useEffect, useState } from 'react';
+import { useCallback, useEffect, useState, type FormEvent } from 'react';
 
 import { call } from '../api/client';
 import {
+  assignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPut as assignRigSubject,
+  listRigSubjectsApiV1RigsRigIdSubjectsGet as listRigSubjects,
   listRigTokensApiV1RigsTokensGet as listRigTokens,
+  listSubjectsApiV1SubjectsGet as listSubjects,
   revokeRigTokenApiV1RigsRigIdTokenRevokePost as revokeRigToken,
   rotateRigTokenApiV1RigsRigIdTokenRotatePost as rotateRigToken,
+  unassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDelete as unassignRigSubject,
 } from '../api/generated/sdk.gen';
-import type { RigTokenOut } from '../api/generated/types.gen';
+import type { RigSubjectOut, RigTokenOut } from '../api/generated/types.gen';
 import { ConfirmDialog } from '../components/ConfirmDialog';
 import { lastLoginText } from './UsersPage';
 import './users.css';
@@ -30,6 +34,7 @@ export function RigsPage() {
   const [rowError, setRowError] = useState<{ id: number; text: string } | null>(null);
   const [pending, setPending] = useState<Pending>(null);
   const [fresh, setFresh] = useState<NewToken | null>(null);
+  const [open, setOpen] = useState<number | null>(null);
 
   const reload = useCallback(async () => {
     const result = await call(listRigTokens());
@@ -113,6 +118,9 @@ export function RigsPage() {
                 error={rowError?.id === rig.rig_id ? rowError.text : null}
                 onRotate={() => setPending({ kind: 'rotate', rig })}
                 onRevoke={() => setPending({ kind: 'revoke', rig })}
+                subjectsOpen={open === rig.rig_id}
+                onSubjects={() => setOpen(open === rig.rig_id ? null : rig.rig_id)}
+                onAssignedChanged={() => void reload()}
               />
             ))}
           </tbody>
@@ -152,7 +160,23 @@ export function RigsPage() {
   );
 }
 
-function RigRow({ rig, error, onRotate, onRevoke }: { rig: RigTokenOut; error: string | null; onRotate: () => void; onRevoke: () => void }) {
+function RigRow({
+  rig,
+  error,
+  onRotate,
+  onRevoke,
+  subjectsOpen,
+  onSubjects,
+  onAssignedChanged,
+}: {
+  rig: RigTokenOut;
+  error: string | null;
+  onRotate: () => void;
+  onRevoke: () => void;
+  subjectsOpen: boolean;
+  onSubjects: () => void;
+  onAssignedChanged: () => void;
+}) {
   return (
     <>
       <tr data-testid={`rig-row-${rig.rig_name}`}>
@@ -162,9 +186,12 @@ function RigRow({ rig, error, onRotate, onRevoke }: { rig: RigTokenOut; error: s
         <td className="users-table__nowrap" data-testid="rig-last-used">
           {lastLoginText(rig.last_used_at)}
         </td>
-        <td>{rig.assigned_subjects ?? 0}</td>
+        <td data-testid="rig-assigned-count">{rig.assigned_subjects ?? 0}</td>
         <td>
           <div className="users-table__actions">
+            <button type="button" className="button button--secondary" onClick={onSubjects} aria-expanded={subjectsOpen} data-testid="rig-subjects">
+              Subjects
+            </button>
             <button type="button" className="button button--secondary" onClick={onRotate} data-testid="rig-rotate">
               {rig.active ? 'Rotate token' : 'Issue new token'}
             </button>
@@ -183,7 +210,110 @@ function RigRow({ rig, error, onRotate, onRevoke }: { rig: RigTokenOut; error: s
           </td>
         </tr>
       ) : null}
+      {subjectsOpen ? (
+        <tr className="users-table__detail">
+          <td colSpan={6}>
+            <AssignedSubjects rig={rig} onChanged={onAssignedChanged} />
+          </td>
+        </tr>
+      ) : null}
     </>
+  );
+}
+
+/**
+ * The subjects a rig may open sessions for itself (a batch run, a console start naming the
+ * subject without choosing a rig). Sessions staff schedule for the rig need no assignment.
+ */
+function AssignedSubjects({ rig, onChanged }: { rig: RigTokenOut; onChanged: () => void }) {
+  const [items, setItems] = useState<RigSubjectOut[] | null>(null);
+  const [code, setCode] = useState('');
+  const [error, setError] = useState<string | null>(null);
+
+  const load = useCallback(async () => {
+    const result = await call(listRigSubjects({ path: { rig_id: rig.rig_id } }));
+    if (result.ok) setItems(result.data);
+    else setError(result.error.message);
+  }, [rig.rig_id]);
+
+  useEffect(() => {
+    void load();
+  }, [load]);
+
+  async function assign(e: FormEvent) {
+    e.preventDefault();
+    setError(null);
+    const wanted = code.trim();
+    if (!wanted) {
+      setError('Subject code: enter the code of the subject to assign.');
+      return;
+    }
+    const found = await call(listSubjects({ query: { q: wanted, page_size: 100 } }));
+    if (!found.ok) {
+      setError(found.error.message);
+      return;
+    }
+    const subject = found.data.items.find((s) => s.code.toLowerCase() === wanted.toLowerCase());
+    if (!subject) {
+      setError(`Subject code: there is no active subject with the code ${wanted}.`);
+      return;
+    }
+    const result = await call(assignRigSubject({ path: { rig_id: rig.rig_id, subject_id: subject.id } }));
+    if (!result.ok) {
+      setError(result.error.message);
+      return;
+    }
+    setCode('');
+    await load();
+    onChanged();
+  }
+
+  async function remove(item: RigSubjectOut) {
+    setError(null);
+    const result = await call(unassignRigSubject({ path: { rig_id: rig.rig_id, subject_id: item.subject_id } }));
+    if (!result.ok) {
+      setError(result.error.message);
+      return;
+    }
+    await load();
+    onChanged();
+  }
+
+  return (
+    <div data-testid={`rig-subjects-${rig.rig_name}`}>
+      <p className="field__hint">
+        {rig.rig_name} may open sessions itself only for these subjects (batch runs, a console start that names a subject
+        but no rig). Sessions you schedule for it need no assignment.
+      </p>
+      {items === null && !error ? <p role="status">Loading…</p> : null}
+      {items && items.length === 0 ? <p data-testid="rig-subjects-empty">No subjects assigned.</p> : null}
+      {items && items.length > 0 ? (
+        <ul data-testid="rig-subjects-list">
+          {items.map((item) => (
+            <li key={item.subject_id}>
+              {item.subject_code}{' '}
+              <button type="button" className="button button--secondary" onClick={() => void remove(item)} data-testid={`rig-unassign-${item.subject_code}`}>
+                Remove
+              </button>
+            </li>
+          ))}
+        </ul>
+      ) : null}
+      <form className="users-edit" onSubmit={(e) => void assign(e)} noValidate>
+        <div className="field">
+          <label htmlFor={`rig-assign-code-${rig.rig_id}`}>Subject code</label>
+          <input id={`rig-assign-code-${rig.rig_id}`} type="text" value={code} onChange={(e) => setCode(e.target.value)} maxLength={32} data-testid="rig-assign-code" />
+        </div>
+        <button type="submit" className="button" data-testid="rig-assign-submit">
+          Assign
+        </button>
+      </form>
+      {error ? (
+        <p className="alert alert--error" role="alert" data-testid="rig-subjects-error">
+          {error}
+        </p>
+      ) : null}
+    </div>
   );
 }
 
