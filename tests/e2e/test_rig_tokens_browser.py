@@ -115,3 +115,53 @@ def test_a_therapist_has_no_rigs_page(browser: Any, live_stack: LiveStack) -> No
         assert nav.get_by_role("link", name="Rigs").count() == 0
     finally:
         context.close()
+
+
+def test_admin_assigns_a_subject_so_the_rig_may_open_its_session(
+    browser: Any, live_stack: LiveStack, rig_token: str
+) -> None:
+    from backend.db.models import Subject
+    from backend.db.session import create_db_engine, make_session_factory
+    from backend.services.rigs import register_rig
+
+    engine = create_db_engine(live_stack.database_url)
+    try:
+        with make_session_factory(engine)() as session, session.begin():
+            _, token = register_rig(session, TEST_SECRET, "rig-assign-e2e", None)
+            session.add(Subject(code="ASSIGN-E2E", rom_left_min_deg=-10, rom_left_max_deg=100,
+                                rom_right_min_deg=-10, rom_right_max_deg=100))
+    finally:
+        engine.dispose()
+
+    def open_session() -> httpx.Response:
+        return httpx.post(f"{live_stack.url}/api/v1/rig/sessions",
+                          json={"subject_code": "ASSIGN-E2E", "protocol_name": "quick-demo"},
+                          headers={"Authorization": f"Bearer {token}"}, timeout=30)
+
+    refused = open_session()
+    assert refused.status_code == 422
+    assert refused.json()["error"]["fields"] == {
+        "subject_code": "not a subject assigned to this rig"}
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
+    context.set_default_timeout(15_000)
+    try:
+        page = context.new_page()
+        page.goto(live_stack.url + "/login")
+        page.get_by_test_id("login-email").fill(ADMIN_EMAIL)
+        page.get_by_test_id("login-password").fill(ADMIN_PASSWORD)
+        page.get_by_test_id("login-submit").click()
+        page.wait_for_function("() => !location.pathname.startsWith('/login')")
+        page.goto(live_stack.url + "/rigs")
+        row = page.get_by_test_id("rig-row-rig-assign-e2e")
+        row.get_by_test_id("rig-subjects").click()
+        box = page.get_by_test_id("rig-subjects-rig-assign-e2e")
+        box.get_by_test_id("rig-subjects-empty").wait_for()
+        box.get_by_test_id("rig-assign-code").fill("assign-e2e")
+        box.get_by_test_id("rig-assign-submit").click()
+        box.get_by_test_id("rig-unassign-ASSIGN-E2E").wait_for()
+        _shot(page, "04-assigned")
+    finally:
+        context.close()
+    opened = open_session()
+    assert opened.status_code == 201, opened.text
+    assert set(opened.json()) == {"session_id", "protocol", "position_limits"}
