@@ -23,6 +23,9 @@ so one ``.env`` can configure both processes:
 ``DUET_GATEWAY_WS_MESSAGE_RATE``  valid messages per second per connection (default
                                100; 0: no limit); ``estop`` is never refused
 ``DUET_GATEWAY_WS_MESSAGE_BURST``  messages a connection may send at once (default 200)
+``DUET_GATEWAY_WS_CONTROL_RATE``  set_mode, reset, start_protocol, pause, resume, stop,
+                               set_driver per second per connection (default 2; 0: only
+                               the message rate), bursts of ``…_CONTROL_BURST`` (10)
 ``DUET_SECRET_KEY``            verifies websocket tickets outside development
 ``DUET_RIG_POSITION_MIN_DEG``  the rig's hard lower position limit (default −30°)
 ``DUET_RIG_POSITION_MAX_DEG``  the rig's hard upper position limit (default 150°)
@@ -157,6 +160,14 @@ class GatewaySettings(BaseSettings):
             )
         return self
 
+    gateway_ws_control_rate: float = Field(
+        default=StreamLimits.control_rate_per_s, ge=0, le=100_000, allow_inf_nan=False,
+        description="Control commands (set_mode, reset, start_protocol, …) per second per "
+        "connection (0: only the message rate).")
+    gateway_ws_control_burst: int = Field(
+        default=StreamLimits.control_burst, ge=1, le=1_000_000,
+        description="Control commands a connection may send at once.")
+
     @property
     def stream_limits(self) -> StreamLimits:
         """The websocket limits these settings ask for."""
@@ -165,6 +176,8 @@ class GatewaySettings(BaseSettings):
             max_connections_per_address=self.gateway_ws_max_per_address,
             message_rate_per_s=self.gateway_ws_message_rate,
             message_burst=self.gateway_ws_message_burst,
+            control_rate_per_s=self.gateway_ws_control_rate,
+            control_burst=self.gateway_ws_control_burst,
         )
 
     @property

@@ -18,7 +18,9 @@ Pure policy (no I/O, an injected clock), called by
   :data:`CLOSE_RATE_LIMITED`, and its address is refused (429) for
   ``overflow_ban_s``, so a flooder cannot buy a fresh burst by reconnecting.
   An ``estop`` is never dropped: it is carried out whatever the bucket holds
-  (and counted like any other message).
+  (and counted like any other message). The :data:`CONTROL_COMMANDS`
+  (``set_mode``, ``reset``, ``start_protocol``…, each broadcast to every viewer
+  or starting work) have a budget of their own: 10 at once, 2 a second.
 
 Why these numbers: the browser's simulator view sends ``limb_input`` at
 50 Hz while a key or the pointer is held (frontend/src/live/input.ts), so the
@@ -45,6 +47,7 @@ from typing import Any, Literal
 
 __all__ = [
     "CLOSE_RATE_LIMITED",
+    "CONTROL_COMMANDS",
     "ConnectionRefused",
     "ConnectionRegistry",
     "MessageLimiter",
@@ -60,6 +63,14 @@ CLOSE_RATE_LIMITED = 4429
 
 Verdict = Literal["ok", "drop", "drop_and_tell", "close"]
 
+#: Commands that change what the rig does or what every viewer is shown (each
+#: one is broadcast to all of them, or starts work): people send them with a
+#: click, so they get a budget of their own, far below the stream of
+#: ``limb_input`` and ``ping``.
+CONTROL_COMMANDS = frozenset(
+    {"start_protocol", "pause", "resume", "stop", "set_mode", "set_driver", "reset"}
+)
+
 
 @dataclass(frozen=True)
 class StreamLimits:
@@ -73,6 +84,9 @@ class StreamLimits:
     message_rate_per_s: float = 100.0
     #: Messages a connection may send at once before the rate applies.
     message_burst: int = 200
+    #: The budget of :data:`CONTROL_COMMANDS` (per connection, 0: no own limit).
+    control_rate_per_s: float = 2.0
+    control_burst: int = 10
     #: Messages over the limit within ``overflow_window_s`` that close the connection.
     overflow_close: int = 200
     overflow_window_s: float = 10.0
@@ -89,12 +103,14 @@ class StreamLimits:
             "max_connections",
             "max_connections_per_address",
             "message_burst",
+            "control_burst",
             "overflow_close",
         ):
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         for name in (
             "message_rate_per_s",
+            "control_rate_per_s",
             "overflow_window_s",
             "overflow_error_interval_s",
             "overflow_ban_s",
@@ -104,12 +120,19 @@ class StreamLimits:
                 raise ValueError(f"{name} must be a finite number >= 0, got {value}")
         if self.message_rate_per_s > 0 and self.message_burst < 1:
             raise ValueError("message_burst must be >= 1 when message_rate_per_s is set")
+        if self.control_rate_per_s > 0 and self.control_burst < 1:
+            raise ValueError("control_burst must be >= 1 when control_rate_per_s is set")
 
     @property
     def rate_limited(self) -> bool:
         return self.message_rate_per_s > 0
 
-    def describe_rate(self) -> str:
+    def describe_rate(self, command: str = "") -> str:
+        if command in CONTROL_COMMANDS and self.control_rate_per_s > 0:
+            return (
+                f"at most {self.control_rate_per_s:g} {', '.join(sorted(CONTROL_COMMANDS))} "
+                f"a second (bursts of {self.control_burst})"
+            )
         return (
             f"at most {self.message_rate_per_s:g} messages a second "
             f"(bursts of {self.message_burst})"
@@ -163,6 +186,11 @@ class MessageLimiter:
             if limits.rate_limited
             else None
         )
+        self._control = (
+            TokenBucket(limits.control_rate_per_s, limits.control_burst, clock)
+            if limits.control_rate_per_s > 0
+            else None
+        )
         self._window_start: float | None = None
         self._window_count = 0
         self._last_told: float | None = None
@@ -170,16 +198,18 @@ class MessageLimiter:
         self.over_limit = 0
         self.dropped = 0
 
-    def check(self, estop: bool = False) -> Verdict:
-        """What to do with the next valid message.
+    def check(self, command: str = "") -> Verdict:
+        """What to do with the next valid message, of type ``command``.
 
         ``ok``: carry it out. ``drop``: drop it silently (the client was told
         less than a second ago). ``drop_and_tell``: drop it and send one
         ``error``. ``close``: it persisted; drop it and close with
         :data:`CLOSE_RATE_LIMITED`. An e-stop is always ``ok`` (it still
-        counts as a message, and over the limit towards closing).
+        counts as a message, and over the limit towards closing). A
+        :data:`CONTROL_COMMANDS` member draws on the control budget instead.
         """
-        bucket = self._bucket
+        estop = command == "estop"
+        bucket = self._control if command in CONTROL_COMMANDS else self._bucket
         if bucket is None or bucket.take():
             return "ok"
         self.over_limit += 1

@@ -805,7 +805,7 @@ class StreamServer:
             self._reject(client, exc.to_message())
             return
         estop = message.type == "estop"
-        verdict = client.limiter.check(estop)
+        verdict = client.limiter.check(message.type)
         if verdict != "ok":
             self._over_limit(client, message.type, verdict)
             return
@@ -841,7 +841,7 @@ class StreamServer:
             self.disconnect(client, CLOSE_RATE_LIMITED, "too many messages")
         elif verdict == "drop_and_tell":
             self.send(client, ErrorMessage(
-                message=f"too many messages: {limits.describe_rate()} on one connection; "
+                message=f"too many messages: {limits.describe_rate(command)} on one connection; "
                 f"this {command} was not carried out",
                 command=command,
             ))

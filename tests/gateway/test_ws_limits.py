@@ -121,13 +121,25 @@ def test_estop_is_never_dropped_but_counts() -> None:
     )
     assert [lim.check() for _ in range(2)] == ["ok", "ok"]
     assert lim.check() == "drop_and_tell"
-    assert [lim.check(estop=True) for _ in range(10)] == ["ok"] * 10
+    assert [lim.check("estop") for _ in range(10)] == ["ok"] * 10
     assert lim.persisted and lim.over_limit == 11 and lim.dropped == 1
 
 
+def test_control_commands_have_a_budget_of_their_own() -> None:
+    clock = FakeClock()
+    lim = MessageLimiter(StreamLimits(control_rate_per_s=2.0, control_burst=3), clock)
+    assert [lim.check("set_mode") for _ in range(4)] == ["ok"] * 3 + ["drop_and_tell"]
+    assert lim.check("reset") == "drop"  # the same budget
+    assert all(lim.check("limb_input") == "ok" for _ in range(100))  # not this one
+    clock.t += 0.5
+    assert lim.check("start_protocol") == "ok"
+    assert lim.check("estop") == "ok"
+
+
 def test_no_rate_limit_when_the_rate_is_zero() -> None:
-    lim = MessageLimiter(StreamLimits(message_rate_per_s=0.0), FakeClock())
+    lim = MessageLimiter(StreamLimits(message_rate_per_s=0.0, control_rate_per_s=0.0), FakeClock())
     assert all(lim.check() == "ok" for _ in range(100_000))
+    assert all(lim.check("set_mode") == "ok" for _ in range(1000))
 
 
 def test_limits_refuse_nonsense() -> None:
@@ -136,6 +148,7 @@ def test_limits_refuse_nonsense() -> None:
         {"message_rate_per_s": float("nan")},
         {"message_burst": 0},
         {"overflow_window_s": -1.0},
+        {"control_burst": 0},
     ):
         with pytest.raises(ValueError, match=next(iter(bad))):
             StreamLimits(**bad)  # type: ignore[arg-type]
@@ -207,6 +220,8 @@ def test_settings_give_the_limits_and_name_a_bad_field(
     monkeypatch.setenv("DUET_GATEWAY_WS_MAX_PER_ADDRESS", "16")
     monkeypatch.setenv("DUET_GATEWAY_WS_MESSAGE_RATE", "60")
     monkeypatch.setenv("DUET_GATEWAY_WS_MESSAGE_BURST", "120")
+    monkeypatch.setenv("DUET_GATEWAY_WS_CONTROL_RATE", "1")
+    monkeypatch.setenv("DUET_GATEWAY_WS_CONTROL_BURST", "4")
     got = make_settings(tmp_path).stream_limits
     assert (
         got.max_connections,
@@ -214,6 +229,7 @@ def test_settings_give_the_limits_and_name_a_bad_field(
         got.message_rate_per_s,
         got.message_burst,
     ) == (16, 16, 60.0, 120)
+    assert (got.control_rate_per_s, got.control_burst) == (1.0, 4)
     monkeypatch.setenv("DUET_GATEWAY_WS_MESSAGE_RATE", "-1")
     with pytest.raises(ValidationError, match="gateway_ws_message_rate"):
         make_settings(tmp_path)
@@ -236,7 +252,7 @@ def test_the_real_ui_never_trips_the_limit() -> None:
         clock.t += 1.0 / ui_hz
         assert lim.check() == "ok"
         if int(clock.t * ui_hz) % int(ui_hz) == 0:
-            assert lim.check(estop=True) == "ok"
+            assert lim.check("estop") == "ok"
     assert lim.over_limit == 0
 
 
@@ -250,6 +266,8 @@ def test_close_codes_and_refusals_are_documented() -> None:
         "DUET_GATEWAY_WS_MAX_PER_ADDRESS",
         "DUET_GATEWAY_WS_MESSAGE_RATE",
         "DUET_GATEWAY_WS_MESSAGE_BURST",
+        "DUET_GATEWAY_WS_CONTROL_RATE",
+        "DUET_GATEWAY_WS_CONTROL_BURST",
     ):
         assert name in doc
 
@@ -356,6 +374,25 @@ async def test_a_flood_that_persists_is_closed_with_4429_others_unaffected(
     await again.wait_for(lambda m: m["type"] == "hello")
     await again.close()
     await calm.close()
+
+
+async def test_a_set_mode_flood_is_held_to_the_control_budget(limited: Harness) -> None:
+    r = Reader(await connect(limited.url))
+    await r.wait_for(lambda m: m["type"] == "state")
+    set_mode = {
+        "type": "set_mode",
+        "mode": "active-assisted",
+        "direction": "left-to-right",
+        "pattern": "bimanual",
+    }
+    for _ in range(40):
+        await r.send(set_mode)
+    mark = await r.send({"type": "ping", "id": "still"})  # the stream budget is untouched
+    await r.wait_for(lambda m: m["type"] == "pong" and m["id"] == "still", after=mark)
+    assert len(limited.of("set_mode")) == StreamLimits().control_burst == 10
+    (error,) = r.of("error")
+    assert error["command"] == "set_mode" and "2 " in error["message"]
+    await r.close()
 
 
 async def test_an_estop_flood_is_carried_out_then_closed(limited: Harness) -> None:
