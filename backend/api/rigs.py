@@ -192,7 +192,7 @@ def create_rig_session(
     """A rig opens a session itself, for a subject assigned to it (audited as the rig).
 
     Batch runs name the subject by code, console starts by id. Any other subject,
-    existing or not, gets the same 422 (no enumeration through the rig token);
+    existing or not, gets the same 404 (no enumeration through the rig token);
     sessions for other subjects are scheduled by staff and reach the rig with its
     heartbeat. The answer carries only what the controller needs."""
     subject = rigs.subject_for_rig(session, rig, code=body.subject_code, subject_id=body.subject_id)

@@ -14,7 +14,7 @@ from backend.db.models import Rig, RigSubject, Subject
 from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import RigRepository
 from backend.db.repositories.subjects import SubjectRepository
-from backend.errors import Conflict, FieldValidationError, NotFound
+from backend.errors import Conflict, NotFound
 from backend.schemas.sessions import (
     HeartbeatIn,
     RejectedUpload,
@@ -206,7 +206,8 @@ def subject_for_rig(
     """The subject a rig names when it opens a session itself: assigned to it, not archived.
 
     Anything else (no such subject, another rig's, archived) gets the one same
-    422, so a rig token cannot tell which codes or ids exist."""
+    404, so a rig token cannot tell which codes or ids exist (404, not 422: the
+    request is well formed; the subject is not found among this rig's)."""
     repo = SubjectRepository(session)
     subject = repo.get(subject_id) if subject_id is not None else repo.by_code(str(code))
     field = "subject_id" if subject_id is not None else "subject_code"
@@ -215,7 +216,7 @@ def subject_for_rig(
         or subject.archived_at is not None
         or RigRepository(session).assigned_subject(rig.id, subject.id) is None
     ):
-        raise FieldValidationError(
+        raise NotFound(
             "This rig may open sessions only for the subjects assigned to it (ask staff to "
             "assign the subject to this rig, or to schedule the session for it)",
             fields={field: UNKNOWN_SUBJECT},

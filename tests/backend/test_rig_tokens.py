@@ -65,14 +65,14 @@ def test_a_rig_cannot_open_a_session_for_an_unassigned_subject_and_learns_nothin
     unknown_code = _open(client, token, subject_code="NOPE-1")
     for existing in ("RT-100", "rt-100"):  # exists, case-blind, but not this rig's
         refused = _open(client, token, subject_code=existing)
-        assert refused.status_code == unknown_code.status_code == 422
+        assert refused.status_code == unknown_code.status_code == 404
         assert refused.json() == unknown_code.json()
     assert unknown_code.json()["error"]["fields"] == {
         "subject_code": "not a subject assigned to this rig"
     }
     unknown_id = _open(client, token, subject_id=999_999)
     refused_id = _open(client, token, subject_id=subject["id"])
-    assert refused_id.status_code == unknown_id.status_code == 422
+    assert refused_id.status_code == unknown_id.status_code == 404
     assert refused_id.json() == unknown_id.json()
 
     url = f"/api/v1/rigs/{rig['id']}/subjects/{subject['id']}"

@@ -139,7 +139,7 @@ def test_admin_assigns_a_subject_so_the_rig_may_open_its_session(
                           headers={"Authorization": f"Bearer {token}"}, timeout=30)
 
     refused = open_session()
-    assert refused.status_code == 422
+    assert refused.status_code == 404
     assert refused.json()["error"]["fields"] == {
         "subject_code": "not a subject assigned to this rig"}
     context = browser.new_context(viewport={"width": 1280, "height": 720})

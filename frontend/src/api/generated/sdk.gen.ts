@@ -174,7 +174,7 @@ export const heartbeatApiV1RigHeartbeatPost = <ThrowOnError extends boolean = fa
  * A rig opens a session itself, for a subject assigned to it (audited as the rig).
  *
  * Batch runs name the subject by code, console starts by id. Any other subject,
- * existing or not, gets the same 422 (no enumeration through the rig token);
+ * existing or not, gets the same 404 (no enumeration through the rig token);
  * sessions for other subjects are scheduled by staff and reach the rig with its
  * heartbeat. The answer carries only what the controller needs.
  */
