@@ -196,6 +196,25 @@ def test_the_assignment_carries_the_envelope_narrowed_by_the_rom_as_recorded_now
     assert assignment()["position_limits"] == _limits(10, 80, -5, 95)
 
 
+def test_a_session_whose_limits_no_longer_meet_the_rom_is_not_offered(
+    client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
+) -> None:
+    """The rig gets no envelope the subject's corrected range of motion rules out."""
+    sid = client.post("/api/v1/subjects", json={"code": _code(), **_rom(-10, 90, -5, 100)},
+                      headers=therapist_headers).json()["id"]
+    created = client.post("/api/v1/sessions", json={
+        "subject_id": sid, "rig_id": rig["id"], "protocol_name": "quick-demo",
+        "position_limits": _limits(0, 40, 0, 40)}, headers=therapist_headers)
+    assert created.status_code == 201, created.text
+    patched = client.patch(f"/api/v1/subjects/{sid}", json=_rom(50, 90, 50, 100),
+                           headers=therapist_headers)
+    assert patched.status_code == 200, patched.text
+    beat = client.post("/api/v1/rig/heartbeat", json={
+        "gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 0},
+        headers={"Authorization": f"Bearer {rig['token']}"})
+    assert beat.status_code == 200 and beat.json()["assignment"] is None
+
+
 def test_the_rigs_reported_hard_limits_narrow_what_it_can_do(
     client: TestClient, therapist_headers: dict[str, str], rig: dict[str, Any]
 ) -> None:
