@@ -44,6 +44,7 @@ from backend.api.deps import (
 )
 from backend.api.guard import RequestGuard
 from backend.api.liveness import sweep_now
+from backend.auth.ticket_keys import ticket_signing_key
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory, read_only_session
 from backend.errors import NotFound, error_response, install_error_handlers
@@ -136,6 +137,7 @@ def create_app(
     app.state.session_factory = session_factory
     app.state.clock = clock
     app.state.recording_store = recording_store or open_recording_store(settings)
+    app.state.ticket_key = ticket_signing_key(settings)
     install_error_handlers(app)
     _install_recording_store_handler(app)
     # Inside the security-headers middleware, so its 401/413 answers carry them too.

@@ -481,6 +481,31 @@ def cmd_openapi(_args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_keys_ticket_keypair(args: argparse.Namespace) -> int:
+    """A websocket-ticket key pair: the backend signs with the private half, gateways
+    verify with the public half (gateway/stream/tickets.py)."""
+    from backend.auth.ticket_keys import write_keypair
+    from gateway.stream.tickets import generate_keypair, one_line
+
+    if args.out is None:
+        private, public = generate_keypair()
+        print("# the backend only (keep it secret):")
+        print(f"DUET_TICKET_PRIVATE_KEY={one_line(private)}")
+        print("# every gateway:")
+        print(f"DUET_TICKET_PUBLIC_KEY={one_line(public)}")
+        return 0
+    try:
+        private_path, public_path = write_keypair(Path(args.out), overwrite=args.force)
+    except FileExistsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 1
+    print("# the backend only (file mode 0600):")
+    print(f"DUET_TICKET_PRIVATE_KEY_FILE={private_path.resolve()}")
+    print("# every gateway:")
+    print(f"DUET_TICKET_PUBLIC_KEY_FILE={public_path.resolve()}")
+    return 0
+
+
 def _redact(url: str) -> str:
     from sqlalchemy.engine import make_url
 
@@ -599,6 +624,18 @@ def build_parser() -> argparse.ArgumentParser:
         help="only objects older than this (an upload in flight stores its bytes first)",
     )
     prune.set_defaults(func=cmd_recordings_prune)
+
+    keys = sub.add_parser("keys", help="key pairs").add_subparsers(
+        dest="keys_cmd", required=True
+    )
+    keypair = keys.add_parser(
+        "ticket-keypair",
+        help="make an Ed25519 websocket-ticket key pair: printed as two env lines, or "
+        "written to DIR/ticket-private.pem and DIR/ticket-public.pem with --out",
+    )
+    keypair.add_argument("--out", metavar="DIR", help="write PEM files here instead")
+    keypair.add_argument("--force", action="store_true", help="replace existing files")
+    keypair.set_defaults(func=cmd_keys_ticket_keypair)
 
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi

@@ -7,7 +7,7 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field, ValidationInfo, field_validator, model_validator
+from pydantic import Field, SecretStr, ValidationInfo, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -44,6 +44,16 @@ class Settings(BaseSettings):
         description="Which recording store holds the bytes (an object store can be added here).",
     )
     secret_key: str = Field(default=DEFAULT_SECRET_KEY, min_length=16)
+    ticket_private_key: SecretStr | None = Field(
+        default=None,
+        description="The Ed25519 key websocket tickets are signed with (PEM, or its base64 "
+        "body on one line; `python -m backend keys ticket-keypair`). Gateways hold only the "
+        "public half. Required in production (or ticket_private_key_file); development "
+        "generates var/keys/ticket-private.pem.",
+    )
+    ticket_private_key_file: Path | None = Field(
+        default=None, description="A PEM file holding that key (instead of the variable)."
+    )
     host: str = "127.0.0.1"
     port: int = Field(default=8000, ge=1, le=65535)
     admin_email: str | None = None
@@ -124,11 +134,17 @@ class Settings(BaseSettings):
     # variables and defaults as the gateway's (one .env configures both), so
     # the backend refuses a range of motion or session limits the rig cannot do.
     rig_position_min_deg: float = Field(
-        default=DEFAULT_RIG_MIN_DEG, ge=-180, le=180, allow_inf_nan=False,
+        default=DEFAULT_RIG_MIN_DEG,
+        ge=-180,
+        le=180,
+        allow_inf_nan=False,
         description="The rig's hard lower position limit, degrees (DUET_RIG_POSITION_MIN_DEG).",
     )
     rig_position_max_deg: float = Field(
-        default=DEFAULT_RIG_MAX_DEG, ge=-180, le=180, allow_inf_nan=False,
+        default=DEFAULT_RIG_MAX_DEG,
+        ge=-180,
+        le=180,
+        allow_inf_nan=False,
         description="The rig's hard upper position limit, degrees (DUET_RIG_POSITION_MAX_DEG).",
     )
 
@@ -196,6 +212,40 @@ class Settings(BaseSettings):
             # psycopg 3 is the only PostgreSQL driver we ship.
             value = "postgresql+psycopg://" + value.removeprefix("postgresql://")
         return value
+
+    @field_validator("ticket_private_key", "ticket_private_key_file", mode="before")
+    @classmethod
+    def _empty_key_is_unset(cls, value: object) -> object:
+        return None if isinstance(value, str) and not value.strip() else value
+
+    @model_validator(mode="after")
+    def _ticket_key_readable(self) -> Settings:
+        from gateway.stream.tickets import TicketKeyError, load_private_key
+
+        if self.ticket_private_key is not None:
+            where, read = "DUET_TICKET_PRIVATE_KEY", self.ticket_private_key.get_secret_value
+        elif self.ticket_private_key_file is not None:
+            path = self.ticket_private_key_file
+            where = f"DUET_TICKET_PRIVATE_KEY_FILE ({path})"
+
+            def read() -> str:
+                try:
+                    return path.read_text()
+                except OSError as exc:
+                    raise ValueError(f"{where}: cannot read it ({exc.strerror})") from None
+        else:
+            if self.env == "production":
+                raise ValueError(
+                    "DUET_ENV=production needs the websocket-ticket signing key: set "
+                    "DUET_TICKET_PRIVATE_KEY_FILE (or DUET_TICKET_PRIVATE_KEY); "
+                    "`python -m backend keys ticket-keypair --out DIR` makes a pair"
+                )
+            return self
+        try:
+            load_private_key(read())
+        except TicketKeyError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        return self
 
     @model_validator(mode="after")
     def _no_default_secret_outside_development(self) -> Settings:

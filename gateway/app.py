@@ -30,6 +30,7 @@ import logging
 import math
 import signal
 import sys
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
@@ -83,7 +84,7 @@ from gateway.stream.messages import (
     StateMessage,
     StopCommand,
 )
-from gateway.stream.permissions import role_may_send
+from gateway.stream.permissions import refusal
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
@@ -141,6 +142,9 @@ class AppOptions:
     pump_period_s: float = 0.005
     housekeeping_period_s: float = 1.0
     heartbeat_interval_s: float = 5.0
+    #: The clock websocket tickets' expiry is judged by (unix s). Tests inject one;
+    #: honoured with ``stream_process=False`` (the websocket process uses time.time).
+    ticket_clock: Callable[[], float] = time.time
 
 
 class _ModeHooks:
@@ -417,7 +421,8 @@ class GatewayApp:
             state=self._state,
             on_command=self._on_command,
             on_last_client_gone=self._on_last_client_gone,
-            auth=AuthPolicy(settings.development, settings.ticket_secret),
+            auth=AuthPolicy(settings.development, settings.ticket_key_pem(),
+                            settings.gateway_ws_url, opts.ticket_clock),
             config=server_cfg,
         )
         self._outbox_status = OutboxStatus()
@@ -461,6 +466,8 @@ class GatewayApp:
             self._tasks.append(asyncio.create_task(self.uploader.run(), name="uploader"))
         if self.sync is not None:
             self._tasks.append(asyncio.create_task(self.sync.run(), name="backend-sync"))
+        if self.backend is not None and not self.settings.development:
+            self._tasks.append(asyncio.create_task(self._watch_logins(), name="login-watch"))
         if self.settings.development:
             log.warning(
                 "DUET_ENV=development: websocket clients on loopback connect WITHOUT a ticket"
@@ -687,16 +694,43 @@ class GatewayApp:
         await self._refresh_outbox()
         self.server.push_state()
 
+    async def _watch_logins(self) -> None:
+        """Close the websockets of logins that have ended (signed out, deactivated).
+
+        Every ``ticket_check_interval_s`` the open sockets' ticket ``sid`` claims go to
+        the backend (rig-authenticated); those it says have ended are closed with
+        4410. On this event loop, never the RT thread. An unreachable backend closes
+        nothing here: such sockets still close when their ticket expires, since
+        renewing one needs the backend.
+        """
+        assert self.backend is not None
+        interval = self.settings.ticket_check_interval_s
+        failing = False
+        while True:
+            await asyncio.sleep(interval)
+            sids = self.server.open_logins()
+            if not sids:
+                continue
+            try:
+                ended = await self.backend.ended_logins(sorted(sids))
+            except (httpx.HTTPError, ValueError) as exc:
+                if not failing:
+                    log.warning("cannot check websocket logins with the backend: %s", exc)
+                failing = True
+                continue
+            failing = False
+            if ended & sids:
+                log.info("closing the websockets of %d ended login(s)", len(ended & sids))
+                self.server.end_logins(ended & sids)
+
     # -------------------------------------------------------------- commands
     async def _on_command(self, client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
         eng = self.engine
         if client.auth.mode == "token":
-            role = client.auth.claims.get("role")
-            if not role_may_send(role, msg.type):
-                raise ProtocolError(
-                    f"{msg.type} needs a therapist or admin login "
-                    f"(this login's role: {role if isinstance(role, str) else 'none'})",
-                    None, msg.type)
+            running = self._session.session_id if self._session is not None else None
+            refused = refusal(client.auth.claims, msg.type, running)
+            if refused is not None:
+                raise ProtocolError(refused, None, msg.type)
         if isinstance(msg, EstopCommand):
             # Straight to the supervisor (not the queue): it trips this tick.
             eng.estop(f"ui {msg.source}")

@@ -26,7 +26,12 @@ so one ``.env`` can configure both processes:
 ``DUET_GATEWAY_WS_CONTROL_RATE``  set_mode, reset, start_protocol, pause, resume, stop,
                                set_driver per second per connection (default 2; 0: only
                                the message rate), bursts of ``…_CONTROL_BURST`` (10)
-``DUET_SECRET_KEY``            verifies websocket tickets outside development
+``DUET_TICKET_PUBLIC_KEY``     the backend's ticket public key (PEM or its one-line
+                               base64 body), verifies websocket tickets outside
+                               development; or ``DUET_TICKET_PUBLIC_KEY_FILE`` (PEM)
+``DUET_GATEWAY_WS_URL``        where browsers reach this websocket (the backend reads
+                               the same variable): the audience its tickets must name
+                               (default ``ws://127.0.0.1:8765/ws``)
 ``DUET_RIG_POSITION_MIN_DEG``  the rig's hard lower position limit (default −30°)
 ``DUET_RIG_POSITION_MAX_DEG``  the rig's hard upper position limit (default 150°)
 =============================  =====================================================
@@ -92,9 +97,9 @@ def default_allowed_origins(backend_url: str | None) -> tuple[str, ...]:
     found += [_origin("http", h, VITE_DEV_PORT) for h in ("127.0.0.1", "localhost")]
     return tuple(dict.fromkeys(found))
 
-#: Must match ``backend.settings.DEFAULT_SECRET_KEY`` (not imported: the
-#: gateway does not depend on the backend package).
-_DEFAULT_SECRET_KEY = "duet-development-secret-change-me"
+#: The backend's default ``gateway_ws_url`` (not imported: the gateway does not
+#: depend on the backend package).
+DEFAULT_GATEWAY_WS_URL = "ws://127.0.0.1:8765/ws"
 
 
 class GatewaySettings(BaseSettings):
@@ -138,7 +143,20 @@ class GatewaySettings(BaseSettings):
     gateway_ws_message_burst: int = Field(
         default=StreamLimits.message_burst, ge=1, le=1_000_000,
         description="Messages a connection may send at once before the rate applies.")
-    secret_key: str = Field(default=_DEFAULT_SECRET_KEY, min_length=16)
+    ticket_public_key: str | None = Field(
+        default=None,
+        description="The backend's websocket-ticket public key (Ed25519; PEM or its one-line "
+        "base64 body). Only verifies: it cannot make a ticket.")
+    ticket_public_key_file: Path | None = Field(
+        default=None, description="A PEM file holding that key (instead of the variable).")
+    gateway_ws_url: str = Field(
+        default=DEFAULT_GATEWAY_WS_URL,
+        description="Where browsers reach this gateway's websocket; tickets must name it "
+        "(claim aud). The backend reads the same variable to issue them.")
+    ticket_check_interval_s: float = Field(
+        default=5.0, gt=0,
+        description="How often the logins of open websockets are checked with the backend "
+        "(a signed-out or deactivated user's socket closes within about this long).")
     # The rig's hard position limits (both terminals). Everything else only
     # narrows them (training.envelope); the backend reads the same variables
     # to refuse ranges of motion the rig cannot do.
@@ -194,7 +212,8 @@ class GatewaySettings(BaseSettings):
             return origins or None  # empty: as if unset, not "refuse every browser"
         return value
 
-    @field_validator("backend_url", "rig_token", mode="before")
+    @field_validator("backend_url", "rig_token", "ticket_public_key", "ticket_public_key_file",
+                     mode="before")
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
@@ -220,20 +239,35 @@ class GatewaySettings(BaseSettings):
         One place for the rule, so tests/backend/test_compose.py checks a deployment's
         environment against the same thing the gateway refuses at start-up.
         """
-        if not self.development and self.ticket_secret is None:
+        if (not self.development and self.ticket_public_key is None
+                and self.ticket_public_key_file is None):
             return (
-                f"DUET_ENV={self.env}: set DUET_SECRET_KEY (shared with the backend) "
-                "to verify websocket tickets"
+                f"DUET_ENV={self.env}: set DUET_TICKET_PUBLIC_KEY_FILE (or "
+                "DUET_TICKET_PUBLIC_KEY) to the backend's websocket-ticket public key "
+                "(`python -m backend keys ticket-keypair` makes the pair)"
             )
+        try:
+            self.ticket_key_pem()
+        except (OSError, ValueError) as exc:
+            return f"the websocket-ticket public key: {exc}"
         return None
 
-    @property
-    def ticket_secret(self) -> str | None:
-        """The secret tickets are verified with; None when only the default exists.
+    def ticket_key_pem(self) -> str | None:
+        """The configured public key's text (validated as an Ed25519 public key), or None."""
+        from gateway.stream.tickets import load_public_key
 
-        Outside development the default secret is refused (as the backend
-        does): anyone reading the source could forge tickets with it.
-        """
-        if self.secret_key == _DEFAULT_SECRET_KEY and not self.development:
+        if self.ticket_public_key is not None:
+            where, text = "DUET_TICKET_PUBLIC_KEY", self.ticket_public_key
+        elif self.ticket_public_key_file is not None:
+            where = f"DUET_TICKET_PUBLIC_KEY_FILE ({self.ticket_public_key_file})"
+            try:
+                text = self.ticket_public_key_file.read_text()
+            except OSError as exc:
+                raise ValueError(f"{where}: cannot read it ({exc.strerror})") from None
+        else:
             return None
-        return self.secret_key
+        try:
+            load_public_key(text)
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        return text

@@ -1,12 +1,28 @@
-"""What the browser needs to know about this deployment."""
+"""What the browser needs to know about this deployment, and its websocket tickets."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
-from pydantic import BaseModel
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials
+from pydantic import BaseModel, Field
 
 from backend import __version__
-from backend.api.deps import CurrentUser, SettingsDep
+from backend.api.deps import (
+    ClockDep,
+    CurrentRig,
+    CurrentUser,
+    SessionDep,
+    SettingsDep,
+    bearer_scheme,
+    request_token,
+)
+from backend.auth.tokens import token_digest
+from backend.db.repositories.users import AuthSessionRepository
+from backend.errors import Unauthorized
+from backend.schemas.common import ErrorBody
+from backend.services.users import training_context
 
 router = APIRouter(tags=["config"])
 
@@ -33,11 +49,80 @@ class WebsocketTicket(BaseModel):
 TICKET_TTL_S = 60
 
 
-@router.post("/gateway/tickets", response_model=WebsocketTicket, tags=["gateway"])
-def websocket_ticket(settings: SettingsDep, user: CurrentUser) -> WebsocketTicket:
-    """A short-lived ticket for the gateway websocket (`?ticket=`), signed with the shared
-    secret (gateway/stream/tickets.py); browsers cannot put a Bearer header on a websocket."""
+@router.post(
+    "/gateway/tickets",
+    response_model=WebsocketTicket,
+    tags=["gateway"],
+    responses={401: {"model": ErrorBody}},
+)
+def websocket_ticket(
+    request: Request,
+    settings: SettingsDep,
+    user: CurrentUser,
+    session: SessionDep,
+    clock: ClockDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
+) -> WebsocketTicket:
+    """A short-lived ticket for the gateway websocket (`?ticket=`, and `renew` messages):
+    an Ed25519-signed JWT naming this gateway (`aud`), the user, their role and this login
+    (`sid`); a subject-role user's also names their subject and open session
+    (docs/websocket-protocol.md §4.5). Browsers cannot put a Bearer header on a websocket."""
     from gateway.stream.tickets import issue_ticket
 
-    ticket = issue_ticket(settings.secret_key, str(user.id), ttl_s=TICKET_TTL_S, role=user.role)
+    token = request_token(request, credentials)
+    sid = (
+        AuthSessionRepository(session).live_id(token_digest(settings.secret_key, token), clock())
+        if token
+        else None
+    )
+    if sid is None:  # pragma: no cover - CurrentUser has just checked the same login
+        raise Unauthorized("Session expired or invalid", headers={"WWW-Authenticate": "Bearer"})
+    claims: dict[str, object] = {"role": user.role, "sid": str(sid)}
+    if user.role == "subject":
+        context = training_context(session, user)
+        claims["subject"] = user.subject_id
+        claims["session"] = context.session_id
+    ticket = issue_ticket(
+        request.app.state.ticket_key,
+        str(user.id),
+        audience=settings.gateway_ws_url,
+        ttl_s=TICKET_TTL_S,
+        now=clock().timestamp(),
+        **claims,
+    )
     return WebsocketTicket(ticket=ticket, expires_in_s=TICKET_TTL_S, ws_url=settings.gateway_ws_url)
+
+
+#: Logins one check may ask about (a gateway's open sockets; its connection cap is lower).
+MAX_CHECKED_LOGINS = 1000
+
+
+class LoginCheck(BaseModel):
+    sids: list[Annotated[str, Field(max_length=20)]] = Field(
+        max_length=MAX_CHECKED_LOGINS,
+        description="The `sid` claims of the tickets of the gateway's open websockets.",
+    )
+
+
+class LoginCheckResult(BaseModel):
+    ended: list[str] = Field(
+        description="Those whose login has ended (signed out, expired, revoked, or the user "
+        "deactivated): the gateway closes their sockets (close code 4410)."
+    )
+
+
+@router.post(
+    "/rig/tickets/check",
+    response_model=LoginCheckResult,
+    tags=["gateway"],
+    responses={401: {"model": ErrorBody}},
+)
+def check_ticket_logins(
+    body: LoginCheck, _rig: CurrentRig, session: SessionDep, clock: ClockDep
+) -> LoginCheckResult:
+    """Which websocket tickets' logins have ended since they were issued. Gateways ask every
+    few seconds for their open sockets, so signing out or deactivating a user closes their
+    live view promptly, not a ticket lifetime later. Answers only ended/live, for any rig."""
+    ids = {s: int(s) for s in body.sids if s.isdecimal()}
+    live = AuthSessionRepository(session).live_ids(sorted(set(ids.values())), clock())
+    return LoginCheckResult(ended=[s for s in body.sids if ids.get(s) not in live])

@@ -76,6 +76,14 @@ class BackendClient:
         result: dict[str, Any] = response.json()
         return result
 
+    async def ended_logins(self, sids: list[str]) -> set[str]:
+        """Which of these ticket logins (claim ``sid``) have ended (signed out, expired,
+        revoked, user deactivated): their websockets are closed."""
+        response = await self._client.post("/rig/tickets/check", json={"sids": sids})
+        response.raise_for_status()
+        ended = response.json().get("ended", [])
+        return {str(s) for s in ended} if isinstance(ended, list) else set()
+
     async def create_session(
         self,
         subject_code: str | None,

@@ -68,6 +68,7 @@ __all__ = [
     "ProtocolError",
     "ProtocolStatus",
     "ReferenceMessage",
+    "RenewCommand",
     "ResetCommand",
     "ResumeCommand",
     "RigKind",
@@ -270,6 +271,15 @@ class PingCommand(_Message):
     t: float | None = None  # client clock, echoed
 
 
+class RenewCommand(_Message):
+    """A fresh ticket from the backend (``POST /api/v1/gateway/tickets``) for this
+    connection: same user, this gateway. Sent before the current one expires; a socket
+    whose ticket expires un-renewed is closed (4401). Ignored in development mode."""
+
+    type: Literal["renew"]
+    ticket: Annotated[str, Field(min_length=1, max_length=2048)]
+
+
 ClientMessage: TypeAlias = Annotated[
     EstopCommand
     | ResetCommand
@@ -280,7 +290,8 @@ ClientMessage: TypeAlias = Annotated[
     | SetModeCommand
     | LimbInputCommand
     | SetDriverCommand
-    | PingCommand,
+    | PingCommand
+    | RenewCommand,
     Field(discriminator="type"),
 ]
 

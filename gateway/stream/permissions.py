@@ -1,42 +1,71 @@
-"""Which user role may send which websocket command (docs/websocket-protocol.md §4.5).
+"""Which ticket may send which websocket command (docs/websocket-protocol.md §4.5).
 
-The principle: whatever makes the rig *safer* or only asks for information is
-open to every logged-in viewer (a subject must always be able to stop the rig
-in front of them); whatever makes it *move*, changes how it moves, or clears a
-latched fault needs a therapist (or an admin). The simulator's limb controls
-are open to subjects too: they drive a virtual arm, not a motor.
+The principle: staff (therapist, admin) run the rig. Anyone else with a ticket
+(a subject-role login, or a ticket without a known role) may do what makes the
+rig *safer* or only asks for information, and nothing that makes it move,
+changes how it moves, or interrupts a therapist's session:
 
-Roles come from the ticket the backend issued (claim ``role``). Development
-mode has no tickets (loopback only): every command is allowed there.
+* always: ``estop``, ``stop`` (a subject must always be able to stop the rig in
+  front of them), ``ping``, ``renew``;
+* their own session only: ``limb_input`` / ``set_driver`` (the simulator's
+  limb), when the session running on this gateway is the one their ticket
+  names (claim ``session``, issued for the user's linked subject);
+* never: ``pause``, ``resume``, ``start_protocol``, ``set_mode``, ``reset``.
+
+Roles and bindings come from the ticket the backend issued. Development mode
+has no tickets (loopback only): every command is allowed there.
 """
 
 from __future__ import annotations
 
-from typing import Final
+from collections.abc import Mapping
+from typing import Any, Final
 
-__all__ = ["OPEN_COMMANDS", "STAFF_COMMANDS", "STAFF_ROLES", "role_may_send"]
+__all__ = [
+    "ALWAYS_COMMANDS",
+    "OWN_SESSION_COMMANDS",
+    "STAFF_COMMANDS",
+    "STAFF_ROLES",
+    "refusal",
+    "role_may_send",
+]
 
 STAFF_ROLES: Final = frozenset({"therapist", "admin"})
 
 #: Open to any valid ticket, whatever its role (even none: never lock out a stop).
-OPEN_COMMANDS: Final = frozenset({
-    "estop",
-    "ping",
-    "pause",  # frees the handles
-    "stop",  # ends the protocol, handles free
-    "limb_input",  # the simulated arm only
-    "set_driver",  # the simulated arm only
-})
-#: Therapist or admin: these make the rig move, change how, or clear a fault.
-STAFF_COMMANDS: Final = frozenset({"start_protocol", "resume", "reset", "set_mode"})
+ALWAYS_COMMANDS: Final = frozenset({"estop", "stop", "ping", "renew"})
+#: The simulator's limb: a subject drives it during their own session only.
+OWN_SESSION_COMMANDS: Final = frozenset({"limb_input", "set_driver"})
+#: Therapist or admin: these make the rig move, change how, interrupt a session,
+#: or clear a fault.
+STAFF_COMMANDS: Final = frozenset({"start_protocol", "pause", "resume", "reset", "set_mode"})
+
+
+def refusal(claims: Mapping[str, Any], command: str, running_session: str | None) -> str | None:
+    """Why a ticket with these ``claims`` may not send ``command`` now (None: it may).
+
+    ``running_session`` is the id of the backend session this gateway is running
+    (None: none, or a run not recorded). The reason is written for the person
+    holding the ticket: plain words for a subject.
+    """
+    role = claims.get("role")
+    if command in ALWAYS_COMMANDS or role in STAFF_ROLES:
+        return None
+    shown = role if isinstance(role, str) else "none"
+    if command in OWN_SESSION_COMMANDS:
+        own = claims.get("session")
+        if role == "subject" and isinstance(own, str) and own and own == running_session:
+            return None
+        if role == "subject":
+            return "You can move the arm here only during your own training session."
+        return f"{command} needs a therapist or admin login (this login's role: {shown})"
+    if role == "subject":
+        return (f"{command} is for your therapist. You can always stop the rig "
+                f"(this login's role: subject).")
+    # STAFF_COMMANDS, and any command in no list (closed until someone decides).
+    return f"{command} needs a therapist or admin login (this login's role: {shown})"
 
 
 def role_may_send(role: object, command: str) -> bool:
-    """True when a ticket with this ``role`` claim may send ``command``.
-
-    A command in neither list is refused to everyone, so a new command is
-    closed until someone decides who may send it.
-    """
-    if command in OPEN_COMMANDS:
-        return True
-    return command in STAFF_COMMANDS and role in STAFF_ROLES
+    """True when a ticket with this ``role`` (and no session binding) may send ``command``."""
+    return refusal({"role": role}, command, None) is None

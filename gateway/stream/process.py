@@ -81,6 +81,8 @@ class ClientStats:
     sent: int = 0
     messages_dropped: int = 0
     close_code: int | None = None
+    #: The login its ticket names (claim ``sid``), if any.
+    sid: str | None = None
     connected: bool = True
 
     def update(self, snap: dict[str, Any]) -> None:
@@ -252,7 +254,7 @@ class StreamProcess:
         reader, writer = await asyncio.open_unix_connection(sock=ours, limit=1 << 20)
         child = _Child(proc, reader, writer)
         self._child = child
-        auth = {"development": self._auth.development, "secret": self._auth.secret}
+        auth = self._auth.to_wire()
         head = {
             "host": self._host, "port": self._port, "dt_s": self.dt_s,
             "config": self.config.to_wire(), "auth": auth,
@@ -306,6 +308,15 @@ class StreamProcess:
     def push_state(self) -> None:
         """Send state now even if nothing compared as changed."""
         self._state_forced.set()
+
+    def open_logins(self) -> set[str]:
+        """The ``sid`` claims of the open connections' tickets (as last reported)."""
+        return {c.sid for c in self._clients.values() if c.connected and c.sid}
+
+    def end_logins(self, sids: set[str]) -> None:
+        """Have the websocket process close the connections of these logins (4410)."""
+        if sids:
+            self._send("end_logins", {"sids": sorted(sids)})
 
     async def _state_loop(self) -> None:
         # The child's server compares each state with the last one it sent
@@ -433,7 +444,8 @@ class StreamProcess:
             msg = parse_client_message(body)
             message_type = msg.type
             client = RemoteClient(str(head.get("peer", "?")), AuthResult(
-                head.get("auth", "none"), head.get("user_id"), dict(head.get("claims") or {})))
+                head.get("auth", "none"), head.get("user_id"), dict(head.get("claims") or {}),
+                head.get("expires_at")))
             result = await self._on_command(client, msg)
             if result is not None:
                 payload = encode_message(result).encode()

@@ -46,6 +46,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PublicKey
 from pydantic import BaseModel
 from websockets.asyncio.server import Server, ServerConnection, broadcast, serve
 from websockets.datastructures import Headers
@@ -55,6 +56,7 @@ from websockets.http11 import Request, Response
 from websockets.protocol import State
 
 from gateway.loop.ring import TickRing
+from gateway.settings import DEFAULT_GATEWAY_WS_URL
 from gateway.stream.limits import (
     CLOSE_RATE_LIMITED,
     ConnectionRefused,
@@ -69,17 +71,25 @@ from gateway.stream.messages import (
     ErrorMessage,
     HelloMessage,
     ProtocolError,
+    RenewCommand,
     StateMessage,
     encode_message,
     encode_samples,
     parse_client_message,
 )
-from gateway.stream.tickets import TicketError, verify_ticket
+from gateway.stream.tickets import (
+    LEEWAY_S,
+    TicketError,
+    load_public_key,
+    verify_ticket,
+)
 
 __all__ = [
+    "CLOSE_LOGIN_ENDED",
     "CLOSE_ORIGIN_REFUSED",
     "CLOSE_POLICY",
     "CLOSE_RATE_LIMITED",
+    "CLOSE_TICKET_EXPIRED",
     "CLOSE_TOO_SLOW",
     "AuthPolicy",
     "AuthRefused",
@@ -103,6 +113,12 @@ CLOSE_GOING_AWAY = 1001  # gateway shutting down
 #: Sent after an ``error`` frame naming the origin, because a browser cannot
 #: read why a handshake was refused with 403; see :meth:`StreamServer._refuse_origin`.
 CLOSE_ORIGIN_REFUSED = 4403
+#: The connection's ticket expired and no ``renew`` brought a fresh one: fetch a
+#: new ticket and reconnect (docs/websocket-protocol.md §4.8).
+CLOSE_TICKET_EXPIRED = 4401
+#: The login the ticket was issued under has ended (signed out, expired, revoked,
+#: or the user deactivated): sign in again.
+CLOSE_LOGIN_ENDED = 4410
 
 
 # ============================================================================ auth
@@ -124,6 +140,8 @@ class AuthResult:
     mode: AuthMode
     user_id: str | None = None
     claims: dict[str, Any] = field(default_factory=dict)
+    #: The ticket's ``exp`` (unix s); None without a ticket (development).
+    expires_at: int | None = None
 
 
 def _is_loopback(host: str) -> bool:
@@ -154,28 +172,49 @@ class AuthPolicy:
 
     * ``development``: loopback peers connect with no ticket (``auth: none``);
       anything else is refused (the bind check keeps them out anyway).
-    * otherwise: ``?ticket=`` must verify with ``secret``
-      (:mod:`gateway.stream.tickets`), giving ``auth: token``.
+    * otherwise: ``?ticket=`` must verify with the backend's ticket public key
+      ``public_key`` (PEM text; :mod:`gateway.stream.tickets`) and name this
+      gateway (``audience``, its websocket URL), giving ``auth: token``.
     """
 
     development: bool
-    secret: str | None = None
+    public_key: str | None = None
+    audience: str = DEFAULT_GATEWAY_WS_URL
     clock: Callable[[], float] = time.time
+    _key: Ed25519PublicKey | None = field(init=False, repr=False, compare=False, default=None)
+
+    def __post_init__(self) -> None:
+        if self.public_key is not None:
+            object.__setattr__(self, "_key", load_public_key(self.public_key))
+
+    def verify(self, ticket: str) -> AuthResult:
+        """A ticket's :class:`AuthResult`; raises :class:`TicketError` when it does not verify."""
+        claims = verify_ticket(self._key, ticket, audience=self.audience, now=self.clock())
+        return AuthResult("token", claims.user_id, claims.extra, claims.expires_at)
 
     def authenticate(self, peer_host: str | None, ticket: str | None) -> AuthResult:
         if self.development:
             if peer_host is None or not _is_loopback(peer_host):
                 raise AuthRefused(http.HTTPStatus.FORBIDDEN, "loopback clients only in development")
             return AuthResult("none")
-        if self.secret is None:
-            raise AuthRefused(http.HTTPStatus.SERVICE_UNAVAILABLE, "no ticket secret configured")
+        if self._key is None:
+            raise AuthRefused(http.HTTPStatus.SERVICE_UNAVAILABLE,
+                              "no ticket public key configured")
         if not ticket:
             raise AuthRefused(http.HTTPStatus.UNAUTHORIZED, "a ticket is required")
         try:
-            claims = verify_ticket(self.secret, ticket, now=self.clock())
+            return self.verify(ticket)
         except TicketError as exc:
             raise AuthRefused(http.HTTPStatus.UNAUTHORIZED, str(exc)) from None
-        return AuthResult("token", claims.user_id, claims.extra)
+
+    def expired(self, auth: AuthResult) -> bool:
+        """True once a ticket's expiry (plus the skew leeway) has passed."""
+        return auth.expires_at is not None and self.clock() > auth.expires_at + LEEWAY_S
+
+    def to_wire(self) -> dict[str, Any]:
+        """Plain data for the websocket process (the clock is not sent: it is time.time)."""
+        return {"development": self.development, "public_key": self.public_key,
+                "audience": self.audience}
 
 
 # ========================================================================== config
@@ -220,6 +259,8 @@ class ServerConfig:
     max_rows_per_batch: int = 8192
     #: Connection caps and the per-connection message rate (gateway/stream/limits.py).
     limits: StreamLimits = field(default_factory=StreamLimits)
+    #: How often open connections' tickets are checked for expiry (s).
+    ticket_check_period_s: float = 0.5
 
     def to_wire(self) -> dict[str, Any]:
         """Plain JSON data (for the websocket process's ``init`` frame)."""
@@ -302,6 +343,8 @@ class ClientSession:
             "sent": self.sent,
             "messages_dropped": self.limiter.dropped,
             "close_code": self.close_code,
+            # The login its ticket names: the gateway asks the backend whether it is live.
+            "sid": _sid(self.auth),
         }
 
 
@@ -420,6 +463,7 @@ class StreamServer:
         self._tasks = [
             asyncio.create_task(self._batch_loop(), name="ws-batches"),
             asyncio.create_task(self._state_loop(), name="ws-state"),
+            asyncio.create_task(self._ticket_loop(), name="ws-tickets"),
         ]
 
     @property
@@ -681,6 +725,54 @@ class StreamServer:
                 self.broadcast(msg)
                 last_key, last_sent = key, now
 
+    # -------------------------------------------------------------- tickets
+    async def _ticket_loop(self) -> None:
+        """Close connections whose ticket expired without a ``renew`` (4401)."""
+        while True:
+            await asyncio.sleep(self.config.ticket_check_period_s)
+            self.close_expired()
+
+    def close_expired(self) -> int:
+        """Close every connection whose ticket has expired; how many were closed."""
+        closed = 0
+        for client in list(self.clients):
+            if not client.closing and self._auth.expired(client.auth):
+                log.info("client %s: ticket expired, not renewed: closing", client.peer)
+                self.disconnect(client, CLOSE_TICKET_EXPIRED,
+                                "ticket expired: fetch a new one and reconnect")
+                closed += 1
+        return closed
+
+    def open_logins(self) -> set[str]:
+        """The ``sid`` claims of the open connections' tickets."""
+        return {sid for c in self.clients if not c.closing and (sid := _sid(c.auth))}
+
+    def end_logins(self, sids: set[str]) -> int:
+        """Close the connections whose login has ended (4410); how many were closed."""
+        closed = 0
+        for client in list(self.clients):
+            if not client.closing and _sid(client.auth) in sids:
+                log.info("client %s: its login ended: closing", client.peer)
+                self.disconnect(client, CLOSE_LOGIN_ENDED, "signed out: sign in again")
+                closed += 1
+        return closed
+
+    def _renew(self, client: ClientSession, ticket: str) -> None:
+        """Adopt a fresh ticket for this connection (same user; roles may have changed)."""
+        if client.auth.mode != "token":
+            return  # development: no ticket to renew
+        try:
+            fresh = self._auth.verify(ticket)
+        except TicketError as exc:
+            self._reject(client, ErrorMessage(message=f"ticket refused: {exc}", field="ticket",
+                                              command="renew"))
+            return
+        if fresh.user_id != client.auth.user_id:
+            self._reject(client, ErrorMessage(message="a renewed ticket must be for the same "
+                                              "user", field="ticket", command="renew"))
+            return
+        client.auth = fresh
+
     # ---------------------------------------------------------- connections
     def _process_request(self, connection: ServerConnection, request: Request) -> Response | None:
         cfg = self.config
@@ -809,6 +901,9 @@ class StreamServer:
         if verdict != "ok":
             self._over_limit(client, message.type, verdict)
             return
+        if isinstance(message, RenewCommand):
+            self._renew(client, message.ticket)
+            return
         try:
             reply = await self._on_command(client, message)
         except ProtocolError as exc:
@@ -859,6 +954,11 @@ class StreamServer:
             log.warning("client %s: %d invalid messages in %.0f s, disconnecting",
                         client.peer, len(errors), cfg.abuse_window_s)
             self.disconnect(client, CLOSE_POLICY, "too many invalid messages")
+
+
+def _sid(auth: AuthResult) -> str | None:
+    sid = auth.claims.get("sid")
+    return sid if isinstance(sid, str) and sid else None
 
 
 def _reference(col_rad: np.ndarray) -> np.ndarray | None:

@@ -15,7 +15,8 @@ goes to the gateway over the IPC socket (frames of :mod:`gateway.stream.ipc`):
 gateway → here
     ``init`` (config, hello, first state), ``state`` (every poll and on
     every change; ``force`` = push now), ``broadcast`` (an encoded message
-    for every client), ``reply`` (to a ``command``), ``close``.
+    for every client), ``reply`` (to a ``command``), ``end_logins`` (close the
+    connections whose ticket names one of these ``sids``: 4410), ``close``.
 here → gateway
     ``ready`` (the port it listens on) or ``fatal`` (could not listen),
     ``command`` (a validated client message, with who sent it; the client's
@@ -87,7 +88,8 @@ class Worker:
         )
         self._pending[cid] = fut
         self._send("command", {"id": cid, "peer": client.peer, "auth": client.auth.mode,
-                               "user_id": client.auth.user_id, "claims": client.auth.claims},
+                               "user_id": client.auth.user_id, "claims": client.auth.claims,
+                               "expires_at": client.auth.expires_at},
                    msg.model_dump_json().encode())
         try:
             head, body = await asyncio.wait_for(fut, COMMAND_TIMEOUT_S)
@@ -133,7 +135,8 @@ class Worker:
             self.ring, float(head["dt_s"]),
             hello=self._hello_for, state=self._current_state, on_command=self._command,
             on_client=self._on_client,
-            auth=AuthPolicy(bool(auth["development"]), auth.get("secret")),
+            auth=AuthPolicy(bool(auth["development"]), auth.get("public_key"),
+                            str(auth["audience"])),
             config=ServerConfig.from_wire(head["config"]), settle_rows=SETTLE_ROWS,
         )
         try:
@@ -160,6 +163,9 @@ class Worker:
             fut = self._pending.get(int(head["id"]))
             if fut is not None and not fut.done():
                 fut.set_result((head, body))
+        elif op == "end_logins":
+            if srv is not None:
+                srv.end_logins({str(sid) for sid in head.get("sids", [])})
         elif op == "close":
             self._done.set()
         else:

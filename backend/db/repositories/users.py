@@ -87,6 +87,37 @@ class AuthSessionRepository:
             )
         )
 
+    def live_id(self, token_hash: str, now: datetime) -> int | None:
+        """The id of the live login this token names (the ``sid`` of its websocket tickets)."""
+        return self.session.scalar(
+            select(AuthSession.id)
+            .join(User, AuthSession.user_id == User.id)
+            .where(
+                AuthSession.token_hash == token_hash,
+                AuthSession.revoked_at.is_(None),
+                AuthSession.expires_at > now,
+                User.is_active.is_(True),
+            )
+        )
+
+    def live_ids(self, ids: list[int], now: datetime) -> set[int]:
+        """Which of these logins are still live: not signed out, not expired, their user
+        active (the same rule as :meth:`active_user`)."""
+        if not ids:
+            return set()
+        return set(
+            self.session.scalars(
+                select(AuthSession.id)
+                .join(User, AuthSession.user_id == User.id)
+                .where(
+                    AuthSession.id.in_(ids),
+                    AuthSession.revoked_at.is_(None),
+                    AuthSession.expires_at > now,
+                    User.is_active.is_(True),
+                )
+            )
+        )
+
     def last_logins(self) -> dict[int, datetime]:
         """Each user's latest login. Every login creates a session row, so the latest
         row's creation time is the last login; no separate column to keep in step."""
