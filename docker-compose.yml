@@ -3,8 +3,11 @@
 # backend/settings.py and gateway/settings.py by tests/backend/test_compose.py
 # (every DUET_* variable is documented in README.md).
 #
-# Put in .env: POSTGRES_PASSWORD, DUET_SECRET_KEY (one long random value: the
-# backend signs websocket tickets with it and the gateway verifies them), and
+# Put in .env: POSTGRES_PASSWORD, DUET_SECRET_KEY (one long random value: it
+# keys the backend's stored login and rig-token digests; the backend only), the
+# websocket-ticket key pair from `python -m backend keys ticket-keypair` (two
+# lines: DUET_TICKET_PRIVATE_KEY for the backend, which signs tickets, and
+# DUET_TICKET_PUBLIC_KEY for the gateway, which can only verify them), and
 # optionally DUET_ADMIN_EMAIL / DUET_ADMIN_PASSWORD (unset: a password is
 # generated and printed once in the backend's log). Uploads from the gateway
 # need a rig token: `docker compose run --rm backend python -m backend rig add
@@ -34,6 +37,7 @@ services:
       DUET_ENV: production
       DUET_DATABASE_URL: postgresql+psycopg://duet:${POSTGRES_PASSWORD}@postgres:5432/duet
       DUET_SECRET_KEY: ${DUET_SECRET_KEY:?set DUET_SECRET_KEY to a long random value}
+      DUET_TICKET_PRIVATE_KEY: ${DUET_TICKET_PRIVATE_KEY:?run python -m backend keys ticket-keypair}
       DUET_ADMIN_EMAIL: ${DUET_ADMIN_EMAIL:-admin@duet.local}
       DUET_ADMIN_PASSWORD: ${DUET_ADMIN_PASSWORD:-}
       DUET_COOKIE_SECURE: "true"
@@ -61,7 +65,10 @@ services:
       DUET_ENV: production
       DUET_BACKEND_URL: http://backend:8000
       DUET_RIG_TOKEN: ${DUET_RIG_TOKEN:-}
-      DUET_SECRET_KEY: ${DUET_SECRET_KEY:?set DUET_SECRET_KEY to a long random value}
+      # Verifies websocket tickets; the backend's private half never comes here.
+      DUET_TICKET_PUBLIC_KEY: ${DUET_TICKET_PUBLIC_KEY:?run python -m backend keys ticket-keypair}
+      # The audience tickets must name: the URL the backend hands browsers.
+      DUET_GATEWAY_WS_URL: ws://127.0.0.1:8765/ws
       DUET_GATEWAY_OUTBOX: /app/var/outbox
       # Browsers load the pages from the backend as published below, not from
       # DUET_BACKEND_URL (the container network name), so name that origin.

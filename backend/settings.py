@@ -219,6 +219,14 @@ class Settings(BaseSettings):
         return None if isinstance(value, str) and not value.strip() else value
 
     @model_validator(mode="after")
+    def _no_default_secret_outside_development(self) -> Settings:
+        if self.env != "development" and self.secret_key == DEFAULT_SECRET_KEY:
+            raise ValueError(
+                f"DUET_SECRET_KEY must be set to a private random value when DUET_ENV={self.env}"
+            )
+        return self
+
+    @model_validator(mode="after")
     def _ticket_key_readable(self) -> Settings:
         from gateway.stream.tickets import TicketKeyError, load_private_key
 
@@ -245,14 +253,6 @@ class Settings(BaseSettings):
             load_private_key(read())
         except TicketKeyError as exc:
             raise ValueError(f"{where}: {exc}") from None
-        return self
-
-    @model_validator(mode="after")
-    def _no_default_secret_outside_development(self) -> Settings:
-        if self.env != "development" and self.secret_key == DEFAULT_SECRET_KEY:
-            raise ValueError(
-                f"DUET_SECRET_KEY must be set to a private random value when DUET_ENV={self.env}"
-            )
         return self
 
 

@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+from typing import Any
+
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -133,18 +135,98 @@ def test_subject_role_cannot_manage_subject_records(
     assert response.json()["error"]["code"] == "forbidden"
 
 
-def test_websocket_ticket_verifies_with_the_shared_secret(
-    client: TestClient, therapist_headers: dict[str, str]
+def test_websocket_ticket_is_signed_for_this_gateway_with_the_ticket_key(
+    client: TestClient, therapist_headers: dict[str, str], clock: FakeClock
 ) -> None:
+    import pytest
+    from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
+
     from gateway.stream.tickets import TicketError, verify_ticket
+
+    app = client.app
+    public = app.state.ticket_key.public_key()  # type: ignore[attr-defined]
+    audience = app.state.settings.gateway_ws_url  # type: ignore[attr-defined]
+    body = client.post("/api/v1/gateway/tickets", headers=therapist_headers).json()
+    now = clock().timestamp()
+    claims = verify_ticket(public, body["ticket"], audience=audience, now=now)
+    assert claims.expires_at == int(now) + body["expires_in_s"]
+    assert claims.extra["role"] == "therapist" and claims.extra["sid"].isdecimal()
+    assert "subject" not in claims.extra and "session" not in claims.extra
+    assert body["ws_url"] == audience
+    with pytest.raises(TicketError):  # not with another key, nor for another gateway
+        verify_ticket(Ed25519PrivateKey.generate().public_key(), body["ticket"],
+                      audience=audience, now=now)
+    with pytest.raises(TicketError, match="another gateway"):
+        verify_ticket(public, body["ticket"], audience="ws://rig-2.example:8765/ws", now=now)
+    assert client.post("/api/v1/gateway/tickets").status_code == 401
+
+
+def test_rig_ticket_check_says_which_logins_have_ended(
+    client: TestClient, session_factory: Any, therapist_headers: dict[str, str], clock: FakeClock
+) -> None:
+    from backend.services.rigs import register_rig
+    from gateway.stream.tickets import verify_ticket
     from tests.conftest import TEST_SECRET
 
-    body = client.post("/api/v1/gateway/tickets", headers=therapist_headers).json()
-    claims = verify_ticket(TEST_SECRET, body["ticket"])
-    assert claims.extra["role"] == "therapist"
-    assert body["ws_url"].startswith("ws://")
-    import pytest
+    app = client.app
+    public = app.state.ticket_key.public_key()  # type: ignore[attr-defined]
+    audience = app.state.settings.gateway_ws_url  # type: ignore[attr-defined]
+    with session_factory() as session, session.begin():
+        _rig, rig_token = register_rig(session, TEST_SECRET, "rig-check", None)
+    rig = {"Authorization": f"Bearer {rig_token}"}
 
-    with pytest.raises(TicketError):
-        verify_ticket("another-secret-entirely", body["ticket"])
-    assert client.post("/api/v1/gateway/tickets").status_code == 401
+    def sid(headers: dict[str, str]) -> str:
+        body = client.post("/api/v1/gateway/tickets", headers=headers).json()
+        claims = verify_ticket(public, body["ticket"], audience=audience,
+                               now=clock().timestamp())
+        return str(claims.extra["sid"])
+
+    live = sid(therapist_headers)
+    client.cookies.clear()
+    other_headers = login(client, "therapist@clinic.test")
+    client.cookies.clear()
+    ended = sid(other_headers)
+    assert client.post("/api/v1/auth/logout", headers=other_headers).status_code == 204
+    client.cookies.clear()
+    check = client.post("/api/v1/rig/tickets/check", json={"sids": [live, ended, "999999", "x"]},
+                        headers=rig)
+    assert check.status_code == 200, check.text
+    assert check.json() == {"ended": [ended, "999999", "x"]}
+    # Rig-authenticated only: a user's login is not enough.
+    assert client.post("/api/v1/rig/tickets/check", json={"sids": [live]},
+                       headers=therapist_headers).status_code == 401
+    too_many = client.post("/api/v1/rig/tickets/check", json={"sids": ["1"] * 1001}, headers=rig)
+    assert too_many.status_code == 422
+
+
+def test_a_subject_users_ticket_names_their_subject_and_own_session(
+    client: TestClient,
+    session_factory: Any,
+    admin_headers: dict[str, str],
+    clock: FakeClock,
+) -> None:
+    from gateway.stream.tickets import verify_ticket
+    from tests.backend.test_user_subject_link import _new_user, _subject, _training_session
+
+    app = client.app
+    public = app.state.ticket_key.public_key()  # type: ignore[attr-defined]
+    audience = app.state.settings.gateway_ws_url  # type: ignore[attr-defined]
+    mine = _subject(session_factory, "PT-21")
+    other = _subject(session_factory, "PT-22")
+    _new_user(client, admin_headers, subject_code="PT-21")
+    client.cookies.clear()
+    headers = login(client, "p@clinic.test")
+    client.cookies.clear()
+
+    def claims() -> dict[str, Any]:
+        body = client.post("/api/v1/gateway/tickets", headers=headers).json()
+        return verify_ticket(public, body["ticket"], audience=audience,
+                             now=clock().timestamp()).extra
+
+    assert claims() | {"sid": "-"} == {"role": "subject", "sid": "-", "subject": mine,
+                                       "session": None}
+    _training_session(session_factory, other, "s-theirs", "running")
+    _training_session(session_factory, mine, "s-mine", "running")
+    # The same session GET /me/training shows them.
+    training = client.get("/api/v1/me/training", headers=headers).json()
+    assert claims()["session"] == training["session_id"] == "s-mine"

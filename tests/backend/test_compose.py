@@ -23,16 +23,28 @@ import pytest
 import yaml
 from pydantic import BaseModel, ValidationError
 
+from backend.auth.ticket_keys import ticket_signing_key
 from backend.settings import Settings
 from gateway.settings import GatewaySettings
+from gateway.stream.tickets import (
+    generate_keypair,
+    issue_ticket,
+    load_public_key,
+    one_line,
+    verify_ticket,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = ROOT / "docker-compose.yml"
 
-#: What an operator would put in .env for the variables compose insists on.
+_PRIVATE, _PUBLIC = generate_keypair()
+#: What an operator would put in .env for the variables compose insists on (the key
+#: pair as `python -m backend keys ticket-keypair` prints it).
 OPERATOR_ENV = {
     "POSTGRES_PASSWORD": "a-database-password",
     "DUET_SECRET_KEY": "k" * 48,
+    "DUET_TICKET_PRIVATE_KEY": one_line(_PRIVATE),
+    "DUET_TICKET_PUBLIC_KEY": one_line(_PUBLIC),
 }
 
 _VAR = re.compile(
@@ -149,14 +161,14 @@ def test_required_settings_are_given_and_the_values_validate(
 
 
 def test_without_the_operator_values_compose_refuses_to_start() -> None:
-    # The secret is never defaulted: compose stops with the message instead.
+    # Secrets and keys are never defaulted: compose stops with the message instead.
     services = load_compose()["services"]
     for service in duet_services():
-        with pytest.raises(MissingVariable, match="DUET_SECRET_KEY"):
+        with pytest.raises(MissingVariable, match=r"DUET_SECRET_KEY|DUET_TICKET_"):
             environment(services[service], {})
 
 
-def test_backend_and_gateway_share_the_secret_and_the_browser_can_reach_the_gateway(
+def test_gateway_verifies_the_backends_tickets_and_the_browser_can_reach_the_gateway(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     services = load_compose()["services"]
@@ -167,8 +179,12 @@ def test_backend_and_gateway_share_the_secret_and_the_browser_can_reach_the_gate
     gateway = instantiate(
         GatewaySettings, environment(services[gateway_name], OPERATOR_ENV), monkeypatch
     )
-    # Tickets are signed by the backend and verified by the gateway with one secret.
-    assert backend.secret_key == gateway.secret_key
+    # The backend signs tickets with the private key; the gateway holds only the public
+    # half (and no DUET_SECRET_KEY at all), and both agree on the gateway's URL (aud).
+    assert "DUET_SECRET_KEY" not in environment(services[gateway_name], OPERATOR_ENV)
+    ticket = issue_ticket(ticket_signing_key(backend), "1", audience=backend.gateway_ws_url)
+    verify_ticket(load_public_key(gateway.ticket_key_pem()), ticket,
+                  audience=gateway.gateway_ws_url)
 
     def published(service: dict[str, Any], container_port: int) -> tuple[str, int]:
         for mapping in service.get("ports", []):

@@ -20,11 +20,13 @@ from typing import Any
 import httpx
 import pytest
 from fastapi.testclient import TestClient
+from pydantic import SecretStr
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.app import create_app
 from backend.db.migrate import upgrade
 from backend.settings import Settings
+from gateway.stream.tickets import generate_keypair
 from tests.backend.conftest import login, make_user
 from tests.live_backend import free_port
 
@@ -57,6 +59,7 @@ def production(
         clock,
         env="production",
         secret_key=PRODUCTION_SECRET,
+        ticket_private_key=SecretStr(generate_keypair()[0]),
         gateway_ws_url="wss://rig-3.clinic.example:9443/ws",
     )
     with TestClient(app) as client:

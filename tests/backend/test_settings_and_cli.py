@@ -8,7 +8,9 @@ from pathlib import Path
 import pytest
 from pydantic import ValidationError
 
+from backend.auth.ticket_keys import ticket_signing_key
 from backend.settings import DEFAULT_SECRET_KEY, Settings
+from gateway.stream.tickets import generate_keypair, load_private_key, load_public_key
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -17,7 +19,54 @@ def test_default_secret_refused_outside_development() -> None:
     with pytest.raises(ValidationError, match="DUET_SECRET_KEY"):
         Settings(env="production", secret_key=DEFAULT_SECRET_KEY)
     assert Settings(env="development").secret_key == DEFAULT_SECRET_KEY
-    assert Settings(env="production", secret_key="x" * 32).env == "production"
+    key = generate_keypair()[0]
+    assert Settings(env="production", secret_key="x" * 32, ticket_private_key=key).env == (
+        "production"
+    )
+
+
+def test_production_needs_a_readable_ed25519_ticket_key(tmp_path: Path) -> None:
+    with pytest.raises(ValidationError, match="DUET_TICKET_PRIVATE_KEY_FILE"):
+        Settings(env="production", secret_key="x" * 32)
+    private, public = generate_keypair()
+    with pytest.raises(ValidationError, match=r"DUET_TICKET_PRIVATE_KEY: .*private key"):
+        Settings(env="production", secret_key="x" * 32, ticket_private_key=public)
+    with pytest.raises(ValidationError, match="cannot read it"):
+        Settings(env="production", secret_key="x" * 32,
+                 ticket_private_key_file=tmp_path / "missing.pem")
+    key_file = tmp_path / "ticket-private.pem"
+    key_file.write_text(private)
+    settings = Settings(env="production", secret_key="x" * 32, ticket_private_key_file=key_file)
+    assert ticket_signing_key(settings).public_key() == load_public_key(public)
+
+
+def test_development_generates_and_keeps_a_ticket_key_pair(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from backend.auth import ticket_keys
+
+    monkeypatch.setattr(ticket_keys, "DEV_KEY_DIR", tmp_path / "keys")
+    first = ticket_signing_key(Settings(env="development"))
+    assert (tmp_path / "keys" / "ticket-private.pem").stat().st_mode & 0o077 == 0
+    public = load_public_key((tmp_path / "keys" / "ticket-public.pem").read_text())
+    assert first.public_key() == public
+    assert ticket_signing_key(Settings(env="development")).public_key() == public  # kept
+
+
+def test_cli_makes_a_ticket_key_pair(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from backend.cli import main
+
+    assert main(["keys", "ticket-keypair", "--out", str(tmp_path / "k")]) == 0
+    private = load_private_key((tmp_path / "k" / "ticket-private.pem").read_text())
+    public = load_public_key((tmp_path / "k" / "ticket-public.pem").read_text())
+    assert private.public_key() == public
+    assert main(["keys", "ticket-keypair", "--out", str(tmp_path / "k")]) == 1  # no overwrite
+    capsys.readouterr()
+    assert main(["keys", "ticket-keypair"]) == 0
+    lines = dict(line.split("=", 1) for line in capsys.readouterr().out.splitlines()
+                 if not line.startswith("#"))
+    pair = load_private_key(lines["DUET_TICKET_PRIVATE_KEY"])
+    assert pair.public_key() == load_public_key(lines["DUET_TICKET_PUBLIC_KEY"])
 
 
 def test_database_url_must_name_a_supported_driver() -> None:

@@ -52,7 +52,9 @@ def test_development_mode_refuses_a_non_loopback_bind(tmp_path: Path) -> None:
     ("env", "argv", "needle"),
     [
         ({"DUET_ENV": "development"}, ["--ws-host", "0.0.0.0"], "loopback"),
-        ({"DUET_ENV": "production"}, [], "DUET_SECRET_KEY"),
+        ({"DUET_ENV": "production"}, [], "DUET_TICKET_PUBLIC_KEY"),
+        ({"DUET_ENV": "production", "DUET_TICKET_PUBLIC_KEY": "not-a-key"}, [],
+         "DUET_TICKET_PUBLIC_KEY"),
         ({"DUET_ENV": "development"}, ["--rig", "serial:/dev/no-such-tty"], "serial"),
     ],
 )
@@ -61,7 +63,8 @@ def test_cli_serve_configuration_errors_exit_2_with_one_line(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)  # no .env, outbox under tmp
-    monkeypatch.delenv("DUET_SECRET_KEY", raising=False)
+    for name in ("DUET_SECRET_KEY", "DUET_TICKET_PUBLIC_KEY", "DUET_TICKET_PUBLIC_KEY_FILE"):
+        monkeypatch.delenv(name, raising=False)
     for k, v in env.items():
         monkeypatch.setenv(k, v)
     assert main(["--ws-port", "0", *argv]) == 2

@@ -683,6 +683,30 @@ export type HotellingOut = {
 };
 
 /**
+ * LoginCheck
+ */
+export type LoginCheck = {
+    /**
+     * Sids
+     *
+     * The `sid` claims of the tickets of the gateway's open websockets.
+     */
+    sids: Array<string>;
+};
+
+/**
+ * LoginCheckResult
+ */
+export type LoginCheckResult = {
+    /**
+     * Ended
+     *
+     * Those whose login has ended (signed out, expired, revoked, or the user deactivated): the gateway closes their sockets (close code 4410).
+     */
+    ended: Array<string>;
+};
+
+/**
  * LoginRequest
  */
 export type LoginRequest = {
@@ -3103,7 +3127,7 @@ export type WebsocketTicketApiV1GatewayTicketsPostData = {
 
 export type WebsocketTicketApiV1GatewayTicketsPostErrors = {
     /**
-     * Not signed in, or the session or token is not valid
+     * Unauthorized
      */
     401: ErrorBody;
     /**
@@ -3410,6 +3434,47 @@ export type UploadTaskApiV1RigTasksPostResponses = {
 };
 
 export type UploadTaskApiV1RigTasksPostResponse = UploadTaskApiV1RigTasksPostResponses[keyof UploadTaskApiV1RigTasksPostResponses];
+
+export type CheckTicketLoginsApiV1RigTicketsCheckPostData = {
+    body: LoginCheck;
+    path?: never;
+    query?: never;
+    url: '/api/v1/rig/tickets/check';
+};
+
+export type CheckTicketLoginsApiV1RigTicketsCheckPostErrors = {
+    /**
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type CheckTicketLoginsApiV1RigTicketsCheckPostError = CheckTicketLoginsApiV1RigTicketsCheckPostErrors[keyof CheckTicketLoginsApiV1RigTicketsCheckPostErrors];
+
+export type CheckTicketLoginsApiV1RigTicketsCheckPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: LoginCheckResult;
+};
+
+export type CheckTicketLoginsApiV1RigTicketsCheckPostResponse = CheckTicketLoginsApiV1RigTicketsCheckPostResponses[keyof CheckTicketLoginsApiV1RigTicketsCheckPostResponses];
 
 export type ListRigsApiV1RigsGetData = {
     body?: never;
