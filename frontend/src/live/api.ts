@@ -31,16 +31,30 @@ export function withTicket(url: string, ticket: string): string {
   return u.toString();
 }
 
+/** Where to connect, and for how long its ticket is good (the client renews before then). */
+export interface GatewayTarget {
+  url: string;
+  expiresInS?: number;
+}
+
 /**
  * Where to open the gateway websocket: a fresh ticket from the backend when it
- * issues one (production), else the configured URL as is (development: the
- * gateway lets loopback clients in without one). Never taken from the page
- * URL: a link must not be able to point the stop button at another rig.
+ * issues one, else the configured URL as is (development: the gateway lets
+ * loopback clients in without one). Never taken from the page URL: a link must
+ * not be able to point the stop button at another rig.
  */
-export async function resolveGatewayUrl(): Promise<string> {
+export async function resolveGatewayUrl(): Promise<GatewayTarget> {
   const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
-  if (ticket.ok && ticket.data.ws_url) return withTicket(ticket.data.ws_url, ticket.data.ticket);
+  if (ticket.ok && ticket.data.ws_url) {
+    return { url: withTicket(ticket.data.ws_url, ticket.data.ticket), expiresInS: ticket.data.expires_in_s };
+  }
   const config = await call(clientConfigApiV1ConfigGet());
-  if (config.ok) return config.data.gateway_ws_url;
+  if (config.ok) return { url: config.data.gateway_ws_url };
   throw new Error(config.error.message);
+}
+
+/** A fresh ticket for the open connection (`renew`), or null when none is issued. */
+export async function renewTicket(): Promise<{ ticket: string; expiresInS: number } | null> {
+  const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
+  return ticket.ok ? { ticket: ticket.data.ticket, expiresInS: ticket.data.expires_in_s } : null;
 }

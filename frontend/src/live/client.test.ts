@@ -224,4 +224,54 @@ describe('LiveClient message handling', () => {
       vi.useRealTimers();
     }
   });
+
+  it('renews its ticket halfway through its life, and says so plainly when signed out (4410)', async () => {
+    vi.useFakeTimers();
+    try {
+      const socks: FakeSocket[] = [];
+      let n = 0;
+      const renew = vi.fn(async () => ({ ticket: `fresh-${++n}`, expiresInS: 60 }));
+      const client = new LiveClient({
+        url: async () => ({ url: 'ws://gw:9765/ws?ticket=first', expiresInS: 60 }),
+        renew,
+        socket: () => { const s = new FakeSocket(); socks.push(s); return s; },
+      });
+      client.start();
+      await vi.waitFor(() => expect(socks.length).toBe(1));
+      const sock = socks[0] as FakeSocket;
+      sock.open();
+      sock.receive({ ...HELLO, auth: 'token' });
+      await vi.advanceTimersByTimeAsync(29_000);
+      expect(renew).not.toHaveBeenCalled();
+      await vi.advanceTimersByTimeAsync(1_500);
+      expect(sock.sent.map((m) => JSON.parse(m) as unknown)).toEqual([{ type: 'renew', ticket: 'fresh-1' }]);
+      await vi.advanceTimersByTimeAsync(30_000); // and again, before the renewed one lapses
+      expect(sock.sent).toHaveLength(2);
+      sock.onclose?.({ code: 4410, reason: 'signed out: sign in again' } as CloseEvent);
+      expect(client.getSnapshot().connectionMessage).toBe('You were signed out. Sign in again to see the rig.');
+      await vi.advanceTimersByTimeAsync(60_000);
+      expect(renew).toHaveBeenCalledTimes(2); // nothing renews a closed socket
+      client.stop();
+    } finally {
+      vi.useRealTimers();
+    }
+  });
+
+  it('does not renew in development (no ticket)', async () => {
+    vi.useFakeTimers();
+    try {
+      const sock = new FakeSocket();
+      const renew = vi.fn(async () => ({ ticket: 't', expiresInS: 60 }));
+      const client = new LiveClient({ url: async () => 'ws://x', renew, socket: () => sock, reconnect: false });
+      client.start();
+      await vi.waitFor(() => expect(sock.onmessage).not.toBeNull());
+      sock.open();
+      sock.receive(HELLO);
+      await vi.advanceTimersByTimeAsync(120_000);
+      expect(renew).not.toHaveBeenCalled();
+      client.stop();
+    } finally {
+      vi.useRealTimers();
+    }
+  });
 });

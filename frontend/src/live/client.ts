@@ -32,6 +32,10 @@ export type ConnectionStatus = 'idle' | 'connecting' | 'open' | 'closed' | 'inco
 
 /** The gateway's close code for "this page's origin is not allowed" (docs/websocket-protocol.md §4.8). */
 export const CLOSE_ORIGIN_REFUSED = 4403;
+/** The connection's ticket expired without a `renew` (reconnecting fetches a fresh one). */
+export const CLOSE_TICKET_EXPIRED = 4401;
+/** The login the ticket was issued under has ended (signed out, deactivated). */
+export const CLOSE_LOGIN_ENDED = 4410;
 
 export interface ScoreInfo {
   score: number;
@@ -99,8 +103,13 @@ export interface SocketLike {
 }
 
 export interface LiveClientOptions {
-  /** Resolves the URL to open (may fetch a ticket each time). */
-  url: () => Promise<string>;
+  /** Resolves the URL to open (may fetch a ticket each time, and say how long it lasts). */
+  url: () => Promise<string | { url: string; expiresInS?: number }>;
+  /**
+   * A fresh ticket for the open connection, sent as `renew` halfway through the
+   * current one's life so the gateway never closes the socket for expiry (4401).
+   */
+  renew?: () => Promise<{ ticket: string; expiresInS: number } | null>;
   /** Ring capacity in samples (default 30 s at 1 kHz). */
   capacity?: number;
   /** Factory for the socket (tests inject a fake). */
@@ -128,6 +137,9 @@ export class LiveClient {
   private stopped = true;
   private backoffMs = 500;
   private timer: ReturnType<typeof setTimeout> | null = null;
+  private renewTimer: ReturnType<typeof setTimeout> | null = null;
+  /** Lifetime of the ticket the current connection was opened with (s), if known. */
+  private ticketTtlS: number | null = null;
   private readonly opts: LiveClientOptions;
 
   constructor(opts: LiveClientOptions) {
@@ -164,6 +176,7 @@ export class LiveClient {
     this.stopped = true;
     if (this.timer !== null) clearTimeout(this.timer);
     this.timer = null;
+    this.cancelRenew();
     const ws = this.ws;
     this.ws = null;
     if (ws) {
@@ -180,7 +193,9 @@ export class LiveClient {
     if (this.snap.connection !== 'closed') this.update({ connection: 'connecting', connectionMessage: null });
     let url: string;
     try {
-      url = await this.opts.url();
+      const target = await this.opts.url();
+      url = typeof target === 'string' ? target : target.url;
+      this.ticketTtlS = typeof target === 'string' ? null : (target.expiresInS ?? null);
     } catch (err) {
       this.scheduleReconnect(`Cannot find the rig: ${err instanceof Error ? err.message : String(err)}`);
       return;
@@ -208,7 +223,12 @@ export class LiveClient {
     ws.onclose = (ev: CloseEvent) => {
       if (this.ws !== ws) return;
       this.ws = null;
+      this.cancelRenew();
       if (this.snap.connection === 'incompatible') return;
+      if (ev.code === CLOSE_LOGIN_ENDED) {
+        this.scheduleReconnect('You were signed out. Sign in again to see the rig.');
+        return;
+      }
       if (ev.code === CLOSE_ORIGIN_REFUSED) {
         const origin = refusedOriginOf(ev.reason);
         this.update({ refusedOrigin: origin });
@@ -220,6 +240,40 @@ export class LiveClient {
       const why = ev.reason ? `${ev.reason} (${ev.code})` : `connection lost (${ev.code})`;
       this.scheduleReconnect(`Rig connection closed: ${why}`);
     };
+  }
+
+  // ------------------------------------------------------------- tickets
+  private cancelRenew(): void {
+    if (this.renewTimer !== null) clearTimeout(this.renewTimer);
+    this.renewTimer = null;
+  }
+
+  /** Renew halfway through the ticket's life (a failed fetch tries again sooner). */
+  private scheduleRenew(ttlS: number): void {
+    this.cancelRenew();
+    if (!this.opts.renew) return;
+    const ws = this.ws;
+    this.renewTimer = setTimeout(() => {
+      this.renewTimer = null;
+      void this.renewNow(ws, ttlS);
+    }, Math.max(1000, (ttlS * 1000) / 2));
+  }
+
+  private async renewNow(ws: SocketLike | null, ttlS: number): Promise<void> {
+    let fresh: { ticket: string; expiresInS: number } | null = null;
+    try {
+      fresh = (await this.opts.renew?.()) ?? null;
+    } catch {
+      fresh = null;
+    }
+    if (this.stopped || this.ws !== ws || !ws) return;
+    if (fresh === null) {
+      // Retry within what is left; if the login ended, the gateway closes (4410) anyway.
+      this.scheduleRenew(Math.max(2, ttlS / 2));
+      return;
+    }
+    if (ws.readyState === OPEN) ws.send(JSON.stringify({ type: 'renew', ticket: fresh.ticket }));
+    this.scheduleRenew(fresh.expiresInS);
   }
 
   private scheduleReconnect(message: string): void {
@@ -284,6 +338,7 @@ export class LiveClient {
         }
         this.ring.clear();
         this.update({ connection: 'open', connectionMessage: null, refusedOrigin: null, hello: msg });
+        if (msg.auth === 'token') this.scheduleRenew(this.ticketTtlS ?? 60);
         return;
       case 'state':
         this.update({

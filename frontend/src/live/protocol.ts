@@ -200,7 +200,8 @@ export type ClientCommand =
   | { type: 'set_driver'; driver: 'virtual' | 'browser' }
   | { type: 'limb_input'; position_deg: number; side?: 1 | 2 }
   | { type: 'limb_input'; velocity_dps: number; side?: 1 | 2 }
-  | { type: 'ping'; id?: number | string; t?: number };
+  | { type: 'ping'; id?: number | string; t?: number }
+  | { type: 'renew'; ticket: string };
 
 /** Limits of limb_input (gateway LIMB_POSITION_MAX_DEG / LIMB_VELOCITY_MAX_DPS). */
 export const LIMB_POSITION_MAX_DEG = 360;

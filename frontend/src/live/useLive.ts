@@ -1,12 +1,12 @@
 /** React glue: one LiveClient per page, its slow snapshot as state. */
 import { useEffect, useState, useSyncExternalStore } from 'react';
 
-import { resolveGatewayUrl } from './api';
-import { LiveClient, type LiveSnapshot } from './client';
+import { renewTicket, resolveGatewayUrl } from './api';
+import { LiveClient, type LiveClientOptions, type LiveSnapshot } from './client';
 
 /** The page's client (or an injected one, which the caller owns: tests). */
-export function useLiveClient(injected?: LiveClient, url: () => Promise<string> = resolveGatewayUrl): LiveClient {
-  const [client] = useState(() => injected ?? new LiveClient({ url }));
+export function useLiveClient(injected?: LiveClient, url: LiveClientOptions['url'] = resolveGatewayUrl): LiveClient {
+  const [client] = useState(() => injected ?? new LiveClient({ url, renew: renewTicket }));
   useEffect(() => {
     if (injected) return;
     client.start();
