@@ -146,7 +146,8 @@ class GatewaySettings(BaseSettings):
     ticket_public_key: str | None = Field(
         default=None,
         description="The backend's websocket-ticket public key (Ed25519; PEM or its one-line "
-        "base64 body). Only verifies: it cannot make a ticket.")
+        "base64 body; several, comma-separated or PEM after PEM, while the key is rotated). "
+        "Only verifies: it cannot make a ticket.")
     ticket_public_key_file: Path | None = Field(
         default=None, description="A PEM file holding that key (instead of the variable).")
     gateway_ws_url: str = Field(
@@ -254,7 +255,7 @@ class GatewaySettings(BaseSettings):
 
     def ticket_key_pem(self) -> str | None:
         """The configured public key's text (validated as an Ed25519 public key), or None."""
-        from gateway.stream.tickets import load_public_key
+        from gateway.stream.tickets import load_public_keys
 
         if self.ticket_public_key is not None:
             where, text = "DUET_TICKET_PUBLIC_KEY", self.ticket_public_key
@@ -267,7 +268,7 @@ class GatewaySettings(BaseSettings):
         else:
             return None
         try:
-            load_public_key(text)
+            load_public_keys(text)
         except ValueError as exc:
             raise ValueError(f"{where}: {exc}") from None
         return text

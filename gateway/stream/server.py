@@ -80,7 +80,7 @@ from gateway.stream.messages import (
 from gateway.stream.tickets import (
     LEEWAY_S,
     TicketError,
-    load_public_key,
+    load_public_keys,
     verify_ticket,
 )
 
@@ -173,7 +173,8 @@ class AuthPolicy:
     * ``development``: loopback peers connect with no ticket (``auth: none``);
       anything else is refused (the bind check keeps them out anyway).
     * otherwise: ``?ticket=`` must verify with the backend's ticket public key
-      ``public_key`` (PEM text; :mod:`gateway.stream.tickets`) and name this
+      ``public_key`` (PEM text: one key, or several while it is rotated;
+      :mod:`gateway.stream.tickets`) and name this
       gateway (``audience``, its websocket URL), giving ``auth: token``.
     """
 
@@ -181,15 +182,16 @@ class AuthPolicy:
     public_key: str | None = None
     audience: str = DEFAULT_GATEWAY_WS_URL
     clock: Callable[[], float] = time.time
-    _key: Ed25519PublicKey | None = field(init=False, repr=False, compare=False, default=None)
+    _keys: tuple[Ed25519PublicKey, ...] = field(init=False, repr=False, compare=False,
+                                                default=())
 
     def __post_init__(self) -> None:
         if self.public_key is not None:
-            object.__setattr__(self, "_key", load_public_key(self.public_key))
+            object.__setattr__(self, "_keys", tuple(load_public_keys(self.public_key)))
 
     def verify(self, ticket: str) -> AuthResult:
         """A ticket's :class:`AuthResult`; raises :class:`TicketError` when it does not verify."""
-        claims = verify_ticket(self._key, ticket, audience=self.audience, now=self.clock())
+        claims = verify_ticket(self._keys, ticket, audience=self.audience, now=self.clock())
         return AuthResult("token", claims.user_id, claims.extra, claims.expires_at)
 
     def authenticate(self, peer_host: str | None, ticket: str | None) -> AuthResult:
@@ -197,7 +199,7 @@ class AuthPolicy:
             if peer_host is None or not _is_loopback(peer_host):
                 raise AuthRefused(http.HTTPStatus.FORBIDDEN, "loopback clients only in development")
             return AuthResult("none")
-        if self._key is None:
+        if not self._keys:
             raise AuthRefused(http.HTTPStatus.SERVICE_UNAVAILABLE,
                               "no ticket public key configured")
         if not ticket:

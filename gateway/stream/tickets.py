@@ -30,8 +30,10 @@ from __future__ import annotations
 
 import base64
 import binascii
+import contextlib
 import time
 import urllib.parse
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,6 +52,7 @@ __all__ = [
     "issue_ticket",
     "load_private_key",
     "load_public_key",
+    "load_public_keys",
     "normalise_audience",
     "one_line",
     "private_pem",
@@ -121,6 +124,21 @@ def load_public_key(text: str | bytes) -> Ed25519PublicKey:
     if not isinstance(key, Ed25519PublicKey):
         raise TicketKeyError(f"an Ed25519 key is required, not {type(key).__name__}")
     return key
+
+
+def load_public_keys(text: str | bytes) -> list[Ed25519PublicKey]:
+    """One or more public keys: PEM blocks one after another, or one-line bodies
+    separated by commas or whitespace. A gateway accepts tickets signed by any of
+    them, which is how the ticket key is rotated without a gap."""
+    raw = text.decode("ascii", "replace") if isinstance(text, bytes) else text
+    end = "-----END PUBLIC KEY-----"
+    if "-----BEGIN" in raw:
+        parts = [block + end for block in raw.split(end) if block.strip()]
+    else:
+        parts = [p for p in raw.replace(",", " ").split() if p]
+    if not parts:
+        raise TicketKeyError("no key given")
+    return [load_public_key(p) for p in parts]
 
 
 def public_key_of(private: Ed25519PrivateKey) -> Ed25519PublicKey:
@@ -200,17 +218,28 @@ def issue_ticket(
 
 
 def verify_ticket(
-    public_key: Ed25519PublicKey | None,
+    public_key: Ed25519PublicKey | Sequence[Ed25519PublicKey] | None,
     ticket: str,
     *,
     audience: str,
     now: float | None = None,
 ) -> TicketClaims:
-    """Check signature, type, audience and expiry; raise :class:`TicketError` if any fails."""
-    if public_key is None:
+    """Check signature (by any of the given keys), type, audience and expiry; raise
+    :class:`TicketError` if any fails."""
+    keys = [public_key] if isinstance(public_key, Ed25519PublicKey) else list(public_key or ())
+    if not keys:
         raise TicketError("no ticket public key configured")
     if not ticket or len(ticket) > MAX_TICKET_CHARS:
         raise TicketError("missing or oversized ticket")
+    for key in keys[:-1]:
+        with contextlib.suppress(TicketError):
+            return _verify_one(key, ticket, audience, now)
+    return _verify_one(keys[-1], ticket, audience, now)
+
+
+def _verify_one(
+    public_key: Ed25519PublicKey, ticket: str, audience: str, now: float | None
+) -> TicketClaims:
     try:
         # Signature (EdDSA only) and audience by PyJWT; expiry below against the
         # injectable clock (PyJWT reads the wall clock).

@@ -417,3 +417,19 @@ async def test_logout_and_deactivation_close_open_sockets_promptly(
         finally:
             await gw.stop()
             engine.dispose()
+
+
+def test_rotating_the_key_a_gateway_accepts_old_and_new_until_the_old_is_removed() -> None:
+    from gateway.stream.server import AuthPolicy, AuthRefused
+
+    new_private, new_public = generate_keypair()
+    old_ticket = issue_ticket(KEY, "u", audience=AUD)
+    new_ticket = issue_ticket(load_private_key(new_private), "u", audience=AUD)
+    for both in (PUBLIC_PEM + new_public, f"{one_line(PUBLIC_PEM)},{one_line(new_public)}"):
+        policy = AuthPolicy(False, both, AUD)
+        assert policy.authenticate("10.0.0.9", old_ticket).user_id == "u"
+        assert policy.authenticate("10.0.0.9", new_ticket).user_id == "u"
+    policy = AuthPolicy(False, new_public, AUD)
+    assert policy.authenticate("10.0.0.9", new_ticket).user_id == "u"
+    with pytest.raises(AuthRefused, match="signature"):
+        policy.authenticate("10.0.0.9", old_ticket)
