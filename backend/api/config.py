@@ -123,6 +123,7 @@ def check_ticket_logins(
     """Which websocket tickets' logins have ended since they were issued. Gateways ask every
     few seconds for their open sockets, so signing out or deactivating a user closes their
     live view promptly, not a ticket lifetime later. Answers only ended/live, for any rig."""
-    ids = {s: int(s) for s in body.sids if s.isdecimal()}
+    # Anything that is not a login id (never issued) has "ended" too.
+    ids = {s: int(s) for s in body.sids if s.isascii() and s.isdigit() and int(s) < 2**63}
     live = AuthSessionRepository(session).live_ids(sorted(set(ids.values())), clock())
     return LoginCheckResult(ended=[s for s in body.sids if ids.get(s) not in live])

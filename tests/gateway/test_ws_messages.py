@@ -30,6 +30,7 @@ from gateway.stream.messages import (
     PongMessage,
     ProtocolError,
     ProtocolStatus,
+    RenewCommand,
     ResetCommand,
     ResumeCommand,
     SamplesMessage,
@@ -82,6 +83,7 @@ VALID: list[tuple[dict[str, Any], type]] = [
     ({"type": "ping"}, PingCommand),
     ({"type": "ping", "id": 7, "t": 1234.5}, PingCommand),
     ({"type": "ping", "id": "abc"}, PingCommand),
+    ({"type": "renew", "ticket": "eyJhbGciOiJFZERTQSJ9.e30.c2ln"}, RenewCommand),
 ]
 
 
