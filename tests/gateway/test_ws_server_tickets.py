@@ -281,7 +281,7 @@ async def test_a_subject_drives_the_simulated_limb_only_in_their_own_session(
             err = await answer(r, limb)
             assert err is not None and "your own training session" in err["message"]
         # The session on the rig is mine: I drive, the other subject does not.
-        gw._session = Assignment("sess-mine", "S-1", {}, {}, None)
+        gw._session = Assignment("sess-mine", {}, {})
         assert await answer(mine, limb) is None
         assert await answer(mine, {"type": "set_driver", "driver": "virtual"}) is None
         for command in (limb, {"type": "set_driver", "driver": "browser"}):
