@@ -327,6 +327,10 @@ class ClientSession:
         self.close_code: int | None = None
         self.max_queue_seen = 0
         self.limiter = MessageLimiter(config.limits, clock)
+        #: The newest ``limb_input`` not yet carried out (see StreamServer._hold_limb_input).
+        self.limb_pending: ClientMessage | None = None
+        self.limb_last = -1e9
+        self.limb_flush: asyncio.Task[None] | None = None
         peer = ws.remote_address
         self.peer = f"{peer[0]}:{peer[1]}" if peer else "?"
 
@@ -431,11 +435,12 @@ class StreamServer:
         self.refused_connections = 0
         self.disconnected_rate = 0
         self.messages_dropped = 0
+        self.limb_inputs_coalesced = 0
 
     #: The counters :meth:`counters` reports (and the websocket process relays).
     COUNTERS = ("batches", "samples_sent", "disconnected_slow", "disconnected_abuse",
                 "connections", "refused_connections", "disconnected_rate",
-                "messages_dropped")
+                "messages_dropped", "limb_inputs_coalesced")
 
     def counters(self) -> dict[str, int]:
         return {name: getattr(self, name) for name in self.COUNTERS}
@@ -906,6 +911,52 @@ class StreamServer:
         if isinstance(message, RenewCommand):
             self._renew(client, message.ticket)
             return
+        if message.type == "limb_input":
+            if self._hold_limb_input(client, message):
+                return
+        elif client.limb_pending is not None and not estop:
+            await self._flush_limb_input(client)  # in order: it was sent first
+        await self._carry_out(client, message)
+
+    def _hold_limb_input(self, client: ClientSession, message: ClientMessage) -> bool:
+        """Coalesce ``limb_input``: at most one per ``LIMB_INPUT_SPACING_S`` per client.
+
+        Each one is a target for the simulated limb that the next replaces, and
+        every command costs the gateway process (the tick thread's GIL) a round
+        trip; a burst of them carried out back to back is what made the loop
+        late (bench/bench_ws_limits.py). True: held, the latest is sent when
+        the spacing is over (anything else the client sends flushes it first,
+        except an e-stop, which goes at once).
+        """
+        now = asyncio.get_running_loop().time()
+        wait = client.limb_last + LIMB_INPUT_SPACING_S - now
+        if client.limb_pending is None and wait <= 0:
+            client.limb_last = now
+            return False
+        if client.limb_pending is not None:
+            self.limb_inputs_coalesced += 1
+        client.limb_pending = message
+        if client.limb_flush is None:
+            client.limb_flush = asyncio.create_task(self._flush_limb_later(client, wait))
+        return True
+
+    async def _flush_limb_later(self, client: ClientSession, delay_s: float) -> None:
+        await asyncio.sleep(max(0.0, delay_s))
+        client.limb_flush = None
+        await self._flush_limb_input(client)
+
+    async def _flush_limb_input(self, client: ClientSession) -> None:
+        task, client.limb_flush = client.limb_flush, None
+        if task is not None and task is not asyncio.current_task():
+            task.cancel()
+        message, client.limb_pending = client.limb_pending, None
+        if message is None or client.closing or client.ws.state is not State.OPEN:
+            return
+        client.limb_last = asyncio.get_running_loop().time()
+        await self._carry_out(client, message)
+
+    async def _carry_out(self, client: ClientSession, message: ClientMessage) -> None:
+        estop = message.type == "estop"
         try:
             reply = await self._on_command(client, message)
         except ProtocolError as exc:

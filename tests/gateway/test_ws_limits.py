@@ -22,6 +22,7 @@ from websockets.exceptions import InvalidStatus
 
 from gateway.app import GatewayApp
 from gateway.loop.ring import TickRing
+from gateway.stream import server as server_module
 from gateway.stream.limits import (
     CLOSE_RATE_LIMITED,
     ConnectionRefused,
@@ -360,7 +361,8 @@ async def test_a_flood_that_persists_is_closed_with_4429_others_unaffected(
     assert flood.closed is not None and flood.closed.rcvd is not None
     assert flood.closed.rcvd.code == CLOSE_RATE_LIMITED == 4429
     assert flood.closed.rcvd.reason == "too many messages"
-    assert len(limited.of("limb_input")) == 50
+    # The 50 of the burst, coalesced (at most one per 18 ms reaches the engine).
+    assert 1 <= len(limited.of("limb_input")) <= 50
     assert limited.server.disconnected_rate == 1
     mark = await calm.send({"type": "ping", "id": 1})
     await calm.wait_for(lambda m: m["type"] == "pong", after=mark)
@@ -392,6 +394,40 @@ async def test_a_set_mode_flood_is_held_to_the_control_budget(limited: Harness) 
     assert len(limited.of("set_mode")) == StreamLimits().control_burst == 10
     (error,) = r.of("error")
     assert error["command"] == "set_mode" and "2 " in error["message"]
+    await r.close()
+
+
+async def test_limb_input_is_coalesced_to_the_newest_and_stays_in_order(
+    limited: Harness, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # A spacing no loaded machine can miss, so the test does not depend on speed.
+    monkeypatch.setattr(server_module, "LIMB_INPUT_SPACING_S", 2.0)
+    r = Reader(await connect(limited.url))
+    await r.wait_for(lambda m: m["type"] == "state")
+    for deg in range(1, 31):  # back to back: far faster than the browser's 50 Hz
+        await r.send({"type": "limb_input", "position_deg": float(deg)})
+    await r.send({"type": "set_driver", "driver": "virtual"})
+    await until(lambda: bool(limited.of("set_driver")))
+    limbs = limited.of("limb_input")
+    assert 1 <= len(limbs) < 30 and limited.server.limb_inputs_coalesced >= 1
+    # Nothing newer is lost, and what came after it is carried out after it.
+    assert limbs[-1].position_deg == 30.0  # type: ignore[union-attr]
+    assert [m.type for m in limited.commands[-2:]] == ["limb_input", "set_driver"]
+    await r.close()
+
+
+async def test_an_estop_overtakes_a_held_limb_input(
+    limited: Harness, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(server_module, "LIMB_INPUT_SPACING_S", 1.0)
+    r = Reader(await connect(limited.url))
+    await r.wait_for(lambda m: m["type"] == "state")
+    await r.send({"type": "limb_input", "velocity_dps": 1.0})
+    await r.send({"type": "limb_input", "velocity_dps": 2.0})  # held (the spacing)
+    await r.send({"type": "estop"})
+    await until(lambda: len(limited.of("limb_input")) == 2)
+    kinds = [m.type for m in limited.commands]
+    assert kinds.index("estop") < len(kinds) - 1  # the held one came after the e-stop
     await r.close()
 
 
