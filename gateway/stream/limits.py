@@ -97,6 +97,10 @@ class StreamLimits:
     #: with a per-address cap (behind a proxy, where that cap is off, every
     #: browser shares one address and none is refused for another's flood).
     overflow_ban_s: float = 10.0
+    #: At most one ``limb_input`` per connection this often reaches the gateway
+    #: (the newest; 0: every one). The browser sends 50 Hz
+    #: (frontend/src/live/input.ts), so its own are not held.
+    limb_input_spacing_s: float = 0.018
 
     def __post_init__(self) -> None:
         for name in (
@@ -114,6 +118,7 @@ class StreamLimits:
             "overflow_window_s",
             "overflow_error_interval_s",
             "overflow_ban_s",
+            "limb_input_spacing_s",
         ):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0:

@@ -919,7 +919,7 @@ class StreamServer:
         await self._carry_out(client, message)
 
     def _hold_limb_input(self, client: ClientSession, message: ClientMessage) -> bool:
-        """Coalesce ``limb_input``: at most one per ``LIMB_INPUT_SPACING_S`` per client.
+        """Coalesce ``limb_input``: at most one per ``limb_input_spacing_s`` per client.
 
         Each one is a target for the simulated limb that the next replaces, and
         every command costs the gateway process (the tick thread's GIL) a round
@@ -928,8 +928,11 @@ class StreamServer:
         the spacing is over (anything else the client sends flushes it first,
         except an e-stop, which goes at once).
         """
+        spacing = self.config.limits.limb_input_spacing_s
+        if spacing <= 0:
+            return False
         now = asyncio.get_running_loop().time()
-        wait = client.limb_last + LIMB_INPUT_SPACING_S - now
+        wait = client.limb_last + spacing - now
         if client.limb_pending is None and wait <= 0:
             client.limb_last = now
             return False

@@ -22,7 +22,6 @@ from websockets.exceptions import InvalidStatus
 
 from gateway.app import GatewayApp
 from gateway.loop.ring import TickRing
-from gateway.stream import server as server_module
 from gateway.stream.limits import (
     CLOSE_RATE_LIMITED,
     ConnectionRefused,
@@ -397,11 +396,20 @@ async def test_a_set_mode_flood_is_held_to_the_control_budget(limited: Harness) 
     await r.close()
 
 
+@pytest.fixture
+async def coalescing() -> AsyncIterator[Harness]:
+    # A spacing no loaded machine can miss, so the tests do not depend on speed.
+    h = await harness(StreamLimits(limb_input_spacing_s=1.5))
+    try:
+        yield h
+    finally:
+        await h.server.close()
+
+
 async def test_limb_input_is_coalesced_to_the_newest_and_stays_in_order(
-    limited: Harness, monkeypatch: pytest.MonkeyPatch
+    coalescing: Harness,
 ) -> None:
-    # A spacing no loaded machine can miss, so the test does not depend on speed.
-    monkeypatch.setattr(server_module, "LIMB_INPUT_SPACING_S", 2.0)
+    limited = coalescing
     r = Reader(await connect(limited.url))
     await r.wait_for(lambda m: m["type"] == "state")
     for deg in range(1, 31):  # back to back: far faster than the browser's 50 Hz
@@ -416,10 +424,8 @@ async def test_limb_input_is_coalesced_to_the_newest_and_stays_in_order(
     await r.close()
 
 
-async def test_an_estop_overtakes_a_held_limb_input(
-    limited: Harness, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setattr(server_module, "LIMB_INPUT_SPACING_S", 1.0)
+async def test_an_estop_overtakes_a_held_limb_input(coalescing: Harness) -> None:
+    limited = coalescing
     r = Reader(await connect(limited.url))
     await r.wait_for(lambda m: m["type"] == "state")
     await r.send({"type": "limb_input", "velocity_dps": 1.0})
