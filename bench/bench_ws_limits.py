@@ -412,8 +412,12 @@ def main() -> None:
     )
     p.add_argument("--rate", type=float, default=None, help="override the message rate (/s)")
     p.add_argument("--burst", type=int, default=None, help="override the message burst")
-    p.add_argument("--send-rate", type=float, default=None,
-                   help="at_limit: the sender's rate (/s; default: the limit's)")
+    p.add_argument(
+        "--send-rate",
+        type=float,
+        default=None,
+        help="at_limit: the sender's rate (/s; default: the limit's)",
+    )
     p.add_argument("--overflow-close", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument(
         "--no-old",
