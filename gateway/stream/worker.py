@@ -20,7 +20,8 @@ gateway → here
 here → gateway
     ``ready`` (the port it listens on) or ``fatal`` (could not listen),
     ``command`` (a validated client message, with who sent it; the client's
-    next message waits for the reply, as in-process), ``client`` (joined or
+    next message waits for the reply, as in-process; ``ping`` is answered
+    here, from the ring's tick count), ``client`` (joined or
     left, with the server's counters), ``stats`` (every 0.5 s). The gateway
     knows the last client is gone when a ``client`` frame leaves none.
 
@@ -50,6 +51,8 @@ from gateway.stream.messages import (
     AuthMode,
     ClientMessage,
     HelloMessage,
+    PingCommand,
+    PongMessage,
     ProtocolError,
     StateMessage,
     parse_server_message,
@@ -82,6 +85,12 @@ class Worker:
             self.writer.write(encode_frame(op, head, body))
 
     async def _command(self, client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
+        if isinstance(msg, PingCommand) and self.server is not None:
+            # Answered here, from the ring's tick count (the engine's clock, as the
+            # gateway would answer): a ping stream costs the gateway process, whose
+            # GIL the tick thread needs, nothing (bench/bench_ws_limits.py).
+            return PongMessage(id=msg.id, t=msg.t,
+                               server_t=self.ring.count * self.server.dt_s)
         cid = next(self._ids)
         fut: asyncio.Future[tuple[dict[str, Any], bytes]] = (
             asyncio.get_running_loop().create_future()

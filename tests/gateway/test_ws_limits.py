@@ -516,6 +516,35 @@ async def test_ninth_connection_from_one_address_is_refused_while_eight_stay_ope
         await gw.stop()
 
 
+async def test_ping_is_answered_by_the_websocket_process_on_the_engine_clock(
+    tmp_path: Path,
+) -> None:
+    gw = await started(GatewayApp(make_settings(tmp_path), make_options()))
+    reached: list[str] = []
+    inner = gw.server._on_command
+
+    async def counting(client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
+        reached.append(msg.type)
+        return await inner(client, msg)
+
+    gw.server._on_command = counting  # type: ignore[assignment]
+    try:
+        r = Reader(await connect(f"ws://127.0.0.1:{gw.port}/ws"))
+        await r.wait_for(lambda m: m["type"] == "state")
+        before = gw.engine.ticks * gw.engine.dt_s
+        mark = await r.send({"type": "ping", "id": 7, "t": 1.5})
+        pong = await r.wait_for(lambda m: m["type"] == "pong", after=mark)
+        after = gw.engine.ticks * gw.engine.dt_s
+        assert pong["id"] == 7 and pong["t"] == 1.5
+        assert before - 0.01 <= pong["server_t"] <= after + 0.01
+        mark = await r.send({"type": "estop"})  # commands still reach the gateway
+        await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "estop", after=mark)
+        assert reached == ["estop"]
+        await r.close()
+    finally:
+        await gw.stop()
+
+
 async def test_flood_reaching_the_engine_is_bounded_and_estop_gets_through(
     tmp_path: Path,
 ) -> None:
