@@ -6,11 +6,12 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 FRONTEND := frontend
 
-.PHONY: setup run test test-python test-frontend lint bench openapi clean help
+.PHONY: setup run test test-python test-frontend fuzz lint bench openapi clean help
 
 help:
 	@echo "make run    set up, migrate var/duet.db, start backend + simulated rig gateway"
-	@echo "make test   set up, then lint, Python tests (SQLite, PostgreSQL, Chromium), frontend tests"
+	@echo "make test   set up, then lint, Python tests (SQLite, PostgreSQL, Chromium), frontend tests, fuzz"
+	@echo "make fuzz   schemathesis against a real backend on loopback (every check, bounded)"
 	@echo "make bench  run the benchmarks in bench/ (JSON on stdout)"
 
 ## setup: idempotent; each step reruns only when its inputs changed.
@@ -46,7 +47,12 @@ test-python: setup
 test-frontend: $(FRONTEND)/node_modules/.stamp
 	cd $(FRONTEND) && npm test --silent
 
-test: setup lint test-python test-frontend
+## A real server on a free loopback port with a fresh SQLite database, schemathesis over its
+## OpenAPI schema with every check; deterministic, DUET_FUZZ_EXAMPLES cases per operation.
+fuzz: $(VENV)/.stamp-deps
+	$(PY) -m tests.fuzz.run
+
+test: setup lint test-python test-frontend fuzz
 
 bench: setup
 	@for script in bench/bench_*.py; do echo "# $$script" >&2; $(PY) $$script || exit 1; done

@@ -60,6 +60,14 @@ OPENAPI_URL = "/api/openapi.json"
 DOCS_URL = "/api/docs"
 REDOC_URL = "/api/redoc"
 log = logging.getLogger("duet.backend")
+#: Rules that hold for every operation, stated once (the OpenAPI info description).
+API_DESCRIPTION = (
+    "Every error has the ErrorBody shape. No text anywhere in a request may contain the "
+    "NUL character (\\x00), and every id is at most 2147483647: both are a 422 naming the "
+    "field. Authenticate with `Authorization: Bearer <token>` (POST /api/v1/auth/login; "
+    "gateways use their rig token) or the session cookie; a state-changing request with "
+    "the cookie must come from an allowed origin (403 otherwise)."
+)
 
 _SECURITY_HEADERS = {
     "X-Content-Type-Options": "nosniff",
@@ -127,6 +135,7 @@ def create_app(
         title="Duet API",
         version=__version__,
         summary="Records, dashboards and exports for bimanual rehabilitation training",
+        description=API_DESCRIPTION,
         openapi_url=OPENAPI_URL if open_docs else None,
         docs_url=DOCS_URL if open_docs else None,
         redoc_url=REDOC_URL if open_docs else None,
@@ -232,7 +241,11 @@ def _openapi_with_error_bodies(app: FastAPI) -> dict[str, Any]:
     if app.openapi_schema is not None:
         return app.openapi_schema
     schema = get_openapi(
-        title=app.title, version=app.version, summary=app.summary, routes=app.routes
+        title=app.title,
+        version=app.version,
+        summary=app.summary,
+        description=app.description,
+        routes=app.routes,
     )
     components = schema.setdefault("components", {}).setdefault("schemas", {})
     for name, definition in (

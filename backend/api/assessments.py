@@ -25,7 +25,8 @@ def list_assessments(
     post_id: Annotated[OptionalIdQuery, Query(description="Defaults to the latest")] = None,
 ) -> AssessmentList:
     """All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
-    ROM history."""
+    ROM history. A ``pre_id`` or ``post_id`` that is not one of this subject's
+    assessments is a 422 naming it."""
     return service.list_assessments(session, subject_id, pre_id, post_id)
 
 

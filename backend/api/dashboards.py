@@ -140,7 +140,12 @@ def cohort_compare(
 ) -> CohortComparison:
     """Two groups (by label, or explicit subject codes or ids): distributions, exact
     rank-sum between the groups, paired first-vs-last per group, Hotelling's T² on
-    (θ̄, θ_SD, ω_SD). A test that cannot be computed has pvalue null and a note."""
+    (θ̄, θ_SD, ω_SD). A test that cannot be computed has pvalue null and a note.
+
+    Each group needs a label (``a_group``), subject codes (``a_codes``) or subject ids
+    (``a_ids``); given several, codes win over ids and ids over the label, which then
+    only names the group. A group given none, a code or id that names no subject, and a
+    subject in both groups are each a 422 naming the field."""
     return query.run(session)
 
 

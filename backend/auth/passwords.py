@@ -23,8 +23,9 @@ MIN_PASSWORD_LENGTH = 10
 #: offline slow-hash scenario" (its documentation), the usual bar for accounts.
 MIN_PASSWORD_SCORE = 3
 #: zxcvbn's matching grows quickly with length; the first characters decide the score
-#: of anything longer (a 100-character password is not weak for its tail).
-_ESTIMATE_CHARS = 100
+#: of anything longer (a long password is not weak for its tail). 72 is zxcvbn's own
+#: max_length: past it zxcvbn raises ValueError (a 500 for any longer password).
+_ESTIMATE_CHARS = 72
 
 _hasher = PasswordHasher()
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import date, datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -29,7 +29,8 @@ ASHWORTH_GRADES: tuple[str, ...] = ("0", "1", "1+", "2", "3", "4")
 ASHWORTH_NUMERIC: dict[str, float] = {"0": 0, "1": 1, "1+": 1.5, "2": 2, "3": 3, "4": 4}
 AshworthGrade = Literal["0", "1", "1+", "2", "3", "4"]
 FMA_MAX = 66
-AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+#: strict: a JSON number only (lax mode would read true/false as 1/0).
+AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False, strict=True)]
 
 
 class AshworthScore(StrictModel):
@@ -44,7 +45,48 @@ class Measure(StrictModel):
     unit: str = Field(default="", max_length=32, examples=["kg"])
 
 
+def _recorded(field: str, schema: dict[str, Any]) -> dict[str, Any]:
+    return {"required": [field], "properties": {field: schema}}
+
+
+#: The rules the service enforces (422 naming the field), for the OpenAPI schema: what
+#: JSON Schema can say as ``anyOf``, the rest in words.
+ASSESSMENT_RULES: dict[str, Any] = {
+    "description": (
+        "Record at least one of fma_total, fma_items, ashworth, measures or a range of "
+        "motion. assessed_on is not in the future. A side's range of motion is given as "
+        "both its minimum and maximum or neither, the minimum below the maximum (within "
+        "the rig's position limits when apply_rom is set, which needs a range of motion). "
+        "fma_items add up to fma_total when both are given. A muscle group (and side) "
+        "appears once in ashworth."
+    ),
+    "anyOf": [
+        _recorded("fma_total", {"type": "integer"}),
+        _recorded("fma_items", {"type": "object"}),
+        _recorded("ashworth", {"type": "array", "minItems": 1}),
+        _recorded("measures", {"type": "array", "minItems": 1}),
+        *(
+            _recorded(f"rom_{side}_{end}_deg", {"type": "number"})
+            for side in ("left", "right")
+            for end in ("min", "max")
+        ),
+    ],
+}
+#: fma_items as the validator takes them: at most 33 named items scored 0, 1 or 2.
+FMA_ITEMS_SCHEMA: dict[str, Any] = {
+    "maxProperties": 33,
+    "propertyNames": {"pattern": "\\S"},
+    "additionalProperties": {"enum": [0, 1, 2]},
+}
+
+
+def _fma_items_schema(schema: dict[str, Any]) -> None:
+    schema["anyOf"][0].update(FMA_ITEMS_SCHEMA)
+
+
 class AssessmentCreate(StrictModel):
+    model_config = ConfigDict(json_schema_extra=ASSESSMENT_RULES)
+
     assessed_on: date
     timepoint: str | None = Field(
         default=None, max_length=32, description='Free label, e.g. "pre", "post", "follow-up"'
@@ -58,6 +100,7 @@ class AssessmentCreate(StrictModel):
         default=None,
         description="Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); "
         "their sum must equal fma_total when both are given",
+        json_schema_extra=_fma_items_schema,
     )
     ashworth: list[AshworthScore] = Field(default_factory=list, max_length=40)
     measures: list[Measure] = Field(default_factory=list, max_length=100)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
+from pydantic import AwareDatetime, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 from backend.schemas.common import Id, StrictModel
+from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
 
 __all__ = [
@@ -104,11 +105,44 @@ class PositionLimits(StrictModel):
         return self
 
 
+def _iso_text(value: Any) -> Any:
+    if not isinstance(value, str | datetime):
+        raise ValueError("must be a date and time as text, e.g. 2026-03-31T09:00:00Z")
+    return value
+
+
+#: A date-time given as ISO 8601 text (lax mode would read a number as a Unix time).
+IsoDatetime = Annotated[datetime, BeforeValidator(_iso_text)]
+
+
+def _exactly_one(a: str, a_type: str, b: str, b_type: str) -> dict[str, Any]:
+    """JSON Schema for "exactly one of a and b, not null" (the model validator's rule)."""
+    return {
+        "oneOf": [
+            {"required": [a], "properties": {a: {"type": a_type}}},
+            {"required": [b], "properties": {b: {"type": b_type}}},
+        ]
+    }
+
+
+#: The OpenAPI schema states the cross-field rule the validators enforce.
+ONE_PROTOCOL = _exactly_one("protocol_name", "string", "protocol", "object")
+ONE_SUBJECT = _exactly_one("subject_code", "string", "subject_id", "integer")
+#: protocol_name names a built-in template.
+TEMPLATE_NAMES: dict[str, Any] = {"enum": [*sorted(TEMPLATES), None]}
+
+
 class SessionCreate(StrictModel):
+    """Exactly one of ``protocol_name`` and ``protocol`` (422 naming the body otherwise)."""
+
+    model_config = ConfigDict(json_schema_extra=ONE_PROTOCOL)
+
     subject_id: Id
     rig_id: Id
     protocol_name: str | None = Field(
-        default=None, description="A built-in template (training.protocol.TEMPLATES)"
+        default=None,
+        description="A built-in template (training.protocol.TEMPLATES)",
+        json_schema_extra=TEMPLATE_NAMES,
     )
     protocol: ProtocolSpec | None = Field(default=None, description="A custom protocol")
     position_limits: PositionLimits | None = Field(
@@ -231,21 +265,27 @@ class RejectedUpload(StrictModel):
     task_id: str = Field(max_length=64)
     session_id: str | None = Field(default=None, max_length=64)
     reason: str = Field(max_length=500, description="The backend's answer, e.g. '404: ...'")
-    rejected_at: datetime
-    size_bytes: int = Field(ge=0)
+    rejected_at: IsoDatetime
+    # strict: JSON true/false is not a size (pydantic's lax mode reads them as 1/0).
+    size_bytes: int = Field(ge=0, strict=True)
 
 
 class HeartbeatIn(StrictModel):
     gateway_version: str = Field(max_length=32)
     rig_state: str = Field(max_length=32)
-    outbox_count: int = Field(ge=0)
+    outbox_count: int = Field(ge=0, strict=True)
     outbox_oldest_s: float | None = Field(default=None, ge=0)
     active_session_id: str | None = Field(default=None, max_length=36)
     detail: dict[str, Any] = Field(default_factory=dict)
-    rejected_count: int = Field(default=0, ge=0, description="Uploads kept in outbox/rejected")
-    rejected_bytes: int = Field(default=0, ge=0)
+    rejected_count: int = Field(
+        default=0, ge=0, strict=True, description="Uploads kept in outbox/rejected"
+    )
+    rejected_bytes: int = Field(default=0, ge=0, strict=True)
     rejected_evicted: int = Field(
-        default=0, ge=0, description="Oldest rejected uploads deleted to stay under the cap"
+        default=0,
+        ge=0,
+        strict=True,
+        description="Oldest rejected uploads deleted to stay under the cap",
     )
     rejected: list[RejectedUpload] = Field(
         default_factory=list, max_length=MAX_REJECTED_LISTED, description="Newest first"
@@ -270,14 +310,19 @@ class HeartbeatOut(BaseModel):
 
 
 class RigSessionCreate(StrictModel):
-    """A rig scheduling its own session (batch simulation, research scripts)."""
+    """A rig scheduling its own session (batch simulation, research scripts).
+
+    Exactly one of ``subject_code`` and ``subject_id``, and exactly one of
+    ``protocol_name`` and ``protocol`` (422 naming the body otherwise)."""
+
+    model_config = ConfigDict(json_schema_extra={"allOf": [ONE_SUBJECT, ONE_PROTOCOL]})
 
     subject_code: str | None = Field(default=None, min_length=1, max_length=32)
     subject_id: Id | None = Field(
         default=None,
         description="Instead of subject_code: a console start naming a subject (always recorded)",
     )
-    protocol_name: str | None = None
+    protocol_name: str | None = Field(default=None, json_schema_extra=TEMPLATE_NAMES)
     protocol: ProtocolSpec | None = None
     notes: str | None = Field(default=None, max_length=4000)
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -15,11 +15,33 @@ Sex = Literal["female", "male", "other", "undisclosed"]
 Hand = Literal["left", "right", "ambidextrous"]
 ImpairedSide = Literal["left", "right", "none"]
 Code = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[A-Za-z0-9_-]+$")]
-AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False)]
+#: strict: a JSON number only (lax mode would read true/false as 1/0).
+AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False, strict=True)]
+
+
+#: Rules JSON Schema cannot state (it compares no two fields and knows no date or
+#: deployment), stated in words; each is a 422 naming the field.
+ROM_RULES = (
+    "For each side, the minimum must be below the maximum, and both must lie within the "
+    "rig's position limits (DUET_RIG_POSITION_MIN_DEG/MAX_DEG, by default -30 to 150°)."
+)
+
+
+def _state_rules(schema: dict[str, Any]) -> None:
+    schema["description"] = f"{schema.get('description', '')}\n\n{ROM_RULES}".strip()
+
+
+def _not_nullable(schema: dict[str, Any]) -> None:
+    """``X | None`` in the schema as plain X: omitted means unchanged, null is refused."""
+    schema.update(next(s for s in schema.pop("anyOf") if s.get("type") != "null"))
 
 
 class _SubjectFields(StrictModel):
-    year_of_birth: int | None = Field(default=None, ge=1900)
+    model_config = ConfigDict(json_schema_extra=_state_rules)
+
+    year_of_birth: int | None = Field(
+        default=None, ge=1900, description="At most the current year"
+    )
     sex: Sex | None = None
     height_cm: float | None = Field(default=None, ge=50, le=250, allow_inf_nan=False)
     weight_kg: float | None = Field(default=None, ge=20, le=300, allow_inf_nan=False)
@@ -64,9 +86,11 @@ class SubjectCreate(_SubjectFields):
 
 
 class SubjectUpdate(_SubjectFields):
-    """Partial update: only the fields sent are changed; null clears a field."""
+    """Partial update: only the fields sent are changed; null clears a field (not the code,
+    which every record keeps)."""
 
-    code: Code | None = None
+    # Not nullable in the schema: a null code is refused (422), so it is not offered.
+    code: Code | None = Field(default=None, json_schema_extra=_not_nullable)
 
 
 class SubjectOut(BaseModel):

@@ -45,7 +45,10 @@ def _email(value: str) -> str:
     return result.normalized.lower()
 
 
-Email = Annotated[str, Field(max_length=254), AfterValidator(_email)]
+#: format "email" in the OpenAPI schema: clients and fuzzers know the form expected.
+Email = Annotated[
+    str, Field(max_length=254, json_schema_extra={"format": "email"}), AfterValidator(_email)
+]
 
 
 class SubjectRef(BaseModel):

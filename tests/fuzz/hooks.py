@@ -105,3 +105,65 @@ class StaffToken:
 
     def set(self, case: Any, data: str, ctx: Any) -> None:
         _bearer(case, data)
+
+
+# ------------------------------------------------------------------ valid data
+# Rules the OpenAPI schema states in words because JSON Schema cannot (it compares no
+# two fields and knows neither today's date nor the rig's configured limits): see the
+# descriptions of SubjectCreate, SubjectUpdate and AssessmentCreate. A case the fuzzer
+# generates as *valid* must follow them too, or positive_data_acceptance would count
+# the server's 422 for it as a rejected valid request. Negative cases are untouched.
+RIG_LIMITS_DEG = (-30.0, 150.0)  # the fuzz server runs with the default DUET_RIG_POSITION_*
+
+
+def _rom_ok(body: dict[str, Any], *, pairs: bool, limits: bool) -> bool:
+    for side in ("left", "right"):
+        low, high = body.get(f"rom_{side}_min_deg"), body.get(f"rom_{side}_max_deg")
+        if pairs and (low is None) != (high is None):
+            return False
+        for value in (low, high):
+            if limits and value is not None and not RIG_LIMITS_DEG[0] <= value <= RIG_LIMITS_DEG[1]:
+                return False
+        if low is not None and high is not None and low >= high:
+            return False
+    return True
+
+
+def _assessment_ok(body: dict[str, Any], query: dict[str, Any]) -> bool:
+    apply_rom = str(query.get("apply_rom", "false")).lower() == "true"
+    rom = [body.get(f"rom_{s}_{e}_deg") for s in ("left", "right") for e in ("min", "max")]
+    if apply_rom and all(v is None for v in rom):
+        return False
+    if not _rom_ok(body, pairs=True, limits=apply_rom):
+        return False
+    if str(body.get("assessed_on", "")) > utcnow().date().isoformat():
+        return False
+    items, total = body.get("fma_items"), body.get("fma_total")
+    if isinstance(items, dict):
+        score = sum(items.values())
+        if (total is not None and score != total) or score > 66:
+            return False
+    seen = set()
+    for score in body.get("ashworth") or []:
+        key = (str(score.get("muscle_group", "")).strip().lower(), score.get("side"))
+        if key in seen:
+            return False
+        seen.add(key)
+    return True
+
+
+@schemathesis.hook
+def filter_case(context: Any, case: Any) -> bool:
+    meta = getattr(case, "meta", None)
+    if meta is None or not meta.generation.mode.is_positive or not isinstance(case.body, dict):
+        return True
+    body, path, method = case.body, case.operation.path, case.method.upper()
+    if path == "/api/v1/subjects" or path == "/api/v1/subjects/{subject_id}":
+        year = body.get("year_of_birth")
+        if isinstance(year, int) and year > utcnow().year:
+            return False
+        # A PATCH is checked against the stored record: give a side whole or not at all.
+        return _rom_ok(body, pairs=method == "PATCH", limits=True)
+    if path == "/api/v1/subjects/{subject_id}/assessments" and method == "POST":
+        return _assessment_ok(body, case.query or {})
+    return True

@@ -5,10 +5,11 @@ in a temporary directory, signs in the bootstrap admin, registers a rig and seed
 subject with a session, then runs the schemathesis CLI over /api/openapi.json with
 every check (no 5xx, only documented status codes and content types, bodies that
 match their schema, valid requests accepted, invalid ones rejected, ...). Bounded and
-reproducible: a fixed seed, deterministic generation, a fixed number of examples per
-operation, one worker. Exit status: schemathesis's (0 only with zero failures).
+reproducible: deterministic generation (no random seed, no example database), a fixed
+number of examples per operation (DUET_FUZZ_EXAMPLES), one worker. Exit status:
+schemathesis's (0 only with zero failures).
 
-    .venv/bin/python -m tests.fuzz.run [--max-examples N] [--seed S] [extra st args...]
+    .venv/bin/python -m tests.fuzz.run [--max-examples N] [--keep] [extra st args...]
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import json
 import os
 import secrets
+import shutil
 import socket
 import subprocess
 import sys
@@ -31,7 +33,6 @@ ADMIN_EMAIL = "fuzz-admin@duet.example"
 #: Only a test server's: a long random phrase passes the password policy.
 ADMIN_PASSWORD = "fuzz-" + secrets.token_urlsafe(24)
 MAX_EXAMPLES = int(os.environ.get("DUET_FUZZ_EXAMPLES", "25"))
-SEED = int(os.environ.get("DUET_FUZZ_SEED", "14"))
 
 
 def _free_port() -> int:
@@ -104,7 +105,6 @@ def _seed(base: str) -> dict[str, object]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--max-examples", type=int, default=MAX_EXAMPLES)
-    parser.add_argument("--seed", type=int, default=SEED)
     parser.add_argument("--keep", action="store_true", help="keep the temporary directory")
     args, extra = parser.parse_known_args(argv)
 
@@ -143,6 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         stderr=subprocess.STDOUT,
     )
     started = time.monotonic()
+    code = 1
     try:
         _wait_healthy(base, server)
         state = {
@@ -159,14 +160,14 @@ def main(argv: list[str] | None = None) -> int:
         }
         command = [
             str(Path(sys.executable).with_name("schemathesis")),
+            "--config-file",
+            str(Path(__file__).with_name("schemathesis.toml")),
             "run",
             f"{base}/api/openapi.json",
             "--checks",
             "all",
             "--max-examples",
             str(args.max_examples),
-            "--seed",
-            str(args.seed),
             "--generation-deterministic",
             "--workers",
             "1",
@@ -175,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
             "--suppress-health-check",
             "all",
             "--no-color",
+            # NUL is refused in all text (PostgreSQL cannot store it; the API description
+            # says so): a rule on every string, tested in tests/backend, not generated here.
+            "--generation-allow-x00",
+            "false",
             "--report",
             "junit",
             "--report-dir",
@@ -190,7 +195,6 @@ def main(argv: list[str] | None = None) -> int:
             else f"fuzz: {time.monotonic() - started:.0f} s",
             flush=True,
         )
-        return code
     finally:
         server.terminate()
         try:
@@ -198,6 +202,9 @@ def main(argv: list[str] | None = None) -> int:
         except subprocess.TimeoutExpired:
             server.kill()
         log.close()
+    if code == 0 and not args.keep:
+        shutil.rmtree(work, ignore_errors=True)
+    return code
 
 
 if __name__ == "__main__":
