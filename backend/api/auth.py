@@ -142,7 +142,8 @@ def change_password(
     credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)],
 ) -> Response:
     """Change your own password (the current one is required). Your other sessions end;
-    the one making this request stays signed in."""
+    the one making this request stays signed in. A wrong current password, or a new one
+    too easy to guess, is a 422 naming the field."""
     token = request_token(request, credentials)
     user_service.change_own_password(
         session,

@@ -42,7 +42,9 @@ def list_users(session: SessionDep, _admin: AdminUser) -> list[UserOut]:
 )
 def create_user(body: UserCreate, session: SessionDep, admin: AdminUser) -> UserOut:
     """Create a user. A subject-role user may be linked to a subject record by its
-    ``subject_code`` (unknown code: 422 naming ``subject_code``)."""
+    ``subject_code`` (unknown code: 422 naming ``subject_code``; other roles take none).
+    A password too easy to guess (zxcvbn), or containing the email, is a 422 naming
+    ``password``."""
     user = user_service.create_user(
         session,
         email=str(body.email),
@@ -65,7 +67,9 @@ def update_user(
 ) -> UserOut:
     """Change role, active flag and/or linked subject record (``subject_code``, null
     unlinks; a role other than subject unlinks too). Deactivating ends the user's
-    sessions at once; a change that would leave no active admin is refused with 409."""
+    sessions at once; a change that would leave no active admin is refused with 409.
+    A ``subject_code`` for a user whose role is not subject, or one naming no subject
+    record, is a 422 naming it."""
     user = user_service.update_user(
         session,
         user_service.get_user(session, user_id),

@@ -96,7 +96,7 @@ class AssessmentCreate(StrictModel):
     fma_total: int | None = Field(
         default=None, ge=0, le=FMA_MAX, description="Fugl-Meyer upper extremity total, 0–66"
     )
-    fma_items: dict[str, int] | None = Field(
+    fma_items: dict[str, Annotated[int, Field(strict=True)]] | None = Field(
         default=None,
         description="Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); "
         "their sum must equal fma_total when both are given",

@@ -9,9 +9,11 @@ used to be a database error (500) into a 422 naming the field.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Annotated, Any, Generic, TypeVar
+from datetime import date, datetime
+from types import UnionType
+from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 T = TypeVar("T")
 
@@ -85,10 +87,34 @@ class NulFreeModel(BaseModel):
         return value
 
 
+def _leaf_types(annotation: Any) -> set[Any]:
+    """The classes a (possibly Optional / Annotated / union) annotation admits at the top."""
+    origin = get_origin(annotation)
+    if origin is Annotated:
+        return _leaf_types(get_args(annotation)[0])
+    if origin is Union or origin is UnionType:
+        return set().union(*(_leaf_types(arg) for arg in get_args(annotation)))
+    return {annotation}
+
+
 class StrictModel(NulFreeModel):
-    """Request bodies: unknown fields are an error, not silently dropped."""
+    """Request bodies: unknown fields are an error, not silently dropped; a number is a
+    JSON number and a date is text (pydantic's lax mode would read true/false as 1/0 and
+    a number as a Unix time, both what the OpenAPI schema calls invalid)."""
 
     model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _json_types(cls, value: Any, info: ValidationInfo) -> Any:
+        if not isinstance(value, int | float) or info.field_name is None:
+            return value
+        types = _leaf_types(cls.model_fields[info.field_name].annotation) - {type(None)}
+        if isinstance(value, bool) and bool not in types and types & {int, float}:
+            raise ValueError("must be a number, not true or false")
+        if types and types <= {datetime, date}:
+            raise ValueError("must be a date as text, for example 2026-03-31")
+        return value
 
 
 class ErrorIssue(BaseModel):

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
-from pydantic import AwareDatetime, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
 
 from backend.schemas.common import Id, StrictModel
 from training.protocol import TEMPLATES
@@ -103,16 +103,6 @@ class PositionLimits(StrictModel):
             if getattr(self, f"theta_{side}_min_deg") >= getattr(self, f"theta_{side}_max_deg"):
                 raise ValueError(f"theta_{side}_min_deg must be below theta_{side}_max_deg")
         return self
-
-
-def _iso_text(value: Any) -> Any:
-    if not isinstance(value, str | datetime):
-        raise ValueError("must be a date and time as text, e.g. 2026-03-31T09:00:00Z")
-    return value
-
-
-#: A date-time given as ISO 8601 text (lax mode would read a number as a Unix time).
-IsoDatetime = Annotated[datetime, BeforeValidator(_iso_text)]
 
 
 def _exactly_one(a: str, a_type: str, b: str, b_type: str) -> dict[str, Any]:
@@ -265,7 +255,7 @@ class RejectedUpload(StrictModel):
     task_id: str = Field(max_length=64)
     session_id: str | None = Field(default=None, max_length=64)
     reason: str = Field(max_length=500, description="The backend's answer, e.g. '404: ...'")
-    rejected_at: IsoDatetime
+    rejected_at: datetime
     # strict: JSON true/false is not a size (pydantic's lax mode reads them as 1/0).
     size_bytes: int = Field(ge=0, strict=True)
 

@@ -235,6 +235,15 @@ def test_a_heartbeat_counter_is_a_number_not_a_boolean(
     )
     assert response.status_code == 422
     assert "rejected.0.rejected_at" in response.json()["error"]["fields"]
+    body["rejected"][0]["rejected_at"] = "2026-01-01T00:00:00Z"
+    body["outbox_oldest_s"] = False
+    response = client.post(
+        "/api/v1/rig/heartbeat", json=body, headers={"Authorization": f"Bearer {rig['token']}"}
+    )
+    assert response.status_code == 422
+    assert response.json()["error"]["fields"] == {
+        "outbox_oldest_s": "Must be a number, not true or false"
+    }
 
 
 def test_an_angle_is_a_number_not_a_boolean(
@@ -256,6 +265,19 @@ def test_an_angle_is_a_number_not_a_boolean(
         "/api/v1/subjects", json={"code": "ANG-2", "rom_left_max_deg": True}, headers=admin_headers
     )
     assert response.status_code == 422
+    body = {"assessed_on": "2026-01-01", "assessor": "A", "measures": [{"name": "g", "value": 0}]}
+    body["measures"][0]["value"] = False
+    response = client.post(
+        f"/api/v1/subjects/{subject.json()['id']}/assessments", json=body, headers=admin_headers
+    )
+    assert response.status_code == 422
+    assert "measures.0.value" in response.json()["error"]["fields"]
+    body = {"assessed_on": "2026-01-01", "assessor": "A", "fma_items": {"1a": False}}
+    response = client.post(
+        f"/api/v1/subjects/{subject.json()['id']}/assessments", json=body, headers=admin_headers
+    )
+    assert response.status_code == 422
+    assert "fma_items.1a" in response.json()["error"]["fields"]
 
 
 def test_a_password_longer_than_zxcvbn_reads_is_judged_not_a_500(

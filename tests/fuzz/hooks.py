@@ -45,6 +45,7 @@ def _staff_token() -> str:
         if healthy and credential_is_live(session, _STATE["secret_key"], utcnow(), token):
             return token
         user.is_active, user.role, user.must_change_password = True, "admin", False
+        user.subject_id = None  # a subject-role link would not pass ck_users_subject_link_role
         _STATE["token"] = token = _mint_session(session, user.id)
         return token
 

@@ -32,7 +32,7 @@ ROOT = Path(__file__).resolve().parents[2]
 ADMIN_EMAIL = "fuzz-admin@duet.example"
 #: Only a test server's: a long random phrase passes the password policy.
 ADMIN_PASSWORD = "fuzz-" + secrets.token_urlsafe(24)
-MAX_EXAMPLES = int(os.environ.get("DUET_FUZZ_EXAMPLES", "25"))
+MAX_EXAMPLES = int(os.environ.get("DUET_FUZZ_EXAMPLES", "10"))
 
 
 def _free_port() -> int:

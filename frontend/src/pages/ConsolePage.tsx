@@ -27,6 +27,9 @@ import { useCountdown, useLiveClient, useLiveSnapshot } from '../live/useLive';
 import '../live/live.css';
 import './console.css';
 
+/** The schema names the built-in protocol templates (POST /sessions). */
+type TemplateName = (typeof PROTOCOL_TEMPLATES)[number];
+
 const PROTOCOL_LABELS: Record<string, string> = {
   'quick-demo': 'Quick demo (1 practice, 2 × 20 s)',
   'training-1': 'Training No. 1 (resisted + assisted, 7 × 70 s)',
@@ -275,7 +278,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       // as this therapist; the rig picks it up with its next heartbeat).
       setStatus('Scheduling the session…');
       const r = await call(
-        createSession({ body: { subject_id: Number(subjectId), rig_id: Number(rigId), protocol_name: protocol } }),
+        createSession({ body: { subject_id: Number(subjectId), rig_id: Number(rigId), protocol_name: protocol as TemplateName } }),
       );
       if (!r.ok) {
         setStatus(null);

@@ -22,7 +22,8 @@ export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends 
  * Change Password
  *
  * Change your own password (the current one is required). Your other sessions end;
- * the one making this request stays signed in.
+ * the one making this request stays signed in. A wrong current password, or a new one
+ * too easy to guess, is a 422 naming the field.
  */
 export const changePasswordApiV1AuthChangePasswordPost = <ThrowOnError extends boolean = false>(options: Options<ChangePasswordApiV1AuthChangePasswordPostData, ThrowOnError>) => (options.client ?? client).post<ChangePasswordApiV1AuthChangePasswordPostResponses, ChangePasswordApiV1AuthChangePasswordPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -76,6 +77,11 @@ export const authSessionApiV1AuthSessionGet = <ThrowOnError extends boolean = fa
  * Two groups (by label, or explicit subject codes or ids): distributions, exact
  * rank-sum between the groups, paired first-vs-last per group, Hotelling's T² on
  * (θ̄, θ_SD, ω_SD). A test that cannot be computed has pvalue null and a note.
+ *
+ * Each group needs a label (``a_group``), subject codes (``a_codes``) or subject ids
+ * (``a_ids``); given several, codes win over ids and ids over the label, which then
+ * only names the group. A group given none, a code or id that names no subject, and a
+ * subject in both groups are each a 422 naming the field.
  */
 export const cohortCompareApiV1CohortsCompareGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareApiV1CohortsCompareGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareApiV1CohortsCompareGetResponses, CohortCompareApiV1CohortsCompareGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -498,7 +504,8 @@ export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError ext
  * List Assessments
  *
  * All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
- * ROM history.
+ * ROM history. A ``pre_id`` or ``post_id`` that is not one of this subject's
+ * assessments is a 422 naming it.
  */
 export const listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet = <ThrowOnError extends boolean = false>(options: Options<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData, ThrowOnError>) => (options.client ?? client).get<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -660,7 +667,9 @@ export const listUsersApiV1UsersGet = <ThrowOnError extends boolean = false>(opt
  * Create User
  *
  * Create a user. A subject-role user may be linked to a subject record by its
- * ``subject_code`` (unknown code: 422 naming ``subject_code``).
+ * ``subject_code`` (unknown code: 422 naming ``subject_code``; other roles take none).
+ * A password too easy to guess (zxcvbn), or containing the email, is a 422 naming
+ * ``password``.
  */
 export const createUserApiV1UsersPost = <ThrowOnError extends boolean = false>(options: Options<CreateUserApiV1UsersPostData, ThrowOnError>) => (options.client ?? client).post<CreateUserApiV1UsersPostResponses, CreateUserApiV1UsersPostErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -678,6 +687,8 @@ export const createUserApiV1UsersPost = <ThrowOnError extends boolean = false>(o
  * Change role, active flag and/or linked subject record (``subject_code``, null
  * unlinks; a role other than subject unlinks too). Deactivating ends the user's
  * sessions at once; a change that would leave no active admin is refused with 409.
+ * A ``subject_code`` for a user whose role is not subject, or one naming no subject
+ * record, is a 422 naming it.
  */
 export const updateUserApiV1UsersUserIdPatch = <ThrowOnError extends boolean = false>(options: Options<UpdateUserApiV1UsersUserIdPatchData, ThrowOnError>) => (options.client ?? client).patch<UpdateUserApiV1UsersUserIdPatchResponses, UpdateUserApiV1UsersUserIdPatchErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],

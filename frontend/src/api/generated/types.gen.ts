@@ -54,10 +54,25 @@ export type AssessmentComparison = {
     rows: Array<ComparisonRow>;
 };
 
-/**
- * AssessmentCreate
- */
-export type AssessmentCreate = {
+export type AssessmentCreate = ({
+    fma_total: number;
+} | {
+    fma_items: {
+        [key: string]: unknown;
+    };
+} | {
+    ashworth: Array<unknown>;
+} | {
+    measures: Array<unknown>;
+} | {
+    rom_left_min_deg: number;
+} | {
+    rom_left_max_deg: number;
+} | {
+    rom_right_min_deg: number;
+} | {
+    rom_right_max_deg: number;
+}) & {
     /**
      * Ashworth
      */
@@ -76,7 +91,7 @@ export type AssessmentCreate = {
      * Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); their sum must equal fma_total when both are given
      */
     fma_items?: {
-        [key: string]: number;
+        [key: string]: 0 | 1 | 2;
     } | null;
     /**
      * Fma Total
@@ -1543,8 +1558,21 @@ export type RigRejectedOut = {
  * RigSessionCreate
  *
  * A rig scheduling its own session (batch simulation, research scripts).
+ *
+ * Exactly one of ``subject_code`` and ``subject_id``, and exactly one of
+ * ``protocol_name`` and ``protocol`` (422 naming the body otherwise).
  */
-export type RigSessionCreate = {
+export type RigSessionCreate = ({
+    subject_code: string;
+} | {
+    subject_id: number;
+}) & ({
+    protocol_name: string;
+} | {
+    protocol: {
+        [key: string]: unknown;
+    };
+}) & {
     /**
      * Notes
      */
@@ -1553,7 +1581,7 @@ export type RigSessionCreate = {
     /**
      * Protocol Name
      */
-    protocol_name?: string | null;
+    protocol_name?: 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
     /**
      * Subject Code
      */
@@ -1753,10 +1781,13 @@ export type SessionAssignment = {
     session_id: string;
 };
 
-/**
- * SessionCreate
- */
-export type SessionCreate = {
+export type SessionCreate = ({
+    protocol_name: string;
+} | {
+    protocol: {
+        [key: string]: unknown;
+    };
+}) & {
     /**
      * Notes
      */
@@ -1774,7 +1805,7 @@ export type SessionCreate = {
      *
      * A built-in template (training.protocol.TEMPLATES)
      */
-    protocol_name?: string | null;
+    protocol_name?: 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
     /**
      * Rig Id
      */
@@ -1985,6 +2016,8 @@ export type SessionStatusIn = {
 
 /**
  * SubjectCreate
+ *
+ * For each side, the minimum must be below the maximum, and both must lie within the rig's position limits (DUET_RIG_POSITION_MIN_DEG/MAX_DEG, by default -30 to 150°).
  */
 export type SubjectCreate = {
     /**
@@ -2041,6 +2074,8 @@ export type SubjectCreate = {
     weight_kg?: number | null;
     /**
      * Year Of Birth
+     *
+     * At most the current year
      */
     year_of_birth?: number | null;
 };
@@ -2223,13 +2258,16 @@ export type SubjectRef = {
 /**
  * SubjectUpdate
  *
- * Partial update: only the fields sent are changed; null clears a field.
+ * Partial update: only the fields sent are changed; null clears a field (not the code,
+ * which every record keeps).
+ *
+ * For each side, the minimum must be below the maximum, and both must lie within the rig's position limits (DUET_RIG_POSITION_MIN_DEG/MAX_DEG, by default -30 to 150°).
  */
 export type SubjectUpdate = {
     /**
      * Code
      */
-    code?: string | null;
+    code?: string;
     /**
      * Diagnosis
      */
@@ -2280,6 +2318,8 @@ export type SubjectUpdate = {
     weight_kg?: number | null;
     /**
      * Year Of Birth
+     *
+     * At most the current year
      */
     year_of_birth?: number | null;
 };
