@@ -27,6 +27,19 @@ wall time), and the messages the flooder sent and the gateway carried out
 per second.
 
     .venv/bin/python bench/bench_ws_limits.py [--cycles 4] [--window 3] [--viewers 20] [--no-old]
+                                              [--modes viewers,at_limit,flood] [--rate R --burst B]
+
+``BENCH_WS_MESSAGE=ping`` floods ``ping`` instead (the message a client can send
+at full rate on a real rig; answered by the websocket process, so it never
+reaches the gateway process, in either gateway).
+
+Figures of 2026-12-18 (2 shared cores, 6 cycles of 4 s, p99 ratio loaded/bare):
+viewers ≈ 0.9–1.5 (noise), ``at_limit`` limb_input 2.4–2.7 (≈ 50 carried out
+per second after coalescing; mean ratio 1.4), ``flood`` 1.0–1.1 (closed 4429,
+address refused 10 s), limits off ``flood`` 3.8 (1660 carried out per second,
+the gateway's event loop at 26 % CPU). The ≤ 1.2 goal is met for a flood, not
+for a client at the limit: 50 ``limb_input`` a second through the gateway
+process (the browser's own rate) cost the tick that much.
 
 The client process competes for the same 2 shared cores: read ratios, not
 absolute figures.
