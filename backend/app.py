@@ -38,7 +38,7 @@ from backend.api.csrf import normalize_origin
 from backend.api.deps import (
     SESSION_COOKIE,
     StaffUser,
-    credential_is_live,
+    credential_refusal,
     get_current_rig,
     get_current_user,
 )
@@ -47,7 +47,7 @@ from backend.api.liveness import sweep_now
 from backend.auth.ticket_keys import ticket_signing_key
 from backend.db.base import utcnow
 from backend.db.session import create_db_engine, make_session_factory, read_only_session
-from backend.errors import NotFound, error_response, install_error_handlers
+from backend.errors import ApiError, NotFound, error_response, install_error_handlers
 from backend.recordings.store import RecordingStore, RecordingStoreError, open_recording_store
 from backend.schemas.common import ErrorBody
 from backend.services.users import ensure_admin
@@ -161,7 +161,7 @@ def create_app(
         max_upload_bytes=settings.max_upload_bytes,
         large_endpoints=(rigs.upload_task,),
         # ...and 401 before their body is read when the credential is not live.
-        credential_is_live=lambda token: _credential_is_live(app, token),
+        credential_refusal=lambda token: _credential_refusal(app, token),
         # State-changing requests with the session cookie must come from our own pages
         # (this origin by its Host header, or one of these): backend.api.csrf.
         allowed_origins=settings.allowed_origins,
@@ -210,12 +210,10 @@ async def _sweep_forever(app: FastAPI) -> None:
             log.warning("%d session(s) interrupted: their gateway stopped heartbeating", n)
 
 
-def _credential_is_live(app: FastAPI, token: str) -> bool:
+def _credential_refusal(app: FastAPI, token: str) -> ApiError | None:
     """The guard's question, in its own short read-only unit of work (no write lock)."""
     with read_only_session(app.state.session_factory) as session:
-        return credential_is_live(
-            session, app.state.settings.secret_key, app.state.clock(), token
-        )
+        return credential_refusal(session, app.state.settings, app.state.clock(), token)
 
 
 def _install_recording_store_handler(app: FastAPI) -> None:

@@ -1,5 +1,5 @@
 """`python -m backend`: migrate, serve,
-user add|list|disable|enable|set-password|set-role|set-subject,
+user add|list|disable|enable|sign-out|set-password|set-role|set-subject,
 rig add|list|rotate|revoke|assign [--remove], backup, restore,
 recordings prune, openapi."""
 
@@ -184,6 +184,18 @@ def cmd_user_active(args: argparse.Namespace) -> int:
         return f"{'enabled' if active else 'disabled'} {user.email}" + (
             "" if active else " (its sessions are revoked)"
         )
+
+    return _user_session(args, action)
+
+
+def cmd_user_sign_out(args: argparse.Namespace) -> int:
+    from backend.db.base import utcnow
+    from backend.services.users import sign_out_everywhere
+
+    def action(session: Session) -> str:
+        user = _user_by_email(session, args.email)
+        ended = sign_out_everywhere(session, user, actor_id=None, now=utcnow())
+        return f"signed {user.email} out everywhere ({ended} session(s) ended)"
 
     return _user_session(args, action)
 
@@ -547,6 +559,11 @@ def build_parser() -> argparse.ArgumentParser:
         toggle = user.add_parser(name, help=text)
         toggle.add_argument("email")
         toggle.set_defaults(func=cmd_user_active)
+    sign_out = user.add_parser(
+        "sign-out", help="end every login of a user (sign out everywhere); the account stays"
+    )
+    sign_out.add_argument("email")
+    sign_out.set_defaults(func=cmd_user_sign_out)
     set_pw = user.add_parser(
         "set-password", help="set a user's password (prompted, or one line on stdin)"
     )

@@ -12,6 +12,7 @@ from pydantic_core import PydanticCustomError
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from backend.auth.passwords import password_problem
+from backend.auth.secret_key import secret_key_problem
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 IPNetwork = ipaddress.IPv4Network | ipaddress.IPv6Network
@@ -62,9 +63,19 @@ class Settings(BaseSettings):
         description="The first admin's password: held to the password policy "
         "(backend.auth.passwords.password_problem); the backend refuses to start otherwise.",
     )
-    session_ttl_s: int = Field(default=12 * 3600, ge=60, description="Login lifetime.")
+    session_ttl_s: int = Field(
+        default=12 * 3600, ge=60, description="Login lifetime (absolute), seconds."
+    )
+    session_idle_s: int = Field(
+        default=30 * 60,
+        ge=60,
+        description="A login unused for this long ends (idle timeout), besides its lifetime "
+        "session_ttl_s. Any signed-in request counts as use (recorded at most once a minute).",
+    )
     cookie_secure: bool = Field(
-        default=False, description="Mark the session cookie Secure (set true behind HTTPS)."
+        default=False,
+        description="Mark the session cookie Secure (set true behind HTTPS). Always on when "
+        "DUET_ENV=production, whatever this says.",
     )
     login_max_failures: int = Field(
         default=5,
@@ -218,12 +229,21 @@ class Settings(BaseSettings):
     def _empty_key_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
 
+    @property
+    def session_cookie_secure(self) -> bool:
+        """The session cookie's Secure flag: forced in production (served behind HTTPS)."""
+        return self.cookie_secure or self.env == "production"
+
     @model_validator(mode="after")
     def _no_default_secret_outside_development(self) -> Settings:
         if self.env != "development" and self.secret_key == DEFAULT_SECRET_KEY:
             raise ValueError(
                 f"DUET_SECRET_KEY must be set to a private random value when DUET_ENV={self.env}"
             )
+        if self.env == "production":
+            problem = secret_key_problem(self.secret_key)
+            if problem is not None:
+                raise PydanticCustomError("weak_secret_key", problem)
         return self
 
     @model_validator(mode="after")

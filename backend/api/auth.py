@@ -8,6 +8,9 @@ from fastapi.security import HTTPAuthorizationCredentials
 from backend.api.deps import (
     SESSION_COOKIE,
     ClockDep,
+    SessionExpired,
+    SessionIdle,
+    SessionRevoked,
     CurrentUser,
     SessionDep,
     SettingsDep,
@@ -27,6 +30,7 @@ from backend.schemas.users import (
     Me,
     MeTraining,
     PasswordChange,
+    SignOutResult,
 )
 from backend.services import users as user_service
 from backend.settings import Settings
@@ -76,7 +80,8 @@ def login(
         max_age=result.expires_in_s,
         httponly=True,
         samesite="strict",
-        secure=settings.cookie_secure,
+        # Forced on in production whatever DUET_COOKIE_SECURE says.
+        secure=settings.session_cookie_secure,
         path="/",
     )
     return LoginResponse(
@@ -104,9 +109,36 @@ def logout(
     token = request_token(request, credentials)
     if token:
         user_service.logout(session, settings, token, clock())
-    response = Response(status_code=status.HTTP_204_NO_CONTENT)
-    response.delete_cookie(SESSION_COOKIE, path="/", httponly=True, samesite="strict")
+    return _cookie_cleared(Response(status_code=status.HTTP_204_NO_CONTENT), settings)
+
+
+def _cookie_cleared(response: Response, settings: Settings) -> Response:
+    response.delete_cookie(
+        SESSION_COOKIE,
+        path="/",
+        httponly=True,
+        samesite="strict",
+        secure=settings.session_cookie_secure,
+    )
     return response
+
+
+@router.post(
+    "/auth/logout-all",
+    response_model=SignOutResult,
+    responses={401: {"model": ErrorBody}},
+)
+def logout_all(
+    user: CurrentUser, session: SessionDep, settings: SettingsDep, clock: ClockDep
+) -> Response:
+    """Sign out everywhere: end every login of the caller, this one included (other
+    browsers and devices, scripts' Bearer tokens). Websocket tickets of those logins
+    can no longer be renewed."""
+    ended = user_service.sign_out_everywhere(session, user, actor_id=user.id, now=clock())
+    body = SignOutResult(sessions_ended=ended)
+    return _cookie_cleared(
+        Response(body.model_dump_json(), media_type="application/json"), settings
+    )
 
 
 @router.get("/me", response_model=Me, responses={401: {"model": ErrorBody}})
@@ -172,6 +204,8 @@ def auth_session(
     """
     try:
         user = get_current_user(request, session, settings, clock, credentials)
+    except (SessionIdle, SessionExpired, SessionRevoked) as ended:
+        return AuthSession(user=None, ended=ended.code, ended_message=ended.message)  # type: ignore[arg-type]
     except Unauthorized:
         return AuthSession(user=None)
     return AuthSession(user=Me.model_validate(user))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from datetime import datetime
+from datetime import datetime, timedelta
 from typing import Annotated
 
 from fastapi import Depends, Request
@@ -11,7 +11,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
 from backend.auth.tokens import token_digest
-from backend.db.models import Rig, User
+from backend.db.models import AuthSession, Rig, User
 from backend.db.repositories.users import AuthSessionRepository
 from backend.db.session import session_scope
 from backend.errors import Forbidden, Unauthorized
@@ -29,10 +29,14 @@ __all__ = [
     "PasswordChangeRequired",
     "RecordingStoreDep",
     "SessionDep",
+    "SessionExpired",
+    "SessionIdle",
+    "SessionRevoked",
     "SettingsDep",
     "StaffUser",
     "SubjectUser",
-    "credential_is_live",
+    "credential_refusal",
+    "live_login",
     "require_roles",
 ]
 
@@ -49,8 +53,8 @@ def get_settings_dep(request: Request) -> Settings:
 #: Requests that only read (RFC 9110 safe methods) get a read-only unit of work: on
 #: SQLite no write lock, so an export or a dashboard never makes a write wait, and a
 #: write attempted by one of them fails loudly. Authentication is part of that rule:
-#: it only reads (``AuthSessionRepository.active_user``); should it ever need to write
-#: on a read (e.g. a last-seen time), do it in its own short write transaction.
+#: it reads, and the one write it needs on a read (a login's last use, at most once a
+#: minute, ``touch_login``) is its own short write transaction.
 READ_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
@@ -74,7 +78,14 @@ class PasswordChangeRequired(Forbidden):
 #: Routes a user who must change their password may still call (paths below /api/v1):
 #: who am I, change it, sign out, the deployment's config.
 PASSWORD_CHANGE_EXEMPT = frozenset(
-    {"/me", "/auth/session", "/auth/change-password", "/auth/logout", "/config"}
+    {
+        "/me",
+        "/auth/session",
+        "/auth/change-password",
+        "/auth/logout",
+        "/auth/logout-all",
+        "/config",
+    }
 )
 
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
@@ -90,6 +101,89 @@ def request_token(request: Request, credentials: HTTPAuthorizationCredentials | 
     return request.cookies.get(SESSION_COOKIE)
 
 
+_BEARER = {"WWW-Authenticate": "Bearer"}
+
+
+class SessionIdle(Unauthorized):
+    """401: the login was not used for DUET_SESSION_IDLE_S (the front end says so)."""
+
+    code = "session_idle"
+
+
+class SessionExpired(Unauthorized):
+    """401: the login reached its lifetime, DUET_SESSION_TTL_S."""
+
+    code = "session_expired"
+
+
+class SessionRevoked(Unauthorized):
+    """401: the login was ended: signed out (here or "everywhere"), password changed,
+    or by an administrator."""
+
+    code = "session_revoked"
+
+
+#: A login's last use is written when at least this much time has passed since the
+#: recorded one: one small write a minute per active login, not one per request.
+TOUCH_EVERY_S = 60.0
+
+
+def _duration(seconds: float) -> str:
+    """A duration in words: "30 minutes", "12 hours"."""
+    if seconds >= 3600 and seconds % 3600 == 0:
+        value, unit = int(seconds // 3600), "hour"
+    else:
+        value, unit = max(1, round(seconds / 60)), "minute"
+    return f"{value} {unit}{'' if value == 1 else 's'}"
+
+
+def live_login(
+    session: Session, settings: Settings, now: datetime, token: str
+) -> tuple[AuthSession, User]:
+    """The live login this token names and its user; otherwise 401 saying why.
+
+    Ended logins say how they ended (idle, lifetime, signed out), in a sentence the
+    front end shows on the login page; only the holder of the token ever sees it. An
+    unknown token, or a deactivated user, is the plain "expired or invalid".
+    """
+    found = AuthSessionRepository(session).find(token_digest(settings.secret_key, token))
+    if found is None or not found[1].is_active:
+        raise Unauthorized("Session expired or invalid", headers=_BEARER)
+    auth, user = found
+    if auth.revoked_at is not None:
+        raise SessionRevoked("You were signed out. Please sign in again.", headers=_BEARER)
+    if auth.expires_at <= now:
+        raise SessionExpired(
+            f"Your sign-in ended after {_duration(settings.session_ttl_s)}. "
+            "Please sign in again.",
+            headers=_BEARER,
+        )
+    last_use = auth.last_seen_at or auth.created_at
+    if now - last_use >= timedelta(seconds=settings.session_idle_s):
+        raise SessionIdle(
+            f"You were signed out after {_duration(settings.session_idle_s)} without "
+            "activity. Please sign in again.",
+            headers=_BEARER,
+        )
+    return auth, user
+
+
+def touch_login(request: Request, session: Session, auth: AuthSession, now: datetime) -> None:
+    """Record this use of the login (for the idle timeout), at most once a minute.
+
+    A writing request writes in its own unit of work; a read-only one (GET) in a
+    short transaction of its own, so reads stay read-only (see READ_METHODS).
+    """
+    if now - (auth.last_seen_at or auth.created_at) < timedelta(seconds=TOUCH_EVERY_S):
+        return
+    if request.method not in READ_METHODS:
+        AuthSessionRepository(session).touch(auth.id, now, every_s=TOUCH_EVERY_S)
+        return
+    factory = request.app.state.session_factory
+    with factory() as writer, writer.begin():
+        AuthSessionRepository(writer).touch(auth.id, now, every_s=TOUCH_EVERY_S)
+
+
 def get_current_user(
     request: Request,
     session: SessionDep,
@@ -99,12 +193,10 @@ def get_current_user(
 ) -> User:
     token = request_token(request, credentials)
     if not token:
-        raise Unauthorized("Not signed in", headers={"WWW-Authenticate": "Bearer"})
-    user = AuthSessionRepository(session).active_user(
-        token_digest(settings.secret_key, token), clock()
-    )
-    if user is None:
-        raise Unauthorized("Session expired or invalid", headers={"WWW-Authenticate": "Bearer"})
+        raise Unauthorized("Not signed in", headers=_BEARER)
+    now = clock()
+    auth, user = live_login(session, settings, now, token)
+    touch_login(request, session, auth, now)
     if user.must_change_password and _route_path(request) not in PASSWORD_CHANGE_EXEMPT:
         # Enforced here, not only in the front end: the generated password was seen by
         # the admin who reset it, so nothing else is served until it is replaced.
@@ -125,19 +217,28 @@ def _route_path(request: Request) -> str:
 CurrentUser = Annotated[User, Depends(get_current_user)]
 
 
-def credential_is_live(session: Session, secret_key: str, now: datetime, token: str) -> bool:
-    """Whether a bearer token or session cookie names a live user session or rig.
+def credential_refusal(
+    session: Session, settings: Settings, now: datetime, token: str
+) -> Unauthorized | None:
+    """Why a bearer token or session cookie is not a live login or rig (None: it is).
 
     The request guard asks this before a protected route's body is read; the
     route's own dependency (get_current_user / get_current_rig) still decides who
-    the caller is and what they may do.
+    the caller is and what they may do. Only reads (the guard's unit of work is
+    read-only): the login's last use is recorded by get_current_user.
     """
     from backend.db.repositories.sessions import RigRepository
 
-    digest = token_digest(secret_key, token)
     if token.startswith("rig_"):
-        return RigRepository(session).by_token_hash(digest) is not None
-    return AuthSessionRepository(session).active_user(digest, now) is not None
+        digest = token_digest(settings.secret_key, token)
+        if RigRepository(session).by_token_hash(digest) is None:
+            return Unauthorized("Session expired or invalid", headers=_BEARER)
+        return None
+    try:
+        live_login(session, settings, now, token)
+    except Unauthorized as refusal:
+        return refusal
+    return None
 
 
 def require_roles(*roles: Role) -> Callable[[User], User]:

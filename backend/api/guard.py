@@ -8,9 +8,10 @@ any of that:
 * a protected route (one that depends on an authenticating dependency: the signed-in
   user or the rig token) called with no credential at all (no Authorization header,
   no session cookie) gets 401 without a byte of its body read; so does one whose
-  credential is not live (unknown, expired, revoked, retired rig), checked with
-  ``credential_is_live`` in a worker thread before any body is read (only where a
-  body can come: GET, HEAD and OPTIONS are left to the route);
+  credential is not live (unknown, idle, expired, revoked, retired rig), checked with
+  ``credential_refusal`` in a worker thread before any body is read (only where a
+  body can come: GET, HEAD and OPTIONS are left to the route), with the same error
+  code the route would give (e.g. ``session_idle``);
 * a body larger than the limit gets 413: at once when Content-Length says so,
   otherwise (chunked) as soon as the bytes received pass the limit. Task uploads
   (``large_endpoints``) have their own, larger limit;
@@ -38,7 +39,7 @@ from starlette.routing import BaseRoute, Match
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from backend.api.csrf import refusal as csrf_refusal
-from backend.errors import error_response
+from backend.errors import ApiError, error_response
 
 __all__ = ["RequestGuard"]
 
@@ -56,7 +57,7 @@ class RequestGuard:
         max_body_bytes: int,
         max_upload_bytes: int,
         large_endpoints: Collection[Callable[..., Any]] = (),
-        credential_is_live: Callable[[str], bool] | None = None,
+        credential_refusal: Callable[[str], ApiError | None] | None = None,
         allowed_origins: Collection[str] | None = None,
     ) -> None:
         self.app = app
@@ -67,7 +68,7 @@ class RequestGuard:
         self.max_body_bytes = max_body_bytes
         self.max_upload_bytes = max_upload_bytes
         self.large_endpoints = frozenset(large_endpoints)
-        self.credential_is_live = credential_is_live
+        self.credential_refusal = credential_refusal
         self._protected: dict[int, bool] = {}
         #: None: no origin check (an app built without one); else the origins accepted
         #: besides the backend's own (Host header + scheme).
@@ -83,13 +84,13 @@ class RequestGuard:
             if token is None:
                 await _unauthorized("Not signed in")(scope, receive, send)
                 return
-            if (
-                self.credential_is_live is not None
-                and scope["method"] not in _BODILESS_METHODS
-                and not await anyio.to_thread.run_sync(self.credential_is_live, token)
-            ):
-                await _unauthorized("Session expired or invalid")(scope, receive, send)
-                return
+            if self.credential_refusal is not None and scope["method"] not in _BODILESS_METHODS:
+                refusal = await anyio.to_thread.run_sync(self.credential_refusal, token)
+                if refusal is not None:
+                    await error_response(
+                        refusal.status, refusal.code, refusal.message, headers=refusal.headers
+                    )(scope, receive, send)
+                    return
         # After the credential checks (a dead cookie is "not signed in", 401, wherever it
         # comes from), before any body is read or any route runs.
         if self.allowed_origins is not None:

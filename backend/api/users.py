@@ -5,7 +5,13 @@ from fastapi import APIRouter, status
 from backend.api.deps import AdminUser, ClockDep, SessionDep
 from backend.api.params import IdPath
 from backend.schemas.common import ErrorBody
-from backend.schemas.users import PasswordReset, UserCreate, UserOut, UserUpdate
+from backend.schemas.users import (
+    PasswordReset,
+    SignOutResult,
+    UserCreate,
+    UserOut,
+    UserUpdate,
+)
 from backend.services import users as user_service
 
 router = APIRouter(tags=["users"])
@@ -95,3 +101,15 @@ def reset_password(
     user = user_service.get_user(session, user_id)
     password = user_service.reset_password(session, user, actor_id=admin.id, now=clock())
     return PasswordReset(user_id=user.id, password=password)
+
+
+@router.post("/users/{user_id}/sign-out", response_model=SignOutResult, responses=_ADMIN_ERRORS)
+def sign_out_user(
+    user_id: IdPath, session: SessionDep, admin: AdminUser, clock: ClockDep
+) -> SignOutResult:
+    """Sign the user out everywhere: every login of theirs ends at once (browsers,
+    scripts, websocket ticket renewal); the account stays usable. Audited. Also
+    ``python -m backend user sign-out EMAIL``."""
+    user = user_service.get_user(session, user_id)
+    ended = user_service.sign_out_everywhere(session, user, actor_id=admin.id, now=clock())
+    return SignOutResult(sessions_ended=ended)

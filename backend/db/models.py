@@ -80,6 +80,10 @@ class AuthSession(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     expires_at: Mapped[datetime] = mapped_column(UTCDateTime())
     revoked_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    #: The login's latest use (a signed-in request), at most a minute stale: it is
+    #: written only when a minute has passed, not on every request. NULL on logins from
+    #: before the idle timeout: created_at counts. Older than DUET_SESSION_IDLE_S: ended.
+    last_seen_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
 
 
 class LoginFailure(Base):

@@ -82,10 +82,28 @@ class MeTraining(BaseModel):
     session_id: str | None
 
 
+#: Why a presented login is no longer valid (the 401 ``code`` of the same check).
+SessionEndReason = Literal["session_idle", "session_expired", "session_revoked"]
+
+
 class AuthSession(BaseModel):
     """GET /auth/session: the signed-in user, or None when nobody is signed in."""
 
     user: Me | None
+    ended: SessionEndReason | None = Field(
+        default=None,
+        description="When the request carried a login that has ended: how it ended (as the "
+        "401 error code elsewhere). The front end says it on the login page.",
+    )
+    ended_message: str | None = Field(
+        default=None, description="The same in a sentence for the person signing in."
+    )
+
+
+class SignOutResult(BaseModel):
+    """Sign out everywhere: how many logins (browsers, scripts) were ended."""
+
+    sessions_ended: int
 
 
 class UserOut(Me):

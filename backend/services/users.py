@@ -45,6 +45,7 @@ __all__ = [
     "reset_password",
     "set_password",
     "set_subject",
+    "sign_out_everywhere",
     "training_context",
     "update_user",
     "user_row",
@@ -224,6 +225,7 @@ def login(
             user_id=user.id,
             token_hash=token_digest(settings.secret_key, token),
             created_at=now,
+            last_seen_at=now,
             expires_at=now + timedelta(seconds=settings.session_ttl_s),
         )
     )
@@ -233,6 +235,27 @@ def login(
 
 def logout(session: Session, settings: Settings, token: str, now: datetime) -> None:
     AuthSessionRepository(session).revoke(token_digest(settings.secret_key, token), now)
+
+
+def sign_out_everywhere(
+    session: Session, user: User, *, actor_id: int | None, now: datetime
+) -> int:
+    """End every login of ``user`` (this one included): "sign out everywhere", by the
+    user or for them by an admin or the CLI. Returns how many ended; audited.
+
+    The rows stay, marked revoked, so anything that checks a login later (a websocket
+    ticket's renewal, the gateway's check of open sockets) finds it ended.
+    """
+    revoked = AuthSessionRepository(session).revoke_all(user.id, now)
+    record_audit(
+        session,
+        user_id=actor_id,
+        action="auth.logout_all" if actor_id == user.id else "user.sign_out",
+        entity="user",
+        entity_id=user.id,
+        detail={"sessions_revoked": revoked},
+    )
+    return revoked
 
 
 @dataclass(frozen=True)

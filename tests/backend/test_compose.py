@@ -42,7 +42,8 @@ _PRIVATE, _PUBLIC = generate_keypair()
 #: pair as `python -m backend keys ticket-keypair` prints it).
 OPERATOR_ENV = {
     "POSTGRES_PASSWORD": "a-database-password",
-    "DUET_SECRET_KEY": "k" * 48,
+    # A key as the README says to generate one (the production rule refuses "k" * 48).
+    "DUET_SECRET_KEY": "p8Zq3vN1xR7tLw0cJ5yH2mK9sD4fG6bE-aU_oT8iQ1nVzX3rY7cW",
     "DUET_TICKET_PRIVATE_KEY": one_line(_PRIVATE),
     "DUET_TICKET_PUBLIC_KEY": one_line(_PUBLIC),
 }

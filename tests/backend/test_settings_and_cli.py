@@ -13,6 +13,8 @@ from backend.settings import DEFAULT_SECRET_KEY, Settings
 from gateway.stream.tickets import generate_keypair, load_private_key, load_public_key
 
 ROOT = Path(__file__).resolve().parents[2]
+#: 32 random characters: the shortest production DUET_SECRET_KEY accepted.
+STRONG_SECRET = "Jq7v-Rk2pX9mWz4LbT0sYc8NfH3gDa6U"
 
 
 def test_default_secret_refused_outside_development() -> None:
@@ -20,23 +22,23 @@ def test_default_secret_refused_outside_development() -> None:
         Settings(env="production", secret_key=DEFAULT_SECRET_KEY)
     assert Settings(env="development").secret_key == DEFAULT_SECRET_KEY
     key = generate_keypair()[0]
-    assert Settings(env="production", secret_key="x" * 32, ticket_private_key=key).env == (
+    assert Settings(env="production", secret_key=STRONG_SECRET, ticket_private_key=key).env == (
         "production"
     )
 
 
 def test_production_needs_a_readable_ed25519_ticket_key(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="DUET_TICKET_PRIVATE_KEY_FILE"):
-        Settings(env="production", secret_key="x" * 32)
+        Settings(env="production", secret_key=STRONG_SECRET)
     private, public = generate_keypair()
     with pytest.raises(ValidationError, match=r"DUET_TICKET_PRIVATE_KEY: .*private key"):
-        Settings(env="production", secret_key="x" * 32, ticket_private_key=public)
+        Settings(env="production", secret_key=STRONG_SECRET, ticket_private_key=public)
     with pytest.raises(ValidationError, match="cannot read it"):
-        Settings(env="production", secret_key="x" * 32,
+        Settings(env="production", secret_key=STRONG_SECRET,
                  ticket_private_key_file=tmp_path / "missing.pem")
     key_file = tmp_path / "ticket-private.pem"
     key_file.write_text(private)
-    settings = Settings(env="production", secret_key="x" * 32, ticket_private_key_file=key_file)
+    settings = Settings(env="production", secret_key=STRONG_SECRET, ticket_private_key_file=key_file)
     assert ticket_signing_key(settings).public_key() == load_public_key(public)
 
 

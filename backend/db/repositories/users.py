@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import datetime, timedelta
 
 from sqlalchemy import delete, func, select, update
 from sqlalchemy.orm import Session
@@ -75,8 +75,12 @@ class AuthSessionRepository:
         self.session.flush()
         return auth
 
-    def active_user(self, token_hash: str, now: datetime) -> User | None:
-        return self.session.scalar(
+    def active_user(
+        self, token_hash: str, now: datetime, *, idle_s: float | None = None
+    ) -> User | None:
+        """The user of a live login: not signed out, not expired, user active, and
+        (given ``idle_s``) used within the last ``idle_s`` seconds."""
+        stmt = (
             select(User)
             .join(AuthSession, AuthSession.user_id == User.id)
             .where(
@@ -85,6 +89,35 @@ class AuthSessionRepository:
                 AuthSession.expires_at > now,
                 User.is_active.is_(True),
             )
+        )
+        if idle_s is not None:
+            stmt = stmt.where(
+                func.coalesce(AuthSession.last_seen_at, AuthSession.created_at)
+                > now - timedelta(seconds=idle_s)
+            )
+        return self.session.scalar(stmt)
+
+    def find(self, token_hash: str) -> tuple[AuthSession, User] | None:
+        """The login this token names and its user, live or not (the caller says why not)."""
+        row = self.session.execute(
+            select(AuthSession, User)
+            .join(User, AuthSession.user_id == User.id)
+            .where(AuthSession.token_hash == token_hash)
+        ).first()
+        return None if row is None else (row[0], row[1])
+
+    def touch(self, auth_id: int, now: datetime, *, every_s: float) -> None:
+        """Record a use of the login, unless one was recorded less than ``every_s`` ago
+        (one guarded UPDATE: concurrent requests write it once)."""
+        since = now - timedelta(seconds=every_s)
+        self.session.execute(
+            update(AuthSession)
+            .where(
+                AuthSession.id == auth_id,
+                func.coalesce(AuthSession.last_seen_at, AuthSession.created_at) <= since,
+            )
+            .values(last_seen_at=now)
+            .execution_options(synchronize_session=False)
         )
 
     def live_id(self, token_hash: str, now: datetime) -> int | None:
