@@ -36,8 +36,10 @@ def _settings() -> Settings:
         return Settings()
     except ValidationError as exc:
         for err in exc.errors():
-            field = ".".join(str(p) for p in err["loc"]) or "settings"
-            print(f"configuration error: DUET_{field.upper()}: {err['msg']}", file=sys.stderr)
+            field = ".".join(str(p) for p in err["loc"])
+            # A rule across fields (e.g. DUET_SECRET_KEY in production) names its own.
+            where = f"DUET_{field.upper()}: " if field else ""
+            print(f"configuration error: {where}{err['msg']}", file=sys.stderr)
         raise SystemExit(EXIT_USAGE) from None
 
 

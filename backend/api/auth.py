@@ -8,11 +8,11 @@ from fastapi.security import HTTPAuthorizationCredentials
 from backend.api.deps import (
     SESSION_COOKIE,
     ClockDep,
+    CurrentUser,
+    SessionDep,
     SessionExpired,
     SessionIdle,
     SessionRevoked,
-    CurrentUser,
-    SessionDep,
     SettingsDep,
     SubjectUser,
     bearer_scheme,
@@ -205,7 +205,7 @@ def auth_session(
     try:
         user = get_current_user(request, session, settings, clock, credentials)
     except (SessionIdle, SessionExpired, SessionRevoked) as ended:
-        return AuthSession(user=None, ended=ended.code, ended_message=ended.message)  # type: ignore[arg-type]
+        return AuthSession(user=None, ended=ended.code, ended_message=ended.message)
     except Unauthorized:
         return AuthSession(user=None)
     return AuthSession(user=Me.model_validate(user))

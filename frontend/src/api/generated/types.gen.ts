@@ -236,6 +236,18 @@ export type AssessmentOut = {
  * GET /auth/session: the signed-in user, or None when nobody is signed in.
  */
 export type AuthSession = {
+    /**
+     * Ended
+     *
+     * When the request carried a login that has ended: how it ended (as the 401 error code elsewhere). The front end says it on the login page.
+     */
+    ended?: 'session_idle' | 'session_expired' | 'session_revoked' | null;
+    /**
+     * Ended Message
+     *
+     * The same in a sentence for the person signing in.
+     */
+    ended_message?: string | null;
     user: Me | null;
 };
 
@@ -2015,6 +2027,18 @@ export type SessionStatusIn = {
 };
 
 /**
+ * SignOutResult
+ *
+ * Sign out everywhere: how many logins (browsers, scripts) were ended.
+ */
+export type SignOutResult = {
+    /**
+     * Sessions Ended
+     */
+    sessions_ended: number;
+};
+
+/**
  * SubjectCreate
  *
  * For each side, the minimum must be below the maximum, and both must lie within the rig's position limits (DUET_RIG_POSITION_MIN_DEG/MAX_DEG, by default -30 to 150°).
@@ -2884,6 +2908,31 @@ export type LogoutApiV1AuthLogoutPostResponses = {
 };
 
 export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
+
+export type LogoutAllApiV1AuthLogoutAllPostData = {
+    body?: never;
+    path?: never;
+    query?: never;
+    url: '/api/v1/auth/logout-all';
+};
+
+export type LogoutAllApiV1AuthLogoutAllPostErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+};
+
+export type LogoutAllApiV1AuthLogoutAllPostError = LogoutAllApiV1AuthLogoutAllPostErrors[keyof LogoutAllApiV1AuthLogoutAllPostErrors];
+
+export type LogoutAllApiV1AuthLogoutAllPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: SignOutResult;
+};
+
+export type LogoutAllApiV1AuthLogoutAllPostResponse = LogoutAllApiV1AuthLogoutAllPostResponses[keyof LogoutAllApiV1AuthLogoutAllPostResponses];
 
 export type AuthSessionApiV1AuthSessionGetData = {
     body?: never;
@@ -5466,3 +5515,45 @@ export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponses = {
 };
 
 export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponse = ResetPasswordApiV1UsersUserIdResetPasswordPostResponses[keyof ResetPasswordApiV1UsersUserIdResetPasswordPostResponses];
+
+export type SignOutUserApiV1UsersUserIdSignOutPostData = {
+    body?: never;
+    path: {
+        /**
+         * User Id
+         */
+        user_id: number;
+    };
+    query?: never;
+    url: '/api/v1/users/{user_id}/sign-out';
+};
+
+export type SignOutUserApiV1UsersUserIdSignOutPostErrors = {
+    /**
+     * Unauthorized
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error
+     */
+    422: ErrorBody;
+};
+
+export type SignOutUserApiV1UsersUserIdSignOutPostError = SignOutUserApiV1UsersUserIdSignOutPostErrors[keyof SignOutUserApiV1UsersUserIdSignOutPostErrors];
+
+export type SignOutUserApiV1UsersUserIdSignOutPostResponses = {
+    /**
+     * Successful Response
+     */
+    200: SignOutResult;
+};
+
+export type SignOutUserApiV1UsersUserIdSignOutPostResponse = SignOutUserApiV1UsersUserIdSignOutPostResponses[keyof SignOutUserApiV1UsersUserIdSignOutPostResponses];
