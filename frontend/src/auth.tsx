@@ -1,7 +1,16 @@
 import { createContext, useCallback, useContext, useEffect, useMemo, useState, type ReactNode } from 'react';
 import { Navigate, Outlet, useLocation, useNavigate } from 'react-router';
 
-import { call, logout as apiLogout, onUnauthorized, readSession, type Me, type Role } from './api/client';
+import {
+  asSessionEnd,
+  call,
+  logout as apiLogout,
+  onUnauthorized,
+  readSession,
+  sessionEndNotice,
+  type Me,
+  type Role,
+} from './api/client';
 
 /** Said on /account when the server asks for a new password first (after a reset). */
 export const MUST_CHANGE_NOTICE = 'Please choose a new password before continuing.';
@@ -14,14 +23,24 @@ export function landingFor(user: Me): string {
 type AuthState =
   | { status: 'loading' }
   | { status: 'signed-in'; user: Me }
-  | { status: 'signed-out' }
+  | { status: 'signed-out'; notice?: string }
   | { status: 'error'; message: string };
+
+/** Said on the login page after "Sign out everywhere". */
+export const SIGNED_OUT_EVERYWHERE_NOTICE = 'You were signed out on this and every other device.';
+
+interface SignOutOptions {
+  /** A sentence for the login page (e.g. why the user was signed out). */
+  notice?: string;
+  /** False when the server has already ended the login (sign out everywhere). */
+  server?: boolean;
+}
 
 interface AuthContextValue {
   state: AuthState;
   /** Called by the login page with the user from the login response. */
   signedIn: (user: Me) => void;
-  signOut: () => Promise<void>;
+  signOut: (options?: SignOutOptions) => Promise<void>;
   /** Re-ask the server who we are (GET /auth/session). */
   refresh: () => Promise<void>;
 }
@@ -38,8 +57,10 @@ export function AuthProvider({ children }: { children: ReactNode }) {
   const refresh = useCallback(async () => {
     const result = await call(readSession());
     if (result.ok) {
-      const user = result.data.user;
-      setState(user ? { status: 'signed-in', user } : { status: 'signed-out' });
+      const { user, ended, ended_message: message } = result.data;
+      const end = asSessionEnd(ended, message);
+      if (user) setState({ status: 'signed-in', user });
+      else setState(end ? { status: 'signed-out', notice: sessionEndNotice(end) } : { status: 'signed-out' });
     }
     else if (result.error.status === 401) setState({ status: 'signed-out' });
     else setState({ status: 'error', message: result.error.message });
@@ -49,22 +70,26 @@ export function AuthProvider({ children }: { children: ReactNode }) {
     void refresh();
   }, [refresh]);
 
-  // Any API call answering 401 means the session is gone: back to the login page.
+  // Any API call answering 401 means the session is gone: back to the login page,
+  // which says how it ended when the server told (e.g. 30 minutes without activity).
   useEffect(
     () =>
-      onUnauthorized(() => {
-        setState({ status: 'signed-out' });
+      onUnauthorized((ended) => {
+        setState(ended ? { status: 'signed-out', notice: sessionEndNotice(ended) } : { status: 'signed-out' });
       }),
     [],
   );
 
   const signedIn = useCallback((user: Me) => setState({ status: 'signed-in', user }), []);
 
-  const signOut = useCallback(async () => {
-    await call(apiLogout());
-    setState({ status: 'signed-out' });
-    navigate('/login', { replace: true });
-  }, [navigate]);
+  const signOut = useCallback(
+    async ({ notice, server = true }: SignOutOptions = {}) => {
+      if (server) await call(apiLogout());
+      setState(notice ? { status: 'signed-out', notice } : { status: 'signed-out' });
+      navigate('/login', { replace: true, state: notice ? { notice } : undefined });
+    },
+    [navigate],
+  );
 
   const value = useMemo(() => ({ state, signedIn, signOut, refresh }), [state, signedIn, signOut, refresh]);
   return <AuthContext.Provider value={value}>{children}</AuthContext.Provider>;
@@ -111,7 +136,7 @@ export function RequireAuth() {
         </p>
       );
     case 'signed-out':
-      return <Navigate to="/login" replace state={{ from: location.pathname + location.search }} />;
+      return <Navigate to="/login" replace state={{ from: location.pathname + location.search, notice: state.notice }} />;
     case 'error':
       return (
         <div className="page-status" role="alert">

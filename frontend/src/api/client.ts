@@ -19,6 +19,7 @@ export { client };
 export {
   loginApiV1AuthLoginPost as login,
   logoutApiV1AuthLogoutPost as logout,
+  logoutAllApiV1AuthLogoutAllPost as logoutAll,
   meApiV1MeGet as readMe,
   authSessionApiV1AuthSessionGet as readSession,
   healthApiV1HealthGet as health,
@@ -51,12 +52,41 @@ export type DominantHand = NonNullable<SubjectOut['dominant_hand']>;
 export type ImpairedSide = NonNullable<SubjectOut['impaired_side']>;
 export { toApiError, fieldErrorsFor, type ApiError, type FieldErrors } from './errors';
 
-type UnauthorizedHandler = () => void;
+/** The 401 codes of a login that ended (backend/api/deps.py): the front end says which. */
+export const SESSION_END_CODES = ['session_idle', 'session_expired', 'session_revoked'] as const;
+export type SessionEndCode = (typeof SESSION_END_CODES)[number];
+
+/** How a login ended, from a 401 body or GET /auth/session: its code and the server's sentence. */
+export interface SessionEnd {
+  code: SessionEndCode;
+  message: string | null;
+}
+
+/** Said when the server gave no sentence of its own (it always does today). */
+const SESSION_END_FALLBACK: Record<SessionEndCode, string> = {
+  session_idle: 'You were signed out after a while without activity. Please sign in again.',
+  session_expired: 'Your sign-in has ended. Please sign in again.',
+  session_revoked: 'You were signed out. Please sign in again.',
+};
+
+/** The plain sentence the login page shows for an ended login. */
+export function sessionEndNotice(end: SessionEnd): string {
+  return end.message?.trim() || SESSION_END_FALLBACK[end.code];
+}
+
+export function asSessionEnd(code: unknown, message: unknown): SessionEnd | null {
+  return typeof code === 'string' && (SESSION_END_CODES as readonly string[]).includes(code)
+    ? { code: code as SessionEndCode, message: typeof message === 'string' ? message : null }
+    : null;
+}
+
+type UnauthorizedHandler = (ended: SessionEnd | null) => void;
 let unauthorizedHandler: UnauthorizedHandler | null = null;
 
 /**
  * Register what to do when any call (other than the login itself) answers 401:
- * the session cookie is missing or expired. Returns a function that unregisters.
+ * the session cookie is missing, or the login ended (then how: idle, expired,
+ * signed out). Returns a function that unregisters.
  */
 export function onUnauthorized(handler: UnauthorizedHandler): () => void {
   unauthorizedHandler = handler;
@@ -65,9 +95,19 @@ export function onUnauthorized(handler: UnauthorizedHandler): () => void {
   };
 }
 
-client.interceptors.response.use((response, request) => {
+async function sessionEndOf(response: Response): Promise<SessionEnd | null> {
+  try {
+    const body = (await response.clone().json()) as { error?: { code?: unknown; message?: unknown } };
+    return asSessionEnd(body.error?.code, body.error?.message);
+  } catch {
+    return null;
+  }
+}
+
+client.interceptors.response.use(async (response, request) => {
   if (response.status === 401 && !new URL(request.url).pathname.endsWith('/auth/login')) {
-    unauthorizedHandler?.();
+    const ended = await sessionEndOf(response);
+    unauthorizedHandler?.(ended);
   }
   return response;
 });

@@ -1,9 +1,10 @@
 import { useState, type FormEvent } from 'react';
 import { Link, useLocation } from 'react-router';
 
-import { call, type ApiError } from '../api/client';
+import { call, logoutAll, type ApiError } from '../api/client';
 import { changePasswordApiV1AuthChangePasswordPost as changePassword } from '../api/generated/sdk.gen';
-import { landingFor, useAuth, useUser } from '../auth';
+import { landingFor, SIGNED_OUT_EVERYWHERE_NOTICE, useAuth, useUser } from '../auth';
+import { ConfirmDialog } from '../components/ConfirmDialog';
 import './account.css';
 
 /** The server's password rule (backend/schemas/users.py): 10 to 256 characters. */
@@ -39,10 +40,12 @@ function serverErrors(error: ApiError): { fields: Errors; form: string | null } 
   return { fields, form: 'The password could not be changed. Please try again.' };
 }
 
-/** /account: change your own password (every role). */
+/** /account: change your own password, sign out everywhere (every role). */
 export function AccountPage() {
   const user = useUser();
-  const { refresh } = useAuth();
+  const { refresh, signOut } = useAuth();
+  const [askEverywhere, setAskEverywhere] = useState(false);
+  const [everywhereError, setEverywhereError] = useState<string | null>(null);
   const location = useLocation();
   const notice = (location.state as { notice?: string } | null)?.notice ?? (user.must_change_password ? 'Please choose a new password before continuing.' : null);
   const [current, setCurrent] = useState('');
@@ -79,6 +82,22 @@ export function AccountPage() {
     const { fields, form } = serverErrors(result.error);
     setErrors(fields);
     setFormError(form);
+  }
+
+  async function signOutEverywhere() {
+    setAskEverywhere(false);
+    setEverywhereError(null);
+    const result = await call(logoutAll());
+    if (result.ok) {
+      // The server has ended this login too: only the local state is left to clear.
+      await signOut({ notice: SIGNED_OUT_EVERYWHERE_NOTICE, server: false });
+      return;
+    }
+    setEverywhereError(
+      result.error.status === 0
+        ? 'Cannot reach the server. Check the connection and try again.'
+        : 'Could not sign out everywhere. Please try again.',
+    );
   }
 
   const describe = (field: Field) => (errors[field] ? `${field}-error` : undefined);
@@ -134,6 +153,33 @@ export function AccountPage() {
           {busy ? 'Changing…' : 'Change password'}
         </button>
       </form>
+      <section className="account-everywhere" aria-labelledby="everywhere-heading">
+        <h2 id="everywhere-heading">Sign out everywhere</h2>
+        <p className="muted">
+          Ends every sign-in of yours, on other computers and tablets and on this one. Use it if you forgot to sign out
+          somewhere, or think someone else knows your password.
+        </p>
+        {everywhereError ? (
+          <p className="alert alert--error" role="alert" data-testid="everywhere-error">
+            {everywhereError}
+          </p>
+        ) : null}
+        <button type="button" className="button" data-testid="sign-out-everywhere" onClick={() => setAskEverywhere(true)}>
+          Sign out everywhere
+        </button>
+      </section>
+      {askEverywhere ? (
+        <ConfirmDialog
+          title="Sign out everywhere?"
+          confirmLabel="Sign out everywhere"
+          onConfirm={() => void signOutEverywhere()}
+          onCancel={() => setAskEverywhere(false)}
+          testId="confirm-everywhere"
+          confirmTestId="confirm-everywhere-ok"
+        >
+          <p>You are signed out on every device, this one included. You can sign in again with your password.</p>
+        </ConfirmDialog>
+      ) : null}
     </section>
   );
 }

@@ -22,6 +22,9 @@ export function LoginPage() {
   // Back to the page that sent here, else the user's own landing (by role); "/"
   // counts as none, so a subject-role user lands on /train, staff on /subjects.
   const fromState = (location.state as { from?: string } | null)?.from;
+  // Why the user is here, when a login ended (idle, expired, signed out everywhere).
+  const notice =
+    (location.state as { notice?: string } | null)?.notice ?? (state.status === 'signed-out' ? state.notice : undefined) ?? null;
   const from = fromState && fromState !== '/' ? fromState : null;
 
   const [email, setEmail] = useState('');
@@ -59,6 +62,11 @@ export function LoginPage() {
         <p className="muted">Bimanual upper-limb rehabilitation</p>
         <form onSubmit={onSubmit} noValidate aria-labelledby="login-heading">
           <h2 id="login-heading">Sign in</h2>
+          {notice && !error ? (
+            <p className="alert" role="status" data-testid="login-notice">
+              {notice}
+            </p>
+          ) : null}
           {error && (
             <p className="alert alert--error" role="alert" data-testid="login-error">
               {error}

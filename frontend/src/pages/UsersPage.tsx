@@ -5,6 +5,7 @@ import {
   createUserApiV1UsersPost as createUser,
   listUsersApiV1UsersGet as listUsers,
   resetPasswordApiV1UsersUserIdResetPasswordPost as resetPassword,
+  signOutUserApiV1UsersUserIdSignOutPost as signOutUser,
   updateUserApiV1UsersUserIdPatch as updateUser,
 } from '../api/generated/sdk.gen';
 import type { UserOut, UserUpdate } from '../api/generated/types.gen';
@@ -68,9 +69,13 @@ interface OneTime {
   password: string;
 }
 
-type Pending = { kind: 'active'; user: UserOut } | { kind: 'reset'; user: UserOut } | null;
+type Pending =
+  | { kind: 'active'; user: UserOut }
+  | { kind: 'reset'; user: UserOut }
+  | { kind: 'sign-out'; user: UserOut }
+  | null;
 
-/** /users (administrators): list, create, deactivate / reactivate, reset password, role and subject link. */
+/** /users (administrators): list, create, deactivate / reactivate, sign out everywhere, reset password, role and subject link. */
 export function UsersPage() {
   const me = useUser();
   const [users, setUsers] = useState<UserOut[] | null>(null);
@@ -117,6 +122,21 @@ export function UsersPage() {
       return;
     }
     setRowError(null);
+    if (action.kind === 'sign-out') {
+      setStatus(null);
+      const ended = await call(signOutUser({ path: { user_id: user.id } }));
+      if (!ended.ok) {
+        setRowError({ id: user.id, text: userErrorText(ended.error) });
+        return;
+      }
+      const n = ended.data.sessions_ended;
+      setStatus(
+        n === 0
+          ? `${user.email} was not signed in anywhere.`
+          : `${user.email} is signed out everywhere (${n} sign-in${n === 1 ? '' : 's'} ended).`,
+      );
+      return;
+    }
     const result = await call(resetPassword({ path: { user_id: user.id } }));
     if (!result.ok) {
       setRowError({ id: user.id, text: userErrorText(result.error) });
@@ -176,6 +196,7 @@ export function UsersPage() {
                 }}
                 onToggleActive={() => setPending({ kind: 'active', user })}
                 onReset={() => setPending({ kind: 'reset', user })}
+                onSignOut={() => setPending({ kind: 'sign-out', user })}
               />
             ))}
           </tbody>
@@ -206,6 +227,18 @@ export function UsersPage() {
           )}
         </ConfirmDialog>
       ) : null}
+      {pending?.kind === 'sign-out' ? (
+        <ConfirmDialog
+          title={`Sign ${pending.user.email} out everywhere?`}
+          confirmLabel="Sign out everywhere"
+          onConfirm={() => void confirmPending()}
+          onCancel={() => setPending(null)}
+          testId="confirm-sign-out"
+          confirmTestId="confirm-sign-out-ok"
+        >
+          <p>Every sign-in of theirs ends at once, on every device. Their account stays; they can sign in again.</p>
+        </ConfirmDialog>
+      ) : null}
       {pending?.kind === 'reset' ? (
         <ConfirmDialog
           title={`Reset the password of ${pending.user.email}?`}
@@ -234,6 +267,7 @@ function UserRow({
   onSave,
   onToggleActive,
   onReset,
+  onSignOut,
 }: {
   user: UserOut;
   self: boolean;
@@ -243,6 +277,7 @@ function UserRow({
   onSave: (body: UserUpdate) => Promise<void>;
   onToggleActive: () => void;
   onReset: () => void;
+  onSignOut: () => void;
 }) {
   const [role, setRole] = useState<Role>(user.role);
   const [code, setCode] = useState(user.subject?.code ?? '');
@@ -281,6 +316,17 @@ function UserRow({
           </button>
           <button type="button" className="button" onClick={onReset} data-testid="user-reset">
             Reset password
+          </button>
+          <button
+            type="button"
+            className="button"
+            onClick={onSignOut}
+            disabled={self || !user.is_active}
+            title={self ? 'Use "Sign out everywhere" on your account page' : undefined}
+            aria-label={`Sign ${user.email} out everywhere`}
+            data-testid="user-sign-out"
+          >
+            Sign out
           </button>
           <button type="button" className="button" onClick={onToggleActive} disabled={self && user.is_active} title={self ? 'You cannot deactivate yourself' : undefined} data-testid="user-toggle-active">
             {user.is_active ? 'Deactivate' : 'Reactivate'}
