@@ -4,7 +4,9 @@
 # (every DUET_* variable is documented in README.md).
 #
 # Put in .env: POSTGRES_PASSWORD, DUET_SECRET_KEY (one long random value: it
-# keys the backend's stored login and rig-token digests; the backend only), the
+# keys the backend's stored login and rig-token digests; the backend only, and it
+# refuses one shorter than 32 characters or not random; generate it with
+#   python -c "import secrets; print(secrets.token_urlsafe(48))"), the
 # websocket-ticket key pair from `python -m backend keys ticket-keypair` (two
 # lines: DUET_TICKET_PRIVATE_KEY for the backend, which signs tickets, and
 # DUET_TICKET_PUBLIC_KEY for the gateway, which can only verify them), and
