@@ -129,16 +129,18 @@ def _cookie_cleared(response: Response, settings: Settings) -> Response:
     responses={401: {"model": ErrorBody}},
 )
 def logout_all(
-    user: CurrentUser, session: SessionDep, settings: SettingsDep, clock: ClockDep
-) -> Response:
+    user: CurrentUser,
+    response: Response,
+    session: SessionDep,
+    settings: SettingsDep,
+    clock: ClockDep,
+) -> SignOutResult:
     """Sign out everywhere: end every login of the caller, this one included (other
     browsers and devices, scripts' Bearer tokens). Websocket tickets of those logins
     can no longer be renewed."""
     ended = user_service.sign_out_everywhere(session, user, actor_id=user.id, now=clock())
-    body = SignOutResult(sessions_ended=ended)
-    return _cookie_cleared(
-        Response(body.model_dump_json(), media_type="application/json"), settings
-    )
+    _cookie_cleared(response, settings)
+    return SignOutResult(sessions_ended=ended)
 
 
 @router.get("/me", response_model=Me, responses={401: {"model": ErrorBody}})

@@ -2921,6 +2921,10 @@ export type LogoutAllApiV1AuthLogoutAllPostErrors = {
      * Unauthorized
      */
     401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
 };
 
 export type LogoutAllApiV1AuthLogoutAllPostError = LogoutAllApiV1AuthLogoutAllPostErrors[keyof LogoutAllApiV1AuthLogoutAllPostErrors];
@@ -5542,7 +5546,7 @@ export type SignOutUserApiV1UsersUserIdSignOutPostErrors = {
      */
     404: ErrorBody;
     /**
-     * Validation error
+     * Validation error: `fields` names each field and what is wrong
      */
     422: ErrorBody;
 };
