@@ -35,6 +35,7 @@ __all__ = [
     "SettingsDep",
     "StaffUser",
     "SubjectUser",
+    "credential_is_live",
     "credential_refusal",
     "live_login",
     "require_roles",
@@ -215,6 +216,20 @@ def _route_path(request: Request) -> str:
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def credential_is_live(
+    session: Session, secret_key: str, now: datetime, token: str, *, idle_s: float | None = None
+) -> bool:
+    """Whether a bearer token or session cookie names a live login or rig (the yes/no
+    form of :func:`credential_refusal`, for scripts such as the fuzz hooks; ``idle_s``
+    adds the idle rule)."""
+    from backend.db.repositories.sessions import RigRepository
+
+    digest = token_digest(secret_key, token)
+    if token.startswith("rig_"):
+        return RigRepository(session).by_token_hash(digest) is not None
+    return AuthSessionRepository(session).active_user(digest, now, idle_s=idle_s) is not None
 
 
 def credential_refusal(

@@ -18,6 +18,7 @@ from pydantic import ValidationError
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
+from backend.api.deps import credential_is_live
 from backend.app import create_app
 from backend.db.models import AuthSession, User
 from backend.settings import DEFAULT_SECRET_KEY, Settings
@@ -66,6 +67,11 @@ def test_a_login_unused_past_the_idle_limit_is_refused_saying_so(
     body = {"current_password": PASSWORD, "new_password": "another-long-passphrase-42"}
     change = client.post("/api/v1/auth/change-password", json=body, headers=headers)
     assert _error(change) == (401, "session_idle")
+    # The yes/no form scripts use (the fuzz hooks) applies the idle rule when asked.
+    token = headers["Authorization"].removeprefix("Bearer ")
+    with session_factory() as session:
+        assert not credential_is_live(session, TEST_SECRET, clock(), token, idle_s=IDLE_S)
+        assert credential_is_live(session, TEST_SECRET, clock(), token)
     # The front end's probe on load says why nobody is signed in.
     probe = client.get("/api/v1/auth/session", headers=headers).json()
     assert probe["user"] is None
