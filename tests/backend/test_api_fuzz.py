@@ -19,6 +19,9 @@ from schemathesis import GenerationMode
 from tests.backend.test_sessions_ingest import rig, rig_headers  # noqa: F401  (fixtures)
 
 EXAMPLES_PER_OPERATION = 4
+SIGN_OUTS = frozenset(
+    {"/api/v1/auth/logout", "/api/v1/auth/logout-all", "/api/v1/users/{user_id}/sign-out"}
+)
 # Task uploads are bytes (a Parquet file; random bytes are a fine invalid one).
 schemathesis.serializer.alias("application/vnd.apache.parquet", "application/octet-stream")
 
@@ -47,10 +50,11 @@ def test_no_generated_request_gets_a_server_error(
             @given(case=operation.as_strategy(generation_mode=mode))
             def run(case: Any) -> None:
                 # Our credentials over any generated Authorization header: past the 401.
-                # (Not on logout: it would end the admin's session for every later case.)
+                # (Not on the sign-outs: they would end the admin's session for every
+                # later case.)
                 own = (
                     {}
-                    if case.path == "/api/v1/auth/logout"
+                    if case.path in SIGN_OUTS
                     else rig_headers
                     if case.path.startswith("/api/v1/rig/")
                     else admin_headers
