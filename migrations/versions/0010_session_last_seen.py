@@ -4,8 +4,8 @@ A login unused for DUET_SESSION_IDLE_S ends, besides its absolute lifetime
 (issue 14 item 6). Written at most once a minute per login. Existing rows keep
 NULL, which counts as their creation time.
 
-Revision ID: 0009
-Revises: 0008
+Revision ID: 0010
+Revises: 0009
 Create Date: 2026-12-18 00:10:00
 """
 
@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0009"
-down_revision: str | None = "0008"
+revision: str = "0010"
+down_revision: str | None = "0009"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
