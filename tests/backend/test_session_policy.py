@@ -14,7 +14,7 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from pydantic import ValidationError
+from pydantic import SecretStr, ValidationError
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -22,6 +22,7 @@ from backend.api.deps import credential_is_live
 from backend.app import create_app
 from backend.db.models import AuthSession, User
 from backend.settings import DEFAULT_SECRET_KEY, Settings
+from gateway.stream.tickets import generate_keypair
 from tests.backend.conftest import PASSWORD, login, make_user
 from tests.conftest import TEST_SECRET, FakeClock
 
@@ -256,6 +257,7 @@ def production(
             update={
                 "env": "production",
                 "secret_key": secrets.token_urlsafe(48),
+                "ticket_private_key": SecretStr(generate_keypair()[0]),
                 "cookie_secure": False,
             }
         ),
@@ -332,7 +334,9 @@ def test_a_weak_production_secret_is_refused_naming_the_rule(key: str, why: str)
     ],
 )
 def test_a_strong_production_secret_is_accepted(key: str) -> None:
-    assert Settings(env="production", secret_key=key).secret_key == key
+    ticket_key = generate_keypair()[0]  # production also needs the websocket-ticket key
+    settings = Settings(env="production", secret_key=key, ticket_private_key=ticket_key)
+    assert settings.secret_key == key
 
 
 def test_development_and_test_keep_their_keys() -> None:

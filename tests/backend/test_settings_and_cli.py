@@ -38,7 +38,9 @@ def test_production_needs_a_readable_ed25519_ticket_key(tmp_path: Path) -> None:
                  ticket_private_key_file=tmp_path / "missing.pem")
     key_file = tmp_path / "ticket-private.pem"
     key_file.write_text(private)
-    settings = Settings(env="production", secret_key=STRONG_SECRET, ticket_private_key_file=key_file)
+    settings = Settings(
+        env="production", secret_key=STRONG_SECRET, ticket_private_key_file=key_file
+    )
     assert ticket_signing_key(settings).public_key() == load_public_key(public)
 
 
