@@ -24,6 +24,7 @@ from starlette.types import Scope
 from backend import __version__
 from backend.api import (
     assessments,
+    audit,
     auth,
     config,
     dashboards,
@@ -34,6 +35,7 @@ from backend.api import (
     subjects,
     users,
 )
+from backend.api.audit_context import AuditContextMiddleware
 from backend.api.csrf import normalize_origin
 from backend.api.deps import (
     SESSION_COOKIE,
@@ -118,6 +120,7 @@ def create_app(
                     "  (shown once; set DUET_ADMIN_EMAIL/DUET_ADMIN_PASSWORD to choose them)\n",
                     flush=True,
                 )
+        _log_audit_head(session_factory)
         # Sessions whose gateway went silent become 'interrupted' (backend.services.liveness).
         sweeper = asyncio.create_task(_sweep_forever(app), name="session-sweep")
         try:
@@ -166,6 +169,9 @@ def create_app(
         # (this origin by its Host header, or one of these): backend.api.csrf.
         allowed_origins=settings.allowed_origins,
     )
+    # Outermost: every request's audit rows name its client address (through trusted
+    # proxies only, as the login throttle does) and carry the app's clock.
+    app.add_middleware(AuditContextMiddleware, settings=settings, clock=clock)
     headers = security_headers(settings)
 
     @app.middleware("http")
@@ -180,7 +186,7 @@ def create_app(
     app.openapi = lambda: _openapi_with_error_bodies(app)  # type: ignore[method-assign]
 
     api = APIRouter(prefix=API_PREFIX)
-    for module in (health, auth, config, users, subjects, rigs, sessions, exports):
+    for module in (health, auth, config, users, subjects, rigs, sessions, exports, audit):
         api.include_router(module.router)
     for module in (dashboards, assessments):
         api.include_router(module.router)
@@ -208,6 +214,21 @@ async def _sweep_forever(app: FastAPI) -> None:
             continue
         if n:
             log.warning("%d session(s) interrupted: their gateway stopped heartbeating", n)
+
+
+def _log_audit_head(factory: sessionmaker[Session]) -> None:
+    """The audit chain's head in the log at every start: a copy kept off this database
+    anchors the chain (``python -m backend audit verify --anchor ID:HASH``)."""
+    from backend.services.audit import chain_head
+
+    try:
+        with read_only_session(factory) as session:
+            head = chain_head(session)
+    except Exception:  # a database not migrated yet: the first request will say so
+        log.exception("could not read the audit chain head")
+        return
+    if head is not None:
+        log.info("audit chain head %d:%s", head.id, head.hash)
 
 
 def _credential_refusal(app: FastAPI, token: str) -> ApiError | None:

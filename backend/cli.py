@@ -1,7 +1,7 @@
 """`python -m backend`: migrate, serve,
 user add|list|disable|enable|sign-out|set-password|set-role|set-subject,
 rig add|list|rotate|revoke|assign [--remove], backup, restore,
-recordings prune, openapi."""
+recordings prune, audit verify|head, openapi."""
 
 from __future__ import annotations
 
@@ -487,6 +487,52 @@ def cmd_recordings_prune(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_audit_verify(args: argparse.Namespace) -> int:
+    """Walk the whole audit chain; name the first broken row (exit 1) or print the head."""
+    from backend.db.session import create_db_engine, make_session_factory, read_only_session
+    from backend.services.audit import verify_chain
+    from backend.services.audit_chain import parse_anchor
+
+    try:
+        anchors = [parse_anchor(a) for a in args.anchor or []]
+    except ValueError as exc:
+        print(f"error: --anchor: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    settings = _settings()
+    engine = create_db_engine(settings.database_url)
+    try:
+        with read_only_session(make_session_factory(engine)) as session:
+            result = verify_chain(session, anchors)
+    finally:
+        engine.dispose()
+    if result.broken is not None:
+        print(
+            f"audit chain BROKEN at {result.broken.line()} ({result.rows} rows read)",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    head = "empty" if result.head is None else f"head {result.head.id}:{result.head.hash}"
+    anchored = f", {len(anchors)} anchor(s) matched" if anchors else ""
+    print(f"audit chain intact: {result.rows} rows, {head}{anchored}")
+    return 0
+
+
+def cmd_audit_head(_args: argparse.Namespace) -> int:
+    """Print the chain head as ID:HASH (keep it elsewhere; pass it to verify --anchor)."""
+    from backend.db.session import create_db_engine, make_session_factory, read_only_session
+    from backend.services.audit import chain_head
+
+    settings = _settings()
+    engine = create_db_engine(settings.database_url)
+    try:
+        with read_only_session(make_session_factory(engine)) as session:
+            head = chain_head(session)
+    finally:
+        engine.dispose()
+    print("empty" if head is None else f"{head.id}:{head.hash}")
+    return 0
+
+
 def cmd_openapi(_args: argparse.Namespace) -> int:
     from backend.app import create_app
 
@@ -656,6 +702,24 @@ def build_parser() -> argparse.ArgumentParser:
     keypair.add_argument("--force", action="store_true", help="replace existing files")
     keypair.set_defaults(func=cmd_keys_ticket_keypair)
 
+    audit = sub.add_parser("audit", help="the audit trail").add_subparsers(
+        dest="audit_cmd", required=True
+    )
+    verify = audit.add_parser(
+        "verify", help="check the audit hash chain; exit 1 naming the first broken row"
+    )
+    verify.add_argument(
+        "--anchor",
+        action="append",
+        metavar="ID:HASH",
+        help="a head printed earlier by `audit head`: that row must still exist unchanged "
+        "(detects rows cut off the end; repeatable)",
+    )
+    verify.set_defaults(func=cmd_audit_verify)
+    audit.add_parser("head", help="print the chain head as ID:HASH").set_defaults(
+        func=cmd_audit_head
+    )
+
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi
     )
@@ -666,4 +730,12 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     logging.getLogger("alembic.runtime.plugins").setLevel(logging.WARNING)
     args = build_parser().parse_args(argv)
-    return int(args.func(args))
+    from backend.services import audit
+
+    # What a command changes is audited from the machine's console, not a network address
+    # (the server's own requests bind their client address; its background work, none).
+    token = audit.bind_context(None if args.func is cmd_serve else "cli")
+    try:
+        return int(args.func(args))
+    finally:
+        audit.reset_context(token)

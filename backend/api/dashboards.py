@@ -21,6 +21,7 @@ from backend.schemas.dashboards import (
     SessionReport,
     SubjectProgress,
 )
+from backend.services import audit
 from backend.services import dashboards as service
 
 router = APIRouter(tags=["dashboards"])
@@ -38,7 +39,7 @@ Filter = Annotated[Text | None, Query(max_length=32)]
 def subject_progress(
     subject_id: IdPath,
     session: SessionDep,
-    _user: StaffUser,
+    user: StaffUser,
     mode: Filter = None,
     direction: Filter = None,
     pattern: Filter = None,
@@ -49,7 +50,12 @@ def subject_progress(
     filters = ProgressFilters(
         mode=mode or None, direction=direction or None, pattern=pattern or None
     )
-    return service.subject_progress(session, subject_id, filters)
+    result = service.subject_progress(session, subject_id, filters)
+    audit.record(
+        session, actor=user, action="dashboard.view", entity="subject", entity_id=subject_id,
+        detail={"mode": mode, "direction": direction, "pattern": pattern},
+    )
+    return result
 
 
 @router.get(
@@ -58,10 +64,14 @@ def subject_progress(
     responses=_ERRORS,
     dependencies=[FreshSessions],
 )
-def session_report(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> SessionReport:
+def session_report(session_id: KeyPath, session: SessionDep, user: StaffUser) -> SessionReport:
     """Phases, every attempt with its metrics and pass/fail, phase effects, and the
     fault/event timeline. Trajectories: GET /tasks/{task_id}/samples."""
-    return service.session_report(session, session_id)
+    report = service.session_report(session, session_id)
+    audit.record(
+        session, actor=user, action="session.report", entity="session", entity_id=session_id
+    )
+    return report
 
 
 @router.get("/cohorts/groups", response_model=CohortGroups)
@@ -117,6 +127,14 @@ class CohortQuery:
             mode=mode or None, direction=direction or None, pattern=pattern or None
         )
 
+    def describe(self) -> dict[str, object]:
+        """The query as the audit trail records it."""
+        return {
+            "metric": self.metric, "basis": self.basis,
+            "a": {"group": self.a_group, "ids": self.a_ids, "codes": self.a_codes},
+            "b": {"group": self.b_group, "ids": self.b_ids, "codes": self.b_codes},
+        }
+
     def run(self, session: Session) -> CohortComparison:
         return service.cohort_comparison(
             session,
@@ -135,7 +153,7 @@ class CohortQuery:
 @router.get("/cohorts/compare", response_model=CohortComparison, responses=_ERRORS)
 def cohort_compare(
     session: SessionDep,
-    _user: StaffUser,
+    user: StaffUser,
     query: Annotated[CohortQuery, Depends()],
 ) -> CohortComparison:
     """Two groups (by label, or explicit subject codes or ids): distributions, exact
@@ -146,7 +164,10 @@ def cohort_compare(
     (``a_ids``); given several, codes win over ids and ids over the label, which then
     only names the group. A group given none, a code or id that names no subject, and a
     subject in both groups are each a 422 naming the field."""
-    return query.run(session)
+    result = query.run(session)
+    audit.record(session, actor=user, action="cohort.view", entity="cohort",
+                 detail=query.describe())
+    return result
 
 
 @router.get(
@@ -156,11 +177,13 @@ def cohort_compare(
 )
 def cohort_compare_csv(
     session: SessionDep,
-    _user: StaffUser,
+    user: StaffUser,
     query: Annotated[CohortQuery, Depends()],
 ) -> Response:
     """The per-subject table of the comparison as CSV."""
     result = query.run(session)
+    audit.record(session, actor=user, action="export.cohort", entity="cohort",
+                 detail={**query.describe(), "format": "csv"})
     return Response(
         service.cohort_csv(result),
         media_type="text/csv",

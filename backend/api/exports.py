@@ -13,13 +13,14 @@ from starlette.concurrency import run_in_threadpool
 
 from backend.api.deps import RecordingStoreDep, SessionDep, StaffUser
 from backend.api.params import IdPath, KeyPath
+from backend.db.models import User
 from backend.db.repositories.sessions import TaskRepository
 from backend.db.session import read_only_session
 from backend.errors import NotFound
 from backend.recordings.parquet import TaskRecording, parse_recording
 from backend.recordings.store import RecordingStore, TaskRecordings
 from backend.schemas.common import ErrorBody
-from backend.services import exports
+from backend.services import audit, exports
 from backend.services.sessions import get_session
 
 router = APIRouter(tags=["exports"])
@@ -47,13 +48,27 @@ def _attachment(name: str) -> dict[str, str]:
     return {"Content-Disposition": f'attachment; filename="{name}"'}
 
 
-def _recording(session: Session, store: RecordingStore, task_id: str) -> TaskRecording:
+def _recording(
+    session: Session, store: RecordingStore, task_id: str, user: User, fmt: str
+) -> TaskRecording:
     if TaskRepository(session).get(task_id) is None:
         raise NotFound(f"Task {task_id} not found")
     content = TaskRecordings(session, store).get(task_id)
     if content is None:
         raise NotFound(f"Task {task_id} has no recording")
-    return parse_recording(content)
+    recording = parse_recording(content)
+    _audit_export(session, user, "export.samples", "task", task_id, fmt)
+    return recording
+
+
+def _audit_export(
+    session: Session, user: User, action: str, entity: str, entity_id: str | int, fmt: str
+) -> None:
+    """Every export is recorded (before its first byte is sent)."""
+    audit.record(
+        session, actor=user, action=action, entity=entity, entity_id=entity_id,
+        detail={"format": fmt},
+    )
 
 
 @router.get(
@@ -62,9 +77,9 @@ def _recording(session: Session, store: RecordingStore, task_id: str) -> TaskRec
     response_class=StreamingResponse,
 )
 async def task_samples_csv(
-    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
 ) -> StreamingResponse:
-    recording = await run_in_threadpool(_recording, session, store, task_id)
+    recording = await run_in_threadpool(_recording, session, store, task_id, user, "csv")
     return StreamingResponse(
         exports.samples_csv_chunks(recording),
         media_type=CSV,
@@ -78,9 +93,9 @@ async def task_samples_csv(
     response_class=Response,
 )
 async def task_samples_parquet(
-    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
 ) -> Response:
-    recording = await run_in_threadpool(_recording, session, store, task_id)
+    recording = await run_in_threadpool(_recording, session, store, task_id, user, "parquet")
     body = await run_in_threadpool(exports.samples_parquet, recording)
     return Response(
         body,
@@ -95,9 +110,9 @@ async def task_samples_parquet(
     response_class=Response,
 )
 async def task_samples_mat(
-    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, _user: StaffUser
+    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
 ) -> Response:
-    recording = await run_in_threadpool(_recording, session, store, task_id)
+    recording = await run_in_threadpool(_recording, session, store, task_id, user, "mat")
     body = await run_in_threadpool(exports.samples_mat, recording)
     return Response(
         body, media_type=MAT, headers=_attachment(f"task-{task_id}.mat")
@@ -120,13 +135,15 @@ def _metrics_response(table: exports.MetricsTable, fmt: str, stem: str) -> Respo
     )
 
 
-def _session_metrics(session_id: str, session: Session, fmt: str) -> Response:
+def _session_metrics(session_id: str, session: Session, fmt: str, user: User) -> Response:
     table = exports.session_metrics_table(session, session_id)
+    _audit_export(session, user, "export.metrics", "session", session_id, fmt)
     return _metrics_response(table, fmt, f"session-{session_id}")
 
 
-def _subject_metrics(subject_id: int, session: Session, fmt: str) -> Response:
+def _subject_metrics(subject_id: int, session: Session, fmt: str, user: User) -> Response:
     subject, table = exports.subject_metrics_table(session, subject_id)
+    _audit_export(session, user, "export.metrics", "subject", subject_id, fmt)
     return _metrics_response(table, fmt, f"subject-{subject.code}")
 
 
@@ -135,9 +152,9 @@ def _subject_metrics(subject_id: int, session: Session, fmt: str) -> Response:
     responses=_download(CSV, "The metrics table as CSV"),
     response_class=Response,
 )
-def session_metrics_csv(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
+def session_metrics_csv(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
     """The session's metrics table, one row per task attempt."""
-    return _session_metrics(session_id, session, "csv")
+    return _session_metrics(session_id, session, "csv", user)
 
 
 @router.get(
@@ -145,8 +162,8 @@ def session_metrics_csv(session_id: KeyPath, session: SessionDep, _user: StaffUs
     responses=_download(PARQUET, "The metrics table as Parquet"),
     response_class=Response,
 )
-def session_metrics_parquet(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
-    return _session_metrics(session_id, session, "parquet")
+def session_metrics_parquet(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
+    return _session_metrics(session_id, session, "parquet", user)
 
 
 @router.get(
@@ -154,8 +171,8 @@ def session_metrics_parquet(session_id: KeyPath, session: SessionDep, _user: Sta
     responses=_download(MAT, "The metrics table as a MATLAB file"),
     response_class=Response,
 )
-def session_metrics_mat(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
-    return _session_metrics(session_id, session, "mat")
+def session_metrics_mat(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
+    return _session_metrics(session_id, session, "mat", user)
 
 
 @router.get(
@@ -163,9 +180,9 @@ def session_metrics_mat(session_id: KeyPath, session: SessionDep, _user: StaffUs
     responses=_download(CSV, "The metrics table as CSV"),
     response_class=Response,
 )
-def subject_metrics_csv(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
+def subject_metrics_csv(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
     """Every task of every session of the subject, with session number and date."""
-    return _subject_metrics(subject_id, session, "csv")
+    return _subject_metrics(subject_id, session, "csv", user)
 
 
 @router.get(
@@ -173,8 +190,8 @@ def subject_metrics_csv(subject_id: IdPath, session: SessionDep, _user: StaffUse
     responses=_download(PARQUET, "The metrics table as Parquet"),
     response_class=Response,
 )
-def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
-    return _subject_metrics(subject_id, session, "parquet")
+def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
+    return _subject_metrics(subject_id, session, "parquet", user)
 
 
 @router.get(
@@ -182,14 +199,15 @@ def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, _user: Staf
     responses=_download(MAT, "The metrics table as a MATLAB file"),
     response_class=Response,
 )
-def subject_metrics_mat(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> Response:
-    return _subject_metrics(subject_id, session, "mat")
+def subject_metrics_mat(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
+    return _subject_metrics(subject_id, session, "mat", user)
 
 
 @router.get("/sessions/{session_id}/metrics.json", responses=_ERRORS)
-def session_metrics_json(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> Response:
+def session_metrics_json(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
     get_session(session, session_id)
     rows = exports.metrics_rows(TaskRepository(session).for_session(session_id))
+    _audit_export(session, user, "export.metrics", "session", session_id, "json")
     return Response(
         json.dumps({"session_id": session_id, "tasks": rows}), media_type="application/json"
     )
@@ -230,11 +248,12 @@ def session_zip(
     request: Request,
     session: SessionDep,
     store: RecordingStoreDep,
-    _user: StaffUser,
+    user: StaffUser,
 ) -> StreamingResponse:
     # Planned in the request's read transaction (one snapshot, 404 before any byte is sent),
     # which ends before the first byte is streamed (SessionDep's scope="function").
     plan = exports.session_zip_plan(session, session_id)
+    _audit_export(session, user, "export.zip", "session", session_id, "zip")
     return _zip_response(request, store, plan, f"session-{session_id}.zip")
 
 
@@ -248,7 +267,8 @@ def subject_zip(
     request: Request,
     session: SessionDep,
     store: RecordingStoreDep,
-    _user: StaffUser,
+    user: StaffUser,
 ) -> StreamingResponse:
     subject, plan = exports.subject_zip_plan(session, subject_id)
+    _audit_export(session, user, "export.zip", "subject", subject_id, "zip")
     return _zip_response(request, store, plan, f"subject-{subject.code}.zip")

@@ -16,6 +16,7 @@ from backend.recordings.parquet import parse_recording
 from backend.recordings.store import TaskRecordings
 from backend.schemas.common import ErrorBody
 from backend.schemas.sessions import SessionCreate, SessionDetail, SessionOut, TaskOut
+from backend.services import audit
 from backend.services import sessions as session_service
 from backend.services.subjects import get_subject
 from backend.services.views import session_detail, session_list, task_out
@@ -57,10 +58,12 @@ def create_session(
     dependencies=[FreshSessions],
 )
 def list_subject_sessions(
-    subject_id: IdPath, session: SessionDep, _user: StaffUser
+    subject_id: IdPath, session: SessionDep, user: StaffUser
 ) -> list[SessionOut]:
     get_subject(session, subject_id)
-    return session_list(session, subject_id)
+    sessions = session_list(session, subject_id)
+    audit.record(session, actor=user, action="session.list", entity="subject", entity_id=subject_id)
+    return sessions
 
 
 @router.get(
@@ -69,8 +72,10 @@ def list_subject_sessions(
     responses=_ERRORS,
     dependencies=[FreshSessions],
 )
-def get_session(session_id: KeyPath, session: SessionDep, _user: StaffUser) -> SessionDetail:
-    return session_detail(session, session_service.get_session(session, session_id))
+def get_session(session_id: KeyPath, session: SessionDep, user: StaffUser) -> SessionDetail:
+    detail = session_detail(session, session_service.get_session(session, session_id))
+    audit.record(session, actor=user, action="session.view", entity="session", entity_id=session_id)
+    return detail
 
 
 @router.post("/sessions/{session_id}/abort", response_model=SessionOut, responses=_ERRORS)
@@ -92,10 +97,12 @@ def abort_session(
 
 
 @router.get("/tasks/{task_id}", response_model=TaskOut, responses=_ERRORS)
-def get_task(task_id: KeyPath, session: SessionDep, _user: StaffUser) -> TaskOut:
+def get_task(task_id: KeyPath, session: SessionDep, user: StaffUser) -> TaskOut:
     task = TaskRepository(session).get(task_id)
     if task is None:
         raise NotFound(f"Task {task_id} not found")
+    audit.record(session, actor=user, action="task.view", entity="task", entity_id=task_id,
+                 detail={"session_id": task.session_id})
     return task_out(task)
 
 
@@ -104,7 +111,7 @@ async def get_task_samples(
     task_id: KeyPath,
     session: SessionDep,
     store: RecordingStoreDep,
-    _user: StaffUser,
+    user: StaffUser,
     max_points: Annotated[
         int | None, Query(ge=10, le=200_000, description="Downsample for charts")
     ] = None,
@@ -120,6 +127,10 @@ async def get_task_samples(
         raise NotFound(f"Task {task_id} has no recording")
     recording = await run_in_threadpool(parse_recording, content)
     columns = await run_in_threadpool(downsample_columns, recording, max_points, start_s, end_s)
+    await run_in_threadpool(
+        audit.record, session, actor=user, action="recording.view", entity="task",
+        entity_id=task_id, detail={"max_points": max_points, "start_s": start_s, "end_s": end_s},
+    )
     units = {c.export_name or c.name: c.unit.replace("rad", "deg") for c in CHANNELS}
     return {
         "task_id": task_id,

@@ -9,6 +9,7 @@ from backend.api.params import IdPath, PageQuery, PageSizeQuery
 from backend.db.repositories.subjects import SubjectRepository
 from backend.schemas.common import ErrorBody, Text
 from backend.schemas.subjects import SubjectCreate, SubjectOut, SubjectPage, SubjectUpdate
+from backend.services import audit
 from backend.services import subjects as subject_service
 
 router = APIRouter(tags=["subjects"])
@@ -23,7 +24,7 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 @router.get("/subjects", response_model=SubjectPage)
 def list_subjects(
     session: SessionDep,
-    _user: StaffUser,
+    user: StaffUser,
     q: Annotated[Text | None, Query(max_length=64, description="Search code or group")] = None,
     group: Annotated[Text | None, Query(max_length=64)] = None,
     include_archived: bool = False,
@@ -36,6 +37,14 @@ def list_subjects(
         include_archived=include_archived,
         offset=(page - 1) * page_size,
         limit=page_size,
+    )
+    audit.record(
+        session,
+        actor=user,
+        action="subject.list",
+        entity="subject",
+        detail={"q": q, "group": group, "include_archived": include_archived, "page": page,
+                "ids": [r.id for r in rows]},
     )
     return SubjectPage(
         items=[SubjectOut.model_validate(r) for r in rows],
@@ -61,8 +70,10 @@ def create_subject(
 
 
 @router.get("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
-def get_subject(subject_id: IdPath, session: SessionDep, _user: StaffUser) -> SubjectOut:
-    return SubjectOut.model_validate(subject_service.get_subject(session, subject_id))
+def get_subject(subject_id: IdPath, session: SessionDep, user: StaffUser) -> SubjectOut:
+    subject = subject_service.get_subject(session, subject_id)
+    audit.record(session, actor=user, action="subject.view", entity="subject", entity_id=subject.id)
+    return SubjectOut.model_validate(subject)
 
 
 @router.patch("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)

@@ -164,17 +164,33 @@ class Subject(Base):
 
 
 class AuditEvent(Base):
-    """Who changed what, for clinical traceability."""
+    """Who did what to which record, when and from where: append-only, hash-chained.
+
+    Written only through ``backend.services.audit.record``. The database refuses
+    UPDATE and DELETE (and TRUNCATE on PostgreSQL) on this table with triggers
+    (migration 0009; ``backend.db.audit_guard`` for schemas made by create_all), and
+    each row's ``hash`` chains it to the previous row (``backend.services.audit_chain``).
+    ``user_id`` has no foreign key on purpose: the actor's email and role are copied
+    in, so the row keeps who it was whatever later happens to the account.
+    """
 
     __tablename__ = "audit_events"
 
-    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    # Assigned by the writer under the chain lock (head + 1), not by a sequence.
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
     at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, index=True)
-    user_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
-    action: Mapped[str] = mapped_column(String(64))
+    user_id: Mapped[int | None] = mapped_column(Integer, index=True)
+    actor_email: Mapped[str | None] = mapped_column(String(254))
+    actor_role: Mapped[str | None] = mapped_column(String(16))
+    address: Mapped[str | None] = mapped_column(String(64))
+    action: Mapped[str] = mapped_column(String(64), index=True)
     entity: Mapped[str] = mapped_column(String(32))
     entity_id: Mapped[str | None] = mapped_column(String(64))
     detail: Mapped[dict[str, object] | None] = mapped_column(JSON)
+    prev_hash: Mapped[str] = mapped_column(String(64))
+    hash: Mapped[str] = mapped_column(String(64), unique=True)
+
+    __table_args__ = (Index("ix_audit_events_entity", "entity", "entity_id"),)
 
 
 class Rig(Base):
@@ -386,3 +402,12 @@ Index(
     TaskAttempt.travel_deg,
     TaskAttempt.efficiency_index,
 )
+
+
+def _guard_audit_table() -> None:
+    from backend.db.audit_guard import install
+
+    install(AuditEvent.__table__)  # type: ignore[arg-type]
+
+
+_guard_audit_table()

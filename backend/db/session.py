@@ -23,8 +23,10 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import ORMExecuteState, Session, sessionmaker
 
 __all__ = [
+    "READ_ONLY_FACTORY_INFO",
     "ReadOnlySessionError",
     "create_db_engine",
+    "is_read_only",
     "make_session_factory",
     "read_only_session",
     "session_scope",
@@ -33,6 +35,9 @@ __all__ = [
 #: Connection execution option: this unit of work only reads (deferred BEGIN on SQLite).
 READ_ONLY_OPTION = "duet_read_only"
 _READ_ONLY_INFO = "duet_read_only"
+#: A read-only session's ``info`` holds its factory here: what must be written during a
+#: read (an audit row) gets its own short write transaction from it.
+READ_ONLY_FACTORY_INFO = "duet_factory"
 
 
 class ReadOnlySessionError(RuntimeError):
@@ -81,10 +86,17 @@ def make_session_factory(engine: Engine) -> sessionmaker[Session]:
 
 def read_only_session(factory: sessionmaker[Session]) -> Session:
     """A session for a unit of work that only reads: no write lock, and writes refused."""
-    session = factory(execution_options={READ_ONLY_OPTION: True}, info={_READ_ONLY_INFO: True})
+    session = factory(
+        execution_options={READ_ONLY_OPTION: True},
+        info={_READ_ONLY_INFO: True, READ_ONLY_FACTORY_INFO: factory},
+    )
     event.listen(session, "before_flush", _refuse_flush)
     event.listen(session, "do_orm_execute", _refuse_dml)
     return session
+
+
+def is_read_only(session: Session) -> bool:
+    return bool(session.info.get(_READ_ONLY_INFO))
 
 
 def _refuse_flush(session: Session, _context: Any, _instances: Any) -> None:

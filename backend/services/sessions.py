@@ -198,7 +198,12 @@ def create_session(
         action="session.create",
         entity="session",
         entity_id=training_session.id,
-        detail={"rig_id": rig.id, "protocol": protocol.name},
+        detail={
+            "rig_id": rig.id,
+            "subject_id": training_session.subject_id,
+            "protocol": protocol.name,
+            "position_limits": training_session.position_limits,
+        },
     )
     return training_session
 

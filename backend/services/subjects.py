@@ -102,7 +102,12 @@ def create_subject(
     _check_code_free(repo, body.code)
     subject = repo.add(Subject(**values, created_by_id=actor_id))
     record_audit(
-        session, user_id=actor_id, action="subject.create", entity="subject", entity_id=subject.id
+        session,
+        user_id=actor_id,
+        action="subject.create",
+        entity="subject",
+        entity_id=subject.id,
+        detail={"values": values},
     )
     return subject
 
@@ -124,6 +129,13 @@ def update_subject(
         _check_code_free(repo, changes["code"], own_id=subject.id)
     merged = {f: changes.get(f, getattr(subject, f)) for f in _ROM_FIELDS}
     _check_rom(merged, rig_limits, changed=changes)
+    # Before and after of each changed field: a range of motion sets the rig's limits
+    # for this subject, so the trail must say what it was and what it became.
+    diff = {
+        field: {"from": getattr(subject, field), "to": value}
+        for field, value in changes.items()
+        if getattr(subject, field) != value
+    }
     for field, value in changes.items():
         setattr(subject, field, value)
     session.flush()
@@ -133,7 +145,7 @@ def update_subject(
         action="subject.update",
         entity="subject",
         entity_id=subject.id,
-        detail={"fields": sorted(changes)},
+        detail={"fields": sorted(changes), "changes": diff},
     )
     return subject
 

@@ -90,7 +90,7 @@ def create_user(
             subject=subject,
         )
     )
-    detail: dict[str, object] = {"role": role}
+    detail: dict[str, object] = {"email": user.email, "role": role, "full_name": full_name}
     if subject is not None:
         detail["subject"] = subject.code
     record_audit(
@@ -215,6 +215,16 @@ def login(
     # Verify against a dummy hash for unknown accounts: same work, same answer.
     ok = verify_password(user.password_hash if user else DUMMY_HASH, password)
     if user is None or not ok or not user.is_active:
+        # The email tried, never the password; which check failed is for the admin only.
+        reason = "unknown_email" if user is None else "wrong_password" if not ok else "inactive"
+        record_audit(
+            session,
+            user_id=None,
+            action="auth.login_failed",
+            entity="user",
+            entity_id=user.id if user is not None else None,
+            detail={"email": email, "reason": reason},
+        )
         raise Unauthorized("Incorrect email or password")
     throttle.settle(session, admission, succeeded=True, now=now)
     if needs_rehash(user.password_hash):
@@ -234,7 +244,14 @@ def login(
 
 
 def logout(session: Session, settings: Settings, token: str, now: datetime) -> None:
-    AuthSessionRepository(session).revoke(token_digest(settings.secret_key, token), now)
+    sessions = AuthSessionRepository(session)
+    digest = token_digest(settings.secret_key, token)
+    user = sessions.active_user(digest, now)
+    sessions.revoke(digest, now)
+    if user is not None:
+        record_audit(
+            session, user_id=user.id, action="auth.logout", entity="user", entity_id=user.id
+        )
 
 
 def sign_out_everywhere(

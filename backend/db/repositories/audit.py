@@ -1,10 +1,11 @@
+"""Kept for the services that record through it: ``record_audit`` is
+``backend.services.audit.record`` (the one writer of audit rows) under its old name."""
+
 from __future__ import annotations
 
 from typing import Any
 
 from sqlalchemy.orm import Session
-
-from backend.db.models import AuditEvent
 
 __all__ = ["record_audit"]
 
@@ -18,12 +19,6 @@ def record_audit(
     entity_id: str | int | None,
     detail: dict[str, Any] | None = None,
 ) -> None:
-    session.add(
-        AuditEvent(
-            user_id=user_id,
-            action=action,
-            entity=entity,
-            entity_id=None if entity_id is None else str(entity_id),
-            detail=detail,
-        )
-    )
+    from backend.services.audit import record
+
+    record(session, actor=user_id, action=action, entity=entity, entity_id=entity_id, detail=detail)
