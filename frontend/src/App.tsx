@@ -3,6 +3,7 @@ import { Navigate, Route, Routes, useParams } from 'react-router';
 import { AuthProvider, RequireAuth, RequireRole, landingFor, useUser } from './auth';
 import { AppShell } from './components/AppShell';
 import { AccountPage } from './pages/AccountPage';
+import { AuditPage } from './pages/AuditPage';
 import { CohortPage } from './pages/CohortPage';
 import { ConsolePage } from './pages/ConsolePage';
 import { GlossaryPage } from './pages/GlossaryPage';
@@ -77,6 +78,7 @@ export function App() {
               <Route element={<RequireRole roles={['admin']} />}>
                 <Route path="/users" element={<UsersPage />} />
                 <Route path="/rigs" element={<RigsPage />} />
+                <Route path="/audit" element={<AuditPage />} />
               </Route>
               <Route path="*" element={<NotFoundPage />} />
             </Route>

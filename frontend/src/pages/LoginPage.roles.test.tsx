@@ -87,7 +87,14 @@ describe('roles land where they belong', () => {
     renderAt('/users');
     expect(await screen.findByTestId('not-allowed')).toBeTruthy();
     expect(screen.queryByRole('link', { name: 'Users' })).toBeNull();
+    expect(screen.queryByRole('link', { name: 'Audit' })).toBeNull();
     expect(screen.getByRole('link', { name: 'Account' })).toBeTruthy();
+  });
+
+  it('keeps the Audit page for administrators', async () => {
+    backend(me('therapist'));
+    renderAt('/audit');
+    expect(await screen.findByTestId('not-allowed')).toBeTruthy();
   });
 
   it('gives an administrator the Users page and link', async () => {
@@ -95,6 +102,7 @@ describe('roles land where they belong', () => {
     renderAt('/users');
     expect(await screen.findByTestId('users-page')).toBeTruthy();
     expect(screen.getByRole('link', { name: 'Users' })).toBeTruthy();
+    expect(screen.getByRole('link', { name: 'Audit' })).toBeTruthy();
   });
 
   it('sends a user who must change their password to /account, and keeps them there', async () => {
