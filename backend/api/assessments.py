@@ -11,6 +11,7 @@ from backend.api.params import IdPath, OptionalIdQuery
 from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
 from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
+from backend.services import audit
 
 router = APIRouter(tags=["assessments"])
 _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"model": ErrorBody}}
@@ -20,14 +21,18 @@ _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}, 422: {"mo
 def list_assessments(
     subject_id: IdPath,
     session: SessionDep,
-    _user: StaffUser,
+    user: StaffUser,
     pre_id: Annotated[OptionalIdQuery, Query(description="Defaults to the earliest")] = None,
     post_id: Annotated[OptionalIdQuery, Query(description="Defaults to the latest")] = None,
 ) -> AssessmentList:
     """All assessments (oldest first), the pre/post comparison ([KIM] Table III) and the
     ROM history. A ``pre_id`` or ``post_id`` that is not one of this subject's
     assessments is a 422 naming it."""
-    return service.list_assessments(session, subject_id, pre_id, post_id)
+    result = service.list_assessments(session, subject_id, pre_id, post_id)
+    audit.record(
+        session, actor=user, action="assessment.list", entity="subject", entity_id=subject_id
+    )
+    return result
 
 
 @router.post(

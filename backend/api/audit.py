@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Response
@@ -38,12 +38,7 @@ class AuditQuery:
         since: Annotated[datetime | None, Query(description="From (inclusive), ISO 8601")] = None,
         until: Annotated[datetime | None, Query(description="Until (exclusive), ISO 8601")] = None,
     ) -> None:
-        for name, value in (("since", since), ("until", until)):
-            if value is not None and value.tzinfo is None:
-                raise FieldValidationError(
-                    f"{name} needs a time zone (e.g. 2026-06-01T09:00:00Z)",
-                    fields={name: "needs a time zone offset or Z"},
-                )
+        since, until = _utc("since", since), _utc("until", until)
         if since is not None and until is not None and until <= since:
             raise FieldValidationError(
                 "until must be after since", fields={"until": "must be after since"}
@@ -57,6 +52,23 @@ class AuditQuery:
             since=since,
             until=until,
         )
+
+
+def _utc(name: str, value: datetime | None) -> datetime | None:
+    """An aware instant in UTC; 422 naming the field for a naive or unrepresentable one."""
+    if value is None:
+        return None
+    if value.tzinfo is None:
+        raise FieldValidationError(
+            f"{name} needs a time zone (e.g. 2026-06-01T09:00:00Z)",
+            fields={name: "needs a time zone offset or Z"},
+        )
+    try:
+        return value.astimezone(UTC)
+    except OverflowError:  # year 1 with a positive offset, year 9999 with a negative one
+        raise FieldValidationError(
+            f"{name} is out of range", fields={name: "out of the range of dates"}
+        ) from None
 
 
 @router.get("/audit", response_model=AuditPage, responses=_ERRORS)

@@ -176,6 +176,11 @@ def test_reads_and_exports_of_patient_data_are_recorded(
         "/api/v1/subjects": ("subject.list", "subject", None),
         f"/api/v1/subjects/{subject_id}/progress": ("dashboard.view", "subject", str(subject_id)),
         f"/api/v1/subjects/{subject_id}/sessions": ("session.list", "subject", str(subject_id)),
+        f"/api/v1/subjects/{subject_id}/assessments": (
+            "assessment.list",
+            "subject",
+            str(subject_id),
+        ),
         f"/api/v1/sessions/{session_id}": ("session.view", "session", session_id),
         f"/api/v1/sessions/{session_id}/report": ("session.report", "session", session_id),
         f"/api/v1/tasks/{task_id}": ("task.view", "task", task_id),
@@ -516,6 +521,10 @@ def test_audit_api_filters_pages_and_is_for_admins_only(
         headers=admin_headers,
     )
     assert backwards.status_code == 422 and "until" in backwards.text
+    extreme = client.get(
+        "/api/v1/audit", params={"since": "0001-01-01T00:00:00+05:00"}, headers=admin_headers
+    )
+    assert extreme.status_code == 422 and "since" in extreme.text
 
     # Reading the trail is itself recorded.
     views = get(action="audit.view")

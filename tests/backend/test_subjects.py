@@ -167,7 +167,10 @@ def test_archive_hides_but_never_deletes(
     actions = db_session.scalars(
         select(AuditEvent.action).where(AuditEvent.entity == "subject")
     ).all()
-    assert actions == ["subject.create", "subject.archive", "subject.restore"]
+    # The changes, in order; the two listings in between are recorded as reads.
+    changes = [a for a in actions if a != "subject.list"]
+    assert changes == ["subject.create", "subject.archive", "subject.restore"]
+    assert actions.count("subject.list") == 2
 
 
 def test_unknown_subject_is_404(client: TestClient, therapist_headers: dict[str, str]) -> None:
