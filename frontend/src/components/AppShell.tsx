@@ -6,7 +6,7 @@ const ROLE_LABELS: Record<string, string> = { admin: 'Administrator', therapist:
 
 /**
  * Header (brand, navigation, signed-in user, sign out) around the signed-in pages.
- * Staff see the clinic's pages (Users and Audit only for an administrator); the person
+ * Staff see the clinic's pages (Users, Rigs and Audit only for an administrator); the person
  * training sees only their training view and their account.
  */
 export function AppShell() {
