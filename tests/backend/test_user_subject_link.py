@@ -64,7 +64,12 @@ def test_create_a_subject_user_linked_by_code(
     (event,) = [
         e for e in _audit(session_factory, "user.create") if e.entity_id == str(r.json()["id"])
     ]
-    assert event.detail == {"role": "subject", "subject": "PT-07"}
+    assert event.detail is not None
+    assert {k: event.detail[k] for k in ("email", "role", "subject")} == {
+        "email": "p@clinic.test",
+        "role": "subject",
+        "subject": "PT-07",
+    }
 
     listed = {u["email"]: u for u in client.get("/api/v1/users", headers=admin_headers).json()}
     assert listed["p@clinic.test"]["subject"]["code"] == "PT-07"

@@ -158,12 +158,13 @@ export function AuditPage() {
       <form className="audit-filters" onSubmit={submit} data-testid="audit-filters">
         <div className="field">
           <label htmlFor="audit-actor">User (email)</label>
-          <input id="audit-actor" data-testid="audit-actor" value={form.actor} onChange={set('actor')} maxLength={254} />
+          <input id="audit-actor" type="text" data-testid="audit-actor" value={form.actor} onChange={set('actor')} maxLength={254} />
         </div>
         <div className="field">
           <label htmlFor="audit-action">Action</label>
           <input
             id="audit-action"
+            type="text"
             data-testid="audit-action"
             list="audit-actions"
             value={form.action}
@@ -189,7 +190,7 @@ export function AuditPage() {
         </div>
         <div className="field">
           <label htmlFor="audit-entity-id">Record id</label>
-          <input id="audit-entity-id" data-testid="audit-entity-id" value={form.entityId} onChange={set('entityId')} maxLength={64} />
+          <input id="audit-entity-id" type="text" data-testid="audit-entity-id" value={form.entityId} onChange={set('entityId')} maxLength={64} />
         </div>
         <div className="field">
           <label htmlFor="audit-since">From</label>
