@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import re
 from datetime import UTC, datetime
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Response
+from pydantic import BeforeValidator
 
 from backend.api.deps import AdminUser, SessionDep
 from backend.api.params import OptionalIdQuery, PageQuery, PageSizeQuery
@@ -16,6 +18,20 @@ from backend.services import audit as audit_service
 
 router = APIRouter(tags=["audit"])
 _ERRORS: dict[int | str, dict[str, Any]] = {403: {"model": ErrorBody}, 422: {"model": ErrorBody}}
+
+
+_NUMBER = re.compile(r"\s*[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\s*")
+
+
+def _no_number(value: object) -> object:
+    # Pydantic reads a bare number as seconds since 1970; the schema says date-time.
+    if isinstance(value, str) and _NUMBER.fullmatch(value):
+        raise ValueError("must be a date and time (ISO 8601, e.g. 2026-06-01T09:00:00Z)")
+    return value
+
+
+#: A date and time as ISO 8601 text (a number is refused, not read as a Unix time).
+Instant = Annotated[datetime, BeforeValidator(_no_number)]
 
 
 class AuditQuery:
@@ -35,8 +51,8 @@ class AuditQuery:
             Text | None, Query(max_length=32, description="Record type: subject, session, …")
         ] = None,
         entity_id: Annotated[Text | None, Query(max_length=64, description="Record id")] = None,
-        since: Annotated[datetime | None, Query(description="From (inclusive), ISO 8601")] = None,
-        until: Annotated[datetime | None, Query(description="Until (exclusive), ISO 8601")] = None,
+        since: Annotated[Instant | None, Query(description="From (inclusive), ISO 8601")] = None,
+        until: Annotated[Instant | None, Query(description="Until (exclusive), ISO 8601")] = None,
     ) -> None:
         since, until = _utc("since", since), _utc("until", until)
         if since is not None and until is not None and until <= since:

@@ -525,6 +525,9 @@ def test_audit_api_filters_pages_and_is_for_admins_only(
         "/api/v1/audit", params={"since": "0001-01-01T00:00:00+05:00"}, headers=admin_headers
     )
     assert extreme.status_code == 422 and "since" in extreme.text
+    for number in ("0.5", "1700000000"):  # not read as a Unix time
+        refused = client.get("/api/v1/audit", params={"until": number}, headers=admin_headers)
+        assert refused.status_code == 422 and "until" in refused.text
 
     # Reading the trail is itself recorded.
     views = get(action="audit.view")
