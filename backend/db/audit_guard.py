@@ -4,7 +4,7 @@ SQLite: BEFORE UPDATE and BEFORE DELETE triggers that RAISE(ABORT). PostgreSQL: 
 row trigger BEFORE UPDATE OR DELETE and a statement trigger BEFORE TRUNCATE (which
 fires no row trigger), both raising. Inserts are the only write left.
 
-Migration 0010 creates the same triggers (migrations keep their own copy of the SQL:
+Migration 0011 creates the same triggers (migrations keep their own copy of the SQL:
 a migration must not change when this module does). :func:`install` attaches them to
 the table's ``after_create`` so a schema built with ``metadata.create_all`` (benchmarks,
 scratch databases) is guarded too.

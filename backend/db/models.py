@@ -168,7 +168,7 @@ class AuditEvent(Base):
 
     Written only through ``backend.services.audit.record``. The database refuses
     UPDATE and DELETE (and TRUNCATE on PostgreSQL) on this table with triggers
-    (migration 0010; ``backend.db.audit_guard`` for schemas made by create_all), and
+    (migration 0011; ``backend.db.audit_guard`` for schemas made by create_all), and
     each row's ``hash`` chains it to the previous row (``backend.services.audit_chain``).
     ``user_id`` has no foreign key on purpose: the actor's email and role are copied
     in, so the row keeps who it was whatever later happens to the account.

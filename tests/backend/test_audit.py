@@ -429,7 +429,7 @@ def test_concurrent_writers_on_postgresql_keep_one_chain(postgres_available: str
 
 def test_migration_chains_the_rows_that_were_there(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'old.db'}"
-    upgrade(url, "0009")  # the revision before the audit trail
+    upgrade(url, "0010")  # the revision before the audit trail
     engine = sa.create_engine(url)
     try:
         with engine.begin() as conn:

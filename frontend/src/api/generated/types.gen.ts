@@ -231,6 +231,89 @@ export type AssessmentOut = {
 };
 
 /**
+ * AuditEventOut
+ *
+ * One event: who (id, and their email and role at the time), what, which record,
+ * when, from where; ``detail`` holds before/after values of a change.
+ */
+export type AuditEventOut = {
+    /**
+     * Action
+     */
+    action: string;
+    /**
+     * Actor Email
+     */
+    actor_email: string | null;
+    /**
+     * Actor Role
+     */
+    actor_role: string | null;
+    /**
+     * Address
+     */
+    address: string | null;
+    /**
+     * At
+     */
+    at: string;
+    /**
+     * Detail
+     *
+     * What changed ({field: {from, to}}), or what was read or exported
+     */
+    detail: {
+        [key: string]: unknown;
+    } | null;
+    /**
+     * Entity
+     */
+    entity: string;
+    /**
+     * Entity Id
+     */
+    entity_id: string | null;
+    /**
+     * Hash
+     *
+     * SHA-256 chained to the previous event (audit verify)
+     */
+    hash: string;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * User Id
+     */
+    user_id: number | null;
+};
+
+/**
+ * AuditPage
+ *
+ * One page of events, newest first, with the total count.
+ */
+export type AuditPage = {
+    /**
+     * Items
+     */
+    items: Array<AuditEventOut>;
+    /**
+     * Page
+     */
+    page: number;
+    /**
+     * Page Size
+     */
+    page_size: number;
+    /**
+     * Total
+     */
+    total: number;
+};
+
+/**
  * AuthSession
  *
  * GET /auth/session: the signed-in user, or None when nobody is signed in.
@@ -2800,6 +2883,164 @@ export type WebsocketTicket = {
      * Ws Url
      */
     ws_url: string;
+};
+
+export type ListAuditApiV1AuditGetData = {
+    body?: never;
+    path?: never;
+    query?: {
+        /**
+         * Page
+         */
+        page?: number;
+        /**
+         * Page Size
+         */
+        page_size?: number;
+        /**
+         * User Id
+         *
+         * The acting user's id
+         */
+        user_id?: number | null;
+        /**
+         * Actor
+         *
+         * Part of the acting user's email
+         */
+        actor?: string | null;
+        /**
+         * Action
+         *
+         * An action, or a prefix: 'export' for export.*
+         */
+        action?: string | null;
+        /**
+         * Entity
+         *
+         * Record type: subject, session, …
+         */
+        entity?: string | null;
+        /**
+         * Entity Id
+         *
+         * Record id
+         */
+        entity_id?: string | null;
+        /**
+         * Since
+         *
+         * From (inclusive), ISO 8601
+         */
+        since?: string | null;
+        /**
+         * Until
+         *
+         * Until (exclusive), ISO 8601
+         */
+        until?: string | null;
+    };
+    url: '/api/v1/audit';
+};
+
+export type ListAuditApiV1AuditGetErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type ListAuditApiV1AuditGetError = ListAuditApiV1AuditGetErrors[keyof ListAuditApiV1AuditGetErrors];
+
+export type ListAuditApiV1AuditGetResponses = {
+    /**
+     * Successful Response
+     */
+    200: AuditPage;
+};
+
+export type ListAuditApiV1AuditGetResponse = ListAuditApiV1AuditGetResponses[keyof ListAuditApiV1AuditGetResponses];
+
+export type ExportAuditApiV1AuditCsvGetData = {
+    body?: never;
+    path?: never;
+    query?: {
+        /**
+         * User Id
+         *
+         * The acting user's id
+         */
+        user_id?: number | null;
+        /**
+         * Actor
+         *
+         * Part of the acting user's email
+         */
+        actor?: string | null;
+        /**
+         * Action
+         *
+         * An action, or a prefix: 'export' for export.*
+         */
+        action?: string | null;
+        /**
+         * Entity
+         *
+         * Record type: subject, session, …
+         */
+        entity?: string | null;
+        /**
+         * Entity Id
+         *
+         * Record id
+         */
+        entity_id?: string | null;
+        /**
+         * Since
+         *
+         * From (inclusive), ISO 8601
+         */
+        since?: string | null;
+        /**
+         * Until
+         *
+         * Until (exclusive), ISO 8601
+         */
+        until?: string | null;
+    };
+    url: '/api/v1/audit.csv';
+};
+
+export type ExportAuditApiV1AuditCsvGetErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Forbidden
+     */
+    403: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type ExportAuditApiV1AuditCsvGetError = ExportAuditApiV1AuditCsvGetErrors[keyof ExportAuditApiV1AuditCsvGetErrors];
+
+export type ExportAuditApiV1AuditCsvGetResponses = {
+    /**
+     * CSV table
+     */
+    200: unknown;
 };
 
 export type ChangePasswordApiV1AuthChangePasswordPostData = {

@@ -13,8 +13,8 @@ now, and they are chained in id order, before the triggers exist.
 A later migration that rebuilds this table on SQLite (batch_alter_table copies it into
 a new table) drops its triggers with the old table: it must create them again.
 
-Revision ID: 0010
-Revises: 0009
+Revision ID: 0011
+Revises: 0010
 Create Date: 2026-12-18 00:00:00
 """
 
@@ -25,8 +25,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0010"
-down_revision: str | None = "0009"
+revision: str = "0011"
+down_revision: str | None = "0010"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
