@@ -479,7 +479,7 @@ def test_audit_api_filters_pages_and_is_for_admins_only(
     clock: FakeClock,
 ) -> None:
     sid = client.post("/api/v1/subjects", json=SUBJECT, headers=therapist_headers).json()["id"]
-    clock.advance(3600)
+    clock.advance(20 * 60)  # within the sessions' idle timeout
     client.patch(
         f"/api/v1/subjects/{sid}", json={"rom_left_max_deg": 100}, headers=therapist_headers
     )
@@ -504,9 +504,9 @@ def test_audit_api_filters_pages_and_is_for_admins_only(
     assert get(action="subject")["total"] == 3  # a prefix matches its sub-actions
     assert get(user_id=therapist_id, entity="subject")["total"] == 3
     assert get(actor="THERAPIST@", action="subject")["total"] == 3
-    later = get(since="2026-06-01T09:30:00Z", entity="subject")
+    later = get(since="2026-06-01T09:10:00Z", entity="subject")
     assert [e["action"] for e in later["items"]] == ["subject.view", "subject.update"]
-    earlier = get(until="2026-06-01T09:30:00Z", entity="subject")
+    earlier = get(until="2026-06-01T09:10:00Z", entity="subject")
     assert [e["action"] for e in earlier["items"]] == ["subject.create"]
     page = get(page=2, page_size=1, entity="subject")
     assert page["total"] == 3 and [e["action"] for e in page["items"]] == ["subject.update"]
