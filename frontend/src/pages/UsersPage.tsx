@@ -323,7 +323,7 @@ function UserRow({
             onClick={onSignOut}
             disabled={self || !user.is_active}
             title={self ? 'Use "Sign out everywhere" on your account page' : undefined}
-            aria-label={`Sign ${user.email} out everywhere`}
+            aria-label={`Sign out ${user.email} everywhere`}
             data-testid="user-sign-out"
           >
             Sign out
