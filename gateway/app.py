@@ -85,6 +85,7 @@ from gateway.stream.messages import (
     StopCommand,
 )
 from gateway.stream.permissions import refusal
+from gateway.stream.limbslot import LimbSlot
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
@@ -138,6 +139,11 @@ class AppOptions:
     #: so streaming to browsers never holds the tick thread's GIL. False: in
     #: this process (tests that reach into the server's internals).
     stream_process: bool = True
+    #: With ``stream_process``: the websocket process validates ``limb_input`` and
+    #: writes it to shared memory the tick reads (gateway.stream.limbslot), so
+    #: driving the limb costs this process nothing. False: every input comes
+    #: here over the IPC socket (the old path; bench/bench_ws_limits.py compares).
+    limb_slot: bool = True
     #: How often engine events (faults, resets) are turned into messages.
     pump_period_s: float = 0.005
     housekeeping_period_s: float = 1.0
@@ -229,6 +235,9 @@ class _DriverSwitch:
     def set_input(self, **kw: Any) -> None:
         self.use_browser(True)
         self.interactive.set_input(**kw)
+
+    def attach_slot(self, slot: Any) -> None:
+        self.interactive.attach_slot(slot)
 
     def set_mode(self, mode: object, direction: object, pattern: object) -> None:
         self.interactive.set_mode(mode, direction, pattern)
@@ -413,18 +422,27 @@ class GatewayApp:
         server_cfg = opts.server
         if not server_cfg.origins:
             server_cfg = replace(server_cfg, origins=settings.allowed_origins)
-        server_type = StreamProcess if opts.stream_process else StreamServer
-        self.server: StreamProcess | StreamServer = server_type(
-            self.engine.ring,
-            self.engine.dt_s,
-            hello=self._hello,
-            state=self._state,
-            on_command=self._on_command,
-            on_last_client_gone=self._on_last_client_gone,
-            auth=AuthPolicy(settings.development, settings.ticket_key_pem(),
-                            settings.gateway_ws_url, opts.ticket_clock),
-            config=server_cfg,
-        )
+        auth = AuthPolicy(settings.development, settings.ticket_key_pem(),
+                          settings.gateway_ws_url, opts.ticket_clock)
+        self.limb_slot: LimbSlot | None = None
+        self.server: StreamProcess | StreamServer
+        if opts.stream_process:
+            if opts.limb_slot and self.interactive and isinstance(self.limb, _DriverSwitch):
+                # limb_input never reaches this process: see gateway.stream.limbslot.
+                self.limb_slot = LimbSlot.create()
+                self.limb.attach_slot(self.limb_slot)
+            self.server = StreamProcess(
+                self.engine.ring, self.engine.dt_s, hello=self._hello, state=self._state,
+                on_command=self._on_command, on_last_client_gone=self._on_last_client_gone,
+                auth=auth, config=server_cfg, limb_slot=self.limb_slot,
+                limb_context=self._limb_context,
+            )
+        else:
+            self.server = StreamServer(
+                self.engine.ring, self.engine.dt_s, hello=self._hello, state=self._state,
+                on_command=self._on_command, on_last_client_gone=self._on_last_client_gone,
+                auth=auth, config=server_cfg,
+            )
         self._outbox_status = OutboxStatus()
         self._rejected = RejectedSummary()
         self._loop_health = LoopHealth()
@@ -501,6 +519,9 @@ class GatewayApp:
         # engine.close(): joins the RT thread, writes the safe command
         # (relay open, bridge off) and finalizes the rig.
         await asyncio.to_thread(self.engine.close)
+        if self.limb_slot is not None:
+            self.limb_slot.close()
+            self.limb_slot = None
         if self.backend is not None:
             await self.backend.close()
         self.stopped.set()
@@ -558,6 +579,18 @@ class GatewayApp:
             outbox=self._outbox_status,
             loop=self._loop_health,
         )
+
+    def _limb_context(self) -> dict[str, Any]:
+        """What the websocket process needs to carry out ``limb_input`` itself
+        (authorization and the checks of :meth:`_limb_input`)."""
+        from gateway.rig.sim.subject import active_terminal
+
+        return {
+            "session": self._session.session_id if self._session is not None else None,
+            "interactive": self.interactive and self.limb is not None,
+            "active_side": active_terminal(self.direction or "left-to-right"),
+            "driver": self._driver(),
+        }
 
     def _driver(self) -> Literal["virtual", "browser"] | None:
         # The switch itself is the one truth (limb_input also hands it over).
@@ -947,6 +980,7 @@ class GatewayApp:
                             limits: SafetyLimits | None) -> None:
         session_id = assignment.session_id if assignment else None
         self._session = assignment
+        self.server.push_state()  # the websocket process authorizes limb_input by it
         if limits is not None:
             self._apply_limits(limits)
         if session_id is not None:

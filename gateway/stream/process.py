@@ -9,7 +9,12 @@ fan-out to 20 browsers hold the GIL the 1 kHz tick thread needs; its lateness
 p99 doubled with 20 viewers (issue 5). Here the gateway's share of streaming
 is one state snapshot per poll and a small frame per event or command.
 
-Commands still run *here*, on the gateway's event loop, through the same
+``limb_input`` does not come here (with a ``limb_slot``): the child checks
+and authorizes it from the ``limb`` context sent with every state frame
+(``limb_context``: running session, active side, driver) and writes it to
+shared memory that the tick reads (:mod:`gateway.stream.limbslot`); only the
+input that hands the limb to the browser, and one the child cannot decide,
+comes here as a command. Other commands run *here*, on the gateway's event loop, through the same
 handler as in-process (an e-stop costs one extra hop over a Unix socket, well
 under a millisecond). The child is watched: if it dies the gateway treats it
 as every viewer gone (the protocol pauses with the handles free, as for a
@@ -26,12 +31,14 @@ import os
 import socket
 import sys
 from collections.abc import Awaitable, Callable
+from collections import Counter
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from gateway.loop.ring import TickRing
 from gateway.stream.ipc import IpcError, encode_frame, read_frame
+from gateway.stream.limbslot import LimbSlot
 from gateway.stream.messages import (
     AuthMode,
     ClientMessage,
@@ -124,8 +131,14 @@ class StreamProcess:
         on_last_client_gone: Callable[[], None] | None = None,
         auth: AuthPolicy,
         config: ServerConfig | None = None,
+        limb_slot: LimbSlot | None = None,
+        limb_context: Callable[[], dict[str, Any]] | None = None,
     ) -> None:
         self.ring = ring
+        self.limb_slot = limb_slot
+        self._limb_context = limb_context
+        #: Commands this process handled, by type (the bench and tests count them).
+        self.commands: Counter[str] = Counter()
         self.dt_s = dt_s
         self.config = config or ServerConfig()
         self._hello = hello
@@ -241,13 +254,17 @@ class StreamProcess:
             p for p in (str(_PROJECT_ROOT), env.get("PYTHONPATH", "")) if p
         )
         level = logging.getLevelName(logging.getLogger().getEffectiveLevel())
+        args = ["--ipc-fd", str(theirs.fileno()), "--ring-fd", str(self.ring.fd),
+                "--ring-capacity", str(self.ring.capacity), "--log-level", str(level)]
+        fds = [theirs.fileno(), self.ring.fd]
+        slot = self.limb_slot
+        if slot is not None and slot.fd is not None:
+            args += ["--limb-fd", str(slot.fd)]
+            fds.append(slot.fd)
         try:
             proc = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "gateway.stream.worker",
-                "--ipc-fd", str(theirs.fileno()), "--ring-fd", str(self.ring.fd),
-                "--ring-capacity", str(self.ring.capacity), "--log-level", str(level),
-                pass_fds=(theirs.fileno(), self.ring.fd), env=env,
-                stdin=asyncio.subprocess.DEVNULL,
+                sys.executable, "-m", "gateway.stream.worker", *args,
+                pass_fds=tuple(fds), env=env, stdin=asyncio.subprocess.DEVNULL,
             )
         finally:
             theirs.close()
@@ -259,6 +276,7 @@ class StreamProcess:
             "host": self._host, "port": self._port, "dt_s": self.dt_s,
             "config": self.config.to_wire(), "auth": auth,
             "hello": encode_message(self._hello("none")),
+            "limb": self._limb(),
         }
         writer.write(encode_frame("init", head, encode_message(self._state()).encode()))
         return child
@@ -336,7 +354,10 @@ class StreamProcess:
             except Exception:  # pragma: no cover
                 log.exception("state snapshot failed")
                 continue
-            self._send("state", {"force": forced}, body)
+            self._send("state", {"force": forced, "limb": self._limb()}, body)
+
+    def _limb(self) -> dict[str, Any] | None:
+        return self._limb_context() if self._limb_context is not None else None
 
     # ------------------------------------------------------------- watching
     async def _watch(self, child: _Child) -> None:
@@ -443,6 +464,7 @@ class StreamProcess:
             # acts on it and must not trust a frame it did not check.
             msg = parse_client_message(body)
             message_type = msg.type
+            self.commands[msg.type] += 1
             client = RemoteClient(str(head.get("peer", "?")), AuthResult(
                 head.get("auth", "none"), head.get("user_id"), dict(head.get("claims") or {}),
                 head.get("expires_at")))

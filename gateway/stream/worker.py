@@ -14,14 +14,20 @@ goes to the gateway over the IPC socket (frames of :mod:`gateway.stream.ipc`):
 
 gateway → here
     ``init`` (config, hello, first state), ``state`` (every poll and on
-    every change; ``force`` = push now), ``broadcast`` (an encoded message
+    every change; ``force`` = push now; both carry ``limb``: the running
+    session id, whether the simulator is interactive, the active side and
+    the driver, for ``limb_input``), ``broadcast`` (an encoded message
     for every client), ``reply`` (to a ``command``), ``end_logins`` (close the
     connections whose ticket names one of these ``sids``: 4410), ``close``.
 here → gateway
     ``ready`` (the port it listens on) or ``fatal`` (could not listen),
     ``command`` (a validated client message, with who sent it; the client's
     next message waits for the reply, as in-process; ``ping`` is answered
-    here, from the ring's tick count), ``client`` (joined or
+    here, from the ring's tick count; ``limb_input`` is checked and
+    authorized here and written to the shared-memory limb slot the tick
+    reads, :mod:`gateway.stream.limbslot`, once the browser drives: only the
+    input that hands the limb over, or one this process cannot decide, goes
+    to the gateway), ``client`` (joined or
     left, with the server's counters), ``stats`` (every 0.5 s). The gateway
     knows the last client is gone when a ``client`` frame leaves none.
 
@@ -38,6 +44,7 @@ import contextlib
 import errno
 import itertools
 import logging
+import math
 import signal
 import socket
 import sys
@@ -47,16 +54,20 @@ from pydantic import BaseModel
 
 from gateway.loop.ring import TickRing
 from gateway.stream.ipc import IpcError, encode_frame, read_frame
+from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, LimbSlot
 from gateway.stream.messages import (
     AuthMode,
     ClientMessage,
     HelloMessage,
+    LimbInputCommand,
     PingCommand,
     PongMessage,
     ProtocolError,
+    SetDriverCommand,
     StateMessage,
     parse_server_message,
 )
+from gateway.stream.permissions import refusal
 from gateway.stream.server import AuthPolicy, ClientInfo, ClientSession, ServerConfig, StreamServer
 
 log = logging.getLogger("gateway.stream.worker")
@@ -70,8 +81,14 @@ SETTLE_ROWS = 1
 
 class Worker:
     def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
-                 ring: TickRing) -> None:
+                 ring: TickRing, limb_slot: LimbSlot | None = None) -> None:
         self.reader, self.writer, self.ring = reader, writer, ring
+        self.limb_slot = limb_slot
+        #: The gateway's ``limb`` context (see the module docstring); None: unknown.
+        self.limb: dict[str, Any] | None = None
+        #: limb_input carried out here / sent to the gateway (tests, bench).
+        self.limb_written = 0
+        self.limb_forwarded = 0
         self.server: StreamServer | None = None
         self.hello: HelloMessage | None = None
         self.state: StateMessage | None = None
@@ -91,6 +108,8 @@ class Worker:
             # GIL the tick thread needs, nothing (bench/bench_ws_limits.py).
             return PongMessage(id=msg.id, t=msg.t,
                                server_t=self.ring.count * self.server.dt_s)
+        if isinstance(msg, LimbInputCommand) and self._limb_input(client, msg):
+            return None
         cid = next(self._ids)
         fut: asyncio.Future[tuple[dict[str, Any], bytes]] = (
             asyncio.get_running_loop().create_future()
@@ -108,7 +127,45 @@ class Worker:
         if error is not None:
             raise ProtocolError(str(error.get("message")), error.get("field"),
                                 error.get("command"))
+        # The driver as the gateway now has it (its next state frame says the
+        # same): the inputs after a hand-over come through the slot at once.
+        if self.limb is not None:
+            if isinstance(msg, LimbInputCommand):
+                self.limb_forwarded += 1
+                self.limb["driver"] = "browser"
+            elif isinstance(msg, SetDriverCommand):
+                self.limb["driver"] = msg.driver
         return parse_server_message(body) if body else None
+
+    def _limb_input(self, client: ClientInfo, msg: LimbInputCommand) -> bool:
+        """Carry out ``limb_input`` here (True), or leave it to the gateway (False).
+
+        Here only when the gateway's own checks would pass on the context it
+        last sent (``_on_command`` / ``_limb_input``: the ticket's right — its
+        own session only, for a subject —, the interactive simulator, the
+        active side) and the browser already drives. Everything else goes to
+        the gateway, which decides and answers as it always has: the hand-over
+        to the browser (the driver switch is the gateway's), and every refusal
+        (so a context a moment old never refuses wrongly, and the words stay
+        the gateway's).
+        """
+        ctx, slot = self.limb, self.limb_slot
+        if ctx is None or slot is None:
+            return False
+        if not ctx.get("interactive") or ctx.get("driver") != "browser":
+            return False
+        if client.auth.mode == "token" and refusal(
+                client.auth.claims, "limb_input", ctx.get("session")) is not None:
+            return False
+        if msg.side is not None and msg.side != ctx.get("active_side"):
+            return False
+        if msg.position_deg is not None:
+            slot.write(KIND_POSITION, math.radians(msg.position_deg))
+        else:
+            assert msg.velocity_dps is not None
+            slot.write(KIND_VELOCITY, math.radians(msg.velocity_dps))
+        self.limb_written += 1
+        return True
 
     def _on_client(self, client: ClientSession, joined: bool) -> None:
         snap = client.snapshot()
@@ -138,6 +195,7 @@ class Worker:
 
     async def _start(self, head: dict[str, Any], body: bytes) -> None:
         self.hello = HelloMessage.model_validate_json(head["hello"])
+        self._take_limb(head)
         self.state = StateMessage.model_validate_json(body)
         auth = head["auth"]
         self.server = StreamServer(
@@ -163,6 +221,7 @@ class Worker:
         srv = self.server
         if op == "state":
             self.state = StateMessage.model_validate_json(body)
+            self._take_limb(head)
             if head.get("force") and srv is not None:
                 srv.push_state()
         elif op == "broadcast":
@@ -179,6 +238,10 @@ class Worker:
             self._done.set()
         else:
             raise IpcError(f"unknown op {op!r}")
+
+    def _take_limb(self, head: dict[str, Any]) -> None:
+        limb = head.get("limb")
+        self.limb = dict(limb) if isinstance(limb, dict) else None
 
     async def run(self) -> None:
         stats_task: asyncio.Task[None] | None = None
@@ -213,12 +276,13 @@ class Worker:
             self._on_frame(*frame)
 
 
-async def _main(ipc_fd: int, ring_fd: int, capacity: int) -> int:
+async def _main(ipc_fd: int, ring_fd: int, capacity: int, limb_fd: int | None = None) -> int:
     ring = TickRing.attach(ring_fd, capacity)
+    slot = LimbSlot.attach(limb_fd) if limb_fd is not None else None
     sock = socket.socket(fileno=ipc_fd)
     reader, writer = await asyncio.open_unix_connection(sock=sock, limit=1 << 20)
     try:
-        await Worker(reader, writer, ring).run()
+        await Worker(reader, writer, ring, slot).run()
     except IpcError as exc:
         log.error("bad frame from the gateway (%s): stopping", exc)
         return 1
@@ -230,13 +294,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--ipc-fd", type=int, required=True)
     p.add_argument("--ring-fd", type=int, required=True)
     p.add_argument("--ring-capacity", type=int, required=True)
+    p.add_argument("--limb-fd", type=int, default=None)
     p.add_argument("--log-level", default="INFO")
     args = p.parse_args(argv)
     logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s",
                         stream=sys.stderr)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the gateway shuts us down in order
-    return asyncio.run(_main(args.ipc_fd, args.ring_fd, args.ring_capacity))
+    return asyncio.run(_main(args.ipc_fd, args.ring_fd, args.ring_capacity, args.limb_fd))
 
 
 if __name__ == "__main__":

@@ -13,6 +13,9 @@ active-assisted, resisting in active-resisted, absent in unilateral.
 Thread safety without blocking the tick: every input is published as one
 immutable tuple by a single attribute assignment (atomic under the GIL); the
 real-time thread only reads that attribute and never takes the writers' lock.
+In the deployed gateway the browser's input arrives instead through a
+shared-memory slot (:mod:`gateway.stream.limbslot`) that the websocket process
+writes and :meth:`torques` reads once per tick; the newer of the two wins.
 Target angles are rate-limited so a mouse jump cannot demand an acceleration
 that trips the safety supervisor; a velocity input that is not refreshed within
 ``velocity_timeout_s`` of simulated time decays to zero (a lost key-up must not
@@ -26,6 +29,8 @@ import threading
 from collections.abc import Callable
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from gateway.stream.limbslot import LimbSlot
 
 from .subject import HandleState, LimbPair, SubjectConfig
 
@@ -98,7 +103,13 @@ class InteractiveLimb(LimbPair):
         self._target_w = 0.0
         self._seen_seq = 0
         self._seen_t = 0.0
+        self._cur: tuple[int, float] = (0, 0.0)  # the input in force (kind, value)
         self._last_t: float | None = None
+        # Inputs the websocket process writes to shared memory (deployed mode:
+        # gateway.stream.limbslot); None: only set_input.
+        self._slot: LimbSlot | None = None
+        self._slot_floor = 0  # slot inputs up to this count predate the last rebase
+        self._slot_seen = 0
 
     # --- asyncio side -------------------------------------------------------------
     def set_input(
@@ -123,6 +134,11 @@ class InteractiveLimb(LimbPair):
             self._seq += 1
             self._input = (self._seq, kind, value)
 
+    def attach_slot(self, slot: LimbSlot) -> None:
+        """Also read input from ``slot`` every tick (what is in it now is old)."""
+        self._slot_floor = slot.read_count()
+        self._slot = slot
+
     def set_mode(self, mode: object, direction: object, pattern: object) -> None:
         """Change mode/direction/pattern (validated now, applied at the next tick)."""
         probe = LimbPair(self.config)
@@ -140,6 +156,8 @@ class InteractiveLimb(LimbPair):
         with self._lock:
             self._seq += 1
             self._input = (self._seq, 0, 0.0)
+            if self._slot is not None:
+                self._slot_floor = self._slot.read_count()
         self._rebase_drive = drive_nm
         self._pending_rebase = True
 
@@ -190,6 +208,17 @@ class InteractiveLimb(LimbPair):
         if seq != self._seen_seq:
             self._seen_seq = seq
             self._seen_t = t_s
+            self._cur = (kind, value)
+        slot = self._slot
+        if slot is not None:
+            got = slot.read()  # never blocks; None: mid-write, read again next tick
+            if got is not None:
+                n = got[0]
+                if n != self._slot_seen and n > self._slot_floor:
+                    self._slot_seen = n
+                    self._seen_t = t_s
+                    self._cur = (got[1], got[2])
+        kind, value = self._cur
         # Desired target velocity from the input, then rate/acceleration limits.
         if kind == 1:
             # First-order approach to the pointer, then the same limits as keys.
