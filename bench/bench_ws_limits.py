@@ -188,7 +188,9 @@ async def _until(cond: Any, timeout_s: float = 30.0) -> None:
             await asyncio.sleep(0.02)
 
 
-async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any]:
+async def _run_gateway(
+    args: argparse.Namespace, limited: bool, limb_slot: bool = True
+) -> dict[str, Any]:
     from gateway.app import AppOptions, GatewayApp
     from gateway.loop.scheduler import LoopMode
     from gateway.settings import GatewaySettings
@@ -232,6 +234,7 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
             realtime=True,
             interactive=True,
             server=ServerConfig(limits=limits),
+            limb_slot=limb_slot,
         ),
     )
     carried = {"n": 0}
@@ -242,6 +245,10 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
         return await inner(client, msg)
 
     app.server._on_command = counting  # type: ignore[assignment]
+
+    def slot_count() -> int:
+        return app.limb_slot.read_count() if app.limb_slot is not None else 0
+
     await app.start()
     eng = app.engine
     stats = eng.stats
@@ -255,6 +262,7 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
             "cpu": 0.0,
             "sent": 0,
             "carried": 0,
+            "slot": 0,
             "closed_4429": 0,
             "connections": 0,
             "refused": 0,
@@ -278,17 +286,18 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
     try:
         await asyncio.sleep(args.warmup)
 
-        def begin() -> tuple[float, int, int, int, float]:
+        def begin() -> tuple[float, int, int, int, float, int]:
             return (
                 time.perf_counter(),
                 stats.ticks,
                 stats.overruns,
                 carried["n"],
                 time.thread_time(),
+                slot_count(),
             )
 
-        def end(mode: str, mark: tuple[float, int, int, int, float]) -> None:
-            t0, k0, o0, c0, cpu0 = mark
+        def end(mode: str, mark: tuple[float, int, int, int, float, int]) -> None:
+            t0, k0, o0, c0, cpu0, s0 = mark
             a = acc[mode]
             a["time"] += time.perf_counter() - t0
             a["cpu"] += time.thread_time() - cpu0
@@ -297,6 +306,7 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
             a["ticks"] += n
             a["overruns"] += stats.overruns - o0
             a["carried"] += carried["n"] - c0
+            a["slot"] += slot_count() - s0
 
         for _ in range(args.cycles):
             await _until(lambda: not app.server.clients)
@@ -355,7 +365,11 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
             out.update(
                 {
                     "flooder_sent_per_s": round(a["sent"] / a["time"], 1),
-                    "carried_out_per_s": round(a["carried"] / a["time"], 1),
+                    # Through the gateway process (commands) and through the
+                    # shared-memory limb slot (gateway.stream.limbslot).
+                    "carried_out_per_s": round((a["carried"] + a["slot"]) / a["time"], 1),
+                    "gateway_process_commands_per_s": round(a["carried"] / a["time"], 1),
+                    "limb_slot_writes_per_s": round(a["slot"] / a["time"], 1),
                     "flooder_connections": a["connections"],
                     "closed_4429": a["closed_4429"],
                 }
@@ -384,6 +398,7 @@ async def _run_gateway(args: argparse.Namespace, limited: bool) -> dict[str, Any
         "limb_input_spacing_s": limits.limb_input_spacing_s,
     }
     result["server"] = server_counters
+    result["limb_path"] = "slot" if limb_slot else "ipc"
     return result
 
 
@@ -397,10 +412,15 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
             "window_s": args.window,
             "message": "limb_input velocity_dps 0 (interactive simulator)",
         },
-        "limited": await _run_gateway(args, limited=True),
     }
+    if args.limb_path in ("slot", "both"):
+        out["limited"] = await _run_gateway(args, limited=True, limb_slot=True)
+    if args.limb_path in ("ipc", "both"):
+        key = "limited" if args.limb_path == "ipc" else "limited_ipc"
+        out[key] = await _run_gateway(args, limited=True, limb_slot=False)
     if not args.no_old:
-        out["unlimited_old_behaviour"] = await _run_gateway(args, limited=False)
+        # Before the limits, limb_input also went through the gateway process.
+        out["unlimited_old_behaviour"] = await _run_gateway(args, limited=False, limb_slot=False)
     lim = out["limited"]
     out["ok"] = all(lim[m].get("ok", True) for m in ("at_limit", "flood") if m in lim)
     return out
@@ -418,6 +438,13 @@ def main() -> None:
     )
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--viewers", type=int, default=20)
+    p.add_argument(
+        "--limb-path",
+        choices=("slot", "ipc", "both"),
+        default="slot",
+        help="how limb_input reaches the tick: the shared-memory slot (deployed), through "
+        "the gateway process over IPC (before), or both, one gateway after the other",
+    )
     p.add_argument(
         "--modes",
         default="viewers,at_limit,flood",

@@ -56,6 +56,7 @@ from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
 from gateway.session.sync import Assignment, BackendSync
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
+from gateway.stream.limbslot import LimbSlot
 from gateway.stream.messages import (
     AuthMode,
     ClientMessage,
@@ -85,7 +86,6 @@ from gateway.stream.messages import (
     StopCommand,
 )
 from gateway.stream.permissions import refusal
-from gateway.stream.limbslot import LimbSlot
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,

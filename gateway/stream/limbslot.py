@@ -51,8 +51,7 @@ READ_TRIES: Final = 3
 class LimbSlot:
     """A seqlocked slot over ``buf`` (any writable buffer of ≥ 32 bytes)."""
 
-    def __init__(self, buf: mmap.mmap | bytearray | memoryview, *,
-                 fd: int | None = None) -> None:
+    def __init__(self, buf: mmap.mmap | bytearray | memoryview, *, fd: int | None = None) -> None:
         if len(buf) < SLOT_BYTES:
             raise ValueError(f"limb slot buffer is {len(buf)} bytes (needs {SLOT_BYTES})")
         self.buf = buf

@@ -22,7 +22,7 @@ from gateway.app import GatewayApp
 from gateway.rig.sim.interactive import InteractiveLimb
 from gateway.stream import limbslot
 from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, SLOT_BYTES, LimbSlot
-from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started, until
+from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started
 
 
 # ------------------------------------------------------------------ the slot
@@ -175,8 +175,7 @@ async def _drive(tmp_path: Path, **kw: Any) -> GatewayApp:
     async def moved_to(target: float) -> None:
         for _ in range(10):  # as a pointer sends: several inputs per move
             await r.send({"type": "limb_input", "position_deg": target})
-        await r.wait_for(lambda m: m["type"] == "samples"
-                         and abs(m["theta_1"][-1] - target) < 3.0)
+        await r.wait_for(lambda m: m["type"] == "samples" and abs(m["theta_1"][-1] - target) < 3.0)
 
     try:
         await moved_to(20.0)
