@@ -41,6 +41,23 @@ the gateway's event loop at 26 % CPU). The ≤ 1.2 goal is met for a flood, not
 for a client at the limit: 50 ``limb_input`` a second through the gateway
 process (the browser's own rate) cost the tick that much.
 
+``--limb-path`` picks how ``limb_input`` reaches the tick: ``slot`` (deployed:
+the websocket process writes it to shared memory, gateway/stream/limbslot.py),
+``ipc`` (through the gateway process, as before), ``both`` (one gateway after
+the other; the IPC run is ``limited_ipc``). ``carried_out_per_s`` counts both
+ways; ``gateway_process_commands_per_s`` and ``limb_slot_writes_per_s`` split it.
+
+Figures of 2026-12-18 01:10–01:17 UTC with ``--limb-path both --no-old``
+(p99 ratio loaded/bare; machine shared with other test runs):
+4 cycles × 3 s: slot: bare p99 68 µs, viewers 1.24, ``at_limit`` 1.07 (mean
+1.01; 52 a second carried out, 0 through the gateway process), ``flood`` 1.36;
+ipc: bare p99 104 µs, viewers 1.19, ``at_limit`` 1.94, ``flood`` 0.97.
+6 cycles × 4 s: slot: bare 73 µs, viewers 1.33, ``at_limit`` 1.28 (mean
+1.43), ``flood`` 1.22; ipc: bare 86 µs, viewers 1.19, ``at_limit`` 2.68 (mean
+2.45), ``flood`` 1.19. Through the slot a client at its limit costs the tick
+no more than the viewers alone (the rest is this VM's noise); the gateway's
+event loop stays at its bare ≈ 18 ms of CPU a second (32–42 through IPC).
+
 The client process competes for the same 2 shared cores: read ratios, not
 absolute figures.
 """
