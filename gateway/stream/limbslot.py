@@ -10,12 +10,12 @@ validates and authorizes the input and writes it here; the interactive limb
 ``unpack_from`` and two sequence reads, no lock, no system call, never
 blocking.
 
-Layout (32 bytes, little-endian, offsets in bytes)::
+Layout (32 bytes, four aligned 8-byte cells, native byte order — the two
+processes are on one machine)::
 
     0   u64  seq     seqlock: odd while a write is in progress, even when stable
     8   u64  count   number of inputs written so far (0: none yet)
-    16  u32  kind    1 = position (rad), 2 = velocity (rad/s)
-    20  u32  (zero)
+    16  u64  kind    1 = position (rad), 2 = velocity (rad/s)
     24  f64  value   the angle (rad) or the angular velocity (rad/s)
 
 One writer (the websocket process's event loop) and one reader (the tick
@@ -23,10 +23,15 @@ thread). The writer makes ``seq`` odd, writes the payload, makes ``seq``
 even again; the reader reads ``seq``, the payload, ``seq`` again, and takes
 the payload only when both reads are equal and even (else the writer was
 inside a write: it retries a few times and otherwise keeps what it had —
-the next tick reads again). x86-64 and ARM64 both keep aligned 8-byte stores
-whole; CPython offers no memory fences, so on a weakly ordered CPU a torn
-payload could in principle pass once (a tick's worth of one stale field of a
-validated input, never an unvalidated one).
+the next tick reads again). Every cell is read and written through a
+``memoryview`` cast to ``Q``/``d``: one aligned 8-byte load or store each,
+which x86-64 and ARM64 keep whole. Not ``struct.pack_into``: it clears the
+field and then writes it byte by byte, so a reader could see ``seq`` pass
+through 0 (even) in the middle of a write — a torn read the test in
+tests/gateway/test_limb_slot.py caught. CPython offers no memory fences; x86
+keeps stores in order and loads in order, so the seqlock holds there; on a
+weakly ordered CPU a torn payload could in principle pass once (a tick's
+worth of a mix of two validated inputs, never an unvalidated one).
 """
 
 from __future__ import annotations
@@ -34,14 +39,11 @@ from __future__ import annotations
 import math
 import mmap
 import os
-import struct
-from typing import Final
+from typing import Any, Final
 
 __all__ = ["KIND_POSITION", "KIND_VELOCITY", "SLOT_BYTES", "LimbSlot"]
 
-_SEQ: Final = struct.Struct("<Q")
-_PAYLOAD: Final = struct.Struct("<QIId")  # count, kind, pad, value (offset 8)
-SLOT_BYTES: Final = _SEQ.size + _PAYLOAD.size  # 32
+SLOT_BYTES: Final = 32
 KIND_POSITION: Final = 1
 KIND_VELOCITY: Final = 2
 #: Reads the tick tries before keeping the input it had (never a wait).
@@ -51,11 +53,14 @@ READ_TRIES: Final = 3
 class LimbSlot:
     """A seqlocked slot over ``buf`` (any writable buffer of ≥ 32 bytes)."""
 
-    def __init__(self, buf: mmap.mmap | bytearray | memoryview, *, fd: int | None = None) -> None:
+    def __init__(self, buf: mmap.mmap | bytearray, *, fd: int | None = None) -> None:
         if len(buf) < SLOT_BYTES:
             raise ValueError(f"limb slot buffer is {len(buf)} bytes (needs {SLOT_BYTES})")
         self.buf = buf
         self.fd = fd
+        self._mv = memoryview(buf)[:SLOT_BYTES]
+        self._q: Any = self._mv.cast("Q")  # seq, count, kind, (value's bits)
+        self._d: Any = self._mv.cast("d")  # [3] = value
         self._count = 0  # writer side: inputs written by this writer
 
     # ------------------------------------------------------------ shared memory
@@ -74,6 +79,8 @@ class LimbSlot:
         return slot
 
     def close(self) -> None:
+        for view in (self._q, self._d, self._mv):
+            view.release()
         if isinstance(self.buf, mmap.mmap):
             self.buf.close()
         if self.fd is not None:
@@ -87,27 +94,29 @@ class LimbSlot:
             raise ValueError(f"limb slot kind must be 1 or 2, got {kind}")
         if not math.isfinite(value):
             raise ValueError("limb slot value must be finite")
-        buf = self.buf
-        seq = _SEQ.unpack_from(buf, 0)[0]
+        q = self._q
+        seq = q[0]
         if seq & 1:  # a writer died mid-write: finish its odd phase
             seq += 1
-        _SEQ.pack_into(buf, 0, seq + 1)
+        q[0] = seq + 1
         self._count += 1
-        _PAYLOAD.pack_into(buf, 8, self._count, kind, 0, float(value))
-        _SEQ.pack_into(buf, 0, seq + 2)
+        q[1] = self._count
+        q[2] = kind
+        self._d[3] = float(value)
+        q[0] = seq + 2
         return self._count
 
     # ------------------------------------------------------------------- reader
     def read(self) -> tuple[int, int, float] | None:
         """(count, kind, value) of the newest input; None when every try met a
         write in progress (the caller keeps what it had). Never blocks."""
-        buf = self.buf
+        q, d = self._q, self._d
         for _ in range(READ_TRIES):
-            s1 = _SEQ.unpack_from(buf, 0)[0]
+            s1 = q[0]
             if s1 & 1:
                 continue
-            count, kind, _pad, value = _PAYLOAD.unpack_from(buf, 8)
-            if _SEQ.unpack_from(buf, 0)[0] == s1:
+            count, kind, value = q[1], q[2], d[3]
+            if q[0] == s1:
                 return count, kind, value
         return None
 

@@ -20,7 +20,6 @@ import pytest
 
 from gateway.app import GatewayApp
 from gateway.rig.sim.interactive import InteractiveLimb
-from gateway.stream import limbslot
 from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, SLOT_BYTES, LimbSlot
 from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started
 
@@ -33,7 +32,7 @@ def test_an_empty_slot_reads_count_zero_and_the_newest_input_wins() -> None:
     assert slot.write(KIND_POSITION, 0.25) == 2
     assert slot.write(KIND_VELOCITY, -0.125) == 3
     assert slot.read() == (3, KIND_VELOCITY, -0.125)
-    assert struct.unpack_from("<Q", slot.buf, 0)[0] == 6  # even: stable
+    assert struct.unpack_from("=Q", slot.buf, 0)[0] == 6  # even: stable
 
 
 def test_a_write_in_progress_is_never_read() -> None:
@@ -41,39 +40,37 @@ def test_a_write_in_progress_is_never_read() -> None:
     slot = LimbSlot(buf)
     slot.write(KIND_POSITION, 1.0)
     # A writer stopped half-way: seq odd, payload half new.
-    struct.pack_into("<Q", buf, 0, 3)
-    struct.pack_into("<Q", buf, 8, 2)
+    struct.pack_into("=Q", buf, 0, 3)
+    struct.pack_into("=Q", buf, 8, 2)
     assert slot.read() is None  # not (2, 1, 1.0): the caller keeps what it had
     # Finished: the new input, whole.
-    struct.pack_into("<QIId", buf, 8, 2, KIND_VELOCITY, 0, 2.0)
-    struct.pack_into("<Q", buf, 0, 4)
+    struct.pack_into("=QQd", buf, 8, 2, KIND_VELOCITY, 2.0)
+    struct.pack_into("=Q", buf, 0, 4)
     assert slot.read() == (2, KIND_VELOCITY, 2.0)
 
 
-def test_a_write_between_the_two_sequence_reads_makes_the_reader_retry(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
+def test_a_write_between_the_two_sequence_reads_makes_the_reader_retry() -> None:
     buf = bytearray(SLOT_BYTES)
     slot = LimbSlot(buf)
     writer = LimbSlot(buf)
     slot.write(KIND_POSITION, 1.0)
     writer._count = 1
-    real = limbslot._PAYLOAD
-    calls = {"n": 0}
+    cells = slot._q
+    reads = {"n": 0}
 
-    class PayloadThenWrite:
+    class WriteAfterPayload:
         """The payload read, then the other side writes before the second seq read."""
 
-        def unpack_from(self, b: Any, offset: int) -> tuple[Any, ...]:
-            got = real.unpack_from(b, offset)
-            calls["n"] += 1
-            if calls["n"] == 1:
-                monkeypatch.setattr(limbslot, "_PAYLOAD", real)
+        def __getitem__(self, i: int) -> int:
+            got = int(cells[i])
+            reads["n"] += 1
+            if i == 2 and reads["n"] == 3:
                 writer.write(KIND_VELOCITY, 7.0)
             return got
 
-    monkeypatch.setattr(limbslot, "_PAYLOAD", PayloadThenWrite())
-    assert slot.read() == (2, KIND_VELOCITY, 7.0)  # never (1, POSITION, 1.0) torn with seq 4
+    slot._q = WriteAfterPayload()
+    assert slot.read() == (2, KIND_VELOCITY, 7.0)  # never (1, POSITION, 1.0) with seq 4
+    assert reads["n"] > 4  # it did retry
 
 
 def test_bad_writes_are_refused() -> None:
