@@ -54,7 +54,10 @@ Figures of 2026-12-18 01:10–01:17 UTC with ``--limb-path both --no-old``
 ipc: bare p99 104 µs, viewers 1.19, ``at_limit`` 1.94, ``flood`` 0.97.
 6 cycles × 4 s: slot: bare 73 µs, viewers 1.33, ``at_limit`` 1.28 (mean
 1.43), ``flood`` 1.22; ipc: bare 86 µs, viewers 1.19, ``at_limit`` 2.68 (mean
-2.45), ``flood`` 1.19. Through the slot a client at its limit costs the tick
+2.45), ``flood`` 1.19. Again 4 × 3 s (memoryview slot, 01:25): slot: bare
+101 µs, viewers 1.33, ``at_limit`` 1.27 (mean 1.06), ``flood`` 1.10; ipc:
+bare 84 µs, viewers 1.28, ``at_limit`` 2.31 (mean 1.28), ``flood`` 0.86.
+Through the slot a client at its limit costs the tick
 no more than the viewers alone (the rest is this VM's noise); the gateway's
 event loop stays at its bare ≈ 18 ms of CPU a second (32–42 through IPC).
 
