@@ -21,7 +21,7 @@ from backend.api.deps import (
 from backend.auth.tokens import token_digest
 from backend.db.repositories.users import AuthSessionRepository
 from backend.errors import Unauthorized
-from backend.schemas.common import ErrorBody
+from backend.schemas.common import ErrorBody, StrictModel
 from backend.services.users import training_context
 
 router = APIRouter(tags=["config"])
@@ -97,7 +97,7 @@ def websocket_ticket(
 MAX_CHECKED_LOGINS = 1000
 
 
-class LoginCheck(BaseModel):
+class LoginCheck(StrictModel):
     sids: list[Annotated[str, Field(max_length=20)]] = Field(
         max_length=MAX_CHECKED_LOGINS,
         description="The `sid` claims of the tickets of the gateway's open websockets.",
