@@ -142,7 +142,10 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         assert kept.status == "aborted" and kept.fault_reason == "gateway stopped during the task"
         assert kept.sample_count > 0
         assert not (workdir / "outbox" / "reports" / "active.json").exists()
-        assert not list((workdir / "outbox" / "reports").glob("report-*.json"))
+        # the gateway drops the report after the backend's 2xx, which can come after
+        # the row above is visible: wait for it rather than read once
+        wait_for("the uploaded report to leave the outbox", lambda: not list(
+            (workdir / "outbox" / "reports").glob("report-*.json")))
         assert not list((workdir / "outbox" / "rejected").glob("*.parquet"))
         log = gw.log()
         assert "reporting it interrupted" in log and "recovered task" in log
