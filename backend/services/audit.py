@@ -37,6 +37,7 @@ from backend.db.models import AuditEvent, User
 from backend.db.session import READ_ONLY_FACTORY_INFO, is_read_only
 from backend.services.audit_chain import (
     GENESIS,
+    HASHED_FIELDS,
     Anchor,
     VerifyResult,
     jsonable,
@@ -209,20 +210,8 @@ def search(
     return list(rows), int(total)
 
 
-CSV_COLUMNS = (
-    "id",
-    "at",
-    "user_id",
-    "actor_email",
-    "actor_role",
-    "address",
-    "action",
-    "entity",
-    "entity_id",
-    "detail",
-    "prev_hash",
-    "hash",
-)
+#: The export: every hashed field, then the row's own hash (so a reader can re-check it).
+CSV_COLUMNS = (*HASHED_FIELDS, "hash")
 
 
 def export_csv(session: Session, filters: AuditFilters) -> str:
