@@ -61,6 +61,15 @@ Through the slot a client at its limit costs the tick
 no more than the viewers alone (the rest is this VM's noise); the gateway's
 event loop stays at its bare ≈ 18 ms of CPU a second (32–42 through IPC).
 
+Figures of 2026-12-18 03:25–03:30 UTC on a quiet machine (nothing else
+running), ``--limb-path slot --no-old --cycles 6 --window 3``, three runs
+(p99 ratio loaded/bare): bare p99 132 / 139 / 115 µs; viewers 1.15 / 0.96 /
+1.08; ``at_limit`` 0.97 / 1.03 / 1.01 (53 ``limb_input`` a second carried
+out through the slot, 0 through the gateway process, overruns ≤ 0.011 %);
+``flood`` 0.85 / 0.84 / 1.14 (each flooder closed 4429). The goal ≤ 1.2 holds
+in every run for both loaded conditions; the earlier 1.27–1.36 were measured
+while test runs shared the cores.
+
 The client process competes for the same 2 shared cores: read ratios, not
 absolute figures.
 """
