@@ -15,6 +15,7 @@ from fastapi import APIRouter, FastAPI, Request, Response
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.openapi.utils import get_openapi
 from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.routing import APIRoute
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
@@ -143,6 +144,9 @@ def create_app(
         docs_url=DOCS_URL if open_docs else None,
         redoc_url=REDOC_URL if open_docs else None,
         lifespan=lifespan,
+        # operationId = the route function's name (login, list_subjects, ...): the generated
+        # TypeScript client gets short names; unique_operation_ids() in tests keeps them unique.
+        generate_unique_id_function=_operation_id,
     )
     app.state.settings = settings
     app.state.engine = engine
@@ -320,6 +324,11 @@ def _document_shared_errors(operation: dict[str, Any]) -> None:
             responses[status_code] = {"description": description, **_ERROR_REF}
         else:
             current["content"] = _ERROR_REF["content"]
+
+
+def _operation_id(route: APIRoute) -> str:
+    """The OpenAPI operationId of a route: its function's name, which is unique per app."""
+    return route.name
 
 
 def _mount_private_docs(app: FastAPI) -> None:

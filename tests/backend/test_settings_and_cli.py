@@ -154,3 +154,17 @@ def test_committed_openapi_schema_matches_the_app() -> None:
     live = create_app(Settings(database_url="sqlite://"), bootstrap_admin=False).openapi()
     committed = json.loads((ROOT / "frontend" / "openapi.json").read_text())
     assert committed == json.loads(json.dumps(live)), "run `make openapi` and commit the result"
+
+
+def test_operation_ids_are_the_route_functions_names_and_unique() -> None:
+    """The generated TypeScript client names each call after its operationId: short and
+    unique (login, list_subjects), not FastAPI's default login_api_v1_auth_login_post."""
+    from backend.api import auth
+    from backend.app import create_app
+
+    app = create_app(Settings(database_url="sqlite://"), bootstrap_admin=False)
+    schema = app.openapi()
+    operation_ids = [op["operationId"] for item in schema["paths"].values() for op in item.values()]
+    assert len(operation_ids) == len(set(operation_ids))
+    assert schema["paths"]["/api/v1/auth/login"]["post"]["operationId"] == auth.login.__name__
+    assert not any("api_v1" in oid for oid in operation_ids)

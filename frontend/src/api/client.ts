@@ -13,24 +13,24 @@ import type { Me, SubjectOut } from './generated/types.gen';
 
 export { client };
 
-// Short names for the generated operations. The generated names follow the
-// backend's operationIds (FastAPI's defaults: <function>_<path>_<method>); if
-// those change, `npm run generate` and fix only these lines.
+// The generated operations are named after the backend's route functions
+// (operationId = function name, backend/app.py _operation_id); the few renamed
+// here read better at the call site (readMe rather than me).
 export {
-  loginApiV1AuthLoginPost as login,
-  logoutApiV1AuthLogoutPost as logout,
-  logoutAllApiV1AuthLogoutAllPost as logoutAll,
-  meApiV1MeGet as readMe,
-  authSessionApiV1AuthSessionGet as readSession,
-  healthApiV1HealthGet as health,
-  listSubjectsApiV1SubjectsGet as listSubjects,
-  createSubjectApiV1SubjectsPost as createSubject,
-  getSubjectApiV1SubjectsSubjectIdGet as getSubject,
-  updateSubjectApiV1SubjectsSubjectIdPatch as updateSubject,
-  archiveSubjectApiV1SubjectsSubjectIdArchivePost as archiveSubject,
-  restoreSubjectApiV1SubjectsSubjectIdRestorePost as restoreSubject,
-  listUsersApiV1UsersGet as listUsers,
-  createUserApiV1UsersPost as createUser,
+  login,
+  logout,
+  logoutAll,
+  me as readMe,
+  authSession as readSession,
+  health,
+  listSubjects,
+  createSubject,
+  getSubject,
+  updateSubject,
+  archiveSubject,
+  restoreSubject,
+  listUsers,
+  createUser,
 } from './generated/sdk.gen';
 
 export type {
@@ -138,15 +138,15 @@ export async function call<T>(pending: Promise<SdkResult<T>>): Promise<Result<T>
 
 // Dashboards, session report, cohorts and clinical assessments (issue 8).
 export {
-  subjectProgressApiV1SubjectsSubjectIdProgressGet as getSubjectProgress,
-  sessionReportApiV1SessionsSessionIdReportGet as getSessionReport,
-  getTaskSamplesApiV1TasksTaskIdSamplesGet as getTaskSamples,
-  cohortGroupsApiV1CohortsGroupsGet as getCohortGroups,
-  cohortCompareApiV1CohortsCompareGet as compareCohorts,
-  cohortCompareCsvApiV1CohortsCompareCsvGet as compareCohortsCsv,
-  listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet as listAssessments,
-  createAssessmentApiV1SubjectsSubjectIdAssessmentsPost as createAssessment,
-  deleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDelete as deleteAssessment,
+  subjectProgress as getSubjectProgress,
+  sessionReport as getSessionReport,
+  getTaskSamples,
+  cohortGroups as getCohortGroups,
+  cohortCompare as compareCohorts,
+  cohortCompareCsv as compareCohortsCsv,
+  listAssessments,
+  createAssessment,
+  deleteAssessment,
 } from './generated/sdk.gen';
 export type {
   AssessmentCreate,

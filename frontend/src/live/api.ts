@@ -4,14 +4,14 @@
  * parallel work on that file does not collide; fold them in later if wanted.
  */
 export {
-  abortSessionApiV1SessionsSessionIdAbortPost as abortSession,
-  clientConfigApiV1ConfigGet as readClientConfig,
-  createSessionApiV1SessionsPost as createSession,
-  getSessionApiV1SessionsSessionIdGet as getSession,
-  listRejectedUploadsApiV1RigsRigIdRejectedGet as listRejectedUploads,
-  listRigsApiV1RigsGet as listRigs,
-  listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet as listSubjectSessions,
-  websocketTicketApiV1GatewayTicketsPost as createWsTicket,
+  abortSession,
+  clientConfig as readClientConfig,
+  createSession,
+  getSession,
+  listRejectedUploads,
+  listRigs,
+  listSubjectSessions,
+  websocketTicket as createWsTicket,
 } from '../api/generated/sdk.gen';
 export type {
   ClientConfig,
@@ -22,7 +22,7 @@ export type {
 } from '../api/generated/types.gen';
 
 import { call } from '../api/client';
-import { clientConfigApiV1ConfigGet, websocketTicketApiV1GatewayTicketsPost } from '../api/generated/sdk.gen';
+import { clientConfig, websocketTicket } from '../api/generated/sdk.gen';
 
 /** Append a ticket to a websocket URL. */
 export function withTicket(url: string, ticket: string): string {
@@ -44,17 +44,17 @@ export interface GatewayTarget {
  * not be able to point the stop button at another rig.
  */
 export async function resolveGatewayUrl(): Promise<GatewayTarget> {
-  const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
+  const ticket = await call(websocketTicket());
   if (ticket.ok && ticket.data.ws_url) {
     return { url: withTicket(ticket.data.ws_url, ticket.data.ticket), expiresInS: ticket.data.expires_in_s };
   }
-  const config = await call(clientConfigApiV1ConfigGet());
+  const config = await call(clientConfig());
   if (config.ok) return { url: config.data.gateway_ws_url };
   throw new Error(config.error.message);
 }
 
 /** A fresh ticket for the open connection (`renew`), or null when none is issued. */
 export async function renewTicket(): Promise<{ ticket: string; expiresInS: number } | null> {
-  const ticket = await call(websocketTicketApiV1GatewayTicketsPost());
+  const ticket = await call(websocketTicket());
   return ticket.ok ? { ticket: ticket.data.ticket, expiresInS: ticket.data.expires_in_s } : null;
 }

@@ -2,7 +2,7 @@ import { useState, type FormEvent } from 'react';
 import { Link, useLocation } from 'react-router';
 
 import { call, logoutAll, type ApiError } from '../api/client';
-import { changePasswordApiV1AuthChangePasswordPost as changePassword } from '../api/generated/sdk.gen';
+import { changePassword } from '../api/generated/sdk.gen';
 import { landingFor, SIGNED_OUT_EVERYWHERE_NOTICE, useAuth, useUser } from '../auth';
 import { ConfirmDialog } from '../components/ConfirmDialog';
 import './account.css';

@@ -1,7 +1,7 @@
 import { useCallback, useEffect, useState, type FormEvent } from 'react';
 
 import { call } from '../api/client';
-import { listAuditApiV1AuditGet as listAudit } from '../api/generated/sdk.gen';
+import { listAudit } from '../api/generated/sdk.gen';
 import type { AuditEventOut, AuditPage as AuditPageData } from '../api/generated/types.gen';
 import { DownloadError, downloadFile } from '../components/download';
 import { userErrorText } from './UsersPage';

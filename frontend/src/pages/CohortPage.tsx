@@ -2,7 +2,7 @@ import { useEffect, useState } from 'react';
 import { Link, useSearchParams } from 'react-router';
 
 import { call, compareCohorts, compareCohortsCsv, getCohortGroups, listSubjects, type CohortComparison } from '../api/client';
-import type { CohortCompareApiV1CohortsCompareGetData } from '../api/generated/types.gen';
+import type { CohortCompareData } from '../api/generated/types.gen';
 import { DistributionChart } from '../components/charts/DistributionChart';
 import { fmt, fmtP, fmtSigned } from '../components/charts/format';
 import '../components/charts/charts.css';
@@ -25,7 +25,7 @@ const FILTER_VALUES: Record<string, string[]> = {
   direction: ['left-to-right', 'right-to-left'],
   pattern: ['bimanual', 'unilateral'],
 };
-type CompareQuery = NonNullable<CohortCompareApiV1CohortsCompareGetData['query']>;
+type CompareQuery = NonNullable<CohortCompareData['query']>;
 type Metric = 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
 type GroupName = 'a' | 'b';
 

@@ -2,13 +2,13 @@ import { useCallback, useEffect, useState, type FormEvent } from 'react';
 
 import { call } from '../api/client';
 import {
-  assignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPut as assignRigSubject,
-  listRigSubjectsApiV1RigsRigIdSubjectsGet as listRigSubjects,
-  listRigTokensApiV1RigsTokensGet as listRigTokens,
-  listSubjectsApiV1SubjectsGet as listSubjects,
-  revokeRigTokenApiV1RigsRigIdTokenRevokePost as revokeRigToken,
-  rotateRigTokenApiV1RigsRigIdTokenRotatePost as rotateRigToken,
-  unassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDelete as unassignRigSubject,
+  assignRigSubject,
+  listRigSubjects,
+  listRigTokens,
+  listSubjects,
+  revokeRigToken,
+  rotateRigToken,
+  unassignRigSubject,
 } from '../api/generated/sdk.gen';
 import type { RigSubjectOut, RigTokenOut } from '../api/generated/types.gen';
 import { ConfirmDialog } from '../components/ConfirmDialog';

@@ -2,7 +2,7 @@ import { useEffect, useMemo, useState, type ReactNode } from 'react';
 import { Link, useParams, useSearchParams } from 'react-router';
 
 import { call, getSubject, getSubjectProgress, type MetricInfo, type Subject, type SubjectProgress } from '../api/client';
-import { listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet as listSubjectSessions } from '../api/generated/sdk.gen';
+import { listSubjectSessions } from '../api/generated/sdk.gen';
 import type { SessionOut } from '../api/generated/types.gen';
 import { fmt, fmtDate, fmtDateTime, fmtSigned } from '../components/charts/format';
 import { metricTerm } from '../components/charts/metricLabel';

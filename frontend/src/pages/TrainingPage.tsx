@@ -2,7 +2,7 @@ import { useCallback, useEffect, useMemo, useRef, useState } from 'react';
 import { Link } from 'react-router';
 
 import { call } from '../api/client';
-import { myTrainingApiV1MeTrainingGet as readMyTraining } from '../api/generated/sdk.gen';
+import { myTraining as readMyTraining } from '../api/generated/sdk.gen';
 import { useOptionalAuth, useOptionalUser } from '../auth';
 import { CalmStopNotice, FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';

@@ -2,11 +2,11 @@ import { useCallback, useEffect, useState, type FormEvent } from 'react';
 
 import { call, type ApiError } from '../api/client';
 import {
-  createUserApiV1UsersPost as createUser,
-  listUsersApiV1UsersGet as listUsers,
-  resetPasswordApiV1UsersUserIdResetPasswordPost as resetPassword,
-  signOutUserApiV1UsersUserIdSignOutPost as signOutUser,
-  updateUserApiV1UsersUserIdPatch as updateUser,
+  createUser,
+  listUsers,
+  resetPassword,
+  signOutUser,
+  updateUser,
 } from '../api/generated/sdk.gen';
 import type { UserOut, UserUpdate } from '../api/generated/types.gen';
 import { useUser } from '../auth';

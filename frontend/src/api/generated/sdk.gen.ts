@@ -2,7 +2,7 @@
 
 import type { Client, Options as Options2, TDataShape } from './client';
 import { client } from './client.gen';
-import type { AbortSessionApiV1SessionsSessionIdAbortPostData, AbortSessionApiV1SessionsSessionIdAbortPostErrors, AbortSessionApiV1SessionsSessionIdAbortPostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutData, AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors, AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses, AuthSessionApiV1AuthSessionGetData, AuthSessionApiV1AuthSessionGetErrors, AuthSessionApiV1AuthSessionGetResponses, ChangePasswordApiV1AuthChangePasswordPostData, ChangePasswordApiV1AuthChangePasswordPostErrors, ChangePasswordApiV1AuthChangePasswordPostResponses, CheckTicketLoginsApiV1RigTicketsCheckPostData, CheckTicketLoginsApiV1RigTicketsCheckPostErrors, CheckTicketLoginsApiV1RigTicketsCheckPostResponses, ClientConfigApiV1ConfigGetData, ClientConfigApiV1ConfigGetErrors, ClientConfigApiV1ConfigGetResponses, CohortCompareApiV1CohortsCompareGetData, CohortCompareApiV1CohortsCompareGetErrors, CohortCompareApiV1CohortsCompareGetResponses, CohortCompareCsvApiV1CohortsCompareCsvGetData, CohortCompareCsvApiV1CohortsCompareCsvGetErrors, CohortCompareCsvApiV1CohortsCompareCsvGetResponses, CohortGroupsApiV1CohortsGroupsGetData, CohortGroupsApiV1CohortsGroupsGetErrors, CohortGroupsApiV1CohortsGroupsGetResponses, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses, CreateRigApiV1RigsPostData, CreateRigApiV1RigsPostErrors, CreateRigApiV1RigsPostResponses, CreateRigSessionApiV1RigSessionsPostData, CreateRigSessionApiV1RigSessionsPostErrors, CreateRigSessionApiV1RigSessionsPostResponses, CreateSessionApiV1SessionsPostData, CreateSessionApiV1SessionsPostErrors, CreateSessionApiV1SessionsPostResponses, CreateSubjectApiV1SubjectsPostData, CreateSubjectApiV1SubjectsPostErrors, CreateSubjectApiV1SubjectsPostResponses, CreateUserApiV1UsersPostData, CreateUserApiV1UsersPostErrors, CreateUserApiV1UsersPostResponses, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses, ExportAuditApiV1AuditCsvGetData, ExportAuditApiV1AuditCsvGetErrors, ExportAuditApiV1AuditCsvGetResponses, GetSessionApiV1SessionsSessionIdGetData, GetSessionApiV1SessionsSessionIdGetErrors, GetSessionApiV1SessionsSessionIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetData, GetSubjectApiV1SubjectsSubjectIdGetErrors, GetSubjectApiV1SubjectsSubjectIdGetResponses, GetTaskApiV1TasksTaskIdGetData, GetTaskApiV1TasksTaskIdGetErrors, GetTaskApiV1TasksTaskIdGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetData, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, HealthApiV1HealthGetData, HealthApiV1HealthGetErrors, HealthApiV1HealthGetResponses, HeartbeatApiV1RigHeartbeatPostData, HeartbeatApiV1RigHeartbeatPostErrors, HeartbeatApiV1RigHeartbeatPostResponses, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses, ListAuditApiV1AuditGetData, ListAuditApiV1AuditGetErrors, ListAuditApiV1AuditGetResponses, ListRejectedUploadsApiV1RigsRigIdRejectedGetData, ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors, ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses, ListRigsApiV1RigsGetData, ListRigsApiV1RigsGetErrors, ListRigsApiV1RigsGetResponses, ListRigSubjectsApiV1RigsRigIdSubjectsGetData, ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors, ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses, ListRigTokensApiV1RigsTokensGetData, ListRigTokensApiV1RigsTokensGetErrors, ListRigTokensApiV1RigsTokensGetResponses, ListSubjectsApiV1SubjectsGetData, ListSubjectsApiV1SubjectsGetErrors, ListSubjectsApiV1SubjectsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListUsersApiV1UsersGetData, ListUsersApiV1UsersGetErrors, ListUsersApiV1UsersGetResponses, LoginApiV1AuthLoginPostData, LoginApiV1AuthLoginPostErrors, LoginApiV1AuthLoginPostResponses, LogoutAllApiV1AuthLogoutAllPostData, LogoutAllApiV1AuthLogoutAllPostErrors, LogoutAllApiV1AuthLogoutAllPostResponses, LogoutApiV1AuthLogoutPostData, LogoutApiV1AuthLogoutPostErrors, LogoutApiV1AuthLogoutPostResponses, MeApiV1MeGetData, MeApiV1MeGetErrors, MeApiV1MeGetResponses, MyTrainingApiV1MeTrainingGetData, MyTrainingApiV1MeTrainingGetErrors, MyTrainingApiV1MeTrainingGetResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, ResetPasswordApiV1UsersUserIdResetPasswordPostData, ResetPasswordApiV1UsersUserIdResetPasswordPostErrors, ResetPasswordApiV1UsersUserIdResetPasswordPostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, RevokeRigTokenApiV1RigsRigIdTokenRevokePostData, RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors, RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses, RotateRigTokenApiV1RigsRigIdTokenRotatePostData, RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors, RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData, SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors, SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses, SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData, SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors, SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses, SessionReportApiV1SessionsSessionIdReportGetData, SessionReportApiV1SessionsSessionIdReportGetErrors, SessionReportApiV1SessionsSessionIdReportGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetData, SessionZipApiV1SessionsSessionIdExportZipGetErrors, SessionZipApiV1SessionsSessionIdExportZipGetResponses, SignOutUserApiV1UsersUserIdSignOutPostData, SignOutUserApiV1UsersUserIdSignOutPostErrors, SignOutUserApiV1UsersUserIdSignOutPostResponses, SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData, SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors, SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses, SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData, SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors, SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses, SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData, SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors, SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses, SubjectProgressApiV1SubjectsSubjectIdProgressGetData, SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors, SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetData, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteData, UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors, UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchData, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UpdateUserApiV1UsersUserIdPatchData, UpdateUserApiV1UsersUserIdPatchErrors, UpdateUserApiV1UsersUserIdPatchResponses, UploadTaskApiV1RigTasksPostData, UploadTaskApiV1RigTasksPostErrors, UploadTaskApiV1RigTasksPostResponses, WebsocketTicketApiV1GatewayTicketsPostData, WebsocketTicketApiV1GatewayTicketsPostErrors, WebsocketTicketApiV1GatewayTicketsPostResponses } from './types.gen';
+import type { AbortSessionData, AbortSessionErrors, AbortSessionResponses, ArchiveSubjectData, ArchiveSubjectErrors, ArchiveSubjectResponses, AssignRigSubjectData, AssignRigSubjectErrors, AssignRigSubjectResponses, AuthSessionData, AuthSessionErrors, AuthSessionResponses, ChangePasswordData, ChangePasswordErrors, ChangePasswordResponses, CheckTicketLoginsData, CheckTicketLoginsErrors, CheckTicketLoginsResponses, ClientConfigData, ClientConfigErrors, ClientConfigResponses, CohortCompareCsvData, CohortCompareCsvErrors, CohortCompareCsvResponses, CohortCompareData, CohortCompareErrors, CohortCompareResponses, CohortGroupsData, CohortGroupsErrors, CohortGroupsResponses, CreateAssessmentData, CreateAssessmentErrors, CreateAssessmentResponses, CreateRigData, CreateRigErrors, CreateRigResponses, CreateRigSessionData, CreateRigSessionErrors, CreateRigSessionResponses, CreateSessionData, CreateSessionErrors, CreateSessionResponses, CreateSubjectData, CreateSubjectErrors, CreateSubjectResponses, CreateUserData, CreateUserErrors, CreateUserResponses, DeleteAssessmentData, DeleteAssessmentErrors, DeleteAssessmentResponses, ExportAuditData, ExportAuditErrors, ExportAuditResponses, GetSessionData, GetSessionErrors, GetSessionResponses, GetSubjectData, GetSubjectErrors, GetSubjectResponses, GetTaskData, GetTaskErrors, GetTaskResponses, GetTaskSamplesData, GetTaskSamplesErrors, GetTaskSamplesResponses, HealthData, HealthErrors, HealthResponses, HeartbeatData, HeartbeatErrors, HeartbeatResponses, ListAssessmentsData, ListAssessmentsErrors, ListAssessmentsResponses, ListAuditData, ListAuditErrors, ListAuditResponses, ListRejectedUploadsData, ListRejectedUploadsErrors, ListRejectedUploadsResponses, ListRigsData, ListRigsErrors, ListRigsResponses, ListRigSubjectsData, ListRigSubjectsErrors, ListRigSubjectsResponses, ListRigTokensData, ListRigTokensErrors, ListRigTokensResponses, ListSubjectsData, ListSubjectsErrors, ListSubjectSessionsData, ListSubjectSessionsErrors, ListSubjectSessionsResponses, ListSubjectsResponses, ListUsersData, ListUsersErrors, ListUsersResponses, LoginData, LoginErrors, LoginResponses, LogoutAllData, LogoutAllErrors, LogoutAllResponses, LogoutData, LogoutErrors, LogoutResponses, MeData, MeErrors, MeResponses, MyTrainingData, MyTrainingErrors, MyTrainingResponses, ReportSessionStatusData, ReportSessionStatusErrors, ReportSessionStatusResponses, ResetPasswordData, ResetPasswordErrors, ResetPasswordResponses, RestoreSubjectData, RestoreSubjectErrors, RestoreSubjectResponses, RevokeRigTokenData, RevokeRigTokenErrors, RevokeRigTokenResponses, RotateRigTokenData, RotateRigTokenErrors, RotateRigTokenResponses, SessionMetricsCsvData, SessionMetricsCsvErrors, SessionMetricsCsvResponses, SessionMetricsJsonData, SessionMetricsJsonErrors, SessionMetricsJsonResponses, SessionMetricsMatData, SessionMetricsMatErrors, SessionMetricsMatResponses, SessionMetricsParquetData, SessionMetricsParquetErrors, SessionMetricsParquetResponses, SessionReportData, SessionReportErrors, SessionReportResponses, SessionZipData, SessionZipErrors, SessionZipResponses, SignOutUserData, SignOutUserErrors, SignOutUserResponses, SubjectMetricsCsvData, SubjectMetricsCsvErrors, SubjectMetricsCsvResponses, SubjectMetricsMatData, SubjectMetricsMatErrors, SubjectMetricsMatResponses, SubjectMetricsParquetData, SubjectMetricsParquetErrors, SubjectMetricsParquetResponses, SubjectProgressData, SubjectProgressErrors, SubjectProgressResponses, SubjectZipData, SubjectZipErrors, SubjectZipResponses, TaskSamplesCsvData, TaskSamplesCsvErrors, TaskSamplesCsvResponses, TaskSamplesMatData, TaskSamplesMatErrors, TaskSamplesMatResponses, TaskSamplesParquetData, TaskSamplesParquetErrors, TaskSamplesParquetResponses, UnassignRigSubjectData, UnassignRigSubjectErrors, UnassignRigSubjectResponses, UpdateSubjectData, UpdateSubjectErrors, UpdateSubjectResponses, UpdateUserData, UpdateUserErrors, UpdateUserResponses, UploadTaskData, UploadTaskErrors, UploadTaskResponses, WebsocketTicketData, WebsocketTicketErrors, WebsocketTicketResponses } from './types.gen';
 
 export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends boolean = boolean, TResponse = unknown> = Options2<TData, ThrowOnError, TResponse> & {
     /**
@@ -23,7 +23,7 @@ export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends 
  *
  * Audit events, newest first, filtered by user, action, record and time range.
  */
-export const listAuditApiV1AuditGet = <ThrowOnError extends boolean = false>(options?: Options<ListAuditApiV1AuditGetData, ThrowOnError>) => (options?.client ?? client).get<ListAuditApiV1AuditGetResponses, ListAuditApiV1AuditGetErrors, ThrowOnError>({
+export const listAudit = <ThrowOnError extends boolean = false>(options?: Options<ListAuditData, ThrowOnError>) => (options?.client ?? client).get<ListAuditResponses, ListAuditErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/audit',
     ...options
@@ -34,7 +34,7 @@ export const listAuditApiV1AuditGet = <ThrowOnError extends boolean = false>(opt
  *
  * The matching events, oldest first, as CSV (with each row's hashes).
  */
-export const exportAuditApiV1AuditCsvGet = <ThrowOnError extends boolean = false>(options?: Options<ExportAuditApiV1AuditCsvGetData, ThrowOnError>) => (options?.client ?? client).get<ExportAuditApiV1AuditCsvGetResponses, ExportAuditApiV1AuditCsvGetErrors, ThrowOnError>({
+export const exportAudit = <ThrowOnError extends boolean = false>(options?: Options<ExportAuditData, ThrowOnError>) => (options?.client ?? client).get<ExportAuditResponses, ExportAuditErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/audit.csv',
     ...options
@@ -47,7 +47,7 @@ export const exportAuditApiV1AuditCsvGet = <ThrowOnError extends boolean = false
  * the one making this request stays signed in. A wrong current password, or a new one
  * too easy to guess, is a 422 naming the field.
  */
-export const changePasswordApiV1AuthChangePasswordPost = <ThrowOnError extends boolean = false>(options: Options<ChangePasswordApiV1AuthChangePasswordPostData, ThrowOnError>) => (options.client ?? client).post<ChangePasswordApiV1AuthChangePasswordPostResponses, ChangePasswordApiV1AuthChangePasswordPostErrors, ThrowOnError>({
+export const changePassword = <ThrowOnError extends boolean = false>(options: Options<ChangePasswordData, ThrowOnError>) => (options.client ?? client).post<ChangePasswordResponses, ChangePasswordErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/auth/change-password',
     ...options,
@@ -60,7 +60,7 @@ export const changePasswordApiV1AuthChangePasswordPost = <ThrowOnError extends b
 /**
  * Login
  */
-export const loginApiV1AuthLoginPost = <ThrowOnError extends boolean = false>(options: Options<LoginApiV1AuthLoginPostData, ThrowOnError>) => (options.client ?? client).post<LoginApiV1AuthLoginPostResponses, LoginApiV1AuthLoginPostErrors, ThrowOnError>({
+export const login = <ThrowOnError extends boolean = false>(options: Options<LoginData, ThrowOnError>) => (options.client ?? client).post<LoginResponses, LoginErrors, ThrowOnError>({
     url: '/api/v1/auth/login',
     ...options,
     headers: {
@@ -72,7 +72,7 @@ export const loginApiV1AuthLoginPost = <ThrowOnError extends boolean = false>(op
 /**
  * Logout
  */
-export const logoutApiV1AuthLogoutPost = <ThrowOnError extends boolean = false>(options?: Options<LogoutApiV1AuthLogoutPostData, ThrowOnError>) => (options?.client ?? client).post<LogoutApiV1AuthLogoutPostResponses, LogoutApiV1AuthLogoutPostErrors, ThrowOnError>({
+export const logout = <ThrowOnError extends boolean = false>(options?: Options<LogoutData, ThrowOnError>) => (options?.client ?? client).post<LogoutResponses, LogoutErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/auth/logout',
     ...options
@@ -85,7 +85,7 @@ export const logoutApiV1AuthLogoutPost = <ThrowOnError extends boolean = false>(
  * browsers and devices, scripts' Bearer tokens). Websocket tickets of those logins
  * can no longer be renewed.
  */
-export const logoutAllApiV1AuthLogoutAllPost = <ThrowOnError extends boolean = false>(options?: Options<LogoutAllApiV1AuthLogoutAllPostData, ThrowOnError>) => (options?.client ?? client).post<LogoutAllApiV1AuthLogoutAllPostResponses, LogoutAllApiV1AuthLogoutAllPostErrors, ThrowOnError>({
+export const logoutAll = <ThrowOnError extends boolean = false>(options?: Options<LogoutAllData, ThrowOnError>) => (options?.client ?? client).post<LogoutAllResponses, LogoutAllErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/auth/logout-all',
     ...options
@@ -100,7 +100,7 @@ export const logoutAllApiV1AuthLogoutAllPost = <ThrowOnError extends boolean = f
  * because not being signed in is the expected state on the login page and
  * browsers log every 4xx fetch as a console error. The check is ``/me``'s own.
  */
-export const authSessionApiV1AuthSessionGet = <ThrowOnError extends boolean = false>(options?: Options<AuthSessionApiV1AuthSessionGetData, ThrowOnError>) => (options?.client ?? client).get<AuthSessionApiV1AuthSessionGetResponses, AuthSessionApiV1AuthSessionGetErrors, ThrowOnError>({
+export const authSession = <ThrowOnError extends boolean = false>(options?: Options<AuthSessionData, ThrowOnError>) => (options?.client ?? client).get<AuthSessionResponses, AuthSessionErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/auth/session',
     ...options
@@ -118,7 +118,7 @@ export const authSessionApiV1AuthSessionGet = <ThrowOnError extends boolean = fa
  * only names the group. A group given none, a code or id that names no subject, and a
  * subject in both groups are each a 422 naming the field.
  */
-export const cohortCompareApiV1CohortsCompareGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareApiV1CohortsCompareGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareApiV1CohortsCompareGetResponses, CohortCompareApiV1CohortsCompareGetErrors, ThrowOnError>({
+export const cohortCompare = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareResponses, CohortCompareErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/cohorts/compare',
     ...options
@@ -129,7 +129,7 @@ export const cohortCompareApiV1CohortsCompareGet = <ThrowOnError extends boolean
  *
  * The per-subject table of the comparison as CSV.
  */
-export const cohortCompareCsvApiV1CohortsCompareCsvGet = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareCsvApiV1CohortsCompareCsvGetData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareCsvApiV1CohortsCompareCsvGetResponses, CohortCompareCsvApiV1CohortsCompareCsvGetErrors, ThrowOnError>({
+export const cohortCompareCsv = <ThrowOnError extends boolean = false>(options?: Options<CohortCompareCsvData, ThrowOnError>) => (options?.client ?? client).get<CohortCompareCsvResponses, CohortCompareCsvErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/cohorts/compare.csv',
     ...options
@@ -140,7 +140,7 @@ export const cohortCompareCsvApiV1CohortsCompareCsvGet = <ThrowOnError extends b
  *
  * Group labels in use (active subjects) with their subject counts.
  */
-export const cohortGroupsApiV1CohortsGroupsGet = <ThrowOnError extends boolean = false>(options?: Options<CohortGroupsApiV1CohortsGroupsGetData, ThrowOnError>) => (options?.client ?? client).get<CohortGroupsApiV1CohortsGroupsGetResponses, CohortGroupsApiV1CohortsGroupsGetErrors, ThrowOnError>({
+export const cohortGroups = <ThrowOnError extends boolean = false>(options?: Options<CohortGroupsData, ThrowOnError>) => (options?.client ?? client).get<CohortGroupsResponses, CohortGroupsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/cohorts/groups',
     ...options
@@ -149,7 +149,7 @@ export const cohortGroupsApiV1CohortsGroupsGet = <ThrowOnError extends boolean =
 /**
  * Client Config
  */
-export const clientConfigApiV1ConfigGet = <ThrowOnError extends boolean = false>(options?: Options<ClientConfigApiV1ConfigGetData, ThrowOnError>) => (options?.client ?? client).get<ClientConfigApiV1ConfigGetResponses, ClientConfigApiV1ConfigGetErrors, ThrowOnError>({
+export const clientConfig = <ThrowOnError extends boolean = false>(options?: Options<ClientConfigData, ThrowOnError>) => (options?.client ?? client).get<ClientConfigResponses, ClientConfigErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/config',
     ...options
@@ -163,7 +163,7 @@ export const clientConfigApiV1ConfigGet = <ThrowOnError extends boolean = false>
  * (`sid`); a subject-role user's also names their subject and open session
  * (docs/websocket-protocol.md §4.5). Browsers cannot put a Bearer header on a websocket.
  */
-export const websocketTicketApiV1GatewayTicketsPost = <ThrowOnError extends boolean = false>(options?: Options<WebsocketTicketApiV1GatewayTicketsPostData, ThrowOnError>) => (options?.client ?? client).post<WebsocketTicketApiV1GatewayTicketsPostResponses, WebsocketTicketApiV1GatewayTicketsPostErrors, ThrowOnError>({
+export const websocketTicket = <ThrowOnError extends boolean = false>(options?: Options<WebsocketTicketData, ThrowOnError>) => (options?.client ?? client).post<WebsocketTicketResponses, WebsocketTicketErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/gateway/tickets',
     ...options
@@ -172,12 +172,12 @@ export const websocketTicketApiV1GatewayTicketsPost = <ThrowOnError extends bool
 /**
  * Health
  */
-export const healthApiV1HealthGet = <ThrowOnError extends boolean = false>(options?: Options<HealthApiV1HealthGetData, ThrowOnError>) => (options?.client ?? client).get<HealthApiV1HealthGetResponses, HealthApiV1HealthGetErrors, ThrowOnError>({ url: '/api/v1/health', ...options });
+export const health = <ThrowOnError extends boolean = false>(options?: Options<HealthData, ThrowOnError>) => (options?.client ?? client).get<HealthResponses, HealthErrors, ThrowOnError>({ url: '/api/v1/health', ...options });
 
 /**
  * Me
  */
-export const meApiV1MeGet = <ThrowOnError extends boolean = false>(options?: Options<MeApiV1MeGetData, ThrowOnError>) => (options?.client ?? client).get<MeApiV1MeGetResponses, MeApiV1MeGetErrors, ThrowOnError>({
+export const me = <ThrowOnError extends boolean = false>(options?: Options<MeData, ThrowOnError>) => (options?.client ?? client).get<MeResponses, MeErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/me',
     ...options
@@ -190,7 +190,7 @@ export const meApiV1MeGet = <ThrowOnError extends boolean = false>(options?: Opt
  * session now scheduled or in progress (None if none). The training view shows a
  * live run only when the gateway's recorded session is this one. Other roles: 403.
  */
-export const myTrainingApiV1MeTrainingGet = <ThrowOnError extends boolean = false>(options?: Options<MyTrainingApiV1MeTrainingGetData, ThrowOnError>) => (options?.client ?? client).get<MyTrainingApiV1MeTrainingGetResponses, MyTrainingApiV1MeTrainingGetErrors, ThrowOnError>({
+export const myTraining = <ThrowOnError extends boolean = false>(options?: Options<MyTrainingData, ThrowOnError>) => (options?.client ?? client).get<MyTrainingResponses, MyTrainingErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/me/training',
     ...options
@@ -201,7 +201,7 @@ export const myTrainingApiV1MeTrainingGet = <ThrowOnError extends boolean = fals
  *
  * Gateways call this every few seconds; the answer carries the session to run, if any.
  */
-export const heartbeatApiV1RigHeartbeatPost = <ThrowOnError extends boolean = false>(options: Options<HeartbeatApiV1RigHeartbeatPostData, ThrowOnError>) => (options.client ?? client).post<HeartbeatApiV1RigHeartbeatPostResponses, HeartbeatApiV1RigHeartbeatPostErrors, ThrowOnError>({
+export const heartbeat = <ThrowOnError extends boolean = false>(options: Options<HeartbeatData, ThrowOnError>) => (options.client ?? client).post<HeartbeatResponses, HeartbeatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/heartbeat',
     ...options,
@@ -221,7 +221,7 @@ export const heartbeatApiV1RigHeartbeatPost = <ThrowOnError extends boolean = fa
  * sessions for other subjects are scheduled by staff and reach the rig with its
  * heartbeat. The answer carries only what the controller needs.
  */
-export const createRigSessionApiV1RigSessionsPost = <ThrowOnError extends boolean = false>(options: Options<CreateRigSessionApiV1RigSessionsPostData, ThrowOnError>) => (options.client ?? client).post<CreateRigSessionApiV1RigSessionsPostResponses, CreateRigSessionApiV1RigSessionsPostErrors, ThrowOnError>({
+export const createRigSession = <ThrowOnError extends boolean = false>(options: Options<CreateRigSessionData, ThrowOnError>) => (options.client ?? client).post<CreateRigSessionResponses, CreateRigSessionErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/sessions',
     ...options,
@@ -234,7 +234,7 @@ export const createRigSessionApiV1RigSessionsPost = <ThrowOnError extends boolea
 /**
  * Report Session Status
  */
-export const reportSessionStatusApiV1RigSessionsSessionIdStatusPost = <ThrowOnError extends boolean = false>(options: Options<ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData, ThrowOnError>) => (options.client ?? client).post<ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses, ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors, ThrowOnError>({
+export const reportSessionStatus = <ThrowOnError extends boolean = false>(options: Options<ReportSessionStatusData, ThrowOnError>) => (options.client ?? client).post<ReportSessionStatusResponses, ReportSessionStatusErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/sessions/{session_id}/status',
     ...options,
@@ -252,7 +252,7 @@ export const reportSessionStatusApiV1RigSessionsSessionIdStatusPost = <ThrowOnEr
  * The body is bounded by DUET_MAX_UPLOAD_BYTES before it gets here (backend.api.guard),
  * and read only after the rig token was checked.
  */
-export const uploadTaskApiV1RigTasksPost = <ThrowOnError extends boolean = false>(options: Options<UploadTaskApiV1RigTasksPostData, ThrowOnError>) => (options.client ?? client).post<UploadTaskApiV1RigTasksPostResponses, UploadTaskApiV1RigTasksPostErrors, ThrowOnError>({
+export const uploadTask = <ThrowOnError extends boolean = false>(options: Options<UploadTaskData, ThrowOnError>) => (options.client ?? client).post<UploadTaskResponses, UploadTaskErrors, ThrowOnError>({
     bodySerializer: null,
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/tasks',
@@ -270,7 +270,7 @@ export const uploadTaskApiV1RigTasksPost = <ThrowOnError extends boolean = false
  * few seconds for their open sockets, so signing out or deactivating a user closes their
  * live view promptly, not a ticket lifetime later. Answers only ended/live, for any rig.
  */
-export const checkTicketLoginsApiV1RigTicketsCheckPost = <ThrowOnError extends boolean = false>(options: Options<CheckTicketLoginsApiV1RigTicketsCheckPostData, ThrowOnError>) => (options.client ?? client).post<CheckTicketLoginsApiV1RigTicketsCheckPostResponses, CheckTicketLoginsApiV1RigTicketsCheckPostErrors, ThrowOnError>({
+export const checkTicketLogins = <ThrowOnError extends boolean = false>(options: Options<CheckTicketLoginsData, ThrowOnError>) => (options.client ?? client).post<CheckTicketLoginsResponses, CheckTicketLoginsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rig/tickets/check',
     ...options,
@@ -283,7 +283,7 @@ export const checkTicketLoginsApiV1RigTicketsCheckPost = <ThrowOnError extends b
 /**
  * List Rigs
  */
-export const listRigsApiV1RigsGet = <ThrowOnError extends boolean = false>(options?: Options<ListRigsApiV1RigsGetData, ThrowOnError>) => (options?.client ?? client).get<ListRigsApiV1RigsGetResponses, ListRigsApiV1RigsGetErrors, ThrowOnError>({
+export const listRigs = <ThrowOnError extends boolean = false>(options?: Options<ListRigsData, ThrowOnError>) => (options?.client ?? client).get<ListRigsResponses, ListRigsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs',
     ...options
@@ -292,7 +292,7 @@ export const listRigsApiV1RigsGet = <ThrowOnError extends boolean = false>(optio
 /**
  * Create Rig
  */
-export const createRigApiV1RigsPost = <ThrowOnError extends boolean = false>(options: Options<CreateRigApiV1RigsPostData, ThrowOnError>) => (options.client ?? client).post<CreateRigApiV1RigsPostResponses, CreateRigApiV1RigsPostErrors, ThrowOnError>({
+export const createRig = <ThrowOnError extends boolean = false>(options: Options<CreateRigData, ThrowOnError>) => (options.client ?? client).post<CreateRigResponses, CreateRigErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs',
     ...options,
@@ -307,7 +307,7 @@ export const createRigApiV1RigsPost = <ThrowOnError extends boolean = false>(opt
  *
  * Each registered rig's token: active or revoked, when issued, when last used.
  */
-export const listRigTokensApiV1RigsTokensGet = <ThrowOnError extends boolean = false>(options?: Options<ListRigTokensApiV1RigsTokensGetData, ThrowOnError>) => (options?.client ?? client).get<ListRigTokensApiV1RigsTokensGetResponses, ListRigTokensApiV1RigsTokensGetErrors, ThrowOnError>({
+export const listRigTokens = <ThrowOnError extends boolean = false>(options?: Options<ListRigTokensData, ThrowOnError>) => (options?.client ?? client).get<ListRigTokensResponses, ListRigTokensErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/tokens',
     ...options
@@ -321,7 +321,7 @@ export const listRigTokensApiV1RigsTokensGet = <ThrowOnError extends boolean = f
  * Each keeps the backend's reason; the gateway holds the files in
  * outbox/rejected under a count and size cap (oldest evicted first).
  */
-export const listRejectedUploadsApiV1RigsRigIdRejectedGet = <ThrowOnError extends boolean = false>(options: Options<ListRejectedUploadsApiV1RigsRigIdRejectedGetData, ThrowOnError>) => (options.client ?? client).get<ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses, ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors, ThrowOnError>({
+export const listRejectedUploads = <ThrowOnError extends boolean = false>(options: Options<ListRejectedUploadsData, ThrowOnError>) => (options.client ?? client).get<ListRejectedUploadsResponses, ListRejectedUploadsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/rejected',
     ...options
@@ -334,7 +334,7 @@ export const listRejectedUploadsApiV1RigsRigIdRejectedGet = <ThrowOnError extend
  *
  * Sessions staff schedule for the rig need no assignment.
  */
-export const listRigSubjectsApiV1RigsRigIdSubjectsGet = <ThrowOnError extends boolean = false>(options: Options<ListRigSubjectsApiV1RigsRigIdSubjectsGetData, ThrowOnError>) => (options.client ?? client).get<ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses, ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors, ThrowOnError>({
+export const listRigSubjects = <ThrowOnError extends boolean = false>(options: Options<ListRigSubjectsData, ThrowOnError>) => (options.client ?? client).get<ListRigSubjectsResponses, ListRigSubjectsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/subjects',
     ...options
@@ -343,7 +343,7 @@ export const listRigSubjectsApiV1RigsRigIdSubjectsGet = <ThrowOnError extends bo
 /**
  * Unassign Rig Subject
  */
-export const unassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDelete = <ThrowOnError extends boolean = false>(options: Options<UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteData, ThrowOnError>) => (options.client ?? client).delete<UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses, UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors, ThrowOnError>({
+export const unassignRigSubject = <ThrowOnError extends boolean = false>(options: Options<UnassignRigSubjectData, ThrowOnError>) => (options.client ?? client).delete<UnassignRigSubjectResponses, UnassignRigSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}',
     ...options
@@ -354,7 +354,7 @@ export const unassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDelete = <ThrowOnE
  *
  * Assign a subject to the rig (201; 200 when it already was).
  */
-export const assignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPut = <ThrowOnError extends boolean = false>(options: Options<AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutData, ThrowOnError>) => (options.client ?? client).put<AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses, AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors, ThrowOnError>({
+export const assignRigSubject = <ThrowOnError extends boolean = false>(options: Options<AssignRigSubjectData, ThrowOnError>) => (options.client ?? client).put<AssignRigSubjectResponses, AssignRigSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}',
     ...options
@@ -365,7 +365,7 @@ export const assignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPut = <ThrowOnError 
  *
  * The rig's token stops working at once (its gateway gets 401); rotate to re-issue.
  */
-export const revokeRigTokenApiV1RigsRigIdTokenRevokePost = <ThrowOnError extends boolean = false>(options: Options<RevokeRigTokenApiV1RigsRigIdTokenRevokePostData, ThrowOnError>) => (options.client ?? client).post<RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses, RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors, ThrowOnError>({
+export const revokeRigToken = <ThrowOnError extends boolean = false>(options: Options<RevokeRigTokenData, ThrowOnError>) => (options.client ?? client).post<RevokeRigTokenResponses, RevokeRigTokenErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/token/revoke',
     ...options
@@ -379,7 +379,7 @@ export const revokeRigTokenApiV1RigsRigIdTokenRevokePost = <ThrowOnError extends
  * Also re-activates a revoked rig. Configure its gateway with the new
  * DUET_RIG_TOKEN and restart it.
  */
-export const rotateRigTokenApiV1RigsRigIdTokenRotatePost = <ThrowOnError extends boolean = false>(options: Options<RotateRigTokenApiV1RigsRigIdTokenRotatePostData, ThrowOnError>) => (options.client ?? client).post<RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses, RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors, ThrowOnError>({
+export const rotateRigToken = <ThrowOnError extends boolean = false>(options: Options<RotateRigTokenData, ThrowOnError>) => (options.client ?? client).post<RotateRigTokenResponses, RotateRigTokenErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/rigs/{rig_id}/token/rotate',
     ...options
@@ -393,7 +393,7 @@ export const rotateRigTokenApiV1RigsRigIdTokenRotatePost = <ThrowOnError extends
  * Its position limits are the intersection of the rig's, the subject's range
  * of motion and ``position_limits`` (422 outside what the rig can do).
  */
-export const createSessionApiV1SessionsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSessionApiV1SessionsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSessionApiV1SessionsPostResponses, CreateSessionApiV1SessionsPostErrors, ThrowOnError>({
+export const createSession = <ThrowOnError extends boolean = false>(options: Options<CreateSessionData, ThrowOnError>) => (options.client ?? client).post<CreateSessionResponses, CreateSessionErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions',
     ...options,
@@ -406,7 +406,7 @@ export const createSessionApiV1SessionsPost = <ThrowOnError extends boolean = fa
 /**
  * Get Session
  */
-export const getSessionApiV1SessionsSessionIdGet = <ThrowOnError extends boolean = false>(options: Options<GetSessionApiV1SessionsSessionIdGetData, ThrowOnError>) => (options.client ?? client).get<GetSessionApiV1SessionsSessionIdGetResponses, GetSessionApiV1SessionsSessionIdGetErrors, ThrowOnError>({
+export const getSession = <ThrowOnError extends boolean = false>(options: Options<GetSessionData, ThrowOnError>) => (options.client ?? client).get<GetSessionResponses, GetSessionErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}',
     ...options
@@ -415,7 +415,7 @@ export const getSessionApiV1SessionsSessionIdGet = <ThrowOnError extends boolean
 /**
  * Abort Session
  */
-export const abortSessionApiV1SessionsSessionIdAbortPost = <ThrowOnError extends boolean = false>(options: Options<AbortSessionApiV1SessionsSessionIdAbortPostData, ThrowOnError>) => (options.client ?? client).post<AbortSessionApiV1SessionsSessionIdAbortPostResponses, AbortSessionApiV1SessionsSessionIdAbortPostErrors, ThrowOnError>({
+export const abortSession = <ThrowOnError extends boolean = false>(options: Options<AbortSessionData, ThrowOnError>) => (options.client ?? client).post<AbortSessionResponses, AbortSessionErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/abort',
     ...options
@@ -424,7 +424,7 @@ export const abortSessionApiV1SessionsSessionIdAbortPost = <ThrowOnError extends
 /**
  * Session Zip
  */
-export const sessionZipApiV1SessionsSessionIdExportZipGet = <ThrowOnError extends boolean = false>(options: Options<SessionZipApiV1SessionsSessionIdExportZipGetData, ThrowOnError>) => (options.client ?? client).get<SessionZipApiV1SessionsSessionIdExportZipGetResponses, SessionZipApiV1SessionsSessionIdExportZipGetErrors, ThrowOnError>({
+export const sessionZip = <ThrowOnError extends boolean = false>(options: Options<SessionZipData, ThrowOnError>) => (options.client ?? client).get<SessionZipResponses, SessionZipErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/export.zip',
     ...options
@@ -435,7 +435,7 @@ export const sessionZipApiV1SessionsSessionIdExportZipGet = <ThrowOnError extend
  *
  * The session's metrics table, one row per task attempt.
  */
-export const sessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses, SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors, ThrowOnError>({
+export const sessionMetricsCsv = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsCsvData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsCsvResponses, SessionMetricsCsvErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/metrics.csv',
     ...options
@@ -444,7 +444,7 @@ export const sessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGet = <ThrowOnErro
 /**
  * Session Metrics Json
  */
-export const sessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses, SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors, ThrowOnError>({
+export const sessionMetricsJson = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsJsonData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsJsonResponses, SessionMetricsJsonErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/metrics.json',
     ...options
@@ -453,7 +453,7 @@ export const sessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGet = <ThrowOnEr
 /**
  * Session Metrics Mat
  */
-export const sessionMetricsMatApiV1SessionsSessionIdMetricsMatGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses, SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors, ThrowOnError>({
+export const sessionMetricsMat = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsMatData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsMatResponses, SessionMetricsMatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/metrics.mat',
     ...options
@@ -462,7 +462,7 @@ export const sessionMetricsMatApiV1SessionsSessionIdMetricsMatGet = <ThrowOnErro
 /**
  * Session Metrics Parquet
  */
-export const sessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses, SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors, ThrowOnError>({
+export const sessionMetricsParquet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsParquetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsParquetResponses, SessionMetricsParquetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/metrics.parquet',
     ...options
@@ -474,7 +474,7 @@ export const sessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGet = <Thr
  * Phases, every attempt with its metrics and pass/fail, phase effects, and the
  * fault/event timeline. Trajectories: GET /tasks/{task_id}/samples.
  */
-export const sessionReportApiV1SessionsSessionIdReportGet = <ThrowOnError extends boolean = false>(options: Options<SessionReportApiV1SessionsSessionIdReportGetData, ThrowOnError>) => (options.client ?? client).get<SessionReportApiV1SessionsSessionIdReportGetResponses, SessionReportApiV1SessionsSessionIdReportGetErrors, ThrowOnError>({
+export const sessionReport = <ThrowOnError extends boolean = false>(options: Options<SessionReportData, ThrowOnError>) => (options.client ?? client).get<SessionReportResponses, SessionReportErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/sessions/{session_id}/report',
     ...options
@@ -483,7 +483,7 @@ export const sessionReportApiV1SessionsSessionIdReportGet = <ThrowOnError extend
 /**
  * List Subjects
  */
-export const listSubjectsApiV1SubjectsGet = <ThrowOnError extends boolean = false>(options?: Options<ListSubjectsApiV1SubjectsGetData, ThrowOnError>) => (options?.client ?? client).get<ListSubjectsApiV1SubjectsGetResponses, ListSubjectsApiV1SubjectsGetErrors, ThrowOnError>({
+export const listSubjects = <ThrowOnError extends boolean = false>(options?: Options<ListSubjectsData, ThrowOnError>) => (options?.client ?? client).get<ListSubjectsResponses, ListSubjectsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects',
     ...options
@@ -494,7 +494,7 @@ export const listSubjectsApiV1SubjectsGet = <ThrowOnError extends boolean = fals
  *
  * A range of motion outside what the rig can do (DUET_RIG_POSITION_*_DEG) is a 422.
  */
-export const createSubjectApiV1SubjectsPost = <ThrowOnError extends boolean = false>(options: Options<CreateSubjectApiV1SubjectsPostData, ThrowOnError>) => (options.client ?? client).post<CreateSubjectApiV1SubjectsPostResponses, CreateSubjectApiV1SubjectsPostErrors, ThrowOnError>({
+export const createSubject = <ThrowOnError extends boolean = false>(options: Options<CreateSubjectData, ThrowOnError>) => (options.client ?? client).post<CreateSubjectResponses, CreateSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects',
     ...options,
@@ -507,7 +507,7 @@ export const createSubjectApiV1SubjectsPost = <ThrowOnError extends boolean = fa
 /**
  * Get Subject
  */
-export const getSubjectApiV1SubjectsSubjectIdGet = <ThrowOnError extends boolean = false>(options: Options<GetSubjectApiV1SubjectsSubjectIdGetData, ThrowOnError>) => (options.client ?? client).get<GetSubjectApiV1SubjectsSubjectIdGetResponses, GetSubjectApiV1SubjectsSubjectIdGetErrors, ThrowOnError>({
+export const getSubject = <ThrowOnError extends boolean = false>(options: Options<GetSubjectData, ThrowOnError>) => (options.client ?? client).get<GetSubjectResponses, GetSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}',
     ...options
@@ -516,7 +516,7 @@ export const getSubjectApiV1SubjectsSubjectIdGet = <ThrowOnError extends boolean
 /**
  * Update Subject
  */
-export const updateSubjectApiV1SubjectsSubjectIdPatch = <ThrowOnError extends boolean = false>(options: Options<UpdateSubjectApiV1SubjectsSubjectIdPatchData, ThrowOnError>) => (options.client ?? client).patch<UpdateSubjectApiV1SubjectsSubjectIdPatchResponses, UpdateSubjectApiV1SubjectsSubjectIdPatchErrors, ThrowOnError>({
+export const updateSubject = <ThrowOnError extends boolean = false>(options: Options<UpdateSubjectData, ThrowOnError>) => (options.client ?? client).patch<UpdateSubjectResponses, UpdateSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}',
     ...options,
@@ -529,7 +529,7 @@ export const updateSubjectApiV1SubjectsSubjectIdPatch = <ThrowOnError extends bo
 /**
  * Archive Subject
  */
-export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError extends boolean = false>(options: Options<ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData, ThrowOnError>) => (options.client ?? client).post<ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses, ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors, ThrowOnError>({
+export const archiveSubject = <ThrowOnError extends boolean = false>(options: Options<ArchiveSubjectData, ThrowOnError>) => (options.client ?? client).post<ArchiveSubjectResponses, ArchiveSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/archive',
     ...options
@@ -542,7 +542,7 @@ export const archiveSubjectApiV1SubjectsSubjectIdArchivePost = <ThrowOnError ext
  * ROM history. A ``pre_id`` or ``post_id`` that is not one of this subject's
  * assessments is a 422 naming it.
  */
-export const listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet = <ThrowOnError extends boolean = false>(options: Options<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData, ThrowOnError>) => (options.client ?? client).get<ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses, ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors, ThrowOnError>({
+export const listAssessments = <ThrowOnError extends boolean = false>(options: Options<ListAssessmentsData, ThrowOnError>) => (options.client ?? client).get<ListAssessmentsResponses, ListAssessmentsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/assessments',
     ...options
@@ -551,7 +551,7 @@ export const listAssessmentsApiV1SubjectsSubjectIdAssessmentsGet = <ThrowOnError
 /**
  * Create Assessment
  */
-export const createAssessmentApiV1SubjectsSubjectIdAssessmentsPost = <ThrowOnError extends boolean = false>(options: Options<CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData, ThrowOnError>) => (options.client ?? client).post<CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses, CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors, ThrowOnError>({
+export const createAssessment = <ThrowOnError extends boolean = false>(options: Options<CreateAssessmentData, ThrowOnError>) => (options.client ?? client).post<CreateAssessmentResponses, CreateAssessmentErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/assessments',
     ...options,
@@ -566,7 +566,7 @@ export const createAssessmentApiV1SubjectsSubjectIdAssessmentsPost = <ThrowOnErr
  *
  * Remove an assessment entered by mistake (its content is kept in the audit log).
  */
-export const deleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDelete = <ThrowOnError extends boolean = false>(options: Options<DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData, ThrowOnError>) => (options.client ?? client).delete<DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses, DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors, ThrowOnError>({
+export const deleteAssessment = <ThrowOnError extends boolean = false>(options: Options<DeleteAssessmentData, ThrowOnError>) => (options.client ?? client).delete<DeleteAssessmentResponses, DeleteAssessmentErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}',
     ...options
@@ -575,7 +575,7 @@ export const deleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDelete
 /**
  * Subject Zip
  */
-export const subjectZipApiV1SubjectsSubjectIdExportZipGet = <ThrowOnError extends boolean = false>(options: Options<SubjectZipApiV1SubjectsSubjectIdExportZipGetData, ThrowOnError>) => (options.client ?? client).get<SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses, SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors, ThrowOnError>({
+export const subjectZip = <ThrowOnError extends boolean = false>(options: Options<SubjectZipData, ThrowOnError>) => (options.client ?? client).get<SubjectZipResponses, SubjectZipErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/export.zip',
     ...options
@@ -586,7 +586,7 @@ export const subjectZipApiV1SubjectsSubjectIdExportZipGet = <ThrowOnError extend
  *
  * Every task of every session of the subject, with session number and date.
  */
-export const subjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGet = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses, SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors, ThrowOnError>({
+export const subjectMetricsCsv = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsCsvData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsCsvResponses, SubjectMetricsCsvErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/metrics.csv',
     ...options
@@ -595,7 +595,7 @@ export const subjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGet = <ThrowOnErro
 /**
  * Subject Metrics Mat
  */
-export const subjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGet = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses, SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors, ThrowOnError>({
+export const subjectMetricsMat = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsMatData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsMatResponses, SubjectMetricsMatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/metrics.mat',
     ...options
@@ -604,7 +604,7 @@ export const subjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGet = <ThrowOnErro
 /**
  * Subject Metrics Parquet
  */
-export const subjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGet = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses, SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors, ThrowOnError>({
+export const subjectMetricsParquet = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsParquetData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsParquetResponses, SubjectMetricsParquetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/metrics.parquet',
     ...options
@@ -617,7 +617,7 @@ export const subjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGet = <Thr
  * improvement I ([KIM] Eq. 15), and first vs last task per phase ([LI] Table VI).
  * Practice runs and aborted attempts are excluded from every aggregate.
  */
-export const subjectProgressApiV1SubjectsSubjectIdProgressGet = <ThrowOnError extends boolean = false>(options: Options<SubjectProgressApiV1SubjectsSubjectIdProgressGetData, ThrowOnError>) => (options.client ?? client).get<SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses, SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors, ThrowOnError>({
+export const subjectProgress = <ThrowOnError extends boolean = false>(options: Options<SubjectProgressData, ThrowOnError>) => (options.client ?? client).get<SubjectProgressResponses, SubjectProgressErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/progress',
     ...options
@@ -626,7 +626,7 @@ export const subjectProgressApiV1SubjectsSubjectIdProgressGet = <ThrowOnError ex
 /**
  * Restore Subject
  */
-export const restoreSubjectApiV1SubjectsSubjectIdRestorePost = <ThrowOnError extends boolean = false>(options: Options<RestoreSubjectApiV1SubjectsSubjectIdRestorePostData, ThrowOnError>) => (options.client ?? client).post<RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses, RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors, ThrowOnError>({
+export const restoreSubject = <ThrowOnError extends boolean = false>(options: Options<RestoreSubjectData, ThrowOnError>) => (options.client ?? client).post<RestoreSubjectResponses, RestoreSubjectErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/restore',
     ...options
@@ -635,7 +635,7 @@ export const restoreSubjectApiV1SubjectsSubjectIdRestorePost = <ThrowOnError ext
 /**
  * List Subject Sessions
  */
-export const listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet = <ThrowOnError extends boolean = false>(options: Options<ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData, ThrowOnError>) => (options.client ?? client).get<ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses, ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors, ThrowOnError>({
+export const listSubjectSessions = <ThrowOnError extends boolean = false>(options: Options<ListSubjectSessionsData, ThrowOnError>) => (options.client ?? client).get<ListSubjectSessionsResponses, ListSubjectSessionsErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/subjects/{subject_id}/sessions',
     ...options
@@ -644,7 +644,7 @@ export const listSubjectSessionsApiV1SubjectsSubjectIdSessionsGet = <ThrowOnErro
 /**
  * Get Task
  */
-export const getTaskApiV1TasksTaskIdGet = <ThrowOnError extends boolean = false>(options: Options<GetTaskApiV1TasksTaskIdGetData, ThrowOnError>) => (options.client ?? client).get<GetTaskApiV1TasksTaskIdGetResponses, GetTaskApiV1TasksTaskIdGetErrors, ThrowOnError>({
+export const getTask = <ThrowOnError extends boolean = false>(options: Options<GetTaskData, ThrowOnError>) => (options.client ?? client).get<GetTaskResponses, GetTaskErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}',
     ...options
@@ -656,7 +656,7 @@ export const getTaskApiV1TasksTaskIdGet = <ThrowOnError extends boolean = false>
  * Columns in degrees (export names). With max_points, each bucket keeps its min and max
  * of the measured terminals so peaks survive downsampling; zoom with start_s/end_s.
  */
-export const getTaskSamplesApiV1TasksTaskIdSamplesGet = <ThrowOnError extends boolean = false>(options: Options<GetTaskSamplesApiV1TasksTaskIdSamplesGetData, ThrowOnError>) => (options.client ?? client).get<GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses, GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors, ThrowOnError>({
+export const getTaskSamples = <ThrowOnError extends boolean = false>(options: Options<GetTaskSamplesData, ThrowOnError>) => (options.client ?? client).get<GetTaskSamplesResponses, GetTaskSamplesErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}/samples',
     ...options
@@ -665,7 +665,7 @@ export const getTaskSamplesApiV1TasksTaskIdSamplesGet = <ThrowOnError extends bo
 /**
  * Task Samples Csv
  */
-export const taskSamplesCsvApiV1TasksTaskIdSamplesCsvGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses, TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors, ThrowOnError>({
+export const taskSamplesCsv = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesCsvData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesCsvResponses, TaskSamplesCsvErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}/samples.csv',
     ...options
@@ -674,7 +674,7 @@ export const taskSamplesCsvApiV1TasksTaskIdSamplesCsvGet = <ThrowOnError extends
 /**
  * Task Samples Mat
  */
-export const taskSamplesMatApiV1TasksTaskIdSamplesMatGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses, TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors, ThrowOnError>({
+export const taskSamplesMat = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesMatData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesMatResponses, TaskSamplesMatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}/samples.mat',
     ...options
@@ -683,7 +683,7 @@ export const taskSamplesMatApiV1TasksTaskIdSamplesMatGet = <ThrowOnError extends
 /**
  * Task Samples Parquet
  */
-export const taskSamplesParquetApiV1TasksTaskIdSamplesParquetGet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses, TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors, ThrowOnError>({
+export const taskSamplesParquet = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesParquetData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesParquetResponses, TaskSamplesParquetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}/samples.parquet',
     ...options
@@ -692,7 +692,7 @@ export const taskSamplesParquetApiV1TasksTaskIdSamplesParquetGet = <ThrowOnError
 /**
  * List Users
  */
-export const listUsersApiV1UsersGet = <ThrowOnError extends boolean = false>(options?: Options<ListUsersApiV1UsersGetData, ThrowOnError>) => (options?.client ?? client).get<ListUsersApiV1UsersGetResponses, ListUsersApiV1UsersGetErrors, ThrowOnError>({
+export const listUsers = <ThrowOnError extends boolean = false>(options?: Options<ListUsersData, ThrowOnError>) => (options?.client ?? client).get<ListUsersResponses, ListUsersErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users',
     ...options
@@ -706,7 +706,7 @@ export const listUsersApiV1UsersGet = <ThrowOnError extends boolean = false>(opt
  * A password too easy to guess (zxcvbn), or containing the email, is a 422 naming
  * ``password``.
  */
-export const createUserApiV1UsersPost = <ThrowOnError extends boolean = false>(options: Options<CreateUserApiV1UsersPostData, ThrowOnError>) => (options.client ?? client).post<CreateUserApiV1UsersPostResponses, CreateUserApiV1UsersPostErrors, ThrowOnError>({
+export const createUser = <ThrowOnError extends boolean = false>(options: Options<CreateUserData, ThrowOnError>) => (options.client ?? client).post<CreateUserResponses, CreateUserErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users',
     ...options,
@@ -725,7 +725,7 @@ export const createUserApiV1UsersPost = <ThrowOnError extends boolean = false>(o
  * A ``subject_code`` for a user whose role is not subject, or one naming no subject
  * record, is a 422 naming it.
  */
-export const updateUserApiV1UsersUserIdPatch = <ThrowOnError extends boolean = false>(options: Options<UpdateUserApiV1UsersUserIdPatchData, ThrowOnError>) => (options.client ?? client).patch<UpdateUserApiV1UsersUserIdPatchResponses, UpdateUserApiV1UsersUserIdPatchErrors, ThrowOnError>({
+export const updateUser = <ThrowOnError extends boolean = false>(options: Options<UpdateUserData, ThrowOnError>) => (options.client ?? client).patch<UpdateUserResponses, UpdateUserErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users/{user_id}',
     ...options,
@@ -741,7 +741,7 @@ export const updateUserApiV1UsersUserIdPatch = <ThrowOnError extends boolean = f
  * Generate a new password for the user, returned only in this response; the user's
  * sessions end. Pass it on to the user, who should change it after signing in.
  */
-export const resetPasswordApiV1UsersUserIdResetPasswordPost = <ThrowOnError extends boolean = false>(options: Options<ResetPasswordApiV1UsersUserIdResetPasswordPostData, ThrowOnError>) => (options.client ?? client).post<ResetPasswordApiV1UsersUserIdResetPasswordPostResponses, ResetPasswordApiV1UsersUserIdResetPasswordPostErrors, ThrowOnError>({
+export const resetPassword = <ThrowOnError extends boolean = false>(options: Options<ResetPasswordData, ThrowOnError>) => (options.client ?? client).post<ResetPasswordResponses, ResetPasswordErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users/{user_id}/reset-password',
     ...options
@@ -754,7 +754,7 @@ export const resetPasswordApiV1UsersUserIdResetPasswordPost = <ThrowOnError exte
  * scripts, websocket ticket renewal); the account stays usable. Audited. Also
  * ``python -m backend user sign-out EMAIL``.
  */
-export const signOutUserApiV1UsersUserIdSignOutPost = <ThrowOnError extends boolean = false>(options: Options<SignOutUserApiV1UsersUserIdSignOutPostData, ThrowOnError>) => (options.client ?? client).post<SignOutUserApiV1UsersUserIdSignOutPostResponses, SignOutUserApiV1UsersUserIdSignOutPostErrors, ThrowOnError>({
+export const signOutUser = <ThrowOnError extends boolean = false>(options: Options<SignOutUserData, ThrowOnError>) => (options.client ?? client).post<SignOutUserResponses, SignOutUserErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/users/{user_id}/sign-out',
     ...options

@@ -2885,7 +2885,7 @@ export type WebsocketTicket = {
     ws_url: string;
 };
 
-export type ListAuditApiV1AuditGetData = {
+export type ListAuditData = {
     body?: never;
     path?: never;
     query?: {
@@ -2943,7 +2943,7 @@ export type ListAuditApiV1AuditGetData = {
     url: '/api/v1/audit';
 };
 
-export type ListAuditApiV1AuditGetErrors = {
+export type ListAuditErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -2958,18 +2958,18 @@ export type ListAuditApiV1AuditGetErrors = {
     422: ErrorBody;
 };
 
-export type ListAuditApiV1AuditGetError = ListAuditApiV1AuditGetErrors[keyof ListAuditApiV1AuditGetErrors];
+export type ListAuditError = ListAuditErrors[keyof ListAuditErrors];
 
-export type ListAuditApiV1AuditGetResponses = {
+export type ListAuditResponses = {
     /**
      * Successful Response
      */
     200: AuditPage;
 };
 
-export type ListAuditApiV1AuditGetResponse = ListAuditApiV1AuditGetResponses[keyof ListAuditApiV1AuditGetResponses];
+export type ListAuditResponse = ListAuditResponses[keyof ListAuditResponses];
 
-export type ExportAuditApiV1AuditCsvGetData = {
+export type ExportAuditData = {
     body?: never;
     path?: never;
     query?: {
@@ -3019,7 +3019,7 @@ export type ExportAuditApiV1AuditCsvGetData = {
     url: '/api/v1/audit.csv';
 };
 
-export type ExportAuditApiV1AuditCsvGetErrors = {
+export type ExportAuditErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3034,23 +3034,23 @@ export type ExportAuditApiV1AuditCsvGetErrors = {
     422: ErrorBody;
 };
 
-export type ExportAuditApiV1AuditCsvGetError = ExportAuditApiV1AuditCsvGetErrors[keyof ExportAuditApiV1AuditCsvGetErrors];
+export type ExportAuditError = ExportAuditErrors[keyof ExportAuditErrors];
 
-export type ExportAuditApiV1AuditCsvGetResponses = {
+export type ExportAuditResponses = {
     /**
      * CSV table
      */
     200: unknown;
 };
 
-export type ChangePasswordApiV1AuthChangePasswordPostData = {
+export type ChangePasswordData = {
     body: PasswordChange;
     path?: never;
     query?: never;
     url: '/api/v1/auth/change-password';
 };
 
-export type ChangePasswordApiV1AuthChangePasswordPostErrors = {
+export type ChangePasswordErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3073,25 +3073,25 @@ export type ChangePasswordApiV1AuthChangePasswordPostErrors = {
     422: ErrorBody;
 };
 
-export type ChangePasswordApiV1AuthChangePasswordPostError = ChangePasswordApiV1AuthChangePasswordPostErrors[keyof ChangePasswordApiV1AuthChangePasswordPostErrors];
+export type ChangePasswordError = ChangePasswordErrors[keyof ChangePasswordErrors];
 
-export type ChangePasswordApiV1AuthChangePasswordPostResponses = {
+export type ChangePasswordResponses = {
     /**
      * Successful Response
      */
     204: void;
 };
 
-export type ChangePasswordApiV1AuthChangePasswordPostResponse = ChangePasswordApiV1AuthChangePasswordPostResponses[keyof ChangePasswordApiV1AuthChangePasswordPostResponses];
+export type ChangePasswordResponse = ChangePasswordResponses[keyof ChangePasswordResponses];
 
-export type LoginApiV1AuthLoginPostData = {
+export type LoginData = {
     body: LoginRequest;
     path?: never;
     query?: never;
     url: '/api/v1/auth/login';
 };
 
-export type LoginApiV1AuthLoginPostErrors = {
+export type LoginErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3114,50 +3114,50 @@ export type LoginApiV1AuthLoginPostErrors = {
     429: ErrorBody;
 };
 
-export type LoginApiV1AuthLoginPostError = LoginApiV1AuthLoginPostErrors[keyof LoginApiV1AuthLoginPostErrors];
+export type LoginError = LoginErrors[keyof LoginErrors];
 
-export type LoginApiV1AuthLoginPostResponses = {
+export type LoginResponses = {
     /**
      * Successful Response
      */
     200: LoginResponse;
 };
 
-export type LoginApiV1AuthLoginPostResponse = LoginApiV1AuthLoginPostResponses[keyof LoginApiV1AuthLoginPostResponses];
+export type LoginResponse2 = LoginResponses[keyof LoginResponses];
 
-export type LogoutApiV1AuthLogoutPostData = {
+export type LogoutData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/auth/logout';
 };
 
-export type LogoutApiV1AuthLogoutPostErrors = {
+export type LogoutErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
 
-export type LogoutApiV1AuthLogoutPostError = LogoutApiV1AuthLogoutPostErrors[keyof LogoutApiV1AuthLogoutPostErrors];
+export type LogoutError = LogoutErrors[keyof LogoutErrors];
 
-export type LogoutApiV1AuthLogoutPostResponses = {
+export type LogoutResponses = {
     /**
      * Successful Response
      */
     204: void;
 };
 
-export type LogoutApiV1AuthLogoutPostResponse = LogoutApiV1AuthLogoutPostResponses[keyof LogoutApiV1AuthLogoutPostResponses];
+export type LogoutResponse = LogoutResponses[keyof LogoutResponses];
 
-export type LogoutAllApiV1AuthLogoutAllPostData = {
+export type LogoutAllData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/auth/logout-all';
 };
 
-export type LogoutAllApiV1AuthLogoutAllPostErrors = {
+export type LogoutAllErrors = {
     /**
      * Unauthorized
      */
@@ -3168,43 +3168,43 @@ export type LogoutAllApiV1AuthLogoutAllPostErrors = {
     403: ErrorBody;
 };
 
-export type LogoutAllApiV1AuthLogoutAllPostError = LogoutAllApiV1AuthLogoutAllPostErrors[keyof LogoutAllApiV1AuthLogoutAllPostErrors];
+export type LogoutAllError = LogoutAllErrors[keyof LogoutAllErrors];
 
-export type LogoutAllApiV1AuthLogoutAllPostResponses = {
+export type LogoutAllResponses = {
     /**
      * Successful Response
      */
     200: SignOutResult;
 };
 
-export type LogoutAllApiV1AuthLogoutAllPostResponse = LogoutAllApiV1AuthLogoutAllPostResponses[keyof LogoutAllApiV1AuthLogoutAllPostResponses];
+export type LogoutAllResponse = LogoutAllResponses[keyof LogoutAllResponses];
 
-export type AuthSessionApiV1AuthSessionGetData = {
+export type AuthSessionData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/auth/session';
 };
 
-export type AuthSessionApiV1AuthSessionGetErrors = {
+export type AuthSessionErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
 
-export type AuthSessionApiV1AuthSessionGetError = AuthSessionApiV1AuthSessionGetErrors[keyof AuthSessionApiV1AuthSessionGetErrors];
+export type AuthSessionError = AuthSessionErrors[keyof AuthSessionErrors];
 
-export type AuthSessionApiV1AuthSessionGetResponses = {
+export type AuthSessionResponses = {
     /**
      * Successful Response
      */
     200: AuthSession;
 };
 
-export type AuthSessionApiV1AuthSessionGetResponse = AuthSessionApiV1AuthSessionGetResponses[keyof AuthSessionApiV1AuthSessionGetResponses];
+export type AuthSessionResponse = AuthSessionResponses[keyof AuthSessionResponses];
 
-export type CohortCompareApiV1CohortsCompareGetData = {
+export type CohortCompareData = {
     body?: never;
     path?: never;
     query?: {
@@ -3270,7 +3270,7 @@ export type CohortCompareApiV1CohortsCompareGetData = {
     url: '/api/v1/cohorts/compare';
 };
 
-export type CohortCompareApiV1CohortsCompareGetErrors = {
+export type CohortCompareErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3289,18 +3289,18 @@ export type CohortCompareApiV1CohortsCompareGetErrors = {
     422: ErrorBody;
 };
 
-export type CohortCompareApiV1CohortsCompareGetError = CohortCompareApiV1CohortsCompareGetErrors[keyof CohortCompareApiV1CohortsCompareGetErrors];
+export type CohortCompareError = CohortCompareErrors[keyof CohortCompareErrors];
 
-export type CohortCompareApiV1CohortsCompareGetResponses = {
+export type CohortCompareResponses = {
     /**
      * Successful Response
      */
     200: CohortComparison;
 };
 
-export type CohortCompareApiV1CohortsCompareGetResponse = CohortCompareApiV1CohortsCompareGetResponses[keyof CohortCompareApiV1CohortsCompareGetResponses];
+export type CohortCompareResponse = CohortCompareResponses[keyof CohortCompareResponses];
 
-export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
+export type CohortCompareCsvData = {
     body?: never;
     path?: never;
     query?: {
@@ -3366,7 +3366,7 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetData = {
     url: '/api/v1/cohorts/compare.csv';
 };
 
-export type CohortCompareCsvApiV1CohortsCompareCsvGetErrors = {
+export type CohortCompareCsvErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3385,23 +3385,23 @@ export type CohortCompareCsvApiV1CohortsCompareCsvGetErrors = {
     422: ErrorBody;
 };
 
-export type CohortCompareCsvApiV1CohortsCompareCsvGetError = CohortCompareCsvApiV1CohortsCompareCsvGetErrors[keyof CohortCompareCsvApiV1CohortsCompareCsvGetErrors];
+export type CohortCompareCsvError = CohortCompareCsvErrors[keyof CohortCompareCsvErrors];
 
-export type CohortCompareCsvApiV1CohortsCompareCsvGetResponses = {
+export type CohortCompareCsvResponses = {
     /**
      * CSV table
      */
     200: unknown;
 };
 
-export type CohortGroupsApiV1CohortsGroupsGetData = {
+export type CohortGroupsData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/cohorts/groups';
 };
 
-export type CohortGroupsApiV1CohortsGroupsGetErrors = {
+export type CohortGroupsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3412,25 +3412,25 @@ export type CohortGroupsApiV1CohortsGroupsGetErrors = {
     403: ErrorBody;
 };
 
-export type CohortGroupsApiV1CohortsGroupsGetError = CohortGroupsApiV1CohortsGroupsGetErrors[keyof CohortGroupsApiV1CohortsGroupsGetErrors];
+export type CohortGroupsError = CohortGroupsErrors[keyof CohortGroupsErrors];
 
-export type CohortGroupsApiV1CohortsGroupsGetResponses = {
+export type CohortGroupsResponses = {
     /**
      * Successful Response
      */
     200: CohortGroups;
 };
 
-export type CohortGroupsApiV1CohortsGroupsGetResponse = CohortGroupsApiV1CohortsGroupsGetResponses[keyof CohortGroupsApiV1CohortsGroupsGetResponses];
+export type CohortGroupsResponse = CohortGroupsResponses[keyof CohortGroupsResponses];
 
-export type ClientConfigApiV1ConfigGetData = {
+export type ClientConfigData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/config';
 };
 
-export type ClientConfigApiV1ConfigGetErrors = {
+export type ClientConfigErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3441,25 +3441,25 @@ export type ClientConfigApiV1ConfigGetErrors = {
     403: ErrorBody;
 };
 
-export type ClientConfigApiV1ConfigGetError = ClientConfigApiV1ConfigGetErrors[keyof ClientConfigApiV1ConfigGetErrors];
+export type ClientConfigError = ClientConfigErrors[keyof ClientConfigErrors];
 
-export type ClientConfigApiV1ConfigGetResponses = {
+export type ClientConfigResponses = {
     /**
      * Successful Response
      */
     200: ClientConfig;
 };
 
-export type ClientConfigApiV1ConfigGetResponse = ClientConfigApiV1ConfigGetResponses[keyof ClientConfigApiV1ConfigGetResponses];
+export type ClientConfigResponse = ClientConfigResponses[keyof ClientConfigResponses];
 
-export type WebsocketTicketApiV1GatewayTicketsPostData = {
+export type WebsocketTicketData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/gateway/tickets';
 };
 
-export type WebsocketTicketApiV1GatewayTicketsPostErrors = {
+export type WebsocketTicketErrors = {
     /**
      * Unauthorized
      */
@@ -3470,50 +3470,50 @@ export type WebsocketTicketApiV1GatewayTicketsPostErrors = {
     403: ErrorBody;
 };
 
-export type WebsocketTicketApiV1GatewayTicketsPostError = WebsocketTicketApiV1GatewayTicketsPostErrors[keyof WebsocketTicketApiV1GatewayTicketsPostErrors];
+export type WebsocketTicketError = WebsocketTicketErrors[keyof WebsocketTicketErrors];
 
-export type WebsocketTicketApiV1GatewayTicketsPostResponses = {
+export type WebsocketTicketResponses = {
     /**
      * Successful Response
      */
     200: WebsocketTicket;
 };
 
-export type WebsocketTicketApiV1GatewayTicketsPostResponse = WebsocketTicketApiV1GatewayTicketsPostResponses[keyof WebsocketTicketApiV1GatewayTicketsPostResponses];
+export type WebsocketTicketResponse = WebsocketTicketResponses[keyof WebsocketTicketResponses];
 
-export type HealthApiV1HealthGetData = {
+export type HealthData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/health';
 };
 
-export type HealthApiV1HealthGetErrors = {
+export type HealthErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
     401: ErrorBody;
 };
 
-export type HealthApiV1HealthGetError = HealthApiV1HealthGetErrors[keyof HealthApiV1HealthGetErrors];
+export type HealthError = HealthErrors[keyof HealthErrors];
 
-export type HealthApiV1HealthGetResponses = {
+export type HealthResponses = {
     /**
      * Successful Response
      */
     200: Health;
 };
 
-export type HealthApiV1HealthGetResponse = HealthApiV1HealthGetResponses[keyof HealthApiV1HealthGetResponses];
+export type HealthResponse = HealthResponses[keyof HealthResponses];
 
-export type MeApiV1MeGetData = {
+export type MeData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/me';
 };
 
-export type MeApiV1MeGetErrors = {
+export type MeErrors = {
     /**
      * Unauthorized
      */
@@ -3524,25 +3524,25 @@ export type MeApiV1MeGetErrors = {
     403: ErrorBody;
 };
 
-export type MeApiV1MeGetError = MeApiV1MeGetErrors[keyof MeApiV1MeGetErrors];
+export type MeError = MeErrors[keyof MeErrors];
 
-export type MeApiV1MeGetResponses = {
+export type MeResponses = {
     /**
      * Successful Response
      */
     200: Me;
 };
 
-export type MeApiV1MeGetResponse = MeApiV1MeGetResponses[keyof MeApiV1MeGetResponses];
+export type MeResponse = MeResponses[keyof MeResponses];
 
-export type MyTrainingApiV1MeTrainingGetData = {
+export type MyTrainingData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/me/training';
 };
 
-export type MyTrainingApiV1MeTrainingGetErrors = {
+export type MyTrainingErrors = {
     /**
      * Unauthorized
      */
@@ -3553,25 +3553,25 @@ export type MyTrainingApiV1MeTrainingGetErrors = {
     403: ErrorBody;
 };
 
-export type MyTrainingApiV1MeTrainingGetError = MyTrainingApiV1MeTrainingGetErrors[keyof MyTrainingApiV1MeTrainingGetErrors];
+export type MyTrainingError = MyTrainingErrors[keyof MyTrainingErrors];
 
-export type MyTrainingApiV1MeTrainingGetResponses = {
+export type MyTrainingResponses = {
     /**
      * Successful Response
      */
     200: MeTraining;
 };
 
-export type MyTrainingApiV1MeTrainingGetResponse = MyTrainingApiV1MeTrainingGetResponses[keyof MyTrainingApiV1MeTrainingGetResponses];
+export type MyTrainingResponse = MyTrainingResponses[keyof MyTrainingResponses];
 
-export type HeartbeatApiV1RigHeartbeatPostData = {
+export type HeartbeatData = {
     body: HeartbeatIn;
     path?: never;
     query?: never;
     url: '/api/v1/rig/heartbeat';
 };
 
-export type HeartbeatApiV1RigHeartbeatPostErrors = {
+export type HeartbeatErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3594,25 +3594,25 @@ export type HeartbeatApiV1RigHeartbeatPostErrors = {
     422: ErrorBody;
 };
 
-export type HeartbeatApiV1RigHeartbeatPostError = HeartbeatApiV1RigHeartbeatPostErrors[keyof HeartbeatApiV1RigHeartbeatPostErrors];
+export type HeartbeatError = HeartbeatErrors[keyof HeartbeatErrors];
 
-export type HeartbeatApiV1RigHeartbeatPostResponses = {
+export type HeartbeatResponses = {
     /**
      * Successful Response
      */
     200: HeartbeatOut;
 };
 
-export type HeartbeatApiV1RigHeartbeatPostResponse = HeartbeatApiV1RigHeartbeatPostResponses[keyof HeartbeatApiV1RigHeartbeatPostResponses];
+export type HeartbeatResponse = HeartbeatResponses[keyof HeartbeatResponses];
 
-export type CreateRigSessionApiV1RigSessionsPostData = {
+export type CreateRigSessionData = {
     body: RigSessionCreate;
     path?: never;
     query?: never;
     url: '/api/v1/rig/sessions';
 };
 
-export type CreateRigSessionApiV1RigSessionsPostErrors = {
+export type CreateRigSessionErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3643,18 +3643,18 @@ export type CreateRigSessionApiV1RigSessionsPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateRigSessionApiV1RigSessionsPostError = CreateRigSessionApiV1RigSessionsPostErrors[keyof CreateRigSessionApiV1RigSessionsPostErrors];
+export type CreateRigSessionError = CreateRigSessionErrors[keyof CreateRigSessionErrors];
 
-export type CreateRigSessionApiV1RigSessionsPostResponses = {
+export type CreateRigSessionResponses = {
     /**
      * Successful Response
      */
     201: SessionAssignment;
 };
 
-export type CreateRigSessionApiV1RigSessionsPostResponse = CreateRigSessionApiV1RigSessionsPostResponses[keyof CreateRigSessionApiV1RigSessionsPostResponses];
+export type CreateRigSessionResponse = CreateRigSessionResponses[keyof CreateRigSessionResponses];
 
-export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData = {
+export type ReportSessionStatusData = {
     body: SessionStatusIn;
     path: {
         /**
@@ -3666,7 +3666,7 @@ export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostData = {
     url: '/api/v1/rig/sessions/{session_id}/status';
 };
 
-export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors = {
+export type ReportSessionStatusErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3697,18 +3697,18 @@ export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors = {
     422: ErrorBody;
 };
 
-export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostError = ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors[keyof ReportSessionStatusApiV1RigSessionsSessionIdStatusPostErrors];
+export type ReportSessionStatusError = ReportSessionStatusErrors[keyof ReportSessionStatusErrors];
 
-export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses = {
+export type ReportSessionStatusResponses = {
     /**
      * Successful Response
      */
     200: SessionOut;
 };
 
-export type ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponse = ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses[keyof ReportSessionStatusApiV1RigSessionsSessionIdStatusPostResponses];
+export type ReportSessionStatusResponse = ReportSessionStatusResponses[keyof ReportSessionStatusResponses];
 
-export type UploadTaskApiV1RigTasksPostData = {
+export type UploadTaskData = {
     body: Blob | File;
     headers: {
         /**
@@ -3727,7 +3727,7 @@ export type UploadTaskApiV1RigTasksPostData = {
     url: '/api/v1/rig/tasks';
 };
 
-export type UploadTaskApiV1RigTasksPostErrors = {
+export type UploadTaskErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3758,25 +3758,25 @@ export type UploadTaskApiV1RigTasksPostErrors = {
     422: ErrorBody;
 };
 
-export type UploadTaskApiV1RigTasksPostError = UploadTaskApiV1RigTasksPostErrors[keyof UploadTaskApiV1RigTasksPostErrors];
+export type UploadTaskError = UploadTaskErrors[keyof UploadTaskErrors];
 
-export type UploadTaskApiV1RigTasksPostResponses = {
+export type UploadTaskResponses = {
     /**
      * Successful Response
      */
     200: TaskUploadResult;
 };
 
-export type UploadTaskApiV1RigTasksPostResponse = UploadTaskApiV1RigTasksPostResponses[keyof UploadTaskApiV1RigTasksPostResponses];
+export type UploadTaskResponse = UploadTaskResponses[keyof UploadTaskResponses];
 
-export type CheckTicketLoginsApiV1RigTicketsCheckPostData = {
+export type CheckTicketLoginsData = {
     body: LoginCheck;
     path?: never;
     query?: never;
     url: '/api/v1/rig/tickets/check';
 };
 
-export type CheckTicketLoginsApiV1RigTicketsCheckPostErrors = {
+export type CheckTicketLoginsErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3799,25 +3799,25 @@ export type CheckTicketLoginsApiV1RigTicketsCheckPostErrors = {
     422: ErrorBody;
 };
 
-export type CheckTicketLoginsApiV1RigTicketsCheckPostError = CheckTicketLoginsApiV1RigTicketsCheckPostErrors[keyof CheckTicketLoginsApiV1RigTicketsCheckPostErrors];
+export type CheckTicketLoginsError = CheckTicketLoginsErrors[keyof CheckTicketLoginsErrors];
 
-export type CheckTicketLoginsApiV1RigTicketsCheckPostResponses = {
+export type CheckTicketLoginsResponses = {
     /**
      * Successful Response
      */
     200: LoginCheckResult;
 };
 
-export type CheckTicketLoginsApiV1RigTicketsCheckPostResponse = CheckTicketLoginsApiV1RigTicketsCheckPostResponses[keyof CheckTicketLoginsApiV1RigTicketsCheckPostResponses];
+export type CheckTicketLoginsResponse = CheckTicketLoginsResponses[keyof CheckTicketLoginsResponses];
 
-export type ListRigsApiV1RigsGetData = {
+export type ListRigsData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/rigs';
 };
 
-export type ListRigsApiV1RigsGetErrors = {
+export type ListRigsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3828,27 +3828,27 @@ export type ListRigsApiV1RigsGetErrors = {
     403: ErrorBody;
 };
 
-export type ListRigsApiV1RigsGetError = ListRigsApiV1RigsGetErrors[keyof ListRigsApiV1RigsGetErrors];
+export type ListRigsError = ListRigsErrors[keyof ListRigsErrors];
 
-export type ListRigsApiV1RigsGetResponses = {
+export type ListRigsResponses = {
     /**
-     * Response List Rigs Api V1 Rigs Get
+     * Response List Rigs
      *
      * Successful Response
      */
     200: Array<RigOut>;
 };
 
-export type ListRigsApiV1RigsGetResponse = ListRigsApiV1RigsGetResponses[keyof ListRigsApiV1RigsGetResponses];
+export type ListRigsResponse = ListRigsResponses[keyof ListRigsResponses];
 
-export type CreateRigApiV1RigsPostData = {
+export type CreateRigData = {
     body: RigCreate;
     path?: never;
     query?: never;
     url: '/api/v1/rigs';
 };
 
-export type CreateRigApiV1RigsPostErrors = {
+export type CreateRigErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -3879,25 +3879,25 @@ export type CreateRigApiV1RigsPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateRigApiV1RigsPostError = CreateRigApiV1RigsPostErrors[keyof CreateRigApiV1RigsPostErrors];
+export type CreateRigError = CreateRigErrors[keyof CreateRigErrors];
 
-export type CreateRigApiV1RigsPostResponses = {
+export type CreateRigResponses = {
     /**
      * Successful Response
      */
     201: RigCreated;
 };
 
-export type CreateRigApiV1RigsPostResponse = CreateRigApiV1RigsPostResponses[keyof CreateRigApiV1RigsPostResponses];
+export type CreateRigResponse = CreateRigResponses[keyof CreateRigResponses];
 
-export type ListRigTokensApiV1RigsTokensGetData = {
+export type ListRigTokensData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/rigs/tokens';
 };
 
-export type ListRigTokensApiV1RigsTokensGetErrors = {
+export type ListRigTokensErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3908,20 +3908,20 @@ export type ListRigTokensApiV1RigsTokensGetErrors = {
     403: ErrorBody;
 };
 
-export type ListRigTokensApiV1RigsTokensGetError = ListRigTokensApiV1RigsTokensGetErrors[keyof ListRigTokensApiV1RigsTokensGetErrors];
+export type ListRigTokensError = ListRigTokensErrors[keyof ListRigTokensErrors];
 
-export type ListRigTokensApiV1RigsTokensGetResponses = {
+export type ListRigTokensResponses = {
     /**
-     * Response List Rig Tokens Api V1 Rigs Tokens Get
+     * Response List Rig Tokens
      *
      * Successful Response
      */
     200: Array<RigTokenOut>;
 };
 
-export type ListRigTokensApiV1RigsTokensGetResponse = ListRigTokensApiV1RigsTokensGetResponses[keyof ListRigTokensApiV1RigsTokensGetResponses];
+export type ListRigTokensResponse = ListRigTokensResponses[keyof ListRigTokensResponses];
 
-export type ListRejectedUploadsApiV1RigsRigIdRejectedGetData = {
+export type ListRejectedUploadsData = {
     body?: never;
     path: {
         /**
@@ -3933,7 +3933,7 @@ export type ListRejectedUploadsApiV1RigsRigIdRejectedGetData = {
     url: '/api/v1/rigs/{rig_id}/rejected';
 };
 
-export type ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors = {
+export type ListRejectedUploadsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -3960,18 +3960,18 @@ export type ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors = {
     422: ErrorBody;
 };
 
-export type ListRejectedUploadsApiV1RigsRigIdRejectedGetError = ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors[keyof ListRejectedUploadsApiV1RigsRigIdRejectedGetErrors];
+export type ListRejectedUploadsError = ListRejectedUploadsErrors[keyof ListRejectedUploadsErrors];
 
-export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses = {
+export type ListRejectedUploadsResponses = {
     /**
      * Successful Response
      */
     200: RigRejectedOut;
 };
 
-export type ListRejectedUploadsApiV1RigsRigIdRejectedGetResponse = ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses[keyof ListRejectedUploadsApiV1RigsRigIdRejectedGetResponses];
+export type ListRejectedUploadsResponse = ListRejectedUploadsResponses[keyof ListRejectedUploadsResponses];
 
-export type ListRigSubjectsApiV1RigsRigIdSubjectsGetData = {
+export type ListRigSubjectsData = {
     body?: never;
     path: {
         /**
@@ -3983,7 +3983,7 @@ export type ListRigSubjectsApiV1RigsRigIdSubjectsGetData = {
     url: '/api/v1/rigs/{rig_id}/subjects';
 };
 
-export type ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors = {
+export type ListRigSubjectsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4010,20 +4010,20 @@ export type ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors = {
     422: ErrorBody;
 };
 
-export type ListRigSubjectsApiV1RigsRigIdSubjectsGetError = ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors[keyof ListRigSubjectsApiV1RigsRigIdSubjectsGetErrors];
+export type ListRigSubjectsError = ListRigSubjectsErrors[keyof ListRigSubjectsErrors];
 
-export type ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses = {
+export type ListRigSubjectsResponses = {
     /**
-     * Response List Rig Subjects Api V1 Rigs  Rig Id  Subjects Get
+     * Response List Rig Subjects
      *
      * Successful Response
      */
     200: Array<RigSubjectOut>;
 };
 
-export type ListRigSubjectsApiV1RigsRigIdSubjectsGetResponse = ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses[keyof ListRigSubjectsApiV1RigsRigIdSubjectsGetResponses];
+export type ListRigSubjectsResponse = ListRigSubjectsResponses[keyof ListRigSubjectsResponses];
 
-export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteData = {
+export type UnassignRigSubjectData = {
     body?: never;
     path: {
         /**
@@ -4039,7 +4039,7 @@ export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteData = {
     url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}';
 };
 
-export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors = {
+export type UnassignRigSubjectErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4066,18 +4066,18 @@ export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors = {
     422: ErrorBody;
 };
 
-export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteError = UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors[keyof UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteErrors];
+export type UnassignRigSubjectError = UnassignRigSubjectErrors[keyof UnassignRigSubjectErrors];
 
-export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses = {
+export type UnassignRigSubjectResponses = {
     /**
      * Successful Response
      */
     204: void;
 };
 
-export type UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponse = UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses[keyof UnassignRigSubjectApiV1RigsRigIdSubjectsSubjectIdDeleteResponses];
+export type UnassignRigSubjectResponse = UnassignRigSubjectResponses[keyof UnassignRigSubjectResponses];
 
-export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutData = {
+export type AssignRigSubjectData = {
     body?: never;
     path: {
         /**
@@ -4093,7 +4093,7 @@ export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutData = {
     url: '/api/v1/rigs/{rig_id}/subjects/{subject_id}';
 };
 
-export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors = {
+export type AssignRigSubjectErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4120,9 +4120,9 @@ export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors = {
     422: ErrorBody;
 };
 
-export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutError = AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors[keyof AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutErrors];
+export type AssignRigSubjectError = AssignRigSubjectErrors[keyof AssignRigSubjectErrors];
 
-export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses = {
+export type AssignRigSubjectResponses = {
     /**
      * Successful Response
      */
@@ -4133,9 +4133,9 @@ export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses = {
     201: RigSubjectOut;
 };
 
-export type AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponse = AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses[keyof AssignRigSubjectApiV1RigsRigIdSubjectsSubjectIdPutResponses];
+export type AssignRigSubjectResponse = AssignRigSubjectResponses[keyof AssignRigSubjectResponses];
 
-export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostData = {
+export type RevokeRigTokenData = {
     body?: never;
     path: {
         /**
@@ -4147,7 +4147,7 @@ export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostData = {
     url: '/api/v1/rigs/{rig_id}/token/revoke';
 };
 
-export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors = {
+export type RevokeRigTokenErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4174,18 +4174,18 @@ export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors = {
     422: ErrorBody;
 };
 
-export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostError = RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors[keyof RevokeRigTokenApiV1RigsRigIdTokenRevokePostErrors];
+export type RevokeRigTokenError = RevokeRigTokenErrors[keyof RevokeRigTokenErrors];
 
-export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses = {
+export type RevokeRigTokenResponses = {
     /**
      * Successful Response
      */
     200: RigTokenOut;
 };
 
-export type RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponse = RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses[keyof RevokeRigTokenApiV1RigsRigIdTokenRevokePostResponses];
+export type RevokeRigTokenResponse = RevokeRigTokenResponses[keyof RevokeRigTokenResponses];
 
-export type RotateRigTokenApiV1RigsRigIdTokenRotatePostData = {
+export type RotateRigTokenData = {
     body?: never;
     path: {
         /**
@@ -4197,7 +4197,7 @@ export type RotateRigTokenApiV1RigsRigIdTokenRotatePostData = {
     url: '/api/v1/rigs/{rig_id}/token/rotate';
 };
 
-export type RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors = {
+export type RotateRigTokenErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4224,25 +4224,25 @@ export type RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors = {
     422: ErrorBody;
 };
 
-export type RotateRigTokenApiV1RigsRigIdTokenRotatePostError = RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors[keyof RotateRigTokenApiV1RigsRigIdTokenRotatePostErrors];
+export type RotateRigTokenError = RotateRigTokenErrors[keyof RotateRigTokenErrors];
 
-export type RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses = {
+export type RotateRigTokenResponses = {
     /**
      * Successful Response
      */
     200: RigTokenIssued;
 };
 
-export type RotateRigTokenApiV1RigsRigIdTokenRotatePostResponse = RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses[keyof RotateRigTokenApiV1RigsRigIdTokenRotatePostResponses];
+export type RotateRigTokenResponse = RotateRigTokenResponses[keyof RotateRigTokenResponses];
 
-export type CreateSessionApiV1SessionsPostData = {
+export type CreateSessionData = {
     body: SessionCreate;
     path?: never;
     query?: never;
     url: '/api/v1/sessions';
 };
 
-export type CreateSessionApiV1SessionsPostErrors = {
+export type CreateSessionErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -4273,18 +4273,18 @@ export type CreateSessionApiV1SessionsPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateSessionApiV1SessionsPostError = CreateSessionApiV1SessionsPostErrors[keyof CreateSessionApiV1SessionsPostErrors];
+export type CreateSessionError = CreateSessionErrors[keyof CreateSessionErrors];
 
-export type CreateSessionApiV1SessionsPostResponses = {
+export type CreateSessionResponses = {
     /**
      * Successful Response
      */
     201: SessionOut;
 };
 
-export type CreateSessionApiV1SessionsPostResponse = CreateSessionApiV1SessionsPostResponses[keyof CreateSessionApiV1SessionsPostResponses];
+export type CreateSessionResponse = CreateSessionResponses[keyof CreateSessionResponses];
 
-export type GetSessionApiV1SessionsSessionIdGetData = {
+export type GetSessionData = {
     body?: never;
     path: {
         /**
@@ -4296,7 +4296,7 @@ export type GetSessionApiV1SessionsSessionIdGetData = {
     url: '/api/v1/sessions/{session_id}';
 };
 
-export type GetSessionApiV1SessionsSessionIdGetErrors = {
+export type GetSessionErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4319,18 +4319,18 @@ export type GetSessionApiV1SessionsSessionIdGetErrors = {
     422: ErrorBody;
 };
 
-export type GetSessionApiV1SessionsSessionIdGetError = GetSessionApiV1SessionsSessionIdGetErrors[keyof GetSessionApiV1SessionsSessionIdGetErrors];
+export type GetSessionError = GetSessionErrors[keyof GetSessionErrors];
 
-export type GetSessionApiV1SessionsSessionIdGetResponses = {
+export type GetSessionResponses = {
     /**
      * Successful Response
      */
     200: SessionDetail;
 };
 
-export type GetSessionApiV1SessionsSessionIdGetResponse = GetSessionApiV1SessionsSessionIdGetResponses[keyof GetSessionApiV1SessionsSessionIdGetResponses];
+export type GetSessionResponse = GetSessionResponses[keyof GetSessionResponses];
 
-export type AbortSessionApiV1SessionsSessionIdAbortPostData = {
+export type AbortSessionData = {
     body?: never;
     path: {
         /**
@@ -4342,7 +4342,7 @@ export type AbortSessionApiV1SessionsSessionIdAbortPostData = {
     url: '/api/v1/sessions/{session_id}/abort';
 };
 
-export type AbortSessionApiV1SessionsSessionIdAbortPostErrors = {
+export type AbortSessionErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4365,18 +4365,18 @@ export type AbortSessionApiV1SessionsSessionIdAbortPostErrors = {
     422: ErrorBody;
 };
 
-export type AbortSessionApiV1SessionsSessionIdAbortPostError = AbortSessionApiV1SessionsSessionIdAbortPostErrors[keyof AbortSessionApiV1SessionsSessionIdAbortPostErrors];
+export type AbortSessionError = AbortSessionErrors[keyof AbortSessionErrors];
 
-export type AbortSessionApiV1SessionsSessionIdAbortPostResponses = {
+export type AbortSessionResponses = {
     /**
      * Successful Response
      */
     200: SessionOut;
 };
 
-export type AbortSessionApiV1SessionsSessionIdAbortPostResponse = AbortSessionApiV1SessionsSessionIdAbortPostResponses[keyof AbortSessionApiV1SessionsSessionIdAbortPostResponses];
+export type AbortSessionResponse = AbortSessionResponses[keyof AbortSessionResponses];
 
-export type SessionZipApiV1SessionsSessionIdExportZipGetData = {
+export type SessionZipData = {
     body?: never;
     path: {
         /**
@@ -4388,7 +4388,7 @@ export type SessionZipApiV1SessionsSessionIdExportZipGetData = {
     url: '/api/v1/sessions/{session_id}/export.zip';
 };
 
-export type SessionZipApiV1SessionsSessionIdExportZipGetErrors = {
+export type SessionZipErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4407,18 +4407,18 @@ export type SessionZipApiV1SessionsSessionIdExportZipGetErrors = {
     422: ErrorBody;
 };
 
-export type SessionZipApiV1SessionsSessionIdExportZipGetError = SessionZipApiV1SessionsSessionIdExportZipGetErrors[keyof SessionZipApiV1SessionsSessionIdExportZipGetErrors];
+export type SessionZipError = SessionZipErrors[keyof SessionZipErrors];
 
-export type SessionZipApiV1SessionsSessionIdExportZipGetResponses = {
+export type SessionZipResponses = {
     /**
      * The session's recordings and metrics as a ZIP (an attachment)
      */
     200: Blob | File;
 };
 
-export type SessionZipApiV1SessionsSessionIdExportZipGetResponse = SessionZipApiV1SessionsSessionIdExportZipGetResponses[keyof SessionZipApiV1SessionsSessionIdExportZipGetResponses];
+export type SessionZipResponse = SessionZipResponses[keyof SessionZipResponses];
 
-export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData = {
+export type SessionMetricsCsvData = {
     body?: never;
     path: {
         /**
@@ -4430,7 +4430,7 @@ export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetData = {
     url: '/api/v1/sessions/{session_id}/metrics.csv';
 };
 
-export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors = {
+export type SessionMetricsCsvErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4449,18 +4449,18 @@ export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors = {
     422: ErrorBody;
 };
 
-export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetError = SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors[keyof SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetErrors];
+export type SessionMetricsCsvError = SessionMetricsCsvErrors[keyof SessionMetricsCsvErrors];
 
-export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses = {
+export type SessionMetricsCsvResponses = {
     /**
      * The metrics table as CSV (an attachment)
      */
     200: string;
 };
 
-export type SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponse = SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses[keyof SessionMetricsCsvApiV1SessionsSessionIdMetricsCsvGetResponses];
+export type SessionMetricsCsvResponse = SessionMetricsCsvResponses[keyof SessionMetricsCsvResponses];
 
-export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData = {
+export type SessionMetricsJsonData = {
     body?: never;
     path: {
         /**
@@ -4472,7 +4472,7 @@ export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetData = {
     url: '/api/v1/sessions/{session_id}/metrics.json';
 };
 
-export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors = {
+export type SessionMetricsJsonErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4491,16 +4491,16 @@ export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors = {
     422: ErrorBody;
 };
 
-export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetError = SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors[keyof SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetErrors];
+export type SessionMetricsJsonError = SessionMetricsJsonErrors[keyof SessionMetricsJsonErrors];
 
-export type SessionMetricsJsonApiV1SessionsSessionIdMetricsJsonGetResponses = {
+export type SessionMetricsJsonResponses = {
     /**
      * Successful Response
      */
     200: unknown;
 };
 
-export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData = {
+export type SessionMetricsMatData = {
     body?: never;
     path: {
         /**
@@ -4512,7 +4512,7 @@ export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetData = {
     url: '/api/v1/sessions/{session_id}/metrics.mat';
 };
 
-export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors = {
+export type SessionMetricsMatErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4531,18 +4531,18 @@ export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors = {
     422: ErrorBody;
 };
 
-export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetError = SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors[keyof SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetErrors];
+export type SessionMetricsMatError = SessionMetricsMatErrors[keyof SessionMetricsMatErrors];
 
-export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses = {
+export type SessionMetricsMatResponses = {
     /**
      * The metrics table as a MATLAB file (an attachment)
      */
     200: Blob | File;
 };
 
-export type SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponse = SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses[keyof SessionMetricsMatApiV1SessionsSessionIdMetricsMatGetResponses];
+export type SessionMetricsMatResponse = SessionMetricsMatResponses[keyof SessionMetricsMatResponses];
 
-export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData = {
+export type SessionMetricsParquetData = {
     body?: never;
     path: {
         /**
@@ -4554,7 +4554,7 @@ export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetData = {
     url: '/api/v1/sessions/{session_id}/metrics.parquet';
 };
 
-export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors = {
+export type SessionMetricsParquetErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4573,18 +4573,18 @@ export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors =
     422: ErrorBody;
 };
 
-export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetError = SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors[keyof SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetErrors];
+export type SessionMetricsParquetError = SessionMetricsParquetErrors[keyof SessionMetricsParquetErrors];
 
-export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses = {
+export type SessionMetricsParquetResponses = {
     /**
      * The metrics table as Parquet (an attachment)
      */
     200: Blob | File;
 };
 
-export type SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponse = SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses[keyof SessionMetricsParquetApiV1SessionsSessionIdMetricsParquetGetResponses];
+export type SessionMetricsParquetResponse = SessionMetricsParquetResponses[keyof SessionMetricsParquetResponses];
 
-export type SessionReportApiV1SessionsSessionIdReportGetData = {
+export type SessionReportData = {
     body?: never;
     path: {
         /**
@@ -4596,7 +4596,7 @@ export type SessionReportApiV1SessionsSessionIdReportGetData = {
     url: '/api/v1/sessions/{session_id}/report';
 };
 
-export type SessionReportApiV1SessionsSessionIdReportGetErrors = {
+export type SessionReportErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4615,18 +4615,18 @@ export type SessionReportApiV1SessionsSessionIdReportGetErrors = {
     422: ErrorBody;
 };
 
-export type SessionReportApiV1SessionsSessionIdReportGetError = SessionReportApiV1SessionsSessionIdReportGetErrors[keyof SessionReportApiV1SessionsSessionIdReportGetErrors];
+export type SessionReportError = SessionReportErrors[keyof SessionReportErrors];
 
-export type SessionReportApiV1SessionsSessionIdReportGetResponses = {
+export type SessionReportResponses = {
     /**
      * Successful Response
      */
     200: SessionReport;
 };
 
-export type SessionReportApiV1SessionsSessionIdReportGetResponse = SessionReportApiV1SessionsSessionIdReportGetResponses[keyof SessionReportApiV1SessionsSessionIdReportGetResponses];
+export type SessionReportResponse = SessionReportResponses[keyof SessionReportResponses];
 
-export type ListSubjectsApiV1SubjectsGetData = {
+export type ListSubjectsData = {
     body?: never;
     path?: never;
     query?: {
@@ -4656,7 +4656,7 @@ export type ListSubjectsApiV1SubjectsGetData = {
     url: '/api/v1/subjects';
 };
 
-export type ListSubjectsApiV1SubjectsGetErrors = {
+export type ListSubjectsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4671,25 +4671,25 @@ export type ListSubjectsApiV1SubjectsGetErrors = {
     422: ErrorBody;
 };
 
-export type ListSubjectsApiV1SubjectsGetError = ListSubjectsApiV1SubjectsGetErrors[keyof ListSubjectsApiV1SubjectsGetErrors];
+export type ListSubjectsError = ListSubjectsErrors[keyof ListSubjectsErrors];
 
-export type ListSubjectsApiV1SubjectsGetResponses = {
+export type ListSubjectsResponses = {
     /**
      * Successful Response
      */
     200: SubjectPage;
 };
 
-export type ListSubjectsApiV1SubjectsGetResponse = ListSubjectsApiV1SubjectsGetResponses[keyof ListSubjectsApiV1SubjectsGetResponses];
+export type ListSubjectsResponse = ListSubjectsResponses[keyof ListSubjectsResponses];
 
-export type CreateSubjectApiV1SubjectsPostData = {
+export type CreateSubjectData = {
     body: SubjectCreate;
     path?: never;
     query?: never;
     url: '/api/v1/subjects';
 };
 
-export type CreateSubjectApiV1SubjectsPostErrors = {
+export type CreateSubjectErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -4720,18 +4720,18 @@ export type CreateSubjectApiV1SubjectsPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateSubjectApiV1SubjectsPostError = CreateSubjectApiV1SubjectsPostErrors[keyof CreateSubjectApiV1SubjectsPostErrors];
+export type CreateSubjectError = CreateSubjectErrors[keyof CreateSubjectErrors];
 
-export type CreateSubjectApiV1SubjectsPostResponses = {
+export type CreateSubjectResponses = {
     /**
      * Successful Response
      */
     201: SubjectOut;
 };
 
-export type CreateSubjectApiV1SubjectsPostResponse = CreateSubjectApiV1SubjectsPostResponses[keyof CreateSubjectApiV1SubjectsPostResponses];
+export type CreateSubjectResponse = CreateSubjectResponses[keyof CreateSubjectResponses];
 
-export type GetSubjectApiV1SubjectsSubjectIdGetData = {
+export type GetSubjectData = {
     body?: never;
     path: {
         /**
@@ -4743,7 +4743,7 @@ export type GetSubjectApiV1SubjectsSubjectIdGetData = {
     url: '/api/v1/subjects/{subject_id}';
 };
 
-export type GetSubjectApiV1SubjectsSubjectIdGetErrors = {
+export type GetSubjectErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4766,18 +4766,18 @@ export type GetSubjectApiV1SubjectsSubjectIdGetErrors = {
     422: ErrorBody;
 };
 
-export type GetSubjectApiV1SubjectsSubjectIdGetError = GetSubjectApiV1SubjectsSubjectIdGetErrors[keyof GetSubjectApiV1SubjectsSubjectIdGetErrors];
+export type GetSubjectError = GetSubjectErrors[keyof GetSubjectErrors];
 
-export type GetSubjectApiV1SubjectsSubjectIdGetResponses = {
+export type GetSubjectResponses = {
     /**
      * Successful Response
      */
     200: SubjectOut;
 };
 
-export type GetSubjectApiV1SubjectsSubjectIdGetResponse = GetSubjectApiV1SubjectsSubjectIdGetResponses[keyof GetSubjectApiV1SubjectsSubjectIdGetResponses];
+export type GetSubjectResponse = GetSubjectResponses[keyof GetSubjectResponses];
 
-export type UpdateSubjectApiV1SubjectsSubjectIdPatchData = {
+export type UpdateSubjectData = {
     body: SubjectUpdate;
     path: {
         /**
@@ -4789,7 +4789,7 @@ export type UpdateSubjectApiV1SubjectsSubjectIdPatchData = {
     url: '/api/v1/subjects/{subject_id}';
 };
 
-export type UpdateSubjectApiV1SubjectsSubjectIdPatchErrors = {
+export type UpdateSubjectErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -4820,18 +4820,18 @@ export type UpdateSubjectApiV1SubjectsSubjectIdPatchErrors = {
     422: ErrorBody;
 };
 
-export type UpdateSubjectApiV1SubjectsSubjectIdPatchError = UpdateSubjectApiV1SubjectsSubjectIdPatchErrors[keyof UpdateSubjectApiV1SubjectsSubjectIdPatchErrors];
+export type UpdateSubjectError = UpdateSubjectErrors[keyof UpdateSubjectErrors];
 
-export type UpdateSubjectApiV1SubjectsSubjectIdPatchResponses = {
+export type UpdateSubjectResponses = {
     /**
      * Successful Response
      */
     200: SubjectOut;
 };
 
-export type UpdateSubjectApiV1SubjectsSubjectIdPatchResponse = UpdateSubjectApiV1SubjectsSubjectIdPatchResponses[keyof UpdateSubjectApiV1SubjectsSubjectIdPatchResponses];
+export type UpdateSubjectResponse = UpdateSubjectResponses[keyof UpdateSubjectResponses];
 
-export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData = {
+export type ArchiveSubjectData = {
     body?: never;
     path: {
         /**
@@ -4843,7 +4843,7 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostData = {
     url: '/api/v1/subjects/{subject_id}/archive';
 };
 
-export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors = {
+export type ArchiveSubjectErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4866,18 +4866,18 @@ export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors = {
     422: ErrorBody;
 };
 
-export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostError = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostErrors];
+export type ArchiveSubjectError = ArchiveSubjectErrors[keyof ArchiveSubjectErrors];
 
-export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses = {
+export type ArchiveSubjectResponses = {
     /**
      * Successful Response
      */
     200: SubjectOut;
 };
 
-export type ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponse = ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses[keyof ArchiveSubjectApiV1SubjectsSubjectIdArchivePostResponses];
+export type ArchiveSubjectResponse = ArchiveSubjectResponses[keyof ArchiveSubjectResponses];
 
-export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData = {
+export type ListAssessmentsData = {
     body?: never;
     path: {
         /**
@@ -4902,7 +4902,7 @@ export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetData = {
     url: '/api/v1/subjects/{subject_id}/assessments';
 };
 
-export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors = {
+export type ListAssessmentsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -4921,18 +4921,18 @@ export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors = {
     422: ErrorBody;
 };
 
-export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetError = ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors[keyof ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetErrors];
+export type ListAssessmentsError = ListAssessmentsErrors[keyof ListAssessmentsErrors];
 
-export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses = {
+export type ListAssessmentsResponses = {
     /**
      * Successful Response
      */
     200: AssessmentList;
 };
 
-export type ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponse = ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses[keyof ListAssessmentsApiV1SubjectsSubjectIdAssessmentsGetResponses];
+export type ListAssessmentsResponse = ListAssessmentsResponses[keyof ListAssessmentsResponses];
 
-export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData = {
+export type CreateAssessmentData = {
     body: AssessmentCreate;
     path: {
         /**
@@ -4951,7 +4951,7 @@ export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostData = {
     url: '/api/v1/subjects/{subject_id}/assessments';
 };
 
-export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors = {
+export type CreateAssessmentErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -4978,18 +4978,18 @@ export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostError = CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors[keyof CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostErrors];
+export type CreateAssessmentError = CreateAssessmentErrors[keyof CreateAssessmentErrors];
 
-export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses = {
+export type CreateAssessmentResponses = {
     /**
      * Successful Response
      */
     201: AssessmentOut;
 };
 
-export type CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponse = CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses[keyof CreateAssessmentApiV1SubjectsSubjectIdAssessmentsPostResponses];
+export type CreateAssessmentResponse = CreateAssessmentResponses[keyof CreateAssessmentResponses];
 
-export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteData = {
+export type DeleteAssessmentData = {
     body?: never;
     path: {
         /**
@@ -5005,7 +5005,7 @@ export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteD
     url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}';
 };
 
-export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors = {
+export type DeleteAssessmentErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5024,18 +5024,18 @@ export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteE
     422: ErrorBody;
 };
 
-export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteError = DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors[keyof DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteErrors];
+export type DeleteAssessmentError = DeleteAssessmentErrors[keyof DeleteAssessmentErrors];
 
-export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses = {
+export type DeleteAssessmentResponses = {
     /**
      * Successful Response
      */
     204: void;
 };
 
-export type DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponse = DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses[keyof DeleteAssessmentApiV1SubjectsSubjectIdAssessmentsAssessmentIdDeleteResponses];
+export type DeleteAssessmentResponse = DeleteAssessmentResponses[keyof DeleteAssessmentResponses];
 
-export type SubjectZipApiV1SubjectsSubjectIdExportZipGetData = {
+export type SubjectZipData = {
     body?: never;
     path: {
         /**
@@ -5047,7 +5047,7 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetData = {
     url: '/api/v1/subjects/{subject_id}/export.zip';
 };
 
-export type SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors = {
+export type SubjectZipErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5066,18 +5066,18 @@ export type SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors = {
     422: ErrorBody;
 };
 
-export type SubjectZipApiV1SubjectsSubjectIdExportZipGetError = SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors[keyof SubjectZipApiV1SubjectsSubjectIdExportZipGetErrors];
+export type SubjectZipError = SubjectZipErrors[keyof SubjectZipErrors];
 
-export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses = {
+export type SubjectZipResponses = {
     /**
      * The subject's sessions as a ZIP (an attachment)
      */
     200: Blob | File;
 };
 
-export type SubjectZipApiV1SubjectsSubjectIdExportZipGetResponse = SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses[keyof SubjectZipApiV1SubjectsSubjectIdExportZipGetResponses];
+export type SubjectZipResponse = SubjectZipResponses[keyof SubjectZipResponses];
 
-export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData = {
+export type SubjectMetricsCsvData = {
     body?: never;
     path: {
         /**
@@ -5089,7 +5089,7 @@ export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetData = {
     url: '/api/v1/subjects/{subject_id}/metrics.csv';
 };
 
-export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors = {
+export type SubjectMetricsCsvErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5108,18 +5108,18 @@ export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors = {
     422: ErrorBody;
 };
 
-export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetError = SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors[keyof SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetErrors];
+export type SubjectMetricsCsvError = SubjectMetricsCsvErrors[keyof SubjectMetricsCsvErrors];
 
-export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses = {
+export type SubjectMetricsCsvResponses = {
     /**
      * The metrics table as CSV (an attachment)
      */
     200: string;
 };
 
-export type SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponse = SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses[keyof SubjectMetricsCsvApiV1SubjectsSubjectIdMetricsCsvGetResponses];
+export type SubjectMetricsCsvResponse = SubjectMetricsCsvResponses[keyof SubjectMetricsCsvResponses];
 
-export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData = {
+export type SubjectMetricsMatData = {
     body?: never;
     path: {
         /**
@@ -5131,7 +5131,7 @@ export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetData = {
     url: '/api/v1/subjects/{subject_id}/metrics.mat';
 };
 
-export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors = {
+export type SubjectMetricsMatErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5150,18 +5150,18 @@ export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors = {
     422: ErrorBody;
 };
 
-export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetError = SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors[keyof SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetErrors];
+export type SubjectMetricsMatError = SubjectMetricsMatErrors[keyof SubjectMetricsMatErrors];
 
-export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses = {
+export type SubjectMetricsMatResponses = {
     /**
      * The metrics table as a MATLAB file (an attachment)
      */
     200: Blob | File;
 };
 
-export type SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponse = SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses[keyof SubjectMetricsMatApiV1SubjectsSubjectIdMetricsMatGetResponses];
+export type SubjectMetricsMatResponse = SubjectMetricsMatResponses[keyof SubjectMetricsMatResponses];
 
-export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData = {
+export type SubjectMetricsParquetData = {
     body?: never;
     path: {
         /**
@@ -5173,7 +5173,7 @@ export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetData = {
     url: '/api/v1/subjects/{subject_id}/metrics.parquet';
 };
 
-export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors = {
+export type SubjectMetricsParquetErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5192,18 +5192,18 @@ export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors =
     422: ErrorBody;
 };
 
-export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetError = SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors[keyof SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetErrors];
+export type SubjectMetricsParquetError = SubjectMetricsParquetErrors[keyof SubjectMetricsParquetErrors];
 
-export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses = {
+export type SubjectMetricsParquetResponses = {
     /**
      * The metrics table as Parquet (an attachment)
      */
     200: Blob | File;
 };
 
-export type SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponse = SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses[keyof SubjectMetricsParquetApiV1SubjectsSubjectIdMetricsParquetGetResponses];
+export type SubjectMetricsParquetResponse = SubjectMetricsParquetResponses[keyof SubjectMetricsParquetResponses];
 
-export type SubjectProgressApiV1SubjectsSubjectIdProgressGetData = {
+export type SubjectProgressData = {
     body?: never;
     path: {
         /**
@@ -5228,7 +5228,7 @@ export type SubjectProgressApiV1SubjectsSubjectIdProgressGetData = {
     url: '/api/v1/subjects/{subject_id}/progress';
 };
 
-export type SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors = {
+export type SubjectProgressErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5247,18 +5247,18 @@ export type SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors = {
     422: ErrorBody;
 };
 
-export type SubjectProgressApiV1SubjectsSubjectIdProgressGetError = SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors[keyof SubjectProgressApiV1SubjectsSubjectIdProgressGetErrors];
+export type SubjectProgressError = SubjectProgressErrors[keyof SubjectProgressErrors];
 
-export type SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses = {
+export type SubjectProgressResponses = {
     /**
      * Successful Response
      */
     200: SubjectProgress;
 };
 
-export type SubjectProgressApiV1SubjectsSubjectIdProgressGetResponse = SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses[keyof SubjectProgressApiV1SubjectsSubjectIdProgressGetResponses];
+export type SubjectProgressResponse = SubjectProgressResponses[keyof SubjectProgressResponses];
 
-export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
+export type RestoreSubjectData = {
     body?: never;
     path: {
         /**
@@ -5270,7 +5270,7 @@ export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostData = {
     url: '/api/v1/subjects/{subject_id}/restore';
 };
 
-export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors = {
+export type RestoreSubjectErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5293,18 +5293,18 @@ export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors = {
     422: ErrorBody;
 };
 
-export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostError = RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors[keyof RestoreSubjectApiV1SubjectsSubjectIdRestorePostErrors];
+export type RestoreSubjectError = RestoreSubjectErrors[keyof RestoreSubjectErrors];
 
-export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses = {
+export type RestoreSubjectResponses = {
     /**
      * Successful Response
      */
     200: SubjectOut;
 };
 
-export type RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponse = RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses[keyof RestoreSubjectApiV1SubjectsSubjectIdRestorePostResponses];
+export type RestoreSubjectResponse = RestoreSubjectResponses[keyof RestoreSubjectResponses];
 
-export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData = {
+export type ListSubjectSessionsData = {
     body?: never;
     path: {
         /**
@@ -5316,7 +5316,7 @@ export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetData = {
     url: '/api/v1/subjects/{subject_id}/sessions';
 };
 
-export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors = {
+export type ListSubjectSessionsErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5339,20 +5339,20 @@ export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors = {
     422: ErrorBody;
 };
 
-export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetError = ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors[keyof ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetErrors];
+export type ListSubjectSessionsError = ListSubjectSessionsErrors[keyof ListSubjectSessionsErrors];
 
-export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses = {
+export type ListSubjectSessionsResponses = {
     /**
-     * Response List Subject Sessions Api V1 Subjects  Subject Id  Sessions Get
+     * Response List Subject Sessions
      *
      * Successful Response
      */
     200: Array<SessionOut>;
 };
 
-export type ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponse = ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses[keyof ListSubjectSessionsApiV1SubjectsSubjectIdSessionsGetResponses];
+export type ListSubjectSessionsResponse = ListSubjectSessionsResponses[keyof ListSubjectSessionsResponses];
 
-export type GetTaskApiV1TasksTaskIdGetData = {
+export type GetTaskData = {
     body?: never;
     path: {
         /**
@@ -5364,7 +5364,7 @@ export type GetTaskApiV1TasksTaskIdGetData = {
     url: '/api/v1/tasks/{task_id}';
 };
 
-export type GetTaskApiV1TasksTaskIdGetErrors = {
+export type GetTaskErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5387,18 +5387,18 @@ export type GetTaskApiV1TasksTaskIdGetErrors = {
     422: ErrorBody;
 };
 
-export type GetTaskApiV1TasksTaskIdGetError = GetTaskApiV1TasksTaskIdGetErrors[keyof GetTaskApiV1TasksTaskIdGetErrors];
+export type GetTaskError = GetTaskErrors[keyof GetTaskErrors];
 
-export type GetTaskApiV1TasksTaskIdGetResponses = {
+export type GetTaskResponses = {
     /**
      * Successful Response
      */
     200: TaskOut;
 };
 
-export type GetTaskApiV1TasksTaskIdGetResponse = GetTaskApiV1TasksTaskIdGetResponses[keyof GetTaskApiV1TasksTaskIdGetResponses];
+export type GetTaskResponse = GetTaskResponses[keyof GetTaskResponses];
 
-export type GetTaskSamplesApiV1TasksTaskIdSamplesGetData = {
+export type GetTaskSamplesData = {
     body?: never;
     path: {
         /**
@@ -5425,7 +5425,7 @@ export type GetTaskSamplesApiV1TasksTaskIdSamplesGetData = {
     url: '/api/v1/tasks/{task_id}/samples';
 };
 
-export type GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors = {
+export type GetTaskSamplesErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5448,11 +5448,11 @@ export type GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors = {
     422: ErrorBody;
 };
 
-export type GetTaskSamplesApiV1TasksTaskIdSamplesGetError = GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors[keyof GetTaskSamplesApiV1TasksTaskIdSamplesGetErrors];
+export type GetTaskSamplesError = GetTaskSamplesErrors[keyof GetTaskSamplesErrors];
 
-export type GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses = {
+export type GetTaskSamplesResponses = {
     /**
-     * Response Get Task Samples Api V1 Tasks  Task Id  Samples Get
+     * Response Get Task Samples
      *
      * Successful Response
      */
@@ -5461,9 +5461,9 @@ export type GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses = {
     };
 };
 
-export type GetTaskSamplesApiV1TasksTaskIdSamplesGetResponse = GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses[keyof GetTaskSamplesApiV1TasksTaskIdSamplesGetResponses];
+export type GetTaskSamplesResponse = GetTaskSamplesResponses[keyof GetTaskSamplesResponses];
 
-export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData = {
+export type TaskSamplesCsvData = {
     body?: never;
     path: {
         /**
@@ -5475,7 +5475,7 @@ export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetData = {
     url: '/api/v1/tasks/{task_id}/samples.csv';
 };
 
-export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors = {
+export type TaskSamplesCsvErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5494,18 +5494,18 @@ export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors = {
     422: ErrorBody;
 };
 
-export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetError = TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors[keyof TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetErrors];
+export type TaskSamplesCsvError = TaskSamplesCsvErrors[keyof TaskSamplesCsvErrors];
 
-export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses = {
+export type TaskSamplesCsvResponses = {
     /**
      * The task's samples as CSV (an attachment)
      */
     200: string;
 };
 
-export type TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponse = TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses[keyof TaskSamplesCsvApiV1TasksTaskIdSamplesCsvGetResponses];
+export type TaskSamplesCsvResponse = TaskSamplesCsvResponses[keyof TaskSamplesCsvResponses];
 
-export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData = {
+export type TaskSamplesMatData = {
     body?: never;
     path: {
         /**
@@ -5517,7 +5517,7 @@ export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetData = {
     url: '/api/v1/tasks/{task_id}/samples.mat';
 };
 
-export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors = {
+export type TaskSamplesMatErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5536,18 +5536,18 @@ export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors = {
     422: ErrorBody;
 };
 
-export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetError = TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors[keyof TaskSamplesMatApiV1TasksTaskIdSamplesMatGetErrors];
+export type TaskSamplesMatError = TaskSamplesMatErrors[keyof TaskSamplesMatErrors];
 
-export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses = {
+export type TaskSamplesMatResponses = {
     /**
      * The task's samples as a MATLAB file (an attachment)
      */
     200: Blob | File;
 };
 
-export type TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponse = TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses[keyof TaskSamplesMatApiV1TasksTaskIdSamplesMatGetResponses];
+export type TaskSamplesMatResponse = TaskSamplesMatResponses[keyof TaskSamplesMatResponses];
 
-export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData = {
+export type TaskSamplesParquetData = {
     body?: never;
     path: {
         /**
@@ -5559,7 +5559,7 @@ export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetData = {
     url: '/api/v1/tasks/{task_id}/samples.parquet';
 };
 
-export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors = {
+export type TaskSamplesParquetErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5578,25 +5578,25 @@ export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors = {
     422: ErrorBody;
 };
 
-export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetError = TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors[keyof TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetErrors];
+export type TaskSamplesParquetError = TaskSamplesParquetErrors[keyof TaskSamplesParquetErrors];
 
-export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses = {
+export type TaskSamplesParquetResponses = {
     /**
      * The task's samples as Parquet (an attachment)
      */
     200: Blob | File;
 };
 
-export type TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponse = TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses[keyof TaskSamplesParquetApiV1TasksTaskIdSamplesParquetGetResponses];
+export type TaskSamplesParquetResponse = TaskSamplesParquetResponses[keyof TaskSamplesParquetResponses];
 
-export type ListUsersApiV1UsersGetData = {
+export type ListUsersData = {
     body?: never;
     path?: never;
     query?: never;
     url: '/api/v1/users';
 };
 
-export type ListUsersApiV1UsersGetErrors = {
+export type ListUsersErrors = {
     /**
      * Not signed in, or the session or token is not valid
      */
@@ -5607,27 +5607,27 @@ export type ListUsersApiV1UsersGetErrors = {
     403: ErrorBody;
 };
 
-export type ListUsersApiV1UsersGetError = ListUsersApiV1UsersGetErrors[keyof ListUsersApiV1UsersGetErrors];
+export type ListUsersError = ListUsersErrors[keyof ListUsersErrors];
 
-export type ListUsersApiV1UsersGetResponses = {
+export type ListUsersResponses = {
     /**
-     * Response List Users Api V1 Users Get
+     * Response List Users
      *
      * Successful Response
      */
     200: Array<UserOut>;
 };
 
-export type ListUsersApiV1UsersGetResponse = ListUsersApiV1UsersGetResponses[keyof ListUsersApiV1UsersGetResponses];
+export type ListUsersResponse = ListUsersResponses[keyof ListUsersResponses];
 
-export type CreateUserApiV1UsersPostData = {
+export type CreateUserData = {
     body: UserCreate;
     path?: never;
     query?: never;
     url: '/api/v1/users';
 };
 
-export type CreateUserApiV1UsersPostErrors = {
+export type CreateUserErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -5654,18 +5654,18 @@ export type CreateUserApiV1UsersPostErrors = {
     422: ErrorBody;
 };
 
-export type CreateUserApiV1UsersPostError = CreateUserApiV1UsersPostErrors[keyof CreateUserApiV1UsersPostErrors];
+export type CreateUserError = CreateUserErrors[keyof CreateUserErrors];
 
-export type CreateUserApiV1UsersPostResponses = {
+export type CreateUserResponses = {
     /**
      * Successful Response
      */
     201: UserOut;
 };
 
-export type CreateUserApiV1UsersPostResponse = CreateUserApiV1UsersPostResponses[keyof CreateUserApiV1UsersPostResponses];
+export type CreateUserResponse = CreateUserResponses[keyof CreateUserResponses];
 
-export type UpdateUserApiV1UsersUserIdPatchData = {
+export type UpdateUserData = {
     body: UserUpdate;
     path: {
         /**
@@ -5677,7 +5677,7 @@ export type UpdateUserApiV1UsersUserIdPatchData = {
     url: '/api/v1/users/{user_id}';
 };
 
-export type UpdateUserApiV1UsersUserIdPatchErrors = {
+export type UpdateUserErrors = {
     /**
      * The body could not be read (not UTF-8 text)
      */
@@ -5708,18 +5708,18 @@ export type UpdateUserApiV1UsersUserIdPatchErrors = {
     422: ErrorBody;
 };
 
-export type UpdateUserApiV1UsersUserIdPatchError = UpdateUserApiV1UsersUserIdPatchErrors[keyof UpdateUserApiV1UsersUserIdPatchErrors];
+export type UpdateUserError = UpdateUserErrors[keyof UpdateUserErrors];
 
-export type UpdateUserApiV1UsersUserIdPatchResponses = {
+export type UpdateUserResponses = {
     /**
      * Successful Response
      */
     200: UserOut;
 };
 
-export type UpdateUserApiV1UsersUserIdPatchResponse = UpdateUserApiV1UsersUserIdPatchResponses[keyof UpdateUserApiV1UsersUserIdPatchResponses];
+export type UpdateUserResponse = UpdateUserResponses[keyof UpdateUserResponses];
 
-export type ResetPasswordApiV1UsersUserIdResetPasswordPostData = {
+export type ResetPasswordData = {
     body?: never;
     path: {
         /**
@@ -5731,7 +5731,7 @@ export type ResetPasswordApiV1UsersUserIdResetPasswordPostData = {
     url: '/api/v1/users/{user_id}/reset-password';
 };
 
-export type ResetPasswordApiV1UsersUserIdResetPasswordPostErrors = {
+export type ResetPasswordErrors = {
     /**
      * Unauthorized
      */
@@ -5750,18 +5750,18 @@ export type ResetPasswordApiV1UsersUserIdResetPasswordPostErrors = {
     422: ErrorBody;
 };
 
-export type ResetPasswordApiV1UsersUserIdResetPasswordPostError = ResetPasswordApiV1UsersUserIdResetPasswordPostErrors[keyof ResetPasswordApiV1UsersUserIdResetPasswordPostErrors];
+export type ResetPasswordError = ResetPasswordErrors[keyof ResetPasswordErrors];
 
-export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponses = {
+export type ResetPasswordResponses = {
     /**
      * Successful Response
      */
     200: PasswordReset;
 };
 
-export type ResetPasswordApiV1UsersUserIdResetPasswordPostResponse = ResetPasswordApiV1UsersUserIdResetPasswordPostResponses[keyof ResetPasswordApiV1UsersUserIdResetPasswordPostResponses];
+export type ResetPasswordResponse = ResetPasswordResponses[keyof ResetPasswordResponses];
 
-export type SignOutUserApiV1UsersUserIdSignOutPostData = {
+export type SignOutUserData = {
     body?: never;
     path: {
         /**
@@ -5773,7 +5773,7 @@ export type SignOutUserApiV1UsersUserIdSignOutPostData = {
     url: '/api/v1/users/{user_id}/sign-out';
 };
 
-export type SignOutUserApiV1UsersUserIdSignOutPostErrors = {
+export type SignOutUserErrors = {
     /**
      * Unauthorized
      */
@@ -5792,13 +5792,13 @@ export type SignOutUserApiV1UsersUserIdSignOutPostErrors = {
     422: ErrorBody;
 };
 
-export type SignOutUserApiV1UsersUserIdSignOutPostError = SignOutUserApiV1UsersUserIdSignOutPostErrors[keyof SignOutUserApiV1UsersUserIdSignOutPostErrors];
+export type SignOutUserError = SignOutUserErrors[keyof SignOutUserErrors];
 
-export type SignOutUserApiV1UsersUserIdSignOutPostResponses = {
+export type SignOutUserResponses = {
     /**
      * Successful Response
      */
     200: SignOutResult;
 };
 
-export type SignOutUserApiV1UsersUserIdSignOutPostResponse = SignOutUserApiV1UsersUserIdSignOutPostResponses[keyof SignOutUserApiV1UsersUserIdSignOutPostResponses];
+export type SignOutUserResponse = SignOutUserResponses[keyof SignOutUserResponses];
