@@ -311,13 +311,10 @@ _COMMS_ALIASES = {"frames_lost": "lost_frames"}
 
 
 def _comms(rig: Rig) -> CommsCounters:
-    """The serial rig's link counters, duck-typed (all zero for the simulator)."""
-    source: Any = getattr(rig, "comms_counters", None) or getattr(rig, "counters", None)
-    if callable(source):
-        source = source()
-    if source is None:
+    """The rig's link counters (all zero for a rig without a link: the simulator)."""
+    found = rig.link_counters()
+    if found is None:
         return CommsCounters()
-    found: dict[str, Any] = source if isinstance(source, dict) else vars(source)
     values: dict[str, int] = {}
     for name in CommsCounters.model_fields:
         raw = found.get(name, found.get(_COMMS_ALIASES.get(name, name)))
@@ -357,7 +354,7 @@ class GatewayApp:
         self.limb: Any = None
         hooks: TaskHooks | None = None
         if rig is not None:
-            self.rig_kind = "sim" if type(rig).__name__ == "SimRig" else "serial"
+            self.rig_kind = "sim" if rig.simulated else "serial"
         elif opts.rig == "sim":
             rig, self.limb, hooks = _build_sim(opts)
             self.rig_kind = "sim"
@@ -372,9 +369,7 @@ class GatewayApp:
         # ∩ what the firmware reports) bound everything a session may set.
         self.default_limits = self._gateway_limits(settings, opts, rig)
         self.hard_envelope = self.default_limits.envelope
-        send = getattr(rig, "send_limits", None)
-        if self.rig_kind == "serial" and callable(send):
-            send(self.default_limits)  # before activate(): only stored, sent at activation
+        rig.send_limits(self.default_limits)  # before activate(): only stored, sent then
         mode = opts.loop_mode or (
             LoopMode.SELF_CLOCKED if self.rig_kind == "sim" else LoopMode.DEVICE_CLOCKED
         )
@@ -920,11 +915,10 @@ class GatewayApp:
         the other limits; it never widens the rig's.
         """
         base = opts.limits or SafetyLimits()
-        reported = getattr(rig, "hard_limits", None)
         try:
             env = intersect([
                 ("rig limits (DUET_RIG_POSITION_*_DEG)", settings.rig_envelope),
-                ("firmware limits", reported if isinstance(reported, Envelope) else None),
+                ("firmware limits", rig.hard_limits if rig is not None else None),
                 ("gateway default limits", base.envelope),
             ])
         except EnvelopeError as exc:
@@ -961,12 +955,10 @@ class GatewayApp:
         # driver widens them by its margins so the host trips first, but never
         # beyond the firmware's own hard limits).
         self.engine.submit(SetLimits(limits))
-        send = getattr(self.engine.rig, "send_limits", None)
-        if callable(send):
-            try:
-                send(limits)
-            except ValueError as exc:
-                log.error("firmware refused the session limits: %s", exc)
+        try:
+            self.engine.rig.send_limits(limits)
+        except ValueError as exc:
+            log.error("firmware refused the session limits: %s", exc)
 
     async def _report(self, session_id: str, status: str, reason: str | None = None) -> None:
         if self.backend is None:

@@ -280,10 +280,9 @@ class TickEngine:
         self._commands: deque[EngineCommand] = deque()
         self._max_cmds = max_commands_per_tick
         self.freeze_gc = freeze_gc
-        if supply_voltage_v is None:
-            params = getattr(rig, "params", None)
-            supply_voltage_v = float(getattr(params, "supply_voltage_v", 12.0))
-        self.supply_voltage_v = supply_voltage_v
+        self.supply_voltage_v = (
+            rig.supply_voltage_v if supply_voltage_v is None else supply_voltage_v
+        )
         self.limb_input_sink = limb_input_sink
         self._drive = DriveMode(drive_mode)
         self._ctl_live = False

@@ -52,6 +52,8 @@ class LinkRig(Rig):
         self.inner = inner
         self.gear_ratios = inner.gear_ratios
         self.params = inner.params
+        self.supply_voltage_v = inner.supply_voltage_v
+        self.torque_constant_nm_per_a = inner.torque_constant_nm_per_a
         self.link_down = False
         self.extra_status = StatusBits.NONE
         self._last: SensorSample | None = None

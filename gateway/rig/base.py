@@ -9,7 +9,13 @@ allowed) → finalized. The loop calls ``read()`` then ``write()`` once per tick
 from __future__ import annotations
 
 import enum
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar
+
+if TYPE_CHECKING:  # the rig layer never needs them at run time
+    from gateway.control.safety import SafetyLimits
+    from training.envelope import Envelope
 
 __all__ = [
     "COUNTS_PER_MOTOR_REV",
@@ -89,10 +95,25 @@ class LifecycleError(RuntimeError):
 
 
 class Rig:
-    """Base class: subclasses implement the ``_on_*`` hooks and ``_read``/``_write``."""
+    """Base class: subclasses implement the ``_on_*`` hooks and ``_read``/``_write``.
+
+    The optional features a rig may have are declared here with the value a rig
+    without them has, so the gateway asks every rig the same way (no probing
+    with ``getattr``, no class-name checks): a subclass that has one sets it.
+    """
 
     #: Gear ratio per side (handle 1, handle 2); needed to convert counts to angle.
     gear_ratios: tuple[float, float] = (66.0, 66.0)
+    #: A simulator (``hello.rig`` "sim", self-clocked by default, limbs the browser
+    #: can drive) rather than hardware behind a link (device-clocked).
+    simulated: ClassVar[bool] = False
+    #: The rig's own position limits (a firmware's hard stops), when it reports
+    #: them: the gateway's envelope never reaches beyond them. None: not reported.
+    hard_limits: Envelope | None = None
+    #: H-bridge supply U_s (V, [LI] Eq. 17); SPEC §1.1's value unless the rig knows better.
+    supply_voltage_v: float = 12.0
+    #: Motor torque constant kT = kE (N·m/A, SPEC §1.1), for the recorded η_E.
+    torque_constant_nm_per_a: float = 0.0199
 
     def __init__(self) -> None:
         self._state = RigState.UNCONFIGURED
@@ -105,6 +126,18 @@ class Rig:
     def connected(self) -> bool:
         """Whether the link to the rig is up; a simulator has no link to lose."""
         return True
+
+    def link_counters(self) -> Mapping[str, int] | None:
+        """The link's counters (frames lost, CRC errors, ...) for ``state.loop.comms``
+        (any thread); None: the rig has no link (a simulator)."""
+        return None
+
+    def send_limits(self, limits: SafetyLimits) -> None:
+        """Load ``limits`` into the rig's own backstop (a firmware's), if it has one.
+
+        Raises ValueError when the rig refuses them. The default has no backstop:
+        the host supervisor is the only one.
+        """
 
     # --- lifecycle ---------------------------------------------------------
     def configure(self) -> None:

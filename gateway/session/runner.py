@@ -357,8 +357,7 @@ class ProtocolRunner:
 
     def _emf_constant(self) -> float:
         """kE·N of the measured (slave) side, for η_E ([LI] Eq. 12); SPEC defaults otherwise."""
-        params = getattr(self.engine.rig, "params", None)
-        ke = float(getattr(params, "torque_constant_nm_per_a", 0.0199) or 0.0199)
+        ke = self.engine.rig.torque_constant_nm_per_a
         ratio = float(self.engine.rig.gear_ratios[self.measured_side - 1])
         return ke * ratio
 

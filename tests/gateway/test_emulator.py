@@ -374,10 +374,10 @@ def test_periodic_fault_flags_inject_on_the_wire(tmp_path: Path) -> None:
         try:
             rig.activate()
             deadline = time.monotonic() + 10.0
-            while rig.counters()["reconnects"] < 1 and time.monotonic() < deadline:
+            while rig.link_counters()["reconnects"] < 1 and time.monotonic() < deadline:
                 rig.read()
                 rig.write(Command())
-            c = rig.counters()
+            c = rig.link_counters()
             assert c["lost_frames"] > 0 and c["crc_errors"] + c["framing_errors"] > 0
             assert c["disconnects"] >= 1 and c["reconnects"] >= 1  # unplugged, replugged
             assert emu.wait_event("unplugged") and emu.wait_event("plugged")["path"] == link

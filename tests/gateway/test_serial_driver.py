@@ -110,7 +110,7 @@ def test_read_blocks_for_the_next_frame_and_seq_advances(rig: SerialRig) -> None
         rig.write(SAFE_COMMAND)
         seqs.append(s.seq)
     assert all(b > a for a, b in itertools.pairwise(seqs))
-    c = rig.counters()
+    c = rig.link_counters()
     assert c["connected"] == 1 and c["frames"] >= 50
     assert c["crc_errors"] == c["framing_errors"] == 0
     assert rig.limits_loaded
@@ -139,9 +139,9 @@ def test_frames_stopping_gives_the_stale_sample_after_the_timeout(
         assert {seq for seq, _ in stale} == {last.seq} and last.seq >= first.seq
         # read() returns instead of blocking forever (loose bound: a noisy VM)
         assert all(dt < 0.3 for _, dt in stale)
-        assert rig.counters()["stale_reads"] >= 5
+        assert rig.link_counters()["stale_reads"] >= 5
         # one command per frame: after a stale read the same command is withheld
-        assert rig.counters()["withheld_commands"] >= 4
+        assert rig.link_counters()["withheld_commands"] >= 4
     finally:
         rig.finalize()
         emulator.command("clear")
@@ -150,9 +150,9 @@ def test_frames_stopping_gives_the_stale_sample_after_the_timeout(
 def _read_until_fresh(rig: SerialRig, attempts: int = 200) -> None:
     """Read until one read returns a fresh frame (the stale-read counter stays put)."""
     for _ in range(attempts):
-        before = rig.counters()["stale_reads"]
+        before = rig.link_counters()["stale_reads"]
         rig.read()
-        if rig.counters()["stale_reads"] == before:
+        if rig.link_counters()["stale_reads"] == before:
             return
     raise AssertionError(f"no fresh sensor frame in {attempts} reads")
 
@@ -168,11 +168,11 @@ def test_safer_command_goes_out_even_after_a_stale_read(emulator: EmulatorProces
         time.sleep(0.05)
         rig.read()
         rig.read()  # stale
-        sent = rig.counters()["commands_sent"]
+        sent = rig.link_counters()["commands_sent"]
         assert rig.write(COUPLED).relay_closed  # withheld: the last command stays in force
-        assert rig.counters()["commands_sent"] == sent
+        assert rig.link_counters()["commands_sent"] == sent
         applied = rig.write(SAFE_COMMAND)
-        assert not applied.relay_closed and rig.counters()["commands_sent"] == sent + 1
+        assert not applied.relay_closed and rig.link_counters()["commands_sent"] == sent + 1
     finally:
         rig.finalize()
         emulator.command("clear")
@@ -190,7 +190,7 @@ def test_late_commands_are_counted(rig: SerialRig) -> None:
     for _ in range(20):
         rig.read()
         rig.write(SAFE_COMMAND)
-    assert rig.counters()["late_commands"] >= 1
+    assert rig.link_counters()["late_commands"] >= 1
 
 
 def test_send_limits_at_session_start_is_acknowledged(
@@ -295,7 +295,7 @@ def test_rig_that_never_streams_trips_the_supervisors_comms_check() -> None:
             if sup.fault is not None and tripped_at is None:
                 tripped_at = k
         assert len(seqs) == 1  # never a fresh frame
-        assert rig.counters()["frames"] == 0 and rig.counters()["stale_reads"] == 6
+        assert rig.link_counters()["frames"] == 0 and rig.link_counters()["stale_reads"] == 6
         assert sup.fault is not None and sup.fault.code is FaultCode.COMMS
         assert tripped_at == 4  # 4 ms > 3 ms after the first tick; 3 ms was still allowed
     finally:

@@ -430,7 +430,7 @@ class SerialRig(Rig):
         """Block until a (re)connected link is in use (tests, tools)."""
         return self._connected.wait(timeout_s)
 
-    def counters(self) -> dict[str, int]:
+    def link_counters(self) -> dict[str, int]:
         """Link counters for the websocket ``state`` message (``loop.comms``)."""
         d = self._decoder
         st = self.firmware_status

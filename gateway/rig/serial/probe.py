@@ -101,7 +101,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "detail": None if fault is None else fault.detail,
         "ticks": engine.ticks,
         "outputs_after_fault": outputs_after_fault(engine.ring),
-        "counters": rig.counters(),
+        "counters": rig.link_counters(),
         "loop": engine.stats.to_dict(),
         "crash": None if engine.crash is None else repr(engine.crash),
         "realtime": None if engine.realtime is None else engine.realtime.message,

@@ -71,6 +71,8 @@ class SimRig(Rig):
     validation experiments use them.
     """
 
+    simulated = True
+
     def __init__(
         self,
         params: RigParams | None = None,
@@ -85,6 +87,8 @@ class SimRig(Rig):
         self.params = params if params is not None else RigParams()
         self.physics = RigPhysics(self.params, track_energy=track_energy)
         self.gear_ratios = (self.params.gear_ratio_1, self.params.gear_ratio_2)
+        self.supply_voltage_v = self.params.supply_voltage_v
+        self.torque_constant_nm_per_a = self.params.torque_constant_nm_per_a
         self.dt_s = dt_s
         self.external_torque_1_nm = 0.0
         self.external_torque_2_nm = 0.0
