@@ -60,7 +60,7 @@ def main() -> None:
             arrive[n] = t
             n += 1
         st = emu.status()
-        counters = rig.counters()
+        counters = rig.link_counters()
         rig.finalize()
     d_ms = np.diff(arrive[:n]) * 1e3
     out = {

@@ -90,7 +90,7 @@ def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> 
         assert running["relay_closed"] and running["bridge_enabled"] and running["armed"]
         assert running["fault"] == "NONE"
         eng.stop()
-        c = rig.counters()
+        c = rig.link_counters()
         ticks = eng.ticks
         assert ticks - ticks0 >= 1000  # ≥ 1 s of 1 kHz frames, device-clocked
         assert eng.fault is None
@@ -120,7 +120,7 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
         emu.command("unplug")
         wait_until(lambda: eng.fault is not None, what="host fault")
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
-        assert not rig.connected and rig.counters()["disconnects"] >= 1
+        assert not rig.connected and rig.link_counters()["disconnects"] >= 1
         # the firmware lost its host too: its own watchdog opened the relay
         ev = emu.wait_event("fault", since=since)
         assert ev["fault"] == "WATCHDOG" and ev["relay_closed_before"] is True
@@ -129,7 +129,8 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
         assert st["outputs_on_while_latched"] == 0
 
         emu.command("replug")
-        wait_until(lambda: rig.connected and rig.counters()["reconnects"] >= 1, what="reconnect")
+        wait_until(lambda: rig.connected and rig.link_counters()["reconnects"] >= 1,
+                   what="reconnect")
         ticks = eng.ticks
         wait_until(lambda: eng.ticks > ticks + 100, what="fresh frames after reconnect")
         # reconnected, but the latched fault stays until the therapist resets
@@ -146,7 +147,7 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
 def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
     with EmulatorProcess(["--seed", "4"]) as emu, engine_on(emu.path) as (eng, rig):
         wait_until(lambda: relay_closed(emu), what="relay closed")
-        before = rig.counters()
+        before = rig.link_counters()
         for _ in range(10):
             emu.command("garbage 64")
             time.sleep(0.02)
@@ -156,9 +157,9 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
         for _ in range(5):
             emu.command("rxflip 1")  # corrupt commands on their way to the firmware
             time.sleep(0.02)
-        frames = rig.counters()["frames"]
-        wait_until(lambda: rig.counters()["frames"] > frames + 200, what="frames after noise")
-        c = rig.counters()
+        frames = rig.link_counters()["frames"]
+        wait_until(lambda: rig.link_counters()["frames"] > frames + 200, what="frames after noise")
+        c = rig.link_counters()
         assert link_errors(c) - link_errors(before) >= 20  # ≥ 1 per burst and per flip
         assert c["crc_errors"] > before["crc_errors"]
         assert c["seq_gaps"] > before["seq_gaps"]  # the frames those bytes belonged to
@@ -170,8 +171,8 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
         # the firmware reports its rx counters to the host in STATUS heartbeats
         wait_until(
             lambda: (
-                rig.counters()["firmware_rx_crc_errors"]
-                + rig.counters()["firmware_rx_framing_errors"]
+                rig.link_counters()["firmware_rx_crc_errors"]
+                + rig.link_counters()["firmware_rx_framing_errors"]
                 >= 5
             ),
             what="firmware rx counters in STATUS",
@@ -181,15 +182,15 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
 def test_dropped_frames_are_counted_as_gaps_and_a_long_drop_latches_comms() -> None:
     with EmulatorProcess(["--seed", "5"]) as emu, engine_on(emu.path) as (eng, rig):
         wait_until(lambda: relay_closed(emu), what="relay closed")
-        before = rig.counters()
+        before = rig.link_counters()
         skipped = eng.stats.skipped
         for _ in range(20):
             emu.command("drop 1")
             time.sleep(0.02)
         wait_until(lambda: emu.status()["dropped_frames"] == 20, what="drops done")
-        frames = rig.counters()["frames"]
-        wait_until(lambda: rig.counters()["frames"] > frames + 20, what="frames after drops")
-        c = rig.counters()
+        frames = rig.link_counters()["frames"]
+        wait_until(lambda: rig.link_counters()["frames"] > frames + 20, what="frames after drops")
+        c = rig.link_counters()
         assert c["lost_frames"] - before["lost_frames"] == 20
         assert c["seq_gaps"] - before["seq_gaps"] == 20
         assert eng.stats.skipped - skipped >= 20  # the engine saw the periods it missed
