@@ -37,9 +37,14 @@ $(FRONTEND)/dist/index.html: $(FRONTEND)/node_modules/.stamp $(FRONTEND_SOURCES)
 run: setup
 	@scripts/run.sh
 
+## The import rules of docs/architecture.md ([tool.importlinter] in pyproject.toml). Until the
+## backend stops importing gateway.stream.tickets, backend-gateway-independent is left out here.
+IMPORT_CONTRACTS := --contract training-pure --contract control-no-io --contract rig-no-engine
+
 lint: $(VENV)/.stamp-deps
 	$(VENV)/bin/ruff check backend gateway training tests bench migrations
 	$(VENV)/bin/mypy training gateway backend
+	$(VENV)/bin/lint-imports $(IMPORT_CONTRACTS)
 
 test-python: setup
 	$(PY) -m pytest

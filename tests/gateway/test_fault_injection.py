@@ -1,6 +1,6 @@
 """Fault injection over a real pty: the emulator runs as a subprocess, the
 gateway side is SerialRig + TickEngine(DEVICE_CLOCKED) in this process, or a
-subprocess (``python -m gateway.rig.serial.probe``) when it must be SIGSTOPped.
+subprocess (``python -m gateway.probe``) when it must be SIGSTOPped.
 
 The machines are noisy shared VMs: limits that are not under test are set
 generously (host comms 200 ms, firmware watchdog 100 ms) so descheduling cannot
@@ -28,8 +28,8 @@ from gateway.control.safety import FaultCode, SafetyLimits
 from gateway.emulator.process import EmulatorProcess
 from gateway.engine import DriveMode, Reset, TickEngine
 from gateway.loop.scheduler import LoopMode
+from gateway.probe import outputs_after_fault
 from gateway.rig.serial.driver import SerialRig, SerialRigConfig
-from gateway.rig.serial.probe import outputs_after_fault
 
 GENEROUS = SafetyLimits(comms_timeout_s=0.2)
 CFG = SerialRigConfig(watchdog_s=0.1, backoff_initial_s=0.02, backoff_max_s=0.2)
@@ -214,11 +214,11 @@ def test_dropped_frames_are_counted_as_gaps_and_a_long_drop_latches_comms() -> N
 
 # --------------------------------------------------------------- host stall
 class Probe:
-    """``python -m gateway.rig.serial.probe`` as a subprocess, JSON lines parsed."""
+    """``python -m gateway.probe`` as a subprocess, JSON lines parsed."""
 
     def __init__(self, path: str, *args: str) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "gateway.rig.serial.probe", path, *args],
+            [sys.executable, "-m", "gateway.probe", path, *args],
             stdout=subprocess.PIPE,
             text=True,
         )

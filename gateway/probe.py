@@ -1,4 +1,4 @@
-"""``python -m gateway.rig.serial.probe PATH``: run the 1 kHz loop against a serial rig.
+"""``python -m gateway.probe PATH``: run the 1 kHz loop against a serial rig.
 
 A small stand-alone gateway — :class:`~gateway.rig.serial.driver.SerialRig` +
 :class:`~gateway.engine.TickEngine` in ``DEVICE_CLOCKED`` mode, no websocket,
@@ -48,7 +48,7 @@ def _emit(event: dict[str, Any]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m gateway.rig.serial.probe", description=__doc__)
+    p = argparse.ArgumentParser(prog="python -m gateway.probe", description=__doc__)
     p.add_argument("port")
     p.add_argument("--seconds", type=float, default=2.0, help="run this long (0: until SIGTERM)")
     p.add_argument("--drive", choices=[m.value for m in DriveMode], default="free")
