@@ -29,21 +29,21 @@ import contextlib
 import logging
 import math
 import signal
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import httpx
 from pydantic import BaseModel, ValidationError
 
+from gateway.compose import ConfigError, RigParts, build_engine, build_rig
 from gateway.control.safety import MAX_FAULTS as _MAX_FAULTS
 from gateway.control.safety import SafetyLimits
-from gateway.engine import EngineEvent, Reset, SetLimits, TickEngine
+from gateway.engine import EngineEvent, Reset, SetLimits
 from gateway.loop.scheduler import LoopMode
 from gateway.rig.base import Rig, RigState
 from gateway.session.backend_client import BackendClient, PermanentUploadError
@@ -89,7 +89,6 @@ from gateway.stream.permissions import refusal
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
-    BindRefused,
     ClientInfo,
     ServerConfig,
     StreamServer,
@@ -101,13 +100,12 @@ from training.protocol import Step, get_template, validate_protocol
 from training.reference import Reference
 from training.schemas import ProtocolSpec
 
-__all__ = ["AppOptions", "ConfigError", "GatewayApp", "gateway_version", "serve_main"]
+if TYPE_CHECKING:  # the simulator is loaded only for a simulated rig
+    from gateway.rig.sim.switch import DriverSwitch
+
+__all__ = ["AppOptions", "ConfigError", "GatewayApp", "gateway_version", "validation_text"]
 
 log = logging.getLogger("gateway.app")
-
-
-class ConfigError(Exception):
-    """Bad configuration or an unusable rig: the CLI exits with status 2."""
 
 
 def gateway_version() -> str:
@@ -177,133 +175,12 @@ class _ModeHooks:
             self.inner.on_task_end(step)
 
 
-class _InteractiveHooks:
-    """The interactive limb plays the step's roles (mode, direction, pattern)."""
-
-    def __init__(self, limb: Any) -> None:
-        self.limb = limb
-
-    def on_prepare(self, step: Step, start_rad: float) -> None:
-        # The person at the browser brings the handles there (the runner's
-        # "align" event says where), as the therapist does on the real rig.
-        pass
-
-    def on_task_start(self, step: Step, reference: Reference) -> None:
-        self.limb.set_mode(step.mode, step.direction, step.pattern)
-
-    def on_task_end(self, step: Step) -> None:
-        pass
-
-
-class _DriverSwitch:
-    """Simulated limbs: the virtual subject, or the browser driving the active limb.
-
-    ``--interactive`` starts with the browser; otherwise the virtual subject
-    drives until a ``limb_input`` (or ``set_driver``) hands the limb over. Both
-    hand-overs are bumpless: the interactive limb starts from where the handles
-    are and how fast they move; handed back, the virtual subject starts from the
-    browser's commanded state (angle, velocity, drive torque) and blends onto its
-    own plan at bounded acceleration (issue 12: jumping back tripped the
-    acceleration limit).
-    """
-
-    def __init__(self, subject: Any, interactive: Any, browser: bool) -> None:
-        self.subject = subject
-        self.interactive = interactive
-        self.browser = browser  # read by the tick thread: a plain bool swap
-
-    def torques(self, t_s: float, state: Any) -> tuple[float, float]:
-        result: tuple[float, float]
-        if self.browser:
-            self.subject.note_time(t_s)  # the subject's task clock runs on
-            result = self.interactive.torques(t_s, state)
-        else:
-            result = self.subject.torques(t_s, state)
-        return result
-
-    def use_browser(self, on: bool) -> bool:
-        """Switch; returns True when it changed."""
-        if on == self.browser:
-            return False
-        if on:
-            self.interactive.rebase(self.subject.breakdown.drive_nm)
-        else:
-            self.subject.rebase(*self.interactive.handover_state())
-        self.browser = on
-        return True
-
-    def set_input(self, **kw: Any) -> None:
-        self.use_browser(True)
-        self.interactive.set_input(**kw)
-
-    def attach_slot(self, slot: Any) -> None:
-        self.interactive.attach_slot(slot)
-
-    def set_mode(self, mode: object, direction: object, pattern: object) -> None:
-        self.interactive.set_mode(mode, direction, pattern)
-
-
-class _SwitchHooks:
-    def __init__(self, switch: _DriverSwitch, subject_hooks: TaskHooks,
-                 browser_hooks: TaskHooks) -> None:
-        self.switch, self.subject_hooks, self.browser_hooks = switch, subject_hooks, browser_hooks
-
-    def _hooks(self) -> TaskHooks:
-        return self.browser_hooks if self.switch.browser else self.subject_hooks
-
-    def on_prepare(self, step: Step, start_rad: float) -> None:
-        self._hooks().on_prepare(step, start_rad)
-
-    def on_task_start(self, step: Step, reference: Reference) -> None:
-        # Both learn the task: switching driver mid-task stays consistent.
-        self.browser_hooks.on_task_start(step, reference)
-        self.subject_hooks.on_task_start(step, reference)
-
-    def on_task_end(self, step: Step) -> None:
-        self.browser_hooks.on_task_end(step)
-        self.subject_hooks.on_task_end(step)
-
-
-def _build_sim(options: AppOptions) -> tuple[Rig, Any, TaskHooks]:
-    from gateway.rig.sim.interactive import InteractiveLimb
-    from gateway.rig.sim.params import RigParams
-    from gateway.rig.sim.rig import SimRig
-    from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
-    from gateway.session.sim_hooks import VirtualSubjectHooks
-
-    params = RigParams(seed=options.seed)
-    gravity = gravity_from_params(params)
-    limbs = SubjectConfig(seed=options.seed)
-    limb = InteractiveLimb(limbs=limbs, gravity_torque=gravity)
-    subject = VirtualSubject(limbs, gravity_torque=gravity)
-    switch = _DriverSwitch(subject, limb, browser=options.interactive)
-    hooks = _SwitchHooks(switch, VirtualSubjectHooks(subject), _InteractiveHooks(limb))
-    return SimRig(params, switch), switch, hooks
-
-
 def rig_lifecycle(rig: Rig) -> RigLifecycle:
     """``state.rig_state``: the lifecycle, or "disconnected" while a configured
     rig's link is down (issue 12: a lost link still read "active")."""
     if rig.state in (RigState.ACTIVE, RigState.INACTIVE) and not rig.connected:
         return "disconnected"
     return rig.state.value
-
-
-def _build_serial(port: str, limits: SafetyLimits) -> Rig:
-    """Open and handshake the serial rig (before the engine: it needs the gear ratios)."""
-    # Lazy: the serial driver (and pyserial) are only needed for a real rig.
-    try:
-        from gateway.rig.serial import driver
-    except ImportError as exc:
-        raise ConfigError(
-            f"--rig serial:{port}: the serial rig driver is not available ({exc})"
-        ) from None
-    rig: Rig = driver.SerialRig(port, limits)
-    try:
-        rig.configure()
-    except driver.SerialRigError as exc:  # SerialPortError, HandshakeError, ...
-        raise ConfigError(str(exc).splitlines()[0] if str(exc) else type(exc).__name__) from None
-    return rig
 
 
 #: Our CommsCounters field ← the serial driver's counter name, where they differ.
@@ -323,7 +200,7 @@ def _comms(rig: Rig) -> CommsCounters:
     return CommsCounters(**values)
 
 
-def _validation_text(exc: ValidationError) -> str:
+def validation_text(exc: ValidationError) -> str:
     err = exc.errors(include_url=False)[0]
     loc = ".".join(str(p) for p in err["loc"])
     return f"{loc}: {err['msg']}" if loc else str(err["msg"])
@@ -351,29 +228,23 @@ class GatewayApp:
         problem = settings.serve_problem()
         if problem is not None:
             raise ConfigError(problem)
-        self.limb: Any = None
-        hooks: TaskHooks | None = None
         if rig is not None:
-            self.rig_kind = "sim" if rig.simulated else "serial"
-        elif opts.rig == "sim":
-            rig, self.limb, hooks = _build_sim(opts)
-            self.rig_kind = "sim"
-        elif opts.rig.startswith("serial:") and len(opts.rig) > len("serial:"):
-            rig = _build_serial(opts.rig.removeprefix("serial:"),
-                                self._gateway_limits(settings, opts, None))
-            self.rig_kind = "serial"
+            parts = RigParts(rig)
         else:
-            raise ConfigError(f"--rig: expected 'sim' or 'serial:PORT', got {opts.rig!r}")
+            parts = build_rig(opts.rig, seed=opts.seed, browser=opts.interactive,
+                              limits=self._gateway_limits(settings, opts, None))
+        rig = parts.rig
+        self.rig_kind = parts.kind
+        #: The simulated limbs' driver switch (None: a real rig, or a rig passed in).
+        self.limb: DriverSwitch | None = parts.switch
+        hooks = parts.hooks
         self.rig = rig
         # The envelope only narrows (DESIGN §1): the rig's hard limits (settings
         # ∩ what the firmware reports) bound everything a session may set.
         self.default_limits = self._gateway_limits(settings, opts, rig)
         self.hard_envelope = self.default_limits.envelope
         rig.send_limits(self.default_limits)  # before activate(): only stored, sent then
-        mode = opts.loop_mode or (
-            LoopMode.SELF_CLOCKED if self.rig_kind == "sim" else LoopMode.DEVICE_CLOCKED
-        )
-        self.engine = TickEngine(rig, mode=mode, limits=self.default_limits)
+        self.engine = build_engine(rig, mode=opts.loop_mode, limits=self.default_limits)
         # Every simulator accepts limb input (the browser can take over the limb).
         self.interactive = self.rig_kind == "sim"
         self.mode: Mode | None = None
@@ -422,7 +293,7 @@ class GatewayApp:
         self.limb_slot: LimbSlot | None = None
         self.server: StreamProcess | StreamServer
         if opts.stream_process:
-            if opts.limb_slot and self.interactive and isinstance(self.limb, _DriverSwitch):
+            if opts.limb_slot and self.interactive and self.limb is not None:
                 # limb_input never reaches this process: see gateway.stream.limbslot.
                 self.limb_slot = LimbSlot.create()
                 self.limb.attach_slot(self.limb_slot)
@@ -544,7 +415,7 @@ class GatewayApp:
 
     def _hello(self, auth: AuthMode) -> HelloMessage:
         return HelloMessage(
-            rig=self.rig_kind,  # type: ignore[arg-type]
+            rig=self.rig_kind,
             gateway_version=gateway_version(),
             auth=auth,
             batch_hz=1.0 / self.server.config.batch_period_s,
@@ -589,9 +460,7 @@ class GatewayApp:
 
     def _driver(self) -> Literal["virtual", "browser"] | None:
         # The switch itself is the one truth (limb_input also hands it over).
-        if not isinstance(self.limb, _DriverSwitch):
-            return None
-        return "browser" if self.limb.browser else "virtual"
+        return self.limb.driver if self.limb is not None else None
 
     def _heartbeat_state(self) -> dict[str, Any]:
         return {
@@ -787,7 +656,7 @@ class GatewayApp:
             self.runner.stop()
             return None
         if isinstance(msg, SetModeCommand):
-            if self.limb is not None and hasattr(self.limb, "set_mode") and self.interactive:
+            if self.limb is not None and self.interactive:
                 self.limb.set_mode(msg.mode, msg.direction, msg.pattern)
             self.mode, self.direction, self.pattern = msg.mode, msg.direction, msg.pattern
             self.server.broadcast(EventMessage(
@@ -796,7 +665,7 @@ class GatewayApp:
             self.server.push_state()
             return None
         if isinstance(msg, SetDriverCommand):
-            if not self.interactive or not isinstance(self.limb, _DriverSwitch):
+            if not self.interactive or self.limb is None:
                 raise ProtocolError("only the simulator has a virtual subject", "driver",
                                     "set_driver")
             if self.limb.use_browser(msg.driver == "browser"):
@@ -854,7 +723,7 @@ class GatewayApp:
                 spec = validate_protocol(assigned.protocol)
                 limits = self._session_limits(assigned)
             except (ValidationError, ValueError, TypeError, KeyError) as exc:
-                text = _validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
+                text = validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
                 raise ProtocolError(f"assigned session is invalid: {text}", "session_id",
                                     cmd) from None
             self._check_fits(spec, limits, "session_id", cmd)
@@ -868,7 +737,7 @@ class GatewayApp:
             try:
                 spec = validate_protocol(msg.spec)
             except ValidationError as exc:
-                raise ProtocolError(_validation_text(exc), "spec", cmd) from None
+                raise ProtocolError(validation_text(exc), "spec", cmd) from None
             self._check_fits(spec, self.default_limits, "spec", cmd)
         if assignment is None and msg.subject_id is not None:
             # A run with a subject is always recorded: its session is made first.
@@ -1004,37 +873,3 @@ class GatewayApp:
                     self.uploader.notify()
             self._session = None
             self.server.push_state()
-
-
-# ------------------------------------------------------------------ CLI entry
-def serve_main(args: Any, *, settings_factory: Callable[[], GatewaySettings] = GatewaySettings,
-               ) -> int:
-    """``python -m gateway --ws-port PORT ...``: run until Ctrl-C / SIGTERM.
-
-    Returns the exit status: 0 clean, 1 the tick thread crashed, 2 bad
-    configuration (one line on stderr).
-    """
-    def fail(text: str) -> int:
-        print(f"python -m gateway: error: {text}", file=sys.stderr)
-        return 2
-
-    try:
-        settings = settings_factory()
-    except ValidationError as exc:
-        return fail(f"bad DUET_* setting: {_validation_text(exc)}")
-    port = args.ws_port if args.ws_port is not None else settings.gateway_ws_port
-    options = AppOptions(
-        rig=str(args.rig), host=args.ws_host, port=port, interactive=args.interactive,
-        seed=args.seed, realtime=not args.no_realtime, cpu=args.cpu,
-        server=ServerConfig(limits=settings.stream_limits),
-    )
-    try:
-        app = GatewayApp(settings, options)
-    except (ConfigError, BindRefused) as exc:
-        return fail(str(exc))
-    try:
-        return asyncio.run(app.run_until_signal(getattr(args, "duration", None)))
-    except ConfigError as exc:
-        return fail(str(exc))
-    except OSError as exc:  # e.g. the port is taken
-        return fail(f"cannot listen on {options.host}:{port}: {exc.strerror or exc}")

@@ -26,12 +26,10 @@ from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
+from gateway.compose import build_engine, build_sim
 from gateway.control.safety import SafetyLimits
 from gateway.engine import SetLimits, TickEngine
 from gateway.loop.scheduler import LoopMode
-from gateway.rig.sim.params import RigParams
-from gateway.rig.sim.rig import SimRig
-from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
 from gateway.session.backend_client import (
     BackendClient,
     PermanentUploadError,
@@ -41,7 +39,6 @@ from gateway.session.outbox import Outbox
 from gateway.session.recording import build_recording
 from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner
-from gateway.session.sim_hooks import VirtualSubjectHooks
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
 from training.envelope import Envelope, effective_envelope, protocol_violations
@@ -125,14 +122,9 @@ async def run_batch(
                 "the protocol leaves the safety envelope: "
                 + "; ".join(f"{k}: {v}" for k, v in bad.items())
             )
-        params = RigParams(seed=seed)
-        subject = VirtualSubject(
-            SubjectConfig(seed=seed), gravity_torque=gravity_from_params(params)
-        )
-        engine = TickEngine(
-            SimRig(params, subject),
-            mode=LoopMode.FAST if fast else LoopMode.SELF_CLOCKED,
-            limits=limits,
+        parts = build_sim(seed)
+        engine = build_engine(
+            parts.rig, mode=LoopMode.FAST if fast else LoopMode.SELF_CLOCKED, limits=limits
         )
         engine.submit(SetLimits(limits))
         directory = outbox_dir or Path(tempfile.mkdtemp(prefix="duet-batch-"))
@@ -164,7 +156,7 @@ async def run_batch(
             engine,
             on_event=lambda _e: None,
             on_task=keep,
-            hooks=VirtualSubjectHooks(subject),
+            hooks=parts.hooks,
             countdown_s=countdown_s,
             journal=TaskJournal(directory / "inflight"),
             clock=clock,

@@ -2,17 +2,16 @@
 
 ::
 
-    python -m gateway [--rig sim] [--duration S] [--drive assisted]   # run (default)
-    python -m gateway experiment NAME [--json]                       # one JSON object
-    python -m gateway bench [--json]                                 # DESIGN §4 figures
-    python -m gateway [--rig sim|serial:PORT] --ws-port P [--ws-host H] [--interactive]
-                                                  # the gateway: engine + runner + websocket
+    python -m gateway [--rig sim|serial:PORT] [--ws-port P] [--ws-host H] [--interactive]
+                      [--duration S]            # the gateway: engine + runner + websocket
+    python -m gateway experiment NAME [--json]  # one JSON object
+    python -m gateway bench [--json]            # DESIGN §4 figures
 
 Bad arguments exit with status 2 and a one-line reason (argparse convention).
-The run command is the entry the websocket server (issue 5) extends; for now
-it runs the engine with the simulator self-clocked, restarts a demo task when
-it ends, and logs one line per second. If stdin is a terminal, typing ``e``
-+ Enter is the keyboard e-stop and ``r`` + Enter requests a reset.
+Without a command the gateway runs (gateway/app.py), on ``--ws-port`` or
+``DUET_GATEWAY_WS_PORT``; if stdin is a terminal, typing ``e`` + Enter is the
+keyboard e-stop and ``r`` + Enter requests a reset. (The engine-only demo loop
+that ran without ``--ws-port`` is gone: issue 15 item 4.)
 """
 
 from __future__ import annotations
@@ -23,7 +22,6 @@ import logging
 import math
 import sys
 import threading
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -100,12 +98,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--duration", type=_positive_float, default=None, help="stop after S seconds (run)"
     )
-    p.add_argument(
-        "--drive",
-        choices=["free", "coupled", "assisted"],
-        default="assisted",
-        help="motor drive mode for the run (default assisted)",
-    )
     p.add_argument("--seed", type=int, default=0, help="simulator and subject seed")
     p.add_argument(
         "--no-realtime", action="store_true", help="do not try SCHED_FIFO for the tick thread"
@@ -146,7 +138,7 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("serve (websocket gateway, gateway/app.py)")
     g.add_argument(
         "--ws-port", type=int, default=None,
-        help="serve the rig at ws://HOST:PORT/ws (runs the full gateway; 0: any free port)",
+        help="serve the rig at ws://HOST:PORT/ws (default DUET_GATEWAY_WS_PORT; 0: any free port)",
     )
     g.add_argument(
         "--ws-host", default="127.0.0.1",
@@ -158,10 +150,62 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _cmd_serve(args: argparse.Namespace) -> int:
-    from gateway.app import serve_main
+def _keyboard(engine: Any) -> None:
+    """The keyboard e-stop (SPEC §3): ``e`` + Enter latches it, ``r`` + Enter asks a reset.
 
-    return serve_main(args)
+    A daemon thread blocked on stdin; ``estop``/``submit`` never block the tick.
+    """
+    from gateway.engine import Reset
+
+    for line in sys.stdin:
+        cmd = line.strip().lower()
+        if cmd in ("e", "estop", "stop"):
+            engine.estop("keyboard")
+        elif cmd in ("r", "reset"):
+            engine.submit(Reset())
+
+
+def _cmd_serve(args: argparse.Namespace) -> int:
+    """``python -m gateway --ws-port PORT ...``: run until Ctrl-C / SIGTERM.
+
+    Returns the exit status: 0 clean, 1 the tick thread crashed, 2 bad
+    configuration (one line on stderr).
+    """
+    import asyncio
+
+    from pydantic import ValidationError
+
+    from gateway.app import AppOptions, ConfigError, GatewayApp, validation_text
+    from gateway.settings import GatewaySettings
+    from gateway.stream.server import BindRefused, ServerConfig
+
+    def fail(text: str) -> int:
+        print(f"python -m gateway: error: {text}", file=sys.stderr)
+        return 2
+
+    try:
+        settings = GatewaySettings()
+    except ValidationError as exc:
+        return fail(f"bad DUET_* setting: {validation_text(exc)}")
+    port = args.ws_port if args.ws_port is not None else settings.gateway_ws_port
+    options = AppOptions(
+        rig=str(args.rig), host=args.ws_host, port=port, interactive=args.interactive,
+        seed=args.seed, realtime=not args.no_realtime, cpu=args.cpu,
+        server=ServerConfig(limits=settings.stream_limits),
+    )
+    try:
+        app = GatewayApp(settings, options)
+    except (ConfigError, BindRefused) as exc:
+        return fail(str(exc))
+    if sys.stdin is not None and sys.stdin.isatty():
+        threading.Thread(target=_keyboard, args=(app.engine,), daemon=True,
+                         name="keyboard").start()
+    try:
+        return asyncio.run(app.run_until_signal(args.duration))
+    except ConfigError as exc:
+        return fail(str(exc))
+    except OSError as exc:  # e.g. the port is taken
+        return fail(f"cannot listen on {options.host}:{port}: {exc.strerror or exc}")
 
 
 def _dump(obj: dict[str, Any], compact: bool) -> str:
@@ -192,75 +236,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _keyboard(engine: Any, stop: threading.Event) -> None:
-    from gateway.engine import Reset
-
-    for line in sys.stdin:
-        if stop.is_set():
-            return
-        cmd = line.strip().lower()
-        if cmd in ("e", "estop", "stop"):
-            engine.estop("keyboard")
-        elif cmd in ("r", "reset"):
-            engine.submit(Reset())
-
-
-def _cmd_run(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
-    from gateway.engine import DriveMode
-    from gateway.loop.bench import SimSetup
-    from gateway.loop.scheduler import LoopMode
-
-    if args.rig.kind != "sim":
-        p.error(f"--rig {args.rig}: the serial rig is not available yet (use --rig sim)")
-    setup = SimSetup(seed=args.seed, mode=LoopMode.SELF_CLOCKED, drive=DriveMode(args.drive))
-    eng = setup.engine
-    stop = threading.Event()
-    if sys.stdin is not None and sys.stdin.isatty():
-        threading.Thread(target=_keyboard, args=(eng, stop), daemon=True).start()
-    eng.start(realtime=not args.no_realtime, cpu=args.cpu)
-    log.info("gateway running: rig=%s drive=%s (Ctrl-C to stop)", args.rig, args.drive)
-    t_end = math.inf if args.duration is None else time.monotonic() + args.duration
-    next_log = time.monotonic() + 1.0
-    try:
-        while eng.running and time.monotonic() < t_end:
-            time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
-            while eng.events:
-                ev = eng.events.popleft()
-                log.info("event %s at %.3f s %s", ev.kind, ev.t_s, ev.data or "")
-                if ev.kind == "task_finished":
-                    setup.start_task()
-            if time.monotonic() >= next_log:
-                next_log += 1.0
-                rec = eng.ring.latest()
-                st = eng.stats
-                if rec is not None:
-                    log.info(
-                        "t=%.1fs θ1=%.1f° θ2=%.1f° master=%s duty=%+.3f i=%+.2fA "
-                        "fault=%s ticks=%d overruns=%d skipped=%d lateness_max=%.0fus",
-                        rec.t_s,
-                        math.degrees(rec.theta_1_rad),
-                        math.degrees(rec.theta_2_rad),
-                        rec.master or "-",
-                        rec.duty,
-                        rec.current_a,
-                        eng.fault.reason if eng.fault else "none",
-                        st.ticks,
-                        st.overruns,
-                        st.skipped,
-                        st.max_lateness_s * 1e6,
-                    )
-    except KeyboardInterrupt:
-        log.info("interrupted")
-    finally:
-        stop.set()
-        eng.close()
-    if eng.crash is not None:
-        log.error("tick thread crashed: %r", eng.crash)
-        return 1
-    log.info("stopped: %s", _dump(eng.stats.to_dict(), True))
-    return 0
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     raw = list(sys.argv[1:] if argv is None else argv)
     if raw[:1] == ["supervise"]:
@@ -284,6 +259,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _cmd_bench(args)
     if args.command in ("run-protocol", "flush-outbox"):
         return int(args.func(args))
-    if args.ws_port is not None:
-        return _cmd_serve(args)
-    return _cmd_run(parser, args)
+    return _cmd_serve(args)

@@ -23,10 +23,10 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Any
 
+from gateway.compose import ConfigError, build_engine, build_serial
 from gateway.control.safety import SafetyLimits
-from gateway.engine import DriveMode, TickEngine
+from gateway.engine import DriveMode
 from gateway.loop.ring import FLAG_BRIDGE, FLAG_RELAY, TickRing
-from gateway.loop.scheduler import LoopMode
 from gateway.rig.serial.driver import SerialRig, SerialRigConfig, SerialRigError
 
 __all__ = ["main", "outputs_after_fault"]
@@ -59,15 +59,13 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     limits = SafetyLimits(comms_timeout_s=args.comms_timeout_ms * 1e-3)
     cfg = SerialRigConfig(watchdog_s=args.watchdog_ms * 1e-3)
-    rig = SerialRig(args.port, limits, cfg)
     try:
-        rig.configure()
-    except SerialRigError as exc:
+        rig = build_serial(args.port, limits, cfg).rig
+    except ConfigError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    engine = TickEngine(
-        rig, mode=LoopMode.DEVICE_CLOCKED, limits=limits, drive_mode=DriveMode(args.drive)
-    )
+    assert isinstance(rig, SerialRig)
+    engine = build_engine(rig, limits=limits, drive_mode=DriveMode(args.drive))
     try:
         engine.open()
     except SerialRigError as exc:

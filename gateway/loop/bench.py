@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from gateway.engine import DriveMode, LoadReference, PreparedReference, StartTask, TickEngine
+from gateway.engine import DriveMode, LoadReference, PreparedReference, StartTask
 from gateway.loop.clock import Clock, WallClock
 from gateway.loop.rt import try_realtime
 from gateway.loop.scheduler import LoopMode, OverrunStats, Scheduler
@@ -44,20 +44,17 @@ class SimSetup:
         task_duration_s: float = 70.0,
     ) -> None:
         # Imported here so the loop package does not depend on the simulator.
-        from gateway.rig.sim.params import RigParams
-        from gateway.rig.sim.rig import SimRig
-        from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
+        from gateway.compose import build_engine, build_sim
         from training.reference import generate_reference
         from training.schemas import TaskParameters
 
-        params = RigParams(seed=seed)
-        self.subject = VirtualSubject(
-            SubjectConfig(seed=seed), gravity_torque=gravity_from_params(params)
-        )
-        self.rig = SimRig(params, limb_source=self.subject)
+        parts = build_sim(seed)  # the gateway's simulator, virtual subject driving
+        assert parts.switch is not None
+        self.subject = parts.switch.subject
+        self.rig = parts.rig
         self.reference = generate_reference(TaskParameters(duration_s=task_duration_s))
         self.prepared = PreparedReference.from_reference(self.reference, name="demo")
-        self.engine = TickEngine(self.rig, mode=mode, clock=clock, drive_mode=drive)
+        self.engine = build_engine(self.rig, mode=mode, clock=clock, drive_mode=drive)
         self.engine.open()
         self.tasks_started = 0
         self.start_task()

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -31,7 +33,7 @@ SPEC_LIMITS = (
         ["--rig", "bogus"],
         ["--rig", "serial:"],
         ["--duration", "-1"],
-        ["--drive", "turbo"],
+        ["--seed", "one"],
         ["experiment", "no-such-experiment"],
         ["bench", "--ticks", "0"],
         ["frobnicate"],
@@ -44,11 +46,16 @@ def test_bad_arguments_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str
     assert "error:" in capsys.readouterr().err
 
 
-def test_serial_rig_not_available_yet_is_a_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
-    with pytest.raises(SystemExit) as exc:
-        main(["--rig", "serial:/dev/ttyUSB0", "--duration", "0.1"])
-    assert exc.value.code == 2
-    assert "serial" in capsys.readouterr().err
+def test_a_serial_rig_that_cannot_be_opened_is_a_clear_error(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.chdir(tmp_path)  # no .env, outbox under tmp
+    monkeypatch.setenv("DUET_ENV", "development")
+    monkeypatch.setenv("DUET_GATEWAY_OUTBOX", str(tmp_path / "outbox"))
+    missing = tmp_path / "no-such-tty"
+    assert main(["--rig", f"serial:{missing}", "--ws-port", "0", "--duration", "0.1"]) == 2
+    err = capsys.readouterr().err
+    assert "python -m gateway: error:" in err and str(missing) in err
 
 
 def test_experiment_list_and_safety_json(capsys: pytest.CaptureFixture[str]) -> None:
@@ -76,12 +83,19 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
     assert result["detail"]["fault"] is None
 
 
-def test_run_sim_for_a_short_while() -> None:
+def test_run_sim_for_a_short_while(tmp_path: Path) -> None:
+    # Without a command the gateway runs: engine, runner and websocket (issue 15 item 4).
+    env = {**os.environ, "DUET_ENV": "development", "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
+           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env.pop("DUET_BACKEND_URL", None)
     proc = subprocess.run(
-        [sys.executable, "-m", "gateway", "--rig", "sim", "--duration", "0.5", "--no-realtime"],
+        [sys.executable, "-m", "gateway", "--rig", "sim", "--ws-port", "0", "--duration", "0.5",
+         "--no-realtime"],
         capture_output=True,
         text=True,
         timeout=120,
+        cwd=tmp_path,
+        env=env,
     )
     assert proc.returncode == 0, proc.stderr
-    assert "gateway running" in proc.stderr and "stopped" in proc.stderr
+    assert "gateway up: rig=sim" in proc.stderr and "gateway stopped" in proc.stderr

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from gateway.app import _DriverSwitch
+from gateway.compose import build_engine, build_sim
 from gateway.control.safety import SafetyLimits
 from gateway.engine import (
     DriveMode,
@@ -25,28 +25,22 @@ from gateway.engine import (
     TickEngine,
 )
 from gateway.loop.scheduler import LoopMode
-from gateway.rig.sim.interactive import InteractiveLimb
-from gateway.rig.sim.params import RigParams
-from gateway.rig.sim.rig import SimRig
-from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
+from gateway.rig.sim.subject import VirtualSubject
+from gateway.rig.sim.switch import DriverSwitch
 from training.reference import generate_reference
 from training.schemas import TaskParameters
 
 TICKS_PER_S = 1000
 
 
-def build(seed: int) -> tuple[TickEngine, _DriverSwitch, VirtualSubject]:
-    """The app's simulated limb wiring (`gateway.app._build_sim`), on a FAST engine."""
-    params = RigParams(seed=seed)
-    gravity = gravity_from_params(params)
-    limbs = SubjectConfig(seed=seed)
-    subject = VirtualSubject(limbs, gravity_torque=gravity)
-    switch = _DriverSwitch(subject, InteractiveLimb(limbs=limbs, gravity_torque=gravity),
-                           browser=False)
-    engine = TickEngine(SimRig(params, switch), mode=LoopMode.FAST, limits=SafetyLimits(),
-                        freeze_gc=False)
+def build(seed: int) -> tuple[TickEngine, DriverSwitch, VirtualSubject]:
+    """The app's simulated limb wiring (`gateway.compose.build_sim`), on a FAST engine."""
+    parts = build_sim(seed)
+    switch = parts.switch
+    assert switch is not None
+    engine = build_engine(parts.rig, mode=LoopMode.FAST, limits=SafetyLimits(), freeze_gc=False)
     engine.open()
-    return engine, switch, subject
+    return engine, switch, switch.subject
 
 
 def run_s(engine: TickEngine, seconds: float) -> None:
@@ -59,7 +53,7 @@ def peak_accel_dps2(engine: TickEngine, since: int) -> float:
                                                            cols["accel_2_rad_s2"]])))))
 
 
-def drive_with_browser(engine: TickEngine, switch: _DriverSwitch, targets_deg: list[float],
+def drive_with_browser(engine: TickEngine, switch: DriverSwitch, targets_deg: list[float],
                        each_s: float) -> None:
     for target in targets_deg:
         switch.set_input(position_rad=math.radians(target))
