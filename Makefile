@@ -41,10 +41,11 @@ run: setup
 ## backend stops importing gateway.stream.tickets, backend-gateway-independent is left out here.
 IMPORT_CONTRACTS := --contract training-pure --contract control-no-io --contract rig-no-engine
 
-lint: $(VENV)/.stamp-deps
+lint: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	$(VENV)/bin/ruff check backend gateway training tests bench migrations
 	$(VENV)/bin/mypy training gateway backend
 	$(VENV)/bin/lint-imports $(IMPORT_CONTRACTS)
+	cd $(FRONTEND) && npm run lint --silent
 
 test-python: setup
 	$(PY) -m pytest

@@ -49,7 +49,7 @@ const WHOLE_REQUEST = new Set(['', '__root__', 'body']);
 export function humaneFieldMessage(field: string, message: string): string {
   if (looksRaw(message)) return sentenceFor(field, { kind: 'invalid' });
   const first = message.charAt(0);
-  if (first === '' || first !== first.toLowerCase() || !/[a-z0-9\-]/.test(first)) return message;
+  if (first === '' || first !== first.toLowerCase() || !/[a-z0-9-]/.test(first)) return message;
   if (WHOLE_REQUEST.has(field)) return first.toUpperCase() + message.slice(1);
   const label = fieldLabel(field);
   if (message.toLowerCase().includes(label.toLowerCase())) return first.toUpperCase() + message.slice(1);

@@ -45,6 +45,7 @@ export function ConfirmDialog({ title, children, confirmLabel, onConfirm, onCanc
 
   return (
     <div className="dialog-backdrop">
+      {/* eslint-disable-next-line jsx-a11y/no-noninteractive-element-interactions -- a modal dialog keeps Tab among its own buttons (WAI-ARIA dialog pattern); the keys bubble up from them */}
       <div
         className="dialog"
         role="dialog"

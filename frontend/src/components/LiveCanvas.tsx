@@ -1,4 +1,4 @@
-import { useEffect, useRef } from 'react';
+import { useEffect, useLayoutEffect, useRef } from 'react';
 
 import type { LiveClient } from '../live/client';
 import { LiveRenderer } from '../live/renderer';
@@ -21,8 +21,12 @@ interface Props {
  */
 export function LiveCanvas({ client, cueTerminal, lookAheadS = 1, historyS = 8, className, onRenderer, label }: Props) {
   const canvasRef = useRef<HTMLCanvasElement>(null);
+  // The renderer reads the newest cue each frame; the ref is updated after each commit
+  // (not during render, which React may repeat or discard).
   const cueRef = useRef(cueTerminal);
-  cueRef.current = cueTerminal;
+  useLayoutEffect(() => {
+    cueRef.current = cueTerminal;
+  }, [cueTerminal]);
 
   useEffect(() => {
     const canvas = canvasRef.current;

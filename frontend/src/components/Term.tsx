@@ -17,8 +17,10 @@ export function Term({ id, withUnit = false }: { id: GlossaryId; withUnit?: bool
       onMouseEnter={() => setOpen(true)}
       onMouseLeave={() => setOpen(false)}
     >
+      {/* eslint-disable-next-line jsx-a11y/no-static-element-interactions -- a tooltip's trigger: focus shows the explanation, Escape hides it (WAI-ARIA tooltip pattern); it is not a control */}
       <span
         className="term__label"
+        // eslint-disable-next-line jsx-a11y/no-noninteractive-tabindex -- the trigger takes focus so keyboard users get the explanation
         tabIndex={0}
         aria-describedby={tipId}
         data-term={id}

@@ -173,6 +173,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
       } else setApiError(`Rigs: ${r.error.message}`);
     });
     // Only on arrival: later changes of the query are this page's own (setSubjectId).
+    // eslint-disable-next-line react-hooks/exhaustive-deps -- params read once, on arrival (above)
   }, []);
 
   // Registered rigs' online flags come from their heartbeats to the backend: keep them current

@@ -80,6 +80,7 @@ export function LoginPage() {
               type="email"
               name="email"
               autoComplete="username"
+              // eslint-disable-next-line jsx-a11y/no-autofocus -- the page's one task is signing in: focus starts on its first field, before any other content
               autoFocus
               required
               value={email}

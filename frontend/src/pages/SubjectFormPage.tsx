@@ -84,6 +84,7 @@ export function SubjectFormPage() {
       cancelled = true;
     };
     // navState is read only when the subject changes, on purpose.
+    // eslint-disable-next-line react-hooks/exhaustive-deps -- navState read only when the subject changes
   }, [subjectId]);
 
   function onChange(name: FieldName, value: string) {

@@ -1,4 +1,4 @@
-import { useEffect, useState } from 'react';
+import { useCallback, useEffect, useState } from 'react';
 import { Link, useNavigate, useSearchParams } from 'react-router';
 
 import { call, listSubjects, type SubjectPage } from '../api/client';
@@ -33,7 +33,7 @@ export function SubjectListPage() {
   const [error, setError] = useState<string | null>(null);
   const [loading, setLoading] = useState(true);
 
-  function update(changes: Record<string, string | null>) {
+  const update = useCallback((changes: Record<string, string | null>) => {
     setParams(
       (prev) => {
         const next = new URLSearchParams(prev);
@@ -45,14 +45,14 @@ export function SubjectListPage() {
       },
       { replace: true },
     );
-  }
+  }, [setParams]);
 
   // Typing updates the URL after a short pause; a new search starts on page 1.
   useEffect(() => {
     if (search.trim() === q) return;
     const timer = setTimeout(() => update({ q: search.trim(), page: null }), SEARCH_DELAY_MS);
     return () => clearTimeout(timer);
-  }, [search, q]);
+  }, [search, q, update]);
 
   useEffect(() => {
     let cancelled = false;

@@ -100,7 +100,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
   const rendererRef = useRef<LiveRenderer | null>(null);
   const canvasWrapRef = useRef<HTMLDivElement>(null);
   const inputRef = useRef<InputDriver | null>(null);
-  const spec = useMemo(specFromUrl, []);
+  const spec = useMemo(() => specFromUrl(), []);
 
   const estop = useCallback(
     (source: 'button' | 'keyboard' | 'gamepad') => {
@@ -111,7 +111,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
         screen: screenFor(now.state, now.connection === 'open'),
       });
     },
-    [client],
+    [client, setStopNote],
   );
 
   // Beeps: unlock audio on the first gesture, play on `beep` events.

@@ -1,4 +1,4 @@
-import { useEffect, useRef, useState, type ReactNode } from 'react';
+import { useEffect, useLayoutEffect, useRef, useState, type ReactNode } from 'react';
 import uPlot from 'uplot';
 import 'uplot/dist/uPlot.min.css';
 
@@ -41,10 +41,14 @@ export interface UPlotChartProps {
 export function UPlotChart({ options, data, height = 300, title, testId, onZoom, zoom = false }: UPlotChartProps) {
   const box = useRef<HTMLDivElement>(null);
   const plot = useRef<uPlot | null>(null);
+  // The newest callback and data for the plot's own hooks and the create effect: set after
+  // each commit, before effects run (not during render, which React may repeat or discard).
   const zoomRef = useRef(onZoom);
-  zoomRef.current = onZoom;
   const dataRef = useRef(data);
-  dataRef.current = data;
+  useLayoutEffect(() => {
+    zoomRef.current = onZoom;
+    dataRef.current = data;
+  }, [onZoom, data]);
   const [zoomed, setZoomedState] = useState(false);
   const zoomedRef = useRef(false);
   // Only a real change re-renders (uPlot calls setScale on every draw).
