@@ -15,11 +15,14 @@ Slow work (Parquet encoding, fsyncs in the outbox, directory scans for the
 outbox status) goes to worker threads with :func:`asyncio.to_thread`, so the
 event loop keeps its 20 ms batch cadence.
 
-Interactive simulator: with ``interactive=True`` the simulated limbs are an
-:class:`~gateway.rig.sim.interactive.InteractiveLimb` that the browser drives
-with ``limb_input``; otherwise a :class:`VirtualSubject` does the task by
-itself and ``limb_input`` is answered with an ``error`` (our choice: swapping
-the limb source under a running protocol would confuse the subject model).
+The parts, each in its own module: the rig and engine come from
+:mod:`gateway.compose` (the builder every start path uses); commands go through
+the command table (:mod:`gateway.commands`, with their permissions);
+``start_protocol`` and a run's envelope through :mod:`gateway.session.control`;
+engine events become messages in :mod:`gateway.translate`. The simulated limbs
+(:mod:`gateway.rig.sim.switch`) are driven by the virtual subject until the
+browser takes them over (``limb_input``, ``set_driver``); ``interactive=True``
+starts with the browser.
 """
 
 from __future__ import annotations
@@ -27,7 +30,6 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-import math
 import signal
 import time
 from collections.abc import Callable
@@ -38,54 +40,37 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import httpx
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel
 
+from gateway.commands import dispatch
 from gateway.compose import ConfigError, RigParts, build_engine, build_rig
-from gateway.control.safety import MAX_FAULTS as _MAX_FAULTS
 from gateway.control.safety import SafetyLimits
-from gateway.engine import EngineEvent, Reset, SetLimits
+from gateway.engine import EngineEvent
 from gateway.loop.scheduler import LoopMode
-from gateway.rig.base import Rig, RigState
-from gateway.session.backend_client import BackendClient, PermanentUploadError
+from gateway.rig.base import Rig
+from gateway.session.backend_client import BackendClient
+from gateway.session.control import SessionControl
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox, RejectedSummary
 from gateway.session.recording import build_recording
 from gateway.session.recovery import recover_interrupted_tasks
 from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
-from gateway.session.sync import Assignment, BackendSync
+from gateway.session.sync import BackendSync
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
 from gateway.stream.limbslot import LimbSlot
 from gateway.stream.messages import (
     AuthMode,
     ClientMessage,
-    CommsCounters,
     Direction,
-    EstopCommand,
-    EventMessage,
-    FaultInfo,
-    FaultMessage,
     HelloMessage,
-    LimbInputCommand,
     LoopHealth,
     Mode,
     OutboxStatus,
     Pattern,
-    PauseCommand,
-    PingCommand,
-    PongMessage,
-    ProtocolError,
-    ResetCommand,
-    ResumeCommand,
-    RigLifecycle,
-    SetDriverCommand,
-    SetModeCommand,
-    StartProtocolCommand,
     StateMessage,
-    StopCommand,
 )
-from gateway.stream.permissions import refusal
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,
@@ -94,16 +79,15 @@ from gateway.stream.server import (
     StreamServer,
     check_bind_host,
 )
-from training.envelope import Envelope, EnvelopeError, effective_envelope, intersect
-from training.envelope import protocol_violations as envelope_violations
-from training.protocol import Step, get_template, validate_protocol
+from gateway.translate import EventTranslator, comms_counters, rig_lifecycle
+from training.envelope import EnvelopeError, intersect
+from training.protocol import Step
 from training.reference import Reference
-from training.schemas import ProtocolSpec
 
 if TYPE_CHECKING:  # the simulator is loaded only for a simulated rig
     from gateway.rig.sim.switch import DriverSwitch
 
-__all__ = ["AppOptions", "ConfigError", "GatewayApp", "gateway_version", "validation_text"]
+__all__ = ["AppOptions", "ConfigError", "GatewayApp", "gateway_version"]
 
 log = logging.getLogger("gateway.app")
 
@@ -173,37 +157,6 @@ class _ModeHooks:
     def on_task_end(self, step: Step) -> None:
         if self.inner is not None:
             self.inner.on_task_end(step)
-
-
-def rig_lifecycle(rig: Rig) -> RigLifecycle:
-    """``state.rig_state``: the lifecycle, or "disconnected" while a configured
-    rig's link is down (issue 12: a lost link still read "active")."""
-    if rig.state in (RigState.ACTIVE, RigState.INACTIVE) and not rig.connected:
-        return "disconnected"
-    return rig.state.value
-
-
-#: Our CommsCounters field ← the serial driver's counter name, where they differ.
-_COMMS_ALIASES = {"frames_lost": "lost_frames"}
-
-
-def _comms(rig: Rig) -> CommsCounters:
-    """The rig's link counters (all zero for a rig without a link: the simulator)."""
-    found = rig.link_counters()
-    if found is None:
-        return CommsCounters()
-    values: dict[str, int] = {}
-    for name in CommsCounters.model_fields:
-        raw = found.get(name, found.get(_COMMS_ALIASES.get(name, name)))
-        if isinstance(raw, int) and not isinstance(raw, bool) and raw >= 0:
-            values[name] = raw
-    return CommsCounters(**values)
-
-
-def validation_text(exc: ValidationError) -> str:
-    err = exc.errors(include_url=False)[0]
-    loc = ".".join(str(p) for p in err["loc"])
-    return f"{loc}: {err['msg']}" if loc else str(err["msg"])
 
 
 class GatewayApp:
@@ -313,14 +266,16 @@ class GatewayApp:
         self._rejected = RejectedSummary()
         self._loop_health = LoopHealth()
         self._tasks: list[asyncio.Task[None]] = []
-        self._run_task: asyncio.Task[None] | None = None
-        self._session: Assignment | None = None
+        #: start_protocol: which protocol, in which envelope, recorded where.
+        self.sessions = SessionControl(
+            self.engine, self.runner, self.server, default_limits=self.default_limits,
+            backend=self.backend, sync=self.sync, reports=self.reports, uploader=self.uploader)
+        #: Engine events → messages; the faults since the last reset.
+        self.events = EventTranslator(self.engine.dt_s)
         self.tasks_stored = 0
         self.stopped = asyncio.Event()
         self.exit_code = 0
         self._done: asyncio.Event | None = None
-        self._fault_t: float | None = None
-        self._faults: list[FaultInfo] = []  # since the last reset, as reported
 
     # ------------------------------------------------------------- lifecycle
     async def start(self) -> None:
@@ -369,12 +324,7 @@ class GatewayApp:
 
     async def stop(self) -> None:
         """Stop the protocol, the server and the RT loop; leave the rig safe and finalized."""
-        self.runner.stop()
-        if self._run_task is not None:
-            with contextlib.suppress(TimeoutError, asyncio.CancelledError):
-                await asyncio.wait_for(asyncio.shield(self._run_task), timeout=5.0)
-            if not self._run_task.done():
-                self._run_task.cancel()
+        await self.sessions.stop(timeout_s=5.0)
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
@@ -428,14 +378,9 @@ class GatewayApp:
         return StateMessage(
             t=eng.ticks * eng.dt_s,
             rig_state=rig_lifecycle(eng.rig),
-            fault=None if fault is None else FaultInfo(
-                # Engine time of the tick that latched it, as in the fault
-                # message (a device-clocked supervisor stamps host time).
-                reason=fault.reason, code=fault.code.label,
-                t=self._fault_t if self._fault_t is not None else fault.t_s,
-                detail=fault.detail or None,
-            ),
-            faults=list(self._faults) if fault is not None else [],
+            fault=None if fault is None else self.events.state_fault(
+                fault.reason, fault.code.label, fault.t_s, fault.detail),
+            faults=list(self.events.faults) if fault is not None else [],
             master=master if master in (1, 2) else None,
             mode=self.mode,
             direction=self.direction,
@@ -448,13 +393,11 @@ class GatewayApp:
 
     def _limb_context(self) -> dict[str, Any]:
         """What the websocket process needs to carry out ``limb_input`` itself
-        (authorization and the checks of :meth:`_limb_input`)."""
-        from gateway.rig.sim.subject import active_terminal
-
+        (authorization and the checks of the ``limb_input`` command, gateway.commands)."""
         return {
-            "session": self._session.session_id if self._session is not None else None,
+            "session": self.sessions.session_id,
             "interactive": self.interactive and self.limb is not None,
-            "active_side": active_terminal(self.direction or "left-to-right"),
+            "active_side": self.active_side(),
             "driver": self._driver(),
         }
 
@@ -468,7 +411,7 @@ class GatewayApp:
             "rig_state": rig_lifecycle(self.engine.rig),
             "outbox_count": self._outbox_status.count,
             "outbox_oldest_s": self._outbox_status.oldest_age_s,
-            "active_session_id": self._session.session_id if self._session else None,
+            "active_session_id": self.sessions.session_id,
             # What the backend refused, with its reasons: staff see it in the console.
             "rejected_count": self._rejected.count,
             "rejected_bytes": self._rejected.bytes,
@@ -481,7 +424,7 @@ class GatewayApp:
             ],
             # The faults since the last reset (the backend keeps the last report).
             "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status,
-                       "faults": [f.model_dump(mode="json") for f in self._faults],
+                       "faults": [f.model_dump(mode="json") for f in self.events.faults],
                        # The rig's hard limits (settings ∩ firmware): the backend
                        # schedules sessions inside them.
                        "position_limits_deg": self.hard_envelope.to_deg()},
@@ -499,7 +442,7 @@ class GatewayApp:
         p99 = stats.percentile_s(99) * 1e3 if stats.ticks else None
         self._loop_health = LoopHealth(
             ticks=stats.ticks, overruns=stats.overruns, lateness_p99_ms=p99,
-            comms=_comms(self.engine.rig),
+            comms=comms_counters(self.engine.rig.link_counters()),
         )
 
     async def _housekeeping(self) -> None:
@@ -527,39 +470,13 @@ class GatewayApp:
             await asyncio.sleep(self.options.pump_period_s)
 
     def _on_engine_event(self, ev: EngineEvent) -> None:
-        t = ev.tick * self.engine.dt_s
-        if ev.kind == "fault":
-            d = ev.data
-            later = bool(d.get("while_latched"))
-            info = FaultInfo(reason=str(d.get("reason", "fault")),
-                             code=str(d.get("code", "unknown")), t=t,
-                             detail=str(d["detail"]) if d.get("detail") else None)
-            # Every fault is sent and kept, also one that comes while another is
-            # latched (issue 12); the latched one stays the cause in state.fault.
-            if later:
-                if len(self._faults) < _MAX_FAULTS:
-                    self._faults.append(info)
-            else:
-                self._fault_t = t
-                self._faults = [info]
-            self.server.broadcast(FaultMessage(
-                reason=info.reason, code=info.code, t=t, detail=info.detail,
-                while_latched=later,
-            ))
-            log.warning("FAULT %s%s: %s %s", info.code, " (while latched)" if later else "",
-                        info.reason, info.detail or "")
+        out = self.events.translate(ev)
+        for message in out.messages:
+            self.server.broadcast(message)
+        if out.log is not None:
+            log.log(logging.getLevelName(out.log[0].upper()), "%s", out.log[1])
+        if out.state_changed:
             self.server.push_state()
-        elif ev.kind == "reset_accepted":
-            self._fault_t = None
-            self._faults = []
-            self.server.broadcast(EventMessage(event="reset", t=t, message="accepted"))
-            self.server.push_state()
-        elif ev.kind == "reset_refused":
-            reason = str(ev.data.get("reason") or "refused")
-            self.server.broadcast(EventMessage(event="reset", t=t,
-                                               message=f"refused: {reason}"[:500]))
-        elif ev.kind == "error":
-            log.warning("engine: %s", ev.data)
 
     def _on_last_client_gone(self) -> None:
         """Nobody can see the target or reach the stop button: free the handles.
@@ -622,158 +539,13 @@ class GatewayApp:
 
     # -------------------------------------------------------------- commands
     async def _on_command(self, client: ClientInfo, msg: ClientMessage) -> BaseModel | None:
-        eng = self.engine
-        if client.auth.mode == "token":
-            running = self._session.session_id if self._session is not None else None
-            refused = refusal(client.auth.claims, msg.type, running)
-            if refused is not None:
-                raise ProtocolError(refused, None, msg.type)
-        if isinstance(msg, EstopCommand):
-            # Straight to the supervisor (not the queue): it trips this tick.
-            eng.estop(f"ui {msg.source}")
-            log.warning("e-stop from %s (%s)", client.peer, msg.source)
-            self.server.broadcast(EventMessage(event="estop", t=eng.ticks * eng.dt_s,
-                                               message=f"{msg.source} from {client.peer}"))
-            return None
-        if isinstance(msg, ResetCommand):
-            eng.submit(Reset())
-            return None
-        if isinstance(msg, StartProtocolCommand):
-            await self._start_protocol(msg)
-            return None
-        if isinstance(msg, PauseCommand):
-            self._require_running("pause")
-            self.runner.pause()
-            return None
-        if isinstance(msg, ResumeCommand):
-            self._require_running("resume")
-            if eng.fault is not None:
-                raise ProtocolError("a fault is latched: reset it first", None, "resume")
-            self.runner.resume()
-            return None
-        if isinstance(msg, StopCommand):
-            self._require_running("stop")
-            self.runner.stop()
-            return None
-        if isinstance(msg, SetModeCommand):
-            if self.limb is not None and self.interactive:
-                self.limb.set_mode(msg.mode, msg.direction, msg.pattern)
-            self.mode, self.direction, self.pattern = msg.mode, msg.direction, msg.pattern
-            self.server.broadcast(EventMessage(
-                event="mode_changed", t=eng.ticks * eng.dt_s,
-                message=f"{msg.mode} {msg.direction} {msg.pattern}"))
-            self.server.push_state()
-            return None
-        if isinstance(msg, SetDriverCommand):
-            if not self.interactive or self.limb is None:
-                raise ProtocolError("only the simulator has a virtual subject", "driver",
-                                    "set_driver")
-            if self.limb.use_browser(msg.driver == "browser"):
-                self.server.broadcast(EventMessage(
-                    event="mode_changed", t=eng.ticks * eng.dt_s,
-                    message=f"driver: {msg.driver}"))
-                # Every tab's toggle follows the state: send it now, not at the next poll.
-                self.server.push_state()
-            return None
-        if isinstance(msg, LimbInputCommand):
-            self._limb_input(msg)
-            return None
-        if isinstance(msg, PingCommand):
-            return PongMessage(id=msg.id, t=msg.t, server_t=eng.ticks * eng.dt_s)
-        raise ProtocolError("unsupported message", "type")  # pragma: no cover
+        return await dispatch(self, client, msg)
 
-    def _require_running(self, command: str) -> None:
-        if not self.runner.running:
-            raise ProtocolError("no protocol is running", None, command)
-
-    def _limb_input(self, msg: LimbInputCommand) -> None:
-        if not self.interactive or self.limb is None:
-            raise ProtocolError(
-                "limb input needs the interactive simulator (python -m gateway --interactive)",
-                None, "limb_input")
+    def active_side(self) -> int:
+        """The limb the direction makes active (the one ``limb_input`` may drive)."""
         from gateway.rig.sim.subject import active_terminal
 
-        active = active_terminal(self.direction or "left-to-right")
-        if msg.side is not None and msg.side != active:
-            raise ProtocolError(
-                f"only the active limb (side {active}, per the direction) can be driven",
-                "side", "limb_input")
-        if msg.position_deg is not None:
-            self.limb.set_input(position_rad=math.radians(msg.position_deg))
-        else:
-            assert msg.velocity_dps is not None
-            self.limb.set_input(velocity_rad_s=math.radians(msg.velocity_dps))
-
-    async def _start_protocol(self, msg: StartProtocolCommand) -> None:
-        cmd = "start_protocol"
-        if self.runner.running or (self._run_task is not None and not self._run_task.done()):
-            raise ProtocolError("a protocol is already running: stop it first", None, cmd)
-        if self.engine.fault is not None:
-            raise ProtocolError("a fault is latched: reset it first", None, cmd)
-        assignment: Assignment | None = None
-        limits: SafetyLimits | None = None
-        if msg.session_id is not None:
-            assigned = self.sync.assignment if self.sync is not None else None
-            if assigned is None or assigned.session_id != msg.session_id:
-                raise ProtocolError("no session with this id is assigned to this rig",
-                                    "session_id", cmd)
-            assignment = assigned
-            # The backend's session is the source of truth for what to run.
-            try:
-                spec = validate_protocol(assigned.protocol)
-                limits = self._session_limits(assigned)
-            except (ValidationError, ValueError, TypeError, KeyError) as exc:
-                text = validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
-                raise ProtocolError(f"assigned session is invalid: {text}", "session_id",
-                                    cmd) from None
-            self._check_fits(spec, limits, "session_id", cmd)
-        elif msg.protocol is not None:
-            try:
-                spec = get_template(msg.protocol)
-            except ValueError as exc:
-                raise ProtocolError(str(exc), "protocol", cmd) from None
-            self._check_fits(spec, self.default_limits, "protocol", cmd)
-        else:
-            try:
-                spec = validate_protocol(msg.spec)
-            except ValidationError as exc:
-                raise ProtocolError(validation_text(exc), "spec", cmd) from None
-            self._check_fits(spec, self.default_limits, "spec", cmd)
-        if assignment is None and msg.subject_id is not None:
-            # A run with a subject is always recorded: its session is made first.
-            assignment = await self._session_for_subject(msg.subject_id, msg, spec, cmd)
-            limits = self._session_limits(assignment)
-            self._check_fits(spec, limits, "subject_id", cmd)
-        self._run_task = asyncio.create_task(self._run_protocol(spec, assignment, limits))
-
-    async def _session_for_subject(self, subject_id: str, msg: StartProtocolCommand,
-                                   spec: ProtocolSpec, cmd: str) -> Assignment:
-        """Create the backend session for a start that names a subject (issue 12 item 4).
-
-        Refused when there is no backend to record it in: the run would save
-        nothing while the therapist believes it is the subject's session.
-        """
-        if self.backend is None:
-            raise ProtocolError(
-                "a run with a subject is recorded, and this gateway has no backend "
-                "(set DUET_BACKEND_URL and DUET_RIG_TOKEN), or start a practice run "
-                "without a subject", "subject_id", cmd)
-        if not subject_id.isdigit() or not 0 < int(subject_id) <= 2**53:
-            raise ProtocolError("expected the backend's subject id (digits)", "subject_id", cmd)
-        try:
-            raw = await self.backend.create_session(
-                None,
-                msg.protocol,
-                spec.model_dump(mode="json") if msg.protocol is None else None,
-                subject_id=int(subject_id),
-            )
-        except PermanentUploadError as exc:
-            raise ProtocolError(f"the backend refused the session: {exc}"[:500], "subject_id",
-                                cmd) from None
-        except httpx.HTTPError as exc:
-            raise ProtocolError(f"cannot reach the backend to record the session: {exc}"[:500],
-                                "subject_id", cmd) from None
-        return Assignment.from_backend(raw)
+        return active_terminal(self.direction or "left-to-right")
 
     @staticmethod
     def _gateway_limits(settings: GatewaySettings, opts: AppOptions,
@@ -793,83 +565,3 @@ class GatewayApp:
         except EnvelopeError as exc:
             raise ConfigError(f"position limits: {exc}") from None
         return base.with_envelope(env)
-
-    def _session_limits(self, assignment: Assignment) -> SafetyLimits:
-        """The session's envelope: rig ∩ the backend's (session limits ∩ subject's range of
-        motion, which the backend intersects: the rig never sees the subject's record).
-
-        Raises EnvelopeError (a layer is malformed or the layers share no range).
-        """
-        env = effective_envelope(
-            self.hard_envelope, session=Envelope.from_deg(assignment.position_limits_deg))
-        return self.default_limits.with_envelope(env)
-
-    @staticmethod
-    def _check_fits(spec: ProtocolSpec, limits: SafetyLimits, field: str, cmd: str) -> None:
-        """Refuse, before it starts, a protocol whose angles leave the envelope."""
-        bad = envelope_violations(spec, limits.envelope)
-        if bad:
-            where, what = next(iter(bad.items()))
-            more = f" (and {len(bad) - 1} more task(s))" if len(bad) > 1 else ""
-            raise ProtocolError(
-                f"protocol {spec.name!r} leaves the safety envelope: {where}: {what}{more}",
-                field, cmd)
-
-    def _apply_limits(self, limits: SafetyLimits) -> None:
-        # Clamp whatever arrives to the rig's hard limits: nothing widens them,
-        # whatever path built ``limits`` (an empty intersection is refused).
-        limits = limits.with_envelope(
-            intersect([("rig limits", self.hard_envelope), ("requested", limits.envelope)]))
-        # The host supervisor first; a serial rig's firmware backstop too (the
-        # driver widens them by its margins so the host trips first, but never
-        # beyond the firmware's own hard limits).
-        self.engine.submit(SetLimits(limits))
-        try:
-            self.engine.rig.send_limits(limits)
-        except ValueError as exc:
-            log.error("firmware refused the session limits: %s", exc)
-
-    async def _report(self, session_id: str, status: str, reason: str | None = None) -> None:
-        if self.backend is None:
-            return
-        try:
-            await self.backend.report_status(session_id, status, reason)
-        except Exception as exc:  # the session goes on; the backend learns later
-            log.warning("could not report session %s %s: %s", session_id, status, exc)
-
-    async def _run_protocol(self, spec: ProtocolSpec, assignment: Assignment | None,
-                            limits: SafetyLimits | None) -> None:
-        session_id = assignment.session_id if assignment else None
-        self._session = assignment
-        self.server.push_state()  # the websocket process authorizes limb_input by it
-        if limits is not None:
-            self._apply_limits(limits)
-        if session_id is not None:
-            # Until its end is queued: a crash from here on is reported at restart.
-            await asyncio.to_thread(self.reports.begin, session_id)
-            await self._report(session_id, "running")
-        else:
-            log.info("practice run of %s: not recorded (no subject, no session)", spec.name)
-        outcome = "error"
-        try:
-            outcome = await self.runner.run(spec, session_id, recorded=session_id is not None)
-        except asyncio.CancelledError:
-            outcome = "stopped"
-            raise
-        except Exception as exc:
-            log.exception("protocol %s failed", spec.name)
-            self.server.broadcast(EventMessage(
-                event="stopped", t=self.engine.ticks * self.engine.dt_s,
-                message=f"error: {exc}"[:500]))
-        finally:
-            if limits is not None:
-                self._apply_limits(self.default_limits)
-            if session_id is not None:
-                status = "completed" if outcome == "finished" else "aborted"
-                reason = None if outcome == "finished" else outcome
-                # Sent by the uploader once the session's last tasks are uploaded.
-                self.reports.end(session_id, status, reason)
-                if self.uploader is not None:
-                    self.uploader.notify()
-            self._session = None
-            self.server.push_state()

@@ -175,7 +175,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from pydantic import ValidationError
 
-    from gateway.app import AppOptions, ConfigError, GatewayApp, validation_text
+    from gateway.app import AppOptions, ConfigError, GatewayApp
+    from gateway.session.control import validation_text
     from gateway.settings import GatewaySettings
     from gateway.stream.server import BindRefused, ServerConfig
 

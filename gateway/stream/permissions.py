@@ -18,27 +18,61 @@ has no tickets (loopback only): every command is allowed there.
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any, Final
 
 __all__ = [
     "ALWAYS_COMMANDS",
     "OWN_SESSION_COMMANDS",
+    "PERMISSIONS",
     "STAFF_COMMANDS",
     "STAFF_ROLES",
+    "Permission",
     "refusal",
     "role_may_send",
 ]
 
 STAFF_ROLES: Final = frozenset({"therapist", "admin"})
 
-#: Open to any valid ticket, whatever its role (even none: never lock out a stop).
-ALWAYS_COMMANDS: Final = frozenset({"estop", "stop", "ping", "renew"})
-#: The simulator's limb: a subject drives it during their own session only.
-OWN_SESSION_COMMANDS: Final = frozenset({"limb_input", "set_driver"})
-#: Therapist or admin: these make the rig move, change how, interrupt a session,
-#: or clear a fault.
-STAFF_COMMANDS: Final = frozenset({"start_protocol", "pause", "resume", "reset", "set_mode"})
+
+class Permission(enum.StrEnum):
+    """Who may send a command (ticket holders; development mode has no tickets)."""
+
+    #: Any valid ticket, whatever its role (even none: never lock out a stop).
+    ALWAYS = "always"
+    #: A subject during their own running session (the simulator's limb); staff always.
+    OWN_SESSION = "own_session"
+    #: Therapist or admin: these make the rig move, change how, interrupt a session,
+    #: or clear a fault.
+    STAFF = "staff"
+
+
+#: Every websocket command and its permission: the one table the gateway's command
+#: table (gateway/commands.py) and the websocket process both read.
+PERMISSIONS: Final[Mapping[str, Permission]] = MappingProxyType({
+    "estop": Permission.ALWAYS,
+    "stop": Permission.ALWAYS,
+    "ping": Permission.ALWAYS,
+    "renew": Permission.ALWAYS,
+    "limb_input": Permission.OWN_SESSION,
+    "set_driver": Permission.OWN_SESSION,
+    "start_protocol": Permission.STAFF,
+    "pause": Permission.STAFF,
+    "resume": Permission.STAFF,
+    "reset": Permission.STAFF,
+    "set_mode": Permission.STAFF,
+})
+
+
+def _having(permission: Permission) -> frozenset[str]:
+    return frozenset(c for c, p in PERMISSIONS.items() if p is permission)
+
+
+ALWAYS_COMMANDS: Final = _having(Permission.ALWAYS)
+OWN_SESSION_COMMANDS: Final = _having(Permission.OWN_SESSION)
+STAFF_COMMANDS: Final = _having(Permission.STAFF)
 
 
 def refusal(claims: Mapping[str, Any], command: str, running_session: str | None) -> str | None:
@@ -49,10 +83,12 @@ def refusal(claims: Mapping[str, Any], command: str, running_session: str | None
     holding the ticket: plain words for a subject.
     """
     role = claims.get("role")
-    if command in ALWAYS_COMMANDS or role in STAFF_ROLES:
+    # A command in no row is closed to everyone but staff until someone decides.
+    permission = PERMISSIONS.get(command, Permission.STAFF)
+    if permission is Permission.ALWAYS or role in STAFF_ROLES:
         return None
     shown = role if isinstance(role, str) else "none"
-    if command in OWN_SESSION_COMMANDS:
+    if permission is Permission.OWN_SESSION:
         own = claims.get("session")
         if role == "subject" and isinstance(own, str) and own and own == running_session:
             return None

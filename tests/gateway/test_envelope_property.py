@@ -104,7 +104,7 @@ def test_an_assignment_never_widens_the_rig(
     gw = idle_gateway
     assignment = Assignment("s", {}, session)
     try:
-        limits = gw._session_limits(assignment)
+        limits = gw.sessions.session_limits(assignment)
     except (EnvelopeError, ValueError):
         return  # malformed or disjoint: refused with a message (start_protocol → error)
     assert _within_rig(limits)
@@ -117,10 +117,10 @@ def test_an_assignment_never_widens_the_rig(
     bad = protocol_violations(spec, limits.envelope)
     if bad:
         with pytest.raises(ProtocolError) as caught:
-            gw._check_fits(spec, limits, "session_id", "start_protocol")
+            gw.sessions.check_fits(spec, limits, "session_id", "start_protocol")
         assert caught.value.field == "session_id" and "°" in caught.value.message
     else:
-        gw._check_fits(spec, limits, "session_id", "start_protocol")
+        gw.sessions.check_fits(spec, limits, "session_id", "start_protocol")
 
 
 @given(lo=angle, width=st.floats(0.01, 800.0))
@@ -136,7 +136,7 @@ def test_whatever_reaches_apply_limits_is_clamped_to_the_rig(
     except ValueError:
         return
     try:
-        idle_gateway._apply_limits(wide)
+        idle_gateway.sessions.apply_limits(wide)
     except EnvelopeError:
         assert not sent  # no overlap with the rig: nothing is sent
         return
@@ -165,7 +165,7 @@ def test_limits_the_firmware_reports_narrow_the_rig(tmp_path: Path) -> None:
     gw = GatewayApp(make_settings(tmp_path), make_options(loop_mode=LoopMode.FAST,
                                                           stream_process=False), rig=rig)
     assert gw.hard_envelope == Envelope.symmetric_deg(-5.0, 120.0)
-    limits = gw._session_limits(Assignment("s", {}, _deg_limits(-180, 180, -180, 180)))
+    limits = gw.sessions.session_limits(Assignment("s", {}, _deg_limits(-180, 180, -180, 180)))
     assert limits.envelope == Envelope.symmetric_deg(-5.0, 120.0)
     # ... and the backend hears them with every heartbeat, to schedule inside them.
     assert gw._heartbeat_state()["detail"]["position_limits_deg"] == _deg_limits(
@@ -277,7 +277,7 @@ def test_no_websocket_command_sequence_widens_the_envelope(
                 await asyncio.sleep(0.02)
                 assert _within_rig(gw.engine.supervisor.limits)
             await r.send({"type": "stop"})
-            await until(lambda: gw._run_task is None or gw._run_task.done())
+            await until(lambda: gw.sessions.run_task is None or gw.sessions.run_task.done())
             await r.send({"type": "set_driver", "driver": "virtual"})
         finally:
             await r.close()

@@ -104,7 +104,7 @@ async def test_the_gateway_never_sends_limits_beyond_the_firmwares(
         since = emulator.mark()
         wide = {"theta_1_min_deg": -180.0, "theta_1_max_deg": 180.0,
                 "theta_2_min_deg": -180.0, "theta_2_max_deg": 180.0}
-        gw._apply_limits(gw._session_limits(Assignment("s", {}, wide)))
+        gw.sessions.apply_limits(gw.sessions.session_limits(Assignment("s", {}, wide)))
         ev = emulator.wait_event(lambda e: e.get("event") == "limits", since=since)
         assert ev["loaded"], ev
         assert (ev["pos_min_1"], ev["pos_max_1"]) == HARD

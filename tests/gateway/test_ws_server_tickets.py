@@ -281,7 +281,7 @@ async def test_a_subject_drives_the_simulated_limb_only_in_their_own_session(
             err = await answer(r, limb)
             assert err is not None and "your own training session" in err["message"]
         # The session on the rig is mine: I drive, the other subject does not.
-        gw._session = Assignment("sess-mine", {}, {})
+        gw.sessions.session = Assignment("sess-mine", {}, {})
         assert await answer(mine, limb) is None
         assert await answer(mine, {"type": "set_driver", "driver": "virtual"}) is None
         for command in (limb, {"type": "set_driver", "driver": "browser"}):
@@ -292,7 +292,7 @@ async def test_a_subject_drives_the_simulated_limb_only_in_their_own_session(
         for r in (mine, other, therapist):
             await r.close()
     finally:
-        gw._session = None
+        gw.sessions.session = None
         await gw.stop()
 
 
