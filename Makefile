@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 FRONTEND := frontend
 
-.PHONY: setup run test test-python test-frontend fuzz lint bench openapi clean help
+.PHONY: setup run test test-python test-frontend fuzz lint lint-imports bench openapi clean help
 
 help:
 	@echo "make run    set up, migrate var/duet.db, start backend + simulated rig gateway"
@@ -44,8 +44,11 @@ IMPORT_CONTRACTS := --contract training-pure --contract control-no-io --contract
 lint: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	$(VENV)/bin/ruff check backend gateway training tests bench migrations
 	$(VENV)/bin/mypy training gateway backend
-	$(VENV)/bin/lint-imports $(IMPORT_CONTRACTS)
+	$(MAKE) --no-print-directory lint-imports
 	cd $(FRONTEND) && npm run lint --silent
+
+lint-imports: $(VENV)/.stamp-deps
+	$(VENV)/bin/lint-imports $(IMPORT_CONTRACTS)
 
 test-python: setup
 	$(PY) -m pytest
