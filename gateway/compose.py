@@ -2,7 +2,7 @@
 
 ``python -m gateway`` (:class:`gateway.app.GatewayApp`), batch mode
 (``python -m gateway run-protocol``, :mod:`gateway.batch`), the serial probe
-(:mod:`gateway.rig.serial.probe`), the tick benchmark (``python -m gateway
+(:mod:`gateway.probe`), the tick benchmark (``python -m gateway
 bench``, :mod:`gateway.loop.bench`; bench/ runs a GatewayApp) and the tests build
 the rig here, so a change to how a rig is put together (the simulated limbs, the
 serial handshake, the loop mode a rig runs in) reaches all of them (issue 15

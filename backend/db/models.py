@@ -1,4 +1,10 @@
-"""ORM models. Relationships are lazy="raise": load what you need explicitly in repositories."""
+"""ORM models.
+
+One relationship only: ``User.subject`` (many-to-one, ``lazy="joined"``: loaded with
+the user in the same query, since every answer about a user shows it). Every other
+link is a plain foreign key, and repositories load what they need with explicit
+queries, so no attribute access runs a query behind the caller's back.
+"""
 
 from __future__ import annotations
 

@@ -4,7 +4,7 @@
 one call of :meth:`Firmware.step` is one firmware period: sample, send SENSOR,
 then apply the newest valid COMMAND received since the previous sample. Bytes
 and a wall-clock reading go in, frames come out — no file descriptors, no
-sleeping — so the pty shell (:mod:`gateway.emulator.pty`) stays thin and the
+sleeping — so the pty shell (:mod:`gateway.emulator.shell`) stays thin and the
 safety logic is unit-testable with byte strings.
 
 It enforces its OWN safety, independently of the host (SPEC §3, defence in

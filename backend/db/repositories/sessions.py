@@ -118,7 +118,8 @@ class SessionRepository:
         return self.session.get(TrainingSession, session_id)
 
     def add(self, training_session: TrainingSession, phases: list[SessionPhase]) -> None:
-        # No ORM relationships (lazy="raise" habit): flush the parent first for the FK.
+        # Sessions and phases are linked by a foreign key only (no ORM relationship):
+        # flush the parent first so the phases' FK has its row.
         self.session.add(training_session)
         self.session.flush()
         self.session.add_all(phases)
