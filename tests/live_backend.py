@@ -5,12 +5,12 @@ from __future__ import annotations
 import socket
 import tempfile
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from tests.conftest import TEST_SECRET
+from tests.support.waiting import eventually
 
 
 def free_port() -> int:
@@ -64,11 +64,12 @@ def start_backend(
     )
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
-    deadline = time.monotonic() + 20
-    while not server.started:
-        if time.monotonic() > deadline or not thread.is_alive():
-            raise RuntimeError("backend did not start")
-        time.sleep(0.05)
+
+    def started() -> bool:
+        assert thread.is_alive(), "the backend's server thread exited"
+        return bool(server.started)
+
+    eventually(started, "the backend to start", timeout_s=60, interval_s=0.02)
     return LiveBackend(
         f"http://127.0.0.1:{port}", database_url, server, thread, settings.recordings_dir
     )

@@ -12,7 +12,6 @@ import os
 import secrets
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from backend.settings import Settings
 from gateway.stream.tickets import generate_keypair
 from tests.backend.conftest import login, make_user
 from tests.live_backend import free_port
+from tests.support.waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[2]
 DOC_PATHS = ("/api/docs", "/api/redoc", "/api/openapi.json")
@@ -136,15 +136,13 @@ def test_the_served_backend_sends_no_server_banner(tmp_path: Path) -> None:
         stderr=subprocess.DEVNULL,
     )
     try:
-        response = None
-        deadline = time.monotonic() + 60
-        while response is None and time.monotonic() < deadline:
+
+        def health() -> httpx.Response:
             assert proc.poll() is None, "python -m backend serve exited"
-            try:
-                response = httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=2)
-            except httpx.HTTPError:
-                time.sleep(0.1)
-        assert response is not None, "backend did not start"
+            return httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=2)
+
+        response = eventually(health, "the backend to start", timeout_s=60, interval_s=0.1,
+                              ignoring=(httpx.HTTPError,))
         assert response.status_code == 200
         assert "server" not in response.headers, response.headers.get("server")
         # Errors and the SPA fallback too.

@@ -24,6 +24,7 @@ import pytest
 
 from tests.e2e.conftest import ROOT, THERAPIST_EMAIL, THERAPIST_PASSWORD, free_port
 from tests.live_backend import LiveBackend, start_backend
+from tests.support.waiting import eventually
 
 #: A short protocol for tests: 2 tasks of 8 s, 1 s rests, no practice, no retries.
 SHORT_SPEC: dict[str, Any] = {
@@ -77,16 +78,15 @@ class Gateway:
 
 
 def _wait_listening(port: int, process: subprocess.Popen[bytes], log_path: Path) -> None:
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
+    def listening() -> bool:
         if process.poll() is not None:
-            raise RuntimeError(f"gateway exited ({process.returncode}):\n{log_path.read_text()}")
+            raise AssertionError(f"gateway exited ({process.returncode}):\n{log_path.read_text()}")
         with socket.socket() as sock:
             sock.settimeout(0.2)
-            if sock.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.1)
-    raise RuntimeError(f"gateway did not listen on {port}:\n{log_path.read_text()}")
+            return sock.connect_ex(("127.0.0.1", port)) == 0
+
+    eventually(listening, f"the gateway to listen on {port}", timeout_s=60, interval_s=0.05,
+               detail=log_path.read_text)
 
 
 def start_gateway(

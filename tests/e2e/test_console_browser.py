@@ -10,6 +10,7 @@ from tests.conftest import TEST_SECRET
 from tests.e2e import gateway_fixtures
 from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD
 from tests.e2e.gateway_fixtures import Gateway, GatewayFactory, LiveStack, sign_in, ws_state
+from tests.support.waiting import eventually
 
 pytestmark = pytest.mark.browser
 
@@ -180,17 +181,15 @@ def _choose(page: Any, testid: str, value: str) -> None:
 
 def _wait_gateway(ws_url: str, status: str, timeout_s: float = 40.0) -> dict[str, Any]:
     """Poll the gateway's own state until the protocol reports `status`."""
-    import time
+    seen: list[object] = [None]
 
-    deadline = time.monotonic() + timeout_s
-    seen = None
-    while time.monotonic() < deadline:
+    def reached() -> dict[str, Any] | None:
         state = ws_state(ws_url)
-        seen = state["protocol"]["status"]
-        if seen == status:
-            return state
-        time.sleep(0.2)
-    raise AssertionError(f"gateway protocol status {seen!r}, wanted {status!r}")
+        seen[0] = state["protocol"]["status"]
+        return state if seen[0] == status else None
+
+    return eventually(reached, f"gateway protocol status {status!r}", timeout_s=timeout_s,
+                      interval_s=0.2, detail=lambda: f"last status {seen[0]!r}")
 
 
 def test_console_keyboard_only_runs_a_recorded_session(

@@ -41,6 +41,7 @@ from typing import Any
 import pytest
 
 from tests.e2e.conftest import ROOT, shots_dir
+from tests.support.waiting import eventually
 
 pytestmark = pytest.mark.browser
 
@@ -151,18 +152,15 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunStack]:
 
 
 def _wait_running(run: RunStack) -> None:
-    import time
-
-    deadline = time.monotonic() + START_DEADLINE_S
-    while time.monotonic() < deadline:
+    def running() -> bool:
         if run.process.poll() is not None:
             raise AssertionError(f"run.sh exited ({run.process.returncode}):\n{run.output()}")
-        if "Duet is running" in run.output():
-            with urllib.request.urlopen(run.url + "/api/v1/health", timeout=5) as r:
-                assert r.status == 200
-            return
-        time.sleep(0.2)
-    raise AssertionError(f"run.sh did not say it is running:\n{run.output()}")
+        return "Duet is running" in run.output()
+
+    eventually(running, "run.sh to say it is running", timeout_s=START_DEADLINE_S,
+               interval_s=0.2, detail=run.output)
+    with urllib.request.urlopen(run.url + "/api/v1/health", timeout=5) as r:
+        assert r.status == 200
 
 
 @pytest.fixture

@@ -12,7 +12,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
@@ -34,6 +33,7 @@ from tests.conftest import (
     require,
 )
 from tests.live_backend import free_port, seed_rig_and_session, start_backend
+from tests.support.waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[2]
 pytestmark = pytest.mark.slow
@@ -212,16 +212,17 @@ def _serve_backend(database_url: str, port: int) -> subprocess.Popen[bytes]:
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=1).status_code == 200:
-                return proc
-        except httpx.HTTPError:
-            pass
-        time.sleep(0.1)
-    proc.kill()
-    raise RuntimeError("backend did not start")
+    try:
+        eventually(
+            lambda: httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=1).status_code
+            == 200,
+            "the backend to answer /health", timeout_s=90, interval_s=0.1,
+            ignoring=(httpx.HTTPError,),
+        )
+    except AssertionError:
+        proc.kill()
+        raise
+    return proc
 
 
 async def test_kill_9_backend_during_uploads_stores_every_task_exactly_once(
@@ -296,17 +297,19 @@ async def test_kill_9_gateway_mid_task_keeps_the_attempt_marked_aborted(tmp_path
             stderr=subprocess.DEVNULL,
         )
         inflight = outbox_dir / "inflight"
-        deadline = time.monotonic() + 60
-        # Wait until the first (20 s, real-time) task has journaled some rows.
-        while time.monotonic() < deadline:
+
+        def journaled() -> list[Path]:
             rows = list(inflight.glob("*.rows")) if inflight.exists() else []
-            if rows and rows[0].stat().st_size > 136 * 500:
-                break
             assert gateway.poll() is None, "gateway exited early"
-            time.sleep(0.1)
-        else:
+            return rows if rows and rows[0].stat().st_size > 136 * 500 else []
+
+        # Wait until the first (20 s, real-time) task has journaled some rows.
+        try:
+            rows = eventually(journaled, "the gateway to journal a task", timeout_s=60,
+                              interval_s=0.1)
+        except AssertionError:
             gateway.kill()
-            pytest.fail("the gateway never journaled a task")
+            raise
         task_id = rows[0].stem
         gateway.send_signal(signal.SIGKILL)
         gateway.wait(timeout=10)

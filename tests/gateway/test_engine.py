@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -26,6 +25,7 @@ from gateway.engine import (
 from gateway.loop import FakeClock, LoopMode
 from gateway.loop.ring import FLAG_ASSISTED, FLAG_RELAY, FLAG_TASK
 from gateway.rig.base import COUNTS_PER_MOTOR_REV, Command, Rig, SensorSample, StatusBits
+from tests.support.waiting import eventually
 
 COUNTS_PER_RAD = COUNTS_PER_MOTOR_REV * 66.0 / (2 * math.pi)
 
@@ -230,8 +230,8 @@ def test_threaded_start_stop() -> None:
     eng, _rig = make(mode=LoopMode.SELF_CLOCKED)
     eng.start(realtime=False)
     assert eng.running
-    deadline = time.monotonic() + 5.0  # generous: shared VMs stall; not a timing assertion
-    while eng.ticks < 3 and time.monotonic() < deadline:
-        time.sleep(0.001)
-    eng.stop()
+    try:
+        eventually(lambda: eng.ticks >= 3, "three ticks", interval_s=0.001)
+    finally:
+        eng.stop()
     assert not eng.running and eng.ticks > 0 and eng.crash is None

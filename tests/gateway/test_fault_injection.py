@@ -17,7 +17,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -30,17 +30,14 @@ from gateway.engine import DriveMode, Reset, TickEngine
 from gateway.loop.scheduler import LoopMode
 from gateway.probe import outputs_after_fault
 from gateway.rig.serial.driver import SerialRig, SerialRigConfig
+from tests.support.waiting import eventually
 
 GENEROUS = SafetyLimits(comms_timeout_s=0.2)
 CFG = SerialRigConfig(watchdog_s=0.1, backoff_initial_s=0.02, backoff_max_s=0.2)
-
-
-def wait_until(pred: Callable[[], bool], timeout_s: float = 5.0, what: str = "") -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what or pred}")
-        time.sleep(0.005)
+# Where the host's comms timeout is not under test: a loaded 2-core machine (load
+# average 12 seen) deschedules the 1 kHz loop for more than 200 ms. (The firmware
+# watchdog cannot be raised past the protocol's 100 ms.)
+AT_REST_LIMITS = SafetyLimits(comms_timeout_s=2.0)
 
 
 @contextmanager
@@ -76,16 +73,19 @@ def link_errors(c: dict[str, int]) -> int:
 def test_device_clocked_engine_runs_a_second_at_rest_one_command_per_frame() -> None:
     with (
         EmulatorProcess(["--seed", "2"]) as emu,
-        engine_on(emu.path, DriveMode.ASSISTED) as (
+        engine_on(emu.path, DriveMode.ASSISTED, AT_REST_LIMITS) as (
             eng,
             rig,
         ),
     ):
-        wait_until(lambda: eng.ticks > 0, what="first tick")
-        t0, ticks0 = time.monotonic(), eng.ticks
-        while time.monotonic() - t0 < 1.2:
-            time.sleep(0.05)
+        eventually(lambda: eng.ticks > 0, "first tick")
+        ticks0 = eng.ticks
+
+        def a_second_of_frames() -> bool:
             assert eng.fault is None, eng.fault
+            return eng.ticks - ticks0 >= 1000
+
+        eventually(a_second_of_frames, "a second of 1 kHz frames at rest", interval_s=0.05)
         running = emu.status()
         assert running["relay_closed"] and running["bridge_enabled"] and running["armed"]
         assert running["fault"] == "NONE"
@@ -115,10 +115,10 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
 ) -> None:
     link = str(tmp_path / "rig")
     with EmulatorProcess(["--seed", "3"], link=link) as emu, engine_on(link) as (eng, rig):
-        wait_until(lambda: relay_closed(emu), what="relay closed")
+        eventually(lambda: relay_closed(emu), "relay closed")
         since = emu.mark()
         emu.command("unplug")
-        wait_until(lambda: eng.fault is not None, what="host fault")
+        eventually(lambda: eng.fault is not None, "host fault")
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
         assert not rig.connected and rig.link_counters()["disconnects"] >= 1
         # the firmware lost its host too: its own watchdog opened the relay
@@ -129,24 +129,23 @@ def test_unplug_latches_comms_fault_then_reconnects_and_waits_for_reset(
         assert st["outputs_on_while_latched"] == 0
 
         emu.command("replug")
-        wait_until(lambda: rig.connected and rig.link_counters()["reconnects"] >= 1,
-                   what="reconnect")
+        eventually(lambda: rig.connected and rig.link_counters()["reconnects"] >= 1, "reconnect")
         ticks = eng.ticks
-        wait_until(lambda: eng.ticks > ticks + 100, what="fresh frames after reconnect")
+        eventually(lambda: eng.ticks > ticks + 100, "fresh frames after reconnect")
         # reconnected, but the latched fault stays until the therapist resets
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
         st = emu.status()
         assert st["hellos"] >= 2 and st["limits_loaded"] and not st["relay_closed"]
         eng.submit(Reset())
-        wait_until(lambda: eng.fault is None, what="reset accepted")
-        wait_until(lambda: relay_closed(emu), what="coupling resumed")
+        eventually(lambda: eng.fault is None, "reset accepted")
+        eventually(lambda: relay_closed(emu), "coupling resumed")
         assert outputs_after_fault(eng.ring) == 0
 
 
 # --------------------------------------------------------------- noise
 def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
     with EmulatorProcess(["--seed", "4"]) as emu, engine_on(emu.path) as (eng, rig):
-        wait_until(lambda: relay_closed(emu), what="relay closed")
+        eventually(lambda: relay_closed(emu), "relay closed")
         before = rig.link_counters()
         for _ in range(10):
             emu.command("garbage 64")
@@ -158,7 +157,7 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
             emu.command("rxflip 1")  # corrupt commands on their way to the firmware
             time.sleep(0.02)
         frames = rig.link_counters()["frames"]
-        wait_until(lambda: rig.link_counters()["frames"] > frames + 200, what="frames after noise")
+        eventually(lambda: rig.link_counters()["frames"] > frames + 200, "frames after noise")
         c = rig.link_counters()
         assert link_errors(c) - link_errors(before) >= 20  # ≥ 1 per burst and per flip
         assert c["crc_errors"] > before["crc_errors"]
@@ -169,27 +168,27 @@ def test_garbage_and_flipped_bits_are_counted_and_the_link_survives() -> None:
         assert st["fault"] == "NONE" and st["relay_closed"]
         assert st["rx_crc_errors"] + st["rx_framing_errors"] >= 5
         # the firmware reports its rx counters to the host in STATUS heartbeats
-        wait_until(
+        eventually(
             lambda: (
                 rig.link_counters()["firmware_rx_crc_errors"]
                 + rig.link_counters()["firmware_rx_framing_errors"]
                 >= 5
             ),
-            what="firmware rx counters in STATUS",
+            "firmware rx counters in STATUS",
         )
 
 
 def test_dropped_frames_are_counted_as_gaps_and_a_long_drop_latches_comms() -> None:
     with EmulatorProcess(["--seed", "5"]) as emu, engine_on(emu.path) as (eng, rig):
-        wait_until(lambda: relay_closed(emu), what="relay closed")
+        eventually(lambda: relay_closed(emu), "relay closed")
         before = rig.link_counters()
         skipped = eng.stats.skipped
         for _ in range(20):
             emu.command("drop 1")
             time.sleep(0.02)
-        wait_until(lambda: emu.status()["dropped_frames"] == 20, what="drops done")
+        eventually(lambda: emu.status()["dropped_frames"] == 20, "drops done")
         frames = rig.link_counters()["frames"]
-        wait_until(lambda: rig.link_counters()["frames"] > frames + 20, what="frames after drops")
+        eventually(lambda: rig.link_counters()["frames"] > frames + 20, "frames after drops")
         c = rig.link_counters()
         assert c["lost_frames"] - before["lost_frames"] == 20
         assert c["seq_gaps"] - before["seq_gaps"] == 20
@@ -199,14 +198,14 @@ def test_dropped_frames_are_counted_as_gaps_and_a_long_drop_latches_comms() -> N
         # frames stop for far longer than the comms limit → latched comms fault
         since = emu.mark()
         emu.command("drop 2000")
-        wait_until(lambda: eng.fault is not None, what="comms fault")
+        eventually(lambda: eng.fault is not None, "comms fault")
         assert eng.fault is not None and eng.fault.code is FaultCode.COMMS
         assert "comms" in eng.fault.reason
         # the host withheld its commands meanwhile: the firmware tripped as well
         assert emu.wait_event("fault", since=since)["fault"] == "WATCHDOG"
         emu.command("clear")  # frames resume; the fault stays latched
         ticks = eng.ticks
-        wait_until(lambda: eng.ticks > ticks + 50, what="frames resume")
+        eventually(lambda: eng.ticks > ticks + 50, "frames resume")
         assert eng.fault.code is FaultCode.COMMS
         assert outputs_after_fault(eng.ring) == 0
         assert not emu.status()["relay_closed"]
@@ -259,8 +258,9 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
             probe = Probe(emu.path, "--seconds", "0", "--drive", "coupled",
                           "--comms-timeout-ms", "500", "--watchdog-ms", "5")  # fmt: skip
             try:
-                wait_until(probe.ready, 20, "probe ready")
-                wait_until(lambda: relay_closed(emu) or emu.status()["fault"] != "NONE", 5)
+                eventually(probe.ready, "probe ready")
+                eventually(lambda: relay_closed(emu) or emu.status()["fault"] != "NONE",
+                           "relay closed or a firmware fault")
                 pre = emu.status()
                 if not (pre["relay_closed"] and pre["armed"] and pre["fault"] == "NONE"):
                     continue  # VM noise tripped the 5 ms watchdog before the stall: retry
@@ -299,19 +299,19 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
 # --------------------------------------------------------------- firmware latch
 def test_hardware_estop_latches_both_sides_and_reset_clears_the_firmware_latch() -> None:
     with EmulatorProcess(["--seed", "7"]) as emu, engine_on(emu.path) as (eng, rig):
-        wait_until(lambda: relay_closed(emu), what="relay closed")
+        eventually(lambda: relay_closed(emu), "relay closed")
         emu.command("estop on")
-        wait_until(lambda: eng.fault is not None, what="host fault")
+        eventually(lambda: eng.fault is not None, "host fault")
         assert eng.fault is not None and eng.fault.code is FaultCode.ESTOP
         st = emu.status()
         assert st["fault"] == "ESTOP_BUTTON" and not st["relay_closed"]
         eng.submit(Reset())  # refused: the button is still pressed
-        wait_until(lambda: any(e.kind == "reset_refused" for e in eng.events), what="refusal")
+        eventually(lambda: any(e.kind == "reset_refused" for e in eng.events), "refusal")
         emu.command("estop off")
         eng.submit(Reset())
         # the supervisor sends CLEAR_FAULT in the safe state until the firmware
         # latch clears, then the loop closes the relay again (COUPLED)
-        wait_until(lambda: eng.fault is None and relay_closed(emu), what="both cleared")
+        eventually(lambda: eng.fault is None and relay_closed(emu), "both cleared")
         assert emu.of_kind("cleared")[-1]["fault"] == "ESTOP_BUTTON"
         assert rig.firmware_fault.name == "NONE"
         assert outputs_after_fault(eng.ring) == 0

@@ -8,8 +8,7 @@ comms and watchdog limits, assertions on states and events only.
 from __future__ import annotations
 
 import math
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -30,6 +29,7 @@ from gateway.rig.serial.driver import SerialRig, SerialRigConfig, firmware_limit
 from gateway.session.sync import Assignment
 from tests.gateway.test_emulator import Host, make_fw, of
 from tests.gateway.test_ws_server import make_options, make_settings, started
+from tests.support.waiting import eventually
 from training.envelope import Envelope
 
 K = COUNTS_PER_MOTOR_REV * 66.0 / (2 * math.pi)  # counts per handle radian at 66:1
@@ -73,14 +73,6 @@ def emulator() -> Iterator[EmulatorProcess]:
         yield emu
 
 
-def _wait(pred: Callable[[], bool], what: str, timeout_s: float = 10.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not pred():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}")
-        time.sleep(0.01)
-
-
 async def test_the_gateway_never_sends_limits_beyond_the_firmwares(
     emulator: EmulatorProcess, tmp_path: Path
 ) -> None:
@@ -108,10 +100,10 @@ async def test_the_gateway_never_sends_limits_beyond_the_firmwares(
         ev = emulator.wait_event(lambda e: e.get("event") == "limits", since=since)
         assert ev["loaded"], ev
         assert (ev["pos_min_1"], ev["pos_max_1"]) == HARD
-        _wait(lambda: rig.limits_loaded, "the LIMITS acknowledgement")
+        eventually(lambda: rig.limits_loaded, "the LIMITS acknowledgement")
         # The host supervisor's own envelope is the firmware's (less its margin, none left).
-        _wait(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad, HARD[1] / K),
-              "the session limits on the host")
+        eventually(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad, HARD[1] / K),
+                   "the session limits on the host")
         assert gw.engine.fault is None, gw.engine.fault
     finally:
         await gw.stop()

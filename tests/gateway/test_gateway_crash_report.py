@@ -12,7 +12,6 @@ import json
 import os
 import signal
 import threading
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
@@ -26,19 +25,15 @@ from backend.db.models import TaskAttempt, TrainingSession
 from backend.db.session import create_db_engine, make_session_factory
 from tests.e2e.gateway_fixtures import start_gateway
 from tests.live_backend import LiveBackend, free_port, seed_rig_and_session, start_backend
+from tests.support.waiting import eventually
 
 T = TypeVar("T")
 TIMEOUT_S = 8.0  # > the gateway's 5 s heartbeat interval
 
 
-def wait_for(what: str, probe: Callable[[], T | None], timeout_s: float = 90.0) -> T:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        value = probe()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError(f"timed out waiting for {what}")
+def wait_for(probe: Callable[[], T | None], what: str, timeout_s: float = 90.0) -> T:
+    """:func:`eventually` at the pace of a live stack (heartbeats, sweeps: seconds)."""
+    return eventually(probe, what, timeout_s=timeout_s, interval_s=0.2)
 
 
 @pytest.fixture
@@ -90,7 +85,7 @@ class Viewer:
             return None
 
         self.ws.send(command)
-        return wait_for("the session to start", running, timeout_s=60)
+        return wait_for(running, "the session to start", timeout_s=60)
 
 def test_sigkill_mid_session_then_restart_reports_the_end(
     tmp_path: Path, backend: LiveBackend
@@ -117,16 +112,17 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         with connect(gw.ws_url, open_timeout=10) as ws:
             protocol = Viewer(ws).start(session_id)
             assert protocol["session_id"] == session_id
-            wait_for("the backend to learn it runs", lambda: row().status == "running")
+            wait_for(lambda: row().status == "running", "the backend to learn it runs")
             # Let the journal take a few rows of the task in progress, then kill -9.
-            wait_for("journal rows", lambda: any(
-                p.stat().st_size > 0 for p in (workdir / "outbox" / "inflight").glob("*.rows")))
+            wait_for(lambda: any(
+                p.stat().st_size > 0 for p in (workdir / "outbox" / "inflight").glob("*.rows")),
+                "journal rows")
             os.kill(gw.process.pid, signal.SIGKILL)
             gw.process.wait(timeout=10)
         assert (workdir / "outbox" / "reports" / "active.json").exists()
 
         # The backend: silent for longer than the timeout → interrupted, with time and reason.
-        interrupted = wait_for("the sweep", lambda: (r := row()).status == "interrupted" and r)
+        interrupted = wait_for(lambda: (r := row()).status == "interrupted" and r, "the sweep")
         assert interrupted.interrupted_at is not None
         assert "heartbeats" in (interrupted.status_reason or "")
         assert tasks() == []  # the task cut short is still only on the gateway's disk
@@ -134,8 +130,8 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         # The gateway comes back: the kept task is uploaded, then the session's end.
         gw = start_gateway(port, workdir, [backend.url], backend_url=backend.url,
                            rig_token=token)
-        final = wait_for("the restarted gateway's report",
-                         lambda: "gateway restarted" in ((r := row()).status_reason or "") and r)
+        final = wait_for(lambda: "gateway restarted" in ((r := row()).status_reason or "") and r,
+                         "the restarted gateway's report")
         assert final.status == "interrupted"
         assert final.interrupted_at == interrupted.interrupted_at  # when it really stopped
         [kept] = tasks()
@@ -144,8 +140,8 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         assert not (workdir / "outbox" / "reports" / "active.json").exists()
         # the gateway drops the report after the backend's 2xx, which can come after
         # the row above is visible: wait for it rather than read once
-        wait_for("the uploaded report to leave the outbox", lambda: not list(
-            (workdir / "outbox" / "reports").glob("report-*.json")))
+        wait_for(lambda: not list((workdir / "outbox" / "reports").glob("report-*.json")),
+                 "the uploaded report to leave the outbox")
         assert not list((workdir / "outbox" / "rejected").glob("*.parquet"))
         log = gw.log()
         assert "reporting it interrupted" in log and "recovered task" in log

@@ -32,7 +32,7 @@ import subprocess
 import sys
 import time
 import urllib.request
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,6 +41,7 @@ from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
 from tests.live_backend import free_port
+from tests.support.waiting import eventually
 
 ROOT = Path(__file__).resolve().parents[2]
 DEADLINE_S = 90.0
@@ -101,18 +102,16 @@ def health(run: RunScript) -> int:
         return int(r.status)
 
 
-def wait_until(cond: object, what: str, run: RunScript) -> None:
-    deadline = time.monotonic() + DEADLINE_S
-    while time.monotonic() < deadline:
+def wait_until(cond: Callable[[], object], what: str, run: RunScript) -> None:
+    """:func:`eventually`, failing at once if run.sh exits; OSError is "not yet"."""
+
+    def probe() -> object:
         if run.process.poll() is not None:
             raise AssertionError(f"run.sh exited ({run.process.returncode}):\n{run.output()}")
-        try:
-            if cond():  # type: ignore[operator]
-                return
-        except OSError:
-            pass
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}:\n{run.output()}")
+        return cond()
+
+    eventually(probe, what, timeout_s=DEADLINE_S, interval_s=0.1, ignoring=(OSError,),
+               detail=run.output)
 
 
 async def first_message(run: RunScript, origin: str) -> tuple[dict[str, object], int | None, str]:

@@ -27,6 +27,7 @@ from gateway.loop.scheduler import LoopMode
 from gateway.settings import GatewaySettings
 from gateway.stream.messages import MAX_CLIENT_MESSAGE_BYTES, parse_server_message
 from gateway.stream.server import ServerConfig
+from tests.support.waiting import eventually_async
 
 DEADLINE_S = 20.0
 
@@ -92,14 +93,15 @@ class Reader:
     async def wait_for(
         self, pred: Callable[[dict[str, Any]], bool], *, after: int = 0
     ) -> dict[str, Any]:
-        async with asyncio.timeout(DEADLINE_S):
-            while True:
-                for m in self.messages[after:]:
-                    if pred(m):
-                        return m
-                if self.task.done():
-                    raise AssertionError(f"connection closed: {self.closed}")
-                await asyncio.sleep(0.01)
+        def found() -> dict[str, Any] | None:
+            for m in self.messages[after:]:
+                if pred(m):
+                    return m
+            if self.task.done():
+                raise AssertionError(f"connection closed: {self.closed}")
+            return None
+
+        return await eventually_async(found, "a matching message", timeout_s=DEADLINE_S)
 
     async def send(self, payload: Any) -> int:
         """Send (a dict as JSON); returns the message index to search after."""

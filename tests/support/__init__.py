@@ -1,0 +1,1 @@
+"""Helpers shared by every test package (not fixtures: those live in conftest.py)."""
