@@ -29,7 +29,7 @@ from gateway.engine import DriveMode
 from gateway.loop.ring import FLAG_BRIDGE, FLAG_RELAY, TickRing
 from gateway.rig.serial.driver import SerialRig, SerialRigConfig, SerialRigError
 
-__all__ = ["main", "outputs_after_fault"]
+__all__ = ["build_parser", "main", "outputs_after_fault"]
 
 
 def outputs_after_fault(ring: TickRing) -> int:
@@ -47,7 +47,7 @@ def _emit(event: dict[str, Any]) -> None:
     sys.stdout.flush()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m gateway.probe", description=__doc__)
     p.add_argument("port")
     p.add_argument("--seconds", type=float, default=2.0, help="run this long (0: until SIGTERM)")
@@ -55,7 +55,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--comms-timeout-ms", type=float, default=3.0)
     p.add_argument("--watchdog-ms", type=int, default=5, help="firmware watchdog sent in LIMITS")
     p.add_argument("--no-realtime", action="store_true", help="do not ask for SCHED_FIFO")
-    args = p.parse_args(argv)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
 
     limits = SafetyLimits(comms_timeout_s=args.comms_timeout_ms * 1e-3)
     cfg = SerialRigConfig(watchdog_s=args.watchdog_ms * 1e-3)
