@@ -37,42 +37,28 @@ from dataclasses import dataclass
 from types import FrameType
 from typing import Protocol
 
+from gateway.backoff import Backoff
+
 __all__ = ["BackoffPolicy", "Child", "Supervisor", "main"]
 
 log = logging.getLogger("gateway.supervise")
 
 
 @dataclass(frozen=True)
-class BackoffPolicy:
-    """Restart delays: ``initial_s · factor^(n-1)`` after the n-th quick failure, ≤ ``max_s``."""
+class BackoffPolicy(Backoff):
+    """Restart delays (:class:`gateway.backoff.Backoff`) after the n-th quick failure."""
 
-    initial_s: float = 0.5
-    factor: float = 2.0
-    max_s: float = 10.0
     #: A run at least this long counts as healthy: the next delay starts over.
     healthy_s: float = 60.0
 
     def __post_init__(self) -> None:
-        if not (self.initial_s > 0 and self.factor >= 1 and self.max_s >= self.initial_s
-                and self.healthy_s > 0):
+        super().__post_init__()
+        if not self.healthy_s > 0:
             raise ValueError(f"inconsistent backoff policy: {self}")
 
     def failures_after(self, failures: int, ran_s: float) -> int:
         """Consecutive quick failures once a run of ``ran_s`` seconds has ended."""
         return 1 if ran_s >= self.healthy_s else failures + 1
-
-    def delay_s(self, failures: int) -> float:
-        """Seconds to wait before the next start after ``failures`` (≥ 1) quick failures."""
-        if failures < 1:
-            raise ValueError("failures must be at least 1")
-        delay = self.initial_s
-        # Step until the cap rather than factor ** n: that overflows a float
-        # (2.0 ** 1024) long after the cap applies; this loop is ≤ log2(max/initial).
-        for _ in range(failures - 1):
-            if delay >= self.max_s or self.factor == 1:
-                break
-            delay *= self.factor
-        return float(min(self.max_s, delay))
 
 
 class Child(Protocol):

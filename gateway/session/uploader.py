@@ -14,6 +14,7 @@ from collections.abc import Awaitable, Callable
 
 import httpx
 
+from gateway.backoff import Backoff
 from gateway.session.backend_client import (
     BackendClient,
     PermanentUploadError,
@@ -44,8 +45,8 @@ class Uploader:
         self.reports = reports
         self.reported = 0
         self.client = client
-        self.initial_backoff_s = initial_backoff_s
-        self.max_backoff_s = max_backoff_s
+        self.backoff = Backoff(initial_backoff_s, 2.0, max_backoff_s)
+        self._failures = 0  # failed rounds in a row
         self.idle_poll_s = idle_poll_s
         self._sleep = sleep
         self._rng = rng or random.Random()
@@ -120,13 +121,13 @@ class Uploader:
         while True:
             ok = await self.run_once()
             if ok:
+                self._failures = 0
                 self.backoff_s = 0.0
                 self._wake.clear()
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._wake.wait(), timeout=self.idle_poll_s)
                 continue
-            self.backoff_s = min(
-                self.max_backoff_s, max(self.initial_backoff_s, self.backoff_s * 2)
-            )
+            self._failures += 1
+            self.backoff_s = self.backoff.delay_s(self._failures)
             # Full jitter so many rigs coming back after an outage do not stampede.
             await self._sleep(self._rng.uniform(0.5, 1.0) * self.backoff_s)

@@ -59,8 +59,9 @@ from collections import deque
 from dataclasses import dataclass
 
 import serial
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from gateway.backoff import Backoff
 from gateway.control.safety import SafetyLimits
 from gateway.rig.base import (
     COUNTS_PER_MOTOR_REV,
@@ -177,6 +178,13 @@ class SerialRigConfig(BaseModel):
     expect_gear_ratios: tuple[float, float] | None = Field(
         None, description="if set, the rig's HELLO_ACK must report these ratios"
     )
+
+    @model_validator(mode="after")
+    def _backoff_is_consistent(self) -> SerialRigConfig:
+        # Refused here, at configuration, not in the reconnect thread (gateway.backoff).
+        if self.backoff_max_s < self.backoff_initial_s:
+            raise ValueError("backoff_max_s must be at least backoff_initial_s")
+        return self
 
 
 @dataclass(frozen=True, slots=True)
@@ -890,13 +898,14 @@ class SerialRig(Rig):
 
     def _reconnect_loop(self) -> None:
         cfg = self.config
-        delay = cfg.backoff_initial_s
-        while not self._stop.wait(delay):
+        backoff = Backoff(cfg.backoff_initial_s, 2.0, cfg.backoff_max_s)
+        failures = 0
+        while not self._stop.wait(backoff.delay_s(failures + 1)):
             try:
                 link = _Link(self.port, cfg.baudrate)
             except SerialPortError as exc:
                 log.debug("reconnect: %s", exc)
-                delay = min(delay * 2.0, cfg.backoff_max_s)
+                failures += 1
                 continue
             decoder = Decoder()
             try:
@@ -908,7 +917,7 @@ class SerialRig(Rig):
             except (SerialRigError, OSError) as exc:
                 link.close()
                 log.warning("serial rig %s: reconnect failed: %s", self.port, exc)
-                delay = min(delay * 2.0, cfg.backoff_max_s)
+                failures += 1
                 continue
             if self._stop.is_set():
                 link.close()
