@@ -6,11 +6,12 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 FRONTEND := frontend
 
-.PHONY: setup run test test-python test-frontend fuzz lint lint-imports bench openapi clean help
+.PHONY: setup run test test-fast test-python test-frontend fuzz lint lint-imports bench openapi clean help
 
 help:
 	@echo "make run    set up, migrate var/duet.db, start backend + simulated rig gateway"
 	@echo "make test   set up, then lint, Python tests (SQLite, PostgreSQL, Chromium), frontend tests, fuzz"
+	@echo "make test-fast  the pure cores only (no processes, ptys, browsers, databases), under a minute"
 	@echo "make fuzz   schemathesis against a real backend on loopback (every check, bounded)"
 	@echo "make bench  run the benchmarks in bench/ (JSON on stdout)"
 
@@ -52,6 +53,15 @@ lint-imports: $(VENV)/.stamp-deps
 
 test-python: setup
 	$(PY) -m pytest
+
+## The pure cores: every test not marked processes, pty, browser, postgres, database or
+## slow (the marks come from tests/support/markers.py). An unmarked test that starts a
+## process or opens a pty fails here.
+test-fast: $(VENV)/.stamp-deps
+	@start=$$(date +%s); \
+	DUET_TEST_FAST=1 $(PY) -m pytest -q -p no:cacheprovider \
+	  -m "not processes and not pty and not browser and not postgres and not database and not slow"; \
+	status=$$?; echo "test-fast: $$(( $$(date +%s) - start )) s"; exit $$status
 
 test-frontend: $(FRONTEND)/node_modules/.stamp
 	cd $(FRONTEND) && npm test --silent

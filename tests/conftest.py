@@ -20,6 +20,8 @@ from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import Connection
 from sqlalchemy.orm import Session, sessionmaker
 
+from tests.support import markers
+
 IN_CI = os.environ.get("CI", "").lower() in ("1", "true", "yes")
 POSTGRES_ADMIN_URL = os.environ.get(
     "DUET_TEST_POSTGRES_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test"
@@ -157,3 +159,13 @@ def chromium_path() -> str:
     require(path is not None, f"Chromium not found at {CHROMIUM}")
     assert path is not None
     return path
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    markers.apply(items)  # processes, pty, browser, postgres: see tests/support/markers.py
+
+
+@pytest.fixture(autouse=True)
+def _fast_run_guard(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> None:
+    if markers.guarding():
+        markers.guard(request.node, monkeypatch)
