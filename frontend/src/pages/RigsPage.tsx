@@ -12,6 +12,7 @@ import {
 } from '../api/generated/sdk.gen';
 import type { RigSubjectOut, RigTokenOut } from '../api/generated/types.gen';
 import { ConfirmDialog } from '../components/ConfirmDialog';
+import { OneTimeSecret } from '../components/OneTimeSecret';
 import { lastLoginText } from './UsersPage';
 import './users.css';
 
@@ -88,7 +89,20 @@ export function RigsPage() {
           {status}
         </p>
       ) : null}
-      {fresh ? <OneTimeToken value={fresh} onDone={() => setFresh(null)} /> : null}
+      {fresh ? (
+        <OneTimeSecret
+          secret={fresh.token}
+          title={
+            <>
+              New token for <strong>{fresh.rig}</strong> (the old one no longer works):
+            </>
+          }
+          hint="Set it as DUET_RIG_TOKEN on the rig's gateway and restart the gateway."
+          onDone={() => setFresh(null)}
+          testId="rig-new-token"
+          partsTestId="rig-new-token"
+        />
+      ) : null}
       {loadError ? (
         <p className="alert alert--error" role="alert">
           Could not load the rigs: {loadError}
@@ -313,38 +327,6 @@ function AssignedSubjects({ rig, onChanged }: { rig: RigTokenOut; onChanged: () 
           {error}
         </p>
       ) : null}
-    </div>
-  );
-}
-
-/** A new rig token, shown once with a copy button (like the Users page's one-time password). */
-function OneTimeToken({ value, onDone }: { value: NewToken; onDone: () => void }) {
-  const [copied, setCopied] = useState(false);
-  async function copy() {
-    try {
-      await navigator.clipboard.writeText(value.token);
-      setCopied(true);
-    } catch {
-      setCopied(false);
-    }
-  }
-  return (
-    <div className="alert one-time" role="status" data-testid="rig-new-token">
-      <p>
-        New token for <strong>{value.rig}</strong> (the old one no longer works):
-      </p>
-      <p className="one-time__row">
-        <code data-testid="rig-new-token-value">{value.token}</code>
-        <button type="button" className="button" onClick={() => void copy()} data-testid="rig-new-token-copy">
-          {copied ? 'Copied' : 'Copy'}
-        </button>
-      </p>
-      <p className="field__hint">
-        It will not be shown again. Set it as DUET_RIG_TOKEN on the rig&apos;s gateway and restart the gateway.
-      </p>
-      <button type="button" className="button button--secondary" onClick={onDone} data-testid="rig-new-token-done">
-        Done
-      </button>
     </div>
   );
 }

@@ -11,6 +11,7 @@ import {
 import type { UserOut, UserUpdate } from '../api/generated/types.gen';
 import { useUser } from '../auth';
 import { ConfirmDialog } from '../components/ConfirmDialog';
+import { OneTimeSecret } from '../components/OneTimeSecret';
 import { MAX_PASSWORD, MIN_PASSWORD, STRENGTH_REFUSAL } from './AccountPage';
 import './users.css';
 
@@ -156,7 +157,20 @@ export function UsersPage() {
           {status}
         </p>
       ) : null}
-      {oneTime ? <OneTimePassword value={oneTime} onDone={() => setOneTime(null)} /> : null}
+      {oneTime ? (
+        <OneTimeSecret
+          secret={oneTime.password}
+          title={
+            <>
+              One-time password for <strong>{oneTime.email}</strong>:
+            </>
+          }
+          hint="Pass it on to the user in person; they choose their own password at the next sign-in."
+          onDone={() => setOneTime(null)}
+          testId="one-time-password"
+          partsTestId="one-time"
+        />
+      ) : null}
       {loadError ? (
         <p className="alert alert--error" role="alert">
           Could not load the users: {loadError}
@@ -376,38 +390,6 @@ function UserRow({
         </tr>
       ) : null}
     </>
-  );
-}
-
-/** The one-time password, shown once with a copy button. */
-function OneTimePassword({ value, onDone }: { value: OneTime; onDone: () => void }) {
-  const [copied, setCopied] = useState(false);
-  async function copy() {
-    try {
-      await navigator.clipboard.writeText(value.password);
-      setCopied(true);
-    } catch {
-      setCopied(false);
-    }
-  }
-  return (
-    <div className="alert one-time" role="status" data-testid="one-time-password">
-      <p>
-        One-time password for <strong>{value.email}</strong>:
-      </p>
-      <p className="one-time__row">
-        <code data-testid="one-time-value">{value.password}</code>
-        <button type="button" className="button" onClick={() => void copy()} data-testid="one-time-copy">
-          {copied ? 'Copied' : 'Copy'}
-        </button>
-      </p>
-      <p className="field__hint">
-        It will not be shown again. Pass it on to the user in person; they choose their own password at the next sign-in.
-      </p>
-      <button type="button" className="button button--secondary" onClick={onDone} data-testid="one-time-done">
-        Done
-      </button>
-    </div>
   );
 }
 
