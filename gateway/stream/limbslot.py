@@ -28,7 +28,7 @@ the next tick reads again). Every cell is read and written through a
 which x86-64 and ARM64 keep whole. Not ``struct.pack_into``: it clears the
 field and then writes it byte by byte, so a reader could see ``seq`` pass
 through 0 (even) in the middle of a write — a torn read the test in
-tests/gateway/test_limb_slot.py caught. CPython offers no memory fences; x86
+tests/gateway/stream/test_limb_slot.py caught. CPython offers no memory fences; x86
 keeps stores in order and loads in order, so the seqlock holds there; on a
 weakly ordered CPU a torn payload could in principle pass once (a tick's
 worth of a mix of two validated inputs, never an unvalidated one).

@@ -23,7 +23,7 @@ from gateway.cli import main
 from gateway.loop.scheduler import LoopMode
 from gateway.session.backend_client import BackendClient
 from gateway.stream.server import BindRefused
-from tests.gateway.test_ws_server import (
+from tests.gateway.stream.test_ws_server import (
     Reader,
     make_options,
     make_settings,
@@ -277,7 +277,7 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     from websockets.asyncio.client import connect
 
     from gateway.loop.ring import FLAG_RELAY
-    from tests.gateway.test_ws_server import Reader, make_options, make_settings, until
+    from tests.gateway.stream.test_ws_server import Reader, make_options, make_settings, until
 
     fake = FakeBackend({
         "session_id": "sess-2", "protocol": short_demo(),

@@ -35,8 +35,14 @@ from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_
 from gateway.session.backend_client import BackendClient
 from gateway.session.sync import Assignment
 from gateway.stream.messages import ProtocolError
+from tests.gateway.stream.test_ws_server import (
+    make_options,
+    make_settings,
+    open_reader,
+    started,
+    until,
+)
 from tests.gateway.test_app import FakeBackend
-from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started, until
 from training.envelope import Envelope, EnvelopeError, protocol_violations
 from training.protocol import TEMPLATES, get_template
 from training.schemas import ProtocolSpec, min_duration_s

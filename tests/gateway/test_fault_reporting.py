@@ -18,7 +18,7 @@ from gateway.engine import TickEngine
 from gateway.loop.scheduler import LoopMode
 from gateway.rig.base import SAFE_COMMAND, SensorSample, StatusBits
 from gateway.rig.sim.rig import SimRig
-from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started
+from tests.gateway.stream.test_ws_server import make_options, make_settings, open_reader, started
 
 LIMITS = SafetyLimits(comms_timeout_s=0.01)
 AT_REST = Estimates()

@@ -43,7 +43,7 @@ from gateway.stream.server import (
     ServerConfig,
     StreamServer,
 )
-from tests.gateway.test_ws_server import (
+from tests.gateway.stream.test_ws_server import (
     Reader,
     make_options,
     make_settings,
@@ -51,7 +51,7 @@ from tests.gateway.test_ws_server import (
     until,
 )
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 
 class FakeClock:

@@ -21,7 +21,7 @@ import pytest
 from gateway.app import GatewayApp
 from gateway.rig.sim.interactive import InteractiveLimb
 from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, SLOT_BYTES, LimbSlot
-from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started
+from tests.gateway.stream.test_ws_server import make_options, make_settings, open_reader, started
 
 
 # ------------------------------------------------------------------ the slot

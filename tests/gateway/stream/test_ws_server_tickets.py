@@ -38,7 +38,7 @@ from gateway.stream.tickets import (
     one_line,
     verify_ticket,
 )
-from tests.gateway.test_ws_server import Reader, make_options, make_settings, started, until
+from tests.gateway.stream.test_ws_server import Reader, make_options, make_settings, started, until
 
 PRIVATE_PEM, PUBLIC_PEM = generate_keypair()
 KEY = load_private_key(PRIVATE_PEM)

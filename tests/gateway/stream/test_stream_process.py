@@ -22,9 +22,8 @@ from gateway.app import GatewayApp
 from gateway.cli import main
 from gateway.loop.ring import TickRing
 from gateway.stream.ipc import IpcError, encode_frame, read_frame
-from tests.gateway.test_app import spawn_cli_gateway
-from tests.gateway.test_loop import _rec
-from tests.gateway.test_ws_server import (
+from tests.gateway.loop.test_loop import _rec
+from tests.gateway.stream.test_ws_server import (
     DEADLINE_S,
     Reader,
     make_options,
@@ -33,8 +32,9 @@ from tests.gateway.test_ws_server import (
     started,
     until,
 )
+from tests.gateway.test_app import spawn_cli_gateway
 
-REPO = Path(__file__).resolve().parents[2]
+REPO = Path(__file__).resolve().parents[3]
 
 
 # ------------------------------------------------------------------ shared ring

@@ -27,8 +27,8 @@ from gateway.rig.serial.codec import (
 )
 from gateway.rig.serial.driver import SerialRig, SerialRigConfig, firmware_limits
 from gateway.session.sync import Assignment
-from tests.gateway.test_emulator import Host, make_fw, of
-from tests.gateway.test_ws_server import make_options, make_settings, started
+from tests.gateway.emulator.test_emulator import Host, make_fw, of
+from tests.gateway.stream.test_ws_server import make_options, make_settings, started
 from tests.support.waiting import eventually
 from training.envelope import Envelope
 

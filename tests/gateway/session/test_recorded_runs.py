@@ -26,8 +26,14 @@ from gateway.session.backend_client import BackendClient
 from gateway.session.outbox import Outbox
 from gateway.session.reports import RESTART_REASON, SessionReports
 from gateway.session.uploader import Uploader
+from tests.gateway.stream.test_ws_server import (
+    make_options,
+    make_settings,
+    open_reader,
+    started,
+    until,
+)
 from tests.gateway.test_app import short_demo
-from tests.gateway.test_ws_server import make_options, make_settings, open_reader, started, until
 
 
 class Clock:

@@ -376,7 +376,7 @@ def test_documented_examples_parse() -> None:
     import re
     from pathlib import Path
 
-    doc = (Path(__file__).parents[2] / "docs" / "websocket-protocol.md").read_text()
+    doc = (Path(__file__).parents[3] / "docs" / "websocket-protocol.md").read_text()
     blocks = re.findall(r"```json\n(.*?)```", doc, re.S)
     assert len(blocks) >= 8
     for block in blocks:
