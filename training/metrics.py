@@ -18,6 +18,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import numpy.typing as npt
 
+from . import catalogue
+
 __all__ = [
     "DEFAULT_EI_THRESHOLD",
     "DEFAULT_EI_WIDTH",
@@ -421,29 +423,21 @@ class TaskMetrics:
     has_torques: bool = False
 
     def to_dict(self) -> dict[str, float | int | None]:
-        """Degree-unit keys (SPEC §7 names): score, theta_bar_deg, ..., efficiency_index."""
-        out: dict[str, float | int | None] = {
-            "score": self.score,
-            "theta_bar_deg": self.theta_bar_rad * _DEG,
-            "theta_sd_deg": self.theta_sd_rad * _DEG,
-            "omega_sd_dps": self.omega_sd_rad_s * _DEG,
-            "theta_md_deg": self.theta_md_rad * _DEG,
-            "omega_md_dps": self.omega_md_rad_s * _DEG,
-            "max_gap_deg": self.max_gap_rad * _DEG,
-            "max_gap_dps": self.max_gap_rad_s * _DEG,
-            "rom_deg": self.rom_rad * _DEG,
-            "travel_deg": self.travel_rad * _DEG,
-            "efficiency_index": self.efficiency_index,
-            "theta_rms_deg": self.theta_rms_rad * _DEG,
+        """Degree-unit keys of the metric catalogue (``training.catalogue``), then the task's
+        band width, sample count, duration and measured side; the torque metrics only when
+        the task had torque channels."""
+        out: dict[str, float | int | None] = {}
+        for spec in catalogue.METRICS:
+            if spec.needs_torques and not self.has_torques:
+                continue
+            value = getattr(self, spec.si_field)
+            out[spec.key] = None if value is None else value * spec.edge_scale
+        out |= {
             "band_width_deg": self.band_width_rad * _DEG,
             "n_samples": self.n_samples,
             "duration_s": self.duration_s,
             "measured_side": self.measured_side,
         }
-        if self.has_torques:
-            out["force_sensing_coefficient"] = self.force_sensing_coefficient
-            out["eta_e_pct"] = self.eta_e_pct
-            out["eta_sys_pct"] = self.eta_sys_pct
         return out
 
     def as_si_dict(self) -> dict[str, object]:

@@ -23,6 +23,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy import stats as _st
 
+from . import catalogue
 from .metrics import TaskMetrics
 
 __all__ = [
@@ -52,8 +53,8 @@ Alternative = Literal["two-sided", "less", "greater"]
 #: Significance level used throughout (SPEC §7).
 ALPHA: float = 0.05
 
-#: Metrics compared first vs last in [LI] Table VI.
-PHASE_CHANGE_KEYS: tuple[str, ...] = ("theta_bar_deg", "theta_sd_deg", "omega_sd_dps")
+#: Metrics compared first vs last in [LI] Table VI (defined in the metric catalogue).
+PHASE_CHANGE_KEYS: tuple[str, ...] = catalogue.PHASE_CHANGE_KEYS
 
 #: Largest total sample size for the exact rank-sum distribution (int64-safe counts).
 EXACT_MAX_N: int = 60
