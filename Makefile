@@ -79,6 +79,7 @@ bench: setup
 ## Regenerate the committed OpenAPI schema and the frontend client from the backend.
 openapi: $(VENV)/.stamp-deps
 	$(PY) -m backend openapi > $(FRONTEND)/openapi.json
+	$(PY) -m backend metric-catalogue > $(FRONTEND)/src/metricCatalogue.gen.ts
 	cd $(FRONTEND) && npm run generate
 
 clean:

@@ -1,7 +1,7 @@
 """`python -m backend`: migrate, serve,
 user add|list|disable|enable|sign-out|set-password|set-role|set-subject,
 rig add|list|rotate|revoke|assign [--remove], backup, restore,
-recordings prune, audit verify|head, openapi."""
+recordings prune, audit verify|head, openapi, metric-catalogue."""
 
 from __future__ import annotations
 
@@ -541,6 +541,13 @@ def cmd_openapi(_args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_metric_catalogue(_args: argparse.Namespace) -> int:
+    from backend.services.metric_catalogue_ts import metric_catalogue_typescript
+
+    sys.stdout.write(metric_catalogue_typescript())
+    return 0
+
+
 def cmd_keys_ticket_keypair(args: argparse.Namespace) -> int:
     """A websocket-ticket key pair: the backend signs with the private half, gateways
     verify with the public half (gateway/stream/tickets.py)."""
@@ -723,6 +730,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("openapi", help="print the OpenAPI schema as JSON").set_defaults(
         func=cmd_openapi
     )
+    sub.add_parser(
+        "metric-catalogue", help="print the metric catalogue as a TypeScript module"
+    ).set_defaults(func=cmd_metric_catalogue)
     return parser
 
 

@@ -23,9 +23,11 @@ from sqlalchemy import (
     UniqueConstraint,
     false,
 )
+from sqlalchemy.ext.hybrid import hybrid_property
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from backend.db.base import Base, UTCDateTime, utcnow
+from training import catalogue
 
 __all__ = [
     "Assessment",
@@ -328,6 +330,16 @@ class TaskAttempt(Base):
     body_sha256: Mapped[str] = mapped_column(String(64))
     received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
+    @hybrid_property
+    def scored(self) -> bool:
+        """A *scored attempt*: a completed 'task' attempt (retries included; practice runs and
+        aborted attempts are not). The one predicate behind every session mean and dashboard
+        (docs/metrics.md, "Session score"): ``TaskAttempt.scored`` in a query, ``task.scored``
+        on a loaded row — the same expression (``&`` is SQL AND on columns, logical AND on
+        bools). A scored attempt without a value (too short to score) is skipped by the mean.
+        """
+        return (self.kind == "task") & (self.status == "completed")
+
     __table_args__ = (
         Index(
             "ix_task_attempts_session_order", "session_id", "phase_index", "task_index", "attempt"
@@ -400,13 +412,7 @@ Index(
     TaskAttempt.mode,
     TaskAttempt.direction,
     TaskAttempt.pattern,
-    TaskAttempt.score,
-    TaskAttempt.theta_bar_deg,
-    TaskAttempt.theta_sd_deg,
-    TaskAttempt.omega_sd_dps,
-    TaskAttempt.rom_deg,
-    TaskAttempt.travel_deg,
-    TaskAttempt.efficiency_index,
+    *(getattr(TaskAttempt, key) for key in catalogue.dashboard_keys()),
 )
 
 

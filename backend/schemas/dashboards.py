@@ -7,11 +7,12 @@ saying why.
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import AfterValidator, BaseModel, Field, WithJsonSchema
 
 from backend.schemas.sessions import SessionOut, TaskOut
+from training import catalogue
 
 __all__ = [
     "CohortComparison",
@@ -37,23 +38,42 @@ __all__ = [
     "Trend",
 ]
 
-MetricKey = Literal[
-    "score",
-    "theta_bar_deg",
-    "theta_sd_deg",
-    "omega_sd_dps",
-    "rom_deg",
-    "travel_deg",
-    "efficiency_index",
+
+def _dashboard_metric(value: str) -> str:
+    keys = catalogue.dashboard_keys()
+    if value not in keys:
+        raise ValueError(f"unknown metric {value!r}: one of {', '.join(keys)}")
+    return value
+
+
+#: A metric of the dashboards (``training.catalogue.dashboard_keys()``); the OpenAPI enum and
+#: the check both come from the catalogue.
+MetricKey = Annotated[
+    str,
+    AfterValidator(_dashboard_metric),
+    WithJsonSchema({"type": "string", "enum": list(catalogue.dashboard_keys())}),
 ]
 Values = dict[str, float | None]
 
 
 class MetricInfo(BaseModel):
+    """A dashboard metric as the pages label it (from ``training.catalogue``)."""
+
     key: MetricKey
-    label: str
-    unit: str
+    label: str = Field(description="Words first, the paper's symbol second")
+    unit: str = Field(description="Unit as shown beside a value ('°', '°/s'); '' for none")
     better: Literal["higher", "lower"]
+    decimals: int = Field(description="Decimals the pages show")
+
+    @classmethod
+    def of(cls, spec: catalogue.MetricSpec) -> MetricInfo:
+        return cls(
+            key=spec.key,
+            label=spec.title,
+            unit=spec.display_unit,
+            better=spec.better,
+            decimals=spec.decimals,
+        )
 
 
 class ProgressFilters(BaseModel):

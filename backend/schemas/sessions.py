@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, model_validator
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, create_model, model_validator
 
 from backend.schemas.common import Id, StrictModel
+from training import catalogue
 from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
 
@@ -171,22 +172,25 @@ class SessionOut(BaseModel):
     mean_score: float | None = None
 
 
-class TaskMetricsOut(BaseModel):
-    score: float | None
-    theta_bar_deg: float | None
-    theta_sd_deg: float | None
-    omega_sd_dps: float | None
-    theta_md_deg: float | None
-    omega_md_dps: float | None
-    theta_rms_deg: float | None
-    max_gap_deg: float | None
-    max_gap_dps: float | None
-    rom_deg: float | None
-    travel_deg: float | None
-    efficiency_index: float | None
-    force_sensing_coefficient: float | None
-    eta_e_pct: float | None
-    eta_sys_pct: float | None
+class _TaskMetrics(BaseModel):
+    """A task's metrics, one field per entry of the metric catalogue (training/catalogue.py),
+    null when undefined for the task."""
+
+
+if TYPE_CHECKING:
+    TaskMetricsOut = _TaskMetrics
+else:
+    TaskMetricsOut = create_model(
+        "TaskMetricsOut",
+        __base__=_TaskMetrics,
+        **{
+            m.key: (
+                float | None,
+                Field(description=f"{m.title}, {m.unit}: {m.definition} ({m.source})"),
+            )
+            for m in catalogue.METRICS
+        },
+    )
 
 
 class TaskOut(BaseModel):

@@ -3,10 +3,12 @@
 Definitions (our choices where SPEC leaves them open):
 
 - The session scalar of a metric is the mean over the session's *completed
-  'task' attempts* with that metric (``training.stats.session_scalar``);
+  'task' attempts* with that metric (``scored_mean`` in the sessions repository);
   practice runs and aborted attempts are excluded. Every retry counts. That is
   the session score's definition (docs/metrics.md, "Session score"): one
-  predicate, ``SCORED_ATTEMPT`` in the sessions repository, for every view.
+  predicate, ``TaskAttempt.scored`` (``SCORED_ATTEMPT`` in the sessions
+  repository), and one mean, ``scored_mean``, for every view.
+- The metrics are the catalogue's dashboard metrics (``training.catalogue``).
 - Sessions are numbered 1, 2, … over the subject's sessions that have at least
   one completed task attempt, the same with or without filters; the fit
   ([KIM] §V, ``first_order_fit``) uses those numbers as x, so a filter that
@@ -36,7 +38,7 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Subject, TaskAttempt, User
-from backend.db.repositories.dashboards import METRIC_COLUMNS, DashboardRepository
+from backend.db.repositories.dashboards import DashboardRepository
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import FieldValidationError
 from backend.schemas.dashboards import (
@@ -64,27 +66,16 @@ from backend.services.csv_cells import csv_text
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 from backend.services.views import session_out, task_out
-from training import stats
+from training import catalogue, stats
 
 __all__ = [
-    "METRICS",
     "cohort_comparison",
     "cohort_csv",
+    "metric_infos",
     "session_report",
     "subject_progress",
 ]
 
-METRICS: tuple[MetricInfo, ...] = (
-    # Words first, the paper's symbol second (the front end's glossary has the explanations).
-    MetricInfo(key="score", label="Score", unit="", better="higher"),
-    MetricInfo(key="theta_bar_deg", label="Mean band error (θ̄)", unit="°", better="lower"),
-    MetricInfo(key="theta_sd_deg", label="Band error spread (θ_SD)", unit="°", better="lower"),
-    MetricInfo(key="omega_sd_dps", label="Speed error (ω_SD)", unit="°/s", better="lower"),
-    MetricInfo(key="rom_deg", label="Range of motion used (ROM)", unit="°", better="higher"),
-    MetricInfo(key="travel_deg", label="Travel distance", unit="°", better="higher"),
-    MetricInfo(key="efficiency_index", label="Efficiency index", unit="", better="higher"),
-)
-assert tuple(m.key for m in METRICS) == METRIC_COLUMNS
 PHASE_KEYS = stats.PHASE_CHANGE_KEYS
 DEFINITION = (
     "Each session's value is the mean over its completed tasks, every retry counted; "
@@ -108,8 +99,30 @@ def _try(fn: Callable[..., T], *args: Any, **kwargs: Any) -> tuple[T | None, str
         return None, str(exc)
 
 
+def metric_infos() -> list[MetricInfo]:
+    """The dashboards' metrics as the pages label them, from the catalogue."""
+    return [MetricInfo.of(m) for m in catalogue.dashboard_metrics()]
+
+
 def _values(row: Any) -> dict[str, float | None]:
-    return {m: _finite(getattr(row, m)) for m in METRIC_COLUMNS}
+    return {m: _finite(getattr(row, m)) for m in catalogue.dashboard_keys()}
+
+
+def _progress_task(row: Any, session_number: int) -> ProgressTask:
+    return ProgressTask(
+        task_id=row.id,
+        session_id=row.session_id,
+        session_number=session_number,
+        phase_index=row.phase_index,
+        task_index=row.task_index,
+        attempt=row.attempt,
+        started_at=row.started_at,
+        mode=row.mode,
+        direction=row.direction,
+        pattern=row.pattern,
+        passed=row.passed,
+        values=_values(row),
+    )
 
 
 def _trend(metric: str, xs: Sequence[float], ys: Sequence[float]) -> Trend:
@@ -234,34 +247,21 @@ def subject_progress(
         "direction": sorted({a.direction for a in attempts}),
         "pattern": sorted({a.pattern for a in attempts}),
     }
-    tasks = [
-        ProgressTask(
-            task_id=a.id,
-            session_id=a.session_id,
-            session_number=numbers[a.session_id],
-            phase_index=a.phase_index,
-            task_index=a.task_index,
-            attempt=a.attempt,
-            started_at=a.started_at,
-            mode=a.mode,
-            direction=a.direction,
-            pattern=a.pattern,
-            passed=a.passed,
-            values=_values(a),
+    tasks = [_progress_task(a, numbers[a.session_id]) for a in attempts if _matches(a, filters)]
+    keys = catalogue.dashboard_keys()
+    means = {
+        row[1]: (int(row[2]), dict(zip(keys, row[3:], strict=True)))
+        for row in repo.session_means(
+            [subject_id],
+            keys,
+            mode=filters.mode,
+            direction=filters.direction,
+            pattern=filters.pattern,
         )
-        for a in attempts
-        if _matches(a, filters)
-    ]
-    per_session: dict[str, list[ProgressTask]] = defaultdict(list)
-    for t in tasks:
-        per_session[t.session_id].append(t)
+    }
     sessions = []
     for s in session_rows:
-        items = per_session.get(s.id, [])
-        values: dict[str, float | None] = {}
-        for m in METRIC_COLUMNS:
-            vals = [float(v) for t in items if (v := t.values[m]) is not None]
-            values[m] = _finite(stats.session_scalar(vals)) if vals else None
+        n, values = means.get(s.id, (0, {}))
         sessions.append(
             ProgressSession(
                 session_id=s.id,
@@ -270,12 +270,12 @@ def subject_progress(
                 started_at=s.started_at,
                 status=s.status,
                 protocol_name=s.protocol_name,
-                n_tasks=len(items),
-                values=values,
+                n_tasks=n,
+                values={m: _finite(values.get(m)) for m in keys},
             )
         )
     trends = []
-    for m in METRIC_COLUMNS:
+    for m in keys:
         pts = [(s.session_number, v) for s in sessions if (v := s.values[m]) is not None]
         trends.append(_trend(m, [float(x) for x, _ in pts], [float(y) for _, y in pts]))
     effects = _phase_effects(tasks)
@@ -289,7 +289,7 @@ def subject_progress(
         subject_code=subject.code,
         filters=filters,
         available=available,
-        metrics=list(METRICS),
+        metrics=metric_infos(),
         sessions=[s for s in sessions if s.n_tasks > 0],
         tasks=tasks,
         trends=trends,
@@ -363,22 +363,7 @@ def session_report(session: Session, session_id: str) -> SessionReport:
     phases = SessionRepository(session).phases(session_id)
     outs = [task_out(t) for t in tasks]
     progress_tasks = [
-        ProgressTask(
-            task_id=t.id,
-            session_id=t.session_id,
-            session_number=1,
-            phase_index=t.phase_index,
-            task_index=t.task_index,
-            attempt=t.attempt,
-            started_at=t.started_at,
-            mode=t.mode,
-            direction=t.direction,
-            pattern=t.pattern,
-            passed=t.passed,
-            values=_values(t),
-        )
-        for t in tasks
-        if t.kind == "task" and t.status == "completed"
+        _progress_task(a, 1) for a in DashboardRepository(session).scored_attempts_in(session_id)
     ]
     effects = {e.phase_index: e for e in _phase_effects(progress_tasks)}
     report_phases = []
@@ -400,7 +385,7 @@ def session_report(session: Session, session_id: str) -> SessionReport:
                 else "needs completed first and last tasks of the phase with θ̄, θ_SD, ω_SD",
             )
         )
-    scored = [t for t in tasks if t.kind == "task"]
+    task_attempts = [t for t in tasks if t.kind == "task"]
     base = session_out(training_session, SessionRepository(session).score(session_id))
     return SessionReport(
         session=base,
@@ -411,9 +396,9 @@ def session_report(session: Session, session_id: str) -> SessionReport:
         summary=ReportSummary(
             n_attempts=len(tasks),
             n_practice=sum(1 for t in tasks if t.kind == "practice"),
-            n_task_attempts=len(scored),
-            n_passed=sum(1 for t in scored if t.passed is True),
-            n_failed=sum(1 for t in scored if t.passed is False),
+            n_task_attempts=len(task_attempts),
+            n_passed=sum(1 for t in task_attempts if t.passed is True),
+            n_failed=sum(1 for t in task_attempts if t.passed is False),
             n_aborted=sum(1 for t in tasks if t.status == "aborted"),
             mean_score=base.mean_score,
             duration_s=sum(t.duration_s for t in tasks),
@@ -543,7 +528,7 @@ def cohort_comparison(
             fields={field: f"A subject may be in only one group ({shared} is in both)"},
         )
     everyone = [*subjects_a, *subjects_b]
-    metrics = sorted({metric, *PHASE_KEYS}, key=METRIC_COLUMNS.index)
+    metrics = sorted({metric, *PHASE_KEYS}, key=catalogue.dashboard_keys().index)
     # (count of matching attempts, {metric: session mean}) per session, in session order
     rows_by_subject: dict[int, list[tuple[int, dict[str, float | None]]]] = defaultdict(list)
     if everyone:

@@ -2,48 +2,10 @@
 
 from __future__ import annotations
 
+from training import catalogue
 from training.channels import CHANNELS
 
-__all__ = ["METRIC_COLUMNS", "SESSION_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
-
-#: Per-task metric columns: (name, unit, definition, source).
-METRIC_COLUMNS: tuple[tuple[str, str, str, str], ...] = (
-    (
-        "score",
-        "0–100",
-        "100 − 40·θ_rms/(2d/3), θ_rms = RMS(θ_ref − θ_s), clamped; 60 = pass",
-        "[LI] Eq. 22, [LI13] Eq. 1",
-    ),
-    (
-        "theta_bar_deg",
-        "deg",
-        "mean band error θ̄ = mean(δθ), δθ = distance outside the band",
-        "[LI] Eq. 23, 26",
-    ),
-    ("theta_sd_deg", "deg", "band RMS error θ_SD = sqrt(mean(δθ²))", "[LI] Eq. 24"),
-    ("omega_sd_dps", "deg/s", "velocity RMS error ω_SD = RMS(ω_ref − ω_s)", "[LI] Eq. 25"),
-    ("theta_md_deg", "deg", "θ_MD = mean |(θ_ref − θ_s)·cos α|, α = arctan ω_ref", "[LI] Eq. 27"),
-    ("omega_md_dps", "deg/s", "ω_MD = mean |ω_ref − ω_s|", "[LI] Eq. 28"),
-    ("theta_rms_deg", "deg", "θ_rms = RMS(θ_ref − θ_s), the score's input", "[LI] Eq. 22"),
-    ("max_gap_deg", "deg", "master–slave tracking error max |θ1 − θ2|", "[LI] §3.3.4"),
-    ("max_gap_dps", "deg/s", "master–slave tracking error max |ω1 − ω2|", "[LI] §3.3.4"),
-    ("rom_deg", "deg", "range of motion max θ_s − min θ_s", "[KIM] Eq. 5"),
-    ("travel_deg", "deg", "travel distance Σ|Δθ_s|", "[KIM] Eq. 6"),
-    (
-        "efficiency_index",
-        "1",
-        "1-DOF efficiency index, mean over the task (docs/metrics.md)",
-        "[KIM] Eq. 10–12",
-    ),
-    (
-        "force_sensing_coefficient",
-        "1",
-        "λ_T: slope of T_in on T_out (torque channels only)",
-        "[LI] Eq. 16",
-    ),
-    ("eta_e_pct", "%", "energy recycling efficiency η_E (torque channels only)", "[LI] Eq. 13"),
-    ("eta_sys_pct", "%", "system efficiency η_sys (torque channels only)", "[LI] Eq. 20"),
-)
+__all__ = ["SESSION_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
 
 #: Leading columns of a subject's metrics table (all tasks of all its sessions).
 SESSION_COLUMNS: tuple[tuple[str, str, str], ...] = (
@@ -79,9 +41,9 @@ def data_dictionary_markdown() -> str:
     lines = [
         "# Duet data dictionary",
         "",
-        "Generated from `training/channels.py` and `backend/services/data_dictionary.py`",
-        "(a test keeps this file equal to the generator's output). Every export ZIP",
-        "contains this file.",
+        "Generated from `training/channels.py`, `training/catalogue.py` (the metrics) and",
+        "`backend/services/data_dictionary.py` (a test keeps this file equal to the",
+        "generator's output). Every export ZIP contains this file.",
         "",
         "## Sample files (one per task: `samples.csv`, `.parquet`, `.mat`)",
         "",
@@ -120,7 +82,7 @@ def data_dictionary_markdown() -> str:
     ]
     lines += [f"| {name} | {unit} | {meaning} |" for name, unit, meaning in TASK_COLUMNS]
     lines += ["", "| metric | unit | definition | source |", "|---|---|---|---|"]
-    lines += [f"| {n} | {u} | {d} | {s} |" for n, u, d, s in METRIC_COLUMNS]
+    lines += [f"| {m.key} | {m.unit} | {m.definition} | {m.source} |" for m in catalogue.METRICS]
     lines += [
         "",
         "A metric is empty (CSV) or null (JSON) when it is undefined for the task — for",

@@ -35,13 +35,13 @@ from backend.recordings.parquet import TaskRecording, export_table, parse_record
 from backend.services.assessments import assessments_json
 from backend.services.csv_cells import csv_text, dict_csv_text
 from backend.services.data_dictionary import (
-    METRIC_COLUMNS,
     SESSION_COLUMNS,
     TASK_COLUMNS,
     data_dictionary_markdown,
 )
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
+from training import catalogue
 from training.channels import CHANNELS
 
 __all__ = [
@@ -179,8 +179,8 @@ def metrics_rows(
             "peaks_deg": ";".join(f"{p:g}" for p in _peaks(params)),
             "passed": task.passed,
         }
-        for name, *_ in METRIC_COLUMNS:
-            row[name] = getattr(task, name)
+        for spec in catalogue.METRICS:
+            row[spec.key] = getattr(task, spec.key)
         row["metrics_error"] = task.metrics_error
         rows.append(row)
     return rows
@@ -206,7 +206,7 @@ class MetricsTable:
         return [
             *lead,
             *((n, u) for n, u, _ in TASK_COLUMNS),
-            *((n, u) for n, u, *_ in METRIC_COLUMNS),
+            *((m.key, m.unit) for m in catalogue.METRICS),
             ("metrics_error", "—"),
         ]
 

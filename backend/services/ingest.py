@@ -30,29 +30,12 @@ from backend.recordings.parquet import (
 from backend.recordings.store import RecordingStore, TaskRecordings
 from backend.schemas.common import INT32_MAX, NulFreeModel
 from backend.schemas.sessions import TaskUploadResult
+from training import catalogue
 from training.channels import RECORDING_RATE_HZ
 from training.metrics import TorqueChannels, compute_task_metrics
 from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 
 __all__ = ["TaskMetadata", "ingest_task", "sha256_hex"]
-
-_METRIC_COLUMNS = (
-    "score",
-    "theta_bar_deg",
-    "theta_sd_deg",
-    "omega_sd_dps",
-    "theta_md_deg",
-    "omega_md_dps",
-    "theta_rms_deg",
-    "max_gap_deg",
-    "max_gap_dps",
-    "rom_deg",
-    "travel_deg",
-    "efficiency_index",
-    "force_sensing_coefficient",
-    "eta_e_pct",
-    "eta_sys_pct",
-)
 
 
 class TaskEvent(NulFreeModel):
@@ -204,7 +187,7 @@ def ingest_task(
         body_sha256=digest,
         received_at=now,
         metrics_error=metrics_error,
-        **{name: metrics.get(name) for name in _METRIC_COLUMNS},
+        **{key: metrics.get(key) for key in catalogue.metric_keys()},
     )
     task.passed = (
         None
@@ -353,8 +336,9 @@ def _metrics(
     except ValueError as exc:
         return {}, str(exc)
     values = result.to_dict()
+    # The catalogue's metrics are the task_attempts columns (training/catalogue.py).
     return {
-        k: (float(v) if isinstance(v, (int, float)) and v is not None else None)
-        for k, v in values.items()
-        if k in _METRIC_COLUMNS
+        k: None if (v := values[k]) is None else float(v)
+        for k in catalogue.metric_keys()
+        if k in values
     }, None

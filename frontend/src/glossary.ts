@@ -3,8 +3,11 @@
  * symbol second, a short explanation, and where the definition comes from.
  * Pages label metrics with <Term id="…"> (hover or focus shows the
  * explanation) and the glossary page lists every entry, so a heading never
- * has to cite "[KIM] Eq. 15" itself.
+ * has to cite "[KIM] Eq. 15" itself. The metrics' words come from the metric
+ * catalogue (metricCatalogue.gen.ts, generated from training/catalogue.py).
  */
+import { METRIC_CATALOGUE, type MetricKey } from './metricCatalogue.gen';
+
 export interface GlossaryEntry {
   /** Plain words, shown first. */
   label: string;
@@ -18,64 +21,22 @@ export interface GlossaryEntry {
   source?: string;
 }
 
+/** The metrics' entries come from the metric catalogue (training/catalogue.py, generated). */
+const METRIC_TERMS = Object.fromEntries(
+  Object.values(METRIC_CATALOGUE).map((m): [MetricKey, GlossaryEntry] => [
+    m.key,
+    {
+      label: m.label,
+      ...(m.symbol ? { symbol: m.symbol } : {}),
+      ...(m.displayUnit ? { unit: m.displayUnit } : {}),
+      explanation: m.explanation,
+      source: m.source,
+    },
+  ]),
+) as Record<MetricKey, GlossaryEntry>;
+
 export const GLOSSARY = {
-  score: {
-    label: 'Score',
-    unit: 'points, 0–100',
-    explanation:
-      'How closely the handle followed the moving target: 100 is perfect tracking, 60 is a pass. It falls as the average distance from the target grows.',
-    source: '[LI] Eq. 22, [LI13] Eq. 1',
-  },
-  theta_bar_deg: {
-    label: 'Mean band error',
-    symbol: 'θ̄',
-    unit: '°',
-    explanation:
-      'On average, how far the handle was outside the target band. 0 means it stayed inside the band the whole task.',
-    source: '[LI] Eq. 23',
-  },
-  theta_sd_deg: {
-    label: 'Band error spread',
-    symbol: 'θ_SD',
-    unit: '°',
-    explanation:
-      'The root-mean-square of the distance outside the band: large when the handle left the band far or often.',
-    source: '[LI] Eq. 24 (the paper calls it SD; it is an RMS)',
-  },
-  omega_sd_dps: {
-    label: 'Speed error',
-    symbol: 'ω_SD',
-    unit: '°/s',
-    explanation: 'The root-mean-square difference between the target speed and the handle speed.',
-    source: '[LI] Eq. 25',
-  },
-  theta_rms_deg: {
-    label: 'Tracking error',
-    symbol: 'θ_rms',
-    unit: '°',
-    explanation: 'The root-mean-square distance between the target and the handle; the score is computed from it.',
-    source: '[LI] Eq. 22',
-  },
-  rom_deg: {
-    label: 'Range of motion used',
-    symbol: 'ROM',
-    unit: '°',
-    explanation: 'The largest minus the smallest handle angle reached during the task.',
-    source: '[KIM] Eq. 5',
-  },
-  travel_deg: {
-    label: 'Travel distance',
-    unit: '°',
-    explanation: 'How far the handle moved in total during the task, adding up every back-and-forth movement.',
-    source: '[KIM] Eq. 6',
-  },
-  efficiency_index: {
-    label: 'Efficiency index',
-    symbol: 'EI',
-    explanation:
-      'From 0 to 1: high when both handles move together, close to the target and while actually moving; it falls with a gap between the hands, a large tracking error, or pauses.',
-    source: '[KIM] Eq. 10–12',
-  },
+  ...METRIC_TERMS,
   relative_improvement_pct: {
     label: 'Relative improvement',
     symbol: 'I',

@@ -19,6 +19,7 @@ from backend.db.models import Subject
 from backend.services.csv_cells import FORMULA_PREFIXES, csv_cell, csv_text
 from tests.backend.recordings import make_task_body, upload_task
 from tests.backend.test_dashboards import add_attempt, add_rig, add_session
+from training import catalogue
 
 FAULT = '=HYPERLINK("http://x","y")'
 #: Labels the subject form accepts as typed (it trims surrounding whitespace, so the
@@ -45,19 +46,7 @@ METRIC_NUMBERS = {
     "sample_count",
     "speed_dps",
     "band_width_deg",
-    "score",
-    "theta_bar_deg",
-    "theta_sd_deg",
-    "omega_sd_dps",
-    "theta_md_deg",
-    "omega_md_dps",
-    "theta_rms_deg",
-    "max_gap_deg",
-    "max_gap_dps",
-    "rom_deg",
-    "travel_deg",
-    "efficiency_index",
-    "force_sensing_coefficient",
+    *catalogue.metric_keys(),
 }
 COHORT_NUMBERS = {
     "subject_id",

@@ -341,6 +341,126 @@ def test_mean_session_score_is_one_definition_everywhere(
         assert counts == {4 if k == 2 else 3}, k
 
 
+@pytest.fixture
+def unscored_subject(db_session: Session) -> dict[str, Any]:
+    """One session with every kind of attempt that is not scored. Scored: task 0 (50),
+    task 1 attempt 2 (70), task 2 (completed, too short to score: no value) and task 3
+    (80, resisted). Not scored: the practice run (90) and the aborted task 1 attempt 1 (20).
+    By hand: mean score (50 + 70 + 80)/3 = 66.67 over 4 scored attempts (the unscorable
+    one counts as an attempt, not in the mean), 5 'task' attempts listed; assisted only:
+    (50 + 70)/2 = 60 over 3; resisted only: 80 over 1. A second subject (30) for cohorts."""
+    rig = add_rig(db_session, "rig-unscored")
+    subject = add_subject(db_session, "U-1", "unscored")
+    other = add_subject(db_session, "U-2", "unscored")
+    resisted = ("active-resisted", "right-to-left", "bimanual")
+    ts = add_session(
+        db_session, subject, rig, 1, [("active-assisted", "left-to-right", "bimanual"), resisted]
+    )
+    add_attempt(db_session, ts, kind="practice", score=90.0, offset_s=0)
+    add_attempt(db_session, ts, task=0, score=50.0, offset_s=60)
+    add_attempt(db_session, ts, task=1, status="aborted", score=20.0, offset_s=120)
+    add_attempt(db_session, ts, task=1, attempt=2, score=70.0, offset_s=180)
+    add_attempt(db_session, ts, task=2, score=None, offset_s=240)
+    add_attempt(
+        db_session,
+        ts,
+        phase=1,
+        task=0,
+        score=80.0,
+        mode=resisted[0],
+        direction=resisted[1],
+        offset_s=300,
+    )
+    other_ts = add_session(db_session, other, rig, 1, [resisted])
+    add_attempt(db_session, other_ts, score=30.0)
+    db_session.commit()
+    return {"subject": subject, "session": ts, "other": other}
+
+
+def test_mean_score_query_agrees_with_the_hand_computation(
+    client: TestClient,
+    therapist_headers: dict[str, str],
+    unscored_subject: dict[str, Any],
+    db_session: Session,
+) -> None:
+    """The one mean (``scored_mean`` over ``TaskAttempt.scored``) in every view, by hand."""
+    from backend.db.repositories.dashboards import DashboardRepository
+
+    subject, ts = unscored_subject["subject"], unscored_subject["session"]
+    h = therapist_headers
+    listed = client.get(f"/api/v1/subjects/{subject.id}/sessions", headers=h).json()
+    detail = client.get(f"/api/v1/sessions/{ts.id}", headers=h).json()
+    report = client.get(f"/api/v1/sessions/{ts.id}/report", headers=h).json()
+    progress = client.get(f"/api/v1/subjects/{subject.id}/progress", headers=h).json()
+    cohort = client.get(
+        "/api/v1/cohorts/compare",
+        params={"a_codes": "U-1", "b_codes": "U-2", "metric": "score", "basis": "last"},
+        headers=h,
+    ).json()
+    means = {
+        "list": listed[0]["mean_score"],
+        "session": detail["mean_score"],
+        "report": report["session"]["mean_score"],
+        "report summary": report["summary"]["mean_score"],
+        "progress": progress["sessions"][0]["values"]["score"],
+        "cohort": next(r["last"] for r in cohort["subjects"] if r["code"] == "U-1"),
+    }
+    assert means == {view: pytest.approx(200 / 3, rel=1e-12) for view in means}
+    assert {listed[0]["task_count"], detail["task_count"]} == {5}
+    assert report["summary"]["n_task_attempts"] == 5
+    assert progress["sessions"][0]["n_tasks"] == 4
+    # the unscorable attempt is in the progress tasks (scored) with no value
+    assert sorted(
+        (t["values"]["score"] is None, t["values"]["score"] or 0) for t in progress["tasks"]
+    ) == [(False, 50.0), (False, 70.0), (False, 80.0), (True, 0)]
+    rows = DashboardRepository(db_session).session_means(
+        [subject.id], ["score"], mode="active-assisted"
+    )
+    assert [(r[2], pytest.approx(r[3])) for r in rows] == [(3, 60.0)]
+    rows = DashboardRepository(db_session).session_means(
+        [subject.id], ["score"], mode="active-resisted"
+    )
+    assert [(r[2], r[3]) for r in rows] == [(1, 80.0)]
+    filtered = client.get(
+        f"/api/v1/subjects/{subject.id}/progress", params={"mode": "active-assisted"}, headers=h
+    ).json()
+    assert filtered["sessions"][0]["values"]["score"] == pytest.approx(60.0)
+    assert filtered["sessions"][0]["n_tasks"] == 3
+
+
+def test_a_dashboard_metric_added_to_the_catalogue_is_offered_everywhere(
+    client: TestClient,
+    therapist_headers: dict[str, str],
+    unscored_subject: dict[str, Any],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """θ_MD is stored but not on the dashboards; flagging it in the catalogue puts it in the
+    progress metrics and values, and makes it a cohort choice, with no other change."""
+    import dataclasses
+
+    from training import catalogue
+
+    sid = unscored_subject["subject"].id
+    params = {"a_codes": "U-1", "b_codes": "U-2", "metric": "theta_md_deg", "basis": "last"}
+    h = therapist_headers
+    assert client.get("/api/v1/cohorts/compare", params=params, headers=h).status_code == 422
+    monkeypatch.setattr(
+        catalogue,
+        "METRICS",
+        tuple(
+            dataclasses.replace(m, dashboard=True) if m.key == "theta_md_deg" else m
+            for m in catalogue.METRICS
+        ),
+    )
+    progress = client.get(f"/api/v1/subjects/{sid}/progress", headers=h).json()
+    assert "theta_md_deg" in [m["key"] for m in progress["metrics"]]
+    assert "theta_md_deg" in progress["sessions"][0]["values"]
+    assert "theta_md_deg" in [t["metric"] for t in progress["trends"]]
+    r = client.get("/api/v1/cohorts/compare", params=params, headers=h)
+    assert r.status_code == 200, r.text
+    assert r.json()["metric"] == "theta_md_deg"
+
+
 def test_dashboards_need_staff(client: TestClient, progress_subject: dict[str, Any]) -> None:
     sid = progress_subject["subject"].id
     assert client.get(f"/api/v1/subjects/{sid}/progress").status_code == 401

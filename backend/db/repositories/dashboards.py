@@ -10,27 +10,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from sqlalchemy import and_, case, func, literal, select
+from sqlalchemy import ColumnElement, and_, func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
-from backend.db.repositories.sessions import SCORED_ATTEMPT
+from backend.db.repositories.sessions import SCORED_ATTEMPT, scored_count, scored_mean
+from training import catalogue
 
-__all__ = ["METRIC_COLUMNS", "AssessmentRepository", "DashboardRepository"]
-
-#: Metrics shown on the dashboards, in display order (column names of task_attempts).
-METRIC_COLUMNS: tuple[str, ...] = (
-    "score",
-    "theta_bar_deg",
-    "theta_sd_deg",
-    "omega_sd_dps",
-    "rom_deg",
-    "travel_deg",
-    "efficiency_index",
-)
-
-#: The session score's definition applies to every dashboard metric (docs/metrics.md).
-_SCORED = SCORED_ATTEMPT
+__all__ = ["AssessmentRepository", "DashboardRepository"]
 
 
 class DashboardRepository:
@@ -51,7 +38,14 @@ class DashboardRepository:
         ).all()
 
     def scored_attempts_of(self, subject_id: int) -> Sequence[Any]:
-        """Completed 'task' attempts (practice and aborted runs excluded), session order."""
+        """The subject's scored attempts (``SCORED_ATTEMPT``), session order."""
+        return self._scored_attempts(TrainingSession.subject_id == subject_id)
+
+    def scored_attempts_in(self, session_id: str) -> Sequence[Any]:
+        """One session's scored attempts (``SCORED_ATTEMPT``), in protocol order."""
+        return self._scored_attempts(TaskAttempt.session_id == session_id)
+
+    def _scored_attempts(self, where: ColumnElement[bool]) -> Sequence[Any]:
         return self.session.execute(
             select(
                 TaskAttempt.id,
@@ -64,10 +58,10 @@ class DashboardRepository:
                 TaskAttempt.direction,
                 TaskAttempt.pattern,
                 TaskAttempt.passed,
-                *(getattr(TaskAttempt, m) for m in METRIC_COLUMNS),
+                *(getattr(TaskAttempt, m) for m in catalogue.dashboard_keys()),
             )
             .join(TrainingSession, TrainingSession.id == TaskAttempt.session_id)
-            .where(TrainingSession.subject_id == subject_id, _SCORED)
+            .where(where, SCORED_ATTEMPT)
             .order_by(
                 TrainingSession.created_at,
                 TrainingSession.id,
@@ -87,10 +81,11 @@ class DashboardRepository:
         direction: str | None = None,
         pattern: str | None = None,
     ) -> Sequence[Any]:
-        """Per (subject, session): count of matching attempts and the mean of each metric.
+        """Per (subject, session): the count of matching scored attempts and the mean of each
+        metric over them (``scored_mean``: the one session mean, the session list's too).
 
-        Every session with a completed task attempt is returned (so sessions are numbered
-        the same with and without filters); the filters only decide which attempts count.
+        Every session with a scored attempt is returned (so sessions are numbered the same
+        with and without filters); the filters only decide which attempts count.
         """
         conditions = [
             c
@@ -102,10 +97,6 @@ class DashboardRepository:
             if v is not None
         ]
         match = and_(*conditions) if conditions else None
-
-        def only_matching(col: Any) -> Any:
-            return col if match is None else case((match, col), else_=None)
-
         # Grouped by the session's primary key only (PostgreSQL allows ordering by its
         # other columns then), and no timestamp selected: nothing to convert per row.
         # Every column read here is in ix_task_attempts_scored_metrics (covering index).
@@ -116,11 +107,11 @@ class DashboardRepository:
                 select(
                     TrainingSession.subject_id,
                     TrainingSession.id,
-                    func.sum(only_matching(literal(1))).label("n"),
-                    *(func.avg(only_matching(getattr(TaskAttempt, m))).label(m) for m in metrics),
+                    scored_count(match).label("n"),
+                    *(scored_mean(getattr(TaskAttempt, m), match).label(m) for m in metrics),
                 )
                 .join(TaskAttempt, TaskAttempt.session_id == TrainingSession.id)
-                .where(TrainingSession.subject_id.in_(list(subject_ids)), _SCORED)
+                .where(TrainingSession.subject_id.in_(list(subject_ids)), SCORED_ATTEMPT)
                 .group_by(TrainingSession.id)
                 .order_by(
                     TrainingSession.subject_id, TrainingSession.created_at, TrainingSession.id

@@ -5,8 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
-from sqlalchemy import Select, and_, case, func, select
+from sqlalchemy import ColumnElement, Select, and_, case, func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import Rig, RigSubject, SessionPhase, Subject, TaskAttempt, TrainingSession
@@ -17,13 +18,29 @@ __all__ = [
     "SessionRepository",
     "SessionScore",
     "TaskRepository",
+    "scored_count",
+    "scored_mean",
 ]
 
-#: The attempts a session's scalars average over (docs/metrics.md, "Session score"): every
-#: completed 'task' attempt, retries included; practice runs and aborted attempts excluded.
-#: The one definition: the session list, the session view, the report and the dashboards
-#: all select through it.
-SCORED_ATTEMPT = and_(TaskAttempt.kind == "task", TaskAttempt.status == "completed")
+#: The attempts a session's scalars average over: ``TaskAttempt.scored`` (docs/metrics.md,
+#: "Session score"). The session list, the session view, the report, the progress dashboard
+#: and the cohorts all select through it.
+SCORED_ATTEMPT: ColumnElement[bool] = TaskAttempt.scored  # type: ignore[assignment]
+
+
+def scored_mean(column: Any, match: ColumnElement[bool] | None = None) -> ColumnElement[Any]:
+    """The one mean of a metric over a session's scored attempts (those matching ``match``,
+    when given): AVG over ``SCORED_ATTEMPT``, so an attempt without the value (too short to
+    score: ``metrics_error`` says why) does not count, and no scored attempt gives NULL.
+    Used per session (GROUP BY the session) by every query that reports a session mean."""
+    cond = SCORED_ATTEMPT if match is None else and_(SCORED_ATTEMPT, match)
+    return func.avg(case((cond, column), else_=None))
+
+
+def scored_count(match: ColumnElement[bool] | None = None) -> ColumnElement[Any]:
+    """How many of a session's attempts are scored (and match ``match``, when given)."""
+    cond = SCORED_ATTEMPT if match is None else and_(SCORED_ATTEMPT, match)
+    return func.coalesce(func.sum(case((cond, 1), else_=0)), 0)
 
 
 @dataclass(frozen=True)
@@ -35,13 +52,12 @@ class SessionScore:
 
 
 def _score_stats() -> Select[str, int, float | None]:
-    # count: every 'task' attempt (what the therapist sees listed); mean: SCORED_ATTEMPT only,
-    # and AVG skips attempts without a score (too short to score: metrics_error says why).
+    # count: every 'task' attempt (what the therapist sees listed); mean: the one scored mean.
     return (
         select(
             TaskAttempt.session_id,
             func.count(TaskAttempt.id).label("n"),
-            func.avg(case((SCORED_ATTEMPT, TaskAttempt.score), else_=None)).label("mean_score"),
+            scored_mean(TaskAttempt.score).label("mean_score"),
         )
         .where(TaskAttempt.kind == "task")
         .group_by(TaskAttempt.session_id)

@@ -9,24 +9,17 @@ import '../components/charts/charts.css';
 import { axisKind } from '../components/charts/format';
 import { Term } from '../components/Term';
 import { termLabel } from '../glossary';
+import { DASHBOARD_METRICS, type DashboardMetricKey } from '../metricCatalogue.gen';
 import './subject.css';
 
-const METRICS: Array<[string, string]> = [
-  ['score', termLabel('score')],
-  ['theta_bar_deg', termLabel('theta_bar_deg', { withUnit: true })],
-  ['theta_sd_deg', termLabel('theta_sd_deg', { withUnit: true })],
-  ['omega_sd_dps', termLabel('omega_sd_dps', { withUnit: true })],
-  ['rom_deg', termLabel('rom_deg', { withUnit: true })],
-  ['travel_deg', 'Travel distance, °'],
-  ['efficiency_index', 'Efficiency index'],
-];
+/** The metrics a cohort can be compared on: the catalogue's dashboard metrics (generated). */
+const METRICS: Array<[DashboardMetricKey, string]> = DASHBOARD_METRICS.map((k) => [k, termLabel(k, { withUnit: true })]);
 const FILTER_VALUES: Record<string, string[]> = {
   mode: ['passive-driven', 'active-assisted', 'active-resisted'],
   direction: ['left-to-right', 'right-to-left'],
   pattern: ['bimanual', 'unilateral'],
 };
 type CompareQuery = NonNullable<CohortCompareData['query']>;
-type Metric = 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
 type GroupName = 'a' | 'b';
 
 /** "ROB-1, rob-2  ROB-1" → ["ROB-1", "rob-2"]: the codes in a URL or typed list, trimmed, once each (ignoring case). */
@@ -226,7 +219,7 @@ export function CohortPage() {
 
   function query(): { query?: CompareQuery; problem?: string } {
     const q: CompareQuery = {
-      metric: (params.get('metric') ?? 'score') as Metric,
+      metric: (params.get('metric') ?? 'score') as DashboardMetricKey,
       basis: params.get('basis') === 'last' ? 'last' : 'improvement',
     };
     for (const name of ['a', 'b'] as const) {

@@ -1,4 +1,4 @@
-import { useEffect, useState } from 'react';
+import { Fragment, useEffect, useState } from 'react';
 import { Link, useParams } from 'react-router';
 
 import { call, getSessionReport, getSubject, getTaskSamples, type SessionReport, type Subject, type TaskOut } from '../api/client';
@@ -8,6 +8,7 @@ import { Term } from '../components/Term';
 import { fmt, fmtDateTime, fmtSigned } from '../components/charts/format';
 import { TrajectoryChart, type Columns } from '../components/charts/TrajectoryChart';
 import '../components/charts/charts.css';
+import { DASHBOARD_METRICS, METRIC_CATALOGUE, PHASE_CHANGE_KEYS } from '../metricCatalogue.gen';
 import { PrintTrajectory, attemptName, clock, mmss, timelineSentences } from './SessionReportPage.parts';
 import './report.css';
 
@@ -268,27 +269,11 @@ export function SessionReportPage() {
               <tr>
                 <th scope="col">Attempt</th>
                 <th scope="col">Result</th>
-                <th scope="col" className="num">
-                  <Term id="score" />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="theta_bar_deg" withUnit />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="theta_sd_deg" withUnit />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="omega_sd_dps" withUnit />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="rom_deg" withUnit />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="travel_deg" withUnit />
-                </th>
-                <th scope="col" className="num">
-                  <Term id="efficiency_index" />
-                </th>
+                {DASHBOARD_METRICS.map((k) => (
+                  <th key={k} scope="col" className="num">
+                    <Term id={k} withUnit />
+                  </th>
+                ))}
                 <th scope="col" className="no-print">
                   Data
                 </th>
@@ -311,17 +296,19 @@ export function SessionReportPage() {
                       <span className="note">{t.metrics_error ?? 'not scored'}</span>
                     )}
                   </td>
-                  {/* A stopped attempt's score would grade a partial trace; the other
-                      measures stay, as a record of what happened before the stop. */}
-                  <td className="num" data-testid="attempt-score">
-                    {t.status === 'aborted' ? <span title="Stopped early: not scored">—</span> : fmt(t.metrics.score, 1)}
-                  </td>
-                  <td className="num">{fmt(t.metrics.theta_bar_deg)}</td>
-                  <td className="num">{fmt(t.metrics.theta_sd_deg)}</td>
-                  <td className="num">{fmt(t.metrics.omega_sd_dps)}</td>
-                  <td className="num">{fmt(t.metrics.rom_deg, 1)}</td>
-                  <td className="num">{fmt(t.metrics.travel_deg, 0)}</td>
-                  <td className="num">{fmt(t.metrics.efficiency_index, 3)}</td>
+                  {DASHBOARD_METRICS.map((k) =>
+                    k === 'score' ? (
+                      // A stopped attempt's score would grade a partial trace; the other
+                      // measures stay, as a record of what happened before the stop.
+                      <td key={k} className="num" data-testid="attempt-score">
+                        {t.status === 'aborted' ? <span title="Stopped early: not scored">—</span> : fmt(t.metrics[k], METRIC_CATALOGUE[k].decimals)}
+                      </td>
+                    ) : (
+                      <td key={k} className="num">
+                        {fmt(t.metrics[k], METRIC_CATALOGUE[k].decimals)}
+                      </td>
+                    ),
+                  )}
                   <td className="no-print report-row-actions">
                     <button
                       type="button"
@@ -344,10 +331,13 @@ export function SessionReportPage() {
           </table>
           {p.effect ? (
             <p data-testid="phase-effect">
-              First → last task (change): <Term id="theta_bar_deg" /> {fmt(p.effect.first.theta_bar_deg)} → {fmt(p.effect.last.theta_bar_deg)} (
-              {fmtSigned(p.effect.change.theta_bar_deg)}) °, <Term id="theta_sd_deg" /> {fmt(p.effect.first.theta_sd_deg)} → {fmt(p.effect.last.theta_sd_deg)} (
-              {fmtSigned(p.effect.change.theta_sd_deg)}) °, <Term id="omega_sd_dps" /> {fmt(p.effect.first.omega_sd_dps)} → {fmt(p.effect.last.omega_sd_dps)} (
-              {fmtSigned(p.effect.change.omega_sd_dps)}) °/s
+              First → last task (change):{' '}
+              {PHASE_CHANGE_KEYS.map((k, i) => (
+                <Fragment key={k}>
+                  {i > 0 ? ', ' : ''}
+                  <Term id={k} /> {fmt(p.effect?.first[k])} → {fmt(p.effect?.last[k])} ({fmtSigned(p.effect?.change[k])}) {METRIC_CATALOGUE[k].displayUnit}
+                </Fragment>
+              ))}
             </p>
           ) : (
             <p className="note">

@@ -11,12 +11,31 @@ import { TaskSeriesChart } from '../components/charts/TaskSeriesChart';
 import '../components/charts/charts.css';
 import { ExportButtons } from '../components/ExportButtons';
 import { Term } from '../components/Term';
+import { PHASE_CHANGE_KEYS } from '../metricCatalogue.gen';
 import { AssessmentPanel } from './AssessmentPanel';
 import './subject.css';
 
 const FILTERS = ['mode', 'direction', 'pattern'] as const;
 const FILTER_LABELS: Record<(typeof FILTERS)[number], string> = { mode: 'Mode', direction: 'Control direction', pattern: 'Pattern' };
-const PHASE_KEYS = ['theta_bar_deg', 'theta_sd_deg', 'omega_sd_dps'] as const;
+type PhaseValues = Record<string, number | null>;
+
+/** Column headings of the [LI] Table VI measures (θ̄, θ_SD, ω_SD). */
+function PhaseKeyHeaders() {
+  return PHASE_CHANGE_KEYS.map((k) => (
+    <th key={k} scope="col" className="num">
+      <Term id={k} />
+    </th>
+  ));
+}
+
+/** "first → last (change)" per [LI] Table VI measure. */
+function ChangeCells({ first, last, change }: { first: PhaseValues; last: PhaseValues; change: PhaseValues }) {
+  return PHASE_CHANGE_KEYS.map((k) => (
+    <td key={k} className="num">
+      {fmt(first[k])} → {fmt(last[k])} ({fmtSigned(change[k])})
+    </td>
+  ));
+}
 const SEX_LABELS: Record<string, string> = { female: 'Female', male: 'Male', other: 'Other', undisclosed: 'Undisclosed' };
 const SIDE_LABELS: Record<string, string> = { left: 'Left', right: 'Right', none: 'None' };
 export const STATUS_LABELS: Record<string, string> = {
@@ -276,7 +295,6 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
     [data, selectedSession],
   );
   const metricInfo: MetricInfo | undefined = data.metrics.find((m) => m.key === taskMetric) ?? data.metrics[0];
-  const metricByKey = useMemo(() => new Map(data.metrics.map((m) => [m.key, m])), [data]);
 
   return (
     <>
@@ -410,11 +428,7 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
                     <tr>
                       <th scope="col">Phases</th>
                       <th scope="col">Mode</th>
-                      {PHASE_KEYS.map((k) => (
-                        <th key={k} scope="col" className="num">
-                          {metricByKey.get(k) ? metricTerm(metricByKey.get(k) as MetricInfo) : k}
-                        </th>
-                      ))}
+                      <PhaseKeyHeaders />
                     </tr>
                   </thead>
                   <tbody>
@@ -424,11 +438,7 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
                         <td>
                           {s.mode}, {s.direction}, {s.pattern}
                         </td>
-                        {PHASE_KEYS.map((k) => (
-                          <td key={k} className="num">
-                            {fmt(s.first_mean[k])} → {fmt(s.last_mean[k])} ({fmtSigned(s.change_mean[k])})
-                          </td>
-                        ))}
+                        <ChangeCells first={s.first_mean} last={s.last_mean} change={s.change_mean} />
                       </tr>
                     ))}
                   </tbody>
@@ -443,11 +453,7 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
                         <th scope="col">Session</th>
                         <th scope="col">Phase</th>
                         <th scope="col">Mode</th>
-                        {PHASE_KEYS.map((k) => (
-                          <th key={k} scope="col" className="num">
-                            {metricByKey.get(k) ? metricTerm(metricByKey.get(k) as MetricInfo) : k}
-                          </th>
-                        ))}
+                        <PhaseKeyHeaders />
                       </tr>
                     </thead>
                     <tbody>
@@ -460,11 +466,7 @@ function Progress({ data, filters, setFilter, sessionId, setSessionId, taskMetri
                       <td>
                         {e.mode}, {e.direction}, {e.pattern}
                       </td>
-                      {PHASE_KEYS.map((k) => (
-                        <td key={k} className="num">
-                          {fmt(e.first[k])} → {fmt(e.last[k])} ({fmtSigned(e.change[k])})
-                        </td>
-                      ))}
+                      <ChangeCells first={e.first} last={e.last} change={e.change} />
                     </tr>
                   ))}
                     </tbody>

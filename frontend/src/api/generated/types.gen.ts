@@ -912,6 +912,8 @@ export type Measure = {
 
 /**
  * MetricInfo
+ *
+ * A dashboard metric as the pages label it (from ``training.catalogue``).
  */
 export type MetricInfo = {
     /**
@@ -919,15 +921,25 @@ export type MetricInfo = {
      */
     better: 'higher' | 'lower';
     /**
+     * Decimals
+     *
+     * Decimals the pages show
+     */
+    decimals: number;
+    /**
      * Key
      */
     key: 'score' | 'theta_bar_deg' | 'theta_sd_deg' | 'omega_sd_dps' | 'rom_deg' | 'travel_deg' | 'efficiency_index';
     /**
      * Label
+     *
+     * Words first, the paper's symbol second
      */
     label: string;
     /**
      * Unit
+     *
+     * Unit as shown beside a value ('°', '°/s'); '' for none
      */
     unit: string;
 };
@@ -2437,62 +2449,92 @@ export type SubjectUpdate = {
 export type TaskMetricsOut = {
     /**
      * Efficiency Index
+     *
+     * Efficiency index (EI), 1: 1-DOF efficiency index, mean over the task (docs/metrics.md) ([KIM] Eq. 10–12)
      */
     efficiency_index: number | null;
     /**
      * Eta E Pct
+     *
+     * Energy recycling efficiency (η_E), %: energy recycling efficiency η_E (torque channels only) ([LI] Eq. 13)
      */
     eta_e_pct: number | null;
     /**
      * Eta Sys Pct
+     *
+     * System efficiency (η_sys), %: system efficiency η_sys (torque channels only) ([LI] Eq. 20)
      */
     eta_sys_pct: number | null;
     /**
      * Force Sensing Coefficient
+     *
+     * Force sensing coefficient (λ_T), 1: λ_T: slope of T_in on T_out (torque channels only) ([LI] Eq. 16)
      */
     force_sensing_coefficient: number | null;
     /**
      * Max Gap Deg
+     *
+     * Largest gap between the hands, deg: master–slave tracking error max |θ1 − θ2| ([LI] §3.3.4)
      */
     max_gap_deg: number | null;
     /**
      * Max Gap Dps
+     *
+     * Largest speed gap between the hands, deg/s: master–slave tracking error max |ω1 − ω2| ([LI] §3.3.4)
      */
     max_gap_dps: number | null;
     /**
      * Omega Md Dps
+     *
+     * Mean speed deviation (ω_MD), deg/s: ω_MD = mean |ω_ref − ω_s| ([LI] Eq. 28)
      */
     omega_md_dps: number | null;
     /**
      * Omega Sd Dps
+     *
+     * Speed error (ω_SD), deg/s: velocity RMS error ω_SD = RMS(ω_ref − ω_s) ([LI] Eq. 25)
      */
     omega_sd_dps: number | null;
     /**
      * Rom Deg
+     *
+     * Range of motion used (ROM), deg: range of motion max θ_s − min θ_s ([KIM] Eq. 5)
      */
     rom_deg: number | null;
     /**
      * Score
+     *
+     * Score, 0–100: 100 − 40·θ_rms/(2d/3), θ_rms = RMS(θ_ref − θ_s), clamped; 60 = pass ([LI] Eq. 22, [LI13] Eq. 1)
      */
     score: number | null;
     /**
      * Theta Bar Deg
+     *
+     * Mean band error (θ̄), deg: mean band error θ̄ = mean(δθ), δθ = distance outside the band ([LI] Eq. 23, 26)
      */
     theta_bar_deg: number | null;
     /**
      * Theta Md Deg
+     *
+     * Mean position deviation (θ_MD), deg: θ_MD = mean |(θ_ref − θ_s)·cos α|, α = arctan ω_ref ([LI] Eq. 27)
      */
     theta_md_deg: number | null;
     /**
      * Theta Rms Deg
+     *
+     * Tracking error (θ_rms), deg: θ_rms = RMS(θ_ref − θ_s), the score's input ([LI] Eq. 22)
      */
     theta_rms_deg: number | null;
     /**
      * Theta Sd Deg
+     *
+     * Band error spread (θ_SD), deg: band RMS error θ_SD = sqrt(mean(δθ²)) ([LI] Eq. 24)
      */
     theta_sd_deg: number | null;
     /**
      * Travel Deg
+     *
+     * Travel distance, deg: travel distance Σ|Δθ_s| ([KIM] Eq. 6)
      */
     travel_deg: number | null;
 };

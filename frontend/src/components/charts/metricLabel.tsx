@@ -23,6 +23,5 @@ export function metricTerm(metric: MetricLike): ReactNode {
 export function axisTitle(metric: MetricLike): string {
   const id = glossaryId(metric.key);
   const words = id ? GLOSSARY[id].label : metric.label.replace(/\s*\(.*\)\s*$/, '');
-  if (metric.key === 'score') return `${words} (0–100)`;
   return metric.unit ? `${words} (${metric.unit})` : words;
 }
