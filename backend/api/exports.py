@@ -119,88 +119,67 @@ async def task_samples_mat(
     )
 
 
-#: The metrics table's formats: codec, media type (one table, three renderings; see
-#: docs/data-dictionary.md). Bodies are whole (small), so Response sets Content-Length.
-_METRICS_FORMATS: dict[str, tuple[Callable[[exports.MetricsTable], str | bytes], str]] = {
-    "csv": (exports.metrics_csv, f"{CSV}; charset=utf-8"),
-    "parquet": (exports.metrics_parquet, PARQUET),
-    "mat": (exports.metrics_mat, MAT),
+#: The metrics table's formats: codec, media type of the body and of the OpenAPI entry, and
+#: the words for it (one table, three renderings; see docs/data-dictionary.md). Bodies are
+#: whole (small), so Response sets Content-Length.
+_METRICS_FORMATS: dict[str, tuple[Callable[[exports.MetricsTable], str | bytes], str, str, str]] = {
+    "csv": (exports.metrics_csv, f"{CSV}; charset=utf-8", CSV, "CSV"),
+    "parquet": (exports.metrics_parquet, PARQUET, PARQUET, "Parquet"),
+    "mat": (exports.metrics_mat, MAT, MAT, "a MATLAB file"),
 }
 
 
 def _metrics_response(table: exports.MetricsTable, fmt: str, stem: str) -> Response:
-    codec, media_type = _METRICS_FORMATS[fmt]
+    codec, media_type, _, _ = _METRICS_FORMATS[fmt]
     return Response(
         codec(table), media_type=media_type, headers=_attachment(f"{stem}-metrics.{fmt}")
     )
 
 
-def _session_metrics(session_id: str, session: Session, fmt: str, user: User) -> Response:
-    table = exports.session_metrics_table(session, session_id)
-    _audit_export(session, user, "export.metrics", "session", session_id, fmt)
-    return _metrics_response(table, fmt, f"session-{session_id}")
+def _session_metrics(fmt: str) -> Callable[..., Response]:
+    def endpoint(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
+        table = exports.session_metrics_table(session, session_id)
+        _audit_export(session, user, "export.metrics", "session", session_id, fmt)
+        return _metrics_response(table, fmt, f"session-{session_id}")
+
+    return endpoint
 
 
-def _subject_metrics(subject_id: int, session: Session, fmt: str, user: User) -> Response:
-    subject, table = exports.subject_metrics_table(session, subject_id)
-    _audit_export(session, user, "export.metrics", "subject", subject_id, fmt)
-    return _metrics_response(table, fmt, f"subject-{subject.code}")
+def _subject_metrics(fmt: str) -> Callable[..., Response]:
+    def endpoint(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
+        subject, table = exports.subject_metrics_table(session, subject_id)
+        _audit_export(session, user, "export.metrics", "subject", subject_id, fmt)
+        return _metrics_response(table, fmt, f"subject-{subject.code}")
+
+    return endpoint
 
 
-@router.get(
-    "/sessions/{session_id}/metrics.csv",
-    responses=_download(CSV, "The metrics table as CSV"),
-    response_class=Response,
-)
-def session_metrics_csv(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
-    """The session's metrics table, one row per task attempt."""
-    return _session_metrics(session_id, session, "csv", user)
-
-
-@router.get(
-    "/sessions/{session_id}/metrics.parquet",
-    responses=_download(PARQUET, "The metrics table as Parquet"),
-    response_class=Response,
-)
-def session_metrics_parquet(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
-    return _session_metrics(session_id, session, "parquet", user)
-
-
-@router.get(
-    "/sessions/{session_id}/metrics.mat",
-    responses=_download(MAT, "The metrics table as a MATLAB file"),
-    response_class=Response,
-)
-def session_metrics_mat(session_id: KeyPath, session: SessionDep, user: StaffUser) -> Response:
-    return _session_metrics(session_id, session, "mat", user)
-
-
-@router.get(
-    "/subjects/{subject_id}/metrics.csv",
-    responses=_download(CSV, "The metrics table as CSV"),
-    response_class=Response,
-)
-def subject_metrics_csv(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
-    """Every task of every session of the subject, with session number and date."""
-    return _subject_metrics(subject_id, session, "csv", user)
-
-
-@router.get(
-    "/subjects/{subject_id}/metrics.parquet",
-    responses=_download(PARQUET, "The metrics table as Parquet"),
-    response_class=Response,
-)
-def subject_metrics_parquet(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
-    return _subject_metrics(subject_id, session, "parquet", user)
-
-
-@router.get(
-    "/subjects/{subject_id}/metrics.mat",
-    responses=_download(MAT, "The metrics table as a MATLAB file"),
-    response_class=Response,
-)
-def subject_metrics_mat(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Response:
-    return _subject_metrics(subject_id, session, "mat", user)
+# GET /sessions/{id}/metrics.{csv,parquet,mat} and /subjects/{id}/metrics.{…}: one route per
+# table and format, named session_metrics_csv … subject_metrics_mat (the operationIds).
+for _fmt, (_codec, _media, _doc_media, _words) in _METRICS_FORMATS.items():
+    for _name, _path, _make, _description in (
+        (
+            "session_metrics",
+            "/sessions/{session_id}/metrics",
+            _session_metrics,
+            "The session's metrics table, one row per task attempt.",
+        ),
+        (
+            "subject_metrics",
+            "/subjects/{subject_id}/metrics",
+            _subject_metrics,
+            "Every task of every session of the subject, with session number and date.",
+        ),
+    ):
+        router.add_api_route(
+            f"{_path}.{_fmt}",
+            _make(_fmt),
+            methods=["GET"],
+            name=f"{_name}_{_fmt}",
+            description=_description,
+            responses=_download(_doc_media, f"The metrics table as {_words}"),
+            response_class=Response,
+        )
 
 
 @router.get("/sessions/{session_id}/metrics.json", responses=_ERRORS)

@@ -452,6 +452,8 @@ export const sessionMetricsJson = <ThrowOnError extends boolean = false>(options
 
 /**
  * Session Metrics Mat
+ *
+ * The session's metrics table, one row per task attempt.
  */
 export const sessionMetricsMat = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsMatData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsMatResponses, SessionMetricsMatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -461,6 +463,8 @@ export const sessionMetricsMat = <ThrowOnError extends boolean = false>(options:
 
 /**
  * Session Metrics Parquet
+ *
+ * The session's metrics table, one row per task attempt.
  */
 export const sessionMetricsParquet = <ThrowOnError extends boolean = false>(options: Options<SessionMetricsParquetData, ThrowOnError>) => (options.client ?? client).get<SessionMetricsParquetResponses, SessionMetricsParquetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -594,6 +598,8 @@ export const subjectMetricsCsv = <ThrowOnError extends boolean = false>(options:
 
 /**
  * Subject Metrics Mat
+ *
+ * Every task of every session of the subject, with session number and date.
  */
 export const subjectMetricsMat = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsMatData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsMatResponses, SubjectMetricsMatErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
@@ -603,6 +609,8 @@ export const subjectMetricsMat = <ThrowOnError extends boolean = false>(options:
 
 /**
  * Subject Metrics Parquet
+ *
+ * Every task of every session of the subject, with session number and date.
  */
 export const subjectMetricsParquet = <ThrowOnError extends boolean = false>(options: Options<SubjectMetricsParquetData, ThrowOnError>) => (options.client ?? client).get<SubjectMetricsParquetResponses, SubjectMetricsParquetErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
