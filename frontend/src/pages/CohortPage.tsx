@@ -8,6 +8,7 @@ import { fmt, fmtP, fmtSigned } from '../components/charts/format';
 import '../components/charts/charts.css';
 import { axisKind } from '../components/charts/format';
 import { Term } from '../components/Term';
+import { setSearchParam } from '../searchParams';
 import { termLabel } from '../glossary';
 import { DASHBOARD_METRICS, type DashboardMetricKey } from '../metricCatalogue.gen';
 import './subject.css';
@@ -206,15 +207,7 @@ export function CohortPage() {
 
   function set(key: string, value: string) {
     setFieldErrors({});
-    setParams(
-      (prev) => {
-        const next = new URLSearchParams(prev);
-        if (value) next.set(key, value);
-        else next.delete(key);
-        return next;
-      },
-      { replace: true },
-    );
+    setSearchParam(setParams, key, value);
   }
 
   function query(): { query?: CompareQuery; problem?: string } {

@@ -11,6 +11,7 @@ import { TaskSeriesChart } from '../components/charts/TaskSeriesChart';
 import '../components/charts/charts.css';
 import { ExportButtons } from '../components/ExportButtons';
 import { Term } from '../components/Term';
+import { setSearchParam } from '../searchParams';
 import { PHASE_CHANGE_KEYS } from '../metricCatalogue.gen';
 import { AssessmentPanel } from './AssessmentPanel';
 import './subject.css';
@@ -119,15 +120,7 @@ export function SubjectDashboardPage() {
   }, [subjectId, valid, filters.mode, filters.direction, filters.pattern]);
 
   function setFilter(name: string, value: string) {
-    setParams(
-      (prev) => {
-        const next = new URLSearchParams(prev);
-        if (value) next.set(name, value);
-        else next.delete(name);
-        return next;
-      },
-      { replace: true },
-    );
+    setSearchParam(setParams, name, value);
   }
 
   if (error) {
