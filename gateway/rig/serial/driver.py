@@ -56,7 +56,6 @@ import select
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass
 
 import serial
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -83,13 +82,23 @@ from gateway.rig.serial.codec import (
     Frame,
     HardLimitsFrame,
     HelloAckFrame,
-    HelloFrame,
     LimitsFrame,
     SensorFrame,
     SequenceTracker,
     StatusFlags,
     StatusFrame,
     encode,
+)
+from gateway.rig.serial.hostlink import (
+    FirmwareInfo,
+    HandshakeError,
+    HelloExchange,
+    LimitsExchange,
+    LimitsRejectedError,
+    SerialPortError,
+    SerialRigError,
+    check_rig,
+    fault_name,
 )
 from training.envelope import Envelope
 
@@ -117,26 +126,6 @@ _CLEAR = int(CommandFlags.CLEAR_FAULT)
 _TORQUE_BIT = int(StatusBits.TORQUE_CHANNELS)
 #: wire status word → StatusBits (constructing an IntFlag costs µs per tick)
 _STATUS_CACHE: dict[int, StatusBits] = {}
-
-
-# ----------------------------------------------------------------- errors
-class SerialRigError(RuntimeError):
-    """Base of every startup error of the serial rig (the CLI maps it to exit 2).
-
-    ``str(exc)`` is a single line meant for the operator.
-    """
-
-
-class SerialPortError(SerialRigError):
-    """The port does not exist, is busy (open elsewhere) or is not a serial device."""
-
-
-class HandshakeError(SerialRigError):
-    """No HELLO_ACK, an incompatible protocol version or an unexpected rig."""
-
-
-class LimitsRejectedError(SerialRigError):
-    """The firmware did not acknowledge or rejected the LIMITS frame."""
 
 
 # ----------------------------------------------------------------- config
@@ -185,39 +174,6 @@ class SerialRigConfig(BaseModel):
         if self.backoff_max_s < self.backoff_initial_s:
             raise ValueError("backoff_max_s must be at least backoff_initial_s")
         return self
-
-
-@dataclass(frozen=True, slots=True)
-class FirmwareInfo:
-    """What the rig said about itself in HELLO_ACK."""
-
-    firmware_id: str
-    protocol_version: int
-    gear_ratios: tuple[float, float]
-    counts_per_rev: int
-    sample_rate_hz: int
-    torque_channels: int
-    #: The firmware's own hard position limits (HARD_LIMITS before the ack), if reported.
-    hard_limits: Envelope | None = None
-
-    @classmethod
-    def from_ack(cls, ack: HelloAckFrame, hard: HardLimitsFrame | None = None) -> FirmwareInfo:
-        ratios = (float(ack.gear_ratio_1), float(ack.gear_ratio_2))
-        envelope = None
-        if hard is not None:
-            k1, k2 = (ack.counts_per_rev * n / (2 * math.pi) for n in ratios)
-            envelope = Envelope(
-                hard.pos_min_1 / k1, hard.pos_max_1 / k1, hard.pos_min_2 / k2, hard.pos_max_2 / k2
-            )
-        return cls(
-            ack.firmware_id,
-            ack.protocol_version,
-            ratios,
-            ack.counts_per_rev,
-            ack.sample_rate_hz,
-            ack.torque_channels,
-            envelope,
-        )
 
 
 def firmware_limits(
@@ -752,7 +708,7 @@ class SerialRig(Rig):
             log.warning(
                 "serial rig %s: firmware fault %s (detail %d)",
                 self.port,
-                _fault_name(st.fault),
+                fault_name(st.fault),
                 st.detail,
             )
 
@@ -769,10 +725,9 @@ class SerialRig(Rig):
         cfg = self.config
         decoder.reset()
         end = time.monotonic() + cfg.handshake_timeout_s
-        hard: HardLimitsFrame | None = None
         while True:
-            nonce = random.getrandbits(32)
-            link.write(encode(HelloFrame(self._next_seq(), PROTOCOL_VERSION, nonce)))
+            exchange = HelloExchange(self.port, random.getrandbits(32))
+            link.write(exchange.request(self._next_seq()))
             retry = min(end, time.monotonic() + cfg.hello_retry_s)
             while True:
                 remaining = retry - time.monotonic()
@@ -782,18 +737,11 @@ class SerialRig(Rig):
                 if not revents:
                     continue
                 for f in decoder.feed(link.read_after_wait(revents)):
-                    if type(f) is HelloAckFrame and f.nonce == nonce:
-                        if not f.accepted or f.protocol_version != PROTOCOL_VERSION:
-                            raise HandshakeError(
-                                f"serial rig {self.port}: firmware {f.firmware_id!r} speaks "
-                                f"protocol v{f.protocol_version}, gateway speaks "
-                                f"v{PROTOCOL_VERSION}"
-                            )
-                        return FirmwareInfo.from_ack(f, hard)
-                    if type(f) is HardLimitsFrame and f.nonce == nonce:
-                        hard = f  # sent just before the ack (§6.8)
-                    if type(f) is StatusFrame:
-                        self.firmware_status = f
+                    info = exchange.take(f)
+                    if exchange.status is not None:
+                        self.firmware_status = exchange.status
+                    if info is not None:
+                        return info
             if time.monotonic() >= end:
                 raise HandshakeError(
                     f"serial rig {self.port}: no HELLO_ACK within {cfg.handshake_timeout_s:g} s "
@@ -805,18 +753,7 @@ class SerialRig(Rig):
         want = self.config.expect_gear_ratios
         if self.firmware is not None:
             want = self.firmware.gear_ratios  # a reconnect must find the same rig
-        if want is not None and any(
-            abs(a - b) > 1e-3 for a, b in zip(info.gear_ratios, want, strict=True)
-        ):
-            raise HandshakeError(
-                f"serial rig {self.port}: gear ratios {info.gear_ratios} reported, "
-                f"{tuple(want)} expected"
-            )
-        if info.counts_per_rev != COUNTS_PER_MOTOR_REV or info.sample_rate_hz != 1000:
-            raise HandshakeError(
-                f"serial rig {self.port}: {info.counts_per_rev} counts/rev at "
-                f"{info.sample_rate_hz} Hz unsupported (need {COUNTS_PER_MOTOR_REV} at 1000 Hz)"
-            )
+        check_rig(self.port, info, want)
 
     def _load_limits(self, link: _Link, decoder: Decoder) -> None:
         """Send LIMITS and wait for the STATUS that acknowledges it."""
@@ -832,12 +769,8 @@ class SerialRig(Rig):
             self.limits, self.gear_ratios, self.config, self._next_seq(), self._cpr(),
             self.hard_limits,
         )
-        try:
-            link.write(encode(frame))
-        except ValueError as exc:
-            raise LimitsRejectedError(
-                f"serial rig {self.port}: limits not encodable: {exc}"
-            ) from None
+        exchange = LimitsExchange(self.port, frame, self._on_status)
+        link.write(exchange.request())
         end = time.monotonic() + self.config.limits_ack_timeout_s
         while True:
             remaining = end - time.monotonic()
@@ -850,16 +783,9 @@ class SerialRig(Rig):
             if not revents:
                 continue
             for f in decoder.feed(link.read_after_wait(revents)):
-                if type(f) is StatusFrame:
-                    self._on_status(f)
-                    if f.ack_seq == frame.seq:
-                        if f.flags & _LIMITS_LOADED and f.fault != FirmwareFault.BAD_LIMITS:
-                            self._limits_loaded = True
-                            return
-                        raise LimitsRejectedError(
-                            f"serial rig {self.port}: firmware rejected the limits "
-                            f"({_fault_name(f.fault)})"
-                        )
+                if exchange.take(f):
+                    self._limits_loaded = True
+                    return
 
     def _after_handshake(self) -> None:
         # New firmware session: its sequence numbers restart. Keep our sample
@@ -929,10 +855,3 @@ class SerialRig(Rig):
             self._adopt(link)
             log.warning("serial rig %s: reconnected (%s)", self.port, info.firmware_id)
             return
-
-
-def _fault_name(code: int) -> str:
-    try:
-        return FirmwareFault(code).name
-    except ValueError:
-        return f"code {code}"
