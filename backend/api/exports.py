@@ -87,35 +87,33 @@ async def task_samples_csv(
     )
 
 
-@router.get(
-    "/tasks/{task_id}/samples.parquet",
-    responses=_download(PARQUET, "The task's samples as Parquet"),
-    response_class=Response,
-)
-async def task_samples_parquet(
-    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
-) -> Response:
-    recording = await run_in_threadpool(_recording, session, store, task_id, user, "parquet")
-    body = await run_in_threadpool(exports.samples_parquet, recording)
-    return Response(
-        body,
-        media_type=PARQUET,
-        headers=_attachment(f"task-{task_id}.parquet"),
-    )
+def _task_samples(fmt: str, codec: Callable[[TaskRecording], bytes]) -> Callable[..., Any]:
+    async def endpoint(
+        task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
+    ) -> Response:
+        recording = await run_in_threadpool(_recording, session, store, task_id, user, fmt)
+        body = await run_in_threadpool(codec, recording)
+        headers = _attachment(f"task-{task_id}.{fmt}")
+        return Response(body, media_type=_SAMPLE_MEDIA[fmt], headers=headers)
+
+    return endpoint
 
 
-@router.get(
-    "/tasks/{task_id}/samples.mat",
-    responses=_download(MAT, "The task's samples as a MATLAB file"),
-    response_class=Response,
-)
-async def task_samples_mat(
-    task_id: KeyPath, session: SessionDep, store: RecordingStoreDep, user: StaffUser
-) -> Response:
-    recording = await run_in_threadpool(_recording, session, store, task_id, user, "mat")
-    body = await run_in_threadpool(exports.samples_mat, recording)
-    return Response(
-        body, media_type=MAT, headers=_attachment(f"task-{task_id}.mat")
+_SAMPLE_MEDIA = {"parquet": PARQUET, "mat": MAT}
+
+# GET /tasks/{id}/samples.parquet and .mat (whole bodies; the CSV above streams), named
+# task_samples_parquet and task_samples_mat (the operationIds).
+for _sample_fmt, _sample_codec, _sample_words in (
+    ("parquet", exports.samples_parquet, "Parquet"),
+    ("mat", exports.samples_mat, "a MATLAB file"),
+):
+    router.add_api_route(
+        f"/tasks/{{task_id}}/samples.{_sample_fmt}",
+        _task_samples(_sample_fmt, _sample_codec),
+        methods=["GET"],
+        name=f"task_samples_{_sample_fmt}",
+        responses=_download(_SAMPLE_MEDIA[_sample_fmt], f"The task's samples as {_sample_words}"),
+        response_class=Response,
     )
 
 
