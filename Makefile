@@ -38,18 +38,16 @@ $(FRONTEND)/dist/index.html: $(FRONTEND)/node_modules/.stamp $(FRONTEND_SOURCES)
 run: setup
 	@scripts/run.sh
 
-## The import rules of docs/architecture.md ([tool.importlinter] in pyproject.toml). Until the
-## backend stops importing gateway.stream.tickets, backend-gateway-independent is left out here.
-IMPORT_CONTRACTS := --contract training-pure --contract control-no-io --contract rig-no-engine
+## The import rules of docs/architecture.md ([tool.importlinter] in pyproject.toml).
 
 lint: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
-	$(VENV)/bin/ruff check backend gateway training tests bench migrations
-	$(VENV)/bin/mypy training gateway backend
+	$(VENV)/bin/ruff check backend contracts gateway training tests bench migrations
+	$(VENV)/bin/mypy contracts training gateway backend
 	$(MAKE) --no-print-directory lint-imports
 	cd $(FRONTEND) && npm run lint --silent
 
 lint-imports: $(VENV)/.stamp-deps
-	$(VENV)/bin/lint-imports $(IMPORT_CONTRACTS)
+	$(VENV)/bin/lint-imports
 
 test-python: setup
 	$(PY) -m pytest

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 from pydantic import ValidationError
 
 from backend.settings import Settings
+from contracts.tickets import ROLES
 
 if TYPE_CHECKING:
     from sqlalchemy.orm import Session
@@ -550,9 +551,10 @@ def cmd_metric_catalogue(_args: argparse.Namespace) -> int:
 
 def cmd_keys_ticket_keypair(args: argparse.Namespace) -> int:
     """A websocket-ticket key pair: the backend signs with the private half, gateways
-    verify with the public half (gateway/stream/tickets.py)."""
+    verify with the public half (contracts/tickets.py)."""
     from backend.auth.ticket_keys import write_keypair
-    from gateway.stream.tickets import generate_keypair, one_line
+    from backend.auth.tickets import generate_keypair
+    from contracts.tickets import one_line
 
     if args.out is None:
         private, public = generate_keypair()
@@ -600,7 +602,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add = user.add_parser("add", help="add a user (password from DUET_NEW_USER_PASSWORD or prompt)")
     add.add_argument("email")
-    add.add_argument("--role", required=True, choices=["admin", "therapist", "subject"])
+    add.add_argument("--role", required=True, choices=ROLES)
     add.add_argument("--name", help="full name")
     add.add_argument("--subject", metavar="CODE", help="subject role: link to this subject record")
     add.set_defaults(func=cmd_user_add)
@@ -629,7 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
     set_pw.set_defaults(func=cmd_user_set_password)
     set_role = user.add_parser("set-role", help="change a user's role")
     set_role.add_argument("email")
-    set_role.add_argument("role", choices=["admin", "therapist", "subject"])
+    set_role.add_argument("role", choices=ROLES)
     set_role.set_defaults(func=cmd_user_set_role)
     set_subject = user.add_parser(
         "set-subject", help="link a subject-role user to a subject record by its code"

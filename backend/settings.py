@@ -13,6 +13,12 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from backend.auth.passwords import password_problem
 from backend.auth.secret_key import secret_key_problem
+from contracts.defaults import (
+    BACKEND_PORT,
+    DEFAULT_BACKEND_ORIGIN,
+    DEFAULT_GATEWAY_WS_URL,
+    DEFAULT_SECRET_KEY,
+)
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 IPNetwork = ipaddress.IPv4Network | ipaddress.IPv6Network
@@ -21,7 +27,6 @@ __all__ = ["DEFAULT_SECRET_KEY", "PROJECT_ROOT", "Settings", "get_settings"]
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 #: Only acceptable when DUET_ENV=development; production refuses to start with it.
-DEFAULT_SECRET_KEY = "duet-development-secret-change-me"
 
 
 class Settings(BaseSettings):
@@ -56,7 +61,7 @@ class Settings(BaseSettings):
         default=None, description="A PEM file holding that key (instead of the variable)."
     )
     host: str = "127.0.0.1"
-    port: int = Field(default=8000, ge=1, le=65535)
+    port: int = Field(default=BACKEND_PORT, ge=1, le=65535)
     admin_email: str | None = None
     admin_password: str | None = Field(
         default=None,
@@ -107,11 +112,11 @@ class Settings(BaseSettings):
     )
     frontend_dist: Path = PROJECT_ROOT / "frontend" / "dist"
     gateway_ws_url: str = Field(
-        default="ws://127.0.0.1:8765/ws",
+        default=DEFAULT_GATEWAY_WS_URL,
         description="Where browsers reach the rig's gateway websocket (make run starts one).",
     )
     allowed_origins: list[str] = Field(
-        default_factory=lambda: ["http://127.0.0.1:8000", "http://localhost:8000"]
+        default_factory=lambda: [DEFAULT_BACKEND_ORIGIN, f"http://localhost:{BACKEND_PORT}"]
     )
     max_body_bytes: int = Field(
         default=1024 * 1024,
@@ -248,7 +253,8 @@ class Settings(BaseSettings):
 
     @model_validator(mode="after")
     def _ticket_key_readable(self) -> Settings:
-        from gateway.stream.tickets import TicketKeyError, load_private_key
+        from backend.auth.tickets import load_private_key
+        from contracts.tickets import TicketKeyError
 
         if self.ticket_private_key is not None:
             where, read = "DUET_TICKET_PRIVATE_KEY", self.ticket_private_key.get_secret_value

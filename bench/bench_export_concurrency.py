@@ -49,6 +49,7 @@ import pyarrow.parquet as pq  # noqa: E402
 
 from backend.db.migrate import upgrade  # noqa: E402
 from backend.services.exports import ZIP_COMPRESSLEVEL  # noqa: E402
+from contracts.recording import CHANNELS  # noqa: E402
 from tests.backend.live_exports import SeededSubject, seed_subject  # noqa: E402
 from tests.conftest import (  # noqa: E402
     TEST_SECRET,
@@ -56,7 +57,6 @@ from tests.conftest import (  # noqa: E402
     drop_postgres_database,
 )
 from tests.live_backend import free_port  # noqa: E402
-from training.channels import CHANNELS  # noqa: E402
 
 N_SESSIONS, TASKS_PER_SESSION = 20, 2
 GOAL_P95_RATIO, GOAL_HEALTH_MS, GOAL_THROUGHPUT = 2.0, 200.0, 0.5

@@ -42,6 +42,17 @@ from typing import TYPE_CHECKING, Any, Literal
 import httpx
 from pydantic import BaseModel
 
+from contracts.ws import (
+    AuthMode,
+    ClientMessage,
+    Direction,
+    HelloMessage,
+    LoopHealth,
+    Mode,
+    OutboxStatus,
+    Pattern,
+    StateMessage,
+)
 from gateway.commands import dispatch
 from gateway.compose import ConfigError, RigParts, build_engine, build_rig
 from gateway.control.safety import SafetyLimits
@@ -60,17 +71,6 @@ from gateway.session.sync import BackendSync
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
 from gateway.stream.limbslot import LimbSlot
-from gateway.stream.messages import (
-    AuthMode,
-    ClientMessage,
-    Direction,
-    HelloMessage,
-    LoopHealth,
-    Mode,
-    OutboxStatus,
-    Pattern,
-    StateMessage,
-)
 from gateway.stream.process import StreamProcess
 from gateway.stream.server import (
     AuthPolicy,

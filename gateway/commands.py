@@ -22,8 +22,7 @@ from typing import TYPE_CHECKING, Any, get_args
 
 from pydantic import BaseModel
 
-from gateway.engine import Reset
-from gateway.stream.messages import (
+from contracts.ws import (
     ClientMessage,
     EstopCommand,
     EventMessage,
@@ -39,6 +38,7 @@ from gateway.stream.messages import (
     StartProtocolCommand,
     StopCommand,
 )
+from gateway.engine import Reset
 from gateway.stream.permissions import PERMISSIONS, Permission, refusal
 from gateway.stream.server import ClientInfo
 

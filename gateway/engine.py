@@ -34,6 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
+from contracts.defaults import TICK_S
 from gateway.control.controller import (
     ControllerGains,
     ControllerOptions,
@@ -241,7 +242,7 @@ class TickEngine:
         self,
         rig: Rig,
         *,
-        dt_s: float = 1e-3,
+        dt_s: float = TICK_S,
         mode: LoopMode = LoopMode.FAST,
         clock: Clock | None = None,
         limits: SafetyLimits | None = None,

@@ -47,14 +47,12 @@ from typing import Annotated, Literal
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
+from contracts.defaults import DEFAULT_BACKEND_ORIGIN, DEFAULT_GATEWAY_WS_URL, GATEWAY_WS_PORT
 from gateway.stream.limits import StreamLimits
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
-__all__ = ["DEFAULT_BACKEND_ORIGIN", "VITE_DEV_PORT", "GatewaySettings",
-           "default_allowed_origins"]
+__all__ = ["VITE_DEV_PORT", "GatewaySettings", "default_allowed_origins"]
 
-#: Where the backend serves its pages when nothing says otherwise (``make run``).
-DEFAULT_BACKEND_ORIGIN = "http://127.0.0.1:8000"
 #: The Vite dev server's port (``npm run dev``; frontend/vite.config.ts ``server.port``).
 VITE_DEV_PORT = 5173
 
@@ -97,9 +95,6 @@ def default_allowed_origins(backend_url: str | None) -> tuple[str, ...]:
     found += [_origin("http", h, VITE_DEV_PORT) for h in ("127.0.0.1", "localhost")]
     return tuple(dict.fromkeys(found))
 
-#: The backend's default ``gateway_ws_url`` (not imported: the gateway does not
-#: depend on the backend package).
-DEFAULT_GATEWAY_WS_URL = "ws://127.0.0.1:8765/ws"
 
 
 class GatewaySettings(BaseSettings):
@@ -127,7 +122,7 @@ class GatewaySettings(BaseSettings):
         description="Origins allowed to open the websocket (comma-separated in the env); "
         "unset: derived from backend_url (see allowed_origins).",
     )
-    gateway_ws_port: int = Field(default=8765, ge=0, le=65535)
+    gateway_ws_port: int = Field(default=GATEWAY_WS_PORT, ge=0, le=65535)
     # Websocket limits (gateway/stream/limits.py; docs/websocket-protocol.md §4.9).
     gateway_ws_max_connections: int = Field(
         default=StreamLimits.max_connections, ge=0, le=100_000,

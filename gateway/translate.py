@@ -13,16 +13,16 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from gateway.control.safety import MAX_FAULTS
-from gateway.engine import EngineEvent
-from gateway.rig.base import Rig, RigState
-from gateway.stream.messages import (
+from contracts.ws import (
     CommsCounters,
     EventMessage,
     FaultInfo,
     FaultMessage,
     RigLifecycle,
 )
+from gateway.control.safety import MAX_FAULTS
+from gateway.engine import EngineEvent
+from gateway.rig.base import Rig, RigState
 
 __all__ = ["EventTranslator", "Translated", "comms_counters", "rig_lifecycle"]
 

@@ -18,11 +18,13 @@ from backend.api.deps import (
     bearer_scheme,
     request_token,
 )
+from backend.auth.tickets import issue_ticket
 from backend.auth.tokens import token_digest
 from backend.db.repositories.users import AuthSessionRepository
 from backend.errors import Unauthorized
 from backend.schemas.common import ErrorBody, StrictModel
 from backend.services.users import training_context
+from contracts.tickets import GrantClaims
 
 router = APIRouter(tags=["config"])
 
@@ -67,8 +69,6 @@ def websocket_ticket(
     an Ed25519-signed JWT naming this gateway (`aud`), the user, their role and this login
     (`sid`); a subject-role user's also names their subject and open session
     (docs/websocket-protocol.md §4.5). Browsers cannot put a Bearer header on a websocket."""
-    from gateway.stream.tickets import issue_ticket
-
     token = request_token(request, credentials)
     sid = (
         AuthSessionRepository(session).live_id(token_digest(settings.secret_key, token), clock())
@@ -77,18 +77,18 @@ def websocket_ticket(
     )
     if sid is None:  # pragma: no cover - CurrentUser has just checked the same login
         raise Unauthorized("Session expired or invalid", headers={"WWW-Authenticate": "Bearer"})
-    claims: dict[str, object] = {"role": user.role, "sid": str(sid)}
+    claims = GrantClaims(role=user.role, sid=str(sid))
     if user.role == "subject":
         context = training_context(session, user)
-        claims["subject"] = user.subject_id
-        claims["session"] = context.session_id
+        claims = GrantClaims(role=user.role, sid=str(sid), subject=user.subject_id,
+                             session=context.session_id)
     ticket = issue_ticket(
         request.app.state.ticket_key,
         str(user.id),
         audience=settings.gateway_ws_url,
         ttl_s=TICKET_TTL_S,
         now=clock().timestamp(),
-        **claims,
+        **claims.model_dump(exclude_unset=True),
     )
     return WebsocketTicket(ticket=ticket, expires_in_s=TICKET_TTL_S, ws_url=settings.gateway_ws_url)
 

@@ -16,8 +16,8 @@ from backend.db.repositories.users import AuthSessionRepository
 from backend.db.session import session_scope
 from backend.errors import Forbidden, Unauthorized
 from backend.recordings.store import RecordingStore
-from backend.schemas.users import Role
 from backend.settings import Settings
+from contracts.tickets import Role
 
 __all__ = [
     "READ_METHODS",

@@ -20,7 +20,7 @@ from backend.services import audit
 from backend.services import sessions as session_service
 from backend.services.subjects import get_subject
 from backend.services.views import session_detail, session_list, task_out
-from training.channels import CHANNELS
+from contracts.recording import CHANNELS
 
 router = APIRouter(tags=["sessions"])
 _ERRORS: dict[int | str, dict[str, Any]] = {

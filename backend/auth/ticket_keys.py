@@ -1,4 +1,4 @@
-"""The backend's websocket-ticket signing key (Ed25519; gateway/stream/tickets.py).
+"""The backend's websocket-ticket signing key (Ed25519; contracts/tickets.py).
 
 Where it comes from, first match wins:
 
@@ -22,8 +22,8 @@ from pathlib import Path
 
 from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
+from backend.auth.tickets import generate_keypair, load_private_key
 from backend.settings import PROJECT_ROOT, Settings
-from gateway.stream.tickets import generate_keypair, load_private_key
 
 __all__ = ["DEV_KEY_DIR", "PRIVATE_FILE", "PUBLIC_FILE", "ticket_signing_key", "write_keypair"]
 

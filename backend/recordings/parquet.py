@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from training.channels import (
+from contracts.recording import (
     CHANNELS,
     RECORDING_MEDIA_TYPE,
     RECORDING_METADATA_KEY,
@@ -161,7 +161,7 @@ def parse_recording(content: bytes, *, max_rows: int | None = None) -> TaskRecor
 
 
 def export_table(recording: TaskRecording) -> dict[str, np.ndarray]:
-    """Export layout: the SPEC edge units (degrees, °/s), column names from training.channels.
+    """Export layout: the SPEC edge units (degrees, °/s), column names from contracts.recording.
 
     Starts with the columns `python -m training metrics` reads, then every other channel;
     optional channels the rig does not have (all NaN) are left out.

@@ -15,6 +15,8 @@ from typing import Annotated, Any, Generic, TypeVar, Union, get_args, get_origin
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
+from contracts.defaults import INT32_MAX
+
 T = TypeVar("T")
 
 __all__ = [
@@ -31,8 +33,6 @@ __all__ = [
     "refuse_nul",
 ]
 
-#: Largest id or page number we accept: PostgreSQL's ``integer`` (int4) maximum.
-INT32_MAX = 2**31 - 1
 NUL_MESSAGE = "must not contain NUL (\\x00) characters"
 
 

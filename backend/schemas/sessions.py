@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, create_model, model_validator
 
 from backend.schemas.common import Id, StrictModel
+from contracts.protocols import TEMPLATE_NAMES
 from training import catalogue
-from training.protocol import TEMPLATES
 from training.schemas import ProtocolSpec
 
 __all__ = [
@@ -120,7 +120,7 @@ def _exactly_one(a: str, a_type: str, b: str, b_type: str) -> dict[str, Any]:
 ONE_PROTOCOL = _exactly_one("protocol_name", "string", "protocol", "object")
 ONE_SUBJECT = _exactly_one("subject_code", "string", "subject_id", "integer")
 #: protocol_name names a built-in template.
-TEMPLATE_NAMES: dict[str, Any] = {"enum": [*sorted(TEMPLATES), None]}
+TEMPLATE_ENUM: dict[str, Any] = {"enum": [*TEMPLATE_NAMES, None]}
 
 
 class SessionCreate(StrictModel):
@@ -133,7 +133,7 @@ class SessionCreate(StrictModel):
     protocol_name: str | None = Field(
         default=None,
         description="A built-in template (training.protocol.TEMPLATES)",
-        json_schema_extra=TEMPLATE_NAMES,
+        json_schema_extra=TEMPLATE_ENUM,
     )
     protocol: ProtocolSpec | None = Field(default=None, description="A custom protocol")
     position_limits: PositionLimits | None = Field(
@@ -316,7 +316,7 @@ class RigSessionCreate(StrictModel):
         default=None,
         description="Instead of subject_code: a console start naming a subject (always recorded)",
     )
-    protocol_name: str | None = Field(default=None, json_schema_extra=TEMPLATE_NAMES)
+    protocol_name: str | None = Field(default=None, json_schema_extra=TEMPLATE_ENUM)
     protocol: ProtocolSpec | None = None
     notes: str | None = Field(default=None, max_length=4000)
 

@@ -8,6 +8,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from backend.auth.passwords import MIN_PASSWORD_LENGTH as _POLICY_MIN_LENGTH
 from backend.schemas.common import StrictModel
+from contracts.tickets import Role
 
 __all__ = [
     "MAX_PASSWORD_LENGTH",
@@ -18,7 +19,6 @@ __all__ = [
     "MeTraining",
     "PasswordChange",
     "PasswordReset",
-    "Role",
     "SubjectRef",
     "UserCreate",
     "UserOut",
@@ -30,7 +30,6 @@ __all__ = [
 MIN_PASSWORD_LENGTH = _POLICY_MIN_LENGTH
 MAX_PASSWORD_LENGTH = 256
 
-Role = Literal["admin", "therapist", "subject"]
 
 
 def _email(value: str) -> str:

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from contracts.recording import CHANNELS
 from training import catalogue
-from training.channels import CHANNELS
 
 __all__ = ["SESSION_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
 
@@ -41,7 +41,7 @@ def data_dictionary_markdown() -> str:
     lines = [
         "# Duet data dictionary",
         "",
-        "Generated from `training/channels.py`, `training/catalogue.py` (the metrics) and",
+        "Generated from `contracts/recording.py`, `training/catalogue.py` (the metrics) and",
         "`backend/services/data_dictionary.py` (a test keeps this file equal to the",
         "generator's output). Every export ZIP contains this file.",
         "",

@@ -41,8 +41,8 @@ from backend.services.data_dictionary import (
 )
 from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
+from contracts.recording import CHANNELS
 from training import catalogue
-from training.channels import CHANNELS
 
 __all__ = [
     "ZIP_COMPRESSLEVEL",

@@ -13,7 +13,7 @@ from datetime import datetime, timedelta
 from typing import Any
 
 import numpy as np
-from pydantic import AwareDatetime, ConfigDict, Field, ValidationError
+from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
 from backend.db.models import Rig, TaskAttempt, TrainingSession
@@ -28,47 +28,19 @@ from backend.recordings.parquet import (
     read_footer,
 )
 from backend.recordings.store import RecordingStore, TaskRecordings
-from backend.schemas.common import INT32_MAX, NulFreeModel
+from backend.schemas.common import NulFreeModel
 from backend.schemas.sessions import TaskUploadResult
+from contracts.recording import RECORDING_RATE_HZ
+from contracts.recording import TaskMetadata as RecordingMetadata
 from training import catalogue
-from training.channels import RECORDING_RATE_HZ
 from training.metrics import TorqueChannels, compute_task_metrics
-from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 
 __all__ = ["TaskMetadata", "ingest_task", "sha256_hex"]
 
 
-class TaskEvent(NulFreeModel):
-    t_s: float = Field(allow_inf_nan=False)
-    kind: str = Field(max_length=32)
-    detail: dict[str, Any] = Field(default_factory=dict)
-
-
-class TaskMetadata(NulFreeModel):
-    """The 'duet.task' JSON inside an uploaded recording (docs/upload-protocol.md)."""
-
-    model_config = ConfigDict(extra="forbid")
-
-    schema_version: int
-    task_id: str = Field(pattern=r"^[0-9a-f-]{36}$")
-    session_id: str = Field(pattern=r"^[0-9a-f-]{36}$")
-    phase_index: int = Field(ge=0, le=INT32_MAX)
-    task_index: int = Field(ge=0, le=INT32_MAX)
-    attempt: int = Field(ge=1, le=INT32_MAX)
-    kind: str = Field(pattern="^(practice|task)$")
-    status: str = Field(pattern="^(completed|aborted)$")
-    fault_reason: str | None = Field(default=None, max_length=500)
-    started_at: AwareDatetime
-    mode: Mode
-    direction: ControlDirection
-    pattern: Pattern
-    measured_side: int = Field(default=2, ge=1, le=2)
-    parameters: TaskParameters
-    retry_below_score: float = Field(default=60.0, ge=0, le=100)
-    supply_v: float = Field(default=12.0, gt=0)
-    emf_constant_v_s: float = Field(default=0.0199 * 66.0, gt=0)
-    live_score: float | None = None
-    events: list[TaskEvent] = Field(default_factory=list)
+class TaskMetadata(NulFreeModel, RecordingMetadata):
+    """The contract's task metadata (contracts.recording, which the gateway checks
+    before queuing), plus the backend's rule that no text anywhere holds NUL."""
 
 
 def sha256_hex(content: bytes) -> str:

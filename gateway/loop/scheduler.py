@@ -27,6 +27,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from contracts.defaults import TICK_S
 from gateway.loop.clock import Clock, WallClock
 
 __all__ = ["LATENESS_BINS_US", "LoopMode", "OverrunStats", "Scheduler"]
@@ -133,7 +134,7 @@ class Scheduler:
 
     def __init__(
         self,
-        period_s: float = 1e-3,
+        period_s: float = TICK_S,
         mode: LoopMode = LoopMode.FAST,
         clock: Clock | None = None,
         stats: OverrunStats | None = None,

@@ -18,6 +18,7 @@ from typing import Protocol
 import httpx
 from pydantic import BaseModel, ValidationError
 
+from contracts.ws import EventMessage, ProtocolError, StartProtocolCommand
 from gateway.control.safety import SafetyLimits
 from gateway.engine import SetLimits, TickEngine
 from gateway.session.backend_client import BackendClient, PermanentUploadError
@@ -25,7 +26,6 @@ from gateway.session.reports import SessionReports
 from gateway.session.runner import ProtocolRunner
 from gateway.session.sync import Assignment, BackendSync
 from gateway.session.uploader import Uploader
-from gateway.stream.messages import EventMessage, ProtocolError, StartProtocolCommand
 from training.envelope import Envelope, effective_envelope, intersect
 from training.envelope import protocol_violations as envelope_violations
 from training.protocol import get_template, validate_protocol

@@ -96,7 +96,7 @@ class TaskRecorder:
 
 
 def ring_to_channels(recorded: RecordedTask, dt_s: float = 1e-3) -> dict[str, np.ndarray]:
-    """Ring columns → the recording channels of training.channels (SI)."""
+    """Ring columns → the recording channels of contracts.recording (SI)."""
     c = recorded.columns
     if not c:
         return {}

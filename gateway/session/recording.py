@@ -1,8 +1,11 @@
 """Serialise one finished task into the upload body: Parquet, one column per channel.
 
-Columns are SI with the unit in each field's metadata (training.channels); the
+Columns are SI with the unit in each field's metadata (contracts.recording); the
 task's metadata is JSON under the schema-metadata key 'duet.task'
-(docs/upload-protocol.md). The backend parses the same format.
+(docs/upload-protocol.md). The metadata is checked against the contract the
+backend validates on ingest (contracts.recording.TaskMetadata) before anything is
+written, so a task the backend would refuse fails here, in the gateway's own
+tests and logs, instead of in the outbox's rejected folder.
 """
 
 from __future__ import annotations
@@ -15,12 +18,25 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from training.channels import CHANNELS, RECORDING_METADATA_KEY, RECORDING_SCHEMA_VERSION
+from contracts.recording import (
+    CHANNELS,
+    RECORDING_METADATA_KEY,
+    RECORDING_SCHEMA_VERSION,
+    TaskMetadata,
+)
 
 __all__ = ["build_recording"]
 
 
-def build_recording(metadata: dict[str, Any], columns: dict[str, Any]) -> bytes:
+def build_recording(
+    metadata: dict[str, Any], columns: dict[str, Any], *, validate: bool = True
+) -> bytes:
+    """The upload body of one task. Raises pydantic's ValidationError when the
+    metadata breaks the contract (``validate=False``: tests that build what a
+    faulty gateway could send)."""
+    document = {"schema_version": RECORDING_SCHEMA_VERSION, **metadata}
+    if validate:
+        TaskMetadata.model_validate(document)
     fields = []
     arrays = []
     for channel in CHANNELS:
@@ -31,7 +47,7 @@ def build_recording(metadata: dict[str, Any], columns: dict[str, Any]) -> bytes:
         )
         arrays.append(pa.array(np.asarray(columns[channel.name], dtype=np.float64)))
     meta = json.dumps(
-        {"schema_version": RECORDING_SCHEMA_VERSION, **metadata},
+        document,
         sort_keys=True,
         default=_json_default,
     )

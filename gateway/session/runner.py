@@ -22,6 +22,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from contracts.ws import EventMessage, ProtocolStatus, ReferenceMessage
 from gateway.engine import (
     DriveMode,
     LoadReference,
@@ -38,7 +39,6 @@ from gateway.session.recorder import (
     placeholder_channels,
     ring_to_channels,
 )
-from gateway.stream.messages import EventMessage, ProtocolStatus, ReferenceMessage
 from training.metrics import compute_task_metrics
 from training.protocol import Event, Step, StepKind, expand_protocol, needs_retry, retry_steps
 from training.reference import Reference, generate_reference

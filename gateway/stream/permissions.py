@@ -23,6 +23,8 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any, Final
 
+from contracts.tickets import STAFF_ROLES
+
 __all__ = [
     "ALWAYS_COMMANDS",
     "OWN_SESSION_COMMANDS",
@@ -33,9 +35,6 @@ __all__ = [
     "refusal",
     "role_may_send",
 ]
-
-STAFF_ROLES: Final = frozenset({"therapist", "admin"})
-
 
 class Permission(enum.StrEnum):
     """Who may send a command (ticket holders; development mode has no tickets)."""

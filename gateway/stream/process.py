@@ -36,10 +36,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from gateway.loop.ring import TickRing
-from gateway.stream.ipc import IpcError, encode_frame, read_frame
-from gateway.stream.limbslot import LimbSlot
-from gateway.stream.messages import (
+from contracts.ws import (
     AuthMode,
     ClientMessage,
     HelloMessage,
@@ -48,6 +45,9 @@ from gateway.stream.messages import (
     encode_message,
     parse_client_message,
 )
+from gateway.loop.ring import TickRing
+from gateway.stream.ipc import IpcError, encode_frame, read_frame
+from gateway.stream.limbslot import LimbSlot
 from gateway.stream.server import (
     AuthPolicy,
     AuthResult,

@@ -1,7 +1,7 @@
 """Websocket server: live samples, state, events and faults to browsers; commands back.
 
 A thin I/O shell (DESIGN §5, websockets habit) around the pure schema in
-:mod:`gateway.stream.messages`. It never touches the rig or the tick thread:
+:mod:`contracts.ws`. It never touches the rig or the tick thread:
 it *reads* the engine's ring (its own cursor) and calls back into the app for
 commands and state. Nothing here can slow the RT loop: the RT thread never
 runs websocket code, and all the work here is on the asyncio thread.
@@ -55,16 +55,9 @@ from websockets.frames import Frame, Opcode
 from websockets.http11 import Request, Response
 from websockets.protocol import State
 
-from gateway.loop.ring import TickRing
-from gateway.settings import DEFAULT_GATEWAY_WS_URL
-from gateway.stream.limits import (
-    CLOSE_RATE_LIMITED,
-    ConnectionRefused,
-    ConnectionRegistry,
-    MessageLimiter,
-    StreamLimits,
-)
-from gateway.stream.messages import (
+from contracts.defaults import DEFAULT_GATEWAY_WS_URL
+from contracts.tickets import LEEWAY_S, TicketError
+from contracts.ws import (
     MAX_CLIENT_MESSAGE_BYTES,
     AuthMode,
     ClientMessage,
@@ -74,15 +67,18 @@ from gateway.stream.messages import (
     RenewCommand,
     StateMessage,
     encode_message,
-    encode_samples,
     parse_client_message,
 )
-from gateway.stream.tickets import (
-    LEEWAY_S,
-    TicketError,
-    load_public_keys,
-    verify_ticket,
+from gateway.loop.ring import TickRing
+from gateway.stream.limits import (
+    CLOSE_RATE_LIMITED,
+    ConnectionRefused,
+    ConnectionRegistry,
+    MessageLimiter,
+    StreamLimits,
 )
+from gateway.stream.messages import encode_samples
+from gateway.stream.tickets import load_public_keys, verify_ticket
 
 __all__ = [
     "CLOSE_LOGIN_ENDED",

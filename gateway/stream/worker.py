@@ -52,10 +52,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from gateway.loop.ring import TickRing
-from gateway.stream.ipc import IpcError, encode_frame, read_frame
-from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, LimbSlot
-from gateway.stream.messages import (
+from contracts.ws import (
     AuthMode,
     ClientMessage,
     HelloMessage,
@@ -67,6 +64,9 @@ from gateway.stream.messages import (
     StateMessage,
     parse_server_message,
 )
+from gateway.loop.ring import TickRing
+from gateway.stream.ipc import IpcError, encode_frame, read_frame
+from gateway.stream.limbslot import KIND_POSITION, KIND_VELOCITY, LimbSlot
 from gateway.stream.permissions import refusal
 from gateway.stream.server import AuthPolicy, ClientInfo, ClientSession, ServerConfig, StreamServer
 

@@ -84,7 +84,8 @@ def make_task_body(
         "events": [{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}],
         **meta_overrides,
     }
-    return task_id, build_recording(metadata, columns)
+    # Not validated here: backend tests also send what a faulty gateway could.
+    return task_id, build_recording(metadata, columns, validate=False)
 
 
 def _varint(value: int) -> bytes:

@@ -141,7 +141,8 @@ def test_websocket_ticket_is_signed_for_this_gateway_with_the_ticket_key(
     import pytest
     from cryptography.hazmat.primitives.asymmetric.ed25519 import Ed25519PrivateKey
 
-    from gateway.stream.tickets import TicketError, verify_ticket
+    from contracts.tickets import TicketError
+    from gateway.stream.tickets import verify_ticket
 
     app = client.app
     public = app.state.ticket_key.public_key()  # type: ignore[attr-defined]

@@ -24,15 +24,11 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from backend.auth.ticket_keys import ticket_signing_key
+from backend.auth.tickets import generate_keypair, issue_ticket
 from backend.settings import Settings
+from contracts.tickets import one_line
 from gateway.settings import GatewaySettings
-from gateway.stream.tickets import (
-    generate_keypair,
-    issue_ticket,
-    load_public_key,
-    one_line,
-    verify_ticket,
-)
+from gateway.stream.tickets import load_public_key, verify_ticket
 
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = ROOT / "docker-compose.yml"

@@ -23,9 +23,9 @@ from pydantic import SecretStr
 from sqlalchemy.orm import Session, sessionmaker
 
 from backend.app import create_app
+from backend.auth.tickets import generate_keypair
 from backend.db.migrate import upgrade
 from backend.settings import Settings
-from gateway.stream.tickets import generate_keypair
 from tests.backend.conftest import login, make_user
 from tests.live_backend import free_port
 from tests.support.waiting import eventually

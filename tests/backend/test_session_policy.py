@@ -20,9 +20,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from backend.api.deps import credential_is_live
 from backend.app import create_app
+from backend.auth.tickets import generate_keypair
 from backend.db.models import AuthSession, User
 from backend.settings import DEFAULT_SECRET_KEY, Settings
-from gateway.stream.tickets import generate_keypair
 from tests.backend.conftest import PASSWORD, login, make_user
 from tests.conftest import TEST_SECRET, FakeClock
 

@@ -9,8 +9,9 @@ import pytest
 from pydantic import ValidationError
 
 from backend.auth.ticket_keys import ticket_signing_key
+from backend.auth.tickets import generate_keypair, load_private_key
 from backend.settings import DEFAULT_SECRET_KEY, Settings
-from gateway.stream.tickets import generate_keypair, load_private_key, load_public_key
+from gateway.stream.tickets import load_public_key
 
 ROOT = Path(__file__).resolve().parents[2]
 #: 32 random characters: the shortest production DUET_SECRET_KEY accepted.

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import get_args
 
+from contracts.ws import ClientMessage
 from gateway.commands import COMMANDS
-from gateway.stream.messages import ClientMessage
 from gateway.stream.permissions import PERMISSIONS, Permission
 
 

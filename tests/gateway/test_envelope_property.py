@@ -23,6 +23,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from contracts.ws import ProtocolError
 from gateway.app import GatewayApp
 from gateway.control.safety import FaultCode, SafetyLimits
 from gateway.engine import SetLimits
@@ -34,7 +35,6 @@ from gateway.rig.sim.rig import SimRig
 from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
 from gateway.session.backend_client import BackendClient
 from gateway.session.sync import Assignment
-from gateway.stream.messages import ProtocolError
 from tests.gateway.stream.test_ws_server import (
     make_options,
     make_settings,

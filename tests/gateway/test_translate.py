@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+from contracts.ws import EventMessage, FaultMessage
 from gateway.engine import EngineEvent
-from gateway.stream.messages import EventMessage, FaultMessage
 from gateway.translate import EventTranslator, comms_counters
 
 

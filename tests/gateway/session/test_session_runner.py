@@ -8,6 +8,7 @@ from typing import Any
 
 import pytest
 
+from contracts.ws import EventMessage
 from gateway.control.safety import SafetyLimits
 from gateway.engine import EStop, Reset, TickEngine
 from gateway.loop.scheduler import LoopMode
@@ -16,7 +17,6 @@ from gateway.rig.sim.rig import SimRig
 from gateway.rig.sim.subject import SubjectConfig, VirtualSubject, gravity_from_params
 from gateway.session.runner import FinishedTask, ProtocolRunner
 from gateway.session.sim_hooks import VirtualSubjectHooks
-from gateway.stream.messages import EventMessage
 from training.protocol import get_template
 from training.schemas import ProtocolSpec
 

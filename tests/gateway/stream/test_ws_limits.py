@@ -20,6 +20,7 @@ from pydantic import BaseModel, ValidationError
 from websockets.asyncio.client import connect
 from websockets.exceptions import InvalidStatus
 
+from contracts.ws import ClientMessage, HelloMessage, PongMessage, StateMessage
 from gateway.app import GatewayApp
 from gateway.loop.ring import TickRing
 from gateway.stream.limits import (
@@ -30,12 +31,6 @@ from gateway.stream.limits import (
     StreamLimits,
     TokenBucket,
     address_key,
-)
-from gateway.stream.messages import (
-    ClientMessage,
-    HelloMessage,
-    PongMessage,
-    StateMessage,
 )
 from gateway.stream.server import (
     AuthPolicy,

@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from gateway.stream.messages import (
+from contracts.ws import (
     MAX_CLIENT_MESSAGE_BYTES,
     NULLABLE_CHANNELS,
     SAMPLE_CHANNELS,
@@ -40,11 +40,11 @@ from gateway.stream.messages import (
     StateMessage,
     StopCommand,
     encode_message,
-    encode_samples,
     json_schemas,
     parse_client_message,
     parse_server_message,
 )
+from gateway.stream.messages import encode_samples
 
 # ------------------------------------------------------------ valid commands
 

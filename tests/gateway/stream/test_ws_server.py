@@ -20,12 +20,12 @@ import pytest
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
+from contracts.ws import MAX_CLIENT_MESSAGE_BYTES, parse_server_message
 from gateway.app import AppOptions, GatewayApp
 from gateway.engine import DriveMode, SetDriveMode
 from gateway.loop.ring import FLAG_RELAY
 from gateway.loop.scheduler import LoopMode
 from gateway.settings import GatewaySettings
-from gateway.stream.messages import MAX_CLIENT_MESSAGE_BYTES, parse_server_message
 from gateway.stream.server import ServerConfig
 from tests.support.waiting import eventually_async
 

@@ -23,21 +23,12 @@ from hypothesis import strategies as st
 from websockets.asyncio.client import connect
 from websockets.exceptions import InvalidStatus
 
+from backend.auth.tickets import generate_keypair, issue_ticket, load_private_key
+from contracts.tickets import TICKET_TYPE, TicketError, TicketKeyError, normalise_audience, one_line
 from gateway.app import ConfigError, GatewayApp
 from gateway.session.sync import Assignment
 from gateway.stream.server import CLOSE_LOGIN_ENDED, CLOSE_TICKET_EXPIRED, ServerConfig
-from gateway.stream.tickets import (
-    TICKET_TYPE,
-    TicketError,
-    TicketKeyError,
-    generate_keypair,
-    issue_ticket,
-    load_private_key,
-    load_public_key,
-    normalise_audience,
-    one_line,
-    verify_ticket,
-)
+from gateway.stream.tickets import load_public_key, verify_ticket
 from tests.gateway.stream.test_ws_server import Reader, make_options, make_settings, started, until
 
 PRIVATE_PEM, PUBLIC_PEM = generate_keypair()
@@ -191,7 +182,7 @@ async def test_production_mode_requires_a_valid_ticket_for_this_gateway(tmp_path
 def test_every_client_command_has_a_decided_audience() -> None:
     from typing import get_args
 
-    from gateway.stream.messages import ClientMessage
+    from contracts.ws import ClientMessage
     from gateway.stream.permissions import ALWAYS_COMMANDS, OWN_SESSION_COMMANDS, STAFF_COMMANDS
 
     union = get_args(ClientMessage)[0]

@@ -1,14 +1,24 @@
-"""The recorded channels of a task: one name, unit and meaning per column.
+"""A task recording, the upload from gateway to backend (docs/upload-protocol.md).
 
-This is the wire and at-rest schema shared by the gateway's recorder, the
-backend's storage and exports, and docs/data-dictionary.md. Inside recordings
-every channel is SI (names end in their unit); exports convert angles to
-degrees with the same base names.
+One Parquet file per task: the recorded channels, one name, unit and meaning per
+column (:data:`CHANNELS`), and the task's metadata as JSON under the
+schema-metadata key :data:`RECORDING_METADATA_KEY` (:class:`TaskMetadata`).
+The gateway's recorder writes it and validates the metadata before it is queued
+for upload; the backend validates the same model on ingest, stores and exports
+the channels, and docs/data-dictionary.md is generated from them. Inside
+recordings every channel is SI (names end in their unit); exports convert angles
+to degrees with the same base names.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
+
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
+
+from contracts.defaults import INT32_MAX, TICK_S
+from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 
 __all__ = [
     "CHANNELS",
@@ -20,11 +30,13 @@ __all__ = [
     "RECORDING_SCHEMA_VERSION",
     "REQUIRED_CHANNELS",
     "Channel",
+    "TaskEvent",
+    "TaskMetadata",
 ]
 
 RECORDING_SCHEMA_VERSION = 1
 #: Every channel is recorded once per control tick (SPEC: 1 kHz).
-RECORDING_RATE_HZ = 1000.0
+RECORDING_RATE_HZ = 1.0 / TICK_S
 
 
 @dataclass(frozen=True)
@@ -175,3 +187,41 @@ EXPORT_COLUMNS: tuple[str, ...] = tuple(c.export_name or c.name for c in CHANNEL
 #: Parquet schema-metadata key holding the task's JSON metadata (docs/upload-protocol.md).
 RECORDING_METADATA_KEY = "duet.task"
 RECORDING_MEDIA_TYPE = "application/vnd.apache.parquet"
+
+
+_UUID = r"^[0-9a-f-]{36}$"
+
+
+class TaskEvent(BaseModel):
+    """Something that happened during the task, at ``t_s`` since its start."""
+
+    t_s: float = Field(allow_inf_nan=False)
+    kind: str = Field(max_length=32)
+    detail: dict[str, Any] = Field(default_factory=dict)
+
+
+class TaskMetadata(BaseModel):
+    """The 'duet.task' JSON inside a recording (docs/upload-protocol.md)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    schema_version: int
+    task_id: str = Field(pattern=_UUID)
+    session_id: str = Field(pattern=_UUID)
+    phase_index: int = Field(ge=0, le=INT32_MAX)
+    task_index: int = Field(ge=0, le=INT32_MAX)
+    attempt: int = Field(ge=1, le=INT32_MAX)
+    kind: str = Field(pattern="^(practice|task)$")
+    status: str = Field(pattern="^(completed|aborted)$")
+    fault_reason: str | None = Field(default=None, max_length=500)
+    started_at: AwareDatetime
+    mode: Mode
+    direction: ControlDirection
+    pattern: Pattern
+    measured_side: int = Field(default=2, ge=1, le=2)
+    parameters: TaskParameters
+    retry_below_score: float = Field(default=60.0, ge=0, le=100)
+    supply_v: float = Field(default=12.0, gt=0)
+    emf_constant_v_s: float = Field(default=0.0199 * 66.0, gt=0)
+    live_score: float | None = None
+    events: list[TaskEvent] = Field(default_factory=list)
