@@ -74,10 +74,13 @@ test: setup lint test-python test-frontend fuzz
 bench: setup
 	@for script in bench/bench_*.py; do echo "# $$script" >&2; $(PY) $$script || exit 1; done
 
-## Regenerate the committed OpenAPI schema and the frontend client from the backend.
-openapi: $(VENV)/.stamp-deps
+## Regenerate the committed OpenAPI schema and the frontend client from the backend, and the
+## websocket schema, its TypeScript types and the example messages from contracts/.
+openapi: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	$(PY) -m backend openapi > $(FRONTEND)/openapi.json
 	$(PY) -m backend metric-catalogue > $(FRONTEND)/src/metricCatalogue.gen.ts
+	$(PY) -m contracts schema > $(FRONTEND)/ws-schema.json
+	$(PY) -m contracts fixtures > $(FRONTEND)/src/live/generated/fixtures.ts
 	cd $(FRONTEND) && npm run generate
 
 clean:

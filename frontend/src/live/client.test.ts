@@ -1,6 +1,7 @@
 import { describe, expect, it, vi } from 'vitest';
 
 import { LiveClient, type SocketLike } from './client';
+import { clientMessages, serverMessages } from './generated/fixtures';
 
 class FakeSocket implements SocketLike {
   readyState = 0;
@@ -25,51 +26,18 @@ class FakeSocket implements SocketLike {
   }
 }
 
-const HELLO = {
-  type: 'hello',
-  schema_version: 1,
-  rig: 'sim',
-  gateway_version: '0.1.0',
-  auth: 'none',
-  sample_rate_hz: 1000,
-  batch_hz: 50,
-  channels: ['t', 'theta_1', 'theta_2', 'theta_ref', 'theta_upper', 'theta_lower', 'omega_1', 'omega_2', 'duty'],
-};
+const HELLO = serverMessages.hello;
+const RUNNING = serverMessages.state_running;
 
 function state(extra: Record<string, unknown> = {}, protocol: Record<string, unknown> = {}) {
-  return {
-    type: 'state',
-    t: 10,
-    rig_state: 'active',
-    fault: null,
-    master: 1,
-    mode: 'active-assisted',
-    direction: 'left-to-right',
-    pattern: 'bimanual',
-    protocol: {
-      status: 'running',
-      protocol: 'quick-demo',
-      phase_index: 0,
-      phase_count: 1,
-      task_index: 0,
-      task_count: 2,
-      attempt: 1,
-      step: 'countdown',
-      countdown_s: 2.5,
-      last_score: null,
-      ...protocol,
-    },
-    outbox: { count: 0, oldest_age_s: null },
-    loop: { ticks: 10000, overruns: 0, lateness_p99_ms: 0.2, comms: {} },
-    ...extra,
-  };
+  return { ...RUNNING, ...extra, protocol: { ...RUNNING.protocol, ...protocol } };
 }
 
 function samples(seq: number, t0: number, n = 20) {
   const t = Array.from({ length: n }, (_, i) => t0 + i / 1000);
   const th = t.map(() => 30);
   const nul = t.map(() => null);
-  return { type: 'samples', seq, t, theta_1: th, theta_2: th, theta_ref: nul, theta_upper: nul, theta_lower: nul, omega_1: th, omega_2: th, duty: th, dropped: 0 };
+  return { ...serverMessages.samples, seq, t, theta_1: th, theta_2: th, theta_ref: nul, theta_upper: nul, theta_lower: nul, omega_1: th, omega_2: th, duty: th };
 }
 
 async function connected() {
@@ -101,9 +69,10 @@ describe('LiveClient message handling', () => {
     const { client, sock } = await connected();
     sock.receive(state());
     expect(client.getSnapshot().state?.protocol.step).toBe('countdown');
-    sock.receive({ type: 'fault', reason: 'e-stop pressed', code: 'estop', t: 12, detail: null });
+    sock.receive(serverMessages.fault);
     expect(client.getSnapshot().fault?.reason).toBe('e-stop pressed');
-    sock.receive(state({ fault: { reason: 'e-stop pressed', code: 'estop', t: 12, detail: null } }));
+    const { reason, code, t, detail } = serverMessages.fault;
+    sock.receive(state({ fault: { reason, code, t, detail } }));
     expect(client.getSnapshot().fault?.code).toBe('estop');
     sock.receive(state());
     expect(client.getSnapshot().fault).toBeNull();
@@ -113,12 +82,13 @@ describe('LiveClient message handling', () => {
     const { client, sock } = await connected();
     const events: string[] = [];
     client.onEvent((e) => events.push(e.event));
-    sock.receive({ type: 'event', event: 'score', t: 30, phase_index: 0, task_index: 0, attempt: 1, score: 72.5, passed: true });
+    sock.receive(serverMessages.event_score);
     expect(client.getSnapshot().score).toMatchObject({ score: 72.5, passed: true, retry: false });
-    sock.receive({ type: 'event', event: 'score', t: 60, phase_index: 0, task_index: 1, attempt: 1, score: 41, passed: false });
-    sock.receive({ type: 'event', event: 'retry', t: 60, phase_index: 0, task_index: 1, attempt: 1, score: 41, message: "Let's repeat this one" });
+    const score = serverMessages.event_score;
+    sock.receive({ ...score, t: 60, task_index: 1, score: 41, passed: false });
+    sock.receive({ ...score, event: 'retry', t: 60, task_index: 1, score: 41, passed: null, message: "Let's repeat this one" });
     expect(client.getSnapshot().score).toMatchObject({ score: 41, passed: false, retry: true, taskIndex: 1 });
-    sock.receive({ type: 'event', event: 'task_start', t: 70, phase_index: 0, task_index: 1, attempt: 2 });
+    sock.receive(serverMessages.event_task_start);
     expect(client.getSnapshot().score).toBeNull();
     expect(events).toEqual(['score', 'score', 'retry', 'task_start']);
   });
@@ -126,10 +96,10 @@ describe('LiveClient message handling', () => {
   it('marks the score of a practice run as practice', async () => {
     const { client, sock } = await connected();
     sock.receive(state({}, { step: 'practice' }));
-    sock.receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 40, passed: false });
+    sock.receive({ ...serverMessages.event_score, score: 40, passed: false });
     expect(client.getSnapshot().score?.practice).toBe(true);
     sock.receive(state({}, { step: 'task' }));
-    sock.receive({ type: 'event', event: 'score', t: 60, task_index: 0, attempt: 1, score: 70, passed: true });
+    sock.receive({ ...serverMessages.event_score, t: 60, score: 70 });
     expect(client.getSnapshot().score?.practice).toBe(false);
   });
 
@@ -137,7 +107,7 @@ describe('LiveClient message handling', () => {
     const { client, sock } = await connected();
     const beeps: (string | null | undefined)[] = [];
     client.onEvent((e) => e.event === 'beep' && beeps.push(e.message));
-    sock.receive({ type: 'event', event: 'beep', t: 1, message: 'start' });
+    sock.receive({ ...serverMessages.event_task_start, event: 'beep', t: 1, message: 'start' });
     sock.receive({ type: 'brand-new-thing', x: 1 });
     sock.onmessage?.({ data: 'not json' } as MessageEvent);
     expect(beeps).toEqual(['start']);
@@ -157,23 +127,23 @@ describe('LiveClient message handling', () => {
 
   it('sends commands as JSON only when open; e-stop carries its source', async () => {
     const { client, sock } = await connected();
-    expect(client.send({ type: 'start_protocol', protocol: 'quick-demo' })).toBe(true);
+    expect(client.send(clientMessages.start_protocol)).toBe(true);
     expect(client.estop('keyboard')).toBe(true);
     expect(sock.sent.map((s) => JSON.parse(s))).toEqual([
-      { type: 'start_protocol', protocol: 'quick-demo' },
-      { type: 'estop', source: 'keyboard' },
+      clientMessages.start_protocol,
+      { ...clientMessages.estop, source: 'keyboard' },
     ]);
     sock.readyState = 3;
-    expect(client.send({ type: 'pause' })).toBe(false);
+    expect(client.send(clientMessages.pause)).toBe(false);
   });
 
   it('records rejected commands and a preview reference', async () => {
     const { client, sock } = await connected();
-    sock.receive({ type: 'error', message: 'limb input needs the interactive simulator', field: null, command: 'limb_input' });
+    sock.receive(serverMessages.error);
     expect(client.getSnapshot().error?.command).toBe('limb_input');
-    sock.receive({ type: 'reference', t0: 5, dt: 0.02, theta_upper: [2, 3], theta_lower: [-2, -1] });
+    sock.receive(serverMessages.reference);
     expect(client.preview?.length).toBe(2);
-    sock.receive({ type: 'event', event: 'task_end', t: 20 });
+    sock.receive({ ...serverMessages.event_task_start, event: 'task_end', t: 20 });
     expect(client.preview).toBeNull();
   });
 
@@ -185,7 +155,7 @@ describe('LiveClient message handling', () => {
       client.start();
       await vi.waitFor(() => expect(socks.length).toBe(1));
       socks[0]?.open();
-      socks[0]?.receive({ type: 'error', message: 'origin http://127.0.0.1:9500 is not allowed', field: 'origin', command: null });
+      socks[0]?.receive({ ...serverMessages.error, message: 'origin http://127.0.0.1:9500 is not allowed', field: 'origin', command: null });
       socks[0]?.onclose?.({ code: 4403, reason: 'origin not allowed: http://127.0.0.1:9500' } as CloseEvent);
       const snap = client.getSnapshot();
       expect(snap.connection).toBe('closed');
@@ -244,7 +214,7 @@ describe('LiveClient message handling', () => {
       await vi.advanceTimersByTimeAsync(29_000);
       expect(renew).not.toHaveBeenCalled();
       await vi.advanceTimersByTimeAsync(1_500);
-      expect(sock.sent.map((m) => JSON.parse(m) as unknown)).toEqual([{ type: 'renew', ticket: 'fresh-1' }]);
+      expect(sock.sent.map((m) => JSON.parse(m) as unknown)).toEqual([{ ...clientMessages.renew, ticket: 'fresh-1' }]);
       await vi.advanceTimersByTimeAsync(30_000); // and again, before the renewed one lapses
       expect(sock.sent).toHaveLength(2);
       sock.onclose?.({ code: 4410, reason: 'signed out: sign in again' } as CloseEvent);

@@ -2,6 +2,7 @@ import { afterEach, beforeEach, describe, expect, it, vi } from 'vitest';
 
 import type { LiveClient } from './client';
 import { InputDriver } from './input';
+import { clientMessages } from './generated/fixtures';
 import type { ClientCommand } from './protocol';
 
 function fakeClient() {
@@ -24,11 +25,11 @@ describe('InputDriver', () => {
     window.dispatchEvent(new KeyboardEvent('keydown', { key: 'ArrowUp' }));
     vi.advanceTimersByTime(200);
     expect(sent.length).toBe(10);
-    expect(sent[0]).toEqual({ type: 'limb_input', velocity_dps: 20 });
+    expect(sent[0]).toEqual({ ...clientMessages.limb_input, velocity_dps: 20 });
     window.dispatchEvent(new KeyboardEvent('keyup', { key: 'ArrowUp' }));
     vi.advanceTimersByTime(200);
     expect(sent.length).toBe(11);
-    expect(sent[10]).toEqual({ type: 'limb_input', velocity_dps: 0 });
+    expect(sent[10]).toEqual({ ...clientMessages.limb_input, velocity_dps: 0 });
     drv.dispose();
   });
 
@@ -42,11 +43,11 @@ describe('InputDriver', () => {
     el.dispatchEvent(new PointerEvent('pointermove', { clientY: 30, pointerId: 1 }));
     drv.tick();
     expect(sent).toEqual([
-      { type: 'limb_input', position_deg: 40 },
-      { type: 'limb_input', position_deg: 70 },
+      { ...clientMessages.limb_input_position, position_deg: 40 },
+      { ...clientMessages.limb_input_position, position_deg: 70 },
     ]);
     drv.setEnabled(false);
-    expect(sent.at(-1)).toEqual({ type: 'limb_input', velocity_dps: 0 });
+    expect(sent.at(-1)).toEqual({ ...clientMessages.limb_input, velocity_dps: 0 });
     const n = sent.length;
     window.dispatchEvent(new KeyboardEvent('keydown', { key: 'ArrowDown' }));
     vi.advanceTimersByTime(200);

@@ -1,22 +1,11 @@
 import { describe, expect, it } from 'vitest';
 
+import { serverMessages } from './generated/fixtures';
 import type { ProtocolStatus } from './protocol';
 import { recordingText } from './recording';
 
-const running: ProtocolStatus = {
-  status: 'running',
-  protocol: 'quick-demo',
-  phase_index: 0,
-  phase_count: 1,
-  task_index: 0,
-  task_count: 2,
-  attempt: 1,
-  step: 'task',
-  countdown_s: 10,
-  last_score: null,
-  recorded: false,
-  session_id: null,
-};
+// A practice run in progress (not recorded), as the gateway reports it.
+const running: ProtocolStatus = { ...serverMessages.state_running.protocol, step: 'task', countdown_s: 10 };
 
 describe('recordingText', () => {
   it('calls a run without a subject practice, before Start', () => {

@@ -2,32 +2,13 @@ import { describe, expect, it } from 'vitest';
 
 import { axisToVelocity, keysToVelocity } from './input';
 import { activeTerminal, DRIVER_CONFIRM_S, mmss, progressText, protocolLoaded, screenFor, shownDriver, visibleNote, wholeSeconds } from './status';
+import { serverMessages } from './generated/fixtures';
 import type { StateMessage } from './protocol';
 
-const base: StateMessage = {
-  type: 'state',
-  t: 1,
-  rig_state: 'active',
-  fault: null,
-  master: null,
-  mode: null,
-  direction: null,
-  pattern: null,
-  protocol: {
-    status: 'idle',
-    protocol: null,
-    phase_index: null,
-    phase_count: 0,
-    task_index: null,
-    task_count: 0,
-    attempt: 0,
-    step: 'idle',
-    countdown_s: null,
-    last_score: null,
-  },
-  outbox: { count: 0, oldest_age_s: null },
-  loop: { ticks: 0, overruns: 0, lateness_p99_ms: null, comms: { frames: 0, crc_errors: 0, framing_errors: 0, oversize: 0, unknown_type: 0, seq_gaps: 0, frames_lost: 0, stale: 0 } },
-};
+// A rig that is up with nothing running (every field at the gateway's default).
+const base: StateMessage = serverMessages.state_idle;
+const { reason, code, t, detail } = serverMessages.fault;
+const FAULT = { reason, code, t, detail };
 
 function withProtocol(p: Partial<StateMessage['protocol']>, extra: Partial<StateMessage> = {}): StateMessage {
   return { ...base, ...extra, protocol: { ...base.protocol, ...p } };
@@ -54,7 +35,7 @@ describe('status words', () => {
     expect(screenFor(withProtocol({ status: 'running', step: 'countdown' }), true)).toBe('countdown');
     expect(screenFor(withProtocol({ status: 'running', step: 'phase_rest' }), true)).toBe('rest');
     expect(screenFor(withProtocol({ status: 'finished', step: 'done' }), true)).toBe('done');
-    expect(screenFor(withProtocol({ status: 'running', step: 'task' }, { fault: { reason: 'x', code: 'estop', t: 1 } }), true)).toBe('fault');
+    expect(screenFor(withProtocol({ status: 'running', step: 'task' }, { fault: FAULT }), true)).toBe('fault');
   });
 
   it('formats countdowns', () => {
@@ -107,7 +88,7 @@ describe('the view never contradicts the rig (issue 13)', () => {
     const held = withProtocol({ status: 'faulted', step: 'practice', countdown_s: 11.2, task_index: 0, task_count: 2 });
     expect(screenFor(held, true)).toBe('waiting');
     // Still latched: the fault screen, as before.
-    expect(screenFor({ ...held, fault: { reason: 'x', code: 'estop', t: 1 } }, true)).toBe('fault');
+    expect(screenFor({ ...held, fault: FAULT }, true)).toBe('fault');
     // Resumed: the running step again.
     expect(screenFor(withProtocol({ status: 'running', step: 'practice' }), true)).toBe('practice');
   });
