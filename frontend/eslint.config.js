@@ -1,8 +1,8 @@
 // ESLint flat config: `npm run lint` (and `make lint`, and the pre-commit hook).
 // TypeScript rules from typescript-eslint, the Rules of Hooks (and the React
 // Compiler's checks that come with react-hooks' recommended set), and jsx-a11y
-// for what the markup says to assistive technology. The generated API client is
-// not ours to lint: `make openapi` rewrites it.
+// for what the markup says to assistive technology. The generated API client and
+// websocket types are not ours to lint: `make openapi` rewrites them.
 import js from '@eslint/js';
 import jsxA11y from 'eslint-plugin-jsx-a11y';
 import reactHooks from 'eslint-plugin-react-hooks';
@@ -10,7 +10,7 @@ import globals from 'globals';
 import tseslint from 'typescript-eslint';
 
 export default tseslint.config(
-  { ignores: ['dist/', 'node_modules/', 'src/api/generated/'] },
+  { ignores: ['dist/', 'node_modules/', 'src/api/generated/', 'src/live/generated/'] },
   js.configs.recommended,
   tseslint.configs.recommended,
   reactHooks.configs.flat.recommended,
@@ -33,7 +33,7 @@ export default tseslint.config(
     },
   },
   {
-    files: ['*.config.{js,ts}'],
+    files: ['*.config.{js,ts}', 'scripts/**/*.mjs'],
     languageOptions: { globals: { ...globals.node } },
   },
 );
