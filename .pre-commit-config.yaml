@@ -9,13 +9,13 @@ repos:
     hooks:
       - id: ruff
         name: ruff check
-        entry: .venv/bin/ruff check backend gateway training tests bench migrations
+        entry: .venv/bin/ruff check backend contracts gateway training tests bench migrations
         language: system
         types_or: [python, pyi]
         pass_filenames: false
       - id: mypy
         name: mypy
-        entry: .venv/bin/mypy training gateway backend
+        entry: .venv/bin/mypy contracts training gateway backend
         language: system
         types_or: [python, pyi, toml]
         pass_filenames: false
