@@ -17,16 +17,16 @@ import typing
 import pytest
 
 import gateway.emulator.__main__ as emulator_main
-from gateway import cli, probe, supervise
-from gateway.rig.base import StatusBits
-from gateway.rig.serial import codec
-from gateway.stream.messages import (
+from contracts.ws import (
     ClientMessage,
     ProtocolError,
     ServerMessage,
     parse_client_message,
     parse_server_message,
 )
+from gateway import cli, probe, supervise
+from gateway.rig.base import StatusBits
+from gateway.rig.serial import codec
 from tests.support.doc_examples import (
     Command,
     argparse_error,
