@@ -34,6 +34,10 @@ from tests.gateway.stream.test_ws_server import (
 from training.protocol import get_template
 
 REPO = Path(__file__).resolve().parents[2]
+#: Backend session ids are UUIDs; the gateway checks an upload's metadata
+#: (contracts.recording.TaskMetadata) before it reaches the outbox.
+SESSION_1 = "5b1f0c9e-8d7a-4c2b-9e1f-0a1b2c3d4e51"
+SESSION_2 = "5b1f0c9e-8d7a-4c2b-9e1f-0a1b2c3d4e52"
 
 
 def short_demo() -> dict[str, Any]:
@@ -154,7 +158,7 @@ async def test_assigned_session_applies_limits_reports_status_and_uploads(
     tmp_path: Path,
 ) -> None:
     fake = FakeBackend({
-        "session_id": "sess-1", "protocol": short_demo(),
+        "session_id": SESSION_1, "protocol": short_demo(),
         "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
                             "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
     })
@@ -173,7 +177,7 @@ async def test_assigned_session_applies_limits_reports_status_and_uploads(
         err = await r.wait_for(lambda m: m["type"] == "error", after=mark)
         assert err["field"] == "session_id"
         await r.send({"type": "start_protocol", "protocol": "quick-demo",
-                      "session_id": "sess-1"})
+                      "session_id": SESSION_1})
         await until(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad,
                                          math.radians(110.0)))
         await until(lambda: ("running", None) in fake.statuses)
@@ -280,7 +284,7 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     from tests.gateway.stream.test_ws_server import Reader, make_options, make_settings, until
 
     fake = FakeBackend({
-        "session_id": "sess-2", "protocol": short_demo(),
+        "session_id": SESSION_2, "protocol": short_demo(),
         "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
                             "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
     })
@@ -292,7 +296,7 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     try:
         await until(lambda: app.sync is not None and app.sync.assignment is not None)
         reader = Reader(await connect(f"ws://127.0.0.1:{app.port}/ws"))
-        await reader.send({"type": "start_protocol", "session_id": "sess-2"})
+        await reader.send({"type": "start_protocol", "session_id": SESSION_2})
         await until(lambda: app.engine.task_running)
         await reader.close()  # the training view goes away mid-task
         await until(lambda: app.runner.status.status == "paused")
@@ -303,7 +307,7 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
         # The attempt cut short is kept (outbox), marked, and uploaded.
         await until(lambda: len(fake.bodies) == 1)
         meta = task_metadata(fake.bodies[0])
-        assert meta["session_id"] == "sess-2" and meta["status"] == "aborted"
+        assert meta["session_id"] == SESSION_2 and meta["status"] == "aborted"
         assert "paused" in meta["fault_reason"]
     finally:
         await app.stop()
