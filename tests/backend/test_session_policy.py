@@ -332,6 +332,8 @@ def test_a_weak_production_secret_is_refused_naming_the_rule(key: str, why: str)
         secrets.token_hex(32),  # openssl rand -hex 32
         secrets.token_urlsafe(24),  # 32 characters: the shortest accepted
     ],
+    # fixed ids: pytest-xdist workers must collect the same names for fresh secrets
+    ids=["token_urlsafe-48", "token_hex-32", "token_urlsafe-24"],
 )
 def test_a_strong_production_secret_is_accepted(key: str) -> None:
     ticket_key = generate_keypair()[0]  # production also needs the websocket-ticket key
