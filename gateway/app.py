@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import signal
 import time
@@ -63,7 +64,7 @@ from gateway.session.backend_client import BackendClient
 from gateway.session.control import SessionControl
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox, RejectedSummary
-from gateway.session.recording import build_recording
+from gateway.session.recording import encode_task
 from gateway.session.recovery import recover_interrupted_tasks
 from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
@@ -495,11 +496,20 @@ class GatewayApp:
     async def _on_task(self, task: FinishedTask) -> None:
         # Parquet encoding and the fsync'd outbox write take tens of ms: a worker
         # thread keeps the event loop's 20 ms cadence.
-        body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
+        body, problem = await asyncio.to_thread(encode_task, task.metadata, task.channels)
         task_id = str(task.metadata["task_id"])
         session_id = task.metadata.get("session_id")
-        await asyncio.to_thread(self.outbox.put, task_id, body,
-                                session_id if isinstance(session_id, str) else None)
+        if problem is not None:
+            # A gateway bug, not the subject's: keep the run for a human, never upload it.
+            log.error("task %s breaks the upload contract, kept in rejected/: %s",
+                      task_id, problem)
+        await asyncio.to_thread(
+            functools.partial(
+                self.outbox.put, task_id, body,
+                session_id if isinstance(session_id, str) else None,
+                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
+            )
+        )
         self.tasks_stored += 1
         log.info("task %s (%s, %s) in the outbox: %d bytes, score %s", task_id,
                  task.metadata.get("kind"), task.metadata.get("status"), len(body), task.score)

@@ -36,7 +36,7 @@ from gateway.session.backend_client import (
 )
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox
-from gateway.session.recording import build_recording
+from gateway.session.recording import encode_task
 from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner
 from gateway.session.uploader import Uploader
@@ -141,8 +141,12 @@ async def run_batch(
         clock = simulated_clock(engine, datetime.now(UTC), engine.ticks) if simulated else None
 
         async def keep(task: FinishedTask) -> None:
-            body = await asyncio.to_thread(build_recording, task.metadata, task.channels)
-            outbox.put(task.metadata["task_id"], body)
+            body, problem = await asyncio.to_thread(encode_task, task.metadata, task.channels)
+            outbox.put(
+                task.metadata["task_id"],
+                body,
+                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
+            )
             results.append(
                 {
                     k: task.metadata[k]

@@ -62,7 +62,7 @@ class OutboxEntry:
 
 @dataclass(frozen=True)
 class RejectedEntry:
-    """One task the backend refused for good, with its answer."""
+    """One task refused for good (by the backend, or by the gateway's own contract check), with the reason."""
 
     task_id: str
     session_id: str | None
@@ -115,11 +115,19 @@ class Outbox:
         with self._lock:
             self._enforce_cap()
 
-    def put(self, task_id: str, body: bytes, session_id: str | None = None) -> OutboxEntry:
+    def put(
+        self,
+        task_id: str,
+        body: bytes,
+        session_id: str | None = None,
+        *,
+        rejected_reason: str | None = None,
+    ) -> OutboxEntry:
+        """Queue a task for upload; with ``rejected_reason`` (the gateway's own contract
+        check failed) it goes straight to rejected/, never offered to the backend."""
         sha = hashlib.sha256(body).hexdigest()
-        data_path = self.directory / f"{task_id}.parquet"
         queued_at = self._clock()
-        meta = {
+        meta: dict[str, object] = {
             "task_id": task_id,
             "session_id": session_id,
             "sha256": sha,
@@ -127,6 +135,19 @@ class Outbox:
             "attempts": 0,
             "last_error": None,
         }
+        if rejected_reason is not None:
+            # Written into rejected/ directly, so the uploader never sees it pending.
+            data_path = self.rejected_dir / f"{task_id}.parquet"
+            meta |= {"rejected_reason": rejected_reason, "rejected_at": queued_at,
+                     "size_bytes": len(body)}
+            with self._lock:
+                rejected = self._load_rejected()
+                atomic_write(data_path, body)
+                atomic_write(self.rejected_dir / f"{task_id}.json", json.dumps(meta).encode())
+                rejected.append(_rejected_entry(meta, len(body)))
+                self._enforce_cap()
+            return OutboxEntry(task_id, data_path, sha, queued_at, 0, session_id)
+        data_path = self.directory / f"{task_id}.parquet"
         atomic_write(data_path, body)
         atomic_write(self._meta_path(task_id), json.dumps(meta).encode())
         return OutboxEntry(task_id, data_path, sha, queued_at, 0, session_id)

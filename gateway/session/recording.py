@@ -3,9 +3,10 @@
 Columns are SI with the unit in each field's metadata (contracts.recording); the
 task's metadata is JSON under the schema-metadata key 'duet.task'
 (docs/upload-protocol.md). The metadata is checked against the contract the
-backend validates on ingest (contracts.recording.TaskMetadata) before anything is
-written, so a task the backend would refuse fails here, in the gateway's own
-tests and logs, instead of in the outbox's rejected folder.
+backend validates on ingest (contracts.recording.TaskMetadata): :func:`encode_task`
+names what is wrong so the gateway files such a task straight into the outbox's
+rejected folder (kept for a human, reported with the heartbeat) instead of
+uploading what the backend would refuse, or losing the run.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pydantic
 
 from contracts.recording import (
     CHANNELS,
@@ -25,7 +27,7 @@ from contracts.recording import (
     TaskMetadata,
 )
 
-__all__ = ["build_recording"]
+__all__ = ["build_recording", "contract_problem", "encode_task"]
 
 
 def build_recording(
@@ -55,6 +57,25 @@ def build_recording(
     sink = io.BytesIO()
     pq.write_table(pa.Table.from_arrays(arrays, schema=schema), sink, compression="zstd")
     return sink.getvalue()
+
+
+def contract_problem(metadata: dict[str, Any]) -> str | None:
+    """What in a task's metadata breaks the upload contract, in one line naming the
+    fields; None when the backend would accept it."""
+    try:
+        TaskMetadata.model_validate({"schema_version": RECORDING_SCHEMA_VERSION, **metadata})
+    except pydantic.ValidationError as exc:
+        return "; ".join(
+            f"{'.'.join(str(part) for part in error['loc']) or 'metadata'}: {error['msg']}"
+            for error in exc.errors()
+        )
+    return None
+
+
+def encode_task(metadata: dict[str, Any], columns: dict[str, Any]) -> tuple[bytes, str | None]:
+    """The upload body of one task, always (a run is never lost), and what breaks the
+    contract if anything: the caller files such a body as rejected rather than pending."""
+    return build_recording(metadata, columns, validate=False), contract_problem(metadata)
 
 
 def _json_default(value: object) -> object:

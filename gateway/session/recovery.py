@@ -13,7 +13,7 @@ import numpy as np
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox
 from gateway.session.recorder import RecordedTask, placeholder_channels, ring_to_channels
-from gateway.session.recording import build_recording
+from gateway.session.recording import encode_task
 
 __all__ = ["recover_interrupted_tasks"]
 
@@ -35,10 +35,12 @@ def recover_interrupted_tasks(
             channels = placeholder_channels()
         if metadata["task_id"] not in {e.task_id for e in outbox.pending()}:
             session_id = metadata.get("session_id")
+            body, problem = encode_task(metadata, channels)
             outbox.put(
                 metadata["task_id"],
-                build_recording(metadata, channels),
+                body,
                 session_id=session_id if isinstance(session_id, str) else None,
+                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
             )
 
     return journal.recover(finish)

@@ -6,6 +6,7 @@ import asyncio
 import json
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
+from uuid import uuid4
 
 import pytest
 
@@ -53,6 +54,30 @@ def test_confirm_refuses_a_wrong_checksum_echo(tmp_path: Path) -> None:
     assert box.status().count == 1
     assert box.confirm(entry, entry.sha256)
     assert box.status().count == 0
+
+
+def test_a_task_breaking_the_upload_contract_is_kept_as_rejected_not_lost(tmp_path: Path) -> None:
+    """A gateway bug that produces bad metadata must not lose the subject's run: the body
+    is written, straight into rejected/ with the field named, and never offered for
+    upload (the backend would refuse it)."""
+    from gateway.session.recording import contract_problem, encode_task
+
+    good_id, good_body = make_task_body(str(uuid4()))
+    metadata = {"task_id": str(uuid4()), "session_id": "sess-1", "phase_index": -1}
+    body, problem = encode_task(metadata, {"t_s": [0.0, 0.001]})
+    assert problem is not None and "session_id" in problem and "phase_index" in problem
+    assert body[:4] == b"PAR1"  # encoded all the same
+    box = Outbox(tmp_path / "outbox")
+    box.put(str(metadata["task_id"]), body, "sess-1", rejected_reason=f"contract: {problem}")
+    assert box.pending() == []
+    summary = Outbox(tmp_path / "outbox").rejected_summary()  # also after a restart
+    assert summary.count == 1 and summary.bytes == len(body)
+    assert "phase_index" in summary.items[0].reason
+    assert (tmp_path / "outbox" / "rejected" / f"{metadata['task_id']}.parquet").read_bytes() == body
+    # A valid task is still queued normally beside it.
+    box.put(good_id, good_body)
+    assert [e.task_id for e in box.pending()] == [good_id]
+    assert contract_problem({"task_id": "x"}) is not None
 
 
 async def test_uploads_survive_backend_downtime_and_gateway_restart(
