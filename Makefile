@@ -49,8 +49,12 @@ lint: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 lint-imports: $(VENV)/.stamp-deps
 	$(VENV)/bin/lint-imports
 
+## Test files spread over TEST_WORKERS processes (pytest-xdist; each file stays on one
+## worker, so its module fixtures start once). Most tests wait on servers, browsers and
+## ptys rather than compute, so three workers beat two cores' worth. TEST_WORKERS=0: serial.
+TEST_WORKERS ?= 3
 test-python: setup
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=10
 
 ## The pure cores: every test not marked processes, pty, browser, postgres, database or
 ## slow (the marks come from tests/support/markers.py). An unmarked test that starts a
