@@ -52,9 +52,13 @@ lint-imports: $(VENV)/.stamp-deps
 ## Test files spread over TEST_WORKERS processes (pytest-xdist; each file stays on one
 ## worker, so its module fixtures start once). Most tests wait on servers, browsers and
 ## ptys rather than compute, so three workers beat two cores' worth. TEST_WORKERS=0: serial.
+## The pty tests (the 1 kHz firmware emulator, whose 100 ms watchdog is the protocol's and
+## trips when the host starves it) run afterwards on their own, about 30 s, so the
+## workers never starve them.
 TEST_WORKERS ?= 3
 test-python: setup
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=10
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile --durations=10 -m "not pty"
+	$(PY) -m pytest -m pty --durations=5
 
 ## The pure cores: every test not marked processes, pty, browser, postgres, database or
 ## slow (the marks come from tests/support/markers.py). An unmarked test that starts a
