@@ -13,6 +13,12 @@ repos:
         language: system
         types_or: [python, pyi]
         pass_filenames: false
+      - id: ruff-format
+        name: ruff format --check
+        entry: .venv/bin/ruff format --check backend contracts gateway training tests bench migrations
+        language: system
+        types_or: [python, pyi]
+        pass_filenames: false
       - id: mypy
         name: mypy
         entry: .venv/bin/mypy contracts training gateway backend

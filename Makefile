@@ -42,6 +42,7 @@ run: setup
 
 lint: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	$(VENV)/bin/ruff check backend contracts gateway training tests bench migrations
+	$(VENV)/bin/ruff format --check backend contracts gateway training tests bench migrations
 	$(VENV)/bin/mypy contracts training gateway backend
 	$(MAKE) --no-print-directory lint-imports
 	cd $(FRONTEND) && npm run lint --silent

@@ -377,13 +377,17 @@ def _mount_frontend(app: FastAPI, dist: Path) -> None:
             allowed = _allowed_methods(app, request.scope, spa)
             if allowed:
                 return error_response(
-                    405, "method_not_allowed", f"{request.method} is not allowed here",
+                    405,
+                    "method_not_allowed",
+                    f"{request.method} is not allowed here",
                     headers={"Allow": ", ".join(allowed)},
                 )
             raise NotFound(f"No API route /{path}")
         if request.method not in ("GET", "HEAD"):
             return error_response(
-                405, "method_not_allowed", f"{request.method} is not allowed here",
+                405,
+                "method_not_allowed",
+                f"{request.method} is not allowed here",
                 headers={"Allow": "GET, HEAD"},
             )
         index = dist / "index.html"

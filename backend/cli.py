@@ -75,9 +75,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
     # proxy_headers=False always: uvicorn would otherwise believe X-Forwarded-For from
     # its forwarded_allow_ips (127.0.0.1 by default). The backend reads that header
     # itself, only from DUET_TRUSTED_PROXIES (backend.auth.throttle.client_address).
-    uvicorn.run(app, host=host, port=port, log_level=args.log_level, proxy_headers=False,
-                server_header=False,
-                log_config=uvicorn_log_config())
+    uvicorn.run(
+        app,
+        host=host,
+        port=port,
+        log_level=args.log_level,
+        proxy_headers=False,
+        server_header=False,
+        log_config=uvicorn_log_config(),
+    )
     return 0
 
 
@@ -410,10 +416,18 @@ def cmd_demo_seed(args: argparse.Namespace) -> int:
             subject = SubjectRepository(session).by_code(args.subject)
             if subject is None:
                 subject = Subject(
-                    code=args.subject, year_of_birth=1958, sex="undisclosed", height_cm=172,
-                    weight_kg=74, dominant_hand="right", impaired_side="left",
-                    diagnosis="demo record (simulated subject)", group_label="demo",
-                    rom_left_min_deg=-10, rom_left_max_deg=110, rom_right_min_deg=-10,
+                    code=args.subject,
+                    year_of_birth=1958,
+                    sex="undisclosed",
+                    height_cm=172,
+                    weight_kg=74,
+                    dominant_hand="right",
+                    impaired_side="left",
+                    diagnosis="demo record (simulated subject)",
+                    group_label="demo",
+                    rom_left_min_deg=-10,
+                    rom_left_max_deg=110,
+                    rom_right_min_deg=-10,
                     rom_right_max_deg=120,
                 )
                 session.add(subject)
@@ -664,7 +678,6 @@ def build_parser() -> argparse.ArgumentParser:
     rig_assign.add_argument("--remove", action="store_true", help="unassign instead")
     rig_assign.set_defaults(func=cmd_rig_assign)
 
-
     demo = sub.add_parser("demo-seed", help="create the demo rig and subject for make run")
     demo.add_argument("--rig", default="sim-rig")
     demo.add_argument("--subject", default="DEMO-01")
@@ -699,9 +712,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     prune.set_defaults(func=cmd_recordings_prune)
 
-    keys = sub.add_parser("keys", help="key pairs").add_subparsers(
-        dest="keys_cmd", required=True
-    )
+    keys = sub.add_parser("keys", help="key pairs").add_subparsers(dest="keys_cmd", required=True)
     keypair = keys.add_parser(
         "ticket-keypair",
         help="make an Ed25519 websocket-ticket key pair: printed as two env lines, or "

@@ -200,11 +200,17 @@ def humane_message(field: str, err: Mapping[str, Any]) -> str:
         return f"{label} is not a field Duet knows"
     if kind in ("greater_than_equal", "greater_than", "less_than_equal", "less_than"):
         word = {
-            "greater_than_equal": "at least", "greater_than": "more than",
-            "less_than_equal": "at most", "less_than": "less than",
+            "greater_than_equal": "at least",
+            "greater_than": "more than",
+            "less_than_equal": "at most",
+            "less_than": "less than",
         }[kind]
-        key = {"greater_than_equal": "ge", "greater_than": "gt",
-               "less_than_equal": "le", "less_than": "lt"}[kind]
+        key = {
+            "greater_than_equal": "ge",
+            "greater_than": "gt",
+            "less_than_equal": "le",
+            "less_than": "lt",
+        }[kind]
         between = BETWEEN.get(_catalog_key(field))
         if between is not None:
             low, high = between[0], between[1]()

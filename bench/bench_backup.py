@@ -63,8 +63,15 @@ def _fill(url: str, store: FileRecordingStore, n_tasks: int) -> int:
         with factory() as session, session.begin():
             rig = session.get(Rig, rig_id)
             assert rig is not None
-            ingest_task(session, rig, idempotency_key=task_id, declared_sha256=None,
-                        content=body, now=_now(), recordings=store)
+            ingest_task(
+                session,
+                rig,
+                idempotency_key=task_id,
+                declared_sha256=None,
+                content=body,
+                now=_now(),
+                recordings=store,
+            )
     engine.dispose()
     return total
 
@@ -75,14 +82,21 @@ def _database_bytes(url: str) -> int:
         with engine.connect() as conn:
             if url.startswith("sqlite"):
                 page = conn.execute(text("PRAGMA page_size")).scalar_one()
-                used = conn.execute(text("PRAGMA page_count")).scalar_one() - conn.execute(
-                    text("PRAGMA freelist_count")).scalar_one()
+                used = (
+                    conn.execute(text("PRAGMA page_count")).scalar_one()
+                    - conn.execute(text("PRAGMA freelist_count")).scalar_one()
+                )
                 return int(page * used)
             # Our tables with their indexes and TOAST (where the BLOBs used to go).
-            return int(conn.execute(text(
-                "SELECT sum(pg_total_relation_size(c.oid)) FROM pg_class c JOIN pg_namespace n "
-                "ON n.oid = c.relnamespace WHERE n.nspname = current_schema() AND c.relkind = 'r'"
-            )).scalar_one())
+            return int(
+                conn.execute(
+                    text(
+                        "SELECT sum(pg_total_relation_size(c.oid)) FROM pg_class c"
+                        " JOIN pg_namespace n ON n.oid = c.relnamespace"
+                        " WHERE n.nspname = current_schema() AND c.relkind = 'r'"
+                    )
+                ).scalar_one()
+            )
     finally:
         engine.dispose()
 
@@ -98,8 +112,10 @@ def _plain_copy(url: str, store_dir: Path, dest: Path) -> float:
         live.close()
     else:
         libpq_url = url.replace("postgresql+psycopg://", "postgresql://")
-        subprocess.run(["pg_dump", "--format=custom", f"--file={dest / 'db.pgdump'}",
-                        f"--dbname={libpq_url}"], check=True)
+        subprocess.run(
+            ["pg_dump", "--format=custom", f"--file={dest / 'db.pgdump'}", f"--dbname={libpq_url}"],
+            check=True,
+        )
     shutil.copytree(store_dir, dest / "recordings")  # no hashing, no fsync: the floor
     return time.perf_counter() - start
 
@@ -138,8 +154,9 @@ def main() -> int:
     out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         base = Path(tmp)
-        out["sqlite"] = bench(f"sqlite:///{base / 'live.db'}", f"sqlite:///{base / 'new.db'}",
-                              args.tasks, base)
+        out["sqlite"] = bench(
+            f"sqlite:///{base / 'live.db'}", f"sqlite:///{base / 'new.db'}", args.tasks, base
+        )
     if not args.no_postgres:
         live = create_postgres_database("duet_bench")
         target = create_postgres_database("duet_bench")

@@ -56,28 +56,46 @@ def bench_database(url: str, repeats: int) -> dict[str, Any]:
 def _bench_database(url: str, repeats: int, recordings_dir: Path) -> dict[str, Any]:
     # training-1: 7 tasks of 70 s per phase, what the uploads below claim to be (ingest checks).
     token, session_id = seed_rig_and_session(url, "training-1")
-    settings = Settings(env="test", database_url=url, secret_key=TEST_SECRET,
-                        recordings_dir=recordings_dir)
+    settings = Settings(
+        env="test", database_url=url, secret_key=TEST_SECRET, recordings_dir=recordings_dir
+    )
     app = create_app(settings, bootstrap_admin=False)
     now = datetime.now(UTC)
-    bodies = [make_task_body(session_id, params=TASK_70S, task_index=i % 7, attempt=i // 7 + 1,
-                             seed=i, started_at=(now + timedelta(seconds=i)).isoformat())
-              for i in range(repeats + 1)]
+    bodies = [
+        make_task_body(
+            session_id,
+            params=TASK_70S,
+            task_index=i % 7,
+            attempt=i // 7 + 1,
+            seed=i,
+            started_at=(now + timedelta(seconds=i)).isoformat(),
+        )
+        for i in range(repeats + 1)
+    ]
     ingest_ms = []
     with TestClient(app) as client:
-        headers = {"Authorization": f"Bearer {token}",
-                   "Content-Type": "application/vnd.apache.parquet"}
+        headers = {
+            "Authorization": f"Bearer {token}",
+            "Content-Type": "application/vnd.apache.parquet",
+        }
         for i, (task_id, body) in enumerate(bodies):
             start = time.perf_counter()
-            response = client.post("/api/v1/rig/tasks", content=body, headers={
-                **headers, "Idempotency-Key": task_id,
-                "X-Content-SHA256": hashlib.sha256(body).hexdigest()})
+            response = client.post(
+                "/api/v1/rig/tasks",
+                content=body,
+                headers={
+                    **headers,
+                    "Idempotency-Key": task_id,
+                    "X-Content-SHA256": hashlib.sha256(body).hexdigest(),
+                },
+            )
             elapsed = (time.perf_counter() - start) * 1e3
             assert response.status_code == 200, response.text
             if i:  # the first request warms imports and caches
                 ingest_ms.append(elapsed)
-        login = client.post("/api/v1/auth/login",
-                            json={"email": "t@clinic.test", "password": "a-long-password"})
+        login = client.post(
+            "/api/v1/auth/login", json={"email": "t@clinic.test", "password": "a-long-password"}
+        )
         staff = {"Authorization": f"Bearer {login.json()['access_token']}"}
         export = bench_export(client, staff, [tid for tid, _ in bodies[1:8]])
     export_http = bench_export_http(url, recordings_dir, staff, [tid for tid, _ in bodies[1:8]])
@@ -85,8 +103,12 @@ def _bench_database(url: str, repeats: int, recordings_dir: Path) -> dict[str, A
     naive_ms = bench_naive(url, bodies[0][1])
     p50 = statistics.median(ingest_ms)
     return {
-        "ingest_70s_task_ms": {"p50": round(p50, 1), "p95": round(_percentile(ingest_ms, 0.95), 1),
-                               "n": len(ingest_ms), "goal_ms": 150},
+        "ingest_70s_task_ms": {
+            "p50": round(p50, 1),
+            "p95": round(_percentile(ingest_ms, 0.95), 1),
+            "n": len(ingest_ms),
+            "goal_ms": 150,
+        },
         "naive_row_per_sample_ms": round(naive_ms, 1),
         "speedup_vs_naive": round(naive_ms / p50, 1),
         "goal_speedup": 20,
@@ -101,12 +123,19 @@ def bench_naive(url: str, body: bytes) -> float:
     recording = parse_recording(body)
     names = list(recording.columns)
     metadata = MetaData()
-    table = Table("bench_naive_samples", metadata, Column("id", Integer, primary_key=True),
-                  Column("task_id", String(36)), *[Column(n, Float) for n in names])
+    table = Table(
+        "bench_naive_samples",
+        metadata,
+        Column("id", Integer, primary_key=True),
+        Column("task_id", String(36)),
+        *[Column(n, Float) for n in names],
+    )
     engine = create_db_engine(url)
     metadata.create_all(engine)
-    rows = [dict(zip(names, values, strict=True))
-            for values in zip(*(recording.columns[n].tolist() for n in names), strict=True)]
+    rows = [
+        dict(zip(names, values, strict=True))
+        for values in zip(*(recording.columns[n].tolist() for n in names), strict=True)
+    ]
     try:
         start = time.perf_counter()
         with engine.begin() as conn:
@@ -132,9 +161,13 @@ def bench_export(
     elapsed = time.perf_counter() - start
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    return {"tasks": len(task_ids), "megabytes": round(total / 1e6, 1),
-            "mb_per_s": round(total / 1e6 / elapsed, 1), "goal_mb_per_s": 50,
-            "peak_python_heap_mb": round(peak / 1e6, 1)}
+    return {
+        "tasks": len(task_ids),
+        "megabytes": round(total / 1e6, 1),
+        "mb_per_s": round(total / 1e6 / elapsed, 1),
+        "goal_mb_per_s": 50,
+        "peak_python_heap_mb": round(peak / 1e6, 1),
+    }
 
 
 def bench_export_http(
@@ -157,8 +190,12 @@ def bench_export_http(
         elapsed = time.perf_counter() - start
     finally:
         server.stop()
-    return {"tasks": len(task_ids), "megabytes": round(total / 1e6, 1),
-            "mb_per_s": round(total / 1e6 / elapsed, 1), "goal_mb_per_s": 50}
+    return {
+        "tasks": len(task_ids),
+        "megabytes": round(total / 1e6, 1),
+        "mb_per_s": round(total / 1e6 / elapsed, 1),
+        "goal_mb_per_s": 50,
+    }
 
 
 def main() -> int:

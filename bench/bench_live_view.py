@@ -158,14 +158,16 @@ def bench_stack(seed: Callable[[Any], None] | None = None) -> Iterator[BenchStac
     upgrade(database_url)
     engine = create_db_engine(database_url)
     with make_session_factory(engine)() as session, session.begin():
-        create_user(session, email=BENCH_EMAIL, password=BENCH_PASSWORD, role="therapist",
-                    full_name="Bench")
+        create_user(
+            session, email=BENCH_EMAIL, password=BENCH_PASSWORD, role="therapist", full_name="Bench"
+        )
         if seed is not None:
             seed(session)
     engine.dispose()
     gw_port = free_port()
     backend = start_backend(
-        database_url, frontend_dist=ROOT / "frontend" / "dist",
+        database_url,
+        frontend_dist=ROOT / "frontend" / "dist",
         gateway_ws_url=f"ws://127.0.0.1:{gw_port}/ws",
     )
     try:

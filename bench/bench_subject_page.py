@@ -73,8 +73,9 @@ def seed_one_subject(database_url: str) -> int:
     try:
         ids = bench_dashboards.seed(engine, random.Random(13))
         with make_session_factory(engine)() as session, session.begin():
-            create_user(session, email=EMAIL, password=PASSWORD, role="therapist",
-                        full_name="Bench")
+            create_user(
+                session, email=EMAIL, password=PASSWORD, role="therapist", full_name="Bench"
+            )
     finally:
         engine.dispose()
     return int(ids["subject_ids"][0])

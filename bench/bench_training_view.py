@@ -79,12 +79,22 @@ def seed_patient(db: Any) -> None:
     from backend.db.models import Subject
     from backend.services.users import create_user
 
-    subject = Subject(code="BENCH-PATIENT", rom_left_min_deg=-10, rom_left_max_deg=110,
-                      rom_right_min_deg=-10, rom_right_max_deg=120)
+    subject = Subject(
+        code="BENCH-PATIENT",
+        rom_left_min_deg=-10,
+        rom_left_max_deg=110,
+        rom_right_min_deg=-10,
+        rom_right_max_deg=120,
+    )
     db.add(subject)
     db.flush()
-    user = create_user(db, email=PATIENT_EMAIL, password=PATIENT_PASSWORD, role="subject",
-                       full_name="Bench Patient")
+    user = create_user(
+        db,
+        email=PATIENT_EMAIL,
+        password=PATIENT_PASSWORD,
+        role="subject",
+        full_name="Bench Patient",
+    )
     user.subject_id = subject.id
 
 
@@ -121,7 +131,9 @@ def run_one(page: Any, seconds: float) -> dict[str, Any]:
     fps, script = figures["fps_raf"], figures["script_ms_per_frame_mean"]
     figures["fps"] = {"value": fps, "goal_min": FPS_GOAL, "pass": fps >= FPS_GOAL}
     figures["script_ms_per_frame"] = {
-        "value": script, "goal_max": SCRIPT_GOAL_MS, "pass": script <= SCRIPT_GOAL_MS,
+        "value": script,
+        "goal_max": SCRIPT_GOAL_MS,
+        "pass": script <= SCRIPT_GOAL_MS,
     }
     figures["pass"] = figures["fps"]["pass"] and figures["script_ms_per_frame"]["pass"]
     return figures
@@ -152,8 +164,9 @@ def main() -> int:
                 if who == "subject":
                     sign_in(page, stack.url, PATIENT_EMAIL, PATIENT_PASSWORD)
                     # A subject-role login lands on its training view by itself.
-                    page.wait_for_function("() => location.pathname.startsWith('/train')",
-                                           timeout=15_000)
+                    page.wait_for_function(
+                        "() => location.pathname.startsWith('/train')", timeout=15_000
+                    )
                     start_from_the_console(page, stack)
                 else:
                     sign_in(page, stack.url)

@@ -107,8 +107,9 @@ async def _clients(port: int, n_readers: int, duration_s: float) -> dict[str, An
     async def reader(i: int) -> None:
         rec: dict[str, Any] = {"batches": 0, "messages": 0, "lat": [], "dropped": 0}
         per.append(rec)
-        async with connect(f"ws://127.0.0.1:{port}/ws", max_size=None,
-                           local_addr=_local_addr(i)) as ws:
+        async with connect(
+            f"ws://127.0.0.1:{port}/ws", max_size=None, local_addr=_local_addr(i)
+        ) as ws:
             t_end = time.perf_counter() + duration_s
             first: float | None = None
             while True:
@@ -162,11 +163,22 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     from gateway.settings import GatewaySettings
 
     outbox = tempfile.mkdtemp(prefix="bench-ws-")
-    settings = GatewaySettings(_env_file=None, env="development", backend_url=None,
-                               rig_token=None, gateway_outbox=Path(outbox))
-    app = GatewayApp(settings, AppOptions(port=0, loop_mode=LoopMode.SELF_CLOCKED,
-                                          realtime=True,
-                                          stream_process=args.stream == "process"))
+    settings = GatewaySettings(
+        _env_file=None,
+        env="development",
+        backend_url=None,
+        rig_token=None,
+        gateway_outbox=Path(outbox),
+    )
+    app = GatewayApp(
+        settings,
+        AppOptions(
+            port=0,
+            loop_mode=LoopMode.SELF_CLOCKED,
+            realtime=True,
+            stream_process=args.stream == "process",
+        ),
+    )
     eng = app.engine
     stamps = array("d", bytes(8 * _STAMPS))
     inner = eng.tick
@@ -186,10 +198,22 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         # latency, message rate and memory.
         out_path = Path(outbox) / "clients.json"
         proc = await asyncio.create_subprocess_exec(
-            sys.executable, __file__, "--client-mode", "--port", str(app.port),
-            "--clients", str(args.clients - 1), "--duration", str(args.duration),
-            "--window", str(args.window), "--out", str(out_path), cwd=str(ROOT),
-            stdin=asyncio.subprocess.PIPE, stdout=asyncio.subprocess.PIPE,
+            sys.executable,
+            __file__,
+            "--client-mode",
+            "--port",
+            str(app.port),
+            "--clients",
+            str(args.clients - 1),
+            "--duration",
+            str(args.duration),
+            "--window",
+            str(args.window),
+            "--out",
+            str(out_path),
+            cwd=str(ROOT),
+            stdin=asyncio.subprocess.PIPE,
+            stdout=asyncio.subprocess.PIPE,
         )
         assert proc.stdin is not None and proc.stdout is not None
         await _until(lambda: len(app.server.clients) >= args.clients)
@@ -211,8 +235,9 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
                 rss_samples.append(rss())
             for c in list(app.server.clients):
                 max_q = max(max_q, c.queue_len if hasattr(c, "queue_len") else len(c.queue))
-                if c.dropped_batches and (stalled_session is None
-                                          or c.dropped_batches > stalled_session.dropped_batches):
+                if c.dropped_batches and (
+                    stalled_session is None or c.dropped_batches > stalled_session.dropped_batches
+                ):
                     stalled_session = c
             await asyncio.wait({phase1_over}, timeout=0.5)
         span_1 = time.perf_counter() - t_1
@@ -235,7 +260,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             await asyncio.sleep(args.settle)
             ta, ca, oa, a0 = time.perf_counter(), time.thread_time(), stats.overruns, stats.ticks
             await asyncio.sleep(args.window)
-            window_a = stats.recent()[-(stats.ticks - a0):]
+            window_a = stats.recent()[-(stats.ticks - a0) :]
             time_a += time.perf_counter() - ta
             cpu_a += time.thread_time() - ca
             over_a += stats.overruns - oa
@@ -245,7 +270,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             tb, cb, ob, b0 = time.perf_counter(), time.thread_time(), stats.overruns, stats.ticks
             line = await proc.stdout.readline()  # the window is over
             assert line.strip() == b"done", line
-            window_b = stats.recent()[-(stats.ticks - b0):]
+            window_b = stats.recent()[-(stats.ticks - b0) :]
             time_b += time.perf_counter() - tb
             cpu_b += time.thread_time() - cb
             over_b += stats.overruns - ob
@@ -275,12 +300,21 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     p99_b = float(np.percentile(all_b, 99)) * 1e6
     return {
         "bench": "ws",
-        "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
-                    "realtime": None if eng.realtime is None else str(eng.realtime)},
-        "config": {"stream": args.stream, "clients": args.clients, "stalled_clients": 1,
-                   "duration_s": args.duration, "lateness_cycles": args.cycles,
-                   "lateness_window_s": args.window, "batch_period_ms": 20.0,
-                   "switch_interval_s": sys.getswitchinterval()},
+        "machine": {
+            "python": platform.python_version(),
+            "cpus": os.cpu_count(),
+            "realtime": None if eng.realtime is None else str(eng.realtime),
+        },
+        "config": {
+            "stream": args.stream,
+            "clients": args.clients,
+            "stalled_clients": 1,
+            "duration_s": args.duration,
+            "lateness_cycles": args.cycles,
+            "lateness_window_s": args.window,
+            "batch_period_ms": 20.0,
+            "switch_interval_s": sys.getswitchinterval(),
+        },
         "latency_tick_to_client_ms": {
             "p50": round(float(np.percentile(lat, 50)), 3),
             "p95": round(float(np.percentile(lat, 95)), 3),
@@ -327,35 +361,60 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
             "over_s": round(span_1, 1),
             "max_client_queue": max_q,
             "queue_bound": srv.config.queue_max,
-            "stalled_dropped_batches": None if stalled_session is None
+            "stalled_dropped_batches": None
+            if stalled_session is None
             else stalled_session.dropped_batches,
             "disconnected_slow": srv.disconnected_slow,
             "measured": "RSS of the gateway process plus its websocket process",
             "goal": "flat (growth well under 1 MiB)",
             "ok": bool(rss_end - rss_start < 1024),
         },
-        "server": {"batches": srv.batches, "samples_sent": srv.samples_sent,
-                   "connections": srv.connections},
+        "server": {
+            "batches": srv.batches,
+            "samples_sent": srv.samples_sent,
+            "connections": srv.connections,
+        },
     }
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--duration", type=float, default=60.0,
-                   help="seconds with 20 clients (one stalled); default 60")
-    p.add_argument("--cycles", type=int, default=10,
-                   help="lateness: alternating windows of 0 and 20 clients; default 10")
-    p.add_argument("--window", type=float, default=3.0,
-                   help="lateness: seconds per window; default 3")
-    p.add_argument("--settle", type=float, default=0.5,
-                   help="lateness: seconds after the clients left before a 0-client window")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=60.0,
+        help="seconds with 20 clients (one stalled); default 60",
+    )
+    p.add_argument(
+        "--cycles",
+        type=int,
+        default=10,
+        help="lateness: alternating windows of 0 and 20 clients; default 10",
+    )
+    p.add_argument(
+        "--window", type=float, default=3.0, help="lateness: seconds per window; default 3"
+    )
+    p.add_argument(
+        "--settle",
+        type=float,
+        default=0.5,
+        help="lateness: seconds after the clients left before a 0-client window",
+    )
     p.add_argument("--warmup", type=float, default=2.0)
     p.add_argument("--clients", type=int, default=20, help="clients in total, one stalled")
-    p.add_argument("--stream", choices=("process", "in-process"), default="process",
-                   help="websocket server in its own process (the gateway's default) or "
-                        "in the gateway process (as before issue 5's fix), for comparison")
-    p.add_argument("--switch-interval", type=float, default=None,
-                   help="override sys.setswitchinterval (s) to study GIL hand-off")
+    p.add_argument(
+        "--stream",
+        choices=("process", "in-process"),
+        default="process",
+        help="websocket server in its own process (the gateway's default) or "
+        "in the gateway process (as before issue 5's fix), for comparison",
+    )
+    p.add_argument(
+        "--switch-interval",
+        type=float,
+        default=None,
+        help="override sys.setswitchinterval (s) to study GIL hand-off",
+    )
     p.add_argument("--client-mode", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--port", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("--out", default="", help=argparse.SUPPRESS)

@@ -26,8 +26,7 @@ def fixtures_module() -> str:
     fields left out). ``satisfies`` makes tsc check them against the generated types."""
     server = {name: m.model_dump(mode="json") for name, m in server_examples().items()}
     client = {
-        name: m.model_dump(mode="json", exclude_unset=True)
-        for name, m in client_examples().items()
+        name: m.model_dump(mode="json", exclude_unset=True) for name, m in client_examples().items()
     }
 
     def literal(value: object) -> str:

@@ -108,4 +108,3 @@ def client_examples() -> dict[str, BaseModel]:
         "ping": PingCommand(type="ping", id=1, t=0.5),
         "renew": RenewCommand(type="renew", ticket="fresh-1"),
     }
-

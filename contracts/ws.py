@@ -117,9 +117,7 @@ RigKind: TypeAlias = Literal["sim", "serial"]
 AuthMode: TypeAlias = Literal["none", "token", "cookie"]
 #: The rig's lifecycle state, or "disconnected" when it is configured but its
 #: link is down (serial port gone; the driver reconnects in the background).
-RigLifecycle: TypeAlias = Literal[
-    "unconfigured", "inactive", "active", "disconnected", "finalized"
-]
+RigLifecycle: TypeAlias = Literal["unconfigured", "inactive", "active", "disconnected", "finalized"]
 StepKind: TypeAlias = Literal["idle", "countdown", "practice", "task", "rest", "phase_rest", "done"]
 RunnerStatus: TypeAlias = Literal["idle", "running", "paused", "stopped", "finished", "faulted"]
 EventKind: TypeAlias = Literal[

@@ -185,8 +185,12 @@ class GatewayApp:
         if rig is not None:
             parts = RigParts(rig)
         else:
-            parts = build_rig(opts.rig, seed=opts.seed, browser=opts.interactive,
-                              limits=self._gateway_limits(settings, opts, None))
+            parts = build_rig(
+                opts.rig,
+                seed=opts.seed,
+                browser=opts.interactive,
+                limits=self._gateway_limits(settings, opts, None),
+            )
         rig = parts.rig
         self.rig_kind = parts.kind
         #: The simulated limbs' driver switch (None: a real rig, or a rig passed in).
@@ -235,15 +239,19 @@ class GatewayApp:
             Uploader(self.outbox, self.backend, reports=self.reports) if self.backend else None
         )
         self.sync = (
-            BackendSync(self.backend, self._heartbeat_state,
-                        interval_s=opts.heartbeat_interval_s)
-            if self.backend else None
+            BackendSync(self.backend, self._heartbeat_state, interval_s=opts.heartbeat_interval_s)
+            if self.backend
+            else None
         )
         server_cfg = opts.server
         if not server_cfg.origins:
             server_cfg = replace(server_cfg, origins=settings.allowed_origins)
-        auth = AuthPolicy(settings.development, settings.ticket_key_pem(),
-                          settings.gateway_ws_url, opts.ticket_clock)
+        auth = AuthPolicy(
+            settings.development,
+            settings.ticket_key_pem(),
+            settings.gateway_ws_url,
+            opts.ticket_clock,
+        )
         self.limb_slot: LimbSlot | None = None
         self.server: StreamProcess | StreamServer
         if opts.stream_process:
@@ -252,16 +260,27 @@ class GatewayApp:
                 self.limb_slot = LimbSlot.create()
                 self.limb.attach_slot(self.limb_slot)
             self.server = StreamProcess(
-                self.engine.ring, self.engine.dt_s, hello=self._hello, state=self._state,
-                on_command=self._on_command, on_last_client_gone=self._on_last_client_gone,
-                auth=auth, config=server_cfg, limb_slot=self.limb_slot,
+                self.engine.ring,
+                self.engine.dt_s,
+                hello=self._hello,
+                state=self._state,
+                on_command=self._on_command,
+                on_last_client_gone=self._on_last_client_gone,
+                auth=auth,
+                config=server_cfg,
+                limb_slot=self.limb_slot,
                 limb_context=self._limb_context,
             )
         else:
             self.server = StreamServer(
-                self.engine.ring, self.engine.dt_s, hello=self._hello, state=self._state,
-                on_command=self._on_command, on_last_client_gone=self._on_last_client_gone,
-                auth=auth, config=server_cfg,
+                self.engine.ring,
+                self.engine.dt_s,
+                hello=self._hello,
+                state=self._state,
+                on_command=self._on_command,
+                on_last_client_gone=self._on_last_client_gone,
+                auth=auth,
+                config=server_cfg,
             )
         self._outbox_status = OutboxStatus()
         self._rejected = RejectedSummary()
@@ -269,8 +288,15 @@ class GatewayApp:
         self._tasks: list[asyncio.Task[None]] = []
         #: start_protocol: which protocol, in which envelope, recorded where.
         self.sessions = SessionControl(
-            self.engine, self.runner, self.server, default_limits=self.default_limits,
-            backend=self.backend, sync=self.sync, reports=self.reports, uploader=self.uploader)
+            self.engine,
+            self.runner,
+            self.server,
+            default_limits=self.default_limits,
+            backend=self.backend,
+            sync=self.sync,
+            reports=self.reports,
+            uploader=self.uploader,
+        )
         #: Engine events → messages; the faults since the last reset.
         self.events = EventTranslator(self.engine.dt_s)
         self.tasks_stored = 0
@@ -313,11 +339,20 @@ class GatewayApp:
                 "DUET_ENV=development: websocket clients on loopback connect WITHOUT a ticket"
             )
         if self.uploader is None:
-            log.warning("uploads off (DUET_BACKEND_URL / DUET_RIG_TOKEN not set): finished "
-                        "tasks stay in %s", self.outbox.directory)
-        log.info("gateway up: rig=%s%s loop=%s ws://%s:%d%s", self.rig_kind,
-                 " (interactive)" if self.interactive else "", self.engine.mode,
-                 opts.host, self.server.port, self.server.config.path)
+            log.warning(
+                "uploads off (DUET_BACKEND_URL / DUET_RIG_TOKEN not set): finished "
+                "tasks stay in %s",
+                self.outbox.directory,
+            )
+        log.info(
+            "gateway up: rig=%s%s loop=%s ws://%s:%d%s",
+            self.rig_kind,
+            " (interactive)" if self.interactive else "",
+            self.engine.mode,
+            opts.host,
+            self.server.port,
+            self.server.config.path,
+        )
 
     @property
     def port(self) -> int:
@@ -379,8 +414,9 @@ class GatewayApp:
         return StateMessage(
             t=eng.ticks * eng.dt_s,
             rig_state=rig_lifecycle(eng.rig),
-            fault=None if fault is None else self.events.state_fault(
-                fault.reason, fault.code.label, fault.t_s, fault.detail),
+            fault=None
+            if fault is None
+            else self.events.state_fault(fault.reason, fault.code.label, fault.t_s, fault.detail),
             faults=list(self.events.faults) if fault is not None else [],
             master=master if master in (1, 2) else None,
             mode=self.mode,
@@ -418,31 +454,41 @@ class GatewayApp:
             "rejected_bytes": self._rejected.bytes,
             "rejected_evicted": self._rejected.evicted,
             "rejected": [
-                {"task_id": r.task_id, "session_id": r.session_id, "reason": r.reason,
-                 "rejected_at": datetime.fromtimestamp(r.rejected_at, UTC).isoformat(),
-                 "size_bytes": r.size_bytes}
+                {
+                    "task_id": r.task_id,
+                    "session_id": r.session_id,
+                    "reason": r.reason,
+                    "rejected_at": datetime.fromtimestamp(r.rejected_at, UTC).isoformat(),
+                    "size_bytes": r.size_bytes,
+                }
                 for r in self._rejected.items
             ],
             # The faults since the last reset (the backend keeps the last report).
-            "detail": {"rig": self.rig_kind, "protocol": self.runner.status.status,
-                       "faults": [f.model_dump(mode="json") for f in self.events.faults],
-                       # The rig's hard limits (settings ∩ firmware): the backend
-                       # schedules sessions inside them.
-                       "position_limits_deg": self.hard_envelope.to_deg()},
+            "detail": {
+                "rig": self.rig_kind,
+                "protocol": self.runner.status.status,
+                "faults": [f.model_dump(mode="json") for f in self.events.faults],
+                # The rig's hard limits (settings ∩ firmware): the backend
+                # schedules sessions inside them.
+                "position_limits_deg": self.hard_envelope.to_deg(),
+            },
         }
 
     async def _refresh_outbox(self) -> None:
         # Outbox.status() globs and parses sidecars: disk I/O, off the loop.
         st = await asyncio.to_thread(self.outbox.status)
         self._rejected = await asyncio.to_thread(self.outbox.rejected_summary)
-        self._outbox_status = OutboxStatus(count=st.count, oldest_age_s=st.oldest_age_s,
-                                           rejected=st.rejected)
+        self._outbox_status = OutboxStatus(
+            count=st.count, oldest_age_s=st.oldest_age_s, rejected=st.rejected
+        )
 
     def _refresh_loop_health(self) -> None:
         stats = self.engine.stats
         p99 = stats.percentile_s(99) * 1e3 if stats.ticks else None
         self._loop_health = LoopHealth(
-            ticks=stats.ticks, overruns=stats.overruns, lateness_p99_ms=p99,
+            ticks=stats.ticks,
+            overruns=stats.overruns,
+            lateness_p99_ms=p99,
             comms=comms_counters(self.engine.rig.link_counters()),
         )
 
@@ -501,18 +547,25 @@ class GatewayApp:
         session_id = task.metadata.get("session_id")
         if problem is not None:
             # A gateway bug, not the subject's: keep the run for a human, never upload it.
-            log.error("task %s breaks the upload contract, kept in rejected/: %s",
-                      task_id, problem)
+            log.error("task %s breaks the upload contract, kept in rejected/: %s", task_id, problem)
         await asyncio.to_thread(
             functools.partial(
-                self.outbox.put, task_id, body,
+                self.outbox.put,
+                task_id,
+                body,
                 session_id if isinstance(session_id, str) else None,
                 rejected_reason=None if problem is None else f"gateway contract check: {problem}",
             )
         )
         self.tasks_stored += 1
-        log.info("task %s (%s, %s) in the outbox: %d bytes, score %s", task_id,
-                 task.metadata.get("kind"), task.metadata.get("status"), len(body), task.score)
+        log.info(
+            "task %s (%s, %s) in the outbox: %d bytes, score %s",
+            task_id,
+            task.metadata.get("kind"),
+            task.metadata.get("status"),
+            len(body),
+            task.score,
+        )
         if self.uploader is not None:
             self.uploader.notify()
         await self._refresh_outbox()
@@ -558,8 +611,9 @@ class GatewayApp:
         return active_terminal(self.direction or "left-to-right")
 
     @staticmethod
-    def _gateway_limits(settings: GatewaySettings, opts: AppOptions,
-                        rig: Rig | None) -> SafetyLimits:
+    def _gateway_limits(
+        settings: GatewaySettings, opts: AppOptions, rig: Rig | None
+    ) -> SafetyLimits:
         """The rig's limits outside a session: settings ∩ firmware ∩ ``opts.limits``.
 
         ``opts.limits`` (tests, tools) may narrow the position limits and sets
@@ -567,11 +621,13 @@ class GatewayApp:
         """
         base = opts.limits or SafetyLimits()
         try:
-            env = intersect([
-                ("rig limits (DUET_RIG_POSITION_*_DEG)", settings.rig_envelope),
-                ("firmware limits", rig.hard_limits if rig is not None else None),
-                ("gateway default limits", base.envelope),
-            ])
+            env = intersect(
+                [
+                    ("rig limits (DUET_RIG_POSITION_*_DEG)", settings.rig_envelope),
+                    ("firmware limits", rig.hard_limits if rig is not None else None),
+                    ("gateway default limits", base.envelope),
+                ]
+            )
         except EnvelopeError as exc:
             raise ConfigError(f"position limits: {exc}") from None
         return base.with_envelope(env)

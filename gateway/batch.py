@@ -84,9 +84,7 @@ def simulated_clock(
     return lambda: anchor + timedelta(seconds=(engine.ticks - anchor_ticks) * engine.dt_s)
 
 
-def limits_from_assignment(
-    assignment: dict[str, Any], rig: Envelope | None = None
-) -> SafetyLimits:
+def limits_from_assignment(assignment: dict[str, Any], rig: Envelope | None = None) -> SafetyLimits:
     """The session's envelope: rig ∩ the backend's position limits (the session's limits
     ∩ the subject's range of motion, intersected by the backend).
 
@@ -257,11 +255,7 @@ async def flush_outbox(
     try:
         uploader = Uploader(outbox, client, reports=reports)
         for _ in range(max_rounds):
-            if (
-                await uploader.run_once()
-                and outbox.status().count == 0
-                and not reports.pending()
-            ):
+            if await uploader.run_once() and outbox.status().count == 0 and not reports.pending():
                 break
             await asyncio.sleep(0.5)
     finally:

@@ -120,7 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--json", action="store_true", help="compact single-line JSON")
     b.add_argument("--ticks", type=_positive_int, default=20_000, help="un-paced ticks")
     b.add_argument(
-        "--lateness-ticks", type=_positive_int, default=20_000,
+        "--lateness-ticks",
+        type=_positive_int,
+        default=20_000,
         help="paced ticks per side, in alternating 1 s blocks",
     )
     from gateway import batch
@@ -128,8 +130,11 @@ def build_parser() -> argparse.ArgumentParser:
     batch.add_parser(sub)
     batch.add_flush_parser(sub)
     # Listed for --help only: main() hands "supervise" its raw arguments (gateway.supervise).
-    sub.add_parser("supervise", add_help=False,
-                   help="run the gateway, restarting it with backoff (make run uses it)")
+    sub.add_parser(
+        "supervise",
+        add_help=False,
+        help="run the gateway, restarting it with backoff (make run uses it)",
+    )
     return p
 
 
@@ -137,15 +142,19 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("serve (websocket gateway, gateway/app.py)")
     g.add_argument(
-        "--ws-port", type=int, default=None,
+        "--ws-port",
+        type=int,
+        default=None,
         help="serve the rig at ws://HOST:PORT/ws (default DUET_GATEWAY_WS_PORT; 0: any free port)",
     )
     g.add_argument(
-        "--ws-host", default="127.0.0.1",
+        "--ws-host",
+        default="127.0.0.1",
         help="websocket bind address (default 127.0.0.1; development mode: loopback only)",
     )
     g.add_argument(
-        "--interactive", action="store_true",
+        "--interactive",
+        action="store_true",
         help="simulator limbs driven by the browser's limb_input instead of a virtual subject",
     )
 
@@ -190,8 +199,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         return fail(f"bad DUET_* setting: {validation_text(exc)}")
     port = args.ws_port if args.ws_port is not None else settings.gateway_ws_port
     options = AppOptions(
-        rig=str(args.rig), host=args.ws_host, port=port, interactive=args.interactive,
-        seed=args.seed, realtime=not args.no_realtime, cpu=args.cpu,
+        rig=str(args.rig),
+        host=args.ws_host,
+        port=port,
+        interactive=args.interactive,
+        seed=args.seed,
+        realtime=not args.no_realtime,
+        cpu=args.cpu,
         server=ServerConfig(limits=settings.stream_limits),
     )
     try:
@@ -199,8 +213,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     except (ConfigError, BindRefused) as exc:
         return fail(str(exc))
     if sys.stdin is not None and sys.stdin.isatty():
-        threading.Thread(target=_keyboard, args=(app.engine,), daemon=True,
-                         name="keyboard").start()
+        threading.Thread(target=_keyboard, args=(app.engine,), daemon=True, name="keyboard").start()
     try:
         return asyncio.run(app.run_until_signal(args.duration))
     except ConfigError as exc:

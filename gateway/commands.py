@@ -94,16 +94,16 @@ async def _estop(app: GatewayApp, client: ClientInfo, msg: EstopCommand) -> None
     # Straight to the supervisor (not the queue): it trips this tick.
     app.engine.estop(f"ui {msg.source}")
     log.warning("e-stop from %s (%s)", client.peer, msg.source)
-    app.server.broadcast(EventMessage(event="estop", t=_now(app),
-                                      message=f"{msg.source} from {client.peer}"))
+    app.server.broadcast(
+        EventMessage(event="estop", t=_now(app), message=f"{msg.source} from {client.peer}")
+    )
 
 
 async def _reset(app: GatewayApp, client: ClientInfo, msg: ResetCommand) -> None:
     app.engine.submit(Reset())  # the supervisor decides (refused while moving)
 
 
-async def _start_protocol(app: GatewayApp, client: ClientInfo,
-                          msg: StartProtocolCommand) -> None:
+async def _start_protocol(app: GatewayApp, client: ClientInfo, msg: StartProtocolCommand) -> None:
     await app.sessions.start(msg)
 
 
@@ -128,8 +128,11 @@ async def _set_mode(app: GatewayApp, client: ClientInfo, msg: SetModeCommand) ->
     if app.limb is not None and app.interactive:
         app.limb.set_mode(msg.mode, msg.direction, msg.pattern)
     app.mode, app.direction, app.pattern = msg.mode, msg.direction, msg.pattern
-    app.server.broadcast(EventMessage(event="mode_changed", t=_now(app),
-                                      message=f"{msg.mode} {msg.direction} {msg.pattern}"))
+    app.server.broadcast(
+        EventMessage(
+            event="mode_changed", t=_now(app), message=f"{msg.mode} {msg.direction} {msg.pattern}"
+        )
+    )
     app.server.push_state()
 
 
@@ -137,8 +140,9 @@ async def _set_driver(app: GatewayApp, client: ClientInfo, msg: SetDriverCommand
     if not app.interactive or app.limb is None:
         raise ProtocolError("only the simulator has a virtual subject", "driver", "set_driver")
     if app.limb.use_browser(msg.driver == "browser"):
-        app.server.broadcast(EventMessage(event="mode_changed", t=_now(app),
-                                          message=f"driver: {msg.driver}"))
+        app.server.broadcast(
+            EventMessage(event="mode_changed", t=_now(app), message=f"driver: {msg.driver}")
+        )
         # Every tab's toggle follows the state: send it now, not at the next poll.
         app.server.push_state()
 
@@ -147,12 +151,16 @@ async def _limb_input(app: GatewayApp, client: ClientInfo, msg: LimbInputCommand
     if not app.interactive or app.limb is None:
         raise ProtocolError(
             "limb input needs the interactive simulator (python -m gateway --interactive)",
-            None, "limb_input")
+            None,
+            "limb_input",
+        )
     active = app.active_side()
     if msg.side is not None and msg.side != active:
         raise ProtocolError(
             f"only the active limb (side {active}, per the direction) can be driven",
-            "side", "limb_input")
+            "side",
+            "limb_input",
+        )
     if msg.position_deg is not None:
         app.limb.set_input(position_rad=math.radians(msg.position_deg))
     else:

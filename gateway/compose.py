@@ -90,13 +90,15 @@ def build_sim(seed: int = 0, *, browser: bool = False) -> RigParts:
     gravity = gravity_from_params(params)
     limbs = SubjectConfig(seed=seed)
     subject = VirtualSubject(limbs, gravity_torque=gravity)
-    switch = DriverSwitch(subject, InteractiveLimb(limbs=limbs, gravity_torque=gravity),
-                          browser=browser)
+    switch = DriverSwitch(
+        subject, InteractiveLimb(limbs=limbs, gravity_torque=gravity), browser=browser
+    )
     return RigParts(SimRig(params, switch), switch, SwitchHooks(switch))
 
 
-def build_serial(port: str, limits: SafetyLimits,
-                 config: SerialRigConfig | None = None) -> RigParts:
+def build_serial(
+    port: str, limits: SafetyLimits, config: SerialRigConfig | None = None
+) -> RigParts:
     """Open and handshake the serial rig (before the engine: it needs the gear ratios).
 
     Raises ConfigError (one line) when the driver is missing or the rig does not answer.
@@ -116,8 +118,14 @@ def build_serial(port: str, limits: SafetyLimits,
     return RigParts(rig)
 
 
-def build_rig(spec: str, *, limits: SafetyLimits, seed: int = 0, browser: bool = False,
-              serial_config: SerialRigConfig | None = None) -> RigParts:
+def build_rig(
+    spec: str,
+    *,
+    limits: SafetyLimits,
+    seed: int = 0,
+    browser: bool = False,
+    serial_config: SerialRigConfig | None = None,
+) -> RigParts:
     """``spec`` as ``--rig`` takes it: ``sim`` or ``serial:PATH``.
 
     ``limits`` are what a serial rig's firmware backstop starts from; the
@@ -135,9 +143,16 @@ def default_loop_mode(rig: Rig) -> LoopMode:
     return LoopMode.SELF_CLOCKED if rig.simulated else LoopMode.DEVICE_CLOCKED
 
 
-def build_engine(rig: Rig, *, mode: LoopMode | None = None, limits: SafetyLimits | None = None,
-                 drive_mode: DriveMode = DriveMode.FREE, **kwargs: Any) -> TickEngine:
+def build_engine(
+    rig: Rig,
+    *,
+    mode: LoopMode | None = None,
+    limits: SafetyLimits | None = None,
+    drive_mode: DriveMode = DriveMode.FREE,
+    **kwargs: Any,
+) -> TickEngine:
     """The tick engine for ``rig``: ``mode`` None is the rig's own (see
     :func:`default_loop_mode`); the other arguments go to :class:`TickEngine`."""
-    return TickEngine(rig, mode=mode or default_loop_mode(rig), limits=limits,
-                      drive_mode=drive_mode, **kwargs)
+    return TickEngine(
+        rig, mode=mode or default_loop_mode(rig), limits=limits, drive_mode=drive_mode, **kwargs
+    )

@@ -527,8 +527,12 @@ class TickEngine:
                     "fault",
                     tick,
                     now,
-                    {"code": fault.code.label, "reason": fault.reason, "detail": fault.detail,
-                     "while_latched": i > 0},
+                    {
+                        "code": fault.code.label,
+                        "reason": fault.reason,
+                        "detail": fault.detail,
+                        "while_latched": i > 0,
+                    },
                 )
             )
         self._faults_reported = len(faults)

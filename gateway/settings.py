@@ -96,7 +96,6 @@ def default_allowed_origins(backend_url: str | None) -> tuple[str, ...]:
     return tuple(dict.fromkeys(found))
 
 
-
 class GatewaySettings(BaseSettings):
     """Validated gateway settings; construct with keywords in tests."""
 
@@ -112,11 +111,15 @@ class GatewaySettings(BaseSettings):
     rig_token: str | None = Field(default=None, description="Bearer token of this rig.")
     gateway_outbox: Path = Field(default=Path("var/outbox"), description="Outbox directory.")
     gateway_rejected_max_count: int = Field(
-        default=200, ge=1,
-        description="Refused uploads kept in outbox/rejected; past it the oldest is deleted.")
+        default=200,
+        ge=1,
+        description="Refused uploads kept in outbox/rejected; past it the oldest is deleted.",
+    )
     gateway_rejected_max_bytes: int = Field(
-        default=256 * 1024 * 1024, ge=1,
-        description="Bytes kept in outbox/rejected; past it the oldest is deleted.")
+        default=256 * 1024 * 1024,
+        ge=1,
+        description="Bytes kept in outbox/rejected; past it the oldest is deleted.",
+    )
     gateway_allowed_origins: Annotated[tuple[str, ...] | None, NoDecode] = Field(
         default=None,
         description="Origins allowed to open the websocket (comma-separated in the env); "
@@ -125,43 +128,66 @@ class GatewaySettings(BaseSettings):
     gateway_ws_port: int = Field(default=GATEWAY_WS_PORT, ge=0, le=65535)
     # Websocket limits (gateway/stream/limits.py; docs/websocket-protocol.md §4.9).
     gateway_ws_max_connections: int = Field(
-        default=StreamLimits.max_connections, ge=0, le=100_000,
-        description="Open websocket connections per gateway (0: no limit); more get 503.")
+        default=StreamLimits.max_connections,
+        ge=0,
+        le=100_000,
+        description="Open websocket connections per gateway (0: no limit); more get 503.",
+    )
     gateway_ws_max_per_address: int = Field(
-        default=StreamLimits.max_connections_per_address, ge=0, le=100_000,
-        description="Open websocket connections per client address (0: no limit); "
-        "more get 429.")
+        default=StreamLimits.max_connections_per_address,
+        ge=0,
+        le=100_000,
+        description="Open websocket connections per client address (0: no limit); more get 429.",
+    )
     gateway_ws_message_rate: float = Field(
-        default=StreamLimits.message_rate_per_s, ge=0, le=100_000, allow_inf_nan=False,
+        default=StreamLimits.message_rate_per_s,
+        ge=0,
+        le=100_000,
+        allow_inf_nan=False,
         description="Valid messages per second per connection (0: no limit); estop is "
-        "never refused.")
+        "never refused.",
+    )
     gateway_ws_message_burst: int = Field(
-        default=StreamLimits.message_burst, ge=1, le=1_000_000,
-        description="Messages a connection may send at once before the rate applies.")
+        default=StreamLimits.message_burst,
+        ge=1,
+        le=1_000_000,
+        description="Messages a connection may send at once before the rate applies.",
+    )
     ticket_public_key: str | None = Field(
         default=None,
         description="The backend's websocket-ticket public key (Ed25519; PEM or its one-line "
         "base64 body; several, comma-separated or PEM after PEM, while the key is rotated). "
-        "Only verifies: it cannot make a ticket.")
+        "Only verifies: it cannot make a ticket.",
+    )
     ticket_public_key_file: Path | None = Field(
-        default=None, description="A PEM file holding that key (instead of the variable).")
+        default=None, description="A PEM file holding that key (instead of the variable)."
+    )
     gateway_ws_url: str = Field(
         default=DEFAULT_GATEWAY_WS_URL,
         description="Where browsers reach this gateway's websocket; tickets must name it "
-        "(claim aud). The backend reads the same variable to issue them.")
+        "(claim aud). The backend reads the same variable to issue them.",
+    )
     ticket_check_interval_s: float = Field(
-        default=5.0, gt=0,
+        default=5.0,
+        gt=0,
         description="How often the logins of open websockets are checked with the backend "
-        "(a signed-out or deactivated user's socket closes within about this long).")
+        "(a signed-out or deactivated user's socket closes within about this long).",
+    )
     # The rig's hard position limits (both terminals). Everything else only
     # narrows them (training.envelope); the backend reads the same variables
     # to refuse ranges of motion the rig cannot do.
     rig_position_min_deg: float = Field(
-        default=DEFAULT_RIG_MIN_DEG, ge=-180, le=180, allow_inf_nan=False,
+        default=DEFAULT_RIG_MIN_DEG,
+        ge=-180,
+        le=180,
+        allow_inf_nan=False,
         description="The rig's hard lower position limit, degrees (both terminals).",
     )
     rig_position_max_deg: float = Field(
-        default=DEFAULT_RIG_MAX_DEG, ge=-180, le=180, allow_inf_nan=False,
+        default=DEFAULT_RIG_MAX_DEG,
+        ge=-180,
+        le=180,
+        allow_inf_nan=False,
         description="The rig's hard upper position limit, degrees (both terminals).",
     )
 
@@ -175,12 +201,19 @@ class GatewaySettings(BaseSettings):
         return self
 
     gateway_ws_control_rate: float = Field(
-        default=StreamLimits.control_rate_per_s, ge=0, le=100_000, allow_inf_nan=False,
+        default=StreamLimits.control_rate_per_s,
+        ge=0,
+        le=100_000,
+        allow_inf_nan=False,
         description="Control commands (set_mode, reset, start_protocol, …) per second per "
-        "connection (0: only the message rate).")
+        "connection (0: only the message rate).",
+    )
     gateway_ws_control_burst: int = Field(
-        default=StreamLimits.control_burst, ge=1, le=1_000_000,
-        description="Control commands a connection may send at once.")
+        default=StreamLimits.control_burst,
+        ge=1,
+        le=1_000_000,
+        description="Control commands a connection may send at once.",
+    )
 
     @property
     def stream_limits(self) -> StreamLimits:
@@ -208,8 +241,9 @@ class GatewaySettings(BaseSettings):
             return origins or None  # empty: as if unset, not "refuse every browser"
         return value
 
-    @field_validator("backend_url", "rig_token", "ticket_public_key", "ticket_public_key_file",
-                     mode="before")
+    @field_validator(
+        "backend_url", "rig_token", "ticket_public_key", "ticket_public_key_file", mode="before"
+    )
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
@@ -235,8 +269,11 @@ class GatewaySettings(BaseSettings):
         One place for the rule, so tests/backend/test_compose.py checks a deployment's
         environment against the same thing the gateway refuses at start-up.
         """
-        if (not self.development and self.ticket_public_key is None
-                and self.ticket_public_key_file is None):
+        if (
+            not self.development
+            and self.ticket_public_key is None
+            and self.ticket_public_key_file is None
+        ):
             return (
                 f"DUET_ENV={self.env}: set DUET_TICKET_PUBLIC_KEY_FILE (or "
                 "DUET_TICKET_PUBLIC_KEY) to the backend's websocket-ticket public key "

@@ -159,11 +159,18 @@ class Supervisor:
             failures = self.policy.failures_after(failures, ran_s)
             delay = self.policy.delay_s(failures)
             self.exits.append(Exit(code, ran_s, delay))
-            streak = ("after a healthy run" if failures == 1 and ran_s >= self.policy.healthy_s
-                      else f"quick failure {failures} in a row")
+            streak = (
+                "after a healthy run"
+                if failures == 1 and ran_s >= self.policy.healthy_s
+                else f"quick failure {failures} in a row"
+            )
             log.warning(
                 "gateway (pid %d) exited with status %d after %.1f s; restarting in %.1f s (%s)",
-                child.pid, code, ran_s, delay, streak,
+                child.pid,
+                code,
+                ran_s,
+                delay,
+                streak,
             )
             if self._sleep(delay):
                 break
@@ -176,8 +183,11 @@ class Supervisor:
             except subprocess.TimeoutExpired:
                 stop_at = self._stop_at
                 if stop_at is not None and self._clock() - stop_at > self.grace_s:
-                    log.warning("gateway (pid %d) ignored SIGTERM for %.0f s: killing it",
-                                child.pid, self.grace_s)
+                    log.warning(
+                        "gateway (pid %d) ignored SIGTERM for %.0f s: killing it",
+                        child.pid,
+                        self.grace_s,
+                    )
                     with contextlib.suppress(ProcessLookupError, OSError):
                         child.kill()
 
@@ -196,14 +206,32 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run 'python -m gateway GATEWAY_ARGS', restarting it with backoff when it "
         "exits; SIGINT/SIGTERM stop both.",
     )
-    p.add_argument("--initial-backoff", type=float, default=BackoffPolicy.initial_s,
-                   metavar="S", help="first restart delay (default %(default)s s)")
-    p.add_argument("--max-backoff", type=float, default=BackoffPolicy.max_s, metavar="S",
-                   help="longest restart delay (default %(default)s s)")
-    p.add_argument("--healthy", type=float, default=BackoffPolicy.healthy_s, metavar="S",
-                   help="a run this long resets the delay (default %(default)s s)")
-    p.add_argument("gateway_args", nargs=argparse.REMAINDER,
-                   help="after '--': the gateway's own arguments, e.g. --rig sim --ws-port 8765")
+    p.add_argument(
+        "--initial-backoff",
+        type=float,
+        default=BackoffPolicy.initial_s,
+        metavar="S",
+        help="first restart delay (default %(default)s s)",
+    )
+    p.add_argument(
+        "--max-backoff",
+        type=float,
+        default=BackoffPolicy.max_s,
+        metavar="S",
+        help="longest restart delay (default %(default)s s)",
+    )
+    p.add_argument(
+        "--healthy",
+        type=float,
+        default=BackoffPolicy.healthy_s,
+        metavar="S",
+        help="a run this long resets the delay (default %(default)s s)",
+    )
+    p.add_argument(
+        "gateway_args",
+        nargs=argparse.REMAINDER,
+        help="after '--': the gateway's own arguments, e.g. --rig sim --ws-port 8765",
+    )
     return p
 
 
@@ -219,8 +247,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         policy = BackoffPolicy(args.initial_backoff, 2.0, args.max_backoff, args.healthy)
     except ValueError as exc:
         p.error(str(exc))
-    logging.basicConfig(level=logging.INFO, stream=sys.stderr,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(
+        level=logging.INFO,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
     command = [sys.executable, "-m", "gateway", *rest]
 
     def spawn() -> Child:

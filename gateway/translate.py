@@ -77,9 +77,12 @@ class EventTranslator:
         if ev.kind == "fault":
             d = ev.data
             later = bool(d.get("while_latched"))
-            info = FaultInfo(reason=str(d.get("reason", "fault")),
-                             code=str(d.get("code", "unknown")), t=t,
-                             detail=str(d["detail"]) if d.get("detail") else None)
+            info = FaultInfo(
+                reason=str(d.get("reason", "fault")),
+                code=str(d.get("code", "unknown")),
+                t=t,
+                detail=str(d["detail"]) if d.get("detail") else None,
+            )
             # Every fault is sent and kept, also one that comes while another is
             # latched (issue 12); the latched one stays the cause in state.fault.
             if later:
@@ -88,10 +91,13 @@ class EventTranslator:
             else:
                 self.fault_t = t
                 self.faults = [info]
-            message = FaultMessage(reason=info.reason, code=info.code, t=t, detail=info.detail,
-                                   while_latched=later)
-            text = (f"FAULT {info.code}{' (while latched)' if later else ''}: "
-                    f"{info.reason} {info.detail or ''}")
+            message = FaultMessage(
+                reason=info.reason, code=info.code, t=t, detail=info.detail, while_latched=later
+            )
+            text = (
+                f"FAULT {info.code}{' (while latched)' if later else ''}: "
+                f"{info.reason} {info.detail or ''}"
+            )
             return Translated([message], True, ("warning", text))
         if ev.kind == "reset_accepted":
             self.fault_t = None
@@ -99,8 +105,9 @@ class EventTranslator:
             return Translated([EventMessage(event="reset", t=t, message="accepted")], True)
         if ev.kind == "reset_refused":
             reason = str(ev.data.get("reason") or "refused")
-            return Translated([EventMessage(event="reset", t=t,
-                                            message=f"refused: {reason}"[:500])])
+            return Translated(
+                [EventMessage(event="reset", t=t, message=f"refused: {reason}"[:500])]
+            )
         if ev.kind == "error":
             return Translated(log=("warning", f"engine: {ev.data}"))
         return Translated()
@@ -108,6 +115,9 @@ class EventTranslator:
     def state_fault(self, reason: str, code: str, t_s: float, detail: str) -> FaultInfo:
         """``state.fault`` for the latched fault: engine time of the tick that latched
         it, as in the fault message (a device-clocked supervisor stamps host time)."""
-        return FaultInfo(reason=reason, code=code,
-                         t=self.fault_t if self.fault_t is not None else t_s,
-                         detail=detail or None)
+        return FaultInfo(
+            reason=reason,
+            code=code,
+            t=self.fault_t if self.fault_t is not None else t_s,
+            detail=detail or None,
+        )

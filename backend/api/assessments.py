@@ -54,7 +54,12 @@ def create_assessment(
 ) -> AssessmentOut:
     return AssessmentOut.model_validate(
         service.create_assessment(
-            session, subject_id, body, user.id, apply_rom=apply_rom, today=clock().date(),
+            session,
+            subject_id,
+            body,
+            user.id,
+            apply_rom=apply_rom,
+            today=clock().date(),
             rig_limits=settings.rig_envelope,
         )
     )

@@ -96,9 +96,7 @@ def login(
 OPTIONAL_AUTH: dict[str, Any] = {"security": [{}]}
 
 
-@router.post(
-    "/auth/logout", status_code=status.HTTP_204_NO_CONTENT, openapi_extra=OPTIONAL_AUTH
-)
+@router.post("/auth/logout", status_code=status.HTTP_204_NO_CONTENT, openapi_extra=OPTIONAL_AUTH)
 def logout(
     request: Request,
     session: SessionDep,

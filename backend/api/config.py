@@ -80,8 +80,9 @@ def websocket_ticket(
     claims = GrantClaims(role=user.role, sid=str(sid))
     if user.role == "subject":
         context = training_context(session, user)
-        claims = GrantClaims(role=user.role, sid=str(sid), subject=user.subject_id,
-                             session=context.session_id)
+        claims = GrantClaims(
+            role=user.role, sid=str(sid), subject=user.subject_id, session=context.session_id
+        )
     ticket = issue_ticket(
         request.app.state.ticket_key,
         str(user.id),

@@ -52,7 +52,11 @@ def subject_progress(
     )
     result = service.subject_progress(session, subject_id, filters)
     audit.record(
-        session, actor=user, action="dashboard.view", entity="subject", entity_id=subject_id,
+        session,
+        actor=user,
+        action="dashboard.view",
+        entity="subject",
+        entity_id=subject_id,
         detail={"mode": mode, "direction": direction, "pattern": pattern},
     )
     return result
@@ -130,7 +134,8 @@ class CohortQuery:
     def describe(self) -> dict[str, object]:
         """The query as the audit trail records it."""
         return {
-            "metric": self.metric, "basis": self.basis,
+            "metric": self.metric,
+            "basis": self.basis,
             "a": {"group": self.a_group, "ids": self.a_ids, "codes": self.a_codes},
             "b": {"group": self.b_group, "ids": self.b_ids, "codes": self.b_codes},
         }
@@ -165,8 +170,9 @@ def cohort_compare(
     only names the group. A group given none, a code or id that names no subject, and a
     subject in both groups are each a 422 naming the field."""
     result = query.run(session)
-    audit.record(session, actor=user, action="cohort.view", entity="cohort",
-                 detail=query.describe())
+    audit.record(
+        session, actor=user, action="cohort.view", entity="cohort", detail=query.describe()
+    )
     return result
 
 
@@ -182,8 +188,13 @@ def cohort_compare_csv(
 ) -> Response:
     """The per-subject table of the comparison as CSV."""
     result = query.run(session)
-    audit.record(session, actor=user, action="export.cohort", entity="cohort",
-                 detail={**query.describe(), "format": "csv"})
+    audit.record(
+        session,
+        actor=user,
+        action="export.cohort",
+        entity="cohort",
+        detail={**query.describe(), "format": "csv"},
+    )
     return Response(
         service.cohort_csv(result),
         media_type="text/csv",

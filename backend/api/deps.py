@@ -155,8 +155,7 @@ def live_login(
         raise SessionRevoked("You were signed out. Please sign in again.", headers=_BEARER)
     if auth.expires_at <= now:
         raise SessionExpired(
-            f"Your sign-in ended after {_duration(settings.session_ttl_s)}. "
-            "Please sign in again.",
+            f"Your sign-in ended after {_duration(settings.session_ttl_s)}. Please sign in again.",
             headers=_BEARER,
         )
     last_use = auth.last_seen_at or auth.created_at
@@ -202,8 +201,7 @@ def get_current_user(
         # Enforced here, not only in the front end: the generated password was seen by
         # the admin who reset it, so nothing else is served until it is replaced.
         raise PasswordChangeRequired(
-            "Please choose a new password before continuing "
-            "(POST /api/v1/auth/change-password)"
+            "Please choose a new password before continuing (POST /api/v1/auth/change-password)"
         )
     return user
 

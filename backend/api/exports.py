@@ -29,7 +29,10 @@ _ERRORS: dict[int | str, dict[str, Any]] = {404: {"model": ErrorBody}}
 #: The media type of each download, as the OpenAPI schema states it (the body is a file,
 #: not JSON): text for CSV, bytes for the others.
 CSV, PARQUET, MAT, ZIP = (
-    "text/csv", "application/vnd.apache.parquet", "application/x-matlab-data", "application/zip"
+    "text/csv",
+    "application/vnd.apache.parquet",
+    "application/x-matlab-data",
+    "application/zip",
 )
 
 
@@ -66,7 +69,11 @@ def _audit_export(
 ) -> None:
     """Every export is recorded (before its first byte is sent)."""
     audit.record(
-        session, actor=user, action=action, entity=entity, entity_id=entity_id,
+        session,
+        actor=user,
+        action=action,
+        entity=entity,
+        entity_id=entity_id,
         detail={"format": fmt},
     )
 

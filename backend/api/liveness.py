@@ -23,9 +23,7 @@ from backend.services.liveness import ACTIVE_STATUSES, interrupt_stale_sessions
 __all__ = ["FreshSessions", "sweep_now"]
 
 
-def sweep_now(
-    factory: sessionmaker[Session], now: datetime, timeout_s: float
-) -> int:
+def sweep_now(factory: sessionmaker[Session], now: datetime, timeout_s: float) -> int:
     """Interrupt sessions on silent rigs in a transaction of its own; returns how many."""
     cutoff = now - timedelta(seconds=timeout_s)
     # The probe only reads: a read-only session, so it takes no write lock on SQLite

@@ -101,8 +101,14 @@ def get_task(task_id: KeyPath, session: SessionDep, user: StaffUser) -> TaskOut:
     task = TaskRepository(session).get(task_id)
     if task is None:
         raise NotFound(f"Task {task_id} not found")
-    audit.record(session, actor=user, action="task.view", entity="task", entity_id=task_id,
-                 detail={"session_id": task.session_id})
+    audit.record(
+        session,
+        actor=user,
+        action="task.view",
+        entity="task",
+        entity_id=task_id,
+        detail={"session_id": task.session_id},
+    )
     return task_out(task)
 
 
@@ -128,8 +134,13 @@ async def get_task_samples(
     recording = await run_in_threadpool(parse_recording, content)
     columns = await run_in_threadpool(downsample_columns, recording, max_points, start_s, end_s)
     await run_in_threadpool(
-        audit.record, session, actor=user, action="recording.view", entity="task",
-        entity_id=task_id, detail={"max_points": max_points, "start_s": start_s, "end_s": end_s},
+        audit.record,
+        session,
+        actor=user,
+        action="recording.view",
+        entity="task",
+        entity_id=task_id,
+        detail={"max_points": max_points, "start_s": start_s, "end_s": end_s},
     )
     units = {c.export_name or c.name: c.unit.replace("rad", "deg") for c in CHANNELS}
     return {

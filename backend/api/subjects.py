@@ -43,8 +43,13 @@ def list_subjects(
         actor=user,
         action="subject.list",
         entity="subject",
-        detail={"q": q, "group": group, "include_archived": include_archived, "page": page,
-                "ids": [r.id for r in rows]},
+        detail={
+            "q": q,
+            "group": group,
+            "include_archived": include_archived,
+            "page": page,
+            "ids": [r.id for r in rows],
+        },
     )
     return SubjectPage(
         items=[SubjectOut.model_validate(r) for r in rows],
@@ -78,7 +83,10 @@ def get_subject(subject_id: IdPath, session: SessionDep, user: StaffUser) -> Sub
 
 @router.patch("/subjects/{subject_id}", response_model=SubjectOut, responses=_ERRORS)
 def update_subject(
-    subject_id: IdPath, body: SubjectUpdate, session: SessionDep, user: StaffUser,
+    subject_id: IdPath,
+    body: SubjectUpdate,
+    session: SessionDep,
+    user: StaffUser,
     settings: SettingsDep,
 ) -> SubjectOut:
     return SubjectOut.model_validate(

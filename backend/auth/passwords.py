@@ -75,9 +75,12 @@ def password_problem(
     if result["score"] >= MIN_PASSWORD_SCORE:
         return None
     feedback = result.get("feedback") or {}
-    advice = " ".join(
-        part.strip()
-        for part in [feedback.get("warning") or "", *(feedback.get("suggestions") or [])[:1]]
-        if part and part.strip()
-    ) or "Add another word or two. Uncommon words are better."
+    advice = (
+        " ".join(
+            part.strip()
+            for part in [feedback.get("warning") or "", *(feedback.get("suggestions") or [])[:1]]
+            if part and part.strip()
+        )
+        or "Add another word or two. Uncommon words are better."
+    )
     return f"Password is too easy to guess: {advice}"

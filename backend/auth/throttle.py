@@ -58,8 +58,9 @@ def _parse_ip(text: str) -> ipaddress.IPv4Address | ipaddress.IPv6Address | None
         return None
 
 
-def _trusted(address: ipaddress.IPv4Address | ipaddress.IPv6Address,
-             networks: Sequence[IPNetwork]) -> bool:
+def _trusted(
+    address: ipaddress.IPv4Address | ipaddress.IPv6Address, networks: Sequence[IPNetwork]
+) -> bool:
     return any(address in network for network in networks)
 
 
@@ -108,8 +109,9 @@ def _key(email: str) -> str:
     return email.strip().lower()[:254]
 
 
-def admit(session: Session, settings: Settings, *, email: str, address: str,
-          now: datetime) -> Admission:
+def admit(
+    session: Session, settings: Settings, *, email: str, address: str, now: datetime
+) -> Admission:
     """Count this attempt, or raise RateLimited (429, Retry-After) without counting it.
 
     Leaves the counts in the session's transaction: the caller commits before it
@@ -132,8 +134,12 @@ def admit(session: Session, settings: Settings, *, email: str, address: str,
         return now + timedelta(seconds=delay)
 
     until = attempts.admit(
-        ADDRESS_ROW, address, now,
-        restart_before=now - address_window, restart_on="first_at", block=address_block,
+        ADDRESS_ROW,
+        address,
+        now,
+        restart_before=now - address_window,
+        restart_on="first_at",
+        block=address_block,
     )
     if until is not None:
         wait = _seconds(until, now)
@@ -143,8 +149,12 @@ def admit(session: Session, settings: Settings, *, email: str, address: str,
             headers={"Retry-After": str(wait)},
         )
     until = attempts.admit(
-        key, address, now,
-        restart_before=now - PAIR_MEMORY, restart_on="last_at", block=pair_block,
+        key,
+        address,
+        now,
+        restart_before=now - PAIR_MEMORY,
+        restart_on="last_at",
+        block=pair_block,
     )
     if until is not None:
         attempts.give_back(ADDRESS_ROW, address)  # not checked, so not a failure here

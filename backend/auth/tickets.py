@@ -30,8 +30,11 @@ def load_private_key(text: str | bytes) -> Ed25519PrivateKey:
     """An Ed25519 private key from PEM (PKCS#8) or its one-line base64 DER body."""
     data, pem = key_bytes(text)
     try:
-        key = (serialization.load_pem_private_key(data, None) if pem
-               else serialization.load_der_private_key(data, None))
+        key = (
+            serialization.load_pem_private_key(data, None)
+            if pem
+            else serialization.load_der_private_key(data, None)
+        )
     except (ValueError, TypeError) as exc:
         raise TicketKeyError(f"not a readable unencrypted private key ({exc})") from None
     if not isinstance(key, Ed25519PrivateKey):
@@ -41,7 +44,8 @@ def load_private_key(text: str | bytes) -> Ed25519PrivateKey:
 
 def private_pem(key: Ed25519PrivateKey) -> str:
     return key.private_bytes(
-        serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8,
+        serialization.Encoding.PEM,
+        serialization.PrivateFormat.PKCS8,
         serialization.NoEncryption(),
     ).decode("ascii")
 
@@ -82,6 +86,11 @@ def issue_ticket(
     if reserved:
         raise ValueError(f"reserved claim names: {sorted(reserved)}")
     issued = time.time() if now is None else now
-    payload = {"sub": user_id, "aud": normalise_audience(audience), "iat": int(issued),
-               "exp": int(issued + ttl_s), **claims}
+    payload = {
+        "sub": user_id,
+        "aud": normalise_audience(audience),
+        "iat": int(issued),
+        "exp": int(issued + ttl_s),
+        **claims,
+    }
     return jwt.encode(payload, private_key, algorithm=ALGORITHM, headers={"typ": TICKET_TYPE})

@@ -63,7 +63,8 @@ class User(Base):
     # login); it trains only that record. Other roles have none.
     subject_id: Mapped[int | None] = mapped_column(
         # use_alter: subjects.created_by_id points back at users; this breaks the cycle.
-        ForeignKey("subjects.id", ondelete="RESTRICT", use_alter=True), unique=True
+        ForeignKey("subjects.id", ondelete="RESTRICT", use_alter=True),
+        unique=True,
     )
     # Many-to-one, loaded with the user (one join): every answer about a user shows it.
     subject: Mapped[Subject | None] = relationship(lazy="joined", foreign_keys=[subject_id])

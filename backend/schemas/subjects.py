@@ -39,9 +39,7 @@ def _not_nullable(schema: dict[str, Any]) -> None:
 class _SubjectFields(StrictModel):
     model_config = ConfigDict(json_schema_extra=_state_rules)
 
-    year_of_birth: int | None = Field(
-        default=None, ge=1900, description="At most the current year"
-    )
+    year_of_birth: int | None = Field(default=None, ge=1900, description="At most the current year")
     sex: Sex | None = None
     height_cm: float | None = Field(default=None, ge=50, le=250, allow_inf_nan=False)
     weight_kg: float | None = Field(default=None, ge=20, le=300, allow_inf_nan=False)

@@ -31,7 +31,6 @@ MIN_PASSWORD_LENGTH = _POLICY_MIN_LENGTH
 MAX_PASSWORD_LENGTH = 256
 
 
-
 def _email(value: str) -> str:
     # Clinics often run internal domains (.local, .lan): accept special-use
     # domains, check only the syntax, never the DNS.

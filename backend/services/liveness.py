@@ -91,6 +91,4 @@ def heard_again(
     found = session.get(TrainingSession, active_session_id)
     if found is None or found.rig_id != rig_id or found.status != "interrupted":
         return None
-    return set_status(
-        session, found, "running", now, actor_id=None, reason="gateway heard again"
-    )
+    return set_status(session, found, "running", now, actor_id=None, reason="gateway heard again")

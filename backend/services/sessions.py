@@ -85,10 +85,15 @@ def session_envelope(
     limits (:func:`reported_rig_limits`), which narrows ``rig_limits`` further.
     """
     try:
-        rig_deg = intersect_deg([
-            ("rig limits (DUET_RIG_POSITION_*_DEG)", (rig_limits or DEFAULT_RIG_ENVELOPE).to_deg()),
-            ("the rig's reported hard limits", reported),
-        ])
+        rig_deg = intersect_deg(
+            [
+                (
+                    "rig limits (DUET_RIG_POSITION_*_DEG)",
+                    (rig_limits or DEFAULT_RIG_ENVELOPE).to_deg(),
+                ),
+                ("the rig's reported hard limits", reported),
+            ]
+        )
     except EnvelopeError as exc:
         raise FieldValidationError(
             f"The rig cannot run sessions: {exc}", fields={"rig_id": str(exc)}
@@ -97,7 +102,9 @@ def session_envelope(
     if requested is not None:
         values = requested.model_dump()
         errors = angles_outside(
-            values, {k: 1 if k.startswith("theta_1_") else 2 for k in values}, rig,
+            values,
+            {k: 1 if k.startswith("theta_1_") else 2 for k in values},
+            rig,
             "what the rig can do",
         )
         if errors:
@@ -110,11 +117,13 @@ def session_envelope(
     if requested is None and subject_rom is None:
         _require_rom(subject)
     try:
-        return intersect_deg([
-            ("rig limits", rig_deg),
-            ("subject range of motion", subject_rom),
-            ("session limits", requested.model_dump() if requested else None),
-        ])
+        return intersect_deg(
+            [
+                ("rig limits", rig_deg),
+                ("subject range of motion", subject_rom),
+                ("session limits", requested.model_dump() if requested else None),
+            ]
+        )
     except EnvelopeError as exc:
         raise FieldValidationError(
             f"No room to move: {exc}", fields={"position_limits": str(exc)}
@@ -162,9 +171,7 @@ def create_session(
                 fields={"protocol_name": "one of " + ", ".join(sorted(TEMPLATES))},
             )
         protocol = TEMPLATES[body.protocol_name]
-    envelope = session_envelope(
-        subject, body.position_limits, rig_limits, reported_rig_limits(rig)
-    )
+    envelope = session_envelope(subject, body.position_limits, rig_limits, reported_rig_limits(rig))
     _check_peaks(protocol, envelope)
     training_session = TrainingSession(
         id=str(uuid.uuid4()),
@@ -298,10 +305,12 @@ def session_assignment(session: Session, training_session: TrainingSession) -> S
     EnvelopeError when the two share no range (the session cannot run safely).
     """
     subject = get_subject(session, training_session.subject_id)
-    limits = intersect_deg([
-        ("session limits", cast("dict[str, float]", training_session.position_limits)),
-        ("subject range of motion", rom_deg(subject)),
-    ])
+    limits = intersect_deg(
+        [
+            ("session limits", cast("dict[str, float]", training_session.position_limits)),
+            ("subject range of motion", rom_deg(subject)),
+        ]
+    )
     return SessionAssignment(
         session_id=training_session.id,
         protocol=training_session.protocol_spec,

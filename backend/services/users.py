@@ -153,8 +153,12 @@ def _relink(session: Session, user: User, subject: Subject | None, *, actor_id: 
         action="user.link_subject" if subject is not None else "user.unlink_subject",
         entity="user",
         entity_id=user.id,
-        detail={"subject": {"from": before.code if before else None,
-                            "to": subject.code if subject else None}},
+        detail={
+            "subject": {
+                "from": before.code if before else None,
+                "to": subject.code if subject else None,
+            }
+        },
     )
 
 
@@ -383,16 +387,24 @@ def set_password(
 ) -> None:
     """An admin (or the CLI) sets a user's password; the user's sessions end."""
     _check_password(password, "password", email=user.email, full_name=user.full_name)
-    _replace_password(session, user, password, action="user.set_password", actor_id=actor_id,
-                      now=now)
+    _replace_password(
+        session, user, password, action="user.set_password", actor_id=actor_id, now=now
+    )
 
 
 def reset_password(session: Session, user: User, *, actor_id: int | None, now: datetime) -> str:
     """Give the user a generated password, returned once and stored only as a hash."""
     password = secrets.token_urlsafe(12)  # 16 characters, ~96 bits
     # The admin has seen it: the user should replace it.
-    _replace_password(session, user, password, action="user.reset_password", actor_id=actor_id,
-                      now=now, must_change=True)
+    _replace_password(
+        session,
+        user,
+        password,
+        action="user.reset_password",
+        actor_id=actor_id,
+        now=now,
+        must_change=True,
+    )
     return password
 
 
@@ -418,9 +430,16 @@ def change_own_password(
             "The new password must differ from the current one",
             fields={"new_password": "same as the current password"},
         )
-    _replace_password(session, user, new_password, action="user.change_password",
-                      actor_id=user.id, now=now, must_change=False,
-                      keep_token_hash=keep_token_hash)
+    _replace_password(
+        session,
+        user,
+        new_password,
+        action="user.change_password",
+        actor_id=user.id,
+        now=now,
+        must_change=False,
+        keep_token_hash=keep_token_hash,
+    )
 
 
 def _replace_password(

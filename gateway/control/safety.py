@@ -426,8 +426,7 @@ class SafetySupervisor:
         if started & _ESTOP_BIT:
             self.trip(now_s, FaultCode.ESTOP, "e-stop (hardware button)")
         if started & _FIRMWARE_BITS:
-            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status),
-                      f"status=0x{status:02x}")
+            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status), f"status=0x{status:02x}")
         if started & _W_COMMS:
             self.trip(
                 now_s,
@@ -474,8 +473,7 @@ class SafetySupervisor:
         if status & _FIRMWARE_BITS:
             if self._clearing and now_s <= self._clear_deadline:
                 return CLEAR_FAULT_COMMAND
-            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status),
-                      f"status=0x{status:02x}")
+            self.trip(now_s, FaultCode.FIRMWARE, _firmware_reason(status), f"status=0x{status:02x}")
             self._watched = status & _W_STATUS
             return SAFE_COMMAND
         self._clearing = False

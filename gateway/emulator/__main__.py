@@ -120,8 +120,12 @@ def _make_firmware(args: argparse.Namespace) -> Firmware:
         k1, k2 = (COUNTS_PER_MOTOR_REV * n / (2 * math.pi) for n in (n1, n2))
         # rounded inwards: the firmware's stops are where it says, not a count beyond
         hard = (math.ceil(lo * k1), math.floor(hi * k1), math.ceil(lo * k2), math.floor(hi * k2))
-    return Firmware(rig, firmware_id=args.firmware_id, protocol_version=args.protocol_version,
-                    hard_limits_counts=hard)
+    return Firmware(
+        rig,
+        firmware_id=args.firmware_id,
+        protocol_version=args.protocol_version,
+        hard_limits_counts=hard,
+    )
 
 
 def _go_realtime(emu: Emulator) -> None:

@@ -29,7 +29,6 @@ from gateway.rig.sim.params import RigParams
 __all__ = ["energy_recycling", "steady_state", "steady_state_value"]
 
 
-
 def energy_recycling(duration_s: float = 10.0, substeps: int = 2) -> dict[str, Any]:
     """SPEC §1.2 item 3: with e_sup P_sup < P_M and a much smaller velocity gap."""
     params = bench_params(66, 66, substeps=substeps)

@@ -274,26 +274,28 @@ def stability_margins() -> dict[str, Any]:
     forearm = loop_margins(params.with_changes(limb_inertia_kg_m2_2=0.065))
     # +0.05 kg·m² on the slave reproduces the paper's phase margin and crossover
     inertia_fit = loop_margins(params.with_changes(limb_inertia_kg_m2_2=0.05))
-    return _jsonable({
-        "gain_margin_db": paper["gain_margin_db"],
-        "phase_margin_deg": paper["phase_margin_deg"],
-        "paper_gain_margin_db": 13.0,
-        "paper_phase_margin_deg": 54.3,
-        "units": (
-            "gains act on errors in rad and rad/s at the terminal (handle side); alpha is a "
-            "dimensionless duty, e_sup = alpha*U_s with U_s = 12 V; plant: [LI] appendix model "
-            "(eta = 1, viscous friction only), 66:66 bench without forearms, 1 kHz ZOH"
-        ),
-        "gain_crossover_hz": paper["gain_crossover_hz"],
-        "paper_gain_crossover_hz": 5.35,
-        "phase_crossover_hz": paper["phase_crossover_hz"],
-        "paper_phase_crossover_hz": 214.0,
-        "as_built": built,  # η = 0.7, ω from the count estimator (100 Hz), Kd low-pass 100 Hz
-        "with_forearm_on_slave": forearm,  # + 0.065 kg·m² forearm on the slave handle
-        "slave_inertia_plus_0_05": inertia_fit,
-        "gains_per_degree": per_degree,
-        "gains_motor_side": motor_side,
-    })
+    return _jsonable(
+        {
+            "gain_margin_db": paper["gain_margin_db"],
+            "phase_margin_deg": paper["phase_margin_deg"],
+            "paper_gain_margin_db": 13.0,
+            "paper_phase_margin_deg": 54.3,
+            "units": (
+                "gains act on errors in rad and rad/s at the terminal (handle side); alpha is a "
+                "dimensionless duty, e_sup = alpha*U_s with U_s = 12 V; plant: [LI] appendix model "
+                "(eta = 1, viscous friction only), 66:66 bench without forearms, 1 kHz ZOH"
+            ),
+            "gain_crossover_hz": paper["gain_crossover_hz"],
+            "paper_gain_crossover_hz": 5.35,
+            "phase_crossover_hz": paper["phase_crossover_hz"],
+            "paper_phase_crossover_hz": 214.0,
+            "as_built": built,  # η = 0.7, ω from the count estimator (100 Hz), Kd low-pass 100 Hz
+            "with_forearm_on_slave": forearm,  # + 0.065 kg·m² forearm on the slave handle
+            "slave_inertia_plus_0_05": inertia_fit,
+            "gains_per_degree": per_degree,
+            "gains_motor_side": motor_side,
+        }
+    )
 
 
 def mirror_response(
@@ -352,14 +354,16 @@ def frequency_limit(
                 x = (threshold - e0) / (err - e0)
                 limit = math.exp(math.log(f0) + x * (math.log(f) - math.log(f0)))
         prev = (f, err)
-    return _jsonable({
-        "limit_hz": limit,
-        "paper_limit_hz": 30,
-        "criterion": "lowest frequency with |1 - omega2/omega1| >= 1/sqrt(2), slave unloaded",
-        "amplitude_dps": amplitude_dps,
-        "accel_at_limit_dps2": amplitude_dps * 2 * math.pi * limit,
-        "sweep": rows,
-    })
+    return _jsonable(
+        {
+            "limit_hz": limit,
+            "paper_limit_hz": 30,
+            "criterion": "lowest frequency with |1 - omega2/omega1| >= 1/sqrt(2), slave unloaded",
+            "amplitude_dps": amplitude_dps,
+            "accel_at_limit_dps2": amplitude_dps * 2 * math.pi * limit,
+            "sweep": rows,
+        }
+    )
 
 
 def _jsonable(value: dict[str, Any]) -> dict[str, Any]:

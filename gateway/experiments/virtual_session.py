@@ -183,19 +183,34 @@ def run_virtual_phase(
         row: dict[str, Any] = {"task": number}
         if done >= 2:
             m = compute_task_metrics(
-                ref.t_s[:done], ref.theta_ref_rad[:done], ref.omega_ref_rad_s[:done],
-                cols["theta_1_rad"][:done], cols["theta_2_rad"][:done],
-                cols["omega_1_rad_s"][:done], cols["omega_2_rad_s"][:done],
-                ref.band_width_rad, measured_side=side,
+                ref.t_s[:done],
+                ref.theta_ref_rad[:done],
+                ref.omega_ref_rad_s[:done],
+                cols["theta_1_rad"][:done],
+                cols["theta_2_rad"][:done],
+                cols["omega_1_rad_s"][:done],
+                cols["omega_2_rad_s"][:done],
+                ref.band_width_rad,
+                measured_side=side,
             )
             row.update(m.to_dict())
             row["max_current_a"] = float(np.max(np.abs(cols["current_a"][:done])))
-            row["max_accel_dps2"] = math.degrees(float(np.max(np.abs(np.concatenate(
-                (cols["accel_1_rad_s2"][:done], cols["accel_2_rad_s2"][:done]))))))
+            row["max_accel_dps2"] = math.degrees(
+                float(
+                    np.max(
+                        np.abs(
+                            np.concatenate(
+                                (cols["accel_1_rad_s2"][:done], cols["accel_2_rad_s2"][:done])
+                            )
+                        )
+                    )
+                )
+            )
         row["peaks_deg"] = list(tp.peaks_deg)
         row["learned"] = asdict(learned)
-        row["fault"] = None if fault is None else (
-            f"{fault.reason} ({fault.detail}) at t={fault.t_s:.3f} s")
+        row["fault"] = (
+            None if fault is None else (f"{fault.reason} ({fault.detail}) at t={fault.t_s:.3f} s")
+        )
         row["completed"] = done == n
         results.append(row)
         if fault is not None:
@@ -254,18 +269,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--tasks", type=int, default=7)
     ap.add_argument("--duration", type=float, default=70.0)
-    ap.add_argument("--mode", default="active-assisted",
-                    choices=["passive-driven", "active-assisted", "active-resisted"])
-    ap.add_argument("--direction", default="left-to-right",
-                    choices=["left-to-right", "right-to-left"])
+    ap.add_argument(
+        "--mode",
+        default="active-assisted",
+        choices=["passive-driven", "active-assisted", "active-resisted"],
+    )
+    ap.add_argument(
+        "--direction", default="left-to-right", choices=["left-to-right", "right-to-left"]
+    )
     ap.add_argument("--pattern", default="bimanual", choices=["bimanual", "unilateral"])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--practice", type=int, default=0)
     ap.add_argument("--summary", action="store_true", help="print a table instead of JSON")
     args = ap.parse_args(argv)
     result = run_virtual_phase(
-        args.tasks, args.duration, mode=args.mode, direction=args.direction,
-        pattern=args.pattern, seed=args.seed, practice_runs=args.practice,
+        args.tasks,
+        args.duration,
+        mode=args.mode,
+        direction=args.direction,
+        pattern=args.pattern,
+        seed=args.seed,
+        practice_runs=args.practice,
     )
     if args.summary:
         print(_summary(result))

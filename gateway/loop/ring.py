@@ -134,9 +134,7 @@ class TickRing:
         for name, code in CHANNELS.items():
             block = buf[offset : offset + 8 * capacity]
             self.arrays[name] = block.cast("d") if code == "d" else block.cast("q")
-            self._views[name] = np.frombuffer(
-                block, dtype=np.float64 if code == "d" else np.int64
-            )
+            self._views[name] = np.frombuffer(block, dtype=np.float64 if code == "d" else np.int64)
             offset += 8 * capacity
 
     @classmethod

@@ -100,8 +100,9 @@ class SessionControl:
         if msg.session_id is not None:
             assigned = self.sync.assignment if self.sync is not None else None
             if assigned is None or assigned.session_id != msg.session_id:
-                raise ProtocolError("no session with this id is assigned to this rig",
-                                    "session_id", cmd)
+                raise ProtocolError(
+                    "no session with this id is assigned to this rig", "session_id", cmd
+                )
             assignment = assigned
             # The backend's session is the source of truth for what to run.
             try:
@@ -109,8 +110,9 @@ class SessionControl:
                 limits = self.session_limits(assigned)
             except (ValidationError, ValueError, TypeError, KeyError) as exc:
                 text = validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
-                raise ProtocolError(f"assigned session is invalid: {text}", "session_id",
-                                    cmd) from None
+                raise ProtocolError(
+                    f"assigned session is invalid: {text}", "session_id", cmd
+                ) from None
             self.check_fits(spec, limits, "session_id", cmd)
         elif msg.protocol is not None:
             try:
@@ -140,8 +142,9 @@ class SessionControl:
             if not self.run_task.done():
                 self.run_task.cancel()
 
-    async def _session_for_subject(self, subject_id: str, msg: StartProtocolCommand,
-                                   spec: ProtocolSpec, cmd: str) -> Assignment:
+    async def _session_for_subject(
+        self, subject_id: str, msg: StartProtocolCommand, spec: ProtocolSpec, cmd: str
+    ) -> Assignment:
         """Create the backend session for a start that names a subject (issue 12 item 4).
 
         Refused when there is no backend to record it in: the run would save
@@ -151,7 +154,10 @@ class SessionControl:
             raise ProtocolError(
                 "a run with a subject is recorded, and this gateway has no backend "
                 "(set DUET_BACKEND_URL and DUET_RIG_TOKEN), or start a practice run "
-                "without a subject", "subject_id", cmd)
+                "without a subject",
+                "subject_id",
+                cmd,
+            )
         if not subject_id.isdigit() or not 0 < int(subject_id) <= 2**53:
             raise ProtocolError("expected the backend's subject id (digits)", "subject_id", cmd)
         try:
@@ -162,11 +168,13 @@ class SessionControl:
                 subject_id=int(subject_id),
             )
         except PermanentUploadError as exc:
-            raise ProtocolError(f"the backend refused the session: {exc}"[:500], "subject_id",
-                                cmd) from None
+            raise ProtocolError(
+                f"the backend refused the session: {exc}"[:500], "subject_id", cmd
+            ) from None
         except httpx.HTTPError as exc:
-            raise ProtocolError(f"cannot reach the backend to record the session: {exc}"[:500],
-                                "subject_id", cmd) from None
+            raise ProtocolError(
+                f"cannot reach the backend to record the session: {exc}"[:500], "subject_id", cmd
+            ) from None
         return Assignment.from_backend(raw)
 
     def session_limits(self, assignment: Assignment) -> SafetyLimits:
@@ -176,7 +184,8 @@ class SessionControl:
         Raises EnvelopeError (a layer is malformed or the layers share no range).
         """
         env = effective_envelope(
-            self.hard_envelope, session=Envelope.from_deg(assignment.position_limits_deg))
+            self.hard_envelope, session=Envelope.from_deg(assignment.position_limits_deg)
+        )
         return self.default_limits.with_envelope(env)
 
     @staticmethod
@@ -188,13 +197,16 @@ class SessionControl:
             more = f" (and {len(bad) - 1} more task(s))" if len(bad) > 1 else ""
             raise ProtocolError(
                 f"protocol {spec.name!r} leaves the safety envelope: {where}: {what}{more}",
-                field, cmd)
+                field,
+                cmd,
+            )
 
     def apply_limits(self, limits: SafetyLimits) -> None:
         # Clamp whatever arrives to the rig's hard limits: nothing widens them,
         # whatever path built ``limits`` (an empty intersection is refused).
         limits = limits.with_envelope(
-            intersect([("rig limits", self.hard_envelope), ("requested", limits.envelope)]))
+            intersect([("rig limits", self.hard_envelope), ("requested", limits.envelope)])
+        )
         # The host supervisor first; a serial rig's firmware backstop too (the
         # driver widens them by its margins so the host trips first, but never
         # beyond the firmware's own hard limits).
@@ -212,8 +224,9 @@ class SessionControl:
         except Exception as exc:  # the session goes on; the backend learns later
             log.warning("could not report session %s %s: %s", session_id, status, exc)
 
-    async def _run(self, spec: ProtocolSpec, assignment: Assignment | None,
-                   limits: SafetyLimits | None) -> None:
+    async def _run(
+        self, spec: ProtocolSpec, assignment: Assignment | None, limits: SafetyLimits | None
+    ) -> None:
         session_id = assignment.session_id if assignment else None
         self.session = assignment
         self.outlet.push_state()  # the websocket process authorizes limb_input by it
@@ -233,9 +246,13 @@ class SessionControl:
             raise
         except Exception as exc:
             log.exception("protocol %s failed", spec.name)
-            self.outlet.broadcast(EventMessage(
-                event="stopped", t=self.engine.ticks * self.engine.dt_s,
-                message=f"error: {exc}"[:500]))
+            self.outlet.broadcast(
+                EventMessage(
+                    event="stopped",
+                    t=self.engine.ticks * self.engine.dt_s,
+                    message=f"error: {exc}"[:500],
+                )
+            )
         finally:
             if limits is not None:
                 self.apply_limits(self.default_limits)

@@ -62,7 +62,8 @@ class OutboxEntry:
 
 @dataclass(frozen=True)
 class RejectedEntry:
-    """One task refused for good (by the backend, or by the gateway's own contract check), with the reason."""
+    """One task refused for good (by the backend, or by the gateway's own contract
+    check), with the reason."""
 
     task_id: str
     session_id: str | None
@@ -138,8 +139,11 @@ class Outbox:
         if rejected_reason is not None:
             # Written into rejected/ directly, so the uploader never sees it pending.
             data_path = self.rejected_dir / f"{task_id}.parquet"
-            meta |= {"rejected_reason": rejected_reason, "rejected_at": queued_at,
-                     "size_bytes": len(body)}
+            meta |= {
+                "rejected_reason": rejected_reason,
+                "rejected_at": queued_at,
+                "size_bytes": len(body),
+            }
             with self._lock:
                 rejected = self._load_rejected()
                 atomic_write(data_path, body)
@@ -209,8 +213,11 @@ class Outbox:
         oldest = None if not pending else max(0.0, self._clock() - pending[0].queued_at)
         rejected = self.rejected_summary(limit=0)
         return OutboxStatus(
-            count=len(pending), oldest_age_s=oldest, rejected=rejected.count,
-            rejected_bytes=rejected.bytes, rejected_evicted=rejected.evicted,
+            count=len(pending),
+            oldest_age_s=oldest,
+            rejected=rejected.count,
+            rejected_bytes=rejected.bytes,
+            rejected_evicted=rejected.evicted,
         )
 
     # ------------------------------------------------------------ rejected/
@@ -252,20 +259,32 @@ class Outbox:
             log.warning(
                 "outbox/rejected over its cap (%d tasks, %d bytes): deleted the oldest, "
                 "task %s of session %s (%d bytes), refused with: %s",
-                self.rejected_max_count, self.rejected_max_bytes, oldest.task_id,
-                oldest.session_id, oldest.size_bytes, oldest.reason,
+                self.rejected_max_count,
+                self.rejected_max_bytes,
+                oldest.task_id,
+                oldest.session_id,
+                oldest.size_bytes,
+                oldest.reason,
             )
         if evicted:
             record = self._read_evictions()
             recent = list(record.get("recent", []))
             now = self._clock()
             recent.extend(
-                {"task_id": e.task_id, "session_id": e.session_id, "reason": e.reason,
-                 "size_bytes": e.size_bytes, "rejected_at": e.rejected_at, "evicted_at": now}
+                {
+                    "task_id": e.task_id,
+                    "session_id": e.session_id,
+                    "reason": e.reason,
+                    "size_bytes": e.size_bytes,
+                    "rejected_at": e.rejected_at,
+                    "evicted_at": now,
+                }
                 for e in evicted
             )
-            record = {"count": int(record.get("count", 0)) + len(evicted),
-                      "recent": recent[-_EVICTIONS_KEPT:]}
+            record = {
+                "count": int(record.get("count", 0)) + len(evicted),
+                "recent": recent[-_EVICTIONS_KEPT:],
+            }
             atomic_write(self.rejected_dir / "evicted.json", json.dumps(record).encode())
 
     def _read_evictions(self) -> dict[str, Any]:

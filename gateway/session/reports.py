@@ -64,8 +64,11 @@ class SessionReports:
         if not isinstance(session_id, str):
             return None
         self.end(session_id, "interrupted", RESTART_REASON)
-        log.warning("session %s was running when the gateway stopped: reporting it "
-                    "interrupted once its kept tasks are uploaded", session_id)
+        log.warning(
+            "session %s was running when the gateway stopped: reporting it "
+            "interrupted once its kept tasks are uploaded",
+            session_id,
+        )
         return session_id
 
     # ------------------------------------------------------------- the queue
@@ -78,8 +81,9 @@ class SessionReports:
         for path in sorted(self.directory.glob("report-*.json"), key=_mtime):
             try:
                 raw = json.loads(path.read_text())
-                found.append(SessionReport(str(raw["session_id"]), str(raw["status"]),
-                                           raw.get("reason")))
+                found.append(
+                    SessionReport(str(raw["session_id"]), str(raw["status"]), raw.get("reason"))
+                )
             except (OSError, ValueError, KeyError, TypeError):
                 log.error("unreadable session report %s left in place", path)
         return found

@@ -183,8 +183,11 @@ class ProtocolRunner:
         plan = expand_protocol(spec)
         task_counts = [len(p.tasks) for p in spec.phases]
         self.status = RunnerState(
-            status="running", protocol=spec.name, phase_count=len(spec.phases),
-            recorded=recorded, session_id=session_id if recorded else None,
+            status="running",
+            protocol=spec.name,
+            phase_count=len(spec.phases),
+            recorded=recorded,
+            session_id=session_id if recorded else None,
         )
         self._emit("protocol_start", message=spec.name)
         outcome = "finished"
@@ -463,9 +466,14 @@ class ProtocolRunner:
                 if first is not None:
                     upper, lower = self._band
                     self._band = None
-                    self._on_reference(ReferenceMessage(
-                        t0=first["t_s"], dt=engine.dt_s * _BAND_DECIMATION,
-                        theta_upper=upper, theta_lower=lower))
+                    self._on_reference(
+                        ReferenceMessage(
+                            t0=first["t_s"],
+                            dt=engine.dt_s * _BAND_DECIMATION,
+                            theta_upper=upper,
+                            theta_lower=lower,
+                        )
+                    )
             if self.journal is not None and self._recorded and loop.time() >= next_journal:
                 next_journal = loop.time() + self.journal_every_s
                 await asyncio.to_thread(self.journal.append, task_id, self.recorder.take_new())

@@ -103,17 +103,29 @@ class Uploader:
                     self.last_error = f"session report: {exc.response.status_code}"
                     return False
                 # The backend will never take it (unknown session, another rig's).
-                log.error("backend refused the final status %s of session %s: %s",
-                          report.status, report.session_id, exc.response.text[:200])
+                log.error(
+                    "backend refused the final status %s of session %s: %s",
+                    report.status,
+                    report.session_id,
+                    exc.response.text[:200],
+                )
             except httpx.HTTPError as exc:
                 self.last_error = f"session report: {type(exc).__name__}: {exc}"
-                log.warning("could not report session %s %s, will retry: %s",
-                            report.session_id, report.status, exc)
+                log.warning(
+                    "could not report session %s %s, will retry: %s",
+                    report.session_id,
+                    report.status,
+                    exc,
+                )
                 return False
             else:
                 self.reported += 1
-                log.info("session %s reported %s (%s)", report.session_id, report.status,
-                         report.reason or "no reason")
+                log.info(
+                    "session %s reported %s (%s)",
+                    report.session_id,
+                    report.status,
+                    report.reason or "no reason",
+                )
             self.reports.done(report.session_id)
         return True
 

@@ -88,5 +88,3 @@ def encode_samples(
     cols["dropped"] = dropped
     # allow_nan=False: the guarantee that no NaN/Infinity reaches a browser.
     return json.dumps(cols, allow_nan=False, separators=(",", ":"))
-
-

@@ -36,6 +36,7 @@ __all__ = [
     "role_may_send",
 ]
 
+
 class Permission(enum.StrEnum):
     """Who may send a command (ticket holders; development mode has no tickets)."""
 
@@ -50,19 +51,21 @@ class Permission(enum.StrEnum):
 
 #: Every websocket command and its permission: the one table the gateway's command
 #: table (gateway/commands.py) and the websocket process both read.
-PERMISSIONS: Final[Mapping[str, Permission]] = MappingProxyType({
-    "estop": Permission.ALWAYS,
-    "stop": Permission.ALWAYS,
-    "ping": Permission.ALWAYS,
-    "renew": Permission.ALWAYS,
-    "limb_input": Permission.OWN_SESSION,
-    "set_driver": Permission.OWN_SESSION,
-    "start_protocol": Permission.STAFF,
-    "pause": Permission.STAFF,
-    "resume": Permission.STAFF,
-    "reset": Permission.STAFF,
-    "set_mode": Permission.STAFF,
-})
+PERMISSIONS: Final[Mapping[str, Permission]] = MappingProxyType(
+    {
+        "estop": Permission.ALWAYS,
+        "stop": Permission.ALWAYS,
+        "ping": Permission.ALWAYS,
+        "renew": Permission.ALWAYS,
+        "limb_input": Permission.OWN_SESSION,
+        "set_driver": Permission.OWN_SESSION,
+        "start_protocol": Permission.STAFF,
+        "pause": Permission.STAFF,
+        "resume": Permission.STAFF,
+        "reset": Permission.STAFF,
+        "set_mode": Permission.STAFF,
+    }
+)
 
 
 def _having(permission: Permission) -> frozenset[str]:
@@ -95,8 +98,10 @@ def refusal(claims: Mapping[str, Any], command: str, running_session: str | None
             return "You can move the arm here only during your own training session."
         return f"{command} needs a therapist or admin login (this login's role: {shown})"
     if role == "subject":
-        return (f"{command} is for your therapist. You can always stop the rig "
-                f"(this login's role: subject).")
+        return (
+            f"{command} is for your therapist. You can always stop the rig "
+            f"(this login's role: subject)."
+        )
     # STAFF_COMMANDS, and any command in no list (closed until someone decides).
     return f"{command} needs a therapist or admin login (this login's role: {shown})"
 

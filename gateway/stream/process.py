@@ -108,8 +108,9 @@ class _Child:
     proc: asyncio.subprocess.Process
     reader: asyncio.StreamReader
     writer: asyncio.StreamWriter
-    ready: asyncio.Future[int] = field(default_factory=lambda: asyncio.get_running_loop()
-                                       .create_future())
+    ready: asyncio.Future[int] = field(
+        default_factory=lambda: asyncio.get_running_loop().create_future()
+    )
 
 
 class StreamProcess:
@@ -244,8 +245,7 @@ class StreamProcess:
                 raise StreamProcessError("the websocket process did not start") from None
             raise
         self._watch_task = watch
-        log.info("websocket process %d listening on %s:%d", child.proc.pid, self._host,
-                 self._port)
+        log.info("websocket process %d listening on %s:%d", child.proc.pid, self._host, self._port)
 
     async def _launch(self) -> _Child:
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -254,8 +254,16 @@ class StreamProcess:
             p for p in (str(_PROJECT_ROOT), env.get("PYTHONPATH", "")) if p
         )
         level = logging.getLevelName(logging.getLogger().getEffectiveLevel())
-        args = ["--ipc-fd", str(theirs.fileno()), "--ring-fd", str(self.ring.fd),
-                "--ring-capacity", str(self.ring.capacity), "--log-level", str(level)]
+        args = [
+            "--ipc-fd",
+            str(theirs.fileno()),
+            "--ring-fd",
+            str(self.ring.fd),
+            "--ring-capacity",
+            str(self.ring.capacity),
+            "--log-level",
+            str(level),
+        ]
         fds = [theirs.fileno(), self.ring.fd]
         slot = self.limb_slot
         if slot is not None and slot.fd is not None:
@@ -263,8 +271,13 @@ class StreamProcess:
             fds.append(slot.fd)
         try:
             proc = await asyncio.create_subprocess_exec(
-                sys.executable, "-m", "gateway.stream.worker", *args,
-                pass_fds=tuple(fds), env=env, stdin=asyncio.subprocess.DEVNULL,
+                sys.executable,
+                "-m",
+                "gateway.stream.worker",
+                *args,
+                pass_fds=tuple(fds),
+                env=env,
+                stdin=asyncio.subprocess.DEVNULL,
             )
         finally:
             theirs.close()
@@ -273,8 +286,11 @@ class StreamProcess:
         self._child = child
         auth = self._auth.to_wire()
         head = {
-            "host": self._host, "port": self._port, "dt_s": self.dt_s,
-            "config": self.config.to_wire(), "auth": auth,
+            "host": self._host,
+            "port": self._port,
+            "dt_s": self.dt_s,
+            "config": self.config.to_wire(),
+            "auth": auth,
             "hello": encode_message(self._hello("none")),
             "limb": self._limb(),
         }
@@ -375,14 +391,22 @@ class StreamProcess:
         child.writer.close()
         code = await child.proc.wait()
         if not child.ready.done():
-            child.ready.set_exception(StreamProcessError(
-                f"the websocket process exited with status {code} before listening"))
+            child.ready.set_exception(
+                StreamProcessError(
+                    f"the websocket process exited with status {code} before listening"
+                )
+            )
             return
         self._lost_child()
         if self._closing:
             return
-        log.error("websocket process %d %s and exited with status %s: every viewer is "
-                  "disconnected; starting a new one", child.proc.pid, reason, code)
+        log.error(
+            "websocket process %d %s and exited with status %s: every viewer is "
+            "disconnected; starting a new one",
+            child.proc.pid,
+            reason,
+            code,
+        )
         asyncio.get_running_loop().create_task(self._restart(), name="ws-process-restart")
 
     def _lost_child(self) -> None:
@@ -444,15 +468,18 @@ class StreamProcess:
                 child.ready.set_result(int(head["port"]))
         elif op == "fatal":
             if not child.ready.done():
-                child.ready.set_exception(OSError(int(head.get("errno") or errno.EIO),
-                                                  str(head.get("message"))))
+                child.ready.set_exception(
+                    OSError(int(head.get("errno") or errno.EIO), str(head.get("message")))
+                )
         else:
             raise IpcError(f"unknown op {op!r}")
 
     def _take_counters(self, head: dict[str, Any]) -> None:
-        self._last = {k: v for k, v in head.items()
-                      if k in StreamServer.COUNTERS and isinstance(v, int)
-                      and not isinstance(v, bool)}
+        self._last = {
+            k: v
+            for k, v in head.items()
+            if k in StreamServer.COUNTERS and isinstance(v, int) and not isinstance(v, bool)
+        }
 
     async def _command(self, head: dict[str, Any], body: bytes) -> None:
         cid = head.get("id")
@@ -465,17 +492,21 @@ class StreamProcess:
             msg = parse_client_message(body)
             message_type = msg.type
             self.commands[msg.type] += 1
-            client = RemoteClient(str(head.get("peer", "?")), AuthResult(
-                head.get("auth", "none"), head.get("user_id"), dict(head.get("claims") or {}),
-                head.get("expires_at")))
+            client = RemoteClient(
+                str(head.get("peer", "?")),
+                AuthResult(
+                    head.get("auth", "none"),
+                    head.get("user_id"),
+                    dict(head.get("claims") or {}),
+                    head.get("expires_at"),
+                ),
+            )
             result = await self._on_command(client, msg)
             if result is not None:
                 payload = encode_message(result).encode()
         except ProtocolError as exc:
-            reply["error"] = {"message": exc.message, "field": exc.field,
-                              "command": exc.command}
+            reply["error"] = {"message": exc.message, "field": exc.field, "command": exc.command}
         except Exception:
             log.exception("command %s failed", message_type)
-            reply["error"] = {"message": "internal error", "field": None,
-                              "command": message_type}
+            reply["error"] = {"message": "internal error", "field": None, "command": message_type}
         self._send("reply", reply, payload)

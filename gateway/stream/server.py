@@ -178,8 +178,7 @@ class AuthPolicy:
     public_key: str | None = None
     audience: str = DEFAULT_GATEWAY_WS_URL
     clock: Callable[[], float] = time.time
-    _keys: tuple[Ed25519PublicKey, ...] = field(init=False, repr=False, compare=False,
-                                                default=())
+    _keys: tuple[Ed25519PublicKey, ...] = field(init=False, repr=False, compare=False, default=())
 
     def __post_init__(self) -> None:
         if self.public_key is not None:
@@ -196,8 +195,9 @@ class AuthPolicy:
                 raise AuthRefused(http.HTTPStatus.FORBIDDEN, "loopback clients only in development")
             return AuthResult("none")
         if not self._keys:
-            raise AuthRefused(http.HTTPStatus.SERVICE_UNAVAILABLE,
-                              "no ticket public key configured")
+            raise AuthRefused(
+                http.HTTPStatus.SERVICE_UNAVAILABLE, "no ticket public key configured"
+            )
         if not ticket:
             raise AuthRefused(http.HTTPStatus.UNAUTHORIZED, "a ticket is required")
         try:
@@ -211,8 +211,11 @@ class AuthPolicy:
 
     def to_wire(self) -> dict[str, Any]:
         """Plain data for the websocket process (the clock is not sent: it is time.time)."""
-        return {"development": self.development, "public_key": self.public_key,
-                "audience": self.audience}
+        return {
+            "development": self.development,
+            "public_key": self.public_key,
+            "audience": self.audience,
+        }
 
 
 # ========================================================================== config
@@ -266,8 +269,13 @@ class ServerConfig:
 
     @classmethod
     def from_wire(cls, raw: dict[str, Any]) -> ServerConfig:
-        return cls(**{**raw, "origins": tuple(raw.get("origins", ())),
-                      "limits": StreamLimits(**raw.get("limits", {}))})
+        return cls(
+            **{
+                **raw,
+                "origins": tuple(raw.get("origins", ())),
+                "limits": StreamLimits(**raw.get("limits", {})),
+            }
+        )
 
 
 class ClientInfo(Protocol):
@@ -303,8 +311,13 @@ def _patch_dropped(payload: bytes, encoded: int, value: int) -> bytes:
 class ClientSession:
     """One connected browser: its queue, counters and abuse record."""
 
-    def __init__(self, ws: ServerConnection, auth: AuthResult, config: ServerConfig,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        ws: ServerConnection,
+        auth: AuthResult,
+        config: ServerConfig,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.ws = ws
         self.auth = auth
         self.config = config
@@ -411,10 +424,9 @@ class StreamServer:
         self._clock = clock
         # Connection caps: a slot per connection from its handshake to its end.
         self._registry = ConnectionRegistry(
-            self.config.limits, is_closed=lambda conn: conn.state is State.CLOSED, clock=clock)
-        self._slots: weakref.WeakKeyDictionary[ServerConnection, str] = (
-            weakref.WeakKeyDictionary()
+            self.config.limits, is_closed=lambda conn: conn.state is State.CLOSED, clock=clock
         )
+        self._slots: weakref.WeakKeyDictionary[ServerConnection, str] = weakref.WeakKeyDictionary()
         self._server: Server | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._close_tasks: set[asyncio.Task[None]] = set()
@@ -434,9 +446,17 @@ class StreamServer:
         self.limb_inputs_coalesced = 0
 
     #: The counters :meth:`counters` reports (and the websocket process relays).
-    COUNTERS = ("batches", "samples_sent", "disconnected_slow", "disconnected_abuse",
-                "connections", "refused_connections", "disconnected_rate",
-                "messages_dropped", "limb_inputs_coalesced")
+    COUNTERS = (
+        "batches",
+        "samples_sent",
+        "disconnected_slow",
+        "disconnected_abuse",
+        "connections",
+        "refused_connections",
+        "disconnected_rate",
+        "messages_dropped",
+        "limb_inputs_coalesced",
+    )
 
     def counters(self) -> dict[str, int]:
         return {name: getattr(self, name) for name in self.COUNTERS}
@@ -566,8 +586,9 @@ class StreamServer:
                 self._count_drop(client, q[victim][1])
                 del q[victim]
             elif len(q) >= cfg.control_queue_max:
-                log.warning("client %s: %d unsent control messages, disconnecting",
-                            client.peer, len(q))
+                log.warning(
+                    "client %s: %d unsent control messages, disconnecting", client.peer, len(q)
+                )
                 self.disconnect(client, CLOSE_TOO_SLOW, "client too slow")
                 return
             if client.full_since is None:
@@ -597,9 +618,7 @@ class StreamServer:
                     client.full_since = None
                 if n_samples:
                     if client.dropped_pending:
-                        payload = _patch_dropped(
-                            payload, encoded, encoded + client.dropped_pending
-                        )
+                        payload = _patch_dropped(payload, encoded, encoded + client.dropped_pending)
                         client.dropped_pending = 0
                     self.samples_sent += n_samples
                 # Waits while the write buffer is above write_limit: this is
@@ -697,7 +716,9 @@ class StreamServer:
                 self.disconnected_slow += 1
                 log.warning(
                     "client %s: queue full for over %.0f s (%d batches dropped), disconnecting",
-                    client.peer, limit, client.dropped_batches,
+                    client.peer,
+                    limit,
+                    client.dropped_batches,
                 )
                 self.disconnect(client, CLOSE_TOO_SLOW, "client too slow")
 
@@ -707,8 +728,12 @@ class StreamServer:
         last_key: str | None = None
         last_sent = -1e9
         # Fields that change every poll without anything "happening".
-        volatile: Any = {"t": True, "loop": True, "outbox": {"oldest_age_s"},
-                         "protocol": {"countdown_s"}}
+        volatile: Any = {
+            "t": True,
+            "loop": True,
+            "outbox": {"oldest_age_s"},
+            "protocol": {"countdown_s"},
+        }
         while True:
             with contextlib.suppress(TimeoutError):
                 async with asyncio.timeout(cfg.state_poll_s):
@@ -741,8 +766,9 @@ class StreamServer:
         for client in list(self.clients):
             if not client.closing and self._auth.expired(client.auth):
                 log.info("client %s: ticket expired, not renewed: closing", client.peer)
-                self.disconnect(client, CLOSE_TICKET_EXPIRED,
-                                "ticket expired: fetch a new one and reconnect")
+                self.disconnect(
+                    client, CLOSE_TICKET_EXPIRED, "ticket expired: fetch a new one and reconnect"
+                )
                 closed += 1
         return closed
 
@@ -767,12 +793,20 @@ class StreamServer:
         try:
             fresh = self._auth.verify(ticket)
         except TicketError as exc:
-            self._reject(client, ErrorMessage(message=f"ticket refused: {exc}", field="ticket",
-                                              command="renew"))
+            self._reject(
+                client,
+                ErrorMessage(message=f"ticket refused: {exc}", field="ticket", command="renew"),
+            )
             return
         if fresh.user_id != client.auth.user_id:
-            self._reject(client, ErrorMessage(message="a renewed ticket must be for the same "
-                                              "user", field="ticket", command="renew"))
+            self._reject(
+                client,
+                ErrorMessage(
+                    message="a renewed ticket must be for the same user",
+                    field="ticket",
+                    command="renew",
+                ),
+            )
             return
         client.auth = fresh
 
@@ -787,8 +821,11 @@ class StreamServer:
             if not cfg.allow_no_origin:
                 return connection.respond(http.HTTPStatus.FORBIDDEN, "Origin header required\n")
         elif origin.rstrip("/") not in cfg.origins:
-            log.warning("refused websocket from origin %s (allowed: %s; set "
-                        "DUET_GATEWAY_ALLOWED_ORIGINS)", origin, ", ".join(cfg.origins) or "none")
+            log.warning(
+                "refused websocket from origin %s (allowed: %s; set DUET_GATEWAY_ALLOWED_ORIGINS)",
+                origin,
+                ", ".join(cfg.origins) or "none",
+            )
             if origin == _MULTIPLE_ORIGINS:
                 return connection.respond(http.HTTPStatus.FORBIDDEN, "origin not allowed\n")
             # Not a 403: a browser shows its page nothing but "connection failed"
@@ -817,7 +854,8 @@ class StreamServer:
         peer = connection.remote_address
         try:
             self._slots[connection] = self._registry.admit(
-                connection, None if not peer else str(peer[0]))
+                connection, None if not peer else str(peer[0])
+            )
         except ConnectionRefused as exc:
             self.refused_connections += 1
             log.warning("refused websocket from %s: %s", peer, exc.reason)
@@ -874,8 +912,12 @@ class StreamServer:
             writer.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await writer
-            log.info("websocket client %s gone (code %s, %d batches dropped)",
-                     client.peer, ws.close_code, client.dropped_batches)
+            log.info(
+                "websocket client %s gone (code %s, %d batches dropped)",
+                client.peer,
+                ws.close_code,
+                client.dropped_batches,
+            )
 
     async def _refuse_origin(self, ws: ServerConnection, origin: str) -> None:
         """Tell a browser from a disallowed origin which origin it was, then close (4403).
@@ -980,18 +1022,26 @@ class StreamServer:
         if verdict == "close":
             if not client.closing:
                 self.disconnected_rate += 1
-                log.warning("client %s: over its message rate (%s) for too long, "
-                            "disconnecting", client.peer, limits.describe_rate())
+                log.warning(
+                    "client %s: over its message rate (%s) for too long, disconnecting",
+                    client.peer,
+                    limits.describe_rate(),
+                )
                 key = self._slots.get(client.ws)
                 if key is not None:
                     self._registry.ban(key)
             self.disconnect(client, CLOSE_RATE_LIMITED, "too many messages")
         elif verdict == "drop_and_tell":
-            self.send(client, ErrorMessage(
-                message=f"too many messages: {limits.describe_rate(command)} on one connection; "
-                f"this {command} was not carried out",
-                command=command,
-            ))
+            self.send(
+                client,
+                ErrorMessage(
+                    message=(
+                        f"too many messages: {limits.describe_rate(command)} on one"
+                        f" connection; this {command} was not carried out"
+                    ),
+                    command=command,
+                ),
+            )
 
     def _reject(self, client: ClientSession, error: ErrorMessage) -> None:
         self.send(client, error)
@@ -1003,8 +1053,12 @@ class StreamServer:
             errors.popleft()
         if len(errors) >= cfg.abuse_errors:
             self.disconnected_abuse += 1
-            log.warning("client %s: %d invalid messages in %.0f s, disconnecting",
-                        client.peer, len(errors), cfg.abuse_window_s)
+            log.warning(
+                "client %s: %d invalid messages in %.0f s, disconnecting",
+                client.peer,
+                len(errors),
+                cfg.abuse_window_s,
+            )
             self.disconnect(client, CLOSE_POLICY, "too many invalid messages")
 
 

@@ -35,8 +35,11 @@ def load_public_key(text: str | bytes) -> Ed25519PublicKey:
     """An Ed25519 public key from PEM (SubjectPublicKeyInfo) or its one-line base64 DER."""
     data, pem = key_bytes(text)
     try:
-        key = (serialization.load_pem_public_key(data) if pem
-               else serialization.load_der_public_key(data))
+        key = (
+            serialization.load_pem_public_key(data)
+            if pem
+            else serialization.load_der_public_key(data)
+        )
     except (ValueError, TypeError) as exc:
         raise TicketKeyError(f"not a readable public key ({exc})") from None
     if not isinstance(key, Ed25519PublicKey):
@@ -86,9 +89,16 @@ def _verify_one(
         # Signature (EdDSA only) and audience by PyJWT; expiry below against the
         # injectable clock (PyJWT reads the wall clock).
         payload = jwt.decode(
-            ticket, public_key, algorithms=[ALGORITHM], audience=normalise_audience(audience),
-            options={"verify_exp": False, "verify_iat": False, "verify_nbf": False,
-                     "require": ["sub", "aud", "exp"]},
+            ticket,
+            public_key,
+            algorithms=[ALGORITHM],
+            audience=normalise_audience(audience),
+            options={
+                "verify_exp": False,
+                "verify_iat": False,
+                "verify_nbf": False,
+                "require": ["sub", "aud", "exp"],
+            },
         )
         header = jwt.get_unverified_header(ticket)  # signature already checked above
     except jwt.InvalidAudienceError:

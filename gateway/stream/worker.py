@@ -80,8 +80,13 @@ SETTLE_ROWS = 1
 
 
 class Worker:
-    def __init__(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter,
-                 ring: TickRing, limb_slot: LimbSlot | None = None) -> None:
+    def __init__(
+        self,
+        reader: asyncio.StreamReader,
+        writer: asyncio.StreamWriter,
+        ring: TickRing,
+        limb_slot: LimbSlot | None = None,
+    ) -> None:
         self.reader, self.writer, self.ring = reader, writer, ring
         self.limb_slot = limb_slot
         #: The gateway's ``limb`` context (see the module docstring); None: unknown.
@@ -106,8 +111,7 @@ class Worker:
             # Answered here, from the ring's tick count (the engine's clock, as the
             # gateway would answer): a ping stream costs the gateway process, whose
             # GIL the tick thread needs, nothing (bench/bench_ws_limits.py).
-            return PongMessage(id=msg.id, t=msg.t,
-                               server_t=self.ring.count * self.server.dt_s)
+            return PongMessage(id=msg.id, t=msg.t, server_t=self.ring.count * self.server.dt_s)
         if isinstance(msg, LimbInputCommand) and self._limb_input(client, msg):
             return None
         cid = next(self._ids)
@@ -115,18 +119,25 @@ class Worker:
             asyncio.get_running_loop().create_future()
         )
         self._pending[cid] = fut
-        self._send("command", {"id": cid, "peer": client.peer, "auth": client.auth.mode,
-                               "user_id": client.auth.user_id, "claims": client.auth.claims,
-                               "expires_at": client.auth.expires_at},
-                   msg.model_dump_json().encode())
+        self._send(
+            "command",
+            {
+                "id": cid,
+                "peer": client.peer,
+                "auth": client.auth.mode,
+                "user_id": client.auth.user_id,
+                "claims": client.auth.claims,
+                "expires_at": client.auth.expires_at,
+            },
+            msg.model_dump_json().encode(),
+        )
         try:
             head, body = await asyncio.wait_for(fut, COMMAND_TIMEOUT_S)
         finally:
             self._pending.pop(cid, None)
         error = head.get("error")
         if error is not None:
-            raise ProtocolError(str(error.get("message")), error.get("field"),
-                                error.get("command"))
+            raise ProtocolError(str(error.get("message")), error.get("field"), error.get("command"))
         # The driver as the gateway now has it (its next state frame says the
         # same): the inputs after a hand-over come through the slot at once.
         if self.limb is not None:
@@ -154,8 +165,10 @@ class Worker:
             return False
         if not ctx.get("interactive") or ctx.get("driver") != "browser":
             return False
-        if client.auth.mode == "token" and refusal(
-                client.auth.claims, "limb_input", ctx.get("session")) is not None:
+        if (
+            client.auth.mode == "token"
+            and refusal(client.auth.claims, "limb_input", ctx.get("session")) is not None
+        ):
             return False
         if msg.side is not None and msg.side != ctx.get("active_side"):
             return False
@@ -199,18 +212,25 @@ class Worker:
         self.state = StateMessage.model_validate_json(body)
         auth = head["auth"]
         self.server = StreamServer(
-            self.ring, float(head["dt_s"]),
-            hello=self._hello_for, state=self._current_state, on_command=self._command,
+            self.ring,
+            float(head["dt_s"]),
+            hello=self._hello_for,
+            state=self._current_state,
+            on_command=self._command,
             on_client=self._on_client,
-            auth=AuthPolicy(bool(auth["development"]), auth.get("public_key"),
-                            str(auth["audience"])),
-            config=ServerConfig.from_wire(head["config"]), settle_rows=SETTLE_ROWS,
+            auth=AuthPolicy(
+                bool(auth["development"]), auth.get("public_key"), str(auth["audience"])
+            ),
+            config=ServerConfig.from_wire(head["config"]),
+            settle_rows=SETTLE_ROWS,
         )
         try:
             await self.server.start(str(head["host"]), int(head["port"]))
         except OSError as exc:
-            self._send("fatal", {"errno": exc.errno or errno.EADDRNOTAVAIL,
-                                 "message": exc.strerror or str(exc)})
+            self._send(
+                "fatal",
+                {"errno": exc.errno or errno.EADDRNOTAVAIL, "message": exc.strerror or str(exc)},
+            )
             self.server = None
             self._done.set()
             return
@@ -297,9 +317,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--limb-fd", type=int, default=None)
     p.add_argument("--log-level", default="INFO")
     args = p.parse_args(argv)
-    logging.basicConfig(level=getattr(logging, args.log_level.upper(), logging.INFO),
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-                        stream=sys.stderr)
+    logging.basicConfig(
+        level=getattr(logging, args.log_level.upper(), logging.INFO),
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the gateway shuts us down in order
     return asyncio.run(_main(args.ipc_fd, args.ring_fd, args.ring_capacity, args.limb_fd))
 

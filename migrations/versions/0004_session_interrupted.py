@@ -23,6 +23,7 @@ depends_on: str | Sequence[str] | None = None
 _OLD = "status IN ('scheduled', 'running', 'paused', 'completed', 'aborted')"
 _NEW = "status IN ('scheduled', 'running', 'paused', 'completed', 'aborted', 'interrupted')"
 
+
 def upgrade() -> None:
     # Batch mode: SQLite can only change a CHECK constraint by rebuilding the table.
     with op.batch_alter_table("training_sessions", schema=None) as batch_op:
@@ -30,6 +31,7 @@ def upgrade() -> None:
         batch_op.add_column(sa.Column("status_reason", sa.Text(), nullable=True))
         batch_op.drop_constraint(op.f("ck_training_sessions_status_known"), type_="check")
         batch_op.create_check_constraint("status_known", _NEW)
+
 
 def downgrade() -> None:
     # An interrupted session did not finish: the old schema's nearest word is 'aborted'.

@@ -13,8 +13,13 @@ from backend.access_log import ACCESS_LOGGER, QuietHeartbeats, uvicorn_log_confi
 def access_record(path: str, status: int) -> logging.LogRecord:
     # The shape uvicorn's httptools/h11 protocols log with.
     return logging.LogRecord(
-        ACCESS_LOGGER, logging.INFO, __file__, 0, '%s - "%s %s HTTP/%s" %d',
-        ("127.0.0.1:5555", "POST", path, "1.1", status), None,
+        ACCESS_LOGGER,
+        logging.INFO,
+        __file__,
+        0,
+        '%s - "%s %s HTTP/%s" %d',
+        ("127.0.0.1:5555", "POST", path, "1.1", status),
+        None,
     )
 
 

@@ -93,8 +93,6 @@ def test_more_than_five_failures_per_minute_per_account_is_429(
     )
 
 
-
-
 def test_every_route_but_health_and_login_requires_auth(client: TestClient) -> None:
     schema = client.get("/api/openapi.json").json()
     open_routes = {
@@ -155,8 +153,9 @@ def test_websocket_ticket_is_signed_for_this_gateway_with_the_ticket_key(
     assert "subject" not in claims.extra and "session" not in claims.extra
     assert body["ws_url"] == audience
     with pytest.raises(TicketError):  # not with another key, nor for another gateway
-        verify_ticket(Ed25519PrivateKey.generate().public_key(), body["ticket"],
-                      audience=audience, now=now)
+        verify_ticket(
+            Ed25519PrivateKey.generate().public_key(), body["ticket"], audience=audience, now=now
+        )
     with pytest.raises(TicketError, match="another gateway"):
         verify_ticket(public, body["ticket"], audience="ws://rig-2.example:8765/ws", now=now)
     assert client.post("/api/v1/gateway/tickets").status_code == 401
@@ -178,8 +177,7 @@ def test_rig_ticket_check_says_which_logins_have_ended(
 
     def sid(headers: dict[str, str]) -> str:
         body = client.post("/api/v1/gateway/tickets", headers=headers).json()
-        claims = verify_ticket(public, body["ticket"], audience=audience,
-                               now=clock().timestamp())
+        claims = verify_ticket(public, body["ticket"], audience=audience, now=clock().timestamp())
         return str(claims.extra["sid"])
 
     live = sid(therapist_headers)
@@ -189,13 +187,18 @@ def test_rig_ticket_check_says_which_logins_have_ended(
     ended = sid(other_headers)
     assert client.post("/api/v1/auth/logout", headers=other_headers).status_code == 204
     client.cookies.clear()
-    check = client.post("/api/v1/rig/tickets/check", json={"sids": [live, ended, "999999", "x"]},
-                        headers=rig)
+    check = client.post(
+        "/api/v1/rig/tickets/check", json={"sids": [live, ended, "999999", "x"]}, headers=rig
+    )
     assert check.status_code == 200, check.text
     assert check.json() == {"ended": [ended, "999999", "x"]}
     # Rig-authenticated only: a user's login is not enough.
-    assert client.post("/api/v1/rig/tickets/check", json={"sids": [live]},
-                       headers=therapist_headers).status_code == 401
+    assert (
+        client.post(
+            "/api/v1/rig/tickets/check", json={"sids": [live]}, headers=therapist_headers
+        ).status_code
+        == 401
+    )
     too_many = client.post("/api/v1/rig/tickets/check", json={"sids": ["1"] * 1001}, headers=rig)
     assert too_many.status_code == 422
 
@@ -221,11 +224,16 @@ def test_a_subject_users_ticket_names_their_subject_and_own_session(
 
     def claims() -> dict[str, Any]:
         body = client.post("/api/v1/gateway/tickets", headers=headers).json()
-        return verify_ticket(public, body["ticket"], audience=audience,
-                             now=clock().timestamp()).extra
+        return verify_ticket(
+            public, body["ticket"], audience=audience, now=clock().timestamp()
+        ).extra
 
-    assert claims() | {"sid": "-"} == {"role": "subject", "sid": "-", "subject": mine,
-                                       "session": None}
+    assert claims() | {"sid": "-"} == {
+        "role": "subject",
+        "sid": "-",
+        "subject": mine,
+        "session": None,
+    }
     _training_session(session_factory, other, "s-theirs", "running")
     _training_session(session_factory, mine, "s-mine", "running")
     # The same session GET /me/training shows them.

@@ -102,8 +102,7 @@ def duet_services() -> dict[str, type[BaseModel]]:
     return found
 
 
-def instantiate(cls: type[BaseModel], env: dict[str, str],
-                monkeypatch: pytest.MonkeyPatch) -> Any:
+def instantiate(cls: type[BaseModel], env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> Any:
     """The settings the process would build from exactly this environment."""
     for key in list(os.environ):
         if key.startswith("DUET_"):
@@ -131,7 +130,8 @@ def test_every_duet_variable_is_a_real_setting(service: str) -> None:
     env = environment(load_compose()["services"][service], OPERATOR_ENV)
     prefix = str(cls.model_config.get("env_prefix", ""))
     unknown = sorted(
-        key for key in env
+        key
+        for key in env
         if key.startswith(prefix) and key.removeprefix(prefix).lower() not in cls.model_fields
     )
     assert not unknown, f"{service}: {unknown} are not fields of {cls.__name__} (ignored silently)"
@@ -144,8 +144,11 @@ def test_required_settings_are_given_and_the_values_validate(
     cls = duet_services()[service]
     env = environment(load_compose()["services"][service], OPERATOR_ENV)
     prefix = str(cls.model_config.get("env_prefix", ""))
-    missing = [name for name, f in cls.model_fields.items()
-               if f.is_required() and prefix + name.upper() not in env]
+    missing = [
+        name
+        for name, f in cls.model_fields.items()
+        if f.is_required() and prefix + name.upper() not in env
+    ]
     assert not missing, f"{service}: required settings not given: {missing}"
     try:
         settings = instantiate(cls, env, monkeypatch)
@@ -180,8 +183,9 @@ def test_gateway_verifies_the_backends_tickets_and_the_browser_can_reach_the_gat
     # half (and no DUET_SECRET_KEY at all), and both agree on the gateway's URL (aud).
     assert "DUET_SECRET_KEY" not in environment(services[gateway_name], OPERATOR_ENV)
     ticket = issue_ticket(ticket_signing_key(backend), "1", audience=backend.gateway_ws_url)
-    verify_ticket(load_public_key(gateway.ticket_key_pem()), ticket,
-                  audience=gateway.gateway_ws_url)
+    verify_ticket(
+        load_public_key(gateway.ticket_key_pem()), ticket, audience=gateway.gateway_ws_url
+    )
 
     def published(service: dict[str, Any], container_port: int) -> tuple[str, int]:
         for mapping in service.get("ports", []):

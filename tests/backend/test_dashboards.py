@@ -706,5 +706,8 @@ def test_cohort_by_subject_codes(
     )
     assert csv_r.status_code == 200
     assert {r["code"] for r in csv.DictReader(io.StringIO(csv_r.text))} == {
-        "ROB-0", "ROB-1", "CON-0", "CON-1"
+        "ROB-0",
+        "ROB-1",
+        "CON-0",
+        "CON-1",
     }

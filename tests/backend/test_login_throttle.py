@@ -63,8 +63,9 @@ def client_from(app: Any, host: str) -> TestClient:
     return TestClient(app, client=(host, 40000))
 
 
-def attempt(client: TestClient, password: str, email: str = OWNER,
-            headers: dict[str, str] | None = None) -> httpx.Response:
+def attempt(
+    client: TestClient, password: str, email: str = OWNER, headers: dict[str, str] | None = None
+) -> httpx.Response:
     response = client.post(LOGIN, json={"email": email, "password": password}, headers=headers)
     client.cookies.clear()  # each attempt as a script makes it, without a session cookie
     return response
@@ -83,7 +84,10 @@ def test_owner_from_another_address_signs_in_after_an_attackers_20_failures(
 
 
 def test_the_attackers_pair_waits_longer_after_each_failure_without_a_check(
-    client: TestClient, app: Any, session_factory: sessionmaker[Session], clock: FakeClock,
+    client: TestClient,
+    app: Any,
+    session_factory: sessionmaker[Session],
+    clock: FakeClock,
     checks: list[str],
 ) -> None:
     make_user(session_factory, OWNER, "therapist")
@@ -117,8 +121,13 @@ def test_failures_on_many_accounts_from_one_address_meet_a_ceiling(
     settings: Settings, db_engine: Any, session_factory: sessionmaker[Session], clock: FakeClock
 ) -> None:
     settings = settings.model_copy(update={"login_address_max_failures": 12})
-    app = create_app(settings, engine=db_engine, session_factory=session_factory, clock=clock,
-                     bootstrap_admin=False)
+    app = create_app(
+        settings,
+        engine=db_engine,
+        session_factory=session_factory,
+        clock=clock,
+        bootstrap_admin=False,
+    )
     make_user(session_factory, OWNER, "therapist")
     shared = client_from(app, ATTACKER_IP)
     # Five failures on five accounts no longer lock everyone behind that address.
@@ -162,8 +171,13 @@ def test_x_forwarded_for_from_a_trusted_proxy_names_the_client(
     settings: Settings, db_engine: Any, session_factory: sessionmaker[Session], clock: FakeClock
 ) -> None:
     settings = settings.model_copy(update={"trusted_proxies": "10.0.0.0/24, 192.168.7.1"})
-    app = create_app(settings, engine=db_engine, session_factory=session_factory, clock=clock,
-                     bootstrap_admin=False)
+    app = create_app(
+        settings,
+        engine=db_engine,
+        session_factory=session_factory,
+        clock=clock,
+        bootstrap_admin=False,
+    )
     make_user(session_factory, OWNER, "therapist")
     proxy = client_from(app, "10.0.0.2")  # every user arrives through the TLS proxy
     via_attacker = {"X-Forwarded-For": f"198.51.100.200, {ATTACKER_IP}"}  # first hop forged
@@ -198,9 +212,7 @@ def _free_port() -> int:
 
 
 @pytest.fixture
-def live_server(
-    tmp_path: Path, postgres_available: str | None
-) -> Iterator[Callable[[], str]]:
+def live_server(tmp_path: Path, postgres_available: str | None) -> Iterator[Callable[[], str]]:
     """A real uvicorn server on its own fresh PostgreSQL database (committed data)."""
     require(postgres_available is None, postgres_available or "")
     url = create_postgres_database("duet_throttle")
@@ -208,14 +220,22 @@ def live_server(
     thread: threading.Thread | None = None
     try:
         upgrade(url)
-        settings = Settings(env="test", database_url=url, secret_key=TEST_SECRET,
-                            recordings_dir=tmp_path / "recordings", session_sweep_period_s=1e9)
+        settings = Settings(
+            env="test",
+            database_url=url,
+            secret_key=TEST_SECRET,
+            recordings_dir=tmp_path / "recordings",
+            session_sweep_period_s=1e9,
+        )
         app = create_app(settings, bootstrap_admin=False)
         with app.state.session_factory() as session, session.begin():
             create_user(session, email=OWNER, password=PASSWORD, role="therapist")
         port = _free_port()
-        server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port,
-                                               log_level="warning", proxy_headers=False))
+        server = uvicorn.Server(
+            uvicorn.Config(
+                app, host="127.0.0.1", port=port, log_level="warning", proxy_headers=False
+            )
+        )
         thread = threading.Thread(target=server.run, daemon=True)
         thread.start()
         base = f"http://127.0.0.1:{port}"

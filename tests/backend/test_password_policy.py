@@ -63,12 +63,16 @@ def test_change_password_applies_the_policy(
 ) -> None:
     url = "/api/v1/auth/change-password"
     for weak in ("aaaaaaaaaa", "therapist@clinic.test", "my-therapist@clinic.test-pw"):
-        r = client.post(url, json={"current_password": PASSWORD, "new_password": weak},
-                        headers=therapist_headers)
+        r = client.post(
+            url,
+            json={"current_password": PASSWORD, "new_password": weak},
+            headers=therapist_headers,
+        )
         assert r.status_code == 422, r.text
         assert r.json()["error"]["fields"]["new_password"].startswith(EASY)
-    r = client.post(url, json={"current_password": PASSWORD, "new_password": STRONG},
-                    headers=therapist_headers)
+    r = client.post(
+        url, json={"current_password": PASSWORD, "new_password": STRONG}, headers=therapist_headers
+    )
     assert r.status_code == 204, r.text
 
 
@@ -87,22 +91,34 @@ def test_a_reset_password_passes_the_policy(
 
 def test_a_weak_admin_password_is_refused_in_the_settings() -> None:
     with pytest.raises(ValidationError) as caught:
-        Settings(env="test", secret_key=TEST_SECRET, admin_email="boss@clinic.test",
-                 admin_password="aaaaaaaaaa")
+        Settings(
+            env="test",
+            secret_key=TEST_SECRET,
+            admin_email="boss@clinic.test",
+            admin_password="aaaaaaaaaa",
+        )
     (err,) = caught.value.errors()
     assert err["loc"] == ("admin_password",)
     assert err["msg"].startswith(EASY) and "Repeats" in err["msg"]
     with pytest.raises(ValidationError, match="must not contain your email"):
-        Settings(env="test", secret_key=TEST_SECRET, admin_email="boss@clinic.test",
-                 admin_password="boss@clinic.test")
+        Settings(
+            env="test",
+            secret_key=TEST_SECRET,
+            admin_email="boss@clinic.test",
+            admin_password="boss@clinic.test",
+        )
     assert Settings(env="test", secret_key=TEST_SECRET, admin_password=STRONG).admin_password
 
 
 def _cli(*args: str, env: dict[str, str], stdin: str = "") -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "backend", *args],
-        cwd=ROOT, env={**os.environ, **env}, input=stdin,
-        capture_output=True, text=True, timeout=120,
+        cwd=ROOT,
+        env={**os.environ, **env},
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
 
 
@@ -123,22 +139,48 @@ def test_serve_refuses_to_start_with_a_weak_admin_password(tmp_path: Path) -> No
 
 
 def test_cli_user_add_and_set_password_apply_the_policy(tmp_path: Path) -> None:
-    env = {"DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'cli.db'}",
-           "DUET_RECORDINGS_DIR": str(tmp_path / "rec")}
+    env = {
+        "DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'cli.db'}",
+        "DUET_RECORDINGS_DIR": str(tmp_path / "rec"),
+    }
     assert _cli("migrate", env=env).returncode == 0
-    weak = _cli("user", "add", "t@clinic.test", "--role", "therapist",
-                env={**env, "DUET_NEW_USER_PASSWORD": "aaaaaaaaaa"})
+    weak = _cli(
+        "user",
+        "add",
+        "t@clinic.test",
+        "--role",
+        "therapist",
+        env={**env, "DUET_NEW_USER_PASSWORD": "aaaaaaaaaa"},
+    )
     assert weak.returncode != 0
     assert EASY in weak.stderr
-    added = _cli("user", "add", "t@clinic.test", "--role", "therapist",
-                 env={**env, "DUET_NEW_USER_PASSWORD": STRONG})
+    added = _cli(
+        "user",
+        "add",
+        "t@clinic.test",
+        "--role",
+        "therapist",
+        env={**env, "DUET_NEW_USER_PASSWORD": STRONG},
+    )
     assert added.returncode == 0, added.stderr
-    refused = _cli("user", "set-password", "t@clinic.test", "--password-stdin", env=env,
-                   stdin="t@clinic.test\n")
+    refused = _cli(
+        "user",
+        "set-password",
+        "t@clinic.test",
+        "--password-stdin",
+        env=env,
+        stdin="t@clinic.test\n",
+    )
     assert refused.returncode == 2
     assert "error: Password is too easy to guess: it must not contain your email" in (
         refused.stderr
     )
-    done = _cli("user", "set-password", "t@clinic.test", "--password-stdin", env=env,
-                stdin="another-sturdy-phrase-42\n")
+    done = _cli(
+        "user",
+        "set-password",
+        "t@clinic.test",
+        "--password-stdin",
+        env=env,
+        stdin="another-sturdy-phrase-42\n",
+    )
     assert done.returncode == 0, done.stderr

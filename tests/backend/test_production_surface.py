@@ -141,8 +141,13 @@ def test_the_served_backend_sends_no_server_banner(tmp_path: Path) -> None:
             assert proc.poll() is None, "python -m backend serve exited"
             return httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=2)
 
-        response = eventually(health, "the backend to start", timeout_s=60, interval_s=0.1,
-                              ignoring=(httpx.HTTPError,))
+        response = eventually(
+            health,
+            "the backend to start",
+            timeout_s=60,
+            interval_s=0.1,
+            ignoring=(httpx.HTTPError,),
+        )
         assert response.status_code == 200
         assert "server" not in response.headers, response.headers.get("server")
         # Errors and the SPA fallback too.

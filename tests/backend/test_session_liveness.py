@@ -22,10 +22,16 @@ from tests.conftest import FakeClock
 TIMEOUT_S = 60.0  # Settings.rig_heartbeat_timeout_s default
 
 
-def _beat(client: TestClient, headers: dict[str, str], active: str | None = None,
-          **extra: Any) -> Any:
-    body = {"gateway_version": "t", "rig_state": "active", "outbox_count": 0,
-            "active_session_id": active, **extra}
+def _beat(
+    client: TestClient, headers: dict[str, str], active: str | None = None, **extra: Any
+) -> Any:
+    body = {
+        "gateway_version": "t",
+        "rig_state": "active",
+        "outbox_count": 0,
+        "active_session_id": active,
+        **extra,
+    }
     response = client.post("/api/v1/rig/heartbeat", json=body, headers=headers)
     assert response.status_code == 200, response.text
     return response.json()
@@ -66,20 +72,26 @@ def test_overdue_at_is_pure_and_exact() -> None:
 
 
 def test_heartbeats_keep_a_session_running(
-    client: TestClient, clock: FakeClock, running: dict[str, Any],
+    client: TestClient,
+    clock: FakeClock,
+    running: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     for _ in range(10):  # 10 × 30 s: far past the timeout in total, never between beats
         clock.advance(30)
         _beat(client, running["rig_headers"], running["session"]["id"])
-        got = client.get(f"/api/v1/sessions/{running['session']['id']}",
-                         headers=therapist_headers).json()
+        got = client.get(
+            f"/api/v1/sessions/{running['session']['id']}", headers=therapist_headers
+        ).json()
         assert got["status"] == "running"
 
 
 def test_silent_gateway_interrupts_session_on_read(
-    client: TestClient, clock: FakeClock, running: dict[str, Any],
-    therapist_headers: dict[str, str], session_factory: sessionmaker[Session],
+    client: TestClient,
+    clock: FakeClock,
+    running: dict[str, Any],
+    therapist_headers: dict[str, str],
+    session_factory: sessionmaker[Session],
 ) -> None:
     sid = running["session"]["id"]
     last_beat = clock()
@@ -95,8 +107,9 @@ def test_silent_gateway_interrupts_session_on_read(
     assert "heartbeats" in got["status_reason"] and got["ended_at"] is not None
     report = client.get(f"/api/v1/sessions/{sid}/report", headers=therapist_headers)
     assert report.status_code == 200 and report.json()["session"]["status"] == "interrupted"
-    listed = client.get(f"/api/v1/subjects/{running['subject']['id']}/sessions",
-                        headers=therapist_headers).json()
+    listed = client.get(
+        f"/api/v1/subjects/{running['subject']['id']}/sessions", headers=therapist_headers
+    ).json()
     assert [s["status"] for s in listed] == ["interrupted"]
     with session_factory() as s:
         audit = s.scalars(select(AuditEvent).where(AuditEvent.action == "session.interrupted"))
@@ -106,7 +119,9 @@ def test_silent_gateway_interrupts_session_on_read(
 
 
 def test_sweep_function_with_fake_clock(
-    clock: FakeClock, running: dict[str, Any], session_factory: sessionmaker[Session],
+    clock: FakeClock,
+    running: dict[str, Any],
+    session_factory: sessionmaker[Session],
 ) -> None:
     sid = running["session"]["id"]
     assert sweep_now(session_factory, clock(), TIMEOUT_S) == 0
@@ -120,22 +135,32 @@ def test_sweep_function_with_fake_clock(
 
 
 def test_gateway_final_word_after_interruption(
-    client: TestClient, clock: FakeClock, running: dict[str, Any],
+    client: TestClient,
+    clock: FakeClock,
+    running: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     sid = running["session"]["id"]
     url = f"/api/v1/rig/sessions/{sid}/status"
     clock.advance(TIMEOUT_S + 1)
-    assert client.get(f"/api/v1/sessions/{sid}",
-                      headers=therapist_headers).json()["status"] == "interrupted"
+    assert (
+        client.get(f"/api/v1/sessions/{sid}", headers=therapist_headers).json()["status"]
+        == "interrupted"
+    )
     # The restarted gateway's recovery: same status, its own reason.
     _beat(client, running["rig_headers"])
-    r = client.post(url, json={"status": "interrupted", "reason": "gateway restarted"},
-                    headers=running["rig_headers"])
+    r = client.post(
+        url,
+        json={"status": "interrupted", "reason": "gateway restarted"},
+        headers=running["rig_headers"],
+    )
     assert r.status_code == 200, r.text
     assert r.json()["status"] == "interrupted" and r.json()["status_reason"] == "gateway restarted"
-    again = client.post(url, json={"status": "interrupted", "reason": "gateway restarted"},
-                        headers=running["rig_headers"])
+    again = client.post(
+        url,
+        json={"status": "interrupted", "reason": "gateway restarted"},
+        headers=running["rig_headers"],
+    )
     assert again.status_code == 200
     # A therapist can still close it for good.
     aborted = client.post(f"/api/v1/sessions/{sid}/abort", headers=therapist_headers)
@@ -143,13 +168,17 @@ def test_gateway_final_word_after_interruption(
 
 
 def test_cut_off_gateway_heard_again_resumes_session(
-    client: TestClient, clock: FakeClock, running: dict[str, Any],
+    client: TestClient,
+    clock: FakeClock,
+    running: dict[str, Any],
     therapist_headers: dict[str, str],
 ) -> None:
     sid = running["session"]["id"]
     clock.advance(TIMEOUT_S + 1)
-    assert client.get(f"/api/v1/sessions/{sid}",
-                      headers=therapist_headers).json()["status"] == "interrupted"
+    assert (
+        client.get(f"/api/v1/sessions/{sid}", headers=therapist_headers).json()["status"]
+        == "interrupted"
+    )
     _beat(client, running["rig_headers"], sid)  # still running it: the outage was the network
     got = client.get(f"/api/v1/sessions/{sid}", headers=therapist_headers).json()
     assert got["status"] == "running" and got["ended_at"] is None
@@ -157,8 +186,11 @@ def test_cut_off_gateway_heard_again_resumes_session(
 
 
 def test_scheduled_sessions_are_not_interrupted(
-    client: TestClient, clock: FakeClock, admin_headers: dict[str, str],
-    therapist_headers: dict[str, str], session_factory: sessionmaker[Session],
+    client: TestClient,
+    clock: FakeClock,
+    admin_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    session_factory: sessionmaker[Session],
 ) -> None:
     rig = client.post("/api/v1/rigs", json={"name": "rig-idle"}, headers=admin_headers).json()
     subject = client.post("/api/v1/subjects", json=SUBJECT, headers=therapist_headers).json()
@@ -174,16 +206,28 @@ def test_scheduled_sessions_are_not_interrupted(
 
 
 def test_rejected_uploads_listed_for_staff(
-    client: TestClient, running: dict[str, Any], therapist_headers: dict[str, str],
+    client: TestClient,
+    running: dict[str, Any],
+    therapist_headers: dict[str, str],
 ) -> None:
     rig_id = running["rig"]["id"]
     empty = client.get(f"/api/v1/rigs/{rig_id}/rejected", headers=therapist_headers)
     assert empty.status_code == 200 and empty.json()["count"] == 0
-    item = {"task_id": "3f0c2b9e-0000-4000-8000-000000000001", "session_id": None,
-            "reason": "404: Session 1234 not found", "rejected_at": "2026-06-01T09:00:00Z",
-            "size_bytes": 300_000}
-    _beat(client, running["rig_headers"], rejected_count=3, rejected_bytes=900_000,
-          rejected_evicted=2, rejected=[item])
+    item = {
+        "task_id": "3f0c2b9e-0000-4000-8000-000000000001",
+        "session_id": None,
+        "reason": "404: Session 1234 not found",
+        "rejected_at": "2026-06-01T09:00:00Z",
+        "size_bytes": 300_000,
+    }
+    _beat(
+        client,
+        running["rig_headers"],
+        rejected_count=3,
+        rejected_bytes=900_000,
+        rejected_evicted=2,
+        rejected=[item],
+    )
     got = client.get(f"/api/v1/rigs/{rig_id}/rejected", headers=therapist_headers).json()
     assert got["count"] == 3 and got["bytes"] == 900_000 and got["evicted"] == 2
     assert got["items"][0]["reason"] == "404: Session 1234 not found"
@@ -191,8 +235,15 @@ def test_rejected_uploads_listed_for_staff(
     assert client.get(f"/api/v1/rigs/{rig_id}/rejected").status_code == 401
     assert client.get("/api/v1/rigs/999/rejected", headers=therapist_headers).status_code == 404
     # Bad report → 422 naming the field, and nothing half-stored.
-    bad = client.post("/api/v1/rig/heartbeat", headers=running["rig_headers"], json={
-        "gateway_version": "t", "rig_state": "active", "outbox_count": 0,
-        "rejected": [{**item, "size_bytes": -1}]})
+    bad = client.post(
+        "/api/v1/rig/heartbeat",
+        headers=running["rig_headers"],
+        json={
+            "gateway_version": "t",
+            "rig_state": "active",
+            "outbox_count": 0,
+            "rejected": [{**item, "size_bytes": -1}],
+        },
+    )
     assert bad.status_code == 422
     assert any("rejected" in f for f in bad.json()["error"]["fields"])

@@ -35,8 +35,11 @@ def test_production_needs_a_readable_ed25519_ticket_key(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match=r"DUET_TICKET_PRIVATE_KEY: .*private key"):
         Settings(env="production", secret_key=STRONG_SECRET, ticket_private_key=public)
     with pytest.raises(ValidationError, match="cannot read it"):
-        Settings(env="production", secret_key=STRONG_SECRET,
-                 ticket_private_key_file=tmp_path / "missing.pem")
+        Settings(
+            env="production",
+            secret_key=STRONG_SECRET,
+            ticket_private_key_file=tmp_path / "missing.pem",
+        )
     key_file = tmp_path / "ticket-private.pem"
     key_file.write_text(private)
     settings = Settings(
@@ -68,8 +71,11 @@ def test_cli_makes_a_ticket_key_pair(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert main(["keys", "ticket-keypair", "--out", str(tmp_path / "k")]) == 1  # no overwrite
     capsys.readouterr()
     assert main(["keys", "ticket-keypair"]) == 0
-    lines = dict(line.split("=", 1) for line in capsys.readouterr().out.splitlines()
-                 if not line.startswith("#"))
+    lines = dict(
+        line.split("=", 1)
+        for line in capsys.readouterr().out.splitlines()
+        if not line.startswith("#")
+    )
     pair = load_private_key(lines["DUET_TICKET_PRIVATE_KEY"])
     assert pair.public_key() == load_public_key(lines["DUET_TICKET_PUBLIC_KEY"])
 

@@ -94,8 +94,12 @@ def test_unknown_code_wrong_role_and_taken_record_are_refused_naming_the_field(
     assert _new_user(client, admin_headers, subject_code="PT-08").status_code == 201
     taken = client.post(
         "/api/v1/users",
-        json={"email": "q@clinic.test", "password": PASSWORD, "role": "subject",
-              "subject_code": "PT-08"},
+        json={
+            "email": "q@clinic.test",
+            "password": PASSWORD,
+            "role": "subject",
+            "subject_code": "PT-08",
+        },
         headers=admin_headers,
     )
     assert taken.status_code == 409
@@ -132,8 +136,9 @@ def test_patch_links_unlinks_and_role_change_clears_the_link(
     # A therapist cannot be linked; the record is free again for another login.
     refused = client.patch(url, json={"subject_code": "PT-09"}, headers=admin_headers)
     assert refused.status_code == 422
-    both = client.patch(url, json={"role": "subject", "subject_code": "PT-09"},
-                        headers=admin_headers)
+    both = client.patch(
+        url, json={"role": "subject", "subject_code": "PT-09"}, headers=admin_headers
+    )
     assert both.status_code == 200 and both.json()["subject"]["code"] == "PT-09"
 
     links = [e.detail for e in _audit(session_factory, "user.link_subject")]
@@ -176,8 +181,13 @@ def _training_session(
             session.flush()
         session.add(
             TrainingSession(
-                id=sid, subject_id=subject_id, rig_id=rig.id, protocol_name="quick-demo",
-                protocol_spec={}, position_limits={}, status=status,
+                id=sid,
+                subject_id=subject_id,
+                rig_id=rig.id,
+                protocol_name="quick-demo",
+                protocol_spec={},
+                position_limits={},
+                status=status,
             )
         )
 
@@ -272,9 +282,13 @@ def cli_db(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
     assert main(["migrate"]) == 0
     engine = sa.create_engine(url)
     with engine.begin() as conn:
-        conn.execute(sa.text("INSERT INTO subjects (code, created_at, updated_at) VALUES "
-                             "('PT-20', '2026-06-01 09:00:00', '2026-06-01 09:00:00'), "
-                             "('PT-21', '2026-06-01 09:00:00', '2026-06-01 09:00:00')"))
+        conn.execute(
+            sa.text(
+                "INSERT INTO subjects (code, created_at, updated_at) VALUES "
+                "('PT-20', '2026-06-01 09:00:00', '2026-06-01 09:00:00'), "
+                "('PT-21', '2026-06-01 09:00:00', '2026-06-01 09:00:00')"
+            )
+        )
     engine.dispose()
     return url
 
@@ -331,20 +345,24 @@ def test_migration_0007_keeps_users_and_enforces_the_link(db_at_0006: str) -> No
     engine = sa.create_engine(db_at_0006)
     try:
         with engine.begin() as conn:
-            conn.execute(sa.text(
-                "INSERT INTO users (email, role, password_hash, is_active, created_at, "
-                "must_change_password) VALUES ('old@x.test', 'subject', 'h', true, "
-                "'2026-06-01 09:00:00', false)"
-            ))
-            conn.execute(sa.text(
-                "INSERT INTO subjects (code, created_at, updated_at) "
-                "VALUES ('PT-30', '2026-06-01 09:00:00', '2026-06-01 09:00:00')"
-            ))
+            conn.execute(
+                sa.text(
+                    "INSERT INTO users (email, role, password_hash, is_active, created_at, "
+                    "must_change_password) VALUES ('old@x.test', 'subject', 'h', true, "
+                    "'2026-06-01 09:00:00', false)"
+                )
+            )
+            conn.execute(
+                sa.text(
+                    "INSERT INTO subjects (code, created_at, updated_at) "
+                    "VALUES ('PT-30', '2026-06-01 09:00:00', '2026-06-01 09:00:00')"
+                )
+            )
         upgrade(db_at_0006)
         with engine.begin() as conn:
-            row = conn.execute(sa.text(
-                "SELECT email, subject_id FROM users WHERE email = 'old@x.test'"
-            )).one()
+            row = conn.execute(
+                sa.text("SELECT email, subject_id FROM users WHERE email = 'old@x.test'")
+            ).one()
             assert tuple(row) == ("old@x.test", None)
             sid = conn.execute(sa.text("SELECT id FROM subjects")).scalar_one()
             conn.execute(sa.text("UPDATE users SET subject_id = :s"), {"s": sid})

@@ -44,7 +44,10 @@ def test_committed_typescript_is_what_the_schema_generates(tmp_path: Path) -> No
     out = tmp_path / "generated"
     subprocess.run(
         [node, "scripts/generate-ws.mjs", str(schema), str(out)],
-        cwd=FRONTEND, check=True, timeout=120, capture_output=True,
+        cwd=FRONTEND,
+        check=True,
+        timeout=120,
+        capture_output=True,
     )
     for name in ("messages.ts", "constants.ts"):
         fresh = (out / name).read_text(encoding="utf-8")

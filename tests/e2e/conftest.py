@@ -42,8 +42,13 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
     upgrade(database_url)
     engine = create_db_engine(database_url)
     with make_session_factory(engine)() as session, session.begin():
-        create_user(session, email=THERAPIST_EMAIL, password=THERAPIST_PASSWORD,
-                    role="therapist", full_name="Test Therapist")
+        create_user(
+            session,
+            email=THERAPIST_EMAIL,
+            password=THERAPIST_PASSWORD,
+            role="therapist",
+            full_name="Test Therapist",
+        )
     engine.dispose()
     server = start_backend(database_url, frontend_dist=dist)
     yield server

@@ -85,8 +85,13 @@ def _wait_listening(port: int, process: subprocess.Popen[bytes], log_path: Path)
             sock.settimeout(0.2)
             return sock.connect_ex(("127.0.0.1", port)) == 0
 
-    eventually(listening, f"the gateway to listen on {port}", timeout_s=60, interval_s=0.05,
-               detail=log_path.read_text)
+    eventually(
+        listening,
+        f"the gateway to listen on {port}",
+        timeout_s=60,
+        interval_s=0.05,
+        detail=log_path.read_text,
+    )
 
 
 def start_gateway(

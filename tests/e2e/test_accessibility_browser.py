@@ -51,18 +51,28 @@ def seeded(live_stack: LiveStack) -> Seeded:
         with make_session_factory(engine)() as db, db.begin():
             rig = add_rig(db, "a11y-rig")
             main = add_subject(db, "A11Y-01", "a11y-robot")
-            for field, value in (("rom_left_min_deg", -10.0), ("rom_left_max_deg", 100.0),
-                                 ("rom_right_min_deg", -10.0), ("rom_right_max_deg", 110.0)):
+            for field, value in (
+                ("rom_left_min_deg", -10.0),
+                ("rom_left_max_deg", 100.0),
+                ("rom_right_min_deg", -10.0),
+                ("rom_right_max_deg", 110.0),
+            ):
                 setattr(main, field, value)
             last = None
             for day in range(1, 5):
-                last = add_session(db, main, rig, day, [("active-assisted", "left-to-right",
-                                                         "bimanual")])
+                last = add_session(
+                    db, main, rig, day, [("active-assisted", "left-to-right", "bimanual")]
+                )
                 add_attempt(db, last, kind="practice", score=30.0)
                 for task in range(3):
-                    add_attempt(db, last, task=task, score=50.0 + 5 * day + task,
-                                offset_s=60 * (task + 1),
-                                events=[{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}])
+                    add_attempt(
+                        db,
+                        last,
+                        task=task,
+                        score=50.0 + 5 * day + task,
+                        offset_s=60 * (task + 1),
+                        events=[{"t_s": 0.0, "kind": "beep", "detail": {"at": "start"}}],
+                    )
             assert last is not None
             for group, gain in (("a11y-robot", 10.0), ("a11y-control", 1.0)):
                 for i in range(3):
@@ -71,13 +81,23 @@ def seeded(live_stack: LiveStack) -> Seeded:
                         ts = add_session(db, s, rig, day, [("active-assisted", "l", "b")])
                         add_attempt(db, ts, score=score)
             patient_subject = add_subject(db, "A11Y-PATIENT", "a11y-robot")
-            for field, value in (("rom_left_min_deg", -10.0), ("rom_left_max_deg", 100.0),
-                                 ("rom_right_min_deg", -10.0), ("rom_right_max_deg", 110.0)):
+            for field, value in (
+                ("rom_left_min_deg", -10.0),
+                ("rom_left_max_deg", 100.0),
+                ("rom_right_min_deg", -10.0),
+                ("rom_right_max_deg", 110.0),
+            ):
                 setattr(patient_subject, field, value)
-            create_user(db, email=ADMIN_EMAIL, password=ADMIN_PASSWORD, role="admin",
-                        full_name="A11y Admin")
-            patient = create_user(db, email=PATIENT_EMAIL, password=PATIENT_PASSWORD,
-                                  role="subject", full_name="A11y Patient")
+            create_user(
+                db, email=ADMIN_EMAIL, password=ADMIN_PASSWORD, role="admin", full_name="A11y Admin"
+            )
+            patient = create_user(
+                db,
+                email=PATIENT_EMAIL,
+                password=PATIENT_PASSWORD,
+                role="subject",
+                full_name="A11y Patient",
+            )
             patient.subject_id = patient_subject.id
             return Seeded(main.id, last.id, patient_subject.id)
     finally:

@@ -162,10 +162,12 @@ def _tab_to(page: Any, testid: str, *, back: bool = False, limit: int = 40) -> i
 
 
 def _focus_is_visible(page: Any) -> bool:
-    return bool(page.evaluate(
-        "() => { const s = getComputedStyle(document.activeElement);"
-        " return s.outlineStyle !== 'none' && parseFloat(s.outlineWidth) >= 2; }"
-    ))
+    return bool(
+        page.evaluate(
+            "() => { const s = getComputedStyle(document.activeElement);"
+            " return s.outlineStyle !== 'none' && parseFloat(s.outlineWidth) >= 2; }"
+        )
+    )
 
 
 def _choose(page: Any, testid: str, value: str) -> None:
@@ -188,8 +190,13 @@ def _wait_gateway(ws_url: str, status: str, timeout_s: float = 40.0) -> dict[str
         seen[0] = state["protocol"]["status"]
         return state if seen[0] == status else None
 
-    return eventually(reached, f"gateway protocol status {status!r}", timeout_s=timeout_s,
-                      interval_s=0.2, detail=lambda: f"last status {seen[0]!r}")
+    return eventually(
+        reached,
+        f"gateway protocol status {status!r}",
+        timeout_s=timeout_s,
+        interval_s=0.2,
+        detail=lambda: f"last status {seen[0]!r}",
+    )
 
 
 def test_console_keyboard_only_runs_a_recorded_session(
@@ -230,15 +237,26 @@ def test_console_keyboard_only_runs_a_recorded_session(
         visited.append(_focused(page))
         assert _focus_is_visible(page), f"no visible focus on {visited[-1]!r}"
         assert len(visited) < 15, visited
-    wanted = ["console-estop", "console-subject", "console-protocol", "console-rig",
-              "console-start"]
+    wanted = [
+        "console-estop",
+        "console-subject",
+        "console-protocol",
+        "console-rig",
+        "console-start",
+    ]
     assert [t for t in visited if t in wanted] == wanted, visited
     # The e-stop is close at hand: from Start, a handful of Shift+Tabs.
     assert _tab_to(page, "console-estop", back=True) <= 6
 
-    _choose(page, "console-subject", page.evaluate(
-        "(code) => [...document.querySelectorAll('[data-testid=console-subject] option')]"
-        ".find((o) => o.textContent === code).value", code))
+    _choose(
+        page,
+        "console-subject",
+        page.evaluate(
+            "(code) => [...document.querySelectorAll('[data-testid=console-subject] option')]"
+            ".find((o) => o.textContent === code).value",
+            code,
+        ),
+    )
     assert page.get_by_test_id("console-subject-link").get_attribute("href", timeout=5_000)
     _choose(page, "console-rig", str(rig_id))
     assert page.get_by_test_id("console-protocol").input_value() == "quick-demo"
@@ -257,9 +275,7 @@ def test_console_keyboard_only_runs_a_recorded_session(
     _tab_to(page, "console-pause")
     page.keyboard.press("Space")
     _wait_gateway(gw.ws_url, "paused")
-    page.wait_for_function(
-        "() => !document.querySelector('[data-testid=console-resume]').disabled"
-    )
+    page.wait_for_function("() => !document.querySelector('[data-testid=console-resume]').disabled")
     _tab_to(page, "console-resume")
     page.keyboard.press("Enter")
     _wait_gateway(gw.ws_url, "running")

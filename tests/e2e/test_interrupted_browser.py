@@ -30,10 +30,22 @@ def _seed(database_url: str) -> str:
     engine = create_db_engine(database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            user = create_user(session, email=THERAPIST_EMAIL, password=THERAPIST_PASSWORD,
-                               role="therapist", full_name="Test Therapist")
-            session.add(Subject(code="CUT-1", rom_left_min_deg=-10, rom_left_max_deg=100,
-                                rom_right_min_deg=-10, rom_right_max_deg=100))
+            user = create_user(
+                session,
+                email=THERAPIST_EMAIL,
+                password=THERAPIST_PASSWORD,
+                role="therapist",
+                full_name="Test Therapist",
+            )
+            session.add(
+                Subject(
+                    code="CUT-1",
+                    rom_left_min_deg=-10,
+                    rom_left_max_deg=100,
+                    rom_right_min_deg=-10,
+                    rom_right_max_deg=100,
+                )
+            )
             _rig, token = register_rig(session, TEST_SECRET, "rig-cut", user.id)
             return token
     finally:
@@ -64,8 +76,9 @@ def test_killed_gateway_shows_interrupted_and_no_longer_running(
     stack: tuple[LiveStack, str], browser: Any
 ) -> None:
     live, token = stack
-    gw = start_gateway(live.gateway_port, live.workdir, [live.url], backend_url=live.url,
-                       rig_token=token)
+    gw = start_gateway(
+        live.gateway_port, live.workdir, [live.url], backend_url=live.url, rig_token=token
+    )
     try:
         page = browser.new_page()
         sign_in(page, live, "/console")

@@ -99,8 +99,11 @@ def _seed_cohort(database_url: str) -> None:
                 for i in range(3):
                     s = add_subject(db, f"JRN-{group[4:7].upper()}-{i}", group)
                     for day, score in ((1, 50.0), (2, 50.0 + gain * (i + 1))):
-                        add_attempt(db, add_session(db, s, rig, day, [("active-assisted", "l",
-                                                                       "b")]), score=score)
+                        add_attempt(
+                            db,
+                            add_session(db, s, rig, day, [("active-assisted", "l", "b")]),
+                            score=score,
+                        )
             linked = add_subject(db, PATIENT_SUBJECT, "jrn-robot")
             for side in ("left", "right"):
                 setattr(linked, f"rom_{side}_min_deg", -10.0)
@@ -114,28 +117,36 @@ def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunStack]:
     workdir = tmp_path_factory.mktemp("journey")
     port, ws_port = _free_in(9640, 9659), _free_in(9900, 9919)
     env = {k: v for k, v in os.environ.items() if not k.startswith("DUET_")}
-    env.update({
-        "DUET_PORT": str(port),
-        "DUET_GATEWAY_WS_PORT": str(ws_port),
-        "DUET_DATABASE_URL": f"sqlite:///{workdir / 'duet.db'}",
-        "DUET_GATEWAY_OUTBOX": str(workdir / "outbox"),
-        "DUET_RECORDINGS_DIR": str(workdir / "recordings"),
-        "DUET_RUN_DIR": str(workdir / "run"),
-        "DUET_ADMIN_EMAIL": ADMIN_EMAIL,
-        "DUET_ADMIN_PASSWORD": ADMIN_PASSWORD,
-        "PYTHONUNBUFFERED": "1",
-    })
+    env.update(
+        {
+            "DUET_PORT": str(port),
+            "DUET_GATEWAY_WS_PORT": str(ws_port),
+            "DUET_DATABASE_URL": f"sqlite:///{workdir / 'duet.db'}",
+            "DUET_GATEWAY_OUTBOX": str(workdir / "outbox"),
+            "DUET_RECORDINGS_DIR": str(workdir / "recordings"),
+            "DUET_RUN_DIR": str(workdir / "run"),
+            "DUET_ADMIN_EMAIL": ADMIN_EMAIL,
+            "DUET_ADMIN_PASSWORD": ADMIN_PASSWORD,
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
     py = str(ROOT / ".venv" / "bin" / "python")
     token = str(workdir / "run" / "sim-rig.token")
     for args in (["migrate"], ["demo-seed", "--token-file", token]):
-        subprocess.run([py, "-m", "backend", *args], cwd=ROOT, env=env, check=True,
-                       capture_output=True)
+        subprocess.run(
+            [py, "-m", "backend", *args], cwd=ROOT, env=env, check=True, capture_output=True
+        )
     _seed_cohort(env["DUET_DATABASE_URL"])
     log = workdir / "run.log"
     with log.open("wb") as out:
         process = subprocess.Popen(
-            ["bash", str(ROOT / "scripts" / "run.sh")], cwd=ROOT, env=env, stdout=out,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            ["bash", str(ROOT / "scripts" / "run.sh")],
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
         )
     run = RunStack(process, port, ws_port, workdir, log)
     try:
@@ -157,8 +168,13 @@ def _wait_running(run: RunStack) -> None:
             raise AssertionError(f"run.sh exited ({run.process.returncode}):\n{run.output()}")
         return "Duet is running" in run.output()
 
-    eventually(running, "run.sh to say it is running", timeout_s=START_DEADLINE_S,
-               interval_s=0.2, detail=run.output)
+    eventually(
+        running,
+        "run.sh to say it is running",
+        timeout_s=START_DEADLINE_S,
+        interval_s=0.2,
+        detail=run.output,
+    )
     with urllib.request.urlopen(run.url + "/api/v1/health", timeout=5) as r:
         assert r.status == 200
 
@@ -169,8 +185,9 @@ def new_page(browser: Any) -> Iterator[Any]:
     contexts: list[Any] = []
 
     def make(width: int = 1280, height: int = 720) -> Any:
-        context = browser.new_context(viewport={"width": width, "height": height},
-                                      accept_downloads=True)
+        context = browser.new_context(
+            viewport={"width": width, "height": height}, accept_downloads=True
+        )
         contexts.append(context)
         page = context.new_page()
         page.set_default_timeout(20_000)
@@ -198,8 +215,9 @@ def sign_in(page: Any, stack: RunStack, email: str, password: str) -> None:
 
 def api_create_user(page: Any, stack: RunStack, **body: Any) -> None:
     """A shortcut for the tests that are not about the Users page: the admin's own API."""
-    response = page.request.post(stack.url + "/api/v1/users", data=body,
-                                 headers={"Origin": stack.url})
+    response = page.request.post(
+        stack.url + "/api/v1/users", data=body, headers={"Origin": stack.url}
+    )
     assert response.status == 201, response.text()
 
 
@@ -212,8 +230,9 @@ def admin_page(new_page: Any, stack: RunStack) -> Any:
 # --- admin: users --------------------------------------------------------------------------
 
 
-def create_user_on_users_page(page: Any, email: str, name: str, role: str, password: str,
-                              subject_code: str | None = None) -> None:
+def create_user_on_users_page(
+    page: Any, email: str, name: str, role: str, password: str, subject_code: str | None = None
+) -> None:
     form = page.get_by_test_id("new-user-form")
     form.get_by_label("Email").fill(email)
     form.get_by_label("Name").fill(name)
@@ -234,10 +253,17 @@ def test_admin_creates_users_who_land_where_they_belong_and_a_deactivated_one_ca
     # The admin's menu has Users; no URL typed.
     admin.get_by_role("link", name="Users").click()
     admin.get_by_test_id("users-table").wait_for()
-    create_user_on_users_page(admin, "jrn-therapist@clinic.test", "Journey Therapist",
-                              "therapist", "journey-therapist-pw")
-    create_user_on_users_page(admin, "jrn-patient@clinic.test", "Journey Patient", "subject",
-                              "journey-patient-pw", subject_code=PATIENT_SUBJECT)
+    create_user_on_users_page(
+        admin, "jrn-therapist@clinic.test", "Journey Therapist", "therapist", "journey-therapist-pw"
+    )
+    create_user_on_users_page(
+        admin,
+        "jrn-patient@clinic.test",
+        "Journey Patient",
+        "subject",
+        "journey-patient-pw",
+        subject_code=PATIENT_SUBJECT,
+    )
     patient_row = admin.get_by_test_id("user-row-jrn-patient@clinic.test")
     assert patient_row.get_by_test_id("user-subject").inner_text() == PATIENT_SUBJECT
     assert "ubject" in patient_row.get_by_test_id("user-role").inner_text()
@@ -329,7 +355,8 @@ def wait_status(page: Any, *values: str, timeout: int = 60_000) -> None:
     page.wait_for_function(
         "(vals) => vals.includes("
         "document.querySelector('[data-testid=protocol-status]')?.textContent)",
-        arg=list(values), timeout=timeout,
+        arg=list(values),
+        timeout=timeout,
     )
 
 
@@ -338,8 +365,14 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     new_page: Any, stack: RunStack, tmp_path: Path
 ) -> None:
     admin = admin_page(new_page, stack)
-    api_create_user(admin, stack, email="jrn-t2@clinic.test", password="journey-t2-password",
-                    role="therapist", full_name="Dr Journey")
+    api_create_user(
+        admin,
+        stack,
+        email="jrn-t2@clinic.test",
+        password="journey-t2-password",
+        role="therapist",
+        full_name="Dr Journey",
+    )
 
     # The therapist creates a subject with its range of motion.
     therapist = new_page()
@@ -349,8 +382,12 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     form.wait_for()
     therapist.get_by_test_id("field-code").fill("JRN-NEW")
     therapist.get_by_test_id("field-group_label").fill("jrn-robot")
-    for name, value in (("rom_left_min_deg", "-5"), ("rom_left_max_deg", "95"),
-                        ("rom_right_min_deg", "-5"), ("rom_right_max_deg", "100")):
+    for name, value in (
+        ("rom_left_min_deg", "-5"),
+        ("rom_left_max_deg", "95"),
+        ("rom_right_min_deg", "-5"),
+        ("rom_right_max_deg", "100"),
+    ):
         therapist.get_by_test_id(f"field-{name}").fill(value)
     therapist.get_by_test_id("subject-save").click()
     # Saved: the subject's page, with its range of motion.
@@ -363,8 +400,15 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
 
     # The patient's login is linked to the new record (admin, over the API: the Users page
     # has its own journey above).
-    api_create_user(admin, stack, email="jrn-p2@clinic.test", password="journey-p2-password",
-                    role="subject", full_name="Journey Patient Two", subject_code="JRN-NEW")
+    api_create_user(
+        admin,
+        stack,
+        email="jrn-p2@clinic.test",
+        password="journey-p2-password",
+        role="subject",
+        full_name="Journey Patient Two",
+        subject_code="JRN-NEW",
+    )
 
     # Start a session → the console, with the subject chosen.
     therapist.get_by_role("link", name="Start a session").click()
@@ -375,9 +419,12 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     # The simulated rig make run registered, online once its gateway's heartbeat is in.
     therapist.wait_for_function(
         "() => [...document.querySelectorAll('[data-testid=console-rig] option')]"
-        ".some((o) => o.textContent.trim() === 'sim-rig (online)')", timeout=60_000)
+        ".some((o) => o.textContent.trim() === 'sim-rig (online)')",
+        timeout=60_000,
+    )
     therapist.get_by_role("combobox", name="Rig", exact=True).select_option(
-        label="sim-rig (online)")
+        label="sim-rig (online)"
+    )
     assert therapist.get_by_test_id("console-recording").get_attribute("data-recorded") == "true"
     therapist.get_by_test_id("console-start").click()
     wait_status(therapist, "running")
@@ -390,8 +437,7 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     patient.wait_for_function("() => location.pathname.startsWith('/train')")
     patient.wait_for_selector("[data-testid=connection][data-state=open]")
     patient.get_by_label("I'll drive").check()
-    patient.wait_for_function("() => document.querySelector('.training')?.dataset.driver "
-                              "=== 'me'")
+    patient.wait_for_function("() => document.querySelector('.training')?.dataset.driver === 'me'")
     live = "() => window.__duetLive && window.__duetLive.stats().theta1"
     patient.wait_for_function(live + " !== undefined")
     before = patient.evaluate(live)
@@ -427,7 +473,8 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     therapist.get_by_test_id("attempt-row").first.wait_for()
     # Every recorded attempt's printed trajectory has loaded.
     therapist.wait_for_function(
-        "() => document.querySelectorAll('[data-testid=print-trajectory]').length >= 3")
+        "() => document.querySelectorAll('[data-testid=print-trajectory]').length >= 3"
+    )
     shot(therapist, "report")
 
     # Printed to PDF: a document a clinic can file.
@@ -438,9 +485,17 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
     therapist.emulate_media(media="screen")
     (tmp_path / "report.pdf").write_bytes(pdf)
     text = "\n".join(p.extract_text() or "" for p in PdfReader(io.BytesIO(pdf)).pages)
-    for expected in ("Session report — JRN-NEW", "Therapist Dr Journey", "Protocol quick-demo",
-                     "Printed ", "Session started", "Practice 1 started", "Task 1 started",
-                     "Paused by the therapist", "Session completed"):
+    for expected in (
+        "Session report — JRN-NEW",
+        "Therapist Dr Journey",
+        "Protocol quick-demo",
+        "Printed ",
+        "Session started",
+        "Practice 1 started",
+        "Task 1 started",
+        "Paused by the therapist",
+        "Session completed",
+    ):
         assert expected in text, (expected, text[:3000])
 
     # The ZIP from the page: it unzips and re-scores to the stored scores.
@@ -466,7 +521,8 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
         if task_id is None:
             continue
         assert rescored(archive.read(name), tmp_path)["score"] == pytest.approx(
-            stored[task_id], abs=1e-6), name
+            stored[task_id], abs=1e-6
+        ), name
         checked += 1
     assert checked >= 2, (names, list(stored))
     reports = therapist.request.get(f"{stack.url}/api/v1/sessions/{session_id}/report")
@@ -479,8 +535,9 @@ def test_a_session_from_the_subject_page_to_a_filed_report(
 @pytest.mark.timeout(180)
 def test_a_cohort_comparison_shows_a_p_value(new_page: Any, stack: RunStack) -> None:
     admin = admin_page(new_page, stack)
-    api_create_user(admin, stack, email="jrn-t3@clinic.test", password="journey-t3-password",
-                    role="therapist")
+    api_create_user(
+        admin, stack, email="jrn-t3@clinic.test", password="journey-t3-password", role="therapist"
+    )
     page = new_page()
     sign_in(page, stack, "jrn-t3@clinic.test", "journey-t3-password")
     page.get_by_role("link", name=re.compile("Cohort")).click()

@@ -26,6 +26,7 @@ live_stack = gateway_fixtures.live_stack
 gateway_factory = gateway_fixtures.gateway_factory
 gateway = gateway_fixtures.gateway
 
+
 def shot(page: Any, name: str) -> None:
     """Screenshots of the walk, only when asked: DUET_SCREENSHOTS=<directory>."""
     import os
@@ -101,8 +102,9 @@ def _seed_rig(database_url: str) -> tuple[str, int]:
         with make_session_factory(engine)() as session, session.begin():
             user = session.scalar(select(User).where(User.email == THERAPIST_EMAIL))
             assert user is not None
-            rig, token = register_rig(session, TEST_SECRET, f"rig-rej-{uuid.uuid4().hex[:6]}",
-                                      user.id)
+            rig, token = register_rig(
+                session, TEST_SECRET, f"rig-rej-{uuid.uuid4().hex[:6]}", user.id
+            )
             return token, rig.id
     finally:
         engine.dispose()
@@ -137,4 +139,5 @@ def test_rejected_upload_appears_in_the_rig_panel(
     finally:
         for suffix in (".parquet", ".json"):
             (live_stack.workdir / "outbox" / "rejected" / f"{task_id}{suffix}").unlink(
-                missing_ok=True)
+                missing_ok=True
+            )

@@ -37,8 +37,13 @@ def rig_token(live_stack: LiveStack) -> str:
     engine = create_db_engine(live_stack.database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            create_user(session, email=ADMIN_EMAIL, password=ADMIN_PASSWORD, role="admin",
-                        full_name="Rita Rigs")
+            create_user(
+                session,
+                email=ADMIN_EMAIL,
+                password=ADMIN_PASSWORD,
+                role="admin",
+                full_name="Rita Rigs",
+            )
             _, token = register_rig(session, TEST_SECRET, RIG, None)
             return token
     finally:
@@ -46,8 +51,12 @@ def rig_token(live_stack: LiveStack) -> str:
 
 
 def _beat(stack: LiveStack, token: str) -> int:
-    response = httpx.post(f"{stack.url}/api/v1/rig/heartbeat", json=BEAT,
-                          headers={"Authorization": f"Bearer {token}"}, timeout=30)
+    response = httpx.post(
+        f"{stack.url}/api/v1/rig/heartbeat",
+        json=BEAT,
+        headers={"Authorization": f"Bearer {token}"},
+        timeout=30,
+    )
     return response.status_code
 
 
@@ -94,7 +103,7 @@ def test_admin_rotates_and_revokes_a_rig_token_on_the_rigs_page(
         page.get_by_test_id("confirm-revoke-ok").click()
         page.get_by_test_id("rigs-status").wait_for()
         page.wait_for_function(
-            f"() => document.querySelector('[data-testid=\"rig-row-{RIG}\"] "
+            f'() => document.querySelector(\'[data-testid="rig-row-{RIG}"] '
             "[data-testid=rig-token-state]').textContent.startsWith('Revoked')"
         )
         assert _beat(live_stack, new_token) == 401
@@ -128,20 +137,31 @@ def test_admin_assigns_a_subject_so_the_rig_may_open_its_session(
     try:
         with make_session_factory(engine)() as session, session.begin():
             _, token = register_rig(session, TEST_SECRET, "rig-assign-e2e", None)
-            session.add(Subject(code="ASSIGN-E2E", rom_left_min_deg=-10, rom_left_max_deg=100,
-                                rom_right_min_deg=-10, rom_right_max_deg=100))
+            session.add(
+                Subject(
+                    code="ASSIGN-E2E",
+                    rom_left_min_deg=-10,
+                    rom_left_max_deg=100,
+                    rom_right_min_deg=-10,
+                    rom_right_max_deg=100,
+                )
+            )
     finally:
         engine.dispose()
 
     def open_session() -> httpx.Response:
-        return httpx.post(f"{live_stack.url}/api/v1/rig/sessions",
-                          json={"subject_code": "ASSIGN-E2E", "protocol_name": "quick-demo"},
-                          headers={"Authorization": f"Bearer {token}"}, timeout=30)
+        return httpx.post(
+            f"{live_stack.url}/api/v1/rig/sessions",
+            json={"subject_code": "ASSIGN-E2E", "protocol_name": "quick-demo"},
+            headers={"Authorization": f"Bearer {token}"},
+            timeout=30,
+        )
 
     refused = open_session()
     assert refused.status_code == 404
     assert refused.json()["error"]["fields"] == {
-        "subject_code": "not a subject assigned to this rig"}
+        "subject_code": "not a subject assigned to this rig"
+    }
     context = browser.new_context(viewport={"width": 1280, "height": 720})
     context.set_default_timeout(15_000)
     try:

@@ -43,9 +43,7 @@ def test_a_tab_opened_later_shows_the_driver_the_gateway_keeps(
     subject drives (with flat handles every task would then score 0)."""
     open_view(page, live_stack, "/train")
     page.get_by_test_id("drive-me").click()
-    page.wait_for_function(
-        "() => document.querySelector('.training').dataset.driver === 'me'"
-    )
+    page.wait_for_function("() => document.querySelector('.training').dataset.driver === 'me'")
     # The gateway itself now has the browser driving.
     wait_for_state(gateway.ws_url, lambda s: s["driver"] == "browser", "the browser driving")
 

@@ -41,8 +41,13 @@ def seeded(live_stack: LiveStack) -> None:
     engine = create_db_engine(live_stack.database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            create_user(session, email=ADMIN_EMAIL, password=ADMIN_PASSWORD, role="admin",
-                        full_name="Ada Admin")
+            create_user(
+                session,
+                email=ADMIN_EMAIL,
+                password=ADMIN_PASSWORD,
+                role="admin",
+                full_name="Ada Admin",
+            )
             session.add(Subject(code=CODE, year_of_birth=1961, sex="female"))
     finally:
         engine.dispose()
@@ -163,9 +168,7 @@ def test_admin_links_a_patient_who_lands_on_training_and_is_cut_off_on_deactivat
         patient_ctx.close()
 
 
-def test_a_therapist_has_no_users_page(
-    browser: Any, live_stack: LiveStack, seeded: None
-) -> None:
+def test_a_therapist_has_no_users_page(browser: Any, live_stack: LiveStack, seeded: None) -> None:
     from tests.e2e.conftest import THERAPIST_EMAIL, THERAPIST_PASSWORD
 
     context = _context(browser)
@@ -199,8 +202,9 @@ def test_a_reset_password_is_shown_once_and_the_user_must_replace_it(
     engine = create_db_engine(live_stack.database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            create_user(session, email=email, password=password, role="therapist",
-                        full_name="Rae Reset")
+            create_user(
+                session, email=email, password=password, role="therapist", full_name="Rae Reset"
+            )
     finally:
         engine.dispose()
 
@@ -278,14 +282,24 @@ def test_the_person_training_does_not_see_another_persons_recorded_run(
     engine = create_db_engine(live_stack.database_url)
     try:
         with make_session_factory(engine)() as session, session.begin():
-            rom = {"rom_left_min_deg": -10, "rom_left_max_deg": 100,
-                   "rom_right_min_deg": -10, "rom_right_max_deg": 100}
+            rom = {
+                "rom_left_min_deg": -10,
+                "rom_left_max_deg": 100,
+                "rom_right_min_deg": -10,
+                "rom_right_max_deg": 100,
+            }
             mine = Subject(code="PT-ROLES-MINE", **rom)
             other = Subject(code="PT-ROLES-OTHER", **rom)
             session.add_all([mine, other])
             session.flush()
-            create_user(session, email=email, password=password, role="subject",
-                        full_name="Pat Other", subject_code=mine.code)
+            create_user(
+                session,
+                email=email,
+                password=password,
+                role="subject",
+                full_name="Pat Other",
+                subject_code=mine.code,
+            )
             rig, token = register_rig(session, TEST_SECRET, "rig-roles", None)
             other_session = create_session(
                 session,

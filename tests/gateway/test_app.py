@@ -57,14 +57,21 @@ def test_development_mode_refuses_a_non_loopback_bind(tmp_path: Path) -> None:
     [
         ({"DUET_ENV": "development"}, ["--ws-host", "0.0.0.0"], "loopback"),
         ({"DUET_ENV": "production"}, [], "DUET_TICKET_PUBLIC_KEY"),
-        ({"DUET_ENV": "production", "DUET_TICKET_PUBLIC_KEY": "not-a-key"}, [],
-         "DUET_TICKET_PUBLIC_KEY"),
+        (
+            {"DUET_ENV": "production", "DUET_TICKET_PUBLIC_KEY": "not-a-key"},
+            [],
+            "DUET_TICKET_PUBLIC_KEY",
+        ),
         ({"DUET_ENV": "development"}, ["--rig", "serial:/dev/no-such-tty"], "serial"),
     ],
 )
 def test_cli_serve_configuration_errors_exit_2_with_one_line(
-    env: dict[str, str], argv: list[str], needle: str, tmp_path: Path,
-    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+    env: dict[str, str],
+    argv: list[str],
+    needle: str,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)  # no .env, outbox under tmp
     for name in ("DUET_SECRET_KEY", "DUET_TICKET_PUBLIC_KEY", "DUET_TICKET_PUBLIC_KEY_FILE"):
@@ -87,12 +94,17 @@ async def test_practice_run_emits_events_and_keeps_nothing(tmp_path: Path) -> No
         for task in spec["phases"][0]["tasks"]:
             task.update(duration_s=9.0, peaks_deg=[10.0, 15.0], speed_dps=20.0)
         mark = await r.send({"type": "start_protocol", "spec": spec})
-        await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "protocol_start",
-                         after=mark)
+        await r.wait_for(
+            lambda m: m["type"] == "event" and m["event"] == "protocol_start", after=mark
+        )
         await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "task_start")
-        st = await r.wait_for(lambda m: m["type"] == "state"
-                              and m["protocol"]["status"] == "running"
-                              and m["protocol"]["step"] in ("practice", "task"))
+        st = await r.wait_for(
+            lambda m: (
+                m["type"] == "state"
+                and m["protocol"]["status"] == "running"
+                and m["protocol"]["step"] in ("practice", "task")
+            )
+        )
         assert st["protocol"]["protocol"] == "quick-demo" and st["mode"] == "active-assisted"
         assert st["protocol"]["recorded"] is False and st["protocol"]["session_id"] is None
         # A second start while running is refused.
@@ -149,45 +161,63 @@ class FakeBackend:
             assert request.headers["X-Content-SHA256"] == sha
             self.uploads.append(request.headers["Idempotency-Key"])
             self.bodies.append(request.content)
-            return httpx.Response(200, json={"task_id": self.uploads[-1], "sha256": sha,
-                                             "score": 70.0, "replayed": False})
+            return httpx.Response(
+                200,
+                json={"task_id": self.uploads[-1], "sha256": sha, "score": 70.0, "replayed": False},
+            )
         return httpx.Response(404, json={"error": {"message": "no route"}})
 
 
 async def test_assigned_session_applies_limits_reports_status_and_uploads(
     tmp_path: Path,
 ) -> None:
-    fake = FakeBackend({
-        "session_id": SESSION_1, "protocol": short_demo(),
-        "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
-                            "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
-    })
-    client = BackendClient("http://backend.test", "rig_token",
-                           transport=httpx.MockTransport(fake.handler))
+    fake = FakeBackend(
+        {
+            "session_id": SESSION_1,
+            "protocol": short_demo(),
+            "position_limits": {
+                "theta_1_min_deg": -20.0,
+                "theta_1_max_deg": 110.0,
+                "theta_2_min_deg": -20.0,
+                "theta_2_max_deg": 110.0,
+            },
+        }
+    )
+    client = BackendClient(
+        "http://backend.test", "rig_token", transport=httpx.MockTransport(fake.handler)
+    )
     settings = make_settings(tmp_path, backend_url="http://backend.test", rig_token="rig_token")
-    gw = await started(GatewayApp(settings, make_options(loop_mode=LoopMode.FAST,
-                                                         heartbeat_interval_s=0.1),
-                                  backend=client))
+    gw = await started(
+        GatewayApp(
+            settings,
+            make_options(loop_mode=LoopMode.FAST, heartbeat_interval_s=0.1),
+            backend=client,
+        )
+    )
     try:
         assert gw.sync is not None
         await until(lambda: gw.sync is not None and gw.sync.assignment is not None)
         r = await open_reader(gw)
-        mark = await r.send({"type": "start_protocol", "protocol": "quick-demo",
-                             "session_id": "wrong"})
+        mark = await r.send(
+            {"type": "start_protocol", "protocol": "quick-demo", "session_id": "wrong"}
+        )
         err = await r.wait_for(lambda m: m["type"] == "error", after=mark)
         assert err["field"] == "session_id"
-        await r.send({"type": "start_protocol", "protocol": "quick-demo",
-                      "session_id": SESSION_1})
-        await until(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad,
-                                         math.radians(110.0)))
+        await r.send({"type": "start_protocol", "protocol": "quick-demo", "session_id": SESSION_1})
+        await until(
+            lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad, math.radians(110.0))
+        )
         await until(lambda: ("running", None) in fake.statuses)
         await r.wait_for(lambda m: m["type"] == "event" and m["event"] == "task_end")
         await until(lambda: len(fake.uploads) >= 1)  # uploaded and confirmed
         await until(lambda: not list((tmp_path / "outbox").glob("*.parquet")))
         await r.send({"type": "stop"})
         await until(lambda: bool(fake.statuses) and fake.statuses[-1][0] == "aborted")
-        await until(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad,
-                                         gw.default_limits.theta_1_max_rad))
+        await until(
+            lambda: math.isclose(
+                gw.engine.supervisor.limits.theta_1_max_rad, gw.default_limits.theta_1_max_rad
+            )
+        )
         await r.close()
     finally:
         await gw.stop()
@@ -203,8 +233,9 @@ async def test_interactive_limb_input_drives_the_active_handle(tmp_path: Path) -
 
         async def moved_to(target: float) -> None:
             await r.send({"type": "limb_input", "position_deg": target})
-            await r.wait_for(lambda m: m["type"] == "samples"
-                             and abs(m["theta_1"][-1] - target) < 3.0)
+            await r.wait_for(
+                lambda m: m["type"] == "samples" and abs(m["theta_1"][-1] - target) < 3.0
+            )
 
         await moved_to(20.0)
         await moved_to(10.0)
@@ -217,12 +248,19 @@ async def test_interactive_limb_input_drives_the_active_handle(tmp_path: Path) -
 # -------------------------------------------------------------------------- CLI
 def spawn_cli_gateway(tmp_path: Path) -> subprocess.Popen[str]:
     """``python -m gateway`` on the simulator, a free port, development mode, stderr piped."""
-    env = {**os.environ, "DUET_ENV": "development", "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
-           "PYTHONPATH": str(REPO)}
+    env = {
+        **os.environ,
+        "DUET_ENV": "development",
+        "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
+        "PYTHONPATH": str(REPO),
+    }
     env.pop("DUET_BACKEND_URL", None)
     return subprocess.Popen(
         [sys.executable, "-m", "gateway", "--rig", "sim", "--ws-port", "0", "--no-realtime"],
-        cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
+        cwd=tmp_path,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
     )
 
 
@@ -283,13 +321,21 @@ async def test_losing_the_last_viewer_mid_task_frees_the_handles_and_pauses(
     from gateway.loop.ring import FLAG_RELAY
     from tests.gateway.stream.test_ws_server import Reader, make_options, make_settings, until
 
-    fake = FakeBackend({
-        "session_id": SESSION_2, "protocol": short_demo(),
-        "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 110.0,
-                            "theta_2_min_deg": -20.0, "theta_2_max_deg": 110.0},
-    })
-    client = BackendClient("http://backend.test", "rig_token",
-                           transport=httpx.MockTransport(fake.handler))
+    fake = FakeBackend(
+        {
+            "session_id": SESSION_2,
+            "protocol": short_demo(),
+            "position_limits": {
+                "theta_1_min_deg": -20.0,
+                "theta_1_max_deg": 110.0,
+                "theta_2_min_deg": -20.0,
+                "theta_2_max_deg": 110.0,
+            },
+        }
+    )
+    client = BackendClient(
+        "http://backend.test", "rig_token", transport=httpx.MockTransport(fake.handler)
+    )
     settings = make_settings(tmp_path, backend_url="http://backend.test", rig_token="rig_token")
     app = GatewayApp(settings, make_options(heartbeat_interval_s=0.1), backend=client)
     await app.start()

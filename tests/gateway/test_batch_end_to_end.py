@@ -168,7 +168,10 @@ async def test_fast_batch_timeline_follows_simulated_time_without_overlap(
         session_start = datetime.fromisoformat(session["started_at"])
         session_end = datetime.fromisoformat(session["ended_at"])
         assert session_start <= starts[0] and session_end >= last_end, (
-            session_start, starts[0], last_end, session_end
+            session_start,
+            starts[0],
+            last_end,
+            session_end,
         )
 
         report = httpx.get(
@@ -214,9 +217,12 @@ def _serve_backend(database_url: str, port: int) -> subprocess.Popen[bytes]:
     )
     try:
         eventually(
-            lambda: httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=1).status_code
-            == 200,
-            "the backend to answer /health", timeout_s=90, interval_s=0.1,
+            lambda: (
+                httpx.get(f"http://127.0.0.1:{port}/api/v1/health", timeout=1).status_code == 200
+            ),
+            "the backend to answer /health",
+            timeout_s=90,
+            interval_s=0.1,
             ignoring=(httpx.HTTPError,),
         )
     except AssertionError:
@@ -305,8 +311,9 @@ async def test_kill_9_gateway_mid_task_keeps_the_attempt_marked_aborted(tmp_path
 
         # Wait until the first (20 s, real-time) task has journaled some rows.
         try:
-            rows = eventually(journaled, "the gateway to journal a task", timeout_s=60,
-                              interval_s=0.1)
+            rows = eventually(
+                journaled, "the gateway to journal a task", timeout_s=60, interval_s=0.1
+            )
         except AssertionError:
             gateway.kill()
             raise

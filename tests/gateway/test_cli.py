@@ -85,12 +85,26 @@ def test_bench_json_keys(capsys: pytest.CaptureFixture[str]) -> None:
 
 def test_run_sim_for_a_short_while(tmp_path: Path) -> None:
     # Without a command the gateway runs: engine, runner and websocket (issue 15 item 4).
-    env = {**os.environ, "DUET_ENV": "development", "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
-           "PYTHONPATH": str(Path(__file__).resolve().parents[2])}
+    env = {
+        **os.environ,
+        "DUET_ENV": "development",
+        "DUET_GATEWAY_OUTBOX": str(tmp_path / "ob"),
+        "PYTHONPATH": str(Path(__file__).resolve().parents[2]),
+    }
     env.pop("DUET_BACKEND_URL", None)
     proc = subprocess.run(
-        [sys.executable, "-m", "gateway", "--rig", "sim", "--ws-port", "0", "--duration", "0.5",
-         "--no-realtime"],
+        [
+            sys.executable,
+            "-m",
+            "gateway",
+            "--rig",
+            "sim",
+            "--ws-port",
+            "0",
+            "--duration",
+            "0.5",
+            "--no-realtime",
+        ],
         capture_output=True,
         text=True,
         timeout=120,

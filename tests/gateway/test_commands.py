@@ -25,8 +25,9 @@ def test_the_rows_keep_the_ticket_rules() -> None:
     # docs/websocket-protocol.md §4.5: a subject may always stop; drive the limb in
     # their own session only; everything else is for staff.
     assert set(PERMISSIONS) == set(_client_types())
-    by_permission = {p: {n for n, row in COMMANDS.items() if row.permission is p}
-                     for p in Permission}
+    by_permission = {
+        p: {n for n, row in COMMANDS.items() if row.permission is p} for p in Permission
+    }
     assert by_permission == {
         Permission.ALWAYS: {"estop", "stop", "ping"},
         Permission.OWN_SESSION: {"limb_input", "set_driver"},

@@ -89,8 +89,9 @@ def test_a_broken_example_would_fail() -> None:
 # ----------------------------------------------------------------- serial §9
 def _serial_rows() -> list[tuple[str, str, str]]:
     section = read_doc("docs/serial-protocol.md").split("## 9. Examples", 1)[1].split("\n## ", 1)[0]
-    rows = re.findall(r"^\| `([A-Za-z]+Frame\(.*?\))` \| `([0-9a-f ]+)` \| `([0-9a-f ]+)` \|$",
-                      section, re.M)
+    rows = re.findall(
+        r"^\| `([A-Za-z]+Frame\(.*?\))` \| `([0-9a-f ]+)` \| `([0-9a-f ]+)` \|$", section, re.M
+    )
     return [(frame.replace("\\|", "|"), payload, wire) for frame, payload, wire in rows]
 
 
@@ -113,7 +114,9 @@ def _frame(expr: str) -> codec.Frame:
 
 def test_serial_example_table_is_found() -> None:
     assert {row[0].split("(", 1)[0] for row in SERIAL_ROWS} >= {
-        "HelloFrame", "CommandFrame", "SensorFrame"
+        "HelloFrame",
+        "CommandFrame",
+        "SensorFrame",
     }
 
 
@@ -128,7 +131,9 @@ def test_serial_examples_are_what_the_codec_encodes(expr: str, payload: str, wir
 
 # ------------------------------------------------------------- command lines
 GATEWAY_COMMANDS = [
-    c for f in markdown_files() for c in commands(f)
+    c
+    for f in markdown_files()
+    for c in commands(f)
     if c.module in ("gateway", "gateway.emulator", "gateway.probe")
 ]
 

@@ -85,7 +85,9 @@ def test_engine_sends_one_event_per_new_fault() -> None:
     engine.run(max_ticks=5)
     faults = [e.data for e in engine.events if e.kind == "fault"]
     assert [(f["reason"], f["while_latched"]) for f in faults] == [
-        ("e-stop (keyboard)", False), ("e-stop (button)", True)]
+        ("e-stop (keyboard)", False),
+        ("e-stop (button)", True),
+    ]
 
 
 # ---------------------------------------------------------- real pty emulator
@@ -95,8 +97,11 @@ async def test_killed_emulator_under_a_latched_watchdog_fault_is_reported(
     with EmulatorProcess(["--seed", "5"]) as emu:
         # Host comms limit generous (a busy VM must not trip it first); the
         # firmware watchdog keeps its 5 ms default.
-        options = make_options(rig=f"serial:{emu.path}", loop_mode=LoopMode.DEVICE_CLOCKED,
-                               limits=SafetyLimits(comms_timeout_s=0.2))
+        options = make_options(
+            rig=f"serial:{emu.path}",
+            loop_mode=LoopMode.DEVICE_CLOCKED,
+            limits=SafetyLimits(comms_timeout_s=0.2),
+        )
         gw = await started(GatewayApp(make_settings(tmp_path), options))
         try:
             r = await open_reader(gw)
@@ -116,8 +121,13 @@ async def test_killed_emulator_under_a_latched_watchdog_fault_is_reported(
             later = await r.wait_for(lambda m: m["type"] == "fault", after=mark)
             assert later["code"] == "comms" and later["while_latched"] is True
             state = await r.wait_for(
-                lambda m: m["type"] == "state" and m["rig_state"] == "disconnected"
-                and len(m["faults"]) == 2, after=mark)
+                lambda m: (
+                    m["type"] == "state"
+                    and m["rig_state"] == "disconnected"
+                    and len(m["faults"]) == 2
+                ),
+                after=mark,
+            )
             assert state["fault"]["code"] == "firmware"  # the cause stays latched
             assert [f["code"] for f in state["faults"]] == ["firmware", "comms"]
             assert state["faults"][1]["detail"]  # the technical detail is kept

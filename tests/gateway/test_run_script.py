@@ -110,8 +110,9 @@ def wait_until(cond: Callable[[], object], what: str, run: RunScript) -> None:
             raise AssertionError(f"run.sh exited ({run.process.returncode}):\n{run.output()}")
         return cond()
 
-    eventually(probe, what, timeout_s=DEADLINE_S, interval_s=0.1, ignoring=(OSError,),
-               detail=run.output)
+    eventually(
+        probe, what, timeout_s=DEADLINE_S, interval_s=0.1, ignoring=(OSError,), detail=run.output
+    )
 
 
 async def first_message(run: RunScript, origin: str) -> tuple[dict[str, object], int | None, str]:
@@ -134,27 +135,35 @@ def start_run_script(
 ) -> Iterator[RunScript]:
     port, ws_port = free_port(), ws_port or free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("DUET_")}
-    env.update({
-        "DUET_PORT": str(port),
-        "DUET_GATEWAY_WS_PORT": str(ws_port),
-        "DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'duet.db'}",
-        "DUET_GATEWAY_OUTBOX": str(tmp_path / "outbox"),
-        "DUET_RECORDINGS_DIR": str(tmp_path / "recordings"),
-        "DUET_RUN_DIR": str(tmp_path / "run"),
-        "PYTHONUNBUFFERED": "1",
-    })
+    env.update(
+        {
+            "DUET_PORT": str(port),
+            "DUET_GATEWAY_WS_PORT": str(ws_port),
+            "DUET_DATABASE_URL": f"sqlite:///{tmp_path / 'duet.db'}",
+            "DUET_GATEWAY_OUTBOX": str(tmp_path / "outbox"),
+            "DUET_RECORDINGS_DIR": str(tmp_path / "recordings"),
+            "DUET_RUN_DIR": str(tmp_path / "run"),
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
     # Seeded beforehand, so run.sh finds "existing" and skips the three demo runs
     # (CPU on a shared 2-core machine that says nothing about what is tested here).
     py = str(ROOT / ".venv" / "bin" / "python")
     token = str(tmp_path / "run" / "sim-rig.token")
     for args in (["migrate"], ["demo-seed", "--token-file", token]):
-        subprocess.run([py, "-m", "backend", *args], cwd=ROOT, env=env, check=True,
-                       capture_output=True)
+        subprocess.run(
+            [py, "-m", "backend", *args], cwd=ROOT, env=env, check=True, capture_output=True
+        )
     log = tmp_path / "run.log"
     with log.open("wb") as out:
         process = subprocess.Popen(
-            ["bash", str(ROOT / "scripts" / "run.sh")], cwd=ROOT, env=env, stdout=out,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+            ["bash", str(ROOT / "scripts" / "run.sh")],
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            start_new_session=True,
         )
     run = RunScript(process, port, ws_port, log)
     try:
@@ -199,8 +208,11 @@ def test_a_killed_gateway_comes_back_and_the_backend_stays_up(run_script: RunScr
     first = gateway_pid(run)
     assert first is not None, run.output()
     os.kill(first, signal.SIGKILL)
-    wait_until(lambda: not Path(f"/proc/{first}").exists() or gateway_pid(run) != first,
-               "the gateway to die", run)
+    wait_until(
+        lambda: not Path(f"/proc/{first}").exists() or gateway_pid(run) != first,
+        "the gateway to die",
+        run,
+    )
     # The backend did not go down with it (run.sh used to `wait -n` on both).
     assert health(run) == 200
     assert run.process.poll() is None
@@ -262,8 +274,11 @@ def test_duet_is_running_is_not_printed_while_the_gateway_does_not_answer(
         stack = start_run_script(tmp_path, ws_port=ws_port, wait_for_gateway=False)
         run = next(stack)
         try:
-            wait_until(lambda: "accepting connections on ws:" in run.output(),
-                       "run.sh to give up on the gateway", run)
+            wait_until(
+                lambda: "accepting connections on ws:" in run.output(),
+                "run.sh to give up on the gateway",
+                run,
+            )
             out = run.output()
             assert "the gateway (simulated rig) is not" in out
             assert f"ws://127.0.0.1:{ws_port}/ws" in out

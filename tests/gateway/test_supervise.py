@@ -146,8 +146,9 @@ def test_stop_terminates_the_child_and_kills_it_after_the_grace_period() -> None
     def spawn() -> FakeChild:
         return child
 
-    sup = Supervisor(spawn, BackoffPolicy(), clock=clock, sleep=lambda s: False,
-                     grace_s=10.0, poll_s=1.0)
+    sup = Supervisor(
+        spawn, BackoffPolicy(), clock=clock, sleep=lambda s: False, grace_s=10.0, poll_s=1.0
+    )
     # Stop once the child has been waited on a few times (as a signal would).
     real_wait = child.wait
 
@@ -167,8 +168,7 @@ def test_stop_terminates_the_child_and_kills_it_after_the_grace_period() -> None
 def test_a_child_that_honours_sigterm_is_not_killed() -> None:
     clock = FakeClock()
     child = FakeChild(clock, runs_s=1e9)
-    sup = Supervisor(lambda: child, BackoffPolicy(), clock=clock, sleep=lambda s: False,
-                     poll_s=1.0)
+    sup = Supervisor(lambda: child, BackoffPolicy(), clock=clock, sleep=lambda s: False, poll_s=1.0)
     real_wait = child.wait
 
     def wait(timeout: float | None = None) -> int:

@@ -109,11 +109,20 @@ def guard(item: pytest.Item, monkeypatch: pytest.MonkeyPatch) -> None:
 
         return call
 
-    monkeypatch.setattr(subprocess.Popen, "__init__", refuse(
-        "processes", "starts a subprocess", subprocess.Popen.__init__))
-    monkeypatch.setattr(multiprocessing.process.BaseProcess, "start", refuse(
-        "processes", "starts a multiprocessing process",
-        multiprocessing.process.BaseProcess.start))
+    monkeypatch.setattr(
+        subprocess.Popen,
+        "__init__",
+        refuse("processes", "starts a subprocess", subprocess.Popen.__init__),
+    )
+    monkeypatch.setattr(
+        multiprocessing.process.BaseProcess,
+        "start",
+        refuse(
+            "processes",
+            "starts a multiprocessing process",
+            multiprocessing.process.BaseProcess.start,
+        ),
+    )
     monkeypatch.setattr(os, "fork", refuse("processes", "forks", os.fork))
     monkeypatch.setattr(os, "openpty", refuse("pty", "opens a pty", os.openpty))
 

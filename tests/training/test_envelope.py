@@ -32,10 +32,21 @@ def envelopes(draw: st.DrawFn) -> Envelope:
     return Envelope(*(math.radians(v) for v in values))
 
 
-@given(layers=st.lists(st.none() | st.tuples(st.floats(-180, 179), st.floats(0.01, 200))
-                      .map(lambda r: {"theta_1_min_deg": r[0], "theta_1_max_deg": r[0] + r[1],
-                                      "theta_2_min_deg": r[0], "theta_2_max_deg": r[0] + r[1]}),
-                      min_size=1, max_size=4))
+@given(
+    layers=st.lists(
+        st.none()
+        | st.tuples(st.floats(-180, 179), st.floats(0.01, 200)).map(
+            lambda r: {
+                "theta_1_min_deg": r[0],
+                "theta_1_max_deg": r[0] + r[1],
+                "theta_2_min_deg": r[0],
+                "theta_2_max_deg": r[0] + r[1],
+            }
+        ),
+        min_size=1,
+        max_size=4,
+    )
+)
 @settings(max_examples=300, deadline=None)
 def test_intersect_deg_answers_with_given_values_never_wider(
     layers: list[dict[str, float] | None],
@@ -57,8 +68,11 @@ def test_intersect_deg_answers_with_given_values_never_wider(
         assert any(d is not None and d[key] == value for d in layers)
 
 
-@given(subject=st.none() | envelopes(), session=st.none() | envelopes(),
-       firmware=st.none() | envelopes())
+@given(
+    subject=st.none() | envelopes(),
+    session=st.none() | envelopes(),
+    firmware=st.none() | envelopes(),
+)
 @settings(max_examples=400, deadline=None)
 def test_the_effective_envelope_is_never_wider_than_any_layer(
     subject: Envelope | None, session: Envelope | None, firmware: Envelope | None
@@ -96,8 +110,13 @@ def test_a_wide_subject_range_cannot_widen_the_rig() -> None:
     env = effective_envelope(RIG, subject=wide, session=wide)
     assert env == RIG
     assert env.to_deg() == pytest.approx(
-        {"theta_1_min_deg": -30.0, "theta_1_max_deg": 150.0,
-         "theta_2_min_deg": -30.0, "theta_2_max_deg": 150.0})
+        {
+            "theta_1_min_deg": -30.0,
+            "theta_1_max_deg": 150.0,
+            "theta_2_min_deg": -30.0,
+            "theta_2_max_deg": 150.0,
+        }
+    )
 
 
 def test_an_empty_intersection_is_an_error_naming_the_layers() -> None:
@@ -110,15 +129,26 @@ def test_an_empty_intersection_is_an_error_naming_the_layers() -> None:
 
 def test_layers_from_degrees_need_every_bound() -> None:
     with pytest.raises(EnvelopeError) as caught:
-        Envelope.from_deg({"theta_1_min_deg": 0.0, "theta_1_max_deg": 90.0,
-                           "theta_2_min_deg": 0.0})
+        Envelope.from_deg({"theta_1_min_deg": 0.0, "theta_1_max_deg": 90.0, "theta_2_min_deg": 0.0})
     assert caught.value.field == "theta_2_max_deg"
     with pytest.raises(EnvelopeError):
-        Envelope.from_deg({"theta_1_min_deg": 10.0, "theta_1_max_deg": 10.0,
-                           "theta_2_min_deg": 0.0, "theta_2_max_deg": 90.0})
+        Envelope.from_deg(
+            {
+                "theta_1_min_deg": 10.0,
+                "theta_1_max_deg": 10.0,
+                "theta_2_min_deg": 0.0,
+                "theta_2_max_deg": 90.0,
+            }
+        )
     with pytest.raises(EnvelopeError):
-        Envelope.from_deg({"theta_1_min_deg": "x", "theta_1_max_deg": 10.0,
-                           "theta_2_min_deg": 0.0, "theta_2_max_deg": 90.0})
+        Envelope.from_deg(
+            {
+                "theta_1_min_deg": "x",
+                "theta_1_max_deg": 10.0,
+                "theta_2_min_deg": 0.0,
+                "theta_2_max_deg": 90.0,
+            }
+        )
     with pytest.raises(EnvelopeError):
         Envelope(0.0, math.inf, 0.0, 1.0)
 
@@ -138,15 +168,14 @@ def test_a_widened_backstop_never_exceeds_its_cap(
 def _with_peak(spec: ProtocolSpec, peak_deg: float) -> ProtocolSpec:
     phase = spec.phases[0]
     task = phase.tasks[0].model_copy(update={"peaks_deg": [peak_deg]})
-    return spec.model_copy(
-        update={"phases": [phase.model_copy(update={"tasks": [task]})]}
-    )
+    return spec.model_copy(update={"phases": [phase.model_copy(update={"tasks": [task]})]})
 
 
 def test_protocol_violations_name_the_field_and_the_degrees() -> None:
     spec = _with_peak(get_template("quick-demo"), 170.0)
-    bad = protocol_violations(spec, effective_envelope(RIG, subject=Envelope.symmetric_deg(
-        -180.0, 180.0)))
+    bad = protocol_violations(
+        spec, effective_envelope(RIG, subject=Envelope.symmetric_deg(-180.0, 180.0))
+    )
     assert bad == {"phases.0.tasks.0": "peaks_deg[0]=170° outside the envelope [-30, 150]°"}
     assert protocol_violations(_with_peak(spec, 60.0), RIG) == {}
 

@@ -55,37 +55,42 @@ class LoginAttemptRepository:
         row_key = and_(LoginThrottle.email == email, LoginThrottle.address == address)
         stamp = literal(now, UTCDateTime())
         restart = getattr(LoginThrottle, restart_on) <= restart_before
-        counted: tuple[int, datetime] | None = self._row(self.session.execute(
-            update(LoginThrottle)
-            .where(
-                row_key,
-                or_(LoginThrottle.blocked_until.is_(None), LoginThrottle.blocked_until <= now),
-            )
-            .values(
-                failures=case((restart, 1), else_=LoginThrottle.failures + 1),
-                first_at=case((restart, stamp), else_=LoginThrottle.first_at),
-                last_at=stamp,
-                blocked_until=None,
-            )
-            .returning(LoginThrottle.failures, LoginThrottle.first_at)
-            .execution_options(synchronize_session=False)
-        ).first())
+        counted: tuple[int, datetime] | None = self._row(
+            self.session.execute(
+                update(LoginThrottle)
+                .where(
+                    row_key,
+                    or_(LoginThrottle.blocked_until.is_(None), LoginThrottle.blocked_until <= now),
+                )
+                .values(
+                    failures=case((restart, 1), else_=LoginThrottle.failures + 1),
+                    first_at=case((restart, stamp), else_=LoginThrottle.first_at),
+                    last_at=stamp,
+                    blocked_until=None,
+                )
+                .returning(LoginThrottle.failures, LoginThrottle.first_at)
+                .execution_options(synchronize_session=False)
+            ).first()
+        )
         if counted is None and self._insert_first(email, address, now):
             counted = (1, now)
         if counted is None:
             # Blocked, or inserted by a concurrent attempt a moment ago: try once more.
-            counted = self._row(self.session.execute(
-                update(LoginThrottle)
-                .where(
-                    row_key,
-                    or_(
-                        LoginThrottle.blocked_until.is_(None), LoginThrottle.blocked_until <= now
-                    ),
-                )
-                .values(failures=LoginThrottle.failures + 1, last_at=stamp, blocked_until=None)
-                .returning(LoginThrottle.failures, LoginThrottle.first_at)
-                .execution_options(synchronize_session=False)
-            ).first())
+            counted = self._row(
+                self.session.execute(
+                    update(LoginThrottle)
+                    .where(
+                        row_key,
+                        or_(
+                            LoginThrottle.blocked_until.is_(None),
+                            LoginThrottle.blocked_until <= now,
+                        ),
+                    )
+                    .values(failures=LoginThrottle.failures + 1, last_at=stamp, blocked_until=None)
+                    .returning(LoginThrottle.failures, LoginThrottle.first_at)
+                    .execution_options(synchronize_session=False)
+                ).first()
+            )
         if counted is None:
             until = self.session.scalar(select(LoginThrottle.blocked_until).where(row_key))
             return until or now
@@ -110,7 +115,11 @@ class LoginAttemptRepository:
         result = self.session.execute(
             insert(LoginThrottle)
             .values(
-                email=email, address=address, failures=1, first_at=now, last_at=now,
+                email=email,
+                address=address,
+                failures=1,
+                first_at=now,
+                last_at=now,
                 blocked_until=None,
             )
             .on_conflict_do_nothing()

@@ -438,16 +438,20 @@ class SerialRig(Rig):
         """
         if self.firmware is not None:
             # Validate now, in the caller's thread (encode raises ValueError).
-            encode(firmware_limits(limits, self.firmware.gear_ratios, self.config,
-                                   hard_limits=self.hard_limits))
+            encode(
+                firmware_limits(
+                    limits, self.firmware.gear_ratios, self.config, hard_limits=self.hard_limits
+                )
+            )
         self.limits = limits
         if self.config.frame_timeout_s is None:
             self.frame_timeout_s = limits.comms_timeout_s  # keep pace with the supervisor
         if self._state is RigState.ACTIVE:
             self._limits_loaded = False
             self._pending.append(
-                firmware_limits(limits, self.gear_ratios, self.config, 0, self._cpr(),
-                                self.hard_limits)
+                firmware_limits(
+                    limits, self.gear_ratios, self.config, 0, self._cpr(), self.hard_limits
+                )
             )
 
     # ------------------------------------------------------------ lifecycle
@@ -766,7 +770,11 @@ class SerialRig(Rig):
 
     def _load_limits_io(self, link: _Link, decoder: Decoder) -> None:
         frame = firmware_limits(
-            self.limits, self.gear_ratios, self.config, self._next_seq(), self._cpr(),
+            self.limits,
+            self.gear_ratios,
+            self.config,
+            self._next_seq(),
+            self._cpr(),
             self.hard_limits,
         )
         exchange = LimitsExchange(self.port, frame, self._on_status)

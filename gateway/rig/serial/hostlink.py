@@ -62,7 +62,6 @@ class LimitsRejectedError(SerialRigError):
     """The firmware did not acknowledge or rejected the LIMITS frame."""
 
 
-
 @dataclass(frozen=True, slots=True)
 class FirmwareInfo:
     """What the rig said about itself in HELLO_ACK."""
@@ -146,8 +145,9 @@ class LimitsExchange:
     ``on_status`` (the driver's accounting).
     """
 
-    def __init__(self, port: str, frame: LimitsFrame,
-                 on_status: Callable[[StatusFrame], None]) -> None:
+    def __init__(
+        self, port: str, frame: LimitsFrame, on_status: Callable[[StatusFrame], None]
+    ) -> None:
         self.port = port
         self.frame = frame
         self.on_status = on_status
@@ -181,8 +181,7 @@ def check_rig(port: str, info: FirmwareInfo, want: tuple[float, float] | None) -
         abs(a - b) > 1e-3 for a, b in zip(info.gear_ratios, want, strict=True)
     ):
         raise HandshakeError(
-            f"serial rig {port}: gear ratios {info.gear_ratios} reported, "
-            f"{tuple(want)} expected"
+            f"serial rig {port}: gear ratios {info.gear_ratios} reported, {tuple(want)} expected"
         )
     if info.counts_per_rev != COUNTS_PER_MOTOR_REV or info.sample_rate_hz != 1000:
         raise HandshakeError(

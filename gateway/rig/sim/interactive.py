@@ -43,23 +43,31 @@ class InteractiveConfig(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     stiffness_nm_rad: float = Field(
-        30.0, gt=0, description="Stiffness pulling the handles towards the target.")
+        30.0, gt=0, description="Stiffness pulling the handles towards the target."
+    )
     damping_nm_s_rad: float = Field(2.0, ge=0, description="Damping about the target velocity.")
     friction_ff_nm: float = Field(
-        0.8, ge=0, description="Feedforward against the rig's friction in the target's "
-        "direction of motion.")
+        0.8,
+        ge=0,
+        description="Feedforward against the rig's friction in the target's direction of motion.",
+    )
     friction_omega_scale_rad_s: float = Field(0.03, gt=0)
     max_target_speed_rad_s: float = Field(
-        math.radians(60.0), gt=0, description="Rate limit of the target (≤ 60 °/s).")
+        math.radians(60.0), gt=0, description="Rate limit of the target (≤ 60 °/s)."
+    )
     max_target_accel_rad_s2: float = Field(
-        math.radians(200.0), gt=0, description="Acceleration limit of the target, well "
-        "under the 500 °/s² safety trip.")
+        math.radians(200.0),
+        gt=0,
+        description="Acceleration limit of the target, well under the 500 °/s² safety trip.",
+    )
     min_angle_rad: float = Field(math.radians(-5.0), description="Lower bound of the target.")
     max_angle_rad: float = Field(math.radians(100.0), description="Upper bound of the target.")
     position_time_constant_s: float = Field(
-        0.15, gt=0, description="Time constant with which the target follows a pointer.")
+        0.15, gt=0, description="Time constant with which the target follows a pointer."
+    )
     velocity_timeout_s: float = Field(
-        0.3, gt=0, description="A velocity input older than this (simulated time) is zero.")
+        0.3, gt=0, description="A velocity input older than this (simulated time) is zero."
+    )
 
     @model_validator(mode="after")
     def _check(self) -> InteractiveConfig:

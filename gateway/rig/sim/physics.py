@@ -259,9 +259,7 @@ class RigPhysics:
         b[1, 1] = 1.0 / j1
         b[2, 2] = 1.0 / j2
         phi, gam = _zoh(a, b, h)
-        closed = tuple(
-            float(v) for row in range(6) for v in (*phi[row, :3], *gam[row, :])
-        )
+        closed = tuple(float(v) for row in range(6) for v in (*phi[row, :3], *gam[row, :]))
 
         def open_side(j: float, bb: float) -> tuple[float, float, float, float]:
             ao = np.array([[-bb / j, 0.0], [1.0, 0.0]])
@@ -335,9 +333,7 @@ class RigPhysics:
             gr2 = mgr2 * cos(t2 + hh * w2 - th) if mgr2 else 0.0
             u1 = tau_limb_1_nm - f1 - gr1
             u2 = tau_limb_2_nm - f2 - gr2
-            if relay_closed and (
-                bridge_enabled or i != 0.0 or abs(kn1 * w1 - kn2 * w2) > vclamp
-            ):
+            if relay_closed and (bridge_enabled or i != 0.0 or abs(kn1 * w1 - kn2 * w2) > vclamp):
                 conducting = True
                 if bridge_enabled:
                     e = e_cmd
@@ -502,7 +498,11 @@ class RigPhysics:
     ) -> None:
         r, b1, b2 = self._r, self._b1, self._b2
         self.energy.resistive_j += h / 6.0 * r * (i0 * i0 + 4.0 * im * im + i1 * i1)
-        self.energy.viscous_j += h / 6.0 * (
-            b1 * (w10 * w10 + 4.0 * w1m * w1m + w11 * w11)
-            + b2 * (w20 * w20 + 4.0 * w2m * w2m + w21 * w21)
+        self.energy.viscous_j += (
+            h
+            / 6.0
+            * (
+                b1 * (w10 * w10 + 4.0 * w1m * w1m + w11 * w11)
+                + b2 * (w20 * w20 + 4.0 * w2m * w2m + w21 * w21)
+            )
         )

@@ -152,8 +152,12 @@ def gravity_from_params(params: Any) -> Callable[[int, float], float]:
 
 
 def share_drive(
-    mode: str, drive_nm: float, planned_omega_rad_s: float, assist_share: float,
-    resist_torque_nm: float, resist_omega_scale_rad_s: float,
+    mode: str,
+    drive_nm: float,
+    planned_omega_rad_s: float,
+    assist_share: float,
+    resist_torque_nm: float,
+    resist_omega_scale_rad_s: float,
 ) -> tuple[float, float]:
     """Split the central drive into (active limb, helper limb) voluntary torques.
 
@@ -190,132 +194,211 @@ class SubjectConfig(BaseModel):
 
     # --- inner loop (intrinsic impedance + short-latency reflexes, both limbs) ---
     drive_stiffness_nm_rad: float = Field(
-        30.0, gt=0, description="Stiffness of the pair about the commanded trajectory "
-        "(elbow intrinsic+reflex stiffness at low co-contraction is ~10–20 N·m/rad per arm).")
+        30.0,
+        gt=0,
+        description="Stiffness of the pair about the commanded trajectory "
+        "(elbow intrinsic+reflex stiffness at low co-contraction is ~10–20 N·m/rad per arm).",
+    )
     drive_damping_nm_s_rad: float = Field(
-        4.0, ge=0, description="Damping of the pair about the commanded velocity.")
+        4.0, ge=0, description="Damping of the pair about the commanded velocity."
+    )
     ff_inertia_kg_m2: float = Field(
-        0.24, ge=0, description="Internal model of the moved inertia (both terminals with "
-        "rotor, handle and forearm: ≈ 2 × (1.2e-5·66² + 0.065)).")
+        0.24,
+        ge=0,
+        description="Internal model of the moved inertia (both terminals with "
+        "rotor, handle and forearm: ≈ 2 × (1.2e-5·66² + 0.065)).",
+    )
     ff_friction_nm: float = Field(
-        1.0, ge=0, description="Internal model of the rig's friction felt at the active "
-        "handle (two gearheads, 66·6.5 mN·m each, more when back-driven).")
+        1.0,
+        ge=0,
+        description="Internal model of the rig's friction felt at the active "
+        "handle (two gearheads, 66·6.5 mN·m each, more when back-driven).",
+    )
     ff_friction_unilateral_nm: float = Field(
-        1.4, ge=0, description="Same, unilateral: the one limb also drives the free "
-        "handle's gearhead through the loop, felt ×λ_T ≈ 1.6 ([LI] Eq. 3).")
+        1.4,
+        ge=0,
+        description="Same, unilateral: the one limb also drives the free "
+        "handle's gearhead through the loop, felt ×λ_T ≈ 1.6 ([LI] Eq. 3).",
+    )
     friction_omega_scale_rad_s: float = Field(
-        0.03, gt=0, description="Velocity scale of the smooth sign used for friction "
-        "feedforward and resistance.")
+        0.03,
+        gt=0,
+        description="Velocity scale of the smooth sign used for friction "
+        "feedforward and resistance.",
+    )
 
     # --- plan ---
     plan_smoothing_s: float = Field(
-        0.15, gt=0, description="Time constant of the critically damped smoothing of "
-        "the planned trajectory (corner rounding).")
+        0.15,
+        gt=0,
+        description="Time constant of the critically damped smoothing of "
+        "the planned trajectory (corner rounding).",
+    )
     anticipation_initial_s: float = Field(0.15, ge=0, le=1.0)
     anticipation_final_s: float = Field(
-        0.30, ge=0, le=1.0, description="Lead on the visible reference; ≤ the 1 s "
-        "look-ahead of the display. Roughly the smoothing lag (2τ) when well learned.")
+        0.30,
+        ge=0,
+        le=1.0,
+        description="Lead on the visible reference; ≤ the 1 s "
+        "look-ahead of the display. Roughly the smoothing lag (2τ) when well learned.",
+    )
     aim_drift_initial_deg: float = Field(3.2, ge=0)
     aim_drift_final_deg: float = Field(
-        2.0, ge=0, description="Std of the subject's aim around the (undrawn) centre line "
-        "before the soft band bound (which reduces the effective std to ≈ 2.1° → 1.6°).")
+        2.0,
+        ge=0,
+        description="Std of the subject's aim around the (undrawn) centre line "
+        "before the soft band bound (which reduces the effective std to ≈ 2.1° → 1.6°).",
+    )
     aim_drift_tau_s: float = Field(1.5, gt=0, description="Correlation time of the aim drift.")
     aim_limit_band_fraction: float = Field(
-        1.75, ge=0, description="Soft bound of the aim drift as a fraction of the band's "
-        "half-width d/2 (the subject sees the band edges; 0 = unbounded).")
+        1.75,
+        ge=0,
+        description="Soft bound of the aim drift as a fraction of the band's "
+        "half-width d/2 (the subject sees the band edges; 0 = unbounded).",
+    )
     aim_drift_smoothing_s: float = Field(
-        0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes).")
+        0.3, gt=0, description="Extra smoothing of the aim drift (no velocity spikes)."
+    )
 
     # --- visual loop ---
     visual_delay_initial_s: float = Field(0.18, ge=0.0, le=0.5)
     visual_delay_final_s: float = Field(
-        0.15, ge=0.0, le=0.5, description="Visual feedback delay (SPEC §9: 100–200 ms).")
+        0.15, ge=0.0, le=0.5, description="Visual feedback delay (SPEC §9: 100–200 ms)."
+    )
     visual_gain_initial: float = Field(0.35, ge=0)
     visual_gain_final: float = Field(
-        0.55, ge=0, description="Proportional gain from the delayed seen error to θ_c.")
+        0.55, ge=0, description="Proportional gain from the delayed seen error to θ_c."
+    )
     visual_integral_initial_1_s: float = Field(1.0, ge=0)
     visual_integral_final_1_s: float = Field(
-        1.6, ge=0, description="Integral gain (1/s) of the delayed seen error.")
+        1.6, ge=0, description="Integral gain (1/s) of the delayed seen error."
+    )
     visual_error_limit_deg: float = Field(
-        5.0, gt=0, description="Bound of the seen error the visual loop acts on.")
+        5.0, gt=0, description="Bound of the seen error the visual loop acts on."
+    )
     visual_integral_limit_deg: float = Field(
-        8.0, gt=0, description="Anti-windup bound of the visual correction.")
+        8.0, gt=0, description="Anti-windup bound of the visual correction."
+    )
 
     # --- motor noise ---
     motor_noise_cv_initial: float = Field(0.06, ge=0)
     motor_noise_cv_final: float = Field(
-        0.05, ge=0, description="Noise std per unit of |active command| (signal-dependent).")
+        0.05, ge=0, description="Noise std per unit of |active command| (signal-dependent)."
+    )
     motor_noise_floor_nm: float = Field(0.02, ge=0)
     motor_noise_bandwidth_hz: float = Field(
-        4.0, gt=0, description="First-order bandwidth of the motor noise (force tremor).")
+        4.0, gt=0, description="First-order bandwidth of the motor noise (force tremor)."
+    )
 
     # --- friction feedforward (learning the rig) ---
     friction_ff_initial: float = Field(0.3, ge=0)
     friction_ff_final: float = Field(0.8, ge=0)
 
     learning_tau_tasks: float = Field(
-        4.0, gt=0, description="Tasks for 63 % of the practice improvement.")
+        4.0, gt=0, description="Tasks for 63 % of the practice improvement."
+    )
     tasks_done_initial: int = Field(0, ge=0, description="Practice before this session.")
 
     # --- gravity ---
     gravity_comp_gain: float = Field(
-        0.9, ge=0, description="Fraction of the forearm's gravity torque an active limb "
-        "compensates (imperfect internal model).")
+        0.9,
+        ge=0,
+        description="Fraction of the forearm's gravity torque an active limb "
+        "compensates (imperfect internal model).",
+    )
     limp_gravity_support: float = Field(
-        1.0, ge=0, le=1, description="Fraction of a limp limb's weight carried by an arm "
-        "support (1 = fully supported, as when a therapist rests it on the table).")
+        1.0,
+        ge=0,
+        le=1,
+        description="Fraction of a limp limb's weight carried by an arm "
+        "support (1 = fully supported, as when a therapist rests it on the table).",
+    )
 
     centre_integral_1_s: float = Field(
-        1.5, ge=0, description="Integral gain (1/s) with which the subject closes the gap "
-        "between the two handles it holds (matters when the loop is open).")
+        1.5,
+        ge=0,
+        description="Integral gain (1/s) with which the subject closes the gap "
+        "between the two handles it holds (matters when the loop is open).",
+    )
     centre_integral_limit_deg: float = Field(5.0, gt=0)
     centre_gap_limit_deg: float = Field(
-        3.0, gt=0, description="Gap beyond which the centring effort stops growing.")
+        3.0, gt=0, description="Gap beyond which the centring effort stops growing."
+    )
     positioning_speed_rad_s: float = Field(
-        math.radians(15.0), gt=0, description="Speed at which the held posture moves to a "
-        "new angle between tasks (hold_posture) and a task's start offset is removed.")
+        math.radians(15.0),
+        gt=0,
+        description="Speed at which the held posture moves to a "
+        "new angle between tasks (hold_posture) and a task's start offset is removed.",
+    )
 
     # --- hand-over from another driver (the browser's "I'll drive", SPEC §9) ---
     handover_accel_rad_s2: float = Field(
-        math.radians(150.0), gt=0, description="Acceleration bound of the commanded "
+        math.radians(150.0),
+        gt=0,
+        description="Acceleration bound of the commanded "
         "trajectory while it blends from the hand-over state onto the subject's own, "
-        "well under the 500 °/s² safety trip.")
+        "well under the 500 °/s² safety trip.",
+    )
     handover_time_constant_s: float = Field(
-        0.5, gt=0, description="Time constant of that blend, and of the decay of the drive "
-        "torque the previous driver was giving (bumpless transfer).")
+        0.5,
+        gt=0,
+        description="Time constant of that blend, and of the decay of the drive "
+        "torque the previous driver was giving (bumpless transfer).",
+    )
 
     # --- force sharing ---
     assist_share: float = Field(
-        0.5, ge=0, lt=1, description="Fraction of the drive the helper limb gives in "
-        "active-assisted mode.")
+        0.5,
+        ge=0,
+        lt=1,
+        description="Fraction of the drive the helper limb gives in active-assisted mode.",
+    )
     resist_torque_nm: float = Field(
-        0.6, ge=0, description="Helper's resistance in active-resisted mode ([LI] §4.2.2: "
-        "'a relatively small resistant force').")
+        0.6,
+        ge=0,
+        description="Helper's resistance in active-resisted mode ([LI] §4.2.2: "
+        "'a relatively small resistant force').",
+    )
     helper_on_free_handle: bool = Field(
-        False, description="Unilateral pattern: a second person loads the free handle per "
-        "mode ([LI] §4.3); otherwise the free handle gets zero limb torque.")
+        False,
+        description="Unilateral pattern: a second person loads the free handle per "
+        "mode ([LI] §4.3); otherwise the free handle gets zero limb torque.",
+    )
     limp_stiffness_nm_rad: float = Field(
-        0.5, ge=0, description="Passive tone of a limp limb about its rest posture "
-        "(relaxed elbow: ~0.5–2 N·m/rad; the slave motor must carry it, ≤ 2.8 N·m).")
+        0.5,
+        ge=0,
+        description="Passive tone of a limp limb about its rest posture "
+        "(relaxed elbow: ~0.5–2 N·m/rad; the slave motor must carry it, ≤ 2.8 N·m).",
+    )
     limp_damping_nm_s_rad: float = Field(0.15, ge=0)
     rest_posture_rad: float | None = Field(
-        None, description="Rest posture of a limp limb; None = the middle of the task's "
-        "reference range (a limp forearm settles mid-range on its support).")
+        None,
+        description="Rest posture of a limp limb; None = the middle of the task's "
+        "reference range (a limp forearm settles mid-range on its support).",
+    )
 
     # --- caps and impairment ---
     torque_cap_nm: float = Field(
-        6.0, gt=0, description="Maximum active handle torque of a healthy limb.")
+        6.0, gt=0, description="Maximum active handle torque of a healthy limb."
+    )
     impaired_side: Literal["left", "right"] | None = Field(
-        None, description="Side of the impaired limb (left = terminal 1). Per SPEC §4 it "
+        None,
+        description="Side of the impaired limb (left = terminal 1). Per SPEC §4 it "
         "should be the active limb in active-assisted/-resisted and the limp one in "
-        "passive-driven; the model does not enforce it, so any pairing can be simulated.")
+        "passive-driven; the model does not enforce it, so any pairing can be simulated.",
+    )
     weakness_cap_scale: float = Field(
-        1.0, gt=0, le=1, description="Impaired limb's torque cap = scale × torque_cap_nm.")
+        1.0, gt=0, le=1, description="Impaired limb's torque cap = scale × torque_cap_nm."
+    )
     spasticity_gain_nm_s_rad: float = Field(
-        0.0, ge=0, description="Velocity-dependent resistance of the impaired limb above "
-        "the threshold (0 = no spasticity).")
+        0.0,
+        ge=0,
+        description="Velocity-dependent resistance of the impaired limb above "
+        "the threshold (0 = no spasticity).",
+    )
     spasticity_threshold_rad_s: float = Field(
-        0.35, ge=0, description="Stretch-velocity threshold of spasticity (≈ 20 °/s).")
+        0.35, ge=0, description="Stretch-velocity threshold of spasticity (≈ 20 °/s)."
+    )
     spasticity_cap_nm: float = Field(2.0, ge=0, description="Bound of the spastic torque.")
 
     @model_validator(mode="after")
@@ -374,8 +457,7 @@ class _Roles:
         """Between tasks and while aligning at the start angle: both handles are held
         actively and brought together (in passive-driven or unilateral work the
         therapist places the limp or free handle, as on the real rig)."""
-        return cls("active-assisted", active, 0.5, True, True, False, False, True, True,
-                   True, 0.5)
+        return cls("active-assisted", active, 0.5, True, True, False, False, True, True, True, 0.5)
 
     @classmethod
     def for_task(
@@ -391,10 +473,22 @@ class _Roles:
         w_active = 0.5 if centre else 1.0
         w1 = w_active if active == 1 else 1.0 - w_active
         if active == 1:
-            return cls(mode, 1, assist_share, True, helper_on, False, helper_limp, True, helper_own,
-                       centre, w1)
-        return cls(mode, 2, assist_share, helper_on, True, helper_limp, False, helper_own, True,
-                   centre, w1)
+            return cls(
+                mode,
+                1,
+                assist_share,
+                True,
+                helper_on,
+                False,
+                helper_limp,
+                True,
+                helper_own,
+                centre,
+                w1,
+            )
+        return cls(
+            mode, 2, assist_share, helper_on, True, helper_limp, False, helper_own, True, centre, w1
+        )
 
 
 class LimbPair:
@@ -455,8 +549,12 @@ class LimbPair:
             self._roles = _Roles.positioning(self._active)
         else:
             self._roles = _Roles.for_task(
-                self._mode, self._pattern, self._active, self.config.helper_on_free_handle,
-                self.config.assist_share)
+                self._mode,
+                self._pattern,
+                self._active,
+                self.config.helper_on_free_handle,
+                self.config.assist_share,
+            )
 
     def _take_drive(self, previous_nm: float | None, drive_nm: float) -> None:
         """Taking over from a driver that gave ``previous_nm`` (None: not known):
@@ -478,8 +576,15 @@ class LimbPair:
         return a * th1 + b * th2, a * w1 + b * w2
 
     def _distribute(
-        self, drive: float, omega_c: float, th1: float, w1: float, th2: float, w2: float,
-        noise_active: float, noise_helper: float,
+        self,
+        drive: float,
+        omega_c: float,
+        th1: float,
+        w1: float,
+        th2: float,
+        w2: float,
+        noise_active: float,
+        noise_helper: float,
     ) -> tuple[float, float]:
         """Force sharing, gravity, noise, caps and impairment for both limbs.
 
@@ -493,8 +598,13 @@ class LimbPair:
             v_act = drive - v_help
         else:
             v_act, v_help = share_drive(
-                r.mode, drive, omega_c, c.assist_share, c.resist_torque_nm,
-                c.friction_omega_scale_rad_s)
+                r.mode,
+                drive,
+                omega_c,
+                c.assist_share,
+                c.resist_torque_nm,
+                c.friction_omega_scale_rad_s,
+            )
         if r.active == 1:
             v1, v2 = v_act, v_help
             n1, n2 = noise_active, noise_helper
@@ -534,15 +644,24 @@ class LimbPair:
         return tau1, tau2
 
     def _limb(
-        self, side: int, on_handle: bool, own_limb: bool, limp: bool, voluntary: float,
-        theta: float, omega: float, noise: float, noise_cv: float,
+        self,
+        side: int,
+        on_handle: bool,
+        own_limb: bool,
+        limp: bool,
+        voluntary: float,
+        theta: float,
+        omega: float,
+        noise: float,
+        noise_cv: float,
     ) -> tuple[float, float]:
         """One limb's handle torque and its passive part."""
         if not on_handle:
             return 0.0, 0.0
         c = self.config
         impaired = (c.impaired_side == "left" and side == 1) or (
-            c.impaired_side == "right" and side == 2)
+            c.impaired_side == "right" and side == 2
+        )
         grav = 0.0
         if self._gravity is not None and own_limb:
             g = self._gravity(side, theta)
@@ -552,7 +671,8 @@ class LimbPair:
             # Limp limb: passive tone about the rest posture; the arm support's
             # share of gravity is not muscle torque, so it is not noisy or capped.
             passive = -c.limp_stiffness_nm_rad * (theta - self._rest) - (
-                c.limp_damping_nm_s_rad * omega)
+                c.limp_damping_nm_s_rad * omega
+            )
             active = 0.0
             support = grav
         else:
@@ -640,9 +760,11 @@ class VirtualSubject(LimbPair):
             visual_delay_s=_learned(c.visual_delay_initial_s, c.visual_delay_final_s, n, tau),
             visual_gain=_learned(c.visual_gain_initial, c.visual_gain_final, n, tau),
             visual_integral_1_s=_learned(
-                c.visual_integral_initial_1_s, c.visual_integral_final_1_s, n, tau),
+                c.visual_integral_initial_1_s, c.visual_integral_final_1_s, n, tau
+            ),
             aim_drift_rad=math.radians(
-                _learned(c.aim_drift_initial_deg, c.aim_drift_final_deg, n, tau)),
+                _learned(c.aim_drift_initial_deg, c.aim_drift_final_deg, n, tau)
+            ),
             motor_noise_cv=_learned(c.motor_noise_cv_initial, c.motor_noise_cv_final, n, tau),
             friction_ff=_learned(c.friction_ff_initial, c.friction_ff_final, n, tau),
             anticipation_s=_learned(c.anticipation_initial_s, c.anticipation_final_s, n, tau),
@@ -686,10 +808,12 @@ class VirtualSubject(LimbPair):
         plan = _lowpass(_lowpass(shifted, a, ref[0]), a, ref[0])
         plan_w = np.gradient(plan, dt)
         plan_acc = np.gradient(plan_w, dt)
-        friction = c.ff_friction_unilateral_nm if self._pattern == "unilateral" else (
-            c.ff_friction_nm)
+        friction = (
+            c.ff_friction_unilateral_nm if self._pattern == "unilateral" else (c.ff_friction_nm)
+        )
         ff = c.ff_inertia_kg_m2 * plan_acc + lp.friction_ff * friction * np.tanh(
-            plan_w / c.friction_omega_scale_rad_s)
+            plan_w / c.friction_omega_scale_rad_s
+        )
 
         # Aim drift: Ornstein–Uhlenbeck with the learned std, starting at rest.
         phi = math.exp(-dt / c.aim_drift_tau_s)
@@ -763,7 +887,9 @@ class VirtualSubject(LimbPair):
         self._noise_cv = self.learned.motor_noise_cv
 
     def rebase(
-        self, theta_rad: float | None = None, omega_rad_s: float | None = None,
+        self,
+        theta_rad: float | None = None,
+        omega_rad_s: float | None = None,
         drive_nm: float | None = None,
     ) -> None:
         """Take the limb over from another driver (the browser) without a bump.
@@ -832,7 +958,8 @@ class VirtualSubject(LimbPair):
             k = i if i < last else last
             if rebase is not None:
                 self._start_blend(
-                    th0 - (self._plan_th[k] + self._drift[k] + self._x), w0 - self._plan_w[k])
+                    th0 - (self._plan_th[k] + self._drift[k] + self._x), w0 - self._plan_w[k]
+                )
             # Delayed visual error: the ring holds what was on screen D ticks ago.
             # Only advance once per tick so repeated calls (diagnostics) are harmless.
             ring = self._ring
@@ -867,7 +994,10 @@ class VirtualSubject(LimbPair):
                 self._last_tick = i
             e_v = self._e_v
             theta_c = (
-                self._plan_th[k] + self._drift[k] + self._x0 + self._x
+                self._plan_th[k]
+                + self._drift[k]
+                + self._x0
+                + self._x
                 + self.learned.visual_gain * e_v
             )
             omega_c = self._plan_w[k]
@@ -950,6 +1080,7 @@ class VirtualSubject(LimbPair):
             e = w = 0.0
             self._blending = False
         self._blend_e, self._blend_w = e, w
+
 
 def _lowpass(x: np.ndarray, a: float, x0: float) -> np.ndarray:
     """First-order low-pass y[i] = y[i-1] + a·(x[i] − y[i-1]), y[-1] = x0."""

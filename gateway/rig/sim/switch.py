@@ -23,8 +23,9 @@ __all__ = ["DriverSwitch"]
 class DriverSwitch:
     """The simulator's limb torque source: one of two drivers, swapped in one bool."""
 
-    def __init__(self, subject: VirtualSubject, interactive: InteractiveLimb,
-                 browser: bool) -> None:
+    def __init__(
+        self, subject: VirtualSubject, interactive: InteractiveLimb, browser: bool
+    ) -> None:
         self.subject = subject
         self.interactive = interactive
         self.browser = browser  # read by the tick thread: a plain bool swap
@@ -53,8 +54,9 @@ class DriverSwitch:
         self.browser = on
         return True
 
-    def set_input(self, *, position_rad: float | None = None,
-                  velocity_rad_s: float | None = None) -> None:
+    def set_input(
+        self, *, position_rad: float | None = None, velocity_rad_s: float | None = None
+    ) -> None:
         """The browser's input (any thread): it takes the limb over if it had not."""
         self.use_browser(True)
         self.interactive.set_input(position_rad=position_rad, velocity_rad_s=velocity_rad_s)

@@ -87,6 +87,7 @@ class Viewer:
         self.ws.send(command)
         return wait_for(running, "the session to start", timeout_s=60)
 
+
 def test_sigkill_mid_session_then_restart_reports_the_end(
     tmp_path: Path, backend: LiveBackend
 ) -> None:
@@ -114,9 +115,12 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
             assert protocol["session_id"] == session_id
             wait_for(lambda: row().status == "running", "the backend to learn it runs")
             # Let the journal take a few rows of the task in progress, then kill -9.
-            wait_for(lambda: any(
-                p.stat().st_size > 0 for p in (workdir / "outbox" / "inflight").glob("*.rows")),
-                "journal rows")
+            wait_for(
+                lambda: any(
+                    p.stat().st_size > 0 for p in (workdir / "outbox" / "inflight").glob("*.rows")
+                ),
+                "journal rows",
+            )
             os.kill(gw.process.pid, signal.SIGKILL)
             gw.process.wait(timeout=10)
         assert (workdir / "outbox" / "reports" / "active.json").exists()
@@ -128,10 +132,11 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         assert tasks() == []  # the task cut short is still only on the gateway's disk
 
         # The gateway comes back: the kept task is uploaded, then the session's end.
-        gw = start_gateway(port, workdir, [backend.url], backend_url=backend.url,
-                           rig_token=token)
-        final = wait_for(lambda: "gateway restarted" in ((r := row()).status_reason or "") and r,
-                         "the restarted gateway's report")
+        gw = start_gateway(port, workdir, [backend.url], backend_url=backend.url, rig_token=token)
+        final = wait_for(
+            lambda: "gateway restarted" in ((r := row()).status_reason or "") and r,
+            "the restarted gateway's report",
+        )
         assert final.status == "interrupted"
         assert final.interrupted_at == interrupted.interrupted_at  # when it really stopped
         [kept] = tasks()
@@ -140,13 +145,13 @@ def test_sigkill_mid_session_then_restart_reports_the_end(
         assert not (workdir / "outbox" / "reports" / "active.json").exists()
         # the gateway drops the report after the backend's 2xx, which can come after
         # the row above is visible: wait for it rather than read once
-        wait_for(lambda: not list((workdir / "outbox" / "reports").glob("report-*.json")),
-                 "the uploaded report to leave the outbox")
+        wait_for(
+            lambda: not list((workdir / "outbox" / "reports").glob("report-*.json")),
+            "the uploaded report to leave the outbox",
+        )
         assert not list((workdir / "outbox" / "rejected").glob("*.parquet"))
         log = gw.log()
         assert "reporting it interrupted" in log and "recovered task" in log
     finally:
         gw.stop()
         engine.dispose()
-
-

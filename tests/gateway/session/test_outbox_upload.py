@@ -73,7 +73,9 @@ def test_a_task_breaking_the_upload_contract_is_kept_as_rejected_not_lost(tmp_pa
     summary = Outbox(tmp_path / "outbox").rejected_summary()  # also after a restart
     assert summary.count == 1 and summary.bytes == len(body)
     assert "phase_index" in summary.items[0].reason
-    assert (tmp_path / "outbox" / "rejected" / f"{metadata['task_id']}.parquet").read_bytes() == body
+    assert (
+        tmp_path / "outbox" / "rejected" / f"{metadata['task_id']}.parquet"
+    ).read_bytes() == body
     # A valid task is still queued normally beside it.
     box.put(good_id, good_body)
     assert [e.task_id for e in box.pending()] == [good_id]

@@ -55,8 +55,9 @@ def _reject(box: Outbox, n: int, size: int, session_id: str = "s-1") -> list[str
     return ids
 
 
-def test_rejected_keeps_reason_and_caps_by_count(tmp_path: Path,
-                                                 caplog: pytest.LogCaptureFixture) -> None:
+def test_rejected_keeps_reason_and_caps_by_count(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     box = Outbox(tmp_path, Clock(), rejected_max_count=3, rejected_max_bytes=10**9)
     with caplog.at_level(logging.WARNING, "gateway.outbox"):
         ids = _reject(box, 5, 100)
@@ -109,8 +110,14 @@ class Recorder:
             self.calls.append(("task", sid))
             if sid not in self.known:
                 return httpx.Response(404, json={"error": {"message": f"Session {sid} not found"}})
-            return httpx.Response(200, json={"sha256": hashlib.sha256(request.content).hexdigest(),
-                                             "score": 50.0, "replayed": False})
+            return httpx.Response(
+                200,
+                json={
+                    "sha256": hashlib.sha256(request.content).hexdigest(),
+                    "score": 50.0,
+                    "replayed": False,
+                },
+            )
         if m := re.search(r"/rig/sessions/([^/]+)/status$", path):
             self.calls.append(("status", (m.group(1), json.loads(request.content))))
             return httpx.Response(200, json={})
@@ -152,7 +159,10 @@ def test_a_run_never_ended_is_reported_interrupted_at_restart(tmp_path: Path) ->
     assert again.recover() == "s-9"
     [report] = again.pending()
     assert (report.session_id, report.status, report.reason) == (
-        "s-9", "interrupted", RESTART_REASON)
+        "s-9",
+        "interrupted",
+        RESTART_REASON,
+    )
     assert again.recover() is None  # once
     reports.begin("s-10")
     reports.end("s-10", "completed", None)
@@ -175,10 +185,19 @@ class SessionMaker:
             self.created.append(body)
             if body.get("subject_id") == 404:
                 return httpx.Response(422, json={"error": {"message": "No subject with id 404"}})
-            return httpx.Response(201, json={
-                "session_id": "made-1", "protocol": short_demo(),
-                "position_limits": {"theta_1_min_deg": -20.0, "theta_1_max_deg": 100.0,
-                                    "theta_2_min_deg": -20.0, "theta_2_max_deg": 100.0}})
+            return httpx.Response(
+                201,
+                json={
+                    "session_id": "made-1",
+                    "protocol": short_demo(),
+                    "position_limits": {
+                        "theta_1_min_deg": -20.0,
+                        "theta_1_max_deg": 100.0,
+                        "theta_2_min_deg": -20.0,
+                        "theta_2_max_deg": 100.0,
+                    },
+                },
+            )
         if m := re.search(r"/rig/sessions/([^/]+)/status$", path):
             self.statuses.append((m.group(1), json.loads(request.content)["status"]))
             return httpx.Response(200, json={})
@@ -189,12 +208,12 @@ async def test_a_start_naming_a_subject_is_recorded(tmp_path: Path) -> None:
     fake = SessionMaker()
     client = BackendClient("http://b.test", "rig_t", transport=httpx.MockTransport(fake.handler))
     settings = make_settings(tmp_path, backend_url="http://b.test", rig_token="rig_t")
-    gw = await started(GatewayApp(settings, make_options(heartbeat_interval_s=0.1),
-                                  backend=client))
+    gw = await started(GatewayApp(settings, make_options(heartbeat_interval_s=0.1), backend=client))
     try:
         r = await open_reader(gw)
-        mark = await r.send({"type": "start_protocol", "protocol": "quick-demo",
-                             "subject_id": "404"})
+        mark = await r.send(
+            {"type": "start_protocol", "protocol": "quick-demo", "subject_id": "404"}
+        )
         err = await r.wait_for(lambda m: m["type"] == "error", after=mark)
         assert err["field"] == "subject_id" and "refused the session" in err["message"]
         assert not gw.runner.running
@@ -204,7 +223,8 @@ async def test_a_start_naming_a_subject_is_recorded(tmp_path: Path) -> None:
         assert fake.created[-1] == {"subject_id": 7, "protocol_name": "quick-demo"}
         await until(lambda: ("made-1", "running") in fake.statuses)
         assert json.loads((tmp_path / "outbox" / "reports" / "active.json").read_text()) == {
-            "session_id": "made-1"}
+            "session_id": "made-1"
+        }
         await r.send({"type": "stop"})
         await until(lambda: ("made-1", "aborted") in fake.statuses)
         assert not (tmp_path / "outbox" / "reports" / "active.json").exists()
@@ -217,8 +237,7 @@ async def test_a_start_naming_a_subject_without_a_backend_is_refused(tmp_path: P
     gw = await started(GatewayApp(make_settings(tmp_path), make_options()))
     try:
         r = await open_reader(gw)
-        mark = await r.send({"type": "start_protocol", "protocol": "quick-demo",
-                             "subject_id": "7"})
+        mark = await r.send({"type": "start_protocol", "protocol": "quick-demo", "subject_id": "7"})
         err = await r.wait_for(lambda m: m["type"] == "error", after=mark)
         assert err["field"] == "subject_id" and "recorded" in err["message"]
         assert not gw.runner.running

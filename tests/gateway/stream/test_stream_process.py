@@ -55,8 +55,13 @@ def test_another_process_reads_the_rows_this_one_writes() -> None:
             print("read-only")
     """)
     out = subprocess.run(
-        [sys.executable, "-c", child], pass_fds=(ring.fd,), capture_output=True, text=True,
-        env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=60, check=True,
+        [sys.executable, "-c", child],
+        pass_fds=(ring.fd,),
+        capture_output=True,
+        text=True,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        timeout=60,
+        check=True,
     ).stdout.splitlines()
     count, start, stop, dropped = map(int, out[0].split())
     # The reader stays one row behind the newest and cannot write.
@@ -79,8 +84,10 @@ async def _frames(data: bytes) -> list[tuple[dict[str, object], bytes]]:
 async def test_frames_round_trip_with_opaque_bodies() -> None:
     body = b'{"type":"event","message":"\\u00e9\\n"}' * 1000
     data = encode_frame("broadcast", None, body) + encode_frame("reply", {"id": 7, "error": None})
-    assert await _frames(data) == [({"op": "broadcast"}, body),
-                                   ({"op": "reply", "id": 7, "error": None}, b"")]
+    assert await _frames(data) == [
+        ({"op": "broadcast"}, body),
+        ({"op": "reply", "id": 7, "error": None}, b""),
+    ]
 
 
 @pytest.mark.parametrize(
@@ -166,7 +173,9 @@ def test_the_websocket_process_does_not_outlive_a_killed_gateway(tmp_path: Path)
 
 
 def test_a_port_in_use_is_a_one_line_error_with_exit_2(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("DUET_ENV", "development")

@@ -78,8 +78,10 @@ VALID: list[tuple[dict[str, Any], type]] = [
     ({"type": "limb_input", "velocity_dps": -8, "side": 2}, LimbInputCommand),
     ({"type": "set_driver", "driver": "browser"}, SetDriverCommand),
     ({"type": "set_driver", "driver": "virtual"}, SetDriverCommand),
-    ({"type": "start_protocol", "session_id": "5d33fb8b-0a53-42f3-b5ac-a93b67aec434"},
-     StartProtocolCommand),
+    (
+        {"type": "start_protocol", "session_id": "5d33fb8b-0a53-42f3-b5ac-a93b67aec434"},
+        StartProtocolCommand,
+    ),
     ({"type": "ping"}, PingCommand),
     ({"type": "ping", "id": 7, "t": 1234.5}, PingCommand),
     ({"type": "ping", "id": "abc"}, PingCommand),

@@ -151,13 +151,22 @@ async def test_hello_state_then_every_tick_in_order(app: GatewayApp) -> None:
 
 async def test_state_is_repeated_and_reflects_set_mode(app: GatewayApp) -> None:
     r = await open_reader(app)
-    mark = await r.send({"type": "set_mode", "mode": "active-resisted",
-                         "direction": "right-to-left", "pattern": "unilateral"})
+    mark = await r.send(
+        {
+            "type": "set_mode",
+            "mode": "active-resisted",
+            "direction": "right-to-left",
+            "pattern": "unilateral",
+        }
+    )
     ev = await r.wait_for(lambda m: m["type"] == "event", after=mark)
     assert ev["event"] == "mode_changed"
     st = await r.wait_for(lambda m: m["type"] == "state" and m["mode"] is not None, after=mark)
     assert (st["mode"], st["direction"], st["pattern"]) == (
-        "active-resisted", "right-to-left", "unilateral")
+        "active-resisted",
+        "right-to-left",
+        "unilateral",
+    )
     # State keeps coming with nothing changing (at least once a second).
     n = len(r.of("state"))
     await until(lambda: len(r.of("state")) >= n + 2)
@@ -202,8 +211,9 @@ async def test_estop_reaches_every_client_and_opens_the_relay(app: GatewayApp) -
     ev = await b.wait_for(lambda m: m["type"] == "event" and m["event"] == "reset", after=0)
     if ev["message"] == "accepted":
         await until(lambda: app.engine.fault is None)
-        await b.wait_for(lambda m: m["type"] == "state" and m["fault"] is None,
-                         after=b.messages.index(ev))
+        await b.wait_for(
+            lambda m: m["type"] == "state" and m["fault"] is None, after=b.messages.index(ev)
+        )
     else:
         assert ev["message"].startswith("refused")
     await a.close()
@@ -281,7 +291,10 @@ async def test_disallowed_origin_is_told_which_origin_then_closed_with_4403(
     with pytest.raises(InvalidStatus) as exc:
         await connect(
             f"ws://127.0.0.1:{app.port}/ws",
-            additional_headers=[("Origin", "http://localhost:5173"), ("Origin", "http://x.example")],
+            additional_headers=[
+                ("Origin", "http://localhost:5173"),
+                ("Origin", "http://x.example"),
+            ],
         )
     assert exc.value.response.status_code == 403
     ok = await open_reader(app, origin="http://localhost:5173")
@@ -316,15 +329,17 @@ def _raw_stalled_client(port: int) -> socket.socket:
 async def test_stalled_client_is_bounded_and_cut_off_without_hurting_others(
     tmp_path: Path,
 ) -> None:
-    cfg = ServerConfig(stall_timeout_s=1.0, close_timeout_s=0.5, socket_sndbuf=4096,
-                       write_limit=4096)
+    cfg = ServerConfig(
+        stall_timeout_s=1.0, close_timeout_s=0.5, socket_sndbuf=4096, write_limit=4096
+    )
     gw = await started(GatewayApp(make_settings(tmp_path), make_options(server=cfg)))
     try:
         good = await open_reader(gw)
         stalled = await asyncio.to_thread(_raw_stalled_client, gw.port)
         await until(lambda: len(gw.server.clients) == 2)
-        session = next(c for c in gw.server.clients if c.peer.endswith(
-            str(stalled.getsockname()[1])))
+        session = next(
+            c for c in gw.server.clients if c.peer.endswith(str(stalled.getsockname()[1]))
+        )
         # It loses batches (counted) or is cut off; its queue never exceeds the bound.
         await until(lambda: gw.server.disconnected_slow >= 1)
         await until(lambda: not session.connected)  # its last counters are in
@@ -348,8 +363,14 @@ async def test_stalled_client_is_bounded_and_cut_off_without_hurting_others(
 async def test_slow_client_gets_dropped_count_in_next_batch(tmp_path: Path) -> None:
     """Drop accounting without timing: fill one client's queue by hand."""
     # In-process server: this test reaches into its queues.
-    gw = await started(GatewayApp(make_settings(tmp_path), make_options(
-        server=ServerConfig(queue_max=4, stall_timeout_s=60.0), stream_process=False)))
+    gw = await started(
+        GatewayApp(
+            make_settings(tmp_path),
+            make_options(
+                server=ServerConfig(queue_max=4, stall_timeout_s=60.0), stream_process=False
+            ),
+        )
+    )
     try:
         r = await open_reader(gw)
         await r.wait_for(lambda m: m["type"] == "samples")
@@ -358,8 +379,9 @@ async def test_slow_client_gets_dropped_count_in_next_batch(tmp_path: Path) -> N
         for k in range(10):
             from gateway.stream.messages import encode_samples
 
-            text = encode_samples(10_000 + k, [k * 0.001], [0.0], [0.0], None, None, None,
-                                  [0.0], [0.0], [0.0])
+            text = encode_samples(
+                10_000 + k, [k * 0.001], [0.0], [0.0], None, None, None, [0.0], [0.0], [0.0]
+            )
             payloads.append((text.encode(), 1, 0))
         # Synchronously (no await between): the writer cannot drain in between.
         for item in payloads:
@@ -380,11 +402,11 @@ async def test_estop_while_20_clients_stream_every_client_sees_it_and_nothing_un
     from gateway.loop.ring import FLAG_BRIDGE
 
     # From three loopback addresses: at most 8 connections per address (limits.py).
-    readers = [await open_reader(app, local_addr=(f"127.0.0.{2 + i // 8}", 0))
-               for i in range(20)]
+    readers = [await open_reader(app, local_addr=(f"127.0.0.{2 + i // 8}", 0)) for i in range(20)]
     app.engine.submit(SetDriveMode(DriveMode.ASSISTED))
-    await until(lambda: (lambda r: r is not None and bool(r.flags & FLAG_RELAY))(
-        app.engine.ring.latest()))
+    await until(
+        lambda: (lambda r: r is not None and bool(r.flags & FLAG_RELAY))(app.engine.ring.latest())
+    )
     for r in readers:
         await r.wait_for(lambda m: m["type"] == "samples")
     cursor = app.engine.ring.count
@@ -395,10 +417,10 @@ async def test_estop_while_20_clients_stream_every_client_sees_it_and_nothing_un
     rows = app.engine.ring.read_since(cursor).columns
     tripped = [i for i, code in enumerate(rows["fault_code"]) if code != 0]
     assert tripped, "the fault must be in the record"
-    after = rows["flags"][tripped[0]:]
+    after = rows["flags"][tripped[0] :]
     # From the tripping tick on, no tick applied a closed relay or an enabled bridge.
     assert len(after) > 50 and not any(int(f) & (FLAG_RELAY | FLAG_BRIDGE) for f in after)
-    assert all(float(d) == 0.0 for d in rows["duty"][tripped[0]:])
+    assert all(float(d) == 0.0 for d in rows["duty"][tripped[0] :])
     for r in readers:
         await r.close()
 

@@ -39,13 +39,17 @@ NOW = 1_800_000_000.0
 
 
 def prod_settings(tmp_path: Path, **kw: Any) -> Any:
-    base: dict[str, Any] = {"env": "production", "ticket_public_key": PUBLIC_PEM,
-                            "gateway_ws_url": AUD}
+    base: dict[str, Any] = {
+        "env": "production",
+        "ticket_public_key": PUBLIC_PEM,
+        "gateway_ws_url": AUD,
+    }
     return make_settings(tmp_path, **{**base, **kw})
 
 
 def hmac_era_ticket(secret: str, payload: dict[str, Any]) -> str:
     """A ticket as the backend signed them before Ed25519 (HMAC-SHA256, shared secret)."""
+
     def b64(data: bytes) -> str:
         return base64.urlsafe_b64encode(data).rstrip(b"=").decode()
 
@@ -82,8 +86,9 @@ def test_a_ticket_for_another_gateway_is_refused() -> None:
 def test_forged_tampered_and_hmac_era_tickets_are_refused() -> None:
     other = Ed25519PrivateKey.generate()
     with pytest.raises(TicketError, match="signature"):
-        verify_ticket(PUBLIC, issue_ticket(other, "u", audience=AUD, now=NOW), audience=AUD,
-                      now=NOW)
+        verify_ticket(
+            PUBLIC, issue_ticket(other, "u", audience=AUD, now=NOW), audience=AUD, now=NOW
+        )
     header, payload, sig = issue_ticket(KEY, "u", audience=AUD, now=NOW, role="subject").split(".")
     body = json.loads(base64.urlsafe_b64decode(payload + "=" * (-len(payload) % 4)))
     body["role"] = "admin"
@@ -91,15 +96,23 @@ def test_forged_tampered_and_hmac_era_tickets_are_refused() -> None:
     with pytest.raises(TicketError):
         verify_ticket(PUBLIC, f"{header}.{forged}.{sig}", audience=AUD, now=NOW)
     # What the backend issued before (HMAC with DUET_SECRET_KEY) is no ticket any more.
-    old = hmac_era_ticket("duet-development-secret-change-me",
-                          {"v": 1, "sub": "1", "exp": int(NOW) + 60, "role": "admin"})
+    old = hmac_era_ticket(
+        "duet-development-secret-change-me",
+        {"v": 1, "sub": "1", "exp": int(NOW) + 60, "role": "admin"},
+    )
     with pytest.raises(TicketError):
         verify_ticket(PUBLIC, old, audience=AUD, now=NOW)
     # Nor a JWT made with a shared secret (HS256: "algorithm confusion"), nor alg none.
     claims = {"sub": "1", "aud": AUD, "exp": int(NOW) + 60, "role": "admin"}
-    for token in (jwt.encode(claims, "some-shared-secret-of-32-bytes!!", algorithm="HS256",
-                             headers={"typ": TICKET_TYPE}),
-                  jwt.encode(claims, None, algorithm="none", headers={"typ": TICKET_TYPE})):
+    for token in (
+        jwt.encode(
+            claims,
+            "some-shared-secret-of-32-bytes!!",
+            algorithm="HS256",
+            headers={"typ": TICKET_TYPE},
+        ),
+        jwt.encode(claims, None, algorithm="none", headers={"typ": TICKET_TYPE}),
+    ):
         with pytest.raises(TicketError):
             verify_ticket(PUBLIC, token, audience=AUD, now=NOW)
     # An EdDSA JWT of another kind (no ticket typ) is not a ticket either.
@@ -127,8 +140,11 @@ def test_keys_load_from_pem_or_one_line_and_must_be_ed25519() -> None:
     from cryptography.hazmat.primitives import serialization
     from cryptography.hazmat.primitives.asymmetric import ec
 
-    p256 = ec.generate_private_key(ec.SECP256R1()).public_key().public_bytes(
-        serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo)
+    p256 = (
+        ec.generate_private_key(ec.SECP256R1())
+        .public_key()
+        .public_bytes(serialization.Encoding.PEM, serialization.PublicFormat.SubjectPublicKeyInfo)
+    )
     with pytest.raises(TicketKeyError, match="Ed25519"):
         load_public_key(p256)
 
@@ -141,16 +157,23 @@ def test_gateway_starts_with_only_the_public_key(tmp_path: Path) -> None:
     assert settings.serve_problem() is None
     key_file = tmp_path / "ticket-public.pem"
     key_file.write_text(PUBLIC_PEM)
-    assert prod_settings(tmp_path, ticket_public_key=None,
-                         ticket_public_key_file=key_file).serve_problem() is None
+    assert (
+        prod_settings(
+            tmp_path, ticket_public_key=None, ticket_public_key_file=key_file
+        ).serve_problem()
+        is None
+    )
     with pytest.raises(ConfigError, match="DUET_TICKET_PUBLIC_KEY"):
         GatewayApp(prod_settings(tmp_path, ticket_public_key=None), make_options())
     with pytest.raises(ConfigError, match="DUET_TICKET_PUBLIC_KEY"):
         GatewayApp(prod_settings(tmp_path, ticket_public_key=PRIVATE_PEM), make_options())
     with pytest.raises(ConfigError, match="cannot read"):
-        GatewayApp(prod_settings(tmp_path, ticket_public_key=None,
-                                 ticket_public_key_file=tmp_path / "missing.pem"),
-                   make_options())
+        GatewayApp(
+            prod_settings(
+                tmp_path, ticket_public_key=None, ticket_public_key_file=tmp_path / "missing.pem"
+            ),
+            make_options(),
+        )
 
 
 async def test_production_mode_requires_a_valid_ticket_for_this_gateway(tmp_path: Path) -> None:
@@ -162,8 +185,9 @@ async def test_production_mode_requires_a_valid_ticket_for_this_gateway(tmp_path
             issue_ticket(KEY, "u1", audience=AUD, ttl_s=10, now=time.time() - 1000),
             issue_ticket(Ed25519PrivateKey.generate(), "u1", audience=AUD),
             issue_ticket(KEY, "u1", audience="ws://127.0.0.1:9999/ws"),
-            hmac_era_ticket("a-test-secret-of-some-length",
-                            {"v": 1, "sub": "u1", "exp": int(time.time()) + 60}),
+            hmac_era_ticket(
+                "a-test-secret-of-some-length", {"v": 1, "sub": "u1", "exp": int(time.time()) + 60}
+            ),
         ]
         for ticket in refused:
             with pytest.raises(InvalidStatus) as exc:
@@ -202,13 +226,21 @@ async def test_a_subject_can_stop_the_rig_but_not_start_pause_or_reset_it(tmp_pa
     gw = await started(GatewayApp(prod_settings(tmp_path), make_options()))
     url = f"ws://127.0.0.1:{gw.port}/ws"
     try:
-        subject = Reader(await connect(
-            f"{url}?ticket={ticket('s1', 'subject', subject=3, session=None)}"))
+        subject = Reader(
+            await connect(f"{url}?ticket={ticket('s1', 'subject', subject=3, session=None)}")
+        )
         therapist = Reader(await connect(f"{url}?ticket={ticket('t1', 'therapist')}"))
-        set_mode = {"type": "set_mode", "mode": "active-assisted",
-                    "direction": "left-to-right", "pattern": "bimanual"}
-        for command in ({"type": "start_protocol", "protocol": "quick-demo"}, set_mode,
-                        {"type": "reset", "confirm": True}):
+        set_mode = {
+            "type": "set_mode",
+            "mode": "active-assisted",
+            "direction": "left-to-right",
+            "pattern": "bimanual",
+        }
+        for command in (
+            {"type": "start_protocol", "protocol": "quick-demo"},
+            set_mode,
+            {"type": "reset", "confirm": True},
+        ):
             mark = await subject.send(command)
             err = await subject.wait_for(lambda m: m["type"] == "error", after=mark)
             assert err["command"] == command["type"] and "therapist" in err["message"]
@@ -218,12 +250,14 @@ async def test_a_subject_can_stop_the_rig_but_not_start_pause_or_reset_it(tmp_pa
         fault = await therapist.wait_for(lambda m: m["type"] == "fault")
         assert fault["code"] == "estop"
         mark = await therapist.send({"type": "reset", "confirm": True})
-        event = await therapist.wait_for(lambda m: m["type"] == "event" and m["event"] == "reset",
-                                         after=mark)
+        event = await therapist.wait_for(
+            lambda m: m["type"] == "event" and m["event"] == "reset", after=mark
+        )
         assert event["message"] == "accepted"
         await therapist.send({"type": "start_protocol", "protocol": "quick-demo"})
-        await therapist.wait_for(lambda m: m["type"] == "state"
-                                 and m["protocol"]["status"] == "running")
+        await therapist.wait_for(
+            lambda m: m["type"] == "state" and m["protocol"]["status"] == "running"
+        )
         # A subject may not pause a therapist's run (nor resume it)...
         for command in ({"type": "pause"}, {"type": "resume"}):
             mark = await subject.send(command)
@@ -237,8 +271,9 @@ async def test_a_subject_can_stop_the_rig_but_not_start_pause_or_reset_it(tmp_pa
         assert err["command"] == "pause" and "role: none" in err["message"]
         # ...but a subject can always stop it.
         mark = await subject.send({"type": "stop"})
-        await therapist.wait_for(lambda m: m["type"] == "state"
-                                 and m["protocol"]["status"] != "running")
+        await therapist.wait_for(
+            lambda m: m["type"] == "state" and m["protocol"]["status"] != "running"
+        )
         assert not [e for e in subject.of("error") if e["command"] == "stop"]
         for r in (subject, therapist, anon):
             await r.close()
@@ -253,18 +288,24 @@ async def test_a_subject_drives_the_simulated_limb_only_in_their_own_session(
     url = f"ws://127.0.0.1:{gw.port}/ws"
     limb = {"type": "limb_input", "position_deg": 10.0}
     try:
-        mine = Reader(await connect(
-            f"{url}?ticket={ticket('s1', 'subject', subject=1, session='sess-mine')}"))
-        other = Reader(await connect(
-            f"{url}?ticket={ticket('s2', 'subject', subject=2, session='sess-other')}"))
+        mine = Reader(
+            await connect(f"{url}?ticket={ticket('s1', 'subject', subject=1, session='sess-mine')}")
+        )
+        other = Reader(
+            await connect(
+                f"{url}?ticket={ticket('s2', 'subject', subject=2, session='sess-other')}"
+            )
+        )
         therapist = Reader(await connect(f"{url}?ticket={ticket('t1', 'therapist')}"))
 
         async def answer(r: Reader, command: dict[str, Any]) -> dict[str, Any] | None:
             """The error for this command, or None (a ping after it came back first)."""
             mark = await r.send(command)
             await r.send({"type": "ping", "id": mark})
-            reply = await r.wait_for(lambda m: m["type"] == "error" or (
-                m["type"] == "pong" and m["id"] == mark), after=mark)
+            reply = await r.wait_for(
+                lambda m: m["type"] == "error" or (m["type"] == "pong" and m["id"] == mark),
+                after=mark,
+            )
             return reply if reply["type"] == "error" else None
 
         # Nothing of theirs is running: the arm is not theirs to move.
@@ -300,30 +341,35 @@ async def test_an_open_socket_closes_when_its_ticket_expires_unless_renewed(
     tmp_path: Path,
 ) -> None:
     clock = FakeClock(time.time())
-    opts = make_options(stream_process=False, ticket_clock=clock,
-                        server=ServerConfig(ticket_check_period_s=0.02, close_timeout_s=1.0))
+    opts = make_options(
+        stream_process=False,
+        ticket_clock=clock,
+        server=ServerConfig(ticket_check_period_s=0.02, close_timeout_s=1.0),
+    )
     gw = await started(GatewayApp(prod_settings(tmp_path), opts))
     url = f"ws://127.0.0.1:{gw.port}/ws"
     try:
+
         def t(user: str, **kw: Any) -> str:
-            return issue_ticket(KEY, user, audience=AUD, ttl_s=60, now=clock.t,
-                                role="therapist", **kw)
+            return issue_ticket(
+                KEY, user, audience=AUD, ttl_s=60, now=clock.t, role="therapist", **kw
+            )
 
         lapsing = Reader(await connect(f"{url}?ticket={t('u1', sid='1')}"))
         renewing = Reader(await connect(f"{url}?ticket={t('u2', sid='2')}"))
         for r in (lapsing, renewing):
             await r.wait_for(lambda m: m["type"] == "hello")
         # Renewals that do not count: another user's ticket, another gateway's.
-        for bad, why in ((t("u1"), "same user"),
-                         (issue_ticket(KEY, "u2", audience="ws://elsewhere/ws"),
-                          "another gateway")):
+        for bad, why in (
+            (t("u1"), "same user"),
+            (issue_ticket(KEY, "u2", audience="ws://elsewhere/ws"), "another gateway"),
+        ):
             mark = await renewing.send({"type": "renew", "ticket": bad})
             err = await renewing.wait_for(lambda m: m["type"] == "error", after=mark)
             assert err["command"] == "renew" and why in err["message"]
         clock.t += 30
         await renewing.send({"type": "renew", "ticket": t("u2", sid="2")})
-        await until(lambda: any(c.auth.expires_at == int(clock.t) + 60
-                                for c in gw.server.clients))
+        await until(lambda: any(c.auth.expires_at == int(clock.t) + 60 for c in gw.server.clients))
         clock.t += 40  # the first tickets are 70 s old; the renewed one 40 s
         await until(lambda: lapsing.task.done())
         assert lapsing.closed is not None and lapsing.closed.rcvd is not None
@@ -357,7 +403,8 @@ def live(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[tuple[Any,
 
 
 async def test_logout_and_deactivation_close_open_sockets_promptly(
-    live: tuple[Any, str], tmp_path: Path,
+    live: tuple[Any, str],
+    tmp_path: Path,
 ) -> None:
     from sqlalchemy import create_engine, text
     from sqlalchemy.orm import Session
@@ -367,12 +414,13 @@ async def test_logout_and_deactivation_close_open_sockets_promptly(
     backend, rig_token = live
     engine = create_engine(backend.database_url)
     with Session(engine) as session, session.begin():
-        create_user(session, email="t2@clinic.test", password="a-long-password",
-                    role="therapist")
+        create_user(session, email="t2@clinic.test", password="a-long-password", role="therapist")
     async with httpx.AsyncClient(base_url=backend.url) as http:
+
         async def login(email: str) -> tuple[str, str, str]:
-            r = await http.post("/api/v1/auth/login",
-                                json={"email": email, "password": "a-long-password"})
+            r = await http.post(
+                "/api/v1/auth/login", json={"email": email, "password": "a-long-password"}
+            )
             token = r.raise_for_status().json()["access_token"]
             http.cookies.clear()  # Bearer only, as a script would (no cookie: no CSRF check)
             headers = {"Authorization": f"Bearer {token}"}
@@ -382,8 +430,13 @@ async def test_logout_and_deactivation_close_open_sockets_promptly(
         token1, ticket1, ws_url = await login("t@clinic.test")
         _token2, ticket2, _ = await login("t2@clinic.test")
         port = int(ws_url.rsplit(":", 1)[1].split("/")[0])
-        settings = prod_settings(tmp_path, gateway_ws_url=ws_url, backend_url=backend.url,
-                                 rig_token=rig_token, ticket_check_interval_s=0.1)
+        settings = prod_settings(
+            tmp_path,
+            gateway_ws_url=ws_url,
+            backend_url=backend.url,
+            rig_token=rig_token,
+            ticket_check_interval_s=0.1,
+        )
         gw = await started(GatewayApp(settings, make_options(port=port)))
         try:
             signed_out = Reader(await connect(f"{ws_url}?ticket={ticket1}"))
@@ -392,16 +445,21 @@ async def test_logout_and_deactivation_close_open_sockets_promptly(
                 await r.wait_for(lambda m: m["type"] == "hello")
             await until(lambda: len(gw.server.open_logins()) == 2)
             # Logging out closes that login's socket within a check interval...
-            (await http.post("/api/v1/auth/logout",
-                             headers={"Authorization": f"Bearer {token1}"})).raise_for_status()
+            (
+                await http.post(
+                    "/api/v1/auth/logout", headers={"Authorization": f"Bearer {token1}"}
+                )
+            ).raise_for_status()
             await until(lambda: signed_out.task.done())
             assert signed_out.closed is not None and signed_out.closed.rcvd is not None
             assert signed_out.closed.rcvd.code == CLOSE_LOGIN_ENDED
             assert not deactivated.task.done()
             # ...and so does deactivating a user.
             with engine.begin() as conn:
-                conn.execute(text("update users set is_active = false where email = :e"),
-                             {"e": "t2@clinic.test"})
+                conn.execute(
+                    text("update users set is_active = false where email = :e"),
+                    {"e": "t2@clinic.test"},
+                )
             await until(lambda: deactivated.task.done())
             assert deactivated.closed is not None and deactivated.closed.rcvd is not None
             assert deactivated.closed.rcvd.code == CLOSE_LOGIN_ENDED

@@ -259,8 +259,10 @@ def test_gateway_stalled_by_sigstop_trips_the_firmware_watchdog_within_5_ms() ->
                           "--comms-timeout-ms", "500", "--watchdog-ms", "5")  # fmt: skip
             try:
                 eventually(probe.ready, "probe ready")
-                eventually(lambda: relay_closed(emu) or emu.status()["fault"] != "NONE",
-                           "relay closed or a firmware fault")
+                eventually(
+                    lambda: relay_closed(emu) or emu.status()["fault"] != "NONE",
+                    "relay closed or a firmware fault",
+                )
                 pre = emu.status()
                 if not (pre["relay_closed"] and pre["armed"] and pre["fault"] == "NONE"):
                     continue  # VM noise tripped the 5 ms watchdog before the stall: retry

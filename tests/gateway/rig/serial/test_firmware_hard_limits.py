@@ -56,9 +56,11 @@ def test_the_firmware_reports_its_hard_limits_before_the_ack_and_enforces_them()
     assert fw.fault == FirmwareFault.BAD_LIMITS and fw.limits is None
     # Capped at the hard limits, the same limits are accepted.
     host.hello()
-    capped = firmware_limits(SafetyLimits(), (66.0, 66.0),
-                             hard_limits=Envelope(HARD[0] / K, HARD[1] / K,
-                                                  HARD[0] / K, HARD[1] / K))
+    capped = firmware_limits(
+        SafetyLimits(),
+        (66.0, 66.0),
+        hard_limits=Envelope(HARD[0] / K, HARD[1] / K, HARD[0] / K, HARD[1] / K),
+    )
     host.limits(capped)
     assert fw.fault == FirmwareFault.NONE and fw.limits is not None
 
@@ -81,11 +83,18 @@ async def test_the_gateway_never_sends_limits_beyond_the_firmwares(
     assert rig.hard_limits is not None
     assert rig.hard_limits.within(Envelope.symmetric_deg(-10.0, 120.0), 1e-12)
     since = emulator.mark()
-    gw = await started(GatewayApp(
-        make_settings(tmp_path),
-        make_options(loop_mode=LoopMode.DEVICE_CLOCKED, realtime=True, limits=GENEROUS,
-                     stream_process=False),
-        rig=rig))
+    gw = await started(
+        GatewayApp(
+            make_settings(tmp_path),
+            make_options(
+                loop_mode=LoopMode.DEVICE_CLOCKED,
+                realtime=True,
+                limits=GENEROUS,
+                stream_process=False,
+            ),
+            rig=rig,
+        )
+    )
     try:
         # The rig's envelope is settings (−30…150°) ∩ the firmware's (−10…120°).
         assert gw.hard_envelope == rig.hard_limits
@@ -94,16 +103,22 @@ async def test_the_gateway_never_sends_limits_beyond_the_firmwares(
         assert first["pos_max_1"] <= HARD[1] and first["pos_min_2"] >= HARD[0]
         # A session record of −180…180° cannot move the backstop past the hard stops.
         since = emulator.mark()
-        wide = {"theta_1_min_deg": -180.0, "theta_1_max_deg": 180.0,
-                "theta_2_min_deg": -180.0, "theta_2_max_deg": 180.0}
+        wide = {
+            "theta_1_min_deg": -180.0,
+            "theta_1_max_deg": 180.0,
+            "theta_2_min_deg": -180.0,
+            "theta_2_max_deg": 180.0,
+        }
         gw.sessions.apply_limits(gw.sessions.session_limits(Assignment("s", {}, wide)))
         ev = emulator.wait_event(lambda e: e.get("event") == "limits", since=since)
         assert ev["loaded"], ev
         assert (ev["pos_min_1"], ev["pos_max_1"]) == HARD
         eventually(lambda: rig.limits_loaded, "the LIMITS acknowledgement")
         # The host supervisor's own envelope is the firmware's (less its margin, none left).
-        eventually(lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad, HARD[1] / K),
-                   "the session limits on the host")
+        eventually(
+            lambda: math.isclose(gw.engine.supervisor.limits.theta_1_max_rad, HARD[1] / K),
+            "the session limits on the host",
+        )
         assert gw.engine.fault is None, gw.engine.fault
     finally:
         await gw.stop()

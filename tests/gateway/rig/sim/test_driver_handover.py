@@ -49,12 +49,14 @@ def run_s(engine: TickEngine, seconds: float) -> None:
 
 def peak_accel_dps2(engine: TickEngine, since: int) -> float:
     cols = engine.ring.read_since(since).columns
-    return float(np.degrees(np.max(np.abs(np.concatenate([cols["accel_1_rad_s2"],
-                                                           cols["accel_2_rad_s2"]])))))
+    return float(
+        np.degrees(np.max(np.abs(np.concatenate([cols["accel_1_rad_s2"], cols["accel_2_rad_s2"]]))))
+    )
 
 
-def drive_with_browser(engine: TickEngine, switch: DriverSwitch, targets_deg: list[float],
-                       each_s: float) -> None:
+def drive_with_browser(
+    engine: TickEngine, switch: DriverSwitch, targets_deg: list[float], each_s: float
+) -> None:
     for target in targets_deg:
         switch.set_input(position_rad=math.radians(target))
         run_s(engine, each_s)

@@ -40,9 +40,7 @@ class State:
 @pytest.fixture(scope="module")
 def ref() -> Reference:
     # One period: 2 s lead-in, ramp 0 → 24° at 8 °/s (3 s), dwell, ramp down, dwell.
-    return generate_reference(
-        TaskParameters(peaks_deg=[24.0], duration_s=10.0, lead_in_s=2.0)
-    )
+    return generate_reference(TaskParameters(peaks_deg=[24.0], duration_s=10.0, lead_in_s=2.0))
 
 
 def lagging_run(
@@ -154,10 +152,20 @@ def test_share_drive_conserves_the_drive() -> None:
 @pytest.mark.parametrize("mode", MODES)
 def test_direction_swap_mirrors(ref: Reference, mode: str) -> None:
     grav = gravity_from_params(RigParams())
-    left = lagging_run(VirtualSubject(SubjectConfig(seed=3), gravity_torque=grav), ref, mode,
-                       "left-to-right", n=6000)
-    right = lagging_run(VirtualSubject(SubjectConfig(seed=3), gravity_torque=grav), ref, mode,
-                        "right-to-left", n=6000)
+    left = lagging_run(
+        VirtualSubject(SubjectConfig(seed=3), gravity_torque=grav),
+        ref,
+        mode,
+        "left-to-right",
+        n=6000,
+    )
+    right = lagging_run(
+        VirtualSubject(SubjectConfig(seed=3), gravity_torque=grav),
+        ref,
+        mode,
+        "right-to-left",
+        n=6000,
+    )
     assert [(b, a) for a, b in left] == right
     assert any(a != b for a, b in left)  # the roles do differ
 
@@ -205,21 +213,29 @@ def test_torque_caps_respected(ref: Reference) -> None:
 
 
 def test_spasticity_resists_fast_stretch_only(ref: Reference) -> None:
-    cfg = SubjectConfig(seed=0, impaired_side="right", spasticity_gain_nm_s_rad=2.0,
-                        spasticity_threshold_rad_s=0.3, spasticity_cap_nm=1.0)
+    cfg = SubjectConfig(
+        seed=0,
+        impaired_side="right",
+        spasticity_gain_nm_s_rad=2.0,
+        spasticity_threshold_rad_s=0.3,
+        spasticity_cap_nm=1.0,
+    )
     s = VirtualSubject(cfg)
     s.set_task(ref, "passive-driven", "left-to-right", "bimanual", t_start_s=0.0)
     s.torques(0.0, State())
     assert s.breakdown.passive_2_nm == pytest.approx(
-        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest))  # slow: tone only
+        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest)
+    )  # slow: tone only
     s.torques(DT, State(0.0, 0.5, 0.0, 0.5))
     spastic = s.breakdown.passive_2_nm - (
-        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest) - cfg.limp_damping_nm_s_rad * 0.5)
+        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest) - cfg.limp_damping_nm_s_rad * 0.5
+    )
     assert spastic == pytest.approx(-2.0 * 0.2)
     s.torques(2 * DT, State(0.0, -5.0, 0.0, -5.0))
     assert s.breakdown.passive_1_nm == 0.0  # the healthy, active left limb: no passive part
     spastic = s.breakdown.passive_2_nm - (
-        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest) - cfg.limp_damping_nm_s_rad * -5.0)
+        -cfg.limp_stiffness_nm_rad * (0.0 - s._rest) - cfg.limp_damping_nm_s_rad * -5.0
+    )
     assert spastic == pytest.approx(1.0)  # capped, opposing the (negative) motion
 
 

@@ -54,8 +54,9 @@ def test_short_task_scores_plausibly() -> None:
     ],
 )
 def test_every_role_tracks_without_faults(mode: str, direction: str, pattern: str) -> None:
-    result = run_virtual_phase(1, 8.0, mode=mode, direction=direction, pattern=pattern, seed=1,
-                               settle_s=0.5)
+    result = run_virtual_phase(
+        1, 8.0, mode=mode, direction=direction, pattern=pattern, seed=1, settle_s=0.5
+    )
     (task,) = result["tasks"]
     assert task["fault"] is None
     assert task["score"] > 45.0
@@ -64,10 +65,12 @@ def test_every_role_tracks_without_faults(mode: str, direction: str, pattern: st
 
 def test_practice_improves_tracking() -> None:
     # Same seed → the same noise realisations; only the learned parameters differ.
-    naive = run_virtual_phase(1, 10.0, seed=4, settle_s=0.5,
-                              subject=SubjectConfig(seed=4, tasks_done_initial=0))
-    practised = run_virtual_phase(1, 10.0, seed=4, settle_s=0.5,
-                                  subject=SubjectConfig(seed=4, tasks_done_initial=30))
+    naive = run_virtual_phase(
+        1, 10.0, seed=4, settle_s=0.5, subject=SubjectConfig(seed=4, tasks_done_initial=0)
+    )
+    practised = run_virtual_phase(
+        1, 10.0, seed=4, settle_s=0.5, subject=SubjectConfig(seed=4, tasks_done_initial=30)
+    )
     a, b = naive["tasks"][0], practised["tasks"][0]
     assert b["theta_rms_deg"] < a["theta_rms_deg"]
     assert b["score"] > a["score"]
@@ -198,8 +201,12 @@ def test_interactive_limb_through_the_tick_engine() -> None:
 
     params = RigParams()
     limb = InteractiveLimb(gravity_torque=gravity_from_params(params))
-    engine = TickEngine(SimRig(params, limb), mode=LoopMode.FAST,
-                        drive_mode=DriveMode.ASSISTED, limb_input_sink=limb.set_input)
+    engine = TickEngine(
+        SimRig(params, limb),
+        mode=LoopMode.FAST,
+        drive_mode=DriveMode.ASSISTED,
+        limb_input_sink=limb.set_input,
+    )
     engine.open()
     engine.submit(LimbInput(position_rad=math.radians(15.0)))
     engine.run(max_ticks=2500)
@@ -221,8 +228,11 @@ class Hold:
 @pytest.mark.parametrize("how", ["hold_posture", "reference"])
 @pytest.mark.parametrize(
     ("mode", "pattern"),
-    [("active-assisted", "bimanual"), ("passive-driven", "bimanual"),
-     ("active-resisted", "unilateral")],
+    [
+        ("active-assisted", "bimanual"),
+        ("passive-driven", "bimanual"),
+        ("active-resisted", "unilateral"),
+    ],
 )
 def test_subject_aligns_free_handles_at_the_start_angle(mode: str, pattern: str, how: str) -> None:
     from gateway.rig.base import SAFE_COMMAND
