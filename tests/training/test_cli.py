@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.training.test_metrics import TASK_METRIC_KEYS
 from training.cli import main
 from training.reference import generate_reference
 from training.schemas import TaskParameters
@@ -73,19 +74,7 @@ def write_task_csv(
             w.writerow([repr(float(x)) for x in row])
 
 
-METRIC_KEYS = {
-    "score",
-    "theta_bar_deg",
-    "theta_sd_deg",
-    "omega_sd_dps",
-    "theta_md_deg",
-    "omega_md_dps",
-    "max_gap_deg",
-    "max_gap_dps",
-    "rom_deg",
-    "travel_deg",
-    "efficiency_index",
-}
+METRIC_KEYS = set(TASK_METRIC_KEYS)
 
 
 def test_metrics_on_reference_scores_100(tmp_path: Path) -> None:

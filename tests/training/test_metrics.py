@@ -17,6 +17,22 @@ from training.schemas import TaskParameters
 REF: Reference = generate_reference(TaskParameters())
 D = REF.band_width_rad
 
+#: The per-task metrics every scored task reports, written out by hand (not read from
+#: training.catalogue, which this list checks); tests/training/test_cli.py uses it too.
+TASK_METRIC_KEYS = (
+    "score",
+    "theta_bar_deg",
+    "theta_sd_deg",
+    "omega_sd_dps",
+    "theta_md_deg",
+    "omega_md_dps",
+    "max_gap_deg",
+    "max_gap_dps",
+    "rom_deg",
+    "travel_deg",
+    "efficiency_index",
+)
+
 
 def run(theta_s: np.ndarray, omega_s: np.ndarray | None = None, **kw: object) -> M.TaskMetrics:
     w = REF.omega_ref_rad_s if omega_s is None else omega_s
@@ -116,19 +132,7 @@ def test_efficiency_index_in_unit_interval_and_decreasing_with_gap() -> None:
 def test_to_dict_keys_and_degrees() -> None:
     m = run(REF.theta_ref_rad + math.radians(1.0))
     d = m.to_dict()
-    for k in (
-        "score",
-        "theta_bar_deg",
-        "theta_sd_deg",
-        "omega_sd_dps",
-        "theta_md_deg",
-        "omega_md_dps",
-        "max_gap_deg",
-        "max_gap_dps",
-        "rom_deg",
-        "travel_deg",
-        "efficiency_index",
-    ):
+    for k in TASK_METRIC_KEYS:
         assert k in d and isinstance(d[k], float) and math.isfinite(d[k])
     assert "force_sensing_coefficient" not in d
     assert d["theta_rms_deg"] == pytest.approx(1.0)
