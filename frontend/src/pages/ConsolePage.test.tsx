@@ -9,6 +9,7 @@ import { MemoryRouter, Route, Routes, useLocation } from 'react-router';
 import { afterEach, beforeEach, describe, expect, it, vi } from 'vitest';
 
 import { LiveClient, type SocketLike } from '../live/client';
+import { serverMessages } from '../live/generated/fixtures';
 import { ConsolePage } from './ConsolePage';
 
 class FakeSocket implements SocketLike {
@@ -24,7 +25,8 @@ class FakeSocket implements SocketLike {
   close() {}
 }
 
-const HELLO = { type: 'hello', schema_version: 1, rig: 'sim', gateway_version: '0', auth: 'none', sample_rate_hz: 1000, batch_hz: 50, channels: [] };
+// Messages start from the fixtures the Python side exports (contracts/examples.py).
+const HELLO = serverMessages.hello;
 const COMMS = { reason: 'comms loss: no fresh rig frame', code: 'comms', t: 9.5, detail: '201.30 ms > 200.00 ms' };
 
 function subject(id: number, code: string) {
@@ -36,22 +38,16 @@ function subject(id: number, code: string) {
 }
 
 function stateMsg(status: string, extra: Record<string, unknown> = {}) {
+  const base = serverMessages.state_idle;
   return {
-    type: 'state',
+    ...base,
     t: 10,
-    rig_state: 'active',
-    fault: null,
-    faults: [],
-    master: null,
-    mode: null,
-    direction: null,
-    pattern: null,
     protocol: {
-      status, protocol: 'quick-demo', phase_index: 0, phase_count: 1, task_index: 0, task_count: 3, attempt: 1,
-      step: 'task', countdown_s: null, last_score: null, recorded: true, session_id: 'abcdef12-0000-0000-0000-000000000000',
+      ...serverMessages.state_running.protocol,
+      status, task_count: 3, step: 'task', countdown_s: null, recorded: true,
+      session_id: 'abcdef12-0000-0000-0000-000000000000',
     },
-    outbox: { count: 0, oldest_age_s: null },
-    loop: { ticks: 1234, overruns: 3, lateness_p99_ms: 0.42, comms: {} },
+    loop: { ...base.loop, ticks: 1234, overruns: 3, lateness_p99_ms: 0.42 },
     ...extra,
   };
 }
@@ -154,7 +150,7 @@ describe('ConsolePage', () => {
 
   it('shows the therapist the fault in plain words first, then reason, code and numbers', async () => {
     const { receive } = await renderConsole();
-    receive({ type: 'fault', ...COMMS });
+    receive({ ...serverMessages.fault, ...COMMS });
     const banner = screen.getByTestId('fault-banner');
     expect(screen.getByTestId('fault-plain').textContent).toBe('The rig stopped to keep the subject safe. The rig lost contact with this computer.');
     const detail = screen.getByTestId('fault-detail').textContent ?? '';

@@ -11,6 +11,7 @@ import { describe, expect, it } from 'vitest';
 import { AuthContext } from '../auth';
 import { FaultBanner } from '../components/FaultBanner';
 import { LiveClient, type SocketLike } from '../live/client';
+import { serverMessages } from '../live/generated/fixtures';
 import { faultDetailLines, patientFaultText } from '../live/status';
 import { TrainingPage } from './TrainingPage';
 
@@ -27,25 +28,13 @@ class FakeSocket implements SocketLike {
   close() {}
 }
 
-const HELLO = { type: 'hello', schema_version: 1, rig: 'serial', gateway_version: '0', auth: 'none', sample_rate_hz: 1000, batch_hz: 50, channels: [] };
+// Messages start from the fixtures the Python side exports (contracts/examples.py).
+const HELLO = { ...serverMessages.hello, rig: 'serial' };
 const WATCHDOG = { reason: 'firmware watchdog', code: 'firmware', t: 1.25, detail: 'status=0x18' };
 const COMMS = { reason: 'comms loss: no fresh rig frame', code: 'comms', t: 9.5, detail: '201.30 ms > 200.00 ms' };
 
 function stateMsg(rigState: string, faults: unknown[]) {
-  return {
-    type: 'state',
-    t: 10,
-    rig_state: rigState,
-    fault: faults[0] ?? null,
-    faults,
-    master: null,
-    mode: null,
-    direction: null,
-    pattern: null,
-    protocol: { status: 'idle', protocol: null, phase_index: null, phase_count: 0, task_index: null, task_count: 0, attempt: 0, step: 'idle', countdown_s: null, last_score: null },
-    outbox: { count: 0, oldest_age_s: null },
-    loop: { ticks: 1, overruns: 0, lateness_p99_ms: null, comms: {} },
-  };
+  return { ...serverMessages.state_idle, t: 10, rig_state: rigState, fault: faults[0] ?? null, faults };
 }
 
 async function connectedClient() {
@@ -75,15 +64,15 @@ async function training(role: 'therapist' | 'subject') {
 describe('live client: faults while latched', () => {
   it('adds a fault sent while another is latched and keeps the cause', async () => {
     const { client, receive } = await connectedClient();
-    receive({ type: 'fault', ...WATCHDOG });
-    receive({ type: 'fault', ...COMMS, while_latched: true });
+    receive({ ...serverMessages.fault, ...WATCHDOG });
+    receive({ ...serverMessages.fault, ...COMMS, while_latched: true });
     const snap = client.getSnapshot();
     expect(snap.fault?.code).toBe('firmware');
     expect(snap.faults.map((f) => f.code)).toEqual(['firmware', 'comms']);
     // The state carries the same list; a reset clears it.
     receive(stateMsg('disconnected', [WATCHDOG, COMMS]));
     expect(client.getSnapshot().faults).toHaveLength(2);
-    receive({ type: 'event', event: 'reset', t: 20, message: 'accepted' });
+    receive({ ...serverMessages.event_task_start, event: 'reset', t: 20, message: 'accepted' });
     expect(client.getSnapshot().fault).toBeNull();
     expect(client.getSnapshot().faults).toEqual([]);
   });
@@ -133,8 +122,8 @@ describe('fault banner: repeats', () => {
 describe('training view', () => {
   it('tells the subject calmly that the link is lost, without the technical detail', async () => {
     const { receive } = await training('subject');
-    receive({ type: 'fault', ...WATCHDOG });
-    receive({ type: 'fault', ...COMMS, while_latched: true });
+    receive({ ...serverMessages.fault, ...WATCHDOG });
+    receive({ ...serverMessages.fault, ...COMMS, while_latched: true });
     receive(stateMsg('disconnected', [WATCHDOG, COMMS]));
     expect(screen.getByTestId('calm-stop').textContent).toMatch(/lost its connection/);
     expect(screen.queryByTestId('fault-banner')).toBeNull();

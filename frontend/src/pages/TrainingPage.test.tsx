@@ -4,6 +4,7 @@ import { afterEach, describe, expect, it, vi } from 'vitest';
 
 import { AuthContext } from '../auth';
 import { LiveClient, type SocketLike } from '../live/client';
+import { serverMessages } from '../live/generated/fixtures';
 import { jsonResponse, stubFetch, type Seen } from '../test/fakeBackend';
 import { OTHER_TRAINING_TEXT, TrainingPage } from './TrainingPage';
 
@@ -24,22 +25,12 @@ class FakeSocket implements SocketLike {
   close() {}
 }
 
-const HELLO = { type: 'hello', schema_version: 1, rig: 'sim', gateway_version: '0', auth: 'none', sample_rate_hz: 1000, batch_hz: 50, channels: [] };
+// Messages start from the fixtures the Python side exports (contracts/examples.py).
+const HELLO = serverMessages.hello;
 
 function stateMsg(protocol: Record<string, unknown>, fault: unknown = null) {
-  return {
-    type: 'state',
-    t: 10,
-    rig_state: 'active',
-    fault,
-    master: 1,
-    mode: 'active-assisted',
-    direction: 'left-to-right',
-    pattern: 'bimanual',
-    protocol: { status: 'running', protocol: 'quick-demo', phase_index: 0, phase_count: 1, task_index: 0, task_count: 2, attempt: 1, step: 'countdown', countdown_s: 2.4, last_score: null, ...protocol },
-    outbox: { count: 0, oldest_age_s: null },
-    loop: { ticks: 1, overruns: 0, lateness_p99_ms: null, comms: {} },
-  };
+  const base = serverMessages.state_running;
+  return { ...base, fault, protocol: { ...base.protocol, countdown_s: 2.4, ...protocol } };
 }
 
 async function setup(role?: 'admin' | 'therapist' | 'subject', ownSession: string | null = null) {
@@ -91,18 +82,18 @@ describe('TrainingPage', () => {
 
   it('shows the score, and asks to repeat below 60', async () => {
     const { receive } = await setup();
-    receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
+    receive({ ...serverMessages.event_score, t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
     expect(screen.getByTestId('score').textContent).toContain('81');
     expect(screen.getByTestId('score').textContent).toContain('Well done');
-    receive({ type: 'event', event: 'score', t: 60, task_index: 1, attempt: 1, score: 42, passed: false });
-    receive({ type: 'event', event: 'retry', t: 60, task_index: 1, attempt: 1, score: 42 });
+    receive({ ...serverMessages.event_score, t: 60, task_index: 1, attempt: 1, score: 42, passed: false });
+    receive({ ...serverMessages.event_task_start, event: 'retry', t: 60, task_index: 1, attempt: 1, score: 42 });
     expect(screen.getByTestId('score').textContent).toContain("Let's repeat this one");
     expect(screen.getByTestId('score').dataset.passed).toBe('false');
   });
 
   it('shows a fault banner with the reason', async () => {
     const { receive } = await setup();
-    receive({ type: 'fault', reason: 'e-stop (ui)', code: 'estop', t: 12 });
+    receive({ ...serverMessages.fault, reason: 'e-stop (ui)', code: 'estop', t: 12 });
     expect(screen.getByTestId('fault-banner').textContent).toContain('e-stop (ui)');
   });
 
@@ -147,10 +138,10 @@ describe('TrainingPage', () => {
     fireEvent.click(screen.getByTestId('stop-button'));
     expect(screen.getByText('Stop sent to the rig.')).toBeTruthy();
     const fault = { reason: 'e-stop (button)', code: 'estop', t: 10 };
-    receive({ type: 'fault', ...fault });
+    receive({ ...serverMessages.fault, ...fault });
     receive(stateMsg({ status: 'faulted', step: 'practice', countdown_s: 11.2 }, fault));
     // The therapist resets the rig; the protocol is held until resumed.
-    receive({ type: 'event', event: 'reset', t: 12 });
+    receive({ ...serverMessages.event_task_start, event: 'reset', t: 12 });
     receive({ ...stateMsg({ status: 'faulted', step: 'practice', countdown_s: 11.2 }), t: 12 });
     expect(screen.getByTestId('waiting-for-therapist').textContent).toContain('Waiting for your therapist to continue.');
     expect(screen.queryByTestId('task-running')).toBeNull();
@@ -164,7 +155,7 @@ describe('TrainingPage', () => {
     receive(stateMsg(recorded('someone-else')));
     expect((await screen.findByTestId('other-training')).textContent).toBe(OTHER_TRAINING_TEXT);
     expect(screen.getByTestId('progress').textContent).toBe('Please wait');
-    receive({ type: 'event', event: 'score', t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
+    receive({ ...serverMessages.event_score, t: 30, task_index: 0, attempt: 1, score: 81.2, passed: true });
     expect(screen.queryByTestId('score')).toBeNull();
     expect(screen.queryByTestId('task-running')?.closest('[hidden]')).toBeTruthy();
     expect(seen.some((r) => r.path === '/api/v1/me/training')).toBe(true);
@@ -175,7 +166,7 @@ describe('TrainingPage', () => {
     await waitFor(() => expect(screen.queryByTestId('other-training')).toBeNull());
     expect(screen.getByTestId('task-running').closest('[hidden]')).toBeNull();
     expect(screen.queryByTestId('score')).toBeNull();
-    receive({ type: 'event', event: 'score', t: 60, task_index: 1, attempt: 1, score: 77, passed: true });
+    receive({ ...serverMessages.event_score, t: 60, task_index: 1, attempt: 1, score: 77, passed: true });
     expect(screen.getByTestId('score').textContent).toContain('77');
   });
 
