@@ -554,7 +554,7 @@ class GatewayApp:
                 task_id,
                 body,
                 session_id if isinstance(session_id, str) else None,
-                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
+                rejected_reason=problem,
             )
         )
         self.tasks_stored += 1

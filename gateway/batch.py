@@ -143,7 +143,7 @@ async def run_batch(
             outbox.put(
                 task.metadata["task_id"],
                 body,
-                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
+                rejected_reason=problem,
             )
             results.append(
                 {

@@ -128,7 +128,7 @@ class Outbox:
         check failed) it goes straight to rejected/, never offered to the backend."""
         sha = hashlib.sha256(body).hexdigest()
         queued_at = self._clock()
-        meta: dict[str, object] = {
+        meta: dict[str, Any] = {
             "task_id": task_id,
             "session_id": session_id,
             "sha256": sha,
@@ -139,17 +139,10 @@ class Outbox:
         if rejected_reason is not None:
             # Written into rejected/ directly, so the uploader never sees it pending.
             data_path = self.rejected_dir / f"{task_id}.parquet"
-            meta |= {
-                "rejected_reason": rejected_reason,
-                "rejected_at": queued_at,
-                "size_bytes": len(body),
-            }
             with self._lock:
-                rejected = self._load_rejected()
+                self._load_rejected()  # read before the new file appears, or it counts twice
                 atomic_write(data_path, body)
-                atomic_write(self.rejected_dir / f"{task_id}.json", json.dumps(meta).encode())
-                rejected.append(_rejected_entry(meta, len(body)))
-                self._enforce_cap()
+                self._file_rejected(meta, rejected_reason, len(body))
             return OutboxEntry(task_id, data_path, sha, queued_at, 0, session_id)
         data_path = self.directory / f"{task_id}.parquet"
         atomic_write(data_path, body)
@@ -184,14 +177,16 @@ class Outbox:
             size = entry.path.stat().st_size if entry.path.exists() else 0
             os.replace(entry.path, self.rejected_dir / entry.path.name)
             meta = json.loads(self._meta_path(entry.task_id).read_text())
-            meta["rejected_reason"] = reason
-            meta["rejected_at"] = self._clock()
-            meta["size_bytes"] = size
-            atomic_write(self.rejected_dir / f"{entry.task_id}.json", json.dumps(meta).encode())
+            self._file_rejected(meta, reason, size)
             self._meta_path(entry.task_id).unlink(missing_ok=True)
-            rejected = self._load_rejected()
-            rejected.append(_rejected_entry(meta, size))
-            self._enforce_cap()
+
+    def _file_rejected(self, meta: dict[str, Any], reason: str, size: int) -> None:
+        """Write a rejected task's sidecar next to its body in rejected/, count it and
+        apply the cap (under the lock; the body is already there)."""
+        meta |= {"rejected_reason": reason, "rejected_at": self._clock(), "size_bytes": size}
+        atomic_write(self.rejected_dir / f"{meta['task_id']}.json", json.dumps(meta).encode())
+        self._load_rejected().append(_rejected_entry(meta, size))
+        self._enforce_cap()
 
     def pending_sessions(self) -> set[str]:
         """Sessions that still have a task waiting for upload."""

@@ -73,9 +73,12 @@ def contract_problem(metadata: dict[str, Any]) -> str | None:
 
 
 def encode_task(metadata: dict[str, Any], columns: dict[str, Any]) -> tuple[bytes, str | None]:
-    """The upload body of one task, always (a run is never lost), and what breaks the
-    contract if anything: the caller files such a body as rejected rather than pending."""
-    return build_recording(metadata, columns, validate=False), contract_problem(metadata)
+    """The upload body of one task, always (a run is never lost), and the outbox's
+    rejection reason when it breaks the contract (``Outbox.put(rejected_reason=...)``
+    files such a body as rejected rather than pending)."""
+    problem = contract_problem(metadata)
+    reason = None if problem is None else f"gateway contract check: {problem}"
+    return build_recording(metadata, columns, validate=False), reason
 
 
 def _json_default(value: object) -> object:

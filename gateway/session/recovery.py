@@ -40,7 +40,7 @@ def recover_interrupted_tasks(
                 metadata["task_id"],
                 body,
                 session_id=session_id if isinstance(session_id, str) else None,
-                rejected_reason=None if problem is None else f"gateway contract check: {problem}",
+                rejected_reason=problem,
             )
 
     return journal.recover(finish)
