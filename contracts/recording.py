@@ -18,6 +18,8 @@ from typing import Any
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
 
 from contracts.defaults import INT32_MAX, TICK_S
+from training.adjustment import AdjustmentRecord
+from training.difficulty import Difficulty
 from training.schemas import ControlDirection, Mode, Pattern, TaskParameters
 
 __all__ = [
@@ -225,3 +227,7 @@ class TaskMetadata(BaseModel):
     emf_constant_v_s: float = Field(default=0.0199 * 66.0, gt=0)
     live_score: float | None = None
     events: list[TaskEvent] = Field(default_factory=list)
+    # Adaptive phases only (issue 16): the difficulty this task ran at, and the
+    # step computed from its metrics that set the next task's (SPEC §8).
+    difficulty: Difficulty | None = None
+    adjustment: AdjustmentRecord | None = None

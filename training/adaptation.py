@@ -45,18 +45,30 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from enum import StrEnum
-from typing import Literal, Self
+from typing import Self
 
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
 
+from .adjustment import AdjustmentRecord, IndicatorInputs, IndicatorValues, RealisedTask
+from .difficulty import (
+    AdaptationConfig,
+    AdaptivePhase,
+    BandErrorMetric,
+    ClipSide,
+    Difficulty,
+    DifficultyBounds,
+    VelocityErrorMetric,
+    _check_above_min,
+)
 from .metrics import TaskMetrics
 from .schemas import TaskParameters
 
 __all__ = [
     "DEFAULT_TASK_MARGIN_RAD",
     "AdaptationConfig",
+    "AdaptivePhase",
     "AdjustmentRecord",
     "BandErrorMetric",
     "ClipSide",
@@ -86,8 +98,6 @@ __all__ = [
 #: (our choice): the trapezoid's band θ_ref ± d/2 stays this far inside the
 #: range, leaving room for overshoot before the position limit trips (SPEC §3).
 DEFAULT_TASK_MARGIN_RAD: float = math.radians(3.0)
-
-ClipSide = Literal["min", "max"]
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -139,158 +149,7 @@ def weighted_adjustment(indicators: Sequence[float], weights: Sequence[float]) -
 # ---------------------------------------------------------------- configuration
 
 
-class BandErrorMetric(StrEnum):
-    """Which SPEC §7 band metric feeds the position indicator (e_q's place)."""
-
-    THETA_BAR = "theta_bar"  # mean band error θ̄, [LI] Eq. 23 (a mean, as [MIAO] Eq. 8)
-    THETA_SD = "theta_sd"  # band RMS error θ_SD, [LI] Eq. 24
-
-
-class VelocityErrorMetric(StrEnum):
-    """Which SPEC §7 velocity metric feeds the second indicator (e_θ's place)."""
-
-    OMEGA_SD = "omega_sd"  # velocity RMS error ω_SD, [LI] Eq. 25
-    OMEGA_MD = "omega_md"  # mean |ω_ref − ω_s|, [LI] Eq. 28 (a mean, as [MIAO] Eq. 10)
-
-
-class AdaptationConfig(BaseModel):
-    """Targets, thresholds, weights and gains of the adaptation (SPEC §8).
-
-    Thresholds play [MIAO]'s Q_thr, Θ_thr, T_thr (Eq. 12–14); targets play
-    t_d (Eq. 11) for every indicator; weights are ω_q, ω_θ, ω_t (Eq. 15),
-    all ≥ 0 here so worse performance always eases the next task. Gains turn
-    Δk into each parameter's log-step: d·e^(g_d·Δk), v·e^(−g_v·Δk),
-    s·e^(−g_s·Δk); a gain of 0 holds that parameter. Defaults: docs/metrics.md.
-    """
-
-    model_config = _STRICT
-
-    band_metric: BandErrorMetric = BandErrorMetric.THETA_BAR
-    band_error_target_rad: float = Field(
-        math.radians(0.25), ge=0, description="band error at which e'_band = 0, rad"
-    )
-    band_error_threshold_rad: float = Field(
-        math.radians(1.0), gt=0, description="band error deviation counted as one full step, rad"
-    )
-    velocity_metric: VelocityErrorMetric = VelocityErrorMetric.OMEGA_SD
-    velocity_error_target_rad_s: float = Field(
-        math.radians(3.6), ge=0, description="velocity error at which e'_vel = 0, rad/s"
-    )
-    velocity_error_threshold_rad_s: float = Field(
-        math.radians(3.6), gt=0, description="velocity error deviation of one full step, rad/s"
-    )
-    score_target: float = Field(80.0, ge=0, le=100, description="score S* at which e'_score = 0")
-    score_threshold: float = Field(
-        20.0, gt=0, le=100, description="score deficit of one full step, points"
-    )
-    weight_band: float = Field(0.04, ge=0, le=1, description="ω for the band indicator")
-    weight_velocity: float = Field(0.02, ge=0, le=1, description="ω for the velocity indicator")
-    weight_score: float = Field(0.04, ge=0, le=1, description="ω for the score indicator")
-    gain_band_width: float = Field(1.0, ge=0, le=10, description="g_d: ln(d'/d) = g_d·Δk")
-    gain_speed: float = Field(1.0, ge=0, le=10, description="g_v: ln(v'/v) = −g_v·Δk")
-    gain_peak_scale: float = Field(1.0, ge=0, le=10, description="g_s: ln(s'/s) = −g_s·Δk")
-
-    @property
-    def weights(self) -> tuple[float, float, float]:
-        """(ω_band, ω_velocity, ω_score), the order of :class:`IndicatorValues`."""
-        return (self.weight_band, self.weight_velocity, self.weight_score)
-
-
-def _check_above_min(cls_name: str, value: float, info: ValidationInfo) -> float:
-    """Field validator body: ``*_max*`` must be above its ``*_min*`` sibling."""
-    name = info.field_name
-    assert name is not None
-    lo_name = name.replace("_max", "_min")
-    lo = info.data.get(lo_name)
-    if lo is not None and not lo < value:
-        raise ValueError(f"{cls_name}.{name}={value:g} must be above {lo_name}={lo:g}")
-    return value
-
-
-class DifficultyBounds(BaseModel):
-    """Therapist-set bounds on the adapted parameters (SPEC §8).
-
-    Degrees and °/s, as :class:`~training.schemas.TaskParameters`. Each
-    minimum must lie below its maximum (checked on defaults too, so raising
-    only a minimum above the default maximum is an error on the maximum); all
-    are positive. The peak scale multiplies the nominal task's amplitudes
-    (peak − base angle).
-    """
-
-    model_config = _STRICT
-
-    band_width_min_deg: float = Field(2.0, gt=0, description="narrowest band d, deg")
-    band_width_max_deg: float = Field(
-        10.0, gt=0, validate_default=True, description="widest band d, deg"
-    )
-    speed_min_dps: float = Field(4.0, gt=0, description="slowest ramp speed v, deg/s")
-    speed_max_dps: float = Field(
-        16.0, gt=0, validate_default=True, description="fastest ramp speed v, deg/s"
-    )
-    peak_scale_min: float = Field(0.5, gt=0, description="smallest amplitude scale")
-    peak_scale_max: float = Field(
-        1.2, gt=0, validate_default=True, description="largest amplitude scale"
-    )
-
-    @field_validator("band_width_max_deg", "speed_max_dps", "peak_scale_max")
-    @classmethod
-    def _above_min(cls, value: float, info: ValidationInfo) -> float:
-        return _check_above_min(cls.__name__, value, info)
-
-
-class Difficulty(BaseModel):
-    """The adapted difficulty of a task: band d, speed v, peak scale s (SPEC §5, §8).
-
-    d and v in the units of :class:`~training.schemas.TaskParameters`
-    (deg, deg/s); s is dimensionless (1 = the nominal peaks).
-    """
-
-    model_config = _STRICT
-
-    band_width_deg: float = Field(4.0, gt=0, description="band width d, deg")
-    speed_dps: float = Field(8.0, gt=0, description="ramp speed v, deg/s")
-    peak_scale: float = Field(1.0, gt=0, description="amplitude scale s of the nominal peaks")
-
-    @classmethod
-    def from_task(cls, task: TaskParameters, peak_scale: float = 1.0) -> Difficulty:
-        """The difficulty a task already has (its d and v; scale 1 unless given)."""
-        return cls(
-            band_width_deg=task.band_width_deg, speed_dps=task.speed_dps, peak_scale=peak_scale
-        )
-
-    def within(self, bounds: DifficultyBounds) -> bool:
-        """True when every parameter lies inside ``bounds`` (inclusive)."""
-        return (
-            bounds.band_width_min_deg <= self.band_width_deg <= bounds.band_width_max_deg
-            and bounds.speed_min_dps <= self.speed_dps <= bounds.speed_max_dps
-            and bounds.peak_scale_min <= self.peak_scale <= bounds.peak_scale_max
-        )
-
-
 # ---------------------------------------------------------------- indicators
-
-
-class IndicatorInputs(BaseModel):
-    """The three task metrics the indicators are computed from (SI)."""
-
-    model_config = _STRICT
-
-    band_error_rad: float = Field(ge=0, description="θ̄ or θ_SD (per the config), rad")
-    velocity_error_rad_s: float = Field(ge=0, description="ω_SD or ω_MD (per the config), rad/s")
-    score: float = Field(ge=0, le=100, description="task score, [LI] Eq. 22")
-
-
-class IndicatorValues(BaseModel):
-    """One value per indicator: normalised indicators e', or their terms ω·e' in Eq. 15."""
-
-    model_config = _STRICT
-
-    band_error: float
-    velocity_error: float
-    score_deficit: float
-
-    def as_tuple(self) -> tuple[float, float, float]:
-        return (self.band_error, self.velocity_error, self.score_deficit)
 
 
 def indicator_inputs(
@@ -372,14 +231,21 @@ def delta_k_range(config: AdaptationConfig | None = None) -> tuple[float, float]
 _MAX_LOG_STEP = 700.0
 
 
-def _scaled(value: float, log_step: float, lo: float, hi: float) -> tuple[float, ClipSide | None]:
+def _scaled(
+    value: float, log_step: float, lo: float, hi: float, max_step: float
+) -> tuple[float, ClipSide | None]:
     # value·exp(0) is exactly value, so Δk = 0 leaves an in-bounds value untouched.
     raw = value * math.exp(max(-_MAX_LOG_STEP, min(_MAX_LOG_STEP, log_step)))
+    side: ClipSide | None = None
+    if abs(raw - value) > max_step:
+        raw = value + math.copysign(max_step, raw - value)
+        side = "step"
+    # The bounds win over the step: a difficulty outside tightened bounds goes straight back in.
     if raw < lo:
         return lo, "min"
     if raw > hi:
         return hi, "max"
-    return raw, None
+    return raw, side
 
 
 def step_difficulty(
@@ -392,9 +258,11 @@ def step_difficulty(
 
     d' = clip(d·e^(g_d·Δk)), v' = clip(v·e^(−g_v·Δk)), s' = clip(s·e^(−g_s·Δk))
     (our choice: a dimensionless Δk becomes a relative step, so one number
-    moves parameters in different units). The dict maps each field a bound
-    held (``band_width_deg``, ``speed_dps``, ``peak_scale``) to ``"min"`` or
-    ``"max"``. A difficulty already outside tightened bounds is clipped too.
+    moves parameters in different units), each change at most the bounds'
+    maximum step per task. The dict maps each field a limit held
+    (``band_width_deg``, ``speed_dps``, ``peak_scale``) to ``"min"``,
+    ``"max"`` or ``"step"``. A difficulty already outside tightened bounds is
+    clipped back inside at once, whatever the step.
     """
     if not math.isfinite(delta_k):
         raise ValueError(f"delta_k must be finite, got {delta_k!r}")
@@ -402,17 +270,30 @@ def step_difficulty(
     cfg = config if config is not None else AdaptationConfig()
     clipped: dict[str, ClipSide] = {}
     values: dict[str, float] = {}
-    for name, log_step, lo, hi in (
+    for name, log_step, lo, hi, max_step in (
         (
             "band_width_deg",
             cfg.gain_band_width * delta_k,
             b.band_width_min_deg,
             b.band_width_max_deg,
+            b.band_width_max_step_deg,
         ),
-        ("speed_dps", -cfg.gain_speed * delta_k, b.speed_min_dps, b.speed_max_dps),
-        ("peak_scale", -cfg.gain_peak_scale * delta_k, b.peak_scale_min, b.peak_scale_max),
+        (
+            "speed_dps",
+            -cfg.gain_speed * delta_k,
+            b.speed_min_dps,
+            b.speed_max_dps,
+            b.speed_max_step_dps,
+        ),
+        (
+            "peak_scale",
+            -cfg.gain_peak_scale * delta_k,
+            b.peak_scale_min,
+            b.peak_scale_max,
+            b.peak_scale_max_step,
+        ),
     ):
-        values[name], side = _scaled(getattr(before, name), log_step, lo, hi)
+        values[name], side = _scaled(getattr(before, name), log_step, lo, hi, max_step)
         if side is not None:
             clipped[name] = side
     return Difficulty(**values), clipped
@@ -578,22 +459,6 @@ def subject_limits(
 # ---------------------------------------------------------------- the next task
 
 
-class RealisedTask(BaseModel):
-    """The next task as it will run, and what shaped it."""
-
-    model_config = _STRICT
-
-    task: TaskParameters
-    peak_scale: float = Field(gt=0, description="requested amplitude scale s")
-    clamped_peaks: tuple[int, ...] = Field(
-        default=(), description="0-based periods whose peak was held at the task window"
-    )
-    duration_shrink: float = Field(
-        1.0, gt=0, le=1, description="factor on all amplitudes so the ramps fit the duration"
-    )
-    task_window_deg: tuple[float, float] | None = None
-
-
 def _realise(
     nominal: TaskParameters,
     band_width_deg: float,
@@ -677,40 +542,6 @@ def fit_task_to_range(task: TaskParameters, limits: SubjectLimits) -> RealisedTa
 
 
 # ---------------------------------------------------------------- the record
-
-
-class AdjustmentRecord(BaseModel):
-    """One adaptation step with everything needed to explain it (SPEC §8)."""
-
-    model_config = _STRICT
-
-    version: Literal[1] = 1
-    inputs: IndicatorInputs
-    config: AdaptationConfig = Field(description="metrics, targets, thresholds, weights, gains")
-    bounds: DifficultyBounds
-    indicators: IndicatorValues = Field(description="e' per indicator ([MIAO] Eq. 12–14)")
-    contributions: IndicatorValues = Field(description="ω·e' per indicator (terms of Eq. 15)")
-    delta_k: float = Field(description="Δk ([MIAO] Eq. 15); > 0 eases the next task")
-    before: Difficulty
-    after: Difficulty
-    clipped_at: dict[str, ClipSide] = Field(
-        default_factory=dict, description="parameters held at a bound: field → min/max"
-    )
-    next_task: RealisedTask | None = None
-
-    @property
-    def clipped(self) -> bool:
-        """True when a therapist bound held at least one parameter."""
-        return bool(self.clipped_at)
-
-    @property
-    def direction(self) -> Literal["easier", "harder", "unchanged"]:
-        """Sign of Δk in words (the bounds may still have held the parameters)."""
-        if self.delta_k > 0:
-            return "easier"
-        if self.delta_k < 0:
-            return "harder"
-        return "unchanged"
 
 
 def adapt(

@@ -16,6 +16,8 @@ from typing import Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from .difficulty import AdaptivePhase
+
 __all__ = [
     "ControlDirection",
     "Mode",
@@ -180,7 +182,9 @@ class PhaseSpec(BaseModel):
     ``rest_after_practice_s`` defaults to ``rest_s``; ``rest_before_s``
     overrides the protocol's rest between phases before this phase.
     ``max_attempts_per_task`` bounds the retry-below-60 rule (our choice, so a
-    session cannot loop forever); every attempt is kept.
+    session cannot loop forever); every attempt is kept. ``adaptive`` makes
+    the phase's difficulty follow the subject task by task within the
+    therapist's bounds (SPEC §8, issue 16); without it the tasks run as written.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
@@ -197,6 +201,7 @@ class PhaseSpec(BaseModel):
     retry_below_score: float = Field(default=60.0, ge=0, le=100)
     max_attempts_per_task: int = Field(default=5, ge=1)
     task_patterns: list[Pattern] | None = None
+    adaptive: AdaptivePhase | None = None
 
     @model_validator(mode="after")
     def _check(self) -> Self:

@@ -299,12 +299,49 @@ def test_zero_gain_holds_a_parameter() -> None:
 
 
 def test_step_difficulty_survives_huge_delta_k() -> None:
+    wide_steps = DifficultyBounds(
+        band_width_max_step_deg=100.0, speed_max_step_dps=100.0, peak_scale_max_step=100.0
+    )
     for dk, corner in ((1e300, (10.0, 4.0, 0.5)), (-1e300, (2.0, 16.0, 1.2))):
-        after, clipped = step_difficulty(Difficulty(), dk)
+        after, clipped = step_difficulty(Difficulty(), dk, wide_steps)
         assert (after.band_width_deg, after.speed_dps, after.peak_scale) == corner
-        assert len(clipped) == 3
+        assert clipped == {
+            "band_width_deg": "min" if dk < 0 else "max",
+            "speed_dps": "max" if dk < 0 else "min",
+            "peak_scale": "max" if dk < 0 else "min",
+        }
     with pytest.raises(ValueError, match="delta_k must be finite"):
         step_difficulty(Difficulty(), math.nan)
+
+
+def test_each_parameter_moves_at_most_its_step_per_task() -> None:
+    # Defaults: d 4 deg, v 8 deg/s, s 1.0; steps 1 deg, 2 deg/s, 0.2 (hand-computed corners).
+    after, clipped = step_difficulty(Difficulty(), 1e300)
+    assert (after.band_width_deg, after.speed_dps, after.peak_scale) == pytest.approx(
+        (5.0, 6.0, 0.8)
+    )
+    assert clipped == {"band_width_deg": "step", "speed_dps": "step", "peak_scale": "step"}
+    # A small Δk stays under every step: d·e^0.05 = 4.2051 deg, nothing held.
+    after, clipped = step_difficulty(Difficulty(), 0.05)
+    assert after.band_width_deg == pytest.approx(4.0 * math.exp(0.05))
+    assert clipped == {}
+
+
+def test_bounds_win_over_the_step() -> None:
+    # A difficulty outside tightened bounds goes straight back in, farther than one step.
+    tight = DifficultyBounds(band_width_min_deg=8.0, band_width_max_deg=9.0)
+    after, clipped = step_difficulty(Difficulty(band_width_deg=4.0), 0.0, tight)
+    assert after.band_width_deg == 8.0
+    assert clipped["band_width_deg"] == "min"
+
+
+@pytest.mark.parametrize(
+    "field", ["band_width_max_step_deg", "speed_max_step_dps", "peak_scale_max_step"]
+)
+@pytest.mark.parametrize("value", [0.0, -1.0])
+def test_a_step_of_zero_or_below_names_the_field(field: str, value: float) -> None:
+    with pytest.raises(ValidationError, match=field):
+        DifficultyBounds(**{field: value})
 
 
 # ------------------------------------------------------------------ validation
@@ -561,6 +598,9 @@ def bounds_strategy(draw: st.DrawFn) -> DifficultyBounds:
         speed_max_dps=v[1],
         peak_scale_min=s[0],
         peak_scale_max=s[1],
+        band_width_max_step_deg=draw(st.floats(0.01, 50.0)),
+        speed_max_step_dps=draw(st.floats(0.01, 100.0)),
+        peak_scale_max_step=draw(st.floats(0.001, 5.0)),
     )
 
 
@@ -615,9 +655,22 @@ def test_outputs_finite_and_within_bounds(
     lo, hi = delta_k_range(cfg)
     assert lo - 1e-12 <= rec.delta_k <= hi + 1e-12
     assert rec.after.within(bounds)
+    step_field = {
+        "band_width_deg": "band_width_max_step_deg",
+        "speed_dps": "speed_max_step_dps",
+        "peak_scale": "peak_scale_max_step",
+    }
+    for name in step_field:
+        # no parameter moves more than its step, unless it had to come back inside the bounds
+        if before.within(bounds):
+            moved = abs(getattr(rec.after, name) - getattr(before, name))
+            assert moved <= getattr(bounds, step_field[name]) * (1 + 1e-12)
     for name, side in rec.clipped_at.items():
-        # a clipped parameter sits exactly on the bound that held it
-        assert getattr(rec.after, name) == getattr(bounds, BOUND_FIELD[name, side])
+        if side == "step":  # held at one step from where it was
+            moved = abs(getattr(rec.after, name) - getattr(before, name))
+            assert moved == pytest.approx(getattr(bounds, step_field[name]))
+        else:  # a clipped parameter sits exactly on the bound that held it
+            assert getattr(rec.after, name) == getattr(bounds, BOUND_FIELD[name, side])
     if before.within(bounds) and rec.delta_k == 0.0:
         assert rec.after == before and rec.clipped_at == {}
 
@@ -712,3 +765,24 @@ def test_realised_task_never_leaves_the_range(
     ref = generate_reference(task, rate_hz=20.0)
     assert float(np.max(np.rad2deg(ref.theta_upper_rad))) <= common_hi - margin + 1e-9
     assert float(np.min(np.rad2deg(ref.theta_lower_rad))) >= common_lo + margin - 1e-9
+
+
+def test_a_phase_carries_its_adaptive_bounds_and_refuses_bad_ones() -> None:
+    from training.protocol import get_template
+    from training.schemas import PhaseSpec
+
+    nominal = get_template("training-1").phases[0].model_dump()
+    phase = PhaseSpec.model_validate(
+        {**nominal, "adaptive": {"bounds": {"band_width_min_deg": 3.0, "band_width_max_deg": 6.0}}}
+    )
+    assert phase.adaptive is not None and phase.adaptive.bounds.band_width_max_deg == 6.0
+    assert PhaseSpec.model_validate(nominal).adaptive is None
+    with pytest.raises(ValidationError, match="band_width_max_deg=3 must be above"):
+        PhaseSpec.model_validate(
+            {
+                **nominal,
+                "adaptive": {"bounds": {"band_width_min_deg": 5.0, "band_width_max_deg": 3}},
+            }
+        )
+    with pytest.raises(ValidationError, match="speed_max_step_dps"):
+        PhaseSpec.model_validate({**nominal, "adaptive": {"bounds": {"speed_max_step_dps": 0}}})

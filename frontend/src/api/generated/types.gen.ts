@@ -5,6 +5,107 @@ export type ClientOptions = {
 };
 
 /**
+ * AdaptationConfig
+ *
+ * Targets, thresholds, weights and gains of the adaptation (SPEC §8).
+ *
+ * Thresholds play [MIAO]'s Q_thr, Θ_thr, T_thr (Eq. 12–14); targets play
+ * t_d (Eq. 11) for every indicator; weights are ω_q, ω_θ, ω_t (Eq. 15),
+ * all ≥ 0 here so worse performance always eases the next task. Gains turn
+ * Δk into each parameter's log-step: d·e^(g_d·Δk), v·e^(−g_v·Δk),
+ * s·e^(−g_s·Δk); a gain of 0 holds that parameter. Defaults: docs/metrics.md.
+ */
+export type AdaptationConfig = {
+    /**
+     * Band Error Target Rad
+     *
+     * band error at which e'_band = 0, rad
+     */
+    band_error_target_rad?: number;
+    /**
+     * Band Error Threshold Rad
+     *
+     * band error deviation counted as one full step, rad
+     */
+    band_error_threshold_rad?: number;
+    band_metric?: BandErrorMetric;
+    /**
+     * Gain Band Width
+     *
+     * g_d: ln(d'/d) = g_d·Δk
+     */
+    gain_band_width?: number;
+    /**
+     * Gain Peak Scale
+     *
+     * g_s: ln(s'/s) = −g_s·Δk
+     */
+    gain_peak_scale?: number;
+    /**
+     * Gain Speed
+     *
+     * g_v: ln(v'/v) = −g_v·Δk
+     */
+    gain_speed?: number;
+    /**
+     * Score Target
+     *
+     * score S* at which e'_score = 0
+     */
+    score_target?: number;
+    /**
+     * Score Threshold
+     *
+     * score deficit of one full step, points
+     */
+    score_threshold?: number;
+    /**
+     * Velocity Error Target Rad S
+     *
+     * velocity error at which e'_vel = 0, rad/s
+     */
+    velocity_error_target_rad_s?: number;
+    /**
+     * Velocity Error Threshold Rad S
+     *
+     * velocity error deviation of one full step, rad/s
+     */
+    velocity_error_threshold_rad_s?: number;
+    velocity_metric?: VelocityErrorMetric;
+    /**
+     * Weight Band
+     *
+     * ω for the band indicator
+     */
+    weight_band?: number;
+    /**
+     * Weight Score
+     *
+     * ω for the score indicator
+     */
+    weight_score?: number;
+    /**
+     * Weight Velocity
+     *
+     * ω for the velocity indicator
+     */
+    weight_velocity?: number;
+};
+
+/**
+ * AdaptivePhase
+ *
+ * A phase's adaptive settings: the therapist's bounds and the law's tuning (SPEC §8).
+ *
+ * Set on :class:`~training.schemas.PhaseSpec` as ``adaptive``; a phase
+ * without it keeps the difficulty its template fixed.
+ */
+export type AdaptivePhase = {
+    bounds?: DifficultyBounds;
+    config?: AdaptationConfig;
+};
+
+/**
  * AshworthScore
  */
 export type AshworthScore = {
@@ -335,6 +436,13 @@ export type AuthSession = {
 };
 
 /**
+ * BandErrorMetric
+ *
+ * Which SPEC §7 band metric feeds the position indicator (e_q's place).
+ */
+export type BandErrorMetric = 'theta_bar' | 'theta_sd';
+
+/**
  * ClientConfig
  */
 export type ClientConfig = {
@@ -553,6 +661,74 @@ export type ComparisonRow = {
  * Which limb provides the active force (SPEC §4).
  */
 export type ControlDirection = 'left-to-right' | 'right-to-left';
+
+/**
+ * DifficultyBounds
+ *
+ * Therapist-set bounds on the adapted parameters (SPEC §8).
+ *
+ * Degrees and °/s, as :class:`~training.schemas.TaskParameters`. Each
+ * minimum must lie below its maximum (checked on defaults too, so raising
+ * only a minimum above the default maximum is an error on the maximum); all
+ * are positive, and so is each maximum step per task (issue 16). The peak
+ * scale multiplies the nominal task's amplitudes (peak − base angle).
+ */
+export type DifficultyBounds = {
+    /**
+     * Band Width Max Deg
+     *
+     * widest band d, deg
+     */
+    band_width_max_deg?: number;
+    /**
+     * Band Width Max Step Deg
+     *
+     * largest change of d from one task to the next, deg
+     */
+    band_width_max_step_deg?: number;
+    /**
+     * Band Width Min Deg
+     *
+     * narrowest band d, deg
+     */
+    band_width_min_deg?: number;
+    /**
+     * Peak Scale Max
+     *
+     * largest amplitude scale
+     */
+    peak_scale_max?: number;
+    /**
+     * Peak Scale Max Step
+     *
+     * largest change of the amplitude scale from one task to the next
+     */
+    peak_scale_max_step?: number;
+    /**
+     * Peak Scale Min
+     *
+     * smallest amplitude scale
+     */
+    peak_scale_min?: number;
+    /**
+     * Speed Max Dps
+     *
+     * fastest ramp speed v, deg/s
+     */
+    speed_max_dps?: number;
+    /**
+     * Speed Max Step Dps
+     *
+     * largest change of v from one task to the next, deg/s
+     */
+    speed_max_step_dps?: number;
+    /**
+     * Speed Min Dps
+     *
+     * slowest ramp speed v, deg/s
+     */
+    speed_min_dps?: number;
+};
 
 /**
  * DistributionSummary
@@ -1174,9 +1350,12 @@ export type PhaseOut = {
  * ``rest_after_practice_s`` defaults to ``rest_s``; ``rest_before_s``
  * overrides the protocol's rest between phases before this phase.
  * ``max_attempts_per_task`` bounds the retry-below-60 rule (our choice, so a
- * session cannot loop forever); every attempt is kept.
+ * session cannot loop forever); every attempt is kept. ``adaptive`` makes
+ * the phase's difficulty follow the subject task by task within the
+ * therapist's bounds (SPEC §8, issue 16); without it the tasks run as written.
  */
 export type PhaseSpec = {
+    adaptive?: AdaptivePhase | null;
     direction: ControlDirection;
     /**
      * Max Attempts Per Task
@@ -2908,6 +3087,13 @@ export type UserUpdate = {
      */
     subject_code?: string | null;
 };
+
+/**
+ * VelocityErrorMetric
+ *
+ * Which SPEC §7 velocity metric feeds the second indicator (e_θ's place).
+ */
+export type VelocityErrorMetric = 'omega_sd' | 'omega_md';
 
 /**
  * WebsocketTicket
