@@ -80,11 +80,8 @@ from gateway.rig.serial.codec import (
     Decoder,
     FirmwareFault,
     Frame,
-    HardLimitsFrame,
-    HelloAckFrame,
     LimitsFrame,
     SensorFrame,
-    SequenceTracker,
     StatusFlags,
     StatusFrame,
     encode,
@@ -95,6 +92,7 @@ from gateway.rig.serial.hostlink import (
     HelloExchange,
     LimitsExchange,
     LimitsRejectedError,
+    LinkReceiver,
     SerialPortError,
     SerialRigError,
     check_rig,
@@ -116,7 +114,6 @@ __all__ = [
 log = logging.getLogger("gateway.rig.serial")
 
 _SEQ_MASK = SEQ_MODULUS - 1
-_HALF = SEQ_MODULUS // 2
 #: Bytes per os.read; a full read means more may be waiting.
 _CHUNK = 4096
 _LIMITS_LOADED = int(StatusFlags.LIMITS_LOADED)
@@ -330,45 +327,29 @@ class SerialRig(Rig):
         #: (HARD_LIMITS at the handshake): the gateway's envelope and the LIMITS
         #: backstop never exceed them. None: not reported.
         self.hard_limits: Envelope | None = None
-        #: Last STATUS frame from the firmware (fault code, flags, rx counters).
-        self.firmware_status: StatusFrame | None = None
+        #: Receive checks and their counters, I/O-free (hostlink.LinkReceiver).
+        self.receiver = LinkReceiver(on_fault=self._log_fault)
         self._link: _Link | None = None
         self._decoder = Decoder()
-        self._rx = SequenceTracker()
         self._tx_seq = random.getrandbits(16)
-        self._seq_ext = 0  # monotonic sample seq across reconnects
-        self._seq_base = 1
-        self._t0_us: int | None = None  # firmware clock of the session's first frame
-        self._s1 = -1  # wire seqs of the last two sensor frames (echo check)
-        self._s2 = -1
         self._sensor_wire_seq = 0  # wire seq of the newest sensor frame (answered next)
         self._fresh = False  # a sensor frame was read since the last command
         self._last_sample = SensorSample(0, 0.0, 0, 0, 0.0, StatusBits.NONE)
         self._last_sent: Command = SAFE_COMMAND
         self._partial = False  # the previous write was cut short
-        self._recent_cmds: deque[tuple[int, int]] = deque(maxlen=4)  # (answers, seq)
         self._pending: deque[Frame] = deque()  # frames from other threads (limits)
-        self._limits_seq: int | None = None
-        self._limits_loaded = False
         self._lock = threading.Lock()  # link transitions only, never the hot path
         self._stop = threading.Event()
         self._reconnector: threading.Thread | None = None
         self._connected = threading.Event()
         self.disconnect_reason = ""
-        # counters (plain ints: read from other threads without locking)
-        self.frames = 0
-        self.seq_gaps = 0
-        self.lost_frames = 0
-        self.skipped_frames = 0
+        # the port side's counters (plain ints: read from other threads without locking)
         self.stale_reads = 0
-        self.late_commands = 0
         self.commands_sent = 0
         self.withheld_commands = 0
         self.tx_errors = 0
         self.disconnects = 0
         self.reconnects = 0
-        self.status_frames = 0
-        self.unexpected_frames = 0
 
     # ------------------------------------------------------------ public API
     @property
@@ -378,7 +359,12 @@ class SerialRig(Rig):
     @property
     def limits_loaded(self) -> bool:
         """The firmware acknowledged the newest LIMITS frame (STATUS LIMITS_LOADED)."""
-        return self._limits_loaded
+        return self.receiver.limits_loaded
+
+    @property
+    def firmware_status(self) -> StatusFrame | None:
+        """Last STATUS frame from the firmware (fault code, flags, rx counters)."""
+        return self.receiver.status
 
     @property
     def firmware_fault(self) -> FirmwareFault:
@@ -397,33 +383,20 @@ class SerialRig(Rig):
     def link_counters(self) -> dict[str, int]:
         """Link counters for the websocket ``state`` message (``loop.comms``)."""
         d = self._decoder
-        st = self.firmware_status
         return {
             "connected": int(self._link is not None),
-            "frames": self.frames,
             "bytes_in": d.bytes_in,
             "crc_errors": d.crc_errors,
             "framing_errors": d.framing_errors,
             "oversize": d.oversize,
             "unknown_type": d.unknown_type,
-            "seq_gaps": self.seq_gaps,
-            "lost_frames": self.lost_frames,
-            "duplicates": self._rx.duplicates,
-            "stale": self._rx.stale,
-            "skipped_frames": self.skipped_frames,
+            **self.receiver.counters(),
             "stale_reads": self.stale_reads,
-            "late_commands": self.late_commands,
             "commands_sent": self.commands_sent,
             "withheld_commands": self.withheld_commands,
             "tx_errors": self.tx_errors,
-            "status_frames": self.status_frames,
-            "unexpected_frames": self.unexpected_frames,
             "disconnects": self.disconnects,
             "reconnects": self.reconnects,
-            "firmware_fault": 0 if st is None else st.fault,
-            "firmware_rx_crc_errors": 0 if st is None else st.rx_crc_errors,
-            "firmware_rx_framing_errors": 0 if st is None else st.rx_framing_errors,
-            "firmware_rx_seq_gaps": 0 if st is None else st.rx_seq_gaps,
         }
 
     def send_limits(self, limits: SafetyLimits) -> None:
@@ -447,7 +420,7 @@ class SerialRig(Rig):
         if self.config.frame_timeout_s is None:
             self.frame_timeout_s = limits.comms_timeout_s  # keep pace with the supervisor
         if self._state is RigState.ACTIVE:
-            self._limits_loaded = False
+            self.receiver.limits_loaded = False
             self._pending.append(
                 firmware_limits(
                     limits, self.gear_ratios, self.config, 0, self._cpr(), self.hard_limits
@@ -486,14 +459,14 @@ class SerialRig(Rig):
         self._load_limits(link, self._decoder)
         # Frames consumed while waiting for the ack were never the engine's:
         # restart gap accounting instead of reporting them as lost.
-        self._rx.reset()
+        self.receiver.restart_gap_accounting()
         self._fresh = False
 
     def _on_deactivate(self) -> None:
         # A new HELLO disarms the firmware watchdog and forgets the limits,
         # so an inactive (monitoring) rig does not latch a watchdog fault.
         link = self._link
-        self._limits_loaded = False
+        self.receiver.limits_loaded = False
         self._pending.clear()
         if link is not None:
             try:
@@ -520,17 +493,14 @@ class SerialRig(Rig):
             return self._stale_wait()
         newest: SensorFrame | None = None
         deadline = 0.0
+        receiver = self.receiver
         try:
             data = link.read_available()
             while True:
                 if data:
                     frames = self._decoder.feed(data)
                     if frames:
-                        f = self._handle_frames(frames)
-                        if f is not None:
-                            if newest is not None:
-                                self.skipped_frames += 1
-                            newest = f
+                        newest = receiver.take(frames, newest)
                     if len(data) == _CHUNK:
                         data = link.read_available()  # more may wait: keep only the newest
                         continue
@@ -564,7 +534,7 @@ class SerialRig(Rig):
         else:
             t1 = t2 = None
         sample = SensorSample(
-            self._sample_seq(f), f.t_us * 1e-6, f.counts_1, f.counts_2,
+            receiver.sample_seq(f), f.t_us * 1e-6, f.counts_1, f.counts_2,
             f.current_ma * 1e-3, bits, t1, t2,
         )  # fmt: skip
         self._last_sample = sample
@@ -603,7 +573,7 @@ class SerialRig(Rig):
             self.tx_errors += 1
         self._fresh = False
         self.commands_sent += 1
-        self._recent_cmds.append((self._sensor_wire_seq, seq))
+        self.receiver.command_sent(self._sensor_wire_seq, seq)
         # CommandFrame.to_command without IntFlag arithmetic (hot path).
         raw, flags = frame.duty, frame.flags
         applied = Command(
@@ -628,7 +598,7 @@ class SerialRig(Rig):
             f = pending.popleft()
             if isinstance(f, LimitsFrame):
                 f = f._replace(seq=self._next_seq())
-                self._limits_seq = f.seq
+                self.receiver.limits_sent(f.seq)
             out += encode(f)
         return out
 
@@ -643,78 +613,13 @@ class SerialRig(Rig):
         self._fresh = False
         return self._stale()
 
-    def _handle_frames(self, frames: list[Frame]) -> SensorFrame | None:
-        """Account for every frame; return the newest in-order sensor frame."""
-        newest: SensorFrame | None = None
-        rx = self._rx
-        for f in frames:
-            t = type(f)
-            # The rig has one sequence counter for all its frames (§4).
-            lost = rx.update(f.seq)
-            if lost < 0:
-                continue  # duplicate or stale: never acted on
-            if lost:
-                self.seq_gaps += 1
-                self.lost_frames += lost
-                self._s1 = self._s2 = -1  # echo history broken
-            if t is SensorFrame:
-                assert isinstance(f, SensorFrame)
-                self.frames += 1
-                if self._s2 >= 0:
-                    self._check_echo(f, self._s2)
-                self._s2, self._s1 = self._s1, f.seq
-                if newest is not None:
-                    self.skipped_frames += 1
-                newest = f
-            elif t is StatusFrame:
-                assert isinstance(f, StatusFrame)
-                self._on_status(f)
-            elif t is not HelloAckFrame and t is not HardLimitsFrame:
-                # (an ack or hard limits are a late answer to a HELLO retry)
-                self.unexpected_frames += 1
-        return newest
-
-    def _check_echo(self, f: SensorFrame, want: int) -> None:
-        # The firmware sends SENSOR k, then applies the newest command received
-        # since its previous sample: SENSOR k echoes (cmd_seq) the command that
-        # answered SENSOR k−2. An echo older than our answer means that answer
-        # missed its period: a late command (as the firmware saw it).
-        for answered, seq in self._recent_cmds:
-            if answered == want:
-                if 0 < ((seq - f.cmd_seq) & _SEQ_MASK) < _HALF:
-                    self.late_commands += 1
-                return
-
-    def _sample_seq(self, f: SensorFrame) -> int:
-        # Sample seq = firmware period index (t_us / 1 ms), offset so it stays
-        # monotonic across re-handshakes and reboots: the engine counts a jump
-        # as skipped periods, the supervisor an unchanged seq as a stale frame.
-        t0 = self._t0_us
-        if t0 is None:
-            t0 = self._t0_us = f.t_us
-            self._seq_base = self._seq_ext + 1
-        ext = self._seq_base + round((f.t_us - t0) * 1e-3)
-        if ext <= self._seq_ext:
-            ext = self._seq_ext + 1
-        self._seq_ext = ext
-        return ext
-
-    def _on_status(self, st: StatusFrame) -> None:
-        self.status_frames += 1
-        prev = self.firmware_status
-        self.firmware_status = st
-        if self._limits_seq is not None and st.ack_seq == self._limits_seq:
-            self._limits_loaded = bool(st.flags & _LIMITS_LOADED)
-            self._limits_seq = None
-        elif not st.flags & _LIMITS_LOADED:
-            self._limits_loaded = False
-        if st.fault and (prev is None or prev.fault != st.fault):
-            log.warning(
-                "serial rig %s: firmware fault %s (detail %d)",
-                self.port,
-                fault_name(st.fault),
-                st.detail,
-            )
+    def _log_fault(self, st: StatusFrame) -> None:
+        log.warning(
+            "serial rig %s: firmware fault %s (detail %d)",
+            self.port,
+            fault_name(st.fault),
+            st.detail,
+        )
 
     def _handshake(self, link: _Link, decoder: Decoder) -> FirmwareInfo:
         """HELLO every ``hello_retry_s`` until an ack with our nonce (§7.1)."""
@@ -743,7 +648,7 @@ class SerialRig(Rig):
                 for f in decoder.feed(link.read_after_wait(revents)):
                     info = exchange.take(f)
                     if exchange.status is not None:
-                        self.firmware_status = exchange.status
+                        self.receiver.status = exchange.status
                     if info is not None:
                         return info
             if time.monotonic() >= end:
@@ -777,7 +682,7 @@ class SerialRig(Rig):
             self._cpr(),
             self.hard_limits,
         )
-        exchange = LimitsExchange(self.port, frame, self._on_status)
+        exchange = LimitsExchange(self.port, frame, self.receiver.on_status)
         link.write(exchange.request())
         end = time.monotonic() + self.config.limits_ack_timeout_s
         while True:
@@ -792,16 +697,13 @@ class SerialRig(Rig):
                 continue
             for f in decoder.feed(link.read_after_wait(revents)):
                 if exchange.take(f):
-                    self._limits_loaded = True
+                    self.receiver.limits_loaded = True
                     return
 
     def _after_handshake(self) -> None:
         # New firmware session: its sequence numbers restart. Keep our sample
         # seq monotonic (the supervisor and the engine compare successive seqs).
-        self._rx.reset()
-        self._recent_cmds.clear()
-        self._s1 = self._s2 = -1
-        self._t0_us = None
+        self.receiver.new_firmware_session()
         self._fresh = False
         self._partial = False
 

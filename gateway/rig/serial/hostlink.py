@@ -1,27 +1,34 @@
-"""The host side of the serial link's exchanges, without I/O (docs/serial-protocol.md §7).
+"""The host side of the serial link, without I/O (docs/serial-protocol.md §4, §7).
 
-The handshake (HELLO → HARD_LIMITS? → HELLO_ACK with our nonce) and the limits
-acknowledgement (LIMITS → the STATUS that acks its seq) are decided here from
-decoded frames; :class:`~gateway.rig.serial.driver.SerialRig` only moves bytes
-and keeps time. Like the firmware emulator (gateway/emulator/firmware.py), this
-is tested with byte strings, no port (issue 15 item 4).
+The handshake (HELLO → HARD_LIMITS? → HELLO_ACK with our nonce), the limits
+acknowledgement (LIMITS → the STATUS that acks its seq) and the per-tick
+receive checks (:class:`LinkReceiver`: sequence gaps, duplicates, late
+commands seen in the sensor echo, the monotonic sample seq, STATUS
+accounting) are decided here from decoded frames;
+:class:`~gateway.rig.serial.driver.SerialRig` only moves bytes and keeps time.
+Like the firmware emulator (gateway/emulator/firmware.py), this is tested with
+byte strings, no port (issue 15 item 4).
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from gateway.rig.base import COUNTS_PER_MOTOR_REV
 from gateway.rig.serial.codec import (
     PROTOCOL_VERSION,
+    SEQ_MODULUS,
     FirmwareFault,
     Frame,
     HardLimitsFrame,
     HelloAckFrame,
     HelloFrame,
     LimitsFrame,
+    SensorFrame,
+    SequenceTracker,
     StatusFlags,
     StatusFrame,
     encode,
@@ -34,6 +41,7 @@ __all__ = [
     "HelloExchange",
     "LimitsExchange",
     "LimitsRejectedError",
+    "LinkReceiver",
     "SerialPortError",
     "SerialRigError",
     "check_rig",
@@ -41,6 +49,8 @@ __all__ = [
 ]
 
 _LIMITS_LOADED = int(StatusFlags.LIMITS_LOADED)
+_SEQ_MASK = SEQ_MODULUS - 1
+_HALF = SEQ_MODULUS // 2
 
 
 class SerialRigError(RuntimeError):
@@ -188,3 +198,171 @@ def check_rig(port: str, info: FirmwareInfo, want: tuple[float, float] | None) -
             f"serial rig {port}: {info.counts_per_rev} counts/rev at "
             f"{info.sample_rate_hz} Hz unsupported (need {COUNTS_PER_MOTOR_REV} at 1000 Hz)"
         )
+
+
+class LinkReceiver:
+    """What every received frame means, tick by tick (§4, §7.3), with no I/O.
+
+    :meth:`take` accounts for a batch of decoded frames and returns the newest
+    in-order sensor frame; :meth:`sample_seq` turns it into the engine's
+    monotonic sample seq; :meth:`command_sent` and :meth:`limits_sent` tell it
+    what went out, so it can spot late commands in the sensor echo and the
+    STATUS that acknowledges the limits. Counters are plain ints, read from
+    other threads without locking. Runs on the tick thread: no enum calls,
+    no allocation beyond the deque's fixed slots.
+    """
+
+    __slots__ = (
+        "_limits_seq",
+        "_recent_cmds",
+        "_s1",
+        "_s2",
+        "_seq_base",
+        "_seq_ext",
+        "_t0_us",
+        "frames",
+        "late_commands",
+        "limits_loaded",
+        "lost_frames",
+        "on_fault",
+        "rx",
+        "seq_gaps",
+        "skipped_frames",
+        "status",
+        "status_frames",
+        "unexpected_frames",
+    )
+
+    def __init__(self, on_fault: Callable[[StatusFrame], None] | None = None) -> None:
+        #: Told of each new firmware fault (the driver logs it; rare, so on the tick is fine).
+        self.on_fault = on_fault
+        #: The rig has one sequence counter for all its frames (§4).
+        self.rx = SequenceTracker()
+        self.frames = 0
+        self.seq_gaps = 0
+        self.lost_frames = 0
+        self.skipped_frames = 0
+        self.status_frames = 0
+        self.unexpected_frames = 0
+        self.late_commands = 0
+        #: Last STATUS frame from the firmware (fault code, flags, rx counters).
+        self.status: StatusFrame | None = None
+        #: The firmware acknowledged the newest LIMITS frame (STATUS LIMITS_LOADED).
+        self.limits_loaded = False
+        self._limits_seq: int | None = None
+        self._s1 = -1  # wire seqs of the last two sensor frames (echo check)
+        self._s2 = -1
+        self._recent_cmds: deque[tuple[int, int]] = deque(maxlen=4)  # (answers, seq)
+        self._seq_ext = 0  # monotonic sample seq across reconnects
+        self._seq_base = 1
+        self._t0_us: int | None = None  # firmware clock of the session's first frame
+
+    def new_firmware_session(self) -> None:
+        """After a handshake: the rig's sequence numbers restart; our sample seq goes on."""
+        self.rx.reset()
+        self._recent_cmds.clear()
+        self._s1 = self._s2 = -1
+        self._t0_us = None
+
+    def restart_gap_accounting(self) -> None:
+        """Frames consumed outside the tick (waiting for an ack) were never the engine's."""
+        self.rx.reset()
+
+    def take(self, frames: list[Frame], newest: SensorFrame | None = None) -> SensorFrame | None:
+        """Account for every frame; return the newest in-order sensor frame.
+
+        ``newest`` is the one an earlier batch of the same tick returned: it is
+        counted as skipped when this batch has a newer one.
+        """
+        rx = self.rx
+        for f in frames:
+            t = type(f)
+            lost = rx.update(f.seq)
+            if lost < 0:
+                continue  # duplicate or stale: never acted on
+            if lost:
+                self.seq_gaps += 1
+                self.lost_frames += lost
+                self._s1 = self._s2 = -1  # echo history broken
+            if t is SensorFrame:
+                assert isinstance(f, SensorFrame)
+                self.frames += 1
+                if self._s2 >= 0:
+                    self._check_echo(f, self._s2)
+                self._s2, self._s1 = self._s1, f.seq
+                if newest is not None:
+                    self.skipped_frames += 1
+                newest = f
+            elif t is StatusFrame:
+                assert isinstance(f, StatusFrame)
+                self.on_status(f)
+            elif t is not HelloAckFrame and t is not HardLimitsFrame:
+                # (an ack or hard limits are a late answer to a HELLO retry)
+                self.unexpected_frames += 1
+        return newest
+
+    def command_sent(self, answered_wire_seq: int, seq: int) -> None:
+        """A COMMAND with ``seq`` went out in answer to SENSOR ``answered_wire_seq``."""
+        self._recent_cmds.append((answered_wire_seq, seq))
+
+    def limits_sent(self, seq: int) -> None:
+        """A LIMITS frame with ``seq`` went out: the STATUS acking it sets limits_loaded."""
+        self._limits_seq = seq
+        self.limits_loaded = False
+
+    def _check_echo(self, f: SensorFrame, want: int) -> None:
+        # The firmware sends SENSOR k, then applies the newest command received
+        # since its previous sample: SENSOR k echoes (cmd_seq) the command that
+        # answered SENSOR k−2. An echo older than our answer means that answer
+        # missed its period: a late command (as the firmware saw it).
+        for answered, seq in self._recent_cmds:
+            if answered == want:
+                if 0 < ((seq - f.cmd_seq) & _SEQ_MASK) < _HALF:
+                    self.late_commands += 1
+                return
+
+    def sample_seq(self, f: SensorFrame) -> int:
+        """The engine's seq for ``f``: the firmware period index (t_us / 1 ms), offset so
+        it stays monotonic across re-handshakes and reboots (the engine counts a jump
+        as skipped periods, the supervisor an unchanged seq as a stale frame)."""
+        t0 = self._t0_us
+        if t0 is None:
+            t0 = self._t0_us = f.t_us
+            self._seq_base = self._seq_ext + 1
+        ext = self._seq_base + round((f.t_us - t0) * 1e-3)
+        if ext <= self._seq_ext:
+            ext = self._seq_ext + 1
+        self._seq_ext = ext
+        return ext
+
+    def on_status(self, st: StatusFrame) -> None:
+        """Take a STATUS frame: limits acknowledgement, and ``on_fault`` for a new fault."""
+        self.status_frames += 1
+        prev = self.status
+        self.status = st
+        if self._limits_seq is not None and st.ack_seq == self._limits_seq:
+            self.limits_loaded = bool(st.flags & _LIMITS_LOADED)
+            self._limits_seq = None
+        elif not st.flags & _LIMITS_LOADED:
+            self.limits_loaded = False
+        if st.fault and (prev is None or prev.fault != st.fault) and self.on_fault is not None:
+            self.on_fault(st)
+
+    def counters(self) -> dict[str, int]:
+        """This side's share of the link counters (``loop.comms``)."""
+        st = self.status
+        return {
+            "frames": self.frames,
+            "seq_gaps": self.seq_gaps,
+            "lost_frames": self.lost_frames,
+            "duplicates": self.rx.duplicates,
+            "stale": self.rx.stale,
+            "skipped_frames": self.skipped_frames,
+            "late_commands": self.late_commands,
+            "status_frames": self.status_frames,
+            "unexpected_frames": self.unexpected_frames,
+            "firmware_fault": 0 if st is None else st.fault,
+            "firmware_rx_crc_errors": 0 if st is None else st.rx_crc_errors,
+            "firmware_rx_framing_errors": 0 if st is None else st.rx_framing_errors,
+            "firmware_rx_seq_gaps": 0 if st is None else st.rx_seq_gaps,
+        }

@@ -8,13 +8,24 @@ import pytest
 
 from gateway.control.safety import SafetyLimits
 from gateway.emulator import Firmware
-from gateway.rig.serial.codec import PROTOCOL_VERSION, Decoder, StatusFrame, encode
+from gateway.rig.serial.codec import (
+    PROTOCOL_VERSION,
+    Decoder,
+    FirmwareFault,
+    HelloAckFrame,
+    HelloFrame,
+    SensorFrame,
+    StatusFlags,
+    StatusFrame,
+    encode,
+)
 from gateway.rig.serial.driver import SerialRigConfig, firmware_limits
 from gateway.rig.serial.hostlink import (
     HandshakeError,
     HelloExchange,
     LimitsExchange,
     LimitsRejectedError,
+    LinkReceiver,
     check_rig,
 )
 from gateway.rig.sim import RigParams, SimRig
@@ -102,3 +113,82 @@ def test_limits_the_firmware_refuses_raise_with_its_fault() -> None:
             for f in wire.send(rx):
                 ex.take(f)
             rx = b""
+
+
+# ------------------------------------------------------ per-tick receive checks
+
+
+def wire(*frames: object) -> list:  # type: ignore[type-arg]
+    """Frames as the driver gets them: encoded to bytes, decoded back."""
+    return Decoder().feed(b"".join(encode(f) for f in frames))  # type: ignore[arg-type]
+
+
+def sensor(seq: int, t_us: int, cmd_seq: int = 0) -> SensorFrame:
+    return SensorFrame(seq=seq, t_us=t_us, counts_1=0, counts_2=0, current_ma=0, cmd_seq=cmd_seq)
+
+
+def test_a_gap_in_the_rigs_sequence_is_counted_and_duplicates_are_never_acted_on() -> None:
+    rx = LinkReceiver()
+    newest = rx.take(wire(sensor(10, 1000), sensor(11, 2000), sensor(14, 5000)))
+    assert newest is not None and newest.seq == 14
+    assert (rx.frames, rx.seq_gaps, rx.lost_frames, rx.skipped_frames) == (3, 1, 2, 2)
+    # A repeated and an older frame: counted by the tracker, not returned.
+    assert rx.take(wire(sensor(14, 5000), sensor(12, 3000))) is None
+    assert rx.counters()["duplicates"] + rx.counters()["stale"] == 2
+    assert rx.frames == 3
+
+
+def test_a_newer_frame_in_a_later_batch_of_the_same_tick_skips_the_earlier_one() -> None:
+    rx = LinkReceiver()
+    first = rx.take(wire(sensor(1, 1000)))
+    second = rx.take(wire(sensor(2, 2000)), first)
+    assert second is not None and second.seq == 2 and rx.skipped_frames == 1
+
+
+def test_a_command_that_missed_its_period_shows_in_the_echo_as_late() -> None:
+    rx = LinkReceiver()
+    rx.take(wire(sensor(1, 1000)))
+    rx.command_sent(answered_wire_seq=1, seq=100)  # answers SENSOR 1
+    rx.take(wire(sensor(2, 2000, cmd_seq=99)))
+    rx.command_sent(answered_wire_seq=2, seq=101)
+    # SENSOR 3 should echo 100 (the answer to SENSOR 1); it echoes 99: late.
+    rx.take(wire(sensor(3, 3000, cmd_seq=99)))
+    assert rx.late_commands == 1
+    # SENSOR 4 echoes 101, the answer to SENSOR 2: on time.
+    rx.take(wire(sensor(4, 4000, cmd_seq=101)))
+    assert rx.late_commands == 1
+
+
+def test_the_sample_seq_follows_the_firmware_clock_and_never_goes_back() -> None:
+    rx = LinkReceiver()
+    seqs = [rx.sample_seq(f) for f in wire(sensor(1, 5_000), sensor(2, 6_000), sensor(3, 9_000))]
+    assert seqs == [1, 2, 5]  # a 3 ms jump is two skipped periods for the engine
+    # The rig rebooted (its clock restarted): a new handshake, the seq carries on.
+    rx.new_firmware_session()
+    assert [rx.sample_seq(f) for f in wire(sensor(1, 0), sensor(2, 1_000))] == [6, 7]
+    # Two frames in one firmware period still get distinct, rising seqs.
+    assert rx.sample_seq(sensor(3, 1_200)) == 8
+
+
+def test_limits_load_on_the_acknowledging_status_and_each_new_fault_is_reported_once() -> None:
+    faults: list[int] = []
+    rx = LinkReceiver(on_fault=lambda st: faults.append(st.fault))
+    rx.limits_sent(seq=42)
+    loaded = int(StatusFlags.LIMITS_LOADED)
+    rx.take(wire(StatusFrame(seq=1, t_us=0, status=0, flags=loaded, ack_seq=41)))
+    assert not rx.limits_loaded  # acks another frame
+    rx.take(wire(StatusFrame(seq=2, t_us=0, status=0, flags=loaded, ack_seq=42)))
+    assert rx.limits_loaded
+    watchdog = int(FirmwareFault.WATCHDOG)
+    rx.take(wire(*(StatusFrame(seq=s, t_us=0, status=0, fault=watchdog) for s in (3, 4))))
+    assert faults == [watchdog]  # latched on the rig: reported once, not per frame
+    assert not rx.limits_loaded  # a STATUS without LIMITS_LOADED: the rig forgot them
+    assert rx.counters()["firmware_fault"] == watchdog and rx.status_frames == 4
+
+
+def test_a_frame_the_host_never_expects_is_counted_as_unexpected() -> None:
+    rx = LinkReceiver()
+    hello = HelloFrame(5, PROTOCOL_VERSION, 1)  # the rig never sends HELLO
+    ack = HelloAckFrame(6, PROTOCOL_VERSION, 1, "fw", 66.0, 66.0)
+    rx.take(wire(hello, ack))
+    assert rx.unexpected_frames == 1  # a late HELLO_ACK is an answer to a retry, not noise
