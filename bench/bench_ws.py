@@ -162,14 +162,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
     from gateway.loop.scheduler import LoopMode
     from gateway.settings import GatewaySettings
 
-    outbox = tempfile.mkdtemp(prefix="bench-ws-")
-    settings = GatewaySettings(
-        _env_file=None,
-        env="development",
-        backend_url=None,
-        rig_token=None,
-        gateway_outbox=Path(outbox),
-    )
+    settings = GatewaySettings.standalone(Path(tempfile.mkdtemp(prefix="bench-ws-")))
     app = GatewayApp(
         settings,
         AppOptions(
@@ -196,7 +189,7 @@ async def _gateway(args: argparse.Namespace) -> dict[str, Any]:
         await asyncio.sleep(args.warmup)
         # ---- phase 1: N readers + 1 stalled, in another process, --duration s:
         # latency, message rate and memory.
-        out_path = Path(outbox) / "clients.json"
+        out_path = settings.gateway_outbox / "clients.json"
         proc = await asyncio.create_subprocess_exec(
             sys.executable,
             __file__,

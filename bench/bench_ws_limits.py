@@ -247,14 +247,7 @@ async def _run_gateway(
             limb_input_spacing_s=0.0,
         )
     )
-    outbox = tempfile.mkdtemp(prefix="bench-ws-limits-")
-    settings = GatewaySettings(
-        _env_file=None,
-        env="development",
-        backend_url=None,
-        rig_token=None,
-        gateway_outbox=Path(outbox),
-    )
+    settings = GatewaySettings.standalone(Path(tempfile.mkdtemp(prefix="bench-ws-limits-")))
     app = GatewayApp(
         settings,
         AppOptions(

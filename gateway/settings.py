@@ -248,6 +248,18 @@ class GatewaySettings(BaseSettings):
     def _empty_is_unset(cls, value: object) -> object:
         return None if isinstance(value, str) and not value.strip() else value
 
+    @classmethod
+    def standalone(cls, outbox: Path) -> GatewaySettings:
+        """A development gateway with no backend and no rig token, ignoring .env and
+        the environment's backend settings: what benchmarks and demos run against."""
+        return cls(
+            _env_file=None,
+            env="development",
+            backend_url=None,
+            rig_token=None,
+            gateway_outbox=outbox,
+        )
+
     @property
     def development(self) -> bool:
         return self.env == "development"
