@@ -59,6 +59,7 @@ from .difficulty import (
     ClipSide,
     Difficulty,
     DifficultyBounds,
+    DifficultyDirection,
     VelocityErrorMetric,
     _check_above_min,
 )
@@ -67,6 +68,7 @@ from .schemas import TaskParameters
 
 __all__ = [
     "DEFAULT_TASK_MARGIN_RAD",
+    "PATIENT_MESSAGES",
     "AdaptationConfig",
     "AdaptivePhase",
     "AdjustmentRecord",
@@ -74,6 +76,7 @@ __all__ = [
     "ClipSide",
     "Difficulty",
     "DifficultyBounds",
+    "DifficultyDirection",
     "IndicatorInputs",
     "IndicatorValues",
     "RangeOfMotion",
@@ -86,9 +89,12 @@ __all__ = [
     "compute_indicators",
     "delta_k",
     "delta_k_range",
+    "difficulty_direction",
+    "explain",
     "fit_task_to_range",
     "indicator_inputs",
     "normalised_indicator",
+    "patient_message",
     "step_difficulty",
     "subject_limits",
     "weighted_adjustment",
@@ -584,3 +590,132 @@ def adapt(
         clipped_at=clipped,
         next_task=realised,
     )
+
+
+# ---------------------------------------------------------------- in words
+
+# Field, therapist's name, unit format, and the sign of "harder" (+1: a larger value is harder).
+_PARAMETERS: tuple[tuple[str, str, str, int], ...] = (
+    ("band_width_deg", "band", "{:.1f}°", -1),
+    ("speed_dps", "speed", "{:.1f}°/s", +1),
+    ("peak_scale", "peaks", "×{:.2f}", +1),
+)
+
+_INDICATOR_WORDS: dict[str, tuple[str, str]] = {
+    # indicator: (words when e' < 0, i.e. better than target; when e' > 0)
+    "band_error": ("band error was below target", "band error was above target"),
+    "velocity_error": ("speed error was below target", "speed error was above target"),
+    "score_deficit": ("score was above target", "score was below target"),
+}
+
+#: What the patient reads (calm, plain; no numbers), per direction.
+PATIENT_MESSAGES: dict[DifficultyDirection, str] = {
+    "harder": "The next task will be a little harder.",
+    "easier": "The next task will be a little easier.",
+    "unchanged": "The next task will be the same.",
+    "mixed": "The next task will be a little different.",
+}
+
+# Changes smaller than this (relative) are rounding, not a change a person notices.
+_SAME_REL = 1e-9
+
+
+def difficulty_direction(before: Difficulty, after: Difficulty) -> DifficultyDirection:
+    """Whether ``after`` asks more or less of the subject than ``before``.
+
+    Harder: a narrower band, a faster speed or larger peaks, and nothing
+    easier; "mixed" when parameters moved both ways (possible when tightened
+    bounds pull one back inside while Δk moves the others).
+    """
+    harder = easier = False
+    for name, _, _, sign in _PARAMETERS:
+        b, a = getattr(before, name), getattr(after, name)
+        if abs(a - b) <= _SAME_REL * max(abs(a), abs(b)):
+            continue
+        if (a - b) * sign > 0:
+            harder = True
+        else:
+            easier = True
+    if harder and easier:
+        return "mixed"
+    if harder:
+        return "harder"
+    return "easier" if easier else "unchanged"
+
+
+def _moved(name: str, label: str, fmt: str, sign: int, before: float, after: float) -> str:
+    if name == "band_width_deg":
+        verb = "narrowed" if after < before else "widened"
+    else:
+        verb = "raised" if after > before else "lowered"
+    b_text, a_text = fmt.format(before), fmt.format(after)
+    for more in ("{:.2f}", "{:.3f}"):
+        if b_text != a_text:
+            break
+        # a small step: one more decimal, so the words never say "from 4.0° to 4.0°"
+        unit = fmt.replace("{:.1f}", "{}").replace("{:.2f}", "{}")
+        b_text = unit.format(more.format(before))
+        a_text = unit.format(more.format(after))
+    return f"{label} {verb} from {b_text} to {a_text}"
+
+
+def explain(record: AdjustmentRecord) -> str:
+    """The therapist's reason for one adjustment, in words (issue 16 item 3).
+
+    E.g. "band narrowed from 4.0° to 3.6°, speed raised from 8.0°/s to 8.6°/s
+    and peaks raised from ×1.00 to ×1.08 because band error was below target
+    and score was above target (Δk = −0.050)". Names the dominant
+    indicator(s) — the terms of Eq. 15 pushing the way Δk went, each at least
+    half the largest — and says which parameter a bound or the maximum step
+    per task held.
+    """
+    before, after = record.before, record.after
+    moved: list[str] = []
+    held: list[str] = []
+    for name, label, fmt, sign in _PARAMETERS:
+        b, a = getattr(before, name), getattr(after, name)
+        side = record.clipped_at.get(name)
+        if abs(a - b) > _SAME_REL * max(abs(a), abs(b)):
+            moved.append(_moved(name, label, fmt, sign, b, a))
+        if side == "step":
+            held.append(f"{label} limited by the maximum step per task")
+        elif side in ("min", "max"):
+            bound = "minimum" if side == "min" else "maximum"
+            held.append(f"{label} held at its {bound} {fmt.format(a)}")
+    dk = record.delta_k
+    if dk == 0.0:
+        why = "performance was on target"
+    else:
+        terms = record.contributions.model_dump()
+        pushing = {k: v for k, v in terms.items() if v * dk > 0}
+        top = max(abs(v) for v in pushing.values()) if pushing else 0.0
+        dominant = sorted(
+            (k for k, v in pushing.items() if abs(v) >= 0.5 * top),
+            key=lambda k: -abs(terms[k]),
+        )
+        indicators = record.indicators.model_dump()
+        words = [_INDICATOR_WORDS[k][0 if indicators[k] < 0 else 1] for k in dominant]
+        why = _join(words) if words else "of the combined indicators"
+    if moved:
+        text = f"{_join(moved)} because {why}"
+    elif dk == 0.0:
+        text = f"difficulty unchanged because {why}"
+    else:
+        want = "easier" if dk > 0 else "harder"
+        text = f"difficulty unchanged although {why} (the next task would be {want})"
+    if held:
+        text += "; " + "; ".join(held)
+    # a typographic minus, as in the docs
+    number = "0" if dk == 0.0 else f"{dk:+.3f}".replace("-", "−")
+    return f"{text} (Δk = {number})"
+
+
+def _join(parts: Sequence[str]) -> str:
+    if len(parts) <= 1:
+        return "".join(parts)
+    return ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+def patient_message(record: AdjustmentRecord) -> str:
+    """What the patient reads after an adjustment: calm plain words, no numbers."""
+    return PATIENT_MESSAGES[difficulty_direction(record.before, record.after)]

@@ -24,11 +24,16 @@ __all__ = [
     "ClipSide",
     "Difficulty",
     "DifficultyBounds",
+    "DifficultyDirection",
     "VelocityErrorMetric",
 ]
 
 #: Which limit held a parameter: a therapist bound, or the maximum step per task.
 ClipSide = Literal["min", "max", "step"]
+
+#: How a task's difficulty changed from one task to the next, parameter by
+#: parameter (training.adaptation.difficulty_direction; a websocket field too).
+DifficultyDirection = Literal["harder", "easier", "unchanged", "mixed"]
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 

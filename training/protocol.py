@@ -15,6 +15,7 @@ from enum import StrEnum
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from .difficulty import AdaptivePhase
 from .reference import generate_task_set
 from .schemas import ControlDirection, Mode, Pattern, PhaseSpec, ProtocolSpec, TaskParameters
 
@@ -361,7 +362,35 @@ def _quick_demo() -> ProtocolSpec:
     )
 
 
+def _adaptive_demo() -> ProtocolSpec:
+    """1 practice run, 4 × 20 s tasks that adapt (SPEC §8), 5 s rests (demos and tests).
+
+    Four tasks so the adaptation shows inside one session: tasks 1–3 adapt
+    from one to the next, task 4 repeats task 1's reference and difficulty
+    (SPEC §5's first/last rule, docs/metrics.md "Adaptive difficulty").
+    """
+    tasks = generate_task_set(_BASE_20, 4, seed=4, rom_min_deg=0.0, rom_max_deg=90.0)
+    return ProtocolSpec(
+        name="adaptive-demo",
+        description="Adaptive demo: 1 practice run, 4 × 20 s tasks whose band, speed and "
+        "peaks adapt to the subject within default bounds, 5 s rests.",
+        phases=[
+            _phase(
+                "adaptive",
+                Mode.ACTIVE_ASSISTED,
+                ControlDirection.LEFT_TO_RIGHT,
+                tasks,
+                practice_runs=1,
+                rest_s=5.0,
+                adaptive=AdaptivePhase(),
+            )
+        ],
+        rest_between_phases_s=5.0,
+    )
+
+
 TEMPLATES: dict[str, ProtocolSpec] = {
+    "adaptive-demo": _adaptive_demo(),
     "training-1": _training_1(),
     "training-2": _training_2(),
     "training-3": _training_3(),
@@ -370,7 +399,7 @@ TEMPLATES: dict[str, ProtocolSpec] = {
 
 
 def get_template(name: str) -> ProtocolSpec:
-    """Built-in protocol by name: training-1, training-2, training-3, quick-demo."""
+    """Built-in protocol by name: adaptive-demo, training-1, training-2, training-3, quick-demo."""
     try:
         return TEMPLATES[name]
     except KeyError:

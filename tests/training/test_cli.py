@@ -257,7 +257,13 @@ def test_reference_bad_input_subprocess() -> None:
 def test_protocol_command_in_process(tmp_path: Path) -> None:
     buf = io.StringIO()
     assert main(["protocol"], out=buf) == 0
-    assert json.loads(buf.getvalue()) == ["quick-demo", "training-1", "training-2", "training-3"]
+    assert json.loads(buf.getvalue()) == [
+        "adaptive-demo",
+        "quick-demo",
+        "training-1",
+        "training-2",
+        "training-3",
+    ]
     buf = io.StringIO()
     assert main(["protocol", "quick-demo", "--plan"], out=buf) == 0
     plan = json.loads(buf.getvalue())

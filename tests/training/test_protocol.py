@@ -23,7 +23,13 @@ from training.schemas import Mode, Pattern, PhaseSpec, ProtocolSpec
 
 
 def test_template_names() -> None:
-    assert set(TEMPLATES) == {"training-1", "training-2", "training-3", "quick-demo"}
+    assert set(TEMPLATES) == {
+        "training-1",
+        "training-2",
+        "training-3",
+        "quick-demo",
+        "adaptive-demo",
+    }
     with pytest.raises(ValueError, match="unknown protocol template"):
         get_template("nope")
 
