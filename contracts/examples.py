@@ -8,6 +8,7 @@ from __future__ import annotations
 from pydantic import BaseModel
 
 from contracts.ws import (
+    DifficultyMessage,
     ErrorMessage,
     EstopCommand,
     EventMessage,
@@ -29,6 +30,7 @@ from contracts.ws import (
     StateMessage,
     StopCommand,
 )
+from training.difficulty import Difficulty
 
 __all__ = ["client_examples", "server_examples"]
 
@@ -45,6 +47,11 @@ def server_examples() -> dict[str, BaseModel]:
         attempt=1,
         step="countdown",
         countdown_s=2.5,
+    )
+    narrower = Difficulty(band_width_deg=3.6, speed_dps=8.9, peak_scale=1.11)
+    harder_reason = (
+        "band narrowed from 4.0° to 3.6°, speed raised from 8.0°/s to 8.9°/s and peaks raised "
+        "from ×1.00 to ×1.11 because band error was below target (Δk = −0.105)"
     )
     return {
         "hello": HelloMessage(rig="sim", gateway_version="0.1.0", auth="none"),
@@ -87,6 +94,50 @@ def server_examples() -> dict[str, BaseModel]:
             t0=5.0, dt=0.02, theta_upper=[2.0, 3.0], theta_lower=[-2.0, -1.0]
         ),
         "pong": PongMessage(id=1, t=0.5, server_t=10.0),
+        # An adaptive phase (SPEC §8): task 0 went well, task 1 will be a little harder.
+        "difficulty_harder": DifficultyMessage(
+            t=31.0,
+            phase_index=0,
+            task_index=1,
+            difficulty=narrower,
+            previous=Difficulty(),
+            direction="harder",
+            reason=harder_reason,
+            patient_message="The next task will be a little harder.",
+            delta_k=-0.105,
+        ),
+        "difficulty_easier": DifficultyMessage(
+            t=61.0,
+            phase_index=0,
+            task_index=2,
+            difficulty=Difficulty(),
+            previous=narrower,
+            direction="easier",
+            reason="band widened from 3.6° to 4.0°, speed lowered from 8.9°/s to 8.0°/s and "
+            "peaks lowered from ×1.11 to ×1.00 because score was below target (Δk = +0.105)",
+            patient_message="The next task will be a little easier.",
+            delta_k=0.105,
+        ),
+        # A newly opened tab learns the current difficulty from the state.
+        "state_adaptive": StateMessage(
+            t=32.0,
+            rig_state="active",
+            master=1,
+            mode="active-assisted",
+            direction="left-to-right",
+            pattern="bimanual",
+            driver="virtual",
+            protocol=running.model_copy(
+                update={
+                    "protocol": "adaptive-demo",
+                    "task_index": 1,
+                    "task_count": 4,
+                    "step": "rest",
+                    "difficulty": narrower,
+                    "difficulty_reason": harder_reason,
+                }
+            ),
+        ),
     }
 
 

@@ -10,9 +10,12 @@ from typing import Final, Literal, TypeAlias
 
 __all__ = ["TEMPLATE_NAMES", "TemplateName"]
 
-TemplateName: TypeAlias = Literal["quick-demo", "training-1", "training-2", "training-3"]
+TemplateName: TypeAlias = Literal[
+    "adaptive-demo", "quick-demo", "training-1", "training-2", "training-3"
+]
 #: In the order a list shows them (sorted).
 TEMPLATE_NAMES: Final[tuple[TemplateName, ...]] = (
+    "adaptive-demo",
     "quick-demo",
     "training-1",
     "training-2",

@@ -38,6 +38,7 @@ from pydantic_core import PydanticCustomError
 
 from contracts.defaults import SAMPLE_RATE_HZ
 from contracts.protocols import TEMPLATE_NAMES
+from training.difficulty import Difficulty, DifficultyDirection
 
 __all__ = [
     "LIMB_POSITION_MAX_DEG",
@@ -49,6 +50,7 @@ __all__ = [
     "AuthMode",
     "ClientMessage",
     "CommsCounters",
+    "DifficultyMessage",
     "Direction",
     "ErrorMessage",
     "EstopCommand",
@@ -439,6 +441,11 @@ class ProtocolStatus(_Message):
     #: uploaded). False: a practice run without a subject, nothing is kept.
     recorded: bool = False
     session_id: _Id | None = None  # the backend session, when recorded
+    #: An adaptive phase (SPEC §8): the difficulty of the running task, or of the
+    #: next one once an adjustment has set it; None outside adaptive phases.
+    difficulty: Difficulty | None = None
+    #: The therapist's words for the last change of difficulty (a new tab sees it).
+    difficulty_reason: Annotated[str, Field(max_length=1000)] | None = None
 
 
 class OutboxStatus(_Message):
@@ -553,6 +560,29 @@ class ReferenceMessage(_Message):
     theta_lower: list[float]
 
 
+class DifficultyMessage(_Message):
+    """An adaptive phase set the next task's difficulty (SPEC §8, issue 16).
+
+    Sent after a task's ``score`` event when the task made an adjustment.
+    ``difficulty`` is what task ``task_index`` of phase ``phase_index`` will
+    run at, ``previous`` what the finished task ran at (band d in °, speed v in
+    °/s, peak scale s). ``reason`` is for the therapist; ``patient_message`` is
+    calm and plain, for the training view. ``delta_k``: the adjustment's Δk
+    ([MIAO] Eq. 15), > 0 eases.
+    """
+
+    type: Literal["difficulty"] = "difficulty"
+    t: float
+    phase_index: _Count
+    task_index: _Count
+    difficulty: Difficulty
+    previous: Difficulty
+    direction: DifficultyDirection
+    reason: Annotated[str, Field(max_length=1000)]
+    patient_message: Annotated[str, Field(max_length=200)]
+    delta_k: float
+
+
 class PongMessage(_Message):
     """Answer to ``ping``."""
 
@@ -570,7 +600,8 @@ ServerMessage: TypeAlias = Annotated[
     | FaultMessage
     | ErrorMessage
     | PongMessage
-    | ReferenceMessage,
+    | ReferenceMessage
+    | DifficultyMessage,
     Field(discriminator="type"),
 ]
 

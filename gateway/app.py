@@ -230,6 +230,7 @@ class GatewayApp:
             countdown_s=opts.countdown_s,
             journal=self.journal,
             on_reference=self._on_runner_event,
+            on_difficulty=self._on_runner_event,
         )
         self.backend: BackendClient | None = backend
         if self.backend is None and settings.uploads_enabled:

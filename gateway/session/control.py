@@ -6,6 +6,12 @@ envelope it will run in before it starts; a session's limits (rig ∩ the
 backend's) are applied for the run and the rig's defaults restored after it:
 the envelope only narrows (DESIGN §1). The run's start and end are reported to
 the backend (its end after the session's last task is uploaded).
+
+Adaptive phases (SPEC §8) are checked too: bounds that would put a peak (at the
+largest peak scale, with half the widest band) outside the session's position
+limits are refused before any motion, naming the field. A session's
+``start_difficulty`` (the backend's: where the last session got to) starts
+each adaptive phase; absent or empty, the phases start from their tasks as written.
 """
 
 from __future__ import annotations
@@ -13,7 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
-from typing import Protocol
+from typing import Any, Protocol
 
 import httpx
 from pydantic import BaseModel, ValidationError
@@ -26,12 +32,14 @@ from gateway.session.reports import SessionReports
 from gateway.session.runner import ProtocolRunner
 from gateway.session.sync import Assignment, BackendSync
 from gateway.session.uploader import Uploader
+from training.difficulty import Difficulty
 from training.envelope import Envelope, effective_envelope, intersect
 from training.envelope import protocol_violations as envelope_violations
+from training.progression import adaptive_violations, limits_from_envelope
 from training.protocol import get_template, validate_protocol
 from training.schemas import ProtocolSpec
 
-__all__ = ["Outlet", "SessionControl", "validation_text"]
+__all__ = ["Outlet", "SessionControl", "parse_start_difficulty", "validation_text"]
 
 log = logging.getLogger("gateway.app")
 
@@ -49,6 +57,31 @@ def validation_text(exc: ValidationError) -> str:
     err = exc.errors(include_url=False)[0]
     loc = ".".join(str(p) for p in err["loc"])
     return f"{loc}: {err['msg']}" if loc else str(err["msg"])
+
+
+def parse_start_difficulty(raw: Any, spec: ProtocolSpec) -> dict[str, Difficulty]:
+    """The assignment's ``start_difficulty``: phase name → Difficulty (deg, °/s, scale).
+
+    None or {} → {} (every adaptive phase starts from its tasks as written).
+    Names of phases this protocol does not have (or that are not adaptive) are
+    ignored: the protocol may have changed since the difficulty was reached.
+    Raises ValueError naming the field (``start_difficulty.<phase>.<field>``).
+    """
+    if raw is None:
+        return {}
+    if not isinstance(raw, dict):
+        raise ValueError("start_difficulty: expected an object of phase name → difficulty")
+    adaptive = {p.name for p in spec.phases if p.adaptive is not None}
+    out: dict[str, Difficulty] = {}
+    for name, value in raw.items():
+        if name not in adaptive:
+            log.info("start_difficulty for %r ignored: no adaptive phase of that name", name)
+            continue
+        try:
+            out[name] = Difficulty.model_validate(value)
+        except ValidationError as exc:
+            raise ValueError(f"start_difficulty.{name}.{validation_text(exc)}") from None
+    return out
 
 
 class SessionControl:
@@ -97,6 +130,7 @@ class SessionControl:
             raise ProtocolError("a fault is latched: reset it first", None, cmd)
         assignment: Assignment | None = None
         limits: SafetyLimits | None = None
+        start: dict[str, Difficulty] = {}
         if msg.session_id is not None:
             assigned = self.sync.assignment if self.sync is not None else None
             if assigned is None or assigned.session_id != msg.session_id:
@@ -108,6 +142,7 @@ class SessionControl:
             try:
                 spec = validate_protocol(assigned.protocol)
                 limits = self.session_limits(assigned)
+                start = parse_start_difficulty(assigned.start_difficulty, spec)
             except (ValidationError, ValueError, TypeError, KeyError) as exc:
                 text = validation_text(exc) if isinstance(exc, ValidationError) else str(exc)
                 raise ProtocolError(
@@ -130,8 +165,13 @@ class SessionControl:
             # A run with a subject is always recorded: its session is made first.
             assignment = await self._session_for_subject(msg.subject_id, msg, spec, cmd)
             limits = self.session_limits(assignment)
+            try:
+                start = parse_start_difficulty(assignment.start_difficulty, spec)
+            except ValueError as exc:
+                text = f"the new session is invalid: {exc}"
+                raise ProtocolError(text, "subject_id", cmd) from None
             self.check_fits(spec, limits, "subject_id", cmd)
-        self.run_task = asyncio.create_task(self._run(spec, assignment, limits))
+        self.run_task = asyncio.create_task(self._run(spec, assignment, limits, start))
 
     async def stop(self, timeout_s: float = 5.0) -> None:
         """Stop the run (kept and reported as its runner ends it); cancel it after ``timeout_s``."""
@@ -190,13 +230,28 @@ class SessionControl:
 
     @staticmethod
     def check_fits(spec: ProtocolSpec, limits: SafetyLimits, field: str, cmd: str) -> None:
-        """Refuse, before it starts, a protocol whose angles leave the envelope."""
+        """Refuse, before it starts, a protocol whose angles leave the envelope, or
+        an adaptive phase whose bounds would put peaks outside it."""
         bad = envelope_violations(spec, limits.envelope)
         if bad:
             where, what = next(iter(bad.items()))
             more = f" (and {len(bad) - 1} more task(s))" if len(bad) > 1 else ""
             raise ProtocolError(
                 f"protocol {spec.name!r} leaves the safety envelope: {where}: {what}{more}",
+                field,
+                cmd,
+            )
+        if not any(p.adaptive is not None for p in spec.phases):
+            return
+        try:
+            adaptive_bad = adaptive_violations(spec, limits_from_envelope(limits.envelope))
+        except ValueError as exc:  # no room for any task inside these limits
+            adaptive_bad = {"position limits": str(exc)}
+        if adaptive_bad:
+            where, what = next(iter(adaptive_bad.items()))
+            raise ProtocolError(
+                f"protocol {spec.name!r}: adaptive bounds leave the position limits: "
+                f"{where}: {what}"[:500],
                 field,
                 cmd,
             )
@@ -225,7 +280,11 @@ class SessionControl:
             log.warning("could not report session %s %s: %s", session_id, status, exc)
 
     async def _run(
-        self, spec: ProtocolSpec, assignment: Assignment | None, limits: SafetyLimits | None
+        self,
+        spec: ProtocolSpec,
+        assignment: Assignment | None,
+        limits: SafetyLimits | None,
+        start: dict[str, Difficulty] | None = None,
     ) -> None:
         session_id = assignment.session_id if assignment else None
         self.session = assignment
@@ -240,7 +299,14 @@ class SessionControl:
             log.info("practice run of %s: not recorded (no subject, no session)", spec.name)
         outcome = "error"
         try:
-            outcome = await self.runner.run(spec, session_id, recorded=session_id is not None)
+            envelope = (limits if limits is not None else self.default_limits).envelope
+            outcome = await self.runner.run(
+                spec,
+                session_id,
+                recorded=session_id is not None,
+                limits=limits_from_envelope(envelope),
+                start_difficulty=start,
+            )
         except asyncio.CancelledError:
             outcome = "stopped"
             raise

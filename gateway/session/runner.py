@@ -7,6 +7,12 @@ with the same code. A fault aborts the running task — it is kept, marked
 aborted with the fault's reason — and pauses the protocol; after a reset the
 therapist resumes, and the aborted task is run again as its next attempt.
 Pausing during a task does the same with the reason "paused".
+
+Adaptive phases (SPEC §8): a :class:`~training.progression.Progression` says
+which difficulty each task runs at and computes each scored task's
+adjustment in the worker thread that scores it (``_finish``), between tasks,
+never on the tick thread; the adjustment is uploaded with its task and
+announced as a ``difficulty`` message.
 """
 
 from __future__ import annotations
@@ -22,7 +28,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from contracts.ws import EventMessage, ProtocolStatus, ReferenceMessage
+from contracts.ws import DifficultyMessage, EventMessage, ProtocolStatus, ReferenceMessage
 from gateway.engine import (
     DriveMode,
     LoadReference,
@@ -39,7 +45,9 @@ from gateway.session.recorder import (
     placeholder_channels,
     ring_to_channels,
 )
-from training.metrics import compute_task_metrics
+from training.adaptation import AdjustmentRecord, Difficulty, SubjectLimits
+from training.metrics import TaskMetrics, compute_task_metrics
+from training.progression import DifficultyChange, Progression
 from training.protocol import Event, Step, StepKind, expand_protocol, needs_retry, retry_steps
 from training.reference import Reference, generate_reference
 from training.schemas import PhaseSpec, ProtocolSpec
@@ -67,6 +75,8 @@ class FinishedTask:
     metadata: dict[str, Any]
     channels: dict[str, np.ndarray]
     score: float | None
+    #: An adaptive phase's next task, when this task's adjustment set it.
+    change: DifficultyChange | None = None
 
 
 @dataclass
@@ -86,6 +96,8 @@ class RunnerState:
     #: and uploaded); False for a practice run, which keeps nothing.
     recorded: bool = False
     session_id: str | None = None
+    difficulty: Difficulty | None = None
+    difficulty_reason: str | None = None
 
 
 @dataclass
@@ -112,6 +124,7 @@ class ProtocolRunner:
         journal_every_s: float = 0.5,
         on_reference: Callable[[ReferenceMessage], None] | None = None,
         clock: Callable[[], datetime] | None = None,
+        on_difficulty: Callable[[DifficultyMessage], None] | None = None,
     ) -> None:
         self.engine = engine
         # When a task starts (its started_at). The wall clock on a live rig; a fast
@@ -130,6 +143,8 @@ class ProtocolRunner:
         self.journal = journal
         self.journal_every_s = journal_every_s
         self._on_reference = on_reference
+        self._on_difficulty = on_difficulty
+        self._progression: Progression | None = None
         self._pause_reason = "paused by therapist"
         self._band: tuple[list[float], list[float]] | None = None
         self.status = RunnerState()
@@ -168,15 +183,30 @@ class ProtocolRunner:
         return ProtocolStatus(**fields, countdown_s=countdown)
 
     # ---------------------------------------------------------------- run
+    @property
+    def reached_difficulty(self) -> dict[str, Difficulty]:
+        """Adaptive phase name → the difficulty the last run reached (next session's start)."""
+        return self._progression.reached() if self._progression is not None else {}
+
     async def run(
-        self, spec: ProtocolSpec, session_id: str | None = None, *, recorded: bool = True
+        self,
+        spec: ProtocolSpec,
+        session_id: str | None = None,
+        *,
+        recorded: bool = True,
+        limits: SubjectLimits | None = None,
+        start_difficulty: dict[str, Difficulty] | None = None,
     ) -> str:
         """Run the whole protocol; returns "finished" or "stopped".
 
         ``recorded=False`` is a practice run: scores are shown, but no task is
         journaled or handed to ``on_task`` (nothing to upload it to).
+        ``limits`` holds adapted peaks inside the session's position limits;
+        ``start_difficulty`` (phase name → difficulty) starts adaptive phases
+        where the last session got to (clipped into each phase's bounds).
         """
         self._spec = spec
+        self._progression = Progression(spec, limits, start_difficulty)
         self.session_id = session_id or str(uuid.uuid4())
         self._recorded = recorded
         self._ctl = _Control()
@@ -254,8 +284,13 @@ class ProtocolRunner:
         self._emit("rest_end", phase_index=step.phase_index)
 
     async def _task(self, step: Step) -> float | str | None:
-        assert step.task is not None
-        reference = await asyncio.to_thread(generate_reference, step.task)
+        assert step.task is not None and self._progression is not None
+        # An adaptive phase's task runs at the progression's difficulty (a retry at
+        # the failed attempt's: nothing was adjusted since). Microseconds: inline.
+        task, difficulty = self._progression.task_for(step)
+        step = step.model_copy(update={"task": task})
+        self.status.difficulty = difficulty
+        reference = await asyncio.to_thread(generate_reference, task)
         prepared = await asyncio.to_thread(
             PreparedReference.from_reference, reference, f"p{step.phase_index}-t{step.task_index}"
         )
@@ -275,7 +310,7 @@ class ProtocolRunner:
         self.recorder.begin(start_tick)
         self.engine.submit(StartTask())
         started_at = self._clock()
-        metadata = self._metadata(step, started_at)
+        metadata = self._metadata(step, started_at, difficulty)
         journal = self.journal if self._recorded else None
         if journal is not None:
             await asyncio.to_thread(journal.begin, metadata["task_id"], metadata)
@@ -330,9 +365,33 @@ class ProtocolRunner:
                 score=finished.score,
                 passed=finished.score >= phase.retry_below_score,
             )
+        if finished.change is not None:
+            self._announce(finished.change)
         return finished.score
 
-    def _metadata(self, step: Step, started_at: datetime) -> dict[str, Any]:
+    def _announce(self, change: DifficultyChange) -> None:
+        """The next task's difficulty: into the state (a new tab sees it) and to every tab."""
+        self.status.difficulty = change.difficulty
+        self.status.difficulty_reason = change.reason
+        if self._on_difficulty is None:
+            return
+        self._on_difficulty(
+            DifficultyMessage(
+                t=self.engine.ticks * self.engine.dt_s,
+                phase_index=change.phase_index,
+                task_index=change.task_index,
+                difficulty=change.difficulty,
+                previous=change.previous,
+                direction=change.direction,
+                reason=change.reason[:1000],
+                patient_message=change.patient_message,
+                delta_k=change.adjustment.delta_k,
+            )
+        )
+
+    def _metadata(
+        self, step: Step, started_at: datetime, difficulty: Difficulty | None = None
+    ) -> dict[str, Any]:
         """Upload metadata (docs/upload-protocol.md); status is settled when the task ends."""
         assert step.task is not None
         phase = self._phase(step)
@@ -356,6 +415,9 @@ class ProtocolRunner:
             "emf_constant_v_s": self._emf_constant(),
             "live_score": None,
             "events": [{"t_s": 0.0, "kind": "task_start", "detail": {}}],
+            # Adaptive phases: what this task ran at (its adjustment is added when scored).
+            "difficulty": difficulty.model_dump(mode="json") if difficulty is not None else None,
+            "adjustment": None,
         }
 
     def _emf_constant(self) -> float:
@@ -374,9 +436,11 @@ class ProtocolRunner:
         assert step.task is not None
         channels = ring_to_channels(recorded, self.engine.dt_s) or placeholder_channels()
         score: float | None = None
+        change: DifficultyChange | None = None
+        adjustment: dict[str, Any] | None = None
         if recorded.n_samples >= 2 and abort_reason is None:
             try:
-                score = compute_task_metrics(
+                metrics = compute_task_metrics(
                     channels["t_s"],
                     channels["theta_ref_rad"],
                     channels["omega_ref_rad_s"],
@@ -386,14 +450,20 @@ class ProtocolRunner:
                     channels["omega_2_rad_s"],
                     math.radians(step.task.band_width_deg),
                     measured_side=self.measured_side,
-                ).score
+                )
+                score = metrics.score
             except ValueError as exc:
                 log.warning("task could not be scored: %s", exc)
+            else:
+                record, change = self._adjust(step, metrics)
+                if record is not None:
+                    adjustment = record.model_dump(mode="json")
         metadata = {
             **metadata,
             "status": "completed" if abort_reason is None else "aborted",
             "fault_reason": abort_reason,
             "live_score": score,
+            "adjustment": adjustment,
         }
         if abort_reason is not None:
             end_t = float(channels["t_s"][-1]) if recorded.n_samples else 0.0
@@ -405,7 +475,24 @@ class ProtocolRunner:
                     "detail": {"reason": abort_reason, "dropped_rows": recorded.dropped_rows},
                 },
             ]
-        return FinishedTask(metadata=metadata, channels=channels, score=score)
+        return FinishedTask(metadata=metadata, channels=channels, score=score, change=change)
+
+    def _adjust(
+        self, step: Step, metrics: TaskMetrics
+    ) -> tuple[AdjustmentRecord | None, DifficultyChange | None]:
+        """This scored attempt's adjustment (worker thread: the tick thread never waits)."""
+        assert self._progression is not None
+        if not self._progression.adaptive(step.phase_index):
+            return None, None
+        phase = self._phase(step)
+        will_retry = step.kind is StepKind.TASK and needs_retry(metrics.score, phase, step.attempt)
+        try:
+            return self._progression.after_task(step, metrics, will_retry=will_retry)
+        except ValueError as exc:
+            # Bounds were checked before the run; if the law still refuses (a metric
+            # out of its domain), the difficulty holds rather than the session ending.
+            log.error("adjustment failed, difficulty unchanged: %s", exc)
+            return None, None
 
     def _phase(self, step: Step) -> PhaseSpec:
         assert self._spec is not None

@@ -37,6 +37,10 @@ class Assignment:
     session_id: str
     protocol: dict[str, Any]
     position_limits_deg: dict[str, float]
+    #: Adaptive phases' start (issue 16): phase name → {band_width_deg, speed_dps,
+    #: peak_scale}, the difficulty the subject's last session reached. As the backend
+    #: sent it; SessionControl validates it when the session starts (None: absent).
+    start_difficulty: Any = None
 
     @classmethod
     def from_backend(cls, raw: dict[str, Any]) -> Assignment:
@@ -44,6 +48,7 @@ class Assignment:
             session_id=raw["session_id"],
             protocol=raw["protocol"],
             position_limits_deg=raw["position_limits"],
+            start_difficulty=raw.get("start_difficulty"),
         )
 
 

@@ -31,6 +31,7 @@ import './console.css';
 type TemplateName = (typeof PROTOCOL_TEMPLATES)[number];
 
 const PROTOCOL_LABELS: Record<string, string> = {
+  'adaptive-demo': 'Adaptive demo (1 practice, 4 × 20 s, difficulty adapts)',
   'quick-demo': 'Quick demo (1 practice, 2 × 20 s)',
   'training-1': 'Training No. 1 (resisted + assisted, 7 × 70 s)',
   'training-2': 'Training No. 2 (assisted, resisted, single-limb, 6 × 70 s)',

@@ -1867,7 +1867,7 @@ export type RigSessionCreate = ({
     /**
      * Protocol Name
      */
-    protocol_name?: 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
+    protocol_name?: 'adaptive-demo' | 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
     /**
      * Subject Code
      */
@@ -2091,7 +2091,7 @@ export type SessionCreate = ({
      *
      * A built-in template (training.protocol.TEMPLATES)
      */
-    protocol_name?: 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
+    protocol_name?: 'adaptive-demo' | 'quick-demo' | 'training-1' | 'training-2' | 'training-3';
     /**
      * Rig Id
      */

@@ -7,4 +7,4 @@ export const SAMPLE_CHANNELS = ["t","theta_1","theta_2","theta_ref","theta_upper
 export const NULLABLE_CHANNELS = ["theta_ref","theta_upper","theta_lower"] as const;
 export const LIMB_POSITION_MAX_DEG = 360 as const;
 export const LIMB_VELOCITY_MAX_DPS = 1000 as const;
-export const PROTOCOL_TEMPLATES = ["quick-demo","training-1","training-2","training-3"] as const;
+export const PROTOCOL_TEMPLATES = ["adaptive-demo","quick-demo","training-1","training-2","training-3"] as const;

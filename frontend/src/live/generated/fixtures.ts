@@ -66,7 +66,9 @@ export const serverMessages = {
       "countdown_s": null,
       "last_score": null,
       "recorded": false,
-      "session_id": null
+      "session_id": null,
+      "difficulty": null,
+      "difficulty_reason": null
     },
     "outbox": {
       "count": 0,
@@ -112,7 +114,9 @@ export const serverMessages = {
       "countdown_s": 2.5,
       "last_score": null,
       "recorded": false,
-      "session_id": null
+      "session_id": null,
+      "difficulty": null,
+      "difficulty_reason": null
     },
     "outbox": {
       "count": 0,
@@ -232,6 +236,98 @@ export const serverMessages = {
     "id": 1,
     "t": 0.5,
     "server_t": 10.0
+  },
+  "difficulty_harder": {
+    "type": "difficulty",
+    "t": 31.0,
+    "phase_index": 0,
+    "task_index": 1,
+    "difficulty": {
+      "band_width_deg": 3.6,
+      "speed_dps": 8.9,
+      "peak_scale": 1.11
+    },
+    "previous": {
+      "band_width_deg": 4.0,
+      "speed_dps": 8.0,
+      "peak_scale": 1.0
+    },
+    "direction": "harder",
+    "reason": "band narrowed from 4.0° to 3.6°, speed raised from 8.0°/s to 8.9°/s and peaks raised from ×1.00 to ×1.11 because band error was below target (Δk = −0.105)",
+    "patient_message": "The next task will be a little harder.",
+    "delta_k": -0.105
+  },
+  "difficulty_easier": {
+    "type": "difficulty",
+    "t": 61.0,
+    "phase_index": 0,
+    "task_index": 2,
+    "difficulty": {
+      "band_width_deg": 4.0,
+      "speed_dps": 8.0,
+      "peak_scale": 1.0
+    },
+    "previous": {
+      "band_width_deg": 3.6,
+      "speed_dps": 8.9,
+      "peak_scale": 1.11
+    },
+    "direction": "easier",
+    "reason": "band widened from 3.6° to 4.0°, speed lowered from 8.9°/s to 8.0°/s and peaks lowered from ×1.11 to ×1.00 because score was below target (Δk = +0.105)",
+    "patient_message": "The next task will be a little easier.",
+    "delta_k": 0.105
+  },
+  "state_adaptive": {
+    "type": "state",
+    "t": 32.0,
+    "rig_state": "active",
+    "fault": null,
+    "faults": [],
+    "master": 1,
+    "mode": "active-assisted",
+    "direction": "left-to-right",
+    "pattern": "bimanual",
+    "driver": "virtual",
+    "protocol": {
+      "status": "running",
+      "protocol": "adaptive-demo",
+      "phase_index": 0,
+      "phase_count": 1,
+      "task_index": 1,
+      "task_count": 4,
+      "attempt": 1,
+      "step": "rest",
+      "countdown_s": 2.5,
+      "last_score": null,
+      "recorded": false,
+      "session_id": null,
+      "difficulty": {
+        "band_width_deg": 3.6,
+        "speed_dps": 8.9,
+        "peak_scale": 1.11
+      },
+      "difficulty_reason": "band narrowed from 4.0° to 3.6°, speed raised from 8.0°/s to 8.9°/s and peaks raised from ×1.00 to ×1.11 because band error was below target (Δk = −0.105)"
+    },
+    "outbox": {
+      "count": 0,
+      "oldest_age_s": null,
+      "rejected": 0
+    },
+    "loop": {
+      "ticks": 0,
+      "overruns": 0,
+      "lateness_p99_ms": null,
+      "comms": {
+        "frames": 0,
+        "crc_errors": 0,
+        "framing_errors": 0,
+        "oversize": 0,
+        "unknown_type": 0,
+        "seq_gaps": 0,
+        "frames_lost": 0,
+        "stale": 0
+      }
+    }
   }
 } satisfies Record<string, ServerMessage>;
 

@@ -12,7 +12,8 @@ export type ServerMessage =
   | FaultMessage
   | ErrorMessage
   | PongMessage
-  | ReferenceMessage;
+  | ReferenceMessage
+  | DifficultyMessage;
 
 /**
  * First message on every connection.
@@ -96,6 +97,28 @@ export interface ProtocolStatus {
   last_score: number | null;
   recorded: boolean;
   session_id: string | null;
+  difficulty: Difficulty | null;
+  difficulty_reason: string | null;
+}
+/**
+ * The adapted difficulty of a task: band d, speed v, peak scale s (SPEC §5, §8).
+ *
+ * d and v in the units of :class:`~training.schemas.TaskParameters`
+ * (deg, deg/s); s is dimensionless (1 = the nominal peaks).
+ */
+export interface Difficulty {
+  /**
+   * band width d, deg
+   */
+  band_width_deg?: number;
+  /**
+   * ramp speed v, deg/s
+   */
+  speed_dps?: number;
+  /**
+   * amplitude scale s of the nominal peaks
+   */
+  peak_scale?: number;
 }
 /**
  * Finished tasks waiting for upload, and those the backend refused for good.
@@ -200,6 +223,28 @@ export interface ReferenceMessage {
   dt: number;
   theta_upper: number[];
   theta_lower: number[];
+}
+/**
+ * An adaptive phase set the next task's difficulty (SPEC §8, issue 16).
+ *
+ * Sent after a task's ``score`` event when the task made an adjustment.
+ * ``difficulty`` is what task ``task_index`` of phase ``phase_index`` will
+ * run at, ``previous`` what the finished task ran at (band d in °, speed v in
+ * °/s, peak scale s). ``reason`` is for the therapist; ``patient_message`` is
+ * calm and plain, for the training view. ``delta_k``: the adjustment's Δk
+ * ([MIAO] Eq. 15), > 0 eases.
+ */
+export interface DifficultyMessage {
+  type: 'difficulty';
+  t: number;
+  phase_index: number;
+  task_index: number;
+  difficulty: Difficulty;
+  previous: Difficulty;
+  direction: 'harder' | 'easier' | 'unchanged' | 'mixed';
+  reason: string;
+  patient_message: string;
+  delta_k: number;
 }
 
 // ---- browser → gateway
