@@ -13,6 +13,7 @@ __all__ = [
     "DEFAULT_SECRET_KEY",
     "GATEWAY_WS_PORT",
     "INT32_MAX",
+    "ROM_CHECK_MIN_SPAN_DEG",
     "SAMPLE_RATE_HZ",
     "TICK_S",
 ]
@@ -38,3 +39,8 @@ DEFAULT_SECRET_KEY: Final = "duet-development-secret-change-me"
 #: Largest integer the backend stores (a PostgreSQL ``integer``): ids, and the
 #: phase/task/attempt numbers of an upload.
 INT32_MAX: Final = 2**31 - 1
+
+#: Smallest range of motion a rig-measured check may record, ° (issue 16): less is
+#: a handle that was not moved, not a range. The gateway refuses to capture it and
+#: the backend to store a passive/active assessment with it.
+ROM_CHECK_MIN_SPAN_DEG: Final = 5.0

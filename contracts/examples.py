@@ -23,6 +23,10 @@ from contracts.ws import (
     RenewCommand,
     ResetCommand,
     ResumeCommand,
+    RomCheckCancelCommand,
+    RomCheckCaptureCommand,
+    RomCheckMessage,
+    RomCheckStartCommand,
     SamplesMessage,
     SetDriverCommand,
     SetModeCommand,
@@ -138,6 +142,44 @@ def server_examples() -> dict[str, BaseModel]:
                 }
             ),
         ),
+        "rom_check": RomCheckMessage(
+            status="running",
+            side="left",
+            method="passive",
+            t=3.0,
+            angle_deg=42.5,
+            min_deg=-2.0,
+            max_deg=95.0,
+            limit_min_deg=-30.0,
+            limit_max_deg=150.0,
+        ),
+        "rom_check_captured": RomCheckMessage(
+            status="captured",
+            side="left",
+            method="passive",
+            t=9.0,
+            angle_deg=40.0,
+            min_deg=-2.0,
+            max_deg=110.0,
+            limit_min_deg=-30.0,
+            limit_max_deg=150.0,
+            message="captured",
+        ),
+        "rom_check_faulted": RomCheckMessage(
+            status="faulted",
+            side="right",
+            method="active",
+            t=9.0,
+            angle_deg=150.5,
+            min_deg=0.0,
+            max_deg=149.8,
+            limit_min_deg=-30.0,
+            limit_max_deg=150.0,
+            fault_code="position",
+            message="the rig latched a position fault during the check: terminal 2 outside "
+            "position limits. Both handles are free; nothing was captured. Reset the fault, "
+            "then start the check again",
+        ),
     }
 
 
@@ -158,4 +200,9 @@ def client_examples() -> dict[str, BaseModel]:
         "set_driver": SetDriverCommand(type="set_driver", driver="browser"),
         "ping": PingCommand(type="ping", id=1, t=0.5),
         "renew": RenewCommand(type="renew", ticket="fresh-1"),
+        "rom_check_start": RomCheckStartCommand(
+            type="rom_check_start", side="right", method="active"
+        ),
+        "rom_check_capture": RomCheckCaptureCommand(type="rom_check_capture"),
+        "rom_check_cancel": RomCheckCancelCommand(type="rom_check_cancel"),
     }

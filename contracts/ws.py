@@ -36,7 +36,7 @@ from pydantic import (
 )
 from pydantic_core import PydanticCustomError
 
-from contracts.defaults import SAMPLE_RATE_HZ
+from contracts.defaults import ROM_CHECK_MIN_SPAN_DEG, SAMPLE_RATE_HZ
 from contracts.protocols import TEMPLATE_NAMES
 from training.difficulty import Difficulty, DifficultyDirection
 
@@ -75,6 +75,13 @@ __all__ = [
     "ResumeCommand",
     "RigKind",
     "RigLifecycle",
+    "RomCheckCancelCommand",
+    "RomCheckCaptureCommand",
+    "RomCheckMessage",
+    "RomCheckStartCommand",
+    "RomMethod",
+    "RomSide",
+    "RomStatus",
     "RunnerStatus",
     "SamplesMessage",
     "ServerMessage",
@@ -120,6 +127,10 @@ AuthMode: TypeAlias = Literal["none", "token", "cookie"]
 #: The rig's lifecycle state, or "disconnected" when it is configured but its
 #: link is down (serial port gone; the driver reconnects in the background).
 RigLifecycle: TypeAlias = Literal["unconfigured", "inactive", "active", "disconnected", "finalized"]
+#: Range-of-motion check (issue 16): which handle, who moves it, where the check is.
+RomSide: TypeAlias = Literal["left", "right"]
+RomMethod: TypeAlias = Literal["passive", "active"]
+RomStatus: TypeAlias = Literal["running", "captured", "cancelled", "faulted"]
 StepKind: TypeAlias = Literal["idle", "countdown", "practice", "task", "rest", "phase_rest", "done"]
 RunnerStatus: TypeAlias = Literal["idle", "running", "paused", "stopped", "finished", "faulted"]
 EventKind: TypeAlias = Literal[
@@ -287,6 +298,33 @@ class RenewCommand(_Message):
     ticket: Annotated[str, Field(min_length=1, max_length=2048)]
 
 
+class RomCheckStartCommand(_Message):
+    """Start a range-of-motion check of one handle (therapist only, no protocol running).
+
+    ``side``: ``left`` is terminal 1, ``right`` terminal 2. ``method``: ``passive``, the
+    therapist moves the subject's limb to each end; ``active``, the subject does. The
+    mirroring loop is open for the check (relay open, bridge off: neither handle is
+    driven) and the rig's hard position limits stay in force.
+    """
+
+    type: Literal["rom_check_start"]
+    side: RomSide
+    method: RomMethod
+
+
+class RomCheckCaptureCommand(_Message):
+    """End the running check and take its extremes (refused, naming the field, when
+    they span less than the minimum or leave the rig's limits; the check goes on)."""
+
+    type: Literal["rom_check_capture"]
+
+
+class RomCheckCancelCommand(_Message):
+    """Abandon the running check (nothing is captured)."""
+
+    type: Literal["rom_check_cancel"]
+
+
 ClientMessage: TypeAlias = Annotated[
     EstopCommand
     | ResetCommand
@@ -298,7 +336,10 @@ ClientMessage: TypeAlias = Annotated[
     | LimbInputCommand
     | SetDriverCommand
     | PingCommand
-    | RenewCommand,
+    | RenewCommand
+    | RomCheckStartCommand
+    | RomCheckCaptureCommand
+    | RomCheckCancelCommand,
     Field(discriminator="type"),
 ]
 
@@ -583,6 +624,27 @@ class DifficultyMessage(_Message):
     delta_k: float
 
 
+class RomCheckMessage(_Message):
+    """A range-of-motion check: sent when it starts, up to 10 times a second while it
+    runs, and when it ends (captured, cancelled, or stopped by a fault). Angles in °:
+    ``angle_deg`` the checked handle now, ``min_deg``/``max_deg`` its extremes since
+    the start (null before the first sample), ``limit_min_deg``/``limit_max_deg`` the
+    rig's hard limits it ran inside. ``message``: why it ended, in words."""
+
+    type: Literal["rom_check"] = "rom_check"
+    status: RomStatus
+    side: RomSide
+    method: RomMethod
+    t: float
+    angle_deg: float | None = None
+    min_deg: float | None = None
+    max_deg: float | None = None
+    limit_min_deg: float
+    limit_max_deg: float
+    fault_code: str | None = None
+    message: Annotated[str, Field(max_length=500)] | None = None
+
+
 class PongMessage(_Message):
     """Answer to ``ping``."""
 
@@ -601,7 +663,8 @@ ServerMessage: TypeAlias = Annotated[
     | ErrorMessage
     | PongMessage
     | ReferenceMessage
-    | DifficultyMessage,
+    | DifficultyMessage
+    | RomCheckMessage,
     Field(discriminator="type"),
 ]
 
@@ -640,5 +703,6 @@ def json_schemas() -> dict[str, Any]:
             "LIMB_POSITION_MAX_DEG": LIMB_POSITION_MAX_DEG,
             "LIMB_VELOCITY_MAX_DPS": LIMB_VELOCITY_MAX_DPS,
             "PROTOCOL_TEMPLATES": list(TEMPLATE_NAMES),
+            "ROM_CHECK_MIN_SPAN_DEG": ROM_CHECK_MIN_SPAN_DEG,
         },
     }

@@ -67,6 +67,7 @@ from gateway.session.outbox import Outbox, RejectedSummary
 from gateway.session.recording import encode_task
 from gateway.session.recovery import recover_interrupted_tasks
 from gateway.session.reports import SessionReports
+from gateway.session.rom import RomCheckControl
 from gateway.session.runner import FinishedTask, ProtocolRunner, TaskHooks
 from gateway.session.sync import BackendSync
 from gateway.session.uploader import Uploader
@@ -298,6 +299,8 @@ class GatewayApp:
             reports=self.reports,
             uploader=self.uploader,
         )
+        #: The range-of-motion check (issue 16): one at a time, never during a protocol.
+        self.rom = RomCheckControl(self.engine, self.server, self.hard_envelope, limb=self.limb)
         #: Engine events → messages; the faults since the last reset.
         self.events = EventTranslator(self.engine.dt_s)
         self.tasks_stored = 0
@@ -362,6 +365,7 @@ class GatewayApp:
     async def stop(self) -> None:
         """Stop the protocol, the server and the RT loop; leave the rig safe and finalized."""
         await self.sessions.stop(timeout_s=5.0)
+        await self.rom.close()
         for task in self._tasks:
             task.cancel()
         for task in self._tasks:
@@ -606,8 +610,13 @@ class GatewayApp:
         return await dispatch(self, client, msg)
 
     def active_side(self) -> int:
-        """The limb the direction makes active (the one ``limb_input`` may drive)."""
+        """The limb the direction makes active (the one ``limb_input`` may drive);
+        during a range-of-motion check, the checked handle."""
         from gateway.rig.sim.subject import active_terminal
+
+        checked = self.rom.active_terminal()
+        if checked is not None:
+            return checked
 
         return active_terminal(self.direction or "left-to-right")
 

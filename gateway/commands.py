@@ -33,6 +33,9 @@ from contracts.ws import (
     ProtocolError,
     ResetCommand,
     ResumeCommand,
+    RomCheckCancelCommand,
+    RomCheckCaptureCommand,
+    RomCheckStartCommand,
     SetDriverCommand,
     SetModeCommand,
     StartProtocolCommand,
@@ -104,7 +107,28 @@ async def _reset(app: GatewayApp, client: ClientInfo, msg: ResetCommand) -> None
 
 
 async def _start_protocol(app: GatewayApp, client: ClientInfo, msg: StartProtocolCommand) -> None:
+    if app.rom.running:
+        raise ProtocolError(
+            "a range-of-motion check is running: capture or cancel it first", None, "start_protocol"
+        )
     await app.sessions.start(msg)
+
+
+async def _rom_check_start(app: GatewayApp, client: ClientInfo, msg: RomCheckStartCommand) -> None:
+    roles = (app.mode, app.direction, app.pattern)
+    app.rom.start(msg.side, msg.method, protocol_busy=app.sessions.busy, limb_roles=roles)
+
+
+async def _rom_check_capture(
+    app: GatewayApp, client: ClientInfo, msg: RomCheckCaptureCommand
+) -> None:
+    app.rom.capture()  # the rom_check message carries the result to every console
+
+
+async def _rom_check_cancel(
+    app: GatewayApp, client: ClientInfo, msg: RomCheckCancelCommand
+) -> None:
+    app.rom.cancel()
 
 
 async def _pause(app: GatewayApp, client: ClientInfo, msg: PauseCommand) -> None:
@@ -125,6 +149,10 @@ async def _stop(app: GatewayApp, client: ClientInfo, msg: StopCommand) -> None:
 
 
 async def _set_mode(app: GatewayApp, client: ClientInfo, msg: SetModeCommand) -> None:
+    if app.rom.running:
+        raise ProtocolError(
+            "a range-of-motion check is running: capture or cancel it first", None, "set_mode"
+        )
     if app.limb is not None and app.interactive:
         app.limb.set_mode(msg.mode, msg.direction, msg.pattern)
     app.mode, app.direction, app.pattern = msg.mode, msg.direction, msg.pattern
@@ -194,4 +222,7 @@ COMMANDS: Mapping[str, Command] = _table(
     Command(ResumeCommand, _resume),
     Command(ResetCommand, _reset),
     Command(SetModeCommand, _set_mode),
+    Command(RomCheckStartCommand, _rom_check_start),
+    Command(RomCheckCaptureCommand, _rom_check_capture),
+    Command(RomCheckCancelCommand, _rom_check_cancel),
 )

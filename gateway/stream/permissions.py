@@ -10,7 +10,8 @@ changes how it moves, or interrupts a therapist's session:
 * their own session only: ``limb_input`` / ``set_driver`` (the simulator's
   limb), when the session running on this gateway is the one their ticket
   names (claim ``session``, issued for the user's linked subject);
-* never: ``pause``, ``resume``, ``start_protocol``, ``set_mode``, ``reset``.
+* never: ``pause``, ``resume``, ``start_protocol``, ``set_mode``, ``reset``, the
+  range-of-motion check (``rom_check_start``, ``rom_check_capture``, ``rom_check_cancel``).
 
 Roles and bindings come from the ticket the backend issued. Development mode
 has no tickets (loopback only): every command is allowed there.
@@ -64,6 +65,10 @@ PERMISSIONS: Final[Mapping[str, Permission]] = MappingProxyType(
         "resume": Permission.STAFF,
         "reset": Permission.STAFF,
         "set_mode": Permission.STAFF,
+        # A range-of-motion check is the therapist's assessment: staff only.
+        "rom_check_start": Permission.STAFF,
+        "rom_check_capture": Permission.STAFF,
+        "rom_check_cancel": Permission.STAFF,
     }
 )
 

@@ -31,6 +31,15 @@ def test_the_rows_keep_the_ticket_rules() -> None:
     assert by_permission == {
         Permission.ALWAYS: {"estop", "stop", "ping"},
         Permission.OWN_SESSION: {"limb_input", "set_driver"},
-        Permission.STAFF: {"start_protocol", "pause", "resume", "reset", "set_mode"},
+        Permission.STAFF: {
+            "start_protocol",
+            "pause",
+            "resume",
+            "reset",
+            "set_mode",
+            "rom_check_start",
+            "rom_check_capture",
+            "rom_check_cancel",
+        },
     }
     assert PERMISSIONS["renew"] is Permission.ALWAYS

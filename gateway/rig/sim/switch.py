@@ -66,3 +66,10 @@ class DriverSwitch:
 
     def set_mode(self, mode: object, direction: object, pattern: object) -> None:
         self.interactive.set_mode(mode, direction, pattern)
+
+    def recast(self, mode: object, direction: object, pattern: object) -> None:
+        """New roles that start from where the handles are now (a range-of-motion
+        check begins or ends): the browser's old target would otherwise pull the
+        handles towards an angle meant for other roles."""
+        self.interactive.set_mode(mode, direction, pattern)
+        self.interactive.rebase()

@@ -33,6 +33,9 @@ from contracts.ws import (
     RenewCommand,
     ResetCommand,
     ResumeCommand,
+    RomCheckCancelCommand,
+    RomCheckCaptureCommand,
+    RomCheckStartCommand,
     SamplesMessage,
     SetDriverCommand,
     SetModeCommand,
@@ -86,6 +89,10 @@ VALID: list[tuple[dict[str, Any], type]] = [
     ({"type": "ping", "id": 7, "t": 1234.5}, PingCommand),
     ({"type": "ping", "id": "abc"}, PingCommand),
     ({"type": "renew", "ticket": "eyJhbGciOiJFZERTQSJ9.e30.c2ln"}, RenewCommand),
+    ({"type": "rom_check_start", "side": "left", "method": "passive"}, RomCheckStartCommand),
+    ({"type": "rom_check_start", "side": "right", "method": "active"}, RomCheckStartCommand),
+    ({"type": "rom_check_capture"}, RomCheckCaptureCommand),
+    ({"type": "rom_check_cancel"}, RomCheckCancelCommand),
 ]
 
 
@@ -175,6 +182,11 @@ BAD: list[tuple[str | bytes, str | None]] = [
     ('{"type": "limb_input", "velocity_dps": 1, "side": true}', "side"),
     ('{"type": "ping", "id": [1]}', "id"),
     ('{"type": "ping", "t": "now"}', "t"),
+    ('{"type": "rom_check_start", "side": "middle", "method": "passive"}', "side"),
+    ('{"type": "rom_check_start", "side": 1, "method": "passive"}', "side"),
+    ('{"type": "rom_check_start", "side": "left", "method": "goniometer"}', "method"),
+    ('{"type": "rom_check_start", "side": "left"}', "method"),
+    ('{"type": "rom_check_capture", "min_deg": 3}', "min_deg"),
 ]
 
 

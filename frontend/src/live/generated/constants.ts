@@ -8,3 +8,4 @@ export const NULLABLE_CHANNELS = ["theta_ref","theta_upper","theta_lower"] as co
 export const LIMB_POSITION_MAX_DEG = 360 as const;
 export const LIMB_VELOCITY_MAX_DPS = 1000 as const;
 export const PROTOCOL_TEMPLATES = ["adaptive-demo","quick-demo","training-1","training-2","training-3"] as const;
+export const ROM_CHECK_MIN_SPAN_DEG = 5 as const;

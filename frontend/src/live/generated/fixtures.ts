@@ -328,6 +328,48 @@ export const serverMessages = {
         "stale": 0
       }
     }
+  },
+  "rom_check": {
+    "type": "rom_check",
+    "status": "running",
+    "side": "left",
+    "method": "passive",
+    "t": 3.0,
+    "angle_deg": 42.5,
+    "min_deg": -2.0,
+    "max_deg": 95.0,
+    "limit_min_deg": -30.0,
+    "limit_max_deg": 150.0,
+    "fault_code": null,
+    "message": null
+  },
+  "rom_check_captured": {
+    "type": "rom_check",
+    "status": "captured",
+    "side": "left",
+    "method": "passive",
+    "t": 9.0,
+    "angle_deg": 40.0,
+    "min_deg": -2.0,
+    "max_deg": 110.0,
+    "limit_min_deg": -30.0,
+    "limit_max_deg": 150.0,
+    "fault_code": null,
+    "message": "captured"
+  },
+  "rom_check_faulted": {
+    "type": "rom_check",
+    "status": "faulted",
+    "side": "right",
+    "method": "active",
+    "t": 9.0,
+    "angle_deg": 150.5,
+    "min_deg": 0.0,
+    "max_deg": 149.8,
+    "limit_min_deg": -30.0,
+    "limit_max_deg": 150.0,
+    "fault_code": "position",
+    "message": "the rig latched a position fault during the check: terminal 2 outside position limits. Both handles are free; nothing was captured. Reset the fault, then start the check again"
   }
 } satisfies Record<string, ServerMessage>;
 
@@ -379,5 +421,16 @@ export const clientMessages = {
   "renew": {
     "type": "renew",
     "ticket": "fresh-1"
+  },
+  "rom_check_start": {
+    "type": "rom_check_start",
+    "side": "right",
+    "method": "active"
+  },
+  "rom_check_capture": {
+    "type": "rom_check_capture"
+  },
+  "rom_check_cancel": {
+    "type": "rom_check_cancel"
   }
 } satisfies Record<string, ClientMessage>;

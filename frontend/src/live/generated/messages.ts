@@ -13,7 +13,8 @@ export type ServerMessage =
   | ErrorMessage
   | PongMessage
   | ReferenceMessage
-  | DifficultyMessage;
+  | DifficultyMessage
+  | RomCheckMessage;
 
 /**
  * First message on every connection.
@@ -246,6 +247,27 @@ export interface DifficultyMessage {
   patient_message: string;
   delta_k: number;
 }
+/**
+ * A range-of-motion check: sent when it starts, up to 10 times a second while it
+ * runs, and when it ends (captured, cancelled, or stopped by a fault). Angles in °:
+ * ``angle_deg`` the checked handle now, ``min_deg``/``max_deg`` its extremes since
+ * the start (null before the first sample), ``limit_min_deg``/``limit_max_deg`` the
+ * rig's hard limits it ran inside. ``message``: why it ended, in words.
+ */
+export interface RomCheckMessage {
+  type: 'rom_check';
+  status: 'running' | 'captured' | 'cancelled' | 'faulted';
+  side: 'left' | 'right';
+  method: 'passive' | 'active';
+  t: number;
+  angle_deg: number | null;
+  min_deg: number | null;
+  max_deg: number | null;
+  limit_min_deg: number;
+  limit_max_deg: number;
+  fault_code: string | null;
+  message: string | null;
+}
 
 // ---- browser → gateway
 
@@ -260,7 +282,10 @@ export type ClientMessage =
   | LimbInputCommand
   | SetDriverCommand
   | PingCommand
-  | RenewCommand;
+  | RenewCommand
+  | RomCheckStartCommand
+  | RomCheckCaptureCommand
+  | RomCheckCancelCommand;
 export type JsonValue = unknown;
 
 /**
@@ -347,4 +372,30 @@ export interface PingCommand {
 export interface RenewCommand {
   type: 'renew';
   ticket: string;
+}
+/**
+ * Start a range-of-motion check of one handle (therapist only, no protocol running).
+ *
+ * ``side``: ``left`` is terminal 1, ``right`` terminal 2. ``method``: ``passive``, the
+ * therapist moves the subject's limb to each end; ``active``, the subject does. The
+ * mirroring loop is open for the check (relay open, bridge off: neither handle is
+ * driven) and the rig's hard position limits stay in force.
+ */
+export interface RomCheckStartCommand {
+  type: 'rom_check_start';
+  side: 'left' | 'right';
+  method: 'passive' | 'active';
+}
+/**
+ * End the running check and take its extremes (refused, naming the field, when
+ * they span less than the minimum or leave the rig's limits; the check goes on).
+ */
+export interface RomCheckCaptureCommand {
+  type: 'rom_check_capture';
+}
+/**
+ * Abandon the running check (nothing is captured).
+ */
+export interface RomCheckCancelCommand {
+  type: 'rom_check_cancel';
 }
