@@ -123,6 +123,7 @@ FIELD_LABELS: dict[str, tuple[str, str]] = {
     "rom_left_max_deg": ("Left maximum", "°"),
     "rom_right_min_deg": ("Right minimum", "°"),
     "rom_right_max_deg": ("Right maximum", "°"),
+    "rom_method": ("Range-of-motion method", ""),
     "assessed_on": ("Date of the assessment", ""),
     "timepoint": ("Time point", ""),
     "assessor": ("Assessor", ""),

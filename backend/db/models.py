@@ -392,6 +392,8 @@ class Assessment(Base):
     rom_left_max_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_min_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_max_deg: Mapped[float | None] = mapped_column(Float)
+    #: passive | active (measured on the rig) | goniometer; NULL: not recorded.
+    rom_method: Mapped[str | None] = mapped_column(String(16))
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 

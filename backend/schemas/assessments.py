@@ -31,6 +31,9 @@ AshworthGrade = Literal["0", "1", "1+", "2", "3", "4"]
 FMA_MAX = 66
 #: strict: a JSON number only (lax mode would read true/false as 1/0).
 AngleDeg = Annotated[float, Field(ge=-180, le=180, allow_inf_nan=False, strict=True)]
+#: How a range of motion was measured: on the rig (passive: the therapist moves the
+#: handle; active: the subject does), or with a goniometer.
+RomMethod = Literal["passive", "active", "goniometer"]
 
 
 class AshworthScore(StrictModel):
@@ -108,6 +111,11 @@ class AssessmentCreate(StrictModel):
     rom_left_max_deg: AngleDeg | None = None
     rom_right_min_deg: AngleDeg | None = None
     rom_right_max_deg: AngleDeg | None = None
+    rom_method: RomMethod | None = Field(
+        default=None,
+        description="How the range of motion was measured (needs a range of motion); "
+        "passive and active (on the rig) need at least 5° per side",
+    )
 
     @field_validator("fma_items")
     @classmethod
@@ -146,6 +154,7 @@ class AssessmentOut(BaseModel):
     rom_left_max_deg: float | None
     rom_right_min_deg: float | None
     rom_right_max_deg: float | None
+    rom_method: RomMethod | None = None
     created_at: datetime
 
 
@@ -179,6 +188,7 @@ class RomHistoryEntry(BaseModel):
     rom_left_max_deg: float | None
     rom_right_min_deg: float | None
     rom_right_max_deg: float | None
+    rom_method: RomMethod | None = None
     left_span_deg: float | None
     right_span_deg: float | None
 

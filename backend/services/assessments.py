@@ -35,6 +35,7 @@ from backend.schemas.assessments import (
 )
 from backend.schemas.subjects import SubjectUpdate, check_rom_order
 from backend.services.subjects import get_subject, update_subject
+from contracts.defaults import ROM_CHECK_MIN_SPAN_DEG
 from training.envelope import Envelope
 
 __all__ = [
@@ -78,6 +79,18 @@ def create_assessment(
         elif total != body.fma_total:
             fields["fma_items"] = f"item scores add up to {total} but fma_total is {body.fma_total}"
     has_rom = any(v is not None for v in rom.values())
+    if body.rom_method is not None and not has_rom:
+        fields["rom_method"] = "a method is recorded with a range of motion only"
+    if body.rom_method in ("passive", "active"):
+        # Measured on the rig: a span under the minimum is a handle that was not moved.
+        for side in ("left", "right"):
+            low, high = rom[f"rom_{side}_min_deg"], rom[f"rom_{side}_max_deg"]
+            if low is not None and high is not None and high - low < ROM_CHECK_MIN_SPAN_DEG:
+                fields.setdefault(
+                    f"rom_{side}_max_deg",
+                    f"the {side} range is {high - low:g}°, less than the "
+                    f"{ROM_CHECK_MIN_SPAN_DEG:g}° a range of motion on the rig needs",
+                )
     if values["fma_total"] is None and not body.ashworth and not body.measures and not has_rom:
         fields["body"] = "record at least one of fma_total, ashworth, measures or a ROM"
     seen: set[tuple[str, str | None]] = set()
@@ -224,6 +237,7 @@ def list_assessments(
                 assessment_id=a.id,
                 assessed_on=a.assessed_on,
                 assessor=a.assessor,
+                rom_method=a.rom_method,
                 left_span_deg=spans["left"],
                 right_span_deg=spans["right"],
                 **{k: getattr(a, k) for k in _ROM},

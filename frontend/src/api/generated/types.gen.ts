@@ -217,6 +217,12 @@ export type AssessmentCreate = ({
      */
     rom_left_min_deg?: number | null;
     /**
+     * Rom Method
+     *
+     * How the range of motion was measured (needs a range of motion); passive and active (on the rig) need at least 5° per side
+     */
+    rom_method?: 'passive' | 'active' | 'goniometer' | null;
+    /**
      * Rom Right Max Deg
      */
     rom_right_max_deg?: number | null;
@@ -313,6 +319,10 @@ export type AssessmentOut = {
      * Rom Left Min Deg
      */
     rom_left_min_deg: number | null;
+    /**
+     * Rom Method
+     */
+    rom_method?: 'passive' | 'active' | 'goniometer' | null;
     /**
      * Rom Right Max Deg
      */
@@ -2028,6 +2038,10 @@ export type RomHistoryEntry = {
      * Rom Left Min Deg
      */
     rom_left_min_deg: number | null;
+    /**
+     * Rom Method
+     */
+    rom_method?: 'passive' | 'active' | 'goniometer' | null;
     /**
      * Rom Right Max Deg
      */
