@@ -24,6 +24,7 @@ import {
   type EventMessage,
   type FaultInfo,
   type HelloMessage,
+  type RomCheckMessage,
   type ServerMessage,
   type StateMessage,
 } from './protocol';
@@ -74,6 +75,8 @@ export interface LiveSnapshot {
   notice: string | null;
   /** Bumped on each state message (the countdown anchors on it). */
   stateSeq: number;
+  /** The last range-of-motion check this connection heard of (running, captured, …). */
+  romCheck: RomCheckMessage | null;
 }
 
 const INITIAL: LiveSnapshot = {
@@ -90,6 +93,7 @@ const INITIAL: LiveSnapshot = {
   lastEvent: null,
   notice: null,
   stateSeq: 0,
+  romCheck: null,
 };
 
 export interface SocketLike {
@@ -366,6 +370,12 @@ export class LiveClient {
       case 'reference':
         this.preview = new ReferencePreview(msg.t0, msg.dt, msg.theta_upper, msg.theta_lower);
         return;
+      case 'rom_check': {
+        // A check that ended answers a refusal of its capture (e.g. under 5°): that error is old news.
+        const stale = msg.status !== 'running' && this.snap.error?.command?.startsWith('rom_check');
+        this.update(stale ? { romCheck: msg, error: null } : { romCheck: msg });
+        return;
+      }
       case 'pong':
         return;
     }

@@ -20,6 +20,7 @@ export type {
   PongMessage,
   ProtocolStatus,
   ReferenceMessage,
+  RomCheckMessage,
   SamplesMessage,
   ServerMessage,
   StateMessage,
@@ -31,6 +32,7 @@ export {
   LIMB_POSITION_MAX_DEG,
   LIMB_VELOCITY_MAX_DPS,
   PROTOCOL_TEMPLATES,
+  ROM_CHECK_MIN_SPAN_DEG,
   SAMPLE_CHANNELS,
   SCHEMA_VERSION,
 } from './generated/constants';
@@ -49,7 +51,7 @@ export type EstopSource = NonNullable<EstopCommand['source']>;
 /** What the UI sends: any browser → gateway message. */
 export type ClientCommand = ClientMessage;
 
-const KNOWN = new Set(['hello', 'samples', 'state', 'event', 'fault', 'error', 'pong', 'reference']);
+const KNOWN = new Set(['hello', 'samples', 'state', 'event', 'fault', 'error', 'pong', 'reference', 'rom_check']);
 
 /** Parse one text frame; null for anything that is not a known server message. */
 export function parseServerMessage(text: string): ServerMessage | null {

@@ -29,6 +29,8 @@ export function measureDigits(key: string): number {
 }
 
 const today = () => new Date().toISOString().slice(0, 10);
+/** How a range of motion was measured (rig-measured entries say which way). */
+const ROM_METHOD_TEXT: Record<string, string> = { passive: 'rig, passive', active: 'rig, active', goniometer: 'goniometer' };
 const ROM_FIELDS = ['rom_left_min_deg', 'rom_left_max_deg', 'rom_right_min_deg', 'rom_right_max_deg'] as const;
 const ROM_LABELS: Record<(typeof ROM_FIELDS)[number], string> = {
   rom_left_min_deg: 'Left, smallest angle (°)',
@@ -140,6 +142,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
               <thead>
                 <tr>
                   <th scope="col">Date</th>
+                  <th scope="col">Method</th>
                   <th scope="col" className="num">Left (°), span</th>
                   <th scope="col" className="num">Right (°), span</th>
                 </tr>
@@ -148,6 +151,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
                 {data.rom_history.map((h) => (
                   <tr key={h.assessment_id}>
                     <td>{fmtDate(h.assessed_on)}</td>
+                    <td data-testid="rom-history-method">{h.rom_method ? ROM_METHOD_TEXT[h.rom_method] : '—'}</td>
                     <td className="num">
                       {fmt(h.rom_left_min_deg, 0)} to {fmt(h.rom_left_max_deg, 0)} ({fmt(h.left_span_deg, 0)})
                     </td>

@@ -6,6 +6,7 @@ import { ConfirmDialog } from '../components/ConfirmDialog';
 import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
+import { RomCheckPanel } from './RomCheckPanel';
 import { Term } from '../components/Term';
 import type { LiveClient } from '../live/client';
 import {
@@ -585,6 +586,8 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
           </details>
         </section>
       </div>
+
+      <RomCheckPanel client={client} snap={snap} subject={subject} protocolRunning={running || pickingUp} />
 
       {confirmReset ? (
         <ConfirmDialog
