@@ -68,7 +68,18 @@ Verdict = Literal["ok", "drop", "drop_and_tell", "close"]
 #: click, so they get a budget of their own, far below the stream of
 #: ``limb_input`` and ``ping``.
 CONTROL_COMMANDS = frozenset(
-    {"start_protocol", "pause", "resume", "stop", "set_mode", "set_driver", "reset"}
+    {
+        "start_protocol",
+        "pause",
+        "resume",
+        "stop",
+        "set_mode",
+        "set_driver",
+        "reset",
+        "rom_check_start",
+        "rom_check_capture",
+        "rom_check_cancel",
+    }
 )
 
 
