@@ -414,6 +414,10 @@ class TickEngine:
             self._drain_commands()
         rig = self.rig
         sample = rig.read()
+        tick = self.ticks
+        # The acquisition time of this tick's sample (gateway.lsl stamps with it);
+        # device-clocked, it is also the supervisor's now.
+        host_t = self.clock.now()
         th1, w1, a1 = self.estimator_1.update(sample.counts_1)
         th2, w2, a2 = self.estimator_2.update(sample.counts_2)
         est = self.estimates
@@ -426,8 +430,7 @@ class TickEngine:
             # Device-clocked: frames the host never saw are skipped periods.
             self.stats.skipped += seq - last - 1
         self._last_seq = seq
-        tick = self.ticks
-        now = self.clock.now() if self.mode is LoopMode.DEVICE_CLOCKED else tick * self.dt_s
+        now = host_t if self.mode is LoopMode.DEVICE_CLOCKED else tick * self.dt_s
         self.t_s = now
 
         if self._pending_reset:
@@ -489,7 +492,7 @@ class TickEngine:
         (
             c_tick, c_t, c_th1, c_th2, c_w1, c_w2, c_a1, c_a2, c_i, c_duty, c_esup,
             c_tq1, c_tq2, c_ref, c_wref, c_up, c_lo, c_master, c_fault, c_status,
-            c_flags, c_late,
+            c_flags, c_late, c_host,
         ) = self._cols  # fmt: skip
         c_tick[j] = tick
         c_t[j] = sample.t_s
@@ -513,6 +516,7 @@ class TickEngine:
         c_status[j] = int(sample.status)
         c_flags[j] = flags
         c_late[j] = lateness_s
+        c_host[j] = host_t
         count_cell[0] = row + 1  # publish: after the row is complete
         self.ticks = tick + 1
 

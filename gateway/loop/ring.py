@@ -63,6 +63,11 @@ class TickRecord:
     status: int  # rig StatusBits
     flags: int
     lateness_s: float
+    #: When the tick read its sample, on the host's monotonic clock (s;
+    #: ``time.perf_counter``, CLOCK_MONOTONIC on Linux, the clock liblsl's
+    #: ``local_clock`` reads too): what gateway.lsl stamps samples and markers
+    #: with. Not engine time: a simulator's ``t_s`` is tick·dt.
+    host_t_s: float = 0.0
 
 
 _INT_CHANNELS = {"tick", "master", "fault_code", "status", "flags"}
