@@ -47,6 +47,8 @@ from contracts.ws import (
     AuthMode,
     ClientMessage,
     Direction,
+    EventMessage,
+    FaultMessage,
     HelloMessage,
     LoopHealth,
     Mode,
@@ -55,7 +57,7 @@ from contracts.ws import (
     StateMessage,
 )
 from gateway.commands import dispatch
-from gateway.compose import ConfigError, RigParts, build_engine, build_rig
+from gateway.compose import ConfigError, RigParts, build_engine, build_lsl, build_rig
 from gateway.control.safety import SafetyLimits
 from gateway.engine import EngineEvent
 from gateway.loop.scheduler import LoopMode
@@ -135,6 +137,8 @@ class AppOptions:
     #: The clock websocket tickets' expiry is judged by (unix s). Tests inject one;
     #: honoured with ``stream_process=False`` (the websocket process uses time.time).
     ticket_clock: Callable[[], float] = time.time
+    #: Lab Streaming Layer outlets (gateway.lsl); None: as ``DUET_LSL`` says.
+    lsl: bool | None = None
 
 
 class _ModeHooks:
@@ -204,6 +208,8 @@ class GatewayApp:
         self.hard_envelope = self.default_limits.envelope
         rig.send_limits(self.default_limits)  # before activate(): only stored, sent then
         self.engine = build_engine(rig, mode=opts.loop_mode, limits=self.default_limits)
+        #: The rig's state and the protocol's events as LSL streams (None: off).
+        self.lsl = build_lsl(self.engine, settings, opts.rig, enabled=opts.lsl)
         # Every simulator accepts limb input (the browser can take over the limb).
         self.interactive = self.rig_kind == "sim"
         self.mode: Mode | None = None
@@ -284,6 +290,8 @@ class GatewayApp:
                 auth=auth,
                 config=server_cfg,
             )
+        if self.lsl is not None:
+            self._tee_markers()
         self._outbox_status = OutboxStatus()
         self._rejected = RejectedSummary()
         self._loop_health = LoopHealth()
@@ -325,6 +333,8 @@ class GatewayApp:
                 raise ConfigError(f"rig {self.options.rig}: {exc}") from None
             raise
         self.engine.start(realtime=opts.realtime, cpu=opts.cpu)
+        if self.lsl is not None:
+            self.lsl.start()  # its own thread: liblsl's start-up never holds this loop
         await self._refresh_outbox()
         self._refresh_loop_health()
         await self.server.start(opts.host, opts.port)
@@ -373,6 +383,8 @@ class GatewayApp:
                 await task
         self._tasks = []
         await self.server.close()
+        if self.lsl is not None:
+            await asyncio.to_thread(self.lsl.close)  # pushes the markers still waiting
         # engine.close(): joins the RT thread, writes the safe command
         # (relay open, bridge off) and finalizes the rig.
         await asyncio.to_thread(self.engine.close)
@@ -543,6 +555,21 @@ class GatewayApp:
     def _on_runner_event(self, message: BaseModel) -> None:
         self.server.broadcast(message)
         self.server.push_state()
+
+    def _tee_markers(self) -> None:
+        """Every event the browsers get (runner, engine, commands) is also an LSL
+        marker, unchanged, stamped with its tick (``t`` is tick·dt)."""
+        send = self.server.broadcast
+
+        def broadcast(message: BaseModel) -> None:
+            send(message)
+            if self.lsl is not None and isinstance(message, EventMessage | FaultMessage):
+                fields = message.model_dump(mode="json", exclude_none=True)
+                if self.sessions.session_id is not None:
+                    fields["session_id"] = self.sessions.session_id
+                self.lsl.marker(fields, round(message.t / self.engine.dt_s))
+
+        self.server.broadcast = broadcast  # type: ignore[method-assign]
 
     async def _on_task(self, task: FinishedTask) -> None:
         # Parquet encoding and the fsync'd outbox write take tens of ms: a worker

@@ -157,6 +157,13 @@ def _add_serve_arguments(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="simulator limbs driven by the browser's limb_input instead of a virtual subject",
     )
+    g.add_argument(
+        "--lsl",
+        action="store_true",
+        default=None,
+        help="publish Lab Streaming Layer outlets: the rig's state at 1 kHz (MoCap) and the "
+        "protocol's events (Markers); default DUET_LSL",
+    )
 
 
 def _keyboard(engine: Any) -> None:
@@ -207,6 +214,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         realtime=not args.no_realtime,
         cpu=args.cpu,
         server=ServerConfig(limits=settings.stream_limits),
+        lsl=args.lsl,
     )
     try:
         app = GatewayApp(settings, options)

@@ -12,6 +12,7 @@ item 4: there were four copies).
 
     build_rig("sim" | "serial:PATH", ...)  →  RigParts(rig, switch, hooks)
     build_engine(rig, ...)                 →  TickEngine (not yet opened)
+    build_lsl(engine, settings, spec)      →  LslPublisher | None (DUET_LSL / --lsl)
 """
 
 from __future__ import annotations
@@ -25,15 +26,18 @@ from gateway.loop.scheduler import LoopMode
 from gateway.rig.base import Rig
 
 if TYPE_CHECKING:
+    from gateway.lsl import LslPublisher
     from gateway.rig.serial.driver import SerialRigConfig
     from gateway.rig.sim.switch import DriverSwitch
     from gateway.session.runner import TaskHooks
+    from gateway.settings import GatewaySettings
 
 __all__ = [
     "ConfigError",
     "RigKind",
     "RigParts",
     "build_engine",
+    "build_lsl",
     "build_rig",
     "build_serial",
     "build_sim",
@@ -155,4 +159,25 @@ def build_engine(
     :func:`default_loop_mode`); the other arguments go to :class:`TickEngine`."""
     return TickEngine(
         rig, mode=mode or default_loop_mode(rig), limits=limits, drive_mode=drive_mode, **kwargs
+    )
+
+
+def build_lsl(
+    engine: TickEngine, settings: GatewaySettings, rig_spec: str, *, enabled: bool | None = None
+) -> LslPublisher | None:
+    """The Lab Streaming Layer publisher of ``engine``'s ring, or None when LSL is off.
+
+    ``enabled`` (``--lsl``) wins over ``settings.lsl`` (``DUET_LSL``). Nothing is
+    loaded here: pylsl is imported on the publisher's own thread when it starts.
+    """
+    if not (settings.lsl if enabled is None else enabled):
+        return None
+    from gateway.lsl import LslPublisher, default_rig_name
+
+    return LslPublisher(
+        engine.ring,
+        engine.dt_s,
+        rig_name=settings.lsl_rig_name or default_rig_name(rig_spec),
+        subject_code=settings.lsl_subject_code,
+        session=settings.lsl_session,
     )

@@ -34,6 +34,13 @@ so one ``.env`` can configure both processes:
                                (default ``ws://127.0.0.1:8765/ws``)
 ``DUET_RIG_POSITION_MIN_DEG``  the rig's hard lower position limit (default −30°)
 ``DUET_RIG_POSITION_MAX_DEG``  the rig's hard upper position limit (default 150°)
+``DUET_LSL``                   on | off (default off): Lab Streaming Layer outlets, the
+                               rig's state at 1 kHz and the protocol's events
+                               (gateway/lsl.py; ``--lsl`` turns it on too)
+``DUET_LSL_RIG_NAME``          the rig's name in the streams and their source_id
+                               (default ``HOST:RIG``, e.g. ``lab1:sim``): keep it stable
+``DUET_LSL_SUBJECT_CODE``      pseudonymous subject code for the stream description
+``DUET_LSL_SESSION``           session label for the stream description
 =============================  =====================================================
 """
 
@@ -52,6 +59,11 @@ from gateway.stream.limits import StreamLimits
 from training.envelope import DEFAULT_RIG_MAX_DEG, DEFAULT_RIG_MIN_DEG, Envelope
 
 __all__ = ["VITE_DEV_PORT", "GatewaySettings", "default_allowed_origins"]
+
+#: What an LSL rig name may hold (it becomes part of the streams' source_id).
+_LABEL = r"^[A-Za-z0-9_.:/@-]+$"
+#: A pseudonymous code or a session label: no spaces, no personal names' punctuation.
+_CODE = r"^[A-Za-z0-9_-]*$"
 
 #: The Vite dev server's port (``npm run dev``; frontend/vite.config.ts ``server.port``).
 VITE_DEV_PORT = 5173
@@ -191,6 +203,32 @@ class GatewaySettings(BaseSettings):
         description="The rig's hard upper position limit, degrees (both terminals).",
     )
 
+    # Lab Streaming Layer (gateway/lsl.py, docs/interoperability.md).
+    lsl: bool = Field(
+        default=False,
+        description="Publish the rig's state and the protocol's events as LSL streams.",
+    )
+    lsl_rig_name: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=100,
+        pattern=_LABEL,
+        description="The rig's name in the LSL streams and their source_id (default HOST:RIG).",
+    )
+    lsl_subject_code: str = Field(
+        default="",
+        max_length=64,
+        pattern=_CODE,
+        description="Pseudonymous subject code written into the LSL stream description "
+        "(never a name: letters, digits, - and _).",
+    )
+    lsl_session: str = Field(
+        default="",
+        max_length=64,
+        pattern=_CODE,
+        description="Session label written into the LSL stream description.",
+    )
+
     @model_validator(mode="after")
     def _rig_limits_ordered(self) -> GatewaySettings:
         if not self.rig_position_min_deg < self.rig_position_max_deg:
@@ -242,7 +280,12 @@ class GatewaySettings(BaseSettings):
         return value
 
     @field_validator(
-        "backend_url", "rig_token", "ticket_public_key", "ticket_public_key_file", mode="before"
+        "backend_url",
+        "rig_token",
+        "ticket_public_key",
+        "ticket_public_key_file",
+        "lsl_rig_name",
+        mode="before",
     )
     @classmethod
     def _empty_is_unset(cls, value: object) -> object:
