@@ -99,6 +99,8 @@ def main() -> None:
     lsl.close()
     inlet.kill()
     inlet.wait()
+    delays = np.asarray(lsl.push_delays_s) * 1e3
+    rows = eng.ring.read_since(max(0, eng.ring.count - 20_000)).columns
     p99 = {s: float(np.percentile(cpu[s][: filled[s]], 99)) * 1e-3 for s in cpu}
     late = {s: stats[s].percentile_s(99) * 1e6 for s in stats}
     print(
@@ -110,6 +112,14 @@ def main() -> None:
                 "lateness_p99_us": {s: round(v, 1) for s, v in late.items()},
                 "lateness_ratio": round(late["on"] / max(late["off"], 1e-9), 3),
                 "samples_pushed": lsl.samples_pushed,
+                # stamp = the tick's read time: after its release by its lateness
+                "stamp_after_release_p50_p99_us": [
+                    round(float(np.percentile(rows["lateness_s"], q)) * 1e6, 1) for q in (50, 99)
+                ],
+                # what a push-time stamp would be late by (oldest row of each chunk)
+                "push_delay_p50_p99_ms": [
+                    round(float(np.percentile(delays, q)), 2) for q in (50, 99)
+                ],
                 "clock_offset_us": round(lsl.clock_offset_s * 1e6, 3),
                 "clock_offset_uncertainty_us": round(lsl.clock_offset_uncertainty_s * 1e6, 3),
                 "goals": {"tick_cpu_p99_increase_max": 0.05, "lateness_ratio_max": 1.2},

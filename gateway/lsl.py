@@ -156,6 +156,7 @@ class LslPublisher:
         self.session = session
         self.period_s = period_s
         self._load = load
+        self._local_clock: Callable[[], float] = time.perf_counter
         self._markers: deque[tuple[int, str]] = deque(maxlen=10_000)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -168,6 +169,9 @@ class LslPublisher:
         #: Set: rows are skipped, not pushed (bench/bench_lsl.py compares on and off
         #: in alternating blocks of one run).
         self.paused = False
+        #: For each chunk: local_clock at its push − the stamp of its oldest row (s),
+        #: what stamping with the push time would have been off by.
+        self.push_delays_s: deque[float] = deque(maxlen=100_000)
         self.samples_pushed = 0
         self.markers_pushed = 0
         self.dropped = 0
@@ -297,6 +301,7 @@ class LslPublisher:
             data[:, i] = col * ch.scale if ch.scale != 1.0 else col
         stamps = cols["host_t_s"] + self.clock_offset_s
         outlet.push_chunk(data, stamps.tolist())
+        self.push_delays_s.append(self._local_clock() - float(stamps[0]))
         self.samples_pushed += n
         return chunk.stop
 
