@@ -111,6 +111,14 @@ async def main(outdir: Path) -> dict[str, Any]:
         meta = {"mocap": _describe(inlets[0]), "markers": _describe(inlets[1])}
         mocap.start()
         markers.start()
+        skips: list[tuple[float, int]] = []
+
+        async def watch_skips() -> None:  # the loop's own skipped releases, on LSL's clock
+            while True:
+                skips.append((pylsl.local_clock(), app.engine.stats.skipped))
+                await asyncio.sleep(0.05)
+
+        watcher = asyncio.create_task(watch_skips())
         began = time.monotonic()
         events: list[dict[str, Any]] = []
         async with connect(f"ws://127.0.0.1:{app.port}/ws", max_size=None) as ws:
@@ -142,6 +150,7 @@ async def main(outdir: Path) -> dict[str, Any]:
                 if msg["type"] in ("event", "fault"):
                     events.append(msg)
         await asyncio.sleep(0.5)  # the last markers' push period
+        watcher.cancel()
         mocap.halt.set()
         markers.halt.set()
         await asyncio.to_thread(mocap.join, 5)
@@ -160,8 +169,7 @@ async def main(outdir: Path) -> dict[str, Any]:
             "marker_stamps": markers.stamps,
             "ws_events": events,
             "dt_s": app.engine.dt_s,
-            "engine_ticks": app.engine.stats.ticks,
-            "engine_skipped": app.engine.stats.skipped,
+            "engine_skips": skips,
             "lsl_error": app.lsl.error,
         }
     finally:

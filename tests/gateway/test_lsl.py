@@ -96,14 +96,19 @@ def test_mocap_rate_and_timestamps(probe: dict[str, Any]) -> None:
     assert all(b == a + 1 for a, b in itertools.pairwise(ticks)), "ticks lost"
     # ≥ 990 samples per second over 10 s of LSL time. The stream carries every
     # tick (above); on an overloaded machine the self-clocked loop itself skips
-    # releases (counted, never replayed: gateway.loop.scheduler), and those
-    # ticks never exist to be sent, so the bar drops by the loop's own deficit.
+    # releases (counted, never replayed: gateway.loop.scheduler) and those ticks
+    # never exist to be sent, so the bar is 990/s less the loop's own skips in
+    # that window.
     start = stamps[0] + 2.0  # past the inlet's own start-up in the same process
-    in_window = sum(1 for s in stamps if start <= s < start + 10.0)
-    assert stamps[-1] - start >= 10.0, f"only {stamps[-1] - start:.1f} s of samples"
-    made = probe["engine_ticks"] / (probe["engine_ticks"] + probe["engine_skipped"])
-    assert in_window >= 9900 * min(1.0, made + 0.01), (
-        f"{in_window / 10.0:.0f} samples/s; the loop made {made:.1%} of its ticks"
+    end = start + 10.0
+    in_window = sum(1 for s in stamps if start <= s < end)
+    assert stamps[-1] >= end, f"only {stamps[-1] - stamps[0]:.1f} s of samples"
+    skips = probe["engine_skips"]
+    skipped = max(n for t, n in skips if t <= end + 0.05) - max(
+        [n for t, n in skips if t <= start - 0.05] or [0]
+    )
+    assert in_window >= 9900 - skipped, (
+        f"{in_window / 10.0:.0f} samples/s; the loop skipped {skipped} ticks in those 10 s"
     )
 
 
