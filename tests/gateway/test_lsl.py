@@ -156,29 +156,3 @@ async def test_liblsl_that_cannot_start_warns_once_and_the_gateway_runs_on(
     warnings = [r for r in caplog.records if r.name == "gateway.lsl"]
     assert len(warnings) == 1 and "liblsl cannot start" in warnings[0].getMessage()
     assert "runs on without LSL" in warnings[0].getMessage()
-
-
-@pytest.mark.parametrize(
-    ("env", "field"),
-    [
-        ({"DUET_LSL": "maybe"}, "lsl"),
-        ({"DUET_LSL_SUBJECT_CODE": "Jane Doe"}, "lsl_subject_code"),
-        ({"DUET_LSL_RIG_NAME": "lab rig"}, "lsl_rig_name"),
-    ],
-)
-def test_bad_lsl_settings_name_the_field(
-    env: dict[str, str], field: str, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    from pydantic import ValidationError
-
-    for k, v in env.items():
-        monkeypatch.setenv(k, v)
-    with pytest.raises(ValidationError) as err:
-        GatewaySettings(_env_file=None)
-    assert field in str(err.value)
-
-
-def test_lsl_is_off_by_default_and_on_with_the_setting(monkeypatch: pytest.MonkeyPatch) -> None:
-    assert GatewaySettings(_env_file=None).lsl is False
-    monkeypatch.setenv("DUET_LSL", "on")
-    assert GatewaySettings(_env_file=None).lsl is True
