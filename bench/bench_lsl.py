@@ -93,9 +93,16 @@ def main() -> None:
                 )
                 filled[side] = k[0]
 
+    assert lsl._thread is not None and lsl._thread.native_id is not None
+    schedstat = Path(f"/proc/self/task/{lsl._thread.native_id}/schedstat")
+    cpu0, wall0 = int(schedstat.read_text().split()[0]), time.perf_counter()
+    pushed0 = lsl.samples_pushed
     worker = threading.Thread(target=blocks, name="bench-lsl")
     worker.start()
     worker.join()
+    lsl_cpu_ns = int(schedstat.read_text().split()[0]) - cpu0
+    wall = time.perf_counter() - wall0
+    pushed = lsl.samples_pushed - pushed0
     lsl.close()
     inlet.kill()
     inlet.wait()
@@ -111,7 +118,10 @@ def main() -> None:
                 "tick_cpu_p99_increase": round(p99["on"] / p99["off"] - 1.0, 4),
                 "lateness_p99_us": {s: round(v, 1) for s, v in late.items()},
                 "lateness_ratio": round(late["on"] / max(late["off"], 1e-9), 3),
-                "samples_pushed": lsl.samples_pushed,
+                "samples_pushed": pushed,
+                # the publisher thread's own CPU (it runs beside the tick, never in it)
+                "lsl_thread_cpu_ms_per_s": round(lsl_cpu_ns * 1e-6 / wall, 3),
+                "lsl_thread_cpu_us_per_sample": round(lsl_cpu_ns * 1e-3 / max(pushed, 1), 3),
                 # stamp = the tick's read time: after its release by its lateness
                 "stamp_after_release_p50_p99_us": [
                     round(float(np.percentile(rows["lateness_s"], q)) * 1e6, 1) for q in (50, 99)
