@@ -15,8 +15,10 @@ help:
 	@echo "make fuzz   schemathesis against a real backend on loopback (every check, bounded)"
 	@echo "make bench  run the benchmarks in bench/ (JSON on stdout)"
 
+BIDS_VALIDATOR := tools/bids-validator
+
 ## setup: idempotent; each step reruns only when its inputs changed.
-setup: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp $(FRONTEND)/dist/index.html
+setup: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp $(FRONTEND)/dist/index.html $(BIDS_VALIDATOR)/node_modules/.stamp
 
 $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +30,11 @@ $(VENV)/.stamp-deps: $(VENV)/bin/python pyproject.toml constraints.txt
 
 $(FRONTEND)/node_modules/.stamp: $(FRONTEND)/package.json $(FRONTEND)/package-lock.json
 	cd $(FRONTEND) && npm ci --no-audit --no-fund --loglevel=error
+	touch $@
+
+# The BIDS validator (npm), for the BIDS-Motion export's tests: its own package, not the app's.
+$(BIDS_VALIDATOR)/node_modules/.stamp: $(BIDS_VALIDATOR)/package.json $(BIDS_VALIDATOR)/package-lock.json
+	cd $(BIDS_VALIDATOR) && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
 
 FRONTEND_SOURCES := $(shell find $(FRONTEND)/src $(FRONTEND)/index.html $(FRONTEND)/vite.config.ts $(FRONTEND)/tsconfig*.json -type f 2>/dev/null)
@@ -93,4 +100,4 @@ openapi: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	cd $(FRONTEND) && npm run generate
 
 clean:
-	rm -rf $(VENV) $(FRONTEND)/node_modules $(FRONTEND)/dist .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(FRONTEND)/node_modules $(BIDS_VALIDATOR)/node_modules $(FRONTEND)/dist .pytest_cache .mypy_cache .ruff_cache
