@@ -31,6 +31,7 @@ from backend.api import (
     dashboards,
     exports,
     health,
+    interop_exports,
     rigs,
     sessions,
     subjects,
@@ -192,7 +193,7 @@ def create_app(
     api = APIRouter(prefix=API_PREFIX)
     for module in (health, auth, config, users, subjects, rigs, sessions, exports, audit):
         api.include_router(module.router)
-    for module in (dashboards, assessments):
+    for module in (dashboards, assessments, interop_exports):
         api.include_router(module.router)
     app.include_router(api)
     if not open_docs:
