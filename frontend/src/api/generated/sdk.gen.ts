@@ -2,7 +2,7 @@
 
 import type { Client, Options as Options2, TDataShape } from './client';
 import { client } from './client.gen';
-import type { AbortSessionData, AbortSessionErrors, AbortSessionResponses, ArchiveSubjectData, ArchiveSubjectErrors, ArchiveSubjectResponses, AssignRigSubjectData, AssignRigSubjectErrors, AssignRigSubjectResponses, AuthSessionData, AuthSessionErrors, AuthSessionResponses, ChangePasswordData, ChangePasswordErrors, ChangePasswordResponses, CheckTicketLoginsData, CheckTicketLoginsErrors, CheckTicketLoginsResponses, ClientConfigData, ClientConfigErrors, ClientConfigResponses, CohortCompareCsvData, CohortCompareCsvErrors, CohortCompareCsvResponses, CohortCompareData, CohortCompareErrors, CohortCompareResponses, CohortGroupsData, CohortGroupsErrors, CohortGroupsResponses, CreateAssessmentData, CreateAssessmentErrors, CreateAssessmentResponses, CreateRigData, CreateRigErrors, CreateRigResponses, CreateRigSessionData, CreateRigSessionErrors, CreateRigSessionResponses, CreateSessionData, CreateSessionErrors, CreateSessionResponses, CreateSubjectData, CreateSubjectErrors, CreateSubjectResponses, CreateUserData, CreateUserErrors, CreateUserResponses, DeleteAssessmentData, DeleteAssessmentErrors, DeleteAssessmentResponses, ExportAuditData, ExportAuditErrors, ExportAuditResponses, GetSessionData, GetSessionErrors, GetSessionResponses, GetSubjectData, GetSubjectErrors, GetSubjectResponses, GetTaskData, GetTaskErrors, GetTaskResponses, GetTaskSamplesData, GetTaskSamplesErrors, GetTaskSamplesResponses, HealthData, HealthErrors, HealthResponses, HeartbeatData, HeartbeatErrors, HeartbeatResponses, ListAssessmentsData, ListAssessmentsErrors, ListAssessmentsResponses, ListAuditData, ListAuditErrors, ListAuditResponses, ListRejectedUploadsData, ListRejectedUploadsErrors, ListRejectedUploadsResponses, ListRigsData, ListRigsErrors, ListRigsResponses, ListRigSubjectsData, ListRigSubjectsErrors, ListRigSubjectsResponses, ListRigTokensData, ListRigTokensErrors, ListRigTokensResponses, ListSubjectsData, ListSubjectsErrors, ListSubjectSessionsData, ListSubjectSessionsErrors, ListSubjectSessionsResponses, ListSubjectsResponses, ListUsersData, ListUsersErrors, ListUsersResponses, LoginData, LoginErrors, LoginResponses, LogoutAllData, LogoutAllErrors, LogoutAllResponses, LogoutData, LogoutErrors, LogoutResponses, MeData, MeErrors, MeResponses, MyTrainingData, MyTrainingErrors, MyTrainingResponses, ReportSessionStatusData, ReportSessionStatusErrors, ReportSessionStatusResponses, ResetPasswordData, ResetPasswordErrors, ResetPasswordResponses, RestoreSubjectData, RestoreSubjectErrors, RestoreSubjectResponses, RevokeRigTokenData, RevokeRigTokenErrors, RevokeRigTokenResponses, RotateRigTokenData, RotateRigTokenErrors, RotateRigTokenResponses, SessionMetricsCsvData, SessionMetricsCsvErrors, SessionMetricsCsvResponses, SessionMetricsJsonData, SessionMetricsJsonErrors, SessionMetricsJsonResponses, SessionMetricsMatData, SessionMetricsMatErrors, SessionMetricsMatResponses, SessionMetricsParquetData, SessionMetricsParquetErrors, SessionMetricsParquetResponses, SessionReportData, SessionReportErrors, SessionReportResponses, SessionZipData, SessionZipErrors, SessionZipResponses, SignOutUserData, SignOutUserErrors, SignOutUserResponses, SubjectMetricsCsvData, SubjectMetricsCsvErrors, SubjectMetricsCsvResponses, SubjectMetricsMatData, SubjectMetricsMatErrors, SubjectMetricsMatResponses, SubjectMetricsParquetData, SubjectMetricsParquetErrors, SubjectMetricsParquetResponses, SubjectProgressData, SubjectProgressErrors, SubjectProgressResponses, SubjectZipData, SubjectZipErrors, SubjectZipResponses, TaskSamplesCsvData, TaskSamplesCsvErrors, TaskSamplesCsvResponses, TaskSamplesMatData, TaskSamplesMatErrors, TaskSamplesMatResponses, TaskSamplesParquetData, TaskSamplesParquetErrors, TaskSamplesParquetResponses, UnassignRigSubjectData, UnassignRigSubjectErrors, UnassignRigSubjectResponses, UpdateSubjectData, UpdateSubjectErrors, UpdateSubjectResponses, UpdateUserData, UpdateUserErrors, UpdateUserResponses, UploadTaskData, UploadTaskErrors, UploadTaskResponses, WebsocketTicketData, WebsocketTicketErrors, WebsocketTicketResponses } from './types.gen';
+import type { AbortSessionData, AbortSessionErrors, AbortSessionResponses, ArchiveSubjectData, ArchiveSubjectErrors, ArchiveSubjectResponses, AssignRigSubjectData, AssignRigSubjectErrors, AssignRigSubjectResponses, AuthSessionData, AuthSessionErrors, AuthSessionResponses, ChangePasswordData, ChangePasswordErrors, ChangePasswordResponses, CheckTicketLoginsData, CheckTicketLoginsErrors, CheckTicketLoginsResponses, ClientConfigData, ClientConfigErrors, ClientConfigResponses, CohortCompareCsvData, CohortCompareCsvErrors, CohortCompareCsvResponses, CohortCompareData, CohortCompareErrors, CohortCompareResponses, CohortGroupsData, CohortGroupsErrors, CohortGroupsResponses, CreateAssessmentData, CreateAssessmentErrors, CreateAssessmentResponses, CreateRigData, CreateRigErrors, CreateRigResponses, CreateRigSessionData, CreateRigSessionErrors, CreateRigSessionResponses, CreateSessionData, CreateSessionErrors, CreateSessionResponses, CreateSubjectData, CreateSubjectErrors, CreateSubjectResponses, CreateUserData, CreateUserErrors, CreateUserResponses, DeleteAssessmentData, DeleteAssessmentErrors, DeleteAssessmentResponses, ExportAuditData, ExportAuditErrors, ExportAuditResponses, GetSessionData, GetSessionErrors, GetSessionResponses, GetSubjectData, GetSubjectErrors, GetSubjectResponses, GetTaskData, GetTaskErrors, GetTaskResponses, GetTaskSamplesData, GetTaskSamplesErrors, GetTaskSamplesResponses, HealthData, HealthErrors, HealthResponses, HeartbeatData, HeartbeatErrors, HeartbeatResponses, ListAssessmentsData, ListAssessmentsErrors, ListAssessmentsResponses, ListAuditData, ListAuditErrors, ListAuditResponses, ListRejectedUploadsData, ListRejectedUploadsErrors, ListRejectedUploadsResponses, ListRigsData, ListRigsErrors, ListRigsResponses, ListRigSubjectsData, ListRigSubjectsErrors, ListRigSubjectsResponses, ListRigTokensData, ListRigTokensErrors, ListRigTokensResponses, ListSubjectsData, ListSubjectsErrors, ListSubjectSessionsData, ListSubjectSessionsErrors, ListSubjectSessionsResponses, ListSubjectsResponses, ListUsersData, ListUsersErrors, ListUsersResponses, LoginData, LoginErrors, LoginResponses, LogoutAllData, LogoutAllErrors, LogoutAllResponses, LogoutData, LogoutErrors, LogoutResponses, MeData, MeErrors, MeResponses, MyTrainingData, MyTrainingErrors, MyTrainingResponses, ReportSessionStatusData, ReportSessionStatusErrors, ReportSessionStatusResponses, ResetPasswordData, ResetPasswordErrors, ResetPasswordResponses, RestoreSubjectData, RestoreSubjectErrors, RestoreSubjectResponses, RevokeRigTokenData, RevokeRigTokenErrors, RevokeRigTokenResponses, RotateRigTokenData, RotateRigTokenErrors, RotateRigTokenResponses, SessionBidsZipData, SessionBidsZipErrors, SessionBidsZipResponses, SessionC3dZipData, SessionC3dZipErrors, SessionC3dZipResponses, SessionMetricsCsvData, SessionMetricsCsvErrors, SessionMetricsCsvResponses, SessionMetricsJsonData, SessionMetricsJsonErrors, SessionMetricsJsonResponses, SessionMetricsMatData, SessionMetricsMatErrors, SessionMetricsMatResponses, SessionMetricsParquetData, SessionMetricsParquetErrors, SessionMetricsParquetResponses, SessionReportData, SessionReportErrors, SessionReportResponses, SessionZipData, SessionZipErrors, SessionZipResponses, SignOutUserData, SignOutUserErrors, SignOutUserResponses, SubjectBidsZipData, SubjectBidsZipErrors, SubjectBidsZipResponses, SubjectMetricsCsvData, SubjectMetricsCsvErrors, SubjectMetricsCsvResponses, SubjectMetricsMatData, SubjectMetricsMatErrors, SubjectMetricsMatResponses, SubjectMetricsParquetData, SubjectMetricsParquetErrors, SubjectMetricsParquetResponses, SubjectProgressData, SubjectProgressErrors, SubjectProgressResponses, SubjectZipData, SubjectZipErrors, SubjectZipResponses, TaskSamplesC3dData, TaskSamplesC3dErrors, TaskSamplesC3dResponses, TaskSamplesCsvData, TaskSamplesCsvErrors, TaskSamplesCsvResponses, TaskSamplesMatData, TaskSamplesMatErrors, TaskSamplesMatResponses, TaskSamplesParquetData, TaskSamplesParquetErrors, TaskSamplesParquetResponses, UnassignRigSubjectData, UnassignRigSubjectErrors, UnassignRigSubjectResponses, UpdateSubjectData, UpdateSubjectErrors, UpdateSubjectResponses, UpdateUserData, UpdateUserErrors, UpdateUserResponses, UploadTaskData, UploadTaskErrors, UploadTaskResponses, WebsocketTicketData, WebsocketTicketErrors, WebsocketTicketResponses } from './types.gen';
 
 export type Options<TData extends TDataShape = TDataShape, ThrowOnError extends boolean = boolean, TResponse = unknown> = Options2<TData, ThrowOnError, TResponse> & {
     /**
@@ -422,6 +422,24 @@ export const abortSession = <ThrowOnError extends boolean = false>(options: Opti
 });
 
 /**
+ * Session Bids Zip
+ */
+export const sessionBidsZip = <ThrowOnError extends boolean = false>(options: Options<SessionBidsZipData, ThrowOnError>) => (options.client ?? client).get<SessionBidsZipResponses, SessionBidsZipErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/export.bids.zip',
+    ...options
+});
+
+/**
+ * Session C3D Zip
+ */
+export const sessionC3dZip = <ThrowOnError extends boolean = false>(options: Options<SessionC3dZipData, ThrowOnError>) => (options.client ?? client).get<SessionC3dZipResponses, SessionC3dZipErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/sessions/{session_id}/export.c3d.zip',
+    ...options
+});
+
+/**
  * Session Zip
  */
 export const sessionZip = <ThrowOnError extends boolean = false>(options: Options<SessionZipData, ThrowOnError>) => (options.client ?? client).get<SessionZipResponses, SessionZipErrors, ThrowOnError>({
@@ -577,6 +595,15 @@ export const deleteAssessment = <ThrowOnError extends boolean = false>(options: 
 });
 
 /**
+ * Subject Bids Zip
+ */
+export const subjectBidsZip = <ThrowOnError extends boolean = false>(options: Options<SubjectBidsZipData, ThrowOnError>) => (options.client ?? client).get<SubjectBidsZipResponses, SubjectBidsZipErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/subjects/{subject_id}/export.bids.zip',
+    ...options
+});
+
+/**
  * Subject Zip
  */
 export const subjectZip = <ThrowOnError extends boolean = false>(options: Options<SubjectZipData, ThrowOnError>) => (options.client ?? client).get<SubjectZipResponses, SubjectZipErrors, ThrowOnError>({
@@ -667,6 +694,15 @@ export const getTask = <ThrowOnError extends boolean = false>(options: Options<G
 export const getTaskSamples = <ThrowOnError extends boolean = false>(options: Options<GetTaskSamplesData, ThrowOnError>) => (options.client ?? client).get<GetTaskSamplesResponses, GetTaskSamplesErrors, ThrowOnError>({
     security: [{ scheme: 'bearer', type: 'http' }],
     url: '/api/v1/tasks/{task_id}/samples',
+    ...options
+});
+
+/**
+ * Task Samples C3D
+ */
+export const taskSamplesC3D = <ThrowOnError extends boolean = false>(options: Options<TaskSamplesC3dData, ThrowOnError>) => (options.client ?? client).get<TaskSamplesC3dResponses, TaskSamplesC3dErrors, ThrowOnError>({
+    security: [{ scheme: 'bearer', type: 'http' }],
+    url: '/api/v1/tasks/{task_id}/samples.c3d',
     ...options
 });
 

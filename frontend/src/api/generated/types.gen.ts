@@ -4618,6 +4618,90 @@ export type AbortSessionResponses = {
 
 export type AbortSessionResponse = AbortSessionResponses[keyof AbortSessionResponses];
 
+export type SessionBidsZipData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/export.bids.zip';
+};
+
+export type SessionBidsZipErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type SessionBidsZipError = SessionBidsZipErrors[keyof SessionBidsZipErrors];
+
+export type SessionBidsZipResponses = {
+    /**
+     * The session as a BIDS-Motion dataset, as a ZIP (an attachment)
+     */
+    200: Blob | File;
+};
+
+export type SessionBidsZipResponse = SessionBidsZipResponses[keyof SessionBidsZipResponses];
+
+export type SessionC3dZipData = {
+    body?: never;
+    path: {
+        /**
+         * Session Id
+         */
+        session_id: string;
+    };
+    query?: never;
+    url: '/api/v1/sessions/{session_id}/export.c3d.zip';
+};
+
+export type SessionC3dZipErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type SessionC3dZipError = SessionC3dZipErrors[keyof SessionC3dZipErrors];
+
+export type SessionC3dZipResponses = {
+    /**
+     * One C3D file per task of the session, as a ZIP (an attachment)
+     */
+    200: Blob | File;
+};
+
+export type SessionC3dZipResponse = SessionC3dZipResponses[keyof SessionC3dZipResponses];
+
 export type SessionZipData = {
     body?: never;
     path: {
@@ -5277,6 +5361,48 @@ export type DeleteAssessmentResponses = {
 
 export type DeleteAssessmentResponse = DeleteAssessmentResponses[keyof DeleteAssessmentResponses];
 
+export type SubjectBidsZipData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/export.bids.zip';
+};
+
+export type SubjectBidsZipErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type SubjectBidsZipError = SubjectBidsZipErrors[keyof SubjectBidsZipErrors];
+
+export type SubjectBidsZipResponses = {
+    /**
+     * Every session of the subject as a BIDS-Motion dataset, as a ZIP (an attachment)
+     */
+    200: Blob | File;
+};
+
+export type SubjectBidsZipResponse = SubjectBidsZipResponses[keyof SubjectBidsZipResponses];
+
 export type SubjectZipData = {
     body?: never;
     path: {
@@ -5704,6 +5830,48 @@ export type GetTaskSamplesResponses = {
 };
 
 export type GetTaskSamplesResponse = GetTaskSamplesResponses[keyof GetTaskSamplesResponses];
+
+export type TaskSamplesC3dData = {
+    body?: never;
+    path: {
+        /**
+         * Task Id
+         */
+        task_id: string;
+    };
+    query?: never;
+    url: '/api/v1/tasks/{task_id}/samples.c3d';
+};
+
+export type TaskSamplesC3dErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type TaskSamplesC3dError = TaskSamplesC3dErrors[keyof TaskSamplesC3dErrors];
+
+export type TaskSamplesC3dResponses = {
+    /**
+     * The task as a C3D file (analog channels at 1 kHz, events) (an attachment)
+     */
+    200: Blob | File;
+};
+
+export type TaskSamplesC3dResponse = TaskSamplesC3dResponses[keyof TaskSamplesC3dResponses];
 
 export type TaskSamplesCsvData = {
     body?: never;
