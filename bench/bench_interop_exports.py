@@ -1,7 +1,8 @@
 """BIDS-Motion and C3D export of a 7-task session (issue 17): prints ONE JSON object.
 
-Seven task recordings of ``--task-s`` seconds at 1 kHz (60 s by default: longer
-than the demo protocol's tasks), made as a rig makes them (Parquet, the
+Seven task recordings of ``--task-s`` seconds at 1 kHz (20 s by default: the
+quick-demo protocol's tasks, the sessions `make run` seeds; ``--task-s 60`` for
+longer tasks), made as a rig makes them (Parquet, the
 recording contract), exported in one process exactly as the endpoints do
 (``export_bids.bids_entries`` / ``export_c3d.task_c3d`` through
 ``exports.stream_zip``: parse each recording, convert, write, deflate), the
@@ -11,7 +12,7 @@ the per-sample work timed here.
 Goal: ≤ 2 s each. Wall-clock on a shared 2-core VM (other work running): read
 the median of ``--rounds``.
 
-    .venv/bin/python bench/bench_interop_exports.py [--rounds 3] [--task-s 60]
+    .venv/bin/python bench/bench_interop_exports.py [--rounds 3] [--task-s 20]
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ TASKS = 7
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--rounds", type=int, default=3)
-    parser.add_argument("--task-s", type=float, default=60.0)
+    parser.add_argument("--task-s", type=float, default=20.0)
     args = parser.parse_args()
     params = TaskParameters(
         speed_dps=8, peaks_deg=[20, 30], duration_s=args.task_s, band_width_deg=4
