@@ -40,6 +40,7 @@ __all__ = [
     "RigSubject",
     "SessionPhase",
     "Subject",
+    "TaskAdjustment",
     "TaskAttempt",
     "TrainingSession",
     "User",
@@ -153,6 +154,9 @@ class Subject(Base):
     rom_left_max_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_min_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_max_deg: Mapped[float | None] = mapped_column(Float)
+    #: A therapist's reset of the adapted difficulty (SPEC §8): sessions scheduled
+    #: before it no longer set where the next one starts (docs/metrics.md).
+    difficulty_reset_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow, onupdate=utcnow)
@@ -327,6 +331,11 @@ class TaskAttempt(Base):
     eta_e_pct: Mapped[float | None] = mapped_column(Float)
     eta_sys_pct: Mapped[float | None] = mapped_column(Float)
     metrics_error: Mapped[str | None] = mapped_column(Text)
+    # The adapted difficulty the task ran at (adaptive phases only, SPEC §8); d and v
+    # equal the parameters' band_width_deg and speed_dps (checked on ingest).
+    difficulty_band_width_deg: Mapped[float | None] = mapped_column(Float)
+    difficulty_speed_dps: Mapped[float | None] = mapped_column(Float)
+    difficulty_peak_scale: Mapped[float | None] = mapped_column(Float)
     events: Mapped[list[dict[str, object]]] = mapped_column(JSON)
     body_sha256: Mapped[str] = mapped_column(String(64))
     received_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
@@ -347,6 +356,46 @@ class TaskAttempt(Base):
         ),
         CheckConstraint("kind IN ('practice', 'task')", name="kind_known"),
         CheckConstraint("status IN ('completed', 'aborted')", name="status_known"),
+    )
+
+
+class TaskAdjustment(Base):
+    """The adaptation step computed from one task's metrics (SPEC §8, [MIAO] Eq. 12–15).
+
+    It set the next task's difficulty. The columns are the record's numbers for
+    queries and exports; ``record`` is the whole training.adjustment.AdjustmentRecord
+    (config, bounds, realised next task) as uploaded, so it can be re-computed
+    offline (``python -m training adapt``). Inputs are SI, as in the record.
+    """
+
+    __tablename__ = "task_adjustments"
+
+    task_id: Mapped[str] = mapped_column(
+        ForeignKey("task_attempts.id", ondelete="CASCADE"), primary_key=True
+    )
+    record_version: Mapped[int] = mapped_column(Integer)
+    band_error_rad: Mapped[float] = mapped_column(Float)
+    velocity_error_rad_s: Mapped[float] = mapped_column(Float)
+    input_score: Mapped[float] = mapped_column(Float)
+    indicator_band_error: Mapped[float] = mapped_column(Float)
+    indicator_velocity_error: Mapped[float] = mapped_column(Float)
+    indicator_score_deficit: Mapped[float] = mapped_column(Float)
+    contribution_band_error: Mapped[float] = mapped_column(Float)
+    contribution_velocity_error: Mapped[float] = mapped_column(Float)
+    contribution_score_deficit: Mapped[float] = mapped_column(Float)
+    delta_k: Mapped[float] = mapped_column(Float)
+    direction: Mapped[str] = mapped_column(String(16))
+    before_band_width_deg: Mapped[float] = mapped_column(Float)
+    before_speed_dps: Mapped[float] = mapped_column(Float)
+    before_peak_scale: Mapped[float] = mapped_column(Float)
+    after_band_width_deg: Mapped[float] = mapped_column(Float)
+    after_speed_dps: Mapped[float] = mapped_column(Float)
+    after_peak_scale: Mapped[float] = mapped_column(Float)
+    clipped_at: Mapped[dict[str, str]] = mapped_column(JSON)
+    record: Mapped[dict[str, object]] = mapped_column(JSON)
+
+    __table_args__ = (
+        CheckConstraint("direction IN ('easier', 'harder', 'unchanged')", name="direction_known"),
     )
 
 

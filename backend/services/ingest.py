@@ -16,7 +16,8 @@ import numpy as np
 from pydantic import ValidationError
 from sqlalchemy.orm import Session
 
-from backend.db.models import Rig, TaskAttempt, TrainingSession
+from backend.db.models import Rig, TaskAdjustment, TaskAttempt, TrainingSession
+from backend.db.repositories.adjustments import AdjustmentRepository
 from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
@@ -33,7 +34,10 @@ from backend.schemas.sessions import TaskUploadResult
 from contracts.recording import RECORDING_RATE_HZ
 from contracts.recording import TaskMetadata as RecordingMetadata
 from training import catalogue
+from training.adjustment import AdjustmentRecord
+from training.difficulty import AdaptivePhase
 from training.metrics import TorqueChannels, compute_task_metrics
+from training.recompute import mismatches, recompute
 
 __all__ = ["TaskMetadata", "ingest_task", "sha256_hex"]
 
@@ -115,6 +119,7 @@ def ingest_task(
             fields={"metadata.session_id": "unknown session"},
         )
     _check_belongs(training_session, meta, now, timedelta(seconds=clock_skew_s))
+    _check_adaptation(training_session, meta)
     duplicate = tasks.same_attempt(
         meta.session_id,
         phase_index=meta.phase_index,
@@ -159,6 +164,9 @@ def ingest_task(
         body_sha256=digest,
         received_at=now,
         metrics_error=metrics_error,
+        difficulty_band_width_deg=meta.difficulty.band_width_deg if meta.difficulty else None,
+        difficulty_speed_dps=meta.difficulty.speed_dps if meta.difficulty else None,
+        difficulty_peak_scale=meta.difficulty.peak_scale if meta.difficulty else None,
         **{key: metrics.get(key) for key in catalogue.metric_keys()},
     )
     task.passed = (
@@ -167,6 +175,9 @@ def ingest_task(
         else task.score >= meta.retry_below_score
     )
     tasks.add(task)  # flushed, so the recording's FK finds it
+    if meta.adjustment is not None:
+        # Same transaction as the task: a task is never stored without its step.
+        AdjustmentRepository(session).add(adjustment_row(task.id, meta.adjustment))
     TaskRecordings(session, recordings).put(task.id, content, media_type=PARQUET_MEDIA_TYPE)
     record_audit(
         session,
@@ -182,6 +193,98 @@ def ingest_task(
         },
     )
     return _result(task, replayed=False)
+
+
+def adjustment_row(task_id: str, record: AdjustmentRecord) -> TaskAdjustment:
+    """The task_adjustments row of one record: its numbers in columns, itself as JSON."""
+    return TaskAdjustment(
+        task_id=task_id,
+        record_version=record.version,
+        band_error_rad=record.inputs.band_error_rad,
+        velocity_error_rad_s=record.inputs.velocity_error_rad_s,
+        input_score=record.inputs.score,
+        indicator_band_error=record.indicators.band_error,
+        indicator_velocity_error=record.indicators.velocity_error,
+        indicator_score_deficit=record.indicators.score_deficit,
+        contribution_band_error=record.contributions.band_error,
+        contribution_velocity_error=record.contributions.velocity_error,
+        contribution_score_deficit=record.contributions.score_deficit,
+        delta_k=record.delta_k,
+        direction=record.direction,
+        before_band_width_deg=record.before.band_width_deg,
+        before_speed_dps=record.before.speed_dps,
+        before_peak_scale=record.before.peak_scale,
+        after_band_width_deg=record.after.band_width_deg,
+        after_speed_dps=record.after.speed_dps,
+        after_peak_scale=record.after.peak_scale,
+        clipped_at=dict(record.clipped_at),
+        record=record.model_dump(mode="json"),
+    )
+
+
+#: The upload's difficulty must be the parameters it ran: same d and v, to this tolerance.
+_SAME_DEG = 1e-9
+
+
+def _reject(field: str, problem: str) -> FieldValidationError:
+    return FieldValidationError(
+        f"Invalid task metadata — {field}: {problem}", fields={field: problem}
+    )
+
+
+def _check_adaptation(training_session: TrainingSession, meta: TaskMetadata) -> None:
+    """An adaptive task's difficulty and step fit its phase and re-compute (SPEC §8).
+
+    Refused whole, naming the field: a difficulty or step in a phase the protocol
+    does not make adaptive; a step without the difficulty its task ran at; a
+    difficulty whose d or v is not the task's; a step that did not start from
+    that difficulty, used other bounds or tuning than the phase's, or whose
+    indicators, Δk, difficulty after or clipped limits do not follow from its
+    inputs (training.recompute).
+    """
+    difficulty, record = meta.difficulty, meta.adjustment
+    if difficulty is None and record is None:
+        return
+    phase = _protocol_phases(training_session)[meta.phase_index]
+    raw_adaptive = phase.get("adaptive")
+    if raw_adaptive is None:
+        field = "metadata.difficulty" if difficulty is not None else "metadata.adjustment"
+        raise _reject(field, f"phase {meta.phase_index} of the session's protocol is not adaptive")
+    if difficulty is None:
+        raise _reject(
+            "metadata.difficulty", "required with an adjustment: the difficulty the task ran at"
+        )
+    params = meta.parameters
+    for name, ran in (("band_width_deg", params.band_width_deg), ("speed_dps", params.speed_dps)):
+        value = getattr(difficulty, name)
+        if abs(value - ran) > _SAME_DEG:
+            raise _reject(
+                f"metadata.difficulty.{name}",
+                f"{value:g} differs from the task's parameters.{name}={ran:g}",
+            )
+    if record is None:
+        return
+    if record.before != difficulty:
+        raise _reject(
+            "metadata.adjustment.before",
+            "must be the difficulty the task ran at (metadata.difficulty)",
+        )
+    adaptive = AdaptivePhase.model_validate(raw_adaptive)
+    if record.bounds != adaptive.bounds:
+        raise _reject(
+            "metadata.adjustment.bounds", f"differ from phase {meta.phase_index}'s adaptive bounds"
+        )
+    if record.config != adaptive.config:
+        raise _reject(
+            "metadata.adjustment.config", f"differs from phase {meta.phase_index}'s adaptive config"
+        )
+    wrong = mismatches(record, recompute(record))
+    if wrong:
+        path, (stored, again) = next(iter(wrong.items()))
+        raise _reject(
+            f"metadata.adjustment.{path}",
+            f"{stored} does not follow from the record's inputs (re-computed: {again})",
+        )
 
 
 def _invalid_recording(exc: RecordingError) -> FieldValidationError:
