@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from contracts.recording import CHANNELS
 from training import catalogue
+from training.adjustment_table import ADJUSTMENT_COLUMNS
 
 __all__ = ["SESSION_COLUMNS", "TASK_COLUMNS", "data_dictionary_markdown"]
 
@@ -32,6 +33,12 @@ TASK_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("sample_count", "—", "samples at 1 kHz"),
     ("speed_dps", "deg/s", "reference ramp speed v (SPEC §5)"),
     ("band_width_deg", "deg", "band width d (SPEC §5)"),
+    (
+        "peak_scale",
+        "1",
+        "amplitude scale s the task ran at, adaptive phases only (SPEC §8; empty otherwise): "
+        "its peaks are base + s·(protocol peak − base), held inside the subject's range",
+    ),
     ("peaks_deg", "deg", "peak angle per period, ';'-separated"),
     ("passed", "—", "score ≥ the phase's retry threshold (60 by default)"),
 )
@@ -113,6 +120,22 @@ def data_dictionary_markdown() -> str:
         "",
     ]
     lines += [
+        "## Adaptation steps (`adjustments.csv`; one row per task that set the next one's)",
+        "",
+        'In adaptive phases (SPEC §8, docs/metrics.md "Adaptive difficulty") each task',
+        "runs at a difficulty — band width d, speed v, peak scale s: the metrics table's",
+        "`band_width_deg`, `speed_dps` and `peak_scale` — and its metrics give one step Δk",
+        "([MIAO] Eq. 12–15) that sets the next task's. A session's ZIP (and each session",
+        "folder of a subject's ZIP) holds every step with its inputs, weights and result;",
+        "`python -m training adapt EXPORT.zip` re-computes each one and says whether it",
+        "matches (exit status 1 when one does not; `--json` for a report).",
+        "",
+        "| column | unit | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {name} | {unit} | {meaning} |" for name, unit, meaning in ADJUSTMENT_COLUMNS]
+    lines += [
+        "",
         "## Subject ZIP extras",
         "",
         "- `subject.json`: the pseudonymous record (code, year of birth, sex, height_cm,",
@@ -124,7 +147,8 @@ def data_dictionary_markdown() -> str:
         "- `sessions/NNN-<id>/`: `session.json` (protocol, position limits in degrees,",
         "  `status`: scheduled, running, paused, completed, aborted or interrupted — the",
         "  rig's gateway went silent or restarted during it, with `interrupted_at` and",
-        "  `status_reason`), `metrics.csv`, and `tasks/*.csv` (one sample file per attempt).",
+        "  `status_reason`), `metrics.csv`, `adjustments.csv` (the adaptation steps, header",
+        "  only when none ran) and `tasks/*.csv` (one sample file per attempt).",
         "",
     ]
     lines += [

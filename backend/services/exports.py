@@ -29,7 +29,8 @@ import pyarrow.parquet as pq
 import scipy.io
 from sqlalchemy.orm import Session
 
-from backend.db.models import Subject, TaskAttempt, TrainingSession
+from backend.db.models import Subject, TaskAdjustment, TaskAttempt, TrainingSession
+from backend.db.repositories.adjustments import AdjustmentRepository
 from backend.db.repositories.sessions import SessionRepository, TaskRepository
 from backend.recordings.parquet import TaskRecording, export_table, parse_recording
 from backend.services.assessments import assessments_json
@@ -43,12 +44,15 @@ from backend.services.sessions import get_session
 from backend.services.subjects import get_subject
 from contracts.recording import CHANNELS
 from training import catalogue
+from training.adjustment import AdjustmentRecord
+from training.adjustment_table import ADJUSTMENT_COLUMNS, adjustment_row
 
 __all__ = [
     "ZIP_COMPRESSLEVEL",
     "MetricsTable",
     "RecordingEntry",
     "ZipPlan",
+    "adjustments_csv",
     "downsample_columns",
     "metrics_csv",
     "metrics_mat",
@@ -176,6 +180,7 @@ def metrics_rows(
             "sample_count": task.sample_count,
             "speed_dps": params.get("speed_dps"),
             "band_width_deg": params.get("band_width_deg"),
+            "peak_scale": task.difficulty_peak_scale,
             "peaks_deg": ";".join(f"{p:g}" for p in _peaks(params)),
             "passed": task.passed,
         }
@@ -184,6 +189,27 @@ def metrics_rows(
         row["metrics_error"] = task.metrics_error
         rows.append(row)
     return rows
+
+
+def adjustments_csv(tasks: Iterable[TaskAttempt], adjustments: Mapping[str, TaskAdjustment]) -> str:
+    """adjustments.csv: one row per task that has a step, in the tasks' order
+    (training/adjustment_table.py defines the columns; a header only when none ran)."""
+    rows = []
+    for task in tasks:
+        stored = adjustments.get(task.id)
+        if stored is None:
+            continue
+        record = AdjustmentRecord.model_validate(stored.record)
+        lead = {
+            "session_id": task.session_id,
+            "task_id": task.id,
+            "phase_index": task.phase_index,
+            "task_index": task.task_index,
+            "attempt": task.attempt,
+            "kind": task.kind,
+        }
+        rows.append(adjustment_row(record, lead))
+    return dict_csv_text([name for name, _, _ in ADJUSTMENT_COLUMNS], rows)
 
 
 def _peaks(params: dict[str, Any]) -> list[float]:
@@ -418,11 +444,16 @@ def _task_entries(prefix: str, tasks: Iterable[TaskAttempt]) -> list[RecordingEn
 
 
 def _session_plan(
-    training_session: TrainingSession, subject: Subject, tasks: list[TaskAttempt], prefix: str
+    training_session: TrainingSession,
+    subject: Subject,
+    tasks: list[TaskAttempt],
+    prefix: str,
+    adjustments: Mapping[str, TaskAdjustment],
 ) -> ZipPlan:
     return [
         (f"{prefix}session.json", session_manifest(subject, training_session)),
         (f"{prefix}metrics.csv", metrics_csv(metrics_table(tasks)).encode()),
+        (f"{prefix}adjustments.csv", adjustments_csv(tasks, adjustments).encode()),
         *_task_entries(f"{prefix}tasks/", tasks),
     ]
 
@@ -432,7 +463,8 @@ def session_zip_plan(session: Session, session_id: str) -> ZipPlan:
     training_session = get_session(session, session_id)
     subject = get_subject(session, training_session.subject_id)
     tasks = TaskRepository(session).for_session(session_id)
-    return [dictionary_entry(), *_session_plan(training_session, subject, tasks, "")]
+    adjustments = AdjustmentRepository(session).for_tasks([t.id for t in tasks])
+    return [dictionary_entry(), *_session_plan(training_session, subject, tasks, "", adjustments)]
 
 
 def subject_zip_plan(session: Session, subject_id: int) -> tuple[Subject, ZipPlan]:
@@ -441,6 +473,9 @@ def subject_zip_plan(session: Session, subject_id: int) -> tuple[Subject, ZipPla
     sessions = SessionRepository(session).for_subject(subject_id)
     tasks = TaskRepository(session)
     by_session = {s.id: tasks.for_session(s.id) for s in sessions}
+    adjustments = AdjustmentRepository(session).for_tasks(
+        [t.id for ts in by_session.values() for t in ts]
+    )
     plan: ZipPlan = [
         dictionary_entry(),
         (
@@ -459,7 +494,9 @@ def subject_zip_plan(session: Session, subject_id: int) -> tuple[Subject, ZipPla
     ]
     for index, training_session in enumerate(sessions, start=1):
         prefix = f"sessions/{index:03d}-{training_session.id[:8]}/"
-        plan += _session_plan(training_session, subject, by_session[training_session.id], prefix)
+        plan += _session_plan(
+            training_session, subject, by_session[training_session.id], prefix, adjustments
+        )
     return subject, plan
 
 

@@ -4,6 +4,13 @@ the next session unless a therapist resets it, and shown per task and per sessio
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -14,7 +21,9 @@ from sqlalchemy.orm import Session
 from backend.db.models import Recording, TaskAdjustment, TaskAttempt
 from tests.backend.adaptive import START, adaptive_body, schedule_adaptive
 from tests.backend.recordings import upload_task
-from tests.backend.test_sessions_ingest import SUBJECT
+from tests.backend.test_sessions_ingest import ROOT, SUBJECT
+from training.adjustment import AdjustmentRecord
+from training.adjustment_table import ADJUSTMENT_COLUMNS
 
 
 @pytest.fixture
@@ -155,3 +164,123 @@ def test_a_step_without_its_difficulty_or_with_other_parameters_is_refused(
     assert refused.status_code == 422
     assert "metadata.difficulty.band_width_deg" in refused.json()["error"]["fields"]
     assert _count(db_session, TaskAttempt) == 0
+
+
+def _run_two_tasks(
+    client: TestClient, rig_headers: dict[str, str], session_id: str
+) -> list[tuple[str, AdjustmentRecord]]:
+    """Two adaptive tasks: the first at START, the second at the difficulty the first set."""
+    out = []
+    before = START
+    for i, (error, score) in enumerate(((0.05, 97.0), (1.5, 40.0))):
+        task_id, body, record = adaptive_body(
+            session_id, before, task_index=i, band_error_deg=error, score=score
+        )
+        response = upload_task(client, rig_headers, task_id, body)
+        assert response.status_code == 200, response.text
+        out.append((task_id, record))
+        before = record.after
+    return out
+
+
+def _export(client: TestClient, headers: dict[str, str], session_id: str) -> zipfile.ZipFile:
+    response = client.get(f"/api/v1/sessions/{session_id}/export.zip", headers=headers)
+    assert response.status_code == 200
+    return zipfile.ZipFile(io.BytesIO(response.content))
+
+
+def test_session_zip_holds_each_step_and_the_metrics_table_the_difficulty(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    adaptive: dict[str, Any],
+) -> None:
+    steps = _run_two_tasks(client, rig_headers, adaptive["id"])
+    archive = _export(client, therapist_headers, adaptive["id"])
+    rows = list(csv.DictReader(io.StringIO(archive.read("adjustments.csv").decode())))
+    assert [r["task_id"] for r in rows] == [task_id for task_id, _ in steps]
+    first, second = (record for _, record in steps)
+    assert rows[0]["direction"] == "harder" and rows[1]["direction"] == "easier"
+    assert float(rows[0]["delta_k"]) == first.delta_k
+    assert float(rows[1]["before_band_width_deg"]) == first.after.band_width_deg
+    assert float(rows[1]["after_band_width_deg"]) == second.after.band_width_deg
+    assert float(rows[0]["input_band_error_deg"]) == pytest.approx(0.05, rel=1e-12)
+    assert float(rows[0]["weight_band"]) == first.config.weight_band
+    assert rows[0]["clipped"] in ("True", "False")
+    assert json.loads(rows[0]["record_json"])["version"] == 1
+    metrics = list(csv.DictReader(io.StringIO(archive.read("metrics.csv").decode())))
+    assert float(metrics[1]["band_width_deg"]) == pytest.approx(first.after.band_width_deg)
+    assert float(metrics[1]["peak_scale"]) == first.after.peak_scale
+    dictionary = archive.read("data-dictionary.md").decode()
+    for name, unit, _ in ADJUSTMENT_COLUMNS:
+        assert f"| {name} | {unit} |" in dictionary, name
+    assert "| peak_scale | 1 |" in dictionary
+
+
+def _adapt_cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "training", "adapt", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+
+
+def test_exported_steps_recompute_offline_and_a_tampered_value_is_caught(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    adaptive: dict[str, Any],
+    tmp_path: Path,
+) -> None:
+    steps = _run_two_tasks(client, rig_headers, adaptive["id"])
+    archive = _export(client, therapist_headers, adaptive["id"])
+    zip_path = tmp_path / "session.zip"
+    zip_path.write_bytes(
+        client.get(
+            f"/api/v1/sessions/{adaptive['id']}/export.zip", headers=therapist_headers
+        ).content
+    )
+    ok = _adapt_cli(str(zip_path), "--json")
+    assert ok.returncode == 0, ok.stdout + ok.stderr
+    report = json.loads(ok.stdout)
+    assert report["checked"] == 2 and report["mismatched"] == 0
+    assert [t["task_id"] for t in report["tasks"]] == [task_id for task_id, _ in steps]
+    folder = tmp_path / "unpacked"
+    archive.extractall(folder)
+    assert _adapt_cli(str(folder)).returncode == 0
+
+    text = (folder / "adjustments.csv").read_text()
+    rows = list(csv.DictReader(io.StringIO(text)))
+    fieldnames = list(rows[0])
+    tampered_values = (
+        ("delta_k", "-0.5"),
+        ("input_score", "75"),  # e'_score 0.25 instead of the saturated 1: another Δk
+        ("input_score", "20"),  # saturated as the stored 40, yet not the record's input
+        ("after_speed_dps", "9"),
+    )
+    for column, value in tampered_values:
+        tampered = [dict(r) for r in rows]
+        tampered[1][column] = value
+        path = tmp_path / f"tampered-{column}-{value}.csv"
+        with path.open("w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=fieldnames)
+            writer.writeheader()
+            writer.writerows(tampered)
+        bad = _adapt_cli(str(path), "--json")
+        assert bad.returncode == 1, bad.stdout + bad.stderr
+        report = json.loads(bad.stdout)
+        first, second = report["tasks"]
+        assert first["matches"] is True and second["matches"] is False
+        assert second["task_id"] == steps[1][0]
+        assert column in second["mismatches"]
+        if value == "75":  # other inputs give another Δk than the one stored
+            assert "delta_k" in second["mismatches"]
+            assert "record_json.delta_k" in second["mismatches"]
+    text_report = _adapt_cli(str(path))
+    assert text_report.returncode == 1 and "MISMATCH" in text_report.stdout
+    unreadable = tmp_path / "other.csv"
+    unreadable.write_text("a,b\n1,2\n")
+    refused = _adapt_cli(str(unreadable))
+    assert refused.returncode == 2 and "not an adjustments table" in refused.stderr
