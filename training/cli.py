@@ -1,4 +1,4 @@
-"""Researcher command line: ``python -m training {metrics,reference,protocol}``.
+"""Researcher command line: ``python -m training {metrics,reference,protocol,adapt}``.
 
 This is the only module of :mod:`training` that does I/O (reads CSV/JSON files,
 prints). Errors print one line on stderr and exit with status 2.
@@ -8,6 +8,9 @@ prints). Errors print one line on stderr and exit with status 2.
         --band-width 4 [--csv]
     python -m training protocol NAME [--plan]      # built-in template as JSON
     python -m training protocol --validate FILE.json
+    python -m training adapt EXPORT [--json]   # session ZIP, its folder, or adjustments.csv
+
+``adapt`` exits 1 when a stored adaptation step does not re-compute.
 """
 
 from __future__ import annotations
@@ -18,13 +21,16 @@ import json
 import math
 import os
 import sys
+import zipfile
 from collections.abc import Sequence
+from pathlib import Path
 from typing import NoReturn, TextIO
 
 import numpy as np
 import numpy.typing as npt
 from pydantic import ValidationError
 
+from .adjustment_table import RowCheck, check_row, loads_rows
 from .metrics import TorqueChannels, compute_task_metrics
 from .protocol import TEMPLATES, expand_protocol, get_template, validate_protocol
 from .reference import generate_reference
@@ -240,6 +246,80 @@ def _cmd_protocol(args: argparse.Namespace, out: TextIO) -> None:
         out.write(spec.model_dump_json() + "\n")
 
 
+def _adjustment_tables(path: str) -> list[tuple[str, str]]:
+    """(source name, CSV text) of every adjustments.csv in a ZIP, a folder, or the file itself."""
+    target = Path(path)
+    try:
+        if target.is_dir():
+            files = sorted(target.rglob("adjustments.csv"))
+            return [(str(f), f.read_text(encoding="utf-8")) for f in files]
+        if zipfile.is_zipfile(target):
+            with zipfile.ZipFile(target) as archive:
+                names = sorted(
+                    n for n in archive.namelist() if n.rsplit("/", 1)[-1] == "adjustments.csv"
+                )
+                return [(f"{target}:{n}", archive.read(n).decode("utf-8")) for n in names]
+        return [(str(target), target.read_text(encoding="utf-8"))]
+    except OSError as exc:
+        raise CliError(f"cannot read {path}: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise CliError(f"{path}: not UTF-8 text") from None
+
+
+def _jsonable(value: object) -> object:
+    return (
+        value if isinstance(value, (int, float, str, bool, dict)) or value is None else str(value)
+    )
+
+
+def _cmd_adapt(args: argparse.Namespace, out: TextIO) -> int:
+    tables = _adjustment_tables(args.path)
+    if not tables:
+        raise CliError(f"{args.path}: no adjustments.csv found")
+    checks: list[tuple[str, RowCheck]] = []
+    for source, text in tables:
+        try:
+            rows = loads_rows(text)
+        except ValueError as exc:
+            raise CliError(f"{source}: {exc}") from None
+        for row in rows:
+            try:
+                checks.append((source, check_row(row)))
+            except ValueError as exc:
+                raise CliError(f"{source}: {exc}") from None
+    bad = [c for _, c in checks if not c.matches]
+    if args.json:
+        report = {
+            "tables": [source for source, _ in tables],
+            "checked": len(checks),
+            "matched": len(checks) - len(bad),
+            "mismatched": len(bad),
+            "tasks": [
+                {
+                    "source": source,
+                    "task_id": c.task_id,
+                    "matches": c.matches,
+                    "mismatches": {
+                        k: {"stored": _jsonable(a), "recomputed": _jsonable(b)}
+                        for k, (a, b) in c.mismatches.items()
+                    },
+                }
+                for source, c in checks
+            ],
+        }
+        out.write(json.dumps(report, allow_nan=False) + "\n")
+    else:
+        for source, c in checks:
+            if c.matches:
+                out.write(f"{c.task_id}  matches  ({source})\n")
+                continue
+            out.write(f"{c.task_id}  MISMATCH  ({source})\n")
+            for key, (a, b) in c.mismatches.items():
+                out.write(f"    {key}: stored {a!r}, re-computed {b!r}\n")
+        out.write(f"{len(checks) - len(bad)} of {len(checks)} adjustment(s) re-compute\n")
+    return 1 if bad else 0
+
+
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m training", description="Duet science core tools.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -272,17 +352,25 @@ def _parser() -> argparse.ArgumentParser:
     pr.add_argument("name", nargs="?", default=None, help="template name (omit to list)")
     pr.add_argument("--plan", action="store_true", help="print the expanded step plan")
     pr.add_argument("--validate", metavar="FILE", default=None, help="validate a protocol JSON")
+
+    a = sub.add_parser(
+        "adapt", help="re-compute the adaptation steps of an export and compare (exit 1: differ)"
+    )
+    a.add_argument("path", help="a session or subject export ZIP, its unpacked folder, or a CSV")
+    a.add_argument("--json", action="store_true", help="print one JSON report")
     return p
 
 
 def main(argv: Sequence[str] | None = None, out: TextIO | None = None) -> int:
-    """Run the CLI; returns the exit status (0 ok, 2 bad input)."""
+    """Run the CLI; returns the exit status (0 ok, 1 an adaptation step differs, 2 bad input)."""
     stream = sys.stdout if out is None else out
     try:
         args = _parser().parse_args(argv)
     except SystemExit as exc:  # usage errors (already printed, one line) and --help
         return exc.code if isinstance(exc.code, int) else 2
     try:
+        if args.command == "adapt":
+            return _cmd_adapt(args, stream)
         if args.command == "metrics":
             _cmd_metrics(args, stream)
         elif args.command == "reference":
