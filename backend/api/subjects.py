@@ -8,8 +8,10 @@ from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
 from backend.api.params import IdPath, PageQuery, PageSizeQuery
 from backend.db.repositories.subjects import SubjectRepository
 from backend.schemas.common import ErrorBody, Text
+from backend.schemas.difficulty import DifficultyHistory, DifficultyReset
 from backend.schemas.subjects import SubjectCreate, SubjectOut, SubjectPage, SubjectUpdate
 from backend.services import audit
+from backend.services import difficulty as difficulty_service
 from backend.services import subjects as subject_service
 
 router = APIRouter(tags=["subjects"])
@@ -108,3 +110,33 @@ def archive_subject(
 @router.post("/subjects/{subject_id}/restore", response_model=SubjectOut, responses=_ERRORS)
 def restore_subject(subject_id: IdPath, session: SessionDep, user: StaffUser) -> SubjectOut:
     return SubjectOut.model_validate(subject_service.restore_subject(session, subject_id, user.id))
+
+
+@router.get(
+    "/subjects/{subject_id}/difficulty", response_model=DifficultyHistory, responses=_ERRORS
+)
+def get_difficulty_history(
+    subject_id: IdPath, session: SessionDep, user: StaffUser
+) -> DifficultyHistory:
+    """Adaptive difficulty per task and per session beside the score (SPEC §8), and where
+    the next session starts."""
+    result = difficulty_service.history(session, subject_id)
+    audit.record(
+        session,
+        actor=user,
+        action="subject.difficulty_view",
+        entity="subject",
+        entity_id=subject_id,
+    )
+    return result
+
+
+@router.post(
+    "/subjects/{subject_id}/difficulty/reset", response_model=DifficultyReset, responses=_ERRORS
+)
+def reset_difficulty(
+    subject_id: IdPath, session: SessionDep, user: StaffUser, clock: ClockDep
+) -> DifficultyReset:
+    """The next session starts from the protocol as written, not from the difficulty the
+    subject reached (audited); later sessions carry over again."""
+    return difficulty_service.reset(session, subject_id, user, clock())

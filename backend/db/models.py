@@ -154,8 +154,8 @@ class Subject(Base):
     rom_left_max_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_min_deg: Mapped[float | None] = mapped_column(Float)
     rom_right_max_deg: Mapped[float | None] = mapped_column(Float)
-    #: A therapist's reset of the adapted difficulty (SPEC §8): sessions scheduled
-    #: before it no longer set where the next one starts (docs/metrics.md).
+    #: A therapist's reset of the adapted difficulty (SPEC §8): sessions
+    #: that started before it no longer set where the next one starts (docs/metrics.md).
     difficulty_reset_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)

@@ -10,6 +10,7 @@ from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, create_model, 
 from backend.schemas.common import Id, StrictModel
 from contracts.protocols import TEMPLATE_NAMES
 from training import catalogue
+from training.difficulty import Difficulty
 from training.schemas import ProtocolSpec
 
 __all__ = [
@@ -246,6 +247,13 @@ class SessionAssignment(BaseModel):
         "(rig ∩ the subject's range of motion ∩ the therapist's limits when scheduled) "
         "narrowed by the subject's range of motion as recorded now. The gateway intersects "
         "it with its own hard limits; it only ever narrows."
+    )
+    start_difficulty: dict[str, Difficulty] = Field(
+        default_factory=dict,
+        description="Where each adaptive phase starts, by phase name: the difficulty the "
+        "subject last reached in it (band_width_deg, speed_dps, peak_scale), held inside "
+        "this protocol's bounds. A phase not listed starts as the protocol is written "
+        "(first session, or the therapist reset the difficulty).",
     )
 
 

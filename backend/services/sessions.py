@@ -14,6 +14,7 @@ from backend.db.repositories.audit import record_audit
 from backend.db.repositories.sessions import RigRepository, SessionRepository
 from backend.errors import Conflict, FieldValidationError, NotFound
 from backend.schemas.sessions import PositionLimits, SessionAssignment, SessionCreate
+from backend.services.difficulty import start_difficulty
 from backend.services.subjects import ROM_TERMINALS, get_subject, rom_deg
 from training.envelope import (
     DEFAULT_RIG_ENVELOPE,
@@ -298,7 +299,8 @@ def set_status(
 
 
 def session_assignment(session: Session, training_session: TrainingSession) -> SessionAssignment:
-    """What the rig gets to run ``training_session``: its id, protocol and envelope only.
+    """What the rig gets to run ``training_session``: its id, protocol, envelope and
+    where its adaptive phases start (backend.services.difficulty).
 
     The envelope is the stored one narrowed by the subject's range of motion as
     recorded now (a correction after scheduling applies at once). Raises
@@ -315,6 +317,7 @@ def session_assignment(session: Session, training_session: TrainingSession) -> S
         session_id=training_session.id,
         protocol=training_session.protocol_spec,
         position_limits=limits,
+        start_difficulty=start_difficulty(session, training_session),
     )
 
 

@@ -7,7 +7,7 @@ peak scale, dimensionless); ``task_adjustments`` keeps the step, one row per tas
 that has one: its inputs (SI, as uploaded), indicators, weighted contributions,
 Δk, direction, the difficulty before and after, which limit clipped it, and the
 whole record as JSON with its version. ``subjects.difficulty_reset_at`` marks a
-therapist's reset: sessions scheduled before it no longer set where the next
+therapist's reset: sessions that started before it no longer set where the next
 session starts. Existing rows keep NULL (no adaptation ran) and get no adjustment.
 
 Revision ID: 0012

@@ -10,6 +10,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +19,18 @@ from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from backend.db.models import Recording, TaskAdjustment, TaskAttempt
-from tests.backend.adaptive import START, adaptive_body, schedule_adaptive
+from backend.db.models import AuditEvent, Recording, TaskAdjustment, TaskAttempt
+from tests.backend.adaptive import (
+    BOUNDS,
+    START,
+    adaptive_body,
+    adaptive_protocol,
+    schedule_adaptive,
+)
+from tests.backend.conftest import login, make_user
 from tests.backend.recordings import upload_task
 from tests.backend.test_sessions_ingest import ROOT, SUBJECT
+from tests.conftest import FakeClock
 from training.adjustment import AdjustmentRecord
 from training.adjustment_table import ADJUSTMENT_COLUMNS
 
@@ -166,6 +175,10 @@ def test_a_step_without_its_difficulty_or_with_other_parameters_is_refused(
     assert _count(db_session, TaskAttempt) == 0
 
 
+def _at(clock: FakeClock, seconds: float) -> str:
+    return (clock.now + timedelta(seconds=seconds)).isoformat()
+
+
 def _run_two_tasks(
     client: TestClient, rig_headers: dict[str, str], session_id: str
 ) -> list[tuple[str, AdjustmentRecord]]:
@@ -174,7 +187,12 @@ def _run_two_tasks(
     before = START
     for i, (error, score) in enumerate(((0.05, 97.0), (1.5, 40.0))):
         task_id, body, record = adaptive_body(
-            session_id, before, task_index=i, band_error_deg=error, score=score
+            session_id,
+            before,
+            task_index=i,
+            band_error_deg=error,
+            score=score,
+            started_at=datetime(2026, 6, 1, 9, 0, 30 + i, tzinfo=UTC).isoformat(),
         )
         response = upload_task(client, rig_headers, task_id, body)
         assert response.status_code == 200, response.text
@@ -284,3 +302,155 @@ def test_exported_steps_recompute_offline_and_a_tampered_value_is_caught(
     unreadable.write_text("a,b\n1,2\n")
     refused = _adapt_cli(str(unreadable))
     assert refused.returncode == 2 and "not an adjustments table" in refused.stderr
+
+
+def _status(client: TestClient, rig_headers: dict[str, str], session_id: str, status: str) -> None:
+    response = client.post(
+        f"/api/v1/rig/sessions/{session_id}/status", json={"status": status}, headers=rig_headers
+    )
+    assert response.status_code == 200, response.text
+
+
+def _assignment(client: TestClient, rig_headers: dict[str, str]) -> dict[str, Any]:
+    beat = client.post(
+        "/api/v1/rig/heartbeat",
+        json={"gateway_version": "0.1.0", "rig_state": "inactive", "outbox_count": 0},
+        headers=rig_headers,
+    )
+    assert beat.status_code == 200, beat.text
+    assignment = beat.json()["assignment"]
+    assert assignment is not None
+    return assignment
+
+
+def test_the_next_session_starts_where_the_last_ended_until_a_therapist_resets_it(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    session_factory: Any,
+    subject: dict[str, Any],
+    rig: dict[str, Any],
+    adaptive: dict[str, Any],
+    clock: FakeClock,
+    db_session: Session,
+) -> None:
+    first = _assignment(client, rig_headers)
+    assert first["session_id"] == adaptive["id"] and first["start_difficulty"] == {}
+    _status(client, rig_headers, adaptive["id"], "running")
+    steps = _run_two_tasks(client, rig_headers, adaptive["id"])
+    reached = steps[-1][1].after
+    assert reached != START
+    # Still running: not yet where the next session starts.
+    clock.advance(60)
+    second = schedule_adaptive(client, therapist_headers, subject["id"], rig["id"])
+    _status(client, rig_headers, adaptive["id"], "completed")
+    clock.advance(60)
+    assignment = _assignment(client, rig_headers)
+    assert assignment["session_id"] == second["id"]
+    assert assignment["start_difficulty"] == {"demo": reached.model_dump()}
+
+    make_user(session_factory, "pat@clinic.test", "subject")
+    patient = login(client, "pat@clinic.test")
+    client.cookies.clear()
+    url = f"/api/v1/subjects/{subject['id']}/difficulty/reset"
+    assert client.post(url, headers=patient).status_code == 403
+    assert _assignment(client, rig_headers)["start_difficulty"] == {"demo": reached.model_dump()}
+    clock.advance(60)
+    done = client.post(url, headers=therapist_headers)
+    assert done.status_code == 200, done.text
+    assert done.json()["cleared"] == {"demo": reached.model_dump()}
+    assert _assignment(client, rig_headers)["start_difficulty"] == {}
+    events = db_session.scalars(
+        select(AuditEvent).where(AuditEvent.action == "subject.difficulty_reset")
+    ).all()
+    assert len(events) == 1
+    assert events[0].actor_email == "therapist@clinic.test"
+    assert events[0].entity_id == str(subject["id"])
+    assert events[0].detail is not None and "demo" in events[0].detail["cleared"]
+
+    # The session run after the reset (scheduled before it) carries over again.
+    clock.advance(1)
+    _status(client, rig_headers, second["id"], "running")
+    task_id, body, record = adaptive_body(
+        second["id"], START, band_error_deg=2.0, score=30.0, started_at=_at(clock, 5)
+    )
+    assert upload_task(client, rig_headers, task_id, body).status_code == 200
+    _status(client, rig_headers, second["id"], "completed")
+    clock.advance(60)
+    third = schedule_adaptive(client, therapist_headers, subject["id"], rig["id"])
+    assignment = _assignment(client, rig_headers)
+    assert assignment["session_id"] == third["id"]
+    assert assignment["start_difficulty"] == {"demo": record.after.model_dump()}
+
+
+def test_a_carried_over_difficulty_is_held_inside_the_new_protocols_bounds(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    subject: dict[str, Any],
+    rig: dict[str, Any],
+    adaptive: dict[str, Any],
+    clock: FakeClock,
+) -> None:
+    _status(client, rig_headers, adaptive["id"], "running")
+    steps = _run_two_tasks(client, rig_headers, adaptive["id"])
+    _status(client, rig_headers, adaptive["id"], "completed")
+    reached = steps[-1][1].after
+    clock.advance(60)
+    spec = adaptive_protocol()
+    narrow = BOUNDS.model_copy(
+        update={"band_width_max_deg": reached.band_width_deg - 0.5, "band_width_min_deg": 2.0}
+    )
+    spec["phases"][0]["adaptive"]["bounds"] = narrow.model_dump(mode="json")
+    created = client.post(
+        "/api/v1/sessions",
+        json={"subject_id": subject["id"], "rig_id": rig["id"], "protocol": spec},
+        headers=therapist_headers,
+    )
+    assert created.status_code == 201, created.text
+    start = _assignment(client, rig_headers)["start_difficulty"]["demo"]
+    assert start["band_width_deg"] == reached.band_width_deg - 0.5
+    assert start["speed_dps"] == reached.speed_dps
+
+
+def test_difficulty_history_per_task_and_per_session(
+    client: TestClient,
+    rig_headers: dict[str, str],
+    therapist_headers: dict[str, str],
+    session_factory: Any,
+    subject: dict[str, Any],
+    adaptive: dict[str, Any],
+) -> None:
+    url = f"/api/v1/subjects/{subject['id']}/difficulty"
+    empty = client.get(url, headers=therapist_headers).json()
+    assert empty["tasks"] == [] and empty["sessions"] == [] and empty["next_start"] == {}
+    _status(client, rig_headers, adaptive["id"], "running")
+    steps = _run_two_tasks(client, rig_headers, adaptive["id"])
+    _status(client, rig_headers, adaptive["id"], "completed")
+    history = client.get(url, headers=therapist_headers)
+    assert history.status_code == 200, history.text
+    body = history.json()
+    first, second = (record for _, record in steps)
+    assert [t["task_id"] for t in body["tasks"]] == [task_id for task_id, _ in steps]
+    assert body["tasks"][0]["difficulty"] == START.model_dump()
+    assert body["tasks"][1]["difficulty"] == first.after.model_dump()
+    assert body["tasks"][0]["direction"] == "harder" and body["tasks"][1]["direction"] == "easier"
+    assert body["tasks"][1]["delta_k"] == second.delta_k
+    assert body["tasks"][0]["score"] is not None and body["tasks"][0]["phase_name"] == "demo"
+    (session,) = body["sessions"]
+    assert session["session_number"] == 1 and session["tasks"] == 2
+    assert session["start"] == START.model_dump()
+    assert session["reached"] == second.after.model_dump()
+    assert session["delta_k_sum"] == pytest.approx(first.delta_k + second.delta_k)
+    assert session["mean_score"] == pytest.approx(
+        (body["tasks"][0]["score"] + body["tasks"][1]["score"]) / 2
+    )
+    assert body["next_start"] == {"demo": second.after.model_dump()}
+    make_user(session_factory, "pat@clinic.test", "subject")
+    patient = login(client, "pat@clinic.test")
+    client.cookies.clear()
+    assert client.get(url, headers=patient).status_code == 403
+    assert (
+        client.get("/api/v1/subjects/999999/difficulty", headers=therapist_headers).status_code
+        == 404
+    )

@@ -136,7 +136,7 @@ def test_the_rig_receives_only_what_the_controller_needs(
     rig: dict[str, Any],
     subject: dict[str, Any],
 ) -> None:
-    needed = {"session_id", "protocol", "position_limits"}
+    needed = {"session_id", "protocol", "position_limits", "start_difficulty"}
     client.put(f"/api/v1/rigs/{rig['id']}/subjects/{subject['id']}", headers=therapist_headers)
     opened = _open(client, rig["token"], subject_code="RT-100")
     assert opened.status_code == 201, opened.text

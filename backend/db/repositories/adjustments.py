@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime
 
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from backend.db.models import SessionPhase, TaskAdjustment, TaskAttempt, TrainingSession
@@ -68,10 +68,10 @@ class AdjustmentRepository:
         return [HistoryRow(t, s, name, adj) for t, s, name, adj in rows]
 
     def reached_by_phase(
-        self, subject_id: int, *, scheduled_after: datetime | None
+        self, subject_id: int, *, started_after: datetime | None
     ) -> dict[str, TaskAdjustment]:
-        """Per phase name, the last step of the subject's completed sessions (scheduled
-        after ``scheduled_after``, when given): where the next session starts."""
+        """Per phase name, the last step of the subject's completed sessions (those that
+        started after ``started_after``, when given): where the next session starts."""
         query = (
             select(SessionPhase.name, TaskAdjustment)
             .join(TaskAttempt, TaskAttempt.id == TaskAdjustment.task_id)
@@ -91,8 +91,9 @@ class AdjustmentRepository:
                 TaskAttempt.attempt,
             )
         )
-        if scheduled_after is not None:
-            query = query.where(TrainingSession.created_at > scheduled_after)
+        if started_after is not None:
+            began = func.coalesce(TrainingSession.started_at, TrainingSession.created_at)
+            query = query.where(began > started_after)
         reached: dict[str, TaskAdjustment] = {}
         for name, adjustment in self.session.execute(query):
             reached[name] = adjustment  # later rows win: the last step per phase name

@@ -673,6 +673,35 @@ export type ComparisonRow = {
 export type ControlDirection = 'left-to-right' | 'right-to-left';
 
 /**
+ * Difficulty
+ *
+ * The adapted difficulty of a task: band d, speed v, peak scale s (SPEC §5, §8).
+ *
+ * d and v in the units of :class:`~training.schemas.TaskParameters`
+ * (deg, deg/s); s is dimensionless (1 = the nominal peaks).
+ */
+export type Difficulty = {
+    /**
+     * Band Width Deg
+     *
+     * band width d, deg
+     */
+    band_width_deg?: number;
+    /**
+     * Peak Scale
+     *
+     * amplitude scale s of the nominal peaks
+     */
+    peak_scale?: number;
+    /**
+     * Speed Dps
+     *
+     * ramp speed v, deg/s
+     */
+    speed_dps?: number;
+};
+
+/**
  * DifficultyBounds
  *
  * Therapist-set bounds on the adapted parameters (SPEC §8).
@@ -738,6 +767,60 @@ export type DifficultyBounds = {
      * slowest ramp speed v, deg/s
      */
     speed_min_dps?: number;
+};
+
+/**
+ * DifficultyHistory
+ */
+export type DifficultyHistory = {
+    /**
+     * Next Start
+     *
+     * Where the next session's adaptive phases start, by phase name (before each new protocol's bounds hold them); a phase not listed starts as written
+     */
+    next_start: {
+        [key: string]: Difficulty;
+    };
+    /**
+     * Reset At
+     *
+     * The therapist's last reset: sessions that started before it do not set where the next session starts
+     */
+    reset_at: string | null;
+    /**
+     * Sessions
+     */
+    sessions: Array<SessionDifficulty>;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Tasks
+     */
+    tasks: Array<TaskDifficulty>;
+};
+
+/**
+ * DifficultyReset
+ */
+export type DifficultyReset = {
+    /**
+     * Cleared
+     *
+     * What the next session would have started from, by phase name
+     */
+    cleared: {
+        [key: string]: Difficulty;
+    };
+    /**
+     * Reset At
+     */
+    reset_at: string;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
 };
 
 /**
@@ -2079,6 +2162,14 @@ export type SessionAssignment = {
      * Session Id
      */
     session_id: string;
+    /**
+     * Start Difficulty
+     *
+     * Where each adaptive phase starts, by phase name: the difficulty the subject last reached in it (band_width_deg, speed_dps, peak_scale), held inside this protocol's bounds. A phase not listed starts as the protocol is written (first session, or the therapist reset the difficulty).
+     */
+    start_difficulty?: {
+        [key: string]: Difficulty;
+    };
 };
 
 export type SessionCreate = ({
@@ -2192,6 +2283,68 @@ export type SessionDetail = {
      * Task Count
      */
     task_count?: number;
+};
+
+/**
+ * SessionDifficulty
+ *
+ * One session's adaptive phase: where it started, where it ended, the mean score.
+ */
+export type SessionDifficulty = {
+    /**
+     * Delta K Sum
+     *
+     * Sum of the phase's Δk (> 0: eased overall)
+     */
+    delta_k_sum: number;
+    /**
+     * Direction
+     *
+     * Sign of delta_k_sum in words
+     */
+    direction: 'easier' | 'harder' | 'unchanged';
+    /**
+     * Mean Score
+     *
+     * Mean score of the phase's scored attempts
+     */
+    mean_score: number | null;
+    /**
+     * Phase Name
+     */
+    phase_name: string;
+    /**
+     * The difficulty the phase's last step set (the last task's if none)
+     */
+    reached: Difficulty;
+    /**
+     * Session Date
+     *
+     * Session start (its scheduling time if none)
+     */
+    session_date: string;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Session Number
+     */
+    session_number: number;
+    /**
+     * The first task's difficulty
+     */
+    start: Difficulty;
+    /**
+     * Status
+     */
+    status: string;
+    /**
+     * Tasks
+     *
+     * Adaptive tasks run (every attempt)
+     */
+    tasks: number;
 };
 
 /**
@@ -2634,6 +2787,84 @@ export type SubjectUpdate = {
      * At most the current year
      */
     year_of_birth?: number | null;
+};
+
+/**
+ * TaskDifficulty
+ *
+ * One adaptive task: the difficulty it ran at, its score, and the step it gave.
+ */
+export type TaskDifficulty = {
+    /**
+     * The difficulty the step set for the next task
+     */
+    after?: Difficulty | null;
+    /**
+     * Attempt
+     */
+    attempt: number;
+    /**
+     * Clipped At
+     *
+     * Parameter → the limit that held it (min, max, step)
+     */
+    clipped_at?: {
+        [key: string]: string;
+    };
+    /**
+     * Delta K
+     *
+     * Δk of the step this task's metrics gave ([MIAO] Eq. 15); null: no step
+     */
+    delta_k: number | null;
+    /**
+     * What the task ran at: d (deg), v (deg/s), s
+     */
+    difficulty: Difficulty;
+    /**
+     * Direction
+     */
+    direction?: 'easier' | 'harder' | 'unchanged' | null;
+    /**
+     * Kind
+     */
+    kind: 'practice' | 'task';
+    /**
+     * Phase Index
+     */
+    phase_index: number;
+    /**
+     * Phase Name
+     */
+    phase_name: string;
+    /**
+     * Score
+     *
+     * Task score, 0–100; null when it could not be scored
+     */
+    score: number | null;
+    /**
+     * Session Id
+     */
+    session_id: string;
+    /**
+     * Session Number
+     *
+     * The subject's session number, from 1 (oldest first)
+     */
+    session_number: number;
+    /**
+     * Started At
+     */
+    started_at: string;
+    /**
+     * Task Id
+     */
+    task_id: string;
+    /**
+     * Task Index
+     */
+    task_index: number;
 };
 
 /**
@@ -5360,6 +5591,98 @@ export type DeleteAssessmentResponses = {
 };
 
 export type DeleteAssessmentResponse = DeleteAssessmentResponses[keyof DeleteAssessmentResponses];
+
+export type GetDifficultyHistoryData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/difficulty';
+};
+
+export type GetDifficultyHistoryErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type GetDifficultyHistoryError = GetDifficultyHistoryErrors[keyof GetDifficultyHistoryErrors];
+
+export type GetDifficultyHistoryResponses = {
+    /**
+     * Successful Response
+     */
+    200: DifficultyHistory;
+};
+
+export type GetDifficultyHistoryResponse = GetDifficultyHistoryResponses[keyof GetDifficultyHistoryResponses];
+
+export type ResetDifficultyData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/difficulty/reset';
+};
+
+export type ResetDifficultyErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Conflict
+     */
+    409: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type ResetDifficultyError = ResetDifficultyErrors[keyof ResetDifficultyErrors];
+
+export type ResetDifficultyResponses = {
+    /**
+     * Successful Response
+     */
+    200: DifficultyReset;
+};
+
+export type ResetDifficultyResponse = ResetDifficultyResponses[keyof ResetDifficultyResponses];
 
 export type SubjectBidsZipData = {
     body?: never;
