@@ -14,6 +14,7 @@ import { Term } from '../components/Term';
 import { setSearchParam } from '../searchParams';
 import { PHASE_CHANGE_KEYS } from '../metricCatalogue.gen';
 import { AssessmentPanel } from './AssessmentPanel';
+import { DifficultyPanel } from './DifficultyPanel';
 import './subject.css';
 
 const FILTERS = ['mode', 'direction', 'pattern'] as const;
@@ -172,6 +173,11 @@ export function SubjectDashboardPage() {
       </section>
 
       {data ? <Progress data={data} filters={filters} setFilter={setFilter} sessionId={sessionId} setSessionId={setSessionId} taskMetric={taskMetric} setTaskMetric={setTaskMetric} /> : <p role="status">Loading progress…</p>}
+
+      {/* Adaptive difficulty (SPEC §8): its own request, its own panel (DifficultyPanel.tsx). */}
+      <section className="dash-section" aria-labelledby="difficulty-heading" data-testid="subject-difficulty">
+        <DifficultyPanel subjectId={subjectId} />
+      </section>
 
       <section className="dash-section" aria-label="Clinical assessments">
         {progressArrived ? <AssessmentPanel subjectId={subjectId} /> : <p role="status">Loading assessments…</p>}
