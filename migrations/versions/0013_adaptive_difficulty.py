@@ -10,8 +10,8 @@ whole record as JSON with its version. ``subjects.difficulty_reset_at`` marks a
 therapist's reset: sessions that started before it no longer set where the next
 session starts. Existing rows keep NULL (no adaptation ran) and get no adjustment.
 
-Revision ID: 0012
-Revises: 0011
+Revision ID: 0013
+Revises: 0012
 Create Date: 2026-12-18 07:00:00
 """
 
@@ -22,8 +22,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0012"
-down_revision: str | None = "0011"
+revision: str = "0013"
+down_revision: str | None = "0012"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
