@@ -10,9 +10,13 @@ lines on stdout (the first stdout line is the port path, plain text).
 Control channel (``--control stdin``): one command per line —
 ``garbage N``, ``flip N``, ``drop N``, ``rxflip N``, ``clear`` (cancel pending
 faults), ``unplug``, ``replug``,
-``estop on|off``, ``status``, ``quit``. Each is acknowledged with an
-``{"event": "ack", ...}`` line (``status`` with a ``{"event": "status", ...}``
-line instead). Stdin EOF ends the emulator, so it never outlives its test.
+``estop on|off``, ``push SIDE NM`` (a steady torque on handle SIDE, 1 or 2, in
+N·m at the handle; ``push SIDE 0`` lets go), ``hand SIDE DEG`` (a hand moves
+handle SIDE to DEG at a steady 10 °/s and holds it there, as a therapist moving
+a limb; ``hand SIDE off`` lets go), ``status``, ``quit``. Each is acknowledged
+with an ``{"event": "ack", ...}`` line (``status`` with a
+``{"event": "status", ...}`` line instead). Stdin EOF ends the emulator, so it
+never outlives its test.
 
 Pacing: a period that starts late is run once, not replayed — the emulator's
 firmware clock (period count) pauses when the process is descheduled, like a
@@ -24,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import json
+import math
 import os
 import queue
 import sys
@@ -162,6 +167,8 @@ class Emulator:
         self.period_s = period_s
         self.controls: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.periodic: list[PeriodicFault] = []
+        #: Hands on handles (``hand`` command): side → [target rad, goal rad].
+        self._hands: dict[int, list[float]] = {}
         self.unplug_at: int | None = None
         self.replug_after: int | None = None
         self._replug_at: int | None = None
@@ -216,6 +223,33 @@ class Emulator:
             self.replug()
         elif cmd == "estop":
             self.firmware.set_estop(bool(args) and args[0].lower() in ("on", "1", "press"))
+        elif cmd == "hand":
+            try:
+                side = int(args[0])
+                goal = None if args[1].lower() == "off" else math.radians(float(args[1]))
+            except (IndexError, ValueError):
+                side, goal = 0, None
+            if side not in (1, 2) or (goal is not None and not math.isfinite(goal)):
+                self.emit({"event": "error", "reason": "hand needs SIDE (1 or 2) and DEG or off"})
+                return
+            if goal is None:
+                self._hands.pop(side, None)
+                setattr(self.firmware.rig, f"external_torque_{side}_nm", 0.0)
+            else:
+                physics = self.firmware.rig.physics
+                here = physics.theta_1 if side == 1 else physics.theta_2
+                start = self._hands[side][0] if side in self._hands else here
+                self._hands[side] = [start, goal]
+        elif cmd == "push":
+            # A hand on a handle (e.g. a range-of-motion check): the physics' bench torque.
+            try:
+                side, torque = int(args[0]), float(args[1])
+            except (IndexError, ValueError):
+                side, torque = 0, 0.0
+            if side not in (1, 2) or not math.isfinite(torque):
+                self.emit({"event": "error", "reason": "push needs SIDE (1 or 2) and N·m"})
+                return
+            setattr(self.firmware.rig, f"external_torque_{side}_nm", torque)
         elif cmd == "status":
             self.emit(self.status())
             return
@@ -248,6 +282,35 @@ class Emulator:
             target=self._read_controls, args=(stream,), name="emulator-control", daemon=True
         ).start()
 
+    #: A hand on a handle (``hand``): how fast it moves the handle, how firmly it
+    #: holds it (N·m/rad, N·m·s/rad) and at most how hard it pushes (N·m). Our choices:
+    #: stiff enough to beat the handle's no-load friction, slow enough that the
+    #: supervisor's coasting-stop check sees a person, not a flung handle.
+    HAND_SPEED_RAD_S = math.radians(10.0)
+    HAND_STIFFNESS = 30.0
+    HAND_DAMPING = 4.0
+    HAND_MAX_NM = 3.0
+
+    def _hand_torques(self) -> None:
+        """One tick of each hand: its target slews towards the goal, the torque follows."""
+        rig = self.firmware.rig
+        physics = rig.physics
+        step = self.HAND_SPEED_RAD_S * self.period_s
+        for side, hand in self._hands.items():
+            target, goal = hand
+            target += max(-step, min(step, goal - target))
+            hand[0] = target
+            theta, omega = (
+                (physics.theta_1, physics.omega_1)
+                if side == 1
+                else (physics.theta_2, physics.omega_2)
+            )
+            moving = self.HAND_SPEED_RAD_S if target != goal else 0.0
+            w_target = math.copysign(moving, goal - target)
+            tau = self.HAND_STIFFNESS * (target - theta) + self.HAND_DAMPING * (w_target - omega)
+            tau = max(-self.HAND_MAX_NM, min(self.HAND_MAX_NM, tau))
+            setattr(rig, f"external_torque_{side}_nm", tau)
+
     # ------------------------------------------------------------ the loop
     def run(self, max_ticks: int | None = None) -> None:
         fw, port, inj = self.firmware, self.port, self.injector
@@ -272,6 +335,8 @@ class Emulator:
             if self._replug_at is not None and tick >= self._replug_at:
                 self._replug_at = None
                 self.replug()
+            if self._hands:
+                self._hand_torques()
             rx = inj.rx(port.read()) if port.is_open else b""
             frames = fw.step(rx, time.monotonic())
             if port.is_open:
