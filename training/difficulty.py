@@ -154,7 +154,13 @@ class Difficulty(BaseModel):
     (deg, deg/s); s is dimensionless (1 = the nominal peaks).
     """
 
-    model_config = _STRICT
+    # Always serialised whole: generated TypeScript types read every field as present.
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        allow_inf_nan=False,
+        json_schema_serialization_defaults_required=True,
+    )
 
     band_width_deg: float = Field(4.0, gt=0, description="band width d, deg")
     speed_dps: float = Field(8.0, gt=0, description="ramp speed v, deg/s")

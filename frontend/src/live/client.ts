@@ -20,6 +20,7 @@ import {
   SCHEMA_VERSION,
   parseServerMessage,
   type ClientCommand,
+  type DifficultyMessage,
   type ErrorMessage,
   type EventMessage,
   type FaultInfo,
@@ -70,6 +71,8 @@ export interface LiveSnapshot {
   score: ScoreInfo | null;
   /** Last rejected command. */
   error: ErrorMessage | null;
+  /** Last change of difficulty in an adaptive phase (SPEC §8), until the next protocol starts. */
+  difficulty: DifficultyMessage | null;
   lastEvent: EventMessage | null;
   /** Message of the last `align` / free-text event (e.g. "bring both handles to 0°"). */
   notice: string | null;
@@ -90,6 +93,7 @@ const INITIAL: LiveSnapshot = {
   faults: [],
   score: null,
   error: null,
+  difficulty: null,
   lastEvent: null,
   notice: null,
   stateSeq: 0,
@@ -376,6 +380,9 @@ export class LiveClient {
         this.update(stale ? { romCheck: msg, error: null } : { romCheck: msg });
         return;
       }
+      case 'difficulty':
+        this.update({ difficulty: msg });
+        return;
       case 'pong':
         return;
     }
@@ -419,6 +426,7 @@ export class LiveClient {
       case 'protocol_start':
         patch.score = null;
         patch.notice = null;
+        patch.difficulty = null;
         this.preview = null;
         break;
       case 'task_end':

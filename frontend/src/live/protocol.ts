@@ -12,6 +12,8 @@ import type { ClientMessage, EstopCommand, ProtocolStatus, SamplesMessage, Serve
 
 export type {
   ClientMessage,
+  Difficulty,
+  DifficultyMessage,
   ErrorMessage,
   EventMessage,
   FaultInfo,
@@ -51,7 +53,7 @@ export type EstopSource = NonNullable<EstopCommand['source']>;
 /** What the UI sends: any browser → gateway message. */
 export type ClientCommand = ClientMessage;
 
-const KNOWN = new Set(['hello', 'samples', 'state', 'event', 'fault', 'error', 'pong', 'reference', 'rom_check']);
+const KNOWN = new Set(['hello', 'samples', 'state', 'event', 'fault', 'error', 'pong', 'reference', 'rom_check', 'difficulty']);
 
 /** Parse one text frame; null for anything that is not a known server message. */
 export function parseServerMessage(text: string): ServerMessage | null {

@@ -3,6 +3,7 @@ import { Link, useSearchParams } from 'react-router';
 
 import { call, getSubject, listSubjects, type Subject } from '../api/client';
 import { ConfirmDialog } from '../components/ConfirmDialog';
+import { DifficultyPanel } from '../components/DifficultyPanel';
 import { FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
 import { ScoreCard } from '../components/ScoreCard';
@@ -537,6 +538,7 @@ export function ConsolePage({ client: injected }: { client?: LiveClient }) {
             </p>
           ) : null}
           {snap.score ? <ScoreCard score={snap.score} /> : null}
+          <DifficultyPanel protocol={p} last={snap.difficulty} />
         </div>
 
         <section className="console__rig" aria-labelledby="rig-heading">

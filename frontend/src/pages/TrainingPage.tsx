@@ -6,6 +6,7 @@ import { myTraining as readMyTraining } from '../api/generated/sdk.gen';
 import { useOptionalAuth, useOptionalUser } from '../auth';
 import { CalmStopNotice, FaultBanner } from '../components/FaultBanner';
 import { LiveCanvas } from '../components/LiveCanvas';
+import { NextTaskNote } from '../components/DifficultyPanel';
 import { ScoreCard } from '../components/ScoreCard';
 import { StopButton } from '../components/StopButton';
 import { Beeper } from '../live/audio';
@@ -342,6 +343,7 @@ export function TrainingPage({ client: injected }: { client?: LiveClient }) {
           ) : null}
 
           {shownScore ? <ScoreCard score={shownScore} /> : null}
+          {shownScore ? <NextTaskNote last={snap.difficulty} scoreT={shownScore.t} /> : null}
 
           {connected && !running && !snap.fault && mayStart ? (
             <>

@@ -111,15 +111,15 @@ export interface Difficulty {
   /**
    * band width d, deg
    */
-  band_width_deg?: number;
+  band_width_deg: number;
   /**
    * ramp speed v, deg/s
    */
-  speed_dps?: number;
+  speed_dps: number;
   /**
    * amplitude scale s of the nominal peaks
    */
-  peak_scale?: number;
+  peak_scale: number;
 }
 /**
  * Finished tasks waiting for upload, and those the backend refused for good.
