@@ -28,6 +28,7 @@ from gateway.rig.base import Rig
 if TYPE_CHECKING:
     from gateway.lsl import LslPublisher
     from gateway.rig.serial.driver import SerialRigConfig
+    from gateway.rig.sim.subject import SubjectConfig
     from gateway.rig.sim.switch import DriverSwitch
     from gateway.session.runner import TaskHooks
     from gateway.settings import GatewaySettings
@@ -76,11 +77,14 @@ def parse_rig(text: str) -> tuple[RigKind, str | None]:
     raise ConfigError(f"--rig: expected 'sim' or 'serial:PORT', got {text!r}")
 
 
-def build_sim(seed: int = 0, *, browser: bool = False) -> RigParts:
+def build_sim(
+    seed: int = 0, *, browser: bool = False, subject: SubjectConfig | None = None
+) -> RigParts:
     """The simulator with both limb drivers: the virtual subject and the browser's limb.
 
     ``browser``: the browser drives from the start (``--interactive``); either
-    way a ``limb_input`` or ``set_driver`` can hand the limb over.
+    way a ``limb_input`` or ``set_driver`` can hand the limb over. ``subject``:
+    the virtual subject's parameters (default: seeded with ``seed``, unimpaired).
     """
     # Lazy: a serial gateway never loads the simulator.
     from gateway.rig.sim.interactive import InteractiveLimb
@@ -92,10 +96,10 @@ def build_sim(seed: int = 0, *, browser: bool = False) -> RigParts:
 
     params = RigParams(seed=seed)
     gravity = gravity_from_params(params)
-    limbs = SubjectConfig(seed=seed)
-    subject = VirtualSubject(limbs, gravity_torque=gravity)
+    limbs = subject if subject is not None else SubjectConfig(seed=seed)
+    virtual = VirtualSubject(limbs, gravity_torque=gravity)
     switch = DriverSwitch(
-        subject, InteractiveLimb(limbs=limbs, gravity_torque=gravity), browser=browser
+        virtual, InteractiveLimb(limbs=limbs, gravity_torque=gravity), browser=browser
     )
     return RigParts(SimRig(params, switch), switch, SwitchHooks(switch))
 

@@ -56,6 +56,13 @@ unless cited):
 * **Learning**: after each task (``end_task``) the delay, visual gains, aim
   drift, motor noise, friction feedforward and anticipation move along a
   saturating exponential of the number of tasks done.
+* **Impairment and practice across sessions** (``impairment_level``,
+  ``prior_sessions``): an impaired subject's aim wanders more and its motor
+  noise is larger, by an excess that falls with the sessions done before this
+  one along a saturating exponential towards a floor (``impairment_floor``
+  of the excess never goes). So a batch of sessions, each run with
+  ``prior_sessions`` one higher, tracks better session after session: the
+  progress the controller and the metrics then show is produced, not drawn.
 
 ``torques`` runs in the real-time thread: it uses pure Python floats, lists
 precomputed by :meth:`VirtualSubject.set_task` and a ring buffer; no numpy and
@@ -298,6 +305,33 @@ class SubjectConfig(BaseModel):
         4.0, gt=0, description="Tasks for 63 % of the practice improvement."
     )
     tasks_done_initial: int = Field(0, ge=0, description="Practice before this session.")
+
+    # --- impairment, recovered over sessions (our choice; for demos and tests) ---
+    impairment_level: float = Field(
+        0.0,
+        ge=0,
+        le=1,
+        description="How impaired the tracking is before any session (0 = as configured "
+        "above, 1 = the full excess below).",
+    )
+    impairment_aim_drift_deg: float = Field(
+        2.5, ge=0, description="Extra aim-drift std at impairment 1, before any session."
+    )
+    impairment_noise_cv: float = Field(
+        0.015, ge=0, description="Extra motor-noise cv at impairment 1, before any session."
+    )
+    impairment_floor: float = Field(
+        0.15,
+        ge=0,
+        le=1,
+        description="Fraction of the impairment excess that practice never removes.",
+    )
+    session_learning_tau: float = Field(
+        1.0, gt=0, description="Sessions for 63 % of the recoverable impairment to go."
+    )
+    prior_sessions: int = Field(
+        0, ge=0, description="Training sessions done before this one (practice across sessions)."
+    )
 
     # --- gravity ---
     gravity_comp_gain: float = Field(
@@ -750,11 +784,22 @@ class VirtualSubject(LimbPair):
         self._noise_cv = self.learned.motor_noise_cv
 
     # --- learning ------------------------------------------------------------
+    def impairment_excess(self) -> float:
+        """Share of the impairment excess left this session: level × (floor + (1 − floor)
+        · exp(−prior_sessions / τ_sessions)); 0 for an unimpaired subject."""
+        c = self.config
+        recoverable = (1.0 - c.impairment_floor) * math.exp(
+            -c.prior_sessions / c.session_learning_tau
+        )
+        return c.impairment_level * (c.impairment_floor + recoverable)
+
     def learned_params(self, tasks_done: int | None = None) -> LearnedParams:
-        """Parameters after ``tasks_done`` tasks (default: the current count)."""
+        """Parameters after ``tasks_done`` tasks (default: the current count), with the
+        impairment excess left after ``prior_sessions`` sessions."""
         c = self.config
         n = self.tasks_done if tasks_done is None else tasks_done
         tau = c.learning_tau_tasks
+        excess = self.impairment_excess()
         return LearnedParams(
             tasks_done=n,
             visual_delay_s=_learned(c.visual_delay_initial_s, c.visual_delay_final_s, n, tau),
@@ -764,8 +809,10 @@ class VirtualSubject(LimbPair):
             ),
             aim_drift_rad=math.radians(
                 _learned(c.aim_drift_initial_deg, c.aim_drift_final_deg, n, tau)
+                + excess * c.impairment_aim_drift_deg
             ),
-            motor_noise_cv=_learned(c.motor_noise_cv_initial, c.motor_noise_cv_final, n, tau),
+            motor_noise_cv=_learned(c.motor_noise_cv_initial, c.motor_noise_cv_final, n, tau)
+            + excess * c.impairment_noise_cv,
             friction_ff=_learned(c.friction_ff_initial, c.friction_ff_final, n, tau),
             anticipation_s=_learned(c.anticipation_initial_s, c.anticipation_final_s, n, tau),
         )
