@@ -11,6 +11,13 @@ reported completed. Prints one JSON summary; exit code 2 on bad input.
 With ``--fast`` the tasks' ``started_at`` follow simulated time from the
 session's creation (see :func:`simulated_clock`), so the report's timeline reads
 like a real session's.
+
+``--sessions N`` runs N sessions of one virtual subject in a row, in process:
+the subject's practice carries over (``prior_sessions``, the tasks it has done)
+and so does an adaptive protocol's difficulty (session k+1 starts where
+session k got to). ``--impairment`` sets how impaired the subject starts.
+Each session prints one line on stderr (mean score, difficulty reached) and
+the JSON summary lists every session.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import argparse
 import asyncio
 import json
 import os
+import statistics
 import sys
 import tempfile
 from collections.abc import Callable
@@ -30,10 +38,12 @@ from gateway.compose import build_engine, build_sim
 from gateway.control.safety import SafetyLimits
 from gateway.engine import SetLimits, TickEngine
 from gateway.loop.scheduler import LoopMode
+from gateway.rig.sim.subject import SubjectConfig
 from gateway.session.backend_client import (
     BackendClient,
     PermanentUploadError,
 )
+from gateway.session.control import parse_start_difficulty
 from gateway.session.journal import TaskJournal
 from gateway.session.outbox import Outbox
 from gateway.session.recording import encode_task
@@ -41,18 +51,22 @@ from gateway.session.reports import SessionReports
 from gateway.session.runner import FinishedTask, ProtocolRunner
 from gateway.session.uploader import Uploader
 from gateway.settings import GatewaySettings
+from training.difficulty import Difficulty
 from training.envelope import Envelope, effective_envelope, protocol_violations
+from training.progression import adaptive_violations, limits_from_envelope
 from training.protocol import StepKind, expand_protocol, validate_protocol
 from training.schemas import ProtocolSpec
 
 __all__ = [
     "add_flush_parser",
     "add_parser",
+    "demo_subject",
     "flush_main",
     "flush_outbox",
     "limits_from_assignment",
     "main",
     "run_batch",
+    "run_sessions",
 ]
 
 EXIT_USAGE = 2
@@ -108,7 +122,11 @@ async def run_batch(
     outbox_dir: Path | None = None,
     fast: bool = True,
     max_upload_rounds: int = 50,
+    subject: SubjectConfig | None = None,
+    start_difficulty: dict[str, Difficulty] | None = None,
 ) -> dict[str, Any]:
+    """One session. ``subject``: the virtual subject (default: seeded, unimpaired);
+    ``start_difficulty`` (phase name → difficulty) overrides the assignment's."""
     client = BackendClient(backend_url, token)
     try:
         assignment = await client.create_session(subject_code, protocol)
@@ -120,7 +138,16 @@ async def run_batch(
                 "the protocol leaves the safety envelope: "
                 + "; ".join(f"{k}: {v}" for k, v in bad.items())
             )
-        parts = build_sim(seed)
+        subject_limits = limits_from_envelope(limits.envelope)
+        bad = adaptive_violations(spec, subject_limits)
+        if bad:
+            raise ValueError(
+                "adaptive bounds leave the position limits: "
+                + "; ".join(f"{k}: {v}" for k, v in bad.items())
+            )
+        if start_difficulty is None:
+            start_difficulty = parse_start_difficulty(assignment.get("start_difficulty"), spec)
+        parts = build_sim(seed, subject=subject)
         engine = build_engine(
             parts.rig, mode=LoopMode.FAST if fast else LoopMode.SELF_CLOCKED, limits=limits
         )
@@ -148,7 +175,16 @@ async def run_batch(
             results.append(
                 {
                     k: task.metadata[k]
-                    for k in ("task_id", "kind", "phase_index", "task_index", "attempt", "status")
+                    for k in (
+                        "task_id",
+                        "kind",
+                        "phase_index",
+                        "task_index",
+                        "attempt",
+                        "status",
+                        "difficulty",
+                        "adjustment",
+                    )
                 }
                 | {"score": task.score}
             )
@@ -171,7 +207,12 @@ async def run_batch(
             await client.report_status(
                 assignment["session_id"], "running", at=clock() if clock else None
             )
-            outcome = await runner.run(spec, assignment["session_id"])
+            outcome = await runner.run(
+                spec,
+                assignment["session_id"],
+                limits=subject_limits,
+                start_difficulty=start_difficulty,
+            )
         finally:
             engine.close()
         for _ in range(max_upload_rounds):
@@ -184,6 +225,8 @@ async def run_batch(
             at=clock() if clock else None,
         )
         status = outbox.status()
+        scores = [t["score"] for t in results if t["kind"] == "task" and t["score"] is not None]
+        virtual = parts.switch.subject if parts.switch is not None else None
         return {
             "session_id": assignment["session_id"],
             "subject_code": subject_code,
@@ -193,9 +236,97 @@ async def run_batch(
             "uploaded": uploader.uploaded,
             "outbox_left": status.count,
             "rejected": status.rejected,
+            "mean_score": statistics.fmean(scores) if scores else None,
+            "start_difficulty": {k: v.model_dump() for k, v in (start_difficulty or {}).items()},
+            "reached_difficulty": {k: v.model_dump() for k, v in runner.reached_difficulty.items()},
+            "subject_tasks_done": virtual.tasks_done if virtual is not None else None,
         }
     finally:
         await client.close()
+
+
+def session_line(index: int, count: int, summary: dict[str, Any]) -> str:
+    """One human line per session: its mean score and the difficulty it reached."""
+    mean = summary["mean_score"]
+    text = f"session {index}/{count}: mean score {'—' if mean is None else f'{mean:.1f}'}"
+    for phase, d in summary["reached_difficulty"].items():
+        text += (
+            f"; {phase}: d {d['band_width_deg']:.2f}°, v {d['speed_dps']:.2f}°/s, "
+            f"s ×{d['peak_scale']:.3f}"
+        )
+    return text
+
+
+def demo_subject(
+    seed: int, impairment: float, *, prior_sessions: int = 0, tasks_done: int = 0
+) -> SubjectConfig:
+    """The virtual subject of a multi-session batch: impaired by ``impairment`` at first.
+
+    Its practised aim is steadier than the default subject's (aim drift 1.2° → 0.6°
+    with practice, our choice), so that once the impairment has mostly gone it
+    tracks above the adaptation's score target and the difficulty rises, as a
+    recovering patient's would; before that it eases. The impairment excess falls
+    with ``prior_sessions`` (SubjectConfig.impairment_*).
+    """
+    return SubjectConfig(
+        seed=seed,
+        impairment_level=impairment,
+        prior_sessions=prior_sessions,
+        tasks_done_initial=tasks_done,
+        aim_drift_initial_deg=1.2,
+        aim_drift_final_deg=0.6,
+    )
+
+
+async def run_sessions(
+    backend_url: str,
+    token: str,
+    subject_code: str,
+    protocol: str,
+    *,
+    sessions: int,
+    seed: int = 0,
+    impairment: float = 0.0,
+    outbox_dir: Path | None = None,
+    fast: bool = True,
+    echo: bool = True,
+) -> dict[str, Any]:
+    """``sessions`` sessions of one virtual subject, learning carried over in process.
+
+    Session k (0-based) runs the subject with ``prior_sessions=k`` and the tasks
+    it has done so far, seeded ``seed + k`` (each session's noise is new), and
+    starts each adaptive phase at the difficulty session k−1 reached.
+    """
+    if sessions < 1:
+        raise ValueError(f"sessions must be at least 1, got {sessions}")
+    done: list[dict[str, Any]] = []
+    start: dict[str, Difficulty] | None = None
+    tasks_done = 0
+    for k in range(sessions):
+        subject = demo_subject(seed + k, impairment, prior_sessions=k, tasks_done=tasks_done)
+        summary = await run_batch(
+            backend_url,
+            token,
+            subject_code,
+            protocol,
+            seed=seed + k,
+            outbox_dir=None if outbox_dir is None else outbox_dir / f"session-{k + 1}",
+            fast=fast,
+            subject=subject,
+            start_difficulty=start,
+        )
+        done.append(summary)
+        tasks_done = summary["subject_tasks_done"] or tasks_done
+        reached = summary["reached_difficulty"]
+        start = {k2: Difficulty.model_validate(v) for k2, v in reached.items()} or None
+        if echo:
+            print(session_line(k + 1, sessions, summary), file=sys.stderr, flush=True)
+    return {
+        "subject_code": subject_code,
+        "protocol": protocol,
+        "sessions": done,
+        "outbox_left": sum(s["outbox_left"] for s in done),
+    }
 
 
 def add_parser(sub: Any) -> None:
@@ -205,6 +336,19 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--protocol", default="quick-demo", help="template name")
     p.add_argument("--fast", action="store_true", help="un-paced (faster than real time)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--sessions",
+        type=int,
+        default=1,
+        help="run this many sessions of one virtual subject, its learning and the "
+        "adaptive difficulty carried from one to the next",
+    )
+    p.add_argument(
+        "--impairment",
+        type=float,
+        default=0.0,
+        help="virtual subject's impairment before any session, 0–1 (falls with practice)",
+    )
     p.add_argument("--token", help="rig token (default: DUET_RIG_TOKEN)")
     p.add_argument("--outbox", type=Path, help="outbox directory (default: a temporary one)")
     p.set_defaults(func=main)
@@ -215,18 +359,39 @@ def main(args: argparse.Namespace) -> int:
     if not token:
         print("error: a rig token is required (--token or DUET_RIG_TOKEN)", file=sys.stderr)
         return EXIT_USAGE
+    if args.sessions < 1:
+        print(f"error: --sessions must be at least 1, got {args.sessions}", file=sys.stderr)
+        return EXIT_USAGE
+    if not 0.0 <= args.impairment <= 1.0:
+        print(f"error: --impairment must lie in [0, 1], got {args.impairment}", file=sys.stderr)
+        return EXIT_USAGE
     try:
-        summary = asyncio.run(
-            run_batch(
-                args.backend,
-                token,
-                args.subject,
-                args.protocol,
-                seed=args.seed,
-                outbox_dir=args.outbox,
-                fast=args.fast,
+        if args.sessions == 1 and args.impairment == 0.0:
+            summary = asyncio.run(
+                run_batch(
+                    args.backend,
+                    token,
+                    args.subject,
+                    args.protocol,
+                    seed=args.seed,
+                    outbox_dir=args.outbox,
+                    fast=args.fast,
+                )
             )
-        )
+        else:
+            summary = asyncio.run(
+                run_sessions(
+                    args.backend,
+                    token,
+                    args.subject,
+                    args.protocol,
+                    sessions=args.sessions,
+                    seed=args.seed,
+                    impairment=args.impairment,
+                    outbox_dir=args.outbox,
+                    fast=args.fast,
+                )
+            )
     except PermanentUploadError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_USAGE

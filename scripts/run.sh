@@ -68,11 +68,13 @@ pids+=($!)
 
 if [ "$seed" = "new" ]; then
   (
-    for s in 1 2 3; do
-      "$PY" -m gateway run-protocol --fast --backend "$BACKEND_URL" --subject DEMO-01 \
-        --protocol quick-demo --seed "$s" --outbox "$RUN_DIR/demo-outbox-$s" >/dev/null 2>&1 || true
-    done
-    echo "  Demo data ready: subject DEMO-01 has 3 simulated sessions."
+    # One virtual subject over five sessions: its practice and the adaptive
+    # difficulty carry over, so the progress shown is the controller's and the
+    # metrics' own, not drawn numbers.
+    "$PY" -m gateway run-protocol --fast --backend "$BACKEND_URL" --subject DEMO-01 \
+      --protocol adaptive-demo --sessions 5 --impairment 0.8 --seed 1 \
+      --outbox "$RUN_DIR/demo-outbox" >/dev/null 2>&1 || true
+    echo "  Demo data ready: subject DEMO-01 has 5 simulated adaptive sessions."
   ) &
   pids+=($!)
 fi
