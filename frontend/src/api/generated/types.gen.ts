@@ -686,19 +686,19 @@ export type Difficulty = {
      *
      * band width d, deg
      */
-    band_width_deg?: number;
+    band_width_deg: number;
     /**
      * Peak Scale
      *
      * amplitude scale s of the nominal peaks
      */
-    peak_scale?: number;
+    peak_scale: number;
     /**
      * Speed Dps
      *
      * ramp speed v, deg/s
      */
-    speed_dps?: number;
+    speed_dps: number;
 };
 
 /**
