@@ -14,7 +14,7 @@ import { Term } from '../components/Term';
 import { setSearchParam } from '../searchParams';
 import { PHASE_CHANGE_KEYS } from '../metricCatalogue.gen';
 import { AssessmentPanel } from './AssessmentPanel';
-import { DifficultyPanel } from './DifficultyPanel';
+import { SubjectDifficultyPanel } from './SubjectDifficultyPanel';
 import './subject.css';
 
 const FILTERS = ['mode', 'direction', 'pattern'] as const;
@@ -174,9 +174,9 @@ export function SubjectDashboardPage() {
 
       {data ? <Progress data={data} filters={filters} setFilter={setFilter} sessionId={sessionId} setSessionId={setSessionId} taskMetric={taskMetric} setTaskMetric={setTaskMetric} /> : <p role="status">Loading progress…</p>}
 
-      {/* Adaptive difficulty (SPEC §8): its own request, its own panel (DifficultyPanel.tsx). */}
+      {/* Adaptive difficulty (SPEC §8): its own request, its own panel (SubjectDifficultyPanel.tsx). */}
       <section className="dash-section" aria-labelledby="difficulty-heading" data-testid="subject-difficulty">
-        <DifficultyPanel subjectId={subjectId} />
+        <SubjectDifficultyPanel subjectId={subjectId} />
       </section>
 
       <section className="dash-section" aria-label="Clinical assessments">

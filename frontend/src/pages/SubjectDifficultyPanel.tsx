@@ -18,7 +18,7 @@ export function difficultyText(d: Difficulty | null | undefined): string {
  * Adaptive difficulty on the subject page: per task and per session beside the
  * score, where the next session starts, and the therapist's reset.
  */
-export function DifficultyPanel({ subjectId }: { subjectId: number }) {
+export function SubjectDifficultyPanel({ subjectId }: { subjectId: number }) {
   const [data, setData] = useState<DifficultyHistory | null>(null);
   const [error, setError] = useState<string | null>(null);
   const [reload, setReload] = useState(0);
