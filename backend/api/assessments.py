@@ -8,7 +8,12 @@ from fastapi import APIRouter, Query, status
 
 from backend.api.deps import ClockDep, SessionDep, SettingsDep, StaffUser
 from backend.api.params import IdPath, OptionalIdQuery
-from backend.schemas.assessments import AssessmentCreate, AssessmentList, AssessmentOut
+from backend.schemas.assessments import (
+    AssessmentCreate,
+    AssessmentList,
+    AssessmentOut,
+    AssessmentVersionList,
+)
 from backend.schemas.common import ErrorBody
 from backend.services import assessments as service
 from backend.services import audit
@@ -63,6 +68,75 @@ def create_assessment(
             rig_limits=settings.rig_envelope,
         )
     )
+
+
+@router.get(
+    "/subjects/{subject_id}/assessments/{assessment_id}",
+    response_model=AssessmentOut,
+    responses=_ERRORS,
+)
+def get_assessment(
+    subject_id: IdPath, assessment_id: IdPath, session: SessionDep, user: StaffUser
+) -> AssessmentOut:
+    """The current version of one assessment."""
+    found = service.get_assessment(session, subject_id, assessment_id)
+    audit.record(
+        session, actor=user, action="assessment.read", entity="assessment", entity_id=found.id
+    )
+    return AssessmentOut.model_validate(found)
+
+
+@router.put(
+    "/subjects/{subject_id}/assessments/{assessment_id}",
+    response_model=AssessmentOut,
+    responses=_ERRORS,
+)
+def update_assessment(
+    subject_id: IdPath,
+    assessment_id: IdPath,
+    body: AssessmentCreate,
+    session: SessionDep,
+    user: StaffUser,
+    clock: ClockDep,
+    settings: SettingsDep,
+    apply_rom: Annotated[
+        bool, Query(description="Also set the subject's current ROM (the rig's limits)")
+    ] = False,
+) -> AssessmentOut:
+    """Replace the assessment's content (the same rules as recording it). The version it
+    replaces is kept (``GET …/versions``) and the edit is in the audit trail."""
+    return AssessmentOut.model_validate(
+        service.update_assessment(
+            session,
+            subject_id,
+            assessment_id,
+            body,
+            user.id,
+            apply_rom=apply_rom,
+            today=clock().date(),
+            rig_limits=settings.rig_envelope,
+        )
+    )
+
+
+@router.get(
+    "/subjects/{subject_id}/assessments/{assessment_id}/versions",
+    response_model=AssessmentVersionList,
+    responses=_ERRORS,
+)
+def list_assessment_versions(
+    subject_id: IdPath, assessment_id: IdPath, session: SessionDep, user: StaffUser
+) -> AssessmentVersionList:
+    """The earlier versions of an assessment, newest first (the current one is GET …/{id})."""
+    result = service.list_versions(session, subject_id, assessment_id)
+    audit.record(
+        session,
+        actor=user,
+        action="assessment.versions",
+        entity="assessment",
+        entity_id=assessment_id,
+    )
+    return result
 
 
 @router.delete(

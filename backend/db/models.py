@@ -31,6 +31,7 @@ from training import catalogue
 
 __all__ = [
     "Assessment",
+    "AssessmentVersion",
     "AuditEvent",
     "AuthSession",
     "LoginFailure",
@@ -419,10 +420,12 @@ class Recording(Base):
 class Assessment(Base):
     """A clinical assessment of a subject on one date (issue 8).
 
-    Any of: Fugl-Meyer upper extremity (total 0–66, optional item scores),
-    Modified Ashworth grades per muscle group, free-form measures, and a
-    range-of-motion measurement. Rows are never edited; the ROM history is
-    derived from the assessments that carry a ROM.
+    Any of: Fugl-Meyer upper extremity (item scores of training/assessments.py, the
+    motor total A–D computed from them, or a total alone for a paper record),
+    Modified Ashworth grades per muscle group and side, free-form measures, and a
+    range-of-motion measurement. The row is the current version; an edit first copies
+    the row as it was into ``assessment_versions`` (issue 16 item 4), so no version is
+    lost. The ROM history is derived from the current versions that carry a ROM.
     """
 
     __tablename__ = "assessments"
@@ -445,12 +448,40 @@ class Assessment(Base):
     rom_method: Mapped[str | None] = mapped_column(String(16))
     created_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    #: 1 when recorded, +1 at each edit; the earlier ones are in assessment_versions.
+    version: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    updated_by_id: Mapped[int | None] = mapped_column(ForeignKey("users.id", ondelete="SET NULL"))
+    updated_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
 
     __table_args__ = (
         Index("ix_assessments_subject_date", "subject_id", "assessed_on"),
         CheckConstraint(
             "fma_total IS NULL OR (fma_total >= 0 AND fma_total <= 66)", name="fma_total_range"
         ),
+    )
+
+
+class AssessmentVersion(Base):
+    """An earlier version of an assessment, copied as it was when an edit replaced it.
+
+    ``content`` is the assessment as the API returned it then (AssessmentOut as JSON),
+    so a version reads the same whatever later migrations do to the live table.
+    Written once, never changed; removed only with its assessment.
+    """
+
+    __tablename__ = "assessment_versions"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    assessment_id: Mapped[int] = mapped_column(ForeignKey("assessments.id", ondelete="CASCADE"))
+    version: Mapped[int] = mapped_column(Integer)
+    content: Mapped[dict[str, object]] = mapped_column(JSON)
+    superseded_by_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="SET NULL")
+    )
+    superseded_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+
+    __table_args__ = (
+        UniqueConstraint("assessment_id", "version", name="uq_assessment_versions_version"),
     )
 
 

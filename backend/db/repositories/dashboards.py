@@ -11,9 +11,16 @@ from collections.abc import Sequence
 from typing import Any
 
 from sqlalchemy import ColumnElement, and_, func, select
+from sqlalchemy import delete as sa_delete
 from sqlalchemy.orm import Session
 
-from backend.db.models import Assessment, Subject, TaskAttempt, TrainingSession
+from backend.db.models import (
+    Assessment,
+    AssessmentVersion,
+    Subject,
+    TaskAttempt,
+    TrainingSession,
+)
 from backend.db.repositories.sessions import SCORED_ATTEMPT, scored_count, scored_mean
 from training import catalogue
 
@@ -167,5 +174,25 @@ class AssessmentRepository:
         return assessment
 
     def delete(self, assessment: Assessment) -> None:
+        # Its earlier versions first (explicitly: SQLite enforces no ON DELETE CASCADE
+        # unless foreign keys are switched on).
+        self.session.execute(
+            sa_delete(AssessmentVersion).where(AssessmentVersion.assessment_id == assessment.id)
+        )
         self.session.delete(assessment)
         self.session.flush()
+
+    def add_version(self, version: AssessmentVersion) -> AssessmentVersion:
+        self.session.add(version)
+        self.session.flush()
+        return version
+
+    def versions(self, assessment_id: int) -> list[AssessmentVersion]:
+        """Earlier versions, newest first."""
+        return list(
+            self.session.scalars(
+                select(AssessmentVersion)
+                .where(AssessmentVersion.assessment_id == assessment_id)
+                .order_by(AssessmentVersion.version.desc())
+            )
+        )
