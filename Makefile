@@ -95,6 +95,7 @@ bench: setup
 openapi: $(VENV)/.stamp-deps $(FRONTEND)/node_modules/.stamp
 	$(PY) -m backend openapi > $(FRONTEND)/openapi.json
 	$(PY) -m backend metric-catalogue > $(FRONTEND)/src/metricCatalogue.gen.ts
+	$(PY) -m backend assessment-catalogue > $(FRONTEND)/src/assessmentCatalogue.gen.ts
 	$(PY) -m contracts schema > $(FRONTEND)/ws-schema.json
 	$(PY) -m contracts fixtures > $(FRONTEND)/src/live/generated/fixtures.ts
 	cd $(FRONTEND) && npm run generate

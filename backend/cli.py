@@ -1,7 +1,8 @@
 """`python -m backend`: migrate, serve,
 user add|list|disable|enable|sign-out|set-password|set-role|set-subject,
 rig add|list|rotate|revoke|assign [--remove], backup, restore,
-recordings prune, audit verify|head, openapi, metric-catalogue."""
+recordings prune, audit verify|head, openapi, metric-catalogue,
+assessment-catalogue."""
 
 from __future__ import annotations
 
@@ -563,6 +564,13 @@ def cmd_metric_catalogue(_args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_assessment_catalogue(_args: argparse.Namespace) -> int:
+    from backend.services.assessment_catalogue_ts import assessment_catalogue_typescript
+
+    sys.stdout.write(assessment_catalogue_typescript())
+    return 0
+
+
 def cmd_keys_ticket_keypair(args: argparse.Namespace) -> int:
     """A websocket-ticket key pair: the backend signs with the private half, gateways
     verify with the public half (contracts/tickets.py)."""
@@ -746,6 +754,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser(
         "metric-catalogue", help="print the metric catalogue as a TypeScript module"
     ).set_defaults(func=cmd_metric_catalogue)
+    sub.add_parser(
+        "assessment-catalogue",
+        help="print the Fugl-Meyer and Ashworth catalogues as a TypeScript module",
+    ).set_defaults(func=cmd_assessment_catalogue)
     return parser
 
 

@@ -187,17 +187,13 @@ export type AssessmentCreate = ({
      */
     assessor: string;
     /**
-     * Fma Items
-     *
-     * Optional FMA-UE item scores (0, 1 or 2 each, at most 33 items); their sum must equal fma_total when both are given
+     * Item by item; partial entry allowed
      */
-    fma_items?: {
-        [key: string]: 0 | 1 | 2;
-    } | null;
+    fma_items?: FmaItems | null;
     /**
      * Fma Total
      *
-     * Fugl-Meyer upper extremity total, 0–66
+     * Fugl-Meyer UE motor total (A–D), 0–66, for a record that has only the total; with fma_items leave it out (it is computed from the items)
      */
     fma_total?: number | null;
     /**
@@ -296,6 +292,16 @@ export type AssessmentOut = {
         [key: string]: number;
     } | null;
     /**
+     * The A–D total from the items (null for a total-only record or no motor items).
+     */
+    readonly fma_motor: FmaSectionScore | null;
+    /**
+     * Fma Sections
+     *
+     * Subtotals of the sections with at least one item scored, computed server-side.
+     */
+    readonly fma_sections: Array<FmaSectionScore>;
+    /**
      * Fma Total
      */
     fma_total: number | null;
@@ -339,6 +345,59 @@ export type AssessmentOut = {
      * Timepoint
      */
     timepoint: string | null;
+    /**
+     * Updated At
+     */
+    updated_at: string | null;
+    /**
+     * Version
+     *
+     * 1 when recorded, +1 at each edit
+     */
+    version: number;
+};
+
+/**
+ * AssessmentVersionList
+ */
+export type AssessmentVersionList = {
+    /**
+     * Assessment Id
+     */
+    assessment_id: number;
+    /**
+     * Current Version
+     */
+    current_version: number;
+    /**
+     * Versions
+     *
+     * Earlier versions, newest first
+     */
+    versions: Array<AssessmentVersionOut>;
+};
+
+/**
+ * AssessmentVersionOut
+ */
+export type AssessmentVersionOut = {
+    content: AssessmentOut;
+    /**
+     * Superseded At
+     *
+     * When an edit replaced this version
+     */
+    superseded_at: string;
+    /**
+     * Superseded By
+     *
+     * Who edited it (email), if still known
+     */
+    superseded_by: string | null;
+    /**
+     * Version
+     */
+    version: number;
 };
 
 /**
@@ -630,17 +689,27 @@ export type ComparisonRow = {
      *
      * post − pre, in the quantity's points/unit
      */
-    difference: number | null;
+    difference: number | number | null;
+    /**
+     * Group
+     */
+    group: 'fugl_meyer' | 'ashworth' | 'measure' | 'rom';
     /**
      * Key
      *
-     * e.g. "fma_total", "ashworth:elbow flexors:left", "measure:grip"
+     * e.g. "fma_total", "fma:A" … "fma:JP", "ashworth:elbow flexors:left", "measure:grip"
      */
     key: string;
     /**
      * Label
      */
     label: string;
+    /**
+     * Max Points
+     *
+     * Fugl-Meyer: the section's maximum
+     */
+    max_points?: number | null;
     /**
      * Note
      */
@@ -654,11 +723,23 @@ export type ComparisonRow = {
     /**
      * Post
      */
-    post: number | null;
+    post: number | number | null;
+    /**
+     * Post Missing
+     *
+     * Fugl-Meyer: items not scored after
+     */
+    post_missing?: number | null;
     /**
      * Pre
      */
-    pre: number | null;
+    pre: number | number | null;
+    /**
+     * Pre Missing
+     *
+     * Fugl-Meyer: items not scored before
+     */
+    pre_missing?: number | null;
     /**
      * Unit
      */
@@ -924,6 +1005,438 @@ export type ErrorIssue = {
      * The kind of problem, e.g. less_than_equal, missing
      */
     type: string;
+};
+
+/**
+ * FmaItems
+ *
+ * Fugl-Meyer UE item scores (training/assessments.py); leave an item out when it was not scored. Reflex items of A.I score 0 or 2, every other item 0, 1 or 2.
+ */
+export type FmaItems = {
+    /**
+     * A Extensor Elbow Extension
+     *
+     * A: II. Volitional movement within synergies — extensor synergy — Elbow extension (0, 1, 2)
+     */
+    a_extensor_elbow_extension?: 0 | 1 | 2 | null;
+    /**
+     * A Extensor Forearm Pronation
+     *
+     * A: II. Volitional movement within synergies — extensor synergy — Forearm pronation (0, 1, 2)
+     */
+    a_extensor_forearm_pronation?: 0 | 1 | 2 | null;
+    /**
+     * A Extensor Shoulder Adduction
+     *
+     * A: II. Volitional movement within synergies — extensor synergy — Shoulder adduction / internal rotation (0, 1, 2)
+     */
+    a_extensor_shoulder_adduction?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Elbow Flexion
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Elbow flexion (0, 1, 2)
+     */
+    a_flexor_elbow_flexion?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Forearm Supination
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Forearm supination (0, 1, 2)
+     */
+    a_flexor_forearm_supination?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Shoulder Abduction
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Shoulder abduction (90°) (0, 1, 2)
+     */
+    a_flexor_shoulder_abduction?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Shoulder Elevation
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Shoulder elevation (0, 1, 2)
+     */
+    a_flexor_shoulder_elevation?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Shoulder External Rotation
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Shoulder external rotation (0, 1, 2)
+     */
+    a_flexor_shoulder_external_rotation?: 0 | 1 | 2 | null;
+    /**
+     * A Flexor Shoulder Retraction
+     *
+     * A: II. Volitional movement within synergies — flexor synergy — Shoulder retraction (0, 1, 2)
+     */
+    a_flexor_shoulder_retraction?: 0 | 1 | 2 | null;
+    /**
+     * A Mixing Hand To Lumbar Spine
+     *
+     * A: III. Volitional movement mixing synergies — Hand to lumbar spine (0, 1, 2)
+     */
+    a_mixing_hand_to_lumbar_spine?: 0 | 1 | 2 | null;
+    /**
+     * A Mixing Pronation Supination
+     *
+     * A: III. Volitional movement mixing synergies — Pronation / supination (elbow 90°, shoulder 0°) (0, 1, 2)
+     */
+    a_mixing_pronation_supination?: 0 | 1 | 2 | null;
+    /**
+     * A Mixing Shoulder Flexion 0 90
+     *
+     * A: III. Volitional movement mixing synergies — Shoulder flexion 0°–90° (0, 1, 2)
+     */
+    a_mixing_shoulder_flexion_0_90?: 0 | 1 | 2 | null;
+    /**
+     * A Normal Reflex Activity
+     *
+     * A: V. Normal reflex activity — Biceps, triceps, finger flexors (0, 1, 2)
+     */
+    a_normal_reflex_activity?: 0 | 1 | 2 | null;
+    /**
+     * A Out Pronation Supination
+     *
+     * A: IV. Volitional movement with little or no synergy — Pronation / supination (elbow 0°, shoulder 30°–90° flexion) (0, 1, 2)
+     */
+    a_out_pronation_supination?: 0 | 1 | 2 | null;
+    /**
+     * A Out Shoulder Abduction 0 90
+     *
+     * A: IV. Volitional movement with little or no synergy — Shoulder abduction 0°–90° (0, 1, 2)
+     */
+    a_out_shoulder_abduction_0_90?: 0 | 1 | 2 | null;
+    /**
+     * A Out Shoulder Flexion 90 180
+     *
+     * A: IV. Volitional movement with little or no synergy — Shoulder flexion 90°–180° (0, 1, 2)
+     */
+    a_out_shoulder_flexion_90_180?: 0 | 1 | 2 | null;
+    /**
+     * A Reflex Extensors
+     *
+     * A: I. Reflex activity — Extensors: triceps (0, 2)
+     */
+    a_reflex_extensors?: 0 | 2 | null;
+    /**
+     * A Reflex Flexors
+     *
+     * A: I. Reflex activity — Flexors: biceps and finger flexors (0, 2)
+     */
+    a_reflex_flexors?: 0 | 2 | null;
+    /**
+     * B Circumduction
+     *
+     * B: Circumduction (0, 1, 2)
+     */
+    b_circumduction?: 0 | 1 | 2 | null;
+    /**
+     * B Repeated Elbow 0
+     *
+     * B: Repeated dorsiflexion / volar flexion, elbow at 0° (0, 1, 2)
+     */
+    b_repeated_elbow_0?: 0 | 1 | 2 | null;
+    /**
+     * B Repeated Elbow 90
+     *
+     * B: Repeated dorsiflexion / volar flexion, elbow at 90° (0, 1, 2)
+     */
+    b_repeated_elbow_90?: 0 | 1 | 2 | null;
+    /**
+     * B Stability Elbow 0
+     *
+     * B: Stability at 15° dorsiflexion, elbow at 0° (0, 1, 2)
+     */
+    b_stability_elbow_0?: 0 | 1 | 2 | null;
+    /**
+     * B Stability Elbow 90
+     *
+     * B: Stability at 15° dorsiflexion, elbow at 90° (0, 1, 2)
+     */
+    b_stability_elbow_90?: 0 | 1 | 2 | null;
+    /**
+     * C Grasp A Hook
+     *
+     * C: Grasp — a. Hook grasp (0, 1, 2)
+     */
+    c_grasp_a_hook?: 0 | 1 | 2 | null;
+    /**
+     * C Grasp B Thumb Adduction
+     *
+     * C: Grasp — b. Thumb adduction (0, 1, 2)
+     */
+    c_grasp_b_thumb_adduction?: 0 | 1 | 2 | null;
+    /**
+     * C Grasp C Pincer
+     *
+     * C: Grasp — c. Pincer grasp (0, 1, 2)
+     */
+    c_grasp_c_pincer?: 0 | 1 | 2 | null;
+    /**
+     * C Grasp D Cylinder
+     *
+     * C: Grasp — d. Cylinder grasp (0, 1, 2)
+     */
+    c_grasp_d_cylinder?: 0 | 1 | 2 | null;
+    /**
+     * C Grasp E Spherical
+     *
+     * C: Grasp — e. Spherical grasp (0, 1, 2)
+     */
+    c_grasp_e_spherical?: 0 | 1 | 2 | null;
+    /**
+     * C Mass Extension
+     *
+     * C: Mass extension (0, 1, 2)
+     */
+    c_mass_extension?: 0 | 1 | 2 | null;
+    /**
+     * C Mass Flexion
+     *
+     * C: Mass flexion (0, 1, 2)
+     */
+    c_mass_flexion?: 0 | 1 | 2 | null;
+    /**
+     * D Dysmetria
+     *
+     * D: Finger from knee to nose, 5 times — Dysmetria (0, 1, 2)
+     */
+    d_dysmetria?: 0 | 1 | 2 | null;
+    /**
+     * D Time
+     *
+     * D: Finger from knee to nose, 5 times — Time (0, 1, 2)
+     */
+    d_time?: 0 | 1 | 2 | null;
+    /**
+     * D Tremor
+     *
+     * D: Finger from knee to nose, 5 times — Tremor (0, 1, 2)
+     */
+    d_tremor?: 0 | 1 | 2 | null;
+    /**
+     * H Light Touch Palm
+     *
+     * H: Light touch — Palm of hand (0, 1, 2)
+     */
+    h_light_touch_palm?: 0 | 1 | 2 | null;
+    /**
+     * H Light Touch Upper Arm
+     *
+     * H: Light touch — Upper arm (0, 1, 2)
+     */
+    h_light_touch_upper_arm?: 0 | 1 | 2 | null;
+    /**
+     * H Position Elbow
+     *
+     * H: Position sense — Elbow (0, 1, 2)
+     */
+    h_position_elbow?: 0 | 1 | 2 | null;
+    /**
+     * H Position Shoulder
+     *
+     * H: Position sense — Shoulder (0, 1, 2)
+     */
+    h_position_shoulder?: 0 | 1 | 2 | null;
+    /**
+     * H Position Thumb
+     *
+     * H: Position sense — Thumb (interphalangeal joint) (0, 1, 2)
+     */
+    h_position_thumb?: 0 | 1 | 2 | null;
+    /**
+     * H Position Wrist
+     *
+     * H: Position sense — Wrist (0, 1, 2)
+     */
+    h_position_wrist?: 0 | 1 | 2 | null;
+    /**
+     * Jm Elbow Extension
+     *
+     * JM: Elbow — Elbow extension (0, 1, 2)
+     */
+    jm_elbow_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jm Elbow Flexion
+     *
+     * JM: Elbow — Elbow flexion (0, 1, 2)
+     */
+    jm_elbow_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jm Finger Extension
+     *
+     * JM: Fingers — Finger extension (0, 1, 2)
+     */
+    jm_finger_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jm Finger Flexion
+     *
+     * JM: Fingers — Finger flexion (0, 1, 2)
+     */
+    jm_finger_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jm Forearm Pronation
+     *
+     * JM: Forearm — Forearm pronation (0, 1, 2)
+     */
+    jm_forearm_pronation?: 0 | 1 | 2 | null;
+    /**
+     * Jm Forearm Supination
+     *
+     * JM: Forearm — Forearm supination (0, 1, 2)
+     */
+    jm_forearm_supination?: 0 | 1 | 2 | null;
+    /**
+     * Jm Shoulder Abduction
+     *
+     * JM: Shoulder — Shoulder abduction (0°–90°) (0, 1, 2)
+     */
+    jm_shoulder_abduction?: 0 | 1 | 2 | null;
+    /**
+     * Jm Shoulder External Rotation
+     *
+     * JM: Shoulder — Shoulder external rotation (0, 1, 2)
+     */
+    jm_shoulder_external_rotation?: 0 | 1 | 2 | null;
+    /**
+     * Jm Shoulder Flexion
+     *
+     * JM: Shoulder — Shoulder flexion (0°–180°) (0, 1, 2)
+     */
+    jm_shoulder_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jm Shoulder Internal Rotation
+     *
+     * JM: Shoulder — Shoulder internal rotation (0, 1, 2)
+     */
+    jm_shoulder_internal_rotation?: 0 | 1 | 2 | null;
+    /**
+     * Jm Wrist Extension
+     *
+     * JM: Wrist — Wrist extension (0, 1, 2)
+     */
+    jm_wrist_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jm Wrist Flexion
+     *
+     * JM: Wrist — Wrist flexion (0, 1, 2)
+     */
+    jm_wrist_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jp Elbow Extension
+     *
+     * JP: Elbow — Elbow extension (0, 1, 2)
+     */
+    jp_elbow_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jp Elbow Flexion
+     *
+     * JP: Elbow — Elbow flexion (0, 1, 2)
+     */
+    jp_elbow_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jp Finger Extension
+     *
+     * JP: Fingers — Finger extension (0, 1, 2)
+     */
+    jp_finger_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jp Finger Flexion
+     *
+     * JP: Fingers — Finger flexion (0, 1, 2)
+     */
+    jp_finger_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jp Forearm Pronation
+     *
+     * JP: Forearm — Forearm pronation (0, 1, 2)
+     */
+    jp_forearm_pronation?: 0 | 1 | 2 | null;
+    /**
+     * Jp Forearm Supination
+     *
+     * JP: Forearm — Forearm supination (0, 1, 2)
+     */
+    jp_forearm_supination?: 0 | 1 | 2 | null;
+    /**
+     * Jp Shoulder Abduction
+     *
+     * JP: Shoulder — Shoulder abduction (0°–90°) (0, 1, 2)
+     */
+    jp_shoulder_abduction?: 0 | 1 | 2 | null;
+    /**
+     * Jp Shoulder External Rotation
+     *
+     * JP: Shoulder — Shoulder external rotation (0, 1, 2)
+     */
+    jp_shoulder_external_rotation?: 0 | 1 | 2 | null;
+    /**
+     * Jp Shoulder Flexion
+     *
+     * JP: Shoulder — Shoulder flexion (0°–180°) (0, 1, 2)
+     */
+    jp_shoulder_flexion?: 0 | 1 | 2 | null;
+    /**
+     * Jp Shoulder Internal Rotation
+     *
+     * JP: Shoulder — Shoulder internal rotation (0, 1, 2)
+     */
+    jp_shoulder_internal_rotation?: 0 | 1 | 2 | null;
+    /**
+     * Jp Wrist Extension
+     *
+     * JP: Wrist — Wrist extension (0, 1, 2)
+     */
+    jp_wrist_extension?: 0 | 1 | 2 | null;
+    /**
+     * Jp Wrist Flexion
+     *
+     * JP: Wrist — Wrist flexion (0, 1, 2)
+     */
+    jp_wrist_flexion?: 0 | 1 | 2 | null;
+};
+
+/**
+ * FmaSectionScore
+ *
+ * A Fugl-Meyer section's subtotal (or the A–D total) computed from the items.
+ */
+export type FmaSectionScore = {
+    /**
+     * Complete
+     */
+    complete: boolean;
+    /**
+     * Key
+     *
+     * "A", "B", "C", "D", "H", "JM", "JP" or "total" (A–D)
+     */
+    key: string;
+    /**
+     * Label
+     */
+    label: string;
+    /**
+     * Max Points
+     */
+    max_points: number;
+    /**
+     * Missing
+     *
+     * Items not scored; 0 when the section is complete
+     */
+    missing: number;
+    /**
+     * Points
+     */
+    points: number;
+    /**
+     * Scored
+     *
+     * Items scored
+     */
+    scored: number;
+    /**
+     * Text
+     */
+    text: string;
 };
 
 /**
@@ -3358,6 +3871,162 @@ export type WebsocketTicket = {
     ws_url: string;
 };
 
+/**
+ * AssessmentList
+ */
+export type AssessmentListWritable = {
+    comparison: AssessmentComparison;
+    /**
+     * Current Rom
+     *
+     * The subject record's ROM (what the rig's position limits use)
+     */
+    current_rom: {
+        [key: string]: number | null;
+    };
+    /**
+     * Items
+     *
+     * Oldest first
+     */
+    items: Array<AssessmentOutWritable>;
+    /**
+     * Rom History
+     *
+     * Assessments that recorded a range of motion, oldest first
+     */
+    rom_history: Array<RomHistoryEntry>;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+};
+
+/**
+ * AssessmentOut
+ */
+export type AssessmentOutWritable = {
+    /**
+     * Ashworth
+     */
+    ashworth: Array<AshworthScore>;
+    /**
+     * Assessed On
+     */
+    assessed_on: string;
+    /**
+     * Assessor
+     */
+    assessor: string;
+    /**
+     * Created At
+     */
+    created_at: string;
+    /**
+     * Fma Items
+     */
+    fma_items: {
+        [key: string]: number;
+    } | null;
+    /**
+     * Fma Total
+     */
+    fma_total: number | null;
+    /**
+     * Id
+     */
+    id: number;
+    /**
+     * Measures
+     */
+    measures: Array<Measure>;
+    /**
+     * Notes
+     */
+    notes: string | null;
+    /**
+     * Rom Left Max Deg
+     */
+    rom_left_max_deg: number | null;
+    /**
+     * Rom Left Min Deg
+     */
+    rom_left_min_deg: number | null;
+    /**
+     * Rom Method
+     */
+    rom_method?: 'passive' | 'active' | 'goniometer' | null;
+    /**
+     * Rom Right Max Deg
+     */
+    rom_right_max_deg: number | null;
+    /**
+     * Rom Right Min Deg
+     */
+    rom_right_min_deg: number | null;
+    /**
+     * Subject Id
+     */
+    subject_id: number;
+    /**
+     * Timepoint
+     */
+    timepoint: string | null;
+    /**
+     * Updated At
+     */
+    updated_at: string | null;
+    /**
+     * Version
+     *
+     * 1 when recorded, +1 at each edit
+     */
+    version: number;
+};
+
+/**
+ * AssessmentVersionList
+ */
+export type AssessmentVersionListWritable = {
+    /**
+     * Assessment Id
+     */
+    assessment_id: number;
+    /**
+     * Current Version
+     */
+    current_version: number;
+    /**
+     * Versions
+     *
+     * Earlier versions, newest first
+     */
+    versions: Array<AssessmentVersionOutWritable>;
+};
+
+/**
+ * AssessmentVersionOut
+ */
+export type AssessmentVersionOutWritable = {
+    content: AssessmentOutWritable;
+    /**
+     * Superseded At
+     *
+     * When an edit replaced this version
+     */
+    superseded_at: string;
+    /**
+     * Superseded By
+     *
+     * Who edited it (email), if still known
+     */
+    superseded_by: string | null;
+    /**
+     * Version
+     */
+    version: number;
+};
+
 export type ListAuditData = {
     body?: never;
     path?: never;
@@ -5591,6 +6260,159 @@ export type DeleteAssessmentResponses = {
 };
 
 export type DeleteAssessmentResponse = DeleteAssessmentResponses[keyof DeleteAssessmentResponses];
+
+export type GetAssessmentData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+        /**
+         * Assessment Id
+         */
+        assessment_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}';
+};
+
+export type GetAssessmentErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type GetAssessmentError = GetAssessmentErrors[keyof GetAssessmentErrors];
+
+export type GetAssessmentResponses = {
+    /**
+     * Successful Response
+     */
+    200: AssessmentOut;
+};
+
+export type GetAssessmentResponse = GetAssessmentResponses[keyof GetAssessmentResponses];
+
+export type UpdateAssessmentData = {
+    body: AssessmentCreate;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+        /**
+         * Assessment Id
+         */
+        assessment_id: number;
+    };
+    query?: {
+        /**
+         * Apply Rom
+         *
+         * Also set the subject's current ROM (the rig's limits)
+         */
+        apply_rom?: boolean;
+    };
+    url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}';
+};
+
+export type UpdateAssessmentErrors = {
+    /**
+     * The body could not be read (not UTF-8 text)
+     */
+    400: ErrorBody;
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * The body is larger than the server accepts
+     */
+    413: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type UpdateAssessmentError = UpdateAssessmentErrors[keyof UpdateAssessmentErrors];
+
+export type UpdateAssessmentResponses = {
+    /**
+     * Successful Response
+     */
+    200: AssessmentOut;
+};
+
+export type UpdateAssessmentResponse = UpdateAssessmentResponses[keyof UpdateAssessmentResponses];
+
+export type ListAssessmentVersionsData = {
+    body?: never;
+    path: {
+        /**
+         * Subject Id
+         */
+        subject_id: number;
+        /**
+         * Assessment Id
+         */
+        assessment_id: number;
+    };
+    query?: never;
+    url: '/api/v1/subjects/{subject_id}/assessments/{assessment_id}/versions';
+};
+
+export type ListAssessmentVersionsErrors = {
+    /**
+     * Not signed in, or the session or token is not valid
+     */
+    401: ErrorBody;
+    /**
+     * Signed in, but this role may not do this (or must change its password)
+     */
+    403: ErrorBody;
+    /**
+     * Not Found
+     */
+    404: ErrorBody;
+    /**
+     * Validation error: `fields` names each field and what is wrong
+     */
+    422: ErrorBody;
+};
+
+export type ListAssessmentVersionsError = ListAssessmentVersionsErrors[keyof ListAssessmentVersionsErrors];
+
+export type ListAssessmentVersionsResponses = {
+    /**
+     * Successful Response
+     */
+    200: AssessmentVersionList;
+};
+
+export type ListAssessmentVersionsResponse = ListAssessmentVersionsResponses[keyof ListAssessmentVersionsResponses];
 
 export type GetDifficultyHistoryData = {
     body?: never;
