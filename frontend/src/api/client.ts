@@ -147,11 +147,15 @@ export {
   listAssessments,
   createAssessment,
   deleteAssessment,
+  getAssessment,
+  updateAssessment,
+  listAssessmentVersions,
 } from './generated/sdk.gen';
 export type {
   AssessmentCreate,
   AssessmentList,
   AssessmentOut,
+  AssessmentVersionList,
   CohortComparison,
   HotellingOut,
   MetricInfo,

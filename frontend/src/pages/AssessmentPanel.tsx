@@ -1,18 +1,23 @@
 import { useEffect, useState } from 'react';
 
-import { call, createAssessment, listAssessments, type AssessmentCreate, type AssessmentList } from '../api/client';
+import {
+  call,
+  createAssessment,
+  listAssessments,
+  listAssessmentVersions,
+  updateAssessment,
+  type AssessmentCreate,
+  type AssessmentList,
+  type AssessmentOut,
+  type AssessmentVersionList,
+} from '../api/client';
 import { checkValue, sentenceFor } from '../api/errorsCatalog';
 import { useOptionalUser } from '../auth';
-import { fmt, fmtDate, fmtSigned } from '../components/charts/format';
+import { fmt, fmtDate, fmtDateTime, fmtSigned } from '../components/charts/format';
 import { Term } from '../components/Term';
+import { AshworthTableInput, FuglMeyerFieldset } from './FuglMeyerForm';
+import { ashworthBody, ashworthFrom, fmaSummary, itemsBody, points, signedPoints, type AshworthTable, type FmaScores } from './fuglMeyer';
 
-const GRADES = ['0', '1', '1+', '2', '3', '4'] as const;
-type Grade = (typeof GRADES)[number];
-interface MasRow {
-  muscle_group: string;
-  side: '' | 'left' | 'right';
-  grade: Grade;
-}
 interface MeasureRow {
   name: string;
   value: string;
@@ -26,6 +31,104 @@ function romText(low: number | null | undefined, high: number | null | undefined
 /** Fugl-Meyer totals are whole points; other measures keep one decimal. */
 export function measureDigits(key: string): number {
   return key === 'fma_total' || key.startsWith('fma') ? 0 : 1;
+}
+
+type Row = AssessmentList['comparison']['rows'][number];
+/** Points and grades as integers (an Ashworth 1+ keeps its .5); measures one decimal. */
+function value(r: Row, v: number | null | undefined, signed = false): string {
+  if (r.group === 'fugl_meyer' || r.group === 'ashworth') return signed ? signedPoints(v) : points(v);
+  return signed ? fmtSigned(v, measureDigits(r.key)) : fmt(v, measureDigits(r.key));
+}
+
+/** "2 items not scored before" for a partial Fugl-Meyer section; '' when complete. */
+function partialNote(r: Row): string {
+  const parts = [
+    [r.pre_missing, 'before'],
+    [r.post_missing, 'after'],
+  ]
+    .filter(([n]) => typeof n === 'number' && n > 0)
+    .map(([n, when]) => `${n} item${n === 1 ? '' : 's'} not scored ${when}`);
+  return parts.length ? `partial: ${parts.join(', ')}` : '';
+}
+
+function FmaCell({ a }: { a: AssessmentOut }) {
+  return (
+    <>
+      <span data-testid="assessment-fma-total">{fmaSummary(a)}</span>
+      {a.fma_sections.length > 0 && (
+        <span className="muted fma-sections" data-testid="assessment-fma-sections">
+          {a.fma_sections.map((s) => (
+            <span key={s.key} className={s.complete ? undefined : 'fma-partial'}>
+              {s.text}
+            </span>
+          ))}
+        </span>
+      )}
+    </>
+  );
+}
+
+function History({ subjectId, assessment, onClose }: { subjectId: number; assessment: AssessmentOut; onClose: () => void }) {
+  const [data, setData] = useState<AssessmentVersionList | null>(null);
+  const [error, setError] = useState<string | null>(null);
+  useEffect(() => {
+    let cancelled = false;
+    void call(listAssessmentVersions({ path: { subject_id: subjectId, assessment_id: assessment.id } })).then((r) => {
+      if (cancelled) return;
+      if (r.ok) setData(r.data);
+      else setError(r.error.message);
+    });
+    return () => {
+      cancelled = true;
+    };
+  }, [subjectId, assessment.id]);
+  return (
+    <section className="assessment-history" data-testid="assessment-history" aria-label={`Versions of the assessment of ${fmtDate(assessment.assessed_on)}`}>
+      <h3>Versions of the assessment of {fmtDate(assessment.assessed_on)}</h3>
+      {error && <p className="alert alert--error">{error}</p>}
+      {data && (
+        <table className="table table--compact">
+          <thead>
+            <tr>
+              <th scope="col">Version</th>
+              <th scope="col">Fugl-Meyer</th>
+              <th scope="col">Assessor</th>
+              <th scope="col">Notes</th>
+              <th scope="col">Replaced</th>
+            </tr>
+          </thead>
+          <tbody>
+            <tr data-testid="assessment-version-row">
+              <td>{assessment.version} (current)</td>
+              <td>
+                <FmaCell a={assessment} />
+              </td>
+              <td>{assessment.assessor}</td>
+              <td>{assessment.notes ?? '—'}</td>
+              <td>—</td>
+            </tr>
+            {data.versions.map((v) => (
+              <tr key={v.version} data-testid="assessment-version-row">
+                <td>{v.version}</td>
+                <td>
+                  <FmaCell a={v.content} />
+                </td>
+                <td>{v.content.assessor}</td>
+                <td>{v.content.notes ?? '—'}</td>
+                <td>
+                  {fmtDateTime(v.superseded_at)}
+                  {v.superseded_by && <span className="muted"> by {v.superseded_by}</span>}
+                </td>
+              </tr>
+            ))}
+          </tbody>
+        </table>
+      )}
+      <button type="button" className="button" onClick={onClose}>
+        Close versions
+      </button>
+    </section>
+  );
 }
 
 const today = () => new Date().toISOString().slice(0, 10);
@@ -44,7 +147,9 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
   const [data, setData] = useState<AssessmentList | null>(null);
   const [loadError, setLoadError] = useState<string | null>(null);
   const [reload, setReload] = useState(0);
-  const [open, setOpen] = useState(false);
+  // null: no form; 'new': a new assessment; an assessment: editing it.
+  const [editing, setEditing] = useState<'new' | AssessmentOut | null>(null);
+  const [history, setHistory] = useState<AssessmentOut | null>(null);
 
   useEffect(() => {
     let cancelled = false;
@@ -75,20 +180,39 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
                 <Term id="fugl_meyer" />
               </th>
               <th scope="col">Assessor</th>
+              <th scope="col" className="no-print">
+                <span className="visually-hidden">Actions</span>
+              </th>
             </tr>
           </thead>
           <tbody>
             {data.items.map((a) => (
-              <tr key={a.id}>
+              <tr key={a.id} data-testid="assessment-row">
                 <td>{fmtDate(a.assessed_on)}</td>
                 <td>{a.timepoint ?? '—'}</td>
-                <td className="num">{a.fma_total ?? '—'}</td>
-                <td>{a.assessor}</td>
+                <td className="num">
+                  <FmaCell a={a} />
+                </td>
+                <td>
+                  {a.assessor}
+                  {a.version > 1 && <span className="muted"> (version {a.version})</span>}
+                </td>
+                <td className="no-print actions">
+                  <button type="button" className="button button--small" data-testid="assessment-edit" aria-label={`Edit the assessment of ${fmtDate(a.assessed_on)}`} onClick={() => setEditing(a)}>
+                    Edit
+                  </button>
+                  {a.version > 1 && (
+                    <button type="button" className="button button--small" data-testid="assessment-history-open" aria-label={`Versions of the assessment of ${fmtDate(a.assessed_on)}`} onClick={() => setHistory(a)}>
+                      Versions
+                    </button>
+                  )}
+                </td>
               </tr>
             ))}
           </tbody>
         </table>
       )}
+      {history && <History key={`${history.id}-${history.version}`} subjectId={subjectId} assessment={history} onClose={() => setHistory(null)} />}
       </div>
       {data && (
         <>
@@ -116,14 +240,15 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
               </thead>
               <tbody>
                 {data.comparison.rows.map((r) => (
-                  <tr key={r.key} title={r.note ?? undefined}>
+                  <tr key={r.key} title={r.note ?? undefined} data-testid={`comparison-${r.key}`}>
                     <th scope="row">
                       {r.label}
-                      {r.unit && <span className="muted"> ({r.unit})</span>}
+                      {r.unit && <span className="muted"> ({r.unit}{r.max_points != null ? `, of ${r.max_points}` : ''})</span>}
+                      {partialNote(r) && <span className="note fma-partial"> {partialNote(r)}</span>}
                     </th>
-                    <td className="num">{fmt(r.pre, measureDigits(r.key))}</td>
-                    <td className="num">{fmt(r.post, measureDigits(r.key))}</td>
-                    <td className="num">{fmtSigned(r.difference, measureDigits(r.key))}</td>
+                    <td className="num">{value(r, r.pre)}</td>
+                    <td className="num">{value(r, r.post)}</td>
+                    <td className="num">{value(r, r.difference, true)}</td>
                     <td className="num">{r.percent == null ? <span className="note">{r.note ? 'n/a' : '—'}</span> : fmtSigned(r.percent, 1)}</td>
                   </tr>
                 ))}
@@ -170,17 +295,20 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
       )}
       </div>
       <div className="no-print">
-        {open ? (
+        {editing ? (
           <AssessmentForm
+            key={editing === 'new' ? 'new' : `${editing.id}-${editing.version}`}
             subjectId={subjectId}
+            initial={editing === 'new' ? null : editing}
             onDone={() => {
-              setOpen(false);
+              setEditing(null);
+              setHistory(null);
               setReload((n) => n + 1);
             }}
-            onCancel={() => setOpen(false)}
+            onCancel={() => setEditing(null)}
           />
         ) : (
-          <button type="button" className="button" data-testid="assessment-new" onClick={() => setOpen(true)}>
+          <button type="button" className="button" data-testid="assessment-new" onClick={() => setEditing('new')}>
             Record an assessment
           </button>
         )}
@@ -189,17 +317,27 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
   );
 }
 
-function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; onDone: () => void; onCancel: () => void }) {
+function romStrings(a: AssessmentOut | null): Record<string, string> {
+  const out: Record<string, string> = {};
+  if (a) for (const f of ROM_FIELDS) if (a[f] != null) out[f] = String(a[f]);
+  return out;
+}
+
+function AssessmentForm({ subjectId, initial, onDone, onCancel }: { subjectId: number; initial: AssessmentOut | null; onDone: () => void; onCancel: () => void }) {
   const user = useOptionalUser();
-  const [date, setDate] = useState(today());
-  const [timepoint, setTimepoint] = useState('');
+  const [date, setDate] = useState(initial?.assessed_on ?? today());
+  const [timepoint, setTimepoint] = useState(initial?.timepoint ?? '');
   // The signed-in therapist is usually the assessor; the field stays editable.
-  const [assessor, setAssessor] = useState(() => (user?.full_name?.trim() || user?.email) ?? '');
-  const [fma, setFma] = useState('');
-  const [notes, setNotes] = useState('');
-  const [mas, setMas] = useState<MasRow[]>([]);
-  const [measures, setMeasures] = useState<MeasureRow[]>([]);
-  const [rom, setRom] = useState<Record<string, string>>({});
+  const [assessor, setAssessor] = useState(() => initial?.assessor ?? (user?.full_name?.trim() || user?.email) ?? '');
+  const [scores, setScores] = useState<FmaScores>(() => ({ ...(initial?.fma_items ?? {}) }));
+  // A record entered as a total alone (on paper, or before items existed) keeps its total
+  // until items are scored: then the server computes it from them.
+  const paperTotal = initial && !initial.fma_items && initial.fma_total != null ? initial.fma_total : null;
+  const [notes, setNotes] = useState(initial?.notes ?? '');
+  const [mas, setMas] = useState<AshworthTable>(() => ashworthFrom(initial?.ashworth ?? []).table);
+  const [keptMas] = useState(() => ashworthFrom(initial?.ashworth ?? []).kept);
+  const [measures, setMeasures] = useState<MeasureRow[]>(() => (initial?.measures ?? []).map((m) => ({ name: m.name, value: String(m.value), unit: m.unit ?? '' })));
+  const [rom, setRom] = useState<Record<string, string>>(() => romStrings(initial));
   const [applyRom, setApplyRom] = useState(false);
   const [errors, setErrors] = useState<Record<string, string>>({});
   const [formError, setFormError] = useState<string | null>(null);
@@ -208,9 +346,7 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
   async function submit() {
     const local: Record<string, string> = {};
     // The field catalog's checks: the same sentences the server's 422 issues become.
-    const fmaValue = fma.trim() === '' ? null : Number(fma);
-    const fmaProblem = checkValue('fma_total', fma);
-    if (fmaProblem) local.fma_total = fmaProblem;
+    const items = itemsBody(scores);
     const romBody: Record<string, number | null> = {};
     for (const f of ROM_FIELDS) {
       const raw = (rom[f] ?? '').trim();
@@ -231,13 +367,18 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
       timepoint: timepoint || null,
       assessor,
       notes: notes || null,
-      fma_total: fmaValue,
-      ashworth: mas.map((m) => ({ muscle_group: m.muscle_group, side: m.side || null, grade: m.grade })),
+      fma_items: items,
+      fma_total: items ? null : paperTotal,
+      ashworth: ashworthBody(mas, keptMas),
       measures: measures.map((m) => ({ name: m.name, value: Number(m.value), unit: m.unit })),
       ...romBody,
     };
     setBusy(true);
-    const r = await call(createAssessment({ path: { subject_id: subjectId }, query: { apply_rom: applyRom }, body }));
+    const r = await call(
+      initial
+        ? updateAssessment({ path: { subject_id: subjectId, assessment_id: initial.id }, query: { apply_rom: applyRom }, body })
+        : createAssessment({ path: { subject_id: subjectId }, query: { apply_rom: applyRom }, body }),
+    );
     setBusy(false);
     if (r.ok) {
       onDone();
@@ -247,6 +388,7 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
     setFormError(r.error.message);
   }
 
+  const itemErrors = Object.entries(errors).filter(([k]) => k.startsWith('fma_items') || k === 'fma_total');
   const err = (name: string) =>
     errors[name] ? (
       <span className="field__error" data-testid={`assessment-error-${name}`}>
@@ -263,9 +405,17 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
         void submit();
       }}
     >
+      <h3>{initial ? `Edit the assessment of ${fmtDate(initial.assessed_on)} (version ${initial.version})` : 'New assessment'}</h3>
+      {initial && <p className="muted">Saving keeps this version in the assessment's history.</p>}
       {formError && (
         <p className="alert alert--error" role="alert" data-testid="assessment-form-error">
           {formError}
+          {itemErrors.map(([k, v]) => (
+            <span key={k} className="field__error" data-testid={`assessment-error-${k}`}>
+              {' '}
+              {k}: {v}
+            </span>
+          ))}
         </p>
       )}
       <div className="row">
@@ -282,34 +432,27 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
         </label>
         {err('assessor')}
       </div>
-      <div className="row">
-        <label>
-          Fugl-Meyer upper extremity total (whole points, 0–66){' '}
-          <input data-testid="assessment-fma" inputMode="numeric" size={4} value={fma} onChange={(e) => setFma(e.target.value)} />
-        </label>
-        {err('fma_total')}
-      </div>
+      {paperTotal != null && (
+        <p className="note" data-testid="assessment-paper-total">
+          Recorded as a Fugl-Meyer total only: {points(paperTotal)} points. Scoring items replaces it with their total.
+        </p>
+      )}
+      <FuglMeyerFieldset scores={scores} onChange={setScores} />
       <fieldset>
         <legend>Modified Ashworth</legend>
-        {mas.map((m, i) => (
-          <div className="row" key={i}>
-            <input aria-label="Muscle group" placeholder="muscle group" value={m.muscle_group} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, muscle_group: e.target.value } : x)))} />
-            <select aria-label="Side" value={m.side} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, side: e.target.value as MasRow['side'] } : x)))}>
-              <option value="">side</option>
-              <option value="left">left</option>
-              <option value="right">right</option>
-            </select>
-            <select aria-label="Grade" value={m.grade} onChange={(e) => setMas(mas.map((x, j) => (j === i ? { ...x, grade: e.target.value as Grade } : x)))}>
-              {GRADES.map((g) => (
-                <option key={g}>{g}</option>
-              ))}
-            </select>
-            {err(`ashworth.${i}.muscle_group`)}
-          </div>
-        ))}
-        <button type="button" className="button" onClick={() => setMas([...mas, { muscle_group: '', side: '', grade: '0' }])}>
-          Add muscle group
-        </button>
+        <AshworthTableInput table={mas} onChange={setMas} />
+        {keptMas.length > 0 && (
+          <p className="muted">
+            Also kept as recorded: {keptMas.map((m) => `${m.muscle_group}${m.side ? ` (${m.side})` : ''} ${m.grade}`).join(', ')}
+          </p>
+        )}
+        {Object.entries(errors)
+          .filter(([k]) => k.startsWith('ashworth'))
+          .map(([k, v]) => (
+            <span key={k} className="field__error" data-testid={`assessment-error-${k}`}>
+              {v}
+            </span>
+          ))}
       </fieldset>
       <fieldset>
         <legend>Other measures</legend>
@@ -347,7 +490,7 @@ function AssessmentForm({ subjectId, onDone, onCancel }: { subjectId: number; on
       </label>
       <div className="row">
         <button type="submit" className="button button--primary" data-testid="assessment-save" disabled={busy}>
-          Save assessment
+          {initial ? 'Save changes' : 'Save assessment'}
         </button>
         <button type="button" className="button" onClick={onCancel}>
           Cancel

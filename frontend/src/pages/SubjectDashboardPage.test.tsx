@@ -69,12 +69,17 @@ const ASSESSMENTS = {
     pre_date: '2026-01-02',
     post_date: '2026-03-02',
     note: null,
-    rows: [{ key: 'fma_total', label: 'Fugl-Meyer UE', unit: 'points', pre: 31, post: 38, difference: 7, percent: 22.6, note: null }],
+    rows: [
+      { key: 'fma_total', group: 'fugl_meyer', label: 'Fugl-Meyer UE motor total (A–D)', unit: 'points', pre: 31, post: 38, difference: 7, percent: 22.6, note: null, max_points: 66, pre_missing: 0, post_missing: 0 },
+      { key: 'fma:C', group: 'fugl_meyer', label: 'C. Hand', unit: 'points', pre: 4, post: 9, difference: 5, percent: 125, note: 'partial: 2 items not scored before', max_points: 14, pre_missing: 2, post_missing: 0 },
+    ],
   },
   rom_history: [],
   current_rom: { rom_left_min_deg: -20, rom_left_max_deg: 60, rom_right_min_deg: null, rom_right_max_deg: null },
 };
 const ME: Me = { id: 3, email: 'ana@clinic.test', full_name: 'Ana Therapist', role: 'therapist' } as Me;
+
+const posted: unknown[] = [];
 
 function mockApi() {
   const calls: string[] = [];
@@ -83,6 +88,10 @@ function mockApi() {
     vi.fn(async (request: Request) => {
       const path = new URL(request.url).pathname;
       calls.push(path);
+      if (request.method === 'POST' && path.endsWith('/subjects/7/assessments')) {
+        posted.push(await request.json());
+        return json({}, 201);
+      }
       if (path.endsWith('/subjects/7')) return json(SUBJECT);
       if (path.endsWith('/subjects/7/progress')) return json(PROGRESS);
       if (path.endsWith('/subjects/7/sessions')) return json(SESSIONS);
@@ -140,17 +149,29 @@ describe('subject page', () => {
     expect(document.body.textContent).toContain('First vs last task of a phase');
   }, 20_000);
 
-  it('shows Fugl-Meyer totals as whole points and pre-fills the assessor with the signed-in therapist', async () => {
+  it('shows Fugl-Meyer totals as whole points per item group and records items, not a typed total', async () => {
     mockApi();
     renderPage();
     const table = await screen.findByTestId('comparison-table', {}, { timeout: 5000 });
     const cells = within(table).getAllByRole('cell').map((c) => c.textContent);
     expect(cells.slice(0, 3)).toEqual(['31', '38', '+7']);
+    // Per item group, a partial one said so.
+    expect(screen.getByTestId('comparison-fma:C').textContent).toContain('partial: 2 items not scored before');
+    expect(screen.getByTestId('comparison-fma:C').textContent).toContain('of 14');
     fireEvent.click(screen.getByTestId('assessment-new'));
     expect((screen.getByTestId('assessment-assessor') as HTMLInputElement).value).toBe('Ana Therapist');
-    fireEvent.change(screen.getByTestId('assessment-fma'), { target: { value: '33.5' } });
+    // No total to type: the items are scored and the server adds them up.
+    expect(screen.queryByTestId('assessment-fma')).toBeNull();
+    fireEvent.click(screen.getByTestId('fma-c_mass_flexion-1'));
+    fireEvent.change(screen.getByRole('combobox', { name: 'elbow flexors, right' }), { target: { value: '1+' } });
+    posted.length = 0;
     fireEvent.click(screen.getByTestId('assessment-save'));
-    expect((await screen.findByTestId('assessment-error-fma_total', {}, { timeout: 5000 })).textContent).toContain('whole number from 0 to 66');
+    await waitFor(() => expect(posted).toHaveLength(1), { timeout: 5000 });
+    expect(posted[0]).toMatchObject({
+      fma_items: { c_mass_flexion: 1 },
+      fma_total: null,
+      ashworth: [{ muscle_group: 'elbow flexors', side: 'right', grade: '1+' }],
+    });
   }, 20_000);
 
   it('says so when the subject does not exist', async () => {
