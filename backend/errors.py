@@ -12,6 +12,8 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from training.assessments import FMA_ITEM_BY_KEY, FMA_SECTIONS
+
 __all__ = [
     "ApiError",
     "Conflict",
@@ -158,6 +160,14 @@ def _catalog_key(field: str) -> str:
 
 def field_label(field: str) -> tuple[str, str]:
     """(label, unit) for a field path; an unknown one gets its last name in words."""
+    if field.startswith("fma_items."):
+        # One Fugl-Meyer item: named as on the form, with its section.
+        key = field.removeprefix("fma_items.")
+        item = FMA_ITEM_BY_KEY.get(key)
+        if item is None:
+            return f"Fugl-Meyer item {key}", ""
+        section = next(s.label for s in FMA_SECTIONS if s.key == item.section)
+        return f"Fugl-Meyer item “{item.name}” ({section})", ""
     known = FIELD_LABELS.get(_catalog_key(field))
     if known is not None:
         return known

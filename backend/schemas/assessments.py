@@ -15,6 +15,7 @@ from pydantic import (
     create_model,
     field_validator,
 )
+from pydantic_core import PydanticCustomError
 
 from backend.schemas.common import StrictModel
 from training.assessments import (
@@ -59,7 +60,7 @@ def _whole_number(value: object) -> object:
     # Literal alone would take true and 1.0 for 1 (JSON has no int/float distinction
     # for pydantic's lax mode): an item score is the JSON integer 0, 1 or 2.
     if value is not None and type(value) is not int:
-        raise ValueError("an item score is the whole number 0, 1 or 2, or left out")
+        raise PydanticCustomError("int_type", "Input should be a whole number: 0, 1 or 2")
     return value
 
 

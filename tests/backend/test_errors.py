@@ -118,9 +118,30 @@ def test_issues_carry_kind_and_limits_but_no_pattern(
         ({"fma_total": 70}, "fma_total", "Fugl-Meyer total must be between 0 and 66 points"),
         ({"fma_total": 12.5}, "fma_total", "Fugl-Meyer total must be a whole number"),
         (
-            {"fma_items": {"a": 3}},
-            "fma_items",
-            "Fugl-Meyer item scores must be 0, 1 or 2 (check: a)",
+            {"fma_items": {"c_mass_flexion": 3}},
+            "fma_items.c_mass_flexion",
+            "Fugl-Meyer item “Mass flexion” (C. Hand) must be one of 0, 1 or 2",
+        ),
+        (
+            {"fma_items": {"c_mass_flexion": 1.0}},
+            "fma_items.c_mass_flexion",
+            "Fugl-Meyer item “Mass flexion” (C. Hand) must be a whole number",
+        ),
+        (
+            {"fma_items": {"a_reflex_flexors": 1}},
+            "fma_items.a_reflex_flexors",
+            "Fugl-Meyer item “Flexors: biceps and finger flexors” (A. Upper extremity) "
+            "must be one of 0 or 2",
+        ),
+        (
+            {"fma_items": {"item1": 2}},
+            "fma_items.item1",
+            "Fugl-Meyer item item1 is not a field Duet knows",
+        ),
+        (
+            {"ashworth": [{"muscle_group": "elbow", "grade": "1++"}]},
+            "ashworth.0.grade",
+            "Ashworth grade must be one of 0, 1, 1+, 2, 3 or 4",
         ),
         ({"assessor": ""}, "assessor", "Assessor is required"),
         (

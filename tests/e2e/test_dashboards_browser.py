@@ -216,20 +216,16 @@ def test_subject_page_from_the_list(
     assert page.get_by_test_id("phase-table").locator("tbody tr").count() >= 4
     assert page.get_by_test_id("task-series-chart").locator("canvas").count() == 1
 
-    # The assessor is the signed-in therapist; Fugl-Meyer is whole points 0–66.
+    # The assessor is the signed-in therapist; Fugl-Meyer is scored item by item, whole
+    # points, and a partial form says so (tests/e2e/test_assessments_browser.py: all of it).
     assert page.get_by_test_id("assessment-assessor").input_value() == "Test Therapist"
-    page.get_by_test_id("assessment-fma").fill("70")
-    page.get_by_test_id("assessment-save").click()
-    assert "between 0 and 66" in page.get_by_test_id("assessment-error-fma_total").inner_text()
-    page.get_by_test_id("assessment-fma").fill("33.5")
-    page.get_by_test_id("assessment-save").click()
-    fma_error = page.get_by_test_id("assessment-error-fma_total").inner_text()
-    assert "whole number from 0 to 66" in fma_error
-    page.get_by_test_id("assessment-fma").fill("33")
+    page.get_by_test_id("fma-c_mass_flexion-2").check()
+    assert page.get_by_test_id("fma-subtotal-C").inner_text() == "C 2/14 — 6 items not scored"
     page.get_by_test_id("assessment-save").click()
     page.get_by_test_id("assessment-list").wait_for()
     listed = page.get_by_test_id("assessment-list").inner_text()
-    assert "33" in listed and "33.0" not in listed and "Test Therapist" in listed
+    assert "A–D 2/66 — 32 items not scored" in listed and "2.0" not in listed
+    assert "Test Therapist" in listed
 
     # A session row opens its report.
     page.get_by_test_id("session-row").first.get_by_test_id("session-report-link").click()

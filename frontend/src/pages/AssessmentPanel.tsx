@@ -167,7 +167,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
     <div data-testid="assessment-panel">
       <h2>Clinical assessments</h2>
       <div className="assessments">
-      <div>
+      <div className="assessments__list">
       {loadError && <p className="alert alert--error">{loadError}</p>}
       {data && data.items.length === 0 && <p className="note">No assessments recorded yet.</p>}
       {data && data.items.length > 0 && (
@@ -176,7 +176,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
             <tr>
               <th scope="col">Date</th>
               <th scope="col">Time point</th>
-              <th scope="col" className="num">
+              <th scope="col">
                 <Term id="fugl_meyer" />
               </th>
               <th scope="col">Assessor</th>
@@ -190,7 +190,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
               <tr key={a.id} data-testid="assessment-row">
                 <td>{fmtDate(a.assessed_on)}</td>
                 <td>{a.timepoint ?? '—'}</td>
-                <td className="num">
+                <td>
                   <FmaCell a={a} />
                 </td>
                 <td>
@@ -244,7 +244,7 @@ export function AssessmentPanel({ subjectId }: { subjectId: number }) {
                     <th scope="row">
                       {r.label}
                       {r.unit && <span className="muted"> ({r.unit}{r.max_points != null ? `, of ${r.max_points}` : ''})</span>}
-                      {partialNote(r) && <span className="note fma-partial"> {partialNote(r)}</span>}
+                      {partialNote(r) && <span className="note fma-partial comparison-partial">{partialNote(r)}</span>}
                     </th>
                     <td className="num">{value(r, r.pre)}</td>
                     <td className="num">{value(r, r.post)}</td>
