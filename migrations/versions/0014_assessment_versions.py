@@ -4,8 +4,8 @@ Assessments were never edited. Now an edit first copies the row as it was (as th
 returned it) into ``assessment_versions`` and then updates it, counting ``version``
 up; the edit is also in the audit trail. Existing rows become version 1.
 
-Revision ID: 0012
-Revises: 0011
+Revision ID: 0014
+Revises: 0013
 Create Date: 2026-12-18 07:00:00
 """
 
@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import sqlalchemy as sa
 from alembic import op
 
-revision: str = "0012"
-down_revision: str | None = "0011"
+revision: str = "0014"
+down_revision: str | None = "0013"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
