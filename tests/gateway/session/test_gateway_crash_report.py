@@ -12,6 +12,7 @@ import json
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TypeVar
@@ -72,6 +73,9 @@ class Viewer:
 
     def start(self, session_id: str) -> dict[str, object]:
         command = json.dumps({"type": "start_protocol", "session_id": session_id})
+        # Each refusal counts against the gateway's abuse limit (10 errors in 10 s close
+        # the socket, 1008): resend at most every 2 s, however slow the heartbeat.
+        last_sent = [time.monotonic()]
 
         def running() -> dict[str, object] | None:
             for st in reversed(self.states[-5:]):
@@ -79,8 +83,10 @@ class Viewer:
                 assert isinstance(protocol, dict)
                 if protocol["recorded"] and protocol["step"] in ("practice", "task"):
                     return protocol
-            if self.errors:  # refused: not assigned yet; the next heartbeat brings it
+            if self.errors and time.monotonic() - last_sent[0] >= 2.0:
+                # refused: not assigned yet; the next heartbeat brings it
                 self.errors.clear()
+                last_sent[0] = time.monotonic()
                 self.ws.send(command)
             return None
 

@@ -415,7 +415,8 @@ async def test_logout_and_deactivation_close_open_sockets_promptly(
     engine = create_engine(backend.database_url)
     with Session(engine) as session, session.begin():
         create_user(session, email="t2@clinic.test", password="a-long-password", role="therapist")
-    async with httpx.AsyncClient(base_url=backend.url) as http:
+    # Generous: on a loaded machine a sign-in's password hash alone can take seconds.
+    async with httpx.AsyncClient(base_url=backend.url, timeout=60.0) as http:
 
         async def login(email: str) -> tuple[str, str, str]:
             r = await http.post(
