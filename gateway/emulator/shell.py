@@ -167,7 +167,7 @@ class Emulator:
         self.period_s = period_s
         self.controls: queue.SimpleQueue[str] = queue.SimpleQueue()
         self.periodic: list[PeriodicFault] = []
-        #: Hands on handles (``hand`` command): side → [target rad, goal rad].
+        #: Hands on handles (``hand`` command): side → [target rad, goal rad, target rad/s].
         self._hands: dict[int, list[float]] = {}
         self.unplug_at: int | None = None
         self.replug_after: int | None = None
@@ -238,8 +238,8 @@ class Emulator:
             else:
                 physics = self.firmware.rig.physics
                 here = physics.theta_1 if side == 1 else physics.theta_2
-                start = self._hands[side][0] if side in self._hands else here
-                self._hands[side] = [start, goal]
+                start, speed = self._hands[side][0::2] if side in self._hands else (here, 0.0)
+                self._hands[side] = [start, goal, speed]
         elif cmd == "push":
             # A hand on a handle (e.g. a range-of-motion check): the physics' bench torque.
             try:
@@ -282,11 +282,14 @@ class Emulator:
             target=self._read_controls, args=(stream,), name="emulator-control", daemon=True
         ).start()
 
-    #: A hand on a handle (``hand``): how fast it moves the handle, how firmly it
-    #: holds it (N·m/rad, N·m·s/rad) and at most how hard it pushes (N·m). Our choices:
-    #: stiff enough to beat the handle's no-load friction, slow enough that the
-    #: supervisor's coasting-stop check sees a person, not a flung handle.
+    #: A hand on a handle (``hand``): how fast it moves the handle, how quickly it
+    #: speeds up and slows down, how firmly it holds it (N·m/rad, N·m·s/rad) and at
+    #: most how hard it pushes (N·m). Our choices: stiff enough to beat the handle's
+    #: no-load friction, slow enough that the supervisor's coasting-stop check sees a
+    #: person, not a flung handle, and never a step in speed (a reversal in one tick
+    #: tripped the firmware's acceleration limit on the bare handle).
     HAND_SPEED_RAD_S = math.radians(10.0)
+    HAND_ACCEL_RAD_S2 = math.radians(40.0)
     HAND_STIFFNESS = 30.0
     HAND_DAMPING = 4.0
     HAND_MAX_NM = 3.0
@@ -295,19 +298,24 @@ class Emulator:
         """One tick of each hand: its target slews towards the goal, the torque follows."""
         rig = self.firmware.rig
         physics = rig.physics
-        step = self.HAND_SPEED_RAD_S * self.period_s
+        dt = self.period_s
+        accel = self.HAND_ACCEL_RAD_S2
         for side, hand in self._hands.items():
-            target, goal = hand
-            target += max(-step, min(step, goal - target))
-            hand[0] = target
+            target, goal, speed = hand
+            # Trapezoidal move: the speed that still stops at the goal, reached at `accel`.
+            gap = goal - target
+            wanted = math.copysign(min(self.HAND_SPEED_RAD_S, math.sqrt(2 * accel * abs(gap))), gap)
+            speed += max(-accel * dt, min(accel * dt, wanted - speed))
+            target += speed * dt
+            if (goal - target) * gap <= 0.0 and abs(speed) <= accel * dt:
+                target, speed = goal, 0.0  # arrived: hold there
+            hand[0], hand[2] = target, speed
             theta, omega = (
                 (physics.theta_1, physics.omega_1)
                 if side == 1
                 else (physics.theta_2, physics.omega_2)
             )
-            moving = self.HAND_SPEED_RAD_S if target != goal else 0.0
-            w_target = math.copysign(moving, goal - target)
-            tau = self.HAND_STIFFNESS * (target - theta) + self.HAND_DAMPING * (w_target - omega)
+            tau = self.HAND_STIFFNESS * (target - theta) + self.HAND_DAMPING * (speed - omega)
             tau = max(-self.HAND_MAX_NM, min(self.HAND_MAX_NM, tau))
             setattr(rig, f"external_torque_{side}_nm", tau)
 

@@ -4,9 +4,9 @@ The gateway runs a :class:`SerialRig` on the emulator's pty, device-clocked as o
 the real rig; a hand on the handle is the emulator's ``hand SIDE DEG`` control
 command (a therapist's hand moving it there at 10 °/s). Pushed past the
 firmware's hard limit (−10…120° here) a position fault latches and the check
-ends ``faulted``. (A capture over the pty is not here yet: on the shared
-machine the return leg of the hand tripped firmware faults; the capture itself
-is covered against the simulator, tests/gateway/test_rom_check_sim.py.)
+ends ``faulted``. A capture goes up and back down (the emulator's hand speeds up
+and slows down like a person's: its earlier reversal in one tick tripped the
+firmware's acceleration limit on the bare handle).
 """
 
 from __future__ import annotations
@@ -73,6 +73,36 @@ async def test_pushing_past_the_hard_limit_latches_the_position_fault(
         assert ended["fault_code"] == fault["code"] and "nothing was captured" in ended["message"]
         assert ended["max_deg"] <= 121.0  # nothing counted past the trip
         assert gw.engine.fault is not None and not gw.rom.running
+        await r.close()
+    finally:
+        emulator.command("hand 1 off")
+        await gw.stop()
+
+
+async def test_a_check_over_the_pty_captures_the_extremes_the_hand_reached(
+    emulator: EmulatorProcess, tmp_path: Path
+) -> None:
+    gw = await serial_gateway(emulator, tmp_path)
+    try:
+        r = await open_reader(gw)
+        mark = await r.send({"type": "rom_check_start", "side": "left", "method": "passive"})
+        await r.wait_for(rom("running"), after=mark)
+        # The therapist's hand takes the left handle up to 60°, then down to 20°.
+        emulator.command("hand 1 60")
+        await r.wait_for(lambda m: rom("running")(m) and (m["max_deg"] or 0) > 58.0, after=mark)
+        emulator.command("hand 1 20")
+        await r.wait_for(
+            lambda m: rom("running")(m) and m["angle_deg"] is not None and m["angle_deg"] < 22.0,
+            after=mark,
+        )
+        mark = await r.send({"type": "rom_check_capture"})
+        done = await r.wait_for(rom("captured"), after=mark)
+        assert done["side"] == "left" and done["method"] == "passive"
+        # The start angle (0°, the emulator's rest) is the low end; the hand's 60° the top;
+        # the way back down to 20° moved neither.
+        assert 58.0 < done["max_deg"] <= 62.0, done
+        assert -1.0 < done["min_deg"] < 1.0, done
+        assert gw.engine.fault is None and not gw.rom.running
         await r.close()
     finally:
         emulator.command("hand 1 off")
