@@ -242,7 +242,7 @@ def test_the_assignment_carries_the_envelope_narrowed_by_the_rom_as_recorded_now
         return result
 
     first = assignment()
-    assert set(first) == {"session_id", "protocol", "position_limits"}
+    assert set(first) == {"session_id", "protocol", "position_limits", "start_difficulty"}
     assert first["position_limits"] == _limits(0, 90, -5, 95)
     patched = client.patch(
         f"/api/v1/subjects/{sid}", json=_rom(10, 80, -5, 100), headers=therapist_headers

@@ -184,4 +184,4 @@ def test_admin_assigns_a_subject_so_the_rig_may_open_its_session(
         context.close()
     opened = open_session()
     assert opened.status_code == 201, opened.text
-    assert set(opened.json()) == {"session_id", "protocol", "position_limits"}
+    assert set(opened.json()) == {"session_id", "protocol", "position_limits", "start_difficulty"}

@@ -32,6 +32,8 @@ def run_session(seed: int, ticks: int = 3000) -> dict[str, np.ndarray]:
 def test_same_seed_same_run() -> None:
     a, b = run_session(7), run_session(7)
     for name in a:
+        if name == "host_t_s":  # when the host read each tick (for LSL stamps): the wall clock
+            continue
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
 
 
