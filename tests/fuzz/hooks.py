@@ -141,7 +141,8 @@ def _assessment_ok(body: dict[str, Any], query: dict[str, Any]) -> bool:
         return False
     items, total = body.get("fma_items"), body.get("fma_total")
     if isinstance(items, dict):
-        score = sum(items.values())
+        # Items left unscored are null (partial entry, issue 16): they add nothing.
+        score = sum(v for v in items.values() if isinstance(v, int))
         if (total is not None and score != total) or score > 66:
             return False
     seen = set()
