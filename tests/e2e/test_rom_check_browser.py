@@ -16,6 +16,7 @@ from typing import Any
 import pytest
 
 from tests.e2e import gateway_fixtures
+from tests.e2e.conftest import shots_dir
 from tests.e2e.gateway_fixtures import Gateway, GatewayFactory, LiveStack, sign_in
 
 pytestmark = pytest.mark.browser
@@ -23,7 +24,7 @@ pytestmark = pytest.mark.browser
 live_stack = gateway_fixtures.live_stack
 gateway_factory = gateway_fixtures.gateway_factory
 
-SHOTS = Path("/tmp/shots-rom")
+SHOTS: Path = shots_dir("shots-rom")
 
 #: Opens a websocket from the page to the gateway and moves the simulated limb to each
 #: angle in turn (the browser driver's own message, limb_input).
